@@ -1,0 +1,12 @@
+//! Volumes in patient space: the data model every medxr plugin shares, the embedded phantom, and
+//! (feature `plugin`) the Bevy adapter.
+
+pub mod geometry;
+pub mod phantom;
+pub mod volume;
+
+#[cfg(feature = "plugin")]
+pub mod plugin;
+
+pub use geometry::{Geometry, GeometryError, bevy_to_lps, lps_direction_to_bevy, lps_to_bevy};
+pub use volume::{Modality, Rescale, ValueStats, Volume, VolumeError, Voxels};

@@ -1,0 +1,253 @@
+//! The one volume type every plugin reads: voxels as the file stores them, patient geometry,
+//! rescale to physical units and a description of the source.
+
+use crate::geometry::Geometry;
+use glam::DVec3;
+
+/// Voxel storage in the file's own type, so 16-bit CT stays 16-bit in memory and on the GPU.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Voxels {
+    I16(Vec<i16>),
+    U16(Vec<u16>),
+    F32(Vec<f32>),
+}
+
+impl Voxels {
+    pub fn len(&self) -> usize {
+        match self {
+            Self::I16(v) => v.len(),
+            Self::U16(v) => v.len(),
+            Self::F32(v) => v.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Stored (not rescaled) value at a linear index.
+    #[inline]
+    pub fn stored(&self, index: usize) -> f64 {
+        match self {
+            Self::I16(v) => v[index] as f64,
+            Self::U16(v) => v[index] as f64,
+            Self::F32(v) => v[index] as f64,
+        }
+    }
+
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Self::I16(_) => "int16",
+            Self::U16(_) => "uint16",
+            Self::F32(_) => "float32",
+        }
+    }
+}
+
+/// Linear map from stored values to physical units: `physical = slope * stored + intercept`
+/// (DICOM RescaleSlope/RescaleIntercept, NIfTI scl_slope/scl_inter).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rescale {
+    pub slope: f64,
+    pub intercept: f64,
+}
+
+impl Rescale {
+    pub const IDENTITY: Self = Self { slope: 1.0, intercept: 0.0 };
+
+    #[inline]
+    pub fn apply(&self, stored: f64) -> f64 {
+        self.slope * stored + self.intercept
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Modality {
+    Ct,
+    Mr,
+    Other,
+}
+
+impl Modality {
+    /// The physical unit of the rescaled values.
+    pub fn unit(&self) -> &'static str {
+        match self {
+            Self::Ct => "HU",
+            Self::Mr | Self::Other => "",
+        }
+    }
+
+    pub fn dicom_code(&self) -> &'static str {
+        match self {
+            Self::Ct => "CT",
+            Self::Mr => "MR",
+            Self::Other => "OT",
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum VolumeError {
+    Geometry(crate::geometry::GeometryError),
+    VoxelCountMismatch { expected: usize, found: usize },
+}
+
+impl std::fmt::Display for VolumeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Geometry(e) => e.fmt(f),
+            Self::VoxelCountMismatch { expected, found } => {
+                write!(f, "grid needs {expected} voxels but {found} were given")
+            }
+        }
+    }
+}
+
+impl std::error::Error for VolumeError {}
+
+impl From<crate::geometry::GeometryError> for VolumeError {
+    fn from(e: crate::geometry::GeometryError) -> Self {
+        Self::Geometry(e)
+    }
+}
+
+/// Summary statistics of the physical values.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValueStats {
+    pub min: f64,
+    pub max: f64,
+    pub mean: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Volume {
+    pub geometry: Geometry,
+    pub voxels: Voxels,
+    pub rescale: Rescale,
+    pub modality: Modality,
+    /// Where the volume came from, free of patient identifiers (e.g. "CT, 512x512x120, chest.nrrd").
+    pub description: String,
+}
+
+impl Volume {
+    pub fn new(
+        geometry: Geometry,
+        voxels: Voxels,
+        rescale: Rescale,
+        modality: Modality,
+        description: impl Into<String>,
+    ) -> Result<Self, VolumeError> {
+        if voxels.len() != geometry.voxel_count() {
+            return Err(VolumeError::VoxelCountMismatch {
+                expected: geometry.voxel_count(),
+                found: voxels.len(),
+            });
+        }
+        Ok(Self { geometry, voxels, rescale, modality, description: description.into() })
+    }
+
+    /// Physical value (HU for CT) of voxel (i, j, k); panics outside the grid like slice indexing.
+    #[inline]
+    pub fn value(&self, i: usize, j: usize, k: usize) -> f64 {
+        self.rescale.apply(self.voxels.stored(self.geometry.linear_index(i, j, k)))
+    }
+
+    /// Trilinear interpolation of the physical value at a continuous index; `None` outside the box
+    /// spanned by the voxel centres.
+    pub fn sample_index(&self, index: DVec3) -> Option<f64> {
+        let max = self.geometry.max_index();
+        if !(index.cmpge(DVec3::ZERO).all() && index.cmple(max).all()) {
+            return None;
+        }
+        let [nx, ny, nz] = self.geometry.size;
+        let base = index.floor();
+        // Clamp so the upper neighbour exists; on the last plane the weight of that neighbour is 0.
+        let i0 = (base.x as usize).min(nx.saturating_sub(2));
+        let j0 = (base.y as usize).min(ny.saturating_sub(2));
+        let k0 = (base.z as usize).min(nz.saturating_sub(2));
+        let (i1, j1, k1) = ((i0 + 1).min(nx - 1), (j0 + 1).min(ny - 1), (k0 + 1).min(nz - 1));
+        let t = index - DVec3::new(i0 as f64, j0 as f64, k0 as f64);
+        let lerp = |a: f64, b: f64, w: f64| a + (b - a) * w;
+        let row = |j, k| lerp(self.value(i0, j, k), self.value(i1, j, k), t.x);
+        let plane = |k| lerp(row(j0, k), row(j1, k), t.y);
+        Some(lerp(plane(k0), plane(k1), t.z))
+    }
+
+    /// Trilinear interpolation of the physical value at an LPS position (mm).
+    pub fn sample_lps(&self, lps: DVec3) -> Option<f64> {
+        self.sample_index(self.geometry.lps_to_index(lps))
+    }
+
+    pub fn stats(&self) -> ValueStats {
+        let (mut min, mut max, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+        for n in 0..self.voxels.len() {
+            let v = self.rescale.apply(self.voxels.stored(n));
+            min = min.min(v);
+            max = max.max(v);
+            sum += v;
+        }
+        ValueStats { min, max, mean: sum / self.voxels.len() as f64 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DMat3;
+
+    /// 3x2x2 grid whose stored value is i + 10j + 100k, with rescale 2x - 1000.
+    fn ramp(direction: DMat3) -> Volume {
+        let g = Geometry::new([3, 2, 2], DVec3::new(1.0, 2.0, 4.0), DVec3::new(10.0, 20.0, 30.0), direction)
+            .unwrap();
+        let mut v = Vec::new();
+        for k in 0..2 {
+            for j in 0..2 {
+                for i in 0..3 {
+                    v.push((i + 10 * j + 100 * k) as i16);
+                }
+            }
+        }
+        Volume::new(g, Voxels::I16(v), Rescale { slope: 2.0, intercept: -1000.0 }, Modality::Ct, "ramp")
+            .unwrap()
+    }
+
+    #[test]
+    fn values_are_rescaled_to_physical_units() {
+        let vol = ramp(DMat3::IDENTITY);
+        assert_eq!(vol.value(2, 1, 1), 2.0 * 112.0 - 1000.0);
+        let s = vol.stats();
+        assert_eq!((s.min, s.max), (-1000.0, 2.0 * 112.0 - 1000.0));
+        // Mean of i + 10j + 100k over the grid is 1 + 5 + 50 = 56.
+        assert!((s.mean - (2.0 * 56.0 - 1000.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn trilinear_sampling_in_physical_space() {
+        let vol = ramp(DMat3::IDENTITY);
+        // LPS (11.5, 21, 32) is index (1.5, 0.5, 0.5): stored 1.5 + 5 + 50 = 56.5 (the ramp is linear).
+        let v = vol.sample_lps(DVec3::new(11.5, 21.0, 32.0)).unwrap();
+        assert!((v - (2.0 * 56.5 - 1000.0)).abs() < 1e-9, "{v}");
+        // Exactly on the far corner voxel.
+        let far = vol.sample_lps(DVec3::new(12.0, 22.0, 34.0)).unwrap();
+        assert!((far - vol.value(2, 1, 1)).abs() < 1e-9);
+        assert_eq!(vol.sample_lps(DVec3::new(9.9, 21.0, 32.0)), None);
+        assert_eq!(vol.sample_lps(DVec3::new(11.0, 21.0, 34.1)), None);
+    }
+
+    #[test]
+    fn sampling_follows_an_oblique_direction() {
+        // i runs toward -S, j toward L, k toward P.
+        let dir = DMat3::from_cols(-DVec3::Z, DVec3::X, DVec3::Y);
+        let vol = ramp(dir);
+        // Index (2, 1, 1) sits at origin + 2*1mm*(-S) + 1*2mm*L + 1*4mm*P = (12, 24, 28).
+        let v = vol.sample_lps(DVec3::new(12.0, 24.0, 28.0)).unwrap();
+        assert!((v - vol.value(2, 1, 1)).abs() < 1e-9, "{v}");
+    }
+
+    #[test]
+    fn voxel_count_must_match_the_grid() {
+        let g = Geometry::axis_aligned([2, 2, 2], DVec3::ONE, DVec3::ZERO).unwrap();
+        let e = Volume::new(g, Voxels::F32(vec![0.0; 7]), Rescale::IDENTITY, Modality::Other, "x").unwrap_err();
+        assert_eq!(e.to_string(), "grid needs 8 voxels but 7 were given");
+    }
+}
