@@ -1,12 +1,16 @@
 //! Volumes in patient space: the data model every medxr plugin shares, the embedded phantom, and
 //! (feature `plugin`) the Bevy adapter.
 
+pub mod error;
 pub mod geometry;
+pub mod nrrd;
 pub mod phantom;
+pub mod scalar;
 pub mod volume;
 
 #[cfg(feature = "plugin")]
 pub mod plugin;
 
+pub use error::LoadError;
 pub use geometry::{Geometry, GeometryError, bevy_to_lps, lps_direction_to_bevy, lps_to_bevy};
 pub use volume::{Modality, Rescale, ValueStats, Volume, VolumeError, Voxels};

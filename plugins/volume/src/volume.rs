@@ -7,39 +7,67 @@ use glam::DVec3;
 /// Voxel storage in the file's own type, so 16-bit CT stays 16-bit in memory and on the GPU.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Voxels {
-    I16(Vec<i16>),
+    U8(Vec<u8>),
+    I8(Vec<i8>),
     U16(Vec<u16>),
+    I16(Vec<i16>),
+    U32(Vec<u32>),
+    I32(Vec<i32>),
     F32(Vec<f32>),
+    F64(Vec<f64>),
+}
+
+/// Runs `$body` with `$v` bound to the typed vector of any variant.
+macro_rules! each_voxel_type {
+    ($voxels:expr, $v:ident => $body:expr) => {
+        match $voxels {
+            Voxels::U8($v) => $body,
+            Voxels::I8($v) => $body,
+            Voxels::U16($v) => $body,
+            Voxels::I16($v) => $body,
+            Voxels::U32($v) => $body,
+            Voxels::I32($v) => $body,
+            Voxels::F32($v) => $body,
+            Voxels::F64($v) => $body,
+        }
+    };
 }
 
 impl Voxels {
     pub fn len(&self) -> usize {
-        match self {
-            Self::I16(v) => v.len(),
-            Self::U16(v) => v.len(),
-            Self::F32(v) => v.len(),
-        }
+        each_voxel_type!(self, v => v.len())
     }
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
-    /// Stored (not rescaled) value at a linear index.
+    /// Stored (not rescaled) value at a linear index; exact for every type.
     #[inline]
     pub fn stored(&self, index: usize) -> f64 {
-        match self {
-            Self::I16(v) => v[index] as f64,
-            Self::U16(v) => v[index] as f64,
-            Self::F32(v) => v[index] as f64,
-        }
+        each_voxel_type!(self, v => v[index] as f64)
     }
 
     pub fn type_name(&self) -> &'static str {
         match self {
-            Self::I16(_) => "int16",
+            Self::U8(_) => "uint8",
+            Self::I8(_) => "int8",
             Self::U16(_) => "uint16",
+            Self::I16(_) => "int16",
+            Self::U32(_) => "uint32",
+            Self::I32(_) => "int32",
             Self::F32(_) => "float32",
+            Self::F64(_) => "float64",
+        }
+    }
+
+    /// Bytes per voxel.
+    pub fn voxel_bytes(&self) -> usize {
+        match self {
+            Self::U8(_) | Self::I8(_) => 1,
+            Self::U16(_) | Self::I16(_) => 2,
+            Self::U32(_) | Self::I32(_) | Self::F32(_) => 4,
+            Self::F64(_) => 8,
         }
     }
 }

@@ -1,0 +1,170 @@
+//! Bevy adapter: each slicing plane is a child entity of a [`PatientVolume`] showing the
+//! resliced image as a textured quad, outlined in the plane's colour.
+
+use crate::reslice::{Orientation, SliceImage, SlicePlane, WindowLevel, position_range, reslice, to_rgba8};
+use bevy::asset::RenderAssetUsages;
+use bevy::mesh::{Indices, PrimitiveTopology};
+use bevy::prelude::*;
+use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+use medxr_volume::lps_to_bevy;
+use medxr_volume::plugin::{PatientVolume, VolumeAsset};
+
+/// A standard slicing plane of its parent volume, at `position_mm` along the plane normal (LPS).
+#[derive(Component, Clone, Debug, PartialEq)]
+#[require(Transform, Visibility)]
+pub struct SliceView {
+    pub orientation: Orientation,
+    pub position_mm: f64,
+}
+
+/// Window/level applied to every slice image.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub struct SliceWindow(pub WindowLevel);
+
+impl Default for SliceWindow {
+    fn default() -> Self {
+        Self(WindowLevel::PRESETS[0].1)
+    }
+}
+
+/// What a slice currently shows: the sampled values (kept so a window change needs no resample)
+/// and the assets drawing them.
+#[derive(Component)]
+pub struct SliceRender {
+    pub image: SliceImage,
+    texture: Handle<Image>,
+    material: Handle<StandardMaterial>,
+}
+
+/// Outline colours as 3D Slicer uses them, so its users recognise the planes.
+pub fn outline_color(orientation: Orientation) -> Color {
+    match orientation {
+        Orientation::Axial => Color::srgb(0.95, 0.33, 0.33),
+        Orientation::Coronal => Color::srgb(0.43, 0.69, 0.38),
+        Orientation::Sagittal => Color::srgb(0.93, 0.84, 0.31),
+    }
+}
+
+pub struct SlicingPlugin;
+
+impl Plugin for SlicingPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<SliceWindow>().add_systems(
+            Update,
+            (spawn_standard_slices, update_slices, apply_window, draw_outlines).chain(),
+        );
+    }
+}
+
+/// Give every new volume its axial, coronal and sagittal planes through its centre.
+fn spawn_standard_slices(
+    mut commands: Commands,
+    volumes: Query<(Entity, &PatientVolume), Without<Children>>,
+    assets: Res<Assets<VolumeAsset>>,
+) {
+    for (entity, handle) in &volumes {
+        let Some(VolumeAsset(volume)) = assets.get(&handle.0) else { continue };
+        for orientation in Orientation::ALL {
+            let (lo, hi) = position_range(&volume.geometry, orientation);
+            commands.spawn((
+                SliceView { orientation, position_mm: (lo + hi) * 0.5 },
+                Name::new(format!("{} slice", orientation.name())),
+                ChildOf(entity),
+            ));
+        }
+    }
+}
+
+fn slice_texture(image: &SliceImage, window: WindowLevel) -> Image {
+    Image::new(
+        Extent3d { width: image.width as u32, height: image.height as u32, depth_or_array_layers: 1 },
+        TextureDimension::D2,
+        to_rgba8(image, window),
+        // sRGB storage: the grey byte written is the grey byte displayed on an sRGB target.
+        TextureFormat::Rgba8UnormSrgb,
+        RenderAssetUsages::default(),
+    )
+}
+
+/// Quad through the plane's corners in the volume's local (Bevy) frame, UV (0,0) at the image's
+/// top-left.
+fn slice_mesh(plane: &SlicePlane) -> Mesh {
+    let positions: Vec<[f32; 3]> = plane.corners().iter().map(|&c| lps_to_bevy(c).to_array()).collect();
+    let normal = medxr_volume::lps_direction_to_bevy(plane.normal()).to_array();
+    Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())
+        .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
+        .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, vec![normal; 4])
+        .with_inserted_attribute(Mesh::ATTRIBUTE_UV_0, vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+        .with_inserted_indices(Indices::U32(vec![0, 1, 2, 0, 2, 3]))
+}
+
+/// Reslice planes that are new or have moved.
+#[allow(clippy::too_many_arguments)]
+fn update_slices(
+    mut commands: Commands,
+    changed: Query<(Entity, &SliceView, &ChildOf, Option<&SliceRender>), Changed<SliceView>>,
+    volumes: Query<&PatientVolume>,
+    assets: Res<Assets<VolumeAsset>>,
+    window: Res<SliceWindow>,
+    mut images: ResMut<Assets<Image>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+    mut meshes: ResMut<Assets<Mesh>>,
+) {
+    for (entity, view, parent, render) in &changed {
+        let Ok(handle) = volumes.get(parent.parent()) else { continue };
+        let Some(VolumeAsset(volume)) = assets.get(&handle.0) else { continue };
+        let plane = SlicePlane::standard(&volume.geometry, view.orientation, view.position_mm);
+        let pixel_mm = volume.geometry.spacing.min_element();
+        let image = reslice(volume, &plane, pixel_mm);
+        let mesh = meshes.add(slice_mesh(&image.plane));
+        let texture = images.add(slice_texture(&image, window.0));
+        let material = match render {
+            Some(render) => {
+                if let Some(mut m) = materials.get_mut(&render.material) {
+                    m.base_color_texture = Some(texture.clone());
+                }
+                render.material.clone()
+            }
+            None => materials.add(StandardMaterial {
+                base_color_texture: Some(texture.clone()),
+                unlit: true,
+                double_sided: true,
+                cull_mode: None,
+                // Outside the volume the texture is transparent: cut it out, keep the rest opaque.
+                alpha_mode: AlphaMode::Mask(0.5),
+                ..default()
+            }),
+        };
+        commands.entity(entity).insert((
+            Mesh3d(mesh),
+            MeshMaterial3d(material.clone()),
+            SliceRender { image, texture, material },
+        ));
+    }
+}
+
+/// Re-window every slice image when the window/level changes.
+fn apply_window(
+    window: Res<SliceWindow>,
+    renders: Query<&SliceRender>,
+    mut images: ResMut<Assets<Image>>,
+) {
+    if !window.is_changed() || window.is_added() {
+        return;
+    }
+    for render in &renders {
+        if let Some(mut texture) = images.get_mut(&render.texture) {
+            texture.data = Some(to_rgba8(&render.image, window.0));
+        }
+    }
+}
+
+fn draw_outlines(mut gizmos: Gizmos, slices: Query<(&SliceView, &SliceRender, &GlobalTransform, &InheritedVisibility)>) {
+    for (view, render, transform, visibility) in &slices {
+        if !visibility.get() {
+            continue;
+        }
+        let corners = render.image.plane.corners().map(|c| transform.transform_point(lps_to_bevy(c)));
+        gizmos.linestrip(corners.iter().copied().chain([corners[0]]), outline_color(view.orientation));
+    }
+}

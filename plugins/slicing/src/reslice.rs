@@ -1,0 +1,263 @@
+//! Reslicing a volume on a plane in patient space, and mapping values to display grey levels.
+
+use glam::DVec3;
+use medxr_volume::{Geometry, Volume};
+
+/// The three standard planes, defined in patient coordinates (they stay axial/coronal/sagittal
+/// for oblique scans), with the radiological display convention: axial seen from the feet
+/// (patient left on the image right, anterior at the top), coronal from the front (patient left
+/// on the right, superior at the top), sagittal from the patient's left (anterior on the left,
+/// superior at the top).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Orientation {
+    Axial,
+    Coronal,
+    Sagittal,
+}
+
+impl Orientation {
+    pub const ALL: [Orientation; 3] = [Self::Axial, Self::Coronal, Self::Sagittal];
+
+    /// Unit plane normal in LPS.
+    pub fn normal(self) -> DVec3 {
+        match self {
+            Self::Axial => DVec3::Z,
+            Self::Coronal => DVec3::Y,
+            Self::Sagittal => DVec3::X,
+        }
+    }
+
+    /// LPS directions of increasing image column (right) and row (down).
+    pub fn image_axes(self) -> (DVec3, DVec3) {
+        match self {
+            Self::Axial => (DVec3::X, DVec3::Y),
+            Self::Coronal => (DVec3::X, -DVec3::Z),
+            Self::Sagittal => (DVec3::Y, -DVec3::Z),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Axial => "axial",
+            Self::Coronal => "coronal",
+            Self::Sagittal => "sagittal",
+        }
+    }
+}
+
+/// A rectangle in patient space on which to sample a volume.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SlicePlane {
+    /// LPS centre of the rectangle (mm).
+    pub center: DVec3,
+    /// Unit direction of increasing column.
+    pub u: DVec3,
+    /// Unit direction of increasing row (orthogonal to `u`).
+    pub v: DVec3,
+    pub width_mm: f64,
+    pub height_mm: f64,
+}
+
+impl SlicePlane {
+    /// The standard plane of `orientation` through `position_mm` along its normal, spanning the
+    /// volume's voxel-centre box in the two in-plane directions.
+    pub fn standard(geometry: &Geometry, orientation: Orientation, position_mm: f64) -> Self {
+        let (min, max) = geometry.bounds_lps();
+        let (u, v) = orientation.image_axes();
+        let normal = orientation.normal();
+        let mid = (min + max) * 0.5;
+        let center = mid + normal * (position_mm - mid.dot(normal));
+        let extent = max - min;
+        Self { center, u, v, width_mm: extent.dot(u).abs(), height_mm: extent.dot(v).abs() }
+    }
+
+    pub fn normal(&self) -> DVec3 {
+        self.u.cross(self.v)
+    }
+
+    /// LPS corners: top-left, top-right, bottom-right, bottom-left of the image.
+    pub fn corners(&self) -> [DVec3; 4] {
+        let (hu, hv) = (self.u * self.width_mm * 0.5, self.v * self.height_mm * 0.5);
+        [self.center - hu - hv, self.center + hu - hv, self.center + hu + hv, self.center - hu + hv]
+    }
+}
+
+/// Range of positions (mm) along a standard plane's normal that cut through the volume.
+pub fn position_range(geometry: &Geometry, orientation: Orientation) -> (f64, f64) {
+    let (min, max) = geometry.bounds_lps();
+    let n = orientation.normal();
+    (min.dot(n), max.dot(n))
+}
+
+/// Physical values sampled on a plane; `NaN` where the plane leaves the volume.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SliceImage {
+    pub plane: SlicePlane,
+    pub width: usize,
+    pub height: usize,
+    pub pixel_mm: f64,
+    /// Row-major, top row first.
+    pub values: Vec<f32>,
+}
+
+impl SliceImage {
+    /// LPS position of the centre of pixel (column, row).
+    pub fn pixel_center(&self, column: usize, row: usize) -> DVec3 {
+        let top_left = self.plane.corners()[0];
+        top_left
+            + self.plane.u * ((column as f64 + 0.5) * self.pixel_mm)
+            + self.plane.v * ((row as f64 + 0.5) * self.pixel_mm)
+    }
+}
+
+/// Sample `volume` trilinearly at the centre of every `pixel_mm` square of `plane`.
+/// The plane's extent is rounded to whole pixels (at least one). Cost: one trilinear sample per pixel.
+pub fn reslice(volume: &Volume, plane: &SlicePlane, pixel_mm: f64) -> SliceImage {
+    let width = ((plane.width_mm / pixel_mm).round() as usize).max(1);
+    let height = ((plane.height_mm / pixel_mm).round() as usize).max(1);
+    let plane = SlicePlane { width_mm: width as f64 * pixel_mm, height_mm: height as f64 * pixel_mm, ..plane.clone() };
+    let mut image = SliceImage { plane, width, height, pixel_mm, values: Vec::with_capacity(width * height) };
+    for row in 0..height {
+        for column in 0..width {
+            let p = image.pixel_center(column, row);
+            image.values.push(volume.sample_lps(p).map_or(f32::NAN, |v| v as f32));
+        }
+    }
+    image
+}
+
+/// A display window: values from `level - width/2` to `level + width/2` map to black..white.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowLevel {
+    pub width: f64,
+    pub level: f64,
+}
+
+impl WindowLevel {
+    /// Named CT presets (width, level) as radiologists use them.
+    pub const PRESETS: [(&'static str, WindowLevel); 5] = [
+        ("wide", WindowLevel { width: 2000.0, level: 0.0 }),
+        ("lung", WindowLevel { width: 1500.0, level: -600.0 }),
+        ("mediastinum", WindowLevel { width: 400.0, level: 40.0 }),
+        ("bone", WindowLevel { width: 1800.0, level: 400.0 }),
+        ("brain", WindowLevel { width: 80.0, level: 40.0 }),
+    ];
+
+    /// Grey level in [0, 1] of a physical value.
+    pub fn grey(&self, value: f64) -> f64 {
+        ((value - (self.level - self.width * 0.5)) / self.width).clamp(0.0, 1.0)
+    }
+}
+
+/// RGBA8 pixels of a slice under a window: grey, opaque inside the volume and transparent outside.
+pub fn to_rgba8(image: &SliceImage, window: WindowLevel) -> Vec<u8> {
+    image
+        .values
+        .iter()
+        .flat_map(|&v| {
+            if v.is_nan() {
+                [0, 0, 0, 0]
+            } else {
+                let g = (window.grey(v as f64) * 255.0).round() as u8;
+                [g, g, g, 255]
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DMat3;
+    use medxr_volume::{Modality, Rescale, Voxels, phantom};
+
+    /// Volume whose value is its LPS x coordinate + 1000 * z, so any sample tells where it was taken.
+    fn coordinate_volume(direction: DMat3) -> Volume {
+        let g = Geometry::new([21, 11, 6], DVec3::new(1.0, 2.0, 4.0), DVec3::new(-10.0, -10.0, -10.0), direction)
+            .unwrap();
+        let mut v = Vec::new();
+        for k in 0..6 {
+            for j in 0..11 {
+                for i in 0..21 {
+                    let p = g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64));
+                    v.push((p.x + 1000.0 * p.z) as f32);
+                }
+            }
+        }
+        Volume::new(g, Voxels::F32(v), Rescale::IDENTITY, Modality::Other, "coords").unwrap()
+    }
+
+    #[test]
+    fn coronal_slice_follows_the_display_convention() {
+        let vol = coordinate_volume(DMat3::IDENTITY);
+        let plane = SlicePlane::standard(&vol.geometry, Orientation::Coronal, 0.0);
+        // Voxel centres span x -10..10, y -10..10, z -10..10.
+        assert_eq!(plane.center, DVec3::new(0.0, 0.0, 0.0));
+        assert_eq!((plane.width_mm, plane.height_mm), (20.0, 20.0));
+        let img = reslice(&vol, &plane, 1.0);
+        assert_eq!((img.width, img.height), (20, 20));
+        // Top-left pixel centre is at patient right (x=-9.5), superior (z=+9.5).
+        assert_eq!(img.pixel_center(0, 0), DVec3::new(-9.5, 0.0, 9.5));
+        let top_left = img.values[0] as f64;
+        assert!((top_left - (-9.5 + 9500.0)).abs() < 1e-3, "{top_left}");
+        // Moving right increases x (patient left is on the image right).
+        assert!(img.values[1] > img.values[0]);
+        // Moving down decreases z (superior at the top).
+        assert!(img.values[img.width] < img.values[0]);
+    }
+
+    #[test]
+    fn axial_slice_at_a_position_samples_that_height() {
+        let vol = coordinate_volume(DMat3::IDENTITY);
+        let img = reslice(&vol, &SlicePlane::standard(&vol.geometry, Orientation::Axial, 3.0), 2.0);
+        for (n, &value) in img.values.iter().enumerate() {
+            let p = img.pixel_center(n % img.width, n / img.width);
+            assert_eq!(p.z, 3.0);
+            assert!((value as f64 - (p.x + 3000.0)).abs() < 1e-3, "pixel {n} at {p}: {value}");
+        }
+        assert_eq!(position_range(&vol.geometry, Orientation::Axial), (-10.0, 10.0));
+    }
+
+    #[test]
+    fn oblique_scan_is_resliced_in_patient_space() {
+        // A scan whose i axis runs toward S and k toward -L: the axial plane must still be z = const.
+        let dir = DMat3::from_cols(DVec3::Z, DVec3::Y, -DVec3::X);
+        let vol = coordinate_volume(dir);
+        let plane = SlicePlane::standard(&vol.geometry, Orientation::Axial, 0.0);
+        let img = reslice(&vol, &plane, 1.0);
+        let valid: Vec<_> = img
+            .values
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| !v.is_nan())
+            .map(|(n, &v)| (img.pixel_center(n % img.width, n / img.width), v))
+            .collect();
+        assert!(valid.len() > 10);
+        for (p, v) in valid {
+            assert!((v as f64 - (p.x + 1000.0 * p.z)).abs() < 1e-3, "{p}: {v}");
+        }
+    }
+
+    #[test]
+    fn windowing_maps_the_phantom_tissues_to_distinct_greys() {
+        let w = WindowLevel::PRESETS[0].1;
+        assert_eq!(w.grey(-1000.0), 0.0);
+        assert_eq!(w.grey(1000.0), 1.0);
+        assert_eq!(w.grey(0.0), 0.5);
+        let lung = WindowLevel::PRESETS[1].1;
+        assert_eq!(lung.grey(-1350.0), 0.0);
+        assert_eq!(lung.grey(150.0), 1.0);
+        let vol = phantom::generate();
+        let plane = SlicePlane::standard(&vol.geometry, Orientation::Coronal, phantom::anatomy::TUMOUR_CENTER.y);
+        let img = reslice(&vol, &plane, 1.25);
+        let rgba = to_rgba8(&img, w);
+        let grey_at = |p: DVec3| {
+            let local = p - img.plane.corners()[0];
+            let (c, r) = ((local.dot(img.plane.u) / img.pixel_mm) as usize, (local.dot(img.plane.v) / img.pixel_mm) as usize);
+            rgba[4 * (r * img.width + c)]
+        };
+        let tumour = phantom::anatomy::TUMOUR_CENTER;
+        assert_eq!(grey_at(tumour), (w.grey(60.0) * 255.0).round() as u8);
+        assert_eq!(grey_at(DVec3::new(-tumour.x, tumour.y, tumour.z)), (w.grey(-800.0) * 255.0).round() as u8);
+    }
+}

@@ -1,0 +1,204 @@
+//! Orbit camera around the volume: standard radiological views, framing, mouse and keyboard.
+
+use bevy::camera::ScalingMode;
+use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
+use bevy::prelude::*;
+use glam::DVec3;
+use medxr_volume::lps_direction_to_bevy;
+
+/// The six views a radiologist names, by where the viewer stands relative to the patient.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum StandardView {
+    Anterior,
+    Posterior,
+    Left,
+    Right,
+    Superior,
+    Inferior,
+}
+
+impl StandardView {
+    pub const ALL: [StandardView; 6] =
+        [Self::Anterior, Self::Posterior, Self::Left, Self::Right, Self::Superior, Self::Inferior];
+
+    /// Viewing direction and screen-up, in patient LPS. Views from the head or the feet keep
+    /// anterior at the top, so the inferior view is the radiological axial view.
+    pub fn lps_forward_up(self) -> (DVec3, DVec3) {
+        let anterior = -DVec3::Y;
+        match self {
+            Self::Anterior => (DVec3::Y, DVec3::Z),
+            Self::Posterior => (-DVec3::Y, DVec3::Z),
+            Self::Left => (-DVec3::X, DVec3::Z),
+            Self::Right => (DVec3::X, DVec3::Z),
+            Self::Superior => (-DVec3::Z, anterior),
+            Self::Inferior => (DVec3::Z, anterior),
+        }
+    }
+
+    /// Camera rotation in the Bevy world for this view.
+    pub fn rotation(self) -> Quat {
+        let (forward, up) = self.lps_forward_up();
+        Transform::IDENTITY
+            .looking_to(lps_direction_to_bevy(forward), lps_direction_to_bevy(up))
+            .rotation
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Anterior => "anterior",
+            Self::Posterior => "posterior",
+            Self::Left => "left",
+            Self::Right => "right",
+            Self::Superior => "superior",
+            Self::Inferior => "inferior",
+        }
+    }
+
+    pub fn key(self) -> KeyCode {
+        match self {
+            Self::Anterior => KeyCode::KeyA,
+            Self::Posterior => KeyCode::KeyP,
+            Self::Left => KeyCode::KeyL,
+            Self::Right => KeyCode::KeyR,
+            Self::Superior => KeyCode::KeyS,
+            Self::Inferior => KeyCode::KeyI,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProjectionKind {
+    Perspective,
+    Ortho,
+}
+
+/// Vertical field of view of the perspective camera.
+pub const FOV_Y: f32 = std::f32::consts::FRAC_PI_4;
+
+/// A camera orbiting `focus`; its transform and projection are derived from these fields.
+#[derive(Component, Clone, Debug)]
+pub struct OrbitCamera {
+    pub focus: Vec3,
+    pub rotation: Quat,
+    /// Radius (m) of the sphere that must fit in view at zoom 1.
+    pub scene_radius: f32,
+    pub zoom: f32,
+    pub projection: ProjectionKind,
+}
+
+impl OrbitCamera {
+    pub fn new(focus: Vec3, scene_radius: f32, view: StandardView, projection: ProjectionKind) -> Self {
+        Self { focus, rotation: view.rotation(), scene_radius, zoom: 1.0, projection }
+    }
+
+    /// Distance from the focus at which a perspective camera with aspect `aspect` (width/height)
+    /// shows the whole scene sphere.
+    pub fn framing_distance(&self, aspect: f32) -> f32 {
+        let half_fov_y = FOV_Y * 0.5;
+        let half_fov_x = (half_fov_y.tan() * aspect).atan();
+        self.scene_radius / half_fov_y.min(half_fov_x).sin()
+    }
+
+    pub fn transform(&self, aspect: f32) -> Transform {
+        let distance = match self.projection {
+            ProjectionKind::Perspective => self.framing_distance(aspect) / self.zoom,
+            // Far enough that the whole scene is in front of the near plane.
+            ProjectionKind::Ortho => 3.0 * self.scene_radius,
+        };
+        Transform { translation: self.focus + self.rotation * Vec3::Z * distance, rotation: self.rotation, ..default() }
+    }
+
+    pub fn projection_component(&self) -> Projection {
+        match self.projection {
+            ProjectionKind::Perspective => Projection::Perspective(PerspectiveProjection {
+                fov: FOV_Y,
+                near: self.scene_radius * 0.01,
+                far: self.scene_radius * 100.0,
+                ..default()
+            }),
+            ProjectionKind::Ortho => Projection::Orthographic(OrthographicProjection {
+                scaling_mode: ScalingMode::AutoMin {
+                    min_width: 2.0 * self.scene_radius,
+                    min_height: 2.0 * self.scene_radius,
+                },
+                scale: 1.0 / self.zoom,
+                near: 0.0,
+                far: 6.0 * self.scene_radius,
+                ..OrthographicProjection::default_3d()
+            }),
+        }
+    }
+
+    pub fn set_view(&mut self, view: StandardView) {
+        self.rotation = view.rotation();
+    }
+}
+
+/// Keep each orbit camera's transform and projection in step with its fields.
+pub fn apply_orbit(
+    mut cameras: Query<
+        (&OrbitCamera, &Camera, &mut Transform, &mut Projection),
+        Or<(Changed<OrbitCamera>, Changed<Camera>)>,
+    >,
+) {
+    for (orbit, camera, mut transform, mut projection) in &mut cameras {
+        let aspect = camera.logical_viewport_size().map_or(1.0, |s| s.x / s.y.max(1.0));
+        *transform = orbit.transform(aspect);
+        *projection = orbit.projection_component();
+    }
+}
+
+/// Radians of rotation per pixel of mouse drag.
+const ROTATE_SPEED: f32 = 0.008;
+const ZOOM_PER_WHEEL_LINE: f32 = 1.1;
+
+/// Left drag rotates, right or middle drag pans, the wheel zooms.
+pub fn mouse_orbit(
+    buttons: Res<ButtonInput<MouseButton>>,
+    motion: Res<AccumulatedMouseMotion>,
+    scroll: Res<AccumulatedMouseScroll>,
+    mut cameras: Query<(&mut OrbitCamera, &Camera)>,
+) {
+    for (mut orbit, camera) in &mut cameras {
+        let delta = motion.delta;
+        if buttons.pressed(MouseButton::Left) && delta != Vec2::ZERO {
+            let yaw = Quat::from_rotation_y(-delta.x * ROTATE_SPEED);
+            let pitch = Quat::from_rotation_x(-delta.y * ROTATE_SPEED);
+            orbit.rotation = (yaw * orbit.rotation * pitch).normalize();
+        }
+        if (buttons.pressed(MouseButton::Right) || buttons.pressed(MouseButton::Middle)) && delta != Vec2::ZERO {
+            let height_px = camera.logical_viewport_size().map_or(1.0, |s| s.y.max(1.0));
+            let metres_per_px = 2.0 * orbit.scene_radius / orbit.zoom / height_px;
+            let (right, up) = (orbit.rotation * Vec3::X, orbit.rotation * Vec3::Y);
+            orbit.focus += (-right * delta.x + up * delta.y) * metres_per_px;
+        }
+        if scroll.delta.y != 0.0 {
+            orbit.zoom = (orbit.zoom * ZOOM_PER_WHEEL_LINE.powf(scroll.delta.y)).clamp(0.1, 50.0);
+        }
+    }
+}
+
+/// A/P/L/R/S/I jump to the standard views, F reframes, O switches perspective/orthographic.
+pub fn keyboard_views(keys: Res<ButtonInput<KeyCode>>, mut cameras: Query<&mut OrbitCamera>, home: Res<HomeFocus>) {
+    for mut orbit in &mut cameras {
+        for view in StandardView::ALL {
+            if keys.just_pressed(view.key()) {
+                orbit.set_view(view);
+            }
+        }
+        if keys.just_pressed(KeyCode::KeyF) {
+            orbit.focus = home.0;
+            orbit.zoom = 1.0;
+        }
+        if keys.just_pressed(KeyCode::KeyO) {
+            orbit.projection = match orbit.projection {
+                ProjectionKind::Perspective => ProjectionKind::Ortho,
+                ProjectionKind::Ortho => ProjectionKind::Perspective,
+            };
+        }
+    }
+}
+
+/// Where F brings the camera focus back to: the centre of the volume.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct HomeFocus(pub Vec3);

@@ -1,0 +1,166 @@
+//! Rendering through the app's own Bevy render path with no window: to an image target, read back
+//! with a screenshot.
+
+use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
+use crate::scene::{ScenePlugin, SceneSetup};
+use bevy::app::PluginsState;
+use bevy::log::LogPlugin;
+use bevy::prelude::*;
+use bevy::render::render_resource::{PipelineCache, TextureFormat, TextureUsages};
+use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
+use bevy::render::{Render, RenderApp, RenderSystems};
+use bevy::window::ExitCondition;
+use bevy::winit::WinitPlugin;
+use glam::DVec3;
+use medxr_slicing::plugin::{SliceRender, SlicingPlugin};
+use medxr_volume::plugin::VolumePlugin;
+use medxr_volume::{Volume, lps_to_bevy};
+use std::path::Path;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
+
+#[derive(Clone, Debug)]
+pub struct RenderOptions {
+    pub width: u32,
+    pub height: u32,
+    pub view: StandardView,
+    pub projection: ProjectionKind,
+    /// Keep Bevy's log output (the CLI does; tests leave it off, one global logger per process).
+    pub log: bool,
+}
+
+/// A rendered image (RGBA8, sRGB, top row first) and the camera that made it.
+pub struct RenderedFrame {
+    pub width: u32,
+    pub height: u32,
+    pub rgba: Vec<u8>,
+    clip_from_world: Mat4,
+}
+
+impl RenderedFrame {
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 4] {
+        let n = 4 * (y as usize * self.width as usize + x as usize);
+        self.rgba[n..n + 4].try_into().expect("4 bytes")
+    }
+
+    /// Image position (pixels, x right, y down) where the camera sees an LPS point of the volume.
+    pub fn project_lps(&self, lps: DVec3) -> Option<Vec2> {
+        let clip = self.clip_from_world * lps_to_bevy(lps).extend(1.0);
+        if clip.w.abs() < f32::EPSILON {
+            return None;
+        }
+        let ndc = clip.truncate() / clip.w;
+        Some(Vec2::new((ndc.x + 1.0) * 0.5 * self.width as f32, (1.0 - ndc.y) * 0.5 * self.height as f32))
+    }
+
+    /// The pixel showing an LPS point.
+    pub fn pixel_at_lps(&self, lps: DVec3) -> Option<[u8; 4]> {
+        let p = self.project_lps(lps)?;
+        (p.x >= 0.0 && p.y >= 0.0 && p.x < self.width as f32 && p.y < self.height as f32)
+            .then(|| self.pixel(p.x as u32, p.y as u32))
+    }
+
+    pub fn write_png(&self, path: &Path) -> Result<(), String> {
+        let fail = |e: &dyn std::fmt::Display| format!("cannot write {}: {e}", path.display());
+        let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
+        let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
+        encoder.set_color(png::ColorType::Rgba);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+        let mut writer = encoder.write_header().map_err(|e| fail(&e))?;
+        writer.write_image_data(&self.rgba).map_err(|e| fail(&e))?;
+        writer.finish().map_err(|e| fail(&e))
+    }
+}
+
+/// Frames after the scene is built before giving up on a picture.
+const MAX_FRAMES: u32 = 600;
+/// Consecutive frames with no pipeline still compiling before the picture is taken.
+const SETTLE_FRAMES: u32 = 3;
+
+/// Counts, in the render world, consecutive frames in which no pipeline was still compiling.
+#[derive(Resource, Clone, Default)]
+struct SettledFrames(Arc<AtomicU32>);
+
+fn count_settled_frames(cache: Res<PipelineCache>, settled: Res<SettledFrames>) {
+    if cache.waiting_pipelines().next().is_none() {
+        settled.0.fetch_add(1, Ordering::Relaxed);
+    } else {
+        settled.0.store(0, Ordering::Relaxed);
+    }
+}
+
+/// Render `volume` once with the app's plugins and return the image.
+pub fn render_frame(volume: Arc<Volume>, options: &RenderOptions) -> Result<RenderedFrame, String> {
+    if options.width == 0 || options.height == 0 || options.width > 8192 || options.height > 8192 {
+        return Err(format!("image size {}x{} must be 1..8192 pixels a side", options.width, options.height));
+    }
+    crate::gpu::probe_adapter()?;
+
+    let mut app = App::new();
+    let plugins = DefaultPlugins
+        .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
+        .set(crate::gpu::render_plugin(true))
+        .disable::<WinitPlugin>();
+    if options.log {
+        app.add_plugins(plugins);
+    } else {
+        app.add_plugins(plugins.disable::<LogPlugin>());
+    }
+
+    let mut target = Image::new_target_texture(options.width, options.height, TextureFormat::Rgba8UnormSrgb, None);
+    target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
+    let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
+
+    let settled = SettledFrames::default();
+    app.insert_resource(SceneSetup {
+        volume,
+        view: options.view,
+        projection: options.projection,
+        target: Some(target.clone()),
+    })
+    .add_plugins((VolumePlugin, SlicingPlugin, ScenePlugin));
+    app.sub_app_mut(RenderApp)
+        .insert_resource(settled.clone())
+        .add_systems(Render, count_settled_frames.after(RenderSystems::Render));
+
+    while app.plugins_state() == PluginsState::Adding {
+        bevy::tasks::tick_global_task_pools_on_main_thread();
+    }
+    app.finish();
+    app.cleanup();
+
+    let captured: Arc<Mutex<Option<Image>>> = Arc::default();
+    let mut requested = false;
+    for _ in 0..MAX_FRAMES {
+        app.update();
+        if let Some(image) = captured.lock().expect("capture lock").take() {
+            return finish(&mut app, image);
+        }
+        let world = app.world_mut();
+        let slices_built = world.query::<&SliceRender>().iter(world).count() > 0;
+        if !requested && slices_built && settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
+            let slot = captured.clone();
+            world.spawn(Screenshot::image(target.clone())).observe(move |capture: On<ScreenshotCaptured>| {
+                *slot.lock().expect("capture lock") = Some(capture.image.clone());
+            });
+            requested = true;
+        }
+    }
+    Err(format!("the renderer produced no image within {MAX_FRAMES} frames"))
+}
+
+fn finish(app: &mut App, image: Image) -> Result<RenderedFrame, String> {
+    let world = app.world_mut();
+    let (camera, transform) = world
+        .query_filtered::<(&Camera, &GlobalTransform), With<OrbitCamera>>()
+        .single(world)
+        .map_err(|e| format!("render camera: {e}"))?;
+    let clip_from_world = camera.clip_from_view() * transform.to_matrix().inverse();
+    let size = image.size();
+    let rgba = image.data.ok_or("the screenshot has no pixel data")?;
+    if rgba.len() != 4 * size.x as usize * size.y as usize {
+        return Err(format!("screenshot of {}x{} has {} bytes, expected RGBA8", size.x, size.y, rgba.len()));
+    }
+    Ok(RenderedFrame { width: size.x, height: size.y, rgba, clip_from_world })
+}

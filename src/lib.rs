@@ -1,0 +1,26 @@
+//! medxr: the app that assembles the plugins. `main.rs` is the command line on top of this library,
+//! and the integration tests drive the same functions.
+
+pub mod camera;
+pub mod cli;
+pub mod desktop;
+pub mod gpu;
+pub mod headless;
+pub mod scene;
+pub mod ui;
+
+use medxr_volume::{Volume, phantom};
+use std::path::Path;
+use std::sync::Arc;
+
+/// The volume to show: the embedded phantom when no path is given.
+pub fn open_volume(path: Option<&Path>) -> Result<Arc<Volume>, String> {
+    match path {
+        None => Ok(Arc::new(phantom::generate())),
+        Some(path) => Err(format!(
+            "{}: reading volume files is not available yet (DICOM, NIfTI and NRRD loading is the \
+             volume-loading issue); run without a path to see the embedded phantom",
+            path.display()
+        )),
+    }
+}

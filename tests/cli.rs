@@ -1,0 +1,73 @@
+//! The `medxr` binary as a user runs it: exit codes, one-line errors, and the PNG `render` writes.
+
+use std::process::Command;
+
+fn medxr(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_medxr")).args(args).output().expect("run medxr")
+}
+
+fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgba);
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
+}
+
+#[test]
+fn render_writes_a_1024_square_png_of_the_phantom_without_a_display() {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("phantom.png");
+    let output = Command::new(env!("CARGO_BIN_EXE_medxr"))
+        .args(["render", "--out", out.to_str().unwrap()])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let (w, h, rgba) = decode_png(&out);
+    assert_eq!((w, h), (1024, 1024));
+    let px = |x: u32, y: u32| &rgba[4 * (y * w + x) as usize..4 * (y * w + x) as usize + 3];
+    let background = [18, 20, 26];
+    for (x, y) in [(0, 0), (1023, 0), (0, 1023), (1023, 1023)] {
+        assert_eq!(px(x, y), background, "corner ({x}, {y})");
+    }
+    // The torso fills the centre: no background there, and mostly soft tissue (+40 HU is grey 133
+    // in the wide window; the rest is lung and the plane outlines).
+    let centre: Vec<_> = (412..612).flat_map(|y| (412..612).map(move |x| (x, y))).collect();
+    assert!(centre.iter().all(|&(x, y)| px(x, y) != background));
+    let soft_tissue = centre.iter().filter(|&&(x, y)| px(x, y).iter().all(|c| c.abs_diff(133) <= 2)).count();
+    assert!(soft_tissue * 2 > centre.len(), "{soft_tissue} of {} centre pixels are soft tissue", centre.len());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn errors_are_one_line_with_a_nonzero_exit() {
+    let output = medxr(&["render", "--out", "/tmp/never.png", "--width", "0"]);
+    assert!(!output.status.success());
+    let stderr = String::from_utf8(output.stderr).unwrap();
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(stderr.starts_with("medxr: image size 0x1024 must be 1..8192"), "{stderr}");
+
+    let output = medxr(&["render", "/no/such/scan.nii.gz", "--out", "/tmp/never.png"]);
+    assert!(!output.status.success());
+    let stderr = String::from_utf8(output.stderr).unwrap();
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("/no/such/scan.nii.gz"), "{stderr}");
+}
+
+#[test]
+fn help_documents_the_subcommands_and_flags() {
+    let output = medxr(&["--help"]);
+    assert!(output.status.success());
+    let help = String::from_utf8(output.stdout).unwrap();
+    assert!(help.contains("render"), "{help}");
+    let output = medxr(&["render", "--help"]);
+    let help = String::from_utf8(output.stdout).unwrap();
+    for flag in ["--out", "--width", "--height", "--view", "--projection", "anterior", "ortho"] {
+        assert!(help.contains(flag), "render --help lacks {flag}: {help}");
+    }
+}
