@@ -13,8 +13,12 @@ pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
 
-    /// Volume to open (a DICOM folder, .nii/.nii.gz or .nrrd); omit for the embedded phantom.
+    /// Volume to open (.nrrd, .nhdr, .nii, .nii.gz); omit for the embedded phantom.
     pub path: Option<PathBuf>,
+
+    /// Frame of a 4D image (0-based).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
 
     /// View to start in.
     #[arg(long, value_enum, default_value_t = StandardView::Anterior)]
@@ -27,6 +31,8 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Print a volume's geometry (LPS, as SimpleITK reports it) and value statistics.
+    Info(InfoArgs),
     /// Render the volume to a PNG with no window or display (Vulkan, e.g. Mesa's lavapipe on the CPU).
     Render(RenderArgs),
 }
@@ -35,6 +41,10 @@ pub enum Command {
 pub struct RenderArgs {
     /// Volume to render; omit for the embedded phantom.
     pub path: Option<PathBuf>,
+
+    /// Frame of a 4D image (0-based).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
 
     /// PNG file to write.
     #[arg(long)]
@@ -55,4 +65,22 @@ pub struct RenderArgs {
     /// Camera projection.
     #[arg(long, value_enum, default_value_t = ProjectionKind::Perspective)]
     pub projection: ProjectionKind,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct InfoArgs {
+    /// Volume file (.nrrd, .nhdr, .nii, .nii.gz, .hdr); omit for the embedded phantom.
+    pub path: Option<PathBuf>,
+
+    /// Frame of a 4D image (0-based).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
+
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+
+    /// Report the physical value at voxel index i,j,k (repeatable).
+    #[arg(long, value_name = "I,J,K")]
+    pub probe: Vec<String>,
 }

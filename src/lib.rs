@@ -6,21 +6,18 @@ pub mod cli;
 pub mod desktop;
 pub mod gpu;
 pub mod headless;
+pub mod info;
 pub mod scene;
 pub mod ui;
 
-use medxr_volume::{Volume, phantom};
+use medxr_volume::{LoadOptions, Volume, phantom};
 use std::path::Path;
 use std::sync::Arc;
 
 /// The volume to show: the embedded phantom when no path is given.
-pub fn open_volume(path: Option<&Path>) -> Result<Arc<Volume>, String> {
+pub fn open_volume(path: Option<&Path>, frame: usize) -> Result<Arc<Volume>, String> {
     match path {
         None => Ok(Arc::new(phantom::generate())),
-        Some(path) => Err(format!(
-            "{}: reading volume files is not available yet (DICOM, NIfTI and NRRD loading is the \
-             volume-loading issue); run without a path to see the embedded phantom",
-            path.display()
-        )),
+        Some(path) => medxr_volume::open(path, &LoadOptions { frame }).map(Arc::new).map_err(|e| e.to_string()),
     }
 }

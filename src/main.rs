@@ -27,8 +27,18 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
+        Some(Command::Info(args)) => {
+            let volume = medxr::open_volume(args.path.as_deref(), args.frame)?;
+            let probes = args.probe.iter().map(|p| medxr::info::parse_probe(p)).collect::<Result<Vec<_>, _>>()?;
+            if args.json {
+                println!("{}", medxr::info::to_json(&volume, &probes)?);
+            } else {
+                print!("{}", medxr::info::to_text(&volume, &probes)?);
+            }
+            Ok(())
+        }
         Some(Command::Render(args)) => {
-            let volume = medxr::open_volume(args.path.as_deref())?;
+            let volume = medxr::open_volume(args.path.as_deref(), args.frame)?;
             let options = RenderOptions {
                 width: args.width,
                 height: args.height,
@@ -42,7 +52,7 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         None => {
-            let volume = medxr::open_volume(cli.path.as_deref())?;
+            let volume = medxr::open_volume(cli.path.as_deref(), cli.frame)?;
             medxr::gpu::probe_adapter()?;
             match medxr::desktop::desktop_app(volume, cli.view, cli.projection).run() {
                 bevy::app::AppExit::Success => Ok(()),

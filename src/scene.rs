@@ -4,6 +4,8 @@ use crate::camera::{HomeFocus, OrbitCamera, ProjectionKind, StandardView, apply_
 use bevy::camera::RenderTarget;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::prelude::*;
+use medxr_slicing::default_window;
+use medxr_slicing::plugin::SliceWindow;
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 use medxr_volume::{Volume, lps_to_bevy};
 use std::sync::Arc;
@@ -42,6 +44,7 @@ fn setup_scene(mut commands: Commands, setup: Res<SceneSetup>, mut volumes: ResM
     let handle = volumes.add(VolumeAsset(setup.volume.clone()));
     commands.spawn((PatientVolume(handle), Name::new("volume")));
     commands.insert_resource(HomeFocus(focus));
+    commands.insert_resource(SliceWindow(default_window(&setup.volume)));
 
     let orbit = OrbitCamera::new(focus, scene_radius(&setup.volume), setup.view, setup.projection);
     let mut camera = commands.spawn((

@@ -6,4 +6,4 @@ pub mod reslice;
 #[cfg(feature = "plugin")]
 pub mod plugin;
 
-pub use reslice::{Orientation, SliceImage, SlicePlane, WindowLevel, position_range, reslice, to_rgba8};
+pub use reslice::{Orientation, SliceImage, SlicePlane, WindowLevel, default_window, position_range, reslice, to_rgba8};

@@ -149,6 +149,23 @@ impl WindowLevel {
     }
 }
 
+/// The window a volume opens with: the wide CT window for CT, otherwise the range between the
+/// 0.5th and 99.5th percentiles of the values, so a few hot voxels do not darken an MR.
+pub fn default_window(volume: &Volume) -> WindowLevel {
+    if volume.modality == medxr_volume::Modality::Ct {
+        return WindowLevel::PRESETS[0].1;
+    }
+    // A strided sample of about a million values is plenty for percentiles.
+    let n = volume.voxels.len();
+    let stride = (n / 1_000_000).max(1);
+    let mut values: Vec<f64> = (0..n).step_by(stride).map(|i| volume.rescale.apply(volume.voxels.stored(i))).collect();
+    values.sort_by(f64::total_cmp);
+    let at = |q: f64| values[((values.len() - 1) as f64 * q).round() as usize];
+    let (lo, hi) = (at(0.005), at(0.995));
+    let width = if hi > lo { hi - lo } else { 1.0 };
+    WindowLevel { width, level: (lo + hi) * 0.5 }
+}
+
 /// RGBA8 pixels of a slice under a window: grey, opaque inside the volume and transparent outside.
 pub fn to_rgba8(image: &SliceImage, window: WindowLevel) -> Vec<u8> {
     image
@@ -236,6 +253,17 @@ mod tests {
         for (p, v) in valid {
             assert!((v as f64 - (p.x + 1000.0 * p.z)).abs() < 1e-3, "{p}: {v}");
         }
+    }
+
+    #[test]
+    fn default_window_ignores_outliers_outside_ct() {
+        let g = Geometry::axis_aligned([1000, 1, 1], DVec3::ONE, DVec3::ZERO).unwrap();
+        let mut v: Vec<f32> = (0..1000).map(|i| (i % 100) as f32).collect();
+        v[7] = 30000.0;
+        let vol = Volume::new(g, Voxels::F32(v), Rescale::IDENTITY, Modality::Mr, "mr").unwrap();
+        let w = default_window(&vol);
+        assert_eq!((w.level - w.width / 2.0, w.level + w.width / 2.0), (0.0, 99.0));
+        assert_eq!(default_window(&phantom::generate()), WindowLevel::PRESETS[0].1);
     }
 
     #[test]

@@ -3,6 +3,8 @@
 
 pub mod error;
 pub mod geometry;
+pub mod load;
+pub mod nifti;
 pub mod nrrd;
 pub mod phantom;
 pub mod scalar;
@@ -12,5 +14,6 @@ pub mod volume;
 pub mod plugin;
 
 pub use error::LoadError;
+pub use load::{LoadOptions, open};
 pub use geometry::{Geometry, GeometryError, bevy_to_lps, lps_direction_to_bevy, lps_to_bevy};
 pub use volume::{Modality, Rescale, ValueStats, Volume, VolumeError, Voxels};

@@ -1,0 +1,76 @@
+//! `medxr info`: what a file holds and where it sits in the patient, as text or JSON.
+
+use medxr_volume::Volume;
+use serde_json::{Value, json};
+
+/// Voxel indices to report values at, parsed from "i,j,k".
+pub fn parse_probe(text: &str) -> Result<[usize; 3], String> {
+    let parts: Vec<_> = text.split(',').map(|p| p.trim().parse::<usize>()).collect();
+    match parts.as_slice() {
+        [Ok(i), Ok(j), Ok(k)] => Ok([*i, *j, *k]),
+        _ => Err(format!("--probe {text:?} is not three voxel indices i,j,k")),
+    }
+}
+
+fn probe_values(volume: &Volume, probes: &[[usize; 3]]) -> Result<Vec<Value>, String> {
+    let size = volume.geometry.size;
+    probes
+        .iter()
+        .map(|&[i, j, k]| {
+            if i >= size[0] || j >= size[1] || k >= size[2] {
+                return Err(format!("--probe {i},{j},{k} is outside the {}x{}x{} grid", size[0], size[1], size[2]));
+            }
+            Ok(json!({ "index": [i, j, k], "value": volume.value(i, j, k) }))
+        })
+        .collect()
+}
+
+/// The geometry and statistics of `volume` as one JSON object (direction row-major, columns
+/// the i/j/k axes, as SimpleITK's GetDirection).
+pub fn to_json(volume: &Volume, probes: &[[usize; 3]]) -> Result<Value, String> {
+    let g = &volume.geometry;
+    let d = g.direction;
+    let direction: Vec<f64> = (0..3).flat_map(|r| (0..3).map(move |c| d.col(c)[r])).collect();
+    let stats = volume.stats();
+    Ok(json!({
+        "description": volume.description,
+        "modality": volume.modality.dicom_code(),
+        "size": g.size,
+        "spacing": g.spacing.to_array(),
+        "origin": g.origin.to_array(),
+        "direction": direction,
+        "voxel_type": volume.voxels.type_name(),
+        "rescale": { "slope": volume.rescale.slope, "intercept": volume.rescale.intercept },
+        "unit": volume.modality.unit(),
+        "min": stats.min,
+        "max": stats.max,
+        "mean": stats.mean,
+        "probes": probe_values(volume, probes)?,
+    }))
+}
+
+pub fn to_text(volume: &Volume, probes: &[[usize; 3]]) -> Result<String, String> {
+    let g = &volume.geometry;
+    let stats = volume.stats();
+    let unit = volume.modality.unit();
+    let mut out = String::new();
+    let mut line = |s: String| {
+        out.push_str(&s);
+        out.push('\n');
+    };
+    line(volume.description.clone());
+    line(format!("modality      {}", volume.modality.dicom_code()));
+    line(format!("size          {} x {} x {} voxels ({})", g.size[0], g.size[1], g.size[2], volume.voxels.type_name()));
+    line(format!("spacing       {:.6} x {:.6} x {:.6} mm", g.spacing.x, g.spacing.y, g.spacing.z));
+    line(format!("origin (LPS)  {:.6}, {:.6}, {:.6} mm", g.origin.x, g.origin.y, g.origin.z));
+    for (axis, name) in ["i", "j", "k"].iter().enumerate() {
+        let c = g.direction.col(axis);
+        line(format!("{name} axis (LPS) {:+.6}, {:+.6}, {:+.6}", c.x, c.y, c.z));
+    }
+    line(format!("rescale       {} x stored + {}", volume.rescale.slope, volume.rescale.intercept));
+    line(format!("values        min {} max {} mean {:.4} {unit}", stats.min, stats.max, stats.mean));
+    for probe in probe_values(volume, probes)? {
+        line(format!("probe {} = {}", probe["index"], probe["value"]));
+    }
+    Ok(out)
+}
