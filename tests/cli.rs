@@ -71,3 +71,43 @@ fn help_documents_the_subcommands_and_flags() {
         assert!(help.contains(flag), "render --help lacks {flag}: {help}");
     }
 }
+
+fn info_json(args: &[&str]) -> serde_json::Value {
+    let output = medxr(args);
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    serde_json::from_slice(&output.stdout).expect("one JSON object")
+}
+
+#[test]
+fn info_json_reports_the_phantom_geometry_and_probes() {
+    // Voxel (96, 128, 79) is LPS (-79.375, 0.625, 38.75): inside the tumour centred at (-80, 0, 40).
+    let info = info_json(&["info", "--json", "--probe", "96,128,79", "--probe", "0,0,0"]);
+    assert_eq!(info["size"], serde_json::json!([320, 256, 128]));
+    assert_eq!(info["spacing"], serde_json::json!([1.25, 1.25, 2.5]));
+    assert_eq!(info["origin"], serde_json::json!([-199.375, -159.375, -158.75]));
+    assert_eq!(info["direction"], serde_json::json!([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]));
+    assert_eq!(info["modality"], "CT");
+    assert_eq!((info["min"].as_f64(), info["max"].as_f64()), (Some(-1000.0), Some(1200.0)));
+    assert_eq!(info["probes"][0]["value"], 60.0);
+    assert_eq!(info["probes"][1]["value"], -1000.0);
+    let output = medxr(&["info", "--probe", "320,0,0"]);
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("outside the 320x256x128 grid"));
+}
+
+#[test]
+fn info_json_on_a_real_ct_matches_simpleitk() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ct-chest-nrrd/lung1_image.nrrd");
+    if !std::path::Path::new(path).exists() {
+        println!("skipped: {path} not found");
+        return;
+    }
+    // SimpleITK 2.5 (../shared/data/expected/simpleitk.json) for this file.
+    let info = info_json(&["info", path, "--json", "--probe", "256,256,24"]);
+    assert_eq!(info["size"], serde_json::json!([512, 512, 48]));
+    assert_eq!(info["spacing"], serde_json::json!([0.5703125, 0.5703125, 5.0]));
+    let origin: Vec<f64> = info["origin"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!((origin[2] - -777.4999999999998).abs() < 1e-3);
+    assert_eq!(info["probes"][0]["value"], -843.0);
+    assert!((info["mean"].as_f64().unwrap() - -577.9148241678873).abs() < 1e-3);
+}
