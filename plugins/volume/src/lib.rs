@@ -1,6 +1,7 @@
 //! Volumes in patient space: the data model every medxr plugin shares, the embedded phantom, and
 //! (feature `plugin`) the Bevy adapter.
 
+pub mod dicom;
 pub mod error;
 pub mod geometry;
 pub mod load;
@@ -14,6 +15,6 @@ pub mod volume;
 pub mod plugin;
 
 pub use error::LoadError;
-pub use load::{LoadOptions, open};
+pub use load::{Format, LoadOptions, Loaded, SeriesSummary, load, open};
 pub use geometry::{Geometry, GeometryError, bevy_to_lps, lps_direction_to_bevy, lps_to_bevy};
 pub use volume::{Modality, Rescale, ValueStats, Volume, VolumeError, Voxels};

@@ -1,32 +1,63 @@
-//! Opening any supported file: the format is chosen by content first, file name second.
+//! Opening any supported file or folder: the format is chosen by content first, file name second.
 
+use crate::dicom;
 use crate::error::LoadError;
 use crate::volume::Volume;
 use std::io::Read;
 use std::path::Path;
 
-/// What to pick from a file that holds more than one volume.
+/// What to pick from a source that holds more than one volume.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LoadOptions {
     /// 0-based frame of a 4D NIfTI.
     pub frame: usize,
+    /// DICOM series to read (its id as listed); default: the series with the most slices.
+    pub series: Option<String>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
     Nrrd,
     Nifti,
+    Dicom,
+}
+
+/// A DICOM series as listed to the user (no patient identifiers).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeriesSummary {
+    pub id: String,
+    pub description: String,
+    pub modality: String,
+    pub slices: usize,
+}
+
+/// A loaded volume with what was found beside it.
+pub struct Loaded {
+    pub volume: Volume,
+    pub format: Format,
+    /// Every series in a DICOM source; empty for other formats.
+    pub series: Vec<SeriesSummary>,
+    /// The id of the series read, for DICOM.
+    pub chosen_series: Option<String>,
+    pub warnings: Vec<String>,
+    pub patient: Option<dicom::PatientIdentity>,
 }
 
 /// Identify the format from the first bytes (gzip is looked through for NIfTI) or the name.
 pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
-    let mut head = [0u8; 8];
+    if path.is_dir() {
+        return Ok(Format::Dicom);
+    }
+    let mut head = [0u8; 132];
     let read = std::fs::File::open(path)
         .and_then(|mut f| f.read(&mut head))
         .map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
     let head = &head[..read];
     if head.starts_with(b"NRRD") {
         return Ok(Format::Nrrd);
+    }
+    if head.len() == 132 && &head[128..132] == b"DICM" {
+        return Ok(Format::Dicom);
     }
     let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     if [".nii", ".nii.gz", ".hdr", ".hdr.gz"].iter().any(|s| name.ends_with(s)) {
@@ -37,16 +68,51 @@ pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
     if matches!(le, Some(348 | 540)) || matches!(be, Some(348 | 540)) {
         return Ok(Format::Nifti);
     }
-    Err(LoadError::new(path, "not a volume medxr reads (NRRD and NIfTI so far)"))
+    // DICOM without its preamble (as many exports are) starts straight with a group 0002 or 0008 tag.
+    if head.len() >= 2 && matches!(u16::from_le_bytes([head[0], head[1]]), 0x0002 | 0x0008) {
+        return Ok(Format::Dicom);
+    }
+    Err(LoadError::new(path, "not a volume medxr reads (DICOM, NIfTI or NRRD)"))
+}
+
+/// Load one volume from `path`, with the series list and warnings.
+pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
+    let format = detect_format(path)?;
+    let plain = |volume| Loaded { volume, format, series: Vec::new(), chosen_series: None, warnings: Vec::new(), patient: None };
+    match format {
+        Format::Nrrd => crate::nrrd::read(path).map(plain),
+        Format::Nifti => crate::nifti::read(path, options.frame).map(plain),
+        Format::Dicom => {
+            let all = dicom::scan(path)?;
+            let chosen = match &options.series {
+                Some(id) => all.iter().find(|s| s.id == *id).ok_or_else(|| {
+                    let ids: Vec<_> = all.iter().map(|s| s.id.as_str()).collect();
+                    LoadError::new(path, format!("no series {id:?} here; found {}", ids.join(", ")))
+                })?,
+                None => all.iter().max_by_key(|s| s.slices.len()).expect("scan returns at least one series"),
+            };
+            let stacked = dicom::read_series(chosen)?;
+            Ok(Loaded {
+                volume: stacked.volume,
+                format,
+                series: all
+                    .iter()
+                    .map(|s| SeriesSummary {
+                        id: s.id.clone(),
+                        description: s.description.clone(),
+                        modality: s.modality.clone(),
+                        slices: s.slices.len(),
+                    })
+                    .collect(),
+                chosen_series: Some(chosen.id.clone()),
+                warnings: stacked.warnings,
+                patient: Some(chosen.patient.clone()),
+            })
+        }
+    }
 }
 
 /// Load one volume from `path`.
 pub fn open(path: &Path, options: &LoadOptions) -> Result<Volume, LoadError> {
-    if path.is_dir() {
-        return Err(LoadError::new(path, "is a folder; DICOM series reading is not available yet"));
-    }
-    match detect_format(path)? {
-        Format::Nrrd => crate::nrrd::read(path),
-        Format::Nifti => crate::nifti::read(path, options.frame),
-    }
+    load(path, options).map(|l| l.volume)
 }

@@ -26,11 +26,14 @@ fn relative_close(a: f64, b: f64) -> bool {
 
 /// Check one reference entry; returns the problems found.
 fn check(shared: &Path, key: &str, expected: &Value) -> Result<Vec<String>, String> {
-    let source = key.split('#').next().expect("key");
+    let (source, series) = match key.split_once('#') {
+        Some((source, uid)) => (source, Some(uid.to_string())),
+        None => (key, None),
+    };
     let path = shared.join(source);
     let dims = expected["dimension"].as_u64().expect("dimension") as usize;
     let frames = if dims == 4 { expected["size"][3].as_u64().expect("size") as usize } else { 1 };
-    let load = |frame| open(&path, &LoadOptions { frame }).map_err(|e| e.to_string());
+    let load = |frame| open(&path, &LoadOptions { frame, series: series.clone() }).map_err(|e| e.to_string());
     let volume = load(0)?;
     let mut problems = Vec::new();
     let g = &volume.geometry;
@@ -96,7 +99,7 @@ fn check(shared: &Path, key: &str, expected: &Value) -> Result<Vec<String>, Stri
 }
 
 #[test]
-fn nrrd_and_nifti_volumes_match_simpleitk() {
+fn every_reference_volume_matches_simpleitk() {
     let Some(shared) = shared_dir() else {
         println!("skipped: ../shared/data/expected/simpleitk.json not found");
         return;
@@ -106,10 +109,6 @@ fn nrrd_and_nifti_volumes_match_simpleitk() {
     let mut checked = 0;
     let mut failures = Vec::new();
     for (key, expected) in &reference {
-        if key.contains("dicom") {
-            println!("not yet checked (DICOM reading is not implemented): {key}");
-            continue;
-        }
         match check(&shared, key, expected) {
             Ok(problems) if problems.is_empty() => checked += 1,
             Ok(problems) => failures.push(format!("{key}: {}", problems.join("; "))),
@@ -118,7 +117,7 @@ fn nrrd_and_nifti_volumes_match_simpleitk() {
     }
     assert!(failures.is_empty(), "{} of {} volumes disagree with SimpleITK:\n{}", failures.len(), checked + failures.len(), failures.join("\n"));
     println!("{checked} volumes agree with SimpleITK");
-    assert!(checked >= 9, "only {checked} reference volumes checked");
+    assert!(checked >= 12, "only {checked} reference volumes checked");
 }
 
 /// SimpleITK cannot read NIfTI-2, so this file's reference is nibabel 5.5 (affine flipped to LPS,
@@ -130,7 +129,7 @@ fn nifti2_matches_nibabel() {
         return;
     };
     let path = shared.join("data/nifti/example_nifti2.nii.gz");
-    let v = open(&path, &LoadOptions { frame: 0 }).unwrap();
+    let v = open(&path, &LoadOptions { frame: 0, series: None }).unwrap();
     let g = &v.geometry;
     assert_eq!(g.size, [32, 20, 12]);
     assert!((g.spacing - DVec3::new(2.0, 2.0, 2.2)).abs().max_element() < 1e-3, "{}", g.spacing);
@@ -146,7 +145,7 @@ fn nifti2_matches_nibabel() {
     assert!((s.mean - 450.7484375).abs() < 1e-9);
     assert_eq!((v.value(1, 2, 3), v.value(31, 19, 11)), (367.0, 484.0));
     assert!(v.description.starts_with("NIfTI-2"));
-    assert!(open(&path, &LoadOptions { frame: 1 }).is_ok());
-    let e = open(&path, &LoadOptions { frame: 2 }).unwrap_err();
+    assert!(open(&path, &LoadOptions { frame: 1, series: None }).is_ok());
+    let e = open(&path, &LoadOptions { frame: 2, series: None }).unwrap_err();
     assert!(e.to_string().ends_with("frame 2 requested but the file has 2"), "{e}");
 }

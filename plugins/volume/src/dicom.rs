@@ -1,0 +1,524 @@
+//! DICOM image series: found in a folder (recursively), a DICOMDIR or a single file, grouped by
+//! SeriesInstanceUID (and by size and orientation within a series), sorted along the slice normal,
+//! decoded in parallel in any transfer syntax dicom-rs decodes, and assembled with the geometry
+//! SimpleITK (ITK's ImageSeriesReader over GDCM) reports.
+
+use crate::error::LoadError;
+use crate::geometry::Geometry;
+use crate::scalar::MAX_VOLUME_BYTES;
+use crate::volume::{Modality, Rescale, Volume, Voxels};
+use dicom_dictionary_std::tags;
+use dicom_object::mem::InMemDicomObject;
+use dicom_object::OpenFileOptions;
+use dicom_object::file::ReadPreamble;
+use dicom_pixeldata::PixelDecoder;
+use glam::{DMat3, DVec3};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// One image plane of a series: a single-frame file, or one frame of a multi-frame file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SliceRef {
+    pub file: PathBuf,
+    pub frame: u32,
+    /// ImagePositionPatient (LPS mm) of the first pixel's centre.
+    pub position: Option<DVec3>,
+    pub rescale: Rescale,
+    pub instance_number: i64,
+}
+
+/// A set of slices that stack into one volume.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Series {
+    /// SeriesInstanceUID, with "#2", "#3"... for further sizes or orientations in the same series.
+    pub id: String,
+    pub description: String,
+    pub modality: String,
+    pub rows: usize,
+    pub columns: usize,
+    /// ImageOrientationPatient: row direction (increasing column), then column direction.
+    pub orientation: Option<[f64; 6]>,
+    /// (between columns, between rows) in mm, i.e. spacing along i then j.
+    pub pixel_spacing: Option<[f64; 2]>,
+    pub slice_thickness: Option<f64>,
+    pub bits_allocated: u16,
+    pub slices: Vec<SliceRef>,
+    /// Patient identifiers, kept out of every description unless asked for.
+    pub patient: PatientIdentity,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PatientIdentity {
+    pub name: String,
+    pub id: String,
+    pub birth_date: String,
+}
+
+fn text(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<String> {
+    let s = obj.element_opt(tag).ok()??.to_str().ok()?.trim().to_string();
+    (!s.is_empty()).then_some(s)
+}
+
+fn floats(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<Vec<f64>> {
+    obj.element_opt(tag).ok()??.to_multi_float64().ok()
+}
+
+fn float(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<f64> {
+    obj.element_opt(tag).ok()??.to_float64().ok()
+}
+
+fn int(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<i64> {
+    obj.element_opt(tag).ok()??.to_int::<i64>().ok()
+}
+
+/// The first item of a sequence.
+fn first_item(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<&InMemDicomObject> {
+    obj.element_opt(tag).ok()??.items()?.first()
+}
+
+/// Look a functional-group attribute up per frame, then in the shared groups, then at the top level.
+fn functional<'a, T>(
+    frame_group: Option<&'a InMemDicomObject>,
+    shared: Option<&'a InMemDicomObject>,
+    top: &'a InMemDicomObject,
+    sequence: dicom_object::Tag,
+    read: impl Fn(&'a InMemDicomObject) -> Option<T>,
+) -> Option<T> {
+    frame_group
+        .and_then(|g| first_item(g, sequence))
+        .and_then(&read)
+        .or_else(|| shared.and_then(|g| first_item(g, sequence)).and_then(&read))
+        .or_else(|| read(top))
+}
+
+fn rescale_of(obj: &InMemDicomObject) -> Option<Rescale> {
+    let slope = float(obj, tags::RESCALE_SLOPE);
+    let intercept = float(obj, tags::RESCALE_INTERCEPT);
+    (slope.is_some() || intercept.is_some())
+        .then(|| Rescale { slope: slope.unwrap_or(1.0), intercept: intercept.unwrap_or(0.0) })
+}
+
+fn open(path: &Path, header_only: bool) -> Result<dicom_object::DefaultDicomObject, String> {
+    let options = OpenFileOptions::new().read_preamble(ReadPreamble::Auto);
+    if header_only {
+        return options
+            .read_until(tags::PIXEL_DATA)
+            .open_file(path)
+            .map_err(|e| format!("cannot read as DICOM: {}", error_chain(&e)));
+    }
+    options.read_to(tags::PIXEL_DATA).open_file(path).or_else(|e| {
+        // Some files carry junk after the pixel data that no parser can read as elements; read
+        // the object again ending right after its pixel data element.
+        let bytes = std::fs::read(path).map_err(|io| format!("cannot read: {io}"))?;
+        up_to_pixel_data(&bytes)
+            .ok_or_else(|| format!("cannot read as DICOM: {}", error_chain(&e)))
+    })
+}
+
+/// Parse `bytes` as a DICOM file cut right after its first well-formed PixelData element.
+fn up_to_pixel_data(bytes: &[u8]) -> Option<dicom_object::DefaultDicomObject> {
+    // The reader expects the "DICM" magic first, without the 128-byte preamble.
+    let body = if bytes.len() > 132 && &bytes[128..132] == b"DICM" { &bytes[128..] } else { bytes };
+    let tag = [0xe0, 0x7f, 0x10, 0x00];
+    let mut from = 0;
+    for _ in 0..8 {
+        let at = from + body[from..].windows(4).position(|w| w == tag)?;
+        from = at + 4;
+        let rest = &body[at + 4..];
+        // Explicit VR ("OB"/"OW" + 2 reserved bytes + u32 length) or implicit VR (u32 length).
+        let (header, length) = match rest {
+            [b'O', b'B' | b'W', 0, 0, l @ ..] if l.len() >= 4 => (12, u32::from_le_bytes([l[0], l[1], l[2], l[3]])),
+            [a, b, c, d, ..] => (8, u32::from_le_bytes([*a, *b, *c, *d])),
+            _ => return None,
+        };
+        if length == u32::MAX {
+            continue; // encapsulated pixel data never needs this fallback
+        }
+        let end = at + header + length as usize;
+        if end > body.len() {
+            continue;
+        }
+        let parsed = OpenFileOptions::new()
+            .read_preamble(ReadPreamble::Never)
+            .read_to(tags::PIXEL_DATA)
+            .from_reader(&body[..end]);
+        if let Ok(obj) = parsed {
+            return Some(obj);
+        }
+    }
+    None
+}
+
+/// An error and its causes on one line ("outer: inner: innermost").
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        let s_text = s.to_string();
+        if !text.contains(&s_text) {
+            text.push_str(": ");
+            text.push_str(&s_text);
+        }
+        source = s.source();
+    }
+    text
+}
+
+/// The header of one file as a (partial) series of its planes; `None` for non-image objects
+/// (structure sets, plans, DICOMDIRs).
+fn file_series(path: &Path) -> Result<Option<Series>, String> {
+    let obj = open(path, true)?;
+    let (Some(rows), Some(columns)) = (int(&obj, tags::ROWS), int(&obj, tags::COLUMNS)) else {
+        return Ok(None);
+    };
+    if rows <= 0 || columns <= 0 {
+        return Err(format!("image of {rows} rows by {columns} columns"));
+    }
+    let frames = int(&obj, tags::NUMBER_OF_FRAMES).unwrap_or(1).max(1);
+    let shared = first_item(&obj, tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE);
+    let per_frame = obj
+        .element_opt(tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE)
+        .ok()
+        .flatten()
+        .and_then(|e| e.items().map(|items| items.to_vec()));
+    if let Some(groups) = &per_frame {
+        if groups.len() != frames as usize {
+            return Err(format!("{} per-frame functional groups for {frames} frames", groups.len()));
+        }
+    }
+    let group = |f: usize| per_frame.as_ref().map(|g| &g[f]);
+    let orientation = functional(group(0), shared, &obj, tags::PLANE_ORIENTATION_SEQUENCE, |o| {
+        floats(o, tags::IMAGE_ORIENTATION_PATIENT)
+    })
+    .map(|v| {
+        if v.len() == 6 { Ok(std::array::from_fn(|n| v[n])) } else { Err(format!("ImageOrientationPatient has {} values", v.len())) }
+    })
+    .transpose()?;
+    let pixel_spacing = functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| floats(o, tags::PIXEL_SPACING))
+        .map(|v| if v.len() == 2 { Ok([v[1], v[0]]) } else { Err(format!("PixelSpacing has {} values", v.len())) })
+        .transpose()?;
+    let slice_thickness =
+        functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| float(o, tags::SLICE_THICKNESS));
+    let instance_number = int(&obj, tags::INSTANCE_NUMBER).unwrap_or(0);
+    let slices = (0..frames as usize)
+        .map(|f| {
+            let position = functional(group(f), None, &obj, tags::PLANE_POSITION_SEQUENCE, |o| {
+                floats(o, tags::IMAGE_POSITION_PATIENT).filter(|v| v.len() == 3).map(|v| DVec3::new(v[0], v[1], v[2]))
+            });
+            // Only the first frame may take the top-level position of a multi-frame file.
+            let position = if f > 0 && per_frame.is_none() { None } else { position };
+            let rescale = functional(group(f), shared, &obj, tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE, rescale_of)
+                .unwrap_or(Rescale::IDENTITY);
+            SliceRef { file: path.to_path_buf(), frame: f as u32, position, rescale, instance_number }
+        })
+        .collect();
+    Ok(Some(Series {
+        id: text(&obj, tags::SERIES_INSTANCE_UID).unwrap_or_else(|| "(no SeriesInstanceUID)".into()),
+        description: text(&obj, tags::SERIES_DESCRIPTION).unwrap_or_default(),
+        modality: text(&obj, tags::MODALITY).unwrap_or_default(),
+        rows: rows as usize,
+        columns: columns as usize,
+        orientation,
+        pixel_spacing,
+        slice_thickness,
+        bits_allocated: int(&obj, tags::BITS_ALLOCATED).unwrap_or(16) as u16,
+        slices,
+        patient: PatientIdentity {
+            name: text(&obj, tags::PATIENT_NAME).unwrap_or_default(),
+            id: text(&obj, tags::PATIENT_ID).unwrap_or_default(),
+            birth_date: text(&obj, tags::PATIENT_BIRTH_DATE).unwrap_or_default(),
+        },
+    }))
+}
+
+/// Files a DICOMDIR references, resolved against its folder.
+fn dicomdir_files(path: &Path) -> Result<Vec<PathBuf>, String> {
+    let obj = open(path, false)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let records = obj
+        .element(tags::DIRECTORY_RECORD_SEQUENCE)
+        .map_err(|_| "DICOMDIR has no directory record sequence".to_string())?;
+    Ok(records
+        .items()
+        .unwrap_or(&[])
+        .iter()
+        .filter_map(|record| {
+            let parts = record.element_opt(tags::REFERENCED_FILE_ID).ok()??.to_multi_str().ok()?.to_vec();
+            Some(parts.iter().fold(base.to_path_buf(), |p, part| p.join(part.trim())))
+        })
+        .collect())
+}
+
+fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)?.collect::<Result<_, _>>()?;
+    entries.sort_by_key(|e| e.file_name());
+    for entry in entries {
+        let path = entry.path();
+        if entry.file_type()?.is_dir() {
+            walk(&path, out)?;
+        } else {
+            out.push(path);
+        }
+    }
+    Ok(())
+}
+
+fn is_dicomdir(path: &Path) -> bool {
+    path.file_name().is_some_and(|n| n.eq_ignore_ascii_case("DICOMDIR"))
+}
+
+/// Every image series under `path` (a folder, a DICOMDIR or one file), in a stable order.
+/// Files that are not DICOM are skipped inside folders; a single file must be readable.
+pub fn scan(path: &Path) -> Result<Vec<Series>, LoadError> {
+    let fail = |problem: String| LoadError::new(path, problem);
+    let (files, strict) = if path.is_dir() {
+        let mut files = Vec::new();
+        walk(path, &mut files).map_err(|e| fail(format!("cannot list the folder: {e}")))?;
+        let dicomdir = files.iter().find(|f| is_dicomdir(f)).cloned();
+        match dicomdir.filter(|d| d.parent() == Some(path)) {
+            Some(d) => (dicomdir_files(&d).map_err(|e| LoadError::new(&d, e))?, false),
+            None => (files.into_iter().filter(|f| !is_dicomdir(f)).collect(), false),
+        }
+    } else if is_dicomdir(path) {
+        (dicomdir_files(path).map_err(fail)?, false)
+    } else {
+        (vec![path.to_path_buf()], true)
+    };
+    let headers: Vec<(PathBuf, Result<Option<Series>, String>)> =
+        files.par_iter().map(|f| (f.clone(), file_series(f))).collect();
+    let mut parts = Vec::new();
+    for (file, header) in headers {
+        match header {
+            Ok(Some(series)) => parts.push(series),
+            Ok(None) => {}
+            Err(problem) if strict => return Err(LoadError::new(&file, problem)),
+            Err(_) => {} // not DICOM, or not readable as such: not part of any series
+        }
+    }
+    if parts.is_empty() {
+        return Err(fail("no DICOM images found".into()));
+    }
+    Ok(group(parts))
+}
+
+/// Merge per-file parts into series: same UID, size and orientation (within 1e-4).
+fn group(parts: Vec<Series>) -> Vec<Series> {
+    let mut series: Vec<Series> = Vec::new();
+    for part in parts {
+        let same_orientation = |a: &Option<[f64; 6]>, b: &Option<[f64; 6]>| match (a, b) {
+            (Some(a), Some(b)) => a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-4),
+            (None, None) => true,
+            _ => false,
+        };
+        let base = part.id.split('#').next().unwrap_or_default().to_string();
+        match series.iter_mut().find(|s| {
+            s.id.split('#').next() == Some(base.as_str())
+                && s.rows == part.rows
+                && s.columns == part.columns
+                && same_orientation(&s.orientation, &part.orientation)
+        }) {
+            Some(s) => s.slices.extend(part.slices),
+            None => {
+                let n = series.iter().filter(|s| s.id.split('#').next() == Some(base.as_str())).count();
+                let id = if n == 0 { base } else { format!("{base}#{}", n + 1) };
+                series.push(Series { id, ..part });
+            }
+        }
+    }
+    series
+}
+
+/// Decoded stored values of one plane, widened to i64 (exact for every DICOM integer type).
+fn decode_planes(file: &Path, frames: &[u32], rows: usize, columns: usize) -> Result<Vec<Vec<i64>>, String> {
+    let obj = open(file, false)?;
+    let pixels = obj.decode_pixel_data().map_err(|e| format!("cannot decode pixel data: {}", error_chain(&e)))?;
+    if pixels.rows() as usize != rows || pixels.columns() as usize != columns {
+        return Err(format!("image is {}x{} but its series is {columns}x{rows}", pixels.columns(), pixels.rows()));
+    }
+    if pixels.samples_per_pixel() != 1 {
+        return Err(format!("{} samples per pixel: only greyscale images form volumes", pixels.samples_per_pixel()));
+    }
+    let bits_allocated = pixels.bits_allocated();
+    let bits_stored = pixels.bits_stored().clamp(1, bits_allocated);
+    let signed = pixels.pixel_representation() == dicom_pixeldata::PixelRepresentation::Signed;
+    frames
+        .iter()
+        .map(|&f| {
+            let bytes = pixels.frame_data(f).map_err(|e| format!("frame {f}: {e}"))?;
+            let raw: Vec<u64> = match bits_allocated {
+                8 => bytes.iter().map(|&b| b as u64).collect(),
+                16 => bytes.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]]) as u64).collect(),
+                32 => bytes.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as u64).collect(),
+                other => return Err(format!("{other} bits allocated per pixel is not supported")),
+            };
+            if raw.len() < rows * columns {
+                return Err(format!("frame {f} has {} pixels, expected {}", raw.len(), rows * columns));
+            }
+            // Keep only the stored bits (the rest may hold overlays) and sign-extend them.
+            let mask = if bits_stored >= 64 { u64::MAX } else { (1u64 << bits_stored) - 1 };
+            let sign = 1u64 << (bits_stored - 1);
+            Ok(raw[..rows * columns]
+                .iter()
+                .map(|&v| {
+                    let v = v & mask;
+                    if signed && v & sign != 0 { v as i64 - (1i64 << bits_stored) } else { v as i64 }
+                })
+                .collect())
+        })
+        .collect()
+}
+
+/// Outcome of stacking: the volume and what the user should know about it.
+pub struct Stacked {
+    pub volume: Volume,
+    pub warnings: Vec<String>,
+}
+
+/// Decode and stack a series.
+pub fn read_series(series: &Series) -> Result<Stacked, LoadError> {
+    let first_file = series.slices.first().map(|s| s.file.clone()).unwrap_or_default();
+    let fail = |problem: String| LoadError::new(&first_file, problem);
+    let (rows, columns) = (series.rows, series.columns);
+    let slice_count = series.slices.len();
+    let bytes = (rows as u64) * (columns as u64) * (slice_count as u64) * 8;
+    if bytes > MAX_VOLUME_BYTES {
+        return Err(fail(format!("{columns}x{rows}x{slice_count} voxels exceed the {} GiB limit", MAX_VOLUME_BYTES >> 30)));
+    }
+    let iop = series.orientation.unwrap_or([1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+    let (row_dir, col_dir) = (DVec3::new(iop[0], iop[1], iop[2]), DVec3::new(iop[3], iop[4], iop[5]));
+    let normal = row_dir.cross(col_dir);
+    if !(normal.length() > 0.5) {
+        return Err(fail(format!("ImageOrientationPatient {iop:?} does not span a plane")));
+    }
+    let normal = normal.normalize();
+    let mut warnings = Vec::new();
+
+    // Order along the normal when every plane has a position; otherwise by instance and frame.
+    let mut slices = series.slices.clone();
+    let positioned = slices.iter().all(|s| s.position.is_some());
+    if positioned {
+        slices.sort_by(|a, b| {
+            let (pa, pb) = (a.position.expect("positioned").dot(normal), b.position.expect("positioned").dot(normal));
+            pa.total_cmp(&pb)
+        });
+    } else {
+        slices.sort_by_key(|s| (s.instance_number, s.frame));
+    }
+    let positions: Vec<DVec3> = slices.iter().map(|s| s.position.unwrap_or(DVec3::ZERO)).collect();
+
+    // Slice spacing from the positions (SliceThickness and SpacingBetweenSlices can lie).
+    let spacing_z = if positioned && slice_count > 1 {
+        for pair in slices.windows(2) {
+            let d = pair[1].position.expect("positioned") - pair[0].position.expect("positioned");
+            if d.length() < 1e-3 {
+                return Err(fail(format!(
+                    "two slices share the position {:?}: {} and {} (frames {} and {})",
+                    pair[0].position.expect("positioned").to_array(),
+                    pair[0].file.display(),
+                    pair[1].file.display(),
+                    pair[0].frame,
+                    pair[1].frame
+                )));
+            }
+        }
+        // A gantry-tilted stack drifts sideways along the stack; refuse once the drift reaches half
+        // a pixel (small per-slice jitter in the positions is tolerated, as SimpleITK does).
+        let along_stack = positions[slice_count - 1] - positions[0];
+        let drift = along_stack.cross(normal).length();
+        let [sx, sy] = series.pixel_spacing.unwrap_or([1.0, 1.0]);
+        if drift > 0.5 * sx.min(sy) {
+            return Err(fail(format!(
+                "slices are sheared (gantry tilt of {:.2} degrees, {drift:.2} mm drift across the stack): \
+                 tilted stacks are not supported",
+                drift.atan2(along_stack.dot(normal)).to_degrees()
+            )));
+        }
+        let gaps: Vec<f64> = positions.windows(2).map(|p| (p[1] - p[0]).dot(normal)).collect();
+        let total = (positions[slice_count - 1] - positions[0]).length();
+        let mean = total / (slice_count - 1) as f64;
+        let worst = gaps.iter().map(|g| (g - mean).abs()).fold(0.0, f64::max);
+        if worst > 0.1 * mean {
+            let (at, gap) = gaps.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("gaps");
+            return Err(fail(format!(
+                "slice spacing is not uniform: a gap of {gap:.3} mm after slice {at} where the mean is {mean:.3} mm \
+                 (missing slices?)"
+            )));
+        }
+        if worst > 1e-3 {
+            warnings.push(format!(
+                "slice spacing varies by up to {worst:.3} mm around {mean:.4} mm; stacked at uniform spacing as SimpleITK does"
+            ));
+        }
+        mean
+    } else {
+        series.slice_thickness.filter(|t| *t > 0.0).unwrap_or(1.0)
+    };
+    let [sx, sy] = series.pixel_spacing.unwrap_or([1.0, 1.0]);
+    let geometry = Geometry::new(
+        [columns, rows, slice_count],
+        DVec3::new(sx, sy, spacing_z),
+        positions[0],
+        DMat3::from_cols(row_dir, col_dir, normal),
+    )
+    .map_err(|e| fail(e.to_string()))?;
+
+    // Decode each file once, in parallel, keeping the frames this series uses.
+    let mut by_file: Vec<(PathBuf, Vec<(usize, u32)>)> = Vec::new();
+    for (k, s) in slices.iter().enumerate() {
+        match by_file.iter_mut().find(|(f, _)| *f == s.file) {
+            Some((_, frames)) => frames.push((k, s.frame)),
+            None => by_file.push((s.file.clone(), vec![(k, s.frame)])),
+        }
+    }
+    let decoded: Vec<Vec<(usize, Vec<i64>)>> = by_file
+        .par_iter()
+        .map(|(file, frames)| {
+            let numbers: Vec<u32> = frames.iter().map(|(_, f)| *f).collect();
+            let planes = decode_planes(file, &numbers, rows, columns).map_err(|e| LoadError::new(file, e))?;
+            Ok(frames.iter().map(|(k, _)| *k).zip(planes).collect())
+        })
+        .collect::<Result<_, LoadError>>()?;
+    let plane = rows * columns;
+    let mut stored = vec![0i64; plane * slice_count];
+    for (k, values) in decoded.into_iter().flatten() {
+        stored[k * plane..(k + 1) * plane].copy_from_slice(&values);
+    }
+
+    // One rescale for the volume when the slices agree; physical values otherwise.
+    let rescale = slices[0].rescale;
+    let uniform_rescale = slices.iter().all(|s| s.rescale == rescale);
+    let (min, max) = stored.iter().fold((i64::MAX, i64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    let voxels = if !uniform_rescale {
+        warnings.push("slices have different rescale slopes/intercepts; values stored as float32".into());
+        Voxels::F32(
+            stored
+                .iter()
+                .enumerate()
+                .map(|(n, &v)| slices[n / plane].rescale.apply(v as f64) as f32)
+                .collect(),
+        )
+    } else if min >= 0 && max <= u8::MAX as i64 && series.bits_allocated == 8 {
+        Voxels::U8(stored.iter().map(|&v| v as u8).collect())
+    } else if min >= i16::MIN as i64 && max <= i16::MAX as i64 {
+        Voxels::I16(stored.iter().map(|&v| v as i16).collect())
+    } else if min >= 0 && max <= u16::MAX as i64 {
+        Voxels::U16(stored.iter().map(|&v| v as u16).collect())
+    } else if min >= i32::MIN as i64 && max <= i32::MAX as i64 {
+        Voxels::I32(stored.iter().map(|&v| v as i32).collect())
+    } else {
+        Voxels::F64(stored.iter().map(|&v| v as f64).collect())
+    };
+    let modality = match series.modality.as_str() {
+        "CT" => Modality::Ct,
+        "MR" => Modality::Mr,
+        _ => Modality::Other,
+    };
+    let description = format!(
+        "DICOM {}, {columns}x{rows}x{slice_count}{}",
+        if series.modality.is_empty() { "image" } else { &series.modality },
+        if series.description.is_empty() { String::new() } else { format!(", {}", series.description) }
+    );
+    let rescale = if uniform_rescale { rescale } else { Rescale::IDENTITY };
+    let volume = Volume::new(geometry, voxels, rescale, modality, description).map_err(|e| fail(e.to_string()))?;
+    Ok(Stacked { volume, warnings })
+}
