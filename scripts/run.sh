@@ -3,6 +3,6 @@
 # Arguments go to medxr (e.g. `scripts/run.sh render --out phantom.png`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh mesa-vulkan-drivers libvulkan1 pkg-config \
+bash scripts/setup.sh mesa-vulkan-drivers libvulkan1 pkg-config cmake g++ \
     libx11-6 libxcursor1 libxrandr2 libxi6 libxkbcommon-x11-0
 cargo run --locked --bin medxr -- "$@"

@@ -98,27 +98,109 @@ fn rescale_of(obj: &InMemDicomObject) -> Option<Rescale> {
         .then(|| Rescale { slope: slope.unwrap_or(1.0), intercept: intercept.unwrap_or(0.0) })
 }
 
-fn open(path: &Path, header_only: bool) -> Result<dicom_object::DefaultDicomObject, String> {
-    let options = OpenFileOptions::new().read_preamble(ReadPreamble::Auto);
-    if header_only {
-        return options
-            .read_until(tags::PIXEL_DATA)
-            .open_file(path)
-            .map_err(|e| format!("cannot read as DICOM: {}", error_chain(&e)));
+/// How much of a DICOM object to parse.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Extent {
+    /// Everything before the pixel data.
+    Header,
+    /// Up to and including the pixel data.
+    Pixels,
+    /// The whole data set.
+    All,
+}
+
+/// Bytes read first when only the header is wanted: enough for nearly every header (private
+/// vendor blocks included); a longer header is read whole.
+const HEADER_PREFIX: u64 = 256 << 10;
+
+fn open(path: &Path, extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
+    use std::io::Read;
+    if extent == Extent::Header {
+        let mut prefix = Vec::new();
+        std::fs::File::open(path)
+            .and_then(|f| f.take(HEADER_PREFIX).read_to_end(&mut prefix))
+            .map_err(|e| format!("cannot read: {e}"))?;
+        if (prefix.len() as u64) < HEADER_PREFIX {
+            return parse(&prefix, extent);
+        }
+        if let Ok(obj) = parse(&prefix, extent) {
+            return Ok(obj);
+        }
     }
-    options.read_to(tags::PIXEL_DATA).open_file(path).or_else(|e| {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    parse(&bytes, extent)
+}
+
+/// Parse a DICOM file from memory: with preamble and "DICM", with "DICM" only, or a bare data set
+/// in implicit or explicit little endian (as many RT exports are stored).
+fn parse(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
+    let options = || {
+        let o = OpenFileOptions::new().read_preamble(ReadPreamble::Never);
+        match extent {
+            Extent::Header => o.read_until(tags::PIXEL_DATA),
+            Extent::Pixels => o.read_to(tags::PIXEL_DATA),
+            Extent::All => o,
+        }
+    };
+    let with_magic = if bytes.len() >= 132 && &bytes[128..132] == b"DICM" {
+        Some(&bytes[128..])
+    } else if bytes.starts_with(b"DICM") {
+        Some(bytes)
+    } else {
+        None
+    };
+    let Some(body) = with_magic else {
+        return parse_bare_dataset(bytes, extent);
+    };
+    if extent == Extent::Pixels {
+        check_encapsulated_end(body)?;
+    }
+    options().from_reader(body).or_else(|e| {
         // Some files carry junk after the pixel data that no parser can read as elements; read
         // the object again ending right after its pixel data element.
-        let bytes = std::fs::read(path).map_err(|io| format!("cannot read: {io}"))?;
-        up_to_pixel_data(&bytes)
-            .ok_or_else(|| format!("cannot read as DICOM: {}", error_chain(&e)))
+        if extent == Extent::Header {
+            return Err(format!("cannot read as DICOM: {}", error_chain(&e)));
+        }
+        up_to_pixel_data(body).ok_or_else(|| format!("cannot read as DICOM: {}", error_chain(&e)))
     })
 }
 
-/// Parse `bytes` as a DICOM file cut right after its first well-formed PixelData element.
-fn up_to_pixel_data(bytes: &[u8]) -> Option<dicom_object::DefaultDicomObject> {
-    // The reader expects the "DICM" magic first, without the 128-byte preamble.
-    let body = if bytes.len() > 132 && &bytes[128..132] == b"DICM" { &bytes[128..] } else { bytes };
+/// A data set with no file meta group: little endian, implicit VR unless the first element
+/// carries an explicit VR.
+fn parse_bare_dataset(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
+    use dicom_transfer_syntax_registry::entries::{EXPLICIT_VR_LITTLE_ENDIAN, IMPLICIT_VR_LITTLE_ENDIAN};
+    let group = bytes.get(..2).map(|b| u16::from_le_bytes([b[0], b[1]]));
+    if !matches!(group, Some(0x0008)) {
+        return Err("not a DICOM file: no \"DICM\" magic and no data set at its start".into());
+    }
+    let explicit = bytes.get(4..6).is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase));
+    let ts = if explicit { EXPLICIT_VR_LITTLE_ENDIAN.erased() } else { IMPLICIT_VR_LITTLE_ENDIAN.erased() };
+    let dataset = InMemDicomObject::read_dataset_with_ts(bytes, &ts)
+        .map_err(|e| format!("cannot read the data set (no file meta group): {}", error_chain(&e)))?;
+    let _ = extent; // a bare data set is small enough to read whole
+    dataset
+        .with_meta(dicom_object::meta::FileMetaTableBuilder::new().transfer_syntax(ts.uid()))
+        .map_err(|e| format!("cannot read the data set (no file meta group): {}", error_chain(&e)))
+}
+
+/// Encapsulated (compressed) pixel data must end with its sequence delimiter; without it the file
+/// was cut short, even when the fragments that remain happen to decode.
+fn check_encapsulated_end(body: &[u8]) -> Result<(), String> {
+    let undefined_length_pixel_data = |w: &[u8]| {
+        w[..4] == [0xe0, 0x7f, 0x10, 0x00]
+            && (matches!(w[4..12], [b'O', b'B' | b'W', 0, 0, 0xff, 0xff, 0xff, 0xff]) || w[4..8] == [0xff; 4])
+    };
+    if let Some(at) = body.windows(12).position(undefined_length_pixel_data) {
+        let delimiter = [0xfe, 0xff, 0xdd, 0xe0, 0, 0, 0, 0];
+        if !body[at..].windows(delimiter.len()).any(|w| w == delimiter) {
+            return Err("file is truncated: the compressed pixel data has no sequence delimiter".into());
+        }
+    }
+    Ok(())
+}
+
+/// Parse `body` (starting at "DICM") cut right after its first well-formed PixelData element.
+fn up_to_pixel_data(body: &[u8]) -> Option<dicom_object::DefaultDicomObject> {
     let tag = [0xe0, 0x7f, 0x10, 0x00];
     let mut from = 0;
     for _ in 0..8 {
@@ -167,10 +249,11 @@ fn error_chain(e: &dyn std::error::Error) -> String {
 /// The header of one file as a (partial) series of its planes; `None` for non-image objects
 /// (structure sets, plans, DICOMDIRs).
 fn file_series(path: &Path) -> Result<Option<Series>, String> {
-    let obj = open(path, true)?;
+    let obj = open(path, Extent::Header)?;
     let (Some(rows), Some(columns)) = (int(&obj, tags::ROWS), int(&obj, tags::COLUMNS)) else {
         return Ok(None);
     };
+    let modality = text(&obj, tags::MODALITY).unwrap_or_default();
     if rows <= 0 || columns <= 0 {
         return Err(format!("image of {rows} rows by {columns} columns"));
     }
@@ -200,22 +283,34 @@ fn file_series(path: &Path) -> Result<Option<Series>, String> {
     let slice_thickness =
         functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| float(o, tags::SLICE_THICKNESS));
     let instance_number = int(&obj, tags::INSTANCE_NUMBER).unwrap_or(0);
+    // RT dose grids place their frames by offsets along the normal from the first position, and
+    // scale stored values to Gy.
+    let frame_offsets = floats(&obj, tags::GRID_FRAME_OFFSET_VECTOR).filter(|v| v.len() == frames as usize);
+    let dose_scaling = float(&obj, tags::DOSE_GRID_SCALING).filter(|_| modality == "RTDOSE");
+    let normal = orientation.map(|o: [f64; 6]| DVec3::new(o[0], o[1], o[2]).cross(DVec3::new(o[3], o[4], o[5])));
     let slices = (0..frames as usize)
         .map(|f| {
             let position = functional(group(f), None, &obj, tags::PLANE_POSITION_SEQUENCE, |o| {
                 floats(o, tags::IMAGE_POSITION_PATIENT).filter(|v| v.len() == 3).map(|v| DVec3::new(v[0], v[1], v[2]))
             });
-            // Only the first frame may take the top-level position of a multi-frame file.
-            let position = if f > 0 && per_frame.is_none() { None } else { position };
-            let rescale = functional(group(f), shared, &obj, tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE, rescale_of)
-                .unwrap_or(Rescale::IDENTITY);
+            let position = match (&frame_offsets, normal) {
+                (Some(offsets), Some(n)) if per_frame.is_none() => position.map(|p| p + n * offsets[f]),
+                // Only the first frame may take the top-level position of a multi-frame file.
+                _ if f > 0 && per_frame.is_none() => None,
+                _ => position,
+            };
+            let rescale = match dose_scaling {
+                Some(scaling) => Rescale { slope: scaling, intercept: 0.0 },
+                None => functional(group(f), shared, &obj, tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE, rescale_of)
+                    .unwrap_or(Rescale::IDENTITY),
+            };
             SliceRef { file: path.to_path_buf(), frame: f as u32, position, rescale, instance_number }
         })
         .collect();
     Ok(Some(Series {
         id: text(&obj, tags::SERIES_INSTANCE_UID).unwrap_or_else(|| "(no SeriesInstanceUID)".into()),
         description: text(&obj, tags::SERIES_DESCRIPTION).unwrap_or_default(),
-        modality: text(&obj, tags::MODALITY).unwrap_or_default(),
+        modality,
         rows: rows as usize,
         columns: columns as usize,
         orientation,
@@ -233,7 +328,7 @@ fn file_series(path: &Path) -> Result<Option<Series>, String> {
 
 /// Files a DICOMDIR references, resolved against its folder.
 fn dicomdir_files(path: &Path) -> Result<Vec<PathBuf>, String> {
-    let obj = open(path, false)?;
+    let obj = open(path, Extent::All)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let records = obj
         .element(tags::DIRECTORY_RECORD_SEQUENCE)
@@ -263,6 +358,11 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
     Ok(())
 }
 
+/// A DICOMDIR under another name: a media storage directory object.
+fn is_directory_object(path: &Path) -> bool {
+    open(path, Extent::Header).is_ok_and(|obj| obj.meta().media_storage_sop_class_uid().trim_end_matches('\0') == "1.2.840.10008.1.3.10")
+}
+
 fn is_dicomdir(path: &Path) -> bool {
     path.file_name().is_some_and(|n| n.eq_ignore_ascii_case("DICOMDIR"))
 }
@@ -279,7 +379,7 @@ pub fn scan(path: &Path) -> Result<Vec<Series>, LoadError> {
             Some(d) => (dicomdir_files(&d).map_err(|e| LoadError::new(&d, e))?, false),
             None => (files.into_iter().filter(|f| !is_dicomdir(f)).collect(), false),
         }
-    } else if is_dicomdir(path) {
+    } else if is_dicomdir(path) || is_directory_object(path) {
         (dicomdir_files(path).map_err(fail)?, false)
     } else {
         (vec![path.to_path_buf()], true)
@@ -330,7 +430,7 @@ fn group(parts: Vec<Series>) -> Vec<Series> {
 
 /// Decoded stored values of one plane, widened to i64 (exact for every DICOM integer type).
 fn decode_planes(file: &Path, frames: &[u32], rows: usize, columns: usize) -> Result<Vec<Vec<i64>>, String> {
-    let obj = open(file, false)?;
+    let obj = open(file, Extent::Pixels)?;
     let pixels = obj.decode_pixel_data().map_err(|e| format!("cannot decode pixel data: {}", error_chain(&e)))?;
     if pixels.rows() as usize != rows || pixels.columns() as usize != columns {
         return Err(format!("image is {}x{} but its series is {columns}x{rows}", pixels.columns(), pixels.rows()));

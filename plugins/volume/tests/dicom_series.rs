@@ -1,0 +1,268 @@
+//! DICOM series assembly: synthetic series written here (always run) and the shared real data
+//! (skipped, saying why, when absent).
+
+use dicom_core::value::PrimitiveValue;
+use dicom_core::{DataElement, VR};
+use dicom_dictionary_std::{tags, uids};
+use dicom_object::InMemDicomObject;
+use dicom_object::meta::FileMetaTableBuilder;
+use glam::{DMat3, DVec3};
+use medxr_volume::{LoadOptions, Voxels, load, open};
+use std::path::{Path, PathBuf};
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("medxr-dicom-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// One CT slice: 3 columns x 2 rows, value = `base + i + 10 j` stored in 12 of 16 bits, with
+/// junk in the top 4 bits (they may hold overlays) that a reader must ignore.
+struct Slice {
+    series: &'static str,
+    position: DVec3,
+    orientation: [f64; 6],
+    instance: i32,
+    base: i16,
+}
+
+fn ds(values: &[f64]) -> PrimitiveValue {
+    PrimitiveValue::Strs(values.iter().map(|v| format!("{v}")).collect())
+}
+
+fn write_slice(path: &Path, s: &Slice) {
+    let sop_uid = format!("1.2.826.0.1.3680043.2.1125.{}.{}", s.instance, s.base as i32 + 2000);
+    let mut obj = InMemDicomObject::new_empty();
+    let mut put = |tag, vr, value: PrimitiveValue| {
+        obj.put(DataElement::new(tag, vr, value));
+    };
+    put(tags::SOP_CLASS_UID, VR::UI, PrimitiveValue::from(uids::CT_IMAGE_STORAGE));
+    put(tags::SOP_INSTANCE_UID, VR::UI, PrimitiveValue::from(sop_uid.as_str()));
+    put(tags::MODALITY, VR::CS, PrimitiveValue::from("CT"));
+    put(tags::PATIENT_NAME, VR::PN, PrimitiveValue::from("Doe^Jane"));
+    put(tags::SERIES_INSTANCE_UID, VR::UI, PrimitiveValue::from(s.series));
+    put(tags::INSTANCE_NUMBER, VR::IS, PrimitiveValue::from(s.instance.to_string().as_str()));
+    put(tags::IMAGE_POSITION_PATIENT, VR::DS, ds(&s.position.to_array()));
+    put(tags::IMAGE_ORIENTATION_PATIENT, VR::DS, ds(&s.orientation));
+    put(tags::PIXEL_SPACING, VR::DS, ds(&[0.7, 0.5])); // rows 0.7 mm apart, columns 0.5 mm apart
+    put(tags::ROWS, VR::US, PrimitiveValue::from(2u16));
+    put(tags::COLUMNS, VR::US, PrimitiveValue::from(3u16));
+    put(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16));
+    put(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, PrimitiveValue::from("MONOCHROME2"));
+    put(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16));
+    put(tags::BITS_STORED, VR::US, PrimitiveValue::from(12u16));
+    put(tags::HIGH_BIT, VR::US, PrimitiveValue::from(11u16));
+    put(tags::PIXEL_REPRESENTATION, VR::US, PrimitiveValue::from(1u16));
+    put(tags::RESCALE_INTERCEPT, VR::DS, ds(&[-1024.0]));
+    put(tags::RESCALE_SLOPE, VR::DS, ds(&[1.0]));
+    let pixels: Vec<u16> = (0..6)
+        .map(|n| {
+            let v = s.base + (n % 3) as i16 + 10 * (n / 3) as i16;
+            ((v as u16) & 0x0fff) | 0xa000
+        })
+        .collect();
+    put(tags::PIXEL_DATA, VR::OW, PrimitiveValue::U16(pixels.into()));
+    let file = obj
+        .with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN))
+        .unwrap();
+    file.write_to_file(path).unwrap();
+}
+
+const AXIAL: [f64; 6] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
+
+fn axial_stack(dir: &Path, series: &'static str, zs: &[f64]) {
+    std::fs::create_dir_all(dir).unwrap();
+    for (n, &z) in zs.iter().enumerate() {
+        let s = Slice { series, position: DVec3::new(-10.0, 20.0, z), orientation: AXIAL, instance: n as i32 + 1, base: -50 + 100 * n as i16 };
+        write_slice(&dir.join(format!("slice{n}.dcm")), &s);
+    }
+}
+
+#[test]
+fn oblique_series_is_sorted_along_its_normal_not_by_file_name_or_instance() {
+    let dir = temp_dir("oblique");
+    // Rows run along (L+P)/sqrt2, columns along S: a sagittal-oblique stack whose normal is
+    // (L+P)/sqrt2 x S = (P-L)/sqrt2... computed below; slices 2.5 mm apart along it.
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let orientation = [h, h, 0.0, 0.0, 0.0, -1.0];
+    let normal = DVec3::new(h, h, 0.0).cross(DVec3::new(0.0, 0.0, -1.0));
+    let origin = DVec3::new(5.0, -7.0, 30.0);
+    // Files named and numbered in reverse of their position.
+    for k in 0..4 {
+        let s = Slice {
+            series: "1.2.3.4",
+            position: origin + normal * (2.5 * k as f64),
+            orientation,
+            instance: 4 - k,
+            base: 100 * k as i16 - 150,
+        };
+        write_slice(&dir.join(format!("{}.dcm", 9 - k)), &s);
+    }
+    std::fs::write(dir.join("notes.txt"), "not DICOM").unwrap();
+    let loaded = load(&dir, &LoadOptions::default()).unwrap();
+    let v = &loaded.volume;
+    assert_eq!(v.geometry.size, [3, 2, 4]);
+    assert!((v.geometry.spacing - DVec3::new(0.5, 0.7, 2.5)).abs().max_element() < 1e-9);
+    assert!((v.geometry.origin - origin).abs().max_element() < 1e-9);
+    let expected = DMat3::from_cols(DVec3::new(h, h, 0.0), DVec3::new(0.0, 0.0, -1.0), normal);
+    assert!((v.geometry.direction - expected).to_cols_array().iter().all(|e| e.abs() < 1e-9));
+    // Value = base + i + 10 j, base -150 + 100 k in true slice order, then rescaled by -1024;
+    // the junk above bit 11 is gone and negative stored values are sign-extended.
+    for k in 0..4 {
+        assert_eq!(v.value(2, 1, k), (100 * k as i32 - 150 + 2 + 10) as f64 - 1024.0, "slice {k}");
+    }
+    assert!(matches!(v.voxels, Voxels::I16(_)));
+    assert_eq!(loaded.series.len(), 1);
+    assert!(!v.description.contains("Doe"), "patient name leaked into {:?}", v.description);
+    assert_eq!(loaded.patient.unwrap().name, "Doe^Jane");
+}
+
+#[test]
+fn several_series_are_listed_and_chosen_by_uid() {
+    let dir = temp_dir("two");
+    axial_stack(&dir.join("a"), "1.1", &[0.0, 2.0, 4.0]);
+    axial_stack(&dir.join("b"), "2.2", &[10.0, 13.0]);
+    let loaded = load(&dir, &LoadOptions::default()).unwrap();
+    let ids: Vec<_> = loaded.series.iter().map(|s| (s.id.as_str(), s.slices)).collect();
+    assert_eq!(ids, [("1.1", 3), ("2.2", 2)]);
+    assert_eq!(loaded.chosen_series.as_deref(), Some("1.1"), "the largest series by default");
+    let b = open(&dir, &LoadOptions { series: Some("2.2".into()), ..Default::default() }).unwrap();
+    assert_eq!(b.geometry.size[2], 2);
+    assert!((b.geometry.spacing.z - 3.0).abs() < 1e-9);
+    let e = open(&dir, &LoadOptions { series: Some("9.9".into()), ..Default::default() }).unwrap_err();
+    assert!(e.to_string().contains("no series \"9.9\" here; found 1.1, 2.2"), "{e}");
+}
+
+fn dir_with(name: &str, positions: &[DVec3]) -> PathBuf {
+    let dir = temp_dir(name);
+    for (n, &position) in positions.iter().enumerate() {
+        let s = Slice { series: "5.5", position, orientation: AXIAL, instance: n as i32, base: n as i16 };
+        write_slice(&dir.join(format!("{n}.dcm")), &s);
+    }
+    dir
+}
+
+#[test]
+fn inconsistent_stacks_are_refused_with_the_reason() {
+    let z = |z: f64| DVec3::new(0.0, 0.0, z);
+    let e = open(&dir_with("dup", &[z(0.0), z(1.0), z(1.0)]), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("two slices share the position [0.0, 0.0, 1.0]"), "{e}");
+    let e = open(&dir_with("gap", &[z(0.0), z(2.0), z(6.0), z(8.0)]), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("a gap of 4.000 mm after slice 1 where the mean is 2.667 mm (missing slices?)"), "{e}");
+    let tilted: Vec<_> = (0..4).map(|k| DVec3::new(0.0, 0.3 * k as f64, 2.0 * k as f64)).collect();
+    let e = open(&dir_with("tilt", &tilted), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("slices are sheared (gantry tilt of 8.53 degrees"), "{e}");
+    // Jitter well under a pixel is what SimpleITK tolerates: stacked, with a warning.
+    let jitter = [z(0.0), z(2.01), z(3.99), z(6.0)];
+    let loaded = load(&dir_with("jitter", &jitter), &LoadOptions::default()).unwrap();
+    assert!((loaded.volume.geometry.spacing.z - 2.0).abs() < 1e-9);
+    assert!(loaded.warnings[0].starts_with("slice spacing varies by up to 0.020 mm around 2.0000 mm"), "{:?}", loaded.warnings);
+}
+
+#[test]
+fn a_single_image_is_a_one_slice_volume_and_junk_is_refused_by_name() {
+    let dir = temp_dir("single");
+    let path = dir.join("one.dcm");
+    write_slice(&path, &Slice { series: "7.7", position: DVec3::ZERO, orientation: AXIAL, instance: 1, base: 0 });
+    let v = open(&path, &LoadOptions::default()).unwrap();
+    assert_eq!(v.geometry.size, [3, 2, 1]);
+    let junk = dir.join("junk.dcm");
+    let mut bytes = std::fs::read(&path).unwrap();
+    bytes.truncate(bytes.len() - 5);
+    std::fs::write(&junk, &bytes).unwrap();
+    let e = open(&junk, &LoadOptions::default()).unwrap_err();
+    assert_eq!(e.path, junk);
+    assert!(e.to_string().contains("junk.dcm: cannot read as DICOM"), "{e}");
+}
+
+fn shared(path: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(path);
+    if p.exists() {
+        Some(p)
+    } else {
+        println!("skipped: {} not found", p.display());
+        None
+    }
+}
+
+#[test]
+fn every_transfer_syntax_decodes_to_the_uncompressed_pixels() {
+    let Some(dir) = shared("dicom-syntaxes") else { return };
+    let reference = open(&dir.join("MR_small.dcm"), &LoadOptions::default()).unwrap();
+    for name in ["MR_small_RLE", "MR_small_bigendian", "MR_small_expb", "MR_small_implicit", "MR_small_jp2klossless", "MR_small_jpeg_ls_lossless"] {
+        let v = open(&dir.join(format!("{name}.dcm")), &LoadOptions::default()).unwrap();
+        assert_eq!(v.voxels, reference.voxels, "{name}");
+        assert_eq!(v.geometry, reference.geometry, "{name}");
+    }
+    // Deflate, JPEG 2000 and JPEG-LS near-lossless images have no uncompressed twin here: they
+    // must decode to plausible images of their declared size.
+    for (name, size) in [("image_dfl", [512, 512, 1]), ("JPEG2000", [256, 1024, 1]), ("JPEGLSNearLossless_16", [10, 50, 1])] {
+        let v = open(&dir.join(format!("{name}.dcm")), &LoadOptions::default()).unwrap();
+        assert_eq!(v.geometry.size, size, "{name}");
+        let s = v.stats();
+        assert!(s.max > s.min, "{name} decoded to a constant image");
+    }
+    let e = open(&dir.join("examples_jpeg2k.dcm"), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("3 samples per pixel"), "{e}");
+}
+
+#[test]
+fn every_multiframe_encoding_decodes_to_the_same_frames() {
+    let Some(dir) = shared("dicom-multiframe") else { return };
+    let reference = open(&dir.join("emri_small.dcm"), &LoadOptions::default()).unwrap();
+    assert_eq!(reference.geometry.size, [64, 64, 10]);
+    for name in ["emri_small_RLE", "emri_small_big_endian", "emri_small_jpeg_2k_lossless", "emri_small_jpeg_ls_lossless"] {
+        let v = open(&dir.join(format!("{name}.dcm")), &LoadOptions::default()).unwrap();
+        assert_eq!(v.voxels, reference.voxels, "{name}");
+    }
+    // Enhanced CT: positions from the per-frame functional groups.
+    let ct = open(&dir.join("eCT_Supplemental.dcm"), &LoadOptions::default()).unwrap();
+    assert_eq!(ct.geometry.size, [512, 512, 2]);
+    assert!((ct.geometry.spacing.z - 10.0).abs() < 1e-6, "{}", ct.geometry.spacing);
+}
+
+#[test]
+fn every_malformed_file_gives_a_clear_error_naming_it() {
+    let Some(dir) = shared("malformed") else { return };
+    let expectations = [
+        ("MR_truncated.dcm", "Could not read 8192 value bytes for element tagged (7FE0,0010)"),
+        ("badVR.dcm", "NumberOfFrames"),
+        ("emri_small_jpeg_2k_lossless_too_short.dcm", "file is truncated: the compressed pixel data has no sequence delimiter"),
+        ("meta_missing_tsyntax.dcm", "Missing data element `TransferSyntax`"),
+        ("no_meta.dcm", "not a volume medxr reads"),
+        ("rtplan_truncated.dcm", "Could not read 50 value bytes for element tagged (300A,012C)"),
+    ];
+    for (name, problem) in expectations {
+        let e = open(&dir.join(name), &LoadOptions::default()).unwrap_err().to_string();
+        assert!(e.contains(name) && e.contains(problem), "{name}: {e}");
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+}
+
+#[test]
+fn dicomdir_variants_list_the_same_studies() {
+    let Some(dir) = shared("dicom-small-series/dicomdirtests") else { return };
+    let reference = load(&dir.join("DICOMDIR"), &LoadOptions::default()).unwrap();
+    assert_eq!(reference.series.len(), 24);
+    for name in ["DICOMDIR-bigEnd", "DICOMDIR-implicit", "DICOMDIR-nopatient", "DICOMDIR-reordered"] {
+        let l = load(&dir.join(name), &LoadOptions::default()).unwrap();
+        assert_eq!(l.series, reference.series, "{name}");
+        assert_eq!(l.volume.voxels, reference.volume.voxels, "{name}");
+    }
+    let e = open(&dir.join("DICOMDIR-empty.dcm"), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("no DICOM images found"), "{e}");
+}
+
+#[test]
+fn rt_dose_grid_is_placed_by_its_frame_offsets_in_gray() {
+    let Some(path) = shared("rt/rtdose.dcm") else { return };
+    // pydicom: IPP (189.43125, 199.43125, -761.87), 10 mm pixels, GridFrameOffsetVector 0..70 by 5,
+    // DoseGridScaling 1e-6, maximum 1.254 Gy, frame 3 row 4 column 5 = 1.026 Gy.
+    let v = open(&path, &LoadOptions::default()).unwrap();
+    assert_eq!(v.geometry.size, [10, 10, 15]);
+    assert!((v.geometry.spacing - DVec3::new(10.0, 10.0, 5.0)).abs().max_element() < 1e-9);
+    assert!((v.geometry.origin - DVec3::new(189.43125, 199.43125, -761.87)).abs().max_element() < 1e-9);
+    assert!((v.stats().max - 1.254).abs() < 1e-9);
+    assert!((v.value(5, 4, 3) - 1.026).abs() < 1e-9);
+}
