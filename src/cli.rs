@@ -13,12 +13,8 @@ pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
 
-    /// Volume to open (.nrrd, .nhdr, .nii, .nii.gz); omit for the embedded phantom.
-    pub path: Option<PathBuf>,
-
-    /// Frame of a 4D image (0-based).
-    #[arg(long, default_value_t = 0)]
-    pub frame: usize,
+    #[command(flatten)]
+    pub source: SourceArgs,
 
     /// View to start in.
     #[arg(long, value_enum, default_value_t = StandardView::Anterior)]
@@ -33,18 +29,17 @@ pub struct Cli {
 pub enum Command {
     /// Print a volume's geometry (LPS, as SimpleITK reports it) and value statistics.
     Info(InfoArgs),
+    /// Measure how fast medxr does things, for comparison with its peers.
+    #[command(subcommand)]
+    Bench(BenchCommand),
     /// Render the volume to a PNG with no window or display (Vulkan, e.g. Mesa's lavapipe on the CPU).
     Render(RenderArgs),
 }
 
 #[derive(clap::Args, Debug)]
 pub struct RenderArgs {
-    /// Volume to render; omit for the embedded phantom.
-    pub path: Option<PathBuf>,
-
-    /// Frame of a 4D image (0-based).
-    #[arg(long, default_value_t = 0)]
-    pub frame: usize,
+    #[command(flatten)]
+    pub source: SourceArgs,
 
     /// PNG file to write.
     #[arg(long)]
@@ -69,12 +64,12 @@ pub struct RenderArgs {
 
 #[derive(clap::Args, Debug)]
 pub struct InfoArgs {
-    /// Volume file (.nrrd, .nhdr, .nii, .nii.gz, .hdr); omit for the embedded phantom.
-    pub path: Option<PathBuf>,
+    #[command(flatten)]
+    pub source: SourceArgs,
 
-    /// Frame of a 4D image (0-based).
-    #[arg(long, default_value_t = 0)]
-    pub frame: usize,
+    /// Also print the patient's name, ID and birth date (kept out of all output otherwise).
+    #[arg(long)]
+    pub show_phi: bool,
 
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -83,4 +78,37 @@ pub struct InfoArgs {
     /// Report the physical value at voxel index i,j,k (repeatable).
     #[arg(long, value_name = "I,J,K")]
     pub probe: Vec<String>,
+}
+
+/// Where the volume comes from.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SourceArgs {
+    /// DICOM folder, DICOMDIR or file, NIfTI (.nii, .nii.gz, .hdr) or NRRD (.nrrd, .nhdr);
+    /// omit for the embedded phantom.
+    pub path: Option<PathBuf>,
+
+    /// Frame of a 4D NIfTI (0-based).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
+
+    /// DICOM series to open, by the id `medxr info` lists (default: the one with most slices).
+    #[arg(long, value_name = "UID")]
+    pub series: Option<String>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Load a volume repeatedly in this process and print the median time
+    /// (`load_seconds_median S`).
+    Load(BenchLoadArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchLoadArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// Number of timed loads.
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
 }

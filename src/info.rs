@@ -1,6 +1,6 @@
 //! `medxr info`: what a file holds and where it sits in the patient, as text or JSON.
 
-use medxr_volume::Volume;
+use medxr_volume::{Loaded, Volume};
 use serde_json::{Value, json};
 
 /// Voxel indices to report values at, parsed from "i,j,k".
@@ -27,7 +27,8 @@ fn probe_values(volume: &Volume, probes: &[[usize; 3]]) -> Result<Vec<Value>, St
 
 /// The geometry and statistics of `volume` as one JSON object (direction row-major, columns
 /// the i/j/k axes, as SimpleITK's GetDirection).
-pub fn to_json(volume: &Volume, probes: &[[usize; 3]]) -> Result<Value, String> {
+pub fn to_json(loaded: &Loaded, probes: &[[usize; 3]], show_phi: bool) -> Result<Value, String> {
+    let volume = &loaded.volume;
     let g = &volume.geometry;
     let d = g.direction;
     let direction: Vec<f64> = (0..3).flat_map(|r| (0..3).map(move |c| d.col(c)[r])).collect();
@@ -46,10 +47,25 @@ pub fn to_json(volume: &Volume, probes: &[[usize; 3]]) -> Result<Value, String> 
         "max": stats.max,
         "mean": stats.mean,
         "probes": probe_values(volume, probes)?,
+        "series": loaded.series.iter().map(|s| json!({
+            "id": s.id, "description": s.description, "modality": s.modality, "slices": s.slices,
+        })).collect::<Vec<_>>(),
+        "chosen_series": loaded.chosen_series,
+        "warnings": loaded.warnings,
+        "patient": patient_json(loaded, show_phi),
     }))
 }
 
-pub fn to_text(volume: &Volume, probes: &[[usize; 3]]) -> Result<String, String> {
+/// Patient identifiers only when asked for.
+fn patient_json(loaded: &Loaded, show_phi: bool) -> Value {
+    match (&loaded.patient, show_phi) {
+        (Some(p), true) => json!({ "name": p.name, "id": p.id, "birth_date": p.birth_date }),
+        _ => Value::Null,
+    }
+}
+
+pub fn to_text(loaded: &Loaded, probes: &[[usize; 3]], show_phi: bool) -> Result<String, String> {
+    let volume = &loaded.volume;
     let g = &volume.geometry;
     let stats = volume.stats();
     let unit = volume.modality.unit();
@@ -58,6 +74,16 @@ pub fn to_text(volume: &Volume, probes: &[[usize; 3]]) -> Result<String, String>
         out.push_str(&s);
         out.push('\n');
     };
+    if !loaded.series.is_empty() {
+        line(format!("{} series:", loaded.series.len()));
+        for s in &loaded.series {
+            let mark = if loaded.chosen_series.as_deref() == Some(s.id.as_str()) { "*" } else { " " };
+            line(format!("{mark} {}  {}  {} slices  {}", s.id, s.modality, s.slices, s.description));
+        }
+    }
+    if let (Some(p), true) = (&loaded.patient, show_phi) {
+        line(format!("patient       {} (ID {}, born {})", p.name, p.id, p.birth_date));
+    }
     line(volume.description.clone());
     line(format!("modality      {}", volume.modality.dicom_code()));
     line(format!("size          {} x {} x {} voxels ({})", g.size[0], g.size[1], g.size[2], volume.voxels.type_name()));

@@ -10,14 +10,16 @@ pub mod info;
 pub mod scene;
 pub mod ui;
 
-use medxr_volume::{LoadOptions, Volume, phantom};
-use std::path::Path;
-use std::sync::Arc;
+use cli::SourceArgs;
+use medxr_volume::{LoadOptions, Loaded, phantom};
 
-/// The volume to show: the embedded phantom when no path is given.
-pub fn open_volume(path: Option<&Path>, frame: usize) -> Result<Arc<Volume>, String> {
-    match path {
-        None => Ok(Arc::new(phantom::generate())),
-        Some(path) => medxr_volume::open(path, &LoadOptions { frame }).map(Arc::new).map_err(|e| e.to_string()),
+/// Load what `source` names: the embedded phantom when no path is given.
+pub fn load_source(source: &SourceArgs) -> Result<Loaded, String> {
+    match &source.path {
+        None => Ok(Loaded::generated(phantom::generate())),
+        Some(path) => {
+            let options = LoadOptions { frame: source.frame, series: source.series.clone() };
+            medxr_volume::load(path, &options).map_err(|e| e.to_string())
+        }
     }
 }

@@ -1,7 +1,17 @@
 use clap::Parser;
-use medxr::cli::{Cli, Command};
+use medxr::cli::{BenchCommand, Cli, Command};
 use medxr::headless::{RenderOptions, render_frame};
 use std::process::ExitCode;
+use std::sync::Arc;
+
+/// The volume a command works on, with load warnings reported on stderr.
+fn loaded_volume(source: &medxr::cli::SourceArgs) -> Result<medxr_volume::Volume, String> {
+    let loaded = medxr::load_source(source)?;
+    for warning in &loaded.warnings {
+        eprintln!("medxr: warning: {warning}");
+    }
+    Ok(loaded.volume)
+}
 
 fn main() -> ExitCode {
     // A crash is still one line on stderr, not a backtrace.
@@ -28,17 +38,37 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         Some(Command::Info(args)) => {
-            let volume = medxr::open_volume(args.path.as_deref(), args.frame)?;
             let probes = args.probe.iter().map(|p| medxr::info::parse_probe(p)).collect::<Result<Vec<_>, _>>()?;
+            let loaded = medxr::load_source(&args.source)?;
+            for warning in &loaded.warnings {
+                eprintln!("medxr: warning: {warning}");
+            }
             if args.json {
-                println!("{}", medxr::info::to_json(&volume, &probes)?);
+                println!("{}", medxr::info::to_json(&loaded, &probes, args.show_phi)?);
             } else {
-                print!("{}", medxr::info::to_text(&volume, &probes)?);
+                print!("{}", medxr::info::to_text(&loaded, &probes, args.show_phi)?);
             }
             Ok(())
         }
+        Some(Command::Bench(BenchCommand::Load(args))) => {
+            if args.runs == 0 {
+                return Err("--runs must be at least 1".into());
+            }
+            let mut seconds = Vec::with_capacity(args.runs);
+            for run in 0..args.runs {
+                let start = std::time::Instant::now();
+                let loaded = medxr::load_source(&args.source)?;
+                let s = start.elapsed().as_secs_f64();
+                let [nx, ny, nz] = loaded.volume.geometry.size;
+                println!("run {run}: {s:.4} s ({nx}x{ny}x{nz})");
+                seconds.push(s);
+            }
+            seconds.sort_by(f64::total_cmp);
+            println!("load_seconds_median {:.4}", seconds[seconds.len() / 2]);
+            Ok(())
+        }
         Some(Command::Render(args)) => {
-            let volume = medxr::open_volume(args.path.as_deref(), args.frame)?;
+            let volume = Arc::new(loaded_volume(&args.source)?);
             let options = RenderOptions {
                 width: args.width,
                 height: args.height,
@@ -52,7 +82,7 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         None => {
-            let volume = medxr::open_volume(cli.path.as_deref(), cli.frame)?;
+            let volume = Arc::new(loaded_volume(&cli.source)?);
             medxr::gpu::probe_adapter()?;
             match medxr::desktop::desktop_app(volume, cli.view, cli.projection).run() {
                 bevy::app::AppExit::Success => Ok(()),

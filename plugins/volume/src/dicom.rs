@@ -25,6 +25,8 @@ pub struct SliceRef {
     pub position: Option<DVec3>,
     pub rescale: Rescale,
     pub instance_number: i64,
+    /// Transfer syntax UID of the file holding the plane.
+    pub transfer_syntax: String,
 }
 
 /// A set of slices that stack into one volume.
@@ -41,10 +43,18 @@ pub struct Series {
     /// (between columns, between rows) in mm, i.e. spacing along i then j.
     pub pixel_spacing: Option<[f64; 2]>,
     pub slice_thickness: Option<f64>,
-    pub bits_allocated: u16,
+    pub layout: SampleLayout,
     pub slices: Vec<SliceRef>,
     /// Patient identifiers, kept out of every description unless asked for.
     pub patient: PatientIdentity,
+}
+
+/// How stored pixel values are laid out: BitsAllocated, BitsStored, PixelRepresentation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SampleLayout {
+    pub bits_allocated: u16,
+    pub bits_stored: u16,
+    pub signed: bool,
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -109,22 +119,26 @@ enum Extent {
     All,
 }
 
-/// Bytes read first when only the header is wanted: enough for nearly every header (private
-/// vendor blocks included); a longer header is read whole.
-const HEADER_PREFIX: u64 = 256 << 10;
+/// Bytes read first when only the header is wanted: most headers fit; longer ones (private
+/// vendor blocks) are read again with four times as much, and finally whole.
+const HEADER_PREFIX: u64 = 16 << 10;
 
 fn open(path: &Path, extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
     use std::io::Read;
     if extent == Extent::Header {
-        let mut prefix = Vec::new();
-        std::fs::File::open(path)
-            .and_then(|f| f.take(HEADER_PREFIX).read_to_end(&mut prefix))
-            .map_err(|e| format!("cannot read: {e}"))?;
-        if (prefix.len() as u64) < HEADER_PREFIX {
-            return parse(&prefix, extent);
-        }
-        if let Ok(obj) = parse(&prefix, extent) {
-            return Ok(obj);
+        let mut limit = HEADER_PREFIX;
+        while limit <= 1 << 20 {
+            let mut prefix = Vec::new();
+            std::fs::File::open(path)
+                .and_then(|f| f.take(limit).read_to_end(&mut prefix))
+                .map_err(|e| format!("cannot read: {e}"))?;
+            if (prefix.len() as u64) < limit {
+                return parse(&prefix, extent);
+            }
+            if let Ok(obj) = parse(&prefix, extent) {
+                return Ok(obj);
+            }
+            limit *= 4;
         }
     }
     let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
@@ -283,6 +297,16 @@ fn file_series(path: &Path) -> Result<Option<Series>, String> {
     let slice_thickness =
         functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| float(o, tags::SLICE_THICKNESS));
     let instance_number = int(&obj, tags::INSTANCE_NUMBER).unwrap_or(0);
+    let transfer_syntax = obj.meta().transfer_syntax().trim_end_matches('\0').to_string();
+    let bits_allocated = int(&obj, tags::BITS_ALLOCATED).unwrap_or(16) as u16;
+    if !matches!(bits_allocated, 8 | 16 | 32) {
+        return Err(format!("{bits_allocated} bits allocated per pixel is not supported (8, 16 and 32 are)"));
+    }
+    let layout = SampleLayout {
+        bits_allocated,
+        bits_stored: (int(&obj, tags::BITS_STORED).unwrap_or(bits_allocated as i64) as u16).clamp(1, bits_allocated),
+        signed: int(&obj, tags::PIXEL_REPRESENTATION) == Some(1),
+    };
     // RT dose grids place their frames by offsets along the normal from the first position, and
     // scale stored values to Gy.
     let frame_offsets = floats(&obj, tags::GRID_FRAME_OFFSET_VECTOR).filter(|v| v.len() == frames as usize);
@@ -304,7 +328,7 @@ fn file_series(path: &Path) -> Result<Option<Series>, String> {
                 None => functional(group(f), shared, &obj, tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE, rescale_of)
                     .unwrap_or(Rescale::IDENTITY),
             };
-            SliceRef { file: path.to_path_buf(), frame: f as u32, position, rescale, instance_number }
+            SliceRef { file: path.to_path_buf(), frame: f as u32, position, rescale, instance_number, transfer_syntax: transfer_syntax.clone() }
         })
         .collect();
     Ok(Some(Series {
@@ -316,7 +340,7 @@ fn file_series(path: &Path) -> Result<Option<Series>, String> {
         orientation,
         pixel_spacing,
         slice_thickness,
-        bits_allocated: int(&obj, tags::BITS_ALLOCATED).unwrap_or(16) as u16,
+        layout,
         slices,
         patient: PatientIdentity {
             name: text(&obj, tags::PATIENT_NAME).unwrap_or_default(),
@@ -415,6 +439,7 @@ fn group(parts: Vec<Series>) -> Vec<Series> {
             s.id.split('#').next() == Some(base.as_str())
                 && s.rows == part.rows
                 && s.columns == part.columns
+                && s.layout == part.layout
                 && same_orientation(&s.orientation, &part.orientation)
         }) {
             Some(s) => s.slices.extend(part.slices),
@@ -428,44 +453,131 @@ fn group(parts: Vec<Series>) -> Vec<Series> {
     series
 }
 
-/// Decoded stored values of one plane, widened to i64 (exact for every DICOM integer type).
-fn decode_planes(file: &Path, frames: &[u32], rows: usize, columns: usize) -> Result<Vec<Vec<i64>>, String> {
-    let obj = open(file, Extent::Pixels)?;
+/// A voxel type a DICOM stored value converts to exactly.
+trait Sample: Copy + Default + Send + Sync {
+    fn from_stored(v: i64) -> Self;
+}
+
+macro_rules! sample {
+    ($($t:ty),*) => {$(impl Sample for $t {
+        #[inline]
+        fn from_stored(v: i64) -> Self { v as $t }
+    })*};
+}
+sample!(u8, i8, u16, i16, u32, i32);
+
+/// Unpack one plane of little-endian samples into `out`: keep only the stored bits (the rest may
+/// hold overlays) and sign-extend them.
+fn unpack<T: Sample>(bytes: &[u8], layout: SampleLayout, out: &mut [T]) -> Result<(), String> {
+    let width = layout.bits_allocated as usize / 8;
+    if bytes.len() < out.len() * width {
+        return Err(format!("a frame has {} bytes of pixel data, expected {}", bytes.len(), out.len() * width));
+    }
+    let bits = layout.bits_stored as u32;
+    let mask = (1u64 << bits) - 1;
+    let sign = 1u64 << (bits - 1);
+    let convert = |raw: u64| {
+        let v = raw & mask;
+        T::from_stored(if layout.signed && v & sign != 0 { v as i64 - (1i64 << bits) } else { v as i64 })
+    };
+    match width {
+        1 => out.iter_mut().zip(bytes).for_each(|(o, &b)| *o = convert(b as u64)),
+        2 => out.iter_mut().zip(bytes.chunks_exact(2)).for_each(|(o, c)| *o = convert(u16::from_le_bytes([c[0], c[1]]) as u64)),
+        _ => out
+            .iter_mut()
+            .zip(bytes.chunks_exact(4))
+            .for_each(|(o, c)| *o = convert(u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as u64)),
+    }
+    Ok(())
+}
+
+const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
+const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
+
+/// The pixel bytes of an uncompressed little-endian file whose last element is its PixelData of
+/// exactly `length` bytes (the common layout), found without parsing the data set; the element
+/// header in front of them is checked.
+fn trailing_pixel_bytes<'a>(bytes: &'a [u8], transfer_syntax: &str, length: usize) -> Option<&'a [u8]> {
+    let padded = length + length % 2;
+    let start = bytes.len().checked_sub(padded)?;
+    let header = match transfer_syntax {
+        EXPLICIT_LE => bytes.get(start.checked_sub(12)?..start)?,
+        IMPLICIT_LE => bytes.get(start.checked_sub(8)?..start)?,
+        _ => return None,
+    };
+    let declared = u32::from_le_bytes(header[header.len() - 4..].try_into().ok()?) as usize;
+    let tag_ok = header[..4] == [0xe0, 0x7f, 0x10, 0x00];
+    let vr_ok = header.len() == 8 || matches!(header[4..8], [b'O', b'B' | b'W', 0, 0]);
+    (tag_ok && vr_ok && declared == padded).then(|| &bytes[start..start + length])
+}
+
+/// Decode frames `frames` of `file` into `planes` (one output plane per frame).
+fn decode_file<T: Sample>(
+    file: &Path,
+    transfer_syntax: &str,
+    frames: &[u32],
+    series: &Series,
+    planes: &mut [&mut [T]],
+) -> Result<(), String> {
+    let bytes = std::fs::read(file).map_err(|e| format!("cannot read: {e}"))?;
+    let plane = series.rows * series.columns;
+    let frame_bytes = plane * series.layout.bits_allocated as usize / 8;
+    if let [frame] = frames {
+        // The declared length must equal frames 0..=frame exactly, so this only fires when the
+        // frame wanted is the file's last (usually its only) one.
+        if let Some(pixels) = trailing_pixel_bytes(&bytes, transfer_syntax, frame_bytes * (*frame as usize + 1)) {
+            return unpack(&pixels[*frame as usize * frame_bytes..], series.layout, planes[0]);
+        }
+    }
+    let obj = parse(&bytes, Extent::Pixels)?;
     let pixels = obj.decode_pixel_data().map_err(|e| format!("cannot decode pixel data: {}", error_chain(&e)))?;
-    if pixels.rows() as usize != rows || pixels.columns() as usize != columns {
-        return Err(format!("image is {}x{} but its series is {columns}x{rows}", pixels.columns(), pixels.rows()));
+    if pixels.rows() as usize != series.rows || pixels.columns() as usize != series.columns {
+        return Err(format!(
+            "image is {}x{} but its series is {}x{}",
+            pixels.columns(),
+            pixels.rows(),
+            series.columns,
+            series.rows
+        ));
     }
     if pixels.samples_per_pixel() != 1 {
         return Err(format!("{} samples per pixel: only greyscale images form volumes", pixels.samples_per_pixel()));
     }
-    let bits_allocated = pixels.bits_allocated();
-    let bits_stored = pixels.bits_stored().clamp(1, bits_allocated);
-    let signed = pixels.pixel_representation() == dicom_pixeldata::PixelRepresentation::Signed;
-    frames
-        .iter()
-        .map(|&f| {
-            let bytes = pixels.frame_data(f).map_err(|e| format!("frame {f}: {e}"))?;
-            let raw: Vec<u64> = match bits_allocated {
-                8 => bytes.iter().map(|&b| b as u64).collect(),
-                16 => bytes.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]]) as u64).collect(),
-                32 => bytes.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as u64).collect(),
-                other => return Err(format!("{other} bits allocated per pixel is not supported")),
-            };
-            if raw.len() < rows * columns {
-                return Err(format!("frame {f} has {} pixels, expected {}", raw.len(), rows * columns));
-            }
-            // Keep only the stored bits (the rest may hold overlays) and sign-extend them.
-            let mask = if bits_stored >= 64 { u64::MAX } else { (1u64 << bits_stored) - 1 };
-            let sign = 1u64 << (bits_stored - 1);
-            Ok(raw[..rows * columns]
-                .iter()
-                .map(|&v| {
-                    let v = v & mask;
-                    if signed && v & sign != 0 { v as i64 - (1i64 << bits_stored) } else { v as i64 }
-                })
-                .collect())
+    if pixels.bits_allocated() != series.layout.bits_allocated {
+        return Err(format!("{} bits allocated, the header said {}", pixels.bits_allocated(), series.layout.bits_allocated));
+    }
+    for (&f, out) in frames.iter().zip(planes.iter_mut()) {
+        let data = pixels.frame_data(f).map_err(|e| format!("frame {f}: {e}"))?;
+        unpack(data, series.layout, out)?;
+    }
+    Ok(())
+}
+
+/// Decode every plane of `slices` (in stacking order) into one buffer, files in parallel.
+fn decode_series<T: Sample>(series: &Series, slices: &[SliceRef]) -> Result<Vec<T>, LoadError> {
+    let plane = series.rows * series.columns;
+    let mut out = vec![T::default(); plane * slices.len()];
+    // Group the planes by file, so each file is read and decoded once.
+    let mut by_file: Vec<(&SliceRef, Vec<(usize, u32)>)> = Vec::new();
+    for (k, s) in slices.iter().enumerate() {
+        match by_file.iter_mut().find(|(f, _)| f.file == s.file) {
+            Some((_, frames)) => frames.push((k, s.frame)),
+            None => by_file.push((s, vec![(k, s.frame)])),
+        }
+    }
+    let mut chunks: Vec<Option<&mut [T]>> = out.chunks_mut(plane).map(Some).collect();
+    let jobs: Vec<(&SliceRef, Vec<u32>, Vec<&mut [T]>)> = by_file
+        .into_iter()
+        .map(|(first, frames)| {
+            let numbers = frames.iter().map(|(_, f)| *f).collect();
+            let planes = frames.iter().map(|(k, _)| chunks[*k].take().expect("each plane once")).collect();
+            (first, numbers, planes)
         })
-        .collect()
+        .collect();
+    jobs.into_par_iter().try_for_each(|(first, frames, mut planes)| {
+        decode_file(&first.file, &first.transfer_syntax, &frames, series, &mut planes).map_err(|e| LoadError::new(&first.file, e))
+    })?;
+    Ok(out)
 }
 
 /// Outcome of stacking: the volume and what the user should know about it.
@@ -485,12 +597,13 @@ pub fn read_series(series: &Series) -> Result<Stacked, LoadError> {
         return Err(fail(format!("{columns}x{rows}x{slice_count} voxels exceed the {} GiB limit", MAX_VOLUME_BYTES >> 30)));
     }
     let iop = series.orientation.unwrap_or([1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+    // Cosines are decimal strings of limited precision: normalise them, as ITK/GDCM do.
     let (row_dir, col_dir) = (DVec3::new(iop[0], iop[1], iop[2]), DVec3::new(iop[3], iop[4], iop[5]));
     let normal = row_dir.cross(col_dir);
     if !(normal.length() > 0.5) {
         return Err(fail(format!("ImageOrientationPatient {iop:?} does not span a plane")));
     }
-    let normal = normal.normalize();
+    let (row_dir, col_dir, normal) = (row_dir.normalize(), col_dir.normalize(), normal.normalize());
     let mut warnings = Vec::new();
 
     // Order along the normal when every plane has a position; otherwise by instance and frame.
@@ -562,51 +675,24 @@ pub fn read_series(series: &Series) -> Result<Stacked, LoadError> {
     )
     .map_err(|e| fail(e.to_string()))?;
 
-    // Decode each file once, in parallel, keeping the frames this series uses.
-    let mut by_file: Vec<(PathBuf, Vec<(usize, u32)>)> = Vec::new();
-    for (k, s) in slices.iter().enumerate() {
-        match by_file.iter_mut().find(|(f, _)| *f == s.file) {
-            Some((_, frames)) => frames.push((k, s.frame)),
-            None => by_file.push((s.file.clone(), vec![(k, s.frame)])),
-        }
-    }
-    let decoded: Vec<Vec<(usize, Vec<i64>)>> = by_file
-        .par_iter()
-        .map(|(file, frames)| {
-            let numbers: Vec<u32> = frames.iter().map(|(_, f)| *f).collect();
-            let planes = decode_planes(file, &numbers, rows, columns).map_err(|e| LoadError::new(file, e))?;
-            Ok(frames.iter().map(|(k, _)| *k).zip(planes).collect())
-        })
-        .collect::<Result<_, LoadError>>()?;
-    let plane = rows * columns;
-    let mut stored = vec![0i64; plane * slice_count];
-    for (k, values) in decoded.into_iter().flatten() {
-        stored[k * plane..(k + 1) * plane].copy_from_slice(&values);
-    }
-
     // One rescale for the volume when the slices agree; physical values otherwise.
     let rescale = slices[0].rescale;
     let uniform_rescale = slices.iter().all(|s| s.rescale == rescale);
-    let (min, max) = stored.iter().fold((i64::MAX, i64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-    let voxels = if !uniform_rescale {
-        warnings.push("slices have different rescale slopes/intercepts; values stored as float32".into());
-        Voxels::F32(
-            stored
-                .iter()
-                .enumerate()
-                .map(|(n, &v)| slices[n / plane].rescale.apply(v as f64) as f32)
-                .collect(),
-        )
-    } else if min >= 0 && max <= u8::MAX as i64 && series.bits_allocated == 8 {
-        Voxels::U8(stored.iter().map(|&v| v as u8).collect())
-    } else if min >= i16::MIN as i64 && max <= i16::MAX as i64 {
-        Voxels::I16(stored.iter().map(|&v| v as i16).collect())
-    } else if min >= 0 && max <= u16::MAX as i64 {
-        Voxels::U16(stored.iter().map(|&v| v as u16).collect())
-    } else if min >= i32::MIN as i64 && max <= i32::MAX as i64 {
-        Voxels::I32(stored.iter().map(|&v| v as i32).collect())
+    let layout = series.layout;
+    let voxels = match (layout.bits_allocated, layout.signed) {
+        (8, false) => Voxels::U8(decode_series(series, &slices)?),
+        (8, true) => Voxels::I8(decode_series(series, &slices)?),
+        (16, false) => Voxels::U16(decode_series(series, &slices)?),
+        (16, true) => Voxels::I16(decode_series(series, &slices)?),
+        (_, false) => Voxels::U32(decode_series(series, &slices)?),
+        (_, true) => Voxels::I32(decode_series(series, &slices)?),
+    };
+    let voxels = if uniform_rescale {
+        voxels
     } else {
-        Voxels::F64(stored.iter().map(|&v| v as f64).collect())
+        warnings.push("slices have different rescale slopes/intercepts; values stored as float32".into());
+        let plane = rows * columns;
+        Voxels::F32((0..voxels.len()).map(|n| slices[n / plane].rescale.apply(voxels.stored(n)) as f32).collect())
     };
     let modality = match series.modality.as_str() {
         "CT" => Modality::Ct,

@@ -34,13 +34,21 @@ pub struct SeriesSummary {
 /// A loaded volume with what was found beside it.
 pub struct Loaded {
     pub volume: Volume,
-    pub format: Format,
+    /// `None` for a volume made in memory (the phantom).
+    pub format: Option<Format>,
     /// Every series in a DICOM source; empty for other formats.
     pub series: Vec<SeriesSummary>,
     /// The id of the series read, for DICOM.
     pub chosen_series: Option<String>,
     pub warnings: Vec<String>,
     pub patient: Option<dicom::PatientIdentity>,
+}
+
+impl Loaded {
+    /// A volume that did not come from a file.
+    pub fn generated(volume: Volume) -> Self {
+        Self { volume, format: None, series: Vec::new(), chosen_series: None, warnings: Vec::new(), patient: None }
+    }
 }
 
 /// Identify the format from the first bytes (gzip is looked through for NIfTI) or the name.
@@ -78,7 +86,7 @@ pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
 /// Load one volume from `path`, with the series list and warnings.
 pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
     let format = detect_format(path)?;
-    let plain = |volume| Loaded { volume, format, series: Vec::new(), chosen_series: None, warnings: Vec::new(), patient: None };
+    let plain = |volume| Loaded { format: Some(format), ..Loaded::generated(volume) };
     match format {
         Format::Nrrd => crate::nrrd::read(path).map(plain),
         Format::Nifti => crate::nifti::read(path, options.frame).map(plain),
@@ -94,7 +102,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
             let stacked = dicom::read_series(chosen)?;
             Ok(Loaded {
                 volume: stacked.volume,
-                format,
+                format: Some(format),
                 series: all
                     .iter()
                     .map(|s| SeriesSummary {
