@@ -29,6 +29,8 @@ pub struct Cli {
 pub enum Command {
     /// Print a volume's geometry (LPS, as SimpleITK reports it) and value statistics.
     Info(InfoArgs),
+    /// Convert a volume to NRRD (.nrrd, gzip) or NIfTI-1 (.nii, .nii.gz), keeping geometry and values.
+    Convert(ConvertArgs),
     /// Measure how fast medxr does things, for comparison with its peers.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -111,4 +113,32 @@ pub struct BenchLoadArgs {
     /// Number of timed loads.
     #[arg(long, default_value_t = 5)]
     pub runs: usize,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ConvertArgs {
+    /// Volume to read: DICOM folder, DICOMDIR or file, NIfTI or NRRD.
+    pub input: PathBuf,
+
+    /// File to write: .nrrd, .nii or .nii.gz (never one of the input files).
+    pub out: PathBuf,
+
+    /// Frame of a 4D NIfTI (0-based).
+    #[arg(long, default_value_t = 0)]
+    pub frame: usize,
+
+    /// DICOM series to convert (default: the one with most slices).
+    #[arg(long, value_name = "UID")]
+    pub series: Option<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_subcommand_is_well_formed() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+    }
 }

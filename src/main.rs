@@ -50,6 +50,27 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             Ok(())
         }
+        Some(Command::Convert(args)) => {
+            let name = args.out.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+            if let Ok(out) = args.out.canonicalize() {
+                if args.input.canonicalize().is_ok_and(|i| out == i || out.starts_with(&i)) {
+                    return Err(format!("{}: refusing to overwrite the input", args.out.display()));
+                }
+            }
+            let source = medxr::cli::SourceArgs { path: Some(args.input.clone()), frame: args.frame, series: args.series.clone() };
+            let volume = loaded_volume(&source)?;
+            if name.ends_with(".nrrd") {
+                medxr_volume::write::write_nrrd(&volume, &args.out, true)?;
+            } else if name.ends_with(".nii.gz") {
+                medxr_volume::write::write_nifti(&volume, &args.out, true)?;
+            } else if name.ends_with(".nii") {
+                medxr_volume::write::write_nifti(&volume, &args.out, false)?;
+            } else {
+                return Err(format!("{}: the output must end in .nrrd, .nii or .nii.gz", args.out.display()));
+            }
+            println!("wrote {}", args.out.display());
+            Ok(())
+        }
         Some(Command::Bench(BenchCommand::Load(args))) => {
             if args.runs == 0 {
                 return Err("--runs must be at least 1".into());

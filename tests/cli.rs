@@ -111,3 +111,49 @@ fn info_json_on_a_real_ct_matches_simpleitk() {
     assert_eq!(info["probes"][0]["value"], -843.0);
     assert!((info["mean"].as_f64().unwrap() - -577.9148241678873).abs() < 1e-3);
 }
+
+#[test]
+fn convert_round_trips_geometry_and_values_through_nifti_and_nrrd() {
+    let dir = std::env::temp_dir().join(format!("medxr-convert-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A small oblique int16 NRRD in RAS space with awkward decimals.
+    let input = dir.join("in.nrrd");
+    std::fs::write(
+        &input,
+        "NRRD0004\ntype: short\ndimension: 3\nspace: right-anterior-superior\nsizes: 3 2 2\n\
+         space directions: (0,0.5703125,0) (0.7,0,0) (0,0,-2.5)\nendian: little\nencoding: ascii\n\
+         space origin: (-146.25,325.5,-777.5)\n\n-1024 0 7 300 -5 12 1000 2 3 -4 5 3071\n",
+    )
+    .unwrap();
+    let probes = ["--probe", "2,1,1", "--probe", "0,1,0"];
+    let query = |path: &std::path::Path| {
+        let mut args = vec!["info", path.to_str().unwrap(), "--json"];
+        args.extend(probes);
+        info_json(&args)
+    };
+    let original = query(&input);
+    assert_eq!(original["probes"][0]["value"], 3071.0);
+    let nifti = dir.join("out.nii.gz");
+    let nrrd = dir.join("back.nrrd");
+    for (from, to) in [(&input, &nifti), (&nifti, &nrrd)] {
+        let output = medxr(&["convert", from.to_str().unwrap(), to.to_str().unwrap()]);
+        assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+        let back = query(to);
+        for key in ["size", "min", "max", "mean", "probes"] {
+            assert_eq!(back[key], original[key], "{}: {key}", to.display());
+        }
+        for key in ["spacing", "origin", "direction"] {
+            let (a, b) = (back[key].as_array().unwrap(), original[key].as_array().unwrap());
+            for (x, y) in a.iter().zip(b) {
+                assert!((x.as_f64().unwrap() - y.as_f64().unwrap()).abs() < 1e-4, "{}: {key} {x} vs {y}", to.display());
+            }
+        }
+    }
+    // Converting a file onto itself is refused; the input stays as it was.
+    let before = std::fs::read(&input).unwrap();
+    let output = medxr(&["convert", input.to_str().unwrap(), input.to_str().unwrap()]);
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("refusing to overwrite the input"));
+    assert_eq!(std::fs::read(&input).unwrap(), before);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

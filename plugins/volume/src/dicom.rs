@@ -307,6 +307,7 @@ fn file_series(path: &Path) -> Result<Option<Series>, String> {
         bits_stored: (int(&obj, tags::BITS_STORED).unwrap_or(bits_allocated as i64) as u16).clamp(1, bits_allocated),
         signed: int(&obj, tags::PIXEL_REPRESENTATION) == Some(1),
     };
+    check_declared_size(path, rows as u64 * columns as u64 * frames as u64 * (bits_allocated / 8) as u64, &transfer_syntax)?;
     // RT dose grids place their frames by offsets along the normal from the first position, and
     // scale stored values to Gy.
     let frame_offsets = floats(&obj, tags::GRID_FRAME_OFFSET_VECTOR).filter(|v| v.len() == frames as usize);
@@ -451,6 +452,25 @@ fn group(parts: Vec<Series>) -> Vec<Series> {
         }
     }
     series
+}
+
+/// How much larger than its file a compressed image may decode to. Real lossless codecs reach
+/// 10-50x on medical images; run-length coding of a blank image can reach ~100x.
+const MAX_COMPRESSION_RATIO: u64 = 1024;
+
+/// Refuse, before anything is allocated, a header that declares more pixel data than the file
+/// can hold (uncompressed) or plausibly encode (compressed).
+fn check_declared_size(path: &Path, declared: u64, transfer_syntax: &str) -> Result<(), String> {
+    let file_bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    let native = matches!(transfer_syntax, IMPLICIT_LE | EXPLICIT_LE | "1.2.840.10008.1.2.2");
+    let limit = if native { file_bytes } else { file_bytes.saturating_mul(MAX_COMPRESSION_RATIO) };
+    if declared > MAX_VOLUME_BYTES || declared > limit {
+        return Err(format!(
+            "the header declares {declared} bytes of pixel data but the file has {file_bytes} bytes{}",
+            if native { "" } else { " of compressed data" }
+        ));
+    }
+    Ok(())
 }
 
 /// A voxel type a DICOM stored value converts to exactly.

@@ -10,6 +10,7 @@ pub mod nrrd;
 pub mod phantom;
 pub mod scalar;
 pub mod volume;
+pub mod write;
 
 #[cfg(feature = "plugin")]
 pub mod plugin;

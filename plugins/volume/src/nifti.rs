@@ -304,10 +304,20 @@ fn is_gzip(bytes: &[u8]) -> bool {
 
 /// Read frame `frame` (0-based) of a NIfTI file. Input files are opened read-only.
 pub fn read(path: &Path, frame: usize) -> Result<Volume, LoadError> {
+    let file = std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
+    decode(file, path, frame)
+}
+
+/// Decode frame `frame` of NIfTI `file` bytes read from `path` (a `.hdr`'s image file is looked
+/// for beside it).
+pub fn decode(file: Vec<u8>, path: &Path, frame: usize) -> Result<Volume, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let file = std::fs::read(path).map_err(|e| fail(format!("cannot read: {e}")))?;
-    let header_bytes = if is_gzip(&file) { inflate(&file, 540 + 8).map_err(fail)? } else { file.clone() };
-    let header = parse_header(&header_bytes).map_err(fail)?;
+    let header = if is_gzip(&file) {
+        parse_header(&inflate(&file, 540 + 8).map_err(&fail)?)
+    } else {
+        parse_header(&file)
+    }
+    .map_err(&fail)?;
     let scalar = scalar_type(header.datatype).map_err(fail)?;
     let geometry = geometry(&header).map_err(fail)?;
     let frames = frame_count(&header);

@@ -227,9 +227,14 @@ fn geometry(header: &NrrdHeader) -> Result<Geometry, String> {
 
 /// Read a NRRD file. Input files are opened read-only.
 pub fn read(path: &Path) -> Result<Volume, LoadError> {
+    let bytes = std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
+    decode(&bytes, path)
+}
+
+/// Decode NRRD `bytes` read from `path` (a detached data file is looked for beside `path`).
+pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read: {e}")))?;
-    let (header, data_start) = parse_header(&bytes).map_err(fail)?;
+    let (header, data_start) = parse_header(bytes).map_err(fail)?;
     let scalar = header.scalar.expect("checked by parse_header");
     let geometry = geometry(&header).map_err(fail)?;
     let expected = payload_bytes(&header.sizes, scalar).map_err(fail)?;

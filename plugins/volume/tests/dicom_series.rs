@@ -266,3 +266,20 @@ fn rt_dose_grid_is_placed_by_its_frame_offsets_in_gray() {
     assert!((v.stats().max - 1.254).abs() < 1e-9);
     assert!((v.value(5, 4, 3) - 1.026).abs() < 1e-9);
 }
+
+#[test]
+fn absurd_declared_sizes_are_refused_before_allocating() {
+    let dir = temp_dir("absurd");
+    let path = dir.join("huge.dcm");
+    write_slice(&path, &Slice { series: "8.8", position: DVec3::ZERO, orientation: AXIAL, instance: 1, base: 0 });
+    let mut bytes = std::fs::read(&path).unwrap();
+    // Rows 2 -> 60000 and Columns 3 -> 60000: 7.2 GB declared, 12 bytes present.
+    for (element, old) in [(0x10u8, 2u16), (0x11, 3)] {
+        let pattern = [0x28, 0x00, element, 0x00, b'U', b'S', 2, 0, old as u8, 0];
+        let at = bytes.windows(pattern.len()).position(|w| w == pattern).unwrap();
+        bytes[at + 8..at + 10].copy_from_slice(&60000u16.to_le_bytes());
+    }
+    std::fs::write(&path, &bytes).unwrap();
+    let e = open(&path, &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("the header declares 7200000000 bytes of pixel data but the file has"), "{e}");
+}

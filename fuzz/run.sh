@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Fuzz each reader for SECONDS (default 600) with cargo-fuzz (nightly toolchain), seeding from
+# ../shared/data when present. Crashes land in fuzz/artifacts/TARGET; keep each as a regression
+# test in plugins/volume/tests/fuzz_regressions.rs.
+set -euo pipefail
+cd "$(dirname "$0")"
+seconds="${1:-600}"
+data=../../shared/data
+seed() {
+    mkdir -p "corpus/$1"
+    shift
+    for f in "$@"; do [ -f "$f" ] && cp -n "$f" "corpus/$target/" || true; done
+}
+for target in nrrd nifti dicom_series; do
+    case $target in
+        nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
+        nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
+        dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/malformed/*.dcm ;;
+    esac
+    cargo +nightly fuzz run "$target" "corpus/$target" -- \
+        -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -print_final_stats=1
+done
