@@ -1,25 +1,75 @@
-//! The windowed app: the shared scene plus mouse/keyboard navigation and the egui panel.
+//! The windowed app: the shared scene plus mouse/keyboard navigation, the egui panel, and volumes
+//! loaded in the background while the app keeps running.
 
 use crate::camera::{ProjectionKind, StandardView, keyboard_views, mouse_orbit};
-use crate::scene::{ScenePlugin, SceneSetup};
+use crate::cli::SourceArgs;
+use crate::scene::{ScenePlugin, SceneSetup, Shown, ShownVolume};
 use crate::ui::{FrameTime, measure_frame_time, side_panel};
 use bevy::prelude::*;
+use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use bevy::window::WindowResolution;
 use bevy_egui::input::{egui_wants_any_keyboard_input, egui_wants_any_pointer_input};
 use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
 use medxr_slicing::plugin::SlicingPlugin;
-use medxr_volume::Volume;
+use medxr_volume::load::Progress;
 use medxr_volume::plugin::VolumePlugin;
+use medxr_volume::{Loaded, phantom};
 use std::sync::Arc;
 
-pub fn desktop_app(volume: Arc<Volume>, view: StandardView, projection: ProjectionKind) -> App {
-    let title = format!("medxr — {}", volume.description);
+/// A load running off the main thread, and how the last one ended.
+#[derive(Resource, Default)]
+pub struct Loading {
+    task: Option<Task<Result<Loaded, String>>>,
+    pub progress: Arc<Progress>,
+    /// What is being loaded, for the panel.
+    pub label: String,
+    /// Why the last load failed; the app keeps showing what it had.
+    pub error: Option<String>,
+    /// The source of the volume on show (a series choice reloads it).
+    pub source: Option<SourceArgs>,
+}
+
+impl Loading {
+    pub fn is_running(&self) -> bool {
+        self.task.is_some()
+    }
+
+    /// Start loading `source` in the background.
+    pub fn start(&mut self, source: SourceArgs) {
+        let progress = Arc::new(Progress::default());
+        self.progress = progress.clone();
+        self.label = source.path.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "phantom".into());
+        self.error = None;
+        self.source = Some(source.clone());
+        self.task = Some(AsyncComputeTaskPool::get().spawn(async move { crate::load_source(&source, Some(progress)) }));
+    }
+}
+
+fn finish_loading(mut loading: ResMut<Loading>, mut shown: ResMut<ShownVolume>) {
+    let Some(task) = loading.task.as_mut() else { return };
+    let Some(result) = check_ready(task) else { return };
+    loading.task = None;
+    match result {
+        Ok(loaded) => {
+            for warning in &loaded.warnings {
+                warn!("{warning}");
+            }
+            shown.0 = Some(Shown::from_loaded(loaded));
+        }
+        Err(message) => {
+            error!("{message}");
+            loading.error = Some(message);
+        }
+    }
+}
+
+pub fn desktop_app(source: SourceArgs, view: StandardView, projection: ProjectionKind) -> App {
     let mut app = App::new();
     app.add_plugins(
         DefaultPlugins
             .set(WindowPlugin {
                 primary_window: Some(Window {
-                    title,
+                    title: "medxr".into(),
                     resolution: WindowResolution::new(1600, 1000),
                     ..default()
                 }),
@@ -28,17 +78,25 @@ pub fn desktop_app(volume: Arc<Volume>, view: StandardView, projection: Projecti
             .set(crate::gpu::render_plugin(false)),
     )
     .add_plugins(EguiPlugin::default())
-    .insert_resource(SceneSetup { volume, view, projection, target: None })
+    .insert_resource(SceneSetup { view, projection, target: None })
     .add_plugins((VolumePlugin, SlicingPlugin, ScenePlugin))
     .init_resource::<FrameTime>()
+    .init_resource::<Loading>()
     .add_systems(
         Update,
         (
             measure_frame_time,
+            finish_loading,
             mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
             keyboard_views.run_if(not(egui_wants_any_keyboard_input)),
         ),
     )
     .add_systems(EguiPrimaryContextPass, side_panel);
+    if source.path.is_none() {
+        // The phantom takes a fraction of a second: show it from the first frame.
+        app.insert_resource(ShownVolume(Some(Shown::from_loaded(Loaded::generated(phantom::generate())))));
+    } else {
+        app.world_mut().resource_mut::<Loading>().start(source);
+    }
     app
 }

@@ -2,7 +2,7 @@
 //! with a screenshot.
 
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
-use crate::scene::{ScenePlugin, SceneSetup};
+use crate::scene::{ScenePlugin, SceneSetup, Shown, ShownVolume};
 use bevy::app::PluginsState;
 use bevy::log::LogPlugin;
 use bevy::prelude::*;
@@ -113,13 +113,14 @@ pub fn render_frame(volume: Arc<Volume>, options: &RenderOptions) -> Result<Rend
     let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
 
     let settled = SettledFrames::default();
-    app.insert_resource(SceneSetup {
-        volume,
-        view: options.view,
-        projection: options.projection,
-        target: Some(target.clone()),
-    })
-    .add_plugins((VolumePlugin, SlicingPlugin, ScenePlugin));
+    app.insert_resource(SceneSetup { view: options.view, projection: options.projection, target: Some(target.clone()) })
+        .add_plugins((VolumePlugin, SlicingPlugin, ScenePlugin))
+        .insert_resource(ShownVolume(Some(Shown {
+            volume,
+            series: Vec::new(),
+            chosen_series: None,
+            warnings: Vec::new(),
+        })));
     app.sub_app_mut(RenderApp)
         .insert_resource(settled.clone())
         .add_systems(Render, count_settled_frames.after(RenderSystems::Render));

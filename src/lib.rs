@@ -11,15 +11,50 @@ pub mod scene;
 pub mod ui;
 
 use cli::SourceArgs;
+use medxr_volume::load::Progress;
 use medxr_volume::{LoadOptions, Loaded, phantom};
+use std::sync::Arc;
 
-/// Load what `source` names: the embedded phantom when no path is given.
-pub fn load_source(source: &SourceArgs) -> Result<Loaded, String> {
+/// Load what `source` names: the embedded phantom when no path is given. `progress`, when
+/// given, counts the files read.
+pub fn load_source(source: &SourceArgs, progress: Option<Arc<Progress>>) -> Result<Loaded, String> {
     match &source.path {
         None => Ok(Loaded::generated(phantom::generate())),
         Some(path) => {
-            let options = LoadOptions { frame: source.frame, series: source.series.clone() };
+            let options = LoadOptions { frame: source.frame, series: source.series.clone(), progress };
             medxr_volume::load(path, &options).map_err(|e| e.to_string())
         }
     }
+}
+
+/// Load with a progress bar on stderr when it is a terminal.
+pub fn load_source_reporting(source: &SourceArgs) -> Result<Loaded, String> {
+    use std::io::{IsTerminal, Write};
+    if !std::io::stderr().is_terminal() || source.path.is_none() {
+        return load_source(source, None);
+    }
+    let progress = Arc::new(Progress::default());
+    let finished = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reporter = {
+        let (progress, finished) = (progress.clone(), finished.clone());
+        std::thread::spawn(move || {
+            while !finished.load(std::sync::atomic::Ordering::Relaxed) {
+                let (done, total) = progress.get();
+                if total > 1 {
+                    let width = 30;
+                    let filled = done * width / total;
+                    eprint!("\rloading [{}{}] {done}/{total} files", "#".repeat(filled), " ".repeat(width - filled));
+                    let _ = std::io::stderr().flush();
+                }
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+        })
+    };
+    let result = load_source(source, Some(progress.clone()));
+    finished.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = reporter.join();
+    if progress.get().1 > 1 {
+        eprintln!();
+    }
+    result
 }

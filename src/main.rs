@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 /// The volume a command works on, with load warnings reported on stderr.
 fn loaded_volume(source: &medxr::cli::SourceArgs) -> Result<medxr_volume::Volume, String> {
-    let loaded = medxr::load_source(source)?;
+    let loaded = medxr::load_source_reporting(source)?;
     for warning in &loaded.warnings {
         eprintln!("medxr: warning: {warning}");
     }
@@ -39,7 +39,7 @@ fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         Some(Command::Info(args)) => {
             let probes = args.probe.iter().map(|p| medxr::info::parse_probe(p)).collect::<Result<Vec<_>, _>>()?;
-            let loaded = medxr::load_source(&args.source)?;
+            let loaded = medxr::load_source_reporting(&args.source)?;
             for warning in &loaded.warnings {
                 eprintln!("medxr: warning: {warning}");
             }
@@ -78,7 +78,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let mut seconds = Vec::with_capacity(args.runs);
             for run in 0..args.runs {
                 let start = std::time::Instant::now();
-                let loaded = medxr::load_source(&args.source)?;
+                let loaded = medxr::load_source(&args.source, None)?;
                 let s = start.elapsed().as_secs_f64();
                 let [nx, ny, nz] = loaded.volume.geometry.size;
                 println!("run {run}: {s:.4} s ({nx}x{ny}x{nz})");
@@ -103,9 +103,8 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         None => {
-            let volume = Arc::new(loaded_volume(&cli.source)?);
             medxr::gpu::probe_adapter()?;
-            match medxr::desktop::desktop_app(volume, cli.view, cli.projection).run() {
+            match medxr::desktop::desktop_app(cli.source, cli.view, cli.projection).run() {
                 bevy::app::AppExit::Success => Ok(()),
                 bevy::app::AppExit::Error(code) => Err(format!("the viewer stopped with error code {code}")),
             }

@@ -1,7 +1,8 @@
 //! The desktop side panel: what is loaded, the view, the slices, window/level and frame time.
 
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
-use crate::scene::SceneSetup;
+use crate::desktop::Loading;
+use crate::scene::ShownVolume;
 use bevy::camera::Viewport;
 use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
@@ -23,7 +24,8 @@ pub fn measure_frame_time(time: Res<Time>, mut frame: ResMut<FrameTime>) {
 #[allow(clippy::too_many_arguments)]
 pub fn side_panel(
     mut contexts: EguiContexts,
-    setup: Res<SceneSetup>,
+    shown: Res<ShownVolume>,
+    mut loading: ResMut<Loading>,
     frame: Res<FrameTime>,
     mut window_level: ResMut<SliceWindow>,
     mut cameras: Query<(&mut OrbitCamera, &mut Camera)>,
@@ -36,14 +38,26 @@ pub fn side_panel(
         "medxr-root".into(),
         egui::UiBuilder::new().layer_id(egui::LayerId::background()).max_rect(ctx.viewport_rect()),
     );
-    let volume = &setup.volume;
-    let geometry = &volume.geometry;
     let panel_width = egui::Panel::left("medxr-panel")
         .resizable(true)
         .default_size(300.0)
         .show(&mut root, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| {
                 ui.heading("medxr");
+                if loading.is_running() {
+                    let (done, total) = loading.progress.get();
+                    ui.label(format!("Loading {} …", loading.label));
+                    let fraction = if total > 0 { done as f32 / total as f32 } else { 0.0 };
+                    ui.add(egui::ProgressBar::new(fraction).text(format!("{done}/{total} files")));
+                }
+                if let Some(error) = &loading.error {
+                    ui.colored_label(egui::Color32::from_rgb(240, 110, 100), format!("Could not load: {error}"));
+                }
+                let Some(shown) = &shown.0 else {
+                    return;
+                };
+                let volume = &shown.volume;
+                let geometry = &volume.geometry;
                 ui.label(&volume.description);
                 let [nx, ny, nz] = geometry.size;
                 ui.label(format!("{} · {nx} x {ny} x {nz} voxels ({})", volume.modality.dicom_code(), volume.voxels.type_name()));
@@ -51,7 +65,24 @@ pub fn side_panel(
                 ui.label(format!("spacing {:.3} x {:.3} x {:.3} mm", s.x, s.y, s.z));
                 let o = geometry.origin;
                 ui.label(format!("origin (LPS) {:.1}, {:.1}, {:.1} mm", o.x, o.y, o.z));
-
+                for warning in &shown.warnings {
+                    ui.colored_label(egui::Color32::from_rgb(230, 190, 90), warning);
+                }
+                if shown.series.len() > 1 {
+                    ui.separator();
+                    ui.strong(format!("{} series", shown.series.len()));
+                    let mut choice = None;
+                    for series in &shown.series {
+                        let current = shown.chosen_series.as_deref() == Some(series.id.as_str());
+                        let label = format!("{} · {} slices · {}", series.modality, series.slices, series.description);
+                        if ui.selectable_label(current, label).on_hover_text(&series.id).clicked() && !current {
+                            choice = Some(series.id.clone());
+                        }
+                    }
+                    if let (Some(id), Some(source), false) = (choice, loading.source.clone(), loading.is_running()) {
+                        loading.start(crate::cli::SourceArgs { series: Some(id), ..source });
+                    }
+                }
                 ui.separator();
                 ui.strong("View");
                 for (mut orbit, _) in &mut cameras {

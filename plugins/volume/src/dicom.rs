@@ -574,7 +574,11 @@ fn decode_file<T: Sample>(
 }
 
 /// Decode every plane of `slices` (in stacking order) into one buffer, files in parallel.
-fn decode_series<T: Sample>(series: &Series, slices: &[SliceRef]) -> Result<Vec<T>, LoadError> {
+fn decode_series<T: Sample>(
+    series: &Series,
+    slices: &[SliceRef],
+    progress: Option<&crate::load::Progress>,
+) -> Result<Vec<T>, LoadError> {
     let plane = series.rows * series.columns;
     let mut out = vec![T::default(); plane * slices.len()];
     // Group the planes by file, so each file is read and decoded once.
@@ -594,8 +598,15 @@ fn decode_series<T: Sample>(series: &Series, slices: &[SliceRef]) -> Result<Vec<
             (first, numbers, planes)
         })
         .collect();
+    if let Some(p) = progress {
+        p.total.store(jobs.len(), std::sync::atomic::Ordering::Relaxed);
+    }
     jobs.into_par_iter().try_for_each(|(first, frames, mut planes)| {
-        decode_file(&first.file, &first.transfer_syntax, &frames, series, &mut planes).map_err(|e| LoadError::new(&first.file, e))
+        decode_file(&first.file, &first.transfer_syntax, &frames, series, &mut planes).map_err(|e| LoadError::new(&first.file, e))?;
+        if let Some(p) = progress {
+            p.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        Ok::<(), LoadError>(())
     })?;
     Ok(out)
 }
@@ -606,8 +617,8 @@ pub struct Stacked {
     pub warnings: Vec<String>,
 }
 
-/// Decode and stack a series.
-pub fn read_series(series: &Series) -> Result<Stacked, LoadError> {
+/// Decode and stack a series, counting decoded files in `progress`.
+pub fn read_series(series: &Series, progress: Option<&crate::load::Progress>) -> Result<Stacked, LoadError> {
     let first_file = series.slices.first().map(|s| s.file.clone()).unwrap_or_default();
     let fail = |problem: String| LoadError::new(&first_file, problem);
     let (rows, columns) = (series.rows, series.columns);
@@ -700,12 +711,12 @@ pub fn read_series(series: &Series) -> Result<Stacked, LoadError> {
     let uniform_rescale = slices.iter().all(|s| s.rescale == rescale);
     let layout = series.layout;
     let voxels = match (layout.bits_allocated, layout.signed) {
-        (8, false) => Voxels::U8(decode_series(series, &slices)?),
-        (8, true) => Voxels::I8(decode_series(series, &slices)?),
-        (16, false) => Voxels::U16(decode_series(series, &slices)?),
-        (16, true) => Voxels::I16(decode_series(series, &slices)?),
-        (_, false) => Voxels::U32(decode_series(series, &slices)?),
-        (_, true) => Voxels::I32(decode_series(series, &slices)?),
+        (8, false) => Voxels::U8(decode_series(series, &slices, progress)?),
+        (8, true) => Voxels::I8(decode_series(series, &slices, progress)?),
+        (16, false) => Voxels::U16(decode_series(series, &slices, progress)?),
+        (16, true) => Voxels::I16(decode_series(series, &slices, progress)?),
+        (_, false) => Voxels::U32(decode_series(series, &slices, progress)?),
+        (_, true) => Voxels::I32(decode_series(series, &slices, progress)?),
     };
     let voxels = if uniform_rescale {
         voxels

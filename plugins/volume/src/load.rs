@@ -5,14 +5,32 @@ use crate::error::LoadError;
 use crate::volume::Volume;
 use std::io::Read;
 use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// What to pick from a source that holds more than one volume.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default)]
 pub struct LoadOptions {
     /// 0-based frame of a 4D NIfTI.
     pub frame: usize,
     /// DICOM series to read (its id as listed); default: the series with the most slices.
     pub series: Option<String>,
+    /// Counts the files read, for progress bars.
+    pub progress: Option<Arc<Progress>>,
+}
+
+/// Files done out of files to read; updated from the loader's threads.
+#[derive(Debug, Default)]
+pub struct Progress {
+    pub done: AtomicUsize,
+    pub total: AtomicUsize,
+}
+
+impl Progress {
+    /// (done, total) as last published.
+    pub fn get(&self) -> (usize, usize) {
+        (self.done.load(Ordering::Relaxed), self.total.load(Ordering::Relaxed))
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -86,7 +104,15 @@ pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
 /// Load one volume from `path`, with the series list and warnings.
 pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
     let format = detect_format(path)?;
-    let plain = |volume| Loaded { format: Some(format), ..Loaded::generated(volume) };
+    let plain = |volume| {
+        if let Some(p) = &options.progress {
+            p.done.store(1, Ordering::Relaxed);
+        }
+        Loaded { format: Some(format), ..Loaded::generated(volume) }
+    };
+    if let Some(p) = &options.progress {
+        p.total.store(1, Ordering::Relaxed);
+    }
     match format {
         Format::Nrrd => crate::nrrd::read(path).map(plain),
         Format::Nifti => crate::nifti::read(path, options.frame).map(plain),
@@ -99,7 +125,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
                 })?,
                 None => all.iter().max_by_key(|s| s.slices.len()).expect("scan returns at least one series"),
             };
-            let stacked = dicom::read_series(chosen)?;
+            let stacked = dicom::read_series(chosen, options.progress.as_deref())?;
             Ok(Loaded {
                 volume: stacked.volume,
                 format: Some(format),

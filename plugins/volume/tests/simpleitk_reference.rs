@@ -33,7 +33,7 @@ fn check(shared: &Path, key: &str, expected: &Value) -> Result<Vec<String>, Stri
     let path = shared.join(source);
     let dims = expected["dimension"].as_u64().expect("dimension") as usize;
     let frames = if dims == 4 { expected["size"][3].as_u64().expect("size") as usize } else { 1 };
-    let load = |frame| open(&path, &LoadOptions { frame, series: series.clone() }).map_err(|e| e.to_string());
+    let load = |frame| open(&path, &LoadOptions { frame, series: series.clone(), ..Default::default() }).map_err(|e| e.to_string());
     let volume = load(0)?;
     let mut problems = Vec::new();
     let g = &volume.geometry;
@@ -129,7 +129,7 @@ fn nifti2_matches_nibabel() {
         return;
     };
     let path = shared.join("data/nifti/example_nifti2.nii.gz");
-    let v = open(&path, &LoadOptions { frame: 0, series: None }).unwrap();
+    let v = open(&path, &LoadOptions { frame: 0, ..Default::default() }).unwrap();
     let g = &v.geometry;
     assert_eq!(g.size, [32, 20, 12]);
     assert!((g.spacing - DVec3::new(2.0, 2.0, 2.2)).abs().max_element() < 1e-3, "{}", g.spacing);
@@ -145,7 +145,7 @@ fn nifti2_matches_nibabel() {
     assert!((s.mean - 450.7484375).abs() < 1e-9);
     assert_eq!((v.value(1, 2, 3), v.value(31, 19, 11)), (367.0, 484.0));
     assert!(v.description.starts_with("NIfTI-2"));
-    assert!(open(&path, &LoadOptions { frame: 1, series: None }).is_ok());
-    let e = open(&path, &LoadOptions { frame: 2, series: None }).unwrap_err();
+    assert!(open(&path, &LoadOptions { frame: 1, ..Default::default() }).is_ok());
+    let e = open(&path, &LoadOptions { frame: 2, ..Default::default() }).unwrap_err();
     assert!(e.to_string().ends_with("frame 2 requested but the file has 2"), "{e}");
 }
