@@ -100,3 +100,39 @@ pub fn to_text(loaded: &Loaded, probes: &[[usize; 3]], show_phi: bool) -> Result
     }
     Ok(out)
 }
+
+/// A DICOM-RT plan or structure set described as JSON, or `None` when `path` is neither.
+pub fn rt_json(path: &std::path::Path) -> Option<Value> {
+    use medxr_volume::rt::{read_plan, read_structure_set};
+    if let Ok(plan) = read_plan(path) {
+        let beams: Vec<Value> = plan
+            .beams
+            .iter()
+            .map(|b| {
+                let cps: Vec<Value> = b
+                    .control_points
+                    .iter()
+                    .map(|cp| {
+                        json!({
+                            "index": cp.index, "gantry_angle": cp.gantry_angle, "collimator_angle": cp.collimator_angle,
+                            "couch_angle": cp.couch_angle, "isocenter": cp.isocenter.map(|v| v.to_array()),
+                            "jaws_x": cp.jaws_x, "jaws_y": cp.jaws_y, "mlc_leaf_positions": cp.mlc.as_ref().map(Vec::len),
+                            "source_to_surface_distance": cp.source_to_surface_distance,
+                        })
+                    })
+                    .collect();
+                json!({ "number": b.number, "name": b.name, "radiation_type": b.radiation_type,
+                        "source_axis_distance": b.source_axis_distance, "control_points": cps })
+            })
+            .collect();
+        return Some(json!({ "rt_plan": { "label": plan.label, "beams": beams } }));
+    }
+    let set = read_structure_set(path).ok()?;
+    let rois: Vec<Value> = set
+        .rois
+        .iter()
+        .map(|r| json!({ "number": r.number, "name": r.name, "color": r.color, "contours": r.contours.len(),
+                         "points": r.contours.iter().map(|c| c.points.len()).sum::<usize>() }))
+        .collect();
+    Some(json!({ "rt_structure_set": { "label": set.label, "rois": rois } }))
+}

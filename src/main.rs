@@ -14,6 +14,12 @@ fn loaded_volume(source: &medxr::cli::SourceArgs) -> Result<medxr_volume::Volume
 }
 
 fn main() -> ExitCode {
+    // `medxr info ... | head` should end quietly, as command-line tools do, not panic on EPIPE.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     // A crash is still one line on stderr, not a backtrace.
     std::panic::set_hook(Box::new(|info| {
         let message = info
@@ -39,7 +45,16 @@ fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         Some(Command::Info(args)) => {
             let probes = args.probe.iter().map(|p| medxr::info::parse_probe(p)).collect::<Result<Vec<_>, _>>()?;
-            let loaded = medxr::load_source_reporting(&args.source)?;
+            let loaded = match medxr::load_source_reporting(&args.source) {
+                Ok(loaded) => loaded,
+                Err(e) => {
+                    // Not an image: it may be an RT plan or structure set.
+                    let rt = args.source.path.as_deref().filter(|p| p.is_file()).and_then(medxr::info::rt_json);
+                    let Some(rt) = rt else { return Err(e) };
+                    println!("{}", if args.json { rt.to_string() } else { serde_json::to_string_pretty(&rt).unwrap_or_default() });
+                    return Ok(());
+                }
+            };
             for warning in &loaded.warnings {
                 eprintln!("medxr: warning: {warning}");
             }

@@ -64,20 +64,20 @@ pub struct PatientIdentity {
     pub birth_date: String,
 }
 
-fn text(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<String> {
+pub(crate) fn text(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<String> {
     let s = obj.element_opt(tag).ok()??.to_str().ok()?.trim().to_string();
     (!s.is_empty()).then_some(s)
 }
 
-fn floats(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<Vec<f64>> {
+pub(crate) fn floats(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<Vec<f64>> {
     obj.element_opt(tag).ok()??.to_multi_float64().ok()
 }
 
-fn float(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<f64> {
+pub(crate) fn float(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<f64> {
     obj.element_opt(tag).ok()??.to_float64().ok()
 }
 
-fn int(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<i64> {
+pub(crate) fn int(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<i64> {
     obj.element_opt(tag).ok()??.to_int::<i64>().ok()
 }
 
@@ -110,7 +110,7 @@ fn rescale_of(obj: &InMemDicomObject) -> Option<Rescale> {
 
 /// How much of a DICOM object to parse.
 #[derive(Clone, Copy, PartialEq, Eq)]
-enum Extent {
+pub(crate) enum Extent {
     /// Everything before the pixel data.
     Header,
     /// Up to and including the pixel data.
@@ -123,7 +123,7 @@ enum Extent {
 /// vendor blocks) are read again with four times as much, and finally whole.
 const HEADER_PREFIX: u64 = 16 << 10;
 
-fn open(path: &Path, extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
+pub(crate) fn open(path: &Path, extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
     use std::io::Read;
     if extent == Extent::Header {
         let mut limit = HEADER_PREFIX;

@@ -8,6 +8,7 @@ pub mod load;
 pub mod nifti;
 pub mod nrrd;
 pub mod phantom;
+pub mod rt;
 pub mod scalar;
 pub mod volume;
 pub mod write;

@@ -283,3 +283,64 @@ fn absurd_declared_sizes_are_refused_before_allocating() {
     let e = open(&path, &LoadOptions::default()).unwrap_err();
     assert!(e.to_string().contains("the header declares 7200000000 bytes of pixel data but the file has"), "{e}");
 }
+
+#[test]
+fn rt_structure_set_rois_contours_and_rasterised_masks() {
+    use medxr_volume::rt::{ContourKind, rasterize, read_structure_set};
+    let Some(path) = shared("rt/rtstruct.dcm") else { return };
+    // pydicom: ROIs 1 patient [220,160,120], 2 and 3 isocentre points [255,64,255]; the first
+    // patient contour is CLOSED_PLANAR with 5 points starting at (-200, 150, -200).
+    let set = read_structure_set(&path).unwrap();
+    let names: Vec<_> = set.rois.iter().map(|r| (r.number, r.name.as_str(), r.color)).collect();
+    assert_eq!(names, [(1, "patient", [220, 160, 120]), (2, "Isocenter 1", [255, 64, 255]), (3, "Isocenter 2", [255, 64, 255])]);
+    let patient = &set.rois[0];
+    assert_eq!(patient.contours[0].kind, ContourKind::ClosedPlanar);
+    assert_eq!(patient.contours[0].points.len(), 5);
+    assert_eq!(patient.contours[0].points[0], DVec3::new(-200.0, 150.0, -200.0));
+    assert_eq!(set.rois[1].contours[0].kind, ContourKind::Point);
+    // On a 2 mm grid through z = -200, the mask area of the first contour matches its polygon area.
+    let grid = medxr_volume::Geometry::axis_aligned([221, 221, 3], DVec3::new(2.0, 2.0, 10.0), DVec3::new(-220.0, -220.0, -210.0)).unwrap();
+    let mask = rasterize(&medxr_volume::rt::Roi { contours: vec![patient.contours[0].clone()], ..patient.clone() }, &grid).unwrap();
+    let pts = &patient.contours[0].points;
+    let area: f64 = (0..pts.len()).map(|i| {
+        let (a, b) = (pts[i], pts[(i + 1) % pts.len()]);
+        a.x * b.y - b.x * a.y
+    }).sum::<f64>().abs() / 2.0;
+    let counted = mask.iter().map(|&v| v as f64).sum::<f64>() * 4.0;
+    assert!((counted - area).abs() / area < 0.02, "mask {counted} mm2 vs polygon {area} mm2");
+    // The catphan series' structure set holds three isocentre points.
+    let Some(catphan) = shared("dicom-cbct-catphan/RS.1.2.246.352.61.4.4629243971856054928.10351809266615445418.dcm") else { return };
+    let set = read_structure_set(&catphan).unwrap();
+    assert_eq!(set.rois.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(), ["AcqIsocenter", "InitLaserIso", "InitMatchIso"]);
+    assert_eq!(set.rois[0].contours[0].points[0], DVec3::new(-124.99174157614, -125.0, -1.9044783442367));
+}
+
+#[test]
+fn rt_plans_give_beams_with_control_points_carried_forward() {
+    use medxr_volume::rt::read_plan;
+    let Some(path) = shared("rt/rtplan.dcm") else { return };
+    // pydicom: one PHOTON beam "Field 1", SAD 1000; control point 0 at gantry/collimator/couch 0,
+    // isocentre (235.711172833292, 244.135437110782, -724.97815409918), SSD 898.429664831309,
+    // jaws X and Y at -100/100; control point 1 sets nothing new.
+    let plan = read_plan(&path).unwrap();
+    assert_eq!(plan.beams.len(), 1);
+    let beam = &plan.beams[0];
+    assert_eq!((beam.number, beam.name.as_str(), beam.radiation_type.as_str()), (1, "Field 1", "PHOTON"));
+    assert_eq!(beam.source_axis_distance, Some(1000.0));
+    let (cp0, cp1) = (&beam.control_points[0], &beam.control_points[1]);
+    assert_eq!(cp0.isocenter, Some(DVec3::new(235.711172833292, 244.135437110782, -724.97815409918)));
+    assert_eq!(cp0.source_to_surface_distance, Some(898.429664831309));
+    assert_eq!((cp0.jaws_x, cp0.jaws_y), (Some([-100.0, 100.0]), Some([-100.0, 100.0])));
+    assert_eq!((cp1.isocenter, cp1.jaws_x, cp1.gantry_angle), (cp0.isocenter, cp0.jaws_x, 0.0));
+    // A plan stored as a bare data set (no preamble, no meta): ten MLC fields 2x2 to 40x40 cm.
+    let Some(path) = shared("rt/06MV_plan.dcm") else { return };
+    let plan = read_plan(&path).unwrap();
+    let names: Vec<_> = plan.beams.iter().map(|b| b.name.as_str()).collect();
+    assert_eq!(names, ["02x02", "03x03", "04x04", "05x05", "07x07", "10x10", "15x15", "20x20", "30x30", "40x40"]);
+    let cp = &plan.beams[5].control_points[0];
+    assert_eq!(cp.mlc.as_ref().map(Vec::len), Some(160));
+    assert_eq!((cp.isocenter, cp.source_to_surface_distance), (Some(DVec3::new(0.0, -200.0, 0.0)), Some(900.0)));
+    let Some(truncated) = shared("malformed/rtplan_truncated.dcm") else { return };
+    let e = read_plan(&truncated).unwrap_err();
+    assert!(e.to_string().contains("rtplan_truncated.dcm"), "{e}");
+}

@@ -1,0 +1,261 @@
+//! DICOM-RT objects: structure sets (named, coloured ROIs of planar contours in LPS, rasterised
+//! onto a volume grid) and plans (beams with their control points), for the radiotherapy plugin.
+
+use crate::dicom::{Extent, float, floats, int, open, text};
+use crate::error::LoadError;
+use crate::geometry::Geometry;
+use dicom_dictionary_std::tags;
+use dicom_object::mem::InMemDicomObject;
+use glam::{DVec2, DVec3};
+use std::path::Path;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ContourKind {
+    ClosedPlanar,
+    OpenPlanar,
+    Point,
+    Other,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Contour {
+    pub kind: ContourKind,
+    /// LPS millimetres.
+    pub points: Vec<DVec3>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Roi {
+    pub number: i64,
+    pub name: String,
+    pub color: [u8; 3],
+    pub contours: Vec<Contour>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct StructureSet {
+    pub label: String,
+    pub rois: Vec<Roi>,
+}
+
+fn items(obj: &InMemDicomObject, tag: dicom_object::Tag) -> &[InMemDicomObject] {
+    obj.element_opt(tag).ok().flatten().and_then(|e| e.items()).unwrap_or(&[])
+}
+
+fn sop_class(obj: &dicom_object::DefaultDicomObject) -> String {
+    text(obj, tags::SOP_CLASS_UID).unwrap_or_else(|| obj.meta().media_storage_sop_class_uid().trim_end_matches('\0').to_string())
+}
+
+const RT_STRUCTURE_SET: &str = "1.2.840.10008.5.1.4.1.1.481.3";
+const RT_PLAN: &str = "1.2.840.10008.5.1.4.1.1.481.5";
+
+/// Read an RTSTRUCT file.
+pub fn read_structure_set(path: &Path) -> Result<StructureSet, LoadError> {
+    let fail = |problem: String| LoadError::new(path, problem);
+    let obj = open(path, Extent::All).map_err(fail)?;
+    if sop_class(&obj) != RT_STRUCTURE_SET {
+        return Err(fail("not an RT structure set".into()));
+    }
+    let mut rois: Vec<Roi> = items(&obj, tags::STRUCTURE_SET_ROI_SEQUENCE)
+        .iter()
+        .map(|item| Roi {
+            number: int(item, tags::ROI_NUMBER).unwrap_or(-1),
+            name: text(item, tags::ROI_NAME).unwrap_or_default(),
+            color: [128, 128, 128],
+            contours: Vec::new(),
+        })
+        .collect();
+    for item in items(&obj, tags::ROI_CONTOUR_SEQUENCE) {
+        let number = int(item, tags::REFERENCED_ROI_NUMBER).unwrap_or(-1);
+        let Some(roi) = rois.iter_mut().find(|r| r.number == number) else {
+            return Err(fail(format!("contours reference ROI {number}, which the structure set does not define")));
+        };
+        if let Some(c) = item.element_opt(tags::ROI_DISPLAY_COLOR).ok().flatten().and_then(|e| e.to_multi_int::<i64>().ok()) {
+            if c.len() == 3 {
+                roi.color = [c[0], c[1], c[2]].map(|v| v.clamp(0, 255) as u8);
+            }
+        }
+        for contour in items(item, tags::CONTOUR_SEQUENCE) {
+            let data = floats(contour, tags::CONTOUR_DATA).unwrap_or_default();
+            if data.len() % 3 != 0 {
+                return Err(fail(format!("ROI {:?} has contour data of {} numbers, not x/y/z triples", roi.name, data.len())));
+            }
+            let kind = match text(contour, tags::CONTOUR_GEOMETRIC_TYPE).as_deref() {
+                Some("CLOSED_PLANAR") => ContourKind::ClosedPlanar,
+                Some("OPEN_PLANAR" | "OPEN_NONPLANAR") => ContourKind::OpenPlanar,
+                Some("POINT") => ContourKind::Point,
+                _ => ContourKind::Other,
+            };
+            roi.contours.push(Contour { kind, points: data.chunks_exact(3).map(|p| DVec3::new(p[0], p[1], p[2])).collect() });
+        }
+    }
+    Ok(StructureSet { label: text(&obj, tags::STRUCTURE_SET_LABEL).unwrap_or_default(), rois })
+}
+
+/// Even-odd test of a point against a polygon (in any 2D frame).
+fn inside(polygon: &[DVec2], p: DVec2) -> bool {
+    let mut inside = false;
+    let mut j = polygon.len() - 1;
+    for i in 0..polygon.len() {
+        let (a, b) = (polygon[i], polygon[j]);
+        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+/// Rasterise an ROI's closed planar contours onto `geometry`: a voxel is inside when its centre
+/// is inside an odd number of the contours on its slice (so inner contours cut holes). Contours
+/// must lie in the grid's slice planes (within a quarter of the slice spacing).
+pub fn rasterize(roi: &Roi, geometry: &Geometry) -> Result<Vec<u8>, String> {
+    let [nx, ny, nz] = geometry.size;
+    let mut mask = vec![0u8; geometry.voxel_count()];
+    for contour in roi.contours.iter().filter(|c| c.kind == ContourKind::ClosedPlanar && c.points.len() >= 3) {
+        let index: Vec<DVec3> = contour.points.iter().map(|&p| geometry.lps_to_index(p)).collect();
+        let k = index[0].z.round();
+        if index.iter().any(|p| (p.z - k).abs() > 0.25) {
+            return Err(format!("a contour of {:?} does not lie in a slice of the volume grid", roi.name));
+        }
+        if k < 0.0 || k >= nz as f64 {
+            continue;
+        }
+        let polygon: Vec<DVec2> = index.iter().map(|p| p.truncate()).collect();
+        let (lo, hi) = polygon.iter().fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        let (i0, i1) = (lo.x.ceil().max(0.0) as usize, (hi.x.floor().min(nx as f64 - 1.0)).max(-1.0));
+        let (j0, j1) = (lo.y.ceil().max(0.0) as usize, (hi.y.floor().min(ny as f64 - 1.0)).max(-1.0));
+        if i1 < 0.0 || j1 < 0.0 {
+            continue;
+        }
+        for j in j0..=j1 as usize {
+            for i in i0..=i1 as usize {
+                if inside(&polygon, DVec2::new(i as f64, j as f64)) {
+                    mask[geometry.linear_index(i, j, k as usize)] ^= 1;
+                }
+            }
+        }
+    }
+    Ok(mask)
+}
+
+/// One field shape and pose of a beam.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControlPoint {
+    pub index: i64,
+    /// IEC 61217 angles in degrees.
+    pub gantry_angle: f64,
+    pub collimator_angle: f64,
+    pub couch_angle: f64,
+    /// LPS millimetres.
+    pub isocenter: Option<DVec3>,
+    /// Jaw positions (mm at the isocentre plane): X1, X2 and Y1, Y2.
+    pub jaws_x: Option<[f64; 2]>,
+    pub jaws_y: Option<[f64; 2]>,
+    /// MLC leaf pairs: all bank-A positions, then all bank-B positions (as DICOM stores them).
+    pub mlc: Option<Vec<f64>>,
+    pub source_to_surface_distance: Option<f64>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Beam {
+    pub number: i64,
+    pub name: String,
+    pub radiation_type: String,
+    /// Source to isocentre (mm).
+    pub source_axis_distance: Option<f64>,
+    pub control_points: Vec<ControlPoint>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    pub label: String,
+    pub beams: Vec<Beam>,
+}
+
+/// Read an RTPLAN file. Control points carry forward what earlier ones set, as the standard says.
+pub fn read_plan(path: &Path) -> Result<Plan, LoadError> {
+    let fail = |problem: String| LoadError::new(path, problem);
+    let obj = open(path, Extent::All).map_err(fail)?;
+    if sop_class(&obj) != RT_PLAN {
+        return Err(fail("not an RT plan".into()));
+    }
+    let beams = items(&obj, tags::BEAM_SEQUENCE)
+        .iter()
+        .map(|beam| {
+            let mut previous: Option<ControlPoint> = None;
+            let control_points = items(beam, tags::CONTROL_POINT_SEQUENCE)
+                .iter()
+                .map(|cp| {
+                    let prev = previous.as_ref();
+                    let angle = |tag, old: Option<f64>| float(cp, tag).or(old).unwrap_or(0.0);
+                    let mut jaws_x = prev.and_then(|p| p.jaws_x);
+                    let mut jaws_y = prev.and_then(|p| p.jaws_y);
+                    let mut mlc = prev.and_then(|p| p.mlc.clone());
+                    for device in items(cp, tags::BEAM_LIMITING_DEVICE_POSITION_SEQUENCE) {
+                        let positions = floats(device, tags::LEAF_JAW_POSITIONS).unwrap_or_default();
+                        match (text(device, tags::RT_BEAM_LIMITING_DEVICE_TYPE).as_deref(), positions.as_slice()) {
+                            (Some("X" | "ASYMX"), [a, b]) => jaws_x = Some([*a, *b]),
+                            (Some("Y" | "ASYMY"), [a, b]) => jaws_y = Some([*a, *b]),
+                            (Some("MLCX" | "MLCY"), _) => mlc = Some(positions),
+                            _ => {}
+                        }
+                    }
+                    let point = ControlPoint {
+                        index: int(cp, tags::CONTROL_POINT_INDEX).unwrap_or(0),
+                        gantry_angle: angle(tags::GANTRY_ANGLE, prev.map(|p| p.gantry_angle)),
+                        collimator_angle: angle(tags::BEAM_LIMITING_DEVICE_ANGLE, prev.map(|p| p.collimator_angle)),
+                        couch_angle: angle(tags::PATIENT_SUPPORT_ANGLE, prev.map(|p| p.couch_angle)),
+                        isocenter: floats(cp, tags::ISOCENTER_POSITION)
+                            .filter(|v| v.len() == 3)
+                            .map(|v| DVec3::new(v[0], v[1], v[2]))
+                            .or(prev.and_then(|p| p.isocenter)),
+                        jaws_x,
+                        jaws_y,
+                        mlc,
+                        source_to_surface_distance: float(cp, tags::SOURCE_TO_SURFACE_DISTANCE),
+                    };
+                    previous = Some(point.clone());
+                    point
+                })
+                .collect();
+            Beam {
+                number: int(beam, tags::BEAM_NUMBER).unwrap_or(-1),
+                name: text(beam, tags::BEAM_NAME).unwrap_or_default(),
+                radiation_type: text(beam, tags::RADIATION_TYPE).unwrap_or_default(),
+                source_axis_distance: float(beam, tags::SOURCE_AXIS_DISTANCE),
+                control_points,
+            }
+        })
+        .collect();
+    Ok(Plan { label: text(&obj, tags::RT_PLAN_LABEL).unwrap_or_default(), beams })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rasterising_a_square_with_a_hole_fills_the_ring_only() {
+        let g = Geometry::axis_aligned([10, 10, 3], DVec3::ONE, DVec3::new(0.0, 0.0, -1.0)).unwrap();
+        let square = |lo: f64, hi: f64| Contour {
+            kind: ContourKind::ClosedPlanar,
+            points: [(lo, lo), (hi, lo), (hi, hi), (lo, hi)].iter().map(|&(x, y)| DVec3::new(x, y, 0.0)).collect(),
+        };
+        let roi = Roi { number: 1, name: "ring".into(), color: [255, 0, 0], contours: vec![square(0.5, 8.5), square(2.5, 6.5)] };
+        let mask = rasterize(&roi, &g).unwrap();
+        // Slice k = 1 is z = 0. Voxel centres 1..=8 are inside the outer square, 3..=6 in the hole.
+        let at = |i, j, k| mask[g.linear_index(i, j, k)];
+        assert_eq!(at(1, 1, 1), 1);
+        assert_eq!(at(8, 4, 1), 1);
+        assert_eq!(at(4, 4, 1), 0, "the hole");
+        assert_eq!(at(0, 0, 1), 0);
+        assert_eq!(at(4, 1, 0), 0, "other slices untouched");
+        assert_eq!(mask.iter().map(|&v| v as usize).sum::<usize>(), 64 - 16);
+        let tilted = Roi {
+            contours: vec![Contour { kind: ContourKind::ClosedPlanar, points: vec![DVec3::new(0.0, 0.0, 0.0), DVec3::new(5.0, 0.0, 1.0), DVec3::new(0.0, 5.0, 0.0)] }],
+            ..roi
+        };
+        assert!(rasterize(&tilted, &g).unwrap_err().contains("does not lie in a slice"));
+    }
+}
