@@ -159,6 +159,51 @@ fn apply_line(header: &mut NrrdHeader, line: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// One segment of a 3D Slicer segmentation (`.seg.nrrd`), from the header's `SegmentN_*` keys.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Segment {
+    pub id: String,
+    pub name: String,
+    /// sRGB components in [0, 1].
+    pub color: [f32; 3],
+    /// Voxel value marking the segment in its layer.
+    pub label_value: i64,
+    pub layer: usize,
+}
+
+/// The segments a Slicer segmentation header declares, in order; empty for other NRRDs.
+pub fn segments(header: &NrrdHeader) -> Result<Vec<Segment>, String> {
+    let value = |n: usize, key: &str| {
+        let wanted = format!("Segment{n}_{key}");
+        header.key_values.iter().find(|(k, _)| *k == wanted).map(|(_, v)| v.trim().to_string())
+    };
+    let mut out = Vec::new();
+    for n in 0.. {
+        let Some(name) = value(n, "Name") else { break };
+        let color = value(n, "Color").unwrap_or_else(|| "0.5 0.5 0.5".into());
+        let rgb: Vec<f32> = color.split_whitespace().filter_map(|c| c.parse().ok()).collect();
+        let [r, g, b] = rgb[..] else {
+            return Err(format!("Segment{n}_Color {color:?} is not three numbers"));
+        };
+        let label_value = value(n, "LabelValue").map_or(Ok(1), |v| v.parse()).map_err(|_| format!("Segment{n}_LabelValue is not an integer"))?;
+        let layer = value(n, "Layer").map_or(Ok(0), |v| v.parse()).map_err(|_| format!("Segment{n}_Layer is not an integer"))?;
+        out.push(Segment { id: value(n, "ID").unwrap_or_else(|| format!("Segment_{n}")), name, color: [r, g, b], label_value, layer });
+    }
+    Ok(out)
+}
+
+/// Read a Slicer `.seg.nrrd` stored as one label map (the layout Slicer writes when segments do
+/// not overlap): the label volume and its segment table.
+pub fn read_segmentation(path: &Path) -> Result<(Volume, Vec<Segment>), LoadError> {
+    let bytes = std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
+    let (header, _) = parse_header(&bytes).map_err(|e| LoadError::new(path, e))?;
+    let table = segments(&header).map_err(|e| LoadError::new(path, e))?;
+    if let Some(s) = table.iter().find(|s| s.layer > 0) {
+        return Err(LoadError::new(path, format!("segment {:?} is in layer {}: overlapping (multi-layer) segmentations are not supported yet", s.name, s.layer)));
+    }
+    Ok((decode(&bytes, path)?, table))
+}
+
 /// Sign flips taking the header's space to LPS (ITK reads RAS and LAS by flipping axes).
 fn to_lps_flip(space: Option<&str>) -> Result<DVec3, String> {
     Ok(match space {
@@ -389,6 +434,21 @@ mod tests {
         let e = read(&missing).unwrap_err();
         assert_eq!(e.path, dir.join("gone.raw"));
         assert!(e.to_string().contains("cannot read the data file named by"), "{e}");
+    }
+
+    #[test]
+    fn slicer_segmentation_header_gives_the_segment_table() {
+        let head = "type: uchar\ndimension: 3\nsizes: 2 1 1\nencoding: raw\n\
+                    Segment0_ID:=Segment_1\nSegment0_Name:=lung left\nSegment0_Color:=0.5 0.25 1\nSegment0_LabelValue:=1\nSegment0_Layer:=0\n\
+                    Segment1_ID:=tumour\nSegment1_Name:=tumour\nSegment1_Color:=1 0 0\nSegment1_LabelValue:=2\nSegment1_Layer:=0";
+        let p = write_temp("s.seg.nrrd", &attached(head, &[1, 2]));
+        let (volume, table) = read_segmentation(&p).unwrap();
+        assert_eq!(volume.value(1, 0, 0), 2.0);
+        assert_eq!(table.len(), 2);
+        assert_eq!(table[0], Segment { id: "Segment_1".into(), name: "lung left".into(), color: [0.5, 0.25, 1.0], label_value: 1, layer: 0 });
+        assert_eq!((table[1].name.as_str(), table[1].label_value), ("tumour", 2));
+        let layered = write_temp("l.seg.nrrd", &attached(&head.replace("Segment1_Layer:=0", "Segment1_Layer:=1"), &[1, 2]));
+        assert!(read_segmentation(&layered).unwrap_err().to_string().contains("in layer 1"));
     }
 
     #[test]
