@@ -34,6 +34,7 @@ pub struct SliceRender {
     pub image: SliceImage,
     texture: Handle<Image>,
     material: Handle<StandardMaterial>,
+    inverted: bool,
 }
 
 /// Outline colours as 3D Slicer uses them, so its users recognise the planes.
@@ -75,11 +76,11 @@ fn spawn_standard_slices(
     }
 }
 
-fn slice_texture(image: &SliceImage, window: WindowLevel) -> Image {
+fn slice_texture(image: &SliceImage, window: WindowLevel, inverted: bool) -> Image {
     Image::new(
         Extent3d { width: image.width as u32, height: image.height as u32, depth_or_array_layers: 1 },
         TextureDimension::D2,
-        to_rgba8(image, window),
+        to_rgba8(image, window, inverted),
         // sRGB storage: the grey byte written is the grey byte displayed on an sRGB target.
         TextureFormat::Rgba8UnormSrgb,
         RenderAssetUsages::default(),
@@ -117,7 +118,7 @@ fn update_slices(
         let pixel_mm = volume.geometry.spacing.min_element();
         let image = reslice(volume, &plane, pixel_mm);
         let mesh = meshes.add(slice_mesh(&image.plane));
-        let texture = images.add(slice_texture(&image, window.0));
+        let texture = images.add(slice_texture(&image, window.0, volume.inverted_display));
         let material = match render {
             Some(render) => {
                 if let Some(mut m) = materials.get_mut(&render.material) {
@@ -138,7 +139,7 @@ fn update_slices(
         commands.entity(entity).insert((
             Mesh3d(mesh),
             MeshMaterial3d(material.clone()),
-            SliceRender { image, texture, material },
+            SliceRender { image, texture, material, inverted: volume.inverted_display },
         ));
     }
 }
@@ -154,7 +155,7 @@ fn apply_window(
     }
     for render in &renders {
         if let Some(mut texture) = images.get_mut(&render.texture) {
-            texture.data = Some(to_rgba8(&render.image, window.0));
+            texture.data = Some(to_rgba8(&render.image, window.0, render.inverted));
         }
     }
 }

@@ -166,8 +166,9 @@ pub fn default_window(volume: &Volume) -> WindowLevel {
     WindowLevel { width, level: (lo + hi) * 0.5 }
 }
 
-/// RGBA8 pixels of a slice under a window: grey, opaque inside the volume and transparent outside.
-pub fn to_rgba8(image: &SliceImage, window: WindowLevel) -> Vec<u8> {
+/// RGBA8 pixels of a slice under a window: grey, opaque inside the volume and transparent outside;
+/// `inverted` flips the grey scale (MONOCHROME1 images).
+pub fn to_rgba8(image: &SliceImage, window: WindowLevel, inverted: bool) -> Vec<u8> {
     image
         .values
         .iter()
@@ -175,7 +176,8 @@ pub fn to_rgba8(image: &SliceImage, window: WindowLevel) -> Vec<u8> {
             if v.is_nan() {
                 [0, 0, 0, 0]
             } else {
-                let g = (window.grey(v as f64) * 255.0).round() as u8;
+                let grey = window.grey(v as f64);
+                let g = ((if inverted { 1.0 - grey } else { grey }) * 255.0).round() as u8;
                 [g, g, g, 255]
             }
         })
@@ -278,7 +280,8 @@ mod tests {
         let vol = phantom::generate();
         let plane = SlicePlane::standard(&vol.geometry, Orientation::Coronal, phantom::anatomy::TUMOUR_CENTER.y);
         let img = reslice(&vol, &plane, 1.25);
-        let rgba = to_rgba8(&img, w);
+        let rgba = to_rgba8(&img, w, false);
+        assert_eq!(to_rgba8(&img, w, true)[0], 255 - rgba[0], "MONOCHROME1 flips the grey");
         let grey_at = |p: DVec3| {
             let local = p - img.plane.corners()[0];
             let (c, r) = ((local.dot(img.plane.u) / img.pixel_mm) as usize, (local.dot(img.plane.v) / img.pixel_mm) as usize);

@@ -44,6 +44,8 @@ pub struct Series {
     pub pixel_spacing: Option<[f64; 2]>,
     pub slice_thickness: Option<f64>,
     pub layout: SampleLayout,
+    /// PhotometricInterpretation is MONOCHROME1 (low values display white).
+    pub monochrome1: bool,
     pub slices: Vec<SliceRef>,
     /// Patient identifiers, kept out of every description unless asked for.
     pub patient: PatientIdentity,
@@ -342,6 +344,7 @@ fn file_series(path: &Path) -> Result<Option<Series>, String> {
         pixel_spacing,
         slice_thickness,
         layout,
+        monochrome1: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).as_deref() == Some("MONOCHROME1"),
         slices,
         patient: PatientIdentity {
             name: text(&obj, tags::PATIENT_NAME).unwrap_or_default(),
@@ -736,6 +739,7 @@ pub fn read_series(series: &Series, progress: Option<&crate::load::Progress>) ->
         if series.description.is_empty() { String::new() } else { format!(", {}", series.description) }
     );
     let rescale = if uniform_rescale { rescale } else { Rescale::IDENTITY };
-    let volume = Volume::new(geometry, voxels, rescale, modality, description).map_err(|e| fail(e.to_string()))?;
+    let mut volume = Volume::new(geometry, voxels, rescale, modality, description).map_err(|e| fail(e.to_string()))?;
+    volume.inverted_display = series.monochrome1;
     Ok(Stacked { volume, warnings })
 }

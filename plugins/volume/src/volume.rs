@@ -155,6 +155,9 @@ pub struct Volume {
     pub modality: Modality,
     /// Where the volume came from, free of patient identifiers (e.g. "CT, 512x512x120, chest.nrrd").
     pub description: String,
+    /// Display with low values white (DICOM MONOCHROME1, as radiographs are often stored). Values
+    /// stay as stored; only the grey scale is flipped.
+    pub inverted_display: bool,
 }
 
 impl Volume {
@@ -171,7 +174,7 @@ impl Volume {
                 found: voxels.len(),
             });
         }
-        Ok(Self { geometry, voxels, rescale, modality, description: description.into() })
+        Ok(Self { geometry, voxels, rescale, modality, description: description.into(), inverted_display: false })
     }
 
     /// Physical value (HU for CT) of voxel (i, j, k); panics outside the grid like slice indexing.

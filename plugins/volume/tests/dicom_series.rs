@@ -344,3 +344,20 @@ fn rt_plans_give_beams_with_control_points_carried_forward() {
     let e = read_plan(&truncated).unwrap_err();
     assert!(e.to_string().contains("rtplan_truncated.dcm"), "{e}");
 }
+
+#[test]
+fn monochrome1_images_keep_their_values_and_flip_the_display() {
+    let dir = temp_dir("mono1");
+    let path = dir.join("cr.dcm");
+    write_slice(&path, &Slice { series: "9.1", position: DVec3::ZERO, orientation: AXIAL, instance: 1, base: 5 });
+    let plain = open(&path, &LoadOptions::default()).unwrap();
+    assert!(!plain.inverted_display);
+    let bytes = std::fs::read(&path).unwrap();
+    let at = bytes.windows(11).position(|w| w == b"MONOCHROME2").unwrap();
+    let mut flipped = bytes.clone();
+    flipped[at + 10] = b'1';
+    std::fs::write(&path, &flipped).unwrap();
+    let mono1 = open(&path, &LoadOptions::default()).unwrap();
+    assert!(mono1.inverted_display);
+    assert_eq!(mono1.voxels, plain.voxels);
+}
