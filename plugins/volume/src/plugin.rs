@@ -1,6 +1,10 @@
-//! Bevy adapter: volumes as assets, and the component that places one in the scene.
+//! Bevy adapter: volumes as assets (with a loader for NRRD and NIfTI files), and the component
+//! that places one in the scene.
 
+use crate::error::LoadError;
 use crate::Volume;
+use bevy::asset::io::Reader;
+use bevy::asset::{AssetLoader, LoadContext};
 use bevy::prelude::*;
 use std::sync::Arc;
 
@@ -15,10 +19,49 @@ pub struct VolumeAsset(pub Arc<Volume>);
 #[require(Transform, Visibility)]
 pub struct PatientVolume(pub Handle<VolumeAsset>);
 
+/// Which frame of a 4D NIfTI to load.
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct VolumeLoaderSettings {
+    pub frame: usize,
+}
+
+/// Loads single-file volumes (NRRD with attached data, NIfTI `.nii`/`.nii.gz`) off the main
+/// thread. DICOM series are folders of files, which the app loads with `medxr_volume::load` on a
+/// background task instead.
+#[derive(Default, TypePath)]
+pub struct VolumeLoader;
+
+impl AssetLoader for VolumeLoader {
+    type Asset = VolumeAsset;
+    type Settings = VolumeLoaderSettings;
+    type Error = LoadError;
+
+    async fn load(
+        &self,
+        reader: &mut dyn Reader,
+        settings: &VolumeLoaderSettings,
+        load_context: &mut LoadContext<'_>,
+    ) -> Result<VolumeAsset, LoadError> {
+        let path = load_context.path().path().to_path_buf();
+        let mut bytes = Vec::new();
+        reader.read_to_end(&mut bytes).await.map_err(|e| LoadError::new(&path, format!("cannot read: {e}")))?;
+        let volume = if bytes.starts_with(b"NRRD") {
+            crate::nrrd::decode(&bytes, &path)?
+        } else {
+            crate::nifti::decode(bytes, &path, settings.frame)?
+        };
+        Ok(VolumeAsset(Arc::new(volume)))
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["nrrd", "nii", "nii.gz"]
+    }
+}
+
 pub struct VolumePlugin;
 
 impl Plugin for VolumePlugin {
     fn build(&self, app: &mut App) {
-        app.init_asset::<VolumeAsset>();
+        app.init_asset::<VolumeAsset>().init_asset_loader::<VolumeLoader>();
     }
 }
