@@ -614,6 +614,38 @@ fn decode_series<T: Sample>(
     Ok(out)
 }
 
+/// Resample planes at `distances` (mm along the normal, ascending, first 0) onto `count` planes
+/// `step` apart, interpolating linearly between the two neighbours (rounded for integer types).
+fn resample_stack(voxels: &Voxels, plane: usize, distances: &[f64], step: f64, count: usize) -> Voxels {
+    let value_at = |k: usize, n: usize| -> f64 {
+        let z = k as f64 * step;
+        let upper = distances.partition_point(|&d| d < z - 1e-6).min(distances.len() - 1);
+        if upper == 0 || (distances[upper] - z).abs() < 1e-6 {
+            return voxels.stored(upper * plane + n);
+        }
+        let lower = upper - 1;
+        let t = (z - distances[lower]) / (distances[upper] - distances[lower]);
+        let (a, b) = (voxels.stored(lower * plane + n), voxels.stored(upper * plane + n));
+        a + (b - a) * t
+    };
+    let values = (0..count).flat_map(|k| (0..plane).map(move |n| (k, n)));
+    macro_rules! rebuild {
+        ($variant:ident, $t:ty) => {
+            Voxels::$variant(values.map(|(k, n)| value_at(k, n).round() as $t).collect())
+        };
+    }
+    match voxels {
+        Voxels::U8(_) => rebuild!(U8, u8),
+        Voxels::I8(_) => rebuild!(I8, i8),
+        Voxels::U16(_) => rebuild!(U16, u16),
+        Voxels::I16(_) => rebuild!(I16, i16),
+        Voxels::U32(_) => rebuild!(U32, u32),
+        Voxels::I32(_) => rebuild!(I32, i32),
+        Voxels::F32(_) => Voxels::F32(values.map(|(k, n)| value_at(k, n) as f32).collect()),
+        Voxels::F64(_) => Voxels::F64(values.map(|(k, n)| value_at(k, n)).collect()),
+    }
+}
+
 /// Outcome of stacking: the volume and what the user should know about it.
 pub struct Stacked {
     pub volume: Volume,
@@ -654,6 +686,7 @@ pub fn read_series(series: &Series, progress: Option<&crate::load::Progress>) ->
     let positions: Vec<DVec3> = slices.iter().map(|s| s.position.unwrap_or(DVec3::ZERO)).collect();
 
     // Slice spacing from the positions (SliceThickness and SpacingBetweenSlices can lie).
+    let mut resample: Option<(Vec<f64>, f64, usize)> = None;
     let spacing_z = if positioned && slice_count > 1 {
         for pair in slices.windows(2) {
             let d = pair[1].position.expect("positioned") - pair[0].position.expect("positioned");
@@ -685,24 +718,48 @@ pub fn read_series(series: &Series, progress: Option<&crate::load::Progress>) ->
         let mean = total / (slice_count - 1) as f64;
         let worst = gaps.iter().map(|g| (g - mean).abs()).fold(0.0, f64::max);
         if worst > 0.1 * mean {
-            let (at, gap) = gaps.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("gaps");
-            return Err(fail(format!(
-                "slice spacing is not uniform: a gap of {gap:.3} mm after slice {at} where the mean is {mean:.3} mm \
-                 (missing slices?)"
-            )));
-        }
-        if worst > 1e-3 {
+            // Missing slices: every gap a whole number of the typical spacing. Anything else is
+            // an irregular stack that no single spacing describes.
+            let mut sorted = gaps.clone();
+            sorted.sort_by(f64::total_cmp);
+            let step = sorted[sorted.len() / 2];
+            let whole = |g: f64| (g / step).round() >= 1.0 && (g - (g / step).round() * step).abs() <= 0.1 * step;
+            if !gaps.iter().all(|&g| whole(g)) {
+                let (at, gap) = gaps.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("gaps");
+                return Err(fail(format!(
+                    "slice spacing is not uniform: a gap of {gap:.3} mm after slice {at} where the mean is {mean:.3} mm \
+                     (and not a whole number of the typical {step:.3} mm)"
+                )));
+            }
+            let count = (total / step).round() as usize + 1;
+            let missing: Vec<String> = gaps
+                .iter()
+                .enumerate()
+                .filter(|(_, g)| (**g / step).round() > 1.0)
+                .map(|(at, g)| format!("{} after slice {at}", (g / step).round() as usize - 1))
+                .collect();
             warnings.push(format!(
-                "slice spacing varies by up to {worst:.3} mm around {mean:.4} mm; stacked at uniform spacing as SimpleITK does"
+                "slices missing ({}): resampled to {count} slices {step:.4} mm apart by linear interpolation between neighbours",
+                missing.join(", ")
             ));
+            let distances: Vec<f64> = positions.iter().map(|p| (*p - positions[0]).dot(normal)).collect();
+            resample = Some((distances, step, count));
+            step
+        } else {
+            if worst > 1e-3 {
+                warnings.push(format!(
+                    "slice spacing varies by up to {worst:.3} mm around {mean:.4} mm; stacked at uniform spacing as SimpleITK does"
+                ));
+            }
+            mean
         }
-        mean
     } else {
         series.slice_thickness.filter(|t| *t > 0.0).unwrap_or(1.0)
     };
     let [sx, sy] = series.pixel_spacing.unwrap_or([1.0, 1.0]);
+    let output_slices = resample.as_ref().map_or(slice_count, |(_, _, count)| *count);
     let geometry = Geometry::new(
-        [columns, rows, slice_count],
+        [columns, rows, output_slices],
         DVec3::new(sx, sy, spacing_z),
         positions[0],
         DMat3::from_cols(row_dir, col_dir, normal),
@@ -720,6 +777,10 @@ pub fn read_series(series: &Series, progress: Option<&crate::load::Progress>) ->
         (16, true) => Voxels::I16(decode_series(series, &slices, progress)?),
         (_, false) => Voxels::U32(decode_series(series, &slices, progress)?),
         (_, true) => Voxels::I32(decode_series(series, &slices, progress)?),
+    };
+    let voxels = match &resample {
+        Some((distances, step, count)) => resample_stack(&voxels, rows * columns, distances, *step, *count),
+        None => voxels,
     };
     let voxels = if uniform_rescale {
         voxels

@@ -148,8 +148,8 @@ fn inconsistent_stacks_are_refused_with_the_reason() {
     let z = |z: f64| DVec3::new(0.0, 0.0, z);
     let e = open(&dir_with("dup", &[z(0.0), z(1.0), z(1.0)]), &LoadOptions::default()).unwrap_err();
     assert!(e.to_string().contains("two slices share the position [0.0, 0.0, 1.0]"), "{e}");
-    let e = open(&dir_with("gap", &[z(0.0), z(2.0), z(6.0), z(8.0)]), &LoadOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("a gap of 4.000 mm after slice 1 where the mean is 2.667 mm (missing slices?)"), "{e}");
+    let e = open(&dir_with("gap", &[z(0.0), z(2.0), z(5.0), z(7.0)]), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("a gap of 3.000 mm after slice 1 where the mean is 2.333 mm (and not a whole number"), "{e}");
     let tilted: Vec<_> = (0..4).map(|k| DVec3::new(0.0, 0.3 * k as f64, 2.0 * k as f64)).collect();
     let e = open(&dir_with("tilt", &tilted), &LoadOptions::default()).unwrap_err();
     assert!(e.to_string().contains("slices are sheared (gantry tilt of 8.53 degrees"), "{e}");
@@ -158,6 +158,20 @@ fn inconsistent_stacks_are_refused_with_the_reason() {
     let loaded = load(&dir_with("jitter", &jitter), &LoadOptions::default()).unwrap();
     assert!((loaded.volume.geometry.spacing.z - 2.0).abs() < 1e-9);
     assert!(loaded.warnings[0].starts_with("slice spacing varies by up to 0.020 mm around 2.0000 mm"), "{:?}", loaded.warnings);
+}
+
+#[test]
+fn missing_slices_are_resampled_with_a_warning() {
+    // Slices at 0, 2, 6, 8 mm: the one at 4 mm is missing. Slice n holds base n (value n + i + 10 j).
+    let z = |z: f64| DVec3::new(0.0, 0.0, z);
+    let loaded = load(&dir_with("missing", &[z(0.0), z(2.0), z(6.0), z(8.0)]), &LoadOptions::default()).unwrap();
+    let v = &loaded.volume;
+    assert_eq!(v.geometry.size, [3, 2, 5]);
+    assert!((v.geometry.spacing.z - 2.0).abs() < 1e-12);
+    assert_eq!(loaded.warnings, ["slices missing (1 after slice 1): resampled to 5 slices 2.0000 mm apart by linear interpolation between neighbours"]);
+    // Stored bases 0, 1, (1+2)/2 rounded, 2, 3 at (i, j) = (0, 0); HU = stored - 1024.
+    let column: Vec<f64> = (0..5).map(|k| v.value(0, 0, k) + 1024.0).collect();
+    assert_eq!(column, [0.0, 1.0, 2.0, 2.0, 3.0]);
 }
 
 #[test]
