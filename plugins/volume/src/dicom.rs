@@ -614,6 +614,9 @@ fn decode_series<T: Sample>(
     Ok(out)
 }
 
+/// Most consecutive slices a stack may miss and still be resampled.
+const MAX_MISSING_RUN: usize = 3;
+
 /// Resample planes at `distances` (mm along the normal, ascending, first 0) onto `count` planes
 /// `step` apart, interpolating linearly between the two neighbours (rounded for integer types).
 fn resample_stack(voxels: &Voxels, plane: usize, distances: &[f64], step: f64, count: usize) -> Voxels {
@@ -723,12 +726,18 @@ pub fn read_series(series: &Series, progress: Option<&crate::load::Progress>) ->
             let mut sorted = gaps.clone();
             sorted.sort_by(f64::total_cmp);
             let step = sorted[sorted.len() / 2];
-            let whole = |g: f64| (g / step).round() >= 1.0 && (g - (g / step).round() * step).abs() <= 0.1 * step;
-            if !gaps.iter().all(|&g| whole(g)) {
+            // A gap of up to MAX_MISSING_RUN absent slices is filled; wider holes (a scout filed
+            // with the series, two stacks in one) are not a stack to interpolate across.
+            let whole = |g: f64| {
+                let m = (g / step).round();
+                m >= 1.0 && m <= (MAX_MISSING_RUN + 1) as f64 && (g - m * step).abs() <= 0.1 * step
+            };
+            let missing_total: f64 = gaps.iter().map(|g| (g / step).round() - 1.0).sum();
+            if !gaps.iter().all(|&g| whole(g)) || missing_total > slice_count as f64 / 2.0 {
                 let (at, gap) = gaps.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("gaps");
                 return Err(fail(format!(
-                    "slice spacing is not uniform: a gap of {gap:.3} mm after slice {at} where the mean is {mean:.3} mm \
-                     (and not a whole number of the typical {step:.3} mm)"
+                    "slice spacing is not uniform: a gap of {gap:.3} mm after slice {at} where the typical spacing is \
+                     {step:.3} mm (too irregular to be a few missing slices)"
                 )));
             }
             let count = (total / step).round() as usize + 1;

@@ -149,7 +149,10 @@ fn inconsistent_stacks_are_refused_with_the_reason() {
     let e = open(&dir_with("dup", &[z(0.0), z(1.0), z(1.0)]), &LoadOptions::default()).unwrap_err();
     assert!(e.to_string().contains("two slices share the position [0.0, 0.0, 1.0]"), "{e}");
     let e = open(&dir_with("gap", &[z(0.0), z(2.0), z(5.0), z(7.0)]), &LoadOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("a gap of 3.000 mm after slice 1 where the mean is 2.333 mm (and not a whole number"), "{e}");
+    assert!(e.to_string().contains("a gap of 3.000 mm after slice 1 where the typical spacing is 2.000 mm (too irregular"), "{e}");
+    // A scout filed 200 mm away from a 2 mm stack is not 99 missing slices.
+    let e = open(&dir_with("scout", &[z(-200.0), z(0.0), z(2.0), z(4.0)]), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("a gap of 200.000 mm after slice 0"), "{e}");
     let tilted: Vec<_> = (0..4).map(|k| DVec3::new(0.0, 0.3 * k as f64, 2.0 * k as f64)).collect();
     let e = open(&dir_with("tilt", &tilted), &LoadOptions::default()).unwrap_err();
     assert!(e.to_string().contains("slices are sheared (gantry tilt of 8.53 degrees"), "{e}");
