@@ -264,8 +264,15 @@ fn error_chain(e: &dyn std::error::Error) -> String {
 
 /// The header of one file as a (partial) series of its planes; `None` for non-image objects
 /// (structure sets, plans, DICOMDIRs).
-fn file_series(path: &Path) -> Result<Option<Series>, String> {
-    let obj = open(path, Extent::Header)?;
+fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, String> {
+    let obj = match memory {
+        Some(bytes) => parse(bytes, Extent::Header)?,
+        None => open(path, Extent::Header)?,
+    };
+    let file_bytes = match memory {
+        Some(bytes) => bytes.len() as u64,
+        None => std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+    };
     let (Some(rows), Some(columns)) = (int(&obj, tags::ROWS), int(&obj, tags::COLUMNS)) else {
         return Ok(None);
     };
@@ -309,7 +316,7 @@ fn file_series(path: &Path) -> Result<Option<Series>, String> {
         bits_stored: (int(&obj, tags::BITS_STORED).unwrap_or(bits_allocated as i64) as u16).clamp(1, bits_allocated),
         signed: int(&obj, tags::PIXEL_REPRESENTATION) == Some(1),
     };
-    check_declared_size(path, rows as u64 * columns as u64 * frames as u64 * (bits_allocated / 8) as u64, &transfer_syntax)?;
+    check_declared_size(file_bytes, rows as u64 * columns as u64 * frames as u64 * (bits_allocated / 8) as u64, &transfer_syntax)?;
     // RT dose grids place their frames by offsets along the normal from the first position, and
     // scale stored values to Gy.
     let frame_offsets = floats(&obj, tags::GRID_FRAME_OFFSET_VECTOR).filter(|v| v.len() == frames as usize);
@@ -413,7 +420,7 @@ pub fn scan(path: &Path) -> Result<Vec<Series>, LoadError> {
         (vec![path.to_path_buf()], true)
     };
     let headers: Vec<(PathBuf, Result<Option<Series>, String>)> =
-        files.par_iter().map(|f| (f.clone(), file_series(f))).collect();
+        files.par_iter().map(|f| (f.clone(), file_series(f, None))).collect();
     let mut parts = Vec::new();
     for (file, header) in headers {
         match header {
@@ -463,8 +470,7 @@ const MAX_COMPRESSION_RATIO: u64 = 1024;
 
 /// Refuse, before anything is allocated, a header that declares more pixel data than the file
 /// can hold (uncompressed) or plausibly encode (compressed).
-fn check_declared_size(path: &Path, declared: u64, transfer_syntax: &str) -> Result<(), String> {
-    let file_bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+fn check_declared_size(file_bytes: u64, declared: u64, transfer_syntax: &str) -> Result<(), String> {
     let native = matches!(transfer_syntax, IMPLICIT_LE | EXPLICIT_LE | "1.2.840.10008.1.2.2");
     let limit = if native { file_bytes } else { file_bytes.saturating_mul(MAX_COMPRESSION_RATIO) };
     if declared > MAX_VOLUME_BYTES || declared > limit {
@@ -541,18 +547,26 @@ fn decode_file<T: Sample>(
     frames: &[u32],
     series: &Series,
     planes: &mut [&mut [T]],
+    memory: Option<&[u8]>,
 ) -> Result<(), String> {
-    let bytes = std::fs::read(file).map_err(|e| format!("cannot read: {e}"))?;
+    let read;
+    let bytes = match memory {
+        Some(bytes) => bytes,
+        None => {
+            read = std::fs::read(file).map_err(|e| format!("cannot read: {e}"))?;
+            &read[..]
+        }
+    };
     let plane = series.rows * series.columns;
     let frame_bytes = plane * series.layout.bits_allocated as usize / 8;
     if let [frame] = frames {
         // The declared length must equal frames 0..=frame exactly, so this only fires when the
         // frame wanted is the file's last (usually its only) one.
-        if let Some(pixels) = trailing_pixel_bytes(&bytes, transfer_syntax, frame_bytes * (*frame as usize + 1)) {
+        if let Some(pixels) = trailing_pixel_bytes(bytes, transfer_syntax, frame_bytes * (*frame as usize + 1)) {
             return unpack(&pixels[*frame as usize * frame_bytes..], series.layout, planes[0]);
         }
     }
-    let obj = parse(&bytes, Extent::Pixels)?;
+    let obj = parse(bytes, Extent::Pixels)?;
     let pixels = obj.decode_pixel_data().map_err(|e| format!("cannot decode pixel data: {}", error_chain(&e)))?;
     if pixels.rows() as usize != series.rows || pixels.columns() as usize != series.columns {
         return Err(format!(
@@ -581,6 +595,7 @@ fn decode_series<T: Sample>(
     series: &Series,
     slices: &[SliceRef],
     progress: Option<&crate::load::Progress>,
+    memory: Option<&[u8]>,
 ) -> Result<Vec<T>, LoadError> {
     let plane = series.rows * series.columns;
     let mut out = vec![T::default(); plane * slices.len()];
@@ -605,7 +620,7 @@ fn decode_series<T: Sample>(
         p.total.store(jobs.len(), std::sync::atomic::Ordering::Relaxed);
     }
     jobs.into_par_iter().try_for_each(|(first, frames, mut planes)| {
-        decode_file(&first.file, &first.transfer_syntax, &frames, series, &mut planes).map_err(|e| LoadError::new(&first.file, e))?;
+        decode_file(&first.file, &first.transfer_syntax, &frames, series, &mut planes, memory).map_err(|e| LoadError::new(&first.file, e))?;
         if let Some(p) = progress {
             p.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         }
@@ -657,6 +672,19 @@ pub struct Stacked {
 
 /// Decode and stack a series, counting decoded files in `progress`.
 pub fn read_series(series: &Series, progress: Option<&crate::load::Progress>) -> Result<Stacked, LoadError> {
+    stack(series, progress, None)
+}
+
+/// Read one DICOM file (single- or multi-frame) from memory; `name` names it in errors.
+pub fn read_bytes(bytes: &[u8], name: &Path) -> Result<Stacked, LoadError> {
+    let series = file_series(name, Some(bytes))
+        .map_err(|e| LoadError::new(name, e))?
+        .ok_or_else(|| LoadError::new(name, "not an image (no rows and columns)"))?;
+    stack(&series, None, Some(bytes))
+}
+
+/// Stack `series`, whose planes are read from their files or, with `memory`, all from those bytes.
+fn stack(series: &Series, progress: Option<&crate::load::Progress>, memory: Option<&[u8]>) -> Result<Stacked, LoadError> {
     let first_file = series.slices.first().map(|s| s.file.clone()).unwrap_or_default();
     let fail = |problem: String| LoadError::new(&first_file, problem);
     let (rows, columns) = (series.rows, series.columns);
@@ -780,12 +808,12 @@ pub fn read_series(series: &Series, progress: Option<&crate::load::Progress>) ->
     let uniform_rescale = slices.iter().all(|s| s.rescale == rescale);
     let layout = series.layout;
     let voxels = match (layout.bits_allocated, layout.signed) {
-        (8, false) => Voxels::U8(decode_series(series, &slices, progress)?),
-        (8, true) => Voxels::I8(decode_series(series, &slices, progress)?),
-        (16, false) => Voxels::U16(decode_series(series, &slices, progress)?),
-        (16, true) => Voxels::I16(decode_series(series, &slices, progress)?),
-        (_, false) => Voxels::U32(decode_series(series, &slices, progress)?),
-        (_, true) => Voxels::I32(decode_series(series, &slices, progress)?),
+        (8, false) => Voxels::U8(decode_series(series, &slices, progress, memory)?),
+        (8, true) => Voxels::I8(decode_series(series, &slices, progress, memory)?),
+        (16, false) => Voxels::U16(decode_series(series, &slices, progress, memory)?),
+        (16, true) => Voxels::I16(decode_series(series, &slices, progress, memory)?),
+        (_, false) => Voxels::U32(decode_series(series, &slices, progress, memory)?),
+        (_, true) => Voxels::I32(decode_series(series, &slices, progress, memory)?),
     };
     let voxels = match &resample {
         Some((distances, step, count)) => resample_stack(&voxels, rows * columns, distances, *step, *count),

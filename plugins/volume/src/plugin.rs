@@ -25,9 +25,9 @@ pub struct VolumeLoaderSettings {
     pub frame: usize,
 }
 
-/// Loads single-file volumes (NRRD with attached data, NIfTI `.nii`/`.nii.gz`) off the main
-/// thread. DICOM series are folders of files, which the app loads with `medxr_volume::load` on a
-/// background task instead.
+/// Loads single-file volumes (NRRD with attached data, NIfTI `.nii`/`.nii.gz`, a DICOM file with
+/// one or many frames) off the main thread. DICOM series spread over folders of files are loaded
+/// with `medxr_volume::load` on a background task instead.
 #[derive(Default, TypePath)]
 pub struct VolumeLoader;
 
@@ -45,8 +45,15 @@ impl AssetLoader for VolumeLoader {
         let path = load_context.path().path().to_path_buf();
         let mut bytes = Vec::new();
         reader.read_to_end(&mut bytes).await.map_err(|e| LoadError::new(&path, format!("cannot read: {e}")))?;
+        let dicom = bytes.get(128..132) == Some(b"DICM") || path.extension().is_some_and(|e| e.eq_ignore_ascii_case("dcm"));
         let volume = if bytes.starts_with(b"NRRD") {
             crate::nrrd::decode(&bytes, &path)?
+        } else if dicom {
+            let stacked = crate::dicom::read_bytes(&bytes, &path)?;
+            for warning in &stacked.warnings {
+                warn!("{}: {warning}", path.display());
+            }
+            stacked.volume
         } else {
             crate::nifti::decode(bytes, &path, settings.frame)?
         };
@@ -54,7 +61,7 @@ impl AssetLoader for VolumeLoader {
     }
 
     fn extensions(&self) -> &[&str] {
-        &["nrrd", "nii", "nii.gz"]
+        &["nrrd", "nii", "nii.gz", "dcm"]
     }
 }
 

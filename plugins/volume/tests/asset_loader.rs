@@ -1,4 +1,4 @@
-//! The Bevy asset loader: a NRRD or NIfTI file under the asset folder becomes a VolumeAsset off the
+//! The Bevy asset loader: a NRRD, NIfTI or DICOM file under the asset folder becomes a VolumeAsset off the
 //! main thread; a broken file fails its load with the reader's message. No GPU needed.
 #![cfg(feature = "plugin")]
 
@@ -37,6 +37,13 @@ fn nrrd_and_nifti_files_load_as_volume_assets() {
     )
     .unwrap();
     std::fs::write(dir.join("broken.nii"), b"not a nifti header at all").unwrap();
+    let mr = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/dicom-multiframe/emri_small.dcm");
+    let has_mr = mr.exists();
+    if has_mr {
+        std::fs::copy(&mr, dir.join("emri.dcm")).unwrap();
+    } else {
+        println!("skipped the DICOM asset: {} not found", mr.display());
+    }
     let mut app = app_with_assets_in(&dir);
     let server = app.world().resource::<AssetServer>().clone();
     let good: Handle<VolumeAsset> = server.load("ramp.nrrd");
@@ -47,6 +54,13 @@ fn nrrd_and_nifti_files_load_as_volume_assets() {
     assert_eq!(volume.geometry.size, [2, 2, 1]);
     assert_eq!(volume.geometry.origin, glam::DVec3::new(1.0, 2.0, 3.0));
     assert_eq!(volume.value(1, 1, 0), 40.0);
+    if has_mr {
+        let handle: Handle<VolumeAsset> = server.load("emri.dcm");
+        assert!(matches!(wait_for(&mut app, &handle), LoadState::Loaded));
+        let direct = medxr_volume::open(&mr, &Default::default()).unwrap();
+        let assets = app.world().resource::<Assets<VolumeAsset>>();
+        assert_eq!(assets.get(&handle).unwrap().0.voxels, direct.voxels);
+    }
     match wait_for(&mut app, &bad) {
         LoadState::Failed(e) => assert!(e.to_string().contains("not a NIfTI file"), "{e}"),
         other => panic!("broken file loaded as {other:?}"),
