@@ -11,7 +11,7 @@ seed() {
     shift
     for f in "$@"; do [ -f "$f" ] && cp -n "$f" "corpus/$target/" || true; done
 }
-for target in nrrd nifti dicom_series; do
+for target in ${TARGETS:-nrrd nifti dicom_series}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;

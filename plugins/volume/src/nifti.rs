@@ -336,8 +336,10 @@ pub fn decode(file: Vec<u8>, path: &Path, frame: usize) -> Result<Volume, LoadEr
     } else {
         (image_file_of(path), 0)
     };
-    let start = start + frame as u64 * volume_bytes;
-    let end = start + volume_bytes;
+    let (start, end) = start
+        .checked_add(frame as u64 * volume_bytes)
+        .and_then(|start| Some((start, start.checked_add(volume_bytes)?)))
+        .ok_or_else(|| fail(format!("vox_offset {} puts the data past any file", header.vox_offset)))?;
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
     let payload = if header.single_file {
         if is_gzip(&file) { inflate(&file, end).map_err(data_fail)? } else { file }
