@@ -316,7 +316,11 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         bits_stored: (int(&obj, tags::BITS_STORED).unwrap_or(bits_allocated as i64) as u16).clamp(1, bits_allocated),
         signed: int(&obj, tags::PIXEL_REPRESENTATION) == Some(1),
     };
-    check_declared_size(file_bytes, rows as u64 * columns as u64 * frames as u64 * (bits_allocated / 8) as u64, &transfer_syntax)?;
+    let declared = [columns as u64, frames as u64, (bits_allocated / 8) as u64]
+        .iter()
+        .try_fold(rows as u64, |acc, &n| acc.checked_mul(n))
+        .unwrap_or(u64::MAX);
+    check_declared_size(file_bytes, declared, &transfer_syntax)?;
     // RT dose grids place their frames by offsets along the normal from the first position, and
     // scale stored values to Gy.
     let frame_offsets = floats(&obj, tags::GRID_FRAME_OFFSET_VECTOR).filter(|v| v.len() == frames as usize);
