@@ -157,3 +157,18 @@ fn convert_round_trips_geometry_and_values_through_nifti_and_nrrd() {
     assert_eq!(std::fs::read(&input).unwrap(), before);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn without_any_graphics_adapter_render_says_so_and_fails() {
+    // DX12 does not exist on Linux: no adapter can be found for it.
+    let output = Command::new(env!("CARGO_BIN_EXE_medxr"))
+        .args(["render", "--out", "/tmp/medxr-never-written.png"])
+        .env("WGPU_BACKEND", "dx12")
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let last = stderr.trim_end().lines().last().unwrap_or_default();
+    assert!(last.starts_with("medxr: no graphics adapter found for backends"), "{stderr}");
+    assert!(!std::path::Path::new("/tmp/medxr-never-written.png").exists());
+}
