@@ -192,16 +192,24 @@ pub fn segments(header: &NrrdHeader) -> Result<Vec<Segment>, String> {
     Ok(out)
 }
 
-/// Read a Slicer `.seg.nrrd` stored as one label map (the layout Slicer writes when segments do
-/// not overlap): the label volume and its segment table.
-pub fn read_segmentation(path: &Path) -> Result<(Volume, Vec<Segment>), LoadError> {
+/// A Slicer segmentation: one label volume per layer (Slicer stores overlapping segments in
+/// separate layers along a leading axis) and the segment table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Segmentation {
+    pub layers: Vec<Volume>,
+    pub segments: Vec<Segment>,
+}
+
+/// Read a Slicer `.seg.nrrd`, single- or multi-layer.
+pub fn read_segmentation(path: &Path) -> Result<Segmentation, LoadError> {
     let bytes = std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
     let (header, _) = parse_header(&bytes).map_err(|e| LoadError::new(path, e))?;
-    let table = segments(&header).map_err(|e| LoadError::new(path, e))?;
-    if let Some(s) = table.iter().find(|s| s.layer > 0) {
-        return Err(LoadError::new(path, format!("segment {:?} is in layer {}: overlapping (multi-layer) segmentations are not supported yet", s.name, s.layer)));
+    let segments = segments(&header).map_err(|e| LoadError::new(path, e))?;
+    let layers = decode_components(&bytes, path)?;
+    if let Some(s) = segments.iter().find(|s| s.layer >= layers.len()) {
+        return Err(LoadError::new(path, format!("segment {:?} is in layer {} but the file has {}", s.name, s.layer, layers.len())));
     }
-    Ok((decode(&bytes, path)?, table))
+    Ok(Segmentation { layers, segments })
 }
 
 /// Sign flips taking the header's space to LPS (ITK reads RAS and LAS by flipping axes).
@@ -214,19 +222,23 @@ fn to_lps_flip(space: Option<&str>) -> Result<DVec3, String> {
     })
 }
 
-/// Geometry of the spatial axes (2D images get a unit third axis).
-fn geometry(header: &NrrdHeader) -> Result<Geometry, String> {
+/// Geometry of the spatial axes (2D images get a unit third axis) and the number of components
+/// per voxel (the size of a leading non-spatial axis, as layered Slicer segmentations have).
+fn geometry(header: &NrrdHeader) -> Result<(Geometry, usize), String> {
     let spatial: Vec<usize> = match &header.space_directions {
         Some(dirs) => (0..header.dimension).filter(|&a| dirs.get(a).is_some_and(|d| d.is_some())).collect(),
         None => (0..header.dimension).collect(),
     };
-    if header.dimension != spatial.len() {
-        return Err(format!(
-            "{} of {} axes are not spatial (multi-component images are not supported)",
-            header.dimension - spatial.len(),
-            header.dimension
-        ));
-    }
+    let components = match header.dimension - spatial.len() {
+        0 => 1,
+        1 if spatial.first() == Some(&1) => header.sizes[0],
+        n => {
+            return Err(format!(
+                "{n} of {} axes are not spatial: only a leading component axis is supported",
+                header.dimension
+            ));
+        }
+    };
     if !(1..=3).contains(&spatial.len()) {
         return Err(format!("{}-dimensional images are not supported", spatial.len()));
     }
@@ -267,7 +279,23 @@ fn geometry(header: &NrrdHeader) -> Result<Geometry, String> {
         }
         origin *= flip;
     }
-    Geometry::new(size, spacing, origin, DMat3::from_cols(columns[0], columns[1], columns[2])).map_err(|e| e.to_string())
+    let geometry = Geometry::new(size, spacing, origin, DMat3::from_cols(columns[0], columns[1], columns[2]))
+        .map_err(|e| e.to_string())?;
+    Ok((geometry, components))
+}
+
+/// Split interleaved components (component fastest) into one voxel array each.
+fn split_components(voxels: Voxels, components: usize) -> Vec<Voxels> {
+    macro_rules! split {
+        ($($variant:ident),*) => {
+            match voxels {
+                $(Voxels::$variant(v) => (0..components)
+                    .map(|c| Voxels::$variant(v.iter().skip(c).step_by(components).copied().collect()))
+                    .collect(),)*
+            }
+        };
+    }
+    split!(U8, I8, U16, I16, U32, I32, F32, F64)
 }
 
 /// Read a NRRD file. Input files are opened read-only.
@@ -278,28 +306,42 @@ pub fn read(path: &Path) -> Result<Volume, LoadError> {
 
 /// Decode NRRD `bytes` read from `path` (a detached data file is looked for beside `path`).
 pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
+    let mut volumes = decode_components(bytes, path)?;
+    if volumes.len() != 1 {
+        return Err(LoadError::new(
+            path,
+            format!("{} components per voxel: medxr reads scalar volumes (and layered segmentations)", volumes.len()),
+        ));
+    }
+    Ok(volumes.remove(0))
+}
+
+/// Decode a NRRD into one volume per component of its leading non-spatial axis (one volume for a
+/// scalar image).
+pub fn decode_components(bytes: &[u8], path: &Path) -> Result<Vec<Volume>, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
     let (header, data_start) = parse_header(bytes).map_err(fail)?;
     let scalar = header.scalar.expect("checked by parse_header");
-    let geometry = geometry(&header).map_err(fail)?;
+    let (geometry, components) = geometry(&header).map_err(fail)?;
     let expected = payload_bytes(&header.sizes, scalar).map_err(fail)?;
-    let count = geometry.voxel_count();
+    let count = geometry.voxel_count() * components;
 
-    let (data_path, raw): (PathBuf, Vec<u8>) = match &header.data_file {
-        None => (path.to_path_buf(), bytes[data_start..].to_vec()),
+    let detached;
+    let (data_path, raw): (PathBuf, &[u8]) = match &header.data_file {
+        None => (path.to_path_buf(), &bytes[data_start..]),
         Some(name) if name.starts_with("LIST") || name.contains('%') => {
             return Err(fail(format!("multi-file data ({name:?}) is not supported")));
         }
         Some(name) => {
             let data_path = path.parent().unwrap_or(Path::new(".")).join(name);
-            let raw = std::fs::read(&data_path).map_err(|e| {
+            detached = std::fs::read(&data_path).map_err(|e| {
                 LoadError::new(&data_path, format!("cannot read the data file named by {}: {e}", path.display()))
             })?;
-            (data_path, raw)
+            (data_path, &detached[..])
         }
     };
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
-    let raw = skip_lines(&raw, header.line_skip).map_err(data_fail)?;
+    let raw = skip_lines(raw, header.line_skip).map_err(data_fail)?;
 
     let voxels = match header.encoding.as_str() {
         "raw" => {
@@ -334,15 +376,17 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
         other => return Err(fail(format!("encoding {other:?} is not supported (raw, gzip and ascii are)"))),
     };
 
-    let description = format!(
-        "NRRD, {}x{}x{} {}, {}",
-        geometry.size[0],
-        geometry.size[1],
-        geometry.size[2],
-        voxels.type_name(),
-        path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
-    );
-    Volume::new(geometry, voxels, Rescale::IDENTITY, Modality::Other, description).map_err(|e| fail(e.to_string()))
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let [nx, ny, nz] = geometry.size;
+    split_components(voxels, components)
+        .into_iter()
+        .enumerate()
+        .map(|(c, voxels)| {
+            let layer = if components > 1 { format!(" (component {c} of {components})") } else { String::new() };
+            let description = format!("NRRD, {nx}x{ny}x{nz} {}, {name}{layer}", voxels.type_name());
+            Volume::new(geometry.clone(), voxels, Rescale::IDENTITY, Modality::Other, description).map_err(|e| fail(e.to_string()))
+        })
+        .collect()
 }
 
 fn skip_lines(raw: &[u8], lines: usize) -> Result<&[u8], String> {
@@ -442,13 +486,29 @@ mod tests {
                     Segment0_ID:=Segment_1\nSegment0_Name:=lung left\nSegment0_Color:=0.5 0.25 1\nSegment0_LabelValue:=1\nSegment0_Layer:=0\n\
                     Segment1_ID:=tumour\nSegment1_Name:=tumour\nSegment1_Color:=1 0 0\nSegment1_LabelValue:=2\nSegment1_Layer:=0";
         let p = write_temp("s.seg.nrrd", &attached(head, &[1, 2]));
-        let (volume, table) = read_segmentation(&p).unwrap();
-        assert_eq!(volume.value(1, 0, 0), 2.0);
+        let seg = read_segmentation(&p).unwrap();
+        assert_eq!(seg.layers.len(), 1);
+        assert_eq!(seg.layers[0].value(1, 0, 0), 2.0);
+        let table = &seg.segments;
         assert_eq!(table.len(), 2);
         assert_eq!(table[0], Segment { id: "Segment_1".into(), name: "lung left".into(), color: [0.5, 0.25, 1.0], label_value: 1, layer: 0 });
         assert_eq!((table[1].name.as_str(), table[1].label_value), ("tumour", 2));
-        let layered = write_temp("l.seg.nrrd", &attached(&head.replace("Segment1_Layer:=0", "Segment1_Layer:=1"), &[1, 2]));
-        assert!(read_segmentation(&layered).unwrap_err().to_string().contains("in layer 1"));
+        let wrong = write_temp("w.seg.nrrd", &attached(&head.replace("Segment1_Layer:=0", "Segment1_Layer:=1"), &[1, 2]));
+        assert!(read_segmentation(&wrong).unwrap_err().to_string().contains("is in layer 1 but the file has 1"));
+        // Two overlapping segments in two layers along a leading list axis (component fastest).
+        let layered_head = "type: uchar\ndimension: 4\nspace: left-posterior-superior\nsizes: 2 3 1 1\n\
+                            space directions: none (1,0,0) (0,1,0) (0,0,1)\nkinds: list domain domain domain\n\
+                            encoding: raw\nspace origin: (0,0,0)\n\
+                            Segment0_Name:=a\nSegment0_Color:=1 0 0\nSegment0_Layer:=0\nSegment0_LabelValue:=1\n\
+                            Segment1_Name:=b\nSegment1_Color:=0 1 0\nSegment1_Layer:=1\nSegment1_LabelValue:=1";
+        let p = write_temp("layers.seg.nrrd", &attached(layered_head, &[1, 0, 1, 1, 0, 1]));
+        let seg = read_segmentation(&p).unwrap();
+        assert_eq!(seg.layers.len(), 2);
+        assert_eq!(seg.layers[0].voxels, Voxels::U8(vec![1, 1, 0]));
+        assert_eq!(seg.layers[1].voxels, Voxels::U8(vec![0, 1, 1]));
+        assert_eq!(seg.layers[1].geometry.size, [3, 1, 1]);
+        let e = decode(&std::fs::read(&p).unwrap(), &p).unwrap_err();
+        assert!(e.to_string().contains("2 components per voxel"), "{e}");
     }
 
     #[test]
