@@ -29,6 +29,8 @@ pub struct Cli {
 pub enum Command {
     /// Print a volume's geometry (LPS, as SimpleITK reports it) and value statistics.
     Info(InfoArgs),
+    /// Reslice one plane (axial, coronal, sagittal or oblique) to a PNG and optionally raw values.
+    Slice(SliceArgs),
     /// Convert a volume to NRRD (.nrrd, gzip) or NIfTI-1 (.nii, .nii.gz), keeping geometry and values.
     Convert(ConvertArgs),
     /// Measure how fast medxr does things, for comparison with its peers.
@@ -141,4 +143,74 @@ mod tests {
         use clap::CommandFactory;
         Cli::command().debug_assert();
     }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlaneKind {
+    Axial,
+    Coronal,
+    Sagittal,
+    Oblique,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SliceArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// Which plane: axial (seen from the feet), coronal (from the front), sagittal (from the
+    /// patient's left), or oblique (--normal, --up).
+    #[arg(long, value_enum)]
+    pub plane: PlaneKind,
+
+    /// Plane position in mm along its normal (LPS coordinate; default: through the volume centre).
+    #[arg(long, allow_negative_numbers = true)]
+    pub position: Option<f64>,
+
+    /// Put the plane on voxel plane N of the volume axis along the normal.
+    #[arg(long)]
+    pub index: Option<usize>,
+
+    /// Oblique plane normal X,Y,Z in LPS; the image is seen from the side it points to.
+    #[arg(long, allow_negative_numbers = true)]
+    pub normal: Option<String>,
+
+    /// Direction X,Y,Z (LPS) that points up in an oblique image [default: 0,0,1, superior].
+    #[arg(long, allow_negative_numbers = true)]
+    pub up: Option<String>,
+
+    /// Display window width (with --level).
+    #[arg(long)]
+    pub window: Option<f64>,
+
+    /// Display window centre (with --window).
+    #[arg(long, allow_negative_numbers = true)]
+    pub level: Option<f64>,
+
+    /// Slab thickness in mm, combined by --slab-mode.
+    #[arg(long)]
+    pub slab: Option<f64>,
+
+    /// How a slab combines its samples.
+    #[arg(long, value_enum, default_value_t = SlabModeArg::Mip)]
+    pub slab_mode: SlabModeArg,
+
+    /// Pixel size in mm [default: the voxel spacing along the image axes].
+    #[arg(long)]
+    pub pixel_size: Option<f64>,
+
+    /// PNG to write.
+    #[arg(long)]
+    pub out: PathBuf,
+
+    /// Also write the resliced physical values (float32 NRRD with the plane's geometry).
+    #[arg(long)]
+    pub out_raw: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SlabModeArg {
+    Mip,
+    Minip,
+    Average,
 }

@@ -61,15 +61,7 @@ impl RenderedFrame {
     }
 
     pub fn write_png(&self, path: &Path) -> Result<(), String> {
-        let fail = |e: &dyn std::fmt::Display| format!("cannot write {}: {e}", path.display());
-        let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
-        let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
-        encoder.set_color(png::ColorType::Rgba);
-        encoder.set_depth(png::BitDepth::Eight);
-        encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
-        let mut writer = encoder.write_header().map_err(|e| fail(&e))?;
-        writer.write_image_data(&self.rgba).map_err(|e| fail(&e))?;
-        writer.finish().map_err(|e| fail(&e))
+        crate::write_rgba_png(path, self.width, self.height, &self.rgba)
     }
 }
 

@@ -8,6 +8,7 @@ pub mod gpu;
 pub mod headless;
 pub mod info;
 pub mod scene;
+pub mod slice;
 pub mod ui;
 
 use cli::SourceArgs;
@@ -57,4 +58,17 @@ pub fn load_source_reporting(source: &SourceArgs) -> Result<Loaded, String> {
         eprintln!();
     }
     result
+}
+
+/// Write 8-bit sRGB RGBA pixels (top row first) as a PNG.
+pub fn write_rgba_png(path: &std::path::Path, width: u32, height: u32, rgba: &[u8]) -> Result<(), String> {
+    let fail = |e: &dyn std::fmt::Display| format!("cannot write {}: {e}", path.display());
+    let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+    let mut writer = encoder.write_header().map_err(|e| fail(&e))?;
+    writer.write_image_data(rgba).map_err(|e| fail(&e))?;
+    writer.finish().map_err(|e| fail(&e))
 }

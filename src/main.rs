@@ -65,6 +65,11 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             Ok(())
         }
+        Some(Command::Slice(args)) => {
+            let volume = loaded_volume(&args.source)?;
+            println!("{}", medxr::slice::run(&args, &volume)?);
+            Ok(())
+        }
         Some(Command::Convert(args)) => {
             let name = args.out.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
             if let Ok(out) = args.out.canonicalize() {

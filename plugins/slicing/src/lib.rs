@@ -6,4 +6,7 @@ pub mod reslice;
 #[cfg(feature = "plugin")]
 pub mod plugin;
 
-pub use reslice::{Orientation, SliceImage, SlicePlane, WindowLevel, default_window, position_range, reslice, to_rgba8};
+pub use reslice::{
+    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, default_window, index_position, native_pixel_size, position_range,
+    reslice, reslice_slab, to_rgba8,
+};

@@ -1,7 +1,7 @@
 //! Bevy adapter: each slicing plane is a child entity of a [`PatientVolume`] showing the
 //! resliced image as a textured quad, outlined in the plane's colour.
 
-use crate::reslice::{Orientation, SliceImage, SlicePlane, WindowLevel, position_range, reslice, to_rgba8};
+use crate::reslice::{Orientation, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range, reslice, to_rgba8};
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
@@ -115,8 +115,7 @@ fn update_slices(
         let Ok(handle) = volumes.get(parent.parent()) else { continue };
         let Some(VolumeAsset(volume)) = assets.get(&handle.0) else { continue };
         let plane = SlicePlane::standard(&volume.geometry, view.orientation, view.position_mm);
-        let pixel_mm = volume.geometry.spacing.min_element();
-        let image = reslice(volume, &plane, pixel_mm);
+        let image = reslice(volume, &plane, native_pixel_size(&volume.geometry, plane.u, plane.v));
         let mesh = meshes.add(slice_mesh(&image.plane));
         let texture = images.add(slice_texture(&image, window.0, volume.inverted_display));
         let material = match render {

@@ -60,15 +60,24 @@ pub struct SlicePlane {
 
 impl SlicePlane {
     /// The standard plane of `orientation` through `position_mm` along its normal, spanning the
-    /// volume's voxel-centre box in the two in-plane directions.
+    /// volume's voxels (their full extent, half a voxel beyond the outer centres) in the two
+    /// in-plane directions, so that on an axis-aligned grid pixel centres fall on voxel centres.
     pub fn standard(geometry: &Geometry, orientation: Orientation, position_mm: f64) -> Self {
-        let (min, max) = geometry.bounds_lps();
         let (u, v) = orientation.image_axes();
-        let normal = orientation.normal();
-        let mid = (min + max) * 0.5;
-        let center = mid + normal * (position_mm - mid.dot(normal));
-        let extent = max - min;
-        Self { center, u, v, width_mm: extent.dot(u).abs(), height_mm: extent.dot(v).abs() }
+        Self::spanning(geometry, u, v, orientation.normal(), position_mm)
+    }
+
+    /// The plane spanned by unit vectors `u` (columns) and `v` (rows) at `position_mm` along the
+    /// unit `normal` (u x v or its opposite), covering the projection of the volume's voxels.
+    pub fn spanning(geometry: &Geometry, u: DVec3, v: DVec3, normal: DVec3, position_mm: f64) -> Self {
+        let corners = voxel_extent_corners(geometry);
+        let span = |axis: DVec3| {
+            let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| (lo.min(c.dot(axis)), hi.max(c.dot(axis))));
+            (lo, hi)
+        };
+        let ((u0, u1), (v0, v1)) = (span(u), span(v));
+        let center = u * (u0 + u1) * 0.5 + v * (v0 + v1) * 0.5 + normal * position_mm;
+        Self { center, u, v, width_mm: u1 - u0, height_mm: v1 - v0 }
     }
 
     pub fn normal(&self) -> DVec3 {
@@ -80,6 +89,41 @@ impl SlicePlane {
         let (hu, hv) = (self.u * self.width_mm * 0.5, self.v * self.height_mm * 0.5);
         [self.center - hu - hv, self.center + hu - hv, self.center + hu + hv, self.center - hu + hv]
     }
+}
+
+/// Corners of the region the voxels cover (voxel centres extended by half a voxel).
+fn voxel_extent_corners(geometry: &Geometry) -> [DVec3; 8] {
+    let max = geometry.max_index() + DVec3::splat(0.5);
+    std::array::from_fn(|n| {
+        let pick = |bit: usize, m: f64| if n >> bit & 1 == 1 { m } else { -0.5 };
+        geometry.index_to_lps(DVec3::new(pick(0, max.x), pick(1, max.y), pick(2, max.z)))
+    })
+}
+
+/// The volume axis (0, 1, 2 for i, j, k) parallel to `direction`, if one is (within 1e-6).
+fn parallel_axis(geometry: &Geometry, direction: DVec3) -> Option<usize> {
+    (0..3).find(|&a| geometry.direction.col(a).dot(direction).abs() > 1.0 - 1e-6)
+}
+
+/// Pixel sizes (column, row) in mm for a plane: the voxel spacing along `u` and `v` when the
+/// volume has axes along them (so slices reproduce voxel planes exactly), the finest spacing
+/// otherwise.
+pub fn native_pixel_size(geometry: &Geometry, u: DVec3, v: DVec3) -> (f64, f64) {
+    let finest = geometry.spacing.min_element();
+    let along = |d: DVec3| parallel_axis(geometry, d).map_or(finest, |a| geometry.spacing[a]);
+    (along(u), along(v))
+}
+
+/// Position (mm along the plane normal) of the centre of voxel plane `index` of the volume axis
+/// parallel to `normal`; `None` when no axis is parallel or the index is outside the grid.
+pub fn index_position(geometry: &Geometry, normal: DVec3, index: usize) -> Option<f64> {
+    let axis = parallel_axis(geometry, normal)?;
+    if index >= geometry.size[axis] {
+        return None;
+    }
+    let mut at = geometry.max_index() * 0.5;
+    at[axis] = index as f64;
+    Some(geometry.index_to_lps(at).dot(normal))
 }
 
 /// Range of positions (mm) along a standard plane's normal that cut through the volume.
@@ -95,7 +139,8 @@ pub struct SliceImage {
     pub plane: SlicePlane,
     pub width: usize,
     pub height: usize,
-    pub pixel_mm: f64,
+    /// Pixel size along columns (u) and rows (v), mm.
+    pub pixel_mm: (f64, f64),
     /// Row-major, top row first.
     pub values: Vec<f32>,
 }
@@ -105,22 +150,51 @@ impl SliceImage {
     pub fn pixel_center(&self, column: usize, row: usize) -> DVec3 {
         let top_left = self.plane.corners()[0];
         top_left
-            + self.plane.u * ((column as f64 + 0.5) * self.pixel_mm)
-            + self.plane.v * ((row as f64 + 0.5) * self.pixel_mm)
+            + self.plane.u * ((column as f64 + 0.5) * self.pixel_mm.0)
+            + self.plane.v * ((row as f64 + 0.5) * self.pixel_mm.1)
     }
 }
 
-/// Sample `volume` trilinearly at the centre of every `pixel_mm` square of `plane`.
-/// The plane's extent is rounded to whole pixels (at least one). Cost: one trilinear sample per pixel.
-pub fn reslice(volume: &Volume, plane: &SlicePlane, pixel_mm: f64) -> SliceImage {
-    let width = ((plane.width_mm / pixel_mm).round() as usize).max(1);
-    let height = ((plane.height_mm / pixel_mm).round() as usize).max(1);
-    let plane = SlicePlane { width_mm: width as f64 * pixel_mm, height_mm: height as f64 * pixel_mm, ..plane.clone() };
+/// How a slab's samples along the normal combine into one pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SlabMode {
+    Mip,
+    Minip,
+    Average,
+}
+
+/// Sample `volume` trilinearly at the centre of every `pixel_mm` (column, row) cell of `plane`.
+/// The plane's extent is rounded to whole pixels (at least one). Cost: one trilinear sample per
+/// pixel.
+pub fn reslice(volume: &Volume, plane: &SlicePlane, pixel_mm: (f64, f64)) -> SliceImage {
+    reslice_slab(volume, plane, pixel_mm, 0.0, SlabMode::Average)
+}
+
+/// Like [`reslice`], combining samples through a slab `slab_mm` thick centred on the plane, taken
+/// at the volume's finest spacing along the normal. Samples outside the volume are skipped; a
+/// pixel with none is `NaN`. Cost: one trilinear sample per pixel per slab step.
+pub fn reslice_slab(volume: &Volume, plane: &SlicePlane, pixel_mm: (f64, f64), slab_mm: f64, mode: SlabMode) -> SliceImage {
+    let width = ((plane.width_mm / pixel_mm.0).round() as usize).max(1);
+    let height = ((plane.height_mm / pixel_mm.1).round() as usize).max(1);
+    let plane = SlicePlane { width_mm: width as f64 * pixel_mm.0, height_mm: height as f64 * pixel_mm.1, ..plane.clone() };
+    let step = volume.geometry.spacing.min_element();
+    let steps = if slab_mm > 0.0 { (slab_mm / step).round() as usize } else { 0 };
+    let normal = plane.normal();
+    let offsets: Vec<DVec3> = (0..=steps).map(|s| normal * ((s as f64 - steps as f64 / 2.0) * step)).collect();
     let mut image = SliceImage { plane, width, height, pixel_mm, values: Vec::with_capacity(width * height) };
     for row in 0..height {
         for column in 0..width {
             let p = image.pixel_center(column, row);
-            image.values.push(volume.sample_lps(p).map_or(f32::NAN, |v| v as f32));
+            let samples = offsets.iter().filter_map(|o| volume.sample_lps(p + *o));
+            let value = match mode {
+                SlabMode::Mip => samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v)))),
+                SlabMode::Minip => samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v)))),
+                SlabMode::Average => {
+                    let (sum, n) = samples.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+                    (n > 0).then(|| sum / n as f64)
+                }
+            };
+            image.values.push(value.map_or(f32::NAN, |v| v as f32));
         }
     }
     image
@@ -210,15 +284,16 @@ mod tests {
     fn coronal_slice_follows_the_display_convention() {
         let vol = coordinate_volume(DMat3::IDENTITY);
         let plane = SlicePlane::standard(&vol.geometry, Orientation::Coronal, 0.0);
-        // Voxel centres span x -10..10, y -10..10, z -10..10.
+        // Voxel centres span x -10..10 (1 mm), z -10..10 (4 mm); voxels reach half a voxel further.
         assert_eq!(plane.center, DVec3::new(0.0, 0.0, 0.0));
-        assert_eq!((plane.width_mm, plane.height_mm), (20.0, 20.0));
-        let img = reslice(&vol, &plane, 1.0);
-        assert_eq!((img.width, img.height), (20, 20));
-        // Top-left pixel centre is at patient right (x=-9.5), superior (z=+9.5).
-        assert_eq!(img.pixel_center(0, 0), DVec3::new(-9.5, 0.0, 9.5));
-        let top_left = img.values[0] as f64;
-        assert!((top_left - (-9.5 + 9500.0)).abs() < 1e-3, "{top_left}");
+        assert_eq!((plane.width_mm, plane.height_mm), (21.0, 24.0));
+        let (u, v) = Orientation::Coronal.image_axes();
+        assert_eq!(native_pixel_size(&vol.geometry, u, v), (1.0, 4.0));
+        let img = reslice(&vol, &plane, (1.0, 4.0));
+        assert_eq!((img.width, img.height), (21, 6));
+        // Top-left pixel centre is the voxel centre at patient right (x=-10), superior (z=+10).
+        assert_eq!(img.pixel_center(0, 0), DVec3::new(-10.0, 0.0, 10.0));
+        assert_eq!(img.values[0], -10.0 + 10000.0);
         // Moving right increases x (patient left is on the image right).
         assert!(img.values[1] > img.values[0]);
         // Moving down decreases z (superior at the top).
@@ -228,7 +303,7 @@ mod tests {
     #[test]
     fn axial_slice_at_a_position_samples_that_height() {
         let vol = coordinate_volume(DMat3::IDENTITY);
-        let img = reslice(&vol, &SlicePlane::standard(&vol.geometry, Orientation::Axial, 3.0), 2.0);
+        let img = reslice(&vol, &SlicePlane::standard(&vol.geometry, Orientation::Axial, 3.0), (1.0, 2.0));
         for (n, &value) in img.values.iter().enumerate() {
             let p = img.pixel_center(n % img.width, n / img.width);
             assert_eq!(p.z, 3.0);
@@ -243,7 +318,7 @@ mod tests {
         let dir = DMat3::from_cols(DVec3::Z, DVec3::Y, -DVec3::X);
         let vol = coordinate_volume(dir);
         let plane = SlicePlane::standard(&vol.geometry, Orientation::Axial, 0.0);
-        let img = reslice(&vol, &plane, 1.0);
+        let img = reslice(&vol, &plane, (1.0, 1.0));
         let valid: Vec<_> = img
             .values
             .iter()
@@ -255,6 +330,48 @@ mod tests {
         for (p, v) in valid {
             assert!((v as f64 - (p.x + 1000.0 * p.z)).abs() < 1e-3, "{p}: {v}");
         }
+    }
+
+    #[test]
+    fn index_slices_reproduce_voxel_planes_exactly() {
+        let vol = coordinate_volume(DMat3::IDENTITY);
+        let g = &vol.geometry;
+        for orientation in Orientation::ALL {
+            let axis = match orientation {
+                Orientation::Axial => 2,
+                Orientation::Coronal => 1,
+                Orientation::Sagittal => 0,
+            };
+            for index in [0, g.size[axis] / 2, g.size[axis] - 1] {
+                let position = index_position(g, orientation.normal(), index).unwrap();
+                let plane = SlicePlane::standard(g, orientation, position);
+                let (u, v) = orientation.image_axes();
+                let img = reslice(&vol, &plane, native_pixel_size(g, u, v));
+                assert_eq!(img.width * img.height, g.voxel_count() / g.size[axis], "{orientation:?}");
+                for (n, &value) in img.values.iter().enumerate() {
+                    let p = img.pixel_center(n % img.width, n / img.width);
+                    let voxel = g.lps_to_index(p);
+                    assert!((voxel - voxel.round()).abs().max_element() < 1e-9, "{orientation:?} {index}: pixel {n} not on a voxel centre");
+                    assert_eq!(voxel.round()[axis] as usize, index);
+                    let r = voxel.round();
+                    assert_eq!(value as f64, vol.value(r.x as usize, r.y as usize, r.z as usize), "{orientation:?} {index} pixel {n}");
+                }
+            }
+        }
+        assert_eq!(index_position(g, DVec3::Z, 6), None, "past the last slice");
+    }
+
+    #[test]
+    fn slabs_combine_samples_through_their_thickness() {
+        // Value x + 1000 z: along the normal (S) the maximum of a slab is at its top face.
+        let vol = coordinate_volume(DMat3::IDENTITY);
+        let plane = SlicePlane::standard(&vol.geometry, Orientation::Axial, 0.0);
+        let at = |mode| reslice_slab(&vol, &plane, (1.0, 2.0), 4.0, mode).values[5] as f64;
+        let x = reslice(&vol, &plane, (1.0, 2.0)).pixel_center(5, 0).x;
+        // The finest spacing is 1 mm, so samples sit at z = -2..2.
+        assert!((at(SlabMode::Mip) - (x + 2000.0)).abs() < 1e-3);
+        assert!((at(SlabMode::Minip) - (x - 2000.0)).abs() < 1e-3);
+        assert!((at(SlabMode::Average) - x).abs() < 1e-3);
     }
 
     #[test]
@@ -279,12 +396,13 @@ mod tests {
         assert_eq!(lung.grey(150.0), 1.0);
         let vol = phantom::generate();
         let plane = SlicePlane::standard(&vol.geometry, Orientation::Coronal, phantom::anatomy::TUMOUR_CENTER.y);
-        let img = reslice(&vol, &plane, 1.25);
+        let img = reslice(&vol, &plane, (1.25, 1.25));
         let rgba = to_rgba8(&img, w, false);
-        assert_eq!(to_rgba8(&img, w, true)[0], 255 - rgba[0], "MONOCHROME1 flips the grey");
+        let centre = 4 * (img.height / 2 * img.width + img.width / 2);
+        assert_eq!(to_rgba8(&img, w, true)[centre], 255 - rgba[centre], "MONOCHROME1 flips the grey");
         let grey_at = |p: DVec3| {
             let local = p - img.plane.corners()[0];
-            let (c, r) = ((local.dot(img.plane.u) / img.pixel_mm) as usize, (local.dot(img.plane.v) / img.pixel_mm) as usize);
+            let (c, r) = ((local.dot(img.plane.u) / img.pixel_mm.0) as usize, (local.dot(img.plane.v) / img.pixel_mm.1) as usize);
             rgba[4 * (r * img.width + c)]
         };
         let tumour = phantom::anatomy::TUMOUR_CENTER;

@@ -187,9 +187,12 @@ impl Volume {
     /// spanned by the voxel centres.
     pub fn sample_index(&self, index: DVec3) -> Option<f64> {
         let max = self.geometry.max_index();
-        if !(index.cmpge(DVec3::ZERO).all() && index.cmple(max).all()) {
+        // Points on the box's faces arrive with rounding error; a millionth of a voxel is inside.
+        const EDGE: f64 = 1e-6;
+        if !(index.cmpge(DVec3::splat(-EDGE)).all() && index.cmple(max + EDGE).all()) {
             return None;
         }
+        let index = index.clamp(DVec3::ZERO, max);
         let [nx, ny, nz] = self.geometry.size;
         let base = index.floor();
         // Clamp so the upper neighbour exists; on the last plane the weight of that neighbour is 0.
