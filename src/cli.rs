@@ -105,6 +105,9 @@ pub enum BenchCommand {
     /// Load a volume repeatedly in this process and print the median time
     /// (`load_seconds_median S`).
     Load(BenchLoadArgs),
+    /// Reslice planes swept through a volume, as dragging a plane in the app does, and print the
+    /// median time per plane (`slice_seconds_median S`).
+    Slice(BenchLoadArgs),
 }
 
 #[derive(clap::Args, Debug)]

@@ -108,6 +108,28 @@ fn run(cli: Cli) -> Result<(), String> {
             println!("load_seconds_median {:.4}", seconds[seconds.len() / 2]);
             Ok(())
         }
+        Some(Command::Bench(BenchCommand::Slice(args))) => {
+            let volume = loaded_volume(&args.source)?;
+            let g = &volume.geometry;
+            let (lo, hi) = medxr_slicing::position_range(g, medxr_slicing::Orientation::Axial);
+            let planes = args.runs.max(1) * 10;
+            let mut seconds = Vec::with_capacity(planes);
+            let mut size = (0, 0);
+            for n in 0..planes {
+                // Sweep the axial plane through the volume, as a drag does.
+                let position = lo + (hi - lo) * (n as f64 + 0.5) / planes as f64;
+                let plane = medxr_slicing::SlicePlane::standard(g, medxr_slicing::Orientation::Axial, position);
+                let pixel = medxr_slicing::native_pixel_size(g, plane.u, plane.v);
+                let start = std::time::Instant::now();
+                let image = medxr_slicing::reslice(&volume, &plane, pixel);
+                seconds.push(start.elapsed().as_secs_f64());
+                size = (image.width, image.height);
+            }
+            seconds.sort_by(f64::total_cmp);
+            println!("{planes} axial planes of {}x{} pixels", size.0, size.1);
+            println!("slice_seconds_median {:.5}", seconds[seconds.len() / 2]);
+            Ok(())
+        }
         Some(Command::Render(args)) => {
             let volume = Arc::new(loaded_volume(&args.source)?);
             let options = RenderOptions {

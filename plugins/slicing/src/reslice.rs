@@ -2,6 +2,7 @@
 
 use glam::DVec3;
 use medxr_volume::{Geometry, Volume};
+use rayon::prelude::*;
 
 /// The three standard planes, defined in patient coordinates (they stay axial/coronal/sagittal
 /// for oblique scans), with the radiological display convention: axial seen from the feet
@@ -180,12 +181,20 @@ pub fn reslice_slab(volume: &Volume, plane: &SlicePlane, pixel_mm: (f64, f64), s
     let step = volume.geometry.spacing.min_element();
     let steps = if slab_mm > 0.0 { (slab_mm / step).round() as usize } else { 0 };
     let normal = plane.normal();
-    let offsets: Vec<DVec3> = (0..=steps).map(|s| normal * ((s as f64 - steps as f64 / 2.0) * step)).collect();
-    let mut image = SliceImage { plane, width, height, pixel_mm, values: Vec::with_capacity(width * height) };
-    for row in 0..height {
-        for column in 0..width {
-            let p = image.pixel_center(column, row);
-            let samples = offsets.iter().filter_map(|o| volume.sample_lps(p + *o));
+    let mut image = SliceImage { plane, width, height, pixel_mm, values: vec![f32::NAN; width * height] };
+    // Walk the plane in continuous index space: one matrix product per image, not per sample.
+    let g = &volume.geometry;
+    let to_index = |d: DVec3| (g.direction.transpose() * d) / g.spacing;
+    let first = g.lps_to_index(image.pixel_center(0, 0));
+    let (di, dj) = (to_index(image.plane.u * pixel_mm.0), to_index(image.plane.v * pixel_mm.1));
+    let offsets: Vec<DVec3> = (0..=steps).map(|s| to_index(normal * ((s as f64 - steps as f64 / 2.0) * step))).collect();
+    let mut values = std::mem::take(&mut image.values);
+    // Rows in parallel: a 512x512 plane is a quarter of a million trilinear samples.
+    values.par_chunks_mut(width).enumerate().for_each(|(row, out)| {
+        let row_start = first + dj * row as f64;
+        for (column, pixel) in out.iter_mut().enumerate() {
+            let p = row_start + di * column as f64;
+            let samples = offsets.iter().filter_map(|o| volume.sample_index(p + *o));
             let value = match mode {
                 SlabMode::Mip => samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v)))),
                 SlabMode::Minip => samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v)))),
@@ -194,9 +203,10 @@ pub fn reslice_slab(volume: &Volume, plane: &SlicePlane, pixel_mm: (f64, f64), s
                     (n > 0).then(|| sum / n as f64)
                 }
             };
-            image.values.push(value.map_or(f32::NAN, |v| v as f32));
+            *pixel = value.map_or(f32::NAN, |v| v as f32);
         }
-    }
+    });
+    image.values = values;
     image
 }
 

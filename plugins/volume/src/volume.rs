@@ -147,6 +147,18 @@ pub struct ValueStats {
     pub mean: f64,
 }
 
+/// Trilinear interpolation of the 2x2x2 cell whose first corner is at linear index `at`, with
+/// neighbour strides `strides` (i, j, k) and fractional position `t` inside the cell.
+#[inline]
+fn trilinear<T: Copy + Into<f64>>(v: &[T], at: usize, strides: [usize; 3], t: DVec3) -> f64 {
+    let [si, sj, sk] = strides;
+    let get = |o: usize| -> f64 { v[at + o].into() };
+    let lerp = |a: f64, b: f64, w: f64| a + (b - a) * w;
+    let row = |o: usize| lerp(get(o), get(o + si), t.x);
+    let plane = |o: usize| lerp(row(o), row(o + sj), t.y);
+    lerp(plane(0), plane(sk), t.z)
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Volume {
     pub geometry: Geometry,
@@ -199,12 +211,14 @@ impl Volume {
         let i0 = (base.x as usize).min(nx.saturating_sub(2));
         let j0 = (base.y as usize).min(ny.saturating_sub(2));
         let k0 = (base.z as usize).min(nz.saturating_sub(2));
-        let (i1, j1, k1) = ((i0 + 1).min(nx - 1), (j0 + 1).min(ny - 1), (k0 + 1).min(nz - 1));
         let t = index - DVec3::new(i0 as f64, j0 as f64, k0 as f64);
-        let lerp = |a: f64, b: f64, w: f64| a + (b - a) * w;
-        let row = |j, k| lerp(self.value(i0, j, k), self.value(i1, j, k), t.x);
-        let plane = |k| lerp(row(j0, k), row(j1, k), t.y);
-        Some(lerp(plane(k0), plane(k1), t.z))
+        // Neighbour offsets in the linear layout (0 along an axis of size 1).
+        let (si, sj, sk) = ((nx > 1) as usize, if ny > 1 { nx } else { 0 }, if nz > 1 { nx * ny } else { 0 });
+        let at = self.geometry.linear_index(i0, j0, k0);
+        // One type dispatch per sample; the eight reads are then plain typed loads.
+        let stored = each_voxel_type!(&self.voxels, v => trilinear(v, at, [si, sj, sk], t));
+        // The rescale is linear, so it applies once to the interpolated stored value.
+        Some(self.rescale.apply(stored))
     }
 
     /// Trilinear interpolation of the physical value at an LPS position (mm).
