@@ -12,7 +12,8 @@ use bevy::render::{Render, RenderApp, RenderSystems};
 use bevy::window::ExitCondition;
 use bevy::winit::WinitPlugin;
 use glam::DVec3;
-use medxr_slicing::plugin::{SliceRender, SlicingPlugin};
+use medxr_slicing::WindowLevel;
+use medxr_slicing::plugin::{SliceRender, SliceWindow, SlicingPlugin};
 use medxr_volume::plugin::VolumePlugin;
 use medxr_volume::{Volume, lps_to_bevy};
 use std::path::Path;
@@ -27,6 +28,8 @@ pub struct RenderOptions {
     pub projection: ProjectionKind,
     /// Keep Bevy's log output (the CLI does; tests leave it off, one global logger per process).
     pub log: bool,
+    /// Change the display window once the slices are on screen (exercises re-windowing).
+    pub window: Option<WindowLevel>,
 }
 
 /// A rendered image (RGBA8, sRGB, top row first) and the camera that made it.
@@ -125,6 +128,7 @@ pub fn render_frame(volume: Arc<Volume>, options: &RenderOptions) -> Result<Rend
 
     let captured: Arc<Mutex<Option<Image>>> = Arc::default();
     let mut requested = false;
+    let mut window_change = options.window;
     for _ in 0..MAX_FRAMES {
         app.update();
         if let Some(image) = captured.lock().expect("capture lock").take() {
@@ -132,6 +136,12 @@ pub fn render_frame(volume: Arc<Volume>, options: &RenderOptions) -> Result<Rend
         }
         let world = app.world_mut();
         let slices_built = world.query::<&SliceRender>().iter(world).count() > 0;
+        if let Some(window) = window_change.filter(|_| slices_built) {
+            window_change = None;
+            world.resource_mut::<SliceWindow>().0 = window;
+            settled.0.store(0, Ordering::Relaxed);
+            continue;
+        }
         if !requested && slices_built && settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
             let slot = captured.clone();
             world.spawn(Screenshot::image(target.clone())).observe(move |capture: On<ScreenshotCaptured>| {

@@ -138,6 +138,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 view: args.view,
                 projection: args.projection,
                 log: true,
+                window: None,
             };
             let frame = render_frame(volume, &options)?;
             frame.write_png(&args.out)?;

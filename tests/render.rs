@@ -17,7 +17,7 @@ fn phantom_volume() -> Arc<Volume> {
 }
 
 fn render(view: StandardView, projection: ProjectionKind) -> RenderedFrame {
-    let options = RenderOptions { width: 256, height: 256, view, projection, log: false };
+    let options = RenderOptions { width: 256, height: 256, view, projection, log: false, window: None };
     render_frame(phantom_volume(), &options).expect("headless render")
 }
 
@@ -129,4 +129,22 @@ fn posterior_and_superior_views_mirror_their_opposites() {
     assert!(y_of(&superior, DVec3::new(0.0, -80.0, 0.0)) + 40.0 < y_of(&superior, DVec3::new(0.0, 80.0, 0.0)));
     let right = render(StandardView::Right, ProjectionKind::Ortho);
     assert!(x_of(&right, DVec3::new(0.0, 70.0, 15.0)) + 40.0 < x_of(&right, DVec3::new(0.0, -70.0, 15.0)));
+}
+
+#[test]
+fn changing_the_window_re_windows_the_slices_on_screen() {
+    let lung = WindowLevel::PRESETS[1].1;
+    let options = RenderOptions {
+        width: 256,
+        height: 256,
+        view: StandardView::Anterior,
+        projection: ProjectionKind::Ortho,
+        log: false,
+        window: Some(lung),
+    };
+    let frame = render_frame(phantom_volume(), &options).expect("headless render");
+    let pixel = frame.pixel_at_lps(TUMOUR_CENTER).unwrap();
+    // Tumour +60 HU in the lung window (-1350..150 HU) is near white; the wide window gave 135.
+    let expected = (lung.grey(60.0) * 255.0).round() as u8;
+    assert!(pixel[0].abs_diff(expected) <= 2, "tumour shows {pixel:?}, expected grey {expected}");
 }

@@ -37,6 +37,13 @@ pub struct SliceRender {
     inverted: bool,
 }
 
+impl SliceRender {
+    /// The windowed image, for showing the plane in 2D as well.
+    pub fn texture(&self) -> &Handle<Image> {
+        &self.texture
+    }
+}
+
 /// Outline colours as 3D Slicer uses them, so its users recognise the planes.
 pub fn outline_color(orientation: Orientation) -> Color {
     match orientation {
@@ -117,6 +124,7 @@ fn update_slices(
         let plane = SlicePlane::standard(&volume.geometry, view.orientation, view.position_mm);
         let image = reslice(volume, &plane, native_pixel_size(&volume.geometry, plane.u, plane.v));
         let mesh = meshes.add(slice_mesh(&image.plane));
+        // A new texture each time: a material only picks up a texture it has not seen prepared.
         let texture = images.add(slice_texture(&image, window.0, volume.inverted_display));
         let material = match render {
             Some(render) => {
@@ -146,16 +154,19 @@ fn update_slices(
 /// Re-window every slice image when the window/level changes.
 fn apply_window(
     window: Res<SliceWindow>,
-    renders: Query<&SliceRender>,
+    mut renders: Query<&mut SliceRender>,
     mut images: ResMut<Assets<Image>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
 ) {
     if !window.is_changed() || window.is_added() {
         return;
     }
-    for render in &renders {
-        if let Some(mut texture) = images.get_mut(&render.texture) {
-            texture.data = Some(to_rgba8(&render.image, window.0, render.inverted));
+    for mut render in &mut renders {
+        let texture = images.add(slice_texture(&render.image, window.0, render.inverted));
+        if let Some(mut material) = materials.get_mut(&render.material) {
+            material.base_color_texture = Some(texture.clone());
         }
+        render.texture = texture;
     }
 }
 
