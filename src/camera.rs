@@ -152,14 +152,20 @@ pub fn apply_orbit(
 const ROTATE_SPEED: f32 = 0.008;
 const ZOOM_PER_WHEEL_LINE: f32 = 1.1;
 
-/// Left drag rotates, right or middle drag pans, the wheel zooms.
+/// Left drag rotates, right or middle drag pans, the wheel zooms, while the pointer is over the
+/// camera's part of the window (the panels around it are egui's).
 pub fn mouse_orbit(
     buttons: Res<ButtonInput<MouseButton>>,
     motion: Res<AccumulatedMouseMotion>,
     scroll: Res<AccumulatedMouseScroll>,
+    window: Single<&Window, With<bevy::window::PrimaryWindow>>,
     mut cameras: Query<(&mut OrbitCamera, &Camera)>,
 ) {
+    let Some(cursor) = window.cursor_position() else { return };
     for (mut orbit, camera) in &mut cameras {
+        if !camera.logical_viewport_rect().is_some_and(|r| r.contains(cursor)) {
+            continue;
+        }
         let delta = motion.delta;
         if buttons.pressed(MouseButton::Left) && delta != Vec2::ZERO {
             let yaw = Quat::from_rotation_y(-delta.x * ROTATE_SPEED);

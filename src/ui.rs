@@ -6,9 +6,10 @@ use crate::scene::ShownVolume;
 use bevy::camera::Viewport;
 use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
-use bevy_egui::{EguiContexts, egui};
-use medxr_slicing::plugin::{SliceView, SliceWindow};
-use medxr_slicing::{WindowLevel, position_range};
+use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
+use glam::DVec3;
+use medxr_slicing::plugin::{SliceRender, SliceView, SliceWindow, outline_color};
+use medxr_slicing::{Orientation, SlicePlane, WindowLevel, native_pixel_size, position_range};
 
 /// Smoothed frame time, so the number shown is readable.
 #[derive(Resource, Default)]
@@ -29,10 +30,23 @@ pub fn side_panel(
     frame: Res<FrameTime>,
     mut window_level: ResMut<SliceWindow>,
     mut cameras: Query<(&mut OrbitCamera, &mut Camera)>,
-    mut slices: Query<(&mut SliceView, &mut Visibility)>,
+    mut slices: Query<(&mut SliceView, &mut Visibility, Option<&SliceRender>)>,
     window: Single<&Window, With<PrimaryWindow>>,
 ) -> Result {
-    let ctx = contexts.ctx_mut()?;
+    // The 2D views show the same textures the 3D slices use.
+    let views: Vec<SliceView2d> = slices
+        .iter()
+        .filter_map(|(view, _, render)| {
+            let render = render?;
+            Some(SliceView2d {
+                orientation: view.orientation,
+                position_mm: view.position_mm,
+                plane: render.image.plane.clone(),
+                texture: contexts.add_image(EguiTextureHandle::Weak(render.texture().id())),
+            })
+        })
+        .collect();
+    let ctx = contexts.ctx_mut()?.clone();
     let mut root = egui::Ui::new(
         ctx.clone(),
         "medxr-root".into(),
@@ -106,7 +120,7 @@ pub fn side_panel(
 
                 ui.separator();
                 ui.strong("Slices");
-                for (mut slice, mut visibility) in &mut slices {
+                for (mut slice, mut visibility, _) in &mut slices {
                     let (lo, hi) = position_range(geometry, slice.orientation);
                     ui.horizontal(|ui| {
                         let mut shown = *visibility != Visibility::Hidden;
@@ -146,10 +160,48 @@ pub fn side_panel(
         .rect
         .width();
 
+    let mut edit = ViewEdit::default();
+    let bottom_height = match &shown.0 {
+        Some(_) if !views.is_empty() => egui::Panel::bottom("medxr-2d-views")
+            .resizable(true)
+            .default_size(300.0)
+            .show(&mut root, |ui| slice_views(ui, &views, window_level.0, &mut edit))
+            .response
+            .rect
+            .height(),
+        _ => 0.0,
+    };
+    if let Some(w) = edit.window {
+        window_level.0 = w;
+    }
+    for (mut slice, _, _) in &mut slices {
+        if let Some(point) = edit.crosshair {
+            let position = point.dot(slice.orientation.normal());
+            if (position - slice.position_mm).abs() > 1e-9 {
+                slice.position_mm = position;
+            }
+        }
+        if let (Some((orientation, steps)), Some(shown)) = (edit.scroll, &shown.0) {
+            if orientation == slice.orientation {
+                let g = &shown.volume.geometry;
+                let (u, v) = orientation.image_axes();
+                // One voxel along the normal: the spacing of the axis that is not in the image.
+                let (pu, pv) = native_pixel_size(g, u, v);
+                let step = g.spacing.to_array().iter().copied().find(|s| *s != pu && *s != pv).unwrap_or(g.spacing.min_element());
+                let (lo, hi) = position_range(g, orientation);
+                slice.position_mm = (slice.position_mm + steps * step).clamp(lo, hi);
+            }
+        }
+    }
+
     // Give the 3D view the rest of the window, so framing centres the volume in what is visible.
     let scale = window.scale_factor();
     let left = (panel_width * scale) as u32;
-    let size = UVec2::new(window.physical_width().saturating_sub(left).max(1), window.physical_height().max(1));
+    let bottom = (bottom_height * scale) as u32;
+    let size = UVec2::new(
+        window.physical_width().saturating_sub(left).max(1),
+        window.physical_height().saturating_sub(bottom).max(1),
+    );
     for (_, mut camera) in &mut cameras {
         let viewport = Viewport { physical_position: UVec2::new(left, 0), physical_size: size, ..default() };
         if camera.viewport.as_ref().map(|v| (v.physical_position, v.physical_size)) != Some((viewport.physical_position, viewport.physical_size)) {
@@ -157,4 +209,123 @@ pub fn side_panel(
         }
     }
     Ok(())
+}
+
+/// What a 2D view needs of its plane.
+struct SliceView2d {
+    orientation: Orientation,
+    position_mm: f64,
+    plane: SlicePlane,
+    texture: egui::TextureId,
+}
+
+/// Edits the 2D views ask for this frame.
+#[derive(Default)]
+struct ViewEdit {
+    /// Move every plane through this LPS point (a click).
+    crosshair: Option<DVec3>,
+    /// Move one plane this many voxels along its normal (the wheel).
+    scroll: Option<(Orientation, f64)>,
+    /// New window/level (right drag).
+    window: Option<WindowLevel>,
+}
+
+fn egui_color(color: Color) -> egui::Color32 {
+    let c = color.to_srgba();
+    egui::Color32::from_rgb((c.red * 255.0) as u8, (c.green * 255.0) as u8, (c.blue * 255.0) as u8)
+}
+
+/// The patient direction a unit LPS vector points to most: L, R, P, A, S or I.
+fn direction_letter(d: DVec3) -> &'static str {
+    let a = d.abs();
+    if a.x >= a.y && a.x >= a.z {
+        if d.x > 0.0 { "L" } else { "R" }
+    } else if a.y >= a.z {
+        if d.y > 0.0 { "P" } else { "A" }
+    } else if d.z > 0.0 {
+        "S"
+    } else {
+        "I"
+    }
+}
+
+/// One view per plane, side by side: the resliced image with orientation letters, a scale bar and
+/// the other planes as a crosshair. Click moves all planes through the point, the wheel steps the
+/// plane, right drag changes window (horizontal) and level (vertical).
+fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, edit: &mut ViewEdit) {
+    ui.horizontal(|ui| {
+        let cell = egui::vec2(ui.available_width() / views.len() as f32 - 8.0, ui.available_height() - 24.0);
+        for view in views {
+            ui.vertical(|ui| {
+                ui.label(format!("{} {:.1} mm", view.orientation.name(), view.position_mm));
+                let plane = &view.plane;
+                let aspect = (plane.width_mm / plane.height_mm) as f32;
+                let size = if cell.x / cell.y > aspect { egui::vec2(cell.y * aspect, cell.y) } else { egui::vec2(cell.x, cell.x / aspect) };
+                let response = ui.add(egui::Image::new((view.texture, size)).sense(egui::Sense::click_and_drag()));
+                let rect = response.rect;
+                let painter = ui.painter_at(rect);
+                let top_left = plane.corners()[0];
+                let to_screen = |p: DVec3| {
+                    let d = p - top_left;
+                    egui::pos2(
+                        rect.left() + (d.dot(plane.u) / plane.width_mm) as f32 * rect.width(),
+                        rect.top() + (d.dot(plane.v) / plane.height_mm) as f32 * rect.height(),
+                    )
+                };
+                // The other planes cross this one along a row or a column.
+                for other in views.iter().filter(|o| o.orientation != view.orientation) {
+                    let n = other.orientation.normal();
+                    let on_plane = top_left + n * (other.position_mm - top_left.dot(n));
+                    let stroke = egui::Stroke::new(1.0, egui_color(outline_color(other.orientation)));
+                    let at = to_screen(on_plane);
+                    if plane.u.dot(n).abs() > 0.99 {
+                        painter.line_segment([egui::pos2(at.x, rect.top()), egui::pos2(at.x, rect.bottom())], stroke);
+                    } else if plane.v.dot(n).abs() > 0.99 {
+                        painter.line_segment([egui::pos2(rect.left(), at.y), egui::pos2(rect.right(), at.y)], stroke);
+                    }
+                }
+                let letter_color = egui::Color32::from_rgb(230, 200, 80);
+                let font = egui::FontId::proportional(13.0);
+                for (anchor, align, d) in [
+                    (rect.left_center() + egui::vec2(4.0, 0.0), egui::Align2::LEFT_CENTER, -plane.u),
+                    (rect.right_center() - egui::vec2(4.0, 0.0), egui::Align2::RIGHT_CENTER, plane.u),
+                    (rect.center_top() + egui::vec2(0.0, 4.0), egui::Align2::CENTER_TOP, -plane.v),
+                    (rect.center_bottom() - egui::vec2(0.0, 4.0), egui::Align2::CENTER_BOTTOM, plane.v),
+                ] {
+                    painter.text(anchor, align, direction_letter(d), font.clone(), letter_color);
+                }
+                // A scale bar of a round length, at most a third of the width.
+                let px_per_mm = rect.width() as f64 / plane.width_mm;
+                if let Some(mm) = [200.0, 100.0, 50.0, 20.0, 10.0, 5.0, 2.0, 1.0].into_iter().find(|mm| mm * px_per_mm <= rect.width() as f64 / 3.0) {
+                    let start = rect.left_bottom() + egui::vec2(8.0, -22.0);
+                    let end = start + egui::vec2((mm * px_per_mm) as f32, 0.0);
+                    painter.line_segment([start, end], egui::Stroke::new(2.0, egui::Color32::WHITE));
+                    painter.text(start + egui::vec2(0.0, 4.0), egui::Align2::LEFT_TOP, format!("{mm} mm"), font.clone(), egui::Color32::WHITE);
+                }
+                if response.clicked() {
+                    if let Some(pos) = response.interact_pointer_pos() {
+                        let (fx, fy) = ((pos.x - rect.left()) / rect.width(), (pos.y - rect.top()) / rect.height());
+                        edit.crosshair = Some(top_left + plane.u * (fx as f64 * plane.width_mm) + plane.v * (fy as f64 * plane.height_mm));
+                    }
+                }
+                if response.hovered() {
+                    // Whole wheel events, not the smoothed delta: one notch is one slice.
+                    let wheel: f32 = ui.input(|i| {
+                        i.raw.events.iter().map(|e| if let egui::Event::MouseWheel { delta, .. } = e { delta.y } else { 0.0 }).sum()
+                    });
+                    if wheel != 0.0 {
+                        edit.scroll = Some((view.orientation, wheel.signum() as f64));
+                    }
+                }
+                if response.dragged_by(egui::PointerButton::Secondary) {
+                    let d = response.drag_delta();
+                    let per_pixel = window.width / 200.0;
+                    edit.window = Some(WindowLevel {
+                        width: (window.width + d.x as f64 * per_pixel).max(1.0),
+                        level: window.level - d.y as f64 * per_pixel,
+                    });
+                }
+            });
+        }
+    });
 }
