@@ -22,6 +22,10 @@ fn main() -> ExitCode {
     }
     // A crash is still one line on stderr, not a backtrace.
     std::panic::set_hook(Box::new(|info| {
+        // A codec's panic on malformed data is caught and reported as that file's error.
+        if medxr_volume::dicom::inside_codec() {
+            return;
+        }
         let message = info
             .payload()
             .downcast_ref::<&str>()

@@ -6,7 +6,18 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 static RUN: AtomicUsize = AtomicUsize::new(0);
 
-fuzz_target!(|data: &[u8]| {
+fuzz_target!(
+    init: {
+        // Panics inside third-party codecs are caught and reported by medxr as errors; any other
+        // panic is a finding.
+        std::panic::set_hook(Box::new(|info| {
+            if !medxr_volume::dicom::inside_codec() {
+                eprintln!("{info}");
+                std::process::abort();
+            }
+        }));
+    },
+    |data: &[u8]| {
     let dir = std::env::temp_dir().join(format!("medxr-fuzz-{}-{}", std::process::id(), RUN.fetch_add(1, Ordering::Relaxed) % 4));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -28,4 +39,5 @@ fuzz_target!(|data: &[u8]| {
     }
     let _ = medxr_volume::load(&dir, &medxr_volume::LoadOptions::default());
     let _ = std::fs::remove_dir_all(&dir);
-});
+    }
+);

@@ -486,6 +486,25 @@ fn check_declared_size(file_bytes: u64, declared: u64, transfer_syntax: &str) ->
     Ok(())
 }
 
+thread_local! {
+    static IN_CODEC: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// True while this thread runs a third-party image codec, whose panics on malformed data
+/// [`guarded_decode`] turns into errors: a panic hook can stay quiet then.
+pub fn inside_codec() -> bool {
+    IN_CODEC.with(|c| c.get())
+}
+
+/// Run a codec, turning a panic inside it (dicom-rs' decoders index out of bounds on some
+/// malformed streams) into an error naming the transfer syntax.
+fn guarded_decode<T>(decode: impl FnOnce() -> T, transfer_syntax: &str) -> Result<T, String> {
+    IN_CODEC.with(|c| c.set(true));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(decode));
+    IN_CODEC.with(|c| c.set(false));
+    result.map_err(|_| format!("the decoder for transfer syntax {transfer_syntax} failed: the compressed pixel data is malformed"))
+}
+
 /// A voxel type a DICOM stored value converts to exactly.
 trait Sample: Copy + Default + Send + Sync {
     fn from_stored(v: i64) -> Self;
@@ -571,7 +590,8 @@ fn decode_file<T: Sample>(
         }
     }
     let obj = parse(bytes, Extent::Pixels)?;
-    let pixels = obj.decode_pixel_data().map_err(|e| format!("cannot decode pixel data: {}", error_chain(&e)))?;
+    let pixels = guarded_decode(|| obj.decode_pixel_data(), transfer_syntax)?
+        .map_err(|e| format!("cannot decode pixel data: {}", error_chain(&e)))?;
     if pixels.rows() as usize != series.rows || pixels.columns() as usize != series.columns {
         return Err(format!(
             "image is {}x{} but its series is {}x{}",

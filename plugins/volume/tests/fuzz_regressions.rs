@@ -45,3 +45,44 @@ fn jpeg2000_that_the_openjp2_port_mishandled_decodes_with_openjpeg() {
     let s = v.stats();
     assert_eq!((s.min, s.max), (127.0, 2145.0));
 }
+
+#[test]
+fn malformed_rle_whose_segments_are_short_is_an_error_not_a_panic() {
+    // Found by the dicom_series target: dicom-rs' RLE decoder indexes past a segment that decodes
+    // to fewer bytes than the frame needs. Rebuilt here: a 3x2 16-bit image whose two RLE
+    // segments hold one byte each.
+    use dicom_core::value::{PixelFragmentSequence, PrimitiveValue, Value};
+    use dicom_core::{DataElement, VR};
+    use dicom_dictionary_std::{tags, uids};
+    use dicom_object::InMemDicomObject;
+    use dicom_object::meta::FileMetaTableBuilder;
+    let mut frame = vec![0u8; 64];
+    frame[0..4].copy_from_slice(&2u32.to_le_bytes());
+    frame[4..8].copy_from_slice(&64u32.to_le_bytes());
+    frame[8..12].copy_from_slice(&66u32.to_le_bytes());
+    frame.extend([0x00, 0x07, 0x00, 0x05]); // two literal runs of one byte each
+    let mut obj = InMemDicomObject::new_empty();
+    let mut put = |tag, vr, value: PrimitiveValue| {
+        obj.put(DataElement::new(tag, vr, value));
+    };
+    put(tags::SOP_CLASS_UID, VR::UI, PrimitiveValue::from(uids::MR_IMAGE_STORAGE));
+    put(tags::SOP_INSTANCE_UID, VR::UI, PrimitiveValue::from("1.2.826.0.1.3680043.2.1125.77"));
+    put(tags::SERIES_INSTANCE_UID, VR::UI, PrimitiveValue::from("1.2.826.0.1.3680043.2.1125.78"));
+    put(tags::MODALITY, VR::CS, PrimitiveValue::from("MR"));
+    put(tags::ROWS, VR::US, PrimitiveValue::from(2u16));
+    put(tags::COLUMNS, VR::US, PrimitiveValue::from(3u16));
+    put(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16));
+    put(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, PrimitiveValue::from("MONOCHROME2"));
+    put(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16));
+    put(tags::BITS_STORED, VR::US, PrimitiveValue::from(16u16));
+    put(tags::HIGH_BIT, VR::US, PrimitiveValue::from(15u16));
+    put(tags::PIXEL_REPRESENTATION, VR::US, PrimitiveValue::from(0u16));
+    obj.put(DataElement::new(tags::PIXEL_DATA, VR::OB, Value::PixelSequence(PixelFragmentSequence::new(vec![], vec![frame]))));
+    let file = obj.with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::RLE_LOSSLESS)).unwrap();
+    let path = std::env::temp_dir().join(format!("medxr-fuzz-rle-{}.dcm", std::process::id()));
+    file.write_to_file(&path).unwrap();
+    let e = open(&path, &LoadOptions::default()).expect_err("must not load");
+    assert_eq!(e.path, path);
+    assert!(e.problem.ends_with("the decoder for transfer syntax 1.2.840.10008.1.2.5 failed: the compressed pixel data is malformed"), "{}", e.problem);
+    std::fs::remove_file(&path).unwrap();
+}
