@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Fuzz each reader for SECONDS (default 600) with cargo-fuzz (nightly toolchain), seeding from
 # ../shared/data when present. Crashes land in fuzz/artifacts/TARGET; keep each as a regression
-# test in plugins/volume/tests/fuzz_regressions.rs.
+# test in plugins/volume/tests/fuzz_regressions.rs. dicom-rs reserves a buffer of an element's
+# declared length before reading it (a fallible reservation that touches no memory and fails at the
+# end of the data), so single mallocs up to 8 GiB are allowed; resident memory stays capped at 2 GiB.
 set -euo pipefail
 cd "$(dirname "$0")"
 seconds="${1:-600}"
@@ -18,5 +20,5 @@ for target in ${TARGETS:-nrrd nifti dicom_series}; do
         dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/malformed/*.dcm ;;
     esac
     cargo +nightly fuzz run "$target" "corpus/$target" -- \
-        -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -print_final_stats=1
+        -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1
 done
