@@ -137,8 +137,11 @@ pub(crate) fn open(path: &Path, extent: Extent) -> Result<dicom_object::DefaultD
             if (prefix.len() as u64) < limit {
                 return parse(&prefix, extent);
             }
-            if let Ok(obj) = parse(&prefix, extent) {
-                return Ok(obj);
+            // A header cut by the prefix is read again with more bytes, never parsed cut.
+            if declared_lengths_fit(&prefix, true).is_ok() {
+                if let Ok(obj) = parse_checked(&prefix, extent) {
+                    return Ok(obj);
+                }
             }
             limit *= 4;
         }
@@ -147,9 +150,137 @@ pub(crate) fn open(path: &Path, extent: Extent) -> Result<dicom_object::DefaultD
     parse(&bytes, extent)
 }
 
+/// Check, before any parser allocates for them, that the element lengths a DICOM file declares
+/// (up to its pixel data, sequences and items included) fit in the bytes that are there. For a
+/// `header_prefix` of a file, the pixel data's own length is not checked.
+fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<(), String> {
+    let (body, mut pos) = if bytes.len() >= 132 && &bytes[128..132] == b"DICM" {
+        (bytes, 132)
+    } else if bytes.starts_with(b"DICM") {
+        (bytes, 4)
+    } else {
+        (bytes, 0)
+    };
+    let mut walker = LengthWalker { bytes: body, explicit: true, big_endian: false, header_prefix };
+    // The file meta group is always explicit little endian; it names the data set's encoding.
+    let mut transfer_syntax = None;
+    while pos + 8 <= body.len() && u16::from_le_bytes([body[pos], body[pos + 1]]) == 0x0002 {
+        let (tag, header, length) = walker.header(pos).ok_or("the file meta group is cut short")?;
+        if tag == (0x0002, 0x0010) {
+            let value = body.get(pos + header..pos + header + length as usize).unwrap_or_default();
+            transfer_syntax = Some(String::from_utf8_lossy(value).trim_end_matches(['\0', ' ']).to_string());
+        }
+        pos = walker.skip(pos, header, length, 0)?;
+    }
+    match transfer_syntax.as_deref() {
+        Some("1.2.840.10008.1.2.1.99") => return Ok(()), // deflated: lengths are inside the stream
+        Some(IMPLICIT_LE) => walker.explicit = false,
+        Some("1.2.840.10008.1.2.2") => walker.big_endian = true,
+        Some(_) => {}
+        // A bare data set: implicit unless the first element carries a VR.
+        None => walker.explicit = body.get(pos + 4..pos + 6).is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase)),
+    }
+    walker.walk(pos, body.len(), 0).map(|_| ())
+}
+
+/// Walks DICOM element headers by their lengths, without reading values.
+struct LengthWalker<'a> {
+    bytes: &'a [u8],
+    explicit: bool,
+    big_endian: bool,
+    header_prefix: bool,
+}
+
+/// Sequences nest at most this deep before the walker gives up checking (and lets the parser
+/// report what it finds).
+const MAX_NESTING: usize = 32;
+
+impl LengthWalker<'_> {
+    fn u16_at(&self, at: usize, big_endian: bool) -> u16 {
+        let b = [self.bytes[at], self.bytes[at + 1]];
+        if big_endian { u16::from_be_bytes(b) } else { u16::from_le_bytes(b) }
+    }
+
+    fn u32_at(&self, at: usize, big_endian: bool) -> u32 {
+        let b = [self.bytes[at], self.bytes[at + 1], self.bytes[at + 2], self.bytes[at + 3]];
+        if big_endian { u32::from_be_bytes(b) } else { u32::from_le_bytes(b) }
+    }
+
+    /// Tag, header size and value length of the element at `pos`; `None` if the header is cut.
+    fn header(&self, pos: usize) -> Option<((u16, u16), usize, u32)> {
+        let b = self.bytes;
+        if pos + 8 > b.len() {
+            return None;
+        }
+        // The meta group is explicit little endian whatever the data set uses.
+        let meta = u16::from_le_bytes([b[pos], b[pos + 1]]) == 0x0002;
+        let big = self.big_endian && !meta;
+        let tag = (self.u16_at(pos, big), self.u16_at(pos + 2, big));
+        if tag.0 == 0xfffe || !(self.explicit || meta) {
+            return Some((tag, 8, self.u32_at(pos + 4, big)));
+        }
+        let vr = &b[pos + 4..pos + 6];
+        let long = matches!(vr, b"OB" | b"OD" | b"OF" | b"OL" | b"OV" | b"OW" | b"SQ" | b"SV" | b"UC" | b"UN" | b"UR" | b"UT" | b"UV");
+        if long {
+            if pos + 12 > b.len() {
+                return None;
+            }
+            Some((tag, 12, self.u32_at(pos + 8, big)))
+        } else {
+            Some((tag, 8, self.u16_at(pos + 6, big) as u32))
+        }
+    }
+
+    /// Position after the element at `pos`, checking its length against what remains.
+    fn skip(&self, pos: usize, header: usize, length: u32, depth: usize) -> Result<usize, String> {
+        let start = pos + header;
+        if length == u32::MAX {
+            return self.walk(start, self.bytes.len(), depth + 1);
+        }
+        let remain = self.bytes.len().saturating_sub(start);
+        if length as usize > remain {
+            let big = self.big_endian && self.bytes[pos] != 0x02;
+            let (g, e) = (self.u16_at(pos, big), self.u16_at(pos + 2, big));
+            return Err(format!("element ({g:04X},{e:04X}) declares {length} bytes but only {remain} remain: the file is truncated or corrupt"));
+        }
+        Ok(start + length as usize)
+    }
+
+    /// Walk elements from `pos` to `end` or to the delimiter closing this level; returns where
+    /// the level ends.
+    fn walk(&self, mut pos: usize, end: usize, depth: usize) -> Result<usize, String> {
+        if depth > MAX_NESTING {
+            return Ok(end);
+        }
+        while pos < end {
+            let Some((tag, header, length)) = self.header(pos) else { return Ok(end) };
+            match tag {
+                // Item and sequence delimiters close the current level.
+                (0xfffe, 0xe00d) | (0xfffe, 0xe0dd) => return Ok(pos + header),
+                (0xfffe, 0xe000) if length == u32::MAX => pos = self.walk(pos + header, end, depth + 1)?,
+                (0x7fe0, 0x0010) if depth == 0 && self.header_prefix => return Ok(pos),
+                _ => {
+                    let next = self.skip(pos, header, length, depth)?;
+                    if tag == (0x7fe0, 0x0010) && depth == 0 {
+                        return Ok(next); // what follows the pixel data does not matter
+                    }
+                    pos = next;
+                }
+            }
+        }
+        Ok(pos)
+    }
+}
+
 /// Parse a DICOM file from memory: with preamble and "DICM", with "DICM" only, or a bare data set
 /// in implicit or explicit little endian (as many RT exports are stored).
 fn parse(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
+    declared_lengths_fit(bytes, false)?;
+    parse_checked(bytes, extent)
+}
+
+/// [`parse`] for bytes whose declared lengths were checked.
+fn parse_checked(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
     let options = || {
         let o = OpenFileOptions::new().read_preamble(ReadPreamble::Never);
         match extent {

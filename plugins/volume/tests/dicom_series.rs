@@ -190,7 +190,7 @@ fn a_single_image_is_a_one_slice_volume_and_junk_is_refused_by_name() {
     std::fs::write(&junk, &bytes).unwrap();
     let e = open(&junk, &LoadOptions::default()).unwrap_err();
     assert_eq!(e.path, junk);
-    assert!(e.to_string().contains("junk.dcm: cannot read as DICOM"), "{e}");
+    assert!(e.to_string().contains("junk.dcm: element (7FE0,0010) declares 12 bytes but only 7 remain"), "{e}");
 }
 
 fn shared(path: &str) -> Option<PathBuf> {
@@ -243,12 +243,12 @@ fn every_multiframe_encoding_decodes_to_the_same_frames() {
 fn every_malformed_file_gives_a_clear_error_naming_it() {
     let Some(dir) = shared("malformed") else { return };
     let expectations = [
-        ("MR_truncated.dcm", "Could not read 8192 value bytes for element tagged (7FE0,0010)"),
+        ("MR_truncated.dcm", "element (7FE0,0010) declares 8192 bytes but only"),
         ("badVR.dcm", "NumberOfFrames"),
         ("emri_small_jpeg_2k_lossless_too_short.dcm", "file is truncated: the compressed pixel data has no sequence delimiter"),
         ("meta_missing_tsyntax.dcm", "Missing data element `TransferSyntax`"),
         ("no_meta.dcm", "not a volume medxr reads"),
-        ("rtplan_truncated.dcm", "Could not read 50 value bytes for element tagged (300A,012C)"),
+        ("rtplan_truncated.dcm", "the file is truncated or corrupt"),
     ];
     for (name, problem) in expectations {
         let e = open(&dir.join(name), &LoadOptions::default()).unwrap_err().to_string();
