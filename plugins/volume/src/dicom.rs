@@ -220,7 +220,13 @@ impl LengthWalker<'_> {
             return Some((tag, 8, self.u32_at(pos + 4, big)));
         }
         let vr = &b[pos + 4..pos + 6];
-        let long = matches!(vr, b"OB" | b"OD" | b"OF" | b"OL" | b"OV" | b"OW" | b"SQ" | b"SV" | b"UC" | b"UN" | b"UR" | b"UT" | b"UV");
+        // Only these VRs have a 2-byte length; any other (an unknown VR is read as UN) has 4.
+        let short = matches!(
+            vr,
+            b"AE" | b"AS" | b"AT" | b"CS" | b"DA" | b"DS" | b"DT" | b"FL" | b"FD" | b"IS" | b"LO" | b"LT" | b"PN" | b"SH"
+                | b"SL" | b"SS" | b"ST" | b"TM" | b"UI" | b"UL" | b"US"
+        );
+        let long = !short;
         if long {
             if pos + 12 > b.len() {
                 return None;
