@@ -152,8 +152,9 @@ pub(crate) fn open(path: &Path, extent: Extent) -> Result<dicom_object::DefaultD
 
 /// Check, before any parser allocates for them, that the element lengths a DICOM file declares
 /// (up to its pixel data, sequences and items included) fit in the bytes that are there. For a
-/// `header_prefix` of a file, the pixel data's own length is not checked.
-fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<(), String> {
+/// `header_prefix` of a file, the pixel data's own length is not checked. Returns where the data
+/// that matters ends: right after the pixel data element (junk may follow it), or the end.
+fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, String> {
     let (body, mut pos) = if bytes.len() >= 132 && &bytes[128..132] == b"DICM" {
         (bytes, 132)
     } else if bytes.starts_with(b"DICM") {
@@ -173,14 +174,14 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<(), String>
         pos = walker.skip(pos, header, length, 0)?;
     }
     match transfer_syntax.as_deref() {
-        Some("1.2.840.10008.1.2.1.99") => return Ok(()), // deflated: lengths are inside the stream
+        Some("1.2.840.10008.1.2.1.99") => return Ok(body.len()), // deflated: lengths are inside the stream
         Some(IMPLICIT_LE) => walker.explicit = false,
         Some("1.2.840.10008.1.2.2") => walker.big_endian = true,
         Some(_) => {}
         // A bare data set: implicit unless the first element carries a VR.
         None => walker.explicit = body.get(pos + 4..pos + 6).is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase)),
     }
-    walker.walk(pos, body.len(), 0).map(|_| ())
+    walker.walk(pos, body.len(), 0).map(|end| end.min(body.len()))
 }
 
 /// Walks DICOM element headers by their lengths, without reading values.
@@ -281,8 +282,9 @@ impl LengthWalker<'_> {
 /// Parse a DICOM file from memory: with preamble and "DICM", with "DICM" only, or a bare data set
 /// in implicit or explicit little endian (as many RT exports are stored).
 fn parse(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
-    declared_lengths_fit(bytes, false)?;
-    parse_checked(bytes, extent)
+    // Parse only up to the end of the pixel data: junk after it can declare any length.
+    let end = declared_lengths_fit(bytes, false)?;
+    parse_checked(&bytes[..end], extent)
 }
 
 /// [`parse`] for bytes whose declared lengths were checked.

@@ -378,3 +378,18 @@ fn monochrome1_images_keep_their_values_and_flip_the_display() {
     assert!(mono1.inverted_display);
     assert_eq!(mono1.voxels, plain.voxels);
 }
+
+#[test]
+fn junk_after_the_pixel_data_is_ignored_whatever_length_it_declares() {
+    // Found by fuzzing: an element after the pixel data with a lower tag and a 4 GB length made the
+    // parser reserve 4 GB. Everything after the pixel data is now cut before parsing.
+    let dir = temp_dir("junk-after");
+    let path = dir.join("slice.dcm");
+    write_slice(&path, &Slice { series: "9.2", position: DVec3::ZERO, orientation: AXIAL, instance: 1, base: 3 });
+    let clean = open(&path, &LoadOptions::default()).unwrap();
+    let mut bytes = std::fs::read(&path).unwrap();
+    bytes.extend([0xa9, 0x05, 0x59, 0x05, b'U', b'N', 0, 0, 0xfc, 0xff, 0xfc, 0xff, 1, 2, 3]);
+    std::fs::write(&path, &bytes).unwrap();
+    let with_junk = open(&path, &LoadOptions::default()).unwrap();
+    assert_eq!(with_junk.voxels, clean.voxels);
+}
