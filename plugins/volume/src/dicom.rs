@@ -171,7 +171,7 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
             let value = body.get(pos + header..pos + header + length as usize).unwrap_or_default();
             transfer_syntax = Some(String::from_utf8_lossy(value).trim_end_matches(['\0', ' ']).to_string());
         }
-        pos = walker.skip(pos, header, length, 0)?;
+        pos = walker.skip(pos, header, length, body.len(), 0)?;
     }
     match transfer_syntax.as_deref() {
         Some("1.2.840.10008.1.2.1.99") => return Ok(body.len()), // deflated: lengths are inside the stream
@@ -238,19 +238,53 @@ impl LengthWalker<'_> {
         }
     }
 
-    /// Position after the element at `pos`, checking its length against what remains.
-    fn skip(&self, pos: usize, header: usize, length: u32, depth: usize) -> Result<usize, String> {
+    /// Position after the element at `pos`, checking that its length fits before `end` (the end
+    /// of the enclosing item or sequence) and walking into sequences and items, whose contents a
+    /// parser reads too.
+    fn skip(&self, pos: usize, header: usize, length: u32, end: usize, depth: usize) -> Result<usize, String> {
         let start = pos + header;
         if length == u32::MAX {
-            return self.walk(start, self.bytes.len(), depth + 1);
+            return self.walk(start, end, depth + 1);
         }
-        let remain = self.bytes.len().saturating_sub(start);
+        let remain = end.saturating_sub(start);
         if length as usize > remain {
             let big = self.big_endian && self.bytes[pos] != 0x02;
             let (g, e) = (self.u16_at(pos, big), self.u16_at(pos + 2, big));
             return Err(format!("element ({g:04X},{e:04X}) declares {length} bytes but only {remain} remain: the file is truncated or corrupt"));
         }
-        Ok(start + length as usize)
+        let value_end = start + length as usize;
+        // A sequence (explicit SQ, or any value that opens with an item tag, as implicit VR
+        // sequences do) and an item are walked inside their own bounds.
+        let explicit_sq = self.explicit && header == 12 && &self.bytes[pos + 4..pos + 6] == b"SQ";
+        let item_tag = |at: usize| {
+            at + 4 <= self.bytes.len() && {
+                let big = self.big_endian && self.bytes[pos] != 0x02;
+                (self.u16_at(at, big), self.u16_at(at + 2, big)) == (0xfffe, 0xe000)
+            }
+        };
+        let is_item = {
+            let big = self.big_endian && self.bytes[pos] != 0x02;
+            (self.u16_at(pos, big), self.u16_at(pos + 2, big)) == (0xfffe, 0xe000)
+        };
+        if length > 0 && (explicit_sq || is_item || item_tag(start)) && depth < MAX_NESTING {
+            self.walk(start, value_end, depth + 1)?;
+        }
+        Ok(value_end)
+    }
+
+    /// Skip the fragment items of encapsulated pixel data up to their sequence delimiter.
+    fn fragments(&self, mut pos: usize, end: usize) -> Result<usize, String> {
+        while let Some((tag, header, length)) = self.header(pos) {
+            if tag == (0xfffe, 0xe0dd) {
+                return Ok(pos + header);
+            }
+            let remain = end.saturating_sub(pos + header);
+            if length as usize > remain {
+                return Err(format!("a pixel data fragment declares {length} bytes but only {remain} remain: the file is truncated or corrupt"));
+            }
+            pos += header + length as usize;
+        }
+        Ok(end)
     }
 
     /// Walk elements from `pos` to `end` or to the delimiter closing this level; returns where
@@ -266,8 +300,16 @@ impl LengthWalker<'_> {
                 (0xfffe, 0xe00d) | (0xfffe, 0xe0dd) => return Ok(pos + header),
                 (0xfffe, 0xe000) if length == u32::MAX => pos = self.walk(pos + header, end, depth + 1)?,
                 (0x7fe0, 0x0010) if depth == 0 && self.header_prefix => return Ok(pos),
+                // Encapsulated pixel data: fragments are items of raw bytes, not elements.
+                (0x7fe0, 0x0010) if length == u32::MAX => {
+                    let next = self.fragments(pos + header, end)?;
+                    if depth == 0 {
+                        return Ok(next);
+                    }
+                    pos = next;
+                }
                 _ => {
-                    let next = self.skip(pos, header, length, depth)?;
+                    let next = self.skip(pos, header, length, end, depth)?;
                     if tag == (0x7fe0, 0x0010) && depth == 0 {
                         return Ok(next); // what follows the pixel data does not matter
                     }
