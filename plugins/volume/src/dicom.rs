@@ -725,6 +725,29 @@ fn unpack<T: Sample>(bytes: &[u8], layout: SampleLayout, out: &mut [T]) -> Resul
 }
 
 const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
+const RLE_LOSSLESS: &str = "1.2.840.10008.1.2.5";
+
+/// An RLE frame starts with its segment count (at most 15) and their offsets into the frame; a
+/// corrupt count would make the decoder allocate for billions of segments.
+fn check_rle_headers(obj: &dicom_object::DefaultDicomObject) -> Result<(), String> {
+    let Some(fragments) = obj.element_opt(tags::PIXEL_DATA).ok().flatten().and_then(|e| e.value().fragments()) else {
+        return Ok(());
+    };
+    for (n, fragment) in fragments.iter().enumerate() {
+        let Some(header) = fragment.get(..64) else {
+            return Err(format!("RLE frame {n} is {} bytes, shorter than its 64-byte header", fragment.len()));
+        };
+        let word = |i: usize| u32::from_le_bytes([header[4 * i], header[4 * i + 1], header[4 * i + 2], header[4 * i + 3]]);
+        let segments = word(0);
+        if segments > 15 {
+            return Err(format!("RLE frame {n} declares {segments} segments (at most 15 exist)"));
+        }
+        if let Some(bad) = (1..=segments as usize).map(word).find(|&offset| offset as usize > fragment.len()) {
+            return Err(format!("RLE frame {n} has a segment at offset {bad}, past its {} bytes", fragment.len()));
+        }
+    }
+    Ok(())
+}
 const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
 
 /// The pixel bytes of an uncompressed little-endian file whose last element is its PixelData of
@@ -771,6 +794,9 @@ fn decode_file<T: Sample>(
         }
     }
     let obj = parse(bytes, Extent::Pixels)?;
+    if transfer_syntax == RLE_LOSSLESS {
+        check_rle_headers(&obj)?;
+    }
     let pixels = guarded_decode(|| obj.decode_pixel_data(), transfer_syntax)?
         .map_err(|e| format!("cannot decode pixel data: {}", error_chain(&e)))?;
     if pixels.rows() as usize != series.rows || pixels.columns() as usize != series.columns {

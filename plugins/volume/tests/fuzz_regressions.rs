@@ -86,3 +86,36 @@ fn malformed_rle_whose_segments_are_short_is_an_error_not_a_panic() {
     assert!(e.problem.ends_with("the decoder for transfer syntax 1.2.840.10008.1.2.5 failed: the compressed pixel data is malformed"), "{}", e.problem);
     std::fs::remove_file(&path).unwrap();
 }
+
+#[test]
+fn rle_frame_declaring_billions_of_segments_is_refused_before_decoding() {
+    // Found by the dicom_series target: dicom-rs' RLE reader allocates one u32 per declared
+    // segment, so a corrupt count of 4294967295 asked for 16 GiB.
+    use dicom_core::value::{PixelFragmentSequence, PrimitiveValue, Value};
+    use dicom_core::{DataElement, VR};
+    use dicom_dictionary_std::{tags, uids};
+    use dicom_object::InMemDicomObject;
+    use dicom_object::meta::FileMetaTableBuilder;
+    let mut frame = vec![0u8; 70];
+    frame[0..4].copy_from_slice(&u32::MAX.to_le_bytes());
+    let mut obj = InMemDicomObject::new_empty();
+    let mut put = |tag, vr, value: PrimitiveValue| {
+        obj.put(DataElement::new(tag, vr, value));
+    };
+    put(tags::SOP_CLASS_UID, VR::UI, PrimitiveValue::from(uids::MR_IMAGE_STORAGE));
+    put(tags::SOP_INSTANCE_UID, VR::UI, PrimitiveValue::from("1.2.826.0.1.3680043.2.1125.79"));
+    put(tags::ROWS, VR::US, PrimitiveValue::from(2u16));
+    put(tags::COLUMNS, VR::US, PrimitiveValue::from(3u16));
+    put(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16));
+    put(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, PrimitiveValue::from("MONOCHROME2"));
+    put(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(8u16));
+    put(tags::BITS_STORED, VR::US, PrimitiveValue::from(8u16));
+    put(tags::PIXEL_REPRESENTATION, VR::US, PrimitiveValue::from(0u16));
+    obj.put(DataElement::new(tags::PIXEL_DATA, VR::OB, Value::PixelSequence(PixelFragmentSequence::new(vec![], vec![frame]))));
+    let file = obj.with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::RLE_LOSSLESS)).unwrap();
+    let path = std::env::temp_dir().join(format!("medxr-fuzz-rle-count-{}.dcm", std::process::id()));
+    file.write_to_file(&path).unwrap();
+    let e = open(&path, &LoadOptions::default()).expect_err("must not load");
+    assert!(e.problem.ends_with("RLE frame 0 declares 4294967295 segments (at most 15 exist)"), "{}", e.problem);
+    std::fs::remove_file(&path).unwrap();
+}
