@@ -174,7 +174,19 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
         pos = walker.skip(pos, header, length, body.len(), 0)?;
     }
     match transfer_syntax.as_deref() {
-        Some("1.2.840.10008.1.2.1.99") => return Ok(body.len()), // deflated: lengths are inside the stream
+        Some(DEFLATED_EXPLICIT_LE) => {
+            // The data set is a raw deflate stream: walk what it inflates to (never more than a
+            // plausible volume), where the parser will read its lengths.
+            use std::io::Read;
+            let mut inflated = Vec::new();
+            flate2::read::DeflateDecoder::new(&body[pos.min(body.len())..])
+                .take(MAX_VOLUME_BYTES.min(body.len() as u64 * MAX_COMPRESSION_RATIO))
+                .read_to_end(&mut inflated)
+                .map_err(|e| format!("the deflated data set is corrupt: {e}"))?;
+            let inner = LengthWalker { bytes: &inflated, explicit: true, big_endian: false, header_prefix };
+            inner.walk(0, inflated.len(), 0)?;
+            return Ok(body.len());
+        }
         Some(IMPLICIT_LE) => walker.explicit = false,
         Some("1.2.840.10008.1.2.2") => walker.big_endian = true,
         Some(_) => {}
@@ -726,6 +738,7 @@ fn unpack<T: Sample>(bytes: &[u8], layout: SampleLayout, out: &mut [T]) -> Resul
 
 const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
 const RLE_LOSSLESS: &str = "1.2.840.10008.1.2.5";
+const DEFLATED_EXPLICIT_LE: &str = "1.2.840.10008.1.2.1.99";
 
 /// An RLE frame starts with its segment count (at most 15) and their offsets into the frame; a
 /// corrupt count would make the decoder allocate for billions of segments.
