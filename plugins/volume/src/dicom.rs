@@ -284,9 +284,11 @@ impl LengthWalker<'_> {
         Ok(value_end)
     }
 
-    /// Skip the fragment items of encapsulated pixel data up to their sequence delimiter.
+    /// Skip the fragment items of encapsulated pixel data up to their sequence delimiter, which
+    /// must be there: without it the file was cut short, even when the fragments that remain
+    /// happen to decode.
     fn fragments(&self, mut pos: usize, end: usize) -> Result<usize, String> {
-        while let Some((tag, header, length)) = self.header(pos) {
+        while let Some((tag, header, length)) = self.header(pos).filter(|_| pos < end) {
             if tag == (0xfffe, 0xe0dd) {
                 return Ok(pos + header);
             }
@@ -296,7 +298,7 @@ impl LengthWalker<'_> {
             }
             pos += header + length as usize;
         }
-        Ok(end)
+        Err("file is truncated: the compressed pixel data has no sequence delimiter".into())
     }
 
     /// Walk elements from `pos` to `end` or to the delimiter closing this level; returns where
@@ -359,24 +361,14 @@ fn parse_checked(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDi
         None
     };
     let Some(body) = with_magic else {
-        return parse_bare_dataset(bytes, extent);
+        return parse_bare_dataset(bytes);
     };
-    if extent == Extent::Pixels {
-        check_encapsulated_end(body)?;
-    }
-    options().from_reader(body).or_else(|e| {
-        // Some files carry junk after the pixel data that no parser can read as elements; read
-        // the object again ending right after its pixel data element.
-        if extent == Extent::Header {
-            return Err(format!("cannot read as DICOM: {}", error_chain(&e)));
-        }
-        up_to_pixel_data(body).ok_or_else(|| format!("cannot read as DICOM: {}", error_chain(&e)))
-    })
+    options().from_reader(body).map_err(|e| format!("cannot read as DICOM: {}", error_chain(&e)))
 }
 
 /// A data set with no file meta group: little endian, implicit VR unless the first element
 /// carries an explicit VR.
-fn parse_bare_dataset(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
+fn parse_bare_dataset(bytes: &[u8]) -> Result<dicom_object::DefaultDicomObject, String> {
     use dicom_transfer_syntax_registry::entries::{EXPLICIT_VR_LITTLE_ENDIAN, IMPLICIT_VR_LITTLE_ENDIAN};
     let group = bytes.get(..2).map(|b| u16::from_le_bytes([b[0], b[1]]));
     if !matches!(group, Some(0x0008)) {
@@ -386,58 +378,9 @@ fn parse_bare_dataset(bytes: &[u8], extent: Extent) -> Result<dicom_object::Defa
     let ts = if explicit { EXPLICIT_VR_LITTLE_ENDIAN.erased() } else { IMPLICIT_VR_LITTLE_ENDIAN.erased() };
     let dataset = InMemDicomObject::read_dataset_with_ts(bytes, &ts)
         .map_err(|e| format!("cannot read the data set (no file meta group): {}", error_chain(&e)))?;
-    let _ = extent; // a bare data set is small enough to read whole
     dataset
         .with_meta(dicom_object::meta::FileMetaTableBuilder::new().transfer_syntax(ts.uid()))
         .map_err(|e| format!("cannot read the data set (no file meta group): {}", error_chain(&e)))
-}
-
-/// Encapsulated (compressed) pixel data must end with its sequence delimiter; without it the file
-/// was cut short, even when the fragments that remain happen to decode.
-fn check_encapsulated_end(body: &[u8]) -> Result<(), String> {
-    let undefined_length_pixel_data = |w: &[u8]| {
-        w[..4] == [0xe0, 0x7f, 0x10, 0x00]
-            && (matches!(w[4..12], [b'O', b'B' | b'W', 0, 0, 0xff, 0xff, 0xff, 0xff]) || w[4..8] == [0xff; 4])
-    };
-    if let Some(at) = body.windows(12).position(undefined_length_pixel_data) {
-        let delimiter = [0xfe, 0xff, 0xdd, 0xe0, 0, 0, 0, 0];
-        if !body[at..].windows(delimiter.len()).any(|w| w == delimiter) {
-            return Err("file is truncated: the compressed pixel data has no sequence delimiter".into());
-        }
-    }
-    Ok(())
-}
-
-/// Parse `body` (starting at "DICM") cut right after its first well-formed PixelData element.
-fn up_to_pixel_data(body: &[u8]) -> Option<dicom_object::DefaultDicomObject> {
-    let tag = [0xe0, 0x7f, 0x10, 0x00];
-    let mut from = 0;
-    for _ in 0..8 {
-        let at = from + body[from..].windows(4).position(|w| w == tag)?;
-        from = at + 4;
-        let rest = &body[at + 4..];
-        // Explicit VR ("OB"/"OW" + 2 reserved bytes + u32 length) or implicit VR (u32 length).
-        let (header, length) = match rest {
-            [b'O', b'B' | b'W', 0, 0, l @ ..] if l.len() >= 4 => (12, u32::from_le_bytes([l[0], l[1], l[2], l[3]])),
-            [a, b, c, d, ..] => (8, u32::from_le_bytes([*a, *b, *c, *d])),
-            _ => return None,
-        };
-        if length == u32::MAX {
-            continue; // encapsulated pixel data never needs this fallback
-        }
-        let end = at + header + length as usize;
-        if end > body.len() {
-            continue;
-        }
-        let parsed = OpenFileOptions::new()
-            .read_preamble(ReadPreamble::Never)
-            .read_to(tags::PIXEL_DATA)
-            .from_reader(&body[..end]);
-        if let Ok(obj) = parsed {
-            return Some(obj);
-        }
-    }
-    None
 }
 
 /// An error and its causes on one line ("outer: inner: innermost").
@@ -479,7 +422,7 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         .element_opt(tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE)
         .ok()
         .flatten()
-        .and_then(|e| e.items().map(|items| items.to_vec()));
+        .and_then(|e| e.items());
     if let Some(groups) = &per_frame {
         if groups.len() != frames as usize {
             return Err(format!("{} per-frame functional groups for {frames} frames", groups.len()));
@@ -603,32 +546,33 @@ fn is_dicomdir(path: &Path) -> bool {
 /// Files that are not DICOM are skipped inside folders; a single file must be readable.
 pub fn scan(path: &Path) -> Result<Vec<Series>, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let (files, strict) = if path.is_dir() {
+    let files = if path.is_dir() {
         let mut files = Vec::new();
         walk(path, &mut files).map_err(|e| fail(format!("cannot list the folder: {e}")))?;
         let dicomdir = files.iter().find(|f| is_dicomdir(f)).cloned();
         match dicomdir.filter(|d| d.parent() == Some(path)) {
-            Some(d) => (dicomdir_files(&d).map_err(|e| LoadError::new(&d, e))?, false),
-            None => (files.into_iter().filter(|f| !is_dicomdir(f)).collect(), false),
+            Some(d) => dicomdir_files(&d).map_err(|e| LoadError::new(&d, e))?,
+            None => files.into_iter().filter(|f| !is_dicomdir(f)).collect(),
         }
-    } else if is_dicomdir(path) || is_directory_object(path) {
-        (dicomdir_files(path).map_err(fail)?, false)
+    } else if is_dicomdir(path) {
+        dicomdir_files(path).map_err(fail)?
     } else {
-        (vec![path.to_path_buf()], true)
+        // One file, which must be readable: an image, or a DICOMDIR under another name.
+        return match file_series(path, None).map_err(fail)? {
+            Some(series) => Ok(vec![series]),
+            None if is_directory_object(path) => scan_files(path, dicomdir_files(path).map_err(fail)?),
+            None => Err(fail("no DICOM images found".into())),
+        };
     };
-    let headers: Vec<(PathBuf, Result<Option<Series>, String>)> =
-        files.par_iter().map(|f| (f.clone(), file_series(f, None))).collect();
-    let mut parts = Vec::new();
-    for (file, header) in headers {
-        match header {
-            Ok(Some(series)) => parts.push(series),
-            Ok(None) => {}
-            Err(problem) if strict => return Err(LoadError::new(&file, problem)),
-            Err(_) => {} // not DICOM, or not readable as such: not part of any series
-        }
-    }
+    scan_files(path, files)
+}
+
+/// Read the headers of `files` in parallel and group them into series. Files that are not DICOM
+/// images (notes, structure sets, unreadable files) are not part of any series.
+fn scan_files(path: &Path, files: Vec<PathBuf>) -> Result<Vec<Series>, LoadError> {
+    let parts: Vec<Series> = files.par_iter().filter_map(|f| file_series(f, None).ok().flatten()).collect();
     if parts.is_empty() {
-        return Err(fail("no DICOM images found".into()));
+        return Err(LoadError::new(path, "no DICOM images found"));
     }
     Ok(group(parts))
 }
