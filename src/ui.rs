@@ -9,7 +9,7 @@ use bevy::window::PrimaryWindow;
 use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
 use glam::DVec3;
 use medxr_slicing::plugin::{SliceRender, SliceView, SliceWindow, outline_color};
-use medxr_slicing::{Orientation, SlicePlane, WindowLevel, native_pixel_size, position_range};
+use medxr_slicing::{Orientation, SlicePlane, WindowLevel, position_range, spacing_along};
 
 /// Smoothed frame time, so the number shown is readable.
 #[derive(Resource, Default)]
@@ -184,10 +184,7 @@ pub fn side_panel(
         if let (Some((orientation, steps)), Some(shown)) = (edit.scroll, &shown.0) {
             if orientation == slice.orientation {
                 let g = &shown.volume.geometry;
-                let (u, v) = orientation.image_axes();
-                // One voxel along the normal: the spacing of the axis that is not in the image.
-                let (pu, pv) = native_pixel_size(g, u, v);
-                let step = g.spacing.to_array().iter().copied().find(|s| *s != pu && *s != pv).unwrap_or(g.spacing.min_element());
+                let step = spacing_along(g, orientation.normal());
                 let (lo, hi) = position_range(g, orientation);
                 slice.position_mm = (slice.position_mm + steps * step).clamp(lo, hi);
             }

@@ -110,9 +110,13 @@ fn parallel_axis(geometry: &Geometry, direction: DVec3) -> Option<usize> {
 /// volume has axes along them (so slices reproduce voxel planes exactly), the finest spacing
 /// otherwise.
 pub fn native_pixel_size(geometry: &Geometry, u: DVec3, v: DVec3) -> (f64, f64) {
-    let finest = geometry.spacing.min_element();
-    let along = |d: DVec3| parallel_axis(geometry, d).map_or(finest, |a| geometry.spacing[a]);
-    (along(u), along(v))
+    (spacing_along(geometry, u), spacing_along(geometry, v))
+}
+
+/// The voxel spacing along `direction` when a volume axis is parallel to it, the finest spacing
+/// otherwise: one voxel step in that direction.
+pub fn spacing_along(geometry: &Geometry, direction: DVec3) -> f64 {
+    parallel_axis(geometry, direction).map_or(geometry.spacing.min_element(), |a| geometry.spacing[a])
 }
 
 /// Position (mm along the plane normal) of the centre of voxel plane `index` of the volume axis
