@@ -789,11 +789,13 @@ fn decode_series<T: Sample>(
     let mut out = vec![T::default(); plane * slices.len()];
     // Group the planes by file, so each file is read and decoded once.
     let mut by_file: Vec<(&SliceRef, Vec<(usize, u32)>)> = Vec::new();
+    let mut index: std::collections::HashMap<&Path, usize> = std::collections::HashMap::new();
     for (k, s) in slices.iter().enumerate() {
-        match by_file.iter_mut().find(|(f, _)| f.file == s.file) {
-            Some((_, frames)) => frames.push((k, s.frame)),
-            None => by_file.push((s, vec![(k, s.frame)])),
-        }
+        let at = *index.entry(&s.file).or_insert_with(|| {
+            by_file.push((s, Vec::new()));
+            by_file.len() - 1
+        });
+        by_file[at].1.push((k, s.frame));
     }
     let mut chunks: Vec<Option<&mut [T]>> = out.chunks_mut(plane).map(Some).collect();
     let jobs: Vec<(&SliceRef, Vec<u32>, Vec<&mut [T]>)> = by_file
