@@ -225,11 +225,11 @@ impl LengthWalker<'_> {
         if pos + 8 > b.len() {
             return None;
         }
-        // The meta group is explicit little endian whatever the data set uses.
-        let meta = u16::from_le_bytes([b[pos], b[pos + 1]]) == 0x0002;
-        let big = self.big_endian && !meta;
+        // The file meta group is walked with the walker still explicit little endian; once the
+        // data set's encoding is set, group 0002 elements there are read in it, as the parser does.
+        let big = self.big_endian;
         let tag = (self.u16_at(pos, big), self.u16_at(pos + 2, big));
-        if tag.0 == 0xfffe || !(self.explicit || meta) {
+        if tag.0 == 0xfffe || !self.explicit {
             return Some((tag, 8, self.u32_at(pos + 4, big)));
         }
         let vr = &b[pos + 4..pos + 6];
@@ -260,8 +260,7 @@ impl LengthWalker<'_> {
         }
         let remain = end.saturating_sub(start);
         if length as usize > remain {
-            let big = self.big_endian && self.bytes[pos] != 0x02;
-            let (g, e) = (self.u16_at(pos, big), self.u16_at(pos + 2, big));
+            let (g, e) = (self.u16_at(pos, self.big_endian), self.u16_at(pos + 2, self.big_endian));
             return Err(format!("element ({g:04X},{e:04X}) declares {length} bytes but only {remain} remain: the file is truncated or corrupt"));
         }
         let value_end = start + length as usize;
@@ -269,15 +268,10 @@ impl LengthWalker<'_> {
         // sequences do) and an item are walked inside their own bounds.
         let explicit_sq = self.explicit && header == 12 && &self.bytes[pos + 4..pos + 6] == b"SQ";
         let item_tag = |at: usize| {
-            at + 4 <= self.bytes.len() && {
-                let big = self.big_endian && self.bytes[pos] != 0x02;
-                (self.u16_at(at, big), self.u16_at(at + 2, big)) == (0xfffe, 0xe000)
-            }
+            at + 4 <= self.bytes.len()
+                && (self.u16_at(at, self.big_endian), self.u16_at(at + 2, self.big_endian)) == (0xfffe, 0xe000)
         };
-        let is_item = {
-            let big = self.big_endian && self.bytes[pos] != 0x02;
-            (self.u16_at(pos, big), self.u16_at(pos + 2, big)) == (0xfffe, 0xe000)
-        };
+        let is_item = (self.u16_at(pos, self.big_endian), self.u16_at(pos + 2, self.big_endian)) == (0xfffe, 0xe000);
         if length > 0 && (explicit_sq || is_item || item_tag(start)) && depth < MAX_NESTING {
             self.walk(start, value_end, depth + 1)?;
         }

@@ -119,3 +119,68 @@ fn rle_frame_declaring_billions_of_segments_is_refused_before_decoding() {
     assert!(e.problem.ends_with("RLE frame 0 declares 4294967295 segments (at most 15 exist)"), "{}", e.problem);
     std::fs::remove_file(&path).unwrap();
 }
+
+/// Preamble, "DICM" and a file meta group (explicit little endian) naming `transfer_syntax`.
+fn file_meta(transfer_syntax: &str) -> Vec<u8> {
+    let mut uid = transfer_syntax.as_bytes().to_vec();
+    if uid.len() % 2 == 1 {
+        uid.push(0);
+    }
+    let mut ts = vec![0x02, 0x00, 0x10, 0x00, b'U', b'I'];
+    ts.extend((uid.len() as u16).to_le_bytes());
+    ts.extend(uid);
+    let mut bytes = vec![0u8; 128];
+    bytes.extend(b"DICM");
+    bytes.extend([0x02, 0x00, 0x00, 0x00, b'U', b'L', 4, 0]);
+    bytes.extend((ts.len() as u32).to_le_bytes());
+    bytes.extend(ts);
+    bytes
+}
+
+/// An explicit VR element (tag, VR, 4-byte length) declaring 0x7ffffff0 bytes of OB.
+fn huge_ob_header(big_endian: bool) -> Vec<u8> {
+    let word = |v: u16| if big_endian { v.to_be_bytes() } else { v.to_le_bytes() };
+    let mut bytes = [word(0x0009), word(0x1010)].concat();
+    bytes.extend([b'O', b'B', 0, 0]);
+    bytes.extend(if big_endian { 0x7fff_fff0u32.to_be_bytes() } else { 0x7fff_fff0u32.to_le_bytes() });
+    bytes
+}
+
+#[test]
+fn group_two_element_in_a_big_endian_data_set_is_walked_as_the_parser_reads_it() {
+    // Found by the dicom_series target: a big endian data set holding a copy of a group 0002
+    // element. The length walker read it as little endian (as the meta group is), skipped 1 byte
+    // where the parser skips 256, and missed the 2 GiB element the parser then zero-filled.
+    let mut bytes = file_meta("1.2.840.10008.1.2.2");
+    bytes.extend([0x00, 0x08, 0x00, 0x60, b'C', b'S', 0, 2, b'M', b'R']); // the data set starts
+    bytes.extend([0x02, 0x00, 0x03, 0x00, b'U', b'I', 0x01, 0x00]); // big endian: 256 bytes of UI
+    bytes.extend([b'1'; 256]);
+    bytes.extend(huge_ob_header(true));
+    bytes.extend([0u8; 64]);
+    let path = std::env::temp_dir().join(format!("medxr-fuzz-be-group2-{}.dcm", std::process::id()));
+    std::fs::write(&path, &bytes).unwrap();
+    let e = open(&path, &LoadOptions::default()).expect_err("must not load");
+    assert_eq!(e.path, path);
+    assert!(e.problem.ends_with("element (0009,1010) declares 2147483632 bytes but only 64 remain: the file is truncated or corrupt"), "{}", e.problem);
+    std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
+fn deflated_data_set_declaring_more_than_it_inflates_to_is_refused() {
+    // The deflated transfer syntax hides the data set's lengths from a walk over the file: they
+    // are checked against what the stream inflates to.
+    use std::io::Write;
+    let mut data_set = vec![0x08, 0x00, 0x60, 0x00, b'C', b'S', 2, 0, b'C', b'T'];
+    data_set.extend(huge_ob_header(false));
+    data_set.extend([0u8; 32]);
+    let mut deflate = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::default());
+    deflate.write_all(&data_set).unwrap();
+    let mut bytes = file_meta("1.2.840.10008.1.2.1.99");
+    bytes.extend(deflate.finish().unwrap());
+    let path = std::env::temp_dir().join(format!("medxr-fuzz-deflated-{}.dcm", std::process::id()));
+    std::fs::write(&path, &bytes).unwrap();
+    let e = open(&path, &LoadOptions::default()).expect_err("must not load");
+    assert_eq!(e.path, path);
+    assert!(e.problem.ends_with("element (0009,1010) declares 2147483632 bytes but only 32 remain: the file is truncated or corrupt"), "{}", e.problem);
+    std::fs::remove_file(&path).unwrap();
+}
