@@ -163,15 +163,34 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
         (bytes, 0)
     };
     let mut walker = LengthWalker { bytes: body, explicit: true, big_endian: false, header_prefix };
-    // The file meta group is always explicit little endian; it names the data set's encoding.
+    // The file meta group is explicit little endian and names the data set's encoding. The parser
+    // reads its elements, whatever their group, until they fill the length (0002,0000) declares.
     let mut transfer_syntax = None;
-    while pos + 8 <= body.len() && u16::from_le_bytes([body[pos], body[pos + 1]]) == 0x0002 {
-        let (tag, header, length) = walker.header(pos).ok_or("the file meta group is cut short")?;
-        if tag == (0x0002, 0x0010) {
-            let value = body.get(pos + header..pos + header + length as usize).unwrap_or_default();
-            transfer_syntax = Some(String::from_utf8_lossy(value).trim_end_matches(['\0', ' ']).to_string());
+    if pos > 0 {
+        // Without the group length first the parser stops there, before reading anything else.
+        if let Some(((0x0002, 0x0000), header, 4)) = walker.header(pos) {
+            let at = pos + header;
+            let group_length = body.get(at..at + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+            let group_length = group_length.ok_or("the file meta group is cut short")? as u64;
+            pos = at + 4;
+            let mut read = 0u64;
+            while read < group_length {
+                let (tag, header, length) = walker.header(pos).ok_or("the file meta group is cut short")?;
+                if length == u32::MAX {
+                    return Err(format!("file meta element ({:04X},{:04X}) has an undefined length", tag.0, tag.1));
+                }
+                let remain = body.len().saturating_sub(pos + header);
+                if length as usize > remain {
+                    return Err(format!("file meta element ({:04X},{:04X}) declares {length} bytes but only {remain} remain: the file is truncated or corrupt", tag.0, tag.1));
+                }
+                if tag == (0x0002, 0x0010) {
+                    let value = &body[pos + header..pos + header + length as usize];
+                    transfer_syntax = Some(String::from_utf8_lossy(value).trim_end_matches(['\0', ' ']).to_string());
+                }
+                read += (header + length as usize) as u64;
+                pos += header + length as usize;
+            }
         }
-        pos = walker.skip(pos, header, length, body.len(), 0)?;
     }
     match transfer_syntax.as_deref() {
         Some(DEFLATED_EXPLICIT_LE) => {

@@ -184,3 +184,22 @@ fn deflated_data_set_declaring_more_than_it_inflates_to_is_refused() {
     assert!(e.problem.ends_with("element (0009,1010) declares 2147483632 bytes but only 32 remain: the file is truncated or corrupt"), "{}", e.problem);
     std::fs::remove_file(&path).unwrap();
 }
+
+#[test]
+fn file_meta_group_length_reaching_into_the_data_set_is_walked_as_the_parser_reads_it() {
+    // Found by the dicom_series target: (0002,0000) declared more bytes than the meta elements
+    // hold, so the parser went on reading data set elements as little endian meta elements while
+    // the length walker had switched to the big endian data set, and the two parted ways.
+    let mut bytes = file_meta("1.2.840.10008.1.2.2");
+    let group_length = u32::from_le_bytes(bytes[140..144].try_into().unwrap()) + 10;
+    bytes[140..144].copy_from_slice(&group_length.to_le_bytes());
+    // Big endian (0008,0060) CS "MR"; read as little endian: (0800,6000) CS of 512 bytes.
+    bytes.extend([0x00, 0x08, 0x00, 0x60, b'C', b'S', 0, 2, b'M', b'R']);
+    bytes.extend([0u8; 64]);
+    let path = std::env::temp_dir().join(format!("medxr-fuzz-meta-length-{}.dcm", std::process::id()));
+    std::fs::write(&path, &bytes).unwrap();
+    let e = open(&path, &LoadOptions::default()).expect_err("must not load");
+    assert_eq!(e.path, path);
+    assert!(e.problem.ends_with("file meta element (0800,6000) declares 512 bytes but only 66 remain: the file is truncated or corrupt"), "{}", e.problem);
+    std::fs::remove_file(&path).unwrap();
+}
