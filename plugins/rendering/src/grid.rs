@@ -1,0 +1,280 @@
+//! The volume as both renderers see it: 16-bit normalised intensities on a texture grid placed in
+//! the world, with the coarse min/max bricks for empty-space skipping and the optional
+//! pre-computed gradients.
+
+use crate::gradient::GradientOperator;
+use glam::{DMat3, DVec3, Mat4, Vec3, Vec4};
+use medxr_volume::{Volume, lps_to_bevy};
+use rayon::prelude::*;
+
+/// Voxels a side of one empty-space-skipping brick.
+pub const BRICK: usize = 8;
+
+/// Normalised 16-bit intensities (u = q / 65535 spans physical values `lo..hi`) on a grid whose
+/// texture coordinates [0, 1]^3 span the voxels' full extent, as a GPU 3D texture is addressed.
+#[derive(Clone, Debug)]
+pub struct VolumeGrid {
+    pub size: [usize; 3],
+    pub data: Vec<u16>,
+    pub lo: f64,
+    pub hi: f64,
+    /// Texture coordinates to Bevy world metres.
+    pub world_from_tex: Mat4,
+    /// Voxel spacing (mm) of this grid (the volume's, times any downsampling).
+    pub spacing: DVec3,
+    /// Each grid voxel averages `downsampled`^3 of the volume's.
+    pub downsampled: usize,
+}
+
+impl VolumeGrid {
+    /// The volume quantised to 16 bits over its value range, averaged down by the smallest factor
+    /// that fits `max_dimension` voxels a side and `max_bytes` in all (the device's limits).
+    pub fn from_volume(volume: &Volume, max_dimension: usize, max_bytes: usize) -> Self {
+        let g = &volume.geometry;
+        let mut factor = 1;
+        loop {
+            let size = g.size.map(|n| n.div_ceil(factor));
+            if size.iter().all(|&n| n <= max_dimension) && size.iter().product::<usize>() * 2 <= max_bytes {
+                break;
+            }
+            factor += 1;
+        }
+        let size = g.size.map(|n| n.div_ceil(factor));
+        let stats = volume.stats();
+        let (lo, hi) = (stats.min, if stats.max > stats.min { stats.max } else { stats.min + 1.0 });
+        let scale = 65535.0 / (hi - lo);
+        let [nx, ny, _] = size;
+        let mut data = vec![0u16; size.iter().product()];
+        data.par_chunks_mut(nx * ny).enumerate().for_each(|(k, plane)| {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let (mut sum, mut count) = (0.0, 0usize);
+                    for dk in 0..factor {
+                        for dj in 0..factor {
+                            for di in 0..factor {
+                                let (a, b, c) = (i * factor + di, j * factor + dj, k * factor + dk);
+                                if a < g.size[0] && b < g.size[1] && c < g.size[2] {
+                                    sum += volume.value(a, b, c);
+                                    count += 1;
+                                }
+                            }
+                        }
+                    }
+                    plane[i + nx * j] = ((sum / count as f64 - lo) * scale).round().clamp(0.0, 65535.0) as u16;
+                }
+            }
+        });
+        let spacing = g.spacing * factor as f64;
+        // A grid voxel's centre is the centre of the block it averages.
+        let origin = g.origin + g.direction * (g.spacing * ((factor - 1) as f64 * 0.5));
+        let world_from_tex = world_from_tex(size, spacing, origin, g.direction);
+        Self { size, data, lo, hi, world_from_tex, spacing, downsampled: factor }
+    }
+
+    /// Normalised intensity of a physical value.
+    pub fn normalised(&self, value: f64) -> f32 {
+        ((value - self.lo) / (self.hi - self.lo)) as f32
+    }
+
+    pub fn physical(&self, u: f32) -> f64 {
+        self.lo + u as f64 * (self.hi - self.lo)
+    }
+
+    fn at(&self, i: usize, j: usize, k: usize) -> f32 {
+        self.data[i + self.size[0] * (j + self.size[1] * k)] as f32 / 65535.0
+    }
+
+    /// Trilinear sample at texture coordinates, clamped to the edge: what a GPU's linear filter
+    /// returns.
+    pub fn sample(&self, p: Vec3) -> f32 {
+        let n = Vec3::new(self.size[0] as f32, self.size[1] as f32, self.size[2] as f32);
+        let v = (p * n - 0.5).clamp(Vec3::ZERO, n - 1.0);
+        let base = v.floor();
+        let f = v - base;
+        let i0 = [base.x as usize, base.y as usize, base.z as usize];
+        let i1 = [0, 1, 2].map(|a| (i0[a] + 1).min(self.size[a] - 1));
+        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+        let x00 = lerp(self.at(i0[0], i0[1], i0[2]), self.at(i1[0], i0[1], i0[2]), f.x);
+        let x10 = lerp(self.at(i0[0], i1[1], i0[2]), self.at(i1[0], i1[1], i0[2]), f.x);
+        let x01 = lerp(self.at(i0[0], i0[1], i1[2]), self.at(i1[0], i0[1], i1[2]), f.x);
+        let x11 = lerp(self.at(i0[0], i1[1], i1[2]), self.at(i1[0], i1[1], i1[2]), f.x);
+        lerp(lerp(x00, x10, f.y), lerp(x01, x11, f.y), f.z)
+    }
+
+    /// Texture coordinates of one voxel step along each axis.
+    pub fn texel(&self) -> Vec3 {
+        Vec3::new(1.0 / self.size[0] as f32, 1.0 / self.size[1] as f32, 1.0 / self.size[2] as f32)
+    }
+
+    /// Maps a gradient in voxel units (per index step) to a world-space direction: the transpose
+    /// of the linear part of index-from-world.
+    pub fn gradient_to_world(&self) -> glam::Mat3 {
+        let n = Vec3::new(self.size[0] as f32, self.size[1] as f32, self.size[2] as f32);
+        let index_from_world = Mat4::from_scale(n) * self.world_from_tex.inverse();
+        glam::Mat3::from_mat4(index_from_world).transpose()
+    }
+
+    /// The smallest voxel spacing (mm): rays step a fraction of it.
+    pub fn min_spacing(&self) -> f64 {
+        self.spacing.min_element()
+    }
+
+    pub fn bricks(&self) -> Bricks {
+        Bricks::new(self)
+    }
+
+    /// Gradient directions at the voxel centres (zero where the volume is flat), quantised to
+    /// signed 8 bits as the GPU's gradient texture stores them.
+    pub fn precomputed_gradients(&self, op: GradientOperator) -> Vec<[i8; 4]> {
+        let [nx, ny, nz] = self.size;
+        let mut out = vec![[0i8; 4]; self.data.len()];
+        out.par_chunks_mut(nx * ny).enumerate().for_each(|(k, plane)| {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let f = |a: i32, b: i32, c: i32| {
+                        let clamp = |x: usize, d: i32, n: usize| (x as i64 + d as i64).clamp(0, n as i64 - 1) as usize;
+                        self.at(clamp(i, a, nx), clamp(j, b, ny), clamp(k, c, nz))
+                    };
+                    let g = op.apply(f);
+                    let dir = if g.length() > GRADIENT_EPSILON { g.normalize() } else { Vec3::ZERO };
+                    let q = |x: f32| (x.clamp(-1.0, 1.0) * 127.0).round() as i8;
+                    plane[i + nx * j] = [q(dir.x), q(dir.y), q(dir.z), 0];
+                }
+            }
+        });
+        out
+    }
+}
+
+/// Below this gradient length (normalised intensity per voxel) a sample is unshaded: the volume is
+/// flat there and its normal is noise. 1e-5 of a 4096 HU range is 0.04 HU per voxel.
+pub const GRADIENT_EPSILON: f32 = 1e-5;
+
+/// Texture coordinates [0, 1]^3 (spanning voxel edges) to Bevy world metres.
+pub fn world_from_tex(size: [usize; 3], spacing: DVec3, origin: DVec3, direction: DMat3) -> Mat4 {
+    let n = DVec3::new(size[0] as f64, size[1] as f64, size[2] as f64);
+    // LPS(t) = origin + D * diag(spacing) * (t * n - 0.5).
+    let axes = direction * DMat3::from_diagonal(spacing);
+    let column = lps_to_bevy;
+    let start = origin - axes * DVec3::splat(0.5);
+    Mat4::from_cols(
+        column(axes.x_axis * n.x).extend(0.0),
+        column(axes.y_axis * n.y).extend(0.0),
+        column(axes.z_axis * n.z).extend(0.0),
+        Vec4::from((column(start), 1.0)),
+    )
+}
+
+/// Min/max intensity per brick of BRICK^3 voxels, over the voxels a trilinear sample inside the
+/// brick can touch (its own and the next plane along each axis).
+#[derive(Clone, Debug)]
+pub struct Bricks {
+    pub size: [usize; 3],
+    pub min: Vec<u16>,
+    pub max: Vec<u16>,
+}
+
+impl Bricks {
+    fn new(grid: &VolumeGrid) -> Self {
+        let size = grid.size.map(|n| n.div_ceil(BRICK));
+        let count = size.iter().product();
+        let (mut min, mut max) = (vec![u16::MAX; count], vec![0u16; count]);
+        let [nx, ny, nz] = grid.size;
+        for (b, (lo, hi)) in min.iter_mut().zip(max.iter_mut()).enumerate() {
+            let (bx, by, bz) = (b % size[0], b / size[0] % size[1], b / (size[0] * size[1]));
+            let range = |b: usize, n: usize| b * BRICK..=(b * BRICK + BRICK).min(n - 1);
+            for k in range(bz, nz) {
+                for j in range(by, ny) {
+                    for i in range(bx, nx) {
+                        let v = grid.data[i + nx * (j + ny * k)];
+                        *lo = (*lo).min(v);
+                        *hi = (*hi).max(v);
+                    }
+                }
+            }
+        }
+        Self { size, min, max }
+    }
+
+    /// 1 for each brick where `visible(min_u, max_u)` holds, 0 where a ray may skip it.
+    pub fn occupancy(&self, visible: impl Fn(f32, f32) -> bool) -> Vec<u8> {
+        self.min
+            .iter()
+            .zip(&self.max)
+            .map(|(&lo, &hi)| visible(lo as f32 / 65535.0, hi as f32 / 65535.0) as u8)
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use medxr_volume::{Geometry, Modality, Rescale, Voxels};
+
+    fn ramp_volume(size: [usize; 3], direction: DMat3) -> Volume {
+        let g = Geometry::new(size, DVec3::new(1.0, 2.0, 3.0), DVec3::new(-10.0, 5.0, 40.0), direction).unwrap();
+        let mut v = Vec::new();
+        for k in 0..size[2] {
+            for j in 0..size[1] {
+                for i in 0..size[0] {
+                    v.push((i + 2 * j + 3 * k) as i16);
+                }
+            }
+        }
+        Volume::new(g, Voxels::I16(v), Rescale::IDENTITY, Modality::Ct, "ramp").unwrap()
+    }
+
+    #[test]
+    fn texture_coordinates_of_voxel_centres_land_on_their_lps_positions() {
+        let dir = DMat3::from_cols(DVec3::Y, -DVec3::X, DVec3::Z);
+        let vol = ramp_volume([4, 5, 6], dir);
+        let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+        assert_eq!(grid.downsampled, 1);
+        for index in [DVec3::ZERO, DVec3::new(3.0, 4.0, 5.0), DVec3::new(1.0, 2.0, 3.0)] {
+            let t = (index + 0.5) / DVec3::new(4.0, 5.0, 6.0);
+            let world = grid.world_from_tex.transform_point3(t.as_vec3());
+            let expected = medxr_volume::lps_to_bevy(vol.geometry.index_to_lps(index));
+            assert!((world - expected).length() < 1e-6, "{index}: {world} vs {expected}");
+        }
+    }
+
+    #[test]
+    fn samples_at_voxel_centres_are_the_quantised_values_and_interpolate_between() {
+        let vol = ramp_volume([4, 5, 6], DMat3::IDENTITY);
+        let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+        assert_eq!((grid.lo, grid.hi), (0.0, 26.0));
+        let centre = |i: f32, j: f32, k: f32| Vec3::new((i + 0.5) / 4.0, (j + 0.5) / 5.0, (k + 0.5) / 6.0);
+        let hu = |p: Vec3| grid.physical(grid.sample(p));
+        assert!((hu(centre(3.0, 4.0, 5.0)) - 26.0).abs() < 1e-3);
+        assert!((hu(centre(1.5, 2.0, 0.25)) - (1.5 + 4.0 + 0.75)).abs() < 1e-3);
+        // Beyond the last centre the edge value holds, as with clamp-to-edge addressing.
+        assert!((hu(Vec3::new(1.0, 1.0, 1.0)) - 26.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn volumes_over_the_device_limits_are_averaged_down() {
+        let vol = ramp_volume([9, 4, 4], DMat3::IDENTITY);
+        let grid = VolumeGrid::from_volume(&vol, 4, 1 << 30);
+        assert_eq!((grid.size, grid.downsampled), ([3, 2, 2], 3));
+        assert_eq!(grid.spacing, DVec3::new(3.0, 6.0, 9.0));
+        // Grid voxel (0, 0, 0) averages i, j, k in 0..3 (j, k only to 3 of 4): 1 + 2*1 + 3*1.
+        assert!((grid.physical(grid.at(0, 0, 0)) - 6.0).abs() < 1e-3);
+        // Its centre is the centre of the block it averages.
+        let world = grid.world_from_tex.transform_point3(Vec3::new(1.0 / 6.0, 0.25, 0.25));
+        let expected = medxr_volume::lps_to_bevy(vol.geometry.index_to_lps(DVec3::new(1.0, 1.0, 1.0)));
+        assert!((world - expected).length() < 1e-6, "{world} vs {expected}");
+    }
+
+    #[test]
+    fn bricks_bound_every_value_a_sample_inside_them_can_read() {
+        let vol = ramp_volume([20, 9, 9], DMat3::IDENTITY);
+        let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+        let bricks = grid.bricks();
+        assert_eq!(bricks.size, [3, 2, 2]);
+        // Brick (1, 0, 0) holds i in 8..=16, j and k in 0..=8.
+        let q = |v: f64| ((v - grid.lo) / (grid.hi - grid.lo) * 65535.0).round() as u16;
+        assert_eq!((bricks.min[1], bricks.max[1]), (q(8.0), q(16.0 + 16.0 + 24.0)));
+        let occupied = bricks.occupancy(|_, hi| hi > grid.normalised(50.0));
+        assert_eq!(occupied[..3], [0, 1, 1]);
+    }
+}

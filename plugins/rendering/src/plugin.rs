@@ -1,0 +1,497 @@
+//! The Bevy adapter: a `VolumeRendering` component on a volume entity becomes GPU textures in the
+//! main world, and a render-world system in the `Core3d` schedule ray-marches them per view
+//! between the opaque and transparent passes, stopping at and writing scene depth.
+
+use crate::GradientOperator;
+use crate::grid::{Bricks, VolumeGrid};
+use crate::raycast::RayParams;
+use crate::settings::VolumeRendering;
+use crate::transfer::TABLE_SIZE;
+use bevy::asset::RenderAssetUsages;
+use bevy::core_pipeline::core_3d::{main_opaque_pass_3d, main_transparent_pass_3d};
+use bevy::core_pipeline::{Core3dSystems, FullscreenShader, schedule::Core3d};
+use bevy::image::ImageSampler;
+use bevy::platform::collections::HashMap;
+use bevy::prelude::*;
+use bevy::render::render_asset::RenderAssets;
+use bevy::render::render_resource::binding_types::{
+    sampler, texture_2d, texture_3d, texture_depth_2d, uniform_buffer,
+};
+use bevy::render::render_resource::*;
+use bevy::render::renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery};
+use bevy::render::texture::{CachedTexture, GpuImage, TextureCache};
+use bevy::render::view::{ExtractedView, ViewDepthTexture, ViewTarget};
+use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, RenderSystems};
+use medxr_volume::plugin::{PatientVolume, VolumeAsset};
+use std::sync::{Arc, Mutex};
+
+/// What the device allows, learnt when the renderer starts and shared with the main world, which
+/// builds the textures.
+#[derive(Resource, Clone, Default)]
+pub struct DeviceCaps(Arc<Mutex<Option<Caps>>>);
+
+#[derive(Clone, Copy, Debug)]
+pub struct Caps {
+    pub max_texture_3d: u32,
+    /// 16-bit normalised textures are filterable (otherwise intensities go to half floats).
+    pub unorm16: bool,
+}
+
+impl DeviceCaps {
+    pub fn get(&self) -> Option<Caps> {
+        *self.0.lock().expect("caps lock")
+    }
+}
+
+/// Bytes of GPU memory a volume's intensity texture may take before it is downsampled.
+pub const MAX_VOLUME_TEXTURE_BYTES: usize = 2 << 30;
+
+/// The GPU side of a volume: its grid (shared with the CPU reference) and the textures built from it.
+#[derive(Component)]
+pub struct VolumeTextures {
+    pub grid: Arc<VolumeGrid>,
+    pub bricks: Arc<Bricks>,
+    pub volume: Handle<Image>,
+    pub table: Handle<Image>,
+    pub occupancy: Handle<Image>,
+    pub gradients: Handle<Image>,
+    pub params: RayParams,
+    /// The asset and settings these were built from.
+    built_from: (AssetId<VolumeAsset>, VolumeRendering),
+    gradients_for: Option<GradientOperator>,
+}
+
+impl VolumeTextures {
+    /// GPU memory of the intensity texture and of the pre-computed gradients, in bytes.
+    pub fn memory(&self) -> (usize, usize) {
+        (self.grid.data.len() * 2, self.grid.data.len() * 4)
+    }
+}
+
+pub struct VolumeRenderingPlugin;
+
+impl Plugin for VolumeRenderingPlugin {
+    fn build(&self, app: &mut App) {
+        let caps = DeviceCaps::default();
+        app.insert_resource(caps.clone()).add_systems(PostUpdate, (configure_cameras, build_textures));
+        let shader = app
+            .world_mut()
+            .resource_mut::<Assets<Shader>>()
+            .add(Shader::from_wgsl(include_str!("../../../shaders/raymarch.wgsl"), "shaders/raymarch.wgsl"));
+        let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
+        render_app
+            .insert_resource(caps)
+            .insert_resource(RayMarchShader(shader))
+            .init_resource::<RayMarchUniforms>()
+            .add_systems(RenderStartup, (learn_caps, init_pipeline))
+            .add_systems(ExtractSchedule, extract_volumes)
+            .add_systems(Render, prepare_draws.in_set(RenderSystems::PrepareBindGroups))
+            .add_systems(
+                Core3d,
+                ray_march_pass.after(main_opaque_pass_3d).before(main_transparent_pass_3d).in_set(Core3dSystems::MainPass),
+            );
+    }
+}
+
+/// Rays read the scene's depth (copied out of the depth texture) and blend over single-sampled
+/// colour: cameras get a copyable depth texture and no MSAA.
+fn configure_cameras(mut commands: Commands, mut cameras: Query<(Entity, &mut Camera3d), Added<Camera3d>>) {
+    for (entity, mut camera) in &mut cameras {
+        let usages = TextureUsages::from_bits_truncate(camera.depth_texture_usages.0) | TextureUsages::COPY_SRC;
+        camera.depth_texture_usages = usages.into();
+        commands.entity(entity).insert(Msaa::Off);
+    }
+}
+
+fn learn_caps(device: Res<RenderDevice>, caps: Res<DeviceCaps>) {
+    let unorm16 = device.features().contains(WgpuFeatures::TEXTURE_FORMAT_16BIT_NORM);
+    *caps.0.lock().expect("caps lock") = Some(Caps { max_texture_3d: device.limits().max_texture_dimension_3d, unorm16 });
+    if !unorm16 {
+        info!("16-bit normalised textures are unavailable: volume intensities are stored as half floats");
+    }
+}
+
+fn image(size: [usize; 3], dimension: TextureDimension, data: Vec<u8>, format: TextureFormat) -> Image {
+    let mut image = Image::new(
+        Extent3d { width: size[0] as u32, height: size[1] as u32, depth_or_array_layers: size[2] as u32 },
+        dimension,
+        data,
+        format,
+        RenderAssetUsages::RENDER_WORLD,
+    );
+    image.sampler = ImageSampler::linear();
+    image
+}
+
+/// (Re)build a volume's textures when its asset or its rendering settings change; the
+/// intensities only when the asset does, the gradients only when they are asked for.
+fn build_textures(
+    mut commands: Commands,
+    caps: Res<DeviceCaps>,
+    volumes: Res<Assets<VolumeAsset>>,
+    mut images: ResMut<Assets<Image>>,
+    mut query: Query<(Entity, &PatientVolume, &VolumeRendering, Option<&mut VolumeTextures>)>,
+) {
+    let Some(caps) = caps.get() else { return };
+    for (entity, patient, rendering, textures) in &mut query {
+        let Some(asset) = volumes.get(&patient.0) else { continue };
+        let key = (patient.0.id(), rendering.clone());
+        if textures.as_ref().is_some_and(|t| t.built_from == key) {
+            continue;
+        }
+        let fresh = textures.as_ref().is_none_or(|t| t.built_from.0 != key.0);
+        let (grid, bricks, volume) = match (&textures, fresh) {
+            (Some(t), false) => (t.grid.clone(), t.bricks.clone(), t.volume.clone()),
+            _ => {
+                let grid = VolumeGrid::from_volume(&asset.0, caps.max_texture_3d as usize, MAX_VOLUME_TEXTURE_BYTES);
+                if grid.downsampled > 1 {
+                    warn!(
+                        "{} exceeds the GPU's 3D texture limits ({} a side, {} MiB): rendering it averaged {}x down to {}x{}x{}",
+                        asset.0.description,
+                        caps.max_texture_3d,
+                        MAX_VOLUME_TEXTURE_BYTES >> 20,
+                        grid.downsampled,
+                        grid.size[0],
+                        grid.size[1],
+                        grid.size[2]
+                    );
+                }
+                let (bytes, format) = if caps.unorm16 {
+                    (grid.data.iter().flat_map(|q| q.to_le_bytes()).collect(), TextureFormat::R16Unorm)
+                } else {
+                    let half = |q: &u16| half::f16::from_f32(*q as f32 / 65535.0).to_bits().to_le_bytes();
+                    (grid.data.iter().flat_map(half).collect(), TextureFormat::R16Float)
+                };
+                let volume = images.add(image(grid.size, TextureDimension::D3, bytes, format));
+                let bricks = Arc::new(grid.bricks());
+                (Arc::new(grid), bricks, volume)
+            }
+        };
+        let params = rendering.params(&grid);
+        let classification = rendering.classify(&grid, &bricks);
+        let table_bytes = classification.table.iter().flatten().flat_map(|h| h.to_bits().to_le_bytes()).collect();
+        let table = images.add(image([TABLE_SIZE, 1, 1], TextureDimension::D2, table_bytes, TextureFormat::Rgba16Float));
+        let mut occupancy_image = image(bricks.size, TextureDimension::D3, classification.occupancy, TextureFormat::R8Uint);
+        occupancy_image.sampler = ImageSampler::nearest();
+        let occupancy = images.add(occupancy_image);
+        let wanted = rendering.precomputed_gradients.then_some(rendering.gradient);
+        let kept = textures.as_ref().filter(|t| !fresh && t.gradients_for == wanted).map(|t| t.gradients.clone());
+        let gradients = kept.unwrap_or_else(|| {
+            let (size, bytes) = match wanted {
+                Some(op) => (grid.size, grid.precomputed_gradients(op).into_iter().flatten().map(|b| b as u8).collect()),
+                None => ([1, 1, 1], vec![0; 4]),
+            };
+            images.add(image(size, TextureDimension::D3, bytes, TextureFormat::Rgba8Snorm))
+        });
+        commands.entity(entity).insert(VolumeTextures {
+            grid,
+            bricks,
+            volume,
+            table,
+            occupancy,
+            gradients,
+            params,
+            built_from: key,
+            gradients_for: wanted,
+        });
+    }
+}
+
+/// A volume as the render world draws it.
+#[derive(Clone)]
+struct ExtractedVolume {
+    volume: AssetId<Image>,
+    table: AssetId<Image>,
+    occupancy: AssetId<Image>,
+    gradients: AssetId<Image>,
+    params: RayParams,
+    world_from_tex: Mat4,
+    gradient_to_world: Mat3,
+    size: Vec3,
+    bricks: Vec3,
+}
+
+#[derive(Resource, Default)]
+struct ExtractedVolumes(Vec<ExtractedVolume>);
+
+fn extract_volumes(mut commands: Commands, query: Extract<Query<(&VolumeTextures, Option<&GlobalTransform>)>>) {
+    let volumes = query
+        .iter()
+        .map(|(t, transform)| {
+            let placed = transform.map_or(Mat4::IDENTITY, GlobalTransform::to_matrix);
+            let world_from_tex = placed * t.grid.world_from_tex;
+            let grid = &t.grid;
+            ExtractedVolume {
+                volume: t.volume.id(),
+                table: t.table.id(),
+                occupancy: t.occupancy.id(),
+                gradients: t.gradients.id(),
+                params: t.params,
+                world_from_tex,
+                gradient_to_world: Mat3::from_mat4(placed) * grid.gradient_to_world(),
+                size: Vec3::new(grid.size[0] as f32, grid.size[1] as f32, grid.size[2] as f32),
+                bricks: Vec3::new(t.bricks.size[0] as f32, t.bricks.size[1] as f32, t.bricks.size[2] as f32),
+            }
+        })
+        .collect();
+    commands.insert_resource(ExtractedVolumes(volumes));
+}
+
+/// The shader's uniform (`RayMarch` in raymarch.wgsl), field for field.
+#[derive(Clone, ShaderType)]
+struct RayMarchUniform {
+    clip_from_world: Mat4,
+    world_from_clip: Mat4,
+    tex_from_world: Mat4,
+    gradient_to_world: Mat3,
+    iso_color: Vec3,
+    step: f32,
+    size: Vec3,
+    opacity_exponent: f32,
+    bricks: Vec3,
+    iso: f32,
+    window: Vec2,
+    viewport_origin: Vec2,
+    viewport_size: Vec2,
+    ambient: f32,
+    diffuse: f32,
+    specular: f32,
+    shininess: f32,
+    mode: u32,
+    gradient: u32,
+    flags: u32,
+}
+
+#[derive(Resource, Default)]
+struct RayMarchUniforms(DynamicUniformBuffer<RayMarchUniform>);
+
+#[derive(Resource)]
+struct RayMarchShader(Handle<Shader>);
+
+#[derive(Resource)]
+struct RayMarchPipeline {
+    layout: BindGroupLayoutDescriptor,
+    sampler: Sampler,
+    shader: Handle<Shader>,
+    fullscreen: VertexState,
+    ids: HashMap<TextureFormat, CachedRenderPipelineId>,
+}
+
+fn init_pipeline(
+    mut commands: Commands,
+    device: Res<RenderDevice>,
+    fullscreen: Res<FullscreenShader>,
+    shader: Res<RayMarchShader>,
+) {
+    let layout = BindGroupLayoutDescriptor::new(
+        "ray_march_layout",
+        &BindGroupLayoutEntries::sequential(
+            ShaderStages::FRAGMENT,
+            (
+                uniform_buffer::<RayMarchUniform>(true),
+                texture_3d(TextureSampleType::Float { filterable: true }),
+                sampler(SamplerBindingType::Filtering),
+                texture_2d(TextureSampleType::Float { filterable: true }),
+                texture_3d(TextureSampleType::Uint),
+                texture_3d(TextureSampleType::Float { filterable: true }),
+                texture_depth_2d(),
+            ),
+        ),
+    );
+    let sampler = device.create_sampler(&SamplerDescriptor {
+        label: Some("ray_march_sampler"),
+        mag_filter: FilterMode::Linear,
+        min_filter: FilterMode::Linear,
+        ..default()
+    });
+    commands.insert_resource(RayMarchPipeline {
+        layout,
+        sampler,
+        shader: shader.0.clone(),
+        fullscreen: fullscreen.to_vertex_state(),
+        ids: HashMap::default(),
+    });
+}
+
+impl RayMarchPipeline {
+    /// The pipeline for a view's colour format (HDR views and image targets differ).
+    fn id(&mut self, cache: &PipelineCache, format: TextureFormat) -> CachedRenderPipelineId {
+        *self.ids.entry(format).or_insert_with(|| {
+            cache.queue_render_pipeline(RenderPipelineDescriptor {
+                label: Some("ray_march_pipeline".into()),
+                layout: vec![self.layout.clone()],
+                vertex: self.fullscreen.clone(),
+                fragment: Some(FragmentState {
+                    shader: self.shader.clone(),
+                    entry_point: Some("fragment".into()),
+                    targets: vec![Some(ColorTargetState {
+                        format,
+                        // Premultiplied colour over what the opaque pass drew.
+                        blend: Some(BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                        write_mask: ColorWrites::ALL,
+                    })],
+                    ..default()
+                }),
+                depth_stencil: Some(DepthStencilState {
+                    format: TextureFormat::Depth32Float,
+                    depth_write_enabled: true,
+                    // Rays stop at the scene's depth themselves; every fragment writes its own.
+                    depth_compare: CompareFunction::Always,
+                    stencil: default(),
+                    bias: default(),
+                }),
+                ..default()
+            })
+        })
+    }
+}
+
+/// What one view draws: its copy of the scene depth and a bind group per volume.
+#[derive(Component)]
+struct RayMarchDraws {
+    depth_copy: CachedTexture,
+    /// The camera's viewport (x, y, width, height in pixels).
+    viewport: UVec4,
+    pipeline: CachedRenderPipelineId,
+    draws: Vec<(BindGroup, u32)>,
+}
+
+fn flags(p: &RayParams) -> u32 {
+    (p.shading as u32) | (p.precomputed as u32) << 1 | (p.skip_empty as u32) << 2 | (p.jitter as u32) << 3
+}
+
+#[allow(clippy::too_many_arguments)]
+fn prepare_draws(
+    mut commands: Commands,
+    volumes: Option<Res<ExtractedVolumes>>,
+    views: Query<(Entity, &ExtractedView, &ViewTarget, &ViewDepthTexture)>,
+    images: Res<RenderAssets<GpuImage>>,
+    pipeline: Option<ResMut<RayMarchPipeline>>,
+    cache: Res<PipelineCache>,
+    mut uniforms: ResMut<RayMarchUniforms>,
+    mut texture_cache: ResMut<TextureCache>,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+) {
+    let (Some(volumes), Some(mut pipeline)) = (volumes, pipeline) else { return };
+    uniforms.0.clear();
+    let mut per_view = Vec::new();
+    for (entity, view, target, depth) in &views {
+        let ready: Vec<_> = volumes
+            .0
+            .iter()
+            .filter_map(|v| {
+                Some((v, images.get(v.volume)?, images.get(v.table)?, images.get(v.occupancy)?, images.get(v.gradients)?))
+            })
+            .collect();
+        if ready.is_empty() {
+            commands.entity(entity).remove::<RayMarchDraws>();
+            continue;
+        }
+        let clip_from_world =
+            view.clip_from_world.unwrap_or_else(|| view.clip_from_view * view.world_from_view.to_matrix().inverse());
+        let world_from_clip = clip_from_world.inverse();
+        let mut offsets = Vec::new();
+        for (v, ..) in &ready {
+            let p = &v.params;
+            offsets.push(uniforms.0.push(&RayMarchUniform {
+                clip_from_world,
+                world_from_clip,
+                tex_from_world: v.world_from_tex.inverse(),
+                gradient_to_world: v.gradient_to_world,
+                iso_color: p.iso_color,
+                step: p.step,
+                size: v.size,
+                opacity_exponent: p.opacity_exponent,
+                bricks: v.bricks,
+                iso: p.iso,
+                window: p.window,
+                viewport_origin: Vec2::new(view.viewport.x as f32, view.viewport.y as f32),
+                viewport_size: Vec2::new(view.viewport.z as f32, view.viewport.w as f32),
+                ambient: p.phong.ambient,
+                diffuse: p.phong.diffuse,
+                specular: p.phong.specular,
+                shininess: p.phong.shininess,
+                mode: p.mode.id(),
+                gradient: p.gradient.id(),
+                flags: flags(p),
+            }));
+        }
+        let size = depth.texture.size();
+        let depth_copy = texture_cache.get(
+            &device,
+            TextureDescriptor {
+                label: Some("ray_march_scene_depth"),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: TextureDimension::D2,
+                format: TextureFormat::Depth32Float,
+                usage: TextureUsages::TEXTURE_BINDING | TextureUsages::COPY_DST,
+                view_formats: &[],
+            },
+        );
+        let id = pipeline.id(&cache, target.main_texture_format());
+        let textures: Vec<_> = ready.iter().map(|r| (r.1, r.2, r.3, r.4)).collect();
+        per_view.push((entity, view.viewport, textures, offsets, depth_copy, id));
+    }
+    uniforms.0.write_buffer(&device, &queue);
+    let Some(binding) = uniforms.0.binding() else { return };
+    let layout = cache.get_bind_group_layout(&pipeline.layout);
+    for (entity, viewport, textures, offsets, depth_copy, id) in per_view {
+        let draws = textures
+            .into_iter()
+            .zip(offsets)
+            .map(|((volume, table, occupancy, gradients), offset)| {
+                let group = device.create_bind_group(
+                    "ray_march_bind_group",
+                    &layout,
+                    &BindGroupEntries::sequential((
+                        binding.clone(),
+                        &volume.texture_view,
+                        &pipeline.sampler,
+                        &table.texture_view,
+                        &occupancy.texture_view,
+                        &gradients.texture_view,
+                        &depth_copy.default_view,
+                    )),
+                );
+                (group, offset)
+            })
+            .collect();
+        commands.entity(entity).insert(RayMarchDraws { depth_copy, viewport, pipeline: id, draws });
+    }
+}
+
+fn ray_march_pass(
+    view: ViewQuery<(&ViewTarget, &ViewDepthTexture, &RayMarchDraws)>,
+    cache: Res<PipelineCache>,
+    mut ctx: RenderContext,
+) {
+    let (target, depth, draws) = view.into_inner();
+    let Some(pipeline) = cache.get_render_pipeline(draws.pipeline) else { return };
+    ctx.command_encoder().copy_texture_to_texture(
+        depth.texture.as_image_copy(),
+        draws.depth_copy.texture.as_image_copy(),
+        depth.texture.size(),
+    );
+    let mut pass = ctx.command_encoder().begin_render_pass(&RenderPassDescriptor {
+        label: Some("ray_march_pass"),
+        color_attachments: &[Some(target.get_color_attachment())],
+        depth_stencil_attachment: Some(RenderPassDepthStencilAttachment {
+            view: depth.view(),
+            depth_ops: Some(Operations { load: LoadOp::Load, store: StoreOp::Store }),
+            stencil_ops: None,
+        }),
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    });
+    pass.set_pipeline(pipeline);
+    let v = draws.viewport.as_vec4();
+    pass.set_viewport(v.x, v.y, v.z, v.w, 0.0, 1.0);
+    for (group, offset) in &draws.draws {
+        pass.set_bind_group(0, group, &[*offset]);
+        pass.draw(0..3, 0..1);
+    }
+}

@@ -1,0 +1,69 @@
+//! How a volume is rendered, as a user sets it, and its translation into ray parameters: shared
+//! by the GPU plugin and the CPU renderer so both draw from the same numbers.
+
+use crate::gradient::GradientOperator;
+use crate::grid::{Bricks, VolumeGrid};
+use crate::raycast::{Classification, CpuRenderer, Mode, RayCamera, RayParams, composite_srgb8};
+use crate::transfer::{Preset, TransferFunction};
+
+/// The settings of one volume's rendering; changing them at run time switches mode, transfer
+/// function, gradients or quality.
+#[cfg_attr(feature = "plugin", derive(bevy::prelude::Component))]
+#[derive(Clone, Debug, PartialEq)]
+pub struct VolumeRendering {
+    pub mode: Mode,
+    pub transfer: TransferFunction,
+    pub iso_hu: f64,
+    /// Grey window (low, high physical values) of the projection modes.
+    pub window_hu: (f64, f64),
+    pub gradient: GradientOperator,
+    pub precomputed_gradients: bool,
+    pub shading: bool,
+    /// Ray step as a multiple of half the smallest voxel spacing (above 1 while moving).
+    pub quality_scale: f32,
+}
+
+impl VolumeRendering {
+    /// A mode with a preset transfer function, the iso value at 300 (bone in HU), central
+    /// differences computed on the fly, and full quality.
+    pub fn new(mode: Mode, preset: Preset, window_hu: (f64, f64)) -> Self {
+        Self {
+            mode,
+            transfer: preset.transfer_function(window_hu),
+            iso_hu: 300.0,
+            window_hu,
+            gradient: GradientOperator::Central,
+            precomputed_gradients: false,
+            shading: true,
+            quality_scale: 1.0,
+        }
+    }
+
+    pub fn params(&self, grid: &VolumeGrid) -> RayParams {
+        let mut params = RayParams::new(self.mode, grid, self.window_hu, self.quality_scale);
+        params.iso = grid.normalised(self.iso_hu);
+        params.gradient = self.gradient;
+        params.shading = self.shading;
+        params.precomputed = self.precomputed_gradients;
+        params
+    }
+
+    pub fn classify(&self, grid: &VolumeGrid, bricks: &Bricks) -> Classification {
+        Classification::new(grid, bricks, &self.transfer, &self.params(grid))
+    }
+
+    /// The image (RGBA8 sRGB, top row first) the CPU reference renders over `background`.
+    pub fn render_cpu(&self, grid: &VolumeGrid, camera: RayCamera, background: [u8; 3]) -> Vec<u8> {
+        let bricks = grid.bricks();
+        let classification = self.classify(grid, &bricks);
+        let gradients = self.precomputed_gradients.then(|| grid.precomputed_gradients(self.gradient));
+        let renderer = CpuRenderer {
+            grid,
+            classification: &classification,
+            gradients: gradients.as_deref(),
+            params: self.params(grid),
+            camera,
+        };
+        composite_srgb8(&renderer.render(None), background)
+    }
+}

@@ -1,0 +1,297 @@
+// Volume ray marching: DVR, MIP, MinIP, average and isosurface, with Phong shading from five
+// gradient operators. Mirrors plugins/rendering/src/raycast.rs (the CPU reference) step for step:
+// change one, change the other, and the GPU-vs-CPU tests hold them together.
+//
+// Drawn as a fullscreen triangle per volume and view, after the opaque pass: each ray stops at
+// the depth of the meshes already drawn and writes the depth of what it shows.
+
+struct RayMarch {
+    clip_from_world: mat4x4<f32>,
+    world_from_clip: mat4x4<f32>,
+    tex_from_world: mat4x4<f32>,
+    // Gradient in voxel units to a world direction.
+    gradient_to_world: mat3x3<f32>,
+    iso_color: vec3<f32>,
+    step: f32,
+    size: vec3<f32>,
+    opacity_exponent: f32,
+    bricks: vec3<f32>,
+    iso: f32,
+    window: vec2<f32>,
+    viewport_origin: vec2<f32>,
+    viewport_size: vec2<f32>,
+    ambient: f32,
+    diffuse: f32,
+    specular: f32,
+    shininess: f32,
+    mode: u32,
+    gradient: u32,
+    flags: u32,
+}
+
+const MODE_DVR: u32 = 0u;
+const MODE_MIP: u32 = 1u;
+const MODE_MINIP: u32 = 2u;
+const MODE_AVERAGE: u32 = 3u;
+const MODE_ISO: u32 = 4u;
+
+const GRADIENT_INTERMEDIATE: u32 = 0u;
+const GRADIENT_CENTRAL: u32 = 1u;
+const GRADIENT_SOBEL: u32 = 2u;
+const GRADIENT_NEUMANN: u32 = 3u;
+
+const FLAG_SHADING: u32 = 1u;
+const FLAG_PRECOMPUTED: u32 = 2u;
+const FLAG_SKIP_EMPTY: u32 = 4u;
+const FLAG_JITTER: u32 = 8u;
+
+const BRICK: f32 = 8.0;
+const TABLE_SIZE: f32 = 1024.0;
+const ISO_BISECTIONS: u32 = 6u;
+const OPAQUE: f32 = 0.99;
+const DEPTH_OPACITY: f32 = 0.5;
+const GRADIENT_EPSILON: f32 = 1e-5;
+const MIN_DIRECTION: f32 = 1e-12;
+
+@group(0) @binding(0) var<uniform> u: RayMarch;
+@group(0) @binding(1) var volume_texture: texture_3d<f32>;
+@group(0) @binding(2) var linear_sampler: sampler;
+@group(0) @binding(3) var table_texture: texture_2d<f32>;
+@group(0) @binding(4) var occupancy_texture: texture_3d<u32>;
+@group(0) @binding(5) var gradient_texture: texture_3d<f32>;
+@group(0) @binding(6) var scene_depth: texture_depth_2d;
+
+struct FragmentOutput {
+    @location(0) color: vec4<f32>,
+    @builtin(frag_depth) depth: f32,
+}
+
+fn jitter(x: u32, y: u32) -> f32 {
+    let state = (x * 1973u + y * 9277u) * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    let hash = (word >> 22u) ^ word;
+    return f32(hash >> 8u) / 16777216.0;
+}
+
+fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        return c / 12.92;
+    }
+    return pow((c + 0.055) / 1.055, 2.4);
+}
+
+fn slab(origin: vec3<f32>, dir: vec3<f32>, lo: vec3<f32>, hi: vec3<f32>) -> vec2<f32> {
+    let inv = vec3(1.0) / dir;
+    let a = (lo - origin) * inv;
+    let b = (hi - origin) * inv;
+    let near = min(a, b);
+    let far = max(a, b);
+    return vec2(max(max(near.x, near.y), near.z), min(min(far.x, far.y), far.z));
+}
+
+fn safe_component(c: f32) -> f32 {
+    if abs(c) < MIN_DIRECTION {
+        return select(MIN_DIRECTION, -MIN_DIRECTION, c < 0.0);
+    }
+    return c;
+}
+
+fn unproject(ndc: vec2<f32>, z: f32) -> vec3<f32> {
+    let p = u.world_from_clip * vec4(ndc, z, 1.0);
+    return p.xyz / p.w;
+}
+
+fn depth_of(world: vec3<f32>) -> f32 {
+    let clip = u.clip_from_world * vec4(world, 1.0);
+    return clip.z / clip.w;
+}
+
+fn sample_volume(p: vec3<f32>) -> f32 {
+    return textureSampleLevel(volume_texture, linear_sampler, p, 0.0).r;
+}
+
+fn at_offset(p: vec3<f32>, texel: vec3<f32>, a: i32, b: i32, c: i32) -> f32 {
+    return sample_volume(p + vec3(f32(a), f32(b), f32(c)) * texel);
+}
+
+// Eqs. 8-12 of the gradients paper, in voxel units (see plugins/rendering/src/gradient.rs).
+fn gradient_at(p: vec3<f32>) -> vec3<f32> {
+    if (u.flags & FLAG_PRECOMPUTED) != 0u {
+        return textureSampleLevel(gradient_texture, linear_sampler, p, 0.0).xyz;
+    }
+    let texel = vec3(1.0) / u.size;
+    if u.gradient == GRADIENT_INTERMEDIATE {
+        let c = sample_volume(p);
+        return vec3(at_offset(p, texel, 1, 0, 0) - c, at_offset(p, texel, 0, 1, 0) - c, at_offset(p, texel, 0, 0, 1) - c);
+    }
+    if u.gradient == GRADIENT_CENTRAL {
+        return vec3(
+            at_offset(p, texel, 1, 0, 0) - at_offset(p, texel, -1, 0, 0),
+            at_offset(p, texel, 0, 1, 0) - at_offset(p, texel, 0, -1, 0),
+            at_offset(p, texel, 0, 0, 1) - at_offset(p, texel, 0, 0, -1),
+        ) * 0.5;
+    }
+    var corner = 1.0;
+    var edge = 3.0;
+    var face = 6.0;
+    if u.gradient == GRADIENT_NEUMANN {
+        corner = 2.0;
+    } else if u.gradient != GRADIENT_SOBEL {
+        // Zucker-Hummel: the inverse distance of each neighbour.
+        corner = 1.0 / sqrt(3.0);
+        edge = 1.0 / sqrt(2.0);
+        face = 1.0;
+    }
+    let w = array<f32, 9>(corner, edge, corner, edge, face, edge, corner, edge, corner);
+    var s: array<f32, 27>;
+    for (var n = 0; n < 27; n++) {
+        if n != 13 {
+            s[n] = at_offset(p, texel, n % 3 - 1, (n / 3) % 3 - 1, n / 9 - 1);
+        }
+    }
+    var g = vec3(0.0);
+    var total = 0.0;
+    for (var a = 0; a < 3; a++) {
+        for (var b = 0; b < 3; b++) {
+            let weight = w[a * 3 + b];
+            total += weight;
+            g.x += weight * (s[2 + 3 * a + 9 * b] - s[3 * a + 9 * b]);
+            g.y += weight * (s[a + 6 + 9 * b] - s[a + 9 * b]);
+            g.z += weight * (s[a + 3 * b + 18] - s[a + 3 * b]);
+        }
+    }
+    return g / (2.0 * total);
+}
+
+fn shade(color: vec3<f32>, p: vec3<f32>, view: vec3<f32>) -> vec3<f32> {
+    let g = gradient_at(p);
+    if length(g) <= GRADIENT_EPSILON {
+        return color;
+    }
+    let n = normalize(u.gradient_to_world * g);
+    let diffuse = abs(dot(n, view));
+    let specular = pow(diffuse, u.shininess);
+    return color * (u.ambient + u.diffuse * diffuse) + vec3(u.specular * specular);
+}
+
+fn grey(value: f32) -> vec4<f32> {
+    let g = clamp((value - u.window.x) / (u.window.y - u.window.x), 0.0, 1.0);
+    return vec4(vec3(srgb_to_linear(g)), 1.0);
+}
+
+@fragment
+fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
+    let pixel = frag.xy - u.viewport_origin;
+    let ndc = vec2(pixel.x / u.viewport_size.x * 2.0 - 1.0, 1.0 - pixel.y / u.viewport_size.y * 2.0);
+    let origin = unproject(ndc, 1.0);
+    let dir = normalize(unproject(ndc, 0.5) - origin);
+    let o = (u.tex_from_world * vec4(origin, 1.0)).xyz;
+    let d_raw = (u.tex_from_world * vec4(dir, 0.0)).xyz;
+    let d = vec3(safe_component(d_raw.x), safe_component(d_raw.y), safe_component(d_raw.z));
+    let span = slab(o, d, vec3(0.0), vec3(1.0));
+    let t0 = max(span.x, 0.0);
+    var t_end = span.y;
+    let scene = textureLoad(scene_depth, vec2<i32>(frag.xy), 0);
+    if scene > 0.0 {
+        t_end = min(t_end, dot(unproject(ndc, scene) - origin, dir));
+    }
+    if t_end <= t0 {
+        discard;
+    }
+    var offset = 0.0;
+    if (u.flags & FLAG_JITTER) != 0u {
+        offset = jitter(u32(pixel.x), u32(pixel.y));
+    }
+    let n = u.size;
+
+    var color = vec3(0.0);
+    var alpha = 0.0;
+    var depth_t = -1.0;
+    var extreme = select(0.0, 1.0, u.mode == MODE_MINIP);
+    var sum = 0.0;
+    var count = 0u;
+    var i = 0u;
+    loop {
+        let t = t0 + (f32(i) + offset) * u.step;
+        if t >= t_end {
+            break;
+        }
+        let pos = o + d * t;
+        if (u.flags & FLAG_SKIP_EMPTY) != 0u {
+            let v = clamp(pos * n - 0.5, vec3(0.0), n - 1.0);
+            let b = min(floor(v / BRICK), u.bricks - 1.0);
+            if textureLoad(occupancy_texture, vec3<i32>(b), 0).r == 0u {
+                // Exit of this brick (the outer bricks reach the box faces), in whole steps.
+                let lo = select((b * BRICK + 0.5) / n, vec3(0.0), b == vec3(0.0));
+                let hi = select(((b + 1.0) * BRICK + 0.5) / n, vec3(1.0), b == u.bricks - 1.0);
+                let brick_exit = slab(o, d, lo, hi).y;
+                let next = ceil((brick_exit - t0) / u.step - offset);
+                i = max(i + 1u, u32(max(next, 0.0)));
+                continue;
+            }
+        }
+        let value = sample_volume(pos);
+        if u.mode == MODE_DVR {
+            let entry = textureSampleLevel(table_texture, linear_sampler, vec2(value, 0.5), 0.0);
+            if entry.w > 0.0 {
+                let a = 1.0 - pow(1.0 - entry.w, u.opacity_exponent);
+                var c = entry.xyz;
+                if (u.flags & FLAG_SHADING) != 0u {
+                    c = shade(c, pos, -dir);
+                }
+                color += (1.0 - alpha) * a * c;
+                alpha += (1.0 - alpha) * a;
+                if depth_t < 0.0 && alpha >= DEPTH_OPACITY {
+                    depth_t = t;
+                }
+                if alpha >= OPAQUE {
+                    break;
+                }
+            }
+        } else if u.mode == MODE_MIP {
+            if value > extreme || depth_t < 0.0 {
+                extreme = value;
+                depth_t = t;
+            }
+        } else if u.mode == MODE_MINIP {
+            if value < extreme || depth_t < 0.0 {
+                extreme = value;
+                depth_t = t;
+            }
+        } else if u.mode == MODE_AVERAGE {
+            sum += value;
+            count += 1u;
+        } else if value >= u.iso {
+            var lo = max(t - u.step, t0);
+            var hi = t;
+            for (var k = 0u; k < ISO_BISECTIONS; k++) {
+                let mid = 0.5 * (lo + hi);
+                if sample_volume(o + d * mid) >= u.iso {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            var c = u.iso_color;
+            if (u.flags & FLAG_SHADING) != 0u {
+                c = shade(c, o + d * hi, -dir);
+            }
+            return FragmentOutput(vec4(c, 1.0), depth_of(origin + dir * hi));
+        }
+        i += 1u;
+    }
+    if u.mode == MODE_DVR && alpha > 0.0 {
+        var depth = scene;
+        if depth_t >= 0.0 {
+            depth = depth_of(origin + dir * depth_t);
+        }
+        return FragmentOutput(vec4(color, alpha), depth);
+    }
+    if (u.mode == MODE_MIP || u.mode == MODE_MINIP) && depth_t >= 0.0 {
+        return FragmentOutput(grey(extreme), depth_of(origin + dir * depth_t));
+    }
+    if u.mode == MODE_AVERAGE && count > 0u {
+        return FragmentOutput(grey(sum / f32(count)), depth_of(origin + dir * t0));
+    }
+    discard;
+}
