@@ -1,7 +1,10 @@
 //! Command line: subcommands, flags and their help text.
 
 use crate::camera::{ProjectionKind, StandardView};
+use crate::scene::VolumeStyle;
+use clap::builder::PossibleValuesParser;
 use clap::{Parser, Subcommand};
+use medxr_rendering::{GradientOperator, Mode, Preset};
 use std::path::PathBuf;
 
 /// medxr: CT/MRI volumes in 3D, on the desktop, headless and (later) in VR/AR.
@@ -64,6 +67,51 @@ pub struct RenderArgs {
     /// Camera projection.
     #[arg(long, value_enum, default_value_t = ProjectionKind::Perspective)]
     pub projection: ProjectionKind,
+
+    /// What to draw: the slice planes, or the volume ray-marched in a mode (direct volume
+    /// rendering, maximum/minimum intensity projection, average, isosurface).
+    #[arg(long, default_value = "dvr", value_parser = PossibleValuesParser::new(["slices", "dvr", "mip", "minip", "average", "iso"]))]
+    pub mode: String,
+
+    /// Transfer function preset for dvr (default: ct-bone for CT, mr-default otherwise).
+    #[arg(long, value_parser = PossibleValuesParser::new(Preset::ALL.map(Preset::name)))]
+    pub preset: Option<String>,
+
+    /// Iso value (physical units, HU for CT) of the isosurface mode.
+    #[arg(long, default_value_t = 300.0)]
+    pub iso: f64,
+
+    /// Gradient operator for shading.
+    #[arg(long, default_value = "central", value_parser = PossibleValuesParser::new(GradientOperator::ALL.map(GradientOperator::name)))]
+    pub gradient: String,
+
+    /// Pre-compute gradients into a texture (4 bytes a voxel) instead of computing them per sample.
+    #[arg(long)]
+    pub precomputed_gradients: bool,
+
+    /// Turn Phong shading off.
+    #[arg(long)]
+    pub no_shading: bool,
+
+    /// Render on the GPU (through Bevy) or with the CPU reference ray marcher.
+    #[arg(long, default_value = "gpu", value_parser = PossibleValuesParser::new(["gpu", "cpu"]))]
+    pub backend: String,
+}
+
+impl RenderArgs {
+    pub fn style(&self) -> VolumeStyle {
+        let mode = Mode::ALL.into_iter().find(|m| m.name() == self.mode);
+        let mut style = match mode {
+            Some(mode) => VolumeStyle::rendered(mode),
+            None => VolumeStyle::slices(),
+        };
+        style.preset = self.preset.as_deref().and_then(Preset::from_name);
+        style.iso_hu = self.iso;
+        style.gradient = GradientOperator::ALL.into_iter().find(|g| g.name() == self.gradient).unwrap_or(GradientOperator::Central);
+        style.precomputed_gradients = self.precomputed_gradients;
+        style.shading = !self.no_shading;
+        style
+    }
 }
 
 #[derive(clap::Args, Debug)]

@@ -3,7 +3,9 @@
 
 use crate::camera::{ProjectionKind, StandardView, keyboard_views, mouse_orbit};
 use crate::cli::SourceArgs;
-use crate::scene::{ScenePlugin, SceneSetup, Shown, ShownVolume};
+use crate::scene::{ScenePlugin, SceneSetup, Shown, ShownVolume, VolumeStyle};
+use medxr_rendering::Mode;
+use medxr_rendering::plugin::{AdaptiveQuality, VolumeRenderingPlugin};
 use crate::ui::{FrameTime, measure_frame_time, side_panel};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
@@ -79,7 +81,9 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
     )
     .add_plugins(EguiPlugin::default())
     .insert_resource(SceneSetup { view, projection, target: None })
-    .add_plugins((VolumePlugin, SlicingPlugin, ScenePlugin))
+    .insert_resource(VolumeStyle::rendered(Mode::Dvr))
+    .insert_resource(AdaptiveQuality::default())
+    .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, ScenePlugin))
     .init_resource::<FrameTime>()
     .init_resource::<Loading>()
     .add_systems(

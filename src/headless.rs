@@ -2,7 +2,7 @@
 //! with a screenshot.
 
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
-use crate::scene::{ScenePlugin, SceneSetup, Shown, ShownVolume};
+use crate::scene::{BACKGROUND, ScenePlugin, SceneSetup, Shown, ShownVolume, VolumeStyle, scene_radius};
 use bevy::app::PluginsState;
 use bevy::log::LogPlugin;
 use bevy::prelude::*;
@@ -12,7 +12,10 @@ use bevy::render::{Render, RenderApp, RenderSystems};
 use bevy::window::ExitCondition;
 use bevy::winit::WinitPlugin;
 use glam::DVec3;
-use medxr_slicing::WindowLevel;
+use medxr_rendering::plugin::{MAX_VOLUME_TEXTURE_BYTES, VolumeRenderingPlugin, VolumeTextures};
+use medxr_rendering::raycast::RayCamera;
+use medxr_rendering::VolumeGrid;
+use medxr_slicing::{WindowLevel, default_window};
 use medxr_slicing::plugin::{SliceRender, SliceWindow, SlicingPlugin};
 use medxr_volume::plugin::VolumePlugin;
 use medxr_volume::{Volume, lps_to_bevy};
@@ -30,6 +33,20 @@ pub struct RenderOptions {
     pub log: bool,
     /// Change the display window once the slices are on screen (exercises re-windowing).
     pub window: Option<WindowLevel>,
+    pub style: VolumeStyle,
+    /// Opaque spheres (LPS centre, radius mm) placed in the scene in [`MARKER_COLOR`], as meshes
+    /// the volume must composite with.
+    pub spheres: Vec<(DVec3, f64)>,
+}
+
+/// Colour of the marker spheres: unlit, so the pixel is exactly this.
+pub const MARKER_COLOR: Color = Color::srgb(0.0, 1.0, 0.0);
+
+impl RenderOptions {
+    /// A square image of the slice planes from a standard view.
+    pub fn slices(size: u32, view: StandardView, projection: ProjectionKind) -> Self {
+        Self { width: size, height: size, view, projection, log: false, window: None, style: VolumeStyle::slices(), spheres: Vec::new() }
+    }
 }
 
 /// A rendered image (RGBA8, sRGB, top row first) and the camera that made it.
@@ -61,6 +78,11 @@ impl RenderedFrame {
         let p = self.project_lps(lps)?;
         (p.x >= 0.0 && p.y >= 0.0 && p.x < self.width as f32 && p.y < self.height as f32)
             .then(|| self.pixel(p.x as u32, p.y as u32))
+    }
+
+    /// The camera's clip-from-world matrix (Bevy world metres to reverse-Z clip space).
+    pub fn clip_from_world(&self) -> Mat4 {
+        self.clip_from_world
     }
 
     pub fn write_png(&self, path: &Path) -> Result<(), String> {
@@ -109,13 +131,27 @@ pub fn render_frame(volume: Arc<Volume>, options: &RenderOptions) -> Result<Rend
 
     let settled = SettledFrames::default();
     app.insert_resource(SceneSetup { view: options.view, projection: options.projection, target: Some(target.clone()) })
-        .add_plugins((VolumePlugin, SlicingPlugin, ScenePlugin))
+        .insert_resource(options.style.clone())
+        .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, ScenePlugin))
         .insert_resource(ShownVolume(Some(Shown {
             volume,
             series: Vec::new(),
             chosen_series: None,
             warnings: Vec::new(),
         })));
+    let markers: Vec<_> = options
+        .spheres
+        .iter()
+        .map(|&(centre, radius)| {
+            let world = app.world_mut();
+            let mesh = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(radius as f32 / 1000.0).mesh().ico(5).expect("ico sphere"));
+            let material = world
+                .resource_mut::<Assets<StandardMaterial>>()
+                .add(StandardMaterial { base_color: MARKER_COLOR, unlit: true, ..default() });
+            (Mesh3d(mesh), MeshMaterial3d(material), Transform::from_translation(lps_to_bevy(centre)))
+        })
+        .collect();
+    app.world_mut().spawn_batch(markers);
     app.sub_app_mut(RenderApp)
         .insert_resource(settled.clone())
         .add_systems(Render, count_settled_frames.after(RenderSystems::Render));
@@ -135,7 +171,8 @@ pub fn render_frame(volume: Arc<Volume>, options: &RenderOptions) -> Result<Rend
             return finish(&mut app, image);
         }
         let world = app.world_mut();
-        let slices_built = world.query::<&SliceRender>().iter(world).count() > 0;
+        let slices_built = world.query::<&SliceRender>().iter(world).count() > 0
+            && (options.style.mode.is_none() || world.query::<&VolumeTextures>().iter(world).count() > 0);
         if let Some(window) = window_change.filter(|_| slices_built) {
             window_change = None;
             world.resource_mut::<SliceWindow>().0 = window;
@@ -166,4 +203,34 @@ fn finish(app: &mut App, image: Image) -> Result<RenderedFrame, String> {
         return Err(format!("screenshot of {}x{} has {} bytes, expected RGBA8", size.x, size.y, rgba.len()));
     }
     Ok(RenderedFrame { width: size.x, height: size.y, rgba, clip_from_world })
+}
+
+/// The camera matrix the headless app's camera gets for `volume` at `options`' size and view.
+pub fn camera_clip_from_world(volume: &Volume, options: &RenderOptions) -> Mat4 {
+    let center = lps_to_bevy(volume.geometry.center_lps());
+    let orbit = OrbitCamera::new(center, scene_radius(volume), options.view, options.projection);
+    let mut projection = orbit.projection_component();
+    projection.update(options.width as f32, options.height as f32);
+    let aspect = options.width as f32 / options.height as f32;
+    projection.get_clip_from_view() * orbit.transform(aspect).to_matrix().inverse()
+}
+
+/// Render with the CPU reference ray marcher (no GPU): the same camera, grid and ray parameters
+/// as the GPU path.
+pub fn render_frame_cpu(volume: Arc<Volume>, options: &RenderOptions) -> Result<RenderedFrame, String> {
+    if options.width == 0 || options.height == 0 || options.width > 8192 || options.height > 8192 {
+        return Err(format!("image size {}x{} must be 1..8192 pixels a side", options.width, options.height));
+    }
+    let rendering = options
+        .style
+        .rendering(&volume, options.window.unwrap_or_else(|| default_window(&volume)))
+        .ok_or("the CPU backend ray-marches volumes; slice planes need the GPU backend")?;
+    // The GPU's own limit applies there; 2048 a side is WebGPU's guaranteed minimum.
+    let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES);
+    let clip_from_world = camera_clip_from_world(&volume, options);
+    let camera = RayCamera { world_from_clip: clip_from_world.inverse(), clip_from_world, width: options.width, height: options.height };
+    let bg = BACKGROUND.to_srgba();
+    let background = [bg.red, bg.green, bg.blue].map(|c| (c * 255.0).round() as u8);
+    let rgba = rendering.render_cpu(&grid, camera, background, None);
+    Ok(RenderedFrame { width: options.width, height: options.height, rgba, clip_from_world })
 }

@@ -143,8 +143,13 @@ fn run(cli: Cli) -> Result<(), String> {
                 projection: args.projection,
                 log: true,
                 window: None,
+                style: args.style(),
+                spheres: Vec::new(),
             };
-            let frame = render_frame(volume, &options)?;
+            let frame = match args.backend.as_str() {
+                "cpu" => medxr::headless::render_frame_cpu(volume, &options)?,
+                _ => render_frame(volume, &options)?,
+            };
             frame.write_png(&args.out)?;
             println!("wrote {} ({}x{})", args.out.display(), frame.width, frame.height);
             Ok(())

@@ -4,8 +4,9 @@ use crate::camera::{HomeFocus, OrbitCamera, ProjectionKind, StandardView, apply_
 use bevy::camera::RenderTarget;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::prelude::*;
-use medxr_slicing::default_window;
-use medxr_slicing::plugin::SliceWindow;
+use medxr_rendering::{GradientOperator, Mode, Preset, VolumeRendering};
+use medxr_slicing::plugin::{SliceView, SliceWindow};
+use medxr_slicing::{WindowLevel, default_window};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 use medxr_volume::{Loaded, SeriesSummary, Volume, lps_to_bevy};
 use std::sync::Arc;
@@ -44,15 +45,69 @@ impl Shown {
     }
 }
 
+/// How the shown volume is drawn in 3D: ray-marched in a mode, and/or as its slice planes.
+#[derive(Resource, Clone, Debug, PartialEq)]
+pub struct VolumeStyle {
+    /// `None` shows the slice planes alone.
+    pub mode: Option<Mode>,
+    /// The transfer function preset; `None` picks the modality's default.
+    pub preset: Option<Preset>,
+    pub iso_hu: f64,
+    pub gradient: GradientOperator,
+    pub precomputed_gradients: bool,
+    pub shading: bool,
+    /// Show the slice planes in the 3D scene (the 2D views show them regardless).
+    pub slices_in_3d: bool,
+}
+
+impl VolumeStyle {
+    pub fn slices() -> Self {
+        Self { mode: None, slices_in_3d: true, ..Self::rendered(Mode::Dvr) }
+    }
+
+    /// Ray-marched in `mode`, without slice planes in the scene.
+    pub fn rendered(mode: Mode) -> Self {
+        Self {
+            mode: Some(mode),
+            preset: None,
+            iso_hu: 300.0,
+            gradient: GradientOperator::Central,
+            precomputed_gradients: false,
+            shading: true,
+            slices_in_3d: false,
+        }
+    }
+
+    /// The preset used for a volume: the chosen one, or bone for CT and the MR ramp otherwise.
+    pub fn preset_for(&self, volume: &Volume) -> Preset {
+        self.preset.unwrap_or(if volume.modality == medxr_volume::Modality::Ct { Preset::CtBone } else { Preset::MrDefault })
+    }
+
+    /// The rendering component for `volume` under the display window `window`.
+    pub fn rendering(&self, volume: &Volume, window: WindowLevel) -> Option<VolumeRendering> {
+        let mode = self.mode?;
+        let window_hu = (window.level - window.width * 0.5, window.level + window.width * 0.5);
+        let mut rendering = VolumeRendering::new(mode, self.preset_for(volume), window_hu);
+        rendering.iso_hu = self.iso_hu;
+        rendering.gradient = self.gradient;
+        rendering.precomputed_gradients = self.precomputed_gradients;
+        rendering.shading = self.shading;
+        Some(rendering)
+    }
+}
+
 pub struct ScenePlugin;
 
 impl Plugin for ScenePlugin {
     fn build(&self, app: &mut App) {
+        if !app.world().contains_resource::<VolumeStyle>() {
+            app.insert_resource(VolumeStyle::rendered(Mode::Dvr));
+        }
         app.insert_resource(ClearColor(BACKGROUND))
             .init_resource::<ShownVolume>()
             .insert_resource(HomeFocus(Vec3::ZERO))
             .add_systems(Startup, setup_camera)
-            .add_systems(Update, show_volume)
+            .add_systems(Update, (show_volume, apply_style).chain())
             .add_systems(PostUpdate, apply_orbit.before(TransformSystems::Propagate));
     }
 }
@@ -108,5 +163,35 @@ fn show_volume(
         orbit.focus = focus;
         orbit.scene_radius = scene_radius(volume);
         orbit.zoom = 1.0;
+    }
+}
+
+/// Keep the volume's rendering component and its slice planes' visibility in step with the style
+/// and the display window (the projection modes use the slices' window).
+fn apply_style(
+    mut commands: Commands,
+    style: Res<VolumeStyle>,
+    window: Res<SliceWindow>,
+    shown: Res<ShownVolume>,
+    volumes: Query<(Entity, Option<&VolumeRendering>), With<PatientVolume>>,
+    mut slices: Query<&mut Visibility, With<SliceView>>,
+    new_slices: Query<(), Added<SliceView>>,
+) {
+    let Some(shown) = &shown.0 else { return };
+    let restyled = style.is_changed() || window.is_changed();
+    for (entity, current) in &volumes {
+        let wanted = style.rendering(&shown.volume, window.0);
+        if (restyled || current.is_none()) && current != wanted.as_ref() {
+            match wanted {
+                Some(rendering) => commands.entity(entity).insert(rendering),
+                None => commands.entity(entity).remove::<VolumeRendering>(),
+            };
+        }
+    }
+    if style.is_changed() || !new_slices.is_empty() {
+        let visibility = if style.slices_in_3d { Visibility::Inherited } else { Visibility::Hidden };
+        for mut v in &mut slices {
+            v.set_if_neq(visibility);
+        }
     }
 }

@@ -2,7 +2,9 @@
 
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
 use crate::desktop::Loading;
-use crate::scene::ShownVolume;
+use crate::scene::{ShownVolume, VolumeStyle};
+use medxr_rendering::plugin::VolumeTextures;
+use medxr_rendering::{GradientOperator, Mode, Preset};
 use bevy::camera::Viewport;
 use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
@@ -32,6 +34,8 @@ pub fn side_panel(
     mut cameras: Query<(&mut OrbitCamera, &mut Camera)>,
     mut slices: Query<(&mut SliceView, &mut Visibility, Option<&SliceRender>)>,
     window: Single<&Window, With<PrimaryWindow>>,
+    mut style: ResMut<VolumeStyle>,
+    textures: Query<&VolumeTextures>,
 ) -> Result {
     // The 2D views show the same textures the 3D slices use.
     let views: Vec<SliceView2d> = slices
@@ -117,6 +121,14 @@ pub fn side_panel(
                     });
                 }
                 ui.small("Left drag rotates, right drag pans, wheel zooms; F reframes, O switches projection.");
+
+                ui.separator();
+                ui.strong("Rendering");
+                let mut edited = style.clone();
+                rendering_controls(ui, &mut edited, volume, textures.iter().next());
+                if edited != *style {
+                    *style = edited;
+                }
 
                 ui.separator();
                 ui.strong("Slices");
@@ -325,4 +337,55 @@ fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, ed
             });
         }
     });
+}
+
+/// Mode, transfer function, iso value, shading and gradients of the 3D rendering.
+fn rendering_controls(ui: &mut egui::Ui, style: &mut VolumeStyle, volume: &medxr_volume::Volume, textures: Option<&VolumeTextures>) {
+    ui.horizontal_wrapped(|ui| {
+        ui.selectable_value(&mut style.mode, None, "slices");
+        for mode in Mode::ALL {
+            ui.selectable_value(&mut style.mode, Some(mode), mode.name());
+        }
+    });
+    ui.checkbox(&mut style.slices_in_3d, "slice planes in 3D");
+    let Some(mode) = style.mode else { return };
+    match mode {
+        Mode::Dvr => {
+            let current = style.preset_for(volume);
+            ui.horizontal_wrapped(|ui| {
+                for preset in Preset::ALL {
+                    if ui.selectable_label(current == preset, preset.name()).clicked() {
+                        style.preset = Some(preset);
+                    }
+                }
+            });
+        }
+        Mode::Iso => {
+            let stats = volume.stats();
+            ui.add(egui::Slider::new(&mut style.iso_hu, stats.min..=stats.max).text(format!("iso ({})", volume.modality.unit())));
+        }
+        Mode::Mip | Mode::MinIp | Mode::Average => {
+            ui.small("Grey levels follow the window / level below.");
+            return;
+        }
+    }
+    ui.checkbox(&mut style.shading, "Phong shading");
+    if !style.shading {
+        return;
+    }
+    ui.horizontal_wrapped(|ui| {
+        for op in GradientOperator::ALL {
+            ui.selectable_value(&mut style.gradient, op, op.name())
+                .on_hover_text(format!("{} samples per shaded step", op.samples()));
+        }
+    });
+    let (intensity, gradients) = textures.map_or((0, 0), VolumeTextures::memory);
+    let mib = |bytes: usize| bytes as f64 / (1 << 20) as f64;
+    ui.checkbox(&mut style.precomputed_gradients, "pre-computed gradients");
+    ui.small(format!(
+        "GPU memory: volume {:.0} MiB; gradients on the fly: no more ({} samples a step), pre-computed: {:.0} MiB more (1 sample).",
+        mib(intensity),
+        style.gradient.samples(),
+        mib(gradients)
+    ));
 }

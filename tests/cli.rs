@@ -22,7 +22,7 @@ fn render_writes_a_1024_square_png_of_the_phantom_without_a_display() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("phantom.png");
     let output = Command::new(env!("CARGO_BIN_EXE_medxr"))
-        .args(["render", "--out", out.to_str().unwrap()])
+        .args(["render", "--mode", "slices", "--out", out.to_str().unwrap()])
         .env_remove("DISPLAY")
         .env_remove("WAYLAND_DISPLAY")
         .output()
@@ -67,7 +67,10 @@ fn help_documents_the_subcommands_and_flags() {
     assert!(help.contains("render"), "{help}");
     let output = medxr(&["render", "--help"]);
     let help = String::from_utf8(output.stdout).unwrap();
-    for flag in ["--out", "--width", "--height", "--view", "--projection", "anterior", "ortho"] {
+    for flag in [
+        "--out", "--width", "--height", "--view", "--projection", "anterior", "ortho", "--mode", "minip", "--preset", "ct-lung",
+        "--iso", "--gradient", "zucker-hummel", "--precomputed-gradients", "--backend",
+    ] {
         assert!(help.contains(flag), "render --help lacks {flag}: {help}");
     }
 }
@@ -171,4 +174,29 @@ fn without_any_graphics_adapter_render_says_so_and_fails() {
     let last = stderr.trim_end().lines().last().unwrap_or_default();
     assert!(last.starts_with("medxr: no graphics adapter found for backends"), "{stderr}");
     assert!(!std::path::Path::new("/tmp/medxr-never-written.png").exists());
+}
+
+#[test]
+fn the_cpu_backend_renders_where_no_graphics_adapter_exists() {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-cpu-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("mip.png");
+    let output = Command::new(env!("CARGO_BIN_EXE_medxr"))
+        .args(["render", "--backend", "cpu", "--mode", "mip", "--view", "anterior", "--projection", "ortho"])
+        .args(["--width", "96", "--height", "64", "--out", out.to_str().unwrap()])
+        .env("WGPU_BACKEND", "dx12")
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let (w, h, rgba) = decode_png(&out);
+    assert_eq!((w, h), (96, 64));
+    // The spine (1200 HU cortex) is white in the wide window at the image's centre column; the
+    // corners are background.
+    let px = |x: u32, y: u32| &rgba[4 * (y * w + x) as usize..4 * (y * w + x) as usize + 3];
+    assert_eq!(px(0, 0), [18, 20, 26]);
+    assert_eq!(px(48, 32), [255, 255, 255]);
+    let output = medxr(&["render", "--backend", "cpu", "--mode", "slices", "--out", "/tmp/medxr-never-written.png"]);
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("slice planes need the GPU backend"));
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -3,7 +3,11 @@
 
 use glam::DVec3;
 use medxr::camera::{ProjectionKind, StandardView};
-use medxr::headless::{RenderOptions, RenderedFrame, render_frame};
+use medxr::headless::{RenderOptions, RenderedFrame, render_frame, render_frame_cpu};
+use medxr::scene::VolumeStyle;
+use medxr_rendering::plugin::MAX_VOLUME_TEXTURE_BYTES;
+use medxr_rendering::raycast::{RayCamera, pixel_ray};
+use medxr_rendering::{GradientOperator, Mode, Preset, VolumeGrid};
 use medxr::scene::BACKGROUND;
 use medxr_slicing::WindowLevel;
 use medxr_volume::phantom::anatomy::{HEART_CENTER, TUMOUR_CENTER};
@@ -17,7 +21,7 @@ fn phantom_volume() -> Arc<Volume> {
 }
 
 fn render(view: StandardView, projection: ProjectionKind) -> RenderedFrame {
-    let options = RenderOptions { width: 256, height: 256, view, projection, log: false, window: None };
+    let options = RenderOptions::slices(256, view, projection);
     render_frame(phantom_volume(), &options).expect("headless render")
 }
 
@@ -134,17 +138,139 @@ fn posterior_and_superior_views_mirror_their_opposites() {
 #[test]
 fn changing_the_window_re_windows_the_slices_on_screen() {
     let lung = WindowLevel::PRESETS[1].1;
-    let options = RenderOptions {
-        width: 256,
-        height: 256,
-        view: StandardView::Anterior,
-        projection: ProjectionKind::Ortho,
-        log: false,
-        window: Some(lung),
-    };
+    let options = RenderOptions { window: Some(lung), ..RenderOptions::slices(256, StandardView::Anterior, ProjectionKind::Ortho) };
     let frame = render_frame(phantom_volume(), &options).expect("headless render");
     let pixel = frame.pixel_at_lps(TUMOUR_CENTER).unwrap();
     // Tumour +60 HU in the lung window (-1350..150 HU) is near white; the wide window gave 135.
     let expected = (lung.grey(60.0) * 255.0).round() as u8;
     assert!(pixel[0].abs_diff(expected) <= 2, "tumour shows {pixel:?}, expected grey {expected}");
+}
+
+/// Mean and 99th percentile of the absolute difference (in 1/255 levels) over the colour
+/// channels of two RGBA8 images.
+fn difference(a: &[u8], b: &[u8]) -> (f64, u8) {
+    assert_eq!(a.len(), b.len());
+    let mut diffs: Vec<u8> = a.chunks(4).zip(b.chunks(4)).flat_map(|(p, q)| (0..3).map(move |c| p[c].abs_diff(q[c]))).collect();
+    let mean = diffs.iter().map(|&d| d as f64).sum::<f64>() / diffs.len() as f64;
+    diffs.sort_unstable();
+    (mean, diffs[diffs.len() * 99 / 100])
+}
+
+fn rendered(mode: Mode, size: u32, view: StandardView, projection: ProjectionKind) -> RenderOptions {
+    RenderOptions { style: VolumeStyle::rendered(mode), ..RenderOptions::slices(size, view, projection) }
+}
+
+#[test]
+fn every_ray_marching_mode_on_the_gpu_matches_the_cpu_reference() {
+    let soft = VolumeStyle { preset: Some(Preset::CtSoftTissue), gradient: GradientOperator::Sobel, ..VolumeStyle::rendered(Mode::Dvr) };
+    let precomputed = VolumeStyle { precomputed_gradients: true, gradient: GradientOperator::ZuckerHummel, ..VolumeStyle::rendered(Mode::Dvr) };
+    let intermediate = VolumeStyle { gradient: GradientOperator::Intermediate, ..VolumeStyle::rendered(Mode::Iso) };
+    let neumann = VolumeStyle { gradient: GradientOperator::Neumann, iso_hu: -500.0, ..VolumeStyle::rendered(Mode::Iso) };
+    let mut cases: Vec<(String, RenderOptions)> = Mode::ALL
+        .into_iter()
+        .map(|mode| (mode.name().to_string(), rendered(mode, 128, StandardView::Anterior, ProjectionKind::Perspective)))
+        .collect();
+    for (name, style, view) in [
+        ("dvr soft tissue sobel", soft, StandardView::Left),
+        ("dvr precomputed zucker-hummel", precomputed, StandardView::Superior),
+        ("iso intermediate", intermediate, StandardView::Posterior),
+        ("iso skin neumann", neumann, StandardView::Right),
+    ] {
+        cases.push((name.to_string(), RenderOptions { style, ..RenderOptions::slices(128, view, ProjectionKind::Perspective) }));
+    }
+    for (name, options) in cases {
+        let gpu = render_frame(phantom_volume(), &options).expect("gpu render");
+        let cpu = render_frame_cpu(phantom_volume(), &options).expect("cpu render");
+        // Both renderers see the volume through the same camera.
+        let (g, c) = (gpu.clip_from_world(), cpu.clip_from_world());
+        assert!(g.abs_diff_eq(c, 1e-5), "{name}: camera {g} vs {c}");
+        let (mean, p99) = difference(&gpu.rgba, &cpu.rgba);
+        println!("{name}: mean difference {mean:.3}/255, 99th percentile {p99}/255");
+        let shown = gpu.rgba.chunks(4).filter(|p| p[..3] != background()[..3]).count();
+        assert!(shown > 128 * 128 / 10, "{name}: only {shown} pixels show the volume");
+        assert!(mean < 1.0 && p99 < 4, "{name}: GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile");
+    }
+}
+
+#[test]
+fn orthographic_anterior_mip_is_the_maximum_of_the_voxels_along_anterior_posterior() {
+    let volume = phantom_volume();
+    let frame = render_frame(volume.clone(), &rendered(Mode::Mip, 200, StandardView::Anterior, ProjectionKind::Ortho)).expect("render");
+    let window = WindowLevel::PRESETS[0].1;
+    let g = &volume.geometry;
+    let (lo, hi) = g.bounds_lps();
+    let world_from_clip = frame.clip_from_world().inverse();
+    let (mut compared, mut off) = (0, 0);
+    let mut worst = 0;
+    for y in 0..frame.height {
+        for x in 0..frame.width {
+            // The pixel centre's ray, in LPS: orthographic anterior rays run along +P.
+            let ndc = glam::Vec4::new((x as f32 + 0.5) / frame.width as f32 * 2.0 - 1.0, 1.0 - (y as f32 + 0.5) / frame.height as f32 * 2.0, 1.0, 1.0);
+            let p = world_from_clip * ndc;
+            let lps = medxr_volume::bevy_to_lps(p.truncate() / p.w);
+            // Keep a voxel clear of the box's sides, where the GPU clamps and the grid ends.
+            if lps.x < lo.x + 2.0 || lps.x > hi.x - 2.0 || lps.z < lo.z + 4.0 || lps.z > hi.z - 4.0 {
+                continue;
+            }
+            let max = (0..g.size[1])
+                .filter_map(|j| volume.sample_lps(DVec3::new(lps.x, g.index_to_lps(DVec3::new(0.0, j as f64, 0.0)).y, lps.z)))
+                .fold(f64::MIN, f64::max);
+            let expected = (window.grey(max) * 255.0).round() as u8;
+            let got = frame.pixel(x, y);
+            let d = got[0].abs_diff(expected);
+            worst = worst.max(d);
+            compared += 1;
+            if d > 2 {
+                off += 1;
+            }
+        }
+    }
+    // The box covers about 130x105 of the 200x200 pixels.
+    assert!(compared > 10_000, "{compared} pixels compared");
+    // Half-voxel jittered steps sample within a quarter voxel of every peak: within 2 levels.
+    assert_eq!(off, 0, "{off} of {compared} pixels differ from the max-projection by more than 2 levels (worst {worst})");
+    // Superior at the top and the patient's left on the right: the spine's axis, the heart left of midline.
+    assert!(frame.project_lps(HEART_CENTER).unwrap().x > 100.0);
+}
+
+#[test]
+fn a_sphere_half_inside_the_volume_occludes_and_is_occluded_by_bone() {
+    // From the front: the sphere sits on the volume's posterior face (half outside it), behind
+    // the spine and the anterior ribs but in front of the posterior ribs.
+    let (centre, radius) = (DVec3::new(0.0, 160.0, 0.0), 100.0);
+    let options = RenderOptions { spheres: vec![(centre, radius)], ..rendered(Mode::Iso, 160, StandardView::Anterior, ProjectionKind::Ortho) };
+    let volume = phantom_volume();
+    let gpu = render_frame(volume.clone(), &options).expect("gpu render");
+    // The CPU reference, told where the sphere is: its depth and colour per pixel.
+    let clip_from_world = gpu.clip_from_world();
+    let camera = RayCamera { world_from_clip: clip_from_world.inverse(), clip_from_world, width: 160, height: 160 };
+    let sphere_world = medxr_volume::lps_to_bevy(centre);
+    let r = radius as f32 / 1000.0;
+    let mut depth = vec![0f32; 160 * 160];
+    for (n, d) in depth.iter_mut().enumerate() {
+        let (origin, dir) = pixel_ray(&camera, (n % 160) as f32 + 0.5, (n / 160) as f32 + 0.5);
+        let oc = origin - sphere_world;
+        let (b, c) = (oc.dot(dir), oc.length_squared() - r * r);
+        if b * b - c >= 0.0 {
+            let clip = clip_from_world * (origin + dir * (-b - (b * b - c).sqrt())).extend(1.0);
+            *d = clip.z / clip.w;
+        }
+    }
+    let green = [0u8, 255, 0];
+    let rendering = options.style.rendering(&volume, medxr_slicing::default_window(&volume)).unwrap();
+    let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES);
+    let bg = background();
+    let cpu = rendering.render_cpu(&grid, camera, [bg[0], bg[1], bg[2]], Some((&depth, &vec![green; depth.len()])));
+    let (mean, p99) = difference(&gpu.rgba, &cpu);
+    println!("sphere in the volume: mean difference {mean:.3}/255, 99th percentile {p99}/255");
+    assert!(mean < 1.0 && p99 < 4, "GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile");
+    // The sphere hides the posterior rib at (30, 90, 0) but not the spine at its centre.
+    let rib = DVec3::new(30.0, 90.0, 0.0);
+    assert_eq!(phantom::structure_at(rib), Structure::Rib);
+    assert_eq!(gpu.pixel_at_lps(rib).unwrap()[..3], green);
+    let spine = DVec3::new(0.0, 55.0, 15.0);
+    assert!(matches!(phantom::structure_at(spine), Structure::VertebralCortex | Structure::VertebralMarrow));
+    let shown = gpu.pixel_at_lps(spine).unwrap();
+    assert_ne!(shown[..3], green, "the spine in front of the sphere");
+    assert_ne!(shown[..3], bg[..3]);
 }

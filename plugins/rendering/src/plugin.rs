@@ -73,7 +73,9 @@ pub struct VolumeRenderingPlugin;
 impl Plugin for VolumeRenderingPlugin {
     fn build(&self, app: &mut App) {
         let caps = DeviceCaps::default();
-        app.insert_resource(caps.clone()).add_systems(PostUpdate, (configure_cameras, build_textures));
+        app.insert_resource(caps.clone())
+            .add_systems(Update, adapt_quality.run_if(resource_exists::<AdaptiveQuality>))
+            .add_systems(PostUpdate, (configure_cameras, build_textures));
         let shader = app
             .world_mut()
             .resource_mut::<Assets<Shader>>()
@@ -90,6 +92,47 @@ impl Plugin for VolumeRenderingPlugin {
                 Core3d,
                 ray_march_pass.after(main_opaque_pass_3d).before(main_transparent_pass_3d).in_set(Core3dSystems::MainPass),
             );
+    }
+}
+
+/// Coarser ray steps while the camera moves or frames run over budget, full quality once it
+/// rests (present the resource to turn it on).
+#[derive(Resource, Clone, Debug)]
+pub struct AdaptiveQuality {
+    /// Frame time to stay under, in seconds (a 90 Hz headset has 11 ms).
+    pub frame_budget: f32,
+    /// Stillness (seconds) after which full quality returns.
+    pub settle: f32,
+    still_for: f32,
+}
+
+impl Default for AdaptiveQuality {
+    fn default() -> Self {
+        Self { frame_budget: 1.0 / 60.0, settle: 0.25, still_for: 0.0 }
+    }
+}
+
+/// The largest step multiple adaptive quality uses.
+pub const COARSEST_QUALITY: f32 = 4.0;
+
+fn adapt_quality(
+    time: Res<Time>,
+    mut quality: ResMut<AdaptiveQuality>,
+    moved: Query<(), (With<Camera3d>, Changed<GlobalTransform>)>,
+    mut volumes: Query<&mut VolumeRendering>,
+) {
+    let dt = time.delta_secs();
+    quality.still_for = if moved.is_empty() { quality.still_for + dt } else { 0.0 };
+    for mut rendering in &mut volumes {
+        let scale = if quality.still_for >= quality.settle {
+            1.0
+        } else {
+            // While moving, step coarser in proportion to how far the frame runs over budget.
+            (rendering.quality_scale * (dt / quality.frame_budget).max(1.0)).clamp(2.0, COARSEST_QUALITY)
+        };
+        if rendering.quality_scale != scale {
+            rendering.quality_scale = scale;
+        }
     }
 }
 
@@ -334,9 +377,9 @@ impl RayMarchPipeline {
                 }),
                 depth_stencil: Some(DepthStencilState {
                     format: TextureFormat::Depth32Float,
-                    depth_write_enabled: true,
+                    depth_write_enabled: Some(true),
                     // Rays stop at the scene's depth themselves; every fragment writes its own.
-                    depth_compare: CompareFunction::Always,
+                    depth_compare: Some(CompareFunction::Always),
                     stencil: default(),
                     bias: default(),
                 }),

@@ -393,14 +393,15 @@ pub fn pixel_ray(camera: &RayCamera, x: f32, y: f32) -> (Vec3, Vec3) {
     (near, (mid - near).normalize())
 }
 
-/// Composite fragments over a background (sRGB bytes) as the GPU's blend does in linear light,
-/// and encode to RGBA8 sRGB.
-pub fn composite_srgb8(fragments: &[Option<Fragment>], background: [u8; 3]) -> Vec<u8> {
-    let bg = Vec3::from_array(background.map(|c| srgb_to_linear(c as f32 / 255.0)));
+/// Composite fragments over what lies behind them (sRGB bytes per pixel: the background, or the
+/// meshes the rays stopped at) as the GPU's blend does in linear light, and encode to RGBA8 sRGB.
+pub fn composite_srgb8(fragments: &[Option<Fragment>], behind: impl Fn(usize) -> [u8; 3]) -> Vec<u8> {
     let encode = |c: f32| (crate::transfer::linear_to_srgb(c.clamp(0.0, 1.0)) * 255.0).round() as u8;
     fragments
         .iter()
-        .flat_map(|f| {
+        .enumerate()
+        .flat_map(|(n, f)| {
+            let bg = Vec3::from_array(behind(n).map(|c| srgb_to_linear(c as f32 / 255.0)));
             let c = match f {
                 Some(f) => f.color.xyz() + bg * (1.0 - f.color.w),
                 None => bg,

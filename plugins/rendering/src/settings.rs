@@ -52,8 +52,9 @@ impl VolumeRendering {
         Classification::new(grid, bricks, &self.transfer, &self.params(grid))
     }
 
-    /// The image (RGBA8 sRGB, top row first) the CPU reference renders over `background`.
-    pub fn render_cpu(&self, grid: &VolumeGrid, camera: RayCamera, background: [u8; 3]) -> Vec<u8> {
+    /// The image (RGBA8 sRGB, top row first) the CPU reference renders over `background`, or
+    /// over opaque meshes given as per-pixel depth (reverse-Z, 0 where none) and colour.
+    pub fn render_cpu(&self, grid: &VolumeGrid, camera: RayCamera, background: [u8; 3], meshes: Option<(&[f32], &[[u8; 3]])>) -> Vec<u8> {
         let bricks = grid.bricks();
         let classification = self.classify(grid, &bricks);
         let gradients = self.precomputed_gradients.then(|| grid.precomputed_gradients(self.gradient));
@@ -64,6 +65,10 @@ impl VolumeRendering {
             params: self.params(grid),
             camera,
         };
-        composite_srgb8(&renderer.render(None), background)
+        let fragments = renderer.render(meshes.map(|(depth, _)| depth));
+        composite_srgb8(&fragments, |n| match meshes {
+            Some((depth, colors)) if depth[n] > 0.0 => colors[n],
+            _ => background,
+        })
     }
 }

@@ -66,7 +66,7 @@ fn orthographic_anterior_mip_is_the_maximum_along_the_anterior_posterior_axis() 
     let rendering = VolumeRendering::new(Mode::Mip, Preset::CtBone, window);
     // Half-voxel steps from the box face land on every voxel centre when the start is not jittered.
     let frags = render(&grid, &rendering, anterior_ortho(size), |p| p.jitter = false);
-    let image = medxr_rendering::composite_srgb8(&frags, [0, 0, 0]);
+    let image = medxr_rendering::composite_srgb8(&frags, |_| [0, 0, 0]);
     for y in 0..size[2] {
         for x in 0..size[0] {
             let k = size[2] - 1 - y;
@@ -88,7 +88,7 @@ fn jittered_mip_stays_within_interpolation_of_the_maximum() {
     let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
     let window = (-2000.0, 2500.0);
     let rendering = VolumeRendering::new(Mode::Mip, Preset::CtBone, window);
-    let image = medxr_rendering::composite_srgb8(&render(&grid, &rendering, anterior_ortho(size), |_| {}), [0, 0, 0]);
+    let image = medxr_rendering::composite_srgb8(&render(&grid, &rendering, anterior_ortho(size), |_| {}), |_| [0, 0, 0]);
     for y in 0..size[2] {
         for x in 0..size[0] {
             let k = size[2] - 1 - y;
