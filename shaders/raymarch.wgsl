@@ -27,6 +27,11 @@ struct RayMarch {
     mode: u32,
     gradient: u32,
     flags: u32,
+    clip_count: u32,
+    crop_lo: vec3<f32>,
+    crop_hi: vec3<f32>,
+    // Texture-space planes: t is kept where dot(xyz, t) >= w.
+    clip_planes: array<vec4<f32>, 4>,
 }
 
 const MODE_DVR: u32 = 0u;
@@ -188,15 +193,28 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
     let o = (u.tex_from_world * vec4(origin, 1.0)).xyz;
     let d_raw = (u.tex_from_world * vec4(dir, 0.0)).xyz;
     let d = vec3(safe_component(d_raw.x), safe_component(d_raw.y), safe_component(d_raw.z));
-    let span = slab(o, d, vec3(0.0), vec3(1.0));
-    let t0 = max(span.x, 0.0);
+    let span = slab(o, d, u.crop_lo, u.crop_hi);
+    var t0 = max(span.x, 0.0);
     var t_end = span.y;
+    for (var c = 0u; c < u.clip_count; c++) {
+        let plane = u.clip_planes[c];
+        let along = dot(plane.xyz, d);
+        let at = dot(plane.xyz, o);
+        if along > 0.0 {
+            t0 = max(t0, (plane.w - at) / along);
+        } else if along < 0.0 {
+            t_end = min(t_end, (plane.w - at) / along);
+        } else if at < plane.w {
+            t_end = t0;
+        }
+    }
     let scene = textureLoad(scene_depth, vec2<i32>(frag.xy), 0);
     if scene > 0.0 {
         t_end = min(t_end, dot(unproject(ndc, scene) - origin, dir));
     }
     if t_end <= t0 {
         discard;
+        return FragmentOutput(vec4(0.0), 0.0);
     }
     var offset = 0.0;
     if (u.flags & FLAG_JITTER) != 0u {
@@ -220,7 +238,16 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
         if (u.flags & FLAG_SKIP_EMPTY) != 0u {
             let v = clamp(pos * n - 0.5, vec3(0.0), n - 1.0);
             let b = min(floor(v / BRICK), u.bricks - 1.0);
-            if textureLoad(occupancy_texture, vec3<i32>(b), 0).r == 0u {
+            let level = textureLoad(occupancy_texture, vec3<i32>(b), 0).r;
+            var skip = level == 0u;
+            if u.mode == MODE_MIP {
+                skip = depth_t >= 0.0 && f32(level) / 255.0 <= extreme;
+            } else if u.mode == MODE_MINIP {
+                skip = depth_t >= 0.0 && f32(level) / 255.0 >= extreme;
+            } else if u.mode == MODE_AVERAGE {
+                skip = false;
+            }
+            if skip {
                 // Exit of this brick (the outer bricks reach the box faces), in whole steps.
                 let lo = select((b * BRICK + 0.5) / n, vec3(0.0), b == vec3(0.0));
                 let hi = select(((b + 1.0) * BRICK + 0.5) / n, vec3(1.0), b == u.bricks - 1.0);
@@ -294,4 +321,5 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
         return FragmentOutput(grey(sum / f32(count)), depth_of(origin + dir * t0));
     }
     discard;
+    return FragmentOutput(vec4(0.0), 0.0);
 }

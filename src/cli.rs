@@ -156,6 +156,28 @@ pub enum BenchCommand {
     /// Reslice planes swept through a volume, as dragging a plane in the app does, and print the
     /// median time per plane (`slice_seconds_median S`).
     Slice(BenchLoadArgs),
+    /// Frames per second of GPU ray marching at one size on the present adapter: gradients
+    /// pre-computed or on the fly (4, 6, 27 points) under a semi-transparent and an opaque
+    /// transfer function, as Table 1 of the gradients paper, plus MIP and unshaded DVR.
+    Render(BenchRenderArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchRenderArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// Image width and height in pixels.
+    #[arg(long, default_value_t = 1024)]
+    pub size: u32,
+
+    /// Timed frames per configuration.
+    #[arg(long, default_value_t = 10)]
+    pub frames: u32,
+
+    /// Where the camera stands.
+    #[arg(long, value_enum, default_value_t = StandardView::Anterior)]
+    pub view: StandardView,
 }
 
 #[derive(clap::Args, Debug)]

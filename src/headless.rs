@@ -13,6 +13,7 @@ use bevy::window::ExitCondition;
 use bevy::winit::WinitPlugin;
 use glam::DVec3;
 use medxr_rendering::plugin::{MAX_VOLUME_TEXTURE_BYTES, VolumeRenderingPlugin, VolumeTextures};
+use medxr_rendering::VolumeRendering;
 use medxr_rendering::raycast::RayCamera;
 use medxr_rendering::VolumeGrid;
 use medxr_slicing::{WindowLevel, default_window};
@@ -109,85 +110,135 @@ fn count_settled_frames(cache: Res<PipelineCache>, settled: Res<SettledFrames>) 
 
 /// Render `volume` once with the app's plugins and return the image.
 pub fn render_frame(volume: Arc<Volume>, options: &RenderOptions) -> Result<RenderedFrame, String> {
-    if options.width == 0 || options.height == 0 || options.width > 8192 || options.height > 8192 {
-        return Err(format!("image size {}x{} must be 1..8192 pixels a side", options.width, options.height));
-    }
-    crate::gpu::probe_adapter()?;
+    let mut renderer = HeadlessRenderer::new(volume, options)?;
+    renderer.capture(options.window)
+}
 
-    let mut app = App::new();
-    let plugins = DefaultPlugins
-        .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
-        .set(crate::gpu::render_plugin(true))
-        .disable::<WinitPlugin>();
-    if options.log {
-        app.add_plugins(plugins);
-    } else {
-        app.add_plugins(plugins.disable::<LogPlugin>());
-    }
+/// The app rendering into an image target, kept between captures so a benchmark can time frames
+/// and switch styles without starting over.
+pub struct HeadlessRenderer {
+    app: App,
+    target: Handle<Image>,
+    settled: SettledFrames,
+    /// Frames the last capture ran.
+    capture_frames: u32,
+}
 
-    let mut target = Image::new_target_texture(options.width, options.height, TextureFormat::Rgba8UnormSrgb, None);
-    target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
-    let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
-
-    let settled = SettledFrames::default();
-    app.insert_resource(SceneSetup { view: options.view, projection: options.projection, target: Some(target.clone()) })
-        .insert_resource(options.style.clone())
-        .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, ScenePlugin))
-        .insert_resource(ShownVolume(Some(Shown {
-            volume,
-            series: Vec::new(),
-            chosen_series: None,
-            warnings: Vec::new(),
-        })));
-    let markers: Vec<_> = options
-        .spheres
-        .iter()
-        .map(|&(centre, radius)| {
-            let world = app.world_mut();
-            let mesh = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(radius as f32 / 1000.0).mesh().ico(5).expect("ico sphere"));
-            let material = world
-                .resource_mut::<Assets<StandardMaterial>>()
-                .add(StandardMaterial { base_color: MARKER_COLOR, unlit: true, ..default() });
-            (Mesh3d(mesh), MeshMaterial3d(material), Transform::from_translation(lps_to_bevy(centre)))
-        })
-        .collect();
-    app.world_mut().spawn_batch(markers);
-    app.sub_app_mut(RenderApp)
-        .insert_resource(settled.clone())
-        .add_systems(Render, count_settled_frames.after(RenderSystems::Render));
-
-    while app.plugins_state() == PluginsState::Adding {
-        bevy::tasks::tick_global_task_pools_on_main_thread();
-    }
-    app.finish();
-    app.cleanup();
-
-    let captured: Arc<Mutex<Option<Image>>> = Arc::default();
-    let mut requested = false;
-    let mut window_change = options.window;
-    for _ in 0..MAX_FRAMES {
-        app.update();
-        if let Some(image) = captured.lock().expect("capture lock").take() {
-            return finish(&mut app, image);
+impl HeadlessRenderer {
+    pub fn new(volume: Arc<Volume>, options: &RenderOptions) -> Result<Self, String> {
+        if options.width == 0 || options.height == 0 || options.width > 8192 || options.height > 8192 {
+            return Err(format!("image size {}x{} must be 1..8192 pixels a side", options.width, options.height));
         }
-        let world = app.world_mut();
-        let slices_built = world.query::<&SliceRender>().iter(world).count() > 0
-            && (options.style.mode.is_none() || world.query::<&VolumeTextures>().iter(world).count() > 0);
-        if let Some(window) = window_change.filter(|_| slices_built) {
-            window_change = None;
-            world.resource_mut::<SliceWindow>().0 = window;
-            settled.0.store(0, Ordering::Relaxed);
-            continue;
+        crate::gpu::probe_adapter()?;
+
+        let mut app = App::new();
+        let plugins = DefaultPlugins
+            .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
+            .set(crate::gpu::render_plugin(true))
+            .disable::<WinitPlugin>();
+        if options.log {
+            app.add_plugins(plugins);
+        } else {
+            app.add_plugins(plugins.disable::<LogPlugin>());
         }
-        if !requested && slices_built && settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
-            let slot = captured.clone();
-            world.spawn(Screenshot::image(target.clone())).observe(move |capture: On<ScreenshotCaptured>| {
-                *slot.lock().expect("capture lock") = Some(capture.image.clone());
-            });
-            requested = true;
+
+        let mut target = Image::new_target_texture(options.width, options.height, TextureFormat::Rgba8UnormSrgb, None);
+        target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
+        let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
+
+        let settled = SettledFrames::default();
+        app.insert_resource(SceneSetup { view: options.view, projection: options.projection, target: Some(target.clone()) })
+            .insert_resource(options.style.clone())
+            .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, ScenePlugin))
+            .insert_resource(ShownVolume(Some(Shown {
+                volume,
+                series: Vec::new(),
+                chosen_series: None,
+                warnings: Vec::new(),
+            })));
+        let markers: Vec<_> = options
+            .spheres
+            .iter()
+            .map(|&(centre, radius)| {
+                let world = app.world_mut();
+                let mesh = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(radius as f32 / 1000.0).mesh().ico(5).expect("ico sphere"));
+                let material = world
+                    .resource_mut::<Assets<StandardMaterial>>()
+                    .add(StandardMaterial { base_color: MARKER_COLOR, unlit: true, ..default() });
+                (Mesh3d(mesh), MeshMaterial3d(material), Transform::from_translation(lps_to_bevy(centre)))
+            })
+            .collect();
+        app.world_mut().spawn_batch(markers);
+        app.sub_app_mut(RenderApp)
+            .insert_resource(settled.clone())
+            .add_systems(Render, count_settled_frames.after(RenderSystems::Render));
+
+        while app.plugins_state() == PluginsState::Adding {
+            bevy::tasks::tick_global_task_pools_on_main_thread();
         }
+        app.finish();
+        app.cleanup();
+        Ok(Self { app, target, settled, capture_frames: 0 })
     }
-    Err(format!("the renderer produced no image within {MAX_FRAMES} frames"))
+
+    /// Switch how the volume is drawn; the next capture waits for the new textures and pipelines.
+    pub fn set_style(&mut self, style: VolumeStyle) {
+        *self.app.world_mut().resource_mut::<VolumeStyle>() = style;
+        self.settled.0.store(0, Ordering::Relaxed);
+    }
+
+    /// Whether the slices and the volume's textures match the current style.
+    fn scene_ready(&mut self) -> bool {
+        let world = self.app.world_mut();
+        let wants_volume = world.resource::<VolumeStyle>().mode.is_some();
+        let slices = world.query::<&SliceRender>().iter(world).count() > 0;
+        let mut volumes = world.query::<(Option<&VolumeRendering>, Option<&VolumeTextures>)>();
+        let volume = volumes.iter(world).any(|(r, t)| matches!((r, t), (Some(r), Some(t)) if t.built_for() == r));
+        slices && (!wants_volume || volume)
+    }
+
+    /// Run frames until everything is drawn (first changing the display window to `window`, if
+    /// given) and return the image.
+    pub fn capture(&mut self, window: Option<WindowLevel>) -> Result<RenderedFrame, String> {
+        let captured: Arc<Mutex<Option<Image>>> = Arc::default();
+        let mut requested = false;
+        let mut window_change = window;
+        for frame in 1..=MAX_FRAMES {
+            self.app.update();
+            if let Some(image) = captured.lock().expect("capture lock").take() {
+                self.capture_frames = frame;
+                return finish(&mut self.app, image);
+            }
+            let ready = self.scene_ready();
+            let world = self.app.world_mut();
+            if let Some(window) = window_change.filter(|_| ready) {
+                window_change = None;
+                world.resource_mut::<SliceWindow>().0 = window;
+                self.settled.0.store(0, Ordering::Relaxed);
+                continue;
+            }
+            if !requested && ready && self.settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
+                let slot = captured.clone();
+                world.spawn(Screenshot::image(self.target.clone())).observe(move |capture: On<ScreenshotCaptured>| {
+                    *slot.lock().expect("capture lock") = Some(capture.image.clone());
+                });
+                requested = true;
+            }
+        }
+        Err(format!("the renderer produced no image within {MAX_FRAMES} frames"))
+    }
+
+    /// Seconds per frame over `frames` frames of the current (settled) scene, ending with a
+    /// capture so all the GPU work queued is included.
+    pub fn time_frames(&mut self, frames: u32) -> Result<f64, String> {
+        self.capture(None)?;
+        let start = std::time::Instant::now();
+        for _ in 0..frames {
+            self.app.update();
+        }
+        self.capture(None)?;
+        Ok(start.elapsed().as_secs_f64() / (frames + self.capture_frames) as f64)
+    }
 }
 
 fn finish(app: &mut App, image: Image) -> Result<RenderedFrame, String> {

@@ -134,6 +134,7 @@ fn run(cli: Cli) -> Result<(), String> {
             println!("slice_seconds_median {:.5}", seconds[seconds.len() / 2]);
             Ok(())
         }
+        Some(Command::Bench(BenchCommand::Render(args))) => bench_render(args),
         Some(Command::Render(args)) => {
             let volume = Arc::new(loaded_volume(&args.source)?);
             let options = RenderOptions {
@@ -144,7 +145,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 log: true,
                 window: None,
                 style: args.style(),
-                spheres: Vec::new(),
+                ..RenderOptions::slices(args.width, args.view, args.projection)
             };
             let frame = match args.backend.as_str() {
                 "cpu" => medxr::headless::render_frame_cpu(volume, &options)?,
@@ -162,4 +163,42 @@ fn run(cli: Cli) -> Result<(), String> {
             }
         }
     }
+}
+
+/// `medxr bench render`: one app, each configuration settled and then timed.
+fn bench_render(args: medxr::cli::BenchRenderArgs) -> Result<(), String> {
+    use medxr::scene::VolumeStyle;
+    use medxr_rendering::{GradientOperator, Mode, Preset};
+    let adapter = medxr::gpu::probe_adapter()?;
+    let volume = Arc::new(loaded_volume(&args.source)?);
+    let [nx, ny, nz] = volume.geometry.size;
+    let mut options = RenderOptions::slices(args.size, args.view, medxr::camera::ProjectionKind::Perspective);
+    options.style = VolumeStyle::rendered(Mode::Mip);
+    let mut renderer = medxr::headless::HeadlessRenderer::new(volume, &options)?;
+    let mut fps = |style: VolumeStyle| -> Result<f64, String> {
+        renderer.set_style(style);
+        Ok(1.0 / renderer.time_frames(args.frames)?)
+    };
+    let (semi, opaque) = (Preset::CtSoftTissue, Preset::CtBoneSolid);
+    println!("adapter: {adapter}");
+    println!("volume: {nx}x{ny}x{nz}, image {0}x{0}, {1} frames each, {2} view", args.size, args.frames, args.view.name());
+    println!();
+    println!("| rendering | gradients | semi-transparent ({}) fps | opaque ({}) fps |", semi.name(), opaque.name());
+    println!("| --- | --- | ---: | ---: |");
+    for (label, gradient, precomputed) in [
+        ("pre-computed", GradientOperator::Central, true),
+        ("4 points (intermediate)", GradientOperator::Intermediate, false),
+        ("6 points (central)", GradientOperator::Central, false),
+        ("27 points (Sobel)", GradientOperator::Sobel, false),
+    ] {
+        let style = |preset| VolumeStyle { preset: Some(preset), gradient, precomputed_gradients: precomputed, ..VolumeStyle::rendered(Mode::Dvr) };
+        let (a, b) = (fps(style(semi))?, fps(style(opaque))?);
+        println!("| ray casting, shaded | {label} | {a:.2} | {b:.2} |");
+    }
+    let unshaded = |preset| VolumeStyle { preset: Some(preset), shading: false, ..VolumeStyle::rendered(Mode::Dvr) };
+    let (a, b) = (fps(unshaded(semi))?, fps(unshaded(opaque))?);
+    println!("| ray casting, unshaded | none | {a:.2} | {b:.2} |");
+    let mip = fps(VolumeStyle::rendered(Mode::Mip))?;
+    println!("| MIP | none | {mip:.2} | |");
+    Ok(())
 }

@@ -4,7 +4,8 @@ use crate::camera::{HomeFocus, OrbitCamera, ProjectionKind, StandardView, apply_
 use bevy::camera::RenderTarget;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::prelude::*;
-use medxr_rendering::{GradientOperator, Mode, Preset, VolumeRendering};
+use glam::DVec3;
+use medxr_rendering::{ClipPlane, GradientOperator, Mode, Preset, VolumeRendering};
 use medxr_slicing::plugin::{SliceView, SliceWindow};
 use medxr_slicing::{WindowLevel, default_window};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
@@ -58,6 +59,9 @@ pub struct VolumeStyle {
     pub shading: bool,
     /// Show the slice planes in the 3D scene (the 2D views show them regardless).
     pub slices_in_3d: bool,
+    /// Crop box, fractions of the volume's extent along i, j, k.
+    pub crop: [DVec3; 2],
+    pub clip_planes: Vec<ClipPlane>,
 }
 
 impl VolumeStyle {
@@ -75,6 +79,8 @@ impl VolumeStyle {
             precomputed_gradients: false,
             shading: true,
             slices_in_3d: false,
+            crop: [DVec3::ZERO, DVec3::ONE],
+            clip_planes: Vec::new(),
         }
     }
 
@@ -92,6 +98,8 @@ impl VolumeStyle {
         rendering.gradient = self.gradient;
         rendering.precomputed_gradients = self.precomputed_gradients;
         rendering.shading = self.shading;
+        rendering.crop = self.crop;
+        rendering.clip_planes = self.clip_planes.clone();
         Some(rendering)
     }
 }

@@ -349,6 +349,30 @@ fn rendering_controls(ui: &mut egui::Ui, style: &mut VolumeStyle, volume: &medxr
     });
     ui.checkbox(&mut style.slices_in_3d, "slice planes in 3D");
     let Some(mode) = style.mode else { return };
+    ui.collapsing("Crop box and clip planes", |ui| {
+        for (axis, name) in ["i (columns)", "j (rows)", "k (slices)"].iter().enumerate() {
+            ui.horizontal(|ui| {
+                let (mut lo, mut hi) = (style.crop[0][axis], style.crop[1][axis]);
+                ui.add(egui::DragValue::new(&mut lo).range(0.0..=hi).speed(0.005).fixed_decimals(2));
+                ui.add(egui::DragValue::new(&mut hi).range(lo..=1.0).speed(0.005).fixed_decimals(2));
+                ui.label(*name);
+                style.crop[0][axis] = lo;
+                style.crop[1][axis] = hi;
+            });
+        }
+        // A plane through the volume's centre per patient axis, keeping the chosen side.
+        let centre = volume.geometry.center_lps();
+        for (normal, keep) in [(DVec3::X, "keep left of centre"), (-DVec3::X, "keep right of centre"), (DVec3::Y, "keep posterior of centre"), (DVec3::Z, "keep superior of centre")] {
+            let plane = medxr_rendering::ClipPlane { normal, offset_mm: normal.dot(centre) };
+            let mut on = style.clip_planes.contains(&plane);
+            if ui.checkbox(&mut on, keep).changed() {
+                style.clip_planes.retain(|p| *p != plane);
+                if on {
+                    style.clip_planes.push(plane);
+                }
+            }
+        }
+    });
     match mode {
         Mode::Dvr => {
             let current = style.preset_for(volume);

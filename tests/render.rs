@@ -7,7 +7,7 @@ use medxr::headless::{RenderOptions, RenderedFrame, render_frame, render_frame_c
 use medxr::scene::VolumeStyle;
 use medxr_rendering::plugin::MAX_VOLUME_TEXTURE_BYTES;
 use medxr_rendering::raycast::{RayCamera, pixel_ray};
-use medxr_rendering::{GradientOperator, Mode, Preset, VolumeGrid};
+use medxr_rendering::{ClipPlane, GradientOperator, Mode, Preset, VolumeGrid};
 use medxr::scene::BACKGROUND;
 use medxr_slicing::WindowLevel;
 use medxr_volume::phantom::anatomy::{HEART_CENTER, TUMOUR_CENTER};
@@ -166,6 +166,12 @@ fn every_ray_marching_mode_on_the_gpu_matches_the_cpu_reference() {
     let precomputed = VolumeStyle { precomputed_gradients: true, gradient: GradientOperator::ZuckerHummel, ..VolumeStyle::rendered(Mode::Dvr) };
     let intermediate = VolumeStyle { gradient: GradientOperator::Intermediate, ..VolumeStyle::rendered(Mode::Iso) };
     let neumann = VolumeStyle { gradient: GradientOperator::Neumann, iso_hu: -500.0, ..VolumeStyle::rendered(Mode::Iso) };
+    // Cut open: the anterior third cropped away and the patient's right clipped off at x = -40 mm.
+    let clipped = VolumeStyle {
+        crop: [DVec3::new(0.0, 0.33, 0.0), DVec3::ONE],
+        clip_planes: vec![ClipPlane { normal: DVec3::X, offset_mm: -40.0 }],
+        ..VolumeStyle::rendered(Mode::Dvr)
+    };
     let mut cases: Vec<(String, RenderOptions)> = Mode::ALL
         .into_iter()
         .map(|mode| (mode.name().to_string(), rendered(mode, 128, StandardView::Anterior, ProjectionKind::Perspective)))
@@ -175,6 +181,7 @@ fn every_ray_marching_mode_on_the_gpu_matches_the_cpu_reference() {
         ("dvr precomputed zucker-hummel", precomputed, StandardView::Superior),
         ("iso intermediate", intermediate, StandardView::Posterior),
         ("iso skin neumann", neumann, StandardView::Right),
+        ("dvr cropped and clipped", clipped, StandardView::Anterior),
     ] {
         cases.push((name.to_string(), RenderOptions { style, ..RenderOptions::slices(128, view, ProjectionKind::Perspective) }));
     }

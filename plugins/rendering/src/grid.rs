@@ -3,7 +3,7 @@
 //! pre-computed gradients.
 
 use crate::gradient::GradientOperator;
-use glam::{DMat3, DVec3, Mat4, Vec3, Vec4};
+use glam::{DAffine3, DMat3, DVec3, Mat4, Vec3, Vec4};
 use medxr_volume::{Volume, lps_to_bevy};
 use rayon::prelude::*;
 
@@ -20,6 +20,8 @@ pub struct VolumeGrid {
     pub hi: f64,
     /// Texture coordinates to Bevy world metres.
     pub world_from_tex: Mat4,
+    /// Texture coordinates to patient LPS millimetres.
+    pub lps_from_tex: DAffine3,
     /// Voxel spacing (mm) of this grid (the volume's, times any downsampling).
     pub spacing: DVec3,
     /// Each grid voxel averages `downsampled`^3 of the volume's.
@@ -67,8 +69,9 @@ impl VolumeGrid {
         let spacing = g.spacing * factor as f64;
         // A grid voxel's centre is the centre of the block it averages.
         let origin = g.origin + g.direction * (g.spacing * ((factor - 1) as f64 * 0.5));
-        let world_from_tex = world_from_tex(size, spacing, origin, g.direction);
-        Self { size, data, lo, hi, world_from_tex, spacing, downsampled: factor }
+        let lps_from_tex = lps_from_tex(size, spacing, origin, g.direction);
+        let world_from_tex = world_from_tex(&lps_from_tex);
+        Self { size, data, lo, hi, world_from_tex, lps_from_tex, spacing, downsampled: factor }
     }
 
     /// Normalised intensity of a physical value.
@@ -150,18 +153,22 @@ impl VolumeGrid {
 /// flat there and its normal is noise. 1e-5 of a 4096 HU range is 0.04 HU per voxel.
 pub const GRADIENT_EPSILON: f32 = 1e-5;
 
-/// Texture coordinates [0, 1]^3 (spanning voxel edges) to Bevy world metres.
-pub fn world_from_tex(size: [usize; 3], spacing: DVec3, origin: DVec3, direction: DMat3) -> Mat4 {
+/// Texture coordinates [0, 1]^3 (spanning voxel edges) to LPS millimetres:
+/// LPS(t) = origin + D * diag(spacing) * (t * n - 0.5).
+pub fn lps_from_tex(size: [usize; 3], spacing: DVec3, origin: DVec3, direction: DMat3) -> DAffine3 {
     let n = DVec3::new(size[0] as f64, size[1] as f64, size[2] as f64);
-    // LPS(t) = origin + D * diag(spacing) * (t * n - 0.5).
     let axes = direction * DMat3::from_diagonal(spacing);
-    let column = lps_to_bevy;
-    let start = origin - axes * DVec3::splat(0.5);
+    DAffine3 { matrix3: axes * DMat3::from_diagonal(n), translation: origin - axes * DVec3::splat(0.5) }
+}
+
+/// Texture coordinates to Bevy world metres (through [`lps_to_bevy`], the one mapping).
+pub fn world_from_tex(lps_from_tex: &DAffine3) -> Mat4 {
+    let m = lps_from_tex.matrix3;
     Mat4::from_cols(
-        column(axes.x_axis * n.x).extend(0.0),
-        column(axes.y_axis * n.y).extend(0.0),
-        column(axes.z_axis * n.z).extend(0.0),
-        Vec4::from((column(start), 1.0)),
+        lps_to_bevy(m.x_axis).extend(0.0),
+        lps_to_bevy(m.y_axis).extend(0.0),
+        lps_to_bevy(m.z_axis).extend(0.0),
+        Vec4::from((lps_to_bevy(lps_from_tex.translation), 1.0)),
     )
 }
 

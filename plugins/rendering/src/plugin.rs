@@ -62,6 +62,11 @@ pub struct VolumeTextures {
 }
 
 impl VolumeTextures {
+    /// The settings these textures were built for.
+    pub fn built_for(&self) -> &VolumeRendering {
+        &self.built_from.1
+    }
+
     /// GPU memory of the intensity texture and of the pre-computed gradients, in bytes.
     pub fn memory(&self) -> (usize, usize) {
         (self.grid.data.len() * 2, self.grid.data.len() * 4)
@@ -303,6 +308,10 @@ struct RayMarchUniform {
     mode: u32,
     gradient: u32,
     flags: u32,
+    clip_count: u32,
+    crop_lo: Vec3,
+    crop_hi: Vec3,
+    clip_planes: [Vec4; crate::raycast::MAX_CLIP_PLANES],
 }
 
 #[derive(Resource, Default)]
@@ -458,6 +467,10 @@ fn prepare_draws(
                 mode: p.mode.id(),
                 gradient: p.gradient.id(),
                 flags: flags(p),
+                clip_count: p.clip_count,
+                crop_lo: p.crop[0],
+                crop_hi: p.crop[1],
+                clip_planes: p.clip_planes,
             }));
         }
         let size = depth.texture.size();

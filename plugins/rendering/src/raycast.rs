@@ -77,7 +77,15 @@ pub struct RayParams {
     pub phong: Phong,
     pub skip_empty: bool,
     pub jitter: bool,
+    /// Crop box in texture coordinates (low and high corners).
+    pub crop: [Vec3; 2],
+    /// Clip planes in texture coordinates: a point t is kept where dot(xyz, t) >= w.
+    pub clip_planes: [Vec4; MAX_CLIP_PLANES],
+    pub clip_count: u32,
 }
+
+/// Clip planes a volume can have at once.
+pub const MAX_CLIP_PLANES: usize = 4;
 
 /// Bisection steps that refine an isosurface hit: the error is 1/64 of a ray step.
 pub const ISO_BISECTIONS: u32 = 6;
@@ -104,6 +112,9 @@ impl RayParams {
             phong: Phong::default(),
             skip_empty: true,
             jitter: true,
+            crop: [Vec3::ZERO, Vec3::ONE],
+            clip_planes: [Vec4::ZERO; MAX_CLIP_PLANES],
+            clip_count: 0,
         }
     }
 }
@@ -127,7 +138,11 @@ impl Classification {
                 table[first.min(last)..=last].iter().any(|e| e[3].to_f32() > 0.0)
             }),
             Mode::Iso => bricks.occupancy(|_, hi| hi >= params.iso),
-            Mode::Mip | Mode::MinIp | Mode::Average => bricks.occupancy(|_, _| true),
+            // A brick's maximum (rounded up a level) for MIP, its minimum (down) for MinIP: a ray
+            // skips bricks that cannot beat what it has.
+            Mode::Mip => bricks.min.iter().zip(&bricks.max).map(|(_, &hi)| ((hi as u32 * 255).div_ceil(65535) + 1).min(255) as u8).collect(),
+            Mode::MinIp => bricks.min.iter().map(|&lo| ((lo as u32 * 255) / 65535).saturating_sub(1) as u8).collect(),
+            Mode::Average => vec![1; bricks.min.len()],
         };
         Self { table, bricks: bricks.size, occupancy }
     }
@@ -240,9 +255,21 @@ impl CpuRenderer<'_> {
         let tex_from_world = self.grid.world_from_tex.inverse();
         let o = tex_from_world.transform_point3(origin);
         let d = safe_direction(tex_from_world.transform_vector3(dir));
-        let (enter, exit) = slab(o, d, Vec3::ZERO, Vec3::ONE);
-        let t0 = enter.max(0.0);
+        let p = self.params;
+        let (enter, exit) = slab(o, d, p.crop[0], p.crop[1]);
+        let mut t0 = enter.max(0.0);
         let mut t_end = exit;
+        for plane in &p.clip_planes[..p.clip_count as usize] {
+            let (along, at) = (plane.xyz().dot(d), plane.xyz().dot(o));
+            let t = (plane.w - at) / along;
+            if along > 0.0 {
+                t0 = t0.max(t);
+            } else if along < 0.0 {
+                t_end = t_end.min(t);
+            } else if at < plane.w {
+                return None;
+            }
+        }
         if scene_depth > 0.0 {
             let hit = unproject(&self.camera, ndc_of(&self.camera, x as f32 + 0.5, y as f32 + 0.5), scene_depth);
             t_end = t_end.min((hit - origin).dot(dir));
@@ -250,7 +277,6 @@ impl CpuRenderer<'_> {
         if t_end <= t0 {
             return None;
         }
-        let p = self.params;
         let offset = if p.jitter { jitter(x, y) } else { 0.0 };
         let n = Vec3::new(self.grid.size[0] as f32, self.grid.size[1] as f32, self.grid.size[2] as f32);
         let bricks = self.classification.bricks;
@@ -276,7 +302,14 @@ impl CpuRenderer<'_> {
                 let v = (pos * n - 0.5).clamp(Vec3::ZERO, n - 1.0);
                 let b = (v / BRICK as f32).floor().min(brick_count - 1.0);
                 let index = b.x as usize + bricks[0] * (b.y as usize + bricks[1] * b.z as usize);
-                if self.classification.occupancy[index] == 0 {
+                let level = self.classification.occupancy[index];
+                let skip = match p.mode {
+                    Mode::Dvr | Mode::Iso => level == 0,
+                    Mode::Mip => depth_t >= 0.0 && level as f32 / 255.0 <= extreme,
+                    Mode::MinIp => depth_t >= 0.0 && level as f32 / 255.0 >= extreme,
+                    Mode::Average => false,
+                };
+                if skip {
                     // Exit of this brick (the outer bricks reach the box faces), in whole steps.
                     let lo = Vec3::select(b.cmpeq(Vec3::ZERO), Vec3::ZERO, (b * BRICK as f32 + 0.5) / n);
                     let last = b.cmpeq(brick_count - 1.0);

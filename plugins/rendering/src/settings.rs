@@ -3,7 +3,8 @@
 
 use crate::gradient::GradientOperator;
 use crate::grid::{Bricks, VolumeGrid};
-use crate::raycast::{Classification, CpuRenderer, Mode, RayCamera, RayParams, composite_srgb8};
+use crate::raycast::{Classification, CpuRenderer, MAX_CLIP_PLANES, Mode, RayCamera, RayParams, composite_srgb8};
+use glam::DVec3;
 use crate::transfer::{Preset, TransferFunction};
 
 /// The settings of one volume's rendering; changing them at run time switches mode, transfer
@@ -21,6 +22,18 @@ pub struct VolumeRendering {
     pub shading: bool,
     /// Ray step as a multiple of half the smallest voxel spacing (above 1 while moving).
     pub quality_scale: f32,
+    /// Crop box as fractions of the volume's extent along its i, j, k axes (low and high corners).
+    pub crop: [DVec3; 2],
+    /// Planes that cut the volume away (at most [`MAX_CLIP_PLANES`]; more are ignored).
+    pub clip_planes: Vec<ClipPlane>,
+}
+
+/// A plane in patient space keeping the side its normal points to: LPS points x with
+/// `dot(normal, x) >= offset_mm`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClipPlane {
+    pub normal: DVec3,
+    pub offset_mm: f64,
 }
 
 impl VolumeRendering {
@@ -36,6 +49,8 @@ impl VolumeRendering {
             precomputed_gradients: false,
             shading: true,
             quality_scale: 1.0,
+            crop: [DVec3::ZERO, DVec3::ONE],
+            clip_planes: Vec::new(),
         }
     }
 
@@ -45,6 +60,13 @@ impl VolumeRendering {
         params.gradient = self.gradient;
         params.shading = self.shading;
         params.precomputed = self.precomputed_gradients;
+        params.crop = [self.crop[0].as_vec3(), self.crop[1].as_vec3()];
+        // In texture coordinates t, with LPS = A t + b: dot(A^T n, t) >= offset - dot(n, b).
+        let (a, b) = (grid.lps_from_tex.matrix3, grid.lps_from_tex.translation);
+        for (slot, plane) in params.clip_planes.iter_mut().zip(&self.clip_planes) {
+            *slot = (a.transpose() * plane.normal).as_vec3().extend((plane.offset_mm - plane.normal.dot(b)) as f32);
+        }
+        params.clip_count = self.clip_planes.len().min(MAX_CLIP_PLANES) as u32;
         params
     }
 

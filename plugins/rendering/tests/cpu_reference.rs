@@ -154,13 +154,44 @@ fn empty_space_skipping_changes_nothing_but_the_work() {
     let vol = volume(size, |i, j, k| if (i / 12 + j / 10 + k / 8) % 3 == 0 && noise(i, j, k) > 0.0 { 1200.0 } else { -1000.0 });
     let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
     let camera = perspective(Vec3::new(0.04, 0.05, 0.09), 48);
-    for (mode, preset) in [(Mode::Dvr, Preset::CtBone), (Mode::Iso, Preset::CtBone)] {
-        let rendering = VolumeRendering::new(mode, preset, (-1000.0, 1000.0));
+    for mode in [Mode::Dvr, Mode::Iso, Mode::Mip, Mode::MinIp] {
+        let rendering = VolumeRendering::new(mode, Preset::CtBone, (-1000.0, 1000.0));
         let occupancy = rendering.classify(&grid, &grid.bricks()).occupancy;
-        assert!(occupancy.contains(&0) && occupancy.contains(&1), "{mode:?}: {occupancy:?}");
+        if matches!(mode, Mode::Dvr | Mode::Iso) {
+            assert!(occupancy.contains(&0) && occupancy.contains(&1), "{mode:?}: {occupancy:?}");
+        }
         let skipped = render(&grid, &rendering, camera, |_| {});
         let marched = render(&grid, &rendering, camera, |p| p.skip_empty = false);
         assert!(skipped.iter().filter(|f| f.is_some()).count() > 100, "{mode:?} shows too little");
         assert_eq!(skipped, marched, "{mode:?}");
+    }
+}
+
+#[test]
+fn a_crop_box_and_a_clip_plane_cut_the_volume_alike() {
+    let size = [16, 12, 10];
+    let vol = volume(size, noise);
+    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+    let window = (-1000.0, 1000.0);
+    let mut rendering = VolumeRendering::new(Mode::Mip, Preset::CtBone, window);
+    // Keep the patient's left half (LPS x >= 0: voxels i >= 8) by a crop box, then by a plane.
+    rendering.crop = [DVec3::new(0.5, 0.0, 0.0), DVec3::ONE];
+    let cropped = render(&grid, &rendering, anterior_ortho(size), |p| p.jitter = false);
+    rendering.crop = [DVec3::ZERO, DVec3::ONE];
+    rendering.clip_planes = vec![medxr_rendering::ClipPlane { normal: DVec3::X, offset_mm: 0.0 }];
+    let clipped = render(&grid, &rendering, anterior_ortho(size), |p| p.jitter = false);
+    for (n, (a, b)) in cropped.iter().zip(&clipped).enumerate() {
+        let x = n % size[0];
+        assert_eq!(a.is_some(), x >= 8, "pixel {n}");
+        assert_eq!(a.map(|f| f.color), b.map(|f| f.color), "pixel {n}");
+    }
+    // Kept pixels are the maximum of the kept voxels.
+    let image = medxr_rendering::composite_srgb8(&clipped, |_| [0, 0, 0]);
+    for y in 0..size[2] {
+        for x in 8..size[0] {
+            let max = (0..size[1]).map(|j| vol.value(x, j, size[2] - 1 - y)).fold(f64::MIN, f64::max);
+            let expected = ((max - window.0) / (window.1 - window.0) * 255.0).round() as i32;
+            assert!((image[4 * (y * size[0] + x)] as i32 - expected).abs() <= 1);
+        }
     }
 }
