@@ -178,6 +178,11 @@ pub struct BenchRenderArgs {
     /// Where the camera stands.
     #[arg(long, value_enum, default_value_t = StandardView::Anterior)]
     pub view: StandardView,
+
+    /// Time only what bench/render_vs_vtk.sh compares with VTK: MIP and shaded DVR (central
+    /// differences, ct-soft-tissue), printed as `fps_mip` and `fps_dvr`, and the ray step.
+    #[arg(long)]
+    pub vtk_comparison: bool,
 }
 
 #[derive(clap::Args, Debug)]

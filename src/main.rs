@@ -172,6 +172,7 @@ fn bench_render(args: medxr::cli::BenchRenderArgs) -> Result<(), String> {
     let adapter = medxr::gpu::probe_adapter()?;
     let volume = Arc::new(loaded_volume(&args.source)?);
     let [nx, ny, nz] = volume.geometry.size;
+    let volume_min_spacing = volume.geometry.spacing.min_element();
     let mut options = RenderOptions::slices(args.size, args.view, medxr::camera::ProjectionKind::Perspective);
     options.style = VolumeStyle::rendered(Mode::Mip);
     let mut renderer = medxr::headless::HeadlessRenderer::new(volume, &options)?;
@@ -180,6 +181,13 @@ fn bench_render(args: medxr::cli::BenchRenderArgs) -> Result<(), String> {
         Ok(1.0 / renderer.time_frames(args.frames)?)
     };
     let (semi, opaque) = (Preset::CtSoftTissue, Preset::CtBoneSolid);
+    if args.vtk_comparison {
+        let step = 0.5 * volume_min_spacing;
+        println!("step_mm {step:.4}");
+        println!("fps_mip {:.4}", fps(VolumeStyle::rendered(Mode::Mip))?);
+        println!("fps_dvr {:.4}", fps(VolumeStyle { preset: Some(semi), ..VolumeStyle::rendered(Mode::Dvr) })?);
+        return Ok(());
+    }
     println!("adapter: {adapter}");
     println!("volume: {nx}x{ny}x{nz}, image {0}x{0}, {1} frames each, {2} view", args.size, args.frames, args.view.name());
     println!();

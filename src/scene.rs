@@ -5,7 +5,7 @@ use bevy::camera::RenderTarget;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::prelude::*;
 use glam::DVec3;
-use medxr_rendering::{ClipPlane, GradientOperator, Mode, Preset, VolumeRendering};
+use medxr_rendering::{ClipPlane, GradientOperator, Mode, Preset, TransferFunction, VolumeRendering};
 use medxr_slicing::plugin::{SliceView, SliceWindow};
 use medxr_slicing::{WindowLevel, default_window};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
@@ -53,6 +53,8 @@ pub struct VolumeStyle {
     pub mode: Option<Mode>,
     /// The transfer function preset; `None` picks the modality's default.
     pub preset: Option<Preset>,
+    /// A transfer function edited by hand; it replaces the preset while set.
+    pub transfer: Option<TransferFunction>,
     pub iso_hu: f64,
     pub gradient: GradientOperator,
     pub precomputed_gradients: bool,
@@ -74,6 +76,7 @@ impl VolumeStyle {
         Self {
             mode: Some(mode),
             preset: None,
+            transfer: None,
             iso_hu: 300.0,
             gradient: GradientOperator::Central,
             precomputed_gradients: false,
@@ -94,6 +97,9 @@ impl VolumeStyle {
         let mode = self.mode?;
         let window_hu = (window.level - window.width * 0.5, window.level + window.width * 0.5);
         let mut rendering = VolumeRendering::new(mode, self.preset_for(volume), window_hu);
+        if let Some(tf) = &self.transfer {
+            rendering.transfer = tf.clone();
+        }
         rendering.iso_hu = self.iso_hu;
         rendering.gradient = self.gradient;
         rendering.precomputed_gradients = self.precomputed_gradients;

@@ -10,6 +10,7 @@ use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
 use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
 use glam::DVec3;
+use std::sync::Arc;
 use medxr_slicing::plugin::{SliceRender, SliceView, SliceWindow, outline_color};
 use medxr_slicing::{Orientation, SlicePlane, WindowLevel, position_range, spacing_along};
 
@@ -36,6 +37,7 @@ pub fn side_panel(
     window: Single<&Window, With<PrimaryWindow>>,
     mut style: ResMut<VolumeStyle>,
     textures: Query<&VolumeTextures>,
+    mut histogram: Local<Histogram>,
 ) -> Result {
     // The 2D views show the same textures the 3D slices use.
     let views: Vec<SliceView2d> = slices
@@ -125,7 +127,11 @@ pub fn side_panel(
                 ui.separator();
                 ui.strong("Rendering");
                 let mut edited = style.clone();
-                rendering_controls(ui, &mut edited, volume, textures.iter().next());
+                if histogram.0.as_ref().is_none_or(|(v, _)| !Arc::ptr_eq(v, volume)) {
+                    *histogram = Histogram(Some((volume.clone(), value_histogram(volume))));
+                }
+                let bins = histogram.0.as_ref().map(|(_, h)| h.as_slice()).unwrap_or_default();
+                rendering_controls(ui, &mut edited, volume, textures.iter().next(), bins);
                 if edited != *style {
                     *style = edited;
                 }
@@ -340,7 +346,13 @@ fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, ed
 }
 
 /// Mode, transfer function, iso value, shading and gradients of the 3D rendering.
-fn rendering_controls(ui: &mut egui::Ui, style: &mut VolumeStyle, volume: &medxr_volume::Volume, textures: Option<&VolumeTextures>) {
+fn rendering_controls(
+    ui: &mut egui::Ui,
+    style: &mut VolumeStyle,
+    volume: &medxr_volume::Volume,
+    textures: Option<&VolumeTextures>,
+    histogram: &[u32],
+) {
     ui.horizontal_wrapped(|ui| {
         ui.selectable_value(&mut style.mode, None, "slices");
         for mode in Mode::ALL {
@@ -378,11 +390,17 @@ fn rendering_controls(ui: &mut egui::Ui, style: &mut VolumeStyle, volume: &medxr
             let current = style.preset_for(volume);
             ui.horizontal_wrapped(|ui| {
                 for preset in Preset::ALL {
-                    if ui.selectable_label(current == preset, preset.name()).clicked() {
+                    if ui.selectable_label(style.transfer.is_none() && current == preset, preset.name()).clicked() {
                         style.preset = Some(preset);
+                        style.transfer = None;
                     }
                 }
             });
+            let window = (volume.stats().min, volume.stats().max);
+            let mut tf = style.transfer.clone().unwrap_or_else(|| current.transfer_function(window));
+            if transfer_function_editor(ui, &mut tf, histogram, window) {
+                style.transfer = Some(tf);
+            }
         }
         Mode::Iso => {
             let stats = volume.stats();
@@ -412,4 +430,106 @@ fn rendering_controls(ui: &mut egui::Ui, style: &mut VolumeStyle, volume: &medxr
         style.gradient.samples(),
         mib(gradients)
     ));
+}
+
+/// The shown volume's value histogram, kept while it is shown.
+#[derive(Default)]
+pub struct Histogram(Option<(Arc<medxr_volume::Volume>, Vec<u32>)>);
+
+const HISTOGRAM_BINS: usize = 256;
+
+/// Counts of physical values in equal bins over the volume's range (from about a million voxels).
+fn value_histogram(volume: &medxr_volume::Volume) -> Vec<u32> {
+    let stats = volume.stats();
+    let span = (stats.max - stats.min).max(f64::EPSILON);
+    let n = volume.voxels.len();
+    let mut bins = vec![0u32; HISTOGRAM_BINS];
+    for i in (0..n).step_by((n / 1_000_000).max(1)) {
+        let v = volume.rescale.apply(volume.voxels.stored(i));
+        bins[(((v - stats.min) / span) * HISTOGRAM_BINS as f64).min(HISTOGRAM_BINS as f64 - 1.0) as usize] += 1;
+    }
+    bins
+}
+
+/// Control points over the histogram (log counts): drag a point to move it (value across,
+/// opacity up), double-click to add one, right-click to remove one; the selected point's colour
+/// is edited below. Returns whether anything changed.
+fn transfer_function_editor(ui: &mut egui::Ui, tf: &mut medxr_rendering::TransferFunction, histogram: &[u32], range: (f64, f64)) -> bool {
+    use egui::{Color32, Pos2, Sense, Stroke, pos2, vec2};
+    let selected_id = ui.id().with("tf-selected");
+    let mut selected: Option<usize> = ui.data(|d| d.get_temp(selected_id)).filter(|&s: &usize| s < tf.points.len());
+    let (response, painter) = ui.allocate_painter(vec2(ui.available_width(), 120.0), Sense::click_and_drag());
+    let rect = response.rect;
+    painter.rect_filled(rect, 2.0, Color32::from_gray(28));
+    // Opacities are per millimetre; 0.5/mm already looks solid, so the axis tops out at 1.
+    let span = (range.1 - range.0).max(f64::EPSILON);
+    let to_screen = |value: f64, opacity: f32| {
+        pos2(rect.left() + ((value - range.0) / span) as f32 * rect.width(), rect.bottom() - opacity.clamp(0.0, 1.0) * rect.height())
+    };
+    let from_screen = |p: Pos2| {
+        (range.0 + ((p.x - rect.left()) / rect.width()).clamp(0.0, 1.0) as f64 * span, ((rect.bottom() - p.y) / rect.height()).clamp(0.0, 1.0))
+    };
+    let peak = histogram.iter().map(|&c| (c as f32 + 1.0).ln()).fold(0.0, f32::max).max(1.0);
+    let bar = rect.width() / histogram.len().max(1) as f32;
+    for (n, &count) in histogram.iter().enumerate() {
+        let h = (count as f32 + 1.0).ln() / peak * rect.height();
+        let x = rect.left() + n as f32 * bar;
+        painter.rect_filled(egui::Rect::from_min_max(pos2(x, rect.bottom() - h), pos2(x + bar, rect.bottom())), 0.0, Color32::from_gray(70));
+    }
+    let points: Vec<Pos2> = tf.points.iter().map(|p| to_screen(p.value, p.opacity)).collect();
+    painter.add(egui::Shape::line(points.clone(), Stroke::new(1.5, Color32::from_gray(220))));
+    let color32 = |c: [f32; 3]| Color32::from_rgb((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8);
+    for (n, (p, point)) in points.iter().zip(&tf.points).enumerate() {
+        let ring = if selected == Some(n) { Color32::YELLOW } else { Color32::WHITE };
+        painter.circle(*p, 5.0, color32(point.color), Stroke::new(1.5, ring));
+    }
+    let nearest = |at: Pos2| points.iter().enumerate().map(|(n, p)| (n, p.distance(at))).filter(|&(_, d)| d < 10.0).min_by(|a, b| a.1.total_cmp(&b.1)).map(|(n, _)| n);
+    let mut changed = false;
+    if let Some(at) = response.interact_pointer_pos() {
+        if response.drag_started() || response.clicked() {
+            selected = nearest(at);
+        }
+        if response.dragged() {
+            if let Some(n) = selected {
+                let (value, opacity) = from_screen(at);
+                tf.points[n].value = value;
+                tf.points[n].opacity = opacity;
+                changed = true;
+            }
+        }
+        if response.double_clicked() && nearest(at).is_none() {
+            let (value, opacity) = from_screen(at);
+            let color = tf.evaluate(value);
+            let srgb = |c: f32| medxr_rendering::transfer::linear_to_srgb(c);
+            tf.points.push(medxr_rendering::ControlPoint { value, color: [srgb(color[0]), srgb(color[1]), srgb(color[2])], opacity });
+            changed = true;
+        }
+        if response.secondary_clicked() && tf.points.len() > 1 {
+            if let Some(n) = nearest(at) {
+                tf.points.remove(n);
+                selected = None;
+                changed = true;
+            }
+        }
+    }
+    if changed {
+        // Keep the points ordered by value, and the selection on the point being dragged.
+        let held = selected.map(|n| tf.points[n]);
+        tf.points.sort_by(|a, b| a.value.total_cmp(&b.value));
+        selected = held.and_then(|h| tf.points.iter().position(|p| *p == h));
+    }
+    if let Some(n) = selected {
+        ui.horizontal(|ui| {
+            let point = &mut tf.points[n];
+            changed |= ui.color_edit_button_rgb(&mut point.color).changed();
+            ui.label(format!("{:.0} · opacity {:.3}/mm", point.value, point.opacity));
+        });
+    }
+    ui.data_mut(|d| match selected {
+        Some(n) => {
+            d.insert_temp(selected_id, n);
+        }
+        None => d.remove::<usize>(selected_id),
+    });
+    changed
 }
