@@ -180,21 +180,28 @@ fn show_volume(
     }
 }
 
-/// Keep the volume's rendering component and its slice planes' visibility in step with the style
-/// and the display window (the projection modes use the slices' window).
+/// Keep the volume's rendering component and its slice planes' visibility in step with the style,
+/// the display window (the projection modes use the slices' window) and the slices that cut the
+/// rendering.
+#[allow(clippy::too_many_arguments)]
 fn apply_style(
     mut commands: Commands,
     style: Res<VolumeStyle>,
     window: Res<SliceWindow>,
     shown: Res<ShownVolume>,
     volumes: Query<(Entity, Option<&VolumeRendering>), With<PatientVolume>>,
-    mut slices: Query<&mut Visibility, With<SliceView>>,
+    mut slices: Query<(&SliceView, &mut Visibility)>,
     new_slices: Query<(), Added<SliceView>>,
+    moved_slices: Query<(), Changed<SliceView>>,
 ) {
     let Some(shown) = &shown.0 else { return };
-    let restyled = style.is_changed() || window.is_changed();
+    let restyled = style.is_changed() || window.is_changed() || !moved_slices.is_empty();
     for (entity, current) in &volumes {
-        let wanted = style.rendering(&shown.volume, window.0);
+        let mut wanted = style.rendering(&shown.volume, window.0);
+        if let Some(rendering) = &mut wanted {
+            let cuts = slices.iter().filter_map(|(s, _)| s.clip_half_space());
+            rendering.clip_planes.extend(cuts.map(|(normal, offset_mm)| ClipPlane { normal, offset_mm }));
+        }
         if (restyled || current.is_none()) && current != wanted.as_ref() {
             match wanted {
                 Some(rendering) => commands.entity(entity).insert(rendering),
@@ -204,7 +211,7 @@ fn apply_style(
     }
     if style.is_changed() || !new_slices.is_empty() {
         let visibility = if style.slices_in_3d { Visibility::Inherited } else { Visibility::Hidden };
-        for mut v in &mut slices {
+        for (_, mut v) in &mut slices {
             v.set_if_neq(visibility);
         }
     }

@@ -12,7 +12,7 @@ use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
 use glam::DVec3;
 use std::sync::Arc;
 use medxr_slicing::plugin::{SliceRender, SliceView, SliceWindow, outline_color};
-use medxr_slicing::{Orientation, SlicePlane, WindowLevel, position_range, spacing_along};
+use medxr_slicing::{Orientation, SlabMode, SlicePlane, WindowLevel, position_range, spacing_along};
 
 /// Smoothed frame time, so the number shown is readable.
 #[derive(Resource, Default)]
@@ -149,6 +149,34 @@ pub fn side_panel(
                         let slider = egui::Slider::new(&mut position, lo..=hi).suffix(" mm").fixed_decimals(1);
                         if ui.add(slider).changed() {
                             slice.position_mm = position;
+                        }
+                    });
+                    ui.horizontal(|ui| {
+                        let (mut slab, mut mode, mut clip) = (slice.slab_mm, slice.slab_mode, slice.clip);
+                        ui.add(egui::DragValue::new(&mut slab).range(0.0..=200.0).speed(0.5).suffix(" mm slab"));
+                        let mode_name = |m: SlabMode| match m {
+                            SlabMode::Mip => "MIP",
+                            SlabMode::Minip => "MinIP",
+                            SlabMode::Average => "average",
+                        };
+                        egui::ComboBox::from_id_salt((slice.orientation.name(), "slab")).selected_text(mode_name(mode)).show_ui(ui, |ui| {
+                            for m in [SlabMode::Mip, SlabMode::Minip, SlabMode::Average] {
+                                ui.selectable_value(&mut mode, m, mode_name(m));
+                            }
+                        });
+                        // Cut the 3D rendering here, keeping one side (named by its patient direction).
+                        let (ahead, behind) = match slice.orientation {
+                            Orientation::Axial => ("S", "I"),
+                            Orientation::Coronal => ("P", "A"),
+                            Orientation::Sagittal => ("L", "R"),
+                        };
+                        ui.selectable_value(&mut clip, None, "no cut");
+                        ui.selectable_value(&mut clip, Some(true), format!("keep {ahead}"));
+                        ui.selectable_value(&mut clip, Some(false), format!("keep {behind}"));
+                        if (slab, mode, clip) != (slice.slab_mm, slice.slab_mode, slice.clip) {
+                            slice.slab_mm = slab;
+                            slice.slab_mode = mode;
+                            slice.clip = clip;
                         }
                     });
                 }

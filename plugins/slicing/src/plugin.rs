@@ -1,7 +1,10 @@
 //! Bevy adapter: each slicing plane is a child entity of a [`PatientVolume`] showing the
 //! resliced image as a textured quad, outlined in the plane's colour.
 
-use crate::reslice::{Orientation, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range, reslice, to_rgba8};
+use crate::reslice::{
+    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range, reslice_slab, to_rgba8,
+};
+use glam::DVec3;
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
@@ -15,6 +18,25 @@ use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 pub struct SliceView {
     pub orientation: Orientation,
     pub position_mm: f64,
+    /// Thickness (mm) of the slab projected onto the plane; 0 shows the plane alone.
+    pub slab_mm: f64,
+    pub slab_mode: SlabMode,
+    /// Cut the 3D rendering at this plane, keeping the side the normal points to (`Some(true)`)
+    /// or the other side (`Some(false)`).
+    pub clip: Option<bool>,
+}
+
+impl SliceView {
+    pub fn new(orientation: Orientation, position_mm: f64) -> Self {
+        Self { orientation, position_mm, slab_mm: 0.0, slab_mode: SlabMode::Mip, clip: None }
+    }
+
+    /// The kept half-space of a clipping plane: unit normal (LPS) and offset (mm) with
+    /// `dot(normal, x) >= offset` kept.
+    pub fn clip_half_space(&self) -> Option<(DVec3, f64)> {
+        let sign = if self.clip? { 1.0 } else { -1.0 };
+        Some((self.orientation.normal() * sign, self.position_mm * sign))
+    }
 }
 
 /// Window/level applied to every slice image.
@@ -75,7 +97,7 @@ fn spawn_standard_slices(
         for orientation in Orientation::ALL {
             let (lo, hi) = position_range(&volume.geometry, orientation);
             commands.spawn((
-                SliceView { orientation, position_mm: (lo + hi) * 0.5 },
+                SliceView::new(orientation, (lo + hi) * 0.5),
                 Name::new(format!("{} slice", orientation.name())),
                 ChildOf(entity),
             ));
@@ -122,7 +144,8 @@ fn update_slices(
         let Ok(handle) = volumes.get(parent.parent()) else { continue };
         let Some(VolumeAsset(volume)) = assets.get(&handle.0) else { continue };
         let plane = SlicePlane::standard(&volume.geometry, view.orientation, view.position_mm);
-        let image = reslice(volume, &plane, native_pixel_size(&volume.geometry, plane.u, plane.v));
+        let pixel = native_pixel_size(&volume.geometry, plane.u, plane.v);
+        let image = reslice_slab(volume, &plane, pixel, view.slab_mm, view.slab_mode);
         let mesh = meshes.add(slice_mesh(&image.plane));
         // A new texture each time: a material only picks up a texture it has not seen prepared.
         let texture = images.add(slice_texture(&image, window.0, volume.inverted_display));
@@ -177,5 +200,25 @@ fn draw_outlines(mut gizmos: Gizmos, slices: Query<(&SliceView, &SliceRender, &G
         }
         let corners = render.image.plane.corners().map(|c| transform.transform_point(lps_to_bevy(c)));
         gizmos.linestrip(corners.iter().copied().chain([corners[0]]), outline_color(view.orientation));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cutting_plane_keeps_the_side_it_names() {
+        let mut axial = SliceView::new(Orientation::Axial, 30.0);
+        assert_eq!(axial.clip_half_space(), None);
+        // Keep superior of S = 30 mm: dot(S, x) >= 30.
+        axial.clip = Some(true);
+        assert_eq!(axial.clip_half_space(), Some((DVec3::Z, 30.0)));
+        // Keep inferior: dot(-S, x) >= -30, i.e. S <= 30 mm.
+        axial.clip = Some(false);
+        assert_eq!(axial.clip_half_space(), Some((-DVec3::Z, -30.0)));
+        // Coronal planes' normal points posterior.
+        let coronal = SliceView { clip: Some(true), ..SliceView::new(Orientation::Coronal, -12.5) };
+        assert_eq!(coronal.clip_half_space(), Some((DVec3::Y, -12.5)));
     }
 }
