@@ -12,7 +12,8 @@ use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
 use glam::DVec3;
 use std::sync::Arc;
 use medxr_slicing::plugin::{SliceRender, SliceView, SliceWindow, outline_color};
-use medxr_slicing::{Orientation, SlabMode, SlicePlane, WindowLevel, position_range, spacing_along};
+use medxr_slicing::{Orientation, SlabMode, SlicePlane, WindowLevel, position_range_along, spacing_along};
+use medxr_volume::plugin::PatientVolume;
 
 /// Smoothed frame time, so the number shown is readable.
 #[derive(Resource, Default)]
@@ -33,8 +34,10 @@ pub fn side_panel(
     frame: Res<FrameTime>,
     mut window_level: ResMut<SliceWindow>,
     mut cameras: Query<(&mut OrbitCamera, &mut Camera)>,
-    mut slices: Query<(&mut SliceView, &mut Visibility, Option<&SliceRender>)>,
+    mut slices: Query<(Entity, &mut SliceView, &mut Visibility, Option<&SliceRender>)>,
     window: Single<&Window, With<PrimaryWindow>>,
+    mut commands: Commands,
+    patient_volumes: Query<Entity, With<PatientVolume>>,
     mut style: ResMut<VolumeStyle>,
     textures: Query<&VolumeTextures>,
     mut histogram: Local<Histogram>,
@@ -42,10 +45,13 @@ pub fn side_panel(
     // The 2D views show the same textures the 3D slices use.
     let views: Vec<SliceView2d> = slices
         .iter()
-        .filter_map(|(view, _, render)| {
+        .filter_map(|(entity, view, _, render)| {
             let render = render?;
             Some(SliceView2d {
+                entity,
                 orientation: view.orientation,
+                normal: view.normal(),
+                title: slice_title(view),
                 position_mm: view.position_mm,
                 plane: render.image.plane.clone(),
                 texture: contexts.add_image(EguiTextureHandle::Weak(render.texture().id())),
@@ -138,11 +144,11 @@ pub fn side_panel(
 
                 ui.separator();
                 ui.strong("Slices");
-                for (mut slice, mut visibility, _) in &mut slices {
-                    let (lo, hi) = position_range(geometry, slice.orientation);
+                for (entity, mut slice, mut visibility, _) in &mut slices {
+                    let (lo, hi) = position_range_along(geometry, slice.normal());
                     ui.horizontal(|ui| {
                         let mut shown = *visibility != Visibility::Hidden;
-                        if ui.checkbox(&mut shown, slice.orientation.name()).changed() {
+                        if ui.checkbox(&mut shown, slice_title(&slice)).changed() {
                             *visibility = if shown { Visibility::Inherited } else { Visibility::Hidden };
                         }
                         let mut position = slice.position_mm;
@@ -179,6 +185,29 @@ pub fn side_panel(
                             slice.clip = clip;
                         }
                     });
+                    if slice.is_oblique() {
+                        ui.horizontal(|ui| {
+                            let mut tilt = slice.tilt_deg;
+                            ui.add(egui::DragValue::new(&mut tilt[0]).range(-89.0..=89.0).speed(0.5).suffix("°"));
+                            ui.add(egui::DragValue::new(&mut tilt[1]).range(-89.0..=89.0).speed(0.5).suffix("°"));
+                            ui.label("tilt");
+                            if tilt != slice.tilt_deg && tilt != [0.0; 2] {
+                                slice.tilt_deg = tilt;
+                            }
+                            if ui.button("remove").clicked() {
+                                commands.entity(entity).despawn();
+                            }
+                        });
+                    }
+                }
+                if ui.button("add oblique plane").on_hover_text("an axial plane tilted 30° about the patient's left-right axis").clicked() {
+                    for parent in &patient_volumes {
+                        let centre = geometry.center_lps();
+                        let mut view = SliceView::new(Orientation::Axial, 0.0);
+                        view.tilt_deg = [30.0, 0.0];
+                        view.position_mm = centre.dot(view.normal());
+                        commands.spawn((view, Name::new("oblique slice"), ChildOf(parent)));
+                    }
                 }
 
                 ui.separator();
@@ -220,18 +249,18 @@ pub fn side_panel(
     if let Some(w) = edit.window {
         window_level.0 = w;
     }
-    for (mut slice, _, _) in &mut slices {
+    for (entity, mut slice, _, _) in &mut slices {
         if let Some(point) = edit.crosshair {
-            let position = point.dot(slice.orientation.normal());
+            let position = point.dot(slice.normal());
             if (position - slice.position_mm).abs() > 1e-9 {
                 slice.position_mm = position;
             }
         }
-        if let (Some((orientation, steps)), Some(shown)) = (edit.scroll, &shown.0) {
-            if orientation == slice.orientation {
+        if let (Some((scrolled, steps)), Some(shown)) = (edit.scroll, &shown.0) {
+            if scrolled == entity {
                 let g = &shown.volume.geometry;
-                let step = spacing_along(g, orientation.normal());
-                let (lo, hi) = position_range(g, orientation);
+                let step = spacing_along(g, slice.normal());
+                let (lo, hi) = position_range_along(g, slice.normal());
                 slice.position_mm = (slice.position_mm + steps * step).clamp(lo, hi);
             }
         }
@@ -254,9 +283,21 @@ pub fn side_panel(
     Ok(())
 }
 
+/// A plane's name in the panel and over its 2D view.
+fn slice_title(view: &SliceView) -> String {
+    if view.is_oblique() {
+        format!("oblique ({} tilted {:.0}°, {:.0}°)", view.orientation.name(), view.tilt_deg[0], view.tilt_deg[1])
+    } else {
+        view.orientation.name().to_string()
+    }
+}
+
 /// What a 2D view needs of its plane.
 struct SliceView2d {
+    entity: Entity,
     orientation: Orientation,
+    normal: DVec3,
+    title: String,
     position_mm: f64,
     plane: SlicePlane,
     texture: egui::TextureId,
@@ -268,7 +309,7 @@ struct ViewEdit {
     /// Move every plane through this LPS point (a click).
     crosshair: Option<DVec3>,
     /// Move one plane this many voxels along its normal (the wheel).
-    scroll: Option<(Orientation, f64)>,
+    scroll: Option<(Entity, f64)>,
     /// New window/level (right drag).
     window: Option<WindowLevel>,
 }
@@ -300,7 +341,7 @@ fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, ed
         let cell = egui::vec2(ui.available_width() / views.len() as f32 - 8.0, ui.available_height() - 24.0);
         for view in views {
             ui.vertical(|ui| {
-                ui.label(format!("{} {:.1} mm", view.orientation.name(), view.position_mm));
+                ui.label(format!("{} {:.1} mm", view.title, view.position_mm));
                 let plane = &view.plane;
                 let aspect = (plane.width_mm / plane.height_mm) as f32;
                 let size = if cell.x / cell.y > aspect { egui::vec2(cell.y * aspect, cell.y) } else { egui::vec2(cell.x, cell.x / aspect) };
@@ -316,8 +357,8 @@ fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, ed
                     )
                 };
                 // The other planes cross this one along a row or a column.
-                for other in views.iter().filter(|o| o.orientation != view.orientation) {
-                    let n = other.orientation.normal();
+                for other in views.iter().filter(|o| o.entity != view.entity) {
+                    let n = other.normal;
                     let on_plane = top_left + n * (other.position_mm - top_left.dot(n));
                     let stroke = egui::Stroke::new(1.0, egui_color(outline_color(other.orientation)));
                     let at = to_screen(on_plane);
@@ -357,7 +398,7 @@ fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, ed
                         i.raw.events.iter().map(|e| if let egui::Event::MouseWheel { delta, .. } = e { delta.y } else { 0.0 }).sum()
                     });
                     if wheel != 0.0 {
-                        edit.scroll = Some((view.orientation, wheel.signum() as f64));
+                        edit.scroll = Some((view.entity, wheel.signum() as f64));
                     }
                 }
                 if response.dragged_by(egui::PointerButton::Secondary) {

@@ -7,6 +7,6 @@ pub mod reslice;
 pub mod plugin;
 
 pub use reslice::{
-    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, default_window, index_position, native_pixel_size, position_range, spacing_along,
+    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, default_window, index_position, native_pixel_size, position_range, position_range_along, spacing_along,
     reslice, reslice_slab, to_rgba8,
 };

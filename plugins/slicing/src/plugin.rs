@@ -4,7 +4,7 @@
 use crate::reslice::{
     Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range, reslice_slab, to_rgba8,
 };
-use glam::DVec3;
+use glam::{DQuat, DVec3};
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
@@ -24,18 +24,47 @@ pub struct SliceView {
     /// Cut the 3D rendering at this plane, keeping the side the normal points to (`Some(true)`)
     /// or the other side (`Some(false)`).
     pub clip: Option<bool>,
+    /// Tilt (degrees) of an oblique plane away from its standard orientation: about the image's
+    /// column direction, then about its row direction. Zero for the standard plane.
+    pub tilt_deg: [f64; 2],
 }
 
 impl SliceView {
     pub fn new(orientation: Orientation, position_mm: f64) -> Self {
-        Self { orientation, position_mm, slab_mm: 0.0, slab_mode: SlabMode::Mip, clip: None }
+        Self { orientation, position_mm, slab_mm: 0.0, slab_mode: SlabMode::Mip, clip: None, tilt_deg: [0.0; 2] }
+    }
+
+    pub fn is_oblique(&self) -> bool {
+        self.tilt_deg != [0.0; 2]
+    }
+
+    /// Image column and row directions and the normal (LPS), tilted from the standard frame.
+    pub fn axes(&self) -> (DVec3, DVec3, DVec3) {
+        let (u, v) = self.orientation.image_axes();
+        let n = self.orientation.normal();
+        let tilt = DQuat::from_axis_angle(u, self.tilt_deg[0].to_radians()) * DQuat::from_axis_angle(v, self.tilt_deg[1].to_radians());
+        (tilt * u, tilt * v, tilt * n)
+    }
+
+    pub fn normal(&self) -> DVec3 {
+        self.axes().2
+    }
+
+    /// The plane this view shows on `geometry`: the standard plane (pixel centres on voxel
+    /// centres for an axis-aligned grid) or the tilted one, spanning the volume.
+    pub fn plane(&self, geometry: &medxr_volume::Geometry) -> SlicePlane {
+        if !self.is_oblique() {
+            return SlicePlane::standard(geometry, self.orientation, self.position_mm);
+        }
+        let (u, v, n) = self.axes();
+        SlicePlane::spanning(geometry, u, v, n, self.position_mm)
     }
 
     /// The kept half-space of a clipping plane: unit normal (LPS) and offset (mm) with
     /// `dot(normal, x) >= offset` kept.
     pub fn clip_half_space(&self) -> Option<(DVec3, f64)> {
         let sign = if self.clip? { 1.0 } else { -1.0 };
-        Some((self.orientation.normal() * sign, self.position_mm * sign))
+        Some((self.normal() * sign, self.position_mm * sign))
     }
 }
 
@@ -143,7 +172,7 @@ fn update_slices(
     for (entity, view, parent, render) in &changed {
         let Ok(handle) = volumes.get(parent.parent()) else { continue };
         let Some(VolumeAsset(volume)) = assets.get(&handle.0) else { continue };
-        let plane = SlicePlane::standard(&volume.geometry, view.orientation, view.position_mm);
+        let plane = view.plane(&volume.geometry);
         let pixel = native_pixel_size(&volume.geometry, plane.u, plane.v);
         let image = reslice_slab(volume, &plane, pixel, view.slab_mm, view.slab_mode);
         let mesh = meshes.add(slice_mesh(&image.plane));
@@ -220,5 +249,27 @@ mod tests {
         // Coronal planes' normal points posterior.
         let coronal = SliceView { clip: Some(true), ..SliceView::new(Orientation::Coronal, -12.5) };
         assert_eq!(coronal.clip_half_space(), Some((DVec3::Y, -12.5)));
+    }
+}
+
+#[cfg(test)]
+mod oblique_tests {
+    use super::*;
+    use medxr_volume::Geometry;
+
+    #[test]
+    fn a_tilted_plane_turns_its_normal_and_stays_through_its_position() {
+        let mut view = SliceView::new(Orientation::Axial, 20.0);
+        view.tilt_deg = [30.0, 0.0];
+        let (u, v, n) = view.axes();
+        // Axial columns run to the patient's left: tilting about them keeps them and turns the
+        // normal 30 degrees away from S.
+        assert!((u - DVec3::X).length() < 1e-12);
+        assert!((n.dot(DVec3::Z) - 30f64.to_radians().cos()).abs() < 1e-12);
+        assert!(u.dot(v).abs() < 1e-12 && n.dot(u).abs() < 1e-12 && n.dot(v).abs() < 1e-12);
+        let g = Geometry::axis_aligned([40, 40, 40], DVec3::ONE, DVec3::splat(-19.5)).unwrap();
+        let plane = view.plane(&g);
+        assert!((plane.center.dot(n) - 20.0).abs() < 1e-9);
+        assert!((plane.normal() - n).length() < 1e-12 || (plane.normal() + n).length() < 1e-12);
     }
 }

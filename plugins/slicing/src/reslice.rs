@@ -133,9 +133,12 @@ pub fn index_position(geometry: &Geometry, normal: DVec3, index: usize) -> Optio
 
 /// Range of positions (mm) along a standard plane's normal that cut through the volume.
 pub fn position_range(geometry: &Geometry, orientation: Orientation) -> (f64, f64) {
-    let (min, max) = geometry.bounds_lps();
-    let n = orientation.normal();
-    (min.dot(n), max.dot(n))
+    position_range_along(geometry, orientation.normal())
+}
+
+/// Range of positions (mm) along any unit normal at which a plane meets the volume's voxel centres.
+pub fn position_range_along(geometry: &Geometry, normal: DVec3) -> (f64, f64) {
+    geometry.corners_lps().iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| (lo.min(c.dot(normal)), hi.max(c.dot(normal))))
 }
 
 /// Physical values sampled on a plane; `NaN` where the plane leaves the volume.
