@@ -284,6 +284,20 @@ pub struct SliceArgs {
     /// Also write the resliced physical values (float32 NRRD with the plane's geometry).
     #[arg(long)]
     pub out_raw: Option<PathBuf>,
+
+    /// A label map (e.g. a Slicer .seg.nrrd, whose segment colours are used) or a dose volume
+    /// to draw over the grey image, resliced on the same pixels.
+    #[arg(long)]
+    pub overlay: Option<PathBuf>,
+
+    /// What the overlay holds: labels (nearest-neighbour, a colour per label) or dose (trilinear,
+    /// a colour wash from a tenth of its maximum).
+    #[arg(long, default_value = "labels", value_parser = PossibleValuesParser::new(["labels", "dose"]))]
+    pub overlay_kind: String,
+
+    /// Opacity of the overlay colours.
+    #[arg(long, default_value_t = 0.5)]
+    pub overlay_opacity: f32,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]

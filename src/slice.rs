@@ -6,6 +6,7 @@ use glam::DVec3;
 use medxr_slicing::{
     Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, default_window, index_position, native_pixel_size, reslice_slab, to_rgba8,
 };
+use medxr_slicing::overlay::{OverlayKind, blend_overlay, reslice_overlay};
 use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
 
 fn parse_vector(flag: &str, text: &str) -> Result<DVec3, String> {
@@ -77,6 +78,31 @@ fn raw_volume(image: &SliceImage, normal_step: f64) -> Result<Volume, String> {
         .map_err(|e| e.to_string())
 }
 
+/// The overlay volume and how to colour it: a segmentation's own segment colours, or a dose
+/// wash up to its maximum.
+fn load_overlay(path: &std::path::Path, kind: &str) -> Result<(Volume, OverlayKind), String> {
+    let options = medxr_volume::LoadOptions::default();
+    if kind == "dose" {
+        let volume = medxr_volume::open(path, &options).map_err(|e| e.to_string())?;
+        let max_gy = volume.stats().max;
+        if !(max_gy > 0.0) {
+            return Err(format!("{}: the dose overlay has no positive dose", path.display()));
+        }
+        return Ok((volume, OverlayKind::Dose { max_gy }));
+    }
+    let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+    if name.ends_with(".seg.nrrd") {
+        let mut segmentation = medxr_volume::nrrd::read_segmentation(path).map_err(|e| e.to_string())?;
+        if segmentation.layers.is_empty() {
+            return Err(format!("{}: the segmentation has no label layer", path.display()));
+        }
+        let colors = segmentation.segments.iter().filter(|s| s.layer == 0).map(|s| (s.label_value, s.color)).collect();
+        return Ok((segmentation.layers.swap_remove(0), OverlayKind::Labels { colors }));
+    }
+    let volume = medxr_volume::open(path, &options).map_err(|e| e.to_string())?;
+    Ok((volume, OverlayKind::Labels { colors: Vec::new() }))
+}
+
 pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {
     if args.slab.is_some_and(|s| !(s >= 0.0 && s.is_finite())) {
         return Err("--slab must be a thickness in mm".into());
@@ -101,7 +127,14 @@ pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {
     // The PNG has square pixels of the finer size, so anatomy keeps its proportions.
     let square = pixel.0.min(pixel.1);
     let shown = if pixel.0 == pixel.1 { image.clone() } else { reslice_slab(volume, &plane, (square, square), slab, mode) };
-    let rgba = to_rgba8(&shown, window, volume.inverted_display);
+    let mut rgba = to_rgba8(&shown, window, volume.inverted_display);
+    if let Some(path) = &args.overlay {
+        if !(0.0..=1.0).contains(&args.overlay_opacity) {
+            return Err(format!("--overlay-opacity {} must be between 0 and 1", args.overlay_opacity));
+        }
+        let (overlay, kind) = load_overlay(path, &args.overlay_kind)?;
+        blend_overlay(&mut rgba, &reslice_overlay(&overlay, &kind, &shown), &kind, args.overlay_opacity);
+    }
     crate::write_rgba_png(&args.out, shown.width as u32, shown.height as u32, &rgba)?;
     let mut report = format!("wrote {} ({}x{}, {square} mm pixels)", args.out.display(), shown.width, shown.height);
     if let Some(raw) = &args.out_raw {

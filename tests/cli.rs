@@ -6,15 +6,8 @@ fn medxr(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_medxr")).args(args).output().expect("run medxr")
 }
 
-fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    assert_eq!(info.color_type, png::ColorType::Rgba);
-    buf.truncate(info.buffer_size());
-    (info.width, info.height, buf)
-}
+mod common;
+use common::decode_png;
 
 #[test]
 fn render_writes_a_1024_square_png_of_the_phantom_without_a_display() {

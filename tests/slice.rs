@@ -7,6 +7,9 @@ use medxr_volume::{LoadOptions, Volume, open};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+use common::decode_png;
+
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("medxr-slice-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -131,4 +134,79 @@ fn oblique_slice_of_an_oblique_mr_matches_simpleitk() {
     }
     assert!(compared > 5000, "only {compared} pixels inside the volume");
     assert!(close as f64 >= 0.99 * compared as f64, "{close} of {compared} pixels within 0.5% of the range");
+}
+
+/// `medxr slice ARGS --out PNG`: the image's size and pixels.
+fn slice_png(args: &[&str], name: &str) -> (u32, u32, Vec<u8>) {
+    let png = temp(&format!("{name}.png"));
+    let output = Command::new(env!("CARGO_BIN_EXE_medxr")).arg("slice").args(args).args(["--out", png.to_str().unwrap()]).output().unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    decode_png(&png)
+}
+
+#[test]
+fn a_label_map_overlays_the_phantom_in_its_colour_where_its_labels_are() {
+    use medxr_slicing::overlay::LABEL_PALETTE;
+    use medxr_volume::phantom::{self, Structure};
+    // Label 1 marks the tumour on the phantom's own grid.
+    let ct = phantom::generate();
+    let g = ct.geometry.clone();
+    let mut labels = Vec::with_capacity(g.voxel_count());
+    for k in 0..g.size[2] {
+        for j in 0..g.size[1] {
+            for i in 0..g.size[0] {
+                let p = g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64));
+                labels.push((phantom::structure_at(p) == Structure::Tumour) as u8);
+            }
+        }
+    }
+    let label_volume = Volume::new(g, medxr_volume::Voxels::U8(labels), medxr_volume::Rescale::IDENTITY, medxr_volume::Modality::Other, "tumour").unwrap();
+    let path = temp("tumour-labels.nrrd");
+    medxr_volume::write::write_nrrd(&label_volume, &path, true).unwrap();
+    let args = ["--plane", "coronal", "--position", "0", "--window", "2000", "--level", "0"];
+    let (w, h, plain) = slice_png(&args, "coronal-plain");
+    let with_overlay = [&args[..], &["--overlay", path.to_str().unwrap(), "--overlay-opacity", "0.5"]].concat();
+    let (w2, h2, tinted) = slice_png(&with_overlay, "coronal-labels");
+    assert_eq!((w, h), (w2, h2));
+    // The coronal image runs from the patient's right (column 0) to the left and from superior
+    // down, in 1.25 mm pixels spanning the voxels.
+    let (lo, hi) = ct.geometry.bounds_lps();
+    let pixel_of = |p: DVec3| (((p.x - (lo.x - 0.625)) / 1.25) as u32, (((hi.z + 1.25) - p.z) / 1.25) as u32);
+    let (x, y) = pixel_of(TUMOUR_CENTER);
+    let n = 4 * (y * w + x) as usize;
+    let expected: Vec<u8> = (0..3).map(|c| (0.5 * plain[n + c] as f32 + 0.5 * LABEL_PALETTE[0][c] * 255.0).round() as u8).collect();
+    assert_eq!(tinted[n..n + 3], expected[..], "tumour centre at pixel ({x}, {y})");
+    // Only the tumour's pixels (a 2 cm disc: about 200 of them) change.
+    let changed: Vec<usize> = (0..(w * h) as usize).filter(|&p| plain[4 * p..4 * p + 3] != tinted[4 * p..4 * p + 3]).collect();
+    assert!((150..400).contains(&changed.len()), "{} pixels changed", changed.len());
+    for p in changed {
+        let (px, py) = ((p as u32 % w) as f64, (p as u32 / w) as f64);
+        let lps = DVec3::new(lo.x - 0.625 + (px + 0.5) * 1.25, 0.0, hi.z + 1.25 - (py + 0.5) * 1.25);
+        assert!((lps - TUMOUR_CENTER).length() < 10.0 + 2.0, "pixel ({px}, {py}) at {lps} is outside the tumour");
+    }
+}
+
+#[test]
+fn the_lung_label_map_tints_exactly_its_voxels_on_an_axial_slice() {
+    let (Some(ct), Some(labels)) = (shared("ct-chest-nrrd/lung1_image.nrrd"), shared("ct-chest-nrrd/lung1_label.nrrd")) else { return };
+    let label_volume = open(&labels, &LoadOptions::default()).unwrap();
+    // The slice with the most labelled voxels.
+    let g = &label_volume.geometry;
+    let count = |k: usize| (0..g.size[1]).flat_map(|j| (0..g.size[0]).map(move |i| (i, j))).filter(|&(i, j)| label_volume.value(i, j, k) != 0.0).count();
+    let k = (0..g.size[2]).max_by_key(|&k| count(k)).unwrap();
+    assert!(count(k) > 100);
+    let index = k.to_string();
+    let args = ["--plane", "axial", "--index", index.as_str(), ct.to_str().unwrap()];
+    let (w, h, plain) = slice_png(&args, "lung-plain");
+    let with_overlay = [&args[..], &["--overlay", labels.to_str().unwrap()]].concat();
+    let (_, _, tinted) = slice_png(&with_overlay, "lung-labels");
+    assert_eq!((w as usize, h as usize), (g.size[0], g.size[1]));
+    // Axial images show voxel (i, j) at column i, row j: a pixel changes exactly where its voxel is labelled.
+    for j in 0..g.size[1] {
+        for i in 0..g.size[0] {
+            let n = 4 * (j * g.size[0] + i);
+            let labelled = label_volume.value(i, j, k) != 0.0;
+            assert_eq!(plain[n..n + 3] != tinted[n..n + 3], labelled, "voxel ({i}, {j}, {k})");
+        }
+    }
 }
