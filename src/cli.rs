@@ -26,6 +26,14 @@ pub struct Cli {
     /// Camera projection to start with.
     #[arg(long, value_enum, default_value_t = ProjectionKind::Perspective)]
     pub projection: ProjectionKind,
+
+    /// A label map (e.g. a Slicer .seg.nrrd) or dose volume to draw over the slices.
+    #[arg(long)]
+    pub overlay: Option<PathBuf>,
+
+    /// What the overlay holds: labels or dose.
+    #[arg(long, default_value = "labels", value_parser = PossibleValuesParser::new(["labels", "dose"]))]
+    pub overlay_kind: String,
 }
 
 #[derive(Subcommand, Debug)]

@@ -157,7 +157,15 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         None => {
             medxr::gpu::probe_adapter()?;
-            match medxr::desktop::desktop_app(cli.source, cli.view, cli.projection).run() {
+            let overlay = match &cli.overlay {
+                Some(path) => Some(medxr::slice::load_overlay(path, &cli.overlay_kind)?),
+                None => None,
+            };
+            let mut app = medxr::desktop::desktop_app(cli.source, cli.view, cli.projection);
+            if let Some((volume, kind)) = overlay {
+                app.insert_resource(medxr_slicing::plugin::SliceOverlay { volume: Arc::new(volume), kind, opacity: 0.5 });
+            }
+            match app.run() {
                 bevy::app::AppExit::Success => Ok(()),
                 bevy::app::AppExit::Error(code) => Err(format!("the viewer stopped with error code {code}")),
             }

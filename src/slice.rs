@@ -80,7 +80,7 @@ fn raw_volume(image: &SliceImage, normal_step: f64) -> Result<Volume, String> {
 
 /// The overlay volume and how to colour it: a segmentation's own segment colours, or a dose
 /// wash up to its maximum.
-fn load_overlay(path: &std::path::Path, kind: &str) -> Result<(Volume, OverlayKind), String> {
+pub fn load_overlay(path: &std::path::Path, kind: &str) -> Result<(Volume, OverlayKind), String> {
     let options = medxr_volume::LoadOptions::default();
     if kind == "dose" {
         let volume = medxr_volume::open(path, &options).map_err(|e| e.to_string())?;

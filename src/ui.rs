@@ -11,7 +11,7 @@ use bevy::window::PrimaryWindow;
 use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
 use glam::DVec3;
 use std::sync::Arc;
-use medxr_slicing::plugin::{SliceRender, SliceView, SliceWindow, outline_color};
+use medxr_slicing::plugin::{SliceOverlay, SliceRender, SliceView, SliceWindow, outline_color};
 use medxr_slicing::{Orientation, SlabMode, SlicePlane, WindowLevel, position_range_along, spacing_along};
 use medxr_volume::plugin::PatientVolume;
 
@@ -38,6 +38,7 @@ pub fn side_panel(
     window: Single<&Window, With<PrimaryWindow>>,
     mut commands: Commands,
     patient_volumes: Query<Entity, With<PatientVolume>>,
+    mut overlay: Option<ResMut<SliceOverlay>>,
     mut style: ResMut<VolumeStyle>,
     textures: Query<&VolumeTextures>,
     mut histogram: Local<Histogram>,
@@ -198,6 +199,13 @@ pub fn side_panel(
                                 commands.entity(entity).despawn();
                             }
                         });
+                    }
+                }
+                if let Some(overlay) = overlay.as_mut() {
+                    let mut opacity = overlay.opacity;
+                    ui.add(egui::Slider::new(&mut opacity, 0.0..=1.0).text("overlay opacity"));
+                    if opacity != overlay.opacity {
+                        overlay.opacity = opacity;
                     }
                 }
                 if ui.button("add oblique plane").on_hover_text("an axial plane tilted 30° about the patient's left-right axis").clicked() {

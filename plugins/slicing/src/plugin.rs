@@ -4,6 +4,7 @@
 use crate::reslice::{
     Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range, reslice_slab, to_rgba8,
 };
+use crate::overlay::{OverlayKind, blend_overlay, reslice_overlay};
 use glam::{DQuat, DVec3};
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
@@ -68,6 +69,14 @@ impl SliceView {
     }
 }
 
+/// A label map or dose volume drawn over every slice at `opacity`.
+#[derive(Resource, Clone)]
+pub struct SliceOverlay {
+    pub volume: std::sync::Arc<medxr_volume::Volume>,
+    pub kind: OverlayKind,
+    pub opacity: f32,
+}
+
 /// Window/level applied to every slice image.
 #[derive(Resource, Clone, Copy, Debug, PartialEq)]
 pub struct SliceWindow(pub WindowLevel);
@@ -83,6 +92,8 @@ impl Default for SliceWindow {
 #[derive(Component)]
 pub struct SliceRender {
     pub image: SliceImage,
+    /// The overlay's values on the same pixels, when an overlay is shown.
+    overlay: Option<SliceImage>,
     texture: Handle<Image>,
     material: Handle<StandardMaterial>,
     inverted: bool,
@@ -134,11 +145,15 @@ fn spawn_standard_slices(
     }
 }
 
-fn slice_texture(image: &SliceImage, window: WindowLevel, inverted: bool) -> Image {
+fn slice_texture(image: &SliceImage, window: WindowLevel, inverted: bool, overlay: Option<(&SliceImage, &SliceOverlay)>) -> Image {
+    let mut rgba = to_rgba8(image, window, inverted);
+    if let Some((values, o)) = overlay {
+        blend_overlay(&mut rgba, values, &o.kind, o.opacity);
+    }
     Image::new(
         Extent3d { width: image.width as u32, height: image.height as u32, depth_or_array_layers: 1 },
         TextureDimension::D2,
-        to_rgba8(image, window, inverted),
+        rgba,
         // sRGB storage: the grey byte written is the grey byte displayed on an sRGB target.
         TextureFormat::Rgba8UnormSrgb,
         RenderAssetUsages::default(),
@@ -165,6 +180,7 @@ fn update_slices(
     volumes: Query<&PatientVolume>,
     assets: Res<Assets<VolumeAsset>>,
     window: Res<SliceWindow>,
+    overlay: Option<Res<SliceOverlay>>,
     mut images: ResMut<Assets<Image>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
     mut meshes: ResMut<Assets<Mesh>>,
@@ -177,7 +193,9 @@ fn update_slices(
         let image = reslice_slab(volume, &plane, pixel, view.slab_mm, view.slab_mode);
         let mesh = meshes.add(slice_mesh(&image.plane));
         // A new texture each time: a material only picks up a texture it has not seen prepared.
-        let texture = images.add(slice_texture(&image, window.0, volume.inverted_display));
+        let overlay_values = overlay.as_deref().map(|o| reslice_overlay(&o.volume, &o.kind, &image));
+        let shown_overlay = overlay_values.as_ref().zip(overlay.as_deref());
+        let texture = images.add(slice_texture(&image, window.0, volume.inverted_display, shown_overlay));
         let material = match render {
             Some(render) => {
                 if let Some(mut m) = materials.get_mut(&render.material) {
@@ -198,7 +216,7 @@ fn update_slices(
         commands.entity(entity).insert((
             Mesh3d(mesh),
             MeshMaterial3d(material.clone()),
-            SliceRender { image, texture, material, inverted: volume.inverted_display },
+            SliceRender { image, overlay: overlay_values, texture, material, inverted: volume.inverted_display },
         ));
     }
 }
@@ -206,15 +224,21 @@ fn update_slices(
 /// Re-window every slice image when the window/level changes.
 fn apply_window(
     window: Res<SliceWindow>,
+    overlay: Option<Res<SliceOverlay>>,
     mut renders: Query<&mut SliceRender>,
     mut images: ResMut<Assets<Image>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
 ) {
-    if !window.is_changed() || window.is_added() {
+    let overlay_changed = overlay.as_ref().is_some_and(|o| o.is_changed());
+    if !overlay_changed && (!window.is_changed() || window.is_added()) {
         return;
     }
     for mut render in &mut renders {
-        let texture = images.add(slice_texture(&render.image, window.0, render.inverted));
+        if let (Some(o), None) = (overlay.as_deref(), &render.overlay) {
+            render.overlay = Some(reslice_overlay(&o.volume, &o.kind, &render.image));
+        }
+        let overlay = render.overlay.as_ref().zip(overlay.as_deref());
+        let texture = images.add(slice_texture(&render.image, window.0, render.inverted, overlay));
         if let Some(mut material) = materials.get_mut(&render.material) {
             material.base_color_texture = Some(texture.clone());
         }
