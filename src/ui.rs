@@ -11,7 +11,7 @@ use bevy::window::PrimaryWindow;
 use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
 use glam::DVec3;
 use std::sync::Arc;
-use medxr_slicing::plugin::{SliceOverlay, SliceRender, SliceView, SliceWindow, outline_color};
+use medxr_slicing::plugin::{SliceCursor, SliceOverlay, SliceRender, SliceView, SliceWindow, outline_color};
 use medxr_slicing::{Orientation, SlabMode, SlicePlane, WindowLevel, position_range_along, spacing_along};
 use medxr_volume::plugin::PatientVolume;
 
@@ -39,6 +39,7 @@ pub fn side_panel(
     mut commands: Commands,
     patient_volumes: Query<Entity, With<PatientVolume>>,
     mut overlay: Option<ResMut<SliceOverlay>>,
+    mut cursor: ResMut<SliceCursor>,
     mut style: ResMut<VolumeStyle>,
     textures: Query<&VolumeTextures>,
     mut histogram: Local<Histogram>,
@@ -259,6 +260,7 @@ pub fn side_panel(
     }
     for (entity, mut slice, _, _) in &mut slices {
         if let Some(point) = edit.crosshair {
+            cursor.0 = Some(point);
             let position = point.dot(slice.normal());
             if (position - slice.position_mm).abs() > 1e-9 {
                 slice.position_mm = position;

@@ -77,6 +77,13 @@ pub struct SliceOverlay {
     pub opacity: f32,
 }
 
+/// The 3D cursor: the LPS point the crosshair of the 2D views marks, drawn in the scene.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct SliceCursor(pub Option<DVec3>);
+
+/// Half-length (mm) of each arm of the 3D cursor.
+pub const CURSOR_ARM_MM: f64 = 15.0;
+
 /// Window/level applied to every slice image.
 #[derive(Resource, Clone, Copy, Debug, PartialEq)]
 pub struct SliceWindow(pub WindowLevel);
@@ -119,9 +126,9 @@ pub struct SlicingPlugin;
 
 impl Plugin for SlicingPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<SliceWindow>().add_systems(
+        app.init_resource::<SliceWindow>().init_resource::<SliceCursor>().add_systems(
             Update,
-            (spawn_standard_slices, update_slices, apply_window, draw_outlines).chain(),
+            (spawn_standard_slices, update_slices, apply_window, draw_outlines, draw_cursor).chain(),
         );
     }
 }
@@ -243,6 +250,18 @@ fn apply_window(
             material.base_color_texture = Some(texture.clone());
         }
         render.texture = texture;
+    }
+}
+
+/// Three arms along L, P and S through the cursor, each in the colour of the plane it is normal to.
+fn draw_cursor(mut gizmos: Gizmos, cursor: Res<SliceCursor>, volumes: Query<&GlobalTransform, With<PatientVolume>>) {
+    let Some(point) = cursor.0 else { return };
+    for transform in &volumes {
+        for orientation in Orientation::ALL {
+            let arm = orientation.normal() * CURSOR_ARM_MM;
+            let [a, b] = [point - arm, point + arm].map(|p| transform.transform_point(lps_to_bevy(p)));
+            gizmos.line(a, b, outline_color(orientation));
+        }
     }
 }
 
