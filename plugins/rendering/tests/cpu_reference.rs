@@ -67,15 +67,7 @@ fn orthographic_anterior_mip_is_the_maximum_along_the_anterior_posterior_axis() 
     // Half-voxel steps from the box face land on every voxel centre when the start is not jittered.
     let frags = render(&grid, &rendering, anterior_ortho(size), |p| p.jitter = false);
     let image = medxr_rendering::composite_srgb8(&frags, |_| [0, 0, 0]);
-    for y in 0..size[2] {
-        for x in 0..size[0] {
-            let k = size[2] - 1 - y;
-            let max = (0..size[1]).map(|j| vol.value(x, j, k)).fold(f64::MIN, f64::max);
-            let expected = ((max - window.0) / (window.1 - window.0) * 255.0).round() as i32;
-            let got = image[4 * (y * size[0] + x)] as i32;
-            assert!((got - expected).abs() <= 1, "pixel ({x}, {y}): {got}, max-projection {expected}");
-        }
-    }
+    assert_max_projection(&vol, &image, window, 0..size[0]);
     // The marker: patient left is image right, superior is up.
     assert_eq!(image[4 * (1 * size[0] + 13)], 255);
 }
@@ -89,13 +81,20 @@ fn jittered_mip_stays_within_interpolation_of_the_maximum() {
     let window = (-2000.0, 2500.0);
     let rendering = VolumeRendering::new(Mode::Mip, Preset::CtBone, window);
     let image = medxr_rendering::composite_srgb8(&render(&grid, &rendering, anterior_ortho(size), |_| {}), |_| [0, 0, 0]);
+    // Within a quarter voxel of the peak the parabola drops at most 40 * 0.25^2 = 2.5 HU.
+    assert_max_projection(&vol, &image, window, 0..size[0]);
+}
+
+/// Each pixel of an [`anterior_ortho`] image, in columns `columns`, shows the windowed maximum of
+/// its voxel column within one grey level.
+fn assert_max_projection(vol: &Volume, image: &[u8], window: (f64, f64), columns: std::ops::Range<usize>) {
+    let size = vol.geometry.size;
     for y in 0..size[2] {
-        for x in 0..size[0] {
+        for x in columns.clone() {
             let k = size[2] - 1 - y;
             let max = (0..size[1]).map(|j| vol.value(x, j, k)).fold(f64::MIN, f64::max);
             let expected = ((max - window.0) / (window.1 - window.0) * 255.0).round() as i32;
             let got = image[4 * (y * size[0] + x)] as i32;
-            // Within a quarter voxel of the peak the parabola drops at most 40 * 0.25^2 = 2.5 HU.
             assert!((got - expected).abs() <= 1, "pixel ({x}, {y}): {got}, max-projection {expected}");
         }
     }
@@ -186,12 +185,5 @@ fn a_crop_box_and_a_clip_plane_cut_the_volume_alike() {
         assert_eq!(a.map(|f| f.color), b.map(|f| f.color), "pixel {n}");
     }
     // Kept pixels are the maximum of the kept voxels.
-    let image = medxr_rendering::composite_srgb8(&clipped, |_| [0, 0, 0]);
-    for y in 0..size[2] {
-        for x in 8..size[0] {
-            let max = (0..size[1]).map(|j| vol.value(x, j, size[2] - 1 - y)).fold(f64::MIN, f64::max);
-            let expected = ((max - window.0) / (window.1 - window.0) * 255.0).round() as i32;
-            assert!((image[4 * (y * size[0] + x)] as i32 - expected).abs() <= 1);
-        }
-    }
+    assert_max_projection(&vol, &medxr_rendering::composite_srgb8(&clipped, |_| [0, 0, 0]), window, 8..size[0]);
 }

@@ -157,12 +157,7 @@ fn group_two_element_in_a_big_endian_data_set_is_walked_as_the_parser_reads_it()
     bytes.extend([b'1'; 256]);
     bytes.extend(huge_ob_header(true));
     bytes.extend([0u8; 64]);
-    let path = std::env::temp_dir().join(format!("medxr-fuzz-be-group2-{}.dcm", std::process::id()));
-    std::fs::write(&path, &bytes).unwrap();
-    let e = open(&path, &LoadOptions::default()).expect_err("must not load");
-    assert_eq!(e.path, path);
-    assert!(e.problem.ends_with("element (0009,1010) declares 2147483632 bytes but only 64 remain: the file is truncated or corrupt"), "{}", e.problem);
-    std::fs::remove_file(&path).unwrap();
+    assert_refused("be-group2.dcm", &bytes, "element (0009,1010) declares 2147483632 bytes but only 64 remain: the file is truncated or corrupt");
 }
 
 #[test]
@@ -177,12 +172,7 @@ fn deflated_data_set_declaring_more_than_it_inflates_to_is_refused() {
     deflate.write_all(&data_set).unwrap();
     let mut bytes = file_meta("1.2.840.10008.1.2.1.99");
     bytes.extend(deflate.finish().unwrap());
-    let path = std::env::temp_dir().join(format!("medxr-fuzz-deflated-{}.dcm", std::process::id()));
-    std::fs::write(&path, &bytes).unwrap();
-    let e = open(&path, &LoadOptions::default()).expect_err("must not load");
-    assert_eq!(e.path, path);
-    assert!(e.problem.ends_with("element (0009,1010) declares 2147483632 bytes but only 32 remain: the file is truncated or corrupt"), "{}", e.problem);
-    std::fs::remove_file(&path).unwrap();
+    assert_refused("deflated.dcm", &bytes, "element (0009,1010) declares 2147483632 bytes but only 32 remain: the file is truncated or corrupt");
 }
 
 #[test]
@@ -196,10 +186,15 @@ fn file_meta_group_length_reaching_into_the_data_set_is_walked_as_the_parser_rea
     // Big endian (0008,0060) CS "MR"; read as little endian: (0800,6000) CS of 512 bytes.
     bytes.extend([0x00, 0x08, 0x00, 0x60, b'C', b'S', 0, 2, b'M', b'R']);
     bytes.extend([0u8; 64]);
-    let path = std::env::temp_dir().join(format!("medxr-fuzz-meta-length-{}.dcm", std::process::id()));
-    std::fs::write(&path, &bytes).unwrap();
+    assert_refused("meta-length.dcm", &bytes, "file meta element (0800,6000) declares 512 bytes but only 66 remain: the file is truncated or corrupt");
+}
+
+/// `bytes` written to a file must be refused with one line naming the file and ending `ending`.
+fn assert_refused(file_name: &str, bytes: &[u8], ending: &str) {
+    let path = std::env::temp_dir().join(format!("medxr-fuzz-{}-{file_name}", std::process::id()));
+    std::fs::write(&path, bytes).unwrap();
     let e = open(&path, &LoadOptions::default()).expect_err("must not load");
     assert_eq!(e.path, path);
-    assert!(e.problem.ends_with("file meta element (0800,6000) declares 512 bytes but only 66 remain: the file is truncated or corrupt"), "{}", e.problem);
+    assert!(e.problem.ends_with(ending), "{}", e.problem);
     std::fs::remove_file(&path).unwrap();
 }
