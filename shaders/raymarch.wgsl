@@ -24,8 +24,6 @@ struct RayMarch {
     diffuse: f32,
     specular: f32,
     shininess: f32,
-    mode: u32,
-    gradient: u32,
     flags: u32,
     clip_count: u32,
     crop_lo: vec3<f32>,
@@ -44,6 +42,12 @@ const GRADIENT_INTERMEDIATE: u32 = 0u;
 const GRADIENT_CENTRAL: u32 = 1u;
 const GRADIENT_SOBEL: u32 = 2u;
 const GRADIENT_NEUMANN: u32 = 3u;
+
+// Each pipeline is specialised (plugin.rs) to one mode, gradient operator and shading choice, so
+// it carries only its own code.
+const RAY_MODE: u32 = #{RAY_MODE}u;
+const GRADIENT_OP: u32 = #{GRADIENT_OP}u;
+const RAY_FLAGS: u32 = #{RAY_FLAGS}u;
 
 const FLAG_SHADING: u32 = 1u;
 const FLAG_PRECOMPUTED: u32 = 2u;
@@ -121,15 +125,15 @@ fn at_offset(p: vec3<f32>, texel: vec3<f32>, a: i32, b: i32, c: i32) -> f32 {
 
 // Eqs. 8-12 of the gradients paper, in voxel units (see plugins/rendering/src/gradient.rs).
 fn gradient_at(p: vec3<f32>) -> vec3<f32> {
-    if (u.flags & FLAG_PRECOMPUTED) != 0u {
+    if (RAY_FLAGS & FLAG_PRECOMPUTED) != 0u {
         return textureSampleLevel(gradient_texture, linear_sampler, p, 0.0).xyz;
     }
     let texel = vec3(1.0) / u.size;
-    if u.gradient == GRADIENT_INTERMEDIATE {
+    if GRADIENT_OP == GRADIENT_INTERMEDIATE {
         let c = sample_volume(p);
         return vec3(at_offset(p, texel, 1, 0, 0) - c, at_offset(p, texel, 0, 1, 0) - c, at_offset(p, texel, 0, 0, 1) - c);
     }
-    if u.gradient == GRADIENT_CENTRAL {
+    if GRADIENT_OP == GRADIENT_CENTRAL {
         return vec3(
             at_offset(p, texel, 1, 0, 0) - at_offset(p, texel, -1, 0, 0),
             at_offset(p, texel, 0, 1, 0) - at_offset(p, texel, 0, -1, 0),
@@ -139,9 +143,9 @@ fn gradient_at(p: vec3<f32>) -> vec3<f32> {
     var corner = 1.0;
     var edge = 3.0;
     var face = 6.0;
-    if u.gradient == GRADIENT_NEUMANN {
+    if GRADIENT_OP == GRADIENT_NEUMANN {
         corner = 2.0;
-    } else if u.gradient != GRADIENT_SOBEL {
+    } else if GRADIENT_OP != GRADIENT_SOBEL {
         // Zucker-Hummel: the inverse distance of each neighbour.
         corner = 1.0 / sqrt(3.0);
         edge = 1.0 / sqrt(2.0);
@@ -225,7 +229,7 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
     var color = vec3(0.0);
     var alpha = 0.0;
     var depth_t = -1.0;
-    var extreme = select(0.0, 1.0, u.mode == MODE_MINIP);
+    var extreme = select(0.0, 1.0, RAY_MODE == MODE_MINIP);
     var sum = 0.0;
     var count = 0u;
     var i = 0u;
@@ -240,11 +244,11 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
             let b = min(floor(v / BRICK), u.bricks - 1.0);
             let level = textureLoad(occupancy_texture, vec3<i32>(b), 0).r;
             var skip = level == 0u;
-            if u.mode == MODE_MIP {
+            if RAY_MODE == MODE_MIP {
                 skip = depth_t >= 0.0 && f32(level) / 255.0 <= extreme;
-            } else if u.mode == MODE_MINIP {
+            } else if RAY_MODE == MODE_MINIP {
                 skip = depth_t >= 0.0 && f32(level) / 255.0 >= extreme;
-            } else if u.mode == MODE_AVERAGE {
+            } else if RAY_MODE == MODE_AVERAGE {
                 skip = false;
             }
             if skip {
@@ -258,12 +262,12 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
             }
         }
         let value = sample_volume(pos);
-        if u.mode == MODE_DVR {
+        if RAY_MODE == MODE_DVR {
             let entry = textureSampleLevel(table_texture, linear_sampler, vec2(value, 0.5), 0.0);
             if entry.w > 0.0 {
                 let a = 1.0 - pow(1.0 - entry.w, u.opacity_exponent);
                 var c = entry.xyz;
-                if (u.flags & FLAG_SHADING) != 0u {
+                if (RAY_FLAGS & FLAG_SHADING) != 0u {
                     c = shade(c, pos, -dir);
                 }
                 color += (1.0 - alpha) * a * c;
@@ -275,17 +279,17 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
                     break;
                 }
             }
-        } else if u.mode == MODE_MIP {
+        } else if RAY_MODE == MODE_MIP {
             if value > extreme || depth_t < 0.0 {
                 extreme = value;
                 depth_t = t;
             }
-        } else if u.mode == MODE_MINIP {
+        } else if RAY_MODE == MODE_MINIP {
             if value < extreme || depth_t < 0.0 {
                 extreme = value;
                 depth_t = t;
             }
-        } else if u.mode == MODE_AVERAGE {
+        } else if RAY_MODE == MODE_AVERAGE {
             sum += value;
             count += 1u;
         } else if value >= u.iso {
@@ -300,24 +304,24 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
                 }
             }
             var c = u.iso_color;
-            if (u.flags & FLAG_SHADING) != 0u {
+            if (RAY_FLAGS & FLAG_SHADING) != 0u {
                 c = shade(c, o + d * hi, -dir);
             }
             return FragmentOutput(vec4(c, 1.0), depth_of(origin + dir * hi));
         }
         i += 1u;
     }
-    if u.mode == MODE_DVR && alpha > 0.0 {
+    if RAY_MODE == MODE_DVR && alpha > 0.0 {
         var depth = scene;
         if depth_t >= 0.0 {
             depth = depth_of(origin + dir * depth_t);
         }
         return FragmentOutput(vec4(color, alpha), depth);
     }
-    if (u.mode == MODE_MIP || u.mode == MODE_MINIP) && depth_t >= 0.0 {
+    if (RAY_MODE == MODE_MIP || RAY_MODE == MODE_MINIP) && depth_t >= 0.0 {
         return FragmentOutput(grey(extreme), depth_of(origin + dir * depth_t));
     }
-    if u.mode == MODE_AVERAGE && count > 0u {
+    if RAY_MODE == MODE_AVERAGE && count > 0u {
         return FragmentOutput(grey(sum / f32(count)), depth_of(origin + dir * t0));
     }
     discard;

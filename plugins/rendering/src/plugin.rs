@@ -13,6 +13,7 @@ use bevy::core_pipeline::{Core3dSystems, FullscreenShader, schedule::Core3d};
 use bevy::image::ImageSampler;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
+use bevy::shader::ShaderDefVal;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::render_resource::binding_types::{
     sampler, texture_2d, texture_3d, texture_depth_2d, uniform_buffer,
@@ -305,8 +306,6 @@ struct RayMarchUniform {
     diffuse: f32,
     specular: f32,
     shininess: f32,
-    mode: u32,
-    gradient: u32,
     flags: u32,
     clip_count: u32,
     crop_lo: Vec3,
@@ -326,7 +325,7 @@ struct RayMarchPipeline {
     sampler: Sampler,
     shader: Handle<Shader>,
     fullscreen: VertexState,
-    ids: HashMap<TextureFormat, CachedRenderPipelineId>,
+    ids: HashMap<PipelineKey, CachedRenderPipelineId>,
 }
 
 fn init_pipeline(
@@ -366,9 +365,10 @@ fn init_pipeline(
 }
 
 impl RayMarchPipeline {
-    /// The pipeline for a view's colour format (HDR views and image targets differ).
-    fn id(&mut self, cache: &PipelineCache, format: TextureFormat) -> CachedRenderPipelineId {
-        *self.ids.entry(format).or_insert_with(|| {
+    /// The pipeline for a view's colour format (HDR views and image targets differ) and a
+    /// volume's mode and shading.
+    fn id(&mut self, cache: &PipelineCache, key: PipelineKey) -> CachedRenderPipelineId {
+        *self.ids.entry(key).or_insert_with(|| {
             cache.queue_render_pipeline(RenderPipelineDescriptor {
                 label: Some("ray_march_pipeline".into()),
                 layout: vec![self.layout.clone()],
@@ -376,8 +376,13 @@ impl RayMarchPipeline {
                 fragment: Some(FragmentState {
                     shader: self.shader.clone(),
                     entry_point: Some("fragment".into()),
+                    shader_defs: vec![
+                        ShaderDefVal::UInt("RAY_MODE".into(), key.mode),
+                        ShaderDefVal::UInt("GRADIENT_OP".into(), key.gradient),
+                        ShaderDefVal::UInt("RAY_FLAGS".into(), key.flags),
+                    ],
                     targets: vec![Some(ColorTargetState {
-                        format,
+                        format: key.format,
                         // Premultiplied colour over what the opaque pass drew.
                         blend: Some(BlendState::PREMULTIPLIED_ALPHA_BLENDING),
                         write_mask: ColorWrites::ALL,
@@ -404,12 +409,29 @@ struct RayMarchDraws {
     depth_copy: CachedTexture,
     /// The camera's viewport (x, y, width, height in pixels).
     viewport: UVec4,
-    pipeline: CachedRenderPipelineId,
-    draws: Vec<(BindGroup, u32)>,
+    /// Per volume: its pipeline, bind group and uniform offset.
+    draws: Vec<(CachedRenderPipelineId, BindGroup, u32)>,
 }
 
-fn flags(p: &RayParams) -> u32 {
-    (p.shading as u32) | (p.precomputed as u32) << 1 | (p.skip_empty as u32) << 2 | (p.jitter as u32) << 3
+/// The switches the uniform carries (bits as in the shader's FLAG_*).
+fn runtime_flags(p: &RayParams) -> u32 {
+    (p.skip_empty as u32) << 2 | (p.jitter as u32) << 3
+}
+
+/// What a pipeline is specialised to: the colour format, the mode, the gradient operator and the
+/// shading switches (constants in the shader, so each pipeline carries only its own code).
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+struct PipelineKey {
+    format: TextureFormat,
+    mode: u32,
+    gradient: u32,
+    flags: u32,
+}
+
+impl PipelineKey {
+    fn new(format: TextureFormat, p: &RayParams) -> Self {
+        Self { format, mode: p.mode.id(), gradient: p.gradient.id(), flags: (p.shading as u32) | (p.precomputed as u32) << 1 }
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -444,9 +466,11 @@ fn prepare_draws(
             view.clip_from_world.unwrap_or_else(|| view.clip_from_view * view.world_from_view.to_matrix().inverse());
         let world_from_clip = clip_from_world.inverse();
         let mut offsets = Vec::new();
+        let format = target.main_texture_format();
         for (v, ..) in &ready {
             let p = &v.params;
-            offsets.push(uniforms.0.push(&RayMarchUniform {
+            let id = pipeline.id(&cache, PipelineKey::new(format, p));
+            offsets.push((id, uniforms.0.push(&RayMarchUniform {
                 clip_from_world,
                 world_from_clip,
                 tex_from_world: v.world_from_tex.inverse(),
@@ -464,14 +488,12 @@ fn prepare_draws(
                 diffuse: p.phong.diffuse,
                 specular: p.phong.specular,
                 shininess: p.phong.shininess,
-                mode: p.mode.id(),
-                gradient: p.gradient.id(),
-                flags: flags(p),
+                flags: runtime_flags(p),
                 clip_count: p.clip_count,
                 crop_lo: p.crop[0],
                 crop_hi: p.crop[1],
                 clip_planes: p.clip_planes,
-            }));
+            })));
         }
         let size = depth.texture.size();
         let depth_copy = texture_cache.get(
@@ -487,18 +509,17 @@ fn prepare_draws(
                 view_formats: &[],
             },
         );
-        let id = pipeline.id(&cache, target.main_texture_format());
         let textures: Vec<_> = ready.iter().map(|r| (r.1, r.2, r.3, r.4)).collect();
-        per_view.push((entity, view.viewport, textures, offsets, depth_copy, id));
+        per_view.push((entity, view.viewport, textures, offsets, depth_copy));
     }
     uniforms.0.write_buffer(&device, &queue);
     let Some(binding) = uniforms.0.binding() else { return };
     let layout = cache.get_bind_group_layout(&pipeline.layout);
-    for (entity, viewport, textures, offsets, depth_copy, id) in per_view {
+    for (entity, viewport, textures, offsets, depth_copy) in per_view {
         let draws = textures
             .into_iter()
             .zip(offsets)
-            .map(|((volume, table, occupancy, gradients), offset)| {
+            .map(|((volume, table, occupancy, gradients), (id, offset))| {
                 let group = device.create_bind_group(
                     "ray_march_bind_group",
                     &layout,
@@ -512,10 +533,10 @@ fn prepare_draws(
                         &depth_copy.default_view,
                     )),
                 );
-                (group, offset)
+                (id, group, offset)
             })
             .collect();
-        commands.entity(entity).insert(RayMarchDraws { depth_copy, viewport, pipeline: id, draws });
+        commands.entity(entity).insert(RayMarchDraws { depth_copy, viewport, draws });
     }
 }
 
@@ -525,7 +546,6 @@ fn ray_march_pass(
     mut ctx: RenderContext,
 ) {
     let (target, depth, draws) = view.into_inner();
-    let Some(pipeline) = cache.get_render_pipeline(draws.pipeline) else { return };
     ctx.command_encoder().copy_texture_to_texture(
         depth.texture.as_image_copy(),
         draws.depth_copy.texture.as_image_copy(),
@@ -543,10 +563,12 @@ fn ray_march_pass(
         occlusion_query_set: None,
         multiview_mask: None,
     });
-    pass.set_pipeline(pipeline);
     let v = draws.viewport.as_vec4();
     pass.set_viewport(v.x, v.y, v.z, v.w, 0.0, 1.0);
-    for (group, offset) in &draws.draws {
+    for (id, group, offset) in &draws.draws {
+        // A pipeline still compiling skips its volume this frame.
+        let Some(pipeline) = cache.get_render_pipeline(*id) else { continue };
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, group, &[*offset]);
         pass.draw(0..3, 0..1);
     }
