@@ -187,7 +187,11 @@ pub fn side_panel(
                             slice.clip = clip;
                         }
                     });
-                    if slice.is_oblique() {
+                    let mut aligned = slice.volume_axes.is_some();
+                    if ui.checkbox(&mut aligned, "along the volume's axes").on_hover_text("on an oblique scan, the plane through its own voxel rows").changed() {
+                        slice.volume_axes = aligned.then_some(geometry.direction);
+                    }
+                    if slice.tilt_deg != [0.0; 2] {
                         ui.horizontal(|ui| {
                             let mut tilt = slice.tilt_deg;
                             ui.add(egui::DragValue::new(&mut tilt[0]).range(-89.0..=89.0).speed(0.5).suffix("°"));
@@ -295,8 +299,11 @@ pub fn side_panel(
 
 /// A plane's name in the panel and over its 2D view.
 fn slice_title(view: &SliceView) -> String {
-    if view.is_oblique() {
-        format!("oblique ({} tilted {:.0}°, {:.0}°)", view.orientation.name(), view.tilt_deg[0], view.tilt_deg[1])
+    let frame = if view.volume_axes.is_some() { ", volume axes" } else { "" };
+    if view.tilt_deg != [0.0; 2] {
+        format!("oblique ({} tilted {:.0}°, {:.0}°{frame})", view.orientation.name(), view.tilt_deg[0], view.tilt_deg[1])
+    } else if view.volume_axes.is_some() {
+        format!("{} (volume axes)", view.orientation.name())
     } else {
         view.orientation.name().to_string()
     }

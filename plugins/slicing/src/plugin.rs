@@ -5,7 +5,7 @@ use crate::reslice::{
     Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range, reslice_slab, to_rgba8,
 };
 use crate::overlay::{OverlayKind, blend_overlay, reslice_overlay};
-use glam::{DQuat, DVec3};
+use glam::{DMat3, DQuat, DVec3};
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
@@ -28,21 +28,33 @@ pub struct SliceView {
     /// Tilt (degrees) of an oblique plane away from its standard orientation: about the image's
     /// column direction, then about its row direction. Zero for the standard plane.
     pub tilt_deg: [f64; 2],
+    /// Align the plane to these volume axes (the columns of a direction matrix) instead of the
+    /// patient's: on an oblique scan, the plane through its own voxel rows.
+    pub volume_axes: Option<DMat3>,
 }
 
 impl SliceView {
     pub fn new(orientation: Orientation, position_mm: f64) -> Self {
-        Self { orientation, position_mm, slab_mm: 0.0, slab_mode: SlabMode::Mip, clip: None, tilt_deg: [0.0; 2] }
+        Self { orientation, position_mm, slab_mm: 0.0, slab_mode: SlabMode::Mip, clip: None, tilt_deg: [0.0; 2], volume_axes: None }
     }
 
     pub fn is_oblique(&self) -> bool {
-        self.tilt_deg != [0.0; 2]
+        self.tilt_deg != [0.0; 2] || self.volume_axes.is_some()
     }
 
-    /// Image column and row directions and the normal (LPS), tilted from the standard frame.
+    /// Image column and row directions and the normal (LPS), tilted from the standard frame (or
+    /// from the volume axes nearest it).
     pub fn axes(&self) -> (DVec3, DVec3, DVec3) {
         let (u, v) = self.orientation.image_axes();
         let n = self.orientation.normal();
+        let snap = |d: DVec3| match self.volume_axes {
+            Some(axes) => {
+                let column = (0..3).map(|c| axes.col(c)).max_by(|a, b| a.dot(d).abs().total_cmp(&b.dot(d).abs())).expect("3 axes");
+                column * column.dot(d).signum()
+            }
+            None => d,
+        };
+        let (u, v, n) = (snap(u), snap(v), snap(n));
         let tilt = DQuat::from_axis_angle(u, self.tilt_deg[0].to_radians()) * DQuat::from_axis_angle(v, self.tilt_deg[1].to_radians());
         (tilt * u, tilt * v, tilt * n)
     }
@@ -299,6 +311,17 @@ mod tests {
 mod oblique_tests {
     use super::*;
     use medxr_volume::Geometry;
+
+    #[test]
+    fn a_plane_aligned_to_the_volume_axes_follows_an_oblique_scan() {
+        // A scan rotated 20 degrees about S: its rows and columns are not the patient's L and P.
+        let r = DMat3::from_rotation_z(20f64.to_radians());
+        let mut view = SliceView::new(Orientation::Coronal, 0.0);
+        view.volume_axes = Some(r);
+        let (u, v, n) = view.axes();
+        assert!((n - r.col(1)).length() < 1e-12, "normal {n}");
+        assert!((u - r.col(0)).length() < 1e-12 && (v + DVec3::Z).length() < 1e-12, "{u} {v}");
+    }
 
     #[test]
     fn a_tilted_plane_turns_its_normal_and_stays_through_its_position() {
