@@ -42,6 +42,8 @@ pub enum Command {
     Info(InfoArgs),
     /// Reslice one plane (axial, coronal, sagittal or oblique) to a PNG and optionally raw values.
     Slice(SliceArgs),
+    /// Extract the isosurface of a volume at a value and write it as a mesh (LPS mm, or RAS).
+    Mesh(MeshArgs),
     /// Convert a volume to NRRD (.nrrd, gzip) or NIfTI-1 (.nii, .nii.gz), keeping geometry and values.
     Convert(ConvertArgs),
     /// Measure how fast medxr does things, for comparison with its peers.
@@ -168,6 +170,23 @@ pub enum BenchCommand {
     /// pre-computed or on the fly (4, 6, 27 points) under a semi-transparent and an opaque
     /// transfer function, as Table 1 of the gradients paper, plus MIP and unshaded DVR.
     Render(BenchRenderArgs),
+    /// Marching cubes on a volume at an iso value, timed in this process
+    /// (`mc_seconds_median S triangles T`).
+    Mesh(BenchMeshArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchMeshArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// Iso value in physical units.
+    #[arg(long, allow_negative_numbers = true)]
+    pub iso: f64,
+
+    /// Number of timed runs.
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
 }
 
 #[derive(clap::Args, Debug)]
@@ -201,6 +220,24 @@ pub struct BenchLoadArgs {
     /// Number of timed loads.
     #[arg(long, default_value_t = 5)]
     pub runs: usize,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct MeshArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// Iso value in physical units (HU for CT).
+    #[arg(long, allow_negative_numbers = true)]
+    pub iso: f64,
+
+    /// Mesh file to write: .stl (binary), .obj (with normals) or .ply (binary).
+    #[arg(long)]
+    pub out: PathBuf,
+
+    /// Write RAS coordinates (3D Slicer's) instead of LPS.
+    #[arg(long)]
+    pub ras: bool,
 }
 
 #[derive(clap::Args, Debug)]

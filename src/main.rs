@@ -135,6 +135,40 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Some(Command::Bench(BenchCommand::Render(args))) => bench_render(args),
+        Some(Command::Bench(BenchCommand::Mesh(args))) => {
+            let volume = loaded_volume(&args.source)?;
+            let mut seconds = Vec::new();
+            let mut triangles = 0;
+            for _ in 0..args.runs.max(1) {
+                let start = std::time::Instant::now();
+                triangles = medxr_mesh::isosurface(&volume, args.iso).triangles.len();
+                seconds.push(start.elapsed().as_secs_f64());
+            }
+            seconds.sort_by(f64::total_cmp);
+            println!("mc_seconds_median {:.4} triangles {triangles}", seconds[seconds.len() / 2]);
+            Ok(())
+        }
+        Some(Command::Mesh(args)) => {
+            let format = medxr_mesh::export::Format::from_path(&args.out)
+                .ok_or_else(|| format!("{}: write .stl, .obj or .ply", args.out.display()))?;
+            let volume = loaded_volume(&args.source)?;
+            let mesh = medxr_mesh::isosurface(&volume, args.iso);
+            if mesh.triangles.is_empty() {
+                return Err(format!("no surface at {} {}: the volume does not cross it", args.iso, volume.modality.unit()));
+            }
+            medxr_mesh::export::write(&mesh, &args.out, format, args.ras)?;
+            let topology = medxr_mesh::measure::topology(&mesh);
+            println!(
+                "wrote {} ({} vertices, {} triangles, area {:.1} mm², {}; enclosed volume {:.1} mL)",
+                args.out.display(),
+                mesh.positions.len(),
+                mesh.triangles.len(),
+                medxr_mesh::measure::area(&mesh),
+                if topology.is_closed_manifold() { "closed".to_string() } else { format!("open: {} boundary edges", topology.boundary_edges) },
+                medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0
+            );
+            Ok(())
+        }
         Some(Command::Render(args)) => {
             let volume = Arc::new(loaded_volume(&args.source)?);
             let options = RenderOptions {

@@ -193,3 +193,34 @@ fn the_cpu_backend_renders_where_no_graphics_adapter_exists() {
     assert!(String::from_utf8_lossy(&output.stderr).contains("slice planes need the GPU backend"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn mesh_writes_the_phantom_bone_surface_as_binary_stl() {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-mesh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("bone.stl");
+    let output = medxr(&["mesh", "--iso", "300", "--out", out.to_str().unwrap()]);
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let bytes = std::fs::read(&out).unwrap();
+    let triangles = u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as usize;
+    assert_eq!(bytes.len(), 84 + 50 * triangles);
+    let report = String::from_utf8_lossy(&output.stdout);
+    assert!(report.contains(&format!("{triangles} triangles")), "{report}");
+    // Every vertex of the bone surface lies in the phantom's bone: ribs and vertebrae.
+    let vertex = |t: usize, v: usize| {
+        let at = 84 + 50 * t + 12 + 12 * v;
+        let f = |o: usize| f32::from_le_bytes(bytes[at + o..at + o + 4].try_into().unwrap()) as f64;
+        glam::DVec3::new(f(0), f(4), f(8))
+    };
+    for t in (0..triangles).step_by(997) {
+        let p = vertex(t, 0);
+        let near_bone = [glam::DVec3::ZERO, glam::DVec3::X, -glam::DVec3::X, glam::DVec3::Y, -glam::DVec3::Y, glam::DVec3::Z, -glam::DVec3::Z]
+            .iter()
+            .any(|d| matches!(medxr_volume::phantom::structure_at(p + *d * 2.5), medxr_volume::phantom::Structure::Rib | medxr_volume::phantom::Structure::VertebralCortex));
+        assert!(near_bone, "vertex {p} of triangle {t} is not at bone");
+    }
+    let output = medxr(&["mesh", "--iso", "300", "--out", dir.join("bone.xyz").to_str().unwrap()]);
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("write .stl, .obj or .ply"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

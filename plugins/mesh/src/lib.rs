@@ -1,0 +1,17 @@
+//! Mesh reconstruction: isosurfaces of volumes as indexed triangle meshes in patient LPS
+//! millimetres, their measures, and files to print or load elsewhere.
+
+pub mod export;
+pub mod marching_cubes;
+pub mod measure;
+
+pub use marching_cubes::isosurface;
+
+/// An indexed triangle mesh: positions in LPS mm, unit normals per vertex, counter-clockwise
+/// triangles seen from outside (the side of lower values).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Mesh {
+    pub positions: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+}

@@ -1,0 +1,118 @@
+//! Isosurfaces of analytic volumes against their exact answers.
+
+use glam::{DMat3, DVec3};
+use medxr_mesh::export::{Format, write};
+use medxr_mesh::measure::{area, enclosed_volume, topology};
+use medxr_mesh::{Mesh, isosurface};
+use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
+
+/// A float volume of `size` 1 mm voxels at `origin` whose value is `f(LPS point)`.
+fn field(size: [usize; 3], origin: DVec3, f: impl Fn(DVec3) -> f64) -> Volume {
+    let g = Geometry::new(size, DVec3::ONE, origin, DMat3::IDENTITY).unwrap();
+    let mut v = Vec::with_capacity(g.voxel_count());
+    for k in 0..size[2] {
+        for j in 0..size[1] {
+            for i in 0..size[0] {
+                v.push(f(g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64))) as f32);
+            }
+        }
+    }
+    Volume::new(g, Voxels::F32(v), Rescale::IDENTITY, Modality::Other, "field").unwrap()
+}
+
+fn point(mesh: &Mesh, v: u32) -> DVec3 {
+    DVec3::from_array(mesh.positions[v as usize].map(f64::from))
+}
+
+/// Distance from `p` to the triangle abc.
+fn point_triangle_distance(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> f64 {
+    let n = (b - a).cross(c - a).normalize();
+    let q = p - n * (p - a).dot(n);
+    let inside = [(a, b), (b, c), (c, a)].iter().all(|&(u, v)| (v - u).cross(q - u).dot(n) >= 0.0);
+    if inside {
+        return (p - q).length();
+    }
+    let segment = |u: DVec3, v: DVec3| {
+        let t = ((p - u).dot(v - u) / (v - u).length_squared()).clamp(0.0, 1.0);
+        (p - (u + (v - u) * t)).length()
+    };
+    segment(a, b).min(segment(b, c)).min(segment(c, a))
+}
+
+#[test]
+fn a_sphere_of_20_mm_is_closed_and_right_in_area_volume_and_shape() {
+    let (r, centre) = (20.0, DVec3::new(0.3, -0.2, 0.1));
+    let vol = field([48, 48, 48], DVec3::splat(-23.5), |p| r - (p - centre).length());
+    let mesh = isosurface(&vol, 0.0);
+    let topo = topology(&mesh);
+    assert!(topo.is_closed_manifold(), "{topo:?}");
+    let area_exact = 4.0 * std::f64::consts::PI * r * r;
+    let volume_exact = 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+    let (a, v) = (area(&mesh), enclosed_volume(&mesh));
+    assert!((a / area_exact - 1.0).abs() < 0.01, "area {a} vs {area_exact}");
+    assert!((v / volume_exact - 1.0).abs() < 0.01, "volume {v} vs {volume_exact}");
+    // Hausdorff: mesh to sphere (every vertex), and sphere to mesh (a spiral of sphere points).
+    let to_sphere = (0..mesh.positions.len() as u32).map(|n| ((point(&mesh, n) - centre).length() - r).abs()).fold(0.0, f64::max);
+    assert!(to_sphere < 0.5, "a vertex is {to_sphere} mm off the sphere");
+    let samples = 200;
+    let mut to_mesh: f64 = 0.0;
+    for s in 0..samples {
+        let z = 1.0 - 2.0 * (s as f64 + 0.5) / samples as f64;
+        let phi = s as f64 * 2.399_963; // golden angle
+        let p = centre + DVec3::new((1.0 - z * z).sqrt() * phi.cos(), (1.0 - z * z).sqrt() * phi.sin(), z) * r;
+        let nearest = mesh.triangles.iter().map(|t| point_triangle_distance(p, point(&mesh, t[0]), point(&mesh, t[1]), point(&mesh, t[2]))).fold(f64::MAX, f64::min);
+        to_mesh = to_mesh.max(nearest);
+    }
+    assert!(to_mesh < 0.5, "a sphere point is {to_mesh} mm from the mesh");
+    // Normals point out of the sphere.
+    for (n, normal) in mesh.normals.iter().enumerate() {
+        let radial = (point(&mesh, n as u32) - centre).normalize();
+        assert!(DVec3::from_array(normal.map(f64::from)).dot(radial) > 0.99, "normal {n}");
+    }
+}
+
+#[test]
+fn noise_gives_a_closed_oriented_surface_through_every_ambiguous_case() {
+    // Values in -1..1 everywhere inside, -1 on the border: the surface cannot leave the volume,
+    // so any crack between cells shows as a boundary edge.
+    let size = [24, 20, 18];
+    let hash = |p: DVec3| {
+        let h = ((p.x * 73.0) as i64 * 73_856_093) ^ ((p.y * 37.0) as i64 * 19_349_663) ^ ((p.z * 11.0) as i64 * 83_492_791);
+        (h.rem_euclid(2001) as f64 - 1000.0) / 1000.0
+    };
+    let lo = DVec3::ZERO;
+    let hi = DVec3::new(23.0, 19.0, 17.0);
+    let vol = field(size, lo, |p| if p.cmpeq(lo).any() || p.cmpeq(hi).any() { -1.0 } else { hash(p) });
+    let mesh = isosurface(&vol, 0.05);
+    assert!(mesh.triangles.len() > 5000);
+    let topo = topology(&mesh);
+    assert!(topo.is_closed_manifold(), "{topo:?}");
+    assert!(enclosed_volume(&mesh) > 0.0);
+}
+
+#[test]
+fn exports_hold_every_triangle_in_lps_or_ras() {
+    let vol = field([12, 12, 12], DVec3::splat(-5.5), |p| 4.0 - p.length());
+    let mesh = isosurface(&vol, 0.0);
+    let dir = std::env::temp_dir().join(format!("medxr-mesh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let stl = dir.join("ball.stl");
+    write(&mesh, &stl, Format::from_path(&stl).unwrap(), false).unwrap();
+    let bytes = std::fs::read(&stl).unwrap();
+    assert_eq!(u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as usize, mesh.triangles.len());
+    assert_eq!(bytes.len(), 84 + 50 * mesh.triangles.len());
+    let obj = dir.join("ball.obj");
+    write(&mesh, &obj, Format::Obj, true).unwrap();
+    let text = std::fs::read_to_string(&obj).unwrap();
+    assert_eq!(text.lines().filter(|l| l.starts_with("f ")).count(), mesh.triangles.len());
+    // RAS flips x and y of the first vertex.
+    let first: Vec<f32> = text.lines().find(|l| l.starts_with("v ")).unwrap()[2..].split(' ').map(|x| x.parse().unwrap()).collect();
+    let p = mesh.positions[0];
+    assert_eq!(first, vec![-p[0], -p[1], p[2]]);
+    let ply = dir.join("ball.ply");
+    write(&mesh, &ply, Format::Ply, false).unwrap();
+    let bytes = std::fs::read(&ply).unwrap();
+    let header_end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    assert_eq!(bytes.len() - header_end, mesh.positions.len() * 24 + mesh.triangles.len() * 13);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
