@@ -4,6 +4,7 @@
 pub mod export;
 pub mod marching_cubes;
 pub mod measure;
+pub mod smooth;
 
 pub use marching_cubes::isosurface;
 

@@ -116,3 +116,23 @@ fn exports_hold_every_triangle_in_lps_or_ras() {
     assert_eq!(bytes.len() - header_end, mesh.positions.len() * 24 + mesh.triangles.len() * 13);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn taubin_smoothing_keeps_the_volume_where_laplacian_shrinks_it() {
+    let (r, centre) = (20.0, DVec3::ZERO);
+    let vol = field([48, 48, 48], DVec3::splat(-23.5), |p| r - (p - centre).length());
+    let mesh = isosurface(&vol, 0.0);
+    let before = enclosed_volume(&mesh);
+    let mut taubin = mesh.clone();
+    medxr_mesh::smooth::taubin(&mut taubin, 50);
+    let change = enclosed_volume(&taubin) / before - 1.0;
+    assert!(change.abs() < 0.01, "Taubin changed the volume by {:.3} %", change * 100.0);
+    assert!(topology(&taubin).is_closed_manifold());
+    let mut laplacian = mesh.clone();
+    medxr_mesh::smooth::laplacian(&mut laplacian, 50, 0.5);
+    let shrink = enclosed_volume(&laplacian) / before - 1.0;
+    assert!(shrink < -0.02, "Laplacian changed the volume by only {:.3} %", shrink * 100.0);
+    // The shape stays: every vertex within a tenth of a voxel of the sphere.
+    let worst = (0..taubin.positions.len() as u32).map(|n| ((point(&taubin, n) - centre).length() - r).abs()).fold(0.0, f64::max);
+    assert!(worst < 0.1, "a smoothed vertex is {worst} mm off the sphere");
+}
