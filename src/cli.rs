@@ -238,6 +238,10 @@ pub struct MeshArgs {
     /// Write RAS coordinates (3D Slicer's) instead of LPS.
     #[arg(long)]
     pub ras: bool,
+
+    /// Smooth the surface: `taubin:N` (N non-shrinking iterations) or `laplace:N:LAMBDA`.
+    #[arg(long)]
+    pub smooth: Option<String>,
 }
 
 #[derive(clap::Args, Debug)]

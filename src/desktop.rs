@@ -83,7 +83,7 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
     .insert_resource(SceneSetup { view, projection, target: None })
     .insert_resource(VolumeStyle::rendered(Mode::Dvr))
     .insert_resource(AdaptiveQuality::default())
-    .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, ScenePlugin))
+    .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, medxr_mesh::plugin::SurfacePlugin, ScenePlugin))
     .init_resource::<FrameTime>()
     .init_resource::<Loading>()
     .add_systems(

@@ -152,9 +152,24 @@ fn run(cli: Cli) -> Result<(), String> {
             let format = medxr_mesh::export::Format::from_path(&args.out)
                 .ok_or_else(|| format!("{}: write .stl, .obj or .ply", args.out.display()))?;
             let volume = loaded_volume(&args.source)?;
-            let mesh = medxr_mesh::isosurface(&volume, args.iso);
+            let mut mesh = medxr_mesh::isosurface(&volume, args.iso);
             if mesh.triangles.is_empty() {
                 return Err(format!("no surface at {} {}: the volume does not cross it", args.iso, volume.modality.unit()));
+            }
+            if let Some(spec) = &args.smooth {
+                let parts: Vec<&str> = spec.split(':').collect();
+                let bad = || format!("--smooth {spec:?}: expected taubin:N or laplace:N:LAMBDA");
+                match parts.as_slice() {
+                    ["taubin", n] => medxr_mesh::smooth::taubin(&mut mesh, n.parse().map_err(|_| bad())?),
+                    ["laplace", n, lambda] => {
+                        let lambda: f32 = lambda.parse().map_err(|_| bad())?;
+                        if !(0.0..=1.0).contains(&lambda) {
+                            return Err(format!("--smooth {spec:?}: LAMBDA must be in 0..1"));
+                        }
+                        medxr_mesh::smooth::laplacian(&mut mesh, n.parse().map_err(|_| bad())?, lambda)
+                    }
+                    _ => return Err(bad()),
+                }
             }
             medxr_mesh::export::write(&mesh, &args.out, format, args.ras)?;
             let topology = medxr_mesh::measure::topology(&mesh);

@@ -149,6 +149,8 @@ fn setup_camera(mut commands: Commands, setup: Res<SceneSetup>) {
     if let Some(target) = &setup.target {
         camera.insert((RenderTarget::Image(target.clone().into()), Msaa::Off));
     }
+    // A headlight for the surfaces (the volume shades itself, the slices are unlit).
+    camera.with_child(DirectionalLight { illuminance: 8_000.0, ..default() });
 }
 
 /// Put the shown volume in the scene (replacing the previous one) and frame it.

@@ -13,6 +13,7 @@ use glam::DVec3;
 use std::sync::Arc;
 use medxr_slicing::plugin::{SliceCursor, SliceOverlay, SliceRender, SliceView, SliceWindow, outline_color};
 use medxr_slicing::{Orientation, SlabMode, SlicePlane, WindowLevel, position_range_along, spacing_along};
+use medxr_mesh::plugin::{Surface, SurfaceRequest};
 use medxr_volume::plugin::PatientVolume;
 
 /// Smoothed frame time, so the number shown is readable.
@@ -34,12 +35,13 @@ pub fn side_panel(
     frame: Res<FrameTime>,
     mut window_level: ResMut<SliceWindow>,
     mut cameras: Query<(&mut OrbitCamera, &mut Camera)>,
-    mut slices: Query<(Entity, &mut SliceView, &mut Visibility, Option<&SliceRender>)>,
+    mut slices: Query<(Entity, &mut SliceView, &mut Visibility, Option<&SliceRender>), Without<SurfaceRequest>>,
     window: Single<&Window, With<PrimaryWindow>>,
     mut commands: Commands,
     patient_volumes: Query<Entity, With<PatientVolume>>,
     mut overlay: Option<ResMut<SliceOverlay>>,
     mut cursor: ResMut<SliceCursor>,
+    (mut surfaces, mut surface_iso): (Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>, Local<Option<f64>>),
     mut style: ResMut<VolumeStyle>,
     textures: Query<&VolumeTextures>,
     mut histogram: Local<Histogram>,
@@ -143,6 +145,10 @@ pub fn side_panel(
                 if edited != *style {
                     *style = edited;
                 }
+
+                ui.separator();
+                ui.strong("Surfaces");
+                surface_controls(ui, &mut commands, volume, &patient_volumes, &mut surfaces, &mut surface_iso);
 
                 ui.separator();
                 ui.strong("Slices");
@@ -618,4 +624,50 @@ fn transfer_function_editor(ui: &mut egui::Ui, tf: &mut medxr_rendering::Transfe
         None => d.remove::<usize>(selected_id),
     });
     changed
+}
+
+/// Extract isosurfaces (on a background task), list them with their size, visibility and export.
+fn surface_controls(
+    ui: &mut egui::Ui,
+    commands: &mut Commands,
+    volume: &Arc<medxr_volume::Volume>,
+    parents: &Query<Entity, With<PatientVolume>>,
+    surfaces: &mut Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>,
+    iso: &mut Option<f64>,
+) {
+    let stats = volume.stats();
+    let value = iso.get_or_insert(if volume.modality == medxr_volume::Modality::Ct { 300.0 } else { (stats.min + stats.max) * 0.5 });
+    ui.horizontal(|ui| {
+        ui.add(egui::DragValue::new(value).range(stats.min..=stats.max).speed(5.0).suffix(format!(" {}", volume.modality.unit())));
+        if ui.button("extract surface").on_hover_text("marching cubes, then 10 Taubin iterations").clicked() {
+            for parent in parents {
+                let request = SurfaceRequest { iso: *value, taubin: 10, color: Color::srgb(0.9, 0.85, 0.75) };
+                commands.spawn((request, Name::new("surface"), ChildOf(parent)));
+            }
+        }
+    });
+    for (entity, request, surface, mut visibility) in surfaces.iter_mut() {
+        ui.horizontal(|ui| {
+            let mut shown = *visibility != Visibility::Hidden;
+            let label = match surface {
+                Some(s) => format!("{} {}: {} triangles", request.iso, volume.modality.unit(), s.0.triangles.len()),
+                None => format!("{} {}: extracting …", request.iso, volume.modality.unit()),
+            };
+            if ui.checkbox(&mut shown, label).changed() {
+                *visibility = if shown { Visibility::Inherited } else { Visibility::Hidden };
+            }
+            if let Some(s) = surface {
+                if ui.button("export STL").on_hover_text("to the working folder, LPS mm").clicked() {
+                    let path = std::path::PathBuf::from(format!("surface-{}.stl", request.iso));
+                    match medxr_mesh::export::write(&s.0, &path, medxr_mesh::export::Format::Stl, false) {
+                        Ok(()) => info!("wrote {}", path.display()),
+                        Err(e) => error!("{e}"),
+                    }
+                }
+            }
+            if ui.button("remove").clicked() {
+                commands.entity(entity).despawn();
+            }
+        });
+    }
 }

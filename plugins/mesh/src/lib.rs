@@ -6,6 +6,9 @@ pub mod marching_cubes;
 pub mod measure;
 pub mod smooth;
 
+#[cfg(feature = "plugin")]
+pub mod plugin;
+
 pub use marching_cubes::isosurface;
 
 /// An indexed triangle mesh: positions in LPS mm, unit normals per vertex, counter-clockwise

@@ -81,7 +81,7 @@ impl Plugin for VolumeRenderingPlugin {
         let caps = DeviceCaps::default();
         app.insert_resource(caps.clone())
             .add_systems(Update, adapt_quality.run_if(resource_exists::<AdaptiveQuality>))
-            .add_systems(PostUpdate, (configure_cameras, build_textures));
+            .add_systems(PostUpdate, (configure_cameras, build_textures, drop_textures));
         let shader = app
             .world_mut()
             .resource_mut::<Assets<Shader>>()
@@ -243,6 +243,13 @@ fn build_textures(
             built_from: key,
             gradients_for: wanted,
         });
+    }
+}
+
+/// A volume no longer ray-marched (its rendering component removed) gives its textures up.
+fn drop_textures(mut commands: Commands, unrendered: Query<Entity, (With<VolumeTextures>, Without<VolumeRendering>)>) {
+    for entity in &unrendered {
+        commands.entity(entity).remove::<VolumeTextures>();
     }
 }
 

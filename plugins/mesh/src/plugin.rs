@@ -1,0 +1,87 @@
+//! The Bevy adapter: a [`SurfaceRequest`] on a child of a volume entity is extracted on a
+//! background task and becomes a lit mesh in the volume's frame, which the ray-marched volume
+//! composites with by depth.
+
+use crate::Mesh as SurfaceMesh;
+use bevy::asset::RenderAssetUsages;
+use bevy::mesh::{Indices, PrimitiveTopology};
+use bevy::prelude::*;
+use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
+use medxr_volume::plugin::{PatientVolume, VolumeAsset};
+use medxr_volume::lps_to_bevy;
+use std::sync::Arc;
+
+/// Ask for the isosurface of the parent volume at `iso` (physical units), smoothed by `taubin`
+/// non-shrinking iterations, shown in `color`.
+#[derive(Component, Clone, Debug, PartialEq)]
+#[require(Transform, Visibility)]
+pub struct SurfaceRequest {
+    pub iso: f64,
+    pub taubin: usize,
+    pub color: Color,
+}
+
+/// The extracted surface (LPS mm), kept for export and measures.
+#[derive(Component, Clone)]
+pub struct Surface(pub Arc<SurfaceMesh>);
+
+/// A surface still being extracted.
+#[derive(Component)]
+pub struct SurfaceTask(Task<SurfaceMesh>);
+
+pub struct SurfacePlugin;
+
+impl Plugin for SurfacePlugin {
+    fn build(&self, app: &mut App) {
+        app.add_systems(Update, (start_surfaces, finish_surfaces).chain());
+    }
+}
+
+fn start_surfaces(
+    mut commands: Commands,
+    requests: Query<(Entity, &SurfaceRequest, &ChildOf), Changed<SurfaceRequest>>,
+    volumes: Query<&PatientVolume>,
+    assets: Res<Assets<VolumeAsset>>,
+) {
+    for (entity, request, parent) in &requests {
+        let Ok(handle) = volumes.get(parent.parent()) else { continue };
+        let Some(VolumeAsset(volume)) = assets.get(&handle.0) else { continue };
+        let (volume, iso, taubin) = (volume.clone(), request.iso, request.taubin);
+        let task = AsyncComputeTaskPool::get().spawn(async move {
+            let mut mesh = crate::isosurface(&volume, iso);
+            if taubin > 0 {
+                crate::smooth::taubin(&mut mesh, taubin);
+            }
+            mesh
+        });
+        commands.entity(entity).insert(SurfaceTask(task));
+    }
+}
+
+fn finish_surfaces(
+    mut commands: Commands,
+    mut tasks: Query<(Entity, &mut SurfaceTask, &SurfaceRequest)>,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+) {
+    for (entity, mut task, request) in &mut tasks {
+        let Some(surface) = block_on(poll_once(&mut task.0)) else { continue };
+        let mesh = meshes.add(bevy_mesh(&surface));
+        let material = materials.add(StandardMaterial { base_color: request.color, perceptual_roughness: 0.6, ..default() });
+        commands
+            .entity(entity)
+            .remove::<SurfaceTask>()
+            .insert((Surface(Arc::new(surface)), Mesh3d(mesh), MeshMaterial3d(material)));
+    }
+}
+
+/// The surface in the volume's Bevy frame (metres, through `lps_to_bevy`).
+pub fn bevy_mesh(surface: &SurfaceMesh) -> Mesh {
+    let positions: Vec<[f32; 3]> = surface.positions.iter().map(|p| lps_to_bevy(glam::DVec3::from_array(p.map(f64::from))).to_array()).collect();
+    let normals: Vec<[f32; 3]> =
+        surface.normals.iter().map(|n| lps_to_bevy(glam::DVec3::from_array(n.map(f64::from))).normalize_or_zero().to_array()).collect();
+    Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())
+        .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
+        .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, normals)
+        .with_inserted_indices(Indices::U32(surface.triangles.iter().flatten().copied().collect()))
+}
