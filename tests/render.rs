@@ -281,3 +281,17 @@ fn a_sphere_half_inside_the_volume_occludes_and_is_occluded_by_bone() {
     assert_ne!(shown[..3], green, "the spine in front of the sphere");
     assert_ne!(shown[..3], bg[..3]);
 }
+
+#[test]
+fn switching_from_ray_marching_to_slices_leaves_only_the_slices() {
+    let options = rendered(Mode::Dvr, 256, StandardView::Anterior, ProjectionKind::Ortho);
+    let mut renderer = medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
+    let dvr = renderer.capture(None).expect("dvr frame");
+    renderer.set_style(VolumeStyle::slices());
+    let slices = renderer.capture(None).expect("slices frame");
+    // The coronal slice faces the viewer now: its lung grey where the ray-marched rib at level
+    // 30 mm (in front of the slice) showed before.
+    let behind_rib = DVec3::new(-95.0, 0.0, 28.0);
+    assert_shows(&slices, behind_rib, Structure::Lung);
+    assert_ne!(dvr.pixel_at_lps(behind_rib), slices.pixel_at_lps(behind_rib));
+}
