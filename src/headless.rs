@@ -151,6 +151,7 @@ impl HeadlessRenderer {
             .insert_resource(options.style.clone())
             .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, ScenePlugin))
             .insert_resource(ShownVolume(Some(Shown {
+                stats: volume.stats(),
                 volume,
                 series: Vec::new(),
                 chosen_series: None,
@@ -274,7 +275,7 @@ pub fn render_frame_cpu(volume: Arc<Volume>, options: &RenderOptions) -> Result<
     }
     let rendering = options
         .style
-        .rendering(&volume, options.window.unwrap_or_else(|| default_window(&volume)))
+        .rendering(&volume, &volume.stats(), options.window.unwrap_or_else(|| default_window(&volume)))
         .ok_or("the CPU backend ray-marches volumes; slice planes need the GPU backend")?;
     // The GPU's own limit applies there; 2048 a side is WebGPU's guaranteed minimum.
     let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES);

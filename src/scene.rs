@@ -9,7 +9,7 @@ use medxr_rendering::{ClipPlane, GradientOperator, Mode, Preset, TransferFunctio
 use medxr_slicing::plugin::{SliceView, SliceWindow};
 use medxr_slicing::{WindowLevel, default_window};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
-use medxr_volume::{Loaded, SeriesSummary, Volume, lps_to_bevy};
+use medxr_volume::{Loaded, SeriesSummary, ValueStats, Volume, lps_to_bevy};
 use std::sync::Arc;
 
 /// Background of every view: a dark slate, distinct from the black of air in a CT window.
@@ -30,6 +30,8 @@ pub struct ShownVolume(pub Option<Shown>);
 
 pub struct Shown {
     pub volume: Arc<Volume>,
+    /// The volume's value statistics, computed once (presets and panels read them every frame).
+    pub stats: ValueStats,
     pub series: Vec<SeriesSummary>,
     pub chosen_series: Option<String>,
     pub warnings: Vec<String>,
@@ -38,6 +40,7 @@ pub struct Shown {
 impl Shown {
     pub fn from_loaded(loaded: Loaded) -> Self {
         Self {
+            stats: loaded.volume.stats(),
             volume: Arc::new(loaded.volume),
             series: loaded.series,
             chosen_series: loaded.chosen_series,
@@ -87,16 +90,22 @@ impl VolumeStyle {
         }
     }
 
-    /// The preset used for a volume: the chosen one, or bone for CT and the MR ramp otherwise.
-    pub fn preset_for(&self, volume: &Volume) -> Preset {
-        self.preset.unwrap_or(if volume.modality == medxr_volume::Modality::Ct { Preset::CtBone } else { Preset::MrDefault })
+    /// The preset used for a volume: the chosen one, or bone for CT (including NRRD and NIfTI
+    /// files, which name no modality, whose values span air to bone in HU) and the MR ramp
+    /// otherwise.
+    pub fn preset_for(&self, volume: &Volume, stats: &ValueStats) -> Preset {
+        self.preset.unwrap_or_else(|| {
+            let looks_like_ct = volume.modality == medxr_volume::Modality::Other && stats.min <= -900.0 && stats.max >= 300.0;
+            if volume.modality == medxr_volume::Modality::Ct || looks_like_ct { Preset::CtBone } else { Preset::MrDefault }
+        })
     }
 
-    /// The rendering component for `volume` under the display window `window`.
-    pub fn rendering(&self, volume: &Volume, window: WindowLevel) -> Option<VolumeRendering> {
+    /// The rendering component for `volume` (whose value statistics are `stats`) under the
+    /// display window `window`.
+    pub fn rendering(&self, volume: &Volume, stats: &ValueStats, window: WindowLevel) -> Option<VolumeRendering> {
         let mode = self.mode?;
         let window_hu = (window.level - window.width * 0.5, window.level + window.width * 0.5);
-        let mut rendering = VolumeRendering::new(mode, self.preset_for(volume), window_hu);
+        let mut rendering = VolumeRendering::new(mode, self.preset_for(volume, stats), window_hu);
         if let Some(tf) = &self.transfer {
             rendering.transfer = tf.clone();
         }
@@ -199,12 +208,15 @@ fn apply_style(
     let Some(shown) = &shown.0 else { return };
     let restyled = style.is_changed() || window.is_changed() || !moved_slices.is_empty();
     for (entity, current) in &volumes {
-        let mut wanted = style.rendering(&shown.volume, window.0);
+        if !restyled && current.is_some() {
+            continue;
+        }
+        let mut wanted = style.rendering(&shown.volume, &shown.stats, window.0);
         if let Some(rendering) = &mut wanted {
             let cuts = slices.iter().filter_map(|(s, _)| s.clip_half_space());
             rendering.clip_planes.extend(cuts.map(|(normal, offset_mm)| ClipPlane { normal, offset_mm }));
         }
-        if (restyled || current.is_none()) && current != wanted.as_ref() {
+        if current != wanted.as_ref() {
             match wanted {
                 Some(rendering) => commands.entity(entity).insert(rendering),
                 None => commands.entity(entity).remove::<VolumeRendering>(),

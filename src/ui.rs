@@ -44,7 +44,7 @@ pub fn side_panel(
     (mut surfaces, mut surface_iso): (Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>, Local<Option<f64>>),
     mut style: ResMut<VolumeStyle>,
     textures: Query<&VolumeTextures>,
-    mut histogram: Local<Histogram>,
+    mut summary: Local<Option<VolumeSummary>>,
 ) -> Result {
     // The 2D views show the same textures the 3D slices use.
     let views: Vec<SliceView2d> = slices
@@ -137,18 +137,18 @@ pub fn side_panel(
                 ui.separator();
                 ui.strong("Rendering");
                 let mut edited = style.clone();
-                if histogram.0.as_ref().is_none_or(|(v, _)| !Arc::ptr_eq(v, volume)) {
-                    *histogram = Histogram(Some((volume.clone(), value_histogram(volume))));
+                if summary.as_ref().is_none_or(|s| !Arc::ptr_eq(&s.volume, volume)) {
+                    *summary = Some(VolumeSummary::of(volume, shown.stats));
                 }
-                let bins = histogram.0.as_ref().map(|(_, h)| h.as_slice()).unwrap_or_default();
-                rendering_controls(ui, &mut edited, volume, textures.iter().next(), bins);
+                let summary = summary.as_ref().expect("summary just made");
+                rendering_controls(ui, &mut edited, volume, textures.iter().next(), summary);
                 if edited != *style {
                     *style = edited;
                 }
 
                 ui.separator();
                 ui.strong("Surfaces");
-                surface_controls(ui, &mut commands, volume, &patient_volumes, &mut surfaces, &mut surface_iso);
+                surface_controls(ui, &mut commands, volume, &summary.stats, &patient_volumes, &mut surfaces, &mut surface_iso);
 
                 ui.separator();
                 ui.strong("Slices");
@@ -443,8 +443,9 @@ fn rendering_controls(
     style: &mut VolumeStyle,
     volume: &medxr_volume::Volume,
     textures: Option<&VolumeTextures>,
-    histogram: &[u32],
+    summary: &VolumeSummary,
 ) {
+    let stats = &summary.stats;
     ui.horizontal_wrapped(|ui| {
         ui.selectable_value(&mut style.mode, None, "slices");
         for mode in Mode::ALL {
@@ -479,7 +480,7 @@ fn rendering_controls(
     });
     match mode {
         Mode::Dvr => {
-            let current = style.preset_for(volume);
+            let current = style.preset_for(volume, stats);
             ui.horizontal_wrapped(|ui| {
                 for preset in Preset::ALL {
                     if ui.selectable_label(style.transfer.is_none() && current == preset, preset.name()).clicked() {
@@ -488,14 +489,13 @@ fn rendering_controls(
                     }
                 }
             });
-            let window = (volume.stats().min, volume.stats().max);
+            let window = (stats.min, stats.max);
             let mut tf = style.transfer.clone().unwrap_or_else(|| current.transfer_function(window));
-            if transfer_function_editor(ui, &mut tf, histogram, window) {
+            if transfer_function_editor(ui, &mut tf, &summary.bins, window) {
                 style.transfer = Some(tf);
             }
         }
         Mode::Iso => {
-            let stats = volume.stats();
             ui.add(egui::Slider::new(&mut style.iso_hu, stats.min..=stats.max).text(format!("iso ({})", volume.modality.unit())));
         }
         Mode::Mip | Mode::MinIp | Mode::Average => {
@@ -524,15 +524,23 @@ fn rendering_controls(
     ));
 }
 
-/// The shown volume's value histogram, kept while it is shown.
-#[derive(Default)]
-pub struct Histogram(Option<(Arc<medxr_volume::Volume>, Vec<u32>)>);
+/// The shown volume's value statistics and histogram, computed once while it is shown.
+pub struct VolumeSummary {
+    volume: Arc<medxr_volume::Volume>,
+    stats: medxr_volume::ValueStats,
+    bins: Vec<u32>,
+}
+
+impl VolumeSummary {
+    fn of(volume: &Arc<medxr_volume::Volume>, stats: medxr_volume::ValueStats) -> Self {
+        Self { volume: volume.clone(), bins: value_histogram(volume, &stats), stats }
+    }
+}
 
 const HISTOGRAM_BINS: usize = 256;
 
 /// Counts of physical values in equal bins over the volume's range (from about a million voxels).
-fn value_histogram(volume: &medxr_volume::Volume) -> Vec<u32> {
-    let stats = volume.stats();
+fn value_histogram(volume: &medxr_volume::Volume, stats: &medxr_volume::ValueStats) -> Vec<u32> {
     let span = (stats.max - stats.min).max(f64::EPSILON);
     let n = volume.voxels.len();
     let mut bins = vec![0u32; HISTOGRAM_BINS];
@@ -631,11 +639,11 @@ fn surface_controls(
     ui: &mut egui::Ui,
     commands: &mut Commands,
     volume: &Arc<medxr_volume::Volume>,
+    stats: &medxr_volume::ValueStats,
     parents: &Query<Entity, With<PatientVolume>>,
     surfaces: &mut Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>,
     iso: &mut Option<f64>,
 ) {
-    let stats = volume.stats();
     let value = iso.get_or_insert(if volume.modality == medxr_volume::Modality::Ct { 300.0 } else { (stats.min + stats.max) * 0.5 });
     ui.horizontal(|ui| {
         ui.add(egui::DragValue::new(value).range(stats.min..=stats.max).speed(5.0).suffix(format!(" {}", volume.modality.unit())));

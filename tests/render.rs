@@ -264,7 +264,7 @@ fn a_sphere_half_inside_the_volume_occludes_and_is_occluded_by_bone() {
         }
     }
     let green = [0u8, 255, 0];
-    let rendering = options.style.rendering(&volume, medxr_slicing::default_window(&volume)).unwrap();
+    let rendering = options.style.rendering(&volume, &volume.stats(), medxr_slicing::default_window(&volume)).unwrap();
     let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES);
     let bg = background();
     let cpu = rendering.render_cpu(&grid, camera, [bg[0], bg[1], bg[2]], Some((&depth, &vec![green; depth.len()])));
