@@ -149,7 +149,7 @@ impl HeadlessRenderer {
         let settled = SettledFrames::default();
         app.insert_resource(SceneSetup { view: options.view, projection: options.projection, target: Some(target.clone()) })
             .insert_resource(options.style.clone())
-            .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, ScenePlugin))
+            .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, medxr_mesh::plugin::SurfacePlugin, ScenePlugin))
             .insert_resource(ShownVolume(Some(Shown {
                 stats: volume.stats(),
                 volume,
@@ -182,6 +182,12 @@ impl HeadlessRenderer {
         Ok(Self { app, target, settled, capture_frames: 0 })
     }
 
+    /// The app's world, to place or change entities between captures.
+    pub fn world_mut(&mut self) -> &mut World {
+        self.settled.0.store(0, Ordering::Relaxed);
+        self.app.world_mut()
+    }
+
     /// Switch how the volume is drawn; the next capture waits for the new textures and pipelines.
     pub fn set_style(&mut self, style: VolumeStyle) {
         *self.app.world_mut().resource_mut::<VolumeStyle>() = style;
@@ -195,7 +201,8 @@ impl HeadlessRenderer {
         let slices = world.query::<&SliceRender>().iter(world).count() > 0;
         let mut volumes = world.query::<(Option<&VolumeRendering>, Option<&VolumeTextures>)>();
         let volume = volumes.iter(world).any(|(r, t)| matches!((r, t), (Some(r), Some(t)) if t.built_for() == r));
-        slices && (!wants_volume || volume)
+        let surfaces_pending = world.query::<&medxr_mesh::plugin::SurfaceTask>().iter(world).count() > 0;
+        slices && (!wants_volume || volume) && !surfaces_pending
     }
 
     /// Run frames until everything is drawn (first changing the display window to `window`, if

@@ -5,6 +5,8 @@ use bevy::camera::RenderTarget;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::prelude::*;
 use glam::DVec3;
+use medxr_mesh::clip::HalfSpace;
+use medxr_mesh::plugin::SurfaceClip;
 use medxr_rendering::{ClipPlane, GradientOperator, Mode, Preset, TransferFunction, VolumeRendering};
 use medxr_slicing::plugin::{SliceView, SliceWindow};
 use medxr_slicing::{WindowLevel, default_window};
@@ -204,9 +206,16 @@ fn apply_style(
     mut slices: Query<(&SliceView, &mut Visibility)>,
     new_slices: Query<(), Added<SliceView>>,
     moved_slices: Query<(), Changed<SliceView>>,
+    mut surface_clip: ResMut<SurfaceClip>,
 ) {
     let Some(shown) = &shown.0 else { return };
     let restyled = style.is_changed() || window.is_changed() || !moved_slices.is_empty();
+    if restyled {
+        // Surfaces are cut by the same planes as the volume (the crop box is the volume's own).
+        let planes = style.clip_planes.iter().map(|p| (p.normal, p.offset_mm)).chain(slices.iter().filter_map(|(s, _)| s.clip_half_space()));
+        let halves = planes.map(|(normal, offset)| HalfSpace { normal: normal.as_vec3(), offset: offset as f32 }).collect();
+        surface_clip.set_if_neq(SurfaceClip(halves));
+    }
     for (entity, current) in &volumes {
         if !restyled && current.is_some() {
             continue;

@@ -295,3 +295,39 @@ fn switching_from_ray_marching_to_slices_leaves_only_the_slices() {
     assert_shows(&slices, behind_rib, Structure::Lung);
     assert_ne!(dvr.pixel_at_lps(behind_rib), slices.pixel_at_lps(behind_rib));
 }
+
+#[test]
+fn a_slice_plane_cuts_the_surfaces_as_it_cuts_the_volume() {
+    use medxr_mesh::plugin::SurfaceRequest;
+    use medxr_slicing::Orientation;
+    use medxr_slicing::plugin::SliceView;
+    use medxr_volume::plugin::PatientVolume;
+    // The bone surface alone: no ray marching, no slice planes in the scene.
+    let style = VolumeStyle { slices_in_3d: false, ..VolumeStyle::slices() };
+    let options = RenderOptions { style, ..RenderOptions::slices(256, StandardView::Anterior, ProjectionKind::Ortho) };
+    let mut renderer = medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
+    renderer.capture(None).expect("first frame");
+    let world = renderer.world_mut();
+    let volume = world.query_filtered::<bevy::prelude::Entity, bevy::prelude::With<PatientVolume>>().single(world).unwrap();
+    let request = SurfaceRequest { iso: 300.0, taubin: 0, color: bevy::prelude::Color::WHITE };
+    world.spawn((request, bevy::prelude::ChildOf(volume)));
+    let whole = renderer.capture(None).expect("surface frame");
+    // Anterior ribs at levels +30 and -30 mm, seen from the front.
+    let (upper, lower) = (DVec3::new(-95.0, -71.0, 30.0), DVec3::new(-95.0, -71.0, -30.0));
+    for rib in [upper, lower] {
+        assert_eq!(phantom::structure_at(rib), Structure::Rib);
+        assert_ne!(whole.pixel_at_lps(rib).unwrap(), background(), "rib at {rib}");
+    }
+    // The axial plane at S = 0 cutting away what is superior of it.
+    let world = renderer.world_mut();
+    let mut slices = world.query::<&mut SliceView>();
+    for mut slice in slices.iter_mut(world) {
+        if slice.orientation == Orientation::Axial {
+            slice.position_mm = 0.0;
+            slice.clip = Some(false);
+        }
+    }
+    let cut = renderer.capture(None).expect("cut frame");
+    assert_eq!(cut.pixel_at_lps(upper).unwrap(), background(), "the upper rib is cut away");
+    assert_ne!(cut.pixel_at_lps(lower).unwrap(), background(), "the lower rib stays");
+}

@@ -3,6 +3,7 @@
 //! composites with by depth.
 
 use crate::Mesh as SurfaceMesh;
+use crate::clip::HalfSpace;
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
@@ -25,6 +26,10 @@ pub struct SurfaceRequest {
 #[derive(Component, Clone)]
 pub struct Surface(pub Arc<SurfaceMesh>);
 
+/// Half-spaces (LPS) every surface is cut to, as the slice planes and clip planes cut the volume.
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct SurfaceClip(pub Vec<HalfSpace>);
+
 /// A surface still being extracted.
 #[derive(Component)]
 pub struct SurfaceTask(Task<SurfaceMesh>);
@@ -33,7 +38,7 @@ pub struct SurfacePlugin;
 
 impl Plugin for SurfacePlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(Update, (start_surfaces, finish_surfaces).chain());
+        app.init_resource::<SurfaceClip>().add_systems(Update, (start_surfaces, finish_surfaces, apply_clip).chain());
     }
 }
 
@@ -66,7 +71,7 @@ fn finish_surfaces(
 ) {
     for (entity, mut task, request) in &mut tasks {
         let Some(surface) = block_on(poll_once(&mut task.0)) else { continue };
-        let mesh = meshes.add(bevy_mesh(&surface));
+        let mesh = meshes.add(Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default()));
         let material = materials.add(StandardMaterial { base_color: request.color, perceptual_roughness: 0.6, ..default() });
         commands
             .entity(entity)
@@ -84,4 +89,17 @@ pub fn bevy_mesh(surface: &SurfaceMesh) -> Mesh {
         .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
         .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, normals)
         .with_inserted_indices(Indices::U32(surface.triangles.iter().flatten().copied().collect()))
+}
+
+/// Show each surface cut to the clip half-spaces, when they change or the surface is new.
+fn apply_clip(clip: Res<SurfaceClip>, surfaces: Query<(Ref<Surface>, &Mesh3d)>, mut meshes: ResMut<Assets<Mesh>>) {
+    for (surface, shown) in &surfaces {
+        if !clip.is_changed() && !surface.is_added() {
+            continue;
+        }
+        let cut = if clip.0.is_empty() { (*surface.0).clone() } else { crate::clip::clip(&surface.0, &clip.0) };
+        if let Some(mut mesh) = meshes.get_mut(&shown.0) {
+            *mesh = bevy_mesh(&cut);
+        }
+    }
 }

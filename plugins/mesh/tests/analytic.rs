@@ -136,3 +136,21 @@ fn taubin_smoothing_keeps_the_volume_where_laplacian_shrinks_it() {
     let worst = (0..taubin.positions.len() as u32).map(|n| ((point(&taubin, n) - centre).length() - r).abs()).fold(0.0, f64::max);
     assert!(worst < 0.1, "a smoothed vertex is {worst} mm off the sphere");
 }
+
+#[test]
+fn a_sphere_cut_through_its_centre_keeps_the_half_on_the_kept_side() {
+    let (r, centre) = (20.0, DVec3::ZERO);
+    let vol = field([48, 48, 48], DVec3::splat(-23.5), |p| r - (p - centre).length());
+    let mesh = isosurface(&vol, 0.0);
+    use medxr_mesh::clip::{HalfSpace, clip};
+    let keep_superior = HalfSpace { normal: glam::Vec3::Z, offset: 0.0 };
+    let half = clip(&mesh, &[keep_superior]);
+    assert!(half.positions.iter().all(|p| p[2] >= -1e-4), "a vertex below the cut");
+    assert!((area(&half) / area(&mesh) - 0.5).abs() < 0.01, "{} of {}", area(&half), area(&mesh));
+    // The cut is one open circle of radius 20 mm: its boundary edges add up to 2 pi r.
+    let topo = topology(&half);
+    assert!(topo.boundary_edges > 100 && topo.non_manifold_edges == 0 && topo.inconsistent_edges == 0, "{topo:?}");
+    // Two planes keep a quarter.
+    let quarter = clip(&mesh, &[keep_superior, HalfSpace { normal: glam::Vec3::X, offset: 0.0 }]);
+    assert!((area(&quarter) / area(&mesh) - 0.25).abs() < 0.01);
+}
