@@ -35,9 +35,12 @@ pub struct RenderOptions {
     /// Change the display window once the slices are on screen (exercises re-windowing).
     pub window: Option<WindowLevel>,
     pub style: VolumeStyle,
-    /// Opaque spheres (LPS centre, radius mm) placed in the scene in [`MARKER_COLOR`], as meshes
-    /// the volume must composite with.
+    /// Spheres (LPS centre, radius mm) placed in the scene in [`MARKER_COLOR`], as meshes the
+    /// volume must composite with.
     pub spheres: Vec<(DVec3, f64)>,
+    /// Their opacity: 1 draws them opaque (before the volume); below 1 they blend in the
+    /// transparent pass (after it, against the depth it writes).
+    pub sphere_opacity: f32,
 }
 
 /// Colour of the marker spheres: unlit, so the pixel is exactly this.
@@ -46,7 +49,7 @@ pub const MARKER_COLOR: Color = Color::srgb(0.0, 1.0, 0.0);
 impl RenderOptions {
     /// A square image of the slice planes from a standard view.
     pub fn slices(size: u32, view: StandardView, projection: ProjectionKind) -> Self {
-        Self { width: size, height: size, view, projection, log: false, window: None, style: VolumeStyle::slices(), spheres: Vec::new() }
+        Self { width: size, height: size, view, projection, log: false, window: None, style: VolumeStyle::slices(), spheres: Vec::new(), sphere_opacity: 1.0 }
     }
 }
 
@@ -163,9 +166,10 @@ impl HeadlessRenderer {
             .map(|&(centre, radius)| {
                 let world = app.world_mut();
                 let mesh = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(radius as f32 / 1000.0).mesh().ico(5).expect("ico sphere"));
-                let material = world
-                    .resource_mut::<Assets<StandardMaterial>>()
-                    .add(StandardMaterial { base_color: MARKER_COLOR, unlit: true, ..default() });
+                let alpha_mode = if options.sphere_opacity < 1.0 { AlphaMode::Blend } else { AlphaMode::Opaque };
+                let base_color = MARKER_COLOR.with_alpha(options.sphere_opacity);
+                let material =
+                    world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial { base_color, unlit: true, alpha_mode, ..default() });
                 (Mesh3d(mesh), MeshMaterial3d(material), Transform::from_translation(lps_to_bevy(centre)))
             })
             .collect();

@@ -331,3 +331,21 @@ fn a_slice_plane_cuts_the_surfaces_as_it_cuts_the_volume() {
     assert_eq!(cut.pixel_at_lps(upper).unwrap(), background(), "the upper rib is cut away");
     assert_ne!(cut.pixel_at_lps(lower).unwrap(), background(), "the lower rib stays");
 }
+
+#[test]
+fn a_translucent_mesh_behind_the_isosurface_respects_the_depth_the_volume_writes() {
+    // A half-transparent sphere behind the spine (front at y = 50 mm), drawn after the volume.
+    let (centre, radius) = (DVec3::new(0.0, 100.0, 15.0), 35.0);
+    let plain = rendered(Mode::Iso, 160, StandardView::Anterior, ProjectionKind::Ortho);
+    let with_sphere = RenderOptions { spheres: vec![(centre, radius)], sphere_opacity: 0.5, ..plain.clone() };
+    let (a, b) = (render_frame(phantom_volume(), &plain).unwrap(), render_frame(phantom_volume(), &with_sphere).unwrap());
+    // Mid-vertebra the isosurface hides the sphere: the pixel is as without it.
+    let spine = DVec3::new(0.0, 55.0, 15.0);
+    assert!(matches!(phantom::structure_at(spine), Structure::VertebralCortex | Structure::VertebralMarrow));
+    assert_eq!(a.pixel_at_lps(spine), b.pixel_at_lps(spine));
+    // Beside the spine, between rib levels, no bone is in front of it: it tints the background.
+    let aside = DVec3::new(28.0, 80.0, 15.0);
+    let (before, after) = (a.pixel_at_lps(aside).unwrap(), b.pixel_at_lps(aside).unwrap());
+    assert_eq!(before, background());
+    assert!(after[1] > before[1] + 60 && after[0] < before[0] + 5, "{before:?} -> {after:?}");
+}
