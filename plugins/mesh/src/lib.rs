@@ -5,6 +5,7 @@ pub mod clip;
 pub mod export;
 pub mod marching_cubes;
 pub mod measure;
+pub mod metrics;
 pub mod smooth;
 
 #[cfg(feature = "plugin")]

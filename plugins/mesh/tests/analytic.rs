@@ -154,3 +154,53 @@ fn a_sphere_cut_through_its_centre_keeps_the_half_on_the_kept_side() {
     let quarter = clip(&mesh, &[keep_superior, HalfSpace { normal: glam::Vec3::X, offset: 0.0 }]);
     assert!((area(&quarter) / area(&mesh) - 0.25).abs() < 0.01);
 }
+
+/// A 0/1 mask volume as `u8` labels.
+fn mask_volume(size: [usize; 3], origin: DVec3, inside: impl Fn(DVec3) -> bool) -> Volume {
+    let g = Geometry::new(size, DVec3::ONE, origin, DMat3::IDENTITY).unwrap();
+    let mut v = Vec::with_capacity(g.voxel_count());
+    for k in 0..size[2] {
+        for j in 0..size[1] {
+            for i in 0..size[0] {
+                v.push(inside(g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64))) as u8);
+            }
+        }
+    }
+    Volume::new(g, Voxels::U8(v), Rescale::IDENTITY, Modality::Other, "mask").unwrap()
+}
+
+#[test]
+fn a_mask_round_trips_through_its_surface_with_dice_above_0_99() {
+    use medxr_mesh::metrics::{dice, voxelise};
+    // An ellipsoid and a box touching it: one label map, one surface.
+    let vol = mask_volume([40, 36, 30], DVec3::ZERO, |p| {
+        let e = (p - DVec3::new(18.0, 17.0, 14.0)) / DVec3::new(12.0, 9.0, 7.0);
+        e.length_squared() <= 1.0 || (p.x >= 28.0 && p.x <= 34.0 && p.y >= 5.0 && p.y <= 25.0 && p.z >= 10.0 && p.z <= 18.0)
+    });
+    let mesh = isosurface(&vol, 0.5);
+    assert!(topology(&mesh).is_closed_manifold());
+    let mask: Vec<bool> = (0..vol.voxels.len()).map(|n| vol.voxels.stored(n) > 0.5).collect();
+    let back = voxelise(&mesh, &vol.geometry);
+    let d = dice(&mask, &back);
+    let only_mask = mask.iter().zip(&back).filter(|(a, b)| **a && !**b).count();
+    let only_back = mask.iter().zip(&back).filter(|(a, b)| !**a && **b).count();
+    let first = mask.iter().zip(&back).position(|(a, b)| a != b);
+    assert!(d > 0.99, "Dice {d}: {only_mask} only in the mask, {only_back} only in the surface's voxels, first at {first:?} of {}", mask.iter().filter(|m| **m).count());
+}
+
+#[test]
+fn surface_distances_measure_a_known_shift() {
+    use medxr_mesh::metrics::surface_distances;
+    let vol = field([32, 32, 32], DVec3::splat(-15.5), |p| 10.0 - p.length());
+    let mesh = isosurface(&vol, 0.0);
+    let same = surface_distances(&mesh, &mesh);
+    assert!(same.hausdorff < 1e-9, "{same:?}");
+    // Shifted 0.4 mm along x: the farthest points are the poles on that axis, 0.4 mm apart.
+    let mut moved = mesh.clone();
+    for p in &mut moved.positions {
+        p[0] += 0.4;
+    }
+    let d = surface_distances(&mesh, &moved);
+    assert!((d.hausdorff - 0.4).abs() < 0.05, "{d:?}");
+    assert!(d.hd95 <= d.hausdorff && d.mean < d.hd95 && d.mean > 0.1, "{d:?}");
+}
