@@ -152,18 +152,27 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
         let axis = (a ^ b).trailing_zeros() as u64;
         (((i + o[0]) + nx * ((j + o[1]) + ny * (k + o[2]))) as u64) * 3 + axis
     };
+    // Which voxels are at or above the iso value, once: each is a corner of up to 8 cells.
+    let mut above = vec![false; nx * ny * nz];
+    above.par_chunks_mut(nx * ny).enumerate().for_each(|(k, plane)| {
+        for (n, a) in plane.iter_mut().enumerate() {
+            *a = volume.rescale.apply(volume.voxels.stored(n + k * nx * ny)) >= iso;
+        }
+    });
+    let corner_steps: [usize; 8] = std::array::from_fn(|c| {
+        let o = corner_offset(c);
+        o[0] + nx * (o[1] + ny * o[2])
+    });
     let cells: Vec<[u64; 3]> = (0..nz - 1)
         .into_par_iter()
         .flat_map_iter(|k| {
             let mut out = Vec::new();
             for j in 0..ny - 1 {
                 for i in 0..nx - 1 {
+                    let base = i + nx * (j + ny * k);
                     let mut case = 0;
-                    for c in 0..8 {
-                        let o = corner_offset(c);
-                        if value(i + o[0], j + o[1], k + o[2]) >= iso {
-                            case |= 1 << c;
-                        }
+                    for (c, step) in corner_steps.iter().enumerate() {
+                        case |= (above[base + step] as usize) << c;
                     }
                     for t in &table[case] {
                         out.push(t.map(|e| edge_id(i, j, k, e as usize)));
@@ -173,46 +182,56 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
             out
         })
         .collect();
-    let mut ids: Vec<u64> = cells.iter().flatten().copied().collect();
-    ids.par_sort_unstable();
-    ids.dedup();
-    let point = |id: u64| {
-        let (linear, axis) = ((id / 3) as usize, (id % 3) as usize);
-        let (i, j, k) = (linear % nx, linear / nx % ny, linear / (nx * ny));
-        let mut upper = [i, j, k];
-        upper[axis] += 1;
-        let (a, b) = (value(i, j, k), value(upper[0], upper[1], upper[2]));
-        let t = if a != b { ((iso - a) / (b - a)).clamp(0.0, 1.0) } else { 0.5 };
-        let mut index = DVec3::new(i as f64, j as f64, k as f64);
-        index[axis] += t;
-        index
+    // Weld: sort the triangles' corner edges, number each distinct edge once, and write the
+    // numbers back to the corners they came from.
+    let mut corners: Vec<(u64, u32)> = cells.iter().flatten().enumerate().map(|(n, &id)| (id, n as u32)).collect();
+    corners.par_sort_unstable_by_key(|&(id, _)| id);
+    let mut ids: Vec<u64> = Vec::new();
+    let mut flat = vec![0u32; corners.len()];
+    for &(id, at) in &corners {
+        if ids.last() != Some(&id) {
+            ids.push(id);
+        }
+        flat[at as usize] = ids.len() as u32 - 1;
+    }
+    drop(corners);
+    // Each vertex: where the edge crosses the iso value, and the normal there from the central
+    // differences at the edge's two grid points, interpolated alike (lower values outward).
+    let grid_gradient = |p: [usize; 3]| {
+        let mut gradient = DVec3::ZERO;
+        for axis in 0..3 {
+            let (mut lo, mut hi) = (p, p);
+            lo[axis] = lo[axis].saturating_sub(1);
+            hi[axis] = (hi[axis] + 1).min(g.size[axis] - 1);
+            let span = ((hi[axis] - lo[axis]) as f64 * g.spacing[axis]).max(f64::EPSILON);
+            gradient[axis] = (value(hi[0], hi[1], hi[2]) - value(lo[0], lo[1], lo[2])) / span;
+        }
+        gradient
     };
-    let indices: Vec<DVec3> = ids.par_iter().map(|&id| point(id)).collect();
-    let positions = indices.par_iter().map(|&p| g.index_to_lps(p).as_vec3().to_array()).collect();
-    let normals = indices.par_iter().map(|&p| outward_normal(volume, p).to_array()).collect();
-    let triangles = cells
+    let vertices: Vec<(DVec3, Vec3)> = ids
         .par_iter()
-        .map(|t| t.map(|id| ids.binary_search(&id).expect("welded vertex") as u32))
+        .map(|&id| {
+            let (linear, axis) = ((id / 3) as usize, (id % 3) as usize);
+            let lower = [linear % nx, linear / nx % ny, linear / (nx * ny)];
+            let mut upper = lower;
+            upper[axis] += 1;
+            let (a, b) = (value(lower[0], lower[1], lower[2]), value(upper[0], upper[1], upper[2]));
+            let t = if a != b { ((iso - a) / (b - a)).clamp(0.0, 1.0) } else { 0.5 };
+            let mut index = DVec3::new(lower[0] as f64, lower[1] as f64, lower[2] as f64);
+            index[axis] += t;
+            let gradient = grid_gradient(lower).lerp(grid_gradient(upper), t);
+            (index, (-(g.direction * gradient)).normalize_or_zero().as_vec3())
+        })
+        .collect();
+    let positions = vertices.iter().map(|(p, _)| g.index_to_lps(*p).as_vec3().to_array()).collect();
+    let normals = vertices.iter().map(|(_, n)| n.to_array()).collect();
+    let triangles = flat
+        .chunks_exact(3)
+        .map(|t| [t[0], t[1], t[2]])
         // Corners exactly at the iso value can collapse a triangle onto an edge: drop those.
         .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
         .collect();
     Mesh { positions, normals, triangles }
-}
-
-/// The unit normal pointing to lower values, from central differences of the volume at a
-/// continuous index (in LPS).
-fn outward_normal(volume: &Volume, index: DVec3) -> Vec3 {
-    let g = &volume.geometry;
-    let max = g.max_index();
-    let mut gradient = DVec3::ZERO;
-    for axis in 0..3 {
-        let (mut lo, mut hi) = (index, index);
-        lo[axis] = (lo[axis] - 1.0).max(0.0);
-        hi[axis] = (hi[axis] + 1.0).min(max[axis]);
-        let (a, b) = (volume.sample_index(lo).unwrap_or(0.0), volume.sample_index(hi).unwrap_or(0.0));
-        gradient[axis] = (b - a) / ((hi[axis] - lo[axis]) * g.spacing[axis]).max(f64::EPSILON);
-    }
-    (-(g.direction * gradient)).normalize_or_zero().as_vec3()
 }
 
 #[cfg(test)]
