@@ -228,8 +228,13 @@ pub struct MeshArgs {
     pub source: SourceArgs,
 
     /// Iso value in physical units (HU for CT).
-    #[arg(long, allow_negative_numbers = true)]
-    pub iso: f64,
+    #[arg(long, allow_negative_numbers = true, required_unless_present = "labels", conflicts_with = "labels")]
+    pub iso: Option<f64>,
+
+    /// Treat the volume as a label map: one closed surface per label, written to OUT with the
+    /// label's value before the extension (OUT-1.stl, OUT-2.stl, ...).
+    #[arg(long)]
+    pub labels: bool,
 
     /// Mesh file to write: .stl (binary), .obj (with normals) or .ply (binary).
     #[arg(long)]

@@ -224,3 +224,34 @@ fn mesh_writes_the_phantom_bone_surface_as_binary_stl() {
     assert!(String::from_utf8_lossy(&output.stderr).contains("write .stl, .obj or .ply"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn mesh_labels_writes_one_closed_surface_per_label() {
+    use glam::DVec3;
+    use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
+    let dir = std::env::temp_dir().join(format!("medxr-cli-labels-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // Two boxes, the second touching the grid's border (it must close there too).
+    let g = Geometry::axis_aligned([20, 16, 12], DVec3::ONE, DVec3::ZERO).unwrap();
+    let mut v = Vec::new();
+    for k in 0..12 {
+        for j in 0..16 {
+            for i in 0..20 {
+                v.push(if (3..9).contains(&i) && (4..12).contains(&j) && (2..10).contains(&k) { 1u8 } else if i >= 14 { 2 } else { 0 });
+            }
+        }
+    }
+    let labels = Volume::new(g, Voxels::U8(v), Rescale::IDENTITY, Modality::Other, "labels").unwrap();
+    let input = dir.join("labels.nrrd");
+    medxr_volume::write::write_nrrd(&labels, &input, true).unwrap();
+    let out = dir.join("organ.stl");
+    let output = medxr(&["mesh", input.to_str().unwrap(), "--labels", "--out", out.to_str().unwrap()]);
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let report = String::from_utf8_lossy(&output.stdout);
+    assert_eq!(report.lines().filter(|l| l.contains("closed")).count(), 2, "{report}");
+    for label in [1, 2] {
+        let bytes = std::fs::read(dir.join(format!("organ-{label}.stl"))).unwrap();
+        assert!(u32::from_le_bytes(bytes[80..84].try_into().unwrap()) > 100);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -3,6 +3,7 @@
 
 pub mod clip;
 pub mod export;
+pub mod labels;
 pub mod marching_cubes;
 pub mod measure;
 pub mod metrics;
