@@ -155,27 +155,14 @@ fn a_sphere_cut_through_its_centre_keeps_the_half_on_the_kept_side() {
     assert!((area(&quarter) / area(&mesh) - 0.25).abs() < 0.01);
 }
 
-/// A 0/1 mask volume as `u8` labels.
-fn mask_volume(size: [usize; 3], origin: DVec3, inside: impl Fn(DVec3) -> bool) -> Volume {
-    let g = Geometry::new(size, DVec3::ONE, origin, DMat3::IDENTITY).unwrap();
-    let mut v = Vec::with_capacity(g.voxel_count());
-    for k in 0..size[2] {
-        for j in 0..size[1] {
-            for i in 0..size[0] {
-                v.push(inside(g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64))) as u8);
-            }
-        }
-    }
-    Volume::new(g, Voxels::U8(v), Rescale::IDENTITY, Modality::Other, "mask").unwrap()
-}
-
 #[test]
 fn a_mask_round_trips_through_its_surface_with_dice_above_0_99() {
     use medxr_mesh::metrics::{dice, voxelise};
     // An ellipsoid and a box touching it: one label map, one surface.
-    let vol = mask_volume([40, 36, 30], DVec3::ZERO, |p| {
+    let vol = field([40, 36, 30], DVec3::ZERO, |p| {
         let e = (p - DVec3::new(18.0, 17.0, 14.0)) / DVec3::new(12.0, 9.0, 7.0);
-        e.length_squared() <= 1.0 || (p.x >= 28.0 && p.x <= 34.0 && p.y >= 5.0 && p.y <= 25.0 && p.z >= 10.0 && p.z <= 18.0)
+        let inside = e.length_squared() <= 1.0 || (p.x >= 28.0 && p.x <= 34.0 && p.y >= 5.0 && p.y <= 25.0 && p.z >= 10.0 && p.z <= 18.0);
+        inside as u8 as f64
     });
     let mesh = isosurface(&vol, 0.5);
     assert!(topology(&mesh).is_closed_manifold());
