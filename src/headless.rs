@@ -47,6 +47,14 @@ pub struct RenderOptions {
 pub const MARKER_COLOR: Color = Color::srgb(0.0, 1.0, 0.0);
 
 impl RenderOptions {
+    /// Images are 1..8192 pixels a side, on either backend.
+    fn check_size(&self) -> Result<(), String> {
+        if self.width == 0 || self.height == 0 || self.width > 8192 || self.height > 8192 {
+            return Err(format!("image size {}x{} must be 1..8192 pixels a side", self.width, self.height));
+        }
+        Ok(())
+    }
+
     /// A square image of the slice planes from a standard view.
     pub fn slices(size: u32, view: StandardView, projection: ProjectionKind) -> Self {
         Self { width: size, height: size, view, projection, log: false, window: None, style: VolumeStyle::slices(), spheres: Vec::new(), sphere_opacity: 1.0 }
@@ -129,9 +137,7 @@ pub struct HeadlessRenderer {
 
 impl HeadlessRenderer {
     pub fn new(volume: Arc<Volume>, options: &RenderOptions) -> Result<Self, String> {
-        if options.width == 0 || options.height == 0 || options.width > 8192 || options.height > 8192 {
-            return Err(format!("image size {}x{} must be 1..8192 pixels a side", options.width, options.height));
-        }
+        options.check_size()?;
         crate::gpu::probe_adapter()?;
 
         let mut app = App::new();
@@ -281,9 +287,7 @@ pub fn camera_clip_from_world(volume: &Volume, options: &RenderOptions) -> Mat4 
 /// Render with the CPU reference ray marcher (no GPU): the same camera, grid and ray parameters
 /// as the GPU path.
 pub fn render_frame_cpu(volume: Arc<Volume>, options: &RenderOptions) -> Result<RenderedFrame, String> {
-    if options.width == 0 || options.height == 0 || options.width > 8192 || options.height > 8192 {
-        return Err(format!("image size {}x{} must be 1..8192 pixels a side", options.width, options.height));
-    }
+    options.check_size()?;
     let rendering = options
         .style
         .rendering(&volume, &volume.stats(), options.window.unwrap_or_else(|| default_window(&volume)))

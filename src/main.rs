@@ -194,12 +194,8 @@ fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Render(args)) => {
             let volume = Arc::new(loaded_volume(&args.source)?);
             let options = RenderOptions {
-                width: args.width,
                 height: args.height,
-                view: args.view,
-                projection: args.projection,
                 log: true,
-                window: None,
                 style: args.style(),
                 ..RenderOptions::slices(args.width, args.view, args.projection)
             };

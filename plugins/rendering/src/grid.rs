@@ -90,18 +90,7 @@ impl VolumeGrid {
     /// Trilinear sample at texture coordinates, clamped to the edge: what a GPU's linear filter
     /// returns.
     pub fn sample(&self, p: Vec3) -> f32 {
-        let n = Vec3::new(self.size[0] as f32, self.size[1] as f32, self.size[2] as f32);
-        let v = (p * n - 0.5).clamp(Vec3::ZERO, n - 1.0);
-        let base = v.floor();
-        let f = v - base;
-        let i0 = [base.x as usize, base.y as usize, base.z as usize];
-        let i1 = [0, 1, 2].map(|a| (i0[a] + 1).min(self.size[a] - 1));
-        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-        let x00 = lerp(self.at(i0[0], i0[1], i0[2]), self.at(i1[0], i0[1], i0[2]), f.x);
-        let x10 = lerp(self.at(i0[0], i1[1], i0[2]), self.at(i1[0], i1[1], i0[2]), f.x);
-        let x01 = lerp(self.at(i0[0], i0[1], i1[2]), self.at(i1[0], i0[1], i1[2]), f.x);
-        let x11 = lerp(self.at(i0[0], i1[1], i1[2]), self.at(i1[0], i1[1], i1[2]), f.x);
-        lerp(lerp(x00, x10, f.y), lerp(x01, x11, f.y), f.z)
+        trilinear(self.size, p, |n| self.data[n] as f32 / 65535.0)
     }
 
     /// Texture coordinates of one voxel step along each axis.
@@ -147,6 +136,28 @@ impl VolumeGrid {
         });
         out
     }
+}
+
+/// Trilinear interpolation at texture coordinates `p` of values on a `size` grid (`at` reads the
+/// value at a linear index), clamped to the edge as a GPU's linear filter is; x first, then y,
+/// then z, in the order the GPU comparison relies on.
+pub fn trilinear<V>(size: [usize; 3], p: Vec3, at: impl Fn(usize) -> V) -> V
+where
+    V: Copy + std::ops::Add<Output = V> + std::ops::Sub<Output = V> + std::ops::Mul<f32, Output = V>,
+{
+    let n = Vec3::new(size[0] as f32, size[1] as f32, size[2] as f32);
+    let v = (p * n - 0.5).clamp(Vec3::ZERO, n - 1.0);
+    let base = v.floor();
+    let f = v - base;
+    let i0 = [base.x as usize, base.y as usize, base.z as usize];
+    let i1 = [0, 1, 2].map(|a| (i0[a] + 1).min(size[a] - 1));
+    let value = |i: usize, j: usize, k: usize| at(i + size[0] * (j + size[1] * k));
+    let lerp = |a: V, b: V, t: f32| a + (b - a) * t;
+    let x00 = lerp(value(i0[0], i0[1], i0[2]), value(i1[0], i0[1], i0[2]), f.x);
+    let x10 = lerp(value(i0[0], i1[1], i0[2]), value(i1[0], i1[1], i0[2]), f.x);
+    let x01 = lerp(value(i0[0], i0[1], i1[2]), value(i1[0], i0[1], i1[2]), f.x);
+    let x11 = lerp(value(i0[0], i1[1], i1[2]), value(i1[0], i1[1], i1[2]), f.x);
+    lerp(lerp(x00, x10, f.y), lerp(x01, x11, f.y), f.z)
 }
 
 /// Below this gradient length (normalised intensity per voxel) a sample is unshaded: the volume is

@@ -3,9 +3,9 @@
 //! it and `medxr render --backend cpu` can stand in where no GPU exists.
 
 use crate::gradient::GradientOperator;
-use crate::grid::{BRICK, Bricks, GRADIENT_EPSILON, VolumeGrid};
+use crate::grid::{BRICK, Bricks, GRADIENT_EPSILON, VolumeGrid, trilinear};
 use crate::transfer::{TABLE_SIZE, TransferFunction, srgb_to_linear};
-use glam::{Mat4, Vec2, Vec3, Vec4, Vec4Swizzles};
+use glam::{Mat3, Mat4, Vec2, Vec3, Vec4, Vec4Swizzles};
 use half::f16;
 use rayon::prelude::*;
 
@@ -198,14 +198,30 @@ fn safe_direction(d: Vec3) -> Vec3 {
 }
 
 pub struct CpuRenderer<'a> {
-    pub grid: &'a VolumeGrid,
-    pub classification: &'a Classification,
-    pub gradients: Option<&'a [[i8; 4]]>,
-    pub params: RayParams,
-    pub camera: RayCamera,
+    grid: &'a VolumeGrid,
+    classification: &'a Classification,
+    gradients: Option<&'a [[i8; 4]]>,
+    params: RayParams,
+    camera: RayCamera,
+    /// The grid's matrices, inverted once rather than per ray or per shaded sample.
+    tex_from_world: Mat4,
+    gradient_to_world: Mat3,
 }
 
-impl CpuRenderer<'_> {
+impl<'a> CpuRenderer<'a> {
+    /// A renderer of `grid` classified by `classification`; `gradients` are the pre-computed
+    /// ones, read when `params.precomputed` is set.
+    pub fn new(
+        grid: &'a VolumeGrid,
+        classification: &'a Classification,
+        gradients: Option<&'a [[i8; 4]]>,
+        params: RayParams,
+        camera: RayCamera,
+    ) -> Self {
+        let (tex_from_world, gradient_to_world) = (grid.world_from_tex.inverse(), grid.gradient_to_world());
+        Self { grid, classification, gradients, params, camera, tex_from_world, gradient_to_world }
+    }
+
     /// Every pixel, top row first; `scene_depth` (reverse-Z, 0 = nothing) stops rays at meshes.
     pub fn render(&self, scene_depth: Option<&[f32]>) -> Vec<Option<Fragment>> {
         let (w, h) = (self.camera.width, self.camera.height);
@@ -226,7 +242,8 @@ impl CpuRenderer<'_> {
 
     fn gradient(&self, p: Vec3) -> Vec3 {
         if let (true, Some(g)) = (self.params.precomputed, self.gradients) {
-            return sample_gradient(self.grid, g, p);
+            // Signed 8-bit directions, as the GPU's Rgba8Snorm texture reads them.
+            return trilinear(self.grid.size, p, |n| Vec3::new(g[n][0] as f32, g[n][1] as f32, g[n][2] as f32) / 127.0);
         }
         let texel = self.grid.texel();
         self.params.gradient.apply(|a, b, c| self.sample(p + Vec3::new(a as f32, b as f32, c as f32) * texel))
@@ -238,7 +255,7 @@ impl CpuRenderer<'_> {
         if g.length() <= GRADIENT_EPSILON {
             return color;
         }
-        let n = (self.grid.gradient_to_world() * g).normalize();
+        let n = (self.gradient_to_world * g).normalize();
         let phong = self.params.phong;
         let diffuse = n.dot(view).abs();
         let specular = diffuse.powf(phong.shininess);
@@ -252,9 +269,8 @@ impl CpuRenderer<'_> {
 
     pub fn pixel(&self, x: u32, y: u32, scene_depth: f32) -> Option<Fragment> {
         let (origin, dir) = self.ray(x, y);
-        let tex_from_world = self.grid.world_from_tex.inverse();
-        let o = tex_from_world.transform_point3(origin);
-        let d = safe_direction(tex_from_world.transform_vector3(dir));
+        let o = self.tex_from_world.transform_point3(origin);
+        let d = safe_direction(self.tex_from_world.transform_vector3(dir));
         let p = self.params;
         let (enter, exit) = slab(o, d, p.crop[0], p.crop[1]);
         let mut t0 = enter.max(0.0);
@@ -385,26 +401,6 @@ impl CpuRenderer<'_> {
             _ => None,
         }
     }
-}
-
-/// Trilinear interpolation of pre-computed gradient directions (signed 8-bit, as the GPU reads them).
-fn sample_gradient(grid: &VolumeGrid, g: &[[i8; 4]], p: Vec3) -> Vec3 {
-    let size = grid.size;
-    let n = Vec3::new(size[0] as f32, size[1] as f32, size[2] as f32);
-    let v = (p * n - 0.5).clamp(Vec3::ZERO, n - 1.0);
-    let base = v.floor();
-    let f = v - base;
-    let i0 = [base.x as usize, base.y as usize, base.z as usize];
-    let i1 = [0, 1, 2].map(|a| (i0[a] + 1).min(size[a] - 1));
-    let at = |i: usize, j: usize, k: usize| {
-        let q = g[i + size[0] * (j + size[1] * k)];
-        Vec3::new(q[0] as f32, q[1] as f32, q[2] as f32) / 127.0
-    };
-    let x00 = at(i0[0], i0[1], i0[2]).lerp(at(i1[0], i0[1], i0[2]), f.x);
-    let x10 = at(i0[0], i1[1], i0[2]).lerp(at(i1[0], i1[1], i0[2]), f.x);
-    let x01 = at(i0[0], i0[1], i1[2]).lerp(at(i1[0], i0[1], i1[2]), f.x);
-    let x11 = at(i0[0], i1[1], i1[2]).lerp(at(i1[0], i1[1], i1[2]), f.x);
-    x00.lerp(x10, f.y).lerp(x01.lerp(x11, f.y), f.z)
 }
 
 /// Normalised device coordinates of a point on the image (pixels, y down).

@@ -80,13 +80,7 @@ impl VolumeRendering {
         let bricks = grid.bricks();
         let classification = self.classify(grid, &bricks);
         let gradients = self.precomputed_gradients.then(|| grid.precomputed_gradients(self.gradient));
-        let renderer = CpuRenderer {
-            grid,
-            classification: &classification,
-            gradients: gradients.as_deref(),
-            params: self.params(grid),
-            camera,
-        };
+        let renderer = CpuRenderer::new(grid, &classification, gradients.as_deref(), self.params(grid), camera);
         let fragments = renderer.render(meshes.map(|(depth, _)| depth));
         composite_srgb8(&fragments, |n| match meshes {
             Some((depth, colors)) if depth[n] > 0.0 => colors[n],

@@ -53,7 +53,7 @@ fn render(grid: &VolumeGrid, rendering: &VolumeRendering, camera: RayCamera, twe
     let classification = rendering.classify(grid, &bricks);
     let mut params = rendering.params(grid);
     tweak(&mut params);
-    CpuRenderer { grid, classification: &classification, gradients: None, params, camera }.render(None)
+    CpuRenderer::new(grid, &classification, None, params, camera).render(None)
 }
 
 #[test]
