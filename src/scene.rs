@@ -96,10 +96,7 @@ impl VolumeStyle {
     /// files, which name no modality, whose values span air to bone in HU) and the MR ramp
     /// otherwise.
     pub fn preset_for(&self, volume: &Volume, stats: &ValueStats) -> Preset {
-        self.preset.unwrap_or_else(|| {
-            let looks_like_ct = volume.modality == medxr_volume::Modality::Other && stats.min <= -900.0 && stats.max >= 300.0;
-            if volume.modality == medxr_volume::Modality::Ct || looks_like_ct { Preset::CtBone } else { Preset::MrDefault }
-        })
+        self.preset.unwrap_or(if is_ct(volume, stats) { Preset::CtBone } else { Preset::MrDefault })
     }
 
     /// The rendering component for `volume` (whose value statistics are `stats`) under the
@@ -118,6 +115,16 @@ impl VolumeStyle {
         rendering.crop = self.crop;
         rendering.clip_planes = self.clip_planes.clone();
         Some(rendering)
+    }
+}
+
+/// Whether a volume holds CT values: a CT, or a file that names no modality (NRRD, NIfTI) whose
+/// values span air to bone in HU.
+pub fn is_ct(volume: &Volume, stats: &ValueStats) -> bool {
+    match volume.modality {
+        medxr_volume::Modality::Ct => true,
+        medxr_volume::Modality::Other => stats.min <= -900.0 && stats.max >= 300.0,
+        medxr_volume::Modality::Mr => false,
     }
 }
 
@@ -210,10 +217,16 @@ fn apply_style(
 ) {
     let Some(shown) = &shown.0 else { return };
     let restyled = style.is_changed() || window.is_changed() || !moved_slices.is_empty();
+    // The style's clip planes and the slices that cut: the volume and the surfaces share them
+    // (the crop box is the volume's own).
+    let cuts: Vec<ClipPlane> = style
+        .clip_planes
+        .iter()
+        .copied()
+        .chain(slices.iter().filter_map(|(s, _)| s.clip_half_space()).map(|(normal, offset_mm)| ClipPlane { normal, offset_mm }))
+        .collect();
     if restyled {
-        // Surfaces are cut by the same planes as the volume (the crop box is the volume's own).
-        let planes = style.clip_planes.iter().map(|p| (p.normal, p.offset_mm)).chain(slices.iter().filter_map(|(s, _)| s.clip_half_space()));
-        let halves = planes.map(|(normal, offset)| HalfSpace { normal: normal.as_vec3(), offset: offset as f32 }).collect();
+        let halves = cuts.iter().map(|p| HalfSpace { normal: p.normal.as_vec3(), offset: p.offset_mm as f32 }).collect();
         surface_clip.set_if_neq(SurfaceClip(halves));
     }
     for (entity, current) in &volumes {
@@ -222,8 +235,7 @@ fn apply_style(
         }
         let mut wanted = style.rendering(&shown.volume, &shown.stats, window.0);
         if let Some(rendering) = &mut wanted {
-            let cuts = slices.iter().filter_map(|(s, _)| s.clip_half_space());
-            rendering.clip_planes.extend(cuts.map(|(normal, offset_mm)| ClipPlane { normal, offset_mm }));
+            rendering.clip_planes = cuts.clone();
         }
         if current != wanted.as_ref() {
             match wanted {

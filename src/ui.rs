@@ -644,9 +644,8 @@ fn surface_controls(
     surfaces: &mut Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>,
     iso: &mut Option<f64>,
 ) {
-    // Bone for CT-valued volumes (as the bone preset decides), the middle of the range otherwise.
-    let ct = VolumeStyle::rendered(medxr_rendering::Mode::Dvr).preset_for(volume, stats) == Preset::CtBone;
-    let value = iso.get_or_insert(if ct { 300.0 } else { (stats.min + stats.max) * 0.5 });
+    // Bone for CT values, the middle of the range otherwise.
+    let value = iso.get_or_insert(if crate::scene::is_ct(volume, stats) { 300.0 } else { (stats.min + stats.max) * 0.5 });
     ui.horizontal(|ui| {
         ui.add(egui::DragValue::new(value).range(stats.min..=stats.max).speed(5.0).suffix(format!(" {}", volume.modality.unit())));
         if ui.button("extract surface").on_hover_text("marching cubes, then 10 Taubin iterations").clicked() {
