@@ -38,10 +38,6 @@ impl SliceView {
         Self { orientation, position_mm, slab_mm: 0.0, slab_mode: SlabMode::Mip, clip: None, tilt_deg: [0.0; 2], volume_axes: None }
     }
 
-    pub fn is_oblique(&self) -> bool {
-        self.tilt_deg != [0.0; 2] || self.volume_axes.is_some()
-    }
-
     /// Image column and row directions and the normal (LPS), tilted from the standard frame (or
     /// from the volume axes nearest it).
     pub fn axes(&self) -> (DVec3, DVec3, DVec3) {
@@ -63,12 +59,9 @@ impl SliceView {
         self.axes().2
     }
 
-    /// The plane this view shows on `geometry`: the standard plane (pixel centres on voxel
-    /// centres for an axis-aligned grid) or the tilted one, spanning the volume.
+    /// The plane this view shows on `geometry`, spanning the volume. Untilted, its axes are the
+    /// standard ones exactly (pixel centres on voxel centres for an axis-aligned grid).
     pub fn plane(&self, geometry: &medxr_volume::Geometry) -> SlicePlane {
-        if !self.is_oblique() {
-            return SlicePlane::standard(geometry, self.orientation, self.position_mm);
-        }
         let (u, v, n) = self.axes();
         SlicePlane::spanning(geometry, u, v, n, self.position_mm)
     }
@@ -337,5 +330,20 @@ mod oblique_tests {
         let plane = view.plane(&g);
         assert!((plane.center.dot(n) - 20.0).abs() < 1e-9);
         assert!((plane.normal() - n).length() < 1e-12 || (plane.normal() + n).length() < 1e-12);
+    }
+}
+
+#[cfg(test)]
+mod standard_plane_tests {
+    use super::*;
+    use medxr_volume::Geometry;
+
+    #[test]
+    fn an_untilted_view_shows_exactly_the_standard_plane() {
+        let g = Geometry::axis_aligned([30, 20, 10], DVec3::new(0.7, 0.8, 2.5), DVec3::new(-10.0, 4.0, 7.0)).unwrap();
+        for orientation in Orientation::ALL {
+            let view = SliceView::new(orientation, 3.25);
+            assert_eq!(view.plane(&g), SlicePlane::standard(&g, orientation, 3.25), "{orientation:?}");
+        }
     }
 }
