@@ -4,17 +4,24 @@
 use crate::{Mesh, isosurface};
 use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
 use rayon::prelude::*;
+use std::collections::BTreeSet;
 
 /// The labels (non-zero integer values) present in `volume`, ascending.
 pub fn labels_present(volume: &Volume) -> Vec<i64> {
-    let mut labels: Vec<i64> = (0..volume.voxels.len())
+    // Distinct values per chunk, merged: memory follows the labels, not the voxels.
+    let labels: BTreeSet<i64> = (0..volume.voxels.len())
         .into_par_iter()
         .map(|n| volume.rescale.apply(volume.voxels.stored(n)).round() as i64)
         .filter(|&v| v != 0)
-        .collect();
-    labels.par_sort_unstable();
-    labels.dedup();
-    labels
+        .fold(BTreeSet::new, |mut set, v| {
+            set.insert(v);
+            set
+        })
+        .reduce(BTreeSet::new, |mut a, b| {
+            a.extend(b);
+            a
+        });
+    labels.into_iter().collect()
 }
 
 /// `label`'s mask on the grid grown by one voxel each side (background there), and that grid.
