@@ -1,0 +1,143 @@
+//! Brushes: the voxels a paint or erase dab covers, as linear indices. A sphere at a 3D pointer,
+//! and a disc on any slice plane (one voxel thick along the plane's normal).
+
+use glam::DVec3;
+use medxr_volume::Geometry;
+
+/// Voxels whose centres lie within `radius_mm` of `center` (LPS mm). The voxel nearest the
+/// centre is always included, so a brush smaller than a voxel still paints.
+pub fn sphere(geometry: &Geometry, center: DVec3, radius_mm: f64) -> Vec<usize> {
+    covered(geometry, center, radius_mm, |offset| {
+        offset.length_squared() <= radius_mm * radius_mm
+    })
+}
+
+/// Voxels cut by the plane through `center` with unit `normal` whose centres lie within
+/// `radius_mm` of `center` in the plane. "Cut" means the plane passes through the voxel's box;
+/// on a plane along the grid's axes that is exactly one voxel per column.
+pub fn disc(geometry: &Geometry, center: DVec3, normal: DVec3, radius_mm: f64) -> Vec<usize> {
+    let n = normal.normalize();
+    let half_thickness: f64 = (0..3)
+        .map(|a| 0.5 * geometry.spacing[a] * geometry.direction.col(a).dot(n).abs())
+        .sum();
+    let reach = radius_mm.max(half_thickness);
+    covered(geometry, center, reach, |offset| {
+        let along = offset.dot(n);
+        let in_plane = offset - n * along;
+        along > -half_thickness
+            && along <= half_thickness + 1e-9
+            && in_plane.length_squared() <= radius_mm * radius_mm
+    })
+}
+
+/// Voxels within the axis box of `reach` mm around `center` for which `inside(centre - center)`.
+fn covered(
+    geometry: &Geometry,
+    center: DVec3,
+    reach: f64,
+    inside: impl Fn(DVec3) -> bool,
+) -> Vec<usize> {
+    let size = geometry.size;
+    let max_index = DVec3::new(
+        size[0] as f64 - 1.0,
+        size[1] as f64 - 1.0,
+        size[2] as f64 - 1.0,
+    );
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for corner in 0..8 {
+        let sign = DVec3::new(
+            [-1.0, 1.0][corner & 1],
+            [-1.0, 1.0][(corner >> 1) & 1],
+            [-1.0, 1.0][corner >> 2],
+        );
+        let index = geometry.lps_to_index(center + sign * reach);
+        lo = lo.min(index);
+        hi = hi.max(index);
+    }
+    let lo = lo.floor().max(DVec3::ZERO);
+    let hi = hi.ceil().min(max_index);
+    let mut out = Vec::new();
+    if lo.cmple(hi).all() {
+        for k in lo.z as usize..=hi.z as usize {
+            for j in lo.y as usize..=hi.y as usize {
+                for i in lo.x as usize..=hi.x as usize {
+                    let p = geometry.index_to_lps(DVec3::new(i as f64, j as f64, k as f64));
+                    if inside(p - center) {
+                        out.push(geometry.linear_index(i, j, k));
+                    }
+                }
+            }
+        }
+    }
+    let nearest = geometry.lps_to_index(center).round();
+    if nearest.cmpge(DVec3::ZERO).all() && nearest.cmple(max_index).all() {
+        let n = geometry.linear_index(nearest.x as usize, nearest.y as usize, nearest.z as usize);
+        if !out.contains(&n) {
+            out.push(n);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DMat3;
+
+    fn grid() -> Geometry {
+        Geometry::axis_aligned(
+            [40, 40, 20],
+            DVec3::new(1.0, 1.0, 2.5),
+            DVec3::new(-20.0, -20.0, 0.0),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_sphere_covers_the_voxel_centres_within_its_radius() {
+        let g = grid();
+        let c = DVec3::new(0.0, 0.0, 25.0); // the centre of voxel (20, 20, 10)
+        let dab = sphere(&g, c, 3.0);
+        // In-plane discs of radius 3 (29 voxels), 2.0 at +-2.5 mm (radius sqrt(9-6.25)=1.66: 9 voxels).
+        assert_eq!(dab.len(), 29 + 2 * 9);
+        assert!(
+            dab.contains(&g.linear_index(20, 20, 10)) && dab.contains(&g.linear_index(23, 20, 10))
+        );
+        assert!(!dab.contains(&g.linear_index(20, 20, 12)));
+        assert_eq!(
+            sphere(&g, c + DVec3::splat(0.2), 0.1),
+            vec![g.linear_index(20, 20, 10)],
+            "a tiny brush paints its voxel"
+        );
+        assert!(sphere(&g, DVec3::splat(1e4), 2.0).is_empty());
+    }
+
+    #[test]
+    fn a_disc_on_an_axial_plane_is_one_slice_thick_even_between_voxel_centres() {
+        let g = grid();
+        // Voxel centres at 25 and 27.5 mm: a plane on the boundary between them takes the upper.
+        for (z, k) in [(25.0, 10), (26.0, 10), (26.25, 11)] {
+            let dab = disc(&g, DVec3::new(0.0, 0.0, z), DVec3::Z, 3.0);
+            assert_eq!(dab.len(), 29, "z = {z}");
+            assert!(dab.iter().all(|&n| n / (40 * 40) == k), "z = {z}");
+        }
+    }
+
+    #[test]
+    fn a_disc_on_an_oblique_plane_covers_every_voxel_it_passes_through() {
+        let g = Geometry::new([30, 30, 30], DVec3::ONE, DVec3::ZERO, DMat3::IDENTITY).unwrap();
+        let normal = DVec3::new(1.0, 0.0, 1.0).normalize();
+        let dab = disc(&g, DVec3::splat(15.0), normal, 5.0);
+        // Every voxel the plane passes through within the disc: its box reaches both sides.
+        for &n in &dab {
+            let p = DVec3::new((n % 30) as f64, ((n / 30) % 30) as f64, (n / 900) as f64)
+                - DVec3::splat(15.0);
+            assert!(p.dot(normal).abs() <= 0.5 * 2f64.sqrt() + 1e-9);
+        }
+        assert!(
+            dab.len() > 78,
+            "at least the disc's area in voxels: {}",
+            dab.len()
+        );
+    }
+}
