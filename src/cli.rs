@@ -51,6 +51,56 @@ pub enum Command {
     Bench(BenchCommand),
     /// Render the volume to a PNG with no window or display (Vulkan, e.g. Mesa's lavapipe on the CPU).
     Render(RenderArgs),
+    /// Segment the volume by threshold or region growing, clean the result up, append it as a
+    /// segment to a Slicer .seg.nrrd (created if missing) and print its volume.
+    Segment(SegmentArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SegmentArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// Voxels with values in LO:HI (physical units, HU for CT). `otsu` takes Otsu's threshold to
+    /// the maximum.
+    #[arg(long, value_name = "LO:HI", allow_hyphen_values = true, required_unless_present = "grow", conflicts_with = "grow")]
+    pub threshold: Option<String>,
+
+    /// Grow from the voxel at X,Y,Z (LPS mm) through connected voxels with values in LO:HI.
+    #[arg(long, value_name = "X,Y,Z:LO:HI", allow_hyphen_values = true)]
+    pub grow: Option<String>,
+
+    /// Neighbours that connect voxels when growing and finding islands: 6 (faces) or 26.
+    #[arg(long, default_value = "6", value_parser = PossibleValuesParser::new(["6", "26"]))]
+    pub connectivity: String,
+
+    /// Morphological opening with a ball of this radius (mm), first: cuts thin bridges.
+    #[arg(long, value_name = "MM")]
+    pub open: Option<f64>,
+
+    /// Keep only the largest connected island (after any opening).
+    #[arg(long)]
+    pub keep_largest: bool,
+
+    /// Morphological closing with a ball of this radius (mm): fills gaps and dents.
+    #[arg(long, value_name = "MM")]
+    pub close: Option<f64>,
+
+    /// Fill holes: enclosed background becomes part of the segment (last).
+    #[arg(long)]
+    pub fill_holes: bool,
+
+    /// Name of the new segment.
+    #[arg(long)]
+    pub name: String,
+
+    /// Colour of the new segment as R,G,B in [0, 1] (default: the next of Slicer's colours).
+    #[arg(long, value_name = "R,G,B")]
+    pub color: Option<String>,
+
+    /// Slicer segmentation (.seg.nrrd) to append to; created on the volume's grid if missing.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(clap::Args, Debug)]
@@ -166,6 +216,10 @@ pub enum BenchCommand {
     /// Reslice planes swept through a volume, as dragging a plane in the app does, and print the
     /// median time per plane (`slice_seconds_median S`).
     Slice(BenchLoadArgs),
+    /// Segment Editor operations as the app runs them on every edit (grow, brush dab, undo,
+    /// slice overlay refresh, surface of the edited segment), each as `NAME_seconds S`. Without
+    /// PATH, on a 512x512x100 CT of the phantom's anatomy.
+    Segment(SourceArgs),
     /// Frames per second of GPU ray marching at one size on the present adapter: gradients
     /// pre-computed or on the fly (4, 6, 27 points) under a semi-transparent and an opaque
     /// transfer function, as Table 1 of the gradients paper, plus MIP and unshaded DVR.

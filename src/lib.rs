@@ -8,6 +8,7 @@ pub mod gpu;
 pub mod headless;
 pub mod info;
 pub mod scene;
+pub mod segment;
 pub mod slice;
 pub mod ui;
 

@@ -69,6 +69,11 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             Ok(())
         }
+        Some(Command::Segment(args)) => {
+            let volume = loaded_volume(&args.source)?;
+            println!("{}", medxr::segment::run(&args, &volume)?);
+            Ok(())
+        }
         Some(Command::Slice(args)) => {
             let volume = loaded_volume(&args.source)?;
             println!("{}", medxr::slice::run(&args, &volume)?);
@@ -135,6 +140,13 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Some(Command::Bench(BenchCommand::Render(args))) => bench_render(args),
+        Some(Command::Bench(BenchCommand::Segment(source))) => {
+            let volume = match source.path {
+                Some(_) => loaded_volume(&source)?,
+                None => medxr::segment::bench_ct(),
+            };
+            medxr::segment::bench(&volume)
+        }
         Some(Command::Bench(BenchCommand::Mesh(args))) => {
             let volume = loaded_volume(&args.source)?;
             let mut seconds = Vec::new();

@@ -255,3 +255,69 @@ fn mesh_labels_writes_one_closed_surface_per_label() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn segment_grows_the_phantom_tumour_appends_segments_and_prints_their_volume() {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-segment-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("phantom.seg.nrrd");
+    let out_arg = out.to_str().unwrap();
+    // The tumour: centre (-80, 0, 40) mm, radius 10 mm, 60 HU, inside -800 HU lung.
+    let output = medxr(&["segment", "--grow=-80,0,40:-500:3071", "--name", "tumour", "--color", "1,0,0", "--out", out_arg]);
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    let first = stdout.lines().next().unwrap();
+    // The voxels whose centres lie in the 4.19 ml sphere, 3.906 mm³ each.
+    assert_eq!(first, "segment \"tumour\" (label 1): 1104 voxels, 4.312 ml", "{stdout}");
+    assert!(stdout.contains("HU mean 60.0, min 60.0, max 60.0"), "{stdout}");
+
+    let output = medxr(&["segment", "--threshold", "-900:-700", "--keep-largest", "--close", "3", "--fill-holes", "--name", "lung", "--out", out_arg]);
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    assert!(stdout.contains("segment \"lung\" (label 2)") && stdout.contains("took 1104 voxels from other segments"), "{stdout}");
+    assert!(stdout.ends_with("(2 segments)\n"), "{stdout}");
+
+    let map = medxr_segmentation::io::read_labels(&out, Some(&medxr_volume::phantom::geometry())).unwrap();
+    let names: Vec<(&str, [f32; 3])> = map.segments().iter().map(|s| (s.name.as_str(), s.color)).collect();
+    assert_eq!(names[0], ("tumour", [1.0, 0.0, 0.0]));
+    assert_eq!(names[1].0, "lung");
+
+    for (args, message) in [
+        (vec!["segment", "--grow=-80,0,40:-500:3071", "--name", "tumour", "--out", out_arg], "there is already a segment named \"tumour\""),
+        (vec!["segment", "--grow=900,0,0:0:1", "--name", "x", "--out", out_arg], "--grow: the seed (900, 0, 0) mm is outside the volume"),
+        (vec!["segment", "--grow=-80,0,40:100:200", "--name", "x", "--out", out_arg], "outside the interval [100, 200]"),
+        (vec!["segment", "--threshold", "5:1", "--name", "x", "--out", out_arg], "--threshold: the interval 5:1 is empty"),
+        (vec!["segment", "--threshold", "0:1", "--name", "x", "--out", "/tmp/x.nrrd"], "must be a Slicer segmentation (.seg.nrrd)"),
+    ] {
+        let output = medxr(&args);
+        assert!(!output.status.success());
+        let stderr = String::from_utf8(output.stderr).unwrap();
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(message), "{args:?}: {stderr}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn segment_grows_the_chest_ct_tumour_close_to_its_mask() {
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ct-chest-nrrd");
+    if !data.exists() {
+        println!("skipped: {} not found", data.display());
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("medxr-cli-segment-ct-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("tumour.seg.nrrd");
+    let image = data.join("lung1_image.nrrd");
+    let output = medxr(&["segment", image.to_str().unwrap(), "--grow=-21.67,-120.26,-612.5:-300:200", "--name", "tumour", "--out", out.to_str().unwrap()]);
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    assert!(stdout.starts_with("segment \"tumour\" (label 1): 876 voxels, 1.425 ml"), "{stdout}");
+    let ct = medxr_volume::open(&image, &Default::default()).unwrap();
+    let grown = medxr_segmentation::io::read_labels(&out, Some(&ct.geometry)).unwrap();
+    let truth = medxr_segmentation::io::read_labels(&data.join("lung1_label.nrrd"), Some(&ct.geometry)).unwrap();
+    let score = medxr_mesh::metrics::dice(&grown.mask(1), &truth.mask(1));
+    println!("Dice {score:.3} against lung1_label.nrrd");
+    assert!(score > 0.8, "Dice {score}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -91,10 +91,10 @@ pub fn bevy_mesh(surface: &SurfaceMesh) -> Mesh {
         .with_inserted_indices(Indices::U32(surface.triangles.iter().flatten().copied().collect()))
 }
 
-/// Show each surface cut to the clip half-spaces, when they change or the surface is new.
+/// Show each surface cut to the clip half-spaces, when they or the surface change.
 fn apply_clip(clip: Res<SurfaceClip>, surfaces: Query<(Ref<Surface>, &Mesh3d)>, mut meshes: ResMut<Assets<Mesh>>) {
     for (surface, shown) in &surfaces {
-        if !clip.is_changed() && !surface.is_added() {
+        if !clip.is_changed() && !surface.is_changed() {
             continue;
         }
         let cut = if clip.0.is_empty() { (*surface.0).clone() } else { crate::clip::clip(&surface.0, &clip.0) };

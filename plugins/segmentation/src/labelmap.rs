@@ -3,6 +3,7 @@
 
 use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
 use rayon::prelude::*;
+use std::collections::BTreeMap;
 
 /// Colours for new segments, in order (3D Slicer's first label colours).
 pub use medxr_slicing::overlay::LABEL_PALETTE;
@@ -25,6 +26,8 @@ pub struct LabelMap {
     labels: Vec<u8>,
     segments: Vec<SegmentInfo>,
     history: History,
+    /// While a brush stroke is open: the value each voxel it changed had before it.
+    stroke: Option<BTreeMap<usize, u8>>,
 }
 
 /// How an edit treats voxels that already belong to another segment.
@@ -87,6 +90,7 @@ impl LabelMap {
             labels: vec![0; reference.voxel_count()],
             segments: Vec::new(),
             history: History::default(),
+            stroke: None,
         }
     }
 
@@ -126,6 +130,7 @@ impl LabelMap {
             labels,
             segments,
             history: History::default(),
+            stroke: None,
         })
     }
 
@@ -222,55 +227,79 @@ impl LabelMap {
         })
     }
 
-    /// Add the voxels at `indices` to segment `value` (a brush dab, a grown region).
-    pub fn paint(
-        &mut self,
-        value: u8,
-        indices: &[usize],
-        overwrite: Overwrite,
-        what: &str,
-    ) -> EditSummary {
-        self.edit(what, |labels, _| {
-            for &n in indices {
-                if labels[n] == 0 || overwrite == Overwrite::Others {
-                    labels[n] = value;
-                }
-            }
-        })
+    /// Add the voxels at `indices` to segment `value` (a brush dab): one undoable step, or part
+    /// of the open stroke.
+    pub fn paint(&mut self, value: u8, indices: &[usize], overwrite: Overwrite, what: &str) -> EditSummary {
+        self.change_voxels(what, indices, |l| if l == 0 || overwrite == Overwrite::Others { value } else { l })
     }
 
     /// Clear the voxels at `indices` that belong to segment `value` (the eraser).
     pub fn erase(&mut self, value: u8, indices: &[usize], what: &str) -> EditSummary {
-        self.edit(what, |labels, _| {
-            for &n in indices {
-                if labels[n] == value {
-                    labels[n] = 0;
-                }
-            }
-        })
+        self.change_voxels(what, indices, |l| if l == value { 0 } else { l })
     }
 
-    /// Run `change` on the voxels and the segment table as one undoable step.
-    pub fn edit(
-        &mut self,
-        what: &str,
-        change: impl FnOnce(&mut Vec<u8>, &mut Vec<SegmentInfo>),
-    ) -> EditSummary {
+    /// Start a brush stroke: the dabs until [`Self::end_stroke`] undo as one step.
+    pub fn begin_stroke(&mut self) {
+        self.stroke.get_or_insert_with(BTreeMap::new);
+    }
+
+    /// Close the open stroke into one undoable step (nothing when no stroke is open).
+    pub fn end_stroke(&mut self, what: &str) -> EditSummary {
+        let Some(originals) = self.stroke.take() else { return EditSummary::default() };
+        let changes: Vec<(usize, u8, u8)> = originals.into_iter().map(|(n, before)| (n, before, self.labels[n])).filter(|(_, b, a)| b != a).collect();
+        let runs = runs_of(&changes);
+        self.push_step(what, runs, self.segments.clone())
+    }
+
+    /// Set the voxels at `indices` to `new(old)`, recording only what changed.
+    fn change_voxels(&mut self, what: &str, indices: &[usize], new: impl Fn(u8) -> u8) -> EditSummary {
+        let mut changes: Vec<(usize, u8, u8)> = Vec::new();
+        for &n in indices {
+            let (before, after) = (self.labels[n], new(self.labels[n]));
+            if before != after {
+                self.labels[n] = after;
+                changes.push((n, before, after));
+            }
+        }
+        changes.sort_unstable_by_key(|c| c.0);
+        let runs = runs_of(&changes);
+        match &mut self.stroke {
+            Some(originals) => {
+                for &(n, before, _) in &changes {
+                    originals.entry(n).or_insert(before);
+                }
+                summarise(&runs)
+            }
+            None => self.push_step(what, runs, self.segments.clone()),
+        }
+    }
+
+    /// Run `change` on the voxels and the segment table as one undoable step (closing any open
+    /// stroke first, so steps undo in the order they were made).
+    pub fn edit(&mut self, what: &str, change: impl FnOnce(&mut Vec<u8>, &mut Vec<SegmentInfo>)) -> EditSummary {
+        let mut summary = self.end_stroke("brush stroke");
         let before = self.labels.clone();
         let segments_before = self.segments.clone();
         change(&mut self.labels, &mut self.segments);
         let runs = changed_runs(&before, &self.labels);
+        let edited = self.push_step(what, runs, segments_before);
+        summary.changed_voxels += edited.changed_voxels;
+        for v in edited.touched {
+            if !summary.touched.contains(&v) {
+                summary.touched.push(v);
+            }
+        }
+        summary
+    }
+
+    /// Record a step of `runs` (already applied) unless nothing changed at all.
+    fn push_step(&mut self, what: &str, runs: Vec<Run>, segments_before: Vec<SegmentInfo>) -> EditSummary {
         if runs.is_empty() && segments_before == self.segments {
             return EditSummary::default();
         }
         let summary = summarise(&runs);
         self.history.redo.clear();
-        self.history.undo.push(Step {
-            what: what.to_string(),
-            runs,
-            segments_before,
-            segments_after: self.segments.clone(),
-        });
+        self.history.undo.push(Step { what: what.to_string(), runs, segments_before, segments_after: self.segments.clone() });
         let mut total: usize = self.history.undo.iter().map(Step::bytes).sum();
         while total > HISTORY_BUDGET_BYTES && self.history.undo.len() > 1 {
             total -= self.history.undo.remove(0).bytes();
@@ -289,6 +318,7 @@ impl LabelMap {
 
     /// Take back the last edit: voxels and segment table return to exactly what they were.
     pub fn undo(&mut self) -> Option<EditSummary> {
+        self.end_stroke("brush stroke");
         let step = self.history.undo.pop()?;
         for run in &step.runs {
             self.labels[run.start..run.start + run.before.len()].copy_from_slice(&run.before);
@@ -300,6 +330,9 @@ impl LabelMap {
     }
 
     pub fn redo(&mut self) -> Option<EditSummary> {
+        if self.stroke.is_some() {
+            return None;
+        }
         let step = self.history.redo.pop()?;
         for run in &step.runs {
             self.labels[run.start..run.start + run.after.len()].copy_from_slice(&run.after);
@@ -351,6 +384,21 @@ fn changed_runs(before: &[u8], after: &[u8]) -> Vec<Run> {
             runs
         })
         .collect()
+}
+
+/// Runs of consecutive voxels from `(index, before, after)` changes sorted by index.
+fn runs_of(changes: &[(usize, u8, u8)]) -> Vec<Run> {
+    let mut runs: Vec<Run> = Vec::new();
+    for &(n, before, after) in changes {
+        match runs.last_mut() {
+            Some(run) if run.start + run.before.len() == n => {
+                run.before.push(before);
+                run.after.push(after);
+            }
+            _ => runs.push(Run { start: n, before: vec![before], after: vec![after] }),
+        }
+    }
+    runs
 }
 
 fn summarise(runs: &[Run]) -> EditSummary {
@@ -429,6 +477,31 @@ mod tests {
         let summary = map.paint(a, &[4], Overwrite::Others, "same dab");
         assert_eq!(summary, EditSummary::default());
         assert_eq!(map.undo_name(), Some("dab"));
+    }
+
+    #[test]
+    fn a_brush_stroke_undoes_as_one_step() {
+        let mut map = LabelMap::new(&grid());
+        let a = map.add_segment("a", None).unwrap();
+        map.paint(a, &[1], Overwrite::Others, "dab");
+        let before_stroke = map.labels().to_vec();
+        map.begin_stroke();
+        map.paint(a, &[5, 6, 7], Overwrite::Others, "dab");
+        map.paint(a, &[7, 8, 100], Overwrite::Others, "dab");
+        map.erase(a, &[1, 6], "erase");
+        assert_eq!(map.undo_name(), Some("dab"), "the open stroke is not a step yet");
+        let summary = map.end_stroke("paint");
+        assert_eq!(summary.changed_voxels, 5, "voxels 5, 7, 8, 100 gained and 1 lost; 6 came and went");
+        let after_stroke = map.labels().to_vec();
+        map.undo();
+        assert_eq!(map.labels(), &before_stroke[..]);
+        map.redo();
+        assert_eq!(map.labels(), &after_stroke[..]);
+        // An undo during a stroke closes it first, then takes it back.
+        map.begin_stroke();
+        map.paint(a, &[200], Overwrite::Others, "dab");
+        map.undo();
+        assert_eq!(map.labels(), &after_stroke[..]);
     }
 
     #[test]

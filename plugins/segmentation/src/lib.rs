@@ -12,7 +12,11 @@ pub mod io;
 pub mod labelmap;
 pub mod measure;
 pub mod morphology;
+pub mod surface;
 pub mod threshold;
+
+#[cfg(feature = "plugin")]
+pub mod plugin;
 
 pub use grid::{Connectivity, IndexBox};
 pub use labelmap::{EditSummary, LabelMap, Overwrite, SegmentInfo};

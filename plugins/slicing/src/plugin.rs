@@ -246,7 +246,8 @@ fn apply_window(
         return;
     }
     for mut render in &mut renders {
-        if let (Some(o), None) = (overlay.as_deref(), &render.overlay) {
+        // A changed overlay (an edited label map) is sampled again on the same pixels.
+        if let Some(o) = overlay.as_deref().filter(|_| overlay_changed || render.overlay.is_none()) {
             render.overlay = Some(reslice_overlay(&o.volume, &o.kind, &render.image));
         }
         let overlay = render.overlay.as_ref().zip(overlay.as_deref());
