@@ -18,8 +18,14 @@ pub enum StandardView {
 }
 
 impl StandardView {
-    pub const ALL: [StandardView; 6] =
-        [Self::Anterior, Self::Posterior, Self::Left, Self::Right, Self::Superior, Self::Inferior];
+    pub const ALL: [StandardView; 6] = [
+        Self::Anterior,
+        Self::Posterior,
+        Self::Left,
+        Self::Right,
+        Self::Superior,
+        Self::Inferior,
+    ];
 
     /// Viewing direction and screen-up, in patient LPS. Views from the head or the feet keep
     /// anterior at the top, so the inferior view is the radiological axial view.
@@ -87,8 +93,19 @@ pub struct OrbitCamera {
 }
 
 impl OrbitCamera {
-    pub fn new(focus: Vec3, scene_radius: f32, view: StandardView, projection: ProjectionKind) -> Self {
-        Self { focus, rotation: view.rotation(), scene_radius, zoom: 1.0, projection }
+    pub fn new(
+        focus: Vec3,
+        scene_radius: f32,
+        view: StandardView,
+        projection: ProjectionKind,
+    ) -> Self {
+        Self {
+            focus,
+            rotation: view.rotation(),
+            scene_radius,
+            zoom: 1.0,
+            projection,
+        }
     }
 
     /// Distance from the focus at which a perspective camera with aspect `aspect` (width/height)
@@ -105,7 +122,11 @@ impl OrbitCamera {
             // Far enough that the whole scene is in front of the near plane.
             ProjectionKind::Ortho => 3.0 * self.scene_radius,
         };
-        Transform { translation: self.focus + self.rotation * Vec3::Z * distance, rotation: self.rotation, ..default() }
+        Transform {
+            translation: self.focus + self.rotation * Vec3::Z * distance,
+            rotation: self.rotation,
+            ..default()
+        }
     }
 
     pub fn projection_component(&self) -> Projection {
@@ -142,7 +163,9 @@ pub fn apply_orbit(
     >,
 ) {
     for (orbit, camera, mut transform, mut projection) in &mut cameras {
-        let aspect = camera.logical_viewport_size().map_or(1.0, |s| s.x / s.y.max(1.0));
+        let aspect = camera
+            .logical_viewport_size()
+            .map_or(1.0, |s| s.x / s.y.max(1.0));
         *transform = orbit.transform(aspect);
         *projection = orbit.projection_component();
     }
@@ -161,9 +184,14 @@ pub fn mouse_orbit(
     window: Single<&Window, With<bevy::window::PrimaryWindow>>,
     mut cameras: Query<(&mut OrbitCamera, &Camera)>,
 ) {
-    let Some(cursor) = window.cursor_position() else { return };
+    let Some(cursor) = window.cursor_position() else {
+        return;
+    };
     for (mut orbit, camera) in &mut cameras {
-        if !camera.logical_viewport_rect().is_some_and(|r| r.contains(cursor)) {
+        if !camera
+            .logical_viewport_rect()
+            .is_some_and(|r| r.contains(cursor))
+        {
             continue;
         }
         let delta = motion.delta;
@@ -172,7 +200,9 @@ pub fn mouse_orbit(
             let pitch = Quat::from_rotation_x(-delta.y * ROTATE_SPEED);
             orbit.rotation = (yaw * orbit.rotation * pitch).normalize();
         }
-        if (buttons.pressed(MouseButton::Right) || buttons.pressed(MouseButton::Middle)) && delta != Vec2::ZERO {
+        if (buttons.pressed(MouseButton::Right) || buttons.pressed(MouseButton::Middle))
+            && delta != Vec2::ZERO
+        {
             let height_px = camera.logical_viewport_size().map_or(1.0, |s| s.y.max(1.0));
             let metres_per_px = 2.0 * orbit.scene_radius / orbit.zoom / height_px;
             let (right, up) = (orbit.rotation * Vec3::X, orbit.rotation * Vec3::Y);
@@ -185,7 +215,11 @@ pub fn mouse_orbit(
 }
 
 /// A/P/L/R/S/I jump to the standard views, F reframes, O switches perspective/orthographic.
-pub fn keyboard_views(keys: Res<ButtonInput<KeyCode>>, mut cameras: Query<&mut OrbitCamera>, home: Res<HomeFocus>) {
+pub fn keyboard_views(
+    keys: Res<ButtonInput<KeyCode>>,
+    mut cameras: Query<&mut OrbitCamera>,
+    home: Res<HomeFocus>,
+) {
     for mut orbit in &mut cameras {
         for view in StandardView::ALL {
             if keys.just_pressed(view.key()) {

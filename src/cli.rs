@@ -63,7 +63,13 @@ pub struct SegmentArgs {
 
     /// Voxels with values in LO:HI (physical units, HU for CT). `otsu` takes Otsu's threshold to
     /// the maximum.
-    #[arg(long, value_name = "LO:HI", allow_hyphen_values = true, required_unless_present = "grow", conflicts_with = "grow")]
+    #[arg(
+        long,
+        value_name = "LO:HI",
+        allow_hyphen_values = true,
+        required_unless_present = "grow",
+        conflicts_with = "grow"
+    )]
     pub threshold: Option<String>,
 
     /// Grow from the voxel at X,Y,Z (LPS mm) through connected voxels with values in LO:HI.
@@ -167,7 +173,10 @@ impl RenderArgs {
         };
         style.preset = self.preset.as_deref().and_then(Preset::from_name);
         style.iso_hu = self.iso;
-        style.gradient = GradientOperator::ALL.into_iter().find(|g| g.name() == self.gradient).unwrap_or(GradientOperator::Central);
+        style.gradient = GradientOperator::ALL
+            .into_iter()
+            .find(|g| g.name() == self.gradient)
+            .unwrap_or(GradientOperator::Central);
         style.precomputed_gradients = self.precomputed_gradients;
         style.shading = !self.no_shading;
         style
@@ -282,7 +291,12 @@ pub struct MeshArgs {
     pub source: SourceArgs,
 
     /// Iso value in physical units (HU for CT).
-    #[arg(long, allow_negative_numbers = true, required_unless_present = "labels", conflicts_with = "labels")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        required_unless_present = "labels",
+        conflicts_with = "labels"
+    )]
     pub iso: Option<f64>,
 
     /// Treat the volume as a label map: one closed surface per label, written to OUT with the

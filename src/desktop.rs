@@ -4,14 +4,14 @@
 use crate::camera::{ProjectionKind, StandardView, keyboard_views, mouse_orbit};
 use crate::cli::SourceArgs;
 use crate::scene::{ScenePlugin, SceneSetup, Shown, ShownVolume, VolumeStyle};
-use medxr_rendering::Mode;
-use medxr_rendering::plugin::{AdaptiveQuality, VolumeRenderingPlugin};
 use crate::ui::{FrameTime, measure_frame_time, side_panel};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use bevy::window::WindowResolution;
 use bevy_egui::input::{egui_wants_any_keyboard_input, egui_wants_any_pointer_input};
 use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
+use medxr_rendering::Mode;
+use medxr_rendering::plugin::{AdaptiveQuality, VolumeRenderingPlugin};
 use medxr_slicing::plugin::SlicingPlugin;
 use medxr_volume::load::Progress;
 use medxr_volume::plugin::VolumePlugin;
@@ -40,16 +40,27 @@ impl Loading {
     pub fn start(&mut self, source: SourceArgs) {
         let progress = Arc::new(Progress::default());
         self.progress = progress.clone();
-        self.label = source.path.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "phantom".into());
+        self.label = source
+            .path
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_else(|| "phantom".into());
         self.error = None;
         self.source = Some(source.clone());
-        self.task = Some(AsyncComputeTaskPool::get().spawn(async move { crate::load_source(&source, Some(progress)) }));
+        self.task = Some(
+            AsyncComputeTaskPool::get()
+                .spawn(async move { crate::load_source(&source, Some(progress)) }),
+        );
     }
 }
 
 fn finish_loading(mut loading: ResMut<Loading>, mut shown: ResMut<ShownVolume>) {
-    let Some(task) = loading.task.as_mut() else { return };
-    let Some(result) = check_ready(task) else { return };
+    let Some(task) = loading.task.as_mut() else {
+        return;
+    };
+    let Some(result) = check_ready(task) else {
+        return;
+    };
     loading.task = None;
     match result {
         Ok(loaded) => {
@@ -80,10 +91,20 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
             .set(crate::gpu::render_plugin(false)),
     )
     .add_plugins(EguiPlugin::default())
-    .insert_resource(SceneSetup { view, projection, target: None })
+    .insert_resource(SceneSetup {
+        view,
+        projection,
+        target: None,
+    })
     .insert_resource(VolumeStyle::rendered(Mode::Dvr))
     .insert_resource(AdaptiveQuality::default())
-    .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, medxr_mesh::plugin::SurfacePlugin, ScenePlugin))
+    .add_plugins((
+        VolumePlugin,
+        SlicingPlugin,
+        VolumeRenderingPlugin,
+        medxr_mesh::plugin::SurfacePlugin,
+        ScenePlugin,
+    ))
     .init_resource::<FrameTime>()
     .init_resource::<Loading>()
     .add_systems(
@@ -98,7 +119,9 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
     .add_systems(EguiPrimaryContextPass, side_panel);
     if source.path.is_none() {
         // The phantom takes a fraction of a second: show it from the first frame.
-        app.insert_resource(ShownVolume(Some(Shown::from_loaded(Loaded::generated(phantom::generate())))));
+        app.insert_resource(ShownVolume(Some(Shown::from_loaded(Loaded::generated(
+            phantom::generate(),
+        )))));
     } else {
         app.world_mut().resource_mut::<Loading>().start(source);
     }

@@ -25,7 +25,10 @@ pub fn probe_adapter() -> Result<String, String> {
             )
         })?;
     let info = adapter.get_info();
-    Ok(format!("{} ({:?}, {:?})", info.name, info.device_type, info.backend))
+    Ok(format!(
+        "{} ({:?}, {:?})",
+        info.name, info.device_type, info.backend
+    ))
 }
 
 pub fn render_plugin(synchronous_pipeline_compilation: bool) -> RenderPlugin {

@@ -2,7 +2,9 @@
 //! with a screenshot.
 
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
-use crate::scene::{BACKGROUND, ScenePlugin, SceneSetup, Shown, ShownVolume, VolumeStyle, scene_radius};
+use crate::scene::{
+    BACKGROUND, ScenePlugin, SceneSetup, Shown, ShownVolume, VolumeStyle, scene_radius,
+};
 use bevy::app::PluginsState;
 use bevy::log::LogPlugin;
 use bevy::prelude::*;
@@ -12,12 +14,12 @@ use bevy::render::{Render, RenderApp, RenderSystems};
 use bevy::window::ExitCondition;
 use bevy::winit::WinitPlugin;
 use glam::DVec3;
-use medxr_rendering::plugin::{MAX_VOLUME_TEXTURE_BYTES, VolumeRenderingPlugin, VolumeTextures};
-use medxr_rendering::VolumeRendering;
-use medxr_rendering::raycast::RayCamera;
 use medxr_rendering::VolumeGrid;
-use medxr_slicing::{WindowLevel, default_window};
+use medxr_rendering::VolumeRendering;
+use medxr_rendering::plugin::{MAX_VOLUME_TEXTURE_BYTES, VolumeRenderingPlugin, VolumeTextures};
+use medxr_rendering::raycast::RayCamera;
 use medxr_slicing::plugin::{SliceRender, SliceWindow, SlicingPlugin};
+use medxr_slicing::{WindowLevel, default_window};
 use medxr_volume::plugin::VolumePlugin;
 use medxr_volume::{Volume, lps_to_bevy};
 use std::path::Path;
@@ -50,14 +52,27 @@ impl RenderOptions {
     /// Images are 1..8192 pixels a side, on either backend.
     fn check_size(&self) -> Result<(), String> {
         if self.width == 0 || self.height == 0 || self.width > 8192 || self.height > 8192 {
-            return Err(format!("image size {}x{} must be 1..8192 pixels a side", self.width, self.height));
+            return Err(format!(
+                "image size {}x{} must be 1..8192 pixels a side",
+                self.width, self.height
+            ));
         }
         Ok(())
     }
 
     /// A square image of the slice planes from a standard view.
     pub fn slices(size: u32, view: StandardView, projection: ProjectionKind) -> Self {
-        Self { width: size, height: size, view, projection, log: false, window: None, style: VolumeStyle::slices(), spheres: Vec::new(), sphere_opacity: 1.0 }
+        Self {
+            width: size,
+            height: size,
+            view,
+            projection,
+            log: false,
+            window: None,
+            style: VolumeStyle::slices(),
+            spheres: Vec::new(),
+            sphere_opacity: 1.0,
+        }
     }
 }
 
@@ -82,7 +97,10 @@ impl RenderedFrame {
             return None;
         }
         let ndc = clip.truncate() / clip.w;
-        Some(Vec2::new((ndc.x + 1.0) * 0.5 * self.width as f32, (1.0 - ndc.y) * 0.5 * self.height as f32))
+        Some(Vec2::new(
+            (ndc.x + 1.0) * 0.5 * self.width as f32,
+            (1.0 - ndc.y) * 0.5 * self.height as f32,
+        ))
     }
 
     /// The pixel showing an LPS point.
@@ -142,7 +160,11 @@ impl HeadlessRenderer {
 
         let mut app = App::new();
         let plugins = DefaultPlugins
-            .set(WindowPlugin { primary_window: None, exit_condition: ExitCondition::DontExit, ..default() })
+            .set(WindowPlugin {
+                primary_window: None,
+                exit_condition: ExitCondition::DontExit,
+                ..default()
+            })
             .set(crate::gpu::render_plugin(true))
             .disable::<WinitPlugin>();
         if options.log {
@@ -151,32 +173,67 @@ impl HeadlessRenderer {
             app.add_plugins(plugins.disable::<LogPlugin>());
         }
 
-        let mut target = Image::new_target_texture(options.width, options.height, TextureFormat::Rgba8UnormSrgb, None);
+        let mut target = Image::new_target_texture(
+            options.width,
+            options.height,
+            TextureFormat::Rgba8UnormSrgb,
+            None,
+        );
         target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
         let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
 
         let settled = SettledFrames::default();
-        app.insert_resource(SceneSetup { view: options.view, projection: options.projection, target: Some(target.clone()) })
-            .insert_resource(options.style.clone())
-            .add_plugins((VolumePlugin, SlicingPlugin, VolumeRenderingPlugin, medxr_mesh::plugin::SurfacePlugin, ScenePlugin))
-            .insert_resource(ShownVolume(Some(Shown {
-                stats: volume.stats(),
-                volume,
-                series: Vec::new(),
-                chosen_series: None,
-                warnings: Vec::new(),
-            })));
+        app.insert_resource(SceneSetup {
+            view: options.view,
+            projection: options.projection,
+            target: Some(target.clone()),
+        })
+        .insert_resource(options.style.clone())
+        .add_plugins((
+            VolumePlugin,
+            SlicingPlugin,
+            VolumeRenderingPlugin,
+            medxr_mesh::plugin::SurfacePlugin,
+            ScenePlugin,
+        ))
+        .insert_resource(ShownVolume(Some(Shown {
+            stats: volume.stats(),
+            volume,
+            series: Vec::new(),
+            chosen_series: None,
+            warnings: Vec::new(),
+        })));
         let markers: Vec<_> = options
             .spheres
             .iter()
             .map(|&(centre, radius)| {
                 let world = app.world_mut();
-                let mesh = world.resource_mut::<Assets<Mesh>>().add(Sphere::new(radius as f32 / 1000.0).mesh().ico(5).expect("ico sphere"));
-                let alpha_mode = if options.sphere_opacity < 1.0 { AlphaMode::Blend } else { AlphaMode::Opaque };
+                let mesh = world.resource_mut::<Assets<Mesh>>().add(
+                    Sphere::new(radius as f32 / 1000.0)
+                        .mesh()
+                        .ico(5)
+                        .expect("ico sphere"),
+                );
+                let alpha_mode = if options.sphere_opacity < 1.0 {
+                    AlphaMode::Blend
+                } else {
+                    AlphaMode::Opaque
+                };
                 let base_color = MARKER_COLOR.with_alpha(options.sphere_opacity);
                 let material =
-                    world.resource_mut::<Assets<StandardMaterial>>().add(StandardMaterial { base_color, unlit: true, alpha_mode, ..default() });
-                (Mesh3d(mesh), MeshMaterial3d(material), Transform::from_translation(lps_to_bevy(centre)))
+                    world
+                        .resource_mut::<Assets<StandardMaterial>>()
+                        .add(StandardMaterial {
+                            base_color,
+                            unlit: true,
+                            alpha_mode,
+                            ..default()
+                        });
+                (
+                    Mesh3d(mesh),
+                    MeshMaterial3d(material),
+                    Transform::from_translation(lps_to_bevy(centre)),
+                )
             })
             .collect();
         app.world_mut().spawn_batch(markers);
@@ -189,7 +246,12 @@ impl HeadlessRenderer {
         }
         app.finish();
         app.cleanup();
-        Ok(Self { app, target, settled, capture_frames: 0 })
+        Ok(Self {
+            app,
+            target,
+            settled,
+            capture_frames: 0,
+        })
     }
 
     /// The app's world, to place or change entities between captures.
@@ -210,8 +272,14 @@ impl HeadlessRenderer {
         let wants_volume = world.resource::<VolumeStyle>().mode.is_some();
         let slices = world.query::<&SliceRender>().iter(world).count() > 0;
         let mut volumes = world.query::<(Option<&VolumeRendering>, Option<&VolumeTextures>)>();
-        let volume = volumes.iter(world).any(|(r, t)| matches!((r, t), (Some(r), Some(t)) if t.built_for() == r));
-        let surfaces_pending = world.query::<&medxr_mesh::plugin::SurfaceTask>().iter(world).count() > 0;
+        let volume = volumes
+            .iter(world)
+            .any(|(r, t)| matches!((r, t), (Some(r), Some(t)) if t.built_for() == r));
+        let surfaces_pending = world
+            .query::<&medxr_mesh::plugin::SurfaceTask>()
+            .iter(world)
+            .count()
+            > 0;
         slices && (!wants_volume || volume) && !surfaces_pending
     }
 
@@ -237,13 +305,17 @@ impl HeadlessRenderer {
             }
             if !requested && ready && self.settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
                 let slot = captured.clone();
-                world.spawn(Screenshot::image(self.target.clone())).observe(move |capture: On<ScreenshotCaptured>| {
-                    *slot.lock().expect("capture lock") = Some(capture.image.clone());
-                });
+                world.spawn(Screenshot::image(self.target.clone())).observe(
+                    move |capture: On<ScreenshotCaptured>| {
+                        *slot.lock().expect("capture lock") = Some(capture.image.clone());
+                    },
+                );
                 requested = true;
             }
         }
-        Err(format!("the renderer produced no image within {MAX_FRAMES} frames"))
+        Err(format!(
+            "the renderer produced no image within {MAX_FRAMES} frames"
+        ))
     }
 
     /// Seconds per frame over `frames` frames of the current (settled) scene, ending with a
@@ -269,15 +341,30 @@ fn finish(app: &mut App, image: Image) -> Result<RenderedFrame, String> {
     let size = image.size();
     let rgba = image.data.ok_or("the screenshot has no pixel data")?;
     if rgba.len() != 4 * size.x as usize * size.y as usize {
-        return Err(format!("screenshot of {}x{} has {} bytes, expected RGBA8", size.x, size.y, rgba.len()));
+        return Err(format!(
+            "screenshot of {}x{} has {} bytes, expected RGBA8",
+            size.x,
+            size.y,
+            rgba.len()
+        ));
     }
-    Ok(RenderedFrame { width: size.x, height: size.y, rgba, clip_from_world })
+    Ok(RenderedFrame {
+        width: size.x,
+        height: size.y,
+        rgba,
+        clip_from_world,
+    })
 }
 
 /// The camera matrix the headless app's camera gets for `volume` at `options`' size and view.
 pub fn camera_clip_from_world(volume: &Volume, options: &RenderOptions) -> Mat4 {
     let center = lps_to_bevy(volume.geometry.center_lps());
-    let orbit = OrbitCamera::new(center, scene_radius(volume), options.view, options.projection);
+    let orbit = OrbitCamera::new(
+        center,
+        scene_radius(volume),
+        options.view,
+        options.projection,
+    );
     let mut projection = orbit.projection_component();
     projection.update(options.width as f32, options.height as f32);
     let aspect = options.width as f32 / options.height as f32;
@@ -286,18 +373,35 @@ pub fn camera_clip_from_world(volume: &Volume, options: &RenderOptions) -> Mat4 
 
 /// Render with the CPU reference ray marcher (no GPU): the same camera, grid and ray parameters
 /// as the GPU path.
-pub fn render_frame_cpu(volume: Arc<Volume>, options: &RenderOptions) -> Result<RenderedFrame, String> {
+pub fn render_frame_cpu(
+    volume: Arc<Volume>,
+    options: &RenderOptions,
+) -> Result<RenderedFrame, String> {
     options.check_size()?;
     let rendering = options
         .style
-        .rendering(&volume, &volume.stats(), options.window.unwrap_or_else(|| default_window(&volume)))
+        .rendering(
+            &volume,
+            &volume.stats(),
+            options.window.unwrap_or_else(|| default_window(&volume)),
+        )
         .ok_or("the CPU backend ray-marches volumes; slice planes need the GPU backend")?;
     // The GPU's own limit applies there; 2048 a side is WebGPU's guaranteed minimum.
     let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES);
     let clip_from_world = camera_clip_from_world(&volume, options);
-    let camera = RayCamera { world_from_clip: clip_from_world.inverse(), clip_from_world, width: options.width, height: options.height };
+    let camera = RayCamera {
+        world_from_clip: clip_from_world.inverse(),
+        clip_from_world,
+        width: options.width,
+        height: options.height,
+    };
     let bg = BACKGROUND.to_srgba();
     let background = [bg.red, bg.green, bg.blue].map(|c| (c * 255.0).round() as u8);
     let rgba = rendering.render_cpu(&grid, camera, background, None);
-    Ok(RenderedFrame { width: options.width, height: options.height, rgba, clip_from_world })
+    Ok(RenderedFrame {
+        width: options.width,
+        height: options.height,
+        rgba,
+        clip_from_world,
+    })
 }

@@ -18,7 +18,10 @@ fn probe_values(volume: &Volume, probes: &[[usize; 3]]) -> Result<Vec<Value>, St
         .iter()
         .map(|&[i, j, k]| {
             if i >= size[0] || j >= size[1] || k >= size[2] {
-                return Err(format!("--probe {i},{j},{k} is outside the {}x{}x{} grid", size[0], size[1], size[2]));
+                return Err(format!(
+                    "--probe {i},{j},{k} is outside the {}x{}x{} grid",
+                    size[0], size[1], size[2]
+                ));
             }
             Ok(json!({ "index": [i, j, k], "value": volume.value(i, j, k) }))
         })
@@ -31,7 +34,9 @@ pub fn to_json(loaded: &Loaded, probes: &[[usize; 3]], show_phi: bool) -> Result
     let volume = &loaded.volume;
     let g = &volume.geometry;
     let d = g.direction;
-    let direction: Vec<f64> = (0..3).flat_map(|r| (0..3).map(move |c| d.col(c)[r])).collect();
+    let direction: Vec<f64> = (0..3)
+        .flat_map(|r| (0..3).map(move |c| d.col(c)[r]))
+        .collect();
     let stats = volume.stats();
     Ok(json!({
         "description": volume.description,
@@ -77,24 +82,55 @@ pub fn to_text(loaded: &Loaded, probes: &[[usize; 3]], show_phi: bool) -> Result
     if !loaded.series.is_empty() {
         line(format!("{} series:", loaded.series.len()));
         for s in &loaded.series {
-            let mark = if loaded.chosen_series.as_deref() == Some(s.id.as_str()) { "*" } else { " " };
-            line(format!("{mark} {}  {}  {} slices  {}", s.id, s.modality, s.slices, s.description));
+            let mark = if loaded.chosen_series.as_deref() == Some(s.id.as_str()) {
+                "*"
+            } else {
+                " "
+            };
+            line(format!(
+                "{mark} {}  {}  {} slices  {}",
+                s.id, s.modality, s.slices, s.description
+            ));
         }
     }
     if let (Some(p), true) = (&loaded.patient, show_phi) {
-        line(format!("patient       {} (ID {}, born {})", p.name, p.id, p.birth_date));
+        line(format!(
+            "patient       {} (ID {}, born {})",
+            p.name, p.id, p.birth_date
+        ));
     }
     line(volume.description.clone());
     line(format!("modality      {}", volume.modality.dicom_code()));
-    line(format!("size          {} x {} x {} voxels ({})", g.size[0], g.size[1], g.size[2], volume.voxels.type_name()));
-    line(format!("spacing       {:.6} x {:.6} x {:.6} mm", g.spacing.x, g.spacing.y, g.spacing.z));
-    line(format!("origin (LPS)  {:.6}, {:.6}, {:.6} mm", g.origin.x, g.origin.y, g.origin.z));
+    line(format!(
+        "size          {} x {} x {} voxels ({})",
+        g.size[0],
+        g.size[1],
+        g.size[2],
+        volume.voxels.type_name()
+    ));
+    line(format!(
+        "spacing       {:.6} x {:.6} x {:.6} mm",
+        g.spacing.x, g.spacing.y, g.spacing.z
+    ));
+    line(format!(
+        "origin (LPS)  {:.6}, {:.6}, {:.6} mm",
+        g.origin.x, g.origin.y, g.origin.z
+    ));
     for (axis, name) in ["i", "j", "k"].iter().enumerate() {
         let c = g.direction.col(axis);
-        line(format!("{name} axis (LPS) {:+.6}, {:+.6}, {:+.6}", c.x, c.y, c.z));
+        line(format!(
+            "{name} axis (LPS) {:+.6}, {:+.6}, {:+.6}",
+            c.x, c.y, c.z
+        ));
     }
-    line(format!("rescale       {} x stored + {}", volume.rescale.slope, volume.rescale.intercept));
-    line(format!("values        min {} max {} mean {:.4} {unit}", stats.min, stats.max, stats.mean));
+    line(format!(
+        "rescale       {} x stored + {}",
+        volume.rescale.slope, volume.rescale.intercept
+    ));
+    line(format!(
+        "values        min {} max {} mean {:.4} {unit}",
+        stats.min, stats.max, stats.mean
+    ));
     for probe in probe_values(volume, probes)? {
         line(format!("probe {} = {}", probe["index"], probe["value"]));
     }

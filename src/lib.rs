@@ -23,7 +23,11 @@ pub fn load_source(source: &SourceArgs, progress: Option<Arc<Progress>>) -> Resu
     match &source.path {
         None => Ok(Loaded::generated(phantom::generate())),
         Some(path) => {
-            let options = LoadOptions { frame: source.frame, series: source.series.clone(), progress };
+            let options = LoadOptions {
+                frame: source.frame,
+                series: source.series.clone(),
+                progress,
+            };
             medxr_volume::load(path, &options).map_err(|e| e.to_string())
         }
     }
@@ -45,7 +49,11 @@ pub fn load_source_reporting(source: &SourceArgs) -> Result<Loaded, String> {
                 if total > 1 {
                     let width = 30;
                     let filled = done * width / total;
-                    eprint!("\rloading [{}{}] {done}/{total} files", "#".repeat(filled), " ".repeat(width - filled));
+                    eprint!(
+                        "\rloading [{}{}] {done}/{total} files",
+                        "#".repeat(filled),
+                        " ".repeat(width - filled)
+                    );
                     let _ = std::io::stderr().flush();
                 }
                 std::thread::sleep(std::time::Duration::from_millis(100));
@@ -62,7 +70,12 @@ pub fn load_source_reporting(source: &SourceArgs) -> Result<Loaded, String> {
 }
 
 /// Write 8-bit sRGB RGBA pixels (top row first) as a PNG.
-pub fn write_rgba_png(path: &std::path::Path, width: u32, height: u32, rgba: &[u8]) -> Result<(), String> {
+pub fn write_rgba_png(
+    path: &std::path::Path,
+    width: u32,
+    height: u32,
+    rgba: &[u8],
+) -> Result<(), String> {
     let fail = |e: &dyn std::fmt::Display| format!("cannot write {}: {e}", path.display());
     let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
     let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);

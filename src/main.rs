@@ -32,7 +32,10 @@ fn main() -> ExitCode {
             .map(|s| s.to_string())
             .or_else(|| info.payload().downcast_ref::<String>().cloned())
             .unwrap_or_else(|| "unknown panic".into());
-        let place = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        let place = info
+            .location()
+            .map(|l| format!(" at {}:{}", l.file(), l.line()))
+            .unwrap_or_default();
         eprintln!("medxr: internal error{place}: {message}");
     }));
     let cli = Cli::parse();
@@ -48,14 +51,30 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         Some(Command::Info(args)) => {
-            let probes = args.probe.iter().map(|p| medxr::info::parse_probe(p)).collect::<Result<Vec<_>, _>>()?;
+            let probes = args
+                .probe
+                .iter()
+                .map(|p| medxr::info::parse_probe(p))
+                .collect::<Result<Vec<_>, _>>()?;
             let loaded = match medxr::load_source_reporting(&args.source) {
                 Ok(loaded) => loaded,
                 Err(e) => {
                     // Not an image: it may be an RT plan or structure set.
-                    let rt = args.source.path.as_deref().filter(|p| p.is_file()).and_then(medxr::info::rt_json);
+                    let rt = args
+                        .source
+                        .path
+                        .as_deref()
+                        .filter(|p| p.is_file())
+                        .and_then(medxr::info::rt_json);
                     let Some(rt) = rt else { return Err(e) };
-                    println!("{}", if args.json { rt.to_string() } else { serde_json::to_string_pretty(&rt).unwrap_or_default() });
+                    println!(
+                        "{}",
+                        if args.json {
+                            rt.to_string()
+                        } else {
+                            serde_json::to_string_pretty(&rt).unwrap_or_default()
+                        }
+                    );
                     return Ok(());
                 }
             };
@@ -80,13 +99,28 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Some(Command::Convert(args)) => {
-            let name = args.out.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
+            let name = args
+                .out
+                .file_name()
+                .map(|n| n.to_string_lossy().to_ascii_lowercase())
+                .unwrap_or_default();
             if let Ok(out) = args.out.canonicalize() {
-                if args.input.canonicalize().is_ok_and(|i| out == i || out.starts_with(&i)) {
-                    return Err(format!("{}: refusing to overwrite the input", args.out.display()));
+                if args
+                    .input
+                    .canonicalize()
+                    .is_ok_and(|i| out == i || out.starts_with(&i))
+                {
+                    return Err(format!(
+                        "{}: refusing to overwrite the input",
+                        args.out.display()
+                    ));
                 }
             }
-            let source = medxr::cli::SourceArgs { path: Some(args.input.clone()), frame: args.frame, series: args.series.clone() };
+            let source = medxr::cli::SourceArgs {
+                path: Some(args.input.clone()),
+                frame: args.frame,
+                series: args.series.clone(),
+            };
             let volume = loaded_volume(&source)?;
             if name.ends_with(".nrrd") {
                 medxr_volume::write::write_nrrd(&volume, &args.out, true)?;
@@ -95,7 +129,10 @@ fn run(cli: Cli) -> Result<(), String> {
             } else if name.ends_with(".nii") {
                 medxr_volume::write::write_nifti(&volume, &args.out, false)?;
             } else {
-                return Err(format!("{}: the output must end in .nrrd, .nii or .nii.gz", args.out.display()));
+                return Err(format!(
+                    "{}: the output must end in .nrrd, .nii or .nii.gz",
+                    args.out.display()
+                ));
             }
             println!("wrote {}", args.out.display());
             Ok(())
@@ -127,7 +164,11 @@ fn run(cli: Cli) -> Result<(), String> {
             for n in 0..planes {
                 // Sweep the axial plane through the volume, as a drag does.
                 let position = lo + (hi - lo) * (n as f64 + 0.5) / planes as f64;
-                let plane = medxr_slicing::SlicePlane::standard(g, medxr_slicing::Orientation::Axial, position);
+                let plane = medxr_slicing::SlicePlane::standard(
+                    g,
+                    medxr_slicing::Orientation::Axial,
+                    position,
+                );
                 let pixel = medxr_slicing::native_pixel_size(g, plane.u, plane.v);
                 let start = std::time::Instant::now();
                 let image = medxr_slicing::reslice(&volume, &plane, pixel);
@@ -157,7 +198,10 @@ fn run(cli: Cli) -> Result<(), String> {
                 seconds.push(start.elapsed().as_secs_f64());
             }
             seconds.sort_by(f64::total_cmp);
-            println!("mc_seconds_median {:.4} triangles {triangles}", seconds[seconds.len() / 2]);
+            println!(
+                "mc_seconds_median {:.4} triangles {triangles}",
+                seconds[seconds.len() / 2]
+            );
             Ok(())
         }
         Some(Command::Mesh(args)) => {
@@ -168,7 +212,10 @@ fn run(cli: Cli) -> Result<(), String> {
                 Some(iso) => {
                     let mesh = medxr_mesh::isosurface(&volume, iso);
                     if mesh.triangles.is_empty() {
-                        return Err(format!("no surface at {iso} {}: the volume does not cross it", volume.modality.unit()));
+                        return Err(format!(
+                            "no surface at {iso} {}: the volume does not cross it",
+                            volume.modality.unit()
+                        ));
                     }
                     vec![(args.out.clone(), mesh)]
                 }
@@ -177,11 +224,25 @@ fn run(cli: Cli) -> Result<(), String> {
                     if labels.is_empty() {
                         return Err("no labels: every voxel is 0".into());
                     }
-                    let stem = args.out.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
-                    let extension = args.out.extension().map(|e| e.to_string_lossy().to_string()).unwrap_or_default();
+                    let stem = args
+                        .out
+                        .file_stem()
+                        .map(|s| s.to_string_lossy().to_string())
+                        .unwrap_or_default();
+                    let extension = args
+                        .out
+                        .extension()
+                        .map(|e| e.to_string_lossy().to_string())
+                        .unwrap_or_default();
                     labels
                         .into_iter()
-                        .map(|label| (args.out.with_file_name(format!("{stem}-{label}.{extension}")), medxr_mesh::labels::label_surface(&volume, label)))
+                        .map(|label| {
+                            (
+                                args.out
+                                    .with_file_name(format!("{stem}-{label}.{extension}")),
+                                medxr_mesh::labels::label_surface(&volume, label),
+                            )
+                        })
                         .collect()
                 }
             };
@@ -197,7 +258,11 @@ fn run(cli: Cli) -> Result<(), String> {
                     mesh.positions.len(),
                     mesh.triangles.len(),
                     medxr_mesh::measure::area(&mesh),
-                    if topology.is_closed_manifold() { "closed".to_string() } else { format!("open: {} boundary edges", topology.boundary_edges) },
+                    if topology.is_closed_manifold() {
+                        "closed".to_string()
+                    } else {
+                        format!("open: {} boundary edges", topology.boundary_edges)
+                    },
                     medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0
                 );
             }
@@ -216,7 +281,12 @@ fn run(cli: Cli) -> Result<(), String> {
                 _ => render_frame(volume, &options)?,
             };
             frame.write_png(&args.out)?;
-            println!("wrote {} ({}x{})", args.out.display(), frame.width, frame.height);
+            println!(
+                "wrote {} ({}x{})",
+                args.out.display(),
+                frame.width,
+                frame.height
+            );
             Ok(())
         }
         None => {
@@ -227,11 +297,17 @@ fn run(cli: Cli) -> Result<(), String> {
             };
             let mut app = medxr::desktop::desktop_app(cli.source, cli.view, cli.projection);
             if let Some((volume, kind)) = overlay {
-                app.insert_resource(medxr_slicing::plugin::SliceOverlay { volume: Arc::new(volume), kind, opacity: 0.5 });
+                app.insert_resource(medxr_slicing::plugin::SliceOverlay {
+                    volume: Arc::new(volume),
+                    kind,
+                    opacity: 0.5,
+                });
             }
             match app.run() {
                 bevy::app::AppExit::Success => Ok(()),
-                bevy::app::AppExit::Error(code) => Err(format!("the viewer stopped with error code {code}")),
+                bevy::app::AppExit::Error(code) => {
+                    Err(format!("the viewer stopped with error code {code}"))
+                }
             }
         }
     }
@@ -245,7 +321,11 @@ fn bench_render(args: medxr::cli::BenchRenderArgs) -> Result<(), String> {
     let volume = Arc::new(loaded_volume(&args.source)?);
     let [nx, ny, nz] = volume.geometry.size;
     let volume_min_spacing = volume.geometry.spacing.min_element();
-    let mut options = RenderOptions::slices(args.size, args.view, medxr::camera::ProjectionKind::Perspective);
+    let mut options = RenderOptions::slices(
+        args.size,
+        args.view,
+        medxr::camera::ProjectionKind::Perspective,
+    );
     options.style = VolumeStyle::rendered(Mode::Mip);
     let mut renderer = medxr::headless::HeadlessRenderer::new(volume, &options)?;
     let mut fps = |style: VolumeStyle| -> Result<f64, String> {
@@ -257,25 +337,53 @@ fn bench_render(args: medxr::cli::BenchRenderArgs) -> Result<(), String> {
         let step = 0.5 * volume_min_spacing;
         println!("step_mm {step:.4}");
         println!("fps_mip {:.4}", fps(VolumeStyle::rendered(Mode::Mip))?);
-        println!("fps_dvr {:.4}", fps(VolumeStyle { preset: Some(semi), ..VolumeStyle::rendered(Mode::Dvr) })?);
+        println!(
+            "fps_dvr {:.4}",
+            fps(VolumeStyle {
+                preset: Some(semi),
+                ..VolumeStyle::rendered(Mode::Dvr)
+            })?
+        );
         return Ok(());
     }
     println!("adapter: {adapter}");
-    println!("volume: {nx}x{ny}x{nz}, image {0}x{0}, {1} frames each, {2} view", args.size, args.frames, args.view.name());
+    println!(
+        "volume: {nx}x{ny}x{nz}, image {0}x{0}, {1} frames each, {2} view",
+        args.size,
+        args.frames,
+        args.view.name()
+    );
     println!();
-    println!("| rendering | gradients | semi-transparent ({}) fps | opaque ({}) fps |", semi.name(), opaque.name());
+    println!(
+        "| rendering | gradients | semi-transparent ({}) fps | opaque ({}) fps |",
+        semi.name(),
+        opaque.name()
+    );
     println!("| --- | --- | ---: | ---: |");
     for (label, gradient, precomputed) in [
         ("pre-computed", GradientOperator::Central, true),
-        ("4 points (intermediate)", GradientOperator::Intermediate, false),
+        (
+            "4 points (intermediate)",
+            GradientOperator::Intermediate,
+            false,
+        ),
         ("6 points (central)", GradientOperator::Central, false),
         ("27 points (Sobel)", GradientOperator::Sobel, false),
     ] {
-        let style = |preset| VolumeStyle { preset: Some(preset), gradient, precomputed_gradients: precomputed, ..VolumeStyle::rendered(Mode::Dvr) };
+        let style = |preset| VolumeStyle {
+            preset: Some(preset),
+            gradient,
+            precomputed_gradients: precomputed,
+            ..VolumeStyle::rendered(Mode::Dvr)
+        };
         let (a, b) = (fps(style(semi))?, fps(style(opaque))?);
         println!("| ray casting, shaded | {label} | {a:.2} | {b:.2} |");
     }
-    let unshaded = |preset| VolumeStyle { preset: Some(preset), shading: false, ..VolumeStyle::rendered(Mode::Dvr) };
+    let unshaded = |preset| VolumeStyle {
+        preset: Some(preset),
+        shading: false,
+        ..VolumeStyle::rendered(Mode::Dvr)
+    };
     let (a, b) = (fps(unshaded(semi))?, fps(unshaded(opaque))?);
     println!("| ray casting, unshaded | none | {a:.2} | {b:.2} |");
     let mip = fps(VolumeStyle::rendered(Mode::Mip))?;

@@ -7,7 +7,9 @@ use bevy::prelude::*;
 use glam::DVec3;
 use medxr_mesh::clip::HalfSpace;
 use medxr_mesh::plugin::SurfaceClip;
-use medxr_rendering::{ClipPlane, GradientOperator, Mode, Preset, TransferFunction, VolumeRendering};
+use medxr_rendering::{
+    ClipPlane, GradientOperator, Mode, Preset, TransferFunction, VolumeRendering,
+};
 use medxr_slicing::plugin::{SliceView, SliceWindow};
 use medxr_slicing::{WindowLevel, default_window};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
@@ -73,7 +75,11 @@ pub struct VolumeStyle {
 
 impl VolumeStyle {
     pub fn slices() -> Self {
-        Self { mode: None, slices_in_3d: true, ..Self::rendered(Mode::Dvr) }
+        Self {
+            mode: None,
+            slices_in_3d: true,
+            ..Self::rendered(Mode::Dvr)
+        }
     }
 
     /// Ray-marched in `mode`, without slice planes in the scene.
@@ -96,14 +102,26 @@ impl VolumeStyle {
     /// files, which name no modality, whose values span air to bone in HU) and the MR ramp
     /// otherwise.
     pub fn preset_for(&self, volume: &Volume, stats: &ValueStats) -> Preset {
-        self.preset.unwrap_or(if is_ct(volume, stats) { Preset::CtBone } else { Preset::MrDefault })
+        self.preset.unwrap_or(if is_ct(volume, stats) {
+            Preset::CtBone
+        } else {
+            Preset::MrDefault
+        })
     }
 
     /// The rendering component for `volume` (whose value statistics are `stats`) under the
     /// display window `window`.
-    pub fn rendering(&self, volume: &Volume, stats: &ValueStats, window: WindowLevel) -> Option<VolumeRendering> {
+    pub fn rendering(
+        &self,
+        volume: &Volume,
+        stats: &ValueStats,
+        window: WindowLevel,
+    ) -> Option<VolumeRendering> {
         let mode = self.mode?;
-        let window_hu = (window.level - window.width * 0.5, window.level + window.width * 0.5);
+        let window_hu = (
+            window.level - window.width * 0.5,
+            window.level + window.width * 0.5,
+        );
         let mut rendering = VolumeRendering::new(mode, self.preset_for(volume, stats), window_hu);
         if let Some(tf) = &self.transfer {
             rendering.transfer = tf.clone();
@@ -154,7 +172,12 @@ pub fn scene_radius(volume: &Volume) -> f32 {
 const DEFAULT_SCENE_RADIUS: f32 = 0.3;
 
 fn setup_camera(mut commands: Commands, setup: Res<SceneSetup>) {
-    let orbit = OrbitCamera::new(Vec3::ZERO, DEFAULT_SCENE_RADIUS, setup.view, setup.projection);
+    let orbit = OrbitCamera::new(
+        Vec3::ZERO,
+        DEFAULT_SCENE_RADIUS,
+        setup.view,
+        setup.projection,
+    );
     let mut camera = commands.spawn((
         Camera3d::default(),
         orbit.projection_component(),
@@ -168,7 +191,10 @@ fn setup_camera(mut commands: Commands, setup: Res<SceneSetup>) {
         camera.insert((RenderTarget::Image(target.clone().into()), Msaa::Off));
     }
     // A headlight for the surfaces (the volume shades itself, the slices are unlit).
-    camera.with_child(DirectionalLight { illuminance: 8_000.0, ..default() });
+    camera.with_child(DirectionalLight {
+        illuminance: 8_000.0,
+        ..default()
+    });
 }
 
 /// Put the shown volume in the scene (replacing the previous one) and frame it.
@@ -223,10 +249,21 @@ fn apply_style(
         .clip_planes
         .iter()
         .copied()
-        .chain(slices.iter().filter_map(|(s, _)| s.clip_half_space()).map(|(normal, offset_mm)| ClipPlane { normal, offset_mm }))
+        .chain(
+            slices
+                .iter()
+                .filter_map(|(s, _)| s.clip_half_space())
+                .map(|(normal, offset_mm)| ClipPlane { normal, offset_mm }),
+        )
         .collect();
     if restyled {
-        let halves = cuts.iter().map(|p| HalfSpace { normal: p.normal.as_vec3(), offset: p.offset_mm as f32 }).collect();
+        let halves = cuts
+            .iter()
+            .map(|p| HalfSpace {
+                normal: p.normal.as_vec3(),
+                offset: p.offset_mm as f32,
+            })
+            .collect();
         surface_clip.set_if_neq(SurfaceClip(halves));
     }
     for (entity, current) in &volumes {
@@ -245,7 +282,11 @@ fn apply_style(
         }
     }
     if style.is_changed() || !new_slices.is_empty() {
-        let visibility = if style.slices_in_3d { Visibility::Inherited } else { Visibility::Hidden };
+        let visibility = if style.slices_in_3d {
+            Visibility::Inherited
+        } else {
+            Visibility::Hidden
+        };
         for (_, mut v) in &mut slices {
             v.set_if_neq(visibility);
         }

@@ -10,8 +10,14 @@ use medxr_segmentation::{Connectivity, LabelMap, Overwrite, components, morpholo
 use medxr_volume::Volume;
 
 fn interval(text: &str, what: &str) -> Result<(f64, f64), String> {
-    let parse = |t: &str| t.trim().parse::<f64>().map_err(|_| format!("{what}: {t:?} is not a number"));
-    let (lo, hi) = text.split_once(':').ok_or_else(|| format!("{what}: expected LO:HI, got {text:?}"))?;
+    let parse = |t: &str| {
+        t.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("{what}: {t:?} is not a number"))
+    };
+    let (lo, hi) = text
+        .split_once(':')
+        .ok_or_else(|| format!("{what}: expected LO:HI, got {text:?}"))?;
     let (lo, hi) = (parse(lo)?, parse(hi)?);
     if lo > hi {
         return Err(format!("{what}: the interval {lo}:{hi} is empty"));
@@ -20,7 +26,11 @@ fn interval(text: &str, what: &str) -> Result<(f64, f64), String> {
 }
 
 fn triple(text: &str, what: &str) -> Result<DVec3, String> {
-    let values: Vec<f64> = text.split(',').map(|t| t.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| format!("{what}: {text:?} is not three numbers"))?;
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("{what}: {text:?} is not three numbers"))?;
     match values[..] {
         [x, y, z] => Ok(DVec3::new(x, y, z)),
         _ => Err(format!("{what}: {text:?} is not three numbers")),
@@ -30,7 +40,11 @@ fn triple(text: &str, what: &str) -> Result<DVec3, String> {
 /// The segment's mask as the flags ask: the region, opened, its largest island, closed, filled.
 fn mask(args: &SegmentArgs, volume: &Volume) -> Result<Vec<bool>, String> {
     let g = &volume.geometry;
-    let connectivity = if args.connectivity == "26" { Connectivity::TwentySix } else { Connectivity::Six };
+    let connectivity = if args.connectivity == "26" {
+        Connectivity::TwentySix
+    } else {
+        Connectivity::Six
+    };
     let mut mask = match (&args.threshold, &args.grow) {
         (Some(range), _) if range == "otsu" => {
             let t = threshold::otsu(volume).ok_or("otsu: the volume has a single value")?;
@@ -42,16 +56,35 @@ fn mask(args: &SegmentArgs, volume: &Volume) -> Result<Vec<bool>, String> {
             threshold::threshold(volume, lo, hi)
         }
         (None, Some(spec)) => {
-            let (seed, range) = spec.split_once(':').ok_or_else(|| format!("--grow: expected X,Y,Z:LO:HI, got {spec:?}"))?;
+            let (seed, range) = spec
+                .split_once(':')
+                .ok_or_else(|| format!("--grow: expected X,Y,Z:LO:HI, got {spec:?}"))?;
             let seed_mm = triple(seed, "--grow seed")?;
             let (lo, hi) = interval(range, "--grow")?;
             let index = g.lps_to_index(seed_mm).round();
-            let inside = index.cmpge(DVec3::ZERO).all() && index.cmplt(DVec3::new(g.size[0] as f64, g.size[1] as f64, g.size[2] as f64)).all();
+            let inside = index.cmpge(DVec3::ZERO).all()
+                && index
+                    .cmplt(DVec3::new(
+                        g.size[0] as f64,
+                        g.size[1] as f64,
+                        g.size[2] as f64,
+                    ))
+                    .all();
             if !inside {
-                return Err(format!("--grow: the seed ({}, {}, {}) mm is outside the volume", seed_mm.x, seed_mm.y, seed_mm.z));
+                return Err(format!(
+                    "--grow: the seed ({}, {}, {}) mm is outside the volume",
+                    seed_mm.x, seed_mm.y, seed_mm.z
+                ));
             }
             let seed = index.to_array().map(|v| v as usize);
-            region_grow(volume, &[seed], Accept::Interval { lo, hi }, connectivity, None).map_err(|e| format!("--grow: {e}"))?
+            region_grow(
+                volume,
+                &[seed],
+                Accept::Interval { lo, hi },
+                connectivity,
+                None,
+            )
+            .map_err(|e| format!("--grow: {e}"))?
         }
         (None, None) => return Err("give --threshold or --grow".into()),
     };
@@ -73,20 +106,39 @@ fn mask(args: &SegmentArgs, volume: &Volume) -> Result<Vec<bool>, String> {
 /// Build the segment, append it to `--out` and describe what was done.
 pub fn run(args: &SegmentArgs, volume: &Volume) -> Result<String, String> {
     let out = &args.out;
-    if !out.to_string_lossy().to_ascii_lowercase().ends_with(".seg.nrrd") {
-        return Err(format!("{}: the output must be a Slicer segmentation (.seg.nrrd)", out.display()));
+    if !out
+        .to_string_lossy()
+        .to_ascii_lowercase()
+        .ends_with(".seg.nrrd")
+    {
+        return Err(format!(
+            "{}: the output must be a Slicer segmentation (.seg.nrrd)",
+            out.display()
+        ));
     }
     if let (Some(input), Ok(target)) = (&args.source.path, out.canonicalize()) {
-        if input.canonicalize().is_ok_and(|i| target == i || target.starts_with(&i)) {
-            return Err(format!("{}: refusing to overwrite the input", out.display()));
+        if input
+            .canonicalize()
+            .is_ok_and(|i| target == i || target.starts_with(&i))
+        {
+            return Err(format!(
+                "{}: refusing to overwrite the input",
+                out.display()
+            ));
         }
     }
     for (flag, r) in [("--open", args.open), ("--close", args.close)] {
         if r.is_some_and(|r| !(r.is_finite() && r > 0.0)) {
-            return Err(format!("{flag}: the radius must be a positive number of mm"));
+            return Err(format!(
+                "{flag}: the radius must be a positive number of mm"
+            ));
         }
     }
-    let color = args.color.as_deref().map(|c| triple(c, "--color")).transpose()?;
+    let color = args
+        .color
+        .as_deref()
+        .map(|c| triple(c, "--color"))
+        .transpose()?;
     if color.is_some_and(|c| c.min_element() < 0.0 || c.max_element() > 1.0) {
         return Err("--color: components are in [0, 1]".into());
     }
@@ -96,30 +148,59 @@ pub fn run(args: &SegmentArgs, volume: &Volume) -> Result<String, String> {
         LabelMap::new(&volume.geometry)
     };
     if map.segment_named(&args.name).is_some() {
-        return Err(format!("{}: there is already a segment named {:?}", out.display(), args.name));
+        return Err(format!(
+            "{}: there is already a segment named {:?}",
+            out.display(),
+            args.name
+        ));
     }
     let mask = mask(args, volume)?;
     let value = map.add_segment(&args.name, color.map(|c| c.as_vec3().to_array()))?;
     let before = map.labels().to_vec();
     map.set_mask(value, &mask, Overwrite::Others, "segment");
-    let taken = before.iter().zip(map.labels()).filter(|(b, a)| **b != 0 && **a == value).count();
+    let taken = before
+        .iter()
+        .zip(map.labels())
+        .filter(|(b, a)| **b != 0 && **a == value)
+        .count();
     write_seg_nrrd(&map, out)?;
     let s = segment_stats(map.labels(), value, volume);
     let unit = match volume.modality.unit() {
         "" => "value",
         unit => unit,
     };
-    let mut report = format!("segment {:?} (label {value}): {} voxels, {:.3} ml", args.name, s.voxels, s.volume_ml);
+    let mut report = format!(
+        "segment {:?} (label {value}): {} voxels, {:.3} ml",
+        args.name, s.voxels, s.volume_ml
+    );
     if let (Some(e), Some((lo, hi))) = (s.extent, s.bounds_lps) {
         report += &format!(
             "\n  voxels ({}..{}, {}..{}, {}..{}), LPS ({:.1}, {:.1}, {:.1}) to ({:.1}, {:.1}, {:.1}) mm\n  {unit} mean {:.1}, min {:.1}, max {:.1}",
-            e.min[0], e.max[0], e.min[1], e.max[1], e.min[2], e.max[2], lo.x, lo.y, lo.z, hi.x, hi.y, hi.z, s.mean, s.min, s.max
+            e.min[0],
+            e.max[0],
+            e.min[1],
+            e.max[1],
+            e.min[2],
+            e.max[2],
+            lo.x,
+            lo.y,
+            lo.z,
+            hi.x,
+            hi.y,
+            hi.z,
+            s.mean,
+            s.min,
+            s.max
         );
     }
     if taken > 0 {
         report += &format!("\n  took {taken} voxels from other segments");
     }
-    report += &format!("\nwrote {} ({} segments)", out.display(), map.segments().len());
+    report += &format!(
+        "\nwrote {} ({} segments)",
+        out.display(),
+        map.segments().len()
+    );
     Ok(report)
 }
 
@@ -136,11 +217,22 @@ pub fn bench_ct() -> Volume {
     let voxels: Vec<i16> = (0..g.voxel_count())
         .into_par_iter()
         .map(|n| {
-            let p = g.index_to_lps(DVec3::new((n % 512) as f64, ((n / 512) % 512) as f64, (n / (512 * 512)) as f64));
+            let p = g.index_to_lps(DVec3::new(
+                (n % 512) as f64,
+                ((n / 512) % 512) as f64,
+                (n / (512 * 512)) as f64,
+            ));
             structure_at(p).hu()
         })
         .collect();
-    Volume::new(g, Voxels::I16(voxels), Rescale::IDENTITY, Modality::Ct, "512x512x100 CT of the phantom's anatomy").expect("sizes match")
+    Volume::new(
+        g,
+        Voxels::I16(voxels),
+        Rescale::IDENTITY,
+        Modality::Ct,
+        "512x512x100 CT of the phantom's anatomy",
+    )
+    .expect("sizes match")
 }
 
 /// Time each step of an edit as the app performs it, median of five runs each.
@@ -162,25 +254,67 @@ pub fn bench(volume: &Volume) -> Result<(), String> {
             seconds.push(start.elapsed().as_secs_f64());
         }
         seconds.sort_by(f64::total_cmp);
-        println!("{name}_seconds {:.5}{}", seconds[2], if note.is_empty() { String::new() } else { format!("  ({note})") });
+        println!(
+            "{name}_seconds {:.5}{}",
+            seconds[2],
+            if note.is_empty() {
+                String::new()
+            } else {
+                format!("  ({note})")
+            }
+        );
     };
-    let seed = |lps: DVec3| g.lps_to_index(lps).round().clamp(DVec3::ZERO, g.max_index()).to_array().map(|v| v as usize);
+    let seed = |lps: DVec3| {
+        g.lps_to_index(lps)
+            .round()
+            .clamp(DVec3::ZERO, g.max_index())
+            .to_array()
+            .map(|v| v as usize)
+    };
     let mut map = LabelMap::new(g);
     let tumour = map.add_segment("tumour", None)?;
     let lung = map.add_segment("lung", None)?;
-    let grow = |at: DVec3, lo: f64, hi: f64| region_grow(volume, &[seed(at)], Accept::Interval { lo, hi }, Connectivity::Six, None);
+    let grow = |at: DVec3, lo: f64, hi: f64| {
+        region_grow(
+            volume,
+            &[seed(at)],
+            Accept::Interval { lo, hi },
+            Connectivity::Six,
+            None,
+        )
+    };
     let tumour_mask = grow(anatomy::TUMOUR_CENTER, -500.0, 3071.0)?;
-    let lung_mask = grow(anatomy::RIGHT_LUNG_CENTER + DVec3::new(0.0, -30.0, 0.0), -900.0, -700.0)?;
+    let lung_mask = grow(
+        anatomy::RIGHT_LUNG_CENTER + DVec3::new(0.0, -30.0, 0.0),
+        -900.0,
+        -700.0,
+    )?;
     let count = |m: &[bool]| format!("{} voxels", m.iter().filter(|&&b| b).count());
-    median("grow_tumour", &mut || grow(anatomy::TUMOUR_CENTER, -500.0, 3071.0).map(|m| count(&m)).unwrap_or_default());
-    median("grow_lung", &mut || grow(anatomy::RIGHT_LUNG_CENTER + DVec3::new(0.0, -30.0, 0.0), -900.0, -700.0).map(|m| count(&m)).unwrap_or_default());
+    median("grow_tumour", &mut || {
+        grow(anatomy::TUMOUR_CENTER, -500.0, 3071.0)
+            .map(|m| count(&m))
+            .unwrap_or_default()
+    });
+    median("grow_lung", &mut || {
+        grow(
+            anatomy::RIGHT_LUNG_CENTER + DVec3::new(0.0, -30.0, 0.0),
+            -900.0,
+            -700.0,
+        )
+        .map(|m| count(&m))
+        .unwrap_or_default()
+    });
     // Alternately the grown lung and nothing, so every run changes 1.6 M voxels.
     let empty = vec![false; lung_mask.len()];
     let mut run = 0;
     median("set_segment_with_undo_record", &mut || {
         run += 1;
         let mask = if run % 2 == 1 { &lung_mask } else { &empty };
-        format!("{} voxels changed", map.set_mask(lung, mask, Overwrite::Others, "grow").changed_voxels)
+        format!(
+            "{} voxels changed",
+            map.set_mask(lung, mask, Overwrite::Others, "grow")
+                .changed_voxels
+        )
     });
     map.set_mask(lung, &lung_mask, Overwrite::Others, "grow");
     map.set_mask(tumour, &tumour_mask, Overwrite::Others, "grow");
@@ -188,30 +322,61 @@ pub fn bench(volume: &Volume) -> Result<(), String> {
     median("brush_dab_5mm", &mut || {
         dab += 1;
         // Dabs 12 mm apart down the lung: each paints fresh voxels.
-        let cells = brush::sphere(g, anatomy::RIGHT_LUNG_CENTER + DVec3::new(0.0, 0.0, 12.0 * dab as f64), 5.0);
-        format!("{} voxels painted", map.paint(tumour, &cells, Overwrite::Others, "dab").changed_voxels)
+        let cells = brush::sphere(
+            g,
+            anatomy::RIGHT_LUNG_CENTER + DVec3::new(0.0, 0.0, 12.0 * dab as f64),
+            5.0,
+        );
+        format!(
+            "{} voxels painted",
+            map.paint(tumour, &cells, Overwrite::Others, "dab")
+                .changed_voxels
+        )
     });
     median("undo_redo", &mut || {
         map.undo();
         map.redo();
         String::new()
     });
-    let kind = OverlayKind::Labels { colors: map.segments().iter().map(|s| (s.value as i64, s.color)).collect() };
+    let kind = OverlayKind::Labels {
+        colors: map
+            .segments()
+            .iter()
+            .map(|s| (s.value as i64, s.color))
+            .collect(),
+    };
     // The slices' grey images stay; an edit re-samples only the labels on their pixels.
     let images: Vec<_> = medxr_slicing::Orientation::ALL
         .into_iter()
         .map(|orientation| {
-            let plane = medxr_slicing::SlicePlane::standard(g, orientation, anatomy::TUMOUR_CENTER.dot(orientation.normal()));
-            medxr_slicing::reslice(volume, &plane, medxr_slicing::native_pixel_size(g, plane.u, plane.v))
+            let plane = medxr_slicing::SlicePlane::standard(
+                g,
+                orientation,
+                anatomy::TUMOUR_CENTER.dot(orientation.normal()),
+            );
+            medxr_slicing::reslice(
+                volume,
+                &plane,
+                medxr_slicing::native_pixel_size(g, plane.u, plane.v),
+            )
         })
         .collect();
     median("overlay_refresh_3_planes", &mut || {
         let labels = map.to_volume();
-        images.iter().for_each(|image| drop(reslice_overlay(&labels, &kind, image)));
+        images
+            .iter()
+            .for_each(|image| drop(reslice_overlay(&labels, &kind, image)));
         String::new()
     });
-    median("surface_tumour", &mut || format!("{} triangles", segment_surface(&map, tumour).triangles.len()));
-    median("surface_lung", &mut || format!("{} triangles", segment_surface(&map, lung).triangles.len()));
+    median("surface_tumour", &mut || {
+        format!(
+            "{} triangles",
+            segment_surface(&map, tumour).triangles.len()
+        )
+    });
+    median("surface_lung", &mut || {
+        format!("{} triangles", segment_surface(&map, lung).triangles.len())
+    });
     median("close_3mm_lung", &mut || {
         let closed = medxr_segmentation::morphology::close(&lung_mask, g.size, g.spacing, 3.0);
         format!("{} voxels", closed.iter().filter(|&&m| m).count())

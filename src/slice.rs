@@ -3,16 +3,19 @@
 
 use crate::cli::{PlaneKind, SlabModeArg, SliceArgs};
 use glam::DVec3;
-use medxr_slicing::{
-    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, default_window, index_position, native_pixel_size, reslice_slab, to_rgba8,
-};
 use medxr_slicing::overlay::{OverlayKind, blend_overlay, reslice_overlay};
+use medxr_slicing::{
+    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, default_window, index_position,
+    native_pixel_size, reslice_slab, to_rgba8,
+};
 use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
 
 fn parse_vector(flag: &str, text: &str) -> Result<DVec3, String> {
     let parts: Vec<_> = text.split(',').map(|p| p.trim().parse::<f64>()).collect();
     match parts.as_slice() {
-        [Ok(x), Ok(y), Ok(z)] if DVec3::new(*x, *y, *z).length() > 1e-9 => Ok(DVec3::new(*x, *y, *z)),
+        [Ok(x), Ok(y), Ok(z)] if DVec3::new(*x, *y, *z).length() > 1e-9 => {
+            Ok(DVec3::new(*x, *y, *z))
+        }
         _ => Err(format!("{flag} {text:?} is not a non-zero vector X,Y,Z")),
     }
 }
@@ -42,7 +45,12 @@ fn plane_of(args: &SliceArgs, g: &Geometry) -> Result<(SlicePlane, DVec3, (f64, 
             (u, v, o.normal())
         }
         PlaneKind::Oblique => {
-            let normal = parse_vector("--normal", args.normal.as_deref().ok_or("an oblique plane needs --normal X,Y,Z")?)?;
+            let normal = parse_vector(
+                "--normal",
+                args.normal
+                    .as_deref()
+                    .ok_or("an oblique plane needs --normal X,Y,Z")?,
+            )?;
             let up = parse_vector("--up", args.up.as_deref().unwrap_or("0,0,1"))?;
             let (u, v) = oblique_axes(normal, up)?;
             (u, v, normal.normalize())
@@ -61,7 +69,11 @@ fn plane_of(args: &SliceArgs, g: &Geometry) -> Result<(SlicePlane, DVec3, (f64, 
         Some(mm) => return Err(format!("--pixel-size {mm} must be a positive number of mm")),
         None => native_pixel_size(g, u, v),
     };
-    Ok((SlicePlane::spanning(g, u, v, normal, position), normal, pixel))
+    Ok((
+        SlicePlane::spanning(g, u, v, normal, position),
+        normal,
+        pixel,
+    ))
 }
 
 /// The resliced values as a one-slice float32 volume on the plane's own grid.
@@ -74,8 +86,14 @@ fn raw_volume(image: &SliceImage, normal_step: f64) -> Result<Volume, String> {
         glam::DMat3::from_cols(u, v, u.cross(v)),
     )
     .map_err(|e| e.to_string())?;
-    Volume::new(geometry, Voxels::F32(image.values.clone()), Rescale::IDENTITY, Modality::Other, "resliced plane")
-        .map_err(|e| e.to_string())
+    Volume::new(
+        geometry,
+        Voxels::F32(image.values.clone()),
+        Rescale::IDENTITY,
+        Modality::Other,
+        "resliced plane",
+    )
+    .map_err(|e| e.to_string())
 }
 
 /// The overlay volume and how to colour it: a segmentation's own segment colours, or a dose
@@ -86,18 +104,36 @@ pub fn load_overlay(path: &std::path::Path, kind: &str) -> Result<(Volume, Overl
         let volume = medxr_volume::open(path, &options).map_err(|e| e.to_string())?;
         let max_gy = volume.stats().max;
         if !(max_gy > 0.0) {
-            return Err(format!("{}: the dose overlay has no positive dose", path.display()));
+            return Err(format!(
+                "{}: the dose overlay has no positive dose",
+                path.display()
+            ));
         }
         return Ok((volume, OverlayKind::Dose { max_gy }));
     }
-    let name = path.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
     if name.ends_with(".seg.nrrd") {
-        let mut segmentation = medxr_volume::nrrd::read_segmentation(path).map_err(|e| e.to_string())?;
+        let mut segmentation =
+            medxr_volume::nrrd::read_segmentation(path).map_err(|e| e.to_string())?;
         if segmentation.layers.is_empty() {
-            return Err(format!("{}: the segmentation has no label layer", path.display()));
+            return Err(format!(
+                "{}: the segmentation has no label layer",
+                path.display()
+            ));
         }
-        let colors = segmentation.segments.iter().filter(|s| s.layer == 0).map(|s| (s.label_value, s.color)).collect();
-        return Ok((segmentation.layers.swap_remove(0), OverlayKind::Labels { colors }));
+        let colors = segmentation
+            .segments
+            .iter()
+            .filter(|s| s.layer == 0)
+            .map(|s| (s.label_value, s.color))
+            .collect();
+        return Ok((
+            segmentation.layers.swap_remove(0),
+            OverlayKind::Labels { colors },
+        ));
     }
     let volume = medxr_volume::open(path, &options).map_err(|e| e.to_string())?;
     Ok((volume, OverlayKind::Labels { colors: Vec::new() }))
@@ -110,7 +146,9 @@ pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {
     let (plane, _normal, pixel) = plane_of(args, &volume.geometry)?;
     let cells = (plane.width_mm / pixel.0) * (plane.height_mm / pixel.1);
     if !(cells <= 64.0e6) {
-        return Err(format!("the plane would be {cells:.0} pixels: choose a larger --pixel-size"));
+        return Err(format!(
+            "the plane would be {cells:.0} pixels: choose a larger --pixel-size"
+        ));
     }
     let slab = args.slab.unwrap_or(0.0);
     let mode = match args.slab_mode {
@@ -126,21 +164,49 @@ pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {
     };
     // The PNG has square pixels of the finer size, so anatomy keeps its proportions.
     let square = pixel.0.min(pixel.1);
-    let shown = if pixel.0 == pixel.1 { image.clone() } else { reslice_slab(volume, &plane, (square, square), slab, mode) };
+    let shown = if pixel.0 == pixel.1 {
+        image.clone()
+    } else {
+        reslice_slab(volume, &plane, (square, square), slab, mode)
+    };
     let mut rgba = to_rgba8(&shown, window, volume.inverted_display);
     if let Some(path) = &args.overlay {
         if !(0.0..=1.0).contains(&args.overlay_opacity) {
-            return Err(format!("--overlay-opacity {} must be between 0 and 1", args.overlay_opacity));
+            return Err(format!(
+                "--overlay-opacity {} must be between 0 and 1",
+                args.overlay_opacity
+            ));
         }
         let (overlay, kind) = load_overlay(path, &args.overlay_kind)?;
-        blend_overlay(&mut rgba, &reslice_overlay(&overlay, &kind, &shown), &kind, args.overlay_opacity);
+        blend_overlay(
+            &mut rgba,
+            &reslice_overlay(&overlay, &kind, &shown),
+            &kind,
+            args.overlay_opacity,
+        );
     }
     crate::write_rgba_png(&args.out, shown.width as u32, shown.height as u32, &rgba)?;
-    let mut report = format!("wrote {} ({}x{}, {square} mm pixels)", args.out.display(), shown.width, shown.height);
+    let mut report = format!(
+        "wrote {} ({}x{}, {square} mm pixels)",
+        args.out.display(),
+        shown.width,
+        shown.height
+    );
     if let Some(raw) = &args.out_raw {
-        let step = if slab > 0.0 { slab } else { volume.geometry.spacing.min_element() };
+        let step = if slab > 0.0 {
+            slab
+        } else {
+            volume.geometry.spacing.min_element()
+        };
         medxr_volume::write::write_nrrd(&raw_volume(&image, step)?, raw, true)?;
-        report.push_str(&format!("\nwrote {} ({}x{} float32, {} x {} mm pixels)", raw.display(), image.width, image.height, pixel.0, pixel.1));
+        report.push_str(&format!(
+            "\nwrote {} ({}x{} float32, {} x {} mm pixels)",
+            raw.display(),
+            image.width,
+            image.height,
+            pixel.0,
+            pixel.1
+        ));
     }
     Ok(report)
 }

@@ -3,18 +3,22 @@
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
 use crate::desktop::Loading;
 use crate::scene::{ShownVolume, VolumeStyle};
-use medxr_rendering::plugin::VolumeTextures;
-use medxr_rendering::{GradientOperator, Mode, Preset};
 use bevy::camera::Viewport;
 use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
 use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
 use glam::DVec3;
-use std::sync::Arc;
-use medxr_slicing::plugin::{SliceCursor, SliceOverlay, SliceRender, SliceView, SliceWindow, outline_color};
-use medxr_slicing::{Orientation, SlabMode, SlicePlane, WindowLevel, position_range_along, spacing_along};
 use medxr_mesh::plugin::{Surface, SurfaceRequest};
+use medxr_rendering::plugin::VolumeTextures;
+use medxr_rendering::{GradientOperator, Mode, Preset};
+use medxr_slicing::plugin::{
+    SliceCursor, SliceOverlay, SliceRender, SliceView, SliceWindow, outline_color,
+};
+use medxr_slicing::{
+    Orientation, SlabMode, SlicePlane, WindowLevel, position_range_along, spacing_along,
+};
 use medxr_volume::plugin::PatientVolume;
+use std::sync::Arc;
 
 /// Smoothed frame time, so the number shown is readable.
 #[derive(Resource, Default)]
@@ -24,7 +28,11 @@ pub struct FrameTime {
 
 pub fn measure_frame_time(time: Res<Time>, mut frame: ResMut<FrameTime>) {
     let ms = time.delta_secs() * 1000.0;
-    frame.smoothed_ms = if frame.smoothed_ms == 0.0 { ms } else { frame.smoothed_ms * 0.95 + ms * 0.05 };
+    frame.smoothed_ms = if frame.smoothed_ms == 0.0 {
+        ms
+    } else {
+        frame.smoothed_ms * 0.95 + ms * 0.05
+    };
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -35,13 +43,24 @@ pub fn side_panel(
     frame: Res<FrameTime>,
     mut window_level: ResMut<SliceWindow>,
     mut cameras: Query<(&mut OrbitCamera, &mut Camera)>,
-    mut slices: Query<(Entity, &mut SliceView, &mut Visibility, Option<&SliceRender>), Without<SurfaceRequest>>,
+    mut slices: Query<
+        (
+            Entity,
+            &mut SliceView,
+            &mut Visibility,
+            Option<&SliceRender>,
+        ),
+        Without<SurfaceRequest>,
+    >,
     window: Single<&Window, With<PrimaryWindow>>,
     mut commands: Commands,
     patient_volumes: Query<Entity, With<PatientVolume>>,
     mut overlay: Option<ResMut<SliceOverlay>>,
     mut cursor: ResMut<SliceCursor>,
-    (mut surfaces, mut surface_iso): (Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>, Local<Option<f64>>),
+    (mut surfaces, mut surface_iso): (
+        Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>,
+        Local<Option<f64>>,
+    ),
     mut style: ResMut<VolumeStyle>,
     textures: Query<&VolumeTextures>,
     mut summary: Local<Option<VolumeSummary>>,
@@ -66,7 +85,9 @@ pub fn side_panel(
     let mut root = egui::Ui::new(
         ctx.clone(),
         "medxr-root".into(),
-        egui::UiBuilder::new().layer_id(egui::LayerId::background()).max_rect(ctx.viewport_rect()),
+        egui::UiBuilder::new()
+            .layer_id(egui::LayerId::background())
+            .max_rect(ctx.viewport_rect()),
     );
     let panel_width = egui::Panel::left("medxr-panel")
         .resizable(true)
@@ -259,7 +280,9 @@ pub fn side_panel(
         Some(_) if !views.is_empty() => egui::Panel::bottom("medxr-2d-views")
             .resizable(true)
             .default_size(300.0)
-            .show(&mut root, |ui| slice_views(ui, &views, window_level.0, &mut edit))
+            .show(&mut root, |ui| {
+                slice_views(ui, &views, window_level.0, &mut edit)
+            })
             .response
             .rect
             .height(),
@@ -295,8 +318,17 @@ pub fn side_panel(
         window.physical_height().saturating_sub(bottom).max(1),
     );
     for (_, mut camera) in &mut cameras {
-        let viewport = Viewport { physical_position: UVec2::new(left, 0), physical_size: size, ..default() };
-        if camera.viewport.as_ref().map(|v| (v.physical_position, v.physical_size)) != Some((viewport.physical_position, viewport.physical_size)) {
+        let viewport = Viewport {
+            physical_position: UVec2::new(left, 0),
+            physical_size: size,
+            ..default()
+        };
+        if camera
+            .viewport
+            .as_ref()
+            .map(|v| (v.physical_position, v.physical_size))
+            != Some((viewport.physical_position, viewport.physical_size))
+        {
             camera.viewport = Some(viewport);
         }
     }
@@ -305,9 +337,18 @@ pub fn side_panel(
 
 /// A plane's name in the panel and over its 2D view.
 fn slice_title(view: &SliceView) -> String {
-    let frame = if view.volume_axes.is_some() { ", volume axes" } else { "" };
+    let frame = if view.volume_axes.is_some() {
+        ", volume axes"
+    } else {
+        ""
+    };
     if view.tilt_deg != [0.0; 2] {
-        format!("oblique ({} tilted {:.0}°, {:.0}°{frame})", view.orientation.name(), view.tilt_deg[0], view.tilt_deg[1])
+        format!(
+            "oblique ({} tilted {:.0}°, {:.0}°{frame})",
+            view.orientation.name(),
+            view.tilt_deg[0],
+            view.tilt_deg[1]
+        )
     } else if view.volume_axes.is_some() {
         format!("{} (volume axes)", view.orientation.name())
     } else {
@@ -339,7 +380,11 @@ struct ViewEdit {
 
 fn egui_color(color: Color) -> egui::Color32 {
     let c = color.to_srgba();
-    egui::Color32::from_rgb((c.red * 255.0) as u8, (c.green * 255.0) as u8, (c.blue * 255.0) as u8)
+    egui::Color32::from_rgb(
+        (c.red * 255.0) as u8,
+        (c.green * 255.0) as u8,
+        (c.blue * 255.0) as u8,
+    )
 }
 
 /// The patient direction a unit LPS vector points to most: L, R, P, A, S or I.
@@ -361,14 +406,23 @@ fn direction_letter(d: DVec3) -> &'static str {
 /// plane, right drag changes window (horizontal) and level (vertical).
 fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, edit: &mut ViewEdit) {
     ui.horizontal(|ui| {
-        let cell = egui::vec2(ui.available_width() / views.len() as f32 - 8.0, ui.available_height() - 24.0);
+        let cell = egui::vec2(
+            ui.available_width() / views.len() as f32 - 8.0,
+            ui.available_height() - 24.0,
+        );
         for view in views {
             ui.vertical(|ui| {
                 ui.label(format!("{} {:.1} mm", view.title, view.position_mm));
                 let plane = &view.plane;
                 let aspect = (plane.width_mm / plane.height_mm) as f32;
-                let size = if cell.x / cell.y > aspect { egui::vec2(cell.y * aspect, cell.y) } else { egui::vec2(cell.x, cell.x / aspect) };
-                let response = ui.add(egui::Image::new((view.texture, size)).sense(egui::Sense::click_and_drag()));
+                let size = if cell.x / cell.y > aspect {
+                    egui::vec2(cell.y * aspect, cell.y)
+                } else {
+                    egui::vec2(cell.x, cell.x / aspect)
+                };
+                let response = ui.add(
+                    egui::Image::new((view.texture, size)).sense(egui::Sense::click_and_drag()),
+                );
                 let rect = response.rect;
                 let painter = ui.painter_at(rect);
                 let top_left = plane.corners()[0];
@@ -383,42 +437,104 @@ fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, ed
                 for other in views.iter().filter(|o| o.entity != view.entity) {
                     let n = other.normal;
                     let on_plane = top_left + n * (other.position_mm - top_left.dot(n));
-                    let stroke = egui::Stroke::new(1.0, egui_color(outline_color(other.orientation)));
+                    let stroke =
+                        egui::Stroke::new(1.0, egui_color(outline_color(other.orientation)));
                     let at = to_screen(on_plane);
                     if plane.u.dot(n).abs() > 0.99 {
-                        painter.line_segment([egui::pos2(at.x, rect.top()), egui::pos2(at.x, rect.bottom())], stroke);
+                        painter.line_segment(
+                            [
+                                egui::pos2(at.x, rect.top()),
+                                egui::pos2(at.x, rect.bottom()),
+                            ],
+                            stroke,
+                        );
                     } else if plane.v.dot(n).abs() > 0.99 {
-                        painter.line_segment([egui::pos2(rect.left(), at.y), egui::pos2(rect.right(), at.y)], stroke);
+                        painter.line_segment(
+                            [
+                                egui::pos2(rect.left(), at.y),
+                                egui::pos2(rect.right(), at.y),
+                            ],
+                            stroke,
+                        );
                     }
                 }
                 let letter_color = egui::Color32::from_rgb(230, 200, 80);
                 let font = egui::FontId::proportional(13.0);
                 for (anchor, align, d) in [
-                    (rect.left_center() + egui::vec2(4.0, 0.0), egui::Align2::LEFT_CENTER, -plane.u),
-                    (rect.right_center() - egui::vec2(4.0, 0.0), egui::Align2::RIGHT_CENTER, plane.u),
-                    (rect.center_top() + egui::vec2(0.0, 4.0), egui::Align2::CENTER_TOP, -plane.v),
-                    (rect.center_bottom() - egui::vec2(0.0, 4.0), egui::Align2::CENTER_BOTTOM, plane.v),
+                    (
+                        rect.left_center() + egui::vec2(4.0, 0.0),
+                        egui::Align2::LEFT_CENTER,
+                        -plane.u,
+                    ),
+                    (
+                        rect.right_center() - egui::vec2(4.0, 0.0),
+                        egui::Align2::RIGHT_CENTER,
+                        plane.u,
+                    ),
+                    (
+                        rect.center_top() + egui::vec2(0.0, 4.0),
+                        egui::Align2::CENTER_TOP,
+                        -plane.v,
+                    ),
+                    (
+                        rect.center_bottom() - egui::vec2(0.0, 4.0),
+                        egui::Align2::CENTER_BOTTOM,
+                        plane.v,
+                    ),
                 ] {
-                    painter.text(anchor, align, direction_letter(d), font.clone(), letter_color);
+                    painter.text(
+                        anchor,
+                        align,
+                        direction_letter(d),
+                        font.clone(),
+                        letter_color,
+                    );
                 }
                 // A scale bar of a round length, at most a third of the width.
                 let px_per_mm = rect.width() as f64 / plane.width_mm;
-                if let Some(mm) = [200.0, 100.0, 50.0, 20.0, 10.0, 5.0, 2.0, 1.0].into_iter().find(|mm| mm * px_per_mm <= rect.width() as f64 / 3.0) {
+                if let Some(mm) = [200.0, 100.0, 50.0, 20.0, 10.0, 5.0, 2.0, 1.0]
+                    .into_iter()
+                    .find(|mm| mm * px_per_mm <= rect.width() as f64 / 3.0)
+                {
                     let start = rect.left_bottom() + egui::vec2(8.0, -22.0);
                     let end = start + egui::vec2((mm * px_per_mm) as f32, 0.0);
-                    painter.line_segment([start, end], egui::Stroke::new(2.0, egui::Color32::WHITE));
-                    painter.text(start + egui::vec2(0.0, 4.0), egui::Align2::LEFT_TOP, format!("{mm} mm"), font.clone(), egui::Color32::WHITE);
+                    painter
+                        .line_segment([start, end], egui::Stroke::new(2.0, egui::Color32::WHITE));
+                    painter.text(
+                        start + egui::vec2(0.0, 4.0),
+                        egui::Align2::LEFT_TOP,
+                        format!("{mm} mm"),
+                        font.clone(),
+                        egui::Color32::WHITE,
+                    );
                 }
                 if response.clicked() {
                     if let Some(pos) = response.interact_pointer_pos() {
-                        let (fx, fy) = ((pos.x - rect.left()) / rect.width(), (pos.y - rect.top()) / rect.height());
-                        edit.crosshair = Some(top_left + plane.u * (fx as f64 * plane.width_mm) + plane.v * (fy as f64 * plane.height_mm));
+                        let (fx, fy) = (
+                            (pos.x - rect.left()) / rect.width(),
+                            (pos.y - rect.top()) / rect.height(),
+                        );
+                        edit.crosshair = Some(
+                            top_left
+                                + plane.u * (fx as f64 * plane.width_mm)
+                                + plane.v * (fy as f64 * plane.height_mm),
+                        );
                     }
                 }
                 if response.hovered() {
                     // Whole wheel events, not the smoothed delta: one notch is one slice.
                     let wheel: f32 = ui.input(|i| {
-                        i.raw.events.iter().map(|e| if let egui::Event::MouseWheel { delta, .. } = e { delta.y } else { 0.0 }).sum()
+                        i.raw
+                            .events
+                            .iter()
+                            .map(|e| {
+                                if let egui::Event::MouseWheel { delta, .. } = e {
+                                    delta.y
+                                } else {
+                                    0.0
+                                }
+                            })
+                            .sum()
                     });
                     if wheel != 0.0 {
                         edit.scroll = Some((view.entity, wheel.signum() as f64));
@@ -458,8 +574,18 @@ fn rendering_controls(
         for (axis, name) in ["i (columns)", "j (rows)", "k (slices)"].iter().enumerate() {
             ui.horizontal(|ui| {
                 let (mut lo, mut hi) = (style.crop[0][axis], style.crop[1][axis]);
-                ui.add(egui::DragValue::new(&mut lo).range(0.0..=hi).speed(0.005).fixed_decimals(2));
-                ui.add(egui::DragValue::new(&mut hi).range(lo..=1.0).speed(0.005).fixed_decimals(2));
+                ui.add(
+                    egui::DragValue::new(&mut lo)
+                        .range(0.0..=hi)
+                        .speed(0.005)
+                        .fixed_decimals(2),
+                );
+                ui.add(
+                    egui::DragValue::new(&mut hi)
+                        .range(lo..=1.0)
+                        .speed(0.005)
+                        .fixed_decimals(2),
+                );
                 ui.label(*name);
                 style.crop[0][axis] = lo;
                 style.crop[1][axis] = hi;
@@ -467,8 +593,16 @@ fn rendering_controls(
         }
         // A plane through the volume's centre per patient axis, keeping the chosen side.
         let centre = volume.geometry.center_lps();
-        for (normal, keep) in [(DVec3::X, "keep left of centre"), (-DVec3::X, "keep right of centre"), (DVec3::Y, "keep posterior of centre"), (DVec3::Z, "keep superior of centre")] {
-            let plane = medxr_rendering::ClipPlane { normal, offset_mm: normal.dot(centre) };
+        for (normal, keep) in [
+            (DVec3::X, "keep left of centre"),
+            (-DVec3::X, "keep right of centre"),
+            (DVec3::Y, "keep posterior of centre"),
+            (DVec3::Z, "keep superior of centre"),
+        ] {
+            let plane = medxr_rendering::ClipPlane {
+                normal,
+                offset_mm: normal.dot(centre),
+            };
             let mut on = style.clip_planes.contains(&plane);
             if ui.checkbox(&mut on, keep).changed() {
                 style.clip_planes.retain(|p| *p != plane);
@@ -483,20 +617,32 @@ fn rendering_controls(
             let current = style.preset_for(volume, stats);
             ui.horizontal_wrapped(|ui| {
                 for preset in Preset::ALL {
-                    if ui.selectable_label(style.transfer.is_none() && current == preset, preset.name()).clicked() {
+                    if ui
+                        .selectable_label(
+                            style.transfer.is_none() && current == preset,
+                            preset.name(),
+                        )
+                        .clicked()
+                    {
                         style.preset = Some(preset);
                         style.transfer = None;
                     }
                 }
             });
             let window = (stats.min, stats.max);
-            let mut tf = style.transfer.clone().unwrap_or_else(|| current.transfer_function(window));
+            let mut tf = style
+                .transfer
+                .clone()
+                .unwrap_or_else(|| current.transfer_function(window));
             if transfer_function_editor(ui, &mut tf, &summary.bins, window) {
                 style.transfer = Some(tf);
             }
         }
         Mode::Iso => {
-            ui.add(egui::Slider::new(&mut style.iso_hu, stats.min..=stats.max).text(format!("iso ({})", volume.modality.unit())));
+            ui.add(
+                egui::Slider::new(&mut style.iso_hu, stats.min..=stats.max)
+                    .text(format!("iso ({})", volume.modality.unit())),
+            );
         }
         Mode::Mip | Mode::MinIp | Mode::Average => {
             ui.small("Grey levels follow the window / level below.");
@@ -533,7 +679,11 @@ pub struct VolumeSummary {
 
 impl VolumeSummary {
     fn of(volume: &Arc<medxr_volume::Volume>, stats: medxr_volume::ValueStats) -> Self {
-        Self { volume: volume.clone(), bins: value_histogram(volume, &stats), stats }
+        Self {
+            volume: volume.clone(),
+            bins: value_histogram(volume, &stats),
+            stats,
+        }
     }
 }
 
@@ -546,7 +696,8 @@ fn value_histogram(volume: &medxr_volume::Volume, stats: &medxr_volume::ValueSta
     let mut bins = vec![0u32; HISTOGRAM_BINS];
     for i in (0..n).step_by((n / 1_000_000).max(1)) {
         let v = volume.rescale.apply(volume.voxels.stored(i));
-        bins[(((v - stats.min) / span) * HISTOGRAM_BINS as f64).min(HISTOGRAM_BINS as f64 - 1.0) as usize] += 1;
+        bins[(((v - stats.min) / span) * HISTOGRAM_BINS as f64).min(HISTOGRAM_BINS as f64 - 1.0)
+            as usize] += 1;
     }
     bins
 }
@@ -554,36 +705,83 @@ fn value_histogram(volume: &medxr_volume::Volume, stats: &medxr_volume::ValueSta
 /// Control points over the histogram (log counts): drag a point to move it (value across,
 /// opacity up), double-click to add one, right-click to remove one; the selected point's colour
 /// is edited below. Returns whether anything changed.
-fn transfer_function_editor(ui: &mut egui::Ui, tf: &mut medxr_rendering::TransferFunction, histogram: &[u32], range: (f64, f64)) -> bool {
+fn transfer_function_editor(
+    ui: &mut egui::Ui,
+    tf: &mut medxr_rendering::TransferFunction,
+    histogram: &[u32],
+    range: (f64, f64),
+) -> bool {
     use egui::{Color32, Pos2, Sense, Stroke, pos2, vec2};
     let selected_id = ui.id().with("tf-selected");
-    let mut selected: Option<usize> = ui.data(|d| d.get_temp(selected_id)).filter(|&s: &usize| s < tf.points.len());
-    let (response, painter) = ui.allocate_painter(vec2(ui.available_width(), 120.0), Sense::click_and_drag());
+    let mut selected: Option<usize> = ui
+        .data(|d| d.get_temp(selected_id))
+        .filter(|&s: &usize| s < tf.points.len());
+    let (response, painter) =
+        ui.allocate_painter(vec2(ui.available_width(), 120.0), Sense::click_and_drag());
     let rect = response.rect;
     painter.rect_filled(rect, 2.0, Color32::from_gray(28));
     // Opacities are per millimetre; 0.5/mm already looks solid, so the axis tops out at 1.
     let span = (range.1 - range.0).max(f64::EPSILON);
     let to_screen = |value: f64, opacity: f32| {
-        pos2(rect.left() + ((value - range.0) / span) as f32 * rect.width(), rect.bottom() - opacity.clamp(0.0, 1.0) * rect.height())
+        pos2(
+            rect.left() + ((value - range.0) / span) as f32 * rect.width(),
+            rect.bottom() - opacity.clamp(0.0, 1.0) * rect.height(),
+        )
     };
     let from_screen = |p: Pos2| {
-        (range.0 + ((p.x - rect.left()) / rect.width()).clamp(0.0, 1.0) as f64 * span, ((rect.bottom() - p.y) / rect.height()).clamp(0.0, 1.0))
+        (
+            range.0 + ((p.x - rect.left()) / rect.width()).clamp(0.0, 1.0) as f64 * span,
+            ((rect.bottom() - p.y) / rect.height()).clamp(0.0, 1.0),
+        )
     };
-    let peak = histogram.iter().map(|&c| (c as f32 + 1.0).ln()).fold(0.0, f32::max).max(1.0);
+    let peak = histogram
+        .iter()
+        .map(|&c| (c as f32 + 1.0).ln())
+        .fold(0.0, f32::max)
+        .max(1.0);
     let bar = rect.width() / histogram.len().max(1) as f32;
     for (n, &count) in histogram.iter().enumerate() {
         let h = (count as f32 + 1.0).ln() / peak * rect.height();
         let x = rect.left() + n as f32 * bar;
-        painter.rect_filled(egui::Rect::from_min_max(pos2(x, rect.bottom() - h), pos2(x + bar, rect.bottom())), 0.0, Color32::from_gray(70));
+        painter.rect_filled(
+            egui::Rect::from_min_max(pos2(x, rect.bottom() - h), pos2(x + bar, rect.bottom())),
+            0.0,
+            Color32::from_gray(70),
+        );
     }
-    let points: Vec<Pos2> = tf.points.iter().map(|p| to_screen(p.value, p.opacity)).collect();
-    painter.add(egui::Shape::line(points.clone(), Stroke::new(1.5, Color32::from_gray(220))));
-    let color32 = |c: [f32; 3]| Color32::from_rgb((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8);
+    let points: Vec<Pos2> = tf
+        .points
+        .iter()
+        .map(|p| to_screen(p.value, p.opacity))
+        .collect();
+    painter.add(egui::Shape::line(
+        points.clone(),
+        Stroke::new(1.5, Color32::from_gray(220)),
+    ));
+    let color32 = |c: [f32; 3]| {
+        Color32::from_rgb(
+            (c[0] * 255.0) as u8,
+            (c[1] * 255.0) as u8,
+            (c[2] * 255.0) as u8,
+        )
+    };
     for (n, (p, point)) in points.iter().zip(&tf.points).enumerate() {
-        let ring = if selected == Some(n) { Color32::YELLOW } else { Color32::WHITE };
+        let ring = if selected == Some(n) {
+            Color32::YELLOW
+        } else {
+            Color32::WHITE
+        };
         painter.circle(*p, 5.0, color32(point.color), Stroke::new(1.5, ring));
     }
-    let nearest = |at: Pos2| points.iter().enumerate().map(|(n, p)| (n, p.distance(at))).filter(|&(_, d)| d < 10.0).min_by(|a, b| a.1.total_cmp(&b.1)).map(|(n, _)| n);
+    let nearest = |at: Pos2| {
+        points
+            .iter()
+            .enumerate()
+            .map(|(n, p)| (n, p.distance(at)))
+            .filter(|&(_, d)| d < 10.0)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(n, _)| n)
+    };
     let mut changed = false;
     if let Some(at) = response.interact_pointer_pos() {
         if response.drag_started() || response.clicked() {
@@ -601,7 +799,11 @@ fn transfer_function_editor(ui: &mut egui::Ui, tf: &mut medxr_rendering::Transfe
             let (value, opacity) = from_screen(at);
             let color = tf.evaluate(value);
             let srgb = |c: f32| medxr_rendering::transfer::linear_to_srgb(c);
-            tf.points.push(medxr_rendering::ControlPoint { value, color: [srgb(color[0]), srgb(color[1]), srgb(color[2])], opacity });
+            tf.points.push(medxr_rendering::ControlPoint {
+                value,
+                color: [srgb(color[0]), srgb(color[1]), srgb(color[2])],
+                opacity,
+            });
             changed = true;
         }
         if response.secondary_clicked() && tf.points.len() > 1 {
@@ -622,7 +824,10 @@ fn transfer_function_editor(ui: &mut egui::Ui, tf: &mut medxr_rendering::Transfe
         ui.horizontal(|ui| {
             let point = &mut tf.points[n];
             changed |= ui.color_edit_button_rgb(&mut point.color).changed();
-            ui.label(format!("{:.0} · opacity {:.3}/mm", point.value, point.opacity));
+            ui.label(format!(
+                "{:.0} · opacity {:.3}/mm",
+                point.value, point.opacity
+            ));
         });
     }
     ui.data_mut(|d| match selected {
@@ -641,16 +846,36 @@ fn surface_controls(
     volume: &Arc<medxr_volume::Volume>,
     stats: &medxr_volume::ValueStats,
     parents: &Query<Entity, With<PatientVolume>>,
-    surfaces: &mut Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>,
+    surfaces: &mut Query<
+        (Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility),
+        Without<SliceView>,
+    >,
     iso: &mut Option<f64>,
 ) {
     // Bone for CT values, the middle of the range otherwise.
-    let value = iso.get_or_insert(if crate::scene::is_ct(volume, stats) { 300.0 } else { (stats.min + stats.max) * 0.5 });
+    let value = iso.get_or_insert(if crate::scene::is_ct(volume, stats) {
+        300.0
+    } else {
+        (stats.min + stats.max) * 0.5
+    });
     ui.horizontal(|ui| {
-        ui.add(egui::DragValue::new(value).range(stats.min..=stats.max).speed(5.0).suffix(format!(" {}", volume.modality.unit())));
-        if ui.button("extract surface").on_hover_text("marching cubes, then 10 Taubin iterations").clicked() {
+        ui.add(
+            egui::DragValue::new(value)
+                .range(stats.min..=stats.max)
+                .speed(5.0)
+                .suffix(format!(" {}", volume.modality.unit())),
+        );
+        if ui
+            .button("extract surface")
+            .on_hover_text("marching cubes, then 10 Taubin iterations")
+            .clicked()
+        {
             for parent in parents {
-                let request = SurfaceRequest { iso: *value, taubin: 10, color: Color::srgb(0.9, 0.85, 0.75) };
+                let request = SurfaceRequest {
+                    iso: *value,
+                    taubin: 10,
+                    color: Color::srgb(0.9, 0.85, 0.75),
+                };
                 commands.spawn((request, Name::new("surface"), ChildOf(parent)));
             }
         }
@@ -659,16 +884,34 @@ fn surface_controls(
         ui.horizontal(|ui| {
             let mut shown = *visibility != Visibility::Hidden;
             let label = match surface {
-                Some(s) => format!("{} {}: {} triangles", request.iso, volume.modality.unit(), s.0.triangles.len()),
+                Some(s) => format!(
+                    "{} {}: {} triangles",
+                    request.iso,
+                    volume.modality.unit(),
+                    s.0.triangles.len()
+                ),
                 None => format!("{} {}: extracting …", request.iso, volume.modality.unit()),
             };
             if ui.checkbox(&mut shown, label).changed() {
-                *visibility = if shown { Visibility::Inherited } else { Visibility::Hidden };
+                *visibility = if shown {
+                    Visibility::Inherited
+                } else {
+                    Visibility::Hidden
+                };
             }
             if let Some(s) = surface {
-                if ui.button("export STL").on_hover_text("to the working folder, LPS mm").clicked() {
+                if ui
+                    .button("export STL")
+                    .on_hover_text("to the working folder, LPS mm")
+                    .clicked()
+                {
                     let path = std::path::PathBuf::from(format!("surface-{}.stl", request.iso));
-                    match medxr_mesh::export::write(&s.0, &path, medxr_mesh::export::Format::Stl, false) {
+                    match medxr_mesh::export::write(
+                        &s.0,
+                        &path,
+                        medxr_mesh::export::Format::Stl,
+                        false,
+                    ) {
                         Ok(()) => info!("wrote {}", path.display()),
                         Err(e) => error!("{e}"),
                     }

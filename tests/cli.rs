@@ -3,7 +3,10 @@
 use std::process::Command;
 
 fn medxr(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_medxr")).args(args).output().expect("run medxr")
+    Command::new(env!("CARGO_BIN_EXE_medxr"))
+        .args(args)
+        .output()
+        .expect("run medxr")
 }
 
 mod common;
@@ -20,7 +23,11 @@ fn render_writes_a_1024_square_png_of_the_phantom_without_a_display() {
         .env_remove("WAYLAND_DISPLAY")
         .output()
         .unwrap();
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let (w, h, rgba) = decode_png(&out);
     assert_eq!((w, h), (1024, 1024));
     let px = |x: u32, y: u32| &rgba[4 * (y * w + x) as usize..4 * (y * w + x) as usize + 3];
@@ -30,10 +37,19 @@ fn render_writes_a_1024_square_png_of_the_phantom_without_a_display() {
     }
     // The torso fills the centre: no background there, and mostly soft tissue (+40 HU is grey 133
     // in the wide window; the rest is lung and the plane outlines).
-    let centre: Vec<_> = (412..612).flat_map(|y| (412..612).map(move |x| (x, y))).collect();
+    let centre: Vec<_> = (412..612)
+        .flat_map(|y| (412..612).map(move |x| (x, y)))
+        .collect();
     assert!(centre.iter().all(|&(x, y)| px(x, y) != background));
-    let soft_tissue = centre.iter().filter(|&&(x, y)| px(x, y).iter().all(|c| c.abs_diff(133) <= 2)).count();
-    assert!(soft_tissue * 2 > centre.len(), "{soft_tissue} of {} centre pixels are soft tissue", centre.len());
+    let soft_tissue = centre
+        .iter()
+        .filter(|&&(x, y)| px(x, y).iter().all(|c| c.abs_diff(133) <= 2))
+        .count();
+    assert!(
+        soft_tissue * 2 > centre.len(),
+        "{soft_tissue} of {} centre pixels are soft tissue",
+        centre.len()
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -43,7 +59,10 @@ fn errors_are_one_line_with_a_nonzero_exit() {
     assert!(!output.status.success());
     let stderr = String::from_utf8(output.stderr).unwrap();
     assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
-    assert!(stderr.starts_with("medxr: image size 0x1024 must be 1..8192"), "{stderr}");
+    assert!(
+        stderr.starts_with("medxr: image size 0x1024 must be 1..8192"),
+        "{stderr}"
+    );
 
     let output = medxr(&["render", "/no/such/scan.nii.gz", "--out", "/tmp/never.png"]);
     assert!(!output.status.success());
@@ -61,8 +80,22 @@ fn help_documents_the_subcommands_and_flags() {
     let output = medxr(&["render", "--help"]);
     let help = String::from_utf8(output.stdout).unwrap();
     for flag in [
-        "--out", "--width", "--height", "--view", "--projection", "anterior", "ortho", "--mode", "minip", "--preset", "ct-lung",
-        "--iso", "--gradient", "zucker-hummel", "--precomputed-gradients", "--backend",
+        "--out",
+        "--width",
+        "--height",
+        "--view",
+        "--projection",
+        "anterior",
+        "ortho",
+        "--mode",
+        "minip",
+        "--preset",
+        "ct-lung",
+        "--iso",
+        "--gradient",
+        "zucker-hummel",
+        "--precomputed-gradients",
+        "--backend",
     ] {
         assert!(help.contains(flag), "render --help lacks {flag}: {help}");
     }
@@ -70,7 +103,11 @@ fn help_documents_the_subcommands_and_flags() {
 
 fn info_json(args: &[&str]) -> serde_json::Value {
     let output = medxr(args);
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     serde_json::from_slice(&output.stdout).expect("one JSON object")
 }
 
@@ -80,10 +117,19 @@ fn info_json_reports_the_phantom_geometry_and_probes() {
     let info = info_json(&["info", "--json", "--probe", "96,128,79", "--probe", "0,0,0"]);
     assert_eq!(info["size"], serde_json::json!([320, 256, 128]));
     assert_eq!(info["spacing"], serde_json::json!([1.25, 1.25, 2.5]));
-    assert_eq!(info["origin"], serde_json::json!([-199.375, -159.375, -158.75]));
-    assert_eq!(info["direction"], serde_json::json!([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]));
+    assert_eq!(
+        info["origin"],
+        serde_json::json!([-199.375, -159.375, -158.75])
+    );
+    assert_eq!(
+        info["direction"],
+        serde_json::json!([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+    );
     assert_eq!(info["modality"], "CT");
-    assert_eq!((info["min"].as_f64(), info["max"].as_f64()), (Some(-1000.0), Some(1200.0)));
+    assert_eq!(
+        (info["min"].as_f64(), info["max"].as_f64()),
+        (Some(-1000.0), Some(1200.0))
+    );
     assert_eq!(info["probes"][0]["value"], 60.0);
     assert_eq!(info["probes"][1]["value"], -1000.0);
     let output = medxr(&["info", "--probe", "320,0,0"]);
@@ -93,7 +139,10 @@ fn info_json_reports_the_phantom_geometry_and_probes() {
 
 #[test]
 fn info_json_on_a_real_ct_matches_simpleitk() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ct-chest-nrrd/lung1_image.nrrd");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/data/ct-chest-nrrd/lung1_image.nrrd"
+    );
     if !std::path::Path::new(path).exists() {
         println!("skipped: {path} not found");
         return;
@@ -101,8 +150,16 @@ fn info_json_on_a_real_ct_matches_simpleitk() {
     // SimpleITK 2.5 (../shared/data/expected/simpleitk.json) for this file.
     let info = info_json(&["info", path, "--json", "--probe", "256,256,24"]);
     assert_eq!(info["size"], serde_json::json!([512, 512, 48]));
-    assert_eq!(info["spacing"], serde_json::json!([0.5703125, 0.5703125, 5.0]));
-    let origin: Vec<f64> = info["origin"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert_eq!(
+        info["spacing"],
+        serde_json::json!([0.5703125, 0.5703125, 5.0])
+    );
+    let origin: Vec<f64> = info["origin"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
     assert!((origin[2] - -777.4999999999998).abs() < 1e-3);
     assert_eq!(info["probes"][0]["value"], -843.0);
     assert!((info["mean"].as_f64().unwrap() - -577.9148241678873).abs() < 1e-3);
@@ -133,15 +190,26 @@ fn convert_round_trips_geometry_and_values_through_nifti_and_nrrd() {
     let nrrd = dir.join("back.nrrd");
     for (from, to) in [(&input, &nifti), (&nifti, &nrrd)] {
         let output = medxr(&["convert", from.to_str().unwrap(), to.to_str().unwrap()]);
-        assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
         let back = query(to);
         for key in ["size", "min", "max", "mean", "probes"] {
             assert_eq!(back[key], original[key], "{}: {key}", to.display());
         }
         for key in ["spacing", "origin", "direction"] {
-            let (a, b) = (back[key].as_array().unwrap(), original[key].as_array().unwrap());
+            let (a, b) = (
+                back[key].as_array().unwrap(),
+                original[key].as_array().unwrap(),
+            );
             for (x, y) in a.iter().zip(b) {
-                assert!((x.as_f64().unwrap() - y.as_f64().unwrap()).abs() < 1e-4, "{}: {key} {x} vs {y}", to.display());
+                assert!(
+                    (x.as_f64().unwrap() - y.as_f64().unwrap()).abs() < 1e-4,
+                    "{}: {key} {x} vs {y}",
+                    to.display()
+                );
             }
         }
     }
@@ -165,7 +233,10 @@ fn without_any_graphics_adapter_render_says_so_and_fails() {
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     let last = stderr.trim_end().lines().last().unwrap_or_default();
-    assert!(last.starts_with("medxr: no graphics adapter found for backends"), "{stderr}");
+    assert!(
+        last.starts_with("medxr: no graphics adapter found for backends"),
+        "{stderr}"
+    );
     assert!(!std::path::Path::new("/tmp/medxr-never-written.png").exists());
 }
 
@@ -175,12 +246,33 @@ fn the_cpu_backend_renders_where_no_graphics_adapter_exists() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("mip.png");
     let output = Command::new(env!("CARGO_BIN_EXE_medxr"))
-        .args(["render", "--backend", "cpu", "--mode", "mip", "--view", "anterior", "--projection", "ortho"])
-        .args(["--width", "96", "--height", "64", "--out", out.to_str().unwrap()])
+        .args([
+            "render",
+            "--backend",
+            "cpu",
+            "--mode",
+            "mip",
+            "--view",
+            "anterior",
+            "--projection",
+            "ortho",
+        ])
+        .args([
+            "--width",
+            "96",
+            "--height",
+            "64",
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .env("WGPU_BACKEND", "dx12")
         .output()
         .unwrap();
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let (w, h, rgba) = decode_png(&out);
     assert_eq!((w, h), (96, 64));
     // The spine (1200 HU cortex) is white in the wide window at the image's centre column; the
@@ -188,7 +280,15 @@ fn the_cpu_backend_renders_where_no_graphics_adapter_exists() {
     let px = |x: u32, y: u32| &rgba[4 * (y * w + x) as usize..4 * (y * w + x) as usize + 3];
     assert_eq!(px(0, 0), [18, 20, 26]);
     assert_eq!(px(48, 32), [255, 255, 255]);
-    let output = medxr(&["render", "--backend", "cpu", "--mode", "slices", "--out", "/tmp/medxr-never-written.png"]);
+    let output = medxr(&[
+        "render",
+        "--backend",
+        "cpu",
+        "--mode",
+        "slices",
+        "--out",
+        "/tmp/medxr-never-written.png",
+    ]);
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("slice planes need the GPU backend"));
     std::fs::remove_dir_all(&dir).unwrap();
@@ -200,12 +300,19 @@ fn mesh_writes_the_phantom_bone_surface_as_binary_stl() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("bone.stl");
     let output = medxr(&["mesh", "--iso", "300", "--out", out.to_str().unwrap()]);
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let bytes = std::fs::read(&out).unwrap();
     let triangles = u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as usize;
     assert_eq!(bytes.len(), 84 + 50 * triangles);
     let report = String::from_utf8_lossy(&output.stdout);
-    assert!(report.contains(&format!("{triangles} triangles")), "{report}");
+    assert!(
+        report.contains(&format!("{triangles} triangles")),
+        "{report}"
+    );
     // Every vertex of the bone surface lies in the phantom's bone: ribs and vertebrae.
     let vertex = |t: usize, v: usize| {
         let at = 84 + 50 * t + 12 + 12 * v;
@@ -214,12 +321,32 @@ fn mesh_writes_the_phantom_bone_surface_as_binary_stl() {
     };
     for t in (0..triangles).step_by(997) {
         let p = vertex(t, 0);
-        let near_bone = [glam::DVec3::ZERO, glam::DVec3::X, -glam::DVec3::X, glam::DVec3::Y, -glam::DVec3::Y, glam::DVec3::Z, -glam::DVec3::Z]
-            .iter()
-            .any(|d| matches!(medxr_volume::phantom::structure_at(p + *d * 2.5), medxr_volume::phantom::Structure::Rib | medxr_volume::phantom::Structure::VertebralCortex));
+        let near_bone = [
+            glam::DVec3::ZERO,
+            glam::DVec3::X,
+            -glam::DVec3::X,
+            glam::DVec3::Y,
+            -glam::DVec3::Y,
+            glam::DVec3::Z,
+            -glam::DVec3::Z,
+        ]
+        .iter()
+        .any(|d| {
+            matches!(
+                medxr_volume::phantom::structure_at(p + *d * 2.5),
+                medxr_volume::phantom::Structure::Rib
+                    | medxr_volume::phantom::Structure::VertebralCortex
+            )
+        });
         assert!(near_bone, "vertex {p} of triangle {t} is not at bone");
     }
-    let output = medxr(&["mesh", "--iso", "300", "--out", dir.join("bone.xyz").to_str().unwrap()]);
+    let output = medxr(&[
+        "mesh",
+        "--iso",
+        "300",
+        "--out",
+        dir.join("bone.xyz").to_str().unwrap(),
+    ]);
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("write .stl, .obj or .ply"));
     std::fs::remove_dir_all(&dir).unwrap();
@@ -237,18 +364,47 @@ fn mesh_labels_writes_one_closed_surface_per_label() {
     for k in 0..12 {
         for j in 0..16 {
             for i in 0..20 {
-                v.push(if (3..9).contains(&i) && (4..12).contains(&j) && (2..10).contains(&k) { 1u8 } else if i >= 14 { 2 } else { 0 });
+                v.push(
+                    if (3..9).contains(&i) && (4..12).contains(&j) && (2..10).contains(&k) {
+                        1u8
+                    } else if i >= 14 {
+                        2
+                    } else {
+                        0
+                    },
+                );
             }
         }
     }
-    let labels = Volume::new(g, Voxels::U8(v), Rescale::IDENTITY, Modality::Other, "labels").unwrap();
+    let labels = Volume::new(
+        g,
+        Voxels::U8(v),
+        Rescale::IDENTITY,
+        Modality::Other,
+        "labels",
+    )
+    .unwrap();
     let input = dir.join("labels.nrrd");
     medxr_volume::write::write_nrrd(&labels, &input, true).unwrap();
     let out = dir.join("organ.stl");
-    let output = medxr(&["mesh", input.to_str().unwrap(), "--labels", "--out", out.to_str().unwrap()]);
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let output = medxr(&[
+        "mesh",
+        input.to_str().unwrap(),
+        "--labels",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let report = String::from_utf8_lossy(&output.stdout);
-    assert_eq!(report.lines().filter(|l| l.contains("closed")).count(), 2, "{report}");
+    assert_eq!(
+        report.lines().filter(|l| l.contains("closed")).count(),
+        2,
+        "{report}"
+    );
     for label in [1, 2] {
         let bytes = std::fs::read(dir.join(format!("organ-{label}.stl"))).unwrap();
         assert!(u32::from_le_bytes(bytes[80..84].try_into().unwrap()) > 100);
@@ -263,31 +419,127 @@ fn segment_grows_the_phantom_tumour_appends_segments_and_prints_their_volume() {
     let out = dir.join("phantom.seg.nrrd");
     let out_arg = out.to_str().unwrap();
     // The tumour: centre (-80, 0, 40) mm, radius 10 mm, 60 HU, inside -800 HU lung.
-    let output = medxr(&["segment", "--grow=-80,0,40:-500:3071", "--name", "tumour", "--color", "1,0,0", "--out", out_arg]);
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let output = medxr(&[
+        "segment",
+        "--grow=-80,0,40:-500:3071",
+        "--name",
+        "tumour",
+        "--color",
+        "1,0,0",
+        "--out",
+        out_arg,
+    ]);
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let stdout = String::from_utf8(output.stdout).unwrap();
     let first = stdout.lines().next().unwrap();
     // The voxels whose centres lie in the 4.19 ml sphere, 3.906 mm³ each.
-    assert_eq!(first, "segment \"tumour\" (label 1): 1104 voxels, 4.312 ml", "{stdout}");
-    assert!(stdout.contains("HU mean 60.0, min 60.0, max 60.0"), "{stdout}");
+    assert_eq!(
+        first, "segment \"tumour\" (label 1): 1104 voxels, 4.312 ml",
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("HU mean 60.0, min 60.0, max 60.0"),
+        "{stdout}"
+    );
 
-    let output = medxr(&["segment", "--threshold", "-900:-700", "--keep-largest", "--close", "3", "--fill-holes", "--name", "lung", "--out", out_arg]);
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let output = medxr(&[
+        "segment",
+        "--threshold",
+        "-900:-700",
+        "--keep-largest",
+        "--close",
+        "3",
+        "--fill-holes",
+        "--name",
+        "lung",
+        "--out",
+        out_arg,
+    ]);
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let stdout = String::from_utf8(output.stdout).unwrap();
-    assert!(stdout.contains("segment \"lung\" (label 2)") && stdout.contains("took 1104 voxels from other segments"), "{stdout}");
+    assert!(
+        stdout.contains("segment \"lung\" (label 2)")
+            && stdout.contains("took 1104 voxels from other segments"),
+        "{stdout}"
+    );
     assert!(stdout.ends_with("(2 segments)\n"), "{stdout}");
 
-    let map = medxr_segmentation::io::read_labels(&out, Some(&medxr_volume::phantom::geometry())).unwrap();
-    let names: Vec<(&str, [f32; 3])> = map.segments().iter().map(|s| (s.name.as_str(), s.color)).collect();
+    let map = medxr_segmentation::io::read_labels(&out, Some(&medxr_volume::phantom::geometry()))
+        .unwrap();
+    let names: Vec<(&str, [f32; 3])> = map
+        .segments()
+        .iter()
+        .map(|s| (s.name.as_str(), s.color))
+        .collect();
     assert_eq!(names[0], ("tumour", [1.0, 0.0, 0.0]));
     assert_eq!(names[1].0, "lung");
 
     for (args, message) in [
-        (vec!["segment", "--grow=-80,0,40:-500:3071", "--name", "tumour", "--out", out_arg], "there is already a segment named \"tumour\""),
-        (vec!["segment", "--grow=900,0,0:0:1", "--name", "x", "--out", out_arg], "--grow: the seed (900, 0, 0) mm is outside the volume"),
-        (vec!["segment", "--grow=-80,0,40:100:200", "--name", "x", "--out", out_arg], "outside the interval [100, 200]"),
-        (vec!["segment", "--threshold", "5:1", "--name", "x", "--out", out_arg], "--threshold: the interval 5:1 is empty"),
-        (vec!["segment", "--threshold", "0:1", "--name", "x", "--out", "/tmp/x.nrrd"], "must be a Slicer segmentation (.seg.nrrd)"),
+        (
+            vec![
+                "segment",
+                "--grow=-80,0,40:-500:3071",
+                "--name",
+                "tumour",
+                "--out",
+                out_arg,
+            ],
+            "there is already a segment named \"tumour\"",
+        ),
+        (
+            vec![
+                "segment",
+                "--grow=900,0,0:0:1",
+                "--name",
+                "x",
+                "--out",
+                out_arg,
+            ],
+            "--grow: the seed (900, 0, 0) mm is outside the volume",
+        ),
+        (
+            vec![
+                "segment",
+                "--grow=-80,0,40:100:200",
+                "--name",
+                "x",
+                "--out",
+                out_arg,
+            ],
+            "outside the interval [100, 200]",
+        ),
+        (
+            vec![
+                "segment",
+                "--threshold",
+                "5:1",
+                "--name",
+                "x",
+                "--out",
+                out_arg,
+            ],
+            "--threshold: the interval 5:1 is empty",
+        ),
+        (
+            vec![
+                "segment",
+                "--threshold",
+                "0:1",
+                "--name",
+                "x",
+                "--out",
+                "/tmp/x.nrrd",
+            ],
+            "must be a Slicer segmentation (.seg.nrrd)",
+        ),
     ] {
         let output = medxr(&args);
         assert!(!output.status.success());
@@ -300,7 +552,8 @@ fn segment_grows_the_phantom_tumour_appends_segments_and_prints_their_volume() {
 
 #[test]
 fn segment_grows_the_chest_ct_tumour_close_to_its_mask() {
-    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ct-chest-nrrd");
+    let data =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ct-chest-nrrd");
     if !data.exists() {
         println!("skipped: {} not found", data.display());
         return;
@@ -309,13 +562,30 @@ fn segment_grows_the_chest_ct_tumour_close_to_its_mask() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("tumour.seg.nrrd");
     let image = data.join("lung1_image.nrrd");
-    let output = medxr(&["segment", image.to_str().unwrap(), "--grow=-21.67,-120.26,-612.5:-300:200", "--name", "tumour", "--out", out.to_str().unwrap()]);
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    let output = medxr(&[
+        "segment",
+        image.to_str().unwrap(),
+        "--grow=-21.67,-120.26,-612.5:-300:200",
+        "--name",
+        "tumour",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let stdout = String::from_utf8(output.stdout).unwrap();
-    assert!(stdout.starts_with("segment \"tumour\" (label 1): 876 voxels, 1.425 ml"), "{stdout}");
+    assert!(
+        stdout.starts_with("segment \"tumour\" (label 1): 876 voxels, 1.425 ml"),
+        "{stdout}"
+    );
     let ct = medxr_volume::open(&image, &Default::default()).unwrap();
     let grown = medxr_segmentation::io::read_labels(&out, Some(&ct.geometry)).unwrap();
-    let truth = medxr_segmentation::io::read_labels(&data.join("lung1_label.nrrd"), Some(&ct.geometry)).unwrap();
+    let truth =
+        medxr_segmentation::io::read_labels(&data.join("lung1_label.nrrd"), Some(&ct.geometry))
+            .unwrap();
     let score = medxr_mesh::metrics::dice(&grown.mask(1), &truth.mask(1));
     println!("Dice {score:.3} against lung1_label.nrrd");
     assert!(score > 0.8, "Dice {score}");

@@ -4,15 +4,15 @@
 use glam::DVec3;
 use medxr::camera::{ProjectionKind, StandardView};
 use medxr::headless::{RenderOptions, RenderedFrame, render_frame, render_frame_cpu};
+use medxr::scene::BACKGROUND;
 use medxr::scene::VolumeStyle;
 use medxr_rendering::plugin::MAX_VOLUME_TEXTURE_BYTES;
 use medxr_rendering::raycast::{RayCamera, pixel_ray};
 use medxr_rendering::{ClipPlane, GradientOperator, Mode, Preset, VolumeGrid};
-use medxr::scene::BACKGROUND;
 use medxr_slicing::WindowLevel;
+use medxr_volume::Volume;
 use medxr_volume::phantom::anatomy::{HEART_CENTER, TUMOUR_CENTER};
 use medxr_volume::phantom::{self, Structure};
-use medxr_volume::Volume;
 use std::sync::{Arc, OnceLock};
 
 fn phantom_volume() -> Arc<Volume> {
@@ -32,18 +32,37 @@ fn grey_of(structure: Structure) -> u8 {
 
 fn background() -> [u8; 4] {
     let c = BACKGROUND.to_srgba();
-    [(c.red * 255.0).round() as u8, (c.green * 255.0).round() as u8, (c.blue * 255.0).round() as u8, 255]
+    [
+        (c.red * 255.0).round() as u8,
+        (c.green * 255.0).round() as u8,
+        (c.blue * 255.0).round() as u8,
+        255,
+    ]
 }
 
 /// The rendered pixel at an LPS point shows `structure`'s grey (within 2 levels of filtering).
 /// Test points sit at least 4 mm inside their structure (a 256-pixel view has about 2.3 mm
 /// pixels, the phantom 2.5 mm slices) and off the planes seen edge-on, whose outlines cross there.
 fn assert_shows(frame: &RenderedFrame, lps: DVec3, structure: Structure) {
-    for offset in [DVec3::ZERO, DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y, DVec3::Z, -DVec3::Z] {
+    for offset in [
+        DVec3::ZERO,
+        DVec3::X,
+        -DVec3::X,
+        DVec3::Y,
+        -DVec3::Y,
+        DVec3::Z,
+        -DVec3::Z,
+    ] {
         let p = lps + offset * 4.0;
-        assert_eq!(phantom::structure_at(p), structure, "test point {lps} is not inside {structure:?} at {p}");
+        assert_eq!(
+            phantom::structure_at(p),
+            structure,
+            "test point {lps} is not inside {structure:?} at {p}"
+        );
     }
-    let pixel = frame.pixel_at_lps(lps).unwrap_or_else(|| panic!("{lps} is outside the image"));
+    let pixel = frame
+        .pixel_at_lps(lps)
+        .unwrap_or_else(|| panic!("{lps} is outside the image"));
     let expected = grey_of(structure);
     for channel in &pixel[..3] {
         assert!(
@@ -81,11 +100,20 @@ fn anterior_view_shows_the_coronal_slice_with_patient_left_on_the_right_and_head
         assert_eq!((frame.width, frame.height), (256, 256));
         assert_corners_are_background(&frame);
         // The body fills the centre: the image centre is the heart at the grid centre.
-        assert_eq!(frame.project_lps(DVec3::ZERO).map(|p| p.round()), Some(glam::Vec2::new(128.0, 128.0)));
+        assert_eq!(
+            frame.project_lps(DVec3::ZERO).map(|p| p.round()),
+            Some(glam::Vec2::new(128.0, 128.0))
+        );
         assert_shows(&frame, DVec3::new(10.0, 0.0, -20.0), Structure::Myocardium);
         // Patient left (+x) is on the image right, superior (+z) at the top.
-        assert!(x_of(&frame, DVec3::new(100.0, 0.0, 0.0)) > x_of(&frame, DVec3::new(-100.0, 0.0, 0.0)) + 50.0);
-        assert!(y_of(&frame, DVec3::new(0.0, 0.0, 100.0)) + 50.0 < y_of(&frame, DVec3::new(0.0, 0.0, -100.0)));
+        assert!(
+            x_of(&frame, DVec3::new(100.0, 0.0, 0.0))
+                > x_of(&frame, DVec3::new(-100.0, 0.0, 0.0)) + 50.0
+        );
+        assert!(
+            y_of(&frame, DVec3::new(0.0, 0.0, 100.0)) + 50.0
+                < y_of(&frame, DVec3::new(0.0, 0.0, -100.0))
+        );
         // The tumour is in the right lung, on the image's left half; the mirror point is lung.
         assert!(x_of(&frame, TUMOUR_CENTER) < 128.0);
         assert_shows(&frame, TUMOUR_CENTER, Structure::Tumour);
@@ -113,8 +141,13 @@ fn inferior_view_is_the_radiological_axial_view() {
     let frame = render(StandardView::Inferior, ProjectionKind::Ortho);
     assert_corners_are_background(&frame);
     // Seen from the feet: patient left on the image right, anterior at the top.
-    assert!(x_of(&frame, DVec3::new(100.0, 0.0, 0.0)) > x_of(&frame, DVec3::new(-100.0, 0.0, 0.0)) + 50.0);
-    assert!(y_of(&frame, DVec3::new(0.0, -80.0, 0.0)) + 40.0 < y_of(&frame, DVec3::new(0.0, 80.0, 0.0)));
+    assert!(
+        x_of(&frame, DVec3::new(100.0, 0.0, 0.0))
+            > x_of(&frame, DVec3::new(-100.0, 0.0, 0.0)) + 50.0
+    );
+    assert!(
+        y_of(&frame, DVec3::new(0.0, -80.0, 0.0)) + 40.0 < y_of(&frame, DVec3::new(0.0, 80.0, 0.0))
+    );
     let blood = DVec3::new(HEART_CENTER.x, HEART_CENTER.y, 0.0);
     assert_shows(&frame, blood, Structure::BloodPool);
     assert_shows(&frame, mirrored(blood), Structure::Myocardium);
@@ -125,65 +158,133 @@ fn inferior_view_is_the_radiological_axial_view() {
 #[test]
 fn posterior_and_superior_views_mirror_their_opposites() {
     let posterior = render(StandardView::Posterior, ProjectionKind::Ortho);
-    assert!(x_of(&posterior, DVec3::new(100.0, 0.0, 0.0)) + 50.0 < x_of(&posterior, DVec3::new(-100.0, 0.0, 0.0)));
+    assert!(
+        x_of(&posterior, DVec3::new(100.0, 0.0, 0.0)) + 50.0
+            < x_of(&posterior, DVec3::new(-100.0, 0.0, 0.0))
+    );
     assert_shows(&posterior, TUMOUR_CENTER, Structure::Tumour);
     assert!(x_of(&posterior, TUMOUR_CENTER) > 128.0);
     let superior = render(StandardView::Superior, ProjectionKind::Ortho);
-    assert!(x_of(&superior, DVec3::new(100.0, 0.0, 0.0)) + 50.0 < x_of(&superior, DVec3::new(-100.0, 0.0, 0.0)));
-    assert!(y_of(&superior, DVec3::new(0.0, -80.0, 0.0)) + 40.0 < y_of(&superior, DVec3::new(0.0, 80.0, 0.0)));
+    assert!(
+        x_of(&superior, DVec3::new(100.0, 0.0, 0.0)) + 50.0
+            < x_of(&superior, DVec3::new(-100.0, 0.0, 0.0))
+    );
+    assert!(
+        y_of(&superior, DVec3::new(0.0, -80.0, 0.0)) + 40.0
+            < y_of(&superior, DVec3::new(0.0, 80.0, 0.0))
+    );
     let right = render(StandardView::Right, ProjectionKind::Ortho);
-    assert!(x_of(&right, DVec3::new(0.0, 70.0, 15.0)) + 40.0 < x_of(&right, DVec3::new(0.0, -70.0, 15.0)));
+    assert!(
+        x_of(&right, DVec3::new(0.0, 70.0, 15.0)) + 40.0
+            < x_of(&right, DVec3::new(0.0, -70.0, 15.0))
+    );
 }
 
 #[test]
 fn changing_the_window_re_windows_the_slices_on_screen() {
     let lung = WindowLevel::PRESETS[1].1;
-    let options = RenderOptions { window: Some(lung), ..RenderOptions::slices(256, StandardView::Anterior, ProjectionKind::Ortho) };
+    let options = RenderOptions {
+        window: Some(lung),
+        ..RenderOptions::slices(256, StandardView::Anterior, ProjectionKind::Ortho)
+    };
     let frame = render_frame(phantom_volume(), &options).expect("headless render");
     let pixel = frame.pixel_at_lps(TUMOUR_CENTER).unwrap();
     // Tumour +60 HU in the lung window (-1350..150 HU) is near white; the wide window gave 135.
     let expected = (lung.grey(60.0) * 255.0).round() as u8;
-    assert!(pixel[0].abs_diff(expected) <= 2, "tumour shows {pixel:?}, expected grey {expected}");
+    assert!(
+        pixel[0].abs_diff(expected) <= 2,
+        "tumour shows {pixel:?}, expected grey {expected}"
+    );
 }
 
 /// Mean and 99th percentile of the absolute difference (in 1/255 levels) over the colour
 /// channels of two RGBA8 images.
 fn difference(a: &[u8], b: &[u8]) -> (f64, u8) {
     assert_eq!(a.len(), b.len());
-    let mut diffs: Vec<u8> = a.chunks(4).zip(b.chunks(4)).flat_map(|(p, q)| (0..3).map(move |c| p[c].abs_diff(q[c]))).collect();
+    let mut diffs: Vec<u8> = a
+        .chunks(4)
+        .zip(b.chunks(4))
+        .flat_map(|(p, q)| (0..3).map(move |c| p[c].abs_diff(q[c])))
+        .collect();
     let mean = diffs.iter().map(|&d| d as f64).sum::<f64>() / diffs.len() as f64;
     diffs.sort_unstable();
     (mean, diffs[diffs.len() * 99 / 100])
 }
 
-fn rendered(mode: Mode, size: u32, view: StandardView, projection: ProjectionKind) -> RenderOptions {
-    RenderOptions { style: VolumeStyle::rendered(mode), ..RenderOptions::slices(size, view, projection) }
+fn rendered(
+    mode: Mode,
+    size: u32,
+    view: StandardView,
+    projection: ProjectionKind,
+) -> RenderOptions {
+    RenderOptions {
+        style: VolumeStyle::rendered(mode),
+        ..RenderOptions::slices(size, view, projection)
+    }
 }
 
 #[test]
 fn every_ray_marching_mode_on_the_gpu_matches_the_cpu_reference() {
-    let soft = VolumeStyle { preset: Some(Preset::CtSoftTissue), gradient: GradientOperator::Sobel, ..VolumeStyle::rendered(Mode::Dvr) };
-    let precomputed = VolumeStyle { precomputed_gradients: true, gradient: GradientOperator::ZuckerHummel, ..VolumeStyle::rendered(Mode::Dvr) };
-    let intermediate = VolumeStyle { gradient: GradientOperator::Intermediate, ..VolumeStyle::rendered(Mode::Iso) };
-    let neumann = VolumeStyle { gradient: GradientOperator::Neumann, iso_hu: -500.0, ..VolumeStyle::rendered(Mode::Iso) };
+    let soft = VolumeStyle {
+        preset: Some(Preset::CtSoftTissue),
+        gradient: GradientOperator::Sobel,
+        ..VolumeStyle::rendered(Mode::Dvr)
+    };
+    let precomputed = VolumeStyle {
+        precomputed_gradients: true,
+        gradient: GradientOperator::ZuckerHummel,
+        ..VolumeStyle::rendered(Mode::Dvr)
+    };
+    let intermediate = VolumeStyle {
+        gradient: GradientOperator::Intermediate,
+        ..VolumeStyle::rendered(Mode::Iso)
+    };
+    let neumann = VolumeStyle {
+        gradient: GradientOperator::Neumann,
+        iso_hu: -500.0,
+        ..VolumeStyle::rendered(Mode::Iso)
+    };
     // Cut open: the anterior third cropped away and the patient's right clipped off at x = -40 mm.
     let clipped = VolumeStyle {
         crop: [DVec3::new(0.0, 0.33, 0.0), DVec3::ONE],
-        clip_planes: vec![ClipPlane { normal: DVec3::X, offset_mm: -40.0 }],
+        clip_planes: vec![ClipPlane {
+            normal: DVec3::X,
+            offset_mm: -40.0,
+        }],
         ..VolumeStyle::rendered(Mode::Dvr)
     };
     let mut cases: Vec<(String, RenderOptions)> = Mode::ALL
         .into_iter()
-        .map(|mode| (mode.name().to_string(), rendered(mode, 128, StandardView::Anterior, ProjectionKind::Perspective)))
+        .map(|mode| {
+            (
+                mode.name().to_string(),
+                rendered(
+                    mode,
+                    128,
+                    StandardView::Anterior,
+                    ProjectionKind::Perspective,
+                ),
+            )
+        })
         .collect();
     for (name, style, view) in [
         ("dvr soft tissue sobel", soft, StandardView::Left),
-        ("dvr precomputed zucker-hummel", precomputed, StandardView::Superior),
+        (
+            "dvr precomputed zucker-hummel",
+            precomputed,
+            StandardView::Superior,
+        ),
         ("iso intermediate", intermediate, StandardView::Posterior),
         ("iso skin neumann", neumann, StandardView::Right),
         ("dvr cropped and clipped", clipped, StandardView::Anterior),
     ] {
-        cases.push((name.to_string(), RenderOptions { style, ..RenderOptions::slices(128, view, ProjectionKind::Perspective) }));
+        cases.push((
+            name.to_string(),
+            RenderOptions {
+                style,
+                ..RenderOptions::slices(128, view, ProjectionKind::Perspective)
+            },
+        ));
     }
     for (name, options) in cases {
         let gpu = render_frame(phantom_volume(), &options).expect("gpu render");
@@ -193,16 +294,35 @@ fn every_ray_marching_mode_on_the_gpu_matches_the_cpu_reference() {
         assert!(g.abs_diff_eq(c, 1e-5), "{name}: camera {g} vs {c}");
         let (mean, p99) = difference(&gpu.rgba, &cpu.rgba);
         println!("{name}: mean difference {mean:.3}/255, 99th percentile {p99}/255");
-        let shown = gpu.rgba.chunks(4).filter(|p| p[..3] != background()[..3]).count();
-        assert!(shown > 128 * 128 / 10, "{name}: only {shown} pixels show the volume");
-        assert!(mean < 1.0 && p99 < 4, "{name}: GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile");
+        let shown = gpu
+            .rgba
+            .chunks(4)
+            .filter(|p| p[..3] != background()[..3])
+            .count();
+        assert!(
+            shown > 128 * 128 / 10,
+            "{name}: only {shown} pixels show the volume"
+        );
+        assert!(
+            mean < 1.0 && p99 < 4,
+            "{name}: GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile"
+        );
     }
 }
 
 #[test]
 fn orthographic_anterior_mip_is_the_maximum_of_the_voxels_along_anterior_posterior() {
     let volume = phantom_volume();
-    let frame = render_frame(volume.clone(), &rendered(Mode::Mip, 200, StandardView::Anterior, ProjectionKind::Ortho)).expect("render");
+    let frame = render_frame(
+        volume.clone(),
+        &rendered(
+            Mode::Mip,
+            200,
+            StandardView::Anterior,
+            ProjectionKind::Ortho,
+        ),
+    )
+    .expect("render");
     let window = WindowLevel::PRESETS[0].1;
     let g = &volume.geometry;
     let (lo, hi) = g.bounds_lps();
@@ -212,15 +332,27 @@ fn orthographic_anterior_mip_is_the_maximum_of_the_voxels_along_anterior_posteri
     for y in 0..frame.height {
         for x in 0..frame.width {
             // The pixel centre's ray, in LPS: orthographic anterior rays run along +P.
-            let ndc = glam::Vec4::new((x as f32 + 0.5) / frame.width as f32 * 2.0 - 1.0, 1.0 - (y as f32 + 0.5) / frame.height as f32 * 2.0, 1.0, 1.0);
+            let ndc = glam::Vec4::new(
+                (x as f32 + 0.5) / frame.width as f32 * 2.0 - 1.0,
+                1.0 - (y as f32 + 0.5) / frame.height as f32 * 2.0,
+                1.0,
+                1.0,
+            );
             let p = world_from_clip * ndc;
             let lps = medxr_volume::bevy_to_lps(p.truncate() / p.w);
             // Keep a voxel clear of the box's sides, where the GPU clamps and the grid ends.
-            if lps.x < lo.x + 2.0 || lps.x > hi.x - 2.0 || lps.z < lo.z + 4.0 || lps.z > hi.z - 4.0 {
+            if lps.x < lo.x + 2.0 || lps.x > hi.x - 2.0 || lps.z < lo.z + 4.0 || lps.z > hi.z - 4.0
+            {
                 continue;
             }
             let max = (0..g.size[1])
-                .filter_map(|j| volume.sample_lps(DVec3::new(lps.x, g.index_to_lps(DVec3::new(0.0, j as f64, 0.0)).y, lps.z)))
+                .filter_map(|j| {
+                    volume.sample_lps(DVec3::new(
+                        lps.x,
+                        g.index_to_lps(DVec3::new(0.0, j as f64, 0.0)).y,
+                        lps.z,
+                    ))
+                })
                 .fold(f64::MIN, f64::max);
             let expected = (window.grey(max) * 255.0).round() as u8;
             let got = frame.pixel(x, y);
@@ -235,7 +367,10 @@ fn orthographic_anterior_mip_is_the_maximum_of_the_voxels_along_anterior_posteri
     // The box covers about 130x105 of the 200x200 pixels.
     assert!(compared > 10_000, "{compared} pixels compared");
     // Half-voxel jittered steps sample within a quarter voxel of every peak: within 2 levels.
-    assert_eq!(off, 0, "{off} of {compared} pixels differ from the max-projection by more than 2 levels (worst {worst})");
+    assert_eq!(
+        off, 0,
+        "{off} of {compared} pixels differ from the max-projection by more than 2 levels (worst {worst})"
+    );
     // Superior at the top and the patient's left on the right: the spine's axis, the heart left of midline.
     assert!(frame.project_lps(HEART_CENTER).unwrap().x > 100.0);
 }
@@ -245,12 +380,25 @@ fn a_sphere_half_inside_the_volume_occludes_and_is_occluded_by_bone() {
     // From the front: the sphere sits on the volume's posterior face (half outside it), behind
     // the spine and the anterior ribs but in front of the posterior ribs.
     let (centre, radius) = (DVec3::new(0.0, 160.0, 0.0), 100.0);
-    let options = RenderOptions { spheres: vec![(centre, radius)], ..rendered(Mode::Iso, 160, StandardView::Anterior, ProjectionKind::Ortho) };
+    let options = RenderOptions {
+        spheres: vec![(centre, radius)],
+        ..rendered(
+            Mode::Iso,
+            160,
+            StandardView::Anterior,
+            ProjectionKind::Ortho,
+        )
+    };
     let volume = phantom_volume();
     let gpu = render_frame(volume.clone(), &options).expect("gpu render");
     // The CPU reference, told where the sphere is: its depth and colour per pixel.
     let clip_from_world = gpu.clip_from_world();
-    let camera = RayCamera { world_from_clip: clip_from_world.inverse(), clip_from_world, width: 160, height: 160 };
+    let camera = RayCamera {
+        world_from_clip: clip_from_world.inverse(),
+        clip_from_world,
+        width: 160,
+        height: 160,
+    };
     let sphere_world = medxr_volume::lps_to_bevy(centre);
     let r = radius as f32 / 1000.0;
     let mut depth = vec![0f32; 160 * 160];
@@ -264,19 +412,37 @@ fn a_sphere_half_inside_the_volume_occludes_and_is_occluded_by_bone() {
         }
     }
     let green = [0u8, 255, 0];
-    let rendering = options.style.rendering(&volume, &volume.stats(), medxr_slicing::default_window(&volume)).unwrap();
+    let rendering = options
+        .style
+        .rendering(
+            &volume,
+            &volume.stats(),
+            medxr_slicing::default_window(&volume),
+        )
+        .unwrap();
     let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES);
     let bg = background();
-    let cpu = rendering.render_cpu(&grid, camera, [bg[0], bg[1], bg[2]], Some((&depth, &vec![green; depth.len()])));
+    let cpu = rendering.render_cpu(
+        &grid,
+        camera,
+        [bg[0], bg[1], bg[2]],
+        Some((&depth, &vec![green; depth.len()])),
+    );
     let (mean, p99) = difference(&gpu.rgba, &cpu);
     println!("sphere in the volume: mean difference {mean:.3}/255, 99th percentile {p99}/255");
-    assert!(mean < 1.0 && p99 < 4, "GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile");
+    assert!(
+        mean < 1.0 && p99 < 4,
+        "GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile"
+    );
     // The sphere hides the posterior rib at (30, 90, 0) but not the spine at its centre.
     let rib = DVec3::new(30.0, 90.0, 0.0);
     assert_eq!(phantom::structure_at(rib), Structure::Rib);
     assert_eq!(gpu.pixel_at_lps(rib).unwrap()[..3], green);
     let spine = DVec3::new(0.0, 55.0, 15.0);
-    assert!(matches!(phantom::structure_at(spine), Structure::VertebralCortex | Structure::VertebralMarrow));
+    assert!(matches!(
+        phantom::structure_at(spine),
+        Structure::VertebralCortex | Structure::VertebralMarrow
+    ));
     let shown = gpu.pixel_at_lps(spine).unwrap();
     assert_ne!(shown[..3], green, "the spine in front of the sphere");
     assert_ne!(shown[..3], bg[..3]);
@@ -284,8 +450,14 @@ fn a_sphere_half_inside_the_volume_occludes_and_is_occluded_by_bone() {
 
 #[test]
 fn switching_from_ray_marching_to_slices_leaves_only_the_slices() {
-    let options = rendered(Mode::Dvr, 256, StandardView::Anterior, ProjectionKind::Ortho);
-    let mut renderer = medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
+    let options = rendered(
+        Mode::Dvr,
+        256,
+        StandardView::Anterior,
+        ProjectionKind::Ortho,
+    );
+    let mut renderer =
+        medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
     let dvr = renderer.capture(None).expect("dvr frame");
     renderer.set_style(VolumeStyle::slices());
     let slices = renderer.capture(None).expect("slices frame");
@@ -293,7 +465,10 @@ fn switching_from_ray_marching_to_slices_leaves_only_the_slices() {
     // 30 mm (in front of the slice) showed before.
     let behind_rib = DVec3::new(-95.0, 0.0, 28.0);
     assert_shows(&slices, behind_rib, Structure::Lung);
-    assert_ne!(dvr.pixel_at_lps(behind_rib), slices.pixel_at_lps(behind_rib));
+    assert_ne!(
+        dvr.pixel_at_lps(behind_rib),
+        slices.pixel_at_lps(behind_rib)
+    );
 }
 
 #[test]
@@ -303,20 +478,41 @@ fn a_slice_plane_cuts_the_surfaces_as_it_cuts_the_volume() {
     use medxr_slicing::plugin::SliceView;
     use medxr_volume::plugin::PatientVolume;
     // The bone surface alone: no ray marching, no slice planes in the scene.
-    let style = VolumeStyle { slices_in_3d: false, ..VolumeStyle::slices() };
-    let options = RenderOptions { style, ..RenderOptions::slices(256, StandardView::Anterior, ProjectionKind::Ortho) };
-    let mut renderer = medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
+    let style = VolumeStyle {
+        slices_in_3d: false,
+        ..VolumeStyle::slices()
+    };
+    let options = RenderOptions {
+        style,
+        ..RenderOptions::slices(256, StandardView::Anterior, ProjectionKind::Ortho)
+    };
+    let mut renderer =
+        medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
     renderer.capture(None).expect("first frame");
     let world = renderer.world_mut();
-    let volume = world.query_filtered::<bevy::prelude::Entity, bevy::prelude::With<PatientVolume>>().single(world).unwrap();
-    let request = SurfaceRequest { iso: 300.0, taubin: 0, color: bevy::prelude::Color::WHITE };
+    let volume = world
+        .query_filtered::<bevy::prelude::Entity, bevy::prelude::With<PatientVolume>>()
+        .single(world)
+        .unwrap();
+    let request = SurfaceRequest {
+        iso: 300.0,
+        taubin: 0,
+        color: bevy::prelude::Color::WHITE,
+    };
     world.spawn((request, bevy::prelude::ChildOf(volume)));
     let whole = renderer.capture(None).expect("surface frame");
     // Anterior ribs at levels +30 and -30 mm, seen from the front.
-    let (upper, lower) = (DVec3::new(-95.0, -71.0, 30.0), DVec3::new(-95.0, -71.0, -30.0));
+    let (upper, lower) = (
+        DVec3::new(-95.0, -71.0, 30.0),
+        DVec3::new(-95.0, -71.0, -30.0),
+    );
     for rib in [upper, lower] {
         assert_eq!(phantom::structure_at(rib), Structure::Rib);
-        assert_ne!(whole.pixel_at_lps(rib).unwrap(), background(), "rib at {rib}");
+        assert_ne!(
+            whole.pixel_at_lps(rib).unwrap(),
+            background(),
+            "rib at {rib}"
+        );
     }
     // The axial plane at S = 0 cutting away what is superior of it.
     let world = renderer.world_mut();
@@ -328,24 +524,53 @@ fn a_slice_plane_cuts_the_surfaces_as_it_cuts_the_volume() {
         }
     }
     let cut = renderer.capture(None).expect("cut frame");
-    assert_eq!(cut.pixel_at_lps(upper).unwrap(), background(), "the upper rib is cut away");
-    assert_ne!(cut.pixel_at_lps(lower).unwrap(), background(), "the lower rib stays");
+    assert_eq!(
+        cut.pixel_at_lps(upper).unwrap(),
+        background(),
+        "the upper rib is cut away"
+    );
+    assert_ne!(
+        cut.pixel_at_lps(lower).unwrap(),
+        background(),
+        "the lower rib stays"
+    );
 }
 
 #[test]
 fn a_translucent_mesh_behind_the_isosurface_respects_the_depth_the_volume_writes() {
     // A half-transparent sphere behind the spine (front at y = 50 mm), drawn after the volume.
     let (centre, radius) = (DVec3::new(0.0, 100.0, 15.0), 35.0);
-    let plain = rendered(Mode::Iso, 160, StandardView::Anterior, ProjectionKind::Ortho);
-    let with_sphere = RenderOptions { spheres: vec![(centre, radius)], sphere_opacity: 0.5, ..plain.clone() };
-    let (a, b) = (render_frame(phantom_volume(), &plain).unwrap(), render_frame(phantom_volume(), &with_sphere).unwrap());
+    let plain = rendered(
+        Mode::Iso,
+        160,
+        StandardView::Anterior,
+        ProjectionKind::Ortho,
+    );
+    let with_sphere = RenderOptions {
+        spheres: vec![(centre, radius)],
+        sphere_opacity: 0.5,
+        ..plain.clone()
+    };
+    let (a, b) = (
+        render_frame(phantom_volume(), &plain).unwrap(),
+        render_frame(phantom_volume(), &with_sphere).unwrap(),
+    );
     // Mid-vertebra the isosurface hides the sphere: the pixel is as without it.
     let spine = DVec3::new(0.0, 55.0, 15.0);
-    assert!(matches!(phantom::structure_at(spine), Structure::VertebralCortex | Structure::VertebralMarrow));
+    assert!(matches!(
+        phantom::structure_at(spine),
+        Structure::VertebralCortex | Structure::VertebralMarrow
+    ));
     assert_eq!(a.pixel_at_lps(spine), b.pixel_at_lps(spine));
     // Beside the spine, between rib levels, no bone is in front of it: it tints the background.
     let aside = DVec3::new(28.0, 80.0, 15.0);
-    let (before, after) = (a.pixel_at_lps(aside).unwrap(), b.pixel_at_lps(aside).unwrap());
+    let (before, after) = (
+        a.pixel_at_lps(aside).unwrap(),
+        b.pixel_at_lps(aside).unwrap(),
+    );
     assert_eq!(before, background());
-    assert!(after[1] > before[1] + 60 && after[0] < before[0] + 5, "{before:?} -> {after:?}");
+    assert!(
+        after[1] > before[1] + 60 && after[0] < before[0] + 5,
+        "{before:?} -> {after:?}"
+    );
 }

@@ -41,8 +41,16 @@ fn without_unused_vertices(mesh: Mesh) -> Mesh {
 }
 
 fn clip_one(mesh: &Mesh, half: &HalfSpace) -> Mesh {
-    let distance = |v: u32| half.normal.dot(Vec3::from_array(mesh.positions[v as usize])) - half.offset;
-    let mut out = Mesh { positions: mesh.positions.clone(), normals: mesh.normals.clone(), triangles: Vec::new() };
+    let distance = |v: u32| {
+        half.normal
+            .dot(Vec3::from_array(mesh.positions[v as usize]))
+            - half.offset
+    };
+    let mut out = Mesh {
+        positions: mesh.positions.clone(),
+        normals: mesh.normals.clone(),
+        triangles: Vec::new(),
+    };
     // Vertex where the plane crosses edge (a, b), made once per edge.
     let mut cuts: HashMap<(u32, u32), u32> = HashMap::new();
     let mut cut = |out: &mut Mesh, a: u32, b: u32| {
@@ -51,8 +59,13 @@ fn clip_one(mesh: &Mesh, half: &HalfSpace) -> Mesh {
             let t = da / (da - db);
             let lerp = |p: [f32; 3], q: [f32; 3]| Vec3::from_array(p).lerp(Vec3::from_array(q), t);
             let (a, b) = (a as usize, b as usize);
-            out.positions.push(lerp(out.positions[a], out.positions[b]).to_array());
-            out.normals.push(lerp(out.normals[a], out.normals[b]).normalize_or_zero().to_array());
+            out.positions
+                .push(lerp(out.positions[a], out.positions[b]).to_array());
+            out.normals.push(
+                lerp(out.normals[a], out.normals[b])
+                    .normalize_or_zero()
+                    .to_array(),
+            );
             out.positions.len() as u32 - 1
         })
     };

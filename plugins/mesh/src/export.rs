@@ -37,7 +37,8 @@ pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), 
             out.extend([0u8; 80]);
             out.extend((mesh.triangles.len() as u32).to_le_bytes());
             for t in &mesh.triangles {
-                let [a, b, c] = t.map(|v| glam::Vec3::from_array(frame(mesh.positions[v as usize])));
+                let [a, b, c] =
+                    t.map(|v| glam::Vec3::from_array(frame(mesh.positions[v as usize])));
                 let normal = (b - a).cross(c - a).normalize_or_zero();
                 for v in [normal, a, b, c] {
                     for x in v.to_array() {
@@ -48,10 +49,20 @@ pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), 
             }
         }
         Format::Obj => {
-            writeln!(out, "# medxr isosurface, {} coordinates in mm", if ras { "RAS" } else { "LPS" }).map_err(|e| e.to_string())?;
+            writeln!(
+                out,
+                "# medxr isosurface, {} coordinates in mm",
+                if ras { "RAS" } else { "LPS" }
+            )
+            .map_err(|e| e.to_string())?;
             for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
                 let (p, n) = (frame(*p), frame(*n));
-                writeln!(out, "v {} {} {}\nvn {} {} {}", p[0], p[1], p[2], n[0], n[1], n[2]).map_err(|e| e.to_string())?;
+                writeln!(
+                    out,
+                    "v {} {} {}\nvn {} {} {}",
+                    p[0], p[1], p[2], n[0], n[1], n[2]
+                )
+                .map_err(|e| e.to_string())?;
             }
             for t in &mesh.triangles {
                 let [a, b, c] = t.map(|v| v + 1);

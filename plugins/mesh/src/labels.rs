@@ -28,22 +28,39 @@ pub fn labels_present(volume: &Volume) -> Vec<i64> {
 pub fn padded_mask(volume: &Volume, label: i64) -> (Volume, Vec<bool>) {
     let g = &volume.geometry;
     let [nx, ny, nz] = g.size;
-    let grown = Geometry::new([nx + 2, ny + 2, nz + 2], g.spacing, g.index_to_lps(glam::DVec3::splat(-1.0)), g.direction)
-        .expect("a grid one voxel larger is valid");
+    let grown = Geometry::new(
+        [nx + 2, ny + 2, nz + 2],
+        g.spacing,
+        g.index_to_lps(glam::DVec3::splat(-1.0)),
+        g.direction,
+    )
+    .expect("a grid one voxel larger is valid");
     let mut mask = vec![false; grown.voxel_count()];
-    mask.par_chunks_mut((nx + 2) * (ny + 2)).enumerate().for_each(|(k, plane)| {
-        if k == 0 || k > nz {
-            return;
-        }
-        for j in 0..ny {
-            for i in 0..nx {
-                let value = volume.rescale.apply(volume.voxels.stored(g.linear_index(i, j, k - 1))).round() as i64;
-                plane[(i + 1) + (nx + 2) * (j + 1)] = value == label;
+    mask.par_chunks_mut((nx + 2) * (ny + 2))
+        .enumerate()
+        .for_each(|(k, plane)| {
+            if k == 0 || k > nz {
+                return;
             }
-        }
-    });
+            for j in 0..ny {
+                for i in 0..nx {
+                    let value = volume
+                        .rescale
+                        .apply(volume.voxels.stored(g.linear_index(i, j, k - 1)))
+                        .round() as i64;
+                    plane[(i + 1) + (nx + 2) * (j + 1)] = value == label;
+                }
+            }
+        });
     let voxels = Voxels::U8(mask.iter().map(|&m| m as u8).collect());
-    let volume = Volume::new(grown, voxels, Rescale::IDENTITY, Modality::Other, format!("label {label}")).expect("sizes match");
+    let volume = Volume::new(
+        grown,
+        voxels,
+        Rescale::IDENTITY,
+        Modality::Other,
+        format!("label {label}"),
+    )
+    .expect("sizes match");
     (volume, mask)
 }
 

@@ -35,7 +35,14 @@ fn edges() -> [(usize, usize); 12] {
 }
 
 /// The 6 faces as corner cycles.
-const FACES: [[usize; 4]; 6] = [[0, 2, 6, 4], [1, 3, 7, 5], [0, 1, 5, 4], [2, 3, 7, 6], [0, 1, 3, 2], [4, 5, 7, 6]];
+const FACES: [[usize; 4]; 6] = [
+    [0, 2, 6, 4],
+    [1, 3, 7, 5],
+    [0, 1, 5, 4],
+    [2, 3, 7, 6],
+    [0, 1, 3, 2],
+    [4, 5, 7, 6],
+];
 
 /// Triangles (as cell edge numbers) for each of the 256 inside/outside patterns of a cell's
 /// corners (bit c set: corner c is at or above the iso value).
@@ -47,11 +54,18 @@ fn case_table() -> &'static [Vec<[u8; 3]>; 256] {
 fn build_case(case: usize) -> Vec<[u8; 3]> {
     let edges = edges();
     let inside = |c: usize| case >> c & 1 == 1;
-    let edge_of = |a: usize, b: usize| edges.iter().position(|&(p, q)| (p, q) == (a.min(b), a.max(b))).expect("cell edge");
+    let edge_of = |a: usize, b: usize| {
+        edges
+            .iter()
+            .position(|&(p, q)| (p, q) == (a.min(b), a.max(b)))
+            .expect("cell edge")
+    };
     // Segments on each face, linking two crossed edges.
     let mut links: Vec<Vec<usize>> = vec![Vec::new(); 12];
     for face in FACES {
-        let crossed: Vec<usize> = (0..4).filter(|&n| inside(face[n]) != inside(face[(n + 1) % 4])).collect();
+        let crossed: Vec<usize> = (0..4)
+            .filter(|&n| inside(face[n]) != inside(face[(n + 1) % 4]))
+            .collect();
         let side = |n: usize| edge_of(face[n], face[(n + 1) % 4]);
         let pairs: Vec<(usize, usize)> = match crossed.len() {
             2 => vec![(side(crossed[0]), side(crossed[1]))],
@@ -87,7 +101,11 @@ fn build_case(case: usize) -> Vec<[u8; 3]> {
         while current != start {
             polygon.push(current);
             used[current] = true;
-            let next = if links[current][0] != previous { links[current][0] } else { links[current][1] };
+            let next = if links[current][0] != previous {
+                links[current][0]
+            } else {
+                links[current][1]
+            };
             (previous, current) = (current, next);
         }
         // Face the lower values: the loop's normal must point from inside corners to outside ones.
@@ -97,7 +115,11 @@ fn build_case(case: usize) -> Vec<[u8; 3]> {
             let (p, q) = (midpoint(e), midpoint(polygon[(n + 1) % polygon.len()]));
             normal += p.cross(q);
             let (a, b) = edges[e];
-            outward += if inside(a) { corner(b) - corner(a) } else { corner(a) - corner(b) };
+            outward += if inside(a) {
+                corner(b) - corner(a)
+            } else {
+                corner(a) - corner(b)
+            };
         }
         if normal.dot(outward) < 0.0 {
             polygon.reverse();
@@ -122,11 +144,18 @@ fn fan(polygon: &[usize], share_face: &dyn Fn(usize, usize) -> bool) -> Vec<[u8;
     }
     // Cut an ear (a, b, c) whose diagonal a-c crosses the cell's inside, then the rest.
     for start in 0..n {
-        let (a, b, c) = (polygon[start], polygon[(start + 1) % n], polygon[(start + 2) % n]);
+        let (a, b, c) = (
+            polygon[start],
+            polygon[(start + 1) % n],
+            polygon[(start + 2) % n],
+        );
         if share_face(a, c) {
             continue;
         }
-        let rest: Vec<usize> = (0..n).filter(|&k| k != (start + 1) % n).map(|k| polygon[k]).collect();
+        let rest: Vec<usize> = (0..n)
+            .filter(|&k| k != (start + 1) % n)
+            .map(|k| polygon[k])
+            .collect();
         let mut out = vec![[a as u8, b as u8, c as u8]];
         out.extend(fan(&rest, share_face));
         return out;
@@ -154,11 +183,14 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
     };
     // Which voxels are at or above the iso value, once: each is a corner of up to 8 cells.
     let mut above = vec![false; nx * ny * nz];
-    above.par_chunks_mut(nx * ny).enumerate().for_each(|(k, plane)| {
-        for (n, a) in plane.iter_mut().enumerate() {
-            *a = volume.rescale.apply(volume.voxels.stored(n + k * nx * ny)) >= iso;
-        }
-    });
+    above
+        .par_chunks_mut(nx * ny)
+        .enumerate()
+        .for_each(|(k, plane)| {
+            for (n, a) in plane.iter_mut().enumerate() {
+                *a = volume.rescale.apply(volume.voxels.stored(n + k * nx * ny)) >= iso;
+            }
+        });
     let corner_steps: [usize; 8] = std::array::from_fn(|c| {
         let o = corner_offset(c);
         o[0] + nx * (o[1] + ny * o[2])
@@ -184,7 +216,12 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
         .collect();
     // Weld: sort the triangles' corner edges, number each distinct edge once, and write the
     // numbers back to the corners they came from.
-    let mut corners: Vec<(u64, u32)> = cells.iter().flatten().enumerate().map(|(n, &id)| (id, n as u32)).collect();
+    let mut corners: Vec<(u64, u32)> = cells
+        .iter()
+        .flatten()
+        .enumerate()
+        .map(|(n, &id)| (id, n as u32))
+        .collect();
     corners.par_sort_unstable_by_key(|&(id, _)| id);
     let mut ids: Vec<u64> = Vec::new();
     let mut flat = vec![0u32; corners.len()];
@@ -215,15 +252,28 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
             let lower = [linear % nx, linear / nx % ny, linear / (nx * ny)];
             let mut upper = lower;
             upper[axis] += 1;
-            let (a, b) = (value(lower[0], lower[1], lower[2]), value(upper[0], upper[1], upper[2]));
-            let t = if a != b { ((iso - a) / (b - a)).clamp(0.0, 1.0) } else { 0.5 };
+            let (a, b) = (
+                value(lower[0], lower[1], lower[2]),
+                value(upper[0], upper[1], upper[2]),
+            );
+            let t = if a != b {
+                ((iso - a) / (b - a)).clamp(0.0, 1.0)
+            } else {
+                0.5
+            };
             let mut index = DVec3::new(lower[0] as f64, lower[1] as f64, lower[2] as f64);
             index[axis] += t;
             let gradient = grid_gradient(lower).lerp(grid_gradient(upper), t);
-            (index, (-(g.direction * gradient)).normalize_or_zero().as_vec3())
+            (
+                index,
+                (-(g.direction * gradient)).normalize_or_zero().as_vec3(),
+            )
         })
         .collect();
-    let positions = vertices.iter().map(|(p, _)| g.index_to_lps(*p).as_vec3().to_array()).collect();
+    let positions = vertices
+        .iter()
+        .map(|(p, _)| g.index_to_lps(*p).as_vec3().to_array())
+        .collect();
     let normals = vertices.iter().map(|(_, n)| n.to_array()).collect();
     let triangles = flat
         .chunks_exact(3)
@@ -231,7 +281,11 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
         // Corners exactly at the iso value can collapse a triangle onto an edge: drop those.
         .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
         .collect();
-    Mesh { positions, normals, triangles }
+    Mesh {
+        positions,
+        normals,
+        triangles,
+    }
 }
 
 #[cfg(test)]
@@ -243,8 +297,11 @@ mod tests {
         let edges = edges();
         for (case, triangles) in case_table().iter().enumerate() {
             // Each crossed edge is used, and only crossed edges are.
-            let crossed: Vec<usize> = (0..12).filter(|&e| (case >> edges[e].0 & 1) != (case >> edges[e].1 & 1)).collect();
-            let used: std::collections::BTreeSet<usize> = triangles.iter().flatten().map(|&e| e as usize).collect();
+            let crossed: Vec<usize> = (0..12)
+                .filter(|&e| (case >> edges[e].0 & 1) != (case >> edges[e].1 & 1))
+                .collect();
+            let used: std::collections::BTreeSet<usize> =
+                triangles.iter().flatten().map(|&e| e as usize).collect();
             assert_eq!(used.into_iter().collect::<Vec<_>>(), crossed, "case {case}");
         }
         assert!(case_table()[0].is_empty() && case_table()[255].is_empty());

@@ -11,18 +11,24 @@ fn corners(mesh: &Mesh, t: &[u32; 3]) -> [DVec3; 3] {
 
 /// Surface area (mm²).
 pub fn area(mesh: &Mesh) -> f64 {
-    mesh.triangles.iter().map(|t| {
-        let [a, b, c] = corners(mesh, t);
-        (b - a).cross(c - a).length() * 0.5
-    }).sum()
+    mesh.triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = corners(mesh, t);
+            (b - a).cross(c - a).length() * 0.5
+        })
+        .sum()
 }
 
 /// Enclosed volume (mm³) by the divergence theorem: positive for a closed mesh facing outwards.
 pub fn enclosed_volume(mesh: &Mesh) -> f64 {
-    mesh.triangles.iter().map(|t| {
-        let [a, b, c] = corners(mesh, t);
-        a.dot(b.cross(c)) / 6.0
-    }).sum()
+    mesh.triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = corners(mesh, t);
+            a.dot(b.cross(c)) / 6.0
+        })
+        .sum()
 }
 
 /// What is wrong with a mesh as the boundary of a solid.
@@ -44,7 +50,8 @@ impl Topology {
 
 pub fn topology(mesh: &Mesh) -> Topology {
     // Per undirected edge: how often it is run low-to-high and high-to-low.
-    let mut uses: HashMap<(u32, u32), (u32, u32)> = HashMap::with_capacity(mesh.triangles.len() * 3 / 2);
+    let mut uses: HashMap<(u32, u32), (u32, u32)> =
+        HashMap::with_capacity(mesh.triangles.len() * 3 / 2);
     for t in &mesh.triangles {
         for n in 0..3 {
             let (a, b) = (t[n], t[(n + 1) % 3]);

@@ -8,8 +8,8 @@ use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
-use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 use medxr_volume::lps_to_bevy;
+use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 use std::sync::Arc;
 
 /// Ask for the isosurface of the parent volume at `iso` (physical units), smoothed by `taubin`
@@ -38,7 +38,10 @@ pub struct SurfacePlugin;
 
 impl Plugin for SurfacePlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<SurfaceClip>().add_systems(Update, (start_surfaces, finish_surfaces, apply_clip).chain());
+        app.init_resource::<SurfaceClip>().add_systems(
+            Update,
+            (start_surfaces, finish_surfaces, apply_clip).chain(),
+        );
     }
 }
 
@@ -49,8 +52,12 @@ fn start_surfaces(
     assets: Res<Assets<VolumeAsset>>,
 ) {
     for (entity, request, parent) in &requests {
-        let Ok(handle) = volumes.get(parent.parent()) else { continue };
-        let Some(VolumeAsset(volume)) = assets.get(&handle.0) else { continue };
+        let Ok(handle) = volumes.get(parent.parent()) else {
+            continue;
+        };
+        let Some(VolumeAsset(volume)) = assets.get(&handle.0) else {
+            continue;
+        };
         let (volume, iso, taubin) = (volume.clone(), request.iso, request.taubin);
         let task = AsyncComputeTaskPool::get().spawn(async move {
             let mut mesh = crate::isosurface(&volume, iso);
@@ -70,34 +77,68 @@ fn finish_surfaces(
     mut materials: ResMut<Assets<StandardMaterial>>,
 ) {
     for (entity, mut task, request) in &mut tasks {
-        let Some(surface) = block_on(poll_once(&mut task.0)) else { continue };
-        let mesh = meshes.add(Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default()));
-        let material = materials.add(StandardMaterial { base_color: request.color, perceptual_roughness: 0.6, ..default() });
-        commands
-            .entity(entity)
-            .remove::<SurfaceTask>()
-            .insert((Surface(Arc::new(surface)), Mesh3d(mesh), MeshMaterial3d(material)));
+        let Some(surface) = block_on(poll_once(&mut task.0)) else {
+            continue;
+        };
+        let mesh = meshes.add(Mesh::new(
+            PrimitiveTopology::TriangleList,
+            RenderAssetUsages::default(),
+        ));
+        let material = materials.add(StandardMaterial {
+            base_color: request.color,
+            perceptual_roughness: 0.6,
+            ..default()
+        });
+        commands.entity(entity).remove::<SurfaceTask>().insert((
+            Surface(Arc::new(surface)),
+            Mesh3d(mesh),
+            MeshMaterial3d(material),
+        ));
     }
 }
 
 /// The surface in the volume's Bevy frame (metres, through `lps_to_bevy`).
 pub fn bevy_mesh(surface: &SurfaceMesh) -> Mesh {
-    let positions: Vec<[f32; 3]> = surface.positions.iter().map(|p| lps_to_bevy(glam::DVec3::from_array(p.map(f64::from))).to_array()).collect();
-    let normals: Vec<[f32; 3]> =
-        surface.normals.iter().map(|n| lps_to_bevy(glam::DVec3::from_array(n.map(f64::from))).normalize_or_zero().to_array()).collect();
-    Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())
-        .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
-        .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, normals)
-        .with_inserted_indices(Indices::U32(surface.triangles.iter().flatten().copied().collect()))
+    let positions: Vec<[f32; 3]> = surface
+        .positions
+        .iter()
+        .map(|p| lps_to_bevy(glam::DVec3::from_array(p.map(f64::from))).to_array())
+        .collect();
+    let normals: Vec<[f32; 3]> = surface
+        .normals
+        .iter()
+        .map(|n| {
+            lps_to_bevy(glam::DVec3::from_array(n.map(f64::from)))
+                .normalize_or_zero()
+                .to_array()
+        })
+        .collect();
+    Mesh::new(
+        PrimitiveTopology::TriangleList,
+        RenderAssetUsages::default(),
+    )
+    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
+    .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, normals)
+    .with_inserted_indices(Indices::U32(
+        surface.triangles.iter().flatten().copied().collect(),
+    ))
 }
 
 /// Show each surface cut to the clip half-spaces, when they or the surface change.
-fn apply_clip(clip: Res<SurfaceClip>, surfaces: Query<(Ref<Surface>, &Mesh3d)>, mut meshes: ResMut<Assets<Mesh>>) {
+fn apply_clip(
+    clip: Res<SurfaceClip>,
+    surfaces: Query<(Ref<Surface>, &Mesh3d)>,
+    mut meshes: ResMut<Assets<Mesh>>,
+) {
     for (surface, shown) in &surfaces {
         if !clip.is_changed() && !surface.is_changed() {
             continue;
         }
-        let cut = if clip.0.is_empty() { (*surface.0).clone() } else { crate::clip::clip(&surface.0, &clip.0) };
+        let cut = if clip.0.is_empty() {
+            (*surface.0).clone()
+        } else {
+            crate::clip::clip(&surface.0, &clip.0)
+        };
         if let Some(mut mesh) = meshes.get_mut(&shown.0) {
             *mesh = bevy_mesh(&cut);
         }

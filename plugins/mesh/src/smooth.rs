@@ -34,7 +34,11 @@ fn neighbourhoods(mesh: &Mesh) -> (Vec<Vec<u32>>, Vec<bool>) {
 /// times, alternating factors as given (Taubin: `[lambda, mu]`; Laplacian: `[lambda]`).
 fn relax(mesh: &mut Mesh, factors: &[f32], iterations: usize) {
     let (neighbours, boundary) = neighbourhoods(mesh);
-    let mut positions: Vec<Vec3> = mesh.positions.iter().map(|p| Vec3::from_array(*p)).collect();
+    let mut positions: Vec<Vec3> = mesh
+        .positions
+        .iter()
+        .map(|p| Vec3::from_array(*p))
+        .collect();
     for step in 0..iterations * factors.len() {
         let factor = factors[step % factors.len()];
         positions = (0..positions.len())
@@ -44,7 +48,11 @@ fn relax(mesh: &mut Mesh, factors: &[f32], iterations: usize) {
                 if boundary[v] || neighbours[v].is_empty() {
                     return p;
                 }
-                let mean = neighbours[v].iter().map(|&n| positions[n as usize]).sum::<Vec3>() / neighbours[v].len() as f32;
+                let mean = neighbours[v]
+                    .iter()
+                    .map(|&n| positions[n as usize])
+                    .sum::<Vec3>()
+                    / neighbours[v].len() as f32;
                 p + (mean - p) * factor
             })
             .collect();
@@ -64,7 +72,10 @@ pub fn recompute_normals(mesh: &mut Mesh) {
             sums[*v as usize] += weighted;
         }
     }
-    mesh.normals = sums.iter().map(|n| n.normalize_or_zero().to_array()).collect();
+    mesh.normals = sums
+        .iter()
+        .map(|n| n.normalize_or_zero().to_array())
+        .collect();
 }
 
 /// Laplacian smoothing: `iterations` steps of `lambda` (0..1) toward the neighbours' mean.

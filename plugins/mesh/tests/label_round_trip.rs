@@ -9,7 +9,9 @@ use std::path::Path;
 
 /// Dice of each label's mask against its surface voxelised back, with the label's voxel count.
 fn round_trip(path: &str) -> Option<Vec<(i64, usize, f64)>> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(path);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(path);
     if !p.exists() {
         println!("skipped: {} not found", p.display());
         return None;
@@ -22,7 +24,11 @@ fn round_trip(path: &str) -> Option<Vec<(i64, usize, f64)>> {
             let mesh = label_surface(&labels, label);
             assert!(topology(&mesh).is_closed_manifold(), "label {label}");
             let back = voxelise(&mesh, &padded.geometry);
-            (label, mask.iter().filter(|&&m| m).count(), dice(&mask, &back))
+            (
+                label,
+                mask.iter().filter(|&&m| m).count(),
+                dice(&mask, &back),
+            )
         })
         .collect();
     Some(results)
@@ -30,7 +36,9 @@ fn round_trip(path: &str) -> Option<Vec<(i64, usize, f64)>> {
 
 #[test]
 fn the_chest_ct_lung_label_survives_mask_to_mesh_to_mask() {
-    let Some(results) = round_trip("ct-chest-nrrd/lung1_label.nrrd") else { return };
+    let Some(results) = round_trip("ct-chest-nrrd/lung1_label.nrrd") else {
+        return;
+    };
     assert!(!results.is_empty());
     for (label, voxels, d) in results {
         println!("label {label}: {voxels} voxels, Dice {d:.5}");
@@ -40,7 +48,9 @@ fn the_chest_ct_lung_label_survives_mask_to_mesh_to_mask() {
 
 #[test]
 fn every_class_of_the_seven_class_segmentation_survives_the_round_trip() {
-    let Some(results) = round_trip("nifti/KmeansTest_T1KmeansPrelimSegmentation.nii.gz") else { return };
+    let Some(results) = round_trip("nifti/KmeansTest_T1KmeansPrelimSegmentation.nii.gz") else {
+        return;
+    };
     assert!(results.len() >= 3, "{results:?}");
     for (label, voxels, d) in results {
         println!("label {label}: {voxels} voxels, Dice {d:.5}");

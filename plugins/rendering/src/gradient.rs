@@ -23,7 +23,13 @@ pub enum GradientOperator {
 }
 
 impl GradientOperator {
-    pub const ALL: [GradientOperator; 5] = [Self::Intermediate, Self::Central, Self::Sobel, Self::Neumann, Self::ZuckerHummel];
+    pub const ALL: [GradientOperator; 5] = [
+        Self::Intermediate,
+        Self::Central,
+        Self::Sobel,
+        Self::Neumann,
+        Self::ZuckerHummel,
+    ];
 
     /// The number the shader switches on.
     pub fn id(self) -> u32 {
@@ -57,7 +63,11 @@ impl GradientOperator {
             Self::Neumann => (2.0, 3.0, 6.0),
             Self::ZuckerHummel => (1.0 / 3f32.sqrt(), 1.0 / 2f32.sqrt(), 1.0),
         };
-        Some([[corner, edge, corner], [edge, face, edge], [corner, edge, corner]])
+        Some([
+            [corner, edge, corner],
+            [edge, face, edge],
+            [corner, edge, corner],
+        ])
     }
 
     /// The gradient at a point from `f`, the volume sampled at an offset in whole voxels.
@@ -68,7 +78,11 @@ impl GradientOperator {
                 Vec3::new(f(1, 0, 0) - c, f(0, 1, 0) - c, f(0, 0, 1) - c)
             }
             Self::Central => {
-                Vec3::new(f(1, 0, 0) - f(-1, 0, 0), f(0, 1, 0) - f(0, -1, 0), f(0, 0, 1) - f(0, 0, -1)) * 0.5
+                Vec3::new(
+                    f(1, 0, 0) - f(-1, 0, 0),
+                    f(0, 1, 0) - f(0, -1, 0),
+                    f(0, 0, 1) - f(0, 0, -1),
+                ) * 0.5
             }
             _ => {
                 let w = self.cross_weights().expect("26-neighbour operator");
@@ -105,7 +119,10 @@ mod tests {
         let ramp = |a: i32, b: i32, c: i32| 3.0 * a as f32 - 2.0 * b as f32 + 0.5 * c as f32 + 7.0;
         for op in GradientOperator::ALL {
             let g = op.apply(ramp);
-            assert!((g - Vec3::new(3.0, -2.0, 0.5)).length() < 1e-5, "{op:?}: {g}");
+            assert!(
+                (g - Vec3::new(3.0, -2.0, 0.5)).length() < 1e-5,
+                "{op:?}: {g}"
+            );
         }
     }
 
@@ -114,8 +131,14 @@ mod tests {
         // A unit step in x at one corner neighbour only: its weight over 2 * 22.
         let corner = |a: i32, b: i32, c: i32| if (a, b, c) == (1, 1, 1) { 1.0 } else { 0.0 };
         let centre = |a: i32, b: i32, c: i32| if (a, b, c) == (1, 0, 0) { 1.0 } else { 0.0 };
-        let (gc, gf) = (GradientOperator::Sobel.apply(corner), GradientOperator::Sobel.apply(centre));
-        assert!((gc.x - 1.0 / 44.0).abs() < 1e-7 && (gf.x - 6.0 / 44.0).abs() < 1e-7, "{gc} {gf}");
+        let (gc, gf) = (
+            GradientOperator::Sobel.apply(corner),
+            GradientOperator::Sobel.apply(centre),
+        );
+        assert!(
+            (gc.x - 1.0 / 44.0).abs() < 1e-7 && (gf.x - 6.0 / 44.0).abs() < 1e-7,
+            "{gc} {gf}"
+        );
         // Neumann's normalisation is the paper's 1/52.
         let gn = GradientOperator::Neumann.apply(centre);
         assert!((gn.x - 6.0 / 52.0).abs() < 1e-7, "{gn}");

@@ -36,42 +36,65 @@ impl VolumeGrid {
         let mut factor = 1;
         loop {
             let size = g.size.map(|n| n.div_ceil(factor));
-            if size.iter().all(|&n| n <= max_dimension) && size.iter().product::<usize>() * 2 <= max_bytes {
+            if size.iter().all(|&n| n <= max_dimension)
+                && size.iter().product::<usize>() * 2 <= max_bytes
+            {
                 break;
             }
             factor += 1;
         }
         let size = g.size.map(|n| n.div_ceil(factor));
         let stats = volume.stats();
-        let (lo, hi) = (stats.min, if stats.max > stats.min { stats.max } else { stats.min + 1.0 });
+        let (lo, hi) = (
+            stats.min,
+            if stats.max > stats.min {
+                stats.max
+            } else {
+                stats.min + 1.0
+            },
+        );
         let scale = 65535.0 / (hi - lo);
         let [nx, ny, _] = size;
         let mut data = vec![0u16; size.iter().product()];
-        data.par_chunks_mut(nx * ny).enumerate().for_each(|(k, plane)| {
-            for j in 0..ny {
-                for i in 0..nx {
-                    let (mut sum, mut count) = (0.0, 0usize);
-                    for dk in 0..factor {
-                        for dj in 0..factor {
-                            for di in 0..factor {
-                                let (a, b, c) = (i * factor + di, j * factor + dj, k * factor + dk);
-                                if a < g.size[0] && b < g.size[1] && c < g.size[2] {
-                                    sum += volume.value(a, b, c);
-                                    count += 1;
+        data.par_chunks_mut(nx * ny)
+            .enumerate()
+            .for_each(|(k, plane)| {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let (mut sum, mut count) = (0.0, 0usize);
+                        for dk in 0..factor {
+                            for dj in 0..factor {
+                                for di in 0..factor {
+                                    let (a, b, c) =
+                                        (i * factor + di, j * factor + dj, k * factor + dk);
+                                    if a < g.size[0] && b < g.size[1] && c < g.size[2] {
+                                        sum += volume.value(a, b, c);
+                                        count += 1;
+                                    }
                                 }
                             }
                         }
+                        plane[i + nx * j] = ((sum / count as f64 - lo) * scale)
+                            .round()
+                            .clamp(0.0, 65535.0) as u16;
                     }
-                    plane[i + nx * j] = ((sum / count as f64 - lo) * scale).round().clamp(0.0, 65535.0) as u16;
                 }
-            }
-        });
+            });
         let spacing = g.spacing * factor as f64;
         // A grid voxel's centre is the centre of the block it averages.
         let origin = g.origin + g.direction * (g.spacing * ((factor - 1) as f64 * 0.5));
         let lps_from_tex = lps_from_tex(size, spacing, origin, g.direction);
         let world_from_tex = world_from_tex(&lps_from_tex);
-        Self { size, data, lo, hi, world_from_tex, lps_from_tex, spacing, downsampled: factor }
+        Self {
+            size,
+            data,
+            lo,
+            hi,
+            world_from_tex,
+            lps_from_tex,
+            spacing,
+            downsampled: factor,
+        }
     }
 
     /// Normalised intensity of a physical value.
@@ -95,13 +118,21 @@ impl VolumeGrid {
 
     /// Texture coordinates of one voxel step along each axis.
     pub fn texel(&self) -> Vec3 {
-        Vec3::new(1.0 / self.size[0] as f32, 1.0 / self.size[1] as f32, 1.0 / self.size[2] as f32)
+        Vec3::new(
+            1.0 / self.size[0] as f32,
+            1.0 / self.size[1] as f32,
+            1.0 / self.size[2] as f32,
+        )
     }
 
     /// Maps a gradient in voxel units (per index step) to a world-space direction: the transpose
     /// of the linear part of index-from-world.
     pub fn gradient_to_world(&self) -> glam::Mat3 {
-        let n = Vec3::new(self.size[0] as f32, self.size[1] as f32, self.size[2] as f32);
+        let n = Vec3::new(
+            self.size[0] as f32,
+            self.size[1] as f32,
+            self.size[2] as f32,
+        );
         let index_from_world = Mat4::from_scale(n) * self.world_from_tex.inverse();
         glam::Mat3::from_mat4(index_from_world).transpose()
     }
@@ -120,20 +151,28 @@ impl VolumeGrid {
     pub fn precomputed_gradients(&self, op: GradientOperator) -> Vec<[i8; 4]> {
         let [nx, ny, nz] = self.size;
         let mut out = vec![[0i8; 4]; self.data.len()];
-        out.par_chunks_mut(nx * ny).enumerate().for_each(|(k, plane)| {
-            for j in 0..ny {
-                for i in 0..nx {
-                    let f = |a: i32, b: i32, c: i32| {
-                        let clamp = |x: usize, d: i32, n: usize| (x as i64 + d as i64).clamp(0, n as i64 - 1) as usize;
-                        self.at(clamp(i, a, nx), clamp(j, b, ny), clamp(k, c, nz))
-                    };
-                    let g = op.apply(f);
-                    let dir = if g.length() > GRADIENT_EPSILON { g.normalize() } else { Vec3::ZERO };
-                    let q = |x: f32| (x.clamp(-1.0, 1.0) * 127.0).round() as i8;
-                    plane[i + nx * j] = [q(dir.x), q(dir.y), q(dir.z), 0];
+        out.par_chunks_mut(nx * ny)
+            .enumerate()
+            .for_each(|(k, plane)| {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let f = |a: i32, b: i32, c: i32| {
+                            let clamp = |x: usize, d: i32, n: usize| {
+                                (x as i64 + d as i64).clamp(0, n as i64 - 1) as usize
+                            };
+                            self.at(clamp(i, a, nx), clamp(j, b, ny), clamp(k, c, nz))
+                        };
+                        let g = op.apply(f);
+                        let dir = if g.length() > GRADIENT_EPSILON {
+                            g.normalize()
+                        } else {
+                            Vec3::ZERO
+                        };
+                        let q = |x: f32| (x.clamp(-1.0, 1.0) * 127.0).round() as i8;
+                        plane[i + nx * j] = [q(dir.x), q(dir.y), q(dir.z), 0];
+                    }
                 }
-            }
-        });
+            });
         out
     }
 }
@@ -143,7 +182,10 @@ impl VolumeGrid {
 /// then z, in the order the GPU comparison relies on.
 pub fn trilinear<V>(size: [usize; 3], p: Vec3, at: impl Fn(usize) -> V) -> V
 where
-    V: Copy + std::ops::Add<Output = V> + std::ops::Sub<Output = V> + std::ops::Mul<f32, Output = V>,
+    V: Copy
+        + std::ops::Add<Output = V>
+        + std::ops::Sub<Output = V>
+        + std::ops::Mul<f32, Output = V>,
 {
     let n = Vec3::new(size[0] as f32, size[1] as f32, size[2] as f32);
     let v = (p * n - 0.5).clamp(Vec3::ZERO, n - 1.0);
@@ -169,7 +211,10 @@ pub const GRADIENT_EPSILON: f32 = 1e-5;
 pub fn lps_from_tex(size: [usize; 3], spacing: DVec3, origin: DVec3, direction: DMat3) -> DAffine3 {
     let n = DVec3::new(size[0] as f64, size[1] as f64, size[2] as f64);
     let axes = direction * DMat3::from_diagonal(spacing);
-    DAffine3 { matrix3: axes * DMat3::from_diagonal(n), translation: origin - axes * DVec3::splat(0.5) }
+    DAffine3 {
+        matrix3: axes * DMat3::from_diagonal(n),
+        translation: origin - axes * DVec3::splat(0.5),
+    }
 }
 
 /// Texture coordinates to Bevy world metres (through [`lps_to_bevy`], the one mapping).
@@ -230,7 +275,13 @@ mod tests {
     use medxr_volume::{Geometry, Modality, Rescale, Voxels};
 
     fn ramp_volume(size: [usize; 3], direction: DMat3) -> Volume {
-        let g = Geometry::new(size, DVec3::new(1.0, 2.0, 3.0), DVec3::new(-10.0, 5.0, 40.0), direction).unwrap();
+        let g = Geometry::new(
+            size,
+            DVec3::new(1.0, 2.0, 3.0),
+            DVec3::new(-10.0, 5.0, 40.0),
+            direction,
+        )
+        .unwrap();
         let mut v = Vec::new();
         for k in 0..size[2] {
             for j in 0..size[1] {
@@ -248,11 +299,18 @@ mod tests {
         let vol = ramp_volume([4, 5, 6], dir);
         let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
         assert_eq!(grid.downsampled, 1);
-        for index in [DVec3::ZERO, DVec3::new(3.0, 4.0, 5.0), DVec3::new(1.0, 2.0, 3.0)] {
+        for index in [
+            DVec3::ZERO,
+            DVec3::new(3.0, 4.0, 5.0),
+            DVec3::new(1.0, 2.0, 3.0),
+        ] {
             let t = (index + 0.5) / DVec3::new(4.0, 5.0, 6.0);
             let world = grid.world_from_tex.transform_point3(t.as_vec3());
             let expected = medxr_volume::lps_to_bevy(vol.geometry.index_to_lps(index));
-            assert!((world - expected).length() < 1e-6, "{index}: {world} vs {expected}");
+            assert!(
+                (world - expected).length() < 1e-6,
+                "{index}: {world} vs {expected}"
+            );
         }
     }
 
@@ -261,7 +319,8 @@ mod tests {
         let vol = ramp_volume([4, 5, 6], DMat3::IDENTITY);
         let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
         assert_eq!((grid.lo, grid.hi), (0.0, 26.0));
-        let centre = |i: f32, j: f32, k: f32| Vec3::new((i + 0.5) / 4.0, (j + 0.5) / 5.0, (k + 0.5) / 6.0);
+        let centre =
+            |i: f32, j: f32, k: f32| Vec3::new((i + 0.5) / 4.0, (j + 0.5) / 5.0, (k + 0.5) / 6.0);
         let hu = |p: Vec3| grid.physical(grid.sample(p));
         assert!((hu(centre(3.0, 4.0, 5.0)) - 26.0).abs() < 1e-3);
         assert!((hu(centre(1.5, 2.0, 0.25)) - (1.5 + 4.0 + 0.75)).abs() < 1e-3);
@@ -278,8 +337,11 @@ mod tests {
         // Grid voxel (0, 0, 0) averages i, j, k in 0..3 (j, k only to 3 of 4): 1 + 2*1 + 3*1.
         assert!((grid.physical(grid.at(0, 0, 0)) - 6.0).abs() < 1e-3);
         // Its centre is the centre of the block it averages.
-        let world = grid.world_from_tex.transform_point3(Vec3::new(1.0 / 6.0, 0.25, 0.25));
-        let expected = medxr_volume::lps_to_bevy(vol.geometry.index_to_lps(DVec3::new(1.0, 1.0, 1.0)));
+        let world = grid
+            .world_from_tex
+            .transform_point3(Vec3::new(1.0 / 6.0, 0.25, 0.25));
+        let expected =
+            medxr_volume::lps_to_bevy(vol.geometry.index_to_lps(DVec3::new(1.0, 1.0, 1.0)));
         assert!((world - expected).length() < 1e-6, "{world} vs {expected}");
     }
 
@@ -291,7 +353,10 @@ mod tests {
         assert_eq!(bricks.size, [3, 2, 2]);
         // Brick (1, 0, 0) holds i in 8..=16, j and k in 0..=8.
         let q = |v: f64| ((v - grid.lo) / (grid.hi - grid.lo) * 65535.0).round() as u16;
-        assert_eq!((bricks.min[1], bricks.max[1]), (q(8.0), q(16.0 + 16.0 + 24.0)));
+        assert_eq!(
+            (bricks.min[1], bricks.max[1]),
+            (q(8.0), q(16.0 + 16.0 + 24.0))
+        );
         let occupied = bricks.occupancy(|_, hi| hi > grid.normalised(50.0));
         assert_eq!(occupied[..3], [0, 1, 1]);
     }

@@ -13,6 +13,8 @@ pub mod plugin;
 
 pub use gradient::GradientOperator;
 pub use grid::{Bricks, VolumeGrid};
-pub use raycast::{Classification, CpuRenderer, Fragment, Mode, Phong, RayCamera, RayParams, composite_srgb8};
+pub use raycast::{
+    Classification, CpuRenderer, Fragment, Mode, Phong, RayCamera, RayParams, composite_srgb8,
+};
 pub use settings::{ClipPlane, VolumeRendering};
 pub use transfer::{ControlPoint, Preset, TransferFunction};

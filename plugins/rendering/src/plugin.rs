@@ -13,7 +13,6 @@ use bevy::core_pipeline::{Core3dSystems, FullscreenShader, schedule::Core3d};
 use bevy::image::ImageSampler;
 use bevy::platform::collections::HashMap;
 use bevy::prelude::*;
-use bevy::shader::ShaderDefVal;
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::render_resource::binding_types::{
     sampler, texture_2d, texture_3d, texture_depth_2d, uniform_buffer,
@@ -23,6 +22,7 @@ use bevy::render::renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery
 use bevy::render::texture::{CachedTexture, GpuImage, TextureCache};
 use bevy::render::view::{ExtractedView, ViewDepthTexture, ViewTarget};
 use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, RenderSystems};
+use bevy::shader::ShaderDefVal;
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 use std::sync::{Arc, Mutex};
 
@@ -80,23 +80,40 @@ impl Plugin for VolumeRenderingPlugin {
     fn build(&self, app: &mut App) {
         let caps = DeviceCaps::default();
         app.insert_resource(caps.clone())
-            .add_systems(Update, adapt_quality.run_if(resource_exists::<AdaptiveQuality>))
-            .add_systems(PostUpdate, (configure_cameras, build_textures, drop_textures));
+            .add_systems(
+                Update,
+                adapt_quality.run_if(resource_exists::<AdaptiveQuality>),
+            )
+            .add_systems(
+                PostUpdate,
+                (configure_cameras, build_textures, drop_textures),
+            );
         let shader = app
             .world_mut()
             .resource_mut::<Assets<Shader>>()
-            .add(Shader::from_wgsl(include_str!("../../../shaders/raymarch.wgsl"), "shaders/raymarch.wgsl"));
-        let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
+            .add(Shader::from_wgsl(
+                include_str!("../../../shaders/raymarch.wgsl"),
+                "shaders/raymarch.wgsl",
+            ));
+        let Some(render_app) = app.get_sub_app_mut(RenderApp) else {
+            return;
+        };
         render_app
             .insert_resource(caps)
             .insert_resource(RayMarchShader(shader))
             .init_resource::<RayMarchUniforms>()
             .add_systems(RenderStartup, (learn_caps, init_pipeline))
             .add_systems(ExtractSchedule, extract_volumes)
-            .add_systems(Render, prepare_draws.in_set(RenderSystems::PrepareBindGroups))
+            .add_systems(
+                Render,
+                prepare_draws.in_set(RenderSystems::PrepareBindGroups),
+            )
             .add_systems(
                 Core3d,
-                ray_march_pass.after(main_opaque_pass_3d).before(main_transparent_pass_3d).in_set(Core3dSystems::MainPass),
+                ray_march_pass
+                    .after(main_opaque_pass_3d)
+                    .before(main_transparent_pass_3d)
+                    .in_set(Core3dSystems::MainPass),
             );
     }
 }
@@ -114,7 +131,11 @@ pub struct AdaptiveQuality {
 
 impl Default for AdaptiveQuality {
     fn default() -> Self {
-        Self { frame_budget: 1.0 / 60.0, settle: 0.25, still_for: 0.0 }
+        Self {
+            frame_budget: 1.0 / 60.0,
+            settle: 0.25,
+            still_for: 0.0,
+        }
     }
 }
 
@@ -128,13 +149,18 @@ fn adapt_quality(
     mut volumes: Query<&mut VolumeRendering>,
 ) {
     let dt = time.delta_secs();
-    quality.still_for = if moved.is_empty() { quality.still_for + dt } else { 0.0 };
+    quality.still_for = if moved.is_empty() {
+        quality.still_for + dt
+    } else {
+        0.0
+    };
     for mut rendering in &mut volumes {
         let scale = if quality.still_for >= quality.settle {
             1.0
         } else {
             // While moving, step coarser in proportion to how far the frame runs over budget.
-            (rendering.quality_scale * (dt / quality.frame_budget).max(1.0)).clamp(2.0, COARSEST_QUALITY)
+            (rendering.quality_scale * (dt / quality.frame_budget).max(1.0))
+                .clamp(2.0, COARSEST_QUALITY)
         };
         if rendering.quality_scale != scale {
             rendering.quality_scale = scale;
@@ -144,25 +170,45 @@ fn adapt_quality(
 
 /// Rays read the scene's depth (copied out of the depth texture) and blend over single-sampled
 /// colour: cameras get a copyable depth texture and no MSAA.
-fn configure_cameras(mut commands: Commands, mut cameras: Query<(Entity, &mut Camera3d), Added<Camera3d>>) {
+fn configure_cameras(
+    mut commands: Commands,
+    mut cameras: Query<(Entity, &mut Camera3d), Added<Camera3d>>,
+) {
     for (entity, mut camera) in &mut cameras {
-        let usages = TextureUsages::from_bits_truncate(camera.depth_texture_usages.0) | TextureUsages::COPY_SRC;
+        let usages = TextureUsages::from_bits_truncate(camera.depth_texture_usages.0)
+            | TextureUsages::COPY_SRC;
         camera.depth_texture_usages = usages.into();
         commands.entity(entity).insert(Msaa::Off);
     }
 }
 
 fn learn_caps(device: Res<RenderDevice>, caps: Res<DeviceCaps>) {
-    let unorm16 = device.features().contains(WgpuFeatures::TEXTURE_FORMAT_16BIT_NORM);
-    *caps.0.lock().expect("caps lock") = Some(Caps { max_texture_3d: device.limits().max_texture_dimension_3d, unorm16 });
+    let unorm16 = device
+        .features()
+        .contains(WgpuFeatures::TEXTURE_FORMAT_16BIT_NORM);
+    *caps.0.lock().expect("caps lock") = Some(Caps {
+        max_texture_3d: device.limits().max_texture_dimension_3d,
+        unorm16,
+    });
     if !unorm16 {
-        info!("16-bit normalised textures are unavailable: volume intensities are stored as half floats");
+        info!(
+            "16-bit normalised textures are unavailable: volume intensities are stored as half floats"
+        );
     }
 }
 
-fn image(size: [usize; 3], dimension: TextureDimension, data: Vec<u8>, format: TextureFormat) -> Image {
+fn image(
+    size: [usize; 3],
+    dimension: TextureDimension,
+    data: Vec<u8>,
+    format: TextureFormat,
+) -> Image {
     let mut image = Image::new(
-        Extent3d { width: size[0] as u32, height: size[1] as u32, depth_or_array_layers: size[2] as u32 },
+        Extent3d {
+            width: size[0] as u32,
+            height: size[1] as u32,
+            depth_or_array_layers: size[2] as u32,
+        },
         dimension,
         data,
         format,
@@ -179,11 +225,18 @@ fn build_textures(
     caps: Res<DeviceCaps>,
     volumes: Res<Assets<VolumeAsset>>,
     mut images: ResMut<Assets<Image>>,
-    mut query: Query<(Entity, &PatientVolume, &VolumeRendering, Option<&mut VolumeTextures>)>,
+    mut query: Query<(
+        Entity,
+        &PatientVolume,
+        &VolumeRendering,
+        Option<&mut VolumeTextures>,
+    )>,
 ) {
     let Some(caps) = caps.get() else { return };
     for (entity, patient, rendering, textures) in &mut query {
-        let Some(asset) = volumes.get(&patient.0) else { continue };
+        let Some(asset) = volumes.get(&patient.0) else {
+            continue;
+        };
         let key = (patient.0.id(), rendering.clone());
         if textures.as_ref().is_some_and(|t| t.built_from == key) {
             continue;
@@ -192,7 +245,11 @@ fn build_textures(
         let (grid, bricks, volume) = match (&textures, fresh) {
             (Some(t), false) => (t.grid.clone(), t.bricks.clone(), t.volume.clone()),
             _ => {
-                let grid = VolumeGrid::from_volume(&asset.0, caps.max_texture_3d as usize, MAX_VOLUME_TEXTURE_BYTES);
+                let grid = VolumeGrid::from_volume(
+                    &asset.0,
+                    caps.max_texture_3d as usize,
+                    MAX_VOLUME_TEXTURE_BYTES,
+                );
                 if grid.downsampled > 1 {
                     warn!(
                         "{} exceeds the GPU's 3D texture limits ({} a side, {} MiB): rendering it averaged {}x down to {}x{}x{}",
@@ -206,10 +263,20 @@ fn build_textures(
                     );
                 }
                 let (bytes, format) = if caps.unorm16 {
-                    (grid.data.iter().flat_map(|q| q.to_le_bytes()).collect(), TextureFormat::R16Unorm)
+                    (
+                        grid.data.iter().flat_map(|q| q.to_le_bytes()).collect(),
+                        TextureFormat::R16Unorm,
+                    )
                 } else {
-                    let half = |q: &u16| half::f16::from_f32(*q as f32 / 65535.0).to_bits().to_le_bytes();
-                    (grid.data.iter().flat_map(half).collect(), TextureFormat::R16Float)
+                    let half = |q: &u16| {
+                        half::f16::from_f32(*q as f32 / 65535.0)
+                            .to_bits()
+                            .to_le_bytes()
+                    };
+                    (
+                        grid.data.iter().flat_map(half).collect(),
+                        TextureFormat::R16Float,
+                    )
                 };
                 let volume = images.add(image(grid.size, TextureDimension::D3, bytes, format));
                 let bricks = Arc::new(grid.bricks());
@@ -218,19 +285,51 @@ fn build_textures(
         };
         let params = rendering.params(&grid);
         let classification = rendering.classify(&grid, &bricks);
-        let table_bytes = classification.table.iter().flatten().flat_map(|h| h.to_bits().to_le_bytes()).collect();
-        let table = images.add(image([TABLE_SIZE, 1, 1], TextureDimension::D2, table_bytes, TextureFormat::Rgba16Float));
-        let mut occupancy_image = image(bricks.size, TextureDimension::D3, classification.occupancy, TextureFormat::R8Uint);
+        let table_bytes = classification
+            .table
+            .iter()
+            .flatten()
+            .flat_map(|h| h.to_bits().to_le_bytes())
+            .collect();
+        let table = images.add(image(
+            [TABLE_SIZE, 1, 1],
+            TextureDimension::D2,
+            table_bytes,
+            TextureFormat::Rgba16Float,
+        ));
+        let mut occupancy_image = image(
+            bricks.size,
+            TextureDimension::D3,
+            classification.occupancy,
+            TextureFormat::R8Uint,
+        );
         occupancy_image.sampler = ImageSampler::nearest();
         let occupancy = images.add(occupancy_image);
-        let wanted = rendering.precomputed_gradients.then_some(rendering.gradient);
-        let kept = textures.as_ref().filter(|t| !fresh && t.gradients_for == wanted).map(|t| t.gradients.clone());
+        let wanted = rendering
+            .precomputed_gradients
+            .then_some(rendering.gradient);
+        let kept = textures
+            .as_ref()
+            .filter(|t| !fresh && t.gradients_for == wanted)
+            .map(|t| t.gradients.clone());
         let gradients = kept.unwrap_or_else(|| {
             let (size, bytes) = match wanted {
-                Some(op) => (grid.size, grid.precomputed_gradients(op).into_iter().flatten().map(|b| b as u8).collect()),
+                Some(op) => (
+                    grid.size,
+                    grid.precomputed_gradients(op)
+                        .into_iter()
+                        .flatten()
+                        .map(|b| b as u8)
+                        .collect(),
+                ),
                 None => ([1, 1, 1], vec![0; 4]),
             };
-            images.add(image(size, TextureDimension::D3, bytes, TextureFormat::Rgba8Snorm))
+            images.add(image(
+                size,
+                TextureDimension::D3,
+                bytes,
+                TextureFormat::Rgba8Snorm,
+            ))
         });
         commands.entity(entity).insert(VolumeTextures {
             grid,
@@ -247,7 +346,10 @@ fn build_textures(
 }
 
 /// A volume no longer ray-marched (its rendering component removed) gives its textures up.
-fn drop_textures(mut commands: Commands, unrendered: Query<Entity, (With<VolumeTextures>, Without<VolumeRendering>)>) {
+fn drop_textures(
+    mut commands: Commands,
+    unrendered: Query<Entity, (With<VolumeTextures>, Without<VolumeRendering>)>,
+) {
     for entity in &unrendered {
         commands.entity(entity).remove::<VolumeTextures>();
     }
@@ -270,7 +372,10 @@ struct ExtractedVolume {
 #[derive(Resource, Default)]
 struct ExtractedVolumes(Vec<ExtractedVolume>);
 
-fn extract_volumes(mut commands: Commands, query: Extract<Query<(&VolumeTextures, Option<&GlobalTransform>)>>) {
+fn extract_volumes(
+    mut commands: Commands,
+    query: Extract<Query<(&VolumeTextures, Option<&GlobalTransform>)>>,
+) {
     let volumes = query
         .iter()
         .map(|(t, transform)| {
@@ -285,8 +390,16 @@ fn extract_volumes(mut commands: Commands, query: Extract<Query<(&VolumeTextures
                 params: t.params,
                 world_from_tex,
                 gradient_to_world: Mat3::from_mat4(placed) * grid.gradient_to_world(),
-                size: Vec3::new(grid.size[0] as f32, grid.size[1] as f32, grid.size[2] as f32),
-                bricks: Vec3::new(t.bricks.size[0] as f32, t.bricks.size[1] as f32, t.bricks.size[2] as f32),
+                size: Vec3::new(
+                    grid.size[0] as f32,
+                    grid.size[1] as f32,
+                    grid.size[2] as f32,
+                ),
+                bricks: Vec3::new(
+                    t.bricks.size[0] as f32,
+                    t.bricks.size[1] as f32,
+                    t.bricks.size[2] as f32,
+                ),
             }
         })
         .collect();
@@ -437,7 +550,12 @@ struct PipelineKey {
 
 impl PipelineKey {
     fn new(format: TextureFormat, p: &RayParams) -> Self {
-        Self { format, mode: p.mode.id(), gradient: p.gradient.id(), flags: (p.shading as u32) | (p.precomputed as u32) << 1 }
+        Self {
+            format,
+            mode: p.mode.id(),
+            gradient: p.gradient.id(),
+            flags: (p.shading as u32) | (p.precomputed as u32) << 1,
+        }
     }
 }
 
@@ -454,7 +572,9 @@ fn prepare_draws(
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
 ) {
-    let (Some(volumes), Some(mut pipeline)) = (volumes, pipeline) else { return };
+    let (Some(volumes), Some(mut pipeline)) = (volumes, pipeline) else {
+        return;
+    };
     uniforms.0.clear();
     let mut per_view = Vec::new();
     for (entity, view, target, depth) in &views {
@@ -462,45 +582,55 @@ fn prepare_draws(
             .0
             .iter()
             .filter_map(|v| {
-                Some((v, images.get(v.volume)?, images.get(v.table)?, images.get(v.occupancy)?, images.get(v.gradients)?))
+                Some((
+                    v,
+                    images.get(v.volume)?,
+                    images.get(v.table)?,
+                    images.get(v.occupancy)?,
+                    images.get(v.gradients)?,
+                ))
             })
             .collect();
         if ready.is_empty() {
             commands.entity(entity).remove::<RayMarchDraws>();
             continue;
         }
-        let clip_from_world =
-            view.clip_from_world.unwrap_or_else(|| view.clip_from_view * view.world_from_view.to_matrix().inverse());
+        let clip_from_world = view
+            .clip_from_world
+            .unwrap_or_else(|| view.clip_from_view * view.world_from_view.to_matrix().inverse());
         let world_from_clip = clip_from_world.inverse();
         let mut offsets = Vec::new();
         let format = target.main_texture_format();
         for (v, ..) in &ready {
             let p = &v.params;
             let id = pipeline.id(&cache, PipelineKey::new(format, p));
-            offsets.push((id, uniforms.0.push(&RayMarchUniform {
-                clip_from_world,
-                world_from_clip,
-                tex_from_world: v.world_from_tex.inverse(),
-                gradient_to_world: v.gradient_to_world,
-                iso_color: p.iso_color,
-                step: p.step,
-                size: v.size,
-                opacity_exponent: p.opacity_exponent,
-                bricks: v.bricks,
-                iso: p.iso,
-                window: p.window,
-                viewport_origin: Vec2::new(view.viewport.x as f32, view.viewport.y as f32),
-                viewport_size: Vec2::new(view.viewport.z as f32, view.viewport.w as f32),
-                ambient: p.phong.ambient,
-                diffuse: p.phong.diffuse,
-                specular: p.phong.specular,
-                shininess: p.phong.shininess,
-                flags: runtime_flags(p),
-                clip_count: p.clip_count,
-                crop_lo: p.crop[0],
-                crop_hi: p.crop[1],
-                clip_planes: p.clip_planes,
-            })));
+            offsets.push((
+                id,
+                uniforms.0.push(&RayMarchUniform {
+                    clip_from_world,
+                    world_from_clip,
+                    tex_from_world: v.world_from_tex.inverse(),
+                    gradient_to_world: v.gradient_to_world,
+                    iso_color: p.iso_color,
+                    step: p.step,
+                    size: v.size,
+                    opacity_exponent: p.opacity_exponent,
+                    bricks: v.bricks,
+                    iso: p.iso,
+                    window: p.window,
+                    viewport_origin: Vec2::new(view.viewport.x as f32, view.viewport.y as f32),
+                    viewport_size: Vec2::new(view.viewport.z as f32, view.viewport.w as f32),
+                    ambient: p.phong.ambient,
+                    diffuse: p.phong.diffuse,
+                    specular: p.phong.specular,
+                    shininess: p.phong.shininess,
+                    flags: runtime_flags(p),
+                    clip_count: p.clip_count,
+                    crop_lo: p.crop[0],
+                    crop_hi: p.crop[1],
+                    clip_planes: p.clip_planes,
+                }),
+            ));
         }
         let size = depth.texture.size();
         let depth_copy = texture_cache.get(
@@ -520,7 +650,9 @@ fn prepare_draws(
         per_view.push((entity, view.viewport, textures, offsets, depth_copy));
     }
     uniforms.0.write_buffer(&device, &queue);
-    let Some(binding) = uniforms.0.binding() else { return };
+    let Some(binding) = uniforms.0.binding() else {
+        return;
+    };
     let layout = cache.get_bind_group_layout(&pipeline.layout);
     for (entity, viewport, textures, offsets, depth_copy) in per_view {
         let draws = textures
@@ -543,7 +675,11 @@ fn prepare_draws(
                 (id, group, offset)
             })
             .collect();
-        commands.entity(entity).insert(RayMarchDraws { depth_copy, viewport, draws });
+        commands.entity(entity).insert(RayMarchDraws {
+            depth_copy,
+            viewport,
+            draws,
+        });
     }
 }
 
@@ -558,23 +694,30 @@ fn ray_march_pass(
         draws.depth_copy.texture.as_image_copy(),
         depth.texture.size(),
     );
-    let mut pass = ctx.command_encoder().begin_render_pass(&RenderPassDescriptor {
-        label: Some("ray_march_pass"),
-        color_attachments: &[Some(target.get_color_attachment())],
-        depth_stencil_attachment: Some(RenderPassDepthStencilAttachment {
-            view: depth.view(),
-            depth_ops: Some(Operations { load: LoadOp::Load, store: StoreOp::Store }),
-            stencil_ops: None,
-        }),
-        timestamp_writes: None,
-        occlusion_query_set: None,
-        multiview_mask: None,
-    });
+    let mut pass = ctx
+        .command_encoder()
+        .begin_render_pass(&RenderPassDescriptor {
+            label: Some("ray_march_pass"),
+            color_attachments: &[Some(target.get_color_attachment())],
+            depth_stencil_attachment: Some(RenderPassDepthStencilAttachment {
+                view: depth.view(),
+                depth_ops: Some(Operations {
+                    load: LoadOp::Load,
+                    store: StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
     let v = draws.viewport.as_vec4();
     pass.set_viewport(v.x, v.y, v.z, v.w, 0.0, 1.0);
     for (id, group, offset) in &draws.draws {
         // A pipeline still compiling skips its volume this frame.
-        let Some(pipeline) = cache.get_render_pipeline(*id) else { continue };
+        let Some(pipeline) = cache.get_render_pipeline(*id) else {
+            continue;
+        };
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, group, &[*offset]);
         pass.draw(0..3, 0..1);

@@ -52,7 +52,12 @@ pub struct Phong {
 
 impl Default for Phong {
     fn default() -> Self {
-        Self { ambient: 0.3, diffuse: 0.7, specular: 0.25, shininess: 24.0 }
+        Self {
+            ambient: 0.3,
+            diffuse: 0.7,
+            specular: 0.25,
+            shininess: 24.0,
+        }
     }
 }
 
@@ -104,7 +109,11 @@ impl RayParams {
             step: step_mm / 1000.0,
             opacity_exponent: step_mm,
             iso: grid.normalised(300.0),
-            iso_color: Vec3::new(srgb_to_linear(0.93), srgb_to_linear(0.88), srgb_to_linear(0.78)),
+            iso_color: Vec3::new(
+                srgb_to_linear(0.93),
+                srgb_to_linear(0.88),
+                srgb_to_linear(0.78),
+            ),
             window: Vec2::new(grid.normalised(window_hu.0), grid.normalised(window_hu.1)),
             shading: true,
             gradient: GradientOperator::Central,
@@ -128,23 +137,44 @@ pub struct Classification {
 }
 
 impl Classification {
-    pub fn new(grid: &VolumeGrid, bricks: &Bricks, tf: &TransferFunction, params: &RayParams) -> Self {
+    pub fn new(
+        grid: &VolumeGrid,
+        bricks: &Bricks,
+        tf: &TransferFunction,
+        params: &RayParams,
+    ) -> Self {
         let table = tf.table(grid.lo, grid.hi);
         let occupancy = match params.mode {
             // A brick is visible where any table entry its values can interpolate between is.
             Mode::Dvr => bricks.occupancy(|lo, hi| {
                 let first = ((lo * TABLE_SIZE as f32 - 0.5).floor().max(0.0)) as usize;
-                let last = ((hi * TABLE_SIZE as f32 - 0.5).ceil().max(0.0) as usize).min(TABLE_SIZE - 1);
-                table[first.min(last)..=last].iter().any(|e| e[3].to_f32() > 0.0)
+                let last =
+                    ((hi * TABLE_SIZE as f32 - 0.5).ceil().max(0.0) as usize).min(TABLE_SIZE - 1);
+                table[first.min(last)..=last]
+                    .iter()
+                    .any(|e| e[3].to_f32() > 0.0)
             }),
             Mode::Iso => bricks.occupancy(|_, hi| hi >= params.iso),
             // A brick's maximum (rounded up a level) for MIP, its minimum (down) for MinIP: a ray
             // skips bricks that cannot beat what it has.
-            Mode::Mip => bricks.min.iter().zip(&bricks.max).map(|(_, &hi)| ((hi as u32 * 255).div_ceil(65535) + 1).min(255) as u8).collect(),
-            Mode::MinIp => bricks.min.iter().map(|&lo| ((lo as u32 * 255) / 65535).saturating_sub(1) as u8).collect(),
+            Mode::Mip => bricks
+                .min
+                .iter()
+                .zip(&bricks.max)
+                .map(|(_, &hi)| ((hi as u32 * 255).div_ceil(65535) + 1).min(255) as u8)
+                .collect(),
+            Mode::MinIp => bricks
+                .min
+                .iter()
+                .map(|&lo| ((lo as u32 * 255) / 65535).saturating_sub(1) as u8)
+                .collect(),
             Mode::Average => vec![1; bricks.min.len()],
         };
-        Self { table, bricks: bricks.size, occupancy }
+        Self {
+            table,
+            bricks: bricks.size,
+            occupancy,
+        }
     }
 
     /// Linear interpolation of the table at u, clamped to its ends (a GPU linear sampler).
@@ -176,7 +206,9 @@ pub struct Fragment {
 
 /// The jitter of a pixel's ray start, a fraction of a step (PCG hash, as in the shader).
 pub fn jitter(x: u32, y: u32) -> f32 {
-    let state = (x.wrapping_mul(1973).wrapping_add(y.wrapping_mul(9277))).wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    let state = (x.wrapping_mul(1973).wrapping_add(y.wrapping_mul(9277)))
+        .wrapping_mul(747_796_405)
+        .wrapping_add(2_891_336_453);
     let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
     let hash = (word >> 22) ^ word;
     (hash >> 8) as f32 / 16_777_216.0
@@ -193,7 +225,17 @@ fn slab(origin: Vec3, dir: Vec3, lo: Vec3, hi: Vec3) -> (f32, f32) {
 const MIN_DIRECTION: f32 = 1e-12;
 
 fn safe_direction(d: Vec3) -> Vec3 {
-    let fix = |c: f32| if c.abs() < MIN_DIRECTION { if c < 0.0 { -MIN_DIRECTION } else { MIN_DIRECTION } } else { c };
+    let fix = |c: f32| {
+        if c.abs() < MIN_DIRECTION {
+            if c < 0.0 {
+                -MIN_DIRECTION
+            } else {
+                MIN_DIRECTION
+            }
+        } else {
+            c
+        }
+    };
     Vec3::new(fix(d.x), fix(d.y), fix(d.z))
 }
 
@@ -218,8 +260,17 @@ impl<'a> CpuRenderer<'a> {
         params: RayParams,
         camera: RayCamera,
     ) -> Self {
-        let (tex_from_world, gradient_to_world) = (grid.world_from_tex.inverse(), grid.gradient_to_world());
-        Self { grid, classification, gradients, params, camera, tex_from_world, gradient_to_world }
+        let (tex_from_world, gradient_to_world) =
+            (grid.world_from_tex.inverse(), grid.gradient_to_world());
+        Self {
+            grid,
+            classification,
+            gradients,
+            params,
+            camera,
+            tex_from_world,
+            gradient_to_world,
+        }
     }
 
     /// Every pixel, top row first; `scene_depth` (reverse-Z, 0 = nothing) stops rays at meshes.
@@ -243,10 +294,14 @@ impl<'a> CpuRenderer<'a> {
     fn gradient(&self, p: Vec3) -> Vec3 {
         if let (true, Some(g)) = (self.params.precomputed, self.gradients) {
             // Signed 8-bit directions, as the GPU's Rgba8Snorm texture reads them.
-            return trilinear(self.grid.size, p, |n| Vec3::new(g[n][0] as f32, g[n][1] as f32, g[n][2] as f32) / 127.0);
+            return trilinear(self.grid.size, p, |n| {
+                Vec3::new(g[n][0] as f32, g[n][1] as f32, g[n][2] as f32) / 127.0
+            });
         }
         let texel = self.grid.texel();
-        self.params.gradient.apply(|a, b, c| self.sample(p + Vec3::new(a as f32, b as f32, c as f32) * texel))
+        self.params
+            .gradient
+            .apply(|a, b, c| self.sample(p + Vec3::new(a as f32, b as f32, c as f32) * texel))
     }
 
     /// Phong shading with a headlight; unshaded where the gradient vanishes.
@@ -287,14 +342,22 @@ impl<'a> CpuRenderer<'a> {
             }
         }
         if scene_depth > 0.0 {
-            let hit = unproject(&self.camera, ndc_of(&self.camera, x as f32 + 0.5, y as f32 + 0.5), scene_depth);
+            let hit = unproject(
+                &self.camera,
+                ndc_of(&self.camera, x as f32 + 0.5, y as f32 + 0.5),
+                scene_depth,
+            );
             t_end = t_end.min((hit - origin).dot(dir));
         }
         if t_end <= t0 {
             return None;
         }
         let offset = if p.jitter { jitter(x, y) } else { 0.0 };
-        let n = Vec3::new(self.grid.size[0] as f32, self.grid.size[1] as f32, self.grid.size[2] as f32);
+        let n = Vec3::new(
+            self.grid.size[0] as f32,
+            self.grid.size[1] as f32,
+            self.grid.size[2] as f32,
+        );
         let bricks = self.classification.bricks;
         let brick_count = Vec3::new(bricks[0] as f32, bricks[1] as f32, bricks[2] as f32);
         let depth_at = |t: f32| {
@@ -305,7 +368,11 @@ impl<'a> CpuRenderer<'a> {
         let mut color = Vec3::ZERO;
         let mut alpha = 0.0f32;
         let mut depth_t = -1.0f32;
-        let mut extreme = if p.mode == Mode::MinIp { 1.0f32 } else { 0.0f32 };
+        let mut extreme = if p.mode == Mode::MinIp {
+            1.0f32
+        } else {
+            0.0f32
+        };
         let (mut sum, mut count) = (0.0f32, 0u32);
         let mut i = 0u32;
         loop {
@@ -327,7 +394,11 @@ impl<'a> CpuRenderer<'a> {
                 };
                 if skip {
                     // Exit of this brick (the outer bricks reach the box faces), in whole steps.
-                    let lo = Vec3::select(b.cmpeq(Vec3::ZERO), Vec3::ZERO, (b * BRICK as f32 + 0.5) / n);
+                    let lo = Vec3::select(
+                        b.cmpeq(Vec3::ZERO),
+                        Vec3::ZERO,
+                        (b * BRICK as f32 + 0.5) / n,
+                    );
                     let last = b.cmpeq(brick_count - 1.0);
                     let hi = Vec3::select(last, Vec3::ONE, ((b + 1.0) * BRICK as f32 + 0.5) / n);
                     let (_, brick_exit) = slab(o, d, lo, hi);
@@ -342,7 +413,11 @@ impl<'a> CpuRenderer<'a> {
                     let entry = self.classification.lookup(u);
                     if entry.w > 0.0 {
                         let a = 1.0 - (1.0 - entry.w).powf(p.opacity_exponent);
-                        let c = if p.shading { self.shade(entry.xyz(), pos, -dir) } else { entry.xyz() };
+                        let c = if p.shading {
+                            self.shade(entry.xyz(), pos, -dir)
+                        } else {
+                            entry.xyz()
+                        };
                         color += (1.0 - alpha) * a * c;
                         alpha += (1.0 - alpha) * a;
                         if depth_t < 0.0 && alpha >= DEPTH_OPACITY {
@@ -380,8 +455,15 @@ impl<'a> CpuRenderer<'a> {
                                 lo = mid;
                             }
                         }
-                        let c = if p.shading { self.shade(p.iso_color, o + d * hi, -dir) } else { p.iso_color };
-                        return Some(Fragment { color: c.extend(1.0), depth: depth_at(hi) });
+                        let c = if p.shading {
+                            self.shade(p.iso_color, o + d * hi, -dir)
+                        } else {
+                            p.iso_color
+                        };
+                        return Some(Fragment {
+                            color: c.extend(1.0),
+                            depth: depth_at(hi),
+                        });
                     }
                 }
             }
@@ -394,10 +476,20 @@ impl<'a> CpuRenderer<'a> {
         match p.mode {
             Mode::Dvr if alpha > 0.0 => Some(Fragment {
                 color: color.extend(alpha),
-                depth: if depth_t >= 0.0 { depth_at(depth_t) } else { scene_depth },
+                depth: if depth_t >= 0.0 {
+                    depth_at(depth_t)
+                } else {
+                    scene_depth
+                },
             }),
-            Mode::Mip | Mode::MinIp if depth_t >= 0.0 => Some(Fragment { color: grey(extreme), depth: depth_at(depth_t) }),
-            Mode::Average if count > 0 => Some(Fragment { color: grey(sum / count as f32), depth: depth_at(t0) }),
+            Mode::Mip | Mode::MinIp if depth_t >= 0.0 => Some(Fragment {
+                color: grey(extreme),
+                depth: depth_at(depth_t),
+            }),
+            Mode::Average if count > 0 => Some(Fragment {
+                color: grey(sum / count as f32),
+                depth: depth_at(t0),
+            }),
             _ => None,
         }
     }
@@ -405,7 +497,10 @@ impl<'a> CpuRenderer<'a> {
 
 /// Normalised device coordinates of a point on the image (pixels, y down).
 fn ndc_of(camera: &RayCamera, x: f32, y: f32) -> Vec2 {
-    Vec2::new(x / camera.width as f32 * 2.0 - 1.0, 1.0 - y / camera.height as f32 * 2.0)
+    Vec2::new(
+        x / camera.width as f32 * 2.0 - 1.0,
+        1.0 - y / camera.height as f32 * 2.0,
+    )
 }
 
 fn unproject(camera: &RayCamera, ndc: Vec2, z: f32) -> Vec3 {
@@ -424,8 +519,12 @@ pub fn pixel_ray(camera: &RayCamera, x: f32, y: f32) -> (Vec3, Vec3) {
 
 /// Composite fragments over what lies behind them (sRGB bytes per pixel: the background, or the
 /// meshes the rays stopped at) as the GPU's blend does in linear light, and encode to RGBA8 sRGB.
-pub fn composite_srgb8(fragments: &[Option<Fragment>], behind: impl Fn(usize) -> [u8; 3]) -> Vec<u8> {
-    let encode = |c: f32| (crate::transfer::linear_to_srgb(c.clamp(0.0, 1.0)) * 255.0).round() as u8;
+pub fn composite_srgb8(
+    fragments: &[Option<Fragment>],
+    behind: impl Fn(usize) -> [u8; 3],
+) -> Vec<u8> {
+    let encode =
+        |c: f32| (crate::transfer::linear_to_srgb(c.clamp(0.0, 1.0)) * 255.0).round() as u8;
     fragments
         .iter()
         .enumerate()

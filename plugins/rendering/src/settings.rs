@@ -3,9 +3,11 @@
 
 use crate::gradient::GradientOperator;
 use crate::grid::{Bricks, VolumeGrid};
-use crate::raycast::{Classification, CpuRenderer, MAX_CLIP_PLANES, Mode, RayCamera, RayParams, composite_srgb8};
-use glam::DVec3;
+use crate::raycast::{
+    Classification, CpuRenderer, MAX_CLIP_PLANES, Mode, RayCamera, RayParams, composite_srgb8,
+};
 use crate::transfer::{Preset, TransferFunction};
+use glam::DVec3;
 
 /// The settings of one volume's rendering; changing them at run time switches mode, transfer
 /// function, gradients or quality.
@@ -64,7 +66,9 @@ impl VolumeRendering {
         // In texture coordinates t, with LPS = A t + b: dot(A^T n, t) >= offset - dot(n, b).
         let (a, b) = (grid.lps_from_tex.matrix3, grid.lps_from_tex.translation);
         for (slot, plane) in params.clip_planes.iter_mut().zip(&self.clip_planes) {
-            *slot = (a.transpose() * plane.normal).as_vec3().extend((plane.offset_mm - plane.normal.dot(b)) as f32);
+            *slot = (a.transpose() * plane.normal)
+                .as_vec3()
+                .extend((plane.offset_mm - plane.normal.dot(b)) as f32);
         }
         params.clip_count = self.clip_planes.len().min(MAX_CLIP_PLANES) as u32;
         params
@@ -76,11 +80,25 @@ impl VolumeRendering {
 
     /// The image (RGBA8 sRGB, top row first) the CPU reference renders over `background`, or
     /// over opaque meshes given as per-pixel depth (reverse-Z, 0 where none) and colour.
-    pub fn render_cpu(&self, grid: &VolumeGrid, camera: RayCamera, background: [u8; 3], meshes: Option<(&[f32], &[[u8; 3]])>) -> Vec<u8> {
+    pub fn render_cpu(
+        &self,
+        grid: &VolumeGrid,
+        camera: RayCamera,
+        background: [u8; 3],
+        meshes: Option<(&[f32], &[[u8; 3]])>,
+    ) -> Vec<u8> {
         let bricks = grid.bricks();
         let classification = self.classify(grid, &bricks);
-        let gradients = self.precomputed_gradients.then(|| grid.precomputed_gradients(self.gradient));
-        let renderer = CpuRenderer::new(grid, &classification, gradients.as_deref(), self.params(grid), camera);
+        let gradients = self
+            .precomputed_gradients
+            .then(|| grid.precomputed_gradients(self.gradient));
+        let renderer = CpuRenderer::new(
+            grid,
+            &classification,
+            gradients.as_deref(),
+            self.params(grid),
+            camera,
+        );
         let fragments = renderer.render(meshes.map(|(depth, _)| depth));
         composite_srgb8(&fragments, |n| match meshes {
             Some((depth, colors)) if depth[n] > 0.0 => colors[n],

@@ -37,8 +37,14 @@ pub enum Preset {
 }
 
 impl Preset {
-    pub const ALL: [Preset; 6] =
-        [Self::CtBone, Self::CtBoneSolid, Self::CtSoftTissue, Self::CtLung, Self::CtAngiography, Self::MrDefault];
+    pub const ALL: [Preset; 6] = [
+        Self::CtBone,
+        Self::CtBoneSolid,
+        Self::CtSoftTissue,
+        Self::CtLung,
+        Self::CtAngiography,
+        Self::MrDefault,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -58,7 +64,11 @@ impl Preset {
     /// The preset's control points. CT presets are in HU; the MR preset ramps over `window`
     /// (low, high physical values), since MR intensities have no fixed scale.
     pub fn transfer_function(self, window: (f64, f64)) -> TransferFunction {
-        let p = |value: f64, color: [f32; 3], opacity: f32| ControlPoint { value, color, opacity };
+        let p = |value: f64, color: [f32; 3], opacity: f32| ControlPoint {
+            value,
+            color,
+            opacity,
+        };
         let bone = [0.93, 0.88, 0.78];
         let points = match self {
             Self::CtBone => vec![
@@ -92,7 +102,11 @@ impl Preset {
             ],
             Self::MrDefault => {
                 let (lo, hi) = window;
-                vec![p(lo, [0.0, 0.0, 0.0], 0.0), p(lo + 0.25 * (hi - lo), [0.5, 0.45, 0.4], 0.02), p(hi, [1.0, 1.0, 1.0], 0.3)]
+                vec![
+                    p(lo, [0.0, 0.0, 0.0], 0.0),
+                    p(lo + 0.25 * (hi - lo), [0.5, 0.45, 0.4], 0.02),
+                    p(hi, [1.0, 1.0, 1.0], 0.3),
+                ]
             }
         };
         TransferFunction { points }
@@ -101,27 +115,46 @@ impl Preset {
 
 /// sRGB to linear light, per channel (the GPU blends and the screen decodes in linear).
 pub fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.04045 { c / 12.92 } else { ((c + 0.055) / 1.055).powf(2.4) }
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
 }
 
 pub fn linear_to_srgb(c: f32) -> f32 {
-    if c <= 0.003_130_8 { c * 12.92 } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 }
+    if c <= 0.003_130_8 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
 }
 
 impl TransferFunction {
     /// Linear colour and opacity per mm at a physical value.
     pub fn evaluate(&self, value: f64) -> [f32; 4] {
         let linear = |p: &ControlPoint| {
-            [srgb_to_linear(p.color[0]), srgb_to_linear(p.color[1]), srgb_to_linear(p.color[2]), p.opacity]
+            [
+                srgb_to_linear(p.color[0]),
+                srgb_to_linear(p.color[1]),
+                srgb_to_linear(p.color[2]),
+                p.opacity,
+            ]
         };
-        let Some(first) = self.points.first() else { return [0.0; 4] };
+        let Some(first) = self.points.first() else {
+            return [0.0; 4];
+        };
         if value <= first.value {
             return linear(first);
         }
         for pair in self.points.windows(2) {
             let (a, b) = (&pair[0], &pair[1]);
             if value <= b.value {
-                let t = if b.value > a.value { ((value - a.value) / (b.value - a.value)) as f32 } else { 1.0 };
+                let t = if b.value > a.value {
+                    ((value - a.value) / (b.value - a.value)) as f32
+                } else {
+                    1.0
+                };
                 let (ca, cb) = (linear(a), linear(b));
                 return std::array::from_fn(|n| ca[n] + (cb[n] - ca[n]) * t);
             }
@@ -152,14 +185,25 @@ mod tests {
     fn control_points_interpolate_in_linear_light_and_hold_beyond_the_ends() {
         let tf = TransferFunction {
             points: vec![
-                ControlPoint { value: 0.0, color: [0.0, 0.0, 0.0], opacity: 0.0 },
-                ControlPoint { value: 100.0, color: [1.0, 1.0, 1.0], opacity: 0.5 },
+                ControlPoint {
+                    value: 0.0,
+                    color: [0.0, 0.0, 0.0],
+                    opacity: 0.0,
+                },
+                ControlPoint {
+                    value: 100.0,
+                    color: [1.0, 1.0, 1.0],
+                    opacity: 0.5,
+                },
             ],
         };
         assert_eq!(tf.evaluate(-50.0), [0.0; 4]);
         assert_eq!(tf.evaluate(150.0), [1.0, 1.0, 1.0, 0.5]);
         let mid = tf.evaluate(50.0);
-        assert!((mid[0] - 0.5).abs() < 1e-6 && (mid[3] - 0.25).abs() < 1e-6, "{mid:?}");
+        assert!(
+            (mid[0] - 0.5).abs() < 1e-6 && (mid[3] - 0.25).abs() < 1e-6,
+            "{mid:?}"
+        );
     }
 
     #[test]

@@ -229,8 +229,20 @@ impl LabelMap {
 
     /// Add the voxels at `indices` to segment `value` (a brush dab): one undoable step, or part
     /// of the open stroke.
-    pub fn paint(&mut self, value: u8, indices: &[usize], overwrite: Overwrite, what: &str) -> EditSummary {
-        self.change_voxels(what, indices, |l| if l == 0 || overwrite == Overwrite::Others { value } else { l })
+    pub fn paint(
+        &mut self,
+        value: u8,
+        indices: &[usize],
+        overwrite: Overwrite,
+        what: &str,
+    ) -> EditSummary {
+        self.change_voxels(what, indices, |l| {
+            if l == 0 || overwrite == Overwrite::Others {
+                value
+            } else {
+                l
+            }
+        })
     }
 
     /// Clear the voxels at `indices` that belong to segment `value` (the eraser).
@@ -245,14 +257,25 @@ impl LabelMap {
 
     /// Close the open stroke into one undoable step (nothing when no stroke is open).
     pub fn end_stroke(&mut self, what: &str) -> EditSummary {
-        let Some(originals) = self.stroke.take() else { return EditSummary::default() };
-        let changes: Vec<(usize, u8, u8)> = originals.into_iter().map(|(n, before)| (n, before, self.labels[n])).filter(|(_, b, a)| b != a).collect();
+        let Some(originals) = self.stroke.take() else {
+            return EditSummary::default();
+        };
+        let changes: Vec<(usize, u8, u8)> = originals
+            .into_iter()
+            .map(|(n, before)| (n, before, self.labels[n]))
+            .filter(|(_, b, a)| b != a)
+            .collect();
         let runs = runs_of(&changes);
         self.push_step(what, runs, self.segments.clone())
     }
 
     /// Set the voxels at `indices` to `new(old)`, recording only what changed.
-    fn change_voxels(&mut self, what: &str, indices: &[usize], new: impl Fn(u8) -> u8) -> EditSummary {
+    fn change_voxels(
+        &mut self,
+        what: &str,
+        indices: &[usize],
+        new: impl Fn(u8) -> u8,
+    ) -> EditSummary {
         let mut changes: Vec<(usize, u8, u8)> = Vec::new();
         for &n in indices {
             let (before, after) = (self.labels[n], new(self.labels[n]));
@@ -276,7 +299,11 @@ impl LabelMap {
 
     /// Run `change` on the voxels and the segment table as one undoable step (closing any open
     /// stroke first, so steps undo in the order they were made).
-    pub fn edit(&mut self, what: &str, change: impl FnOnce(&mut Vec<u8>, &mut Vec<SegmentInfo>)) -> EditSummary {
+    pub fn edit(
+        &mut self,
+        what: &str,
+        change: impl FnOnce(&mut Vec<u8>, &mut Vec<SegmentInfo>),
+    ) -> EditSummary {
         let mut summary = self.end_stroke("brush stroke");
         let before = self.labels.clone();
         let segments_before = self.segments.clone();
@@ -293,13 +320,23 @@ impl LabelMap {
     }
 
     /// Record a step of `runs` (already applied) unless nothing changed at all.
-    fn push_step(&mut self, what: &str, runs: Vec<Run>, segments_before: Vec<SegmentInfo>) -> EditSummary {
+    fn push_step(
+        &mut self,
+        what: &str,
+        runs: Vec<Run>,
+        segments_before: Vec<SegmentInfo>,
+    ) -> EditSummary {
         if runs.is_empty() && segments_before == self.segments {
             return EditSummary::default();
         }
         let summary = summarise(&runs);
         self.history.redo.clear();
-        self.history.undo.push(Step { what: what.to_string(), runs, segments_before, segments_after: self.segments.clone() });
+        self.history.undo.push(Step {
+            what: what.to_string(),
+            runs,
+            segments_before,
+            segments_after: self.segments.clone(),
+        });
         let mut total: usize = self.history.undo.iter().map(Step::bytes).sum();
         while total > HISTORY_BUDGET_BYTES && self.history.undo.len() > 1 {
             total -= self.history.undo.remove(0).bytes();
@@ -395,7 +432,11 @@ fn runs_of(changes: &[(usize, u8, u8)]) -> Vec<Run> {
                 run.before.push(before);
                 run.after.push(after);
             }
-            _ => runs.push(Run { start: n, before: vec![before], after: vec![after] }),
+            _ => runs.push(Run {
+                start: n,
+                before: vec![before],
+                after: vec![after],
+            }),
         }
     }
     runs
@@ -489,9 +530,16 @@ mod tests {
         map.paint(a, &[5, 6, 7], Overwrite::Others, "dab");
         map.paint(a, &[7, 8, 100], Overwrite::Others, "dab");
         map.erase(a, &[1, 6], "erase");
-        assert_eq!(map.undo_name(), Some("dab"), "the open stroke is not a step yet");
+        assert_eq!(
+            map.undo_name(),
+            Some("dab"),
+            "the open stroke is not a step yet"
+        );
         let summary = map.end_stroke("paint");
-        assert_eq!(summary.changed_voxels, 5, "voxels 5, 7, 8, 100 gained and 1 lost; 6 came and went");
+        assert_eq!(
+            summary.changed_voxels, 5,
+            "voxels 5, 7, 8, 100 gained and 1 lost; 6 came and went"
+        );
         let after_stroke = map.labels().to_vec();
         map.undo();
         assert_eq!(map.labels(), &before_stroke[..]);

@@ -3,10 +3,10 @@
 //! re-extracted on a background task and shown as a child of the volume.
 
 use crate::labelmap::{EditSummary, LabelMap};
-use bevy::prelude::*;
-use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::PrimitiveTopology;
+use bevy::prelude::*;
+use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
 use medxr_mesh::plugin::Surface;
 use medxr_slicing::overlay::OverlayKind;
 use medxr_slicing::plugin::SliceOverlay;
@@ -49,7 +49,11 @@ impl SegmentEditor {
     /// Every segment's surface and the overlay are out of date (a new map, a style change).
     pub fn changed_all(&mut self) {
         self.revision += 1;
-        self.dirty = self.map.iter().flat_map(|m| m.segments().iter().map(|s| s.value)).collect();
+        self.dirty = self
+            .map
+            .iter()
+            .flat_map(|m| m.segments().iter().map(|s| s.value))
+            .collect();
     }
 }
 
@@ -66,15 +70,33 @@ pub struct SegmentationPlugin;
 
 impl Plugin for SegmentationPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<SegmentEditor>()
-            .add_systems(Update, (attach_to_volume, show_on_slices, start_surfaces, finish_surfaces).chain());
+        app.init_resource::<SegmentEditor>().add_systems(
+            Update,
+            (
+                attach_to_volume,
+                show_on_slices,
+                start_surfaces,
+                finish_surfaces,
+            )
+                .chain(),
+        );
     }
 }
 
 /// A new volume gets a label map on its grid: the pending one if it fits, else an empty one.
-fn attach_to_volume(mut editor: ResMut<SegmentEditor>, volumes: Query<&PatientVolume>, assets: Res<Assets<VolumeAsset>>) {
-    let Some(VolumeAsset(volume)) = volumes.iter().next().and_then(|v| assets.get(&v.0)) else { return };
-    if editor.reference.as_ref().is_some_and(|r| Arc::ptr_eq(r, volume)) {
+fn attach_to_volume(
+    mut editor: ResMut<SegmentEditor>,
+    volumes: Query<&PatientVolume>,
+    assets: Res<Assets<VolumeAsset>>,
+) {
+    let Some(VolumeAsset(volume)) = volumes.iter().next().and_then(|v| assets.get(&v.0)) else {
+        return;
+    };
+    if editor
+        .reference
+        .as_ref()
+        .is_some_and(|r| Arc::ptr_eq(r, volume))
+    {
         return;
     }
     let map = match editor.pending.take() {
@@ -93,15 +115,28 @@ fn attach_to_volume(mut editor: ResMut<SegmentEditor>, volumes: Query<&PatientVo
 }
 
 /// The visible segments over every slice, in their colours, whenever the labels change.
-fn show_on_slices(mut commands: Commands, mut editor: ResMut<SegmentEditor>, overlay: Option<Res<SliceOverlay>>) {
+fn show_on_slices(
+    mut commands: Commands,
+    mut editor: ResMut<SegmentEditor>,
+    overlay: Option<Res<SliceOverlay>>,
+) {
     if editor.revision == editor.shown_revision {
         return;
     }
     editor.shown_revision = editor.revision;
     let Some(map) = &editor.map else { return };
-    let colors = map.segments().iter().filter(|s| !editor.hidden.contains(&s.value)).map(|s| (s.value as i64, s.color)).collect();
+    let colors = map
+        .segments()
+        .iter()
+        .filter(|s| !editor.hidden.contains(&s.value))
+        .map(|s| (s.value as i64, s.color))
+        .collect();
     let opacity = overlay.as_deref().map_or(0.5, |o| o.opacity);
-    commands.insert_resource(SliceOverlay { volume: Arc::new(map.to_volume()), kind: OverlayKind::Labels { colors }, opacity });
+    commands.insert_resource(SliceOverlay {
+        volume: Arc::new(map.to_volume()),
+        kind: OverlayKind::Labels { colors },
+        opacity,
+    });
 }
 
 /// Re-extract the surfaces of the segments an edit touched, each on its own task; a newer task
@@ -112,11 +147,21 @@ fn start_surfaces(
     volumes: Query<Entity, With<PatientVolume>>,
     mut surfaces: Query<(Entity, &SegmentSurface, &mut Visibility)>,
 ) {
-    let Some(volume) = volumes.iter().next() else { return };
-    let Some(map) = editor.map.as_ref() else { return };
+    let Some(volume) = volumes.iter().next() else {
+        return;
+    };
+    let Some(map) = editor.map.as_ref() else {
+        return;
+    };
     for (entity, surface, mut visibility) in &mut surfaces {
-        let shown = editor.surfaces && map.segment(surface.0).is_some() && !editor.hidden.contains(&surface.0);
-        let wanted = if shown { Visibility::Inherited } else { Visibility::Hidden };
+        let shown = editor.surfaces
+            && map.segment(surface.0).is_some()
+            && !editor.hidden.contains(&surface.0);
+        let wanted = if shown {
+            Visibility::Inherited
+        } else {
+            Visibility::Hidden
+        };
         if *visibility != wanted {
             *visibility = wanted;
         }
@@ -136,10 +181,16 @@ fn start_surfaces(
             continue;
         }
         let (geometry, labels) = (map.geometry.clone(), labels.clone());
-        let task = AsyncComputeTaskPool::get().spawn(async move { crate::surface::surface_of(&geometry, &labels, value) });
+        let task = AsyncComputeTaskPool::get()
+            .spawn(async move { crate::surface::surface_of(&geometry, &labels, value) });
         match surfaces.iter().find(|(_, s, _)| s.0 == value) {
             Some((entity, _, _)) => commands.entity(entity).insert(SegmentSurfaceTask(task)),
-            None => commands.spawn((SegmentSurface(value), SegmentSurfaceTask(task), Name::new(format!("segment {value}")), ChildOf(volume))),
+            None => commands.spawn((
+                SegmentSurface(value),
+                SegmentSurfaceTask(task),
+                Name::new(format!("segment {value}")),
+                ChildOf(volume),
+            )),
         };
     }
 }
@@ -147,20 +198,45 @@ fn start_surfaces(
 fn finish_surfaces(
     mut commands: Commands,
     editor: Res<SegmentEditor>,
-    mut tasks: Query<(Entity, &SegmentSurface, &mut SegmentSurfaceTask, Option<&Mesh3d>)>,
+    mut tasks: Query<(
+        Entity,
+        &SegmentSurface,
+        &mut SegmentSurfaceTask,
+        Option<&Mesh3d>,
+    )>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
 ) {
     for (entity, segment, mut task, shown) in &mut tasks {
-        let Some(surface) = block_on(poll_once(&mut task.0)) else { continue };
-        let Some(info) = editor.map.as_ref().and_then(|m| m.segment(segment.0)) else { continue };
+        let Some(surface) = block_on(poll_once(&mut task.0)) else {
+            continue;
+        };
+        let Some(info) = editor.map.as_ref().and_then(|m| m.segment(segment.0)) else {
+            continue;
+        };
         let [r, g, b] = info.color;
-        let material = materials.add(StandardMaterial { base_color: Color::srgb(r, g, b), perceptual_roughness: 0.6, ..default() });
+        let material = materials.add(StandardMaterial {
+            base_color: Color::srgb(r, g, b),
+            perceptual_roughness: 0.6,
+            ..default()
+        });
         // The surface plugin fills the mesh, cut to the clip planes, when `Surface` changes.
-        let mesh = shown.map_or_else(|| meshes.add(Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())), |m| m.0.clone());
+        let mesh = shown.map_or_else(
+            || {
+                meshes.add(Mesh::new(
+                    PrimitiveTopology::TriangleList,
+                    RenderAssetUsages::default(),
+                ))
+            },
+            |m| m.0.clone(),
+        );
         commands
             .entity(entity)
             .remove::<SegmentSurfaceTask>()
-            .insert((Surface(Arc::new(surface)), Mesh3d(mesh), MeshMaterial3d(material)));
+            .insert((
+                Surface(Arc::new(surface)),
+                Mesh3d(mesh),
+                MeshMaterial3d(material),
+            ));
     }
 }

@@ -21,21 +21,36 @@ pub fn surface_of(g: &Geometry, labels: &[u8], value: u8) -> Mesh {
     };
     // One voxel of background around the extent, so the surface closes there.
     let size = [0, 1, 2].map(|a| extent.max[a] - extent.min[a] + 3);
-    let start = DVec3::new(extent.min[0] as f64 - 1.0, extent.min[1] as f64 - 1.0, extent.min[2] as f64 - 1.0);
-    let grid = Geometry::new(size, g.spacing, g.index_to_lps(start), g.direction).expect("a sub-grid of a valid grid is valid");
+    let start = DVec3::new(
+        extent.min[0] as f64 - 1.0,
+        extent.min[1] as f64 - 1.0,
+        extent.min[2] as f64 - 1.0,
+    );
+    let grid = Geometry::new(size, g.spacing, g.index_to_lps(start), g.direction)
+        .expect("a sub-grid of a valid grid is valid");
     let mut mask = vec![0u8; grid.voxel_count()];
-    mask.par_chunks_mut(size[0] * size[1]).enumerate().for_each(|(k, plane)| {
-        if k == 0 || k + 1 == size[2] {
-            return;
-        }
-        for j in 1..size[1] - 1 {
-            let row = g.linear_index(extent.min[0], extent.min[1] + j - 1, extent.min[2] + k - 1);
-            for i in 1..size[0] - 1 {
-                plane[i + size[0] * j] = (labels[row + i - 1] == value) as u8;
+    mask.par_chunks_mut(size[0] * size[1])
+        .enumerate()
+        .for_each(|(k, plane)| {
+            if k == 0 || k + 1 == size[2] {
+                return;
             }
-        }
-    });
-    let volume = Volume::new(grid, Voxels::U8(mask), Rescale::IDENTITY, Modality::Other, "segment").expect("sizes match");
+            for j in 1..size[1] - 1 {
+                let row =
+                    g.linear_index(extent.min[0], extent.min[1] + j - 1, extent.min[2] + k - 1);
+                for i in 1..size[0] - 1 {
+                    plane[i + size[0] * j] = (labels[row + i - 1] == value) as u8;
+                }
+            }
+        });
+    let volume = Volume::new(
+        grid,
+        Voxels::U8(mask),
+        Rescale::IDENTITY,
+        Modality::Other,
+        "segment",
+    )
+    .expect("sizes match");
     medxr_mesh::isosurface(&volume, 0.5)
 }
 
@@ -47,11 +62,22 @@ mod tests {
 
     #[test]
     fn the_cropped_surface_is_the_full_grids_surface() {
-        let g = Geometry::axis_aligned([30, 20, 12], DVec3::new(0.8, 1.0, 2.0), DVec3::new(-5.0, 2.0, 7.0)).unwrap();
+        let g = Geometry::axis_aligned(
+            [30, 20, 12],
+            DVec3::new(0.8, 1.0, 2.0),
+            DVec3::new(-5.0, 2.0, 7.0),
+        )
+        .unwrap();
         let mut map = LabelMap::new(&g);
         let a = map.add_segment("block", None).unwrap();
         let b = map.add_segment("edge", None).unwrap();
-        let block: Vec<usize> = (0..g.voxel_count()).filter(|&n| (5..9).contains(&(n % 30)) && (4..10).contains(&((n / 30) % 20)) && (3..6).contains(&(n / 600))).collect();
+        let block: Vec<usize> = (0..g.voxel_count())
+            .filter(|&n| {
+                (5..9).contains(&(n % 30))
+                    && (4..10).contains(&((n / 30) % 20))
+                    && (3..6).contains(&(n / 600))
+            })
+            .collect();
         map.paint(a, &block, Overwrite::Others, "a");
         // A segment touching the grid's corner still closes.
         map.paint(b, &[0, 1, 30], Overwrite::Others, "b");

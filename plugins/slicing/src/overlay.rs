@@ -35,15 +35,22 @@ pub const DOSE_FLOOR: f64 = 0.1;
 pub fn reslice_nearest(volume: &Volume, image: &SliceImage) -> SliceImage {
     let g = &volume.geometry;
     let size = DVec3::new(g.size[0] as f64, g.size[1] as f64, g.size[2] as f64);
-    let mut out = SliceImage { values: vec![f32::NAN; image.width * image.height], ..image.clone() };
-    out.values.par_chunks_mut(image.width).enumerate().for_each(|(row, values)| {
-        for (column, value) in values.iter_mut().enumerate() {
-            let index = g.lps_to_index(image.pixel_center(column, row)).round();
-            if index.cmpge(DVec3::ZERO).all() && index.cmplt(size).all() {
-                *value = volume.value(index.x as usize, index.y as usize, index.z as usize) as f32;
+    let mut out = SliceImage {
+        values: vec![f32::NAN; image.width * image.height],
+        ..image.clone()
+    };
+    out.values
+        .par_chunks_mut(image.width)
+        .enumerate()
+        .for_each(|(row, values)| {
+            for (column, value) in values.iter_mut().enumerate() {
+                let index = g.lps_to_index(image.pixel_center(column, row)).round();
+                if index.cmpge(DVec3::ZERO).all() && index.cmplt(size).all() {
+                    *value =
+                        volume.value(index.x as usize, index.y as usize, index.z as usize) as f32;
+                }
             }
-        }
-    });
+        });
     out
 }
 
@@ -68,7 +75,9 @@ pub fn overlay_color(kind: &OverlayKind, value: f32) -> Option<[f32; 3]> {
                 return None;
             }
             let named = colors.iter().find(|(v, _)| *v == label).map(|(_, c)| *c);
-            Some(named.unwrap_or(LABEL_PALETTE[(label.unsigned_abs() as usize - 1) % LABEL_PALETTE.len()]))
+            Some(named.unwrap_or(
+                LABEL_PALETTE[(label.unsigned_abs() as usize - 1) % LABEL_PALETTE.len()],
+            ))
         }
         OverlayKind::Dose { max_gy } => {
             let f = value as f64 / max_gy;
@@ -77,7 +86,11 @@ pub fn overlay_color(kind: &OverlayKind, value: f32) -> Option<[f32; 3]> {
                 let t = ((f - DOSE_FLOOR) / (1.0 - DOSE_FLOOR)).clamp(0.0, 1.0) as f32;
                 let ramp = |a: f32, b: f32, x: f32| ((x - a) / (b - a)).clamp(0.0, 1.0);
                 let third = 1.0 / 3.0;
-                [ramp(third, 2.0 * third, t), ramp(0.0, third, t).min(1.0 - ramp(2.0 * third, 1.0, t)), 1.0 - ramp(0.0, third, t)]
+                [
+                    ramp(third, 2.0 * third, t),
+                    ramp(0.0, third, t).min(1.0 - ramp(2.0 * third, 1.0, t)),
+                    1.0 - ramp(0.0, third, t),
+                ]
             })
         }
     }
@@ -89,7 +102,8 @@ pub fn blend_overlay(rgba: &mut [u8], overlay: &SliceImage, kind: &OverlayKind, 
     for (pixel, &value) in rgba.chunks_mut(4).zip(&overlay.values) {
         if let Some(color) = overlay_color(kind, value) {
             for c in 0..3 {
-                pixel[c] = ((1.0 - opacity) * pixel[c] as f32 + opacity * color[c] * 255.0).round() as u8;
+                pixel[c] =
+                    ((1.0 - opacity) * pixel[c] as f32 + opacity * color[c] * 255.0).round() as u8;
             }
         }
     }
@@ -105,7 +119,14 @@ mod tests {
         // 4x4x1 labels: 0 left half, 1 and 2 in the right half's top and bottom rows.
         let g = Geometry::axis_aligned([4, 4, 1], DVec3::new(2.0, 2.0, 2.0), DVec3::ZERO).unwrap();
         let v = vec![0, 0, 1, 1, 0, 0, 1, 1, 0, 0, 2, 2, 0, 0, 2, 2];
-        Volume::new(g, Voxels::U8(v), Rescale::IDENTITY, Modality::Other, "labels").unwrap()
+        Volume::new(
+            g,
+            Voxels::U8(v),
+            Rescale::IDENTITY,
+            Modality::Other,
+            "labels",
+        )
+        .unwrap()
     }
 
     #[test]
@@ -116,14 +137,27 @@ mod tests {
         let base = reslice(&vol, &plane, (1.0, 1.0));
         let nearest = reslice_nearest(&vol, &base);
         assert_eq!((nearest.width, nearest.height), (8, 8));
-        assert!(nearest.values.iter().all(|v| [0.0, 1.0, 2.0].contains(v)), "{:?}", nearest.values);
+        assert!(
+            nearest.values.iter().all(|v| [0.0, 1.0, 2.0].contains(v)),
+            "{:?}",
+            nearest.values
+        );
         assert!(base.values.iter().any(|v| v.fract() != 0.0));
     }
 
     #[test]
     fn labels_blend_in_their_colour_and_background_stays_grey() {
-        let kind = OverlayKind::Labels { colors: vec![(2, [1.0, 0.0, 0.0])] };
-        let overlay = SliceImage { values: vec![0.0, 1.0, 2.0, f32::NAN], ..reslice(&labels(), &SlicePlane::standard(&labels().geometry, Orientation::Axial, 0.0), (4.0, 4.0)) };
+        let kind = OverlayKind::Labels {
+            colors: vec![(2, [1.0, 0.0, 0.0])],
+        };
+        let overlay = SliceImage {
+            values: vec![0.0, 1.0, 2.0, f32::NAN],
+            ..reslice(
+                &labels(),
+                &SlicePlane::standard(&labels().geometry, Orientation::Axial, 0.0),
+                (4.0, 4.0),
+            )
+        };
         let mut rgba = vec![100u8, 100, 100, 255].repeat(4);
         blend_overlay(&mut rgba, &overlay, &kind, 0.5);
         assert_eq!(rgba[0..4], [100, 100, 100, 255]);

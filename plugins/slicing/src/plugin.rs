@@ -1,15 +1,16 @@
 //! Bevy adapter: each slicing plane is a child entity of a [`PatientVolume`] showing the
 //! resliced image as a textured quad, outlined in the plane's colour.
 
-use crate::reslice::{
-    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range, reslice_slab, to_rgba8,
-};
 use crate::overlay::{OverlayKind, blend_overlay, reslice_overlay};
-use glam::{DMat3, DQuat, DVec3};
+use crate::reslice::{
+    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range,
+    reslice_slab, to_rgba8,
+};
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
+use glam::{DMat3, DQuat, DVec3};
 use medxr_volume::lps_to_bevy;
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 
@@ -35,7 +36,15 @@ pub struct SliceView {
 
 impl SliceView {
     pub fn new(orientation: Orientation, position_mm: f64) -> Self {
-        Self { orientation, position_mm, slab_mm: 0.0, slab_mode: SlabMode::Mip, clip: None, tilt_deg: [0.0; 2], volume_axes: None }
+        Self {
+            orientation,
+            position_mm,
+            slab_mm: 0.0,
+            slab_mode: SlabMode::Mip,
+            clip: None,
+            tilt_deg: [0.0; 2],
+            volume_axes: None,
+        }
     }
 
     /// Image column and row directions and the normal (LPS), tilted from the standard frame (or
@@ -45,13 +54,17 @@ impl SliceView {
         let n = self.orientation.normal();
         let snap = |d: DVec3| match self.volume_axes {
             Some(axes) => {
-                let column = (0..3).map(|c| axes.col(c)).max_by(|a, b| a.dot(d).abs().total_cmp(&b.dot(d).abs())).expect("3 axes");
+                let column = (0..3)
+                    .map(|c| axes.col(c))
+                    .max_by(|a, b| a.dot(d).abs().total_cmp(&b.dot(d).abs()))
+                    .expect("3 axes");
                 column * column.dot(d).signum()
             }
             None => d,
         };
         let (u, v, n) = (snap(u), snap(v), snap(n));
-        let tilt = DQuat::from_axis_angle(u, self.tilt_deg[0].to_radians()) * DQuat::from_axis_angle(v, self.tilt_deg[1].to_radians());
+        let tilt = DQuat::from_axis_angle(u, self.tilt_deg[0].to_radians())
+            * DQuat::from_axis_angle(v, self.tilt_deg[1].to_radians());
         (tilt * u, tilt * v, tilt * n)
     }
 
@@ -131,10 +144,19 @@ pub struct SlicingPlugin;
 
 impl Plugin for SlicingPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<SliceWindow>().init_resource::<SliceCursor>().add_systems(
-            Update,
-            (spawn_standard_slices, update_slices, apply_window, draw_outlines, draw_cursor).chain(),
-        );
+        app.init_resource::<SliceWindow>()
+            .init_resource::<SliceCursor>()
+            .add_systems(
+                Update,
+                (
+                    spawn_standard_slices,
+                    update_slices,
+                    apply_window,
+                    draw_outlines,
+                    draw_cursor,
+                )
+                    .chain(),
+            );
     }
 }
 
@@ -145,7 +167,9 @@ fn spawn_standard_slices(
     assets: Res<Assets<VolumeAsset>>,
 ) {
     for (entity, handle) in &volumes {
-        let Some(VolumeAsset(volume)) = assets.get(&handle.0) else { continue };
+        let Some(VolumeAsset(volume)) = assets.get(&handle.0) else {
+            continue;
+        };
         for orientation in Orientation::ALL {
             let (lo, hi) = position_range(&volume.geometry, orientation);
             commands.spawn((
@@ -157,13 +181,22 @@ fn spawn_standard_slices(
     }
 }
 
-fn slice_texture(image: &SliceImage, window: WindowLevel, inverted: bool, overlay: Option<(&SliceImage, &SliceOverlay)>) -> Image {
+fn slice_texture(
+    image: &SliceImage,
+    window: WindowLevel,
+    inverted: bool,
+    overlay: Option<(&SliceImage, &SliceOverlay)>,
+) -> Image {
     let mut rgba = to_rgba8(image, window, inverted);
     if let Some((values, o)) = overlay {
         blend_overlay(&mut rgba, values, &o.kind, o.opacity);
     }
     Image::new(
-        Extent3d { width: image.width as u32, height: image.height as u32, depth_or_array_layers: 1 },
+        Extent3d {
+            width: image.width as u32,
+            height: image.height as u32,
+            depth_or_array_layers: 1,
+        },
         TextureDimension::D2,
         rgba,
         // sRGB storage: the grey byte written is the grey byte displayed on an sRGB target.
@@ -175,13 +208,23 @@ fn slice_texture(image: &SliceImage, window: WindowLevel, inverted: bool, overla
 /// Quad through the plane's corners in the volume's local (Bevy) frame, UV (0,0) at the image's
 /// top-left.
 fn slice_mesh(plane: &SlicePlane) -> Mesh {
-    let positions: Vec<[f32; 3]> = plane.corners().iter().map(|&c| lps_to_bevy(c).to_array()).collect();
+    let positions: Vec<[f32; 3]> = plane
+        .corners()
+        .iter()
+        .map(|&c| lps_to_bevy(c).to_array())
+        .collect();
     let normal = medxr_volume::lps_direction_to_bevy(plane.normal()).to_array();
-    Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default())
-        .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
-        .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, vec![normal; 4])
-        .with_inserted_attribute(Mesh::ATTRIBUTE_UV_0, vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-        .with_inserted_indices(Indices::U32(vec![0, 1, 2, 0, 2, 3]))
+    Mesh::new(
+        PrimitiveTopology::TriangleList,
+        RenderAssetUsages::default(),
+    )
+    .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, positions)
+    .with_inserted_attribute(Mesh::ATTRIBUTE_NORMAL, vec![normal; 4])
+    .with_inserted_attribute(
+        Mesh::ATTRIBUTE_UV_0,
+        vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+    )
+    .with_inserted_indices(Indices::U32(vec![0, 1, 2, 0, 2, 3]))
 }
 
 /// Reslice planes that are new or have moved.
@@ -198,16 +241,27 @@ fn update_slices(
     mut meshes: ResMut<Assets<Mesh>>,
 ) {
     for (entity, view, parent, render) in &changed {
-        let Ok(handle) = volumes.get(parent.parent()) else { continue };
-        let Some(VolumeAsset(volume)) = assets.get(&handle.0) else { continue };
+        let Ok(handle) = volumes.get(parent.parent()) else {
+            continue;
+        };
+        let Some(VolumeAsset(volume)) = assets.get(&handle.0) else {
+            continue;
+        };
         let plane = view.plane(&volume.geometry);
         let pixel = native_pixel_size(&volume.geometry, plane.u, plane.v);
         let image = reslice_slab(volume, &plane, pixel, view.slab_mm, view.slab_mode);
         let mesh = meshes.add(slice_mesh(&image.plane));
         // A new texture each time: a material only picks up a texture it has not seen prepared.
-        let overlay_values = overlay.as_deref().map(|o| reslice_overlay(&o.volume, &o.kind, &image));
+        let overlay_values = overlay
+            .as_deref()
+            .map(|o| reslice_overlay(&o.volume, &o.kind, &image));
         let shown_overlay = overlay_values.as_ref().zip(overlay.as_deref());
-        let texture = images.add(slice_texture(&image, window.0, volume.inverted_display, shown_overlay));
+        let texture = images.add(slice_texture(
+            &image,
+            window.0,
+            volume.inverted_display,
+            shown_overlay,
+        ));
         let material = match render {
             Some(render) => {
                 if let Some(mut m) = materials.get_mut(&render.material) {
@@ -228,7 +282,13 @@ fn update_slices(
         commands.entity(entity).insert((
             Mesh3d(mesh),
             MeshMaterial3d(material.clone()),
-            SliceRender { image, overlay: overlay_values, texture, material, inverted: volume.inverted_display },
+            SliceRender {
+                image,
+                overlay: overlay_values,
+                texture,
+                material,
+                inverted: volume.inverted_display,
+            },
         ));
     }
 }
@@ -247,11 +307,19 @@ fn apply_window(
     }
     for mut render in &mut renders {
         // A changed overlay (an edited label map) is sampled again on the same pixels.
-        if let Some(o) = overlay.as_deref().filter(|_| overlay_changed || render.overlay.is_none()) {
+        if let Some(o) = overlay
+            .as_deref()
+            .filter(|_| overlay_changed || render.overlay.is_none())
+        {
             render.overlay = Some(reslice_overlay(&o.volume, &o.kind, &render.image));
         }
         let overlay = render.overlay.as_ref().zip(overlay.as_deref());
-        let texture = images.add(slice_texture(&render.image, window.0, render.inverted, overlay));
+        let texture = images.add(slice_texture(
+            &render.image,
+            window.0,
+            render.inverted,
+            overlay,
+        ));
         if let Some(mut material) = materials.get_mut(&render.material) {
             material.base_color_texture = Some(texture.clone());
         }
@@ -260,24 +328,44 @@ fn apply_window(
 }
 
 /// Three arms along L, P and S through the cursor, each in the colour of the plane it is normal to.
-fn draw_cursor(mut gizmos: Gizmos, cursor: Res<SliceCursor>, volumes: Query<&GlobalTransform, With<PatientVolume>>) {
+fn draw_cursor(
+    mut gizmos: Gizmos,
+    cursor: Res<SliceCursor>,
+    volumes: Query<&GlobalTransform, With<PatientVolume>>,
+) {
     let Some(point) = cursor.0 else { return };
     for transform in &volumes {
         for orientation in Orientation::ALL {
             let arm = orientation.normal() * CURSOR_ARM_MM;
-            let [a, b] = [point - arm, point + arm].map(|p| transform.transform_point(lps_to_bevy(p)));
+            let [a, b] =
+                [point - arm, point + arm].map(|p| transform.transform_point(lps_to_bevy(p)));
             gizmos.line(a, b, outline_color(orientation));
         }
     }
 }
 
-fn draw_outlines(mut gizmos: Gizmos, slices: Query<(&SliceView, &SliceRender, &GlobalTransform, &InheritedVisibility)>) {
+fn draw_outlines(
+    mut gizmos: Gizmos,
+    slices: Query<(
+        &SliceView,
+        &SliceRender,
+        &GlobalTransform,
+        &InheritedVisibility,
+    )>,
+) {
     for (view, render, transform, visibility) in &slices {
         if !visibility.get() {
             continue;
         }
-        let corners = render.image.plane.corners().map(|c| transform.transform_point(lps_to_bevy(c)));
-        gizmos.linestrip(corners.iter().copied().chain([corners[0]]), outline_color(view.orientation));
+        let corners = render
+            .image
+            .plane
+            .corners()
+            .map(|c| transform.transform_point(lps_to_bevy(c)));
+        gizmos.linestrip(
+            corners.iter().copied().chain([corners[0]]),
+            outline_color(view.orientation),
+        );
     }
 }
 
@@ -296,7 +384,10 @@ mod tests {
         axial.clip = Some(false);
         assert_eq!(axial.clip_half_space(), Some((-DVec3::Z, -30.0)));
         // Coronal planes' normal points posterior.
-        let coronal = SliceView { clip: Some(true), ..SliceView::new(Orientation::Coronal, -12.5) };
+        let coronal = SliceView {
+            clip: Some(true),
+            ..SliceView::new(Orientation::Coronal, -12.5)
+        };
         assert_eq!(coronal.clip_half_space(), Some((DVec3::Y, -12.5)));
     }
 }
@@ -314,7 +405,10 @@ mod oblique_tests {
         view.volume_axes = Some(r);
         let (u, v, n) = view.axes();
         assert!((n - r.col(1)).length() < 1e-12, "normal {n}");
-        assert!((u - r.col(0)).length() < 1e-12 && (v + DVec3::Z).length() < 1e-12, "{u} {v}");
+        assert!(
+            (u - r.col(0)).length() < 1e-12 && (v + DVec3::Z).length() < 1e-12,
+            "{u} {v}"
+        );
     }
 
     #[test]
@@ -341,10 +435,19 @@ mod standard_plane_tests {
 
     #[test]
     fn an_untilted_view_shows_exactly_the_standard_plane() {
-        let g = Geometry::axis_aligned([30, 20, 10], DVec3::new(0.7, 0.8, 2.5), DVec3::new(-10.0, 4.0, 7.0)).unwrap();
+        let g = Geometry::axis_aligned(
+            [30, 20, 10],
+            DVec3::new(0.7, 0.8, 2.5),
+            DVec3::new(-10.0, 4.0, 7.0),
+        )
+        .unwrap();
         for orientation in Orientation::ALL {
             let view = SliceView::new(orientation, 3.25);
-            assert_eq!(view.plane(&g), SlicePlane::standard(&g, orientation, 3.25), "{orientation:?}");
+            assert_eq!(
+                view.plane(&g),
+                SlicePlane::standard(&g, orientation, 3.25),
+                "{orientation:?}"
+            );
         }
     }
 }

@@ -70,15 +70,31 @@ impl SlicePlane {
 
     /// The plane spanned by unit vectors `u` (columns) and `v` (rows) at `position_mm` along the
     /// unit `normal` (u x v or its opposite), covering the projection of the volume's voxels.
-    pub fn spanning(geometry: &Geometry, u: DVec3, v: DVec3, normal: DVec3, position_mm: f64) -> Self {
+    pub fn spanning(
+        geometry: &Geometry,
+        u: DVec3,
+        v: DVec3,
+        normal: DVec3,
+        position_mm: f64,
+    ) -> Self {
         let corners = voxel_extent_corners(geometry);
         let span = |axis: DVec3| {
-            let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| (lo.min(c.dot(axis)), hi.max(c.dot(axis))));
+            let (lo, hi) = corners
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
+                    (lo.min(c.dot(axis)), hi.max(c.dot(axis)))
+                });
             (lo, hi)
         };
         let ((u0, u1), (v0, v1)) = (span(u), span(v));
         let center = u * (u0 + u1) * 0.5 + v * (v0 + v1) * 0.5 + normal * position_mm;
-        Self { center, u, v, width_mm: u1 - u0, height_mm: v1 - v0 }
+        Self {
+            center,
+            u,
+            v,
+            width_mm: u1 - u0,
+            height_mm: v1 - v0,
+        }
     }
 
     pub fn normal(&self) -> DVec3 {
@@ -88,7 +104,12 @@ impl SlicePlane {
     /// LPS corners: top-left, top-right, bottom-right, bottom-left of the image.
     pub fn corners(&self) -> [DVec3; 4] {
         let (hu, hv) = (self.u * self.width_mm * 0.5, self.v * self.height_mm * 0.5);
-        [self.center - hu - hv, self.center + hu - hv, self.center + hu + hv, self.center - hu + hv]
+        [
+            self.center - hu - hv,
+            self.center + hu - hv,
+            self.center + hu + hv,
+            self.center - hu + hv,
+        ]
     }
 }
 
@@ -116,7 +137,8 @@ pub fn native_pixel_size(geometry: &Geometry, u: DVec3, v: DVec3) -> (f64, f64) 
 /// The voxel spacing along `direction` when a volume axis is parallel to it, the finest spacing
 /// otherwise: one voxel step in that direction.
 pub fn spacing_along(geometry: &Geometry, direction: DVec3) -> f64 {
-    parallel_axis(geometry, direction).map_or(geometry.spacing.min_element(), |a| geometry.spacing[a])
+    parallel_axis(geometry, direction)
+        .map_or(geometry.spacing.min_element(), |a| geometry.spacing[a])
 }
 
 /// Position (mm along the plane normal) of the centre of voxel plane `index` of the volume axis
@@ -138,7 +160,12 @@ pub fn position_range(geometry: &Geometry, orientation: Orientation) -> (f64, f6
 
 /// Range of positions (mm) along any unit normal at which a plane meets the volume's voxel centres.
 pub fn position_range_along(geometry: &Geometry, normal: DVec3) -> (f64, f64) {
-    geometry.corners_lps().iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| (lo.min(c.dot(normal)), hi.max(c.dot(normal))))
+    geometry
+        .corners_lps()
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
+            (lo.min(c.dot(normal)), hi.max(c.dot(normal)))
+        })
 }
 
 /// Physical values sampled on a plane; `NaN` where the plane leaves the volume.
@@ -181,38 +208,70 @@ pub fn reslice(volume: &Volume, plane: &SlicePlane, pixel_mm: (f64, f64)) -> Sli
 /// Like [`reslice`], combining samples through a slab `slab_mm` thick centred on the plane, taken
 /// at the volume's finest spacing along the normal. Samples outside the volume are skipped; a
 /// pixel with none is `NaN`. Cost: one trilinear sample per pixel per slab step.
-pub fn reslice_slab(volume: &Volume, plane: &SlicePlane, pixel_mm: (f64, f64), slab_mm: f64, mode: SlabMode) -> SliceImage {
+pub fn reslice_slab(
+    volume: &Volume,
+    plane: &SlicePlane,
+    pixel_mm: (f64, f64),
+    slab_mm: f64,
+    mode: SlabMode,
+) -> SliceImage {
     let width = ((plane.width_mm / pixel_mm.0).round() as usize).max(1);
     let height = ((plane.height_mm / pixel_mm.1).round() as usize).max(1);
-    let plane = SlicePlane { width_mm: width as f64 * pixel_mm.0, height_mm: height as f64 * pixel_mm.1, ..plane.clone() };
+    let plane = SlicePlane {
+        width_mm: width as f64 * pixel_mm.0,
+        height_mm: height as f64 * pixel_mm.1,
+        ..plane.clone()
+    };
     let step = volume.geometry.spacing.min_element();
-    let steps = if slab_mm > 0.0 { (slab_mm / step).round() as usize } else { 0 };
+    let steps = if slab_mm > 0.0 {
+        (slab_mm / step).round() as usize
+    } else {
+        0
+    };
     let normal = plane.normal();
-    let mut image = SliceImage { plane, width, height, pixel_mm, values: vec![f32::NAN; width * height] };
+    let mut image = SliceImage {
+        plane,
+        width,
+        height,
+        pixel_mm,
+        values: vec![f32::NAN; width * height],
+    };
     // Walk the plane in continuous index space: one matrix product per image, not per sample.
     let g = &volume.geometry;
     let to_index = |d: DVec3| (g.direction.transpose() * d) / g.spacing;
     let first = g.lps_to_index(image.pixel_center(0, 0));
-    let (di, dj) = (to_index(image.plane.u * pixel_mm.0), to_index(image.plane.v * pixel_mm.1));
-    let offsets: Vec<DVec3> = (0..=steps).map(|s| to_index(normal * ((s as f64 - steps as f64 / 2.0) * step))).collect();
+    let (di, dj) = (
+        to_index(image.plane.u * pixel_mm.0),
+        to_index(image.plane.v * pixel_mm.1),
+    );
+    let offsets: Vec<DVec3> = (0..=steps)
+        .map(|s| to_index(normal * ((s as f64 - steps as f64 / 2.0) * step)))
+        .collect();
     let mut values = std::mem::take(&mut image.values);
     // Rows in parallel: a 512x512 plane is a quarter of a million trilinear samples.
-    values.par_chunks_mut(width).enumerate().for_each(|(row, out)| {
-        let row_start = first + dj * row as f64;
-        for (column, pixel) in out.iter_mut().enumerate() {
-            let p = row_start + di * column as f64;
-            let samples = offsets.iter().filter_map(|o| volume.sample_index(p + *o));
-            let value = match mode {
-                SlabMode::Mip => samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v)))),
-                SlabMode::Minip => samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v)))),
-                SlabMode::Average => {
-                    let (sum, n) = samples.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
-                    (n > 0).then(|| sum / n as f64)
-                }
-            };
-            *pixel = value.map_or(f32::NAN, |v| v as f32);
-        }
-    });
+    values
+        .par_chunks_mut(width)
+        .enumerate()
+        .for_each(|(row, out)| {
+            let row_start = first + dj * row as f64;
+            for (column, pixel) in out.iter_mut().enumerate() {
+                let p = row_start + di * column as f64;
+                let samples = offsets.iter().filter_map(|o| volume.sample_index(p + *o));
+                let value = match mode {
+                    SlabMode::Mip => {
+                        samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))))
+                    }
+                    SlabMode::Minip => {
+                        samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v))))
+                    }
+                    SlabMode::Average => {
+                        let (sum, n) = samples.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+                        (n > 0).then(|| sum / n as f64)
+                    }
+                };
+                *pixel = value.map_or(f32::NAN, |v| v as f32);
+            }
+        });
     image.values = values;
     image
 }
@@ -227,11 +286,41 @@ pub struct WindowLevel {
 impl WindowLevel {
     /// Named CT presets (width, level) as radiologists use them.
     pub const PRESETS: [(&'static str, WindowLevel); 5] = [
-        ("wide", WindowLevel { width: 2000.0, level: 0.0 }),
-        ("lung", WindowLevel { width: 1500.0, level: -600.0 }),
-        ("mediastinum", WindowLevel { width: 400.0, level: 40.0 }),
-        ("bone", WindowLevel { width: 1800.0, level: 400.0 }),
-        ("brain", WindowLevel { width: 80.0, level: 40.0 }),
+        (
+            "wide",
+            WindowLevel {
+                width: 2000.0,
+                level: 0.0,
+            },
+        ),
+        (
+            "lung",
+            WindowLevel {
+                width: 1500.0,
+                level: -600.0,
+            },
+        ),
+        (
+            "mediastinum",
+            WindowLevel {
+                width: 400.0,
+                level: 40.0,
+            },
+        ),
+        (
+            "bone",
+            WindowLevel {
+                width: 1800.0,
+                level: 400.0,
+            },
+        ),
+        (
+            "brain",
+            WindowLevel {
+                width: 80.0,
+                level: 40.0,
+            },
+        ),
     ];
 
     /// Grey level in [0, 1] of a physical value.
@@ -249,12 +338,18 @@ pub fn default_window(volume: &Volume) -> WindowLevel {
     // A strided sample of about a million values is plenty for percentiles.
     let n = volume.voxels.len();
     let stride = (n / 1_000_000).max(1);
-    let mut values: Vec<f64> = (0..n).step_by(stride).map(|i| volume.rescale.apply(volume.voxels.stored(i))).collect();
+    let mut values: Vec<f64> = (0..n)
+        .step_by(stride)
+        .map(|i| volume.rescale.apply(volume.voxels.stored(i)))
+        .collect();
     values.sort_by(f64::total_cmp);
     let at = |q: f64| values[((values.len() - 1) as f64 * q).round() as usize];
     let (lo, hi) = (at(0.005), at(0.995));
     let width = if hi > lo { hi - lo } else { 1.0 };
-    WindowLevel { width, level: (lo + hi) * 0.5 }
+    WindowLevel {
+        width,
+        level: (lo + hi) * 0.5,
+    }
 }
 
 /// RGBA8 pixels of a slice under a window: grey, opaque inside the volume and transparent outside;
@@ -283,8 +378,13 @@ mod tests {
 
     /// Volume whose value is its LPS x coordinate + 1000 * z, so any sample tells where it was taken.
     fn coordinate_volume(direction: DMat3) -> Volume {
-        let g = Geometry::new([21, 11, 6], DVec3::new(1.0, 2.0, 4.0), DVec3::new(-10.0, -10.0, -10.0), direction)
-            .unwrap();
+        let g = Geometry::new(
+            [21, 11, 6],
+            DVec3::new(1.0, 2.0, 4.0),
+            DVec3::new(-10.0, -10.0, -10.0),
+            direction,
+        )
+        .unwrap();
         let mut v = Vec::new();
         for k in 0..6 {
             for j in 0..11 {
@@ -294,7 +394,14 @@ mod tests {
                 }
             }
         }
-        Volume::new(g, Voxels::F32(v), Rescale::IDENTITY, Modality::Other, "coords").unwrap()
+        Volume::new(
+            g,
+            Voxels::F32(v),
+            Rescale::IDENTITY,
+            Modality::Other,
+            "coords",
+        )
+        .unwrap()
     }
 
     #[test]
@@ -320,13 +427,23 @@ mod tests {
     #[test]
     fn axial_slice_at_a_position_samples_that_height() {
         let vol = coordinate_volume(DMat3::IDENTITY);
-        let img = reslice(&vol, &SlicePlane::standard(&vol.geometry, Orientation::Axial, 3.0), (1.0, 2.0));
+        let img = reslice(
+            &vol,
+            &SlicePlane::standard(&vol.geometry, Orientation::Axial, 3.0),
+            (1.0, 2.0),
+        );
         for (n, &value) in img.values.iter().enumerate() {
             let p = img.pixel_center(n % img.width, n / img.width);
             assert_eq!(p.z, 3.0);
-            assert!((value as f64 - (p.x + 3000.0)).abs() < 1e-3, "pixel {n} at {p}: {value}");
+            assert!(
+                (value as f64 - (p.x + 3000.0)).abs() < 1e-3,
+                "pixel {n} at {p}: {value}"
+            );
         }
-        assert_eq!(position_range(&vol.geometry, Orientation::Axial), (-10.0, 10.0));
+        assert_eq!(
+            position_range(&vol.geometry, Orientation::Axial),
+            (-10.0, 10.0)
+        );
     }
 
     #[test]
@@ -364,14 +481,25 @@ mod tests {
                 let plane = SlicePlane::standard(g, orientation, position);
                 let (u, v) = orientation.image_axes();
                 let img = reslice(&vol, &plane, native_pixel_size(g, u, v));
-                assert_eq!(img.width * img.height, g.voxel_count() / g.size[axis], "{orientation:?}");
+                assert_eq!(
+                    img.width * img.height,
+                    g.voxel_count() / g.size[axis],
+                    "{orientation:?}"
+                );
                 for (n, &value) in img.values.iter().enumerate() {
                     let p = img.pixel_center(n % img.width, n / img.width);
                     let voxel = g.lps_to_index(p);
-                    assert!((voxel - voxel.round()).abs().max_element() < 1e-9, "{orientation:?} {index}: pixel {n} not on a voxel centre");
+                    assert!(
+                        (voxel - voxel.round()).abs().max_element() < 1e-9,
+                        "{orientation:?} {index}: pixel {n} not on a voxel centre"
+                    );
                     assert_eq!(voxel.round()[axis] as usize, index);
                     let r = voxel.round();
-                    assert_eq!(value as f64, vol.value(r.x as usize, r.y as usize, r.z as usize), "{orientation:?} {index} pixel {n}");
+                    assert_eq!(
+                        value as f64,
+                        vol.value(r.x as usize, r.y as usize, r.z as usize),
+                        "{orientation:?} {index} pixel {n}"
+                    );
                 }
             }
         }
@@ -398,8 +526,14 @@ mod tests {
         v[7] = 30000.0;
         let vol = Volume::new(g, Voxels::F32(v), Rescale::IDENTITY, Modality::Mr, "mr").unwrap();
         let w = default_window(&vol);
-        assert_eq!((w.level - w.width / 2.0, w.level + w.width / 2.0), (0.0, 99.0));
-        assert_eq!(default_window(&phantom::generate()), WindowLevel::PRESETS[0].1);
+        assert_eq!(
+            (w.level - w.width / 2.0, w.level + w.width / 2.0),
+            (0.0, 99.0)
+        );
+        assert_eq!(
+            default_window(&phantom::generate()),
+            WindowLevel::PRESETS[0].1
+        );
     }
 
     #[test]
@@ -412,18 +546,32 @@ mod tests {
         assert_eq!(lung.grey(-1350.0), 0.0);
         assert_eq!(lung.grey(150.0), 1.0);
         let vol = phantom::generate();
-        let plane = SlicePlane::standard(&vol.geometry, Orientation::Coronal, phantom::anatomy::TUMOUR_CENTER.y);
+        let plane = SlicePlane::standard(
+            &vol.geometry,
+            Orientation::Coronal,
+            phantom::anatomy::TUMOUR_CENTER.y,
+        );
         let img = reslice(&vol, &plane, (1.25, 1.25));
         let rgba = to_rgba8(&img, w, false);
         let centre = 4 * (img.height / 2 * img.width + img.width / 2);
-        assert_eq!(to_rgba8(&img, w, true)[centre], 255 - rgba[centre], "MONOCHROME1 flips the grey");
+        assert_eq!(
+            to_rgba8(&img, w, true)[centre],
+            255 - rgba[centre],
+            "MONOCHROME1 flips the grey"
+        );
         let grey_at = |p: DVec3| {
             let local = p - img.plane.corners()[0];
-            let (c, r) = ((local.dot(img.plane.u) / img.pixel_mm.0) as usize, (local.dot(img.plane.v) / img.pixel_mm.1) as usize);
+            let (c, r) = (
+                (local.dot(img.plane.u) / img.pixel_mm.0) as usize,
+                (local.dot(img.plane.v) / img.pixel_mm.1) as usize,
+            );
             rgba[4 * (r * img.width + c)]
         };
         let tumour = phantom::anatomy::TUMOUR_CENTER;
         assert_eq!(grey_at(tumour), (w.grey(60.0) * 255.0).round() as u8);
-        assert_eq!(grey_at(DVec3::new(-tumour.x, tumour.y, tumour.z)), (w.grey(-800.0) * 255.0).round() as u8);
+        assert_eq!(
+            grey_at(DVec3::new(-tumour.x, tumour.y, tumour.z)),
+            (w.grey(-800.0) * 255.0).round() as u8
+        );
     }
 }

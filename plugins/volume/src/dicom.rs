@@ -8,9 +8,9 @@ use crate::geometry::Geometry;
 use crate::scalar::MAX_VOLUME_BYTES;
 use crate::volume::{Modality, Rescale, Volume, Voxels};
 use dicom_dictionary_std::tags;
-use dicom_object::mem::InMemDicomObject;
 use dicom_object::OpenFileOptions;
 use dicom_object::file::ReadPreamble;
+use dicom_object::mem::InMemDicomObject;
 use dicom_pixeldata::PixelDecoder;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
@@ -67,7 +67,13 @@ pub struct PatientIdentity {
 }
 
 pub(crate) fn text(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<String> {
-    let s = obj.element_opt(tag).ok()??.to_str().ok()?.trim().to_string();
+    let s = obj
+        .element_opt(tag)
+        .ok()??
+        .to_str()
+        .ok()?
+        .trim()
+        .to_string();
     (!s.is_empty()).then_some(s)
 }
 
@@ -106,8 +112,10 @@ fn functional<'a, T>(
 fn rescale_of(obj: &InMemDicomObject) -> Option<Rescale> {
     let slope = float(obj, tags::RESCALE_SLOPE);
     let intercept = float(obj, tags::RESCALE_INTERCEPT);
-    (slope.is_some() || intercept.is_some())
-        .then(|| Rescale { slope: slope.unwrap_or(1.0), intercept: intercept.unwrap_or(0.0) })
+    (slope.is_some() || intercept.is_some()).then(|| Rescale {
+        slope: slope.unwrap_or(1.0),
+        intercept: intercept.unwrap_or(0.0),
+    })
 }
 
 /// How much of a DICOM object to parse.
@@ -125,7 +133,10 @@ pub(crate) enum Extent {
 /// vendor blocks) are read again with four times as much, and finally whole.
 const HEADER_PREFIX: u64 = 16 << 10;
 
-pub(crate) fn open(path: &Path, extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
+pub(crate) fn open(
+    path: &Path,
+    extent: Extent,
+) -> Result<dicom_object::DefaultDicomObject, String> {
     use std::io::Read;
     if extent == Extent::Header {
         let mut limit = HEADER_PREFIX;
@@ -162,7 +173,12 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
     } else {
         (bytes, 0)
     };
-    let mut walker = LengthWalker { bytes: body, explicit: true, big_endian: false, header_prefix };
+    let mut walker = LengthWalker {
+        bytes: body,
+        explicit: true,
+        big_endian: false,
+        header_prefix,
+    };
     // The file meta group is explicit little endian and names the data set's encoding. The parser
     // reads its elements, whatever their group, until they fill the length (0002,0000) declares.
     let mut transfer_syntax = None;
@@ -170,22 +186,36 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
         // Without the group length first the parser stops there, before reading anything else.
         if let Some(((0x0002, 0x0000), header, 4)) = walker.header(pos) {
             let at = pos + header;
-            let group_length = body.get(at..at + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+            let group_length = body
+                .get(at..at + 4)
+                .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
             let group_length = group_length.ok_or("the file meta group is cut short")? as u64;
             pos = at + 4;
             let mut read = 0u64;
             while read < group_length {
-                let (tag, header, length) = walker.header(pos).ok_or("the file meta group is cut short")?;
+                let (tag, header, length) = walker
+                    .header(pos)
+                    .ok_or("the file meta group is cut short")?;
                 if length == u32::MAX {
-                    return Err(format!("file meta element ({:04X},{:04X}) has an undefined length", tag.0, tag.1));
+                    return Err(format!(
+                        "file meta element ({:04X},{:04X}) has an undefined length",
+                        tag.0, tag.1
+                    ));
                 }
                 let remain = body.len().saturating_sub(pos + header);
                 if length as usize > remain {
-                    return Err(format!("file meta element ({:04X},{:04X}) declares {length} bytes but only {remain} remain: the file is truncated or corrupt", tag.0, tag.1));
+                    return Err(format!(
+                        "file meta element ({:04X},{:04X}) declares {length} bytes but only {remain} remain: the file is truncated or corrupt",
+                        tag.0, tag.1
+                    ));
                 }
                 if tag == (0x0002, 0x0010) {
                     let value = &body[pos + header..pos + header + length as usize];
-                    transfer_syntax = Some(String::from_utf8_lossy(value).trim_end_matches(['\0', ' ']).to_string());
+                    transfer_syntax = Some(
+                        String::from_utf8_lossy(value)
+                            .trim_end_matches(['\0', ' '])
+                            .to_string(),
+                    );
                 }
                 read += (header + length as usize) as u64;
                 pos += header + length as usize;
@@ -202,7 +232,12 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
                 .take(MAX_VOLUME_BYTES.min(body.len() as u64 * MAX_COMPRESSION_RATIO))
                 .read_to_end(&mut inflated)
                 .map_err(|e| format!("the deflated data set is corrupt: {e}"))?;
-            let inner = LengthWalker { bytes: &inflated, explicit: true, big_endian: false, header_prefix };
+            let inner = LengthWalker {
+                bytes: &inflated,
+                explicit: true,
+                big_endian: false,
+                header_prefix,
+            };
             inner.walk(0, inflated.len(), 0)?;
             return Ok(body.len());
         }
@@ -210,9 +245,15 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
         Some("1.2.840.10008.1.2.2") => walker.big_endian = true,
         Some(_) => {}
         // A bare data set: implicit unless the first element carries a VR.
-        None => walker.explicit = body.get(pos + 4..pos + 6).is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase)),
+        None => {
+            walker.explicit = body
+                .get(pos + 4..pos + 6)
+                .is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase))
+        }
     }
-    walker.walk(pos, body.len(), 0).map(|end| end.min(body.len()))
+    walker
+        .walk(pos, body.len(), 0)
+        .map(|end| end.min(body.len()))
 }
 
 /// Walks DICOM element headers by their lengths, without reading values.
@@ -230,12 +271,25 @@ const MAX_NESTING: usize = 32;
 impl LengthWalker<'_> {
     fn u16_at(&self, at: usize, big_endian: bool) -> u16 {
         let b = [self.bytes[at], self.bytes[at + 1]];
-        if big_endian { u16::from_be_bytes(b) } else { u16::from_le_bytes(b) }
+        if big_endian {
+            u16::from_be_bytes(b)
+        } else {
+            u16::from_le_bytes(b)
+        }
     }
 
     fn u32_at(&self, at: usize, big_endian: bool) -> u32 {
-        let b = [self.bytes[at], self.bytes[at + 1], self.bytes[at + 2], self.bytes[at + 3]];
-        if big_endian { u32::from_be_bytes(b) } else { u32::from_le_bytes(b) }
+        let b = [
+            self.bytes[at],
+            self.bytes[at + 1],
+            self.bytes[at + 2],
+            self.bytes[at + 3],
+        ];
+        if big_endian {
+            u32::from_be_bytes(b)
+        } else {
+            u32::from_le_bytes(b)
+        }
     }
 
     /// Tag, header size and value length of the element at `pos`; `None` if the header is cut.
@@ -255,8 +309,27 @@ impl LengthWalker<'_> {
         // Only these VRs have a 2-byte length; any other (an unknown VR is read as UN) has 4.
         let short = matches!(
             vr,
-            b"AE" | b"AS" | b"AT" | b"CS" | b"DA" | b"DS" | b"DT" | b"FL" | b"FD" | b"IS" | b"LO" | b"LT" | b"PN" | b"SH"
-                | b"SL" | b"SS" | b"ST" | b"TM" | b"UI" | b"UL" | b"US"
+            b"AE"
+                | b"AS"
+                | b"AT"
+                | b"CS"
+                | b"DA"
+                | b"DS"
+                | b"DT"
+                | b"FL"
+                | b"FD"
+                | b"IS"
+                | b"LO"
+                | b"LT"
+                | b"PN"
+                | b"SH"
+                | b"SL"
+                | b"SS"
+                | b"ST"
+                | b"TM"
+                | b"UI"
+                | b"UL"
+                | b"US"
         );
         let long = !short;
         if long {
@@ -272,15 +345,27 @@ impl LengthWalker<'_> {
     /// Position after the element at `pos`, checking that its length fits before `end` (the end
     /// of the enclosing item or sequence) and walking into sequences and items, whose contents a
     /// parser reads too.
-    fn skip(&self, pos: usize, header: usize, length: u32, end: usize, depth: usize) -> Result<usize, String> {
+    fn skip(
+        &self,
+        pos: usize,
+        header: usize,
+        length: u32,
+        end: usize,
+        depth: usize,
+    ) -> Result<usize, String> {
         let start = pos + header;
         if length == u32::MAX {
             return self.walk(start, end, depth + 1);
         }
         let remain = end.saturating_sub(start);
         if length as usize > remain {
-            let (g, e) = (self.u16_at(pos, self.big_endian), self.u16_at(pos + 2, self.big_endian));
-            return Err(format!("element ({g:04X},{e:04X}) declares {length} bytes but only {remain} remain: the file is truncated or corrupt"));
+            let (g, e) = (
+                self.u16_at(pos, self.big_endian),
+                self.u16_at(pos + 2, self.big_endian),
+            );
+            return Err(format!(
+                "element ({g:04X},{e:04X}) declares {length} bytes but only {remain} remain: the file is truncated or corrupt"
+            ));
         }
         let value_end = start + length as usize;
         // A sequence (explicit SQ, or any value that opens with an item tag, as implicit VR
@@ -288,9 +373,15 @@ impl LengthWalker<'_> {
         let explicit_sq = self.explicit && header == 12 && &self.bytes[pos + 4..pos + 6] == b"SQ";
         let item_tag = |at: usize| {
             at + 4 <= self.bytes.len()
-                && (self.u16_at(at, self.big_endian), self.u16_at(at + 2, self.big_endian)) == (0xfffe, 0xe000)
+                && (
+                    self.u16_at(at, self.big_endian),
+                    self.u16_at(at + 2, self.big_endian),
+                ) == (0xfffe, 0xe000)
         };
-        let is_item = (self.u16_at(pos, self.big_endian), self.u16_at(pos + 2, self.big_endian)) == (0xfffe, 0xe000);
+        let is_item = (
+            self.u16_at(pos, self.big_endian),
+            self.u16_at(pos + 2, self.big_endian),
+        ) == (0xfffe, 0xe000);
         if length > 0 && (explicit_sq || is_item || item_tag(start)) && depth < MAX_NESTING {
             self.walk(start, value_end, depth + 1)?;
         }
@@ -307,7 +398,9 @@ impl LengthWalker<'_> {
             }
             let remain = end.saturating_sub(pos + header);
             if length as usize > remain {
-                return Err(format!("a pixel data fragment declares {length} bytes but only {remain} remain: the file is truncated or corrupt"));
+                return Err(format!(
+                    "a pixel data fragment declares {length} bytes but only {remain} remain: the file is truncated or corrupt"
+                ));
             }
             pos += header + length as usize;
         }
@@ -321,11 +414,15 @@ impl LengthWalker<'_> {
             return Ok(end);
         }
         while pos < end {
-            let Some((tag, header, length)) = self.header(pos) else { return Ok(end) };
+            let Some((tag, header, length)) = self.header(pos) else {
+                return Ok(end);
+            };
             match tag {
                 // Item and sequence delimiters close the current level.
                 (0xfffe, 0xe00d) | (0xfffe, 0xe0dd) => return Ok(pos + header),
-                (0xfffe, 0xe000) if length == u32::MAX => pos = self.walk(pos + header, end, depth + 1)?,
+                (0xfffe, 0xe000) if length == u32::MAX => {
+                    pos = self.walk(pos + header, end, depth + 1)?
+                }
                 (0x7fe0, 0x0010) if depth == 0 && self.header_prefix => return Ok(pos),
                 // Encapsulated pixel data: fragments are items of raw bytes, not elements.
                 (0x7fe0, 0x0010) if length == u32::MAX => {
@@ -376,24 +473,43 @@ fn parse_checked(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDi
     let Some(body) = with_magic else {
         return parse_bare_dataset(bytes);
     };
-    options().from_reader(body).map_err(|e| format!("cannot read as DICOM: {}", error_chain(&e)))
+    options()
+        .from_reader(body)
+        .map_err(|e| format!("cannot read as DICOM: {}", error_chain(&e)))
 }
 
 /// A data set with no file meta group: little endian, implicit VR unless the first element
 /// carries an explicit VR.
 fn parse_bare_dataset(bytes: &[u8]) -> Result<dicom_object::DefaultDicomObject, String> {
-    use dicom_transfer_syntax_registry::entries::{EXPLICIT_VR_LITTLE_ENDIAN, IMPLICIT_VR_LITTLE_ENDIAN};
+    use dicom_transfer_syntax_registry::entries::{
+        EXPLICIT_VR_LITTLE_ENDIAN, IMPLICIT_VR_LITTLE_ENDIAN,
+    };
     let group = bytes.get(..2).map(|b| u16::from_le_bytes([b[0], b[1]]));
     if !matches!(group, Some(0x0008)) {
         return Err("not a DICOM file: no \"DICM\" magic and no data set at its start".into());
     }
-    let explicit = bytes.get(4..6).is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase));
-    let ts = if explicit { EXPLICIT_VR_LITTLE_ENDIAN.erased() } else { IMPLICIT_VR_LITTLE_ENDIAN.erased() };
-    let dataset = InMemDicomObject::read_dataset_with_ts(bytes, &ts)
-        .map_err(|e| format!("cannot read the data set (no file meta group): {}", error_chain(&e)))?;
+    let explicit = bytes
+        .get(4..6)
+        .is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase));
+    let ts = if explicit {
+        EXPLICIT_VR_LITTLE_ENDIAN.erased()
+    } else {
+        IMPLICIT_VR_LITTLE_ENDIAN.erased()
+    };
+    let dataset = InMemDicomObject::read_dataset_with_ts(bytes, &ts).map_err(|e| {
+        format!(
+            "cannot read the data set (no file meta group): {}",
+            error_chain(&e)
+        )
+    })?;
     dataset
         .with_meta(dicom_object::meta::FileMetaTableBuilder::new().transfer_syntax(ts.uid()))
-        .map_err(|e| format!("cannot read the data set (no file meta group): {}", error_chain(&e)))
+        .map_err(|e| {
+            format!(
+                "cannot read the data set (no file meta group): {}",
+                error_chain(&e)
+            )
+        })
 }
 
 /// An error and its causes on one line ("outer: inner: innermost").
@@ -438,31 +554,58 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         .and_then(|e| e.items());
     if let Some(groups) = &per_frame {
         if groups.len() != frames as usize {
-            return Err(format!("{} per-frame functional groups for {frames} frames", groups.len()));
+            return Err(format!(
+                "{} per-frame functional groups for {frames} frames",
+                groups.len()
+            ));
         }
     }
     let group = |f: usize| per_frame.as_ref().map(|g| &g[f]);
-    let orientation = functional(group(0), shared, &obj, tags::PLANE_ORIENTATION_SEQUENCE, |o| {
-        floats(o, tags::IMAGE_ORIENTATION_PATIENT)
-    })
+    let orientation = functional(
+        group(0),
+        shared,
+        &obj,
+        tags::PLANE_ORIENTATION_SEQUENCE,
+        |o| floats(o, tags::IMAGE_ORIENTATION_PATIENT),
+    )
     .map(|v| {
-        if v.len() == 6 { Ok(std::array::from_fn(|n| v[n])) } else { Err(format!("ImageOrientationPatient has {} values", v.len())) }
+        if v.len() == 6 {
+            Ok(std::array::from_fn(|n| v[n]))
+        } else {
+            Err(format!("ImageOrientationPatient has {} values", v.len()))
+        }
     })
     .transpose()?;
-    let pixel_spacing = functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| floats(o, tags::PIXEL_SPACING))
-        .map(|v| if v.len() == 2 { Ok([v[1], v[0]]) } else { Err(format!("PixelSpacing has {} values", v.len())) })
-        .transpose()?;
-    let slice_thickness =
-        functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| float(o, tags::SLICE_THICKNESS));
+    let pixel_spacing = functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| {
+        floats(o, tags::PIXEL_SPACING)
+    })
+    .map(|v| {
+        if v.len() == 2 {
+            Ok([v[1], v[0]])
+        } else {
+            Err(format!("PixelSpacing has {} values", v.len()))
+        }
+    })
+    .transpose()?;
+    let slice_thickness = functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| {
+        float(o, tags::SLICE_THICKNESS)
+    });
     let instance_number = int(&obj, tags::INSTANCE_NUMBER).unwrap_or(0);
-    let transfer_syntax = obj.meta().transfer_syntax().trim_end_matches('\0').to_string();
+    let transfer_syntax = obj
+        .meta()
+        .transfer_syntax()
+        .trim_end_matches('\0')
+        .to_string();
     let bits_allocated = int(&obj, tags::BITS_ALLOCATED).unwrap_or(16) as u16;
     if !matches!(bits_allocated, 8 | 16 | 32) {
-        return Err(format!("{bits_allocated} bits allocated per pixel is not supported (8, 16 and 32 are)"));
+        return Err(format!(
+            "{bits_allocated} bits allocated per pixel is not supported (8, 16 and 32 are)"
+        ));
     }
     let layout = SampleLayout {
         bits_allocated,
-        bits_stored: (int(&obj, tags::BITS_STORED).unwrap_or(bits_allocated as i64) as u16).clamp(1, bits_allocated),
+        bits_stored: (int(&obj, tags::BITS_STORED).unwrap_or(bits_allocated as i64) as u16)
+            .clamp(1, bits_allocated),
         signed: int(&obj, tags::PIXEL_REPRESENTATION) == Some(1),
     };
     let declared = [columns as u64, frames as u64, (bits_allocated / 8) as u64]
@@ -472,30 +615,53 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
     check_declared_size(file_bytes, declared, &transfer_syntax)?;
     // RT dose grids place their frames by offsets along the normal from the first position, and
     // scale stored values to Gy.
-    let frame_offsets = floats(&obj, tags::GRID_FRAME_OFFSET_VECTOR).filter(|v| v.len() == frames as usize);
+    let frame_offsets =
+        floats(&obj, tags::GRID_FRAME_OFFSET_VECTOR).filter(|v| v.len() == frames as usize);
     let dose_scaling = float(&obj, tags::DOSE_GRID_SCALING).filter(|_| modality == "RTDOSE");
-    let normal = orientation.map(|o: [f64; 6]| DVec3::new(o[0], o[1], o[2]).cross(DVec3::new(o[3], o[4], o[5])));
+    let normal = orientation
+        .map(|o: [f64; 6]| DVec3::new(o[0], o[1], o[2]).cross(DVec3::new(o[3], o[4], o[5])));
     let slices = (0..frames as usize)
         .map(|f| {
             let position = functional(group(f), None, &obj, tags::PLANE_POSITION_SEQUENCE, |o| {
-                floats(o, tags::IMAGE_POSITION_PATIENT).filter(|v| v.len() == 3).map(|v| DVec3::new(v[0], v[1], v[2]))
+                floats(o, tags::IMAGE_POSITION_PATIENT)
+                    .filter(|v| v.len() == 3)
+                    .map(|v| DVec3::new(v[0], v[1], v[2]))
             });
             let position = match (&frame_offsets, normal) {
-                (Some(offsets), Some(n)) if per_frame.is_none() => position.map(|p| p + n * offsets[f]),
+                (Some(offsets), Some(n)) if per_frame.is_none() => {
+                    position.map(|p| p + n * offsets[f])
+                }
                 // Only the first frame may take the top-level position of a multi-frame file.
                 _ if f > 0 && per_frame.is_none() => None,
                 _ => position,
             };
             let rescale = match dose_scaling {
-                Some(scaling) => Rescale { slope: scaling, intercept: 0.0 },
-                None => functional(group(f), shared, &obj, tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE, rescale_of)
-                    .unwrap_or(Rescale::IDENTITY),
+                Some(scaling) => Rescale {
+                    slope: scaling,
+                    intercept: 0.0,
+                },
+                None => functional(
+                    group(f),
+                    shared,
+                    &obj,
+                    tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE,
+                    rescale_of,
+                )
+                .unwrap_or(Rescale::IDENTITY),
             };
-            SliceRef { file: path.to_path_buf(), frame: f as u32, position, rescale, instance_number, transfer_syntax: transfer_syntax.clone() }
+            SliceRef {
+                file: path.to_path_buf(),
+                frame: f as u32,
+                position,
+                rescale,
+                instance_number,
+                transfer_syntax: transfer_syntax.clone(),
+            }
         })
         .collect();
     Ok(Some(Series {
-        id: text(&obj, tags::SERIES_INSTANCE_UID).unwrap_or_else(|| "(no SeriesInstanceUID)".into()),
+        id: text(&obj, tags::SERIES_INSTANCE_UID)
+            .unwrap_or_else(|| "(no SeriesInstanceUID)".into()),
         description: text(&obj, tags::SERIES_DESCRIPTION).unwrap_or_default(),
         modality,
         rows: rows as usize,
@@ -526,8 +692,17 @@ fn dicomdir_files(path: &Path) -> Result<Vec<PathBuf>, String> {
         .unwrap_or(&[])
         .iter()
         .filter_map(|record| {
-            let parts = record.element_opt(tags::REFERENCED_FILE_ID).ok()??.to_multi_str().ok()?.to_vec();
-            Some(parts.iter().fold(base.to_path_buf(), |p, part| p.join(part.trim())))
+            let parts = record
+                .element_opt(tags::REFERENCED_FILE_ID)
+                .ok()??
+                .to_multi_str()
+                .ok()?
+                .to_vec();
+            Some(
+                parts
+                    .iter()
+                    .fold(base.to_path_buf(), |p, part| p.join(part.trim())),
+            )
         })
         .collect())
 }
@@ -548,11 +723,17 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
 
 /// A DICOMDIR under another name: a media storage directory object.
 fn is_directory_object(path: &Path) -> bool {
-    open(path, Extent::Header).is_ok_and(|obj| obj.meta().media_storage_sop_class_uid().trim_end_matches('\0') == "1.2.840.10008.1.3.10")
+    open(path, Extent::Header).is_ok_and(|obj| {
+        obj.meta()
+            .media_storage_sop_class_uid()
+            .trim_end_matches('\0')
+            == "1.2.840.10008.1.3.10"
+    })
 }
 
 fn is_dicomdir(path: &Path) -> bool {
-    path.file_name().is_some_and(|n| n.eq_ignore_ascii_case("DICOMDIR"))
+    path.file_name()
+        .is_some_and(|n| n.eq_ignore_ascii_case("DICOMDIR"))
 }
 
 /// Every image series under `path` (a folder, a DICOMDIR or one file), in a stable order.
@@ -573,7 +754,9 @@ pub fn scan(path: &Path) -> Result<Vec<Series>, LoadError> {
         // One file, which must be readable: an image, or a DICOMDIR under another name.
         return match file_series(path, None).map_err(fail)? {
             Some(series) => Ok(vec![series]),
-            None if is_directory_object(path) => scan_files(path, dicomdir_files(path).map_err(fail)?),
+            None if is_directory_object(path) => {
+                scan_files(path, dicomdir_files(path).map_err(fail)?)
+            }
             None => Err(fail("no DICOM images found".into())),
         };
     };
@@ -583,7 +766,10 @@ pub fn scan(path: &Path) -> Result<Vec<Series>, LoadError> {
 /// Read the headers of `files` in parallel and group them into series. Files that are not DICOM
 /// images (notes, structure sets, unreadable files) are not part of any series.
 fn scan_files(path: &Path, files: Vec<PathBuf>) -> Result<Vec<Series>, LoadError> {
-    let parts: Vec<Series> = files.par_iter().filter_map(|f| file_series(f, None).ok().flatten()).collect();
+    let parts: Vec<Series> = files
+        .par_iter()
+        .filter_map(|f| file_series(f, None).ok().flatten())
+        .collect();
     if parts.is_empty() {
         return Err(LoadError::new(path, "no DICOM images found"));
     }
@@ -609,8 +795,15 @@ fn group(parts: Vec<Series>) -> Vec<Series> {
         }) {
             Some(s) => s.slices.extend(part.slices),
             None => {
-                let n = series.iter().filter(|s| s.id.split('#').next() == Some(base.as_str())).count();
-                let id = if n == 0 { base } else { format!("{base}#{}", n + 1) };
+                let n = series
+                    .iter()
+                    .filter(|s| s.id.split('#').next() == Some(base.as_str()))
+                    .count();
+                let id = if n == 0 {
+                    base
+                } else {
+                    format!("{base}#{}", n + 1)
+                };
                 series.push(Series { id, ..part });
             }
         }
@@ -624,9 +817,20 @@ const MAX_COMPRESSION_RATIO: u64 = 1024;
 
 /// Refuse, before anything is allocated, a header that declares more pixel data than the file
 /// can hold (uncompressed) or plausibly encode (compressed).
-fn check_declared_size(file_bytes: u64, declared: u64, transfer_syntax: &str) -> Result<(), String> {
-    let native = matches!(transfer_syntax, IMPLICIT_LE | EXPLICIT_LE | "1.2.840.10008.1.2.2");
-    let limit = if native { file_bytes } else { file_bytes.saturating_mul(MAX_COMPRESSION_RATIO) };
+fn check_declared_size(
+    file_bytes: u64,
+    declared: u64,
+    transfer_syntax: &str,
+) -> Result<(), String> {
+    let native = matches!(
+        transfer_syntax,
+        IMPLICIT_LE | EXPLICIT_LE | "1.2.840.10008.1.2.2"
+    );
+    let limit = if native {
+        file_bytes
+    } else {
+        file_bytes.saturating_mul(MAX_COMPRESSION_RATIO)
+    };
     if declared > MAX_VOLUME_BYTES || declared > limit {
         return Err(format!(
             "the header declares {declared} bytes of pixel data but the file has {file_bytes} bytes{}",
@@ -673,18 +877,32 @@ sample!(u8, i8, u16, i16, u32, i32);
 fn unpack<T: Sample>(bytes: &[u8], layout: SampleLayout, out: &mut [T]) -> Result<(), String> {
     let width = layout.bits_allocated as usize / 8;
     if bytes.len() < out.len() * width {
-        return Err(format!("a frame has {} bytes of pixel data, expected {}", bytes.len(), out.len() * width));
+        return Err(format!(
+            "a frame has {} bytes of pixel data, expected {}",
+            bytes.len(),
+            out.len() * width
+        ));
     }
     let bits = layout.bits_stored as u32;
     let mask = (1u64 << bits) - 1;
     let sign = 1u64 << (bits - 1);
     let convert = |raw: u64| {
         let v = raw & mask;
-        T::from_stored(if layout.signed && v & sign != 0 { v as i64 - (1i64 << bits) } else { v as i64 })
+        T::from_stored(if layout.signed && v & sign != 0 {
+            v as i64 - (1i64 << bits)
+        } else {
+            v as i64
+        })
     };
     match width {
-        1 => out.iter_mut().zip(bytes).for_each(|(o, &b)| *o = convert(b as u64)),
-        2 => out.iter_mut().zip(bytes.chunks_exact(2)).for_each(|(o, c)| *o = convert(u16::from_le_bytes([c[0], c[1]]) as u64)),
+        1 => out
+            .iter_mut()
+            .zip(bytes)
+            .for_each(|(o, &b)| *o = convert(b as u64)),
+        2 => out
+            .iter_mut()
+            .zip(bytes.chunks_exact(2))
+            .for_each(|(o, c)| *o = convert(u16::from_le_bytes([c[0], c[1]]) as u64)),
         _ => out
             .iter_mut()
             .zip(bytes.chunks_exact(4))
@@ -700,20 +918,43 @@ const DEFLATED_EXPLICIT_LE: &str = "1.2.840.10008.1.2.1.99";
 /// An RLE frame starts with its segment count (at most 15) and their offsets into the frame; a
 /// corrupt count would make the decoder allocate for billions of segments.
 fn check_rle_headers(obj: &dicom_object::DefaultDicomObject) -> Result<(), String> {
-    let Some(fragments) = obj.element_opt(tags::PIXEL_DATA).ok().flatten().and_then(|e| e.value().fragments()) else {
+    let Some(fragments) = obj
+        .element_opt(tags::PIXEL_DATA)
+        .ok()
+        .flatten()
+        .and_then(|e| e.value().fragments())
+    else {
         return Ok(());
     };
     for (n, fragment) in fragments.iter().enumerate() {
         let Some(header) = fragment.get(..64) else {
-            return Err(format!("RLE frame {n} is {} bytes, shorter than its 64-byte header", fragment.len()));
+            return Err(format!(
+                "RLE frame {n} is {} bytes, shorter than its 64-byte header",
+                fragment.len()
+            ));
         };
-        let word = |i: usize| u32::from_le_bytes([header[4 * i], header[4 * i + 1], header[4 * i + 2], header[4 * i + 3]]);
+        let word = |i: usize| {
+            u32::from_le_bytes([
+                header[4 * i],
+                header[4 * i + 1],
+                header[4 * i + 2],
+                header[4 * i + 3],
+            ])
+        };
         let segments = word(0);
         if segments > 15 {
-            return Err(format!("RLE frame {n} declares {segments} segments (at most 15 exist)"));
+            return Err(format!(
+                "RLE frame {n} declares {segments} segments (at most 15 exist)"
+            ));
         }
-        if let Some(bad) = (1..=segments as usize).map(word).find(|&offset| offset as usize > fragment.len()) {
-            return Err(format!("RLE frame {n} has a segment at offset {bad}, past its {} bytes", fragment.len()));
+        if let Some(bad) = (1..=segments as usize)
+            .map(word)
+            .find(|&offset| offset as usize > fragment.len())
+        {
+            return Err(format!(
+                "RLE frame {n} has a segment at offset {bad}, past its {} bytes",
+                fragment.len()
+            ));
         }
     }
     Ok(())
@@ -723,7 +964,11 @@ const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
 /// The pixel bytes of an uncompressed little-endian file whose last element is its PixelData of
 /// exactly `length` bytes (the common layout), found without parsing the data set; the element
 /// header in front of them is checked.
-fn trailing_pixel_bytes<'a>(bytes: &'a [u8], transfer_syntax: &str, length: usize) -> Option<&'a [u8]> {
+fn trailing_pixel_bytes<'a>(
+    bytes: &'a [u8],
+    transfer_syntax: &str,
+    length: usize,
+) -> Option<&'a [u8]> {
     let padded = length + length % 2;
     let start = bytes.len().checked_sub(padded)?;
     let header = match transfer_syntax {
@@ -759,8 +1004,14 @@ fn decode_file<T: Sample>(
     if let [frame] = frames {
         // The declared length must equal frames 0..=frame exactly, so this only fires when the
         // frame wanted is the file's last (usually its only) one.
-        if let Some(pixels) = trailing_pixel_bytes(bytes, transfer_syntax, frame_bytes * (*frame as usize + 1)) {
-            return unpack(&pixels[*frame as usize * frame_bytes..], series.layout, planes[0]);
+        if let Some(pixels) =
+            trailing_pixel_bytes(bytes, transfer_syntax, frame_bytes * (*frame as usize + 1))
+        {
+            return unpack(
+                &pixels[*frame as usize * frame_bytes..],
+                series.layout,
+                planes[0],
+            );
         }
     }
     let obj = parse(bytes, Extent::Pixels)?;
@@ -779,13 +1030,22 @@ fn decode_file<T: Sample>(
         ));
     }
     if pixels.samples_per_pixel() != 1 {
-        return Err(format!("{} samples per pixel: only greyscale images form volumes", pixels.samples_per_pixel()));
+        return Err(format!(
+            "{} samples per pixel: only greyscale images form volumes",
+            pixels.samples_per_pixel()
+        ));
     }
     if pixels.bits_allocated() != series.layout.bits_allocated {
-        return Err(format!("{} bits allocated, the header said {}", pixels.bits_allocated(), series.layout.bits_allocated));
+        return Err(format!(
+            "{} bits allocated, the header said {}",
+            pixels.bits_allocated(),
+            series.layout.bits_allocated
+        ));
     }
     for (&f, out) in frames.iter().zip(planes.iter_mut()) {
-        let data = pixels.frame_data(f).map_err(|e| format!("frame {f}: {e}"))?;
+        let data = pixels
+            .frame_data(f)
+            .map_err(|e| format!("frame {f}: {e}"))?;
         unpack(data, series.layout, out)?;
     }
     Ok(())
@@ -815,20 +1075,33 @@ fn decode_series<T: Sample>(
         .into_iter()
         .map(|(first, frames)| {
             let numbers = frames.iter().map(|(_, f)| *f).collect();
-            let planes = frames.iter().map(|(k, _)| chunks[*k].take().expect("each plane once")).collect();
+            let planes = frames
+                .iter()
+                .map(|(k, _)| chunks[*k].take().expect("each plane once"))
+                .collect();
             (first, numbers, planes)
         })
         .collect();
     if let Some(p) = progress {
-        p.total.store(jobs.len(), std::sync::atomic::Ordering::Relaxed);
+        p.total
+            .store(jobs.len(), std::sync::atomic::Ordering::Relaxed);
     }
-    jobs.into_par_iter().try_for_each(|(first, frames, mut planes)| {
-        decode_file(&first.file, &first.transfer_syntax, &frames, series, &mut planes, memory).map_err(|e| LoadError::new(&first.file, e))?;
-        if let Some(p) = progress {
-            p.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        }
-        Ok::<(), LoadError>(())
-    })?;
+    jobs.into_par_iter()
+        .try_for_each(|(first, frames, mut planes)| {
+            decode_file(
+                &first.file,
+                &first.transfer_syntax,
+                &frames,
+                series,
+                &mut planes,
+                memory,
+            )
+            .map_err(|e| LoadError::new(&first.file, e))?;
+            if let Some(p) = progress {
+                p.done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+            Ok::<(), LoadError>(())
+        })?;
     Ok(out)
 }
 
@@ -837,16 +1110,27 @@ const MAX_MISSING_RUN: usize = 3;
 
 /// Resample planes at `distances` (mm along the normal, ascending, first 0) onto `count` planes
 /// `step` apart, interpolating linearly between the two neighbours (rounded for integer types).
-fn resample_stack(voxels: &Voxels, plane: usize, distances: &[f64], step: f64, count: usize) -> Voxels {
+fn resample_stack(
+    voxels: &Voxels,
+    plane: usize,
+    distances: &[f64],
+    step: f64,
+    count: usize,
+) -> Voxels {
     let value_at = |k: usize, n: usize| -> f64 {
         let z = k as f64 * step;
-        let upper = distances.partition_point(|&d| d < z - 1e-6).min(distances.len() - 1);
+        let upper = distances
+            .partition_point(|&d| d < z - 1e-6)
+            .min(distances.len() - 1);
         if upper == 0 || (distances[upper] - z).abs() < 1e-6 {
             return voxels.stored(upper * plane + n);
         }
         let lower = upper - 1;
         let t = (z - distances[lower]) / (distances[upper] - distances[lower]);
-        let (a, b) = (voxels.stored(lower * plane + n), voxels.stored(upper * plane + n));
+        let (a, b) = (
+            voxels.stored(lower * plane + n),
+            voxels.stored(upper * plane + n),
+        );
         a + (b - a) * t
     };
     let values = (0..count).flat_map(|k| (0..plane).map(move |n| (k, n)));
@@ -874,7 +1158,10 @@ pub struct Stacked {
 }
 
 /// Decode and stack a series, counting decoded files in `progress`.
-pub fn read_series(series: &Series, progress: Option<&crate::load::Progress>) -> Result<Stacked, LoadError> {
+pub fn read_series(
+    series: &Series,
+    progress: Option<&crate::load::Progress>,
+) -> Result<Stacked, LoadError> {
     stack(series, progress, None)
 }
 
@@ -887,21 +1174,37 @@ pub fn read_bytes(bytes: &[u8], name: &Path) -> Result<Stacked, LoadError> {
 }
 
 /// Stack `series`, whose planes are read from their files or, with `memory`, all from those bytes.
-fn stack(series: &Series, progress: Option<&crate::load::Progress>, memory: Option<&[u8]>) -> Result<Stacked, LoadError> {
-    let first_file = series.slices.first().map(|s| s.file.clone()).unwrap_or_default();
+fn stack(
+    series: &Series,
+    progress: Option<&crate::load::Progress>,
+    memory: Option<&[u8]>,
+) -> Result<Stacked, LoadError> {
+    let first_file = series
+        .slices
+        .first()
+        .map(|s| s.file.clone())
+        .unwrap_or_default();
     let fail = |problem: String| LoadError::new(&first_file, problem);
     let (rows, columns) = (series.rows, series.columns);
     let slice_count = series.slices.len();
     let bytes = (rows as u64) * (columns as u64) * (slice_count as u64) * 8;
     if bytes > MAX_VOLUME_BYTES {
-        return Err(fail(format!("{columns}x{rows}x{slice_count} voxels exceed the {} GiB limit", MAX_VOLUME_BYTES >> 30)));
+        return Err(fail(format!(
+            "{columns}x{rows}x{slice_count} voxels exceed the {} GiB limit",
+            MAX_VOLUME_BYTES >> 30
+        )));
     }
     let iop = series.orientation.unwrap_or([1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
     // Cosines are decimal strings of limited precision: normalise them, as ITK/GDCM do.
-    let (row_dir, col_dir) = (DVec3::new(iop[0], iop[1], iop[2]), DVec3::new(iop[3], iop[4], iop[5]));
+    let (row_dir, col_dir) = (
+        DVec3::new(iop[0], iop[1], iop[2]),
+        DVec3::new(iop[3], iop[4], iop[5]),
+    );
     let normal = row_dir.cross(col_dir);
     if !(normal.length() > 0.5) {
-        return Err(fail(format!("ImageOrientationPatient {iop:?} does not span a plane")));
+        return Err(fail(format!(
+            "ImageOrientationPatient {iop:?} does not span a plane"
+        )));
     }
     let (row_dir, col_dir, normal) = (row_dir.normalize(), col_dir.normalize(), normal.normalize());
     let mut warnings = Vec::new();
@@ -911,13 +1214,19 @@ fn stack(series: &Series, progress: Option<&crate::load::Progress>, memory: Opti
     let positioned = slices.iter().all(|s| s.position.is_some());
     if positioned {
         slices.sort_by(|a, b| {
-            let (pa, pb) = (a.position.expect("positioned").dot(normal), b.position.expect("positioned").dot(normal));
+            let (pa, pb) = (
+                a.position.expect("positioned").dot(normal),
+                b.position.expect("positioned").dot(normal),
+            );
             pa.total_cmp(&pb)
         });
     } else {
         slices.sort_by_key(|s| (s.instance_number, s.frame));
     }
-    let positions: Vec<DVec3> = slices.iter().map(|s| s.position.unwrap_or(DVec3::ZERO)).collect();
+    let positions: Vec<DVec3> = slices
+        .iter()
+        .map(|s| s.position.unwrap_or(DVec3::ZERO))
+        .collect();
 
     // Slice spacing from the positions (SliceThickness and SpacingBetweenSlices can lie).
     let mut resample: Option<(Vec<f64>, f64, usize)> = None;
@@ -947,7 +1256,10 @@ fn stack(series: &Series, progress: Option<&crate::load::Progress>, memory: Opti
                 drift.atan2(along_stack.dot(normal)).to_degrees()
             )));
         }
-        let gaps: Vec<f64> = positions.windows(2).map(|p| (p[1] - p[0]).dot(normal)).collect();
+        let gaps: Vec<f64> = positions
+            .windows(2)
+            .map(|p| (p[1] - p[0]).dot(normal))
+            .collect();
         let total = (positions[slice_count - 1] - positions[0]).length();
         let mean = total / (slice_count - 1) as f64;
         let worst = gaps.iter().map(|g| (g - mean).abs()).fold(0.0, f64::max);
@@ -965,7 +1277,11 @@ fn stack(series: &Series, progress: Option<&crate::load::Progress>, memory: Opti
             };
             let missing_total: f64 = gaps.iter().map(|g| (g / step).round() - 1.0).sum();
             if !gaps.iter().all(|&g| whole(g)) || missing_total > slice_count as f64 / 2.0 {
-                let (at, gap) = gaps.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).expect("gaps");
+                let (at, gap) = gaps
+                    .iter()
+                    .enumerate()
+                    .max_by(|a, b| a.1.total_cmp(b.1))
+                    .expect("gaps");
                 return Err(fail(format!(
                     "slice spacing is not uniform: a gap of {gap:.3} mm after slice {at} where the typical spacing is \
                      {step:.3} mm (too irregular to be a few missing slices)"
@@ -982,7 +1298,10 @@ fn stack(series: &Series, progress: Option<&crate::load::Progress>, memory: Opti
                 "slices missing ({}): resampled to {count} slices {step:.4} mm apart by linear interpolation between neighbours",
                 missing.join(", ")
             ));
-            let distances: Vec<f64> = positions.iter().map(|p| (*p - positions[0]).dot(normal)).collect();
+            let distances: Vec<f64> = positions
+                .iter()
+                .map(|p| (*p - positions[0]).dot(normal))
+                .collect();
             resample = Some((distances, step, count));
             step
         } else {
@@ -997,7 +1316,9 @@ fn stack(series: &Series, progress: Option<&crate::load::Progress>, memory: Opti
         series.slice_thickness.filter(|t| *t > 0.0).unwrap_or(1.0)
     };
     let [sx, sy] = series.pixel_spacing.unwrap_or([1.0, 1.0]);
-    let output_slices = resample.as_ref().map_or(slice_count, |(_, _, count)| *count);
+    let output_slices = resample
+        .as_ref()
+        .map_or(slice_count, |(_, _, count)| *count);
     let geometry = Geometry::new(
         [columns, rows, output_slices],
         DVec3::new(sx, sy, spacing_z),
@@ -1019,15 +1340,23 @@ fn stack(series: &Series, progress: Option<&crate::load::Progress>, memory: Opti
         (_, true) => Voxels::I32(decode_series(series, &slices, progress, memory)?),
     };
     let voxels = match &resample {
-        Some((distances, step, count)) => resample_stack(&voxels, rows * columns, distances, *step, *count),
+        Some((distances, step, count)) => {
+            resample_stack(&voxels, rows * columns, distances, *step, *count)
+        }
         None => voxels,
     };
     let voxels = if uniform_rescale {
         voxels
     } else {
-        warnings.push("slices have different rescale slopes/intercepts; values stored as float32".into());
+        warnings.push(
+            "slices have different rescale slopes/intercepts; values stored as float32".into(),
+        );
         let plane = rows * columns;
-        Voxels::F32((0..voxels.len()).map(|n| slices[n / plane].rescale.apply(voxels.stored(n)) as f32).collect())
+        Voxels::F32(
+            (0..voxels.len())
+                .map(|n| slices[n / plane].rescale.apply(voxels.stored(n)) as f32)
+                .collect(),
+        )
     };
     let modality = match series.modality.as_str() {
         "CT" => Modality::Ct,
@@ -1036,11 +1365,24 @@ fn stack(series: &Series, progress: Option<&crate::load::Progress>, memory: Opti
     };
     let description = format!(
         "DICOM {}, {columns}x{rows}x{slice_count}{}",
-        if series.modality.is_empty() { "image" } else { &series.modality },
-        if series.description.is_empty() { String::new() } else { format!(", {}", series.description) }
+        if series.modality.is_empty() {
+            "image"
+        } else {
+            &series.modality
+        },
+        if series.description.is_empty() {
+            String::new()
+        } else {
+            format!(", {}", series.description)
+        }
     );
-    let rescale = if uniform_rescale { rescale } else { Rescale::IDENTITY };
-    let mut volume = Volume::new(geometry, voxels, rescale, modality, description).map_err(|e| fail(e.to_string()))?;
+    let rescale = if uniform_rescale {
+        rescale
+    } else {
+        Rescale::IDENTITY
+    };
+    let mut volume = Volume::new(geometry, voxels, rescale, modality, description)
+        .map_err(|e| fail(e.to_string()))?;
     volume.inverted_display = series.monochrome1;
     Ok(Stacked { volume, warnings })
 }

@@ -10,7 +10,10 @@ pub struct LoadError {
 
 impl LoadError {
     pub fn new(path: impl AsRef<Path>, problem: impl Into<String>) -> Self {
-        Self { path: path.as_ref().to_path_buf(), problem: problem.into() }
+        Self {
+            path: path.as_ref().to_path_buf(),
+            problem: problem.into(),
+        }
     }
 }
 

@@ -28,10 +28,18 @@ impl std::fmt::Display for GeometryError {
         match self {
             Self::EmptySize(s) => write!(f, "grid size {}x{}x{} has no voxels", s[0], s[1], s[2]),
             Self::BadSpacing(s) => {
-                write!(f, "voxel spacing ({}, {}, {}) mm must be finite and positive", s.x, s.y, s.z)
+                write!(
+                    f,
+                    "voxel spacing ({}, {}, {}) mm must be finite and positive",
+                    s.x, s.y, s.z
+                )
             }
             Self::BadDirection(d) => {
-                write!(f, "direction cosines {:?} are not an orthonormal basis", d.to_cols_array())
+                write!(
+                    f,
+                    "direction cosines {:?} are not an orthonormal basis",
+                    d.to_cols_array()
+                )
             }
         }
     }
@@ -64,11 +72,20 @@ impl Geometry {
         if !(direction.is_finite() && orthonormal) {
             return Err(GeometryError::BadDirection(direction));
         }
-        Ok(Self { size, spacing, origin, direction })
+        Ok(Self {
+            size,
+            spacing,
+            origin,
+            direction,
+        })
     }
 
     /// An axis-aligned grid (identity direction).
-    pub fn axis_aligned(size: [usize; 3], spacing: DVec3, origin: DVec3) -> Result<Self, GeometryError> {
+    pub fn axis_aligned(
+        size: [usize; 3],
+        spacing: DVec3,
+        origin: DVec3,
+    ) -> Result<Self, GeometryError> {
         Self::new(size, spacing, origin, DMat3::IDENTITY)
     }
 
@@ -125,7 +142,10 @@ impl Geometry {
     pub fn bounds_lps(&self) -> (DVec3, DVec3) {
         let corners = self.corners_lps();
         let min = corners.iter().copied().fold(DVec3::INFINITY, DVec3::min);
-        let max = corners.iter().copied().fold(DVec3::NEG_INFINITY, DVec3::max);
+        let max = corners
+            .iter()
+            .copied()
+            .fold(DVec3::NEG_INFINITY, DVec3::max);
         (min, max)
     }
 }
@@ -156,11 +176,21 @@ mod tests {
 
     #[test]
     fn axis_aligned_index_to_lps_adds_scaled_index_to_origin() {
-        let g = Geometry::axis_aligned([10, 20, 30], DVec3::new(0.5, 0.75, 2.5), DVec3::new(-10.0, 5.0, 100.0))
-            .unwrap();
+        let g = Geometry::axis_aligned(
+            [10, 20, 30],
+            DVec3::new(0.5, 0.75, 2.5),
+            DVec3::new(-10.0, 5.0, 100.0),
+        )
+        .unwrap();
         // (-10 + 2*0.5, 5 + 4*0.75, 100 + 6*2.5)
-        assert!(close(g.index_to_lps(DVec3::new(2.0, 4.0, 6.0)), DVec3::new(-9.0, 8.0, 115.0)));
-        assert!(close(g.lps_to_index(DVec3::new(-9.0, 8.0, 115.0)), DVec3::new(2.0, 4.0, 6.0)));
+        assert!(close(
+            g.index_to_lps(DVec3::new(2.0, 4.0, 6.0)),
+            DVec3::new(-9.0, 8.0, 115.0)
+        ));
+        assert!(close(
+            g.lps_to_index(DVec3::new(-9.0, 8.0, 115.0)),
+            DVec3::new(2.0, 4.0, 6.0)
+        ));
     }
 
     #[test]
@@ -168,11 +198,23 @@ mod tests {
         // i axis along (L+P)/√2, j along (-L+P)/√2, k along S: a 45° rotation about S.
         let h = std::f64::consts::FRAC_1_SQRT_2;
         let dir = DMat3::from_cols(DVec3::new(h, h, 0.0), DVec3::new(-h, h, 0.0), DVec3::Z);
-        let g = Geometry::new([4, 4, 4], DVec3::new(2.0, 1.0, 3.0), DVec3::new(1.0, 2.0, 3.0), dir).unwrap();
+        let g = Geometry::new(
+            [4, 4, 4],
+            DVec3::new(2.0, 1.0, 3.0),
+            DVec3::new(1.0, 2.0, 3.0),
+            dir,
+        )
+        .unwrap();
         // index (1, 2, 1): 1*2mm along i, 2*1mm along j, 1*3mm along k.
         // x = 1 + 2h - 2h = 1, y = 2 + 2h + 2h = 2 + 2√2, z = 3 + 3 = 6.
         let p = g.index_to_lps(DVec3::new(1.0, 2.0, 1.0));
-        assert!(close(p, DVec3::new(1.0, 2.0 + 2.0 * std::f64::consts::SQRT_2, 6.0)), "{p}");
+        assert!(
+            close(
+                p,
+                DVec3::new(1.0, 2.0 + 2.0 * std::f64::consts::SQRT_2, 6.0)
+            ),
+            "{p}"
+        );
         assert!(close(g.lps_to_index(p), DVec3::new(1.0, 2.0, 1.0)));
     }
 
@@ -192,7 +234,8 @@ mod tests {
     fn invalid_geometries_are_refused_with_reasons() {
         let e = Geometry::axis_aligned([0, 4, 4], DVec3::ONE, DVec3::ZERO).unwrap_err();
         assert_eq!(e.to_string(), "grid size 0x4x4 has no voxels");
-        let e = Geometry::axis_aligned([4, 4, 4], DVec3::new(1.0, 0.0, 1.0), DVec3::ZERO).unwrap_err();
+        let e =
+            Geometry::axis_aligned([4, 4, 4], DVec3::new(1.0, 0.0, 1.0), DVec3::ZERO).unwrap_err();
         assert!(e.to_string().contains("must be finite and positive"));
         let skew = DMat3::from_cols(DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Z);
         let e = Geometry::new([4, 4, 4], DVec3::ONE, DVec3::ZERO, skew).unwrap_err();

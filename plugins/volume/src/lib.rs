@@ -17,6 +17,6 @@ pub mod write;
 pub mod plugin;
 
 pub use error::LoadError;
-pub use load::{Format, LoadOptions, Loaded, SeriesSummary, load, open};
 pub use geometry::{Geometry, GeometryError, bevy_to_lps, lps_direction_to_bevy, lps_to_bevy};
+pub use load::{Format, LoadOptions, Loaded, SeriesSummary, load, open};
 pub use volume::{Modality, Rescale, ValueStats, Volume, VolumeError, Voxels};

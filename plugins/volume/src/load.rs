@@ -29,7 +29,10 @@ pub struct Progress {
 impl Progress {
     /// (done, total) as last published.
     pub fn get(&self) -> (usize, usize) {
-        (self.done.load(Ordering::Relaxed), self.total.load(Ordering::Relaxed))
+        (
+            self.done.load(Ordering::Relaxed),
+            self.total.load(Ordering::Relaxed),
+        )
     }
 }
 
@@ -65,7 +68,14 @@ pub struct Loaded {
 impl Loaded {
     /// A volume that did not come from a file.
     pub fn generated(volume: Volume) -> Self {
-        Self { volume, format: None, series: Vec::new(), chosen_series: None, warnings: Vec::new(), patient: None }
+        Self {
+            volume,
+            format: None,
+            series: Vec::new(),
+            chosen_series: None,
+            warnings: Vec::new(),
+            patient: None,
+        }
     }
 }
 
@@ -85,12 +95,22 @@ pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
     if head.len() == 132 && &head[128..132] == b"DICM" {
         return Ok(Format::Dicom);
     }
-    let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
-    if [".nii", ".nii.gz", ".hdr", ".hdr.gz"].iter().any(|s| name.ends_with(s)) {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    if [".nii", ".nii.gz", ".hdr", ".hdr.gz"]
+        .iter()
+        .any(|s| name.ends_with(s))
+    {
         return Ok(Format::Nifti);
     }
-    let le = head.get(..4).map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")));
-    let be = head.get(..4).map(|b| i32::from_be_bytes(b.try_into().expect("4 bytes")));
+    let le = head
+        .get(..4)
+        .map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")));
+    let be = head
+        .get(..4)
+        .map(|b| i32::from_be_bytes(b.try_into().expect("4 bytes")));
     if matches!(le, Some(348 | 540)) || matches!(be, Some(348 | 540)) {
         return Ok(Format::Nifti);
     }
@@ -98,7 +118,10 @@ pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
     if head.len() >= 2 && matches!(u16::from_le_bytes([head[0], head[1]]), 0x0002 | 0x0008) {
         return Ok(Format::Dicom);
     }
-    Err(LoadError::new(path, "not a volume medxr reads (DICOM, NIfTI or NRRD)"))
+    Err(LoadError::new(
+        path,
+        "not a volume medxr reads (DICOM, NIfTI or NRRD)",
+    ))
 }
 
 /// Load one volume from `path`, with the series list and warnings.
@@ -108,7 +131,10 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
         if let Some(p) = &options.progress {
             p.done.store(1, Ordering::Relaxed);
         }
-        Loaded { format: Some(format), ..Loaded::generated(volume) }
+        Loaded {
+            format: Some(format),
+            ..Loaded::generated(volume)
+        }
     };
     if let Some(p) = &options.progress {
         p.total.store(1, Ordering::Relaxed);
@@ -121,9 +147,15 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
             let chosen = match &options.series {
                 Some(id) => all.iter().find(|s| s.id == *id).ok_or_else(|| {
                     let ids: Vec<_> = all.iter().map(|s| s.id.as_str()).collect();
-                    LoadError::new(path, format!("no series {id:?} here; found {}", ids.join(", ")))
+                    LoadError::new(
+                        path,
+                        format!("no series {id:?} here; found {}", ids.join(", ")),
+                    )
                 })?,
-                None => all.iter().max_by_key(|s| s.slices.len()).expect("scan returns at least one series"),
+                None => all
+                    .iter()
+                    .max_by_key(|s| s.slices.len())
+                    .expect("scan returns at least one series"),
             };
             let stacked = dicom::read_series(chosen, options.progress.as_deref())?;
             Ok(Loaded {

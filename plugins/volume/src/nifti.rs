@@ -42,7 +42,9 @@ struct Reader<'a> {
 
 impl Reader<'_> {
     fn take<const N: usize>(&self, at: usize) -> [u8; N] {
-        let mut a: [u8; N] = self.bytes[at..at + N].try_into().expect("header length checked");
+        let mut a: [u8; N] = self.bytes[at..at + N]
+            .try_into()
+            .expect("header length checked");
         if self.big_endian {
             a.reverse();
         }
@@ -75,10 +77,17 @@ pub fn parse_header(bytes: &[u8]) -> Result<NiftiHeader, String> {
     let (size, big_endian) = match (size_le, size_be) {
         (348 | 540, _) => (size_le, false),
         (_, 348 | 540) => (size_be, true),
-        _ => return Err(format!("not a NIfTI file (header size field is {size_le}, expected 348 or 540)")),
+        _ => {
+            return Err(format!(
+                "not a NIfTI file (header size field is {size_le}, expected 348 or 540)"
+            ));
+        }
     };
     if bytes.len() < size as usize {
-        return Err(format!("header is truncated: {} of {size} bytes", bytes.len()));
+        return Err(format!(
+            "header is truncated: {} of {size} bytes",
+            bytes.len()
+        ));
     }
     let r = Reader { bytes, big_endian };
     let header = if size == 348 {
@@ -86,7 +95,11 @@ pub fn parse_header(bytes: &[u8]) -> Result<NiftiHeader, String> {
         let single_file = match magic {
             b"n+1\0" => true,
             b"ni1\0" => false,
-            _ => return Err(format!("NIfTI-1 magic is {magic:?}, expected \"n+1\" or \"ni1\"")),
+            _ => {
+                return Err(format!(
+                    "NIfTI-1 magic is {magic:?}, expected \"n+1\" or \"ni1\""
+                ));
+            }
         };
         NiftiHeader {
             version: 1,
@@ -109,7 +122,11 @@ pub fn parse_header(bytes: &[u8]) -> Result<NiftiHeader, String> {
         let single_file = match magic {
             b"n+2\0" => true,
             b"ni2\0" => false,
-            _ => return Err(format!("NIfTI-2 magic is {magic:?}, expected \"n+2\" or \"ni2\"")),
+            _ => {
+                return Err(format!(
+                    "NIfTI-2 magic is {magic:?}, expected \"n+2\" or \"ni2\""
+                ));
+            }
         };
         NiftiHeader {
             version: 2,
@@ -133,7 +150,10 @@ pub fn parse_header(bytes: &[u8]) -> Result<NiftiHeader, String> {
     }
     for n in 1..=header.dim[0] as usize {
         if header.dim[n] < 1 {
-            return Err(format!("dim[{n}] is {}, every used dimension must be at least 1", header.dim[n]));
+            return Err(format!(
+                "dim[{n}] is {}, every used dimension must be at least 1",
+                header.dim[n]
+            ));
         }
     }
     Ok(header)
@@ -167,7 +187,11 @@ fn spacing(header: &NiftiHeader) -> DVec3 {
     };
     let d = |n: usize| {
         let v = header.pixdim[n];
-        if v.is_finite() && v != 0.0 { v.abs() } else { 1.0 }
+        if v.is_finite() && v != 0.0 {
+            v.abs()
+        } else {
+            1.0
+        }
     };
     DVec3::new(d(1), d(2), d(3)) * scale
 }
@@ -175,7 +199,11 @@ fn spacing(header: &NiftiHeader) -> DVec3 {
 /// Round to the header's float precision, as the NIfTI library stores its matrices in `float`
 /// for NIfTI-1 (and `double` for NIfTI-2).
 fn stored(header: &NiftiHeader, v: f64) -> f64 {
-    if header.version == 1 { v as f32 as f64 } else { v }
+    if header.version == 1 {
+        v as f32 as f64
+    } else {
+        v
+    }
 }
 
 /// The qform matrix (NIfTI "method 2"), from the quaternion, pixdim and qfac.
@@ -197,9 +225,21 @@ fn qform_affine(header: &NiftiHeader) -> Affine {
         zd = -zd;
     }
     let r = [
-        [a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c)],
-        [2.0 * (b * c + a * d), a * a + c * c - b * b - d * d, 2.0 * (c * d - a * b)],
-        [2.0 * (b * d - a * c), 2.0 * (c * d + a * b), a * a + d * d - c * c - b * b],
+        [
+            a * a + b * b - c * c - d * d,
+            2.0 * (b * c - a * d),
+            2.0 * (b * d + a * c),
+        ],
+        [
+            2.0 * (b * c + a * d),
+            a * a + c * c - b * b - d * d,
+            2.0 * (c * d - a * b),
+        ],
+        [
+            2.0 * (b * d - a * c),
+            2.0 * (c * d + a * b),
+            a * a + d * d - c * c - b * b,
+        ],
     ];
     let offset = [qx, qy, qz];
     std::array::from_fn(|i| {
@@ -224,9 +264,16 @@ fn sform_decomposable(sform: &Affine) -> bool {
     if !(m.determinant().abs() > f64::EPSILON) {
         return false;
     }
-    let r = DMat3::from_cols(cols[0].normalize(), cols[1].normalize(), cols[2].normalize());
+    let r = DMat3::from_cols(
+        cols[0].normalize(),
+        cols[1].normalize(),
+        cols[2].normalize(),
+    );
     let gram = r * r.transpose();
-    (gram - DMat3::IDENTITY).to_cols_array().iter().all(|e| e.abs() <= 1.0e-4)
+    (gram - DMat3::IDENTITY)
+        .to_cols_array()
+        .iter()
+        .all(|e| e.abs() <= 1.0e-4)
 }
 
 /// Whether sform and qform describe the same grid within ITK's 1e-4 tolerances: the same
@@ -236,8 +283,9 @@ fn sform_decomposable(sform: &Affine) -> bool {
 fn sform_and_qform_very_similar(sform: &Affine, qform: &Affine) -> bool {
     let (s, q) = (columns(sform), columns(qform));
     let close = |a: DVec3, b: DVec3| (a - b).abs().max_element() <= 1.0e-4;
-    (0..3).all(|j| close(s[j].normalize(), q[j].normalize()) && (s[j].length() - q[j].length()).abs() <= 1.0e-4)
-        && (0..3).all(|i| (sform[i][3] - qform[i][3]).abs() <= 1.0e-4)
+    (0..3).all(|j| {
+        close(s[j].normalize(), q[j].normalize()) && (s[j].length() - q[j].length()).abs() <= 1.0e-4
+    }) && (0..3).all(|i| (sform[i][3] - qform[i][3]).abs() <= 1.0e-4)
 }
 
 /// ITK's element-wise test that sform and qform are the same matrix.
@@ -249,11 +297,16 @@ fn sform_and_qform_similar(sform: &Affine, qform: &Affine) -> bool {
 
 /// Patient geometry (LPS) of the first three axes, choosing qform or sform as ITK does.
 pub fn geometry(header: &NiftiHeader) -> Result<Geometry, String> {
-    let size = [header.dim[1] as usize, dim_or_one(header, 2), dim_or_one(header, 3)];
+    let size = [
+        header.dim[1] as usize,
+        dim_or_one(header, 2),
+        dim_or_one(header, 3),
+    ];
     let spacing = spacing(header);
     if header.qform_code == XFORM_UNKNOWN && header.sform_code == XFORM_UNKNOWN {
         // No transform at all: ITK leaves the identity direction at the origin.
-        return Geometry::new(size, spacing, DVec3::ZERO, DMat3::IDENTITY).map_err(|e| e.to_string());
+        return Geometry::new(size, spacing, DVec3::ZERO, DMat3::IDENTITY)
+            .map_err(|e| e.to_string());
     }
     let qform = if header.qform_code == XFORM_UNKNOWN {
         // The NIfTI library's stand-in qform: pixdim scaling, no rotation, no offset.
@@ -265,10 +318,13 @@ pub fn geometry(header: &NiftiHeader) -> Result<Geometry, String> {
     } else {
         qform_affine(header)
     };
-    let sform: Option<Affine> = (header.sform_code != XFORM_UNKNOWN)
-        .then(|| std::array::from_fn(|i| std::array::from_fn(|j| stored(header, header.srow[i][j]))));
+    let sform: Option<Affine> = (header.sform_code != XFORM_UNKNOWN).then(|| {
+        std::array::from_fn(|i| std::array::from_fn(|j| stored(header, header.srow[i][j])))
+    });
 
-    let mut prefer_sform = sform.as_ref().is_some_and(|s| sform_and_qform_similar(s, &qform));
+    let mut prefer_sform = sform
+        .as_ref()
+        .is_some_and(|s| sform_and_qform_similar(s, &qform));
     if let Some(s) = sform.as_ref().filter(|s| sform_decomposable(s)) {
         if header.qform_code == XFORM_UNKNOWN || header.sform_code == XFORM_SCANNER_ANAT {
             prefer_sform = true;
@@ -290,12 +346,18 @@ pub fn geometry(header: &NiftiHeader) -> Result<Geometry, String> {
 }
 
 fn dim_or_one(header: &NiftiHeader, n: usize) -> usize {
-    if header.dim[0] as usize >= n { header.dim[n] as usize } else { 1 }
+    if header.dim[0] as usize >= n {
+        header.dim[n] as usize
+    } else {
+        1
+    }
 }
 
 /// Number of 3D volumes (the product of dimensions 4 to 7).
 pub fn frame_count(header: &NiftiHeader) -> usize {
-    (4..=header.dim[0] as usize).map(|n| header.dim[n] as usize).product()
+    (4..=header.dim[0] as usize)
+        .map(|n| header.dim[n] as usize)
+        .product()
 }
 
 fn is_gzip(bytes: &[u8]) -> bool {
@@ -304,7 +366,8 @@ fn is_gzip(bytes: &[u8]) -> bool {
 
 /// Read frame `frame` (0-based) of a NIfTI file. Input files are opened read-only.
 pub fn read(path: &Path, frame: usize) -> Result<Volume, LoadError> {
-    let file = std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
+    let file =
+        std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
     decode(file, path, frame)
 }
 
@@ -322,7 +385,9 @@ pub fn decode(file: Vec<u8>, path: &Path, frame: usize) -> Result<Volume, LoadEr
     let geometry = geometry(&header).map_err(fail)?;
     let frames = frame_count(&header);
     if frame >= frames {
-        return Err(fail(format!("frame {frame} requested but the file has {frames}")));
+        return Err(fail(format!(
+            "frame {frame} requested but the file has {frames}"
+        )));
     }
     let volume_bytes = payload_bytes(&geometry.size, scalar).map_err(fail)?;
     payload_bytes(&[geometry.voxel_count(), frames], scalar).map_err(fail)?;
@@ -339,13 +404,31 @@ pub fn decode(file: Vec<u8>, path: &Path, frame: usize) -> Result<Volume, LoadEr
     let (start, end) = start
         .checked_add(frame as u64 * volume_bytes)
         .and_then(|start| Some((start, start.checked_add(volume_bytes)?)))
-        .ok_or_else(|| fail(format!("vox_offset {} puts the data past any file", header.vox_offset)))?;
+        .ok_or_else(|| {
+            fail(format!(
+                "vox_offset {} puts the data past any file",
+                header.vox_offset
+            ))
+        })?;
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
     let payload = if header.single_file {
-        if is_gzip(&file) { inflate(&file, end).map_err(data_fail)? } else { file }
+        if is_gzip(&file) {
+            inflate(&file, end).map_err(data_fail)?
+        } else {
+            file
+        }
     } else {
-        let img = std::fs::read(&data_path).map_err(|e| data_fail(format!("cannot read the image file of {}: {e}", path.display())))?;
-        if is_gzip(&img) { inflate(&img, end).map_err(data_fail)? } else { img }
+        let img = std::fs::read(&data_path).map_err(|e| {
+            data_fail(format!(
+                "cannot read the image file of {}: {e}",
+                path.display()
+            ))
+        })?;
+        if is_gzip(&img) {
+            inflate(&img, end).map_err(data_fail)?
+        } else {
+            img
+        }
     };
     if (payload.len() as u64) < end {
         return Err(data_fail(format!(
@@ -353,10 +436,20 @@ pub fn decode(file: Vec<u8>, path: &Path, frame: usize) -> Result<Volume, LoadEr
             payload.len()
         )));
     }
-    let voxels = scalar.decode(&payload[start as usize..], geometry.voxel_count(), header.big_endian);
+    let voxels = scalar.decode(
+        &payload[start as usize..],
+        geometry.voxel_count(),
+        header.big_endian,
+    );
     // ITK applies scl_slope/scl_inter unless the slope is 0 (unset) or the pair is the identity.
-    let rescale = if header.scl_slope != 0.0 && header.scl_slope.is_finite() && header.scl_inter.is_finite() {
-        Rescale { slope: header.scl_slope, intercept: header.scl_inter }
+    let rescale = if header.scl_slope != 0.0
+        && header.scl_slope.is_finite()
+        && header.scl_inter.is_finite()
+    {
+        Rescale {
+            slope: header.scl_slope,
+            intercept: header.scl_inter,
+        }
     } else {
         Rescale::IDENTITY
     };
@@ -365,15 +458,25 @@ pub fn decode(file: Vec<u8>, path: &Path, frame: usize) -> Result<Volume, LoadEr
         "NIfTI-{}, {nx}x{ny}x{nz} {}{}, {}",
         header.version,
         voxels.type_name(),
-        if frames > 1 { format!(", frame {frame} of {frames}") } else { String::new() },
-        path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+        if frames > 1 {
+            format!(", frame {frame} of {frames}")
+        } else {
+            String::new()
+        },
+        path.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
     );
-    Volume::new(geometry, voxels, rescale, Modality::Other, description).map_err(|e| fail(e.to_string()))
+    Volume::new(geometry, voxels, rescale, Modality::Other, description)
+        .map_err(|e| fail(e.to_string()))
 }
 
 /// `x.hdr` → `x.img` (and `x.hdr.gz` → `x.img.gz`).
 fn image_file_of(header_path: &Path) -> PathBuf {
-    let name = header_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = header_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let image = if let Some(stem) = name.strip_suffix(".hdr.gz") {
         format!("{stem}.img.gz")
     } else if let Some(stem) = name.strip_suffix(".hdr") {
@@ -399,7 +502,13 @@ mod tests {
     use super::*;
 
     /// A little-endian NIfTI-1 header for a 3x2x2 int16 image.
-    fn header_bytes(qform_code: i16, sform_code: i16, quatern: [f32; 6], srow: [[f32; 4]; 3], pixdim: [f32; 4]) -> Vec<u8> {
+    fn header_bytes(
+        qform_code: i16,
+        sform_code: i16,
+        quatern: [f32; 6],
+        srow: [[f32; 4]; 3],
+        pixdim: [f32; 4],
+    ) -> Vec<u8> {
         let mut h = vec![0u8; 352];
         h[0..4].copy_from_slice(&348i32.to_le_bytes());
         for (n, d) in [3i16, 3, 2, 2, 1, 1, 1, 1].iter().enumerate() {
@@ -429,7 +538,14 @@ mod tests {
     #[test]
     fn qform_rotation_and_qfac_follow_the_standard() {
         // Quaternion (0, 1, 0) is a 180-degree turn about y; qfac -1 flips z again.
-        let h = parse_header(&header_bytes(1, 0, [0.0, 1.0, 0.0, 32.0, -40.0, -16.0], [[0.0; 4]; 3], [-1.0, 2.0, 3.0, 4.0])).unwrap();
+        let h = parse_header(&header_bytes(
+            1,
+            0,
+            [0.0, 1.0, 0.0, 32.0, -40.0, -16.0],
+            [[0.0; 4]; 3],
+            [-1.0, 2.0, 3.0, 4.0],
+        ))
+        .unwrap();
         let g = geometry(&h).unwrap();
         assert_eq!(g.spacing, DVec3::new(2.0, 3.0, 4.0));
         // RAS columns (-1,0,0), (0,1,0), (0,0,1) become LPS (1,0,0), (0,-1,0), (0,0,1).
@@ -439,24 +555,53 @@ mod tests {
 
     #[test]
     fn sform_wins_when_qform_is_absent_and_scanner_anat_sform_wins_over_a_different_qform() {
-        let srow = [[0.0, 0.0, 3.0, 10.0], [2.0, 0.0, 0.0, 20.0], [0.0, 2.0, 0.0, 30.0]];
+        let srow = [
+            [0.0, 0.0, 3.0, 10.0],
+            [2.0, 0.0, 0.0, 20.0],
+            [0.0, 2.0, 0.0, 30.0],
+        ];
         let h = parse_header(&header_bytes(0, 2, [0.0; 6], srow, [1.0, 2.0, 2.0, 3.0])).unwrap();
         let g = geometry(&h).unwrap();
         assert_eq!(g.origin, DVec3::new(-10.0, -20.0, 30.0));
-        assert_eq!(g.direction, DMat3::from_cols(-DVec3::Y, DVec3::Z, -DVec3::X));
+        assert_eq!(
+            g.direction,
+            DMat3::from_cols(-DVec3::Y, DVec3::Z, -DVec3::X)
+        );
         // A qform that disagrees loses against a SCANNER_ANAT sform ...
-        let h = parse_header(&header_bytes(1, 1, [0.0, 0.0, 0.0, 5.0, 5.0, 5.0], srow, [1.0, 2.0, 2.0, 3.0])).unwrap();
+        let h = parse_header(&header_bytes(
+            1,
+            1,
+            [0.0, 0.0, 0.0, 5.0, 5.0, 5.0],
+            srow,
+            [1.0, 2.0, 2.0, 3.0],
+        ))
+        .unwrap();
         assert_eq!(geometry(&h).unwrap().origin, DVec3::new(-10.0, -20.0, 30.0));
         // ... but wins against an ALIGNED_ANAT sform.
-        let h = parse_header(&header_bytes(1, 2, [0.0, 0.0, 0.0, 5.0, 5.0, 5.0], srow, [1.0, 2.0, 2.0, 3.0])).unwrap();
+        let h = parse_header(&header_bytes(
+            1,
+            2,
+            [0.0, 0.0, 0.0, 5.0, 5.0, 5.0],
+            srow,
+            [1.0, 2.0, 2.0, 3.0],
+        ))
+        .unwrap();
         assert_eq!(geometry(&h).unwrap().origin, DVec3::new(-5.0, -5.0, 5.0));
     }
 
     #[test]
     fn a_sheared_sform_without_qform_is_refused() {
-        let srow = [[1.0, 1.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]];
+        let srow = [
+            [1.0, 1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 1.0, 0.0],
+        ];
         let h = parse_header(&header_bytes(0, 2, [0.0; 6], srow, [1.0; 4])).unwrap();
-        assert!(geometry(&h).unwrap_err().contains("neither the qform nor the sform"));
+        assert!(
+            geometry(&h)
+                .unwrap_err()
+                .contains("neither the qform nor the sform")
+        );
     }
 
     #[test]
@@ -472,11 +617,20 @@ mod tests {
         let vol = read(&path, 0).unwrap();
         assert_eq!(vol.value(2, 1, 1), 2.0 * 11.0 - 5.0);
         let e = read(&path, 1).unwrap_err();
-        assert!(e.to_string().ends_with("frame 1 requested but the file has 1"), "{e}");
+        assert!(
+            e.to_string()
+                .ends_with("frame 1 requested but the file has 1"),
+            "{e}"
+        );
         std::fs::write(&path, &bytes[..bytes.len() - 2]).unwrap();
         let e = read(&path, 0).unwrap_err();
         assert!(e.to_string().contains("data is truncated"), "{e}");
         std::fs::write(&path, b"garbage that is not nifti").unwrap();
-        assert!(read(&path, 0).unwrap_err().to_string().contains("not a NIfTI file"));
+        assert!(
+            read(&path, 0)
+                .unwrap_err()
+                .to_string()
+                .contains("not a NIfTI file")
+        );
     }
 }

@@ -36,13 +36,24 @@ fn parse_type(value: &str) -> Option<ScalarType> {
     Some(match value {
         "signed char" | "int8" | "int8_t" => ScalarType::I8,
         "uchar" | "unsigned char" | "uint8" | "uint8_t" => ScalarType::U8,
-        "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t" => ScalarType::I16,
-        "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" => ScalarType::U16,
+        "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t" => {
+            ScalarType::I16
+        }
+        "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" => {
+            ScalarType::U16
+        }
         "int" | "signed int" | "int32" | "int32_t" => ScalarType::I32,
         "uint" | "unsigned int" | "uint32" | "uint32_t" => ScalarType::U32,
-        "longlong" | "long long" | "long long int" | "signed long long" | "signed long long int" | "int64"
+        "longlong"
+        | "long long"
+        | "long long int"
+        | "signed long long"
+        | "signed long long int"
+        | "int64"
         | "int64_t" => ScalarType::I64,
-        "ulonglong" | "unsigned long long" | "unsigned long long int" | "uint64" | "uint64_t" => ScalarType::U64,
+        "ulonglong" | "unsigned long long" | "unsigned long long int" | "uint64" | "uint64_t" => {
+            ScalarType::U64
+        }
         "float" => ScalarType::F32,
         "double" => ScalarType::F64,
         _ => return None,
@@ -58,10 +69,16 @@ fn parse_vectors(value: &str) -> Result<Vec<Option<Vec<f64>>>, String> {
             out.push(None);
             rest = after.trim_start();
         } else if rest.starts_with('(') {
-            let end = rest.find(')').ok_or_else(|| format!("unclosed vector in {value:?}"))?;
+            let end = rest
+                .find(')')
+                .ok_or_else(|| format!("unclosed vector in {value:?}"))?;
             let v = rest[1..end]
                 .split(',')
-                .map(|c| c.trim().parse::<f64>().map_err(|_| format!("bad number {c:?} in {value:?}")))
+                .map(|c| {
+                    c.trim()
+                        .parse::<f64>()
+                        .map_err(|_| format!("bad number {c:?} in {value:?}"))
+                })
                 .collect::<Result<Vec<_>, _>>()?;
             out.push(Some(v));
             rest = rest[end + 1..].trim_start();
@@ -75,7 +92,10 @@ fn parse_vectors(value: &str) -> Result<Vec<Option<Vec<f64>>>, String> {
 fn parse_numbers<T: std::str::FromStr>(field: &str, value: &str) -> Result<Vec<T>, String> {
     value
         .split_whitespace()
-        .map(|t| t.parse::<T>().map_err(|_| format!("field {field:?}: cannot read {t:?} as a number")))
+        .map(|t| {
+            t.parse::<T>()
+                .map_err(|_| format!("field {field:?}: cannot read {t:?} as a number"))
+        })
         .collect()
 }
 
@@ -85,7 +105,10 @@ pub fn parse_header(bytes: &[u8]) -> Result<(NrrdHeader, usize), String> {
     if !bytes.starts_with(b"NRRD000") {
         return Err("not a NRRD file (no NRRD000x magic)".into());
     }
-    let mut header = NrrdHeader { encoding: "raw".into(), ..Default::default() };
+    let mut header = NrrdHeader {
+        encoding: "raw".into(),
+        ..Default::default()
+    };
     let mut pos = 0;
     let mut first = true;
     loop {
@@ -114,7 +137,11 @@ pub fn parse_header(bytes: &[u8]) -> Result<(NrrdHeader, usize), String> {
         return Err("header has no \"type\" field".into());
     }
     if header.sizes.is_empty() || header.sizes.len() != header.dimension {
-        return Err(format!("\"sizes\" has {} entries but \"dimension\" is {}", header.sizes.len(), header.dimension));
+        return Err(format!(
+            "\"sizes\" has {} entries but \"dimension\" is {}",
+            header.sizes.len(),
+            header.dimension
+        ));
     }
     Ok((header, pos))
 }
@@ -128,32 +155,62 @@ fn apply_line(header: &mut NrrdHeader, line: &str) -> Result<(), String> {
         return Ok(());
     }
     let Some((field, value)) = line.split_once(": ") else {
-        return Err(format!("header line {line:?} is neither \"field: value\" nor \"key:=value\""));
+        return Err(format!(
+            "header line {line:?} is neither \"field: value\" nor \"key:=value\""
+        ));
     };
     let value = value.trim();
     match field.to_ascii_lowercase().as_str() {
         "type" => {
-            header.scalar = Some(parse_type(value).ok_or_else(|| format!("unsupported type {value:?}"))?)
+            header.scalar =
+                Some(parse_type(value).ok_or_else(|| format!("unsupported type {value:?}"))?)
         }
-        "dimension" => header.dimension = value.parse().map_err(|_| format!("bad dimension {value:?}"))?,
+        "dimension" => {
+            header.dimension = value
+                .parse()
+                .map_err(|_| format!("bad dimension {value:?}"))?
+        }
         "sizes" => header.sizes = parse_numbers("sizes", value)?,
         "endian" => header.big_endian = value == "big",
         "encoding" => header.encoding = value.to_ascii_lowercase(),
         "space" => header.space = Some(value.to_ascii_lowercase()),
         "space dimension" => {
-            header.space_dimension = Some(value.parse().map_err(|_| format!("bad space dimension {value:?}"))?)
+            header.space_dimension = Some(
+                value
+                    .parse()
+                    .map_err(|_| format!("bad space dimension {value:?}"))?,
+            )
         }
         "space directions" => header.space_directions = Some(parse_vectors(value)?),
         "space origin" => {
-            header.space_origin = Some(parse_vectors(value)?.into_iter().next().flatten().ok_or("bad space origin")?)
+            header.space_origin = Some(
+                parse_vectors(value)?
+                    .into_iter()
+                    .next()
+                    .flatten()
+                    .ok_or("bad space origin")?,
+            )
         }
         "spacings" => {
-            header.spacings = Some(value.split_whitespace().map(|t| t.parse().unwrap_or(f64::NAN)).collect())
+            header.spacings = Some(
+                value
+                    .split_whitespace()
+                    .map(|t| t.parse().unwrap_or(f64::NAN))
+                    .collect(),
+            )
         }
         "kinds" => header.kinds = Some(value.split_whitespace().map(str::to_string).collect()),
         "data file" | "datafile" => header.data_file = Some(value.to_string()),
-        "byte skip" | "byteskip" => header.byte_skip = value.parse().map_err(|_| format!("bad byte skip {value:?}"))?,
-        "line skip" | "lineskip" => header.line_skip = value.parse().map_err(|_| format!("bad line skip {value:?}"))?,
+        "byte skip" | "byteskip" => {
+            header.byte_skip = value
+                .parse()
+                .map_err(|_| format!("bad byte skip {value:?}"))?
+        }
+        "line skip" | "lineskip" => {
+            header.line_skip = value
+                .parse()
+                .map_err(|_| format!("bad line skip {value:?}"))?
+        }
         _ => {}
     }
     Ok(())
@@ -175,19 +232,36 @@ pub struct Segment {
 pub fn segments(header: &NrrdHeader) -> Result<Vec<Segment>, String> {
     let value = |n: usize, key: &str| {
         let wanted = format!("Segment{n}_{key}");
-        header.key_values.iter().find(|(k, _)| *k == wanted).map(|(_, v)| v.trim().to_string())
+        header
+            .key_values
+            .iter()
+            .find(|(k, _)| *k == wanted)
+            .map(|(_, v)| v.trim().to_string())
     };
     let mut out = Vec::new();
     for n in 0.. {
         let Some(name) = value(n, "Name") else { break };
         let color = value(n, "Color").unwrap_or_else(|| "0.5 0.5 0.5".into());
-        let rgb: Vec<f32> = color.split_whitespace().filter_map(|c| c.parse().ok()).collect();
+        let rgb: Vec<f32> = color
+            .split_whitespace()
+            .filter_map(|c| c.parse().ok())
+            .collect();
         let [r, g, b] = rgb[..] else {
             return Err(format!("Segment{n}_Color {color:?} is not three numbers"));
         };
-        let label_value = value(n, "LabelValue").map_or(Ok(1), |v| v.parse()).map_err(|_| format!("Segment{n}_LabelValue is not an integer"))?;
-        let layer = value(n, "Layer").map_or(Ok(0), |v| v.parse()).map_err(|_| format!("Segment{n}_Layer is not an integer"))?;
-        out.push(Segment { id: value(n, "ID").unwrap_or_else(|| format!("Segment_{n}")), name, color: [r, g, b], label_value, layer });
+        let label_value = value(n, "LabelValue")
+            .map_or(Ok(1), |v| v.parse())
+            .map_err(|_| format!("Segment{n}_LabelValue is not an integer"))?;
+        let layer = value(n, "Layer")
+            .map_or(Ok(0), |v| v.parse())
+            .map_err(|_| format!("Segment{n}_Layer is not an integer"))?;
+        out.push(Segment {
+            id: value(n, "ID").unwrap_or_else(|| format!("Segment_{n}")),
+            name,
+            color: [r, g, b],
+            label_value,
+            layer,
+        });
     }
     Ok(out)
 }
@@ -202,12 +276,21 @@ pub struct Segmentation {
 
 /// Read a Slicer `.seg.nrrd`, single- or multi-layer.
 pub fn read_segmentation(path: &Path) -> Result<Segmentation, LoadError> {
-    let bytes = std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
+    let bytes =
+        std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
     let (header, _) = parse_header(&bytes).map_err(|e| LoadError::new(path, e))?;
     let segments = segments(&header).map_err(|e| LoadError::new(path, e))?;
     let layers = decode_components(&bytes, path)?;
     if let Some(s) = segments.iter().find(|s| s.layer >= layers.len()) {
-        return Err(LoadError::new(path, format!("segment {:?} is in layer {} but the file has {}", s.name, s.layer, layers.len())));
+        return Err(LoadError::new(
+            path,
+            format!(
+                "segment {:?} is in layer {} but the file has {}",
+                s.name,
+                s.layer,
+                layers.len()
+            ),
+        ));
     }
     Ok(Segmentation { layers, segments })
 }
@@ -218,7 +301,11 @@ fn to_lps_flip(space: Option<&str>) -> Result<DVec3, String> {
         None | Some("left-posterior-superior" | "lps" | "3d-right-handed") => DVec3::ONE,
         Some("right-anterior-superior" | "ras") => DVec3::new(-1.0, -1.0, 1.0),
         Some("left-anterior-superior" | "las") => DVec3::new(1.0, -1.0, 1.0),
-        Some(other) => return Err(format!("space {other:?} is not a patient space medxr reads")),
+        Some(other) => {
+            return Err(format!(
+                "space {other:?} is not a patient space medxr reads"
+            ));
+        }
     })
 }
 
@@ -226,7 +313,9 @@ fn to_lps_flip(space: Option<&str>) -> Result<DVec3, String> {
 /// per voxel (the size of a leading non-spatial axis, as layered Slicer segmentations have).
 fn geometry(header: &NrrdHeader) -> Result<(Geometry, usize), String> {
     let spatial: Vec<usize> = match &header.space_directions {
-        Some(dirs) => (0..header.dimension).filter(|&a| dirs.get(a).is_some_and(|d| d.is_some())).collect(),
+        Some(dirs) => (0..header.dimension)
+            .filter(|&a| dirs.get(a).is_some_and(|d| d.is_some()))
+            .collect(),
         None => (0..header.dimension).collect(),
     };
     let components = match header.dimension - spatial.len() {
@@ -240,7 +329,10 @@ fn geometry(header: &NrrdHeader) -> Result<(Geometry, usize), String> {
         }
     };
     if !(1..=3).contains(&spatial.len()) {
-        return Err(format!("{}-dimensional images are not supported", spatial.len()));
+        return Err(format!(
+            "{}-dimensional images are not supported",
+            spatial.len()
+        ));
     }
     let flip = to_lps_flip(header.space.as_deref())?;
     let mut size = [1usize; 3];
@@ -263,14 +355,22 @@ fn geometry(header: &NrrdHeader) -> Result<(Geometry, usize), String> {
                 columns[n] = d / norm * flip;
             }
             None => {
-                let s = header.spacings.as_ref().and_then(|s| s.get(axis)).copied().unwrap_or(1.0);
+                let s = header
+                    .spacings
+                    .as_ref()
+                    .and_then(|s| s.get(axis))
+                    .copied()
+                    .unwrap_or(1.0);
                 spacing[n] = if s.is_finite() && s > 0.0 { s } else { 1.0 };
             }
         }
     }
     // Complete a 2D basis with the normal so the third axis is right-handed.
     if spatial.len() < 3 {
-        columns[2] = columns[0].cross(columns[1]).try_normalize().unwrap_or(DVec3::Z);
+        columns[2] = columns[0]
+            .cross(columns[1])
+            .try_normalize()
+            .unwrap_or(DVec3::Z);
     }
     let mut origin = DVec3::ZERO;
     if let Some(o) = &header.space_origin {
@@ -279,8 +379,13 @@ fn geometry(header: &NrrdHeader) -> Result<(Geometry, usize), String> {
         }
         origin *= flip;
     }
-    let geometry = Geometry::new(size, spacing, origin, DMat3::from_cols(columns[0], columns[1], columns[2]))
-        .map_err(|e| e.to_string())?;
+    let geometry = Geometry::new(
+        size,
+        spacing,
+        origin,
+        DMat3::from_cols(columns[0], columns[1], columns[2]),
+    )
+    .map_err(|e| e.to_string())?;
     Ok((geometry, components))
 }
 
@@ -300,7 +405,8 @@ fn split_components(voxels: Voxels, components: usize) -> Vec<Voxels> {
 
 /// Read a NRRD file. Input files are opened read-only.
 pub fn read(path: &Path) -> Result<Volume, LoadError> {
-    let bytes = std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
+    let bytes =
+        std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
     decode(&bytes, path)
 }
 
@@ -310,7 +416,10 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
     if volumes.len() != 1 {
         return Err(LoadError::new(
             path,
-            format!("{} components per voxel: medxr reads scalar volumes (and layered segmentations)", volumes.len()),
+            format!(
+                "{} components per voxel: medxr reads scalar volumes (and layered segmentations)",
+                volumes.len()
+            ),
         ));
     }
     Ok(volumes.remove(0))
@@ -335,7 +444,10 @@ pub fn decode_components(bytes: &[u8], path: &Path) -> Result<Vec<Volume>, LoadE
         Some(name) => {
             let data_path = path.parent().unwrap_or(Path::new(".")).join(name);
             detached = std::fs::read(&data_path).map_err(|e| {
-                LoadError::new(&data_path, format!("cannot read the data file named by {}: {e}", path.display()))
+                LoadError::new(
+                    &data_path,
+                    format!("cannot read the data file named by {}: {e}", path.display()),
+                )
             })?;
             (data_path, &detached[..])
         }
@@ -361,30 +473,55 @@ pub fn decode_components(bytes: &[u8], path: &Path) -> Result<Vec<Volume>, LoadE
             decode_exact(body, scalar, count, expected, header.big_endian).map_err(data_fail)?
         }
         "ascii" | "text" | "txt" => {
-            let text = std::str::from_utf8(raw).map_err(|_| data_fail("ascii data is not text".into()))?;
+            let text =
+                std::str::from_utf8(raw).map_err(|_| data_fail("ascii data is not text".into()))?;
             let values: Vec<f64> = text
                 .split(|c: char| c.is_whitespace() || c == ',')
                 .filter(|t| !t.is_empty())
                 .take(count + 1)
-                .map(|t| t.parse::<f64>().map_err(|_| data_fail(format!("ascii data has a non-number {t:?}"))))
+                .map(|t| {
+                    t.parse::<f64>()
+                        .map_err(|_| data_fail(format!("ascii data has a non-number {t:?}")))
+                })
                 .collect::<Result<_, _>>()?;
             if values.len() != count {
-                return Err(data_fail(format!("ascii data has {} values, the header declares {count}", values.len())));
+                return Err(data_fail(format!(
+                    "ascii data has {} values, the header declares {count}",
+                    values.len()
+                )));
             }
             scalar.from_f64s(&values)
         }
-        other => return Err(fail(format!("encoding {other:?} is not supported (raw, gzip and ascii are)"))),
+        other => {
+            return Err(fail(format!(
+                "encoding {other:?} is not supported (raw, gzip and ascii are)"
+            )));
+        }
     };
 
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let [nx, ny, nz] = geometry.size;
     split_components(voxels, components)
         .into_iter()
         .enumerate()
         .map(|(c, voxels)| {
-            let layer = if components > 1 { format!(" (component {c} of {components})") } else { String::new() };
+            let layer = if components > 1 {
+                format!(" (component {c} of {components})")
+            } else {
+                String::new()
+            };
             let description = format!("NRRD, {nx}x{ny}x{nz} {}, {name}{layer}", voxels.type_name());
-            Volume::new(geometry.clone(), voxels, Rescale::IDENTITY, Modality::Other, description).map_err(|e| fail(e.to_string()))
+            Volume::new(
+                geometry.clone(),
+                voxels,
+                Rescale::IDENTITY,
+                Modality::Other,
+                description,
+            )
+            .map_err(|e| fail(e.to_string()))
         })
         .collect()
 }
@@ -392,7 +529,10 @@ pub fn decode_components(bytes: &[u8], path: &Path) -> Result<Vec<Volume>, LoadE
 fn skip_lines(raw: &[u8], lines: usize) -> Result<&[u8], String> {
     let mut rest = raw;
     for _ in 0..lines {
-        let n = rest.iter().position(|&b| b == b'\n').ok_or("data ends inside the lines to skip")?;
+        let n = rest
+            .iter()
+            .position(|&b| b == b'\n')
+            .ok_or("data ends inside the lines to skip")?;
         rest = &rest[n + 1..];
     }
     Ok(rest)
@@ -402,17 +542,30 @@ fn skip_lines(raw: &[u8], lines: usize) -> Result<&[u8], String> {
 fn skip_bytes(raw: &[u8], skip: i64, expected: u64) -> Result<&[u8], String> {
     if skip == -1 {
         let start = (raw.len() as u64).checked_sub(expected).ok_or_else(|| {
-            format!("data has {} bytes, the header declares {expected}", raw.len())
+            format!(
+                "data has {} bytes, the header declares {expected}",
+                raw.len()
+            )
         })?;
         return Ok(&raw[start as usize..]);
     }
     let skip = usize::try_from(skip).map_err(|_| format!("byte skip {skip} is negative"))?;
-    raw.get(skip..).ok_or_else(|| format!("byte skip {skip} is past the end of the data"))
+    raw.get(skip..)
+        .ok_or_else(|| format!("byte skip {skip} is past the end of the data"))
 }
 
-fn decode_exact(body: &[u8], scalar: ScalarType, count: usize, expected: u64, big_endian: bool) -> Result<Voxels, String> {
+fn decode_exact(
+    body: &[u8],
+    scalar: ScalarType,
+    count: usize,
+    expected: u64,
+    big_endian: bool,
+) -> Result<Voxels, String> {
     if (body.len() as u64) < expected {
-        return Err(format!("data is truncated: {} bytes, the header declares {expected}", body.len()));
+        return Err(format!(
+            "data is truncated: {} bytes, the header declares {expected}",
+            body.len()
+        ));
     }
     Ok(scalar.decode(body, count, big_endian))
 }
@@ -437,7 +590,9 @@ mod tests {
 
     #[test]
     fn raw_big_endian_ras_is_converted_to_lps() {
-        let data: Vec<u8> = (0..2 * 3 * 2).flat_map(|v: i16| (v * 10).to_be_bytes()).collect();
+        let data: Vec<u8> = (0..2 * 3 * 2)
+            .flat_map(|v: i16| (v * 10).to_be_bytes())
+            .collect();
         let p = write_temp(
             "ras.nrrd",
             &attached(
@@ -451,7 +606,10 @@ mod tests {
         assert_eq!(vol.geometry.size, [2, 3, 2]);
         assert_eq!(vol.geometry.spacing, DVec3::new(2.0, 0.5, 3.0));
         assert_eq!(vol.geometry.origin, DVec3::new(-10.0, -20.0, 30.0));
-        assert_eq!(vol.geometry.direction, DMat3::from_diagonal(DVec3::new(-1.0, -1.0, 1.0)));
+        assert_eq!(
+            vol.geometry.direction,
+            DMat3::from_diagonal(DVec3::new(-1.0, -1.0, 1.0))
+        );
         assert_eq!(vol.value(1, 2, 1), 110.0);
     }
 
@@ -459,10 +617,25 @@ mod tests {
     fn gzip_and_ascii_encodings_decode_the_same_values() {
         let values: Vec<f32> = vec![0.5, -1.0, 2.25, 3.0];
         let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-        std::io::Write::write_all(&mut gz, &values.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<_>>()).unwrap();
+        std::io::Write::write_all(
+            &mut gz,
+            &values
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect::<Vec<_>>(),
+        )
+        .unwrap();
         let head = "type: float\ndimension: 2\nsizes: 2 2\nspacings: 0.7 0.9\nendian: little";
-        let a = read(&write_temp("g.nrrd", &attached(&format!("{head}\nencoding: gzip"), &gz.finish().unwrap()))).unwrap();
-        let b = read(&write_temp("a.nrrd", &attached(&format!("{head}\nencoding: ascii"), b"0.5 -1\n2.25 3\n"))).unwrap();
+        let a = read(&write_temp(
+            "g.nrrd",
+            &attached(&format!("{head}\nencoding: gzip"), &gz.finish().unwrap()),
+        ))
+        .unwrap();
+        let b = read(&write_temp(
+            "a.nrrd",
+            &attached(&format!("{head}\nencoding: ascii"), b"0.5 -1\n2.25 3\n"),
+        ))
+        .unwrap();
         assert_eq!(a.voxels, Voxels::F32(values));
         assert_eq!(a.voxels, b.voxels);
         assert_eq!(a.geometry.size, [2, 2, 1]);
@@ -471,13 +644,25 @@ mod tests {
 
     #[test]
     fn detached_header_reads_its_data_file_and_reports_it_missing() {
-        let dir = write_temp("d.raw", &[1, 2, 3, 4, 5, 6]).parent().unwrap().to_path_buf();
-        let nhdr = write_temp("d.nhdr", b"NRRD0004\ntype: uchar\ndimension: 2\nsizes: 3 2\nencoding: raw\ndata file: d.raw\n");
+        let dir = write_temp("d.raw", &[1, 2, 3, 4, 5, 6])
+            .parent()
+            .unwrap()
+            .to_path_buf();
+        let nhdr = write_temp(
+            "d.nhdr",
+            b"NRRD0004\ntype: uchar\ndimension: 2\nsizes: 3 2\nencoding: raw\ndata file: d.raw\n",
+        );
         assert_eq!(read(&nhdr).unwrap().value(2, 1, 0), 6.0);
-        let missing = write_temp("m.nhdr", b"NRRD0004\ntype: uchar\ndimension: 2\nsizes: 3 2\ndata file: gone.raw\n");
+        let missing = write_temp(
+            "m.nhdr",
+            b"NRRD0004\ntype: uchar\ndimension: 2\nsizes: 3 2\ndata file: gone.raw\n",
+        );
         let e = read(&missing).unwrap_err();
         assert_eq!(e.path, dir.join("gone.raw"));
-        assert!(e.to_string().contains("cannot read the data file named by"), "{e}");
+        assert!(
+            e.to_string().contains("cannot read the data file named by"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -491,17 +676,43 @@ mod tests {
         assert_eq!(seg.layers[0].value(1, 0, 0), 2.0);
         let table = &seg.segments;
         assert_eq!(table.len(), 2);
-        assert_eq!(table[0], Segment { id: "Segment_1".into(), name: "lung left".into(), color: [0.5, 0.25, 1.0], label_value: 1, layer: 0 });
-        assert_eq!((table[1].name.as_str(), table[1].label_value), ("tumour", 2));
-        let wrong = write_temp("w.seg.nrrd", &attached(&head.replace("Segment1_Layer:=0", "Segment1_Layer:=1"), &[1, 2]));
-        assert!(read_segmentation(&wrong).unwrap_err().to_string().contains("is in layer 1 but the file has 1"));
+        assert_eq!(
+            table[0],
+            Segment {
+                id: "Segment_1".into(),
+                name: "lung left".into(),
+                color: [0.5, 0.25, 1.0],
+                label_value: 1,
+                layer: 0
+            }
+        );
+        assert_eq!(
+            (table[1].name.as_str(), table[1].label_value),
+            ("tumour", 2)
+        );
+        let wrong = write_temp(
+            "w.seg.nrrd",
+            &attached(
+                &head.replace("Segment1_Layer:=0", "Segment1_Layer:=1"),
+                &[1, 2],
+            ),
+        );
+        assert!(
+            read_segmentation(&wrong)
+                .unwrap_err()
+                .to_string()
+                .contains("is in layer 1 but the file has 1")
+        );
         // Two overlapping segments in two layers along a leading list axis (component fastest).
         let layered_head = "type: uchar\ndimension: 4\nspace: left-posterior-superior\nsizes: 2 3 1 1\n\
                             space directions: none (1,0,0) (0,1,0) (0,0,1)\nkinds: list domain domain domain\n\
                             encoding: raw\nspace origin: (0,0,0)\n\
                             Segment0_Name:=a\nSegment0_Color:=1 0 0\nSegment0_Layer:=0\nSegment0_LabelValue:=1\n\
                             Segment1_Name:=b\nSegment1_Color:=0 1 0\nSegment1_Layer:=1\nSegment1_LabelValue:=1";
-        let p = write_temp("layers.seg.nrrd", &attached(layered_head, &[1, 0, 1, 1, 0, 1]));
+        let p = write_temp(
+            "layers.seg.nrrd",
+            &attached(layered_head, &[1, 0, 1, 1, 0, 1]),
+        );
         let seg = read_segmentation(&p).unwrap();
         assert_eq!(seg.layers.len(), 2);
         assert_eq!(seg.layers[0].voxels, Voxels::U8(vec![1, 1, 0]));
@@ -514,12 +725,39 @@ mod tests {
     #[test]
     fn bad_input_gives_clear_errors() {
         let e = read(&write_temp("x.nrrd", b"P5\n2 2\n")).unwrap_err();
-        assert!(e.to_string().ends_with("not a NRRD file (no NRRD000x magic)"), "{e}");
-        let e = read(&write_temp("t.nrrd", &attached("type: short\ndimension: 2\nsizes: 4 4\nencoding: raw", &[0; 10]))).unwrap_err();
-        assert!(e.to_string().ends_with("data is truncated: 10 bytes, the header declares 32"), "{e}");
-        let e = read(&write_temp("h.nrrd", &attached("type: short\ndimension: 3\nsizes: 90000 90000 90000", &[]))).unwrap_err();
+        assert!(
+            e.to_string()
+                .ends_with("not a NRRD file (no NRRD000x magic)"),
+            "{e}"
+        );
+        let e = read(&write_temp(
+            "t.nrrd",
+            &attached(
+                "type: short\ndimension: 2\nsizes: 4 4\nencoding: raw",
+                &[0; 10],
+            ),
+        ))
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .ends_with("data is truncated: 10 bytes, the header declares 32"),
+            "{e}"
+        );
+        let e = read(&write_temp(
+            "h.nrrd",
+            &attached("type: short\ndimension: 3\nsizes: 90000 90000 90000", &[]),
+        ))
+        .unwrap_err();
         assert!(e.to_string().contains("exceeds the 8 GiB limit"), "{e}");
-        let e = read(&write_temp("s.nrrd", &attached("type: short\ndimension: 3\nsizes: 4 4", &[]))).unwrap_err();
-        assert!(e.to_string().contains("\"sizes\" has 2 entries but \"dimension\" is 3"), "{e}");
+        let e = read(&write_temp(
+            "s.nrrd",
+            &attached("type: short\ndimension: 3\nsizes: 4 4", &[]),
+        ))
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("\"sizes\" has 2 entries but \"dimension\" is 3"),
+            "{e}"
+        );
     }
 }

@@ -104,7 +104,10 @@ pub mod anatomy {
     pub const TRACHEA_RADIUS: f64 = 9.0;
     /// The carina: where the trachea splits into the main bronchi.
     pub const CARINA: DVec3 = DVec3::new(0.0, -15.0, 100.0);
-    pub const BRONCHUS_ENDS: [DVec3; 2] = [DVec3::new(-45.0, -10.0, 75.0), DVec3::new(45.0, -10.0, 75.0)];
+    pub const BRONCHUS_ENDS: [DVec3; 2] = [
+        DVec3::new(-45.0, -10.0, 75.0),
+        DVec3::new(45.0, -10.0, 75.0),
+    ];
     pub const BRONCHUS_RADIUS: f64 = 6.0;
     pub const HEART_CENTER: DVec3 = DVec3::new(25.0, -35.0, -15.0);
     pub const HEART_SEMI_AXES: DVec3 = DVec3::new(60.0, 50.0, 55.0);
@@ -147,7 +150,11 @@ pub fn structure_at(p: DVec3) -> Structure {
     use anatomy::*;
     let in_torso = inside_ellipse(p.x, p.y, TORSO_SEMI_AXES);
     if !in_torso {
-        return if (COUCH_Y.0..=COUCH_Y.1).contains(&p.y) { Structure::Couch } else { Structure::Air };
+        return if (COUCH_Y.0..=COUCH_Y.1).contains(&p.y) {
+            Structure::Couch
+        } else {
+            Structure::Air
+        };
     }
     if (p - TUMOUR_CENTER).length() <= TUMOUR_RADIUS {
         return Structure::Tumour;
@@ -158,8 +165,8 @@ pub fn structure_at(p: DVec3) -> Structure {
     if on_rib(p) {
         return Structure::Rib;
     }
-    let trachea = p.z >= CARINA.z
-        && (p.x - TRACHEA_AXIS.0).hypot(p.y - TRACHEA_AXIS.1) <= TRACHEA_RADIUS;
+    let trachea =
+        p.z >= CARINA.z && (p.x - TRACHEA_AXIS.0).hypot(p.y - TRACHEA_AXIS.1) <= TRACHEA_RADIUS;
     let bronchus = BRONCHUS_ENDS
         .iter()
         .any(|&end| distance_to_segment(p, CARINA, end) <= BRONCHUS_RADIUS);
@@ -178,7 +185,11 @@ pub fn structure_at(p: DVec3) -> Structure {
     {
         return Structure::Lung;
     }
-    if inside_ellipse(p.x, p.y, MUSCLE_SEMI_AXES) { Structure::Muscle } else { Structure::Fat }
+    if inside_ellipse(p.x, p.y, MUSCLE_SEMI_AXES) {
+        Structure::Muscle
+    } else {
+        Structure::Fat
+    }
 }
 
 fn spine_at(p: DVec3) -> Option<Structure> {
@@ -203,7 +214,11 @@ fn spine_at(p: DVec3) -> Option<Structure> {
 fn on_rib(p: DVec3) -> bool {
     use anatomy::*;
     let (a, b) = RIB_PATH_SEMI_AXES;
-    let gap = if p.y < 0.0 { RIB_ANTERIOR_GAP } else { RIB_POSTERIOR_GAP };
+    let gap = if p.y < 0.0 {
+        RIB_ANTERIOR_GAP
+    } else {
+        RIB_POSTERIOR_GAP
+    };
     if p.x.abs() < gap {
         return false;
     }
@@ -256,7 +271,10 @@ pub fn generate() -> Volume {
     Volume::new(
         geometry,
         Voxels::I16(voxels),
-        Rescale { slope: 1.0, intercept: RESCALE_INTERCEPT },
+        Rescale {
+            slope: 1.0,
+            intercept: RESCALE_INTERCEPT,
+        },
         Modality::Ct,
         description,
     )
@@ -274,21 +292,52 @@ mod tests {
         assert_eq!(structure_at(DVec3::new(0.0, 116.0, 0.0)), Structure::Couch);
         assert_eq!(structure_at(DVec3::new(0.0, -105.0, 0.0)), Structure::Fat);
         assert_eq!(structure_at(TUMOUR_CENTER), Structure::Tumour);
-        assert_eq!(structure_at(TUMOUR_CENTER + DVec3::new(0.0, 0.0, TUMOUR_RADIUS + 1.0)), Structure::Lung);
+        assert_eq!(
+            structure_at(TUMOUR_CENTER + DVec3::new(0.0, 0.0, TUMOUR_RADIUS + 1.0)),
+            Structure::Lung
+        );
         // Mirror image of the tumour is healthy left lung: the phantom is not symmetric.
         let mirror = DVec3::new(-TUMOUR_CENTER.x, TUMOUR_CENTER.y, TUMOUR_CENTER.z);
         assert_eq!(structure_at(mirror), Structure::Lung);
         assert_eq!(structure_at(HEART_CENTER), Structure::BloodPool);
-        assert_eq!(structure_at(HEART_CENTER + DVec3::new(0.0, -45.0, 0.0)), Structure::Myocardium);
-        assert_eq!(structure_at(DVec3::new(0.0, -15.0, 130.0)), Structure::Airway);
-        assert_eq!(structure_at(DVec3::new(0.0, 70.0, 15.0)), Structure::VertebralMarrow);
+        assert_eq!(
+            structure_at(HEART_CENTER + DVec3::new(0.0, -45.0, 0.0)),
+            Structure::Myocardium
+        );
+        assert_eq!(
+            structure_at(DVec3::new(0.0, -15.0, 130.0)),
+            Structure::Airway
+        );
+        assert_eq!(
+            structure_at(DVec3::new(0.0, 70.0, 15.0)),
+            Structure::VertebralMarrow
+        );
         assert_eq!(structure_at(DVec3::new(0.0, 70.0, 3.0)), Structure::Disc);
-        assert_eq!(structure_at(DVec3::new(0.0, 70.0 + 19.0, 15.0)), Structure::VertebralCortex);
+        assert_eq!(
+            structure_at(DVec3::new(0.0, 70.0 + 19.0, 15.0)),
+            Structure::VertebralCortex
+        );
         assert_eq!(structure_at(DVec3::new(150.0, 0.0, 30.0)), Structure::Rib);
-        assert_eq!(structure_at(DVec3::new(0.0, 92.0, 30.0)), Structure::Muscle, "spine, not rib, at the back midline");
-        assert_eq!(structure_at(DVec3::new(10.0, -92.0, 30.0)), Structure::Muscle, "no sternum");
-        assert_eq!(structure_at(DVec3::new(0.0, 0.0, 60.0)), Structure::Muscle, "mediastinum");
-        assert_eq!(structure_at(DVec3::ZERO), Structure::Myocardium, "the heart reaches the grid centre");
+        assert_eq!(
+            structure_at(DVec3::new(0.0, 92.0, 30.0)),
+            Structure::Muscle,
+            "spine, not rib, at the back midline"
+        );
+        assert_eq!(
+            structure_at(DVec3::new(10.0, -92.0, 30.0)),
+            Structure::Muscle,
+            "no sternum"
+        );
+        assert_eq!(
+            structure_at(DVec3::new(0.0, 0.0, 60.0)),
+            Structure::Muscle,
+            "mediastinum"
+        );
+        assert_eq!(
+            structure_at(DVec3::ZERO),
+            Structure::Myocardium,
+            "the heart reaches the grid centre"
+        );
     }
 
     #[test]
@@ -299,12 +348,25 @@ mod tests {
         let g = &vol.geometry;
         // Voxel centres are symmetric about the LPS origin.
         assert!((g.center_lps()).length() < 1e-9);
-        for (i, j, k) in [(0, 0, 0), (160, 128, 64), (319, 255, 127), (96, 128, 80), (200, 40, 10)] {
+        for (i, j, k) in [
+            (0, 0, 0),
+            (160, 128, 64),
+            (319, 255, 127),
+            (96, 128, 80),
+            (200, 40, 10),
+        ] {
             let p = g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64));
-            assert_eq!(vol.value(i, j, k), structure_at(p).hu() as f64, "voxel ({i},{j},{k}) at {p}");
+            assert_eq!(
+                vol.value(i, j, k),
+                structure_at(p).hu() as f64,
+                "voxel ({i},{j},{k}) at {p}"
+            );
         }
         let tumour = g.lps_to_index(TUMOUR_CENTER).round();
-        assert_eq!(vol.value(tumour.x as usize, tumour.y as usize, tumour.z as usize), 60.0);
+        assert_eq!(
+            vol.value(tumour.x as usize, tumour.y as usize, tumour.z as usize),
+            60.0
+        );
         let stats = vol.stats();
         assert_eq!((stats.min, stats.max), (-1000.0, 1200.0));
     }
@@ -318,7 +380,10 @@ mod tests {
         let voxel_ml = SPACING.x * SPACING.y * SPACING.z / 1000.0;
         let sphere_ml = 4.0 / 3.0 * std::f64::consts::PI * TUMOUR_RADIUS.powi(3) / 1000.0;
         let measured = tumour_voxels as f64 * voxel_ml;
-        assert!((measured - sphere_ml).abs() / sphere_ml < 0.05, "{measured} ml vs {sphere_ml} ml");
+        assert!(
+            (measured - sphere_ml).abs() / sphere_ml < 0.05,
+            "{measured} ml vs {sphere_ml} ml"
+        );
     }
 
     #[test]

@@ -1,8 +1,8 @@
 //! Bevy adapter: volumes as assets (with a loader for NRRD and NIfTI files), and the component
 //! that places one in the scene.
 
-use crate::error::LoadError;
 use crate::Volume;
+use crate::error::LoadError;
 use bevy::asset::io::Reader;
 use bevy::asset::{AssetLoader, LoadContext};
 use bevy::prelude::*;
@@ -44,8 +44,14 @@ impl AssetLoader for VolumeLoader {
     ) -> Result<VolumeAsset, LoadError> {
         let path = load_context.path().path().to_path_buf();
         let mut bytes = Vec::new();
-        reader.read_to_end(&mut bytes).await.map_err(|e| LoadError::new(&path, format!("cannot read: {e}")))?;
-        let dicom = bytes.get(128..132) == Some(b"DICM") || path.extension().is_some_and(|e| e.eq_ignore_ascii_case("dcm"));
+        reader
+            .read_to_end(&mut bytes)
+            .await
+            .map_err(|e| LoadError::new(&path, format!("cannot read: {e}")))?;
+        let dicom = bytes.get(128..132) == Some(b"DICM")
+            || path
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("dcm"));
         let volume = if bytes.starts_with(b"NRRD") {
             crate::nrrd::decode(&bytes, &path)?
         } else if dicom {
@@ -69,6 +75,7 @@ pub struct VolumePlugin;
 
 impl Plugin for VolumePlugin {
     fn build(&self, app: &mut App) {
-        app.init_asset::<VolumeAsset>().init_asset_loader::<VolumeLoader>();
+        app.init_asset::<VolumeAsset>()
+            .init_asset_loader::<VolumeLoader>();
     }
 }

@@ -39,11 +39,20 @@ pub struct StructureSet {
 }
 
 fn items(obj: &InMemDicomObject, tag: dicom_object::Tag) -> &[InMemDicomObject] {
-    obj.element_opt(tag).ok().flatten().and_then(|e| e.items()).unwrap_or(&[])
+    obj.element_opt(tag)
+        .ok()
+        .flatten()
+        .and_then(|e| e.items())
+        .unwrap_or(&[])
 }
 
 fn sop_class(obj: &dicom_object::DefaultDicomObject) -> String {
-    text(obj, tags::SOP_CLASS_UID).unwrap_or_else(|| obj.meta().media_storage_sop_class_uid().trim_end_matches('\0').to_string())
+    text(obj, tags::SOP_CLASS_UID).unwrap_or_else(|| {
+        obj.meta()
+            .media_storage_sop_class_uid()
+            .trim_end_matches('\0')
+            .to_string()
+    })
 }
 
 const RT_STRUCTURE_SET: &str = "1.2.840.10008.5.1.4.1.1.481.3";
@@ -68,9 +77,16 @@ pub fn read_structure_set(path: &Path) -> Result<StructureSet, LoadError> {
     for item in items(&obj, tags::ROI_CONTOUR_SEQUENCE) {
         let number = int(item, tags::REFERENCED_ROI_NUMBER).unwrap_or(-1);
         let Some(roi) = rois.iter_mut().find(|r| r.number == number) else {
-            return Err(fail(format!("contours reference ROI {number}, which the structure set does not define")));
+            return Err(fail(format!(
+                "contours reference ROI {number}, which the structure set does not define"
+            )));
         };
-        if let Some(c) = item.element_opt(tags::ROI_DISPLAY_COLOR).ok().flatten().and_then(|e| e.to_multi_int::<i64>().ok()) {
+        if let Some(c) = item
+            .element_opt(tags::ROI_DISPLAY_COLOR)
+            .ok()
+            .flatten()
+            .and_then(|e| e.to_multi_int::<i64>().ok())
+        {
             if c.len() == 3 {
                 roi.color = [c[0], c[1], c[2]].map(|v| v.clamp(0, 255) as u8);
             }
@@ -78,7 +94,11 @@ pub fn read_structure_set(path: &Path) -> Result<StructureSet, LoadError> {
         for contour in items(item, tags::CONTOUR_SEQUENCE) {
             let data = floats(contour, tags::CONTOUR_DATA).unwrap_or_default();
             if data.len() % 3 != 0 {
-                return Err(fail(format!("ROI {:?} has contour data of {} numbers, not x/y/z triples", roi.name, data.len())));
+                return Err(fail(format!(
+                    "ROI {:?} has contour data of {} numbers, not x/y/z triples",
+                    roi.name,
+                    data.len()
+                )));
             }
             let kind = match text(contour, tags::CONTOUR_GEOMETRIC_TYPE).as_deref() {
                 Some("CLOSED_PLANAR") => ContourKind::ClosedPlanar,
@@ -86,10 +106,19 @@ pub fn read_structure_set(path: &Path) -> Result<StructureSet, LoadError> {
                 Some("POINT") => ContourKind::Point,
                 _ => ContourKind::Other,
             };
-            roi.contours.push(Contour { kind, points: data.chunks_exact(3).map(|p| DVec3::new(p[0], p[1], p[2])).collect() });
+            roi.contours.push(Contour {
+                kind,
+                points: data
+                    .chunks_exact(3)
+                    .map(|p| DVec3::new(p[0], p[1], p[2]))
+                    .collect(),
+            });
         }
     }
-    Ok(StructureSet { label: text(&obj, tags::STRUCTURE_SET_LABEL).unwrap_or_default(), rois })
+    Ok(StructureSet {
+        label: text(&obj, tags::STRUCTURE_SET_LABEL).unwrap_or_default(),
+        rois,
+    })
 }
 
 /// Even-odd test of a point against a polygon (in any 2D frame).
@@ -112,19 +141,40 @@ fn inside(polygon: &[DVec2], p: DVec2) -> bool {
 pub fn rasterize(roi: &Roi, geometry: &Geometry) -> Result<Vec<u8>, String> {
     let [nx, ny, nz] = geometry.size;
     let mut mask = vec![0u8; geometry.voxel_count()];
-    for contour in roi.contours.iter().filter(|c| c.kind == ContourKind::ClosedPlanar && c.points.len() >= 3) {
-        let index: Vec<DVec3> = contour.points.iter().map(|&p| geometry.lps_to_index(p)).collect();
+    for contour in roi
+        .contours
+        .iter()
+        .filter(|c| c.kind == ContourKind::ClosedPlanar && c.points.len() >= 3)
+    {
+        let index: Vec<DVec3> = contour
+            .points
+            .iter()
+            .map(|&p| geometry.lps_to_index(p))
+            .collect();
         let k = index[0].z.round();
         if index.iter().any(|p| (p.z - k).abs() > 0.25) {
-            return Err(format!("a contour of {:?} does not lie in a slice of the volume grid", roi.name));
+            return Err(format!(
+                "a contour of {:?} does not lie in a slice of the volume grid",
+                roi.name
+            ));
         }
         if k < 0.0 || k >= nz as f64 {
             continue;
         }
         let polygon: Vec<DVec2> = index.iter().map(|p| p.truncate()).collect();
-        let (lo, hi) = polygon.iter().fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
-        let (i0, i1) = (lo.x.ceil().max(0.0) as usize, (hi.x.floor().min(nx as f64 - 1.0)).max(-1.0));
-        let (j0, j1) = (lo.y.ceil().max(0.0) as usize, (hi.y.floor().min(ny as f64 - 1.0)).max(-1.0));
+        let (lo, hi) = polygon
+            .iter()
+            .fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(*p), hi.max(*p))
+            });
+        let (i0, i1) = (
+            lo.x.ceil().max(0.0) as usize,
+            (hi.x.floor().min(nx as f64 - 1.0)).max(-1.0),
+        );
+        let (j0, j1) = (
+            lo.y.ceil().max(0.0) as usize,
+            (hi.y.floor().min(ny as f64 - 1.0)).max(-1.0),
+        );
         if i1 < 0.0 || j1 < 0.0 {
             continue;
         }
@@ -193,8 +243,12 @@ pub fn read_plan(path: &Path) -> Result<Plan, LoadError> {
                     let mut jaws_y = prev.and_then(|p| p.jaws_y);
                     let mut mlc = prev.and_then(|p| p.mlc.clone());
                     for device in items(cp, tags::BEAM_LIMITING_DEVICE_POSITION_SEQUENCE) {
-                        let positions = floats(device, tags::LEAF_JAW_POSITIONS).unwrap_or_default();
-                        match (text(device, tags::RT_BEAM_LIMITING_DEVICE_TYPE).as_deref(), positions.as_slice()) {
+                        let positions =
+                            floats(device, tags::LEAF_JAW_POSITIONS).unwrap_or_default();
+                        match (
+                            text(device, tags::RT_BEAM_LIMITING_DEVICE_TYPE).as_deref(),
+                            positions.as_slice(),
+                        ) {
                             (Some("X" | "ASYMX"), [a, b]) => jaws_x = Some([*a, *b]),
                             (Some("Y" | "ASYMY"), [a, b]) => jaws_y = Some([*a, *b]),
                             (Some("MLCX" | "MLCY"), _) => mlc = Some(positions),
@@ -204,8 +258,14 @@ pub fn read_plan(path: &Path) -> Result<Plan, LoadError> {
                     let point = ControlPoint {
                         index: int(cp, tags::CONTROL_POINT_INDEX).unwrap_or(0),
                         gantry_angle: angle(tags::GANTRY_ANGLE, prev.map(|p| p.gantry_angle)),
-                        collimator_angle: angle(tags::BEAM_LIMITING_DEVICE_ANGLE, prev.map(|p| p.collimator_angle)),
-                        couch_angle: angle(tags::PATIENT_SUPPORT_ANGLE, prev.map(|p| p.couch_angle)),
+                        collimator_angle: angle(
+                            tags::BEAM_LIMITING_DEVICE_ANGLE,
+                            prev.map(|p| p.collimator_angle),
+                        ),
+                        couch_angle: angle(
+                            tags::PATIENT_SUPPORT_ANGLE,
+                            prev.map(|p| p.couch_angle),
+                        ),
                         isocenter: floats(cp, tags::ISOCENTER_POSITION)
                             .filter(|v| v.len() == 3)
                             .map(|v| DVec3::new(v[0], v[1], v[2]))
@@ -228,7 +288,10 @@ pub fn read_plan(path: &Path) -> Result<Plan, LoadError> {
             }
         })
         .collect();
-    Ok(Plan { label: text(&obj, tags::RT_PLAN_LABEL).unwrap_or_default(), beams })
+    Ok(Plan {
+        label: text(&obj, tags::RT_PLAN_LABEL).unwrap_or_default(),
+        beams,
+    })
 }
 
 #[cfg(test)]
@@ -237,12 +300,21 @@ mod tests {
 
     #[test]
     fn rasterising_a_square_with_a_hole_fills_the_ring_only() {
-        let g = Geometry::axis_aligned([10, 10, 3], DVec3::ONE, DVec3::new(0.0, 0.0, -1.0)).unwrap();
+        let g =
+            Geometry::axis_aligned([10, 10, 3], DVec3::ONE, DVec3::new(0.0, 0.0, -1.0)).unwrap();
         let square = |lo: f64, hi: f64| Contour {
             kind: ContourKind::ClosedPlanar,
-            points: [(lo, lo), (hi, lo), (hi, hi), (lo, hi)].iter().map(|&(x, y)| DVec3::new(x, y, 0.0)).collect(),
+            points: [(lo, lo), (hi, lo), (hi, hi), (lo, hi)]
+                .iter()
+                .map(|&(x, y)| DVec3::new(x, y, 0.0))
+                .collect(),
         };
-        let roi = Roi { number: 1, name: "ring".into(), color: [255, 0, 0], contours: vec![square(0.5, 8.5), square(2.5, 6.5)] };
+        let roi = Roi {
+            number: 1,
+            name: "ring".into(),
+            color: [255, 0, 0],
+            contours: vec![square(0.5, 8.5), square(2.5, 6.5)],
+        };
         let mask = rasterize(&roi, &g).unwrap();
         // Slice k = 1 is z = 0. Voxel centres 1..=8 are inside the outer square, 3..=6 in the hole.
         let at = |i, j, k| mask[g.linear_index(i, j, k)];
@@ -253,9 +325,20 @@ mod tests {
         assert_eq!(at(4, 1, 0), 0, "other slices untouched");
         assert_eq!(mask.iter().map(|&v| v as usize).sum::<usize>(), 64 - 16);
         let tilted = Roi {
-            contours: vec![Contour { kind: ContourKind::ClosedPlanar, points: vec![DVec3::new(0.0, 0.0, 0.0), DVec3::new(5.0, 0.0, 1.0), DVec3::new(0.0, 5.0, 0.0)] }],
+            contours: vec![Contour {
+                kind: ContourKind::ClosedPlanar,
+                points: vec![
+                    DVec3::new(0.0, 0.0, 0.0),
+                    DVec3::new(5.0, 0.0, 1.0),
+                    DVec3::new(0.0, 5.0, 0.0),
+                ],
+            }],
             ..roi
         };
-        assert!(rasterize(&tilted, &g).unwrap_err().contains("does not lie in a slice"));
+        assert!(
+            rasterize(&tilted, &g)
+                .unwrap_err()
+                .contains("does not lie in a slice")
+        );
     }
 }

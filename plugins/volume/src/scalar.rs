@@ -42,7 +42,11 @@ impl ScalarType {
                         .chunks_exact(N)
                         .map(|c| {
                             let a: [u8; N] = c.try_into().expect("chunk size");
-                            (if big_endian { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as _
+                            (if big_endian {
+                                <$t>::from_be_bytes(a)
+                            } else {
+                                <$t>::from_le_bytes(a)
+                            }) as _
                         })
                         .collect(),
                 )
@@ -79,13 +83,18 @@ impl ScalarType {
 
 /// Bytes needed for `count` voxels of `scalar`, or why that is not a real volume.
 pub fn payload_bytes(size: &[usize], scalar: ScalarType) -> Result<u64, String> {
-    let count = size.iter().try_fold(1u64, |acc, &n| acc.checked_mul(n as u64));
+    let count = size
+        .iter()
+        .try_fold(1u64, |acc, &n| acc.checked_mul(n as u64));
     let bytes = count.and_then(|c| c.checked_mul(scalar.bytes() as u64));
     match bytes {
         Some(b) if b <= MAX_VOLUME_BYTES => Ok(b),
         _ => Err(format!(
             "declared size {} of {}-byte voxels exceeds the {} GiB limit",
-            size.iter().map(|n| n.to_string()).collect::<Vec<_>>().join("x"),
+            size.iter()
+                .map(|n| n.to_string())
+                .collect::<Vec<_>>()
+                .join("x"),
             scalar.bytes(),
             MAX_VOLUME_BYTES >> 30
         )),
@@ -99,19 +108,37 @@ mod tests {
     #[test]
     fn decodes_both_endiannesses() {
         let bytes = [0x01, 0x02, 0xff, 0xfe];
-        assert_eq!(ScalarType::I16.decode(&bytes, 2, false), Voxels::I16(vec![0x0201, -257]));
-        assert_eq!(ScalarType::I16.decode(&bytes, 2, true), Voxels::I16(vec![0x0102, -2]));
-        assert_eq!(ScalarType::U16.decode(&bytes, 1, true), Voxels::U16(vec![0x0102]));
+        assert_eq!(
+            ScalarType::I16.decode(&bytes, 2, false),
+            Voxels::I16(vec![0x0201, -257])
+        );
+        assert_eq!(
+            ScalarType::I16.decode(&bytes, 2, true),
+            Voxels::I16(vec![0x0102, -2])
+        );
+        assert_eq!(
+            ScalarType::U16.decode(&bytes, 1, true),
+            Voxels::U16(vec![0x0102])
+        );
         let f = 1.5f32.to_be_bytes();
         assert_eq!(ScalarType::F32.decode(&f, 1, true), Voxels::F32(vec![1.5]));
-        assert_eq!(ScalarType::I64.decode(&(-7i64).to_le_bytes(), 1, false), Voxels::F64(vec![-7.0]));
+        assert_eq!(
+            ScalarType::I64.decode(&(-7i64).to_le_bytes(), 1, false),
+            Voxels::F64(vec![-7.0])
+        );
     }
 
     #[test]
     fn absurd_sizes_are_refused_before_allocation() {
-        assert_eq!(payload_bytes(&[512, 512, 100], ScalarType::I16), Ok(512 * 512 * 100 * 2));
+        assert_eq!(
+            payload_bytes(&[512, 512, 100], ScalarType::I16),
+            Ok(512 * 512 * 100 * 2)
+        );
         let e = payload_bytes(&[100000, 100000, 100000], ScalarType::F32).unwrap_err();
-        assert_eq!(e, "declared size 100000x100000x100000 of 4-byte voxels exceeds the 8 GiB limit");
+        assert_eq!(
+            e,
+            "declared size 100000x100000x100000 of 4-byte voxels exceeds the 8 GiB limit"
+        );
         assert!(payload_bytes(&[usize::MAX, 2, 2], ScalarType::U8).is_err());
     }
 }

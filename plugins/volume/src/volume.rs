@@ -81,7 +81,10 @@ pub struct Rescale {
 }
 
 impl Rescale {
-    pub const IDENTITY: Self = Self { slope: 1.0, intercept: 0.0 };
+    pub const IDENTITY: Self = Self {
+        slope: 1.0,
+        intercept: 0.0,
+    };
 
     #[inline]
     pub fn apply(&self, stored: f64) -> f64 {
@@ -186,13 +189,21 @@ impl Volume {
                 found: voxels.len(),
             });
         }
-        Ok(Self { geometry, voxels, rescale, modality, description: description.into(), inverted_display: false })
+        Ok(Self {
+            geometry,
+            voxels,
+            rescale,
+            modality,
+            description: description.into(),
+            inverted_display: false,
+        })
     }
 
     /// Physical value (HU for CT) of voxel (i, j, k); panics outside the grid like slice indexing.
     #[inline]
     pub fn value(&self, i: usize, j: usize, k: usize) -> f64 {
-        self.rescale.apply(self.voxels.stored(self.geometry.linear_index(i, j, k)))
+        self.rescale
+            .apply(self.voxels.stored(self.geometry.linear_index(i, j, k)))
     }
 
     /// Trilinear interpolation of the physical value at a continuous index; `None` outside the box
@@ -213,7 +224,11 @@ impl Volume {
         let k0 = (base.z as usize).min(nz.saturating_sub(2));
         let t = index - DVec3::new(i0 as f64, j0 as f64, k0 as f64);
         // Neighbour offsets in the linear layout (0 along an axis of size 1).
-        let (si, sj, sk) = ((nx > 1) as usize, if ny > 1 { nx } else { 0 }, if nz > 1 { nx * ny } else { 0 });
+        let (si, sj, sk) = (
+            (nx > 1) as usize,
+            if ny > 1 { nx } else { 0 },
+            if nz > 1 { nx * ny } else { 0 },
+        );
         let at = self.geometry.linear_index(i0, j0, k0);
         // One type dispatch per sample; the eight reads are then plain typed loads.
         let stored = each_voxel_type!(&self.voxels, v => trilinear(v, at, [si, sj, sk], t));
@@ -234,7 +249,11 @@ impl Volume {
             max = max.max(v);
             sum += v;
         }
-        ValueStats { min, max, mean: sum / self.voxels.len() as f64 }
+        ValueStats {
+            min,
+            max,
+            mean: sum / self.voxels.len() as f64,
+        }
     }
 }
 
@@ -245,8 +264,13 @@ mod tests {
 
     /// 3x2x2 grid whose stored value is i + 10j + 100k, with rescale 2x - 1000.
     fn ramp(direction: DMat3) -> Volume {
-        let g = Geometry::new([3, 2, 2], DVec3::new(1.0, 2.0, 4.0), DVec3::new(10.0, 20.0, 30.0), direction)
-            .unwrap();
+        let g = Geometry::new(
+            [3, 2, 2],
+            DVec3::new(1.0, 2.0, 4.0),
+            DVec3::new(10.0, 20.0, 30.0),
+            direction,
+        )
+        .unwrap();
         let mut v = Vec::new();
         for k in 0..2 {
             for j in 0..2 {
@@ -255,8 +279,17 @@ mod tests {
                 }
             }
         }
-        Volume::new(g, Voxels::I16(v), Rescale { slope: 2.0, intercept: -1000.0 }, Modality::Ct, "ramp")
-            .unwrap()
+        Volume::new(
+            g,
+            Voxels::I16(v),
+            Rescale {
+                slope: 2.0,
+                intercept: -1000.0,
+            },
+            Modality::Ct,
+            "ramp",
+        )
+        .unwrap()
     }
 
     #[test]
@@ -295,7 +328,14 @@ mod tests {
     #[test]
     fn voxel_count_must_match_the_grid() {
         let g = Geometry::axis_aligned([2, 2, 2], DVec3::ONE, DVec3::ZERO).unwrap();
-        let e = Volume::new(g, Voxels::F32(vec![0.0; 7]), Rescale::IDENTITY, Modality::Other, "x").unwrap_err();
+        let e = Volume::new(
+            g,
+            Voxels::F32(vec![0.0; 7]),
+            Rescale::IDENTITY,
+            Modality::Other,
+            "x",
+        )
+        .unwrap_err();
         assert_eq!(e.to_string(), "grid needs 8 voxels but 7 were given");
     }
 }

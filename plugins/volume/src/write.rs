@@ -11,9 +11,15 @@ fn physical_voxels(volume: &Volume) -> Voxels {
     if volume.rescale == Rescale::IDENTITY {
         return volume.voxels.clone();
     }
-    let values: Vec<f64> = (0..volume.voxels.len()).map(|n| volume.rescale.apply(volume.voxels.stored(n))).collect();
+    let values: Vec<f64> = (0..volume.voxels.len())
+        .map(|n| volume.rescale.apply(volume.voxels.stored(n)))
+        .collect();
     let integral = values.iter().all(|v| v.fract() == 0.0);
-    let (min, max) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+    let (min, max) = values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        });
     if integral && min >= i16::MIN as f64 && max <= i16::MAX as f64 {
         Voxels::I16(values.iter().map(|&v| v as i16).collect())
     } else if integral && min >= i32::MIN as f64 && max <= i32::MAX as f64 {
@@ -67,7 +73,9 @@ pub fn write_nrrd(volume: &Volume, path: &Path, gzip: bool) -> Result<(), String
     };
     // Rust prints the shortest decimal that reads back to the same f64.
     let vector = |v: glam::DVec3| format!("({},{},{})", v.x, v.y, v.z);
-    let directions: Vec<String> = (0..3).map(|a| vector(g.direction.col(a) * g.spacing[a])).collect();
+    let directions: Vec<String> = (0..3)
+        .map(|a| vector(g.direction.col(a) * g.spacing[a]))
+        .collect();
     let header = format!(
         "NRRD0004\n# written by medxr\ntype: {nrrd_type}\ndimension: 3\nspace: left-posterior-superior\n\
          sizes: {} {} {}\nspace directions: {}\nkinds: domain domain domain\nendian: little\n\
@@ -88,7 +96,10 @@ pub fn write_nrrd(volume: &Volume, path: &Path, gzip: bool) -> Result<(), String
 pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), String> {
     let g = &volume.geometry;
     if g.size.iter().any(|&n| n > i16::MAX as usize) {
-        return Err(format!("{}: NIfTI-1 holds at most 32767 voxels a side", path.display()));
+        return Err(format!(
+            "{}: NIfTI-1 holds at most 32767 voxels a side",
+            path.display()
+        ));
     }
     let (datatype, bitpix): (i16, i16) = match volume.voxels {
         Voxels::U8(_) => (2, 8),
@@ -103,7 +114,19 @@ pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), Strin
     let mut h = vec![0u8; 352];
     let mut put = |at: usize, bytes: &[u8]| h[at..at + bytes.len()].copy_from_slice(bytes);
     put(0, &348i32.to_le_bytes());
-    for (n, d) in [3i16, g.size[0] as i16, g.size[1] as i16, g.size[2] as i16, 1, 1, 1, 1].iter().enumerate() {
+    for (n, d) in [
+        3i16,
+        g.size[0] as i16,
+        g.size[1] as i16,
+        g.size[2] as i16,
+        1,
+        1,
+        1,
+        1,
+    ]
+    .iter()
+    .enumerate()
+    {
         put(40 + 2 * n, &d.to_le_bytes());
     }
     put(70, &datatype.to_le_bytes());
@@ -113,7 +136,19 @@ pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), Strin
     let columns: Vec<glam::DVec3> = (0..3).map(|a| ras(g.direction.col(a))).collect();
     let det = glam::DMat3::from_cols(columns[0], columns[1], columns[2]).determinant();
     let qfac: f32 = if det < 0.0 { -1.0 } else { 1.0 };
-    for (n, p) in [qfac, g.spacing.x as f32, g.spacing.y as f32, g.spacing.z as f32, 0.0, 0.0, 0.0, 0.0].iter().enumerate() {
+    for (n, p) in [
+        qfac,
+        g.spacing.x as f32,
+        g.spacing.y as f32,
+        g.spacing.z as f32,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ]
+    .iter()
+    .enumerate()
+    {
         put(76 + 4 * n, &p.to_le_bytes());
     }
     put(108, &352f32.to_le_bytes());
@@ -127,12 +162,18 @@ pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), Strin
     let q = glam::DQuat::from_mat3(&r);
     let q = if q.w < 0.0 { -q } else { q };
     let origin = ras(g.origin);
-    for (n, v) in [q.x, q.y, q.z, origin.x, origin.y, origin.z].iter().enumerate() {
+    for (n, v) in [q.x, q.y, q.z, origin.x, origin.y, origin.z]
+        .iter()
+        .enumerate()
+    {
         put(256 + 4 * n, &(*v as f32).to_le_bytes());
     }
     for row in 0..3 {
         for c in 0..3 {
-            put(280 + 16 * row + 4 * c, &((columns[c][row] * g.spacing[c]) as f32).to_le_bytes());
+            put(
+                280 + 16 * row + 4 * c,
+                &((columns[c][row] * g.spacing[c]) as f32).to_le_bytes(),
+            );
         }
         put(280 + 16 * row + 12, &(origin[row] as f32).to_le_bytes());
     }
@@ -157,9 +198,25 @@ mod tests {
             DVec3::new(0.0, 0.0, -1.0),
             DVec3::new(angle.cos(), angle.sin(), 0.0).cross(DVec3::new(0.0, 0.0, -1.0)),
         );
-        let g = Geometry::new([5, 4, 3], DVec3::new(0.5703125, 0.7, 2.500000000000005), DVec3::new(-146.1, -325.0, -777.4999999999998), dir).unwrap();
+        let g = Geometry::new(
+            [5, 4, 3],
+            DVec3::new(0.5703125, 0.7, 2.500000000000005),
+            DVec3::new(-146.1, -325.0, -777.4999999999998),
+            dir,
+        )
+        .unwrap();
         let voxels = Voxels::I16((0..60).map(|v| (v * 37 - 900) as i16).collect());
-        Volume::new(g, voxels, Rescale { slope: 1.0, intercept: -1024.0 }, Modality::Ct, "test").unwrap()
+        Volume::new(
+            g,
+            voxels,
+            Rescale {
+                slope: 1.0,
+                intercept: -1024.0,
+            },
+            Modality::Ct,
+            "test",
+        )
+        .unwrap()
     }
 
     fn temp(name: &str) -> std::path::PathBuf {
@@ -169,7 +226,9 @@ mod tests {
     }
 
     fn physical(v: &Volume) -> Vec<f64> {
-        (0..v.voxels.len()).map(|n| v.rescale.apply(v.voxels.stored(n))).collect()
+        (0..v.voxels.len())
+            .map(|n| v.rescale.apply(v.voxels.stored(n)))
+            .collect()
     }
 
     #[test]
@@ -182,8 +241,18 @@ mod tests {
             assert_eq!(back.geometry.size, v.geometry.size);
             assert_eq!(back.geometry.origin, v.geometry.origin);
             // Spacing and direction come back from their product: exact to a few ulps.
-            assert!((back.geometry.spacing - v.geometry.spacing).abs().max_element() < 1e-12);
-            assert!((back.geometry.direction - v.geometry.direction).to_cols_array().iter().all(|e| e.abs() < 1e-12));
+            assert!(
+                (back.geometry.spacing - v.geometry.spacing)
+                    .abs()
+                    .max_element()
+                    < 1e-12
+            );
+            assert!(
+                (back.geometry.direction - v.geometry.direction)
+                    .to_cols_array()
+                    .iter()
+                    .all(|e| e.abs() < 1e-12)
+            );
             assert_eq!(physical(&back), physical(&v));
         }
     }
@@ -196,9 +265,26 @@ mod tests {
             write_nifti(&v, &path, gzip).unwrap();
             let back = crate::nifti::read(&path, 0).unwrap();
             assert_eq!(back.geometry.size, v.geometry.size);
-            assert!((back.geometry.origin - v.geometry.origin).abs().max_element() < 1e-4, "{}", back.geometry.origin);
-            assert!((back.geometry.spacing - v.geometry.spacing).abs().max_element() < 1e-6);
-            assert!((back.geometry.direction - v.geometry.direction).to_cols_array().iter().all(|e| e.abs() < 1e-6));
+            assert!(
+                (back.geometry.origin - v.geometry.origin)
+                    .abs()
+                    .max_element()
+                    < 1e-4,
+                "{}",
+                back.geometry.origin
+            );
+            assert!(
+                (back.geometry.spacing - v.geometry.spacing)
+                    .abs()
+                    .max_element()
+                    < 1e-6
+            );
+            assert!(
+                (back.geometry.direction - v.geometry.direction)
+                    .to_cols_array()
+                    .iter()
+                    .all(|e| e.abs() < 1e-6)
+            );
             assert_eq!(physical(&back), physical(&v));
         }
     }

@@ -8,7 +8,14 @@ use medxr_volume::plugin::{VolumeAsset, VolumePlugin};
 
 fn app_with_assets_in(dir: &std::path::Path) -> App {
     let mut app = App::new();
-    app.add_plugins((MinimalPlugins, AssetPlugin { file_path: dir.to_string_lossy().into_owned(), ..default() }, VolumePlugin));
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin {
+            file_path: dir.to_string_lossy().into_owned(),
+            ..default()
+        },
+        VolumePlugin,
+    ));
     app.finish();
     app.cleanup();
     app
@@ -37,7 +44,8 @@ fn nrrd_and_nifti_files_load_as_volume_assets() {
     )
     .unwrap();
     std::fs::write(dir.join("broken.nii"), b"not a nifti header at all").unwrap();
-    let mr = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/dicom-multiframe/emri_small.dcm");
+    let mr = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/dicom-multiframe/emri_small.dcm");
     let has_mr = mr.exists();
     if has_mr {
         std::fs::copy(&mr, dir.join("emri.dcm")).unwrap();

@@ -32,28 +32,60 @@ fn ds(values: &[f64]) -> PrimitiveValue {
 }
 
 fn write_slice(path: &Path, s: &Slice) {
-    let sop_uid = format!("1.2.826.0.1.3680043.2.1125.{}.{}", s.instance, s.base as i32 + 2000);
+    let sop_uid = format!(
+        "1.2.826.0.1.3680043.2.1125.{}.{}",
+        s.instance,
+        s.base as i32 + 2000
+    );
     let mut obj = InMemDicomObject::new_empty();
     let mut put = |tag, vr, value: PrimitiveValue| {
         obj.put(DataElement::new(tag, vr, value));
     };
-    put(tags::SOP_CLASS_UID, VR::UI, PrimitiveValue::from(uids::CT_IMAGE_STORAGE));
-    put(tags::SOP_INSTANCE_UID, VR::UI, PrimitiveValue::from(sop_uid.as_str()));
+    put(
+        tags::SOP_CLASS_UID,
+        VR::UI,
+        PrimitiveValue::from(uids::CT_IMAGE_STORAGE),
+    );
+    put(
+        tags::SOP_INSTANCE_UID,
+        VR::UI,
+        PrimitiveValue::from(sop_uid.as_str()),
+    );
     put(tags::MODALITY, VR::CS, PrimitiveValue::from("CT"));
     put(tags::PATIENT_NAME, VR::PN, PrimitiveValue::from("Doe^Jane"));
-    put(tags::SERIES_INSTANCE_UID, VR::UI, PrimitiveValue::from(s.series));
-    put(tags::INSTANCE_NUMBER, VR::IS, PrimitiveValue::from(s.instance.to_string().as_str()));
-    put(tags::IMAGE_POSITION_PATIENT, VR::DS, ds(&s.position.to_array()));
+    put(
+        tags::SERIES_INSTANCE_UID,
+        VR::UI,
+        PrimitiveValue::from(s.series),
+    );
+    put(
+        tags::INSTANCE_NUMBER,
+        VR::IS,
+        PrimitiveValue::from(s.instance.to_string().as_str()),
+    );
+    put(
+        tags::IMAGE_POSITION_PATIENT,
+        VR::DS,
+        ds(&s.position.to_array()),
+    );
     put(tags::IMAGE_ORIENTATION_PATIENT, VR::DS, ds(&s.orientation));
     put(tags::PIXEL_SPACING, VR::DS, ds(&[0.7, 0.5])); // rows 0.7 mm apart, columns 0.5 mm apart
     put(tags::ROWS, VR::US, PrimitiveValue::from(2u16));
     put(tags::COLUMNS, VR::US, PrimitiveValue::from(3u16));
     put(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16));
-    put(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, PrimitiveValue::from("MONOCHROME2"));
+    put(
+        tags::PHOTOMETRIC_INTERPRETATION,
+        VR::CS,
+        PrimitiveValue::from("MONOCHROME2"),
+    );
     put(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16));
     put(tags::BITS_STORED, VR::US, PrimitiveValue::from(12u16));
     put(tags::HIGH_BIT, VR::US, PrimitiveValue::from(11u16));
-    put(tags::PIXEL_REPRESENTATION, VR::US, PrimitiveValue::from(1u16));
+    put(
+        tags::PIXEL_REPRESENTATION,
+        VR::US,
+        PrimitiveValue::from(1u16),
+    );
     put(tags::RESCALE_INTERCEPT, VR::DS, ds(&[-1024.0]));
     put(tags::RESCALE_SLOPE, VR::DS, ds(&[1.0]));
     let pixels: Vec<u16> = (0..6)
@@ -74,7 +106,13 @@ const AXIAL: [f64; 6] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
 fn axial_stack(dir: &Path, series: &'static str, zs: &[f64]) {
     std::fs::create_dir_all(dir).unwrap();
     for (n, &z) in zs.iter().enumerate() {
-        let s = Slice { series, position: DVec3::new(-10.0, 20.0, z), orientation: AXIAL, instance: n as i32 + 1, base: -50 + 100 * n as i16 };
+        let s = Slice {
+            series,
+            position: DVec3::new(-10.0, 20.0, z),
+            orientation: AXIAL,
+            instance: n as i32 + 1,
+            base: -50 + 100 * n as i16,
+        };
         write_slice(&dir.join(format!("slice{n}.dcm")), &s);
     }
 }
@@ -103,18 +141,36 @@ fn oblique_series_is_sorted_along_its_normal_not_by_file_name_or_instance() {
     let loaded = load(&dir, &LoadOptions::default()).unwrap();
     let v = &loaded.volume;
     assert_eq!(v.geometry.size, [3, 2, 4]);
-    assert!((v.geometry.spacing - DVec3::new(0.5, 0.7, 2.5)).abs().max_element() < 1e-9);
+    assert!(
+        (v.geometry.spacing - DVec3::new(0.5, 0.7, 2.5))
+            .abs()
+            .max_element()
+            < 1e-9
+    );
     assert!((v.geometry.origin - origin).abs().max_element() < 1e-9);
     let expected = DMat3::from_cols(DVec3::new(h, h, 0.0), DVec3::new(0.0, 0.0, -1.0), normal);
-    assert!((v.geometry.direction - expected).to_cols_array().iter().all(|e| e.abs() < 1e-9));
+    assert!(
+        (v.geometry.direction - expected)
+            .to_cols_array()
+            .iter()
+            .all(|e| e.abs() < 1e-9)
+    );
     // Value = base + i + 10 j, base -150 + 100 k in true slice order, then rescaled by -1024;
     // the junk above bit 11 is gone and negative stored values are sign-extended.
     for k in 0..4 {
-        assert_eq!(v.value(2, 1, k), (100 * k as i32 - 150 + 2 + 10) as f64 - 1024.0, "slice {k}");
+        assert_eq!(
+            v.value(2, 1, k),
+            (100 * k as i32 - 150 + 2 + 10) as f64 - 1024.0,
+            "slice {k}"
+        );
     }
     assert!(matches!(v.voxels, Voxels::I16(_)));
     assert_eq!(loaded.series.len(), 1);
-    assert!(!v.description.contains("Doe"), "patient name leaked into {:?}", v.description);
+    assert!(
+        !v.description.contains("Doe"),
+        "patient name leaked into {:?}",
+        v.description
+    );
     assert_eq!(loaded.patient.unwrap().name, "Doe^Jane");
 }
 
@@ -124,20 +180,52 @@ fn several_series_are_listed_and_chosen_by_uid() {
     axial_stack(&dir.join("a"), "1.1", &[0.0, 2.0, 4.0]);
     axial_stack(&dir.join("b"), "2.2", &[10.0, 13.0]);
     let loaded = load(&dir, &LoadOptions::default()).unwrap();
-    let ids: Vec<_> = loaded.series.iter().map(|s| (s.id.as_str(), s.slices)).collect();
+    let ids: Vec<_> = loaded
+        .series
+        .iter()
+        .map(|s| (s.id.as_str(), s.slices))
+        .collect();
     assert_eq!(ids, [("1.1", 3), ("2.2", 2)]);
-    assert_eq!(loaded.chosen_series.as_deref(), Some("1.1"), "the largest series by default");
-    let b = open(&dir, &LoadOptions { series: Some("2.2".into()), ..Default::default() }).unwrap();
+    assert_eq!(
+        loaded.chosen_series.as_deref(),
+        Some("1.1"),
+        "the largest series by default"
+    );
+    let b = open(
+        &dir,
+        &LoadOptions {
+            series: Some("2.2".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(b.geometry.size[2], 2);
     assert!((b.geometry.spacing.z - 3.0).abs() < 1e-9);
-    let e = open(&dir, &LoadOptions { series: Some("9.9".into()), ..Default::default() }).unwrap_err();
-    assert!(e.to_string().contains("no series \"9.9\" here; found 1.1, 2.2"), "{e}");
+    let e = open(
+        &dir,
+        &LoadOptions {
+            series: Some("9.9".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("no series \"9.9\" here; found 1.1, 2.2"),
+        "{e}"
+    );
 }
 
 fn dir_with(name: &str, positions: &[DVec3]) -> PathBuf {
     let dir = temp_dir(name);
     for (n, &position) in positions.iter().enumerate() {
-        let s = Slice { series: "5.5", position, orientation: AXIAL, instance: n as i32, base: n as i16 };
+        let s = Slice {
+            series: "5.5",
+            position,
+            orientation: AXIAL,
+            instance: n as i32,
+            base: n as i16,
+        };
         write_slice(&dir.join(format!("{n}.dcm")), &s);
     }
     dir
@@ -146,32 +234,75 @@ fn dir_with(name: &str, positions: &[DVec3]) -> PathBuf {
 #[test]
 fn inconsistent_stacks_are_refused_with_the_reason() {
     let z = |z: f64| DVec3::new(0.0, 0.0, z);
-    let e = open(&dir_with("dup", &[z(0.0), z(1.0), z(1.0)]), &LoadOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("two slices share the position [0.0, 0.0, 1.0]"), "{e}");
-    let e = open(&dir_with("gap", &[z(0.0), z(2.0), z(5.0), z(7.0)]), &LoadOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("a gap of 3.000 mm after slice 1 where the typical spacing is 2.000 mm (too irregular"), "{e}");
+    let e = open(
+        &dir_with("dup", &[z(0.0), z(1.0), z(1.0)]),
+        &LoadOptions::default(),
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("two slices share the position [0.0, 0.0, 1.0]"),
+        "{e}"
+    );
+    let e = open(
+        &dir_with("gap", &[z(0.0), z(2.0), z(5.0), z(7.0)]),
+        &LoadOptions::default(),
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains(
+            "a gap of 3.000 mm after slice 1 where the typical spacing is 2.000 mm (too irregular"
+        ),
+        "{e}"
+    );
     // A scout filed 200 mm away from a 2 mm stack is not 99 missing slices.
-    let e = open(&dir_with("scout", &[z(-200.0), z(0.0), z(2.0), z(4.0)]), &LoadOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("a gap of 200.000 mm after slice 0"), "{e}");
-    let tilted: Vec<_> = (0..4).map(|k| DVec3::new(0.0, 0.3 * k as f64, 2.0 * k as f64)).collect();
+    let e = open(
+        &dir_with("scout", &[z(-200.0), z(0.0), z(2.0), z(4.0)]),
+        &LoadOptions::default(),
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("a gap of 200.000 mm after slice 0"),
+        "{e}"
+    );
+    let tilted: Vec<_> = (0..4)
+        .map(|k| DVec3::new(0.0, 0.3 * k as f64, 2.0 * k as f64))
+        .collect();
     let e = open(&dir_with("tilt", &tilted), &LoadOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("slices are sheared (gantry tilt of 8.53 degrees"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("slices are sheared (gantry tilt of 8.53 degrees"),
+        "{e}"
+    );
     // Jitter well under a pixel is what SimpleITK tolerates: stacked, with a warning.
     let jitter = [z(0.0), z(2.01), z(3.99), z(6.0)];
     let loaded = load(&dir_with("jitter", &jitter), &LoadOptions::default()).unwrap();
     assert!((loaded.volume.geometry.spacing.z - 2.0).abs() < 1e-9);
-    assert!(loaded.warnings[0].starts_with("slice spacing varies by up to 0.020 mm around 2.0000 mm"), "{:?}", loaded.warnings);
+    assert!(
+        loaded.warnings[0].starts_with("slice spacing varies by up to 0.020 mm around 2.0000 mm"),
+        "{:?}",
+        loaded.warnings
+    );
 }
 
 #[test]
 fn missing_slices_are_resampled_with_a_warning() {
     // Slices at 0, 2, 6, 8 mm: the one at 4 mm is missing. Slice n holds base n (value n + i + 10 j).
     let z = |z: f64| DVec3::new(0.0, 0.0, z);
-    let loaded = load(&dir_with("missing", &[z(0.0), z(2.0), z(6.0), z(8.0)]), &LoadOptions::default()).unwrap();
+    let loaded = load(
+        &dir_with("missing", &[z(0.0), z(2.0), z(6.0), z(8.0)]),
+        &LoadOptions::default(),
+    )
+    .unwrap();
     let v = &loaded.volume;
     assert_eq!(v.geometry.size, [3, 2, 5]);
     assert!((v.geometry.spacing.z - 2.0).abs() < 1e-12);
-    assert_eq!(loaded.warnings, ["slices missing (1 after slice 1): resampled to 5 slices 2.0000 mm apart by linear interpolation between neighbours"]);
+    assert_eq!(
+        loaded.warnings,
+        [
+            "slices missing (1 after slice 1): resampled to 5 slices 2.0000 mm apart by linear interpolation between neighbours"
+        ]
+    );
     // Stored bases 0, 1, (1+2)/2 rounded, 2, 3 at (i, j) = (0, 0); HU = stored - 1024.
     let column: Vec<f64> = (0..5).map(|k| v.value(0, 0, k) + 1024.0).collect();
     assert_eq!(column, [0.0, 1.0, 2.0, 2.0, 3.0]);
@@ -181,7 +312,16 @@ fn missing_slices_are_resampled_with_a_warning() {
 fn a_single_image_is_a_one_slice_volume_and_junk_is_refused_by_name() {
     let dir = temp_dir("single");
     let path = dir.join("one.dcm");
-    write_slice(&path, &Slice { series: "7.7", position: DVec3::ZERO, orientation: AXIAL, instance: 1, base: 0 });
+    write_slice(
+        &path,
+        &Slice {
+            series: "7.7",
+            position: DVec3::ZERO,
+            orientation: AXIAL,
+            instance: 1,
+            base: 0,
+        },
+    );
     let v = open(&path, &LoadOptions::default()).unwrap();
     assert_eq!(v.geometry.size, [3, 2, 1]);
     let junk = dir.join("junk.dcm");
@@ -190,11 +330,17 @@ fn a_single_image_is_a_one_slice_volume_and_junk_is_refused_by_name() {
     std::fs::write(&junk, &bytes).unwrap();
     let e = open(&junk, &LoadOptions::default()).unwrap_err();
     assert_eq!(e.path, junk);
-    assert!(e.to_string().contains("junk.dcm: element (7FE0,0010) declares 12 bytes but only 7 remain"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("junk.dcm: element (7FE0,0010) declares 12 bytes but only 7 remain"),
+        "{e}"
+    );
 }
 
 fn shared(path: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(path);
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(path);
     if p.exists() {
         Some(p)
     } else {
@@ -205,16 +351,29 @@ fn shared(path: &str) -> Option<PathBuf> {
 
 #[test]
 fn every_transfer_syntax_decodes_to_the_uncompressed_pixels() {
-    let Some(dir) = shared("dicom-syntaxes") else { return };
+    let Some(dir) = shared("dicom-syntaxes") else {
+        return;
+    };
     let reference = open(&dir.join("MR_small.dcm"), &LoadOptions::default()).unwrap();
-    for name in ["MR_small_RLE", "MR_small_bigendian", "MR_small_expb", "MR_small_implicit", "MR_small_jp2klossless", "MR_small_jpeg_ls_lossless"] {
+    for name in [
+        "MR_small_RLE",
+        "MR_small_bigendian",
+        "MR_small_expb",
+        "MR_small_implicit",
+        "MR_small_jp2klossless",
+        "MR_small_jpeg_ls_lossless",
+    ] {
         let v = open(&dir.join(format!("{name}.dcm")), &LoadOptions::default()).unwrap();
         assert_eq!(v.voxels, reference.voxels, "{name}");
         assert_eq!(v.geometry, reference.geometry, "{name}");
     }
     // Deflate, JPEG 2000 and JPEG-LS near-lossless images have no uncompressed twin here: they
     // must decode to plausible images of their declared size.
-    for (name, size) in [("image_dfl", [512, 512, 1]), ("JPEG2000", [256, 1024, 1]), ("JPEGLSNearLossless_16", [10, 50, 1])] {
+    for (name, size) in [
+        ("image_dfl", [512, 512, 1]),
+        ("JPEG2000", [256, 1024, 1]),
+        ("JPEGLSNearLossless_16", [10, 50, 1]),
+    ] {
         let v = open(&dir.join(format!("{name}.dcm")), &LoadOptions::default()).unwrap();
         assert_eq!(v.geometry.size, size, "{name}");
         let s = v.stats();
@@ -226,32 +385,56 @@ fn every_transfer_syntax_decodes_to_the_uncompressed_pixels() {
 
 #[test]
 fn every_multiframe_encoding_decodes_to_the_same_frames() {
-    let Some(dir) = shared("dicom-multiframe") else { return };
+    let Some(dir) = shared("dicom-multiframe") else {
+        return;
+    };
     let reference = open(&dir.join("emri_small.dcm"), &LoadOptions::default()).unwrap();
     assert_eq!(reference.geometry.size, [64, 64, 10]);
-    for name in ["emri_small_RLE", "emri_small_big_endian", "emri_small_jpeg_2k_lossless", "emri_small_jpeg_ls_lossless"] {
+    for name in [
+        "emri_small_RLE",
+        "emri_small_big_endian",
+        "emri_small_jpeg_2k_lossless",
+        "emri_small_jpeg_ls_lossless",
+    ] {
         let v = open(&dir.join(format!("{name}.dcm")), &LoadOptions::default()).unwrap();
         assert_eq!(v.voxels, reference.voxels, "{name}");
     }
     // Enhanced CT: positions from the per-frame functional groups.
     let ct = open(&dir.join("eCT_Supplemental.dcm"), &LoadOptions::default()).unwrap();
     assert_eq!(ct.geometry.size, [512, 512, 2]);
-    assert!((ct.geometry.spacing.z - 10.0).abs() < 1e-6, "{}", ct.geometry.spacing);
+    assert!(
+        (ct.geometry.spacing.z - 10.0).abs() < 1e-6,
+        "{}",
+        ct.geometry.spacing
+    );
 }
 
 #[test]
 fn every_malformed_file_gives_a_clear_error_naming_it() {
-    let Some(dir) = shared("malformed") else { return };
+    let Some(dir) = shared("malformed") else {
+        return;
+    };
     let expectations = [
-        ("MR_truncated.dcm", "element (7FE0,0010) declares 8192 bytes but only"),
+        (
+            "MR_truncated.dcm",
+            "element (7FE0,0010) declares 8192 bytes but only",
+        ),
         ("badVR.dcm", "NumberOfFrames"),
-        ("emri_small_jpeg_2k_lossless_too_short.dcm", "file is truncated: the compressed pixel data has no sequence delimiter"),
-        ("meta_missing_tsyntax.dcm", "Missing data element `TransferSyntax`"),
+        (
+            "emri_small_jpeg_2k_lossless_too_short.dcm",
+            "file is truncated: the compressed pixel data has no sequence delimiter",
+        ),
+        (
+            "meta_missing_tsyntax.dcm",
+            "Missing data element `TransferSyntax`",
+        ),
         ("no_meta.dcm", "not a volume medxr reads"),
         ("rtplan_truncated.dcm", "the file is truncated or corrupt"),
     ];
     for (name, problem) in expectations {
-        let e = open(&dir.join(name), &LoadOptions::default()).unwrap_err().to_string();
+        let e = open(&dir.join(name), &LoadOptions::default())
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(name) && e.contains(problem), "{name}: {e}");
         assert_eq!(e.lines().count(), 1, "{e}");
     }
@@ -259,10 +442,17 @@ fn every_malformed_file_gives_a_clear_error_naming_it() {
 
 #[test]
 fn dicomdir_variants_list_the_same_studies() {
-    let Some(dir) = shared("dicom-small-series/dicomdirtests") else { return };
+    let Some(dir) = shared("dicom-small-series/dicomdirtests") else {
+        return;
+    };
     let reference = load(&dir.join("DICOMDIR"), &LoadOptions::default()).unwrap();
     assert_eq!(reference.series.len(), 24);
-    for name in ["DICOMDIR-bigEnd", "DICOMDIR-implicit", "DICOMDIR-nopatient", "DICOMDIR-reordered"] {
+    for name in [
+        "DICOMDIR-bigEnd",
+        "DICOMDIR-implicit",
+        "DICOMDIR-nopatient",
+        "DICOMDIR-reordered",
+    ] {
         let l = load(&dir.join(name), &LoadOptions::default()).unwrap();
         assert_eq!(l.series, reference.series, "{name}");
         assert_eq!(l.volume.voxels, reference.volume.voxels, "{name}");
@@ -273,13 +463,25 @@ fn dicomdir_variants_list_the_same_studies() {
 
 #[test]
 fn rt_dose_grid_is_placed_by_its_frame_offsets_in_gray() {
-    let Some(path) = shared("rt/rtdose.dcm") else { return };
+    let Some(path) = shared("rt/rtdose.dcm") else {
+        return;
+    };
     // pydicom: IPP (189.43125, 199.43125, -761.87), 10 mm pixels, GridFrameOffsetVector 0..70 by 5,
     // DoseGridScaling 1e-6, maximum 1.254 Gy, frame 3 row 4 column 5 = 1.026 Gy.
     let v = open(&path, &LoadOptions::default()).unwrap();
     assert_eq!(v.geometry.size, [10, 10, 15]);
-    assert!((v.geometry.spacing - DVec3::new(10.0, 10.0, 5.0)).abs().max_element() < 1e-9);
-    assert!((v.geometry.origin - DVec3::new(189.43125, 199.43125, -761.87)).abs().max_element() < 1e-9);
+    assert!(
+        (v.geometry.spacing - DVec3::new(10.0, 10.0, 5.0))
+            .abs()
+            .max_element()
+            < 1e-9
+    );
+    assert!(
+        (v.geometry.origin - DVec3::new(189.43125, 199.43125, -761.87))
+            .abs()
+            .max_element()
+            < 1e-9
+    );
     assert!((v.stats().max - 1.254).abs() < 1e-9);
     assert!((v.value(5, 4, 3) - 1.026).abs() < 1e-9);
 }
@@ -288,76 +490,172 @@ fn rt_dose_grid_is_placed_by_its_frame_offsets_in_gray() {
 fn absurd_declared_sizes_are_refused_before_allocating() {
     let dir = temp_dir("absurd");
     let path = dir.join("huge.dcm");
-    write_slice(&path, &Slice { series: "8.8", position: DVec3::ZERO, orientation: AXIAL, instance: 1, base: 0 });
+    write_slice(
+        &path,
+        &Slice {
+            series: "8.8",
+            position: DVec3::ZERO,
+            orientation: AXIAL,
+            instance: 1,
+            base: 0,
+        },
+    );
     let mut bytes = std::fs::read(&path).unwrap();
     // Rows 2 -> 60000 and Columns 3 -> 60000: 7.2 GB declared, 12 bytes present.
     for (element, old) in [(0x10u8, 2u16), (0x11, 3)] {
         let pattern = [0x28, 0x00, element, 0x00, b'U', b'S', 2, 0, old as u8, 0];
-        let at = bytes.windows(pattern.len()).position(|w| w == pattern).unwrap();
+        let at = bytes
+            .windows(pattern.len())
+            .position(|w| w == pattern)
+            .unwrap();
         bytes[at + 8..at + 10].copy_from_slice(&60000u16.to_le_bytes());
     }
     std::fs::write(&path, &bytes).unwrap();
     let e = open(&path, &LoadOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("the header declares 7200000000 bytes of pixel data but the file has"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("the header declares 7200000000 bytes of pixel data but the file has"),
+        "{e}"
+    );
 }
 
 #[test]
 fn rt_structure_set_rois_contours_and_rasterised_masks() {
     use medxr_volume::rt::{ContourKind, rasterize, read_structure_set};
-    let Some(path) = shared("rt/rtstruct.dcm") else { return };
+    let Some(path) = shared("rt/rtstruct.dcm") else {
+        return;
+    };
     // pydicom: ROIs 1 patient [220,160,120], 2 and 3 isocentre points [255,64,255]; the first
     // patient contour is CLOSED_PLANAR with 5 points starting at (-200, 150, -200).
     let set = read_structure_set(&path).unwrap();
-    let names: Vec<_> = set.rois.iter().map(|r| (r.number, r.name.as_str(), r.color)).collect();
-    assert_eq!(names, [(1, "patient", [220, 160, 120]), (2, "Isocenter 1", [255, 64, 255]), (3, "Isocenter 2", [255, 64, 255])]);
+    let names: Vec<_> = set
+        .rois
+        .iter()
+        .map(|r| (r.number, r.name.as_str(), r.color))
+        .collect();
+    assert_eq!(
+        names,
+        [
+            (1, "patient", [220, 160, 120]),
+            (2, "Isocenter 1", [255, 64, 255]),
+            (3, "Isocenter 2", [255, 64, 255])
+        ]
+    );
     let patient = &set.rois[0];
     assert_eq!(patient.contours[0].kind, ContourKind::ClosedPlanar);
     assert_eq!(patient.contours[0].points.len(), 5);
-    assert_eq!(patient.contours[0].points[0], DVec3::new(-200.0, 150.0, -200.0));
+    assert_eq!(
+        patient.contours[0].points[0],
+        DVec3::new(-200.0, 150.0, -200.0)
+    );
     assert_eq!(set.rois[1].contours[0].kind, ContourKind::Point);
     // On a 2 mm grid through z = -200, the mask area of the first contour matches its polygon area.
-    let grid = medxr_volume::Geometry::axis_aligned([221, 221, 3], DVec3::new(2.0, 2.0, 10.0), DVec3::new(-220.0, -220.0, -210.0)).unwrap();
-    let mask = rasterize(&medxr_volume::rt::Roi { contours: vec![patient.contours[0].clone()], ..patient.clone() }, &grid).unwrap();
+    let grid = medxr_volume::Geometry::axis_aligned(
+        [221, 221, 3],
+        DVec3::new(2.0, 2.0, 10.0),
+        DVec3::new(-220.0, -220.0, -210.0),
+    )
+    .unwrap();
+    let mask = rasterize(
+        &medxr_volume::rt::Roi {
+            contours: vec![patient.contours[0].clone()],
+            ..patient.clone()
+        },
+        &grid,
+    )
+    .unwrap();
     let pts = &patient.contours[0].points;
-    let area: f64 = (0..pts.len()).map(|i| {
-        let (a, b) = (pts[i], pts[(i + 1) % pts.len()]);
-        a.x * b.y - b.x * a.y
-    }).sum::<f64>().abs() / 2.0;
+    let area: f64 = (0..pts.len())
+        .map(|i| {
+            let (a, b) = (pts[i], pts[(i + 1) % pts.len()]);
+            a.x * b.y - b.x * a.y
+        })
+        .sum::<f64>()
+        .abs()
+        / 2.0;
     let counted = mask.iter().map(|&v| v as f64).sum::<f64>() * 4.0;
-    assert!((counted - area).abs() / area < 0.02, "mask {counted} mm2 vs polygon {area} mm2");
+    assert!(
+        (counted - area).abs() / area < 0.02,
+        "mask {counted} mm2 vs polygon {area} mm2"
+    );
     // The catphan series' structure set holds three isocentre points.
-    let Some(catphan) = shared("dicom-cbct-catphan/RS.1.2.246.352.61.4.4629243971856054928.10351809266615445418.dcm") else { return };
+    let Some(catphan) = shared(
+        "dicom-cbct-catphan/RS.1.2.246.352.61.4.4629243971856054928.10351809266615445418.dcm",
+    ) else {
+        return;
+    };
     let set = read_structure_set(&catphan).unwrap();
-    assert_eq!(set.rois.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(), ["AcqIsocenter", "InitLaserIso", "InitMatchIso"]);
-    assert_eq!(set.rois[0].contours[0].points[0], DVec3::new(-124.99174157614, -125.0, -1.9044783442367));
+    assert_eq!(
+        set.rois.iter().map(|r| r.name.as_str()).collect::<Vec<_>>(),
+        ["AcqIsocenter", "InitLaserIso", "InitMatchIso"]
+    );
+    assert_eq!(
+        set.rois[0].contours[0].points[0],
+        DVec3::new(-124.99174157614, -125.0, -1.9044783442367)
+    );
 }
 
 #[test]
 fn rt_plans_give_beams_with_control_points_carried_forward() {
     use medxr_volume::rt::read_plan;
-    let Some(path) = shared("rt/rtplan.dcm") else { return };
+    let Some(path) = shared("rt/rtplan.dcm") else {
+        return;
+    };
     // pydicom: one PHOTON beam "Field 1", SAD 1000; control point 0 at gantry/collimator/couch 0,
     // isocentre (235.711172833292, 244.135437110782, -724.97815409918), SSD 898.429664831309,
     // jaws X and Y at -100/100; control point 1 sets nothing new.
     let plan = read_plan(&path).unwrap();
     assert_eq!(plan.beams.len(), 1);
     let beam = &plan.beams[0];
-    assert_eq!((beam.number, beam.name.as_str(), beam.radiation_type.as_str()), (1, "Field 1", "PHOTON"));
+    assert_eq!(
+        (
+            beam.number,
+            beam.name.as_str(),
+            beam.radiation_type.as_str()
+        ),
+        (1, "Field 1", "PHOTON")
+    );
     assert_eq!(beam.source_axis_distance, Some(1000.0));
     let (cp0, cp1) = (&beam.control_points[0], &beam.control_points[1]);
-    assert_eq!(cp0.isocenter, Some(DVec3::new(235.711172833292, 244.135437110782, -724.97815409918)));
+    assert_eq!(
+        cp0.isocenter,
+        Some(DVec3::new(
+            235.711172833292,
+            244.135437110782,
+            -724.97815409918
+        ))
+    );
     assert_eq!(cp0.source_to_surface_distance, Some(898.429664831309));
-    assert_eq!((cp0.jaws_x, cp0.jaws_y), (Some([-100.0, 100.0]), Some([-100.0, 100.0])));
-    assert_eq!((cp1.isocenter, cp1.jaws_x, cp1.gantry_angle), (cp0.isocenter, cp0.jaws_x, 0.0));
+    assert_eq!(
+        (cp0.jaws_x, cp0.jaws_y),
+        (Some([-100.0, 100.0]), Some([-100.0, 100.0]))
+    );
+    assert_eq!(
+        (cp1.isocenter, cp1.jaws_x, cp1.gantry_angle),
+        (cp0.isocenter, cp0.jaws_x, 0.0)
+    );
     // A plan stored as a bare data set (no preamble, no meta): ten MLC fields 2x2 to 40x40 cm.
-    let Some(path) = shared("rt/06MV_plan.dcm") else { return };
+    let Some(path) = shared("rt/06MV_plan.dcm") else {
+        return;
+    };
     let plan = read_plan(&path).unwrap();
     let names: Vec<_> = plan.beams.iter().map(|b| b.name.as_str()).collect();
-    assert_eq!(names, ["02x02", "03x03", "04x04", "05x05", "07x07", "10x10", "15x15", "20x20", "30x30", "40x40"]);
+    assert_eq!(
+        names,
+        [
+            "02x02", "03x03", "04x04", "05x05", "07x07", "10x10", "15x15", "20x20", "30x30",
+            "40x40"
+        ]
+    );
     let cp = &plan.beams[5].control_points[0];
     assert_eq!(cp.mlc.as_ref().map(Vec::len), Some(160));
-    assert_eq!((cp.isocenter, cp.source_to_surface_distance), (Some(DVec3::new(0.0, -200.0, 0.0)), Some(900.0)));
-    let Some(truncated) = shared("malformed/rtplan_truncated.dcm") else { return };
+    assert_eq!(
+        (cp.isocenter, cp.source_to_surface_distance),
+        (Some(DVec3::new(0.0, -200.0, 0.0)), Some(900.0))
+    );
+    let Some(truncated) = shared("malformed/rtplan_truncated.dcm") else {
+        return;
+    };
     let e = read_plan(&truncated).unwrap_err();
     assert!(e.to_string().contains("rtplan_truncated.dcm"), "{e}");
 }
@@ -366,7 +664,16 @@ fn rt_plans_give_beams_with_control_points_carried_forward() {
 fn monochrome1_images_keep_their_values_and_flip_the_display() {
     let dir = temp_dir("mono1");
     let path = dir.join("cr.dcm");
-    write_slice(&path, &Slice { series: "9.1", position: DVec3::ZERO, orientation: AXIAL, instance: 1, base: 5 });
+    write_slice(
+        &path,
+        &Slice {
+            series: "9.1",
+            position: DVec3::ZERO,
+            orientation: AXIAL,
+            instance: 1,
+            base: 5,
+        },
+    );
     let plain = open(&path, &LoadOptions::default()).unwrap();
     assert!(!plain.inverted_display);
     let bytes = std::fs::read(&path).unwrap();
@@ -385,10 +692,21 @@ fn junk_after_the_pixel_data_is_ignored_whatever_length_it_declares() {
     // parser reserve 4 GB. Everything after the pixel data is now cut before parsing.
     let dir = temp_dir("junk-after");
     let path = dir.join("slice.dcm");
-    write_slice(&path, &Slice { series: "9.2", position: DVec3::ZERO, orientation: AXIAL, instance: 1, base: 3 });
+    write_slice(
+        &path,
+        &Slice {
+            series: "9.2",
+            position: DVec3::ZERO,
+            orientation: AXIAL,
+            instance: 1,
+            base: 3,
+        },
+    );
     let clean = open(&path, &LoadOptions::default()).unwrap();
     let mut bytes = std::fs::read(&path).unwrap();
-    bytes.extend([0xa9, 0x05, 0x59, 0x05, b'U', b'N', 0, 0, 0xfc, 0xff, 0xfc, 0xff, 1, 2, 3]);
+    bytes.extend([
+        0xa9, 0x05, 0x59, 0x05, b'U', b'N', 0, 0, 0xfc, 0xff, 0xfc, 0xff, 1, 2, 3,
+    ]);
     std::fs::write(&path, &bytes).unwrap();
     let with_junk = open(&path, &LoadOptions::default()).unwrap();
     assert_eq!(with_junk.voxels, clean.voxels);

@@ -22,11 +22,16 @@ fn nifti_with_a_vox_offset_near_u64_max_is_refused() {
     header[108..112].copy_from_slice(&2.79e31f32.to_le_bytes());
     header[344..348].copy_from_slice(b"n+1\0");
     header.extend([0u8; 140]);
-    let path = std::env::temp_dir().join(format!("medxr-fuzz-regression-{}.nii", std::process::id()));
+    let path =
+        std::env::temp_dir().join(format!("medxr-fuzz-regression-{}.nii", std::process::id()));
     std::fs::write(&path, &header).unwrap();
     let e = open(&path, &LoadOptions::default()).expect_err("must not load");
     assert_eq!(e.path, path);
-    assert!(e.problem.ends_with("puts the data past any file"), "{}", e.problem);
+    assert!(
+        e.problem.ends_with("puts the data past any file"),
+        "{}",
+        e.problem
+    );
     std::fs::remove_file(&path).unwrap();
 }
 
@@ -35,7 +40,8 @@ fn jpeg2000_that_the_openjp2_port_mishandled_decodes_with_openjpeg() {
     // Found by the dicom_series target on its very first input, pydicom's MR_small_jp2klossless:
     // the pure-Rust openjp2 port hit undefined behaviour (a null pointer freed) dropping its
     // decoder. medxr now decodes JPEG 2000 with OpenJPEG; the image is the 64x64 MR.
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/dicom-syntaxes/MR_small_jp2klossless.dcm");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/dicom-syntaxes/MR_small_jp2klossless.dcm");
     if !path.exists() {
         println!("skipped: {} not found", path.display());
         return;
@@ -65,20 +71,46 @@ fn malformed_rle_whose_segments_are_short_is_an_error_not_a_panic() {
     let mut put = |tag, vr, value: PrimitiveValue| {
         obj.put(DataElement::new(tag, vr, value));
     };
-    put(tags::SOP_CLASS_UID, VR::UI, PrimitiveValue::from(uids::MR_IMAGE_STORAGE));
-    put(tags::SOP_INSTANCE_UID, VR::UI, PrimitiveValue::from("1.2.826.0.1.3680043.2.1125.77"));
-    put(tags::SERIES_INSTANCE_UID, VR::UI, PrimitiveValue::from("1.2.826.0.1.3680043.2.1125.78"));
+    put(
+        tags::SOP_CLASS_UID,
+        VR::UI,
+        PrimitiveValue::from(uids::MR_IMAGE_STORAGE),
+    );
+    put(
+        tags::SOP_INSTANCE_UID,
+        VR::UI,
+        PrimitiveValue::from("1.2.826.0.1.3680043.2.1125.77"),
+    );
+    put(
+        tags::SERIES_INSTANCE_UID,
+        VR::UI,
+        PrimitiveValue::from("1.2.826.0.1.3680043.2.1125.78"),
+    );
     put(tags::MODALITY, VR::CS, PrimitiveValue::from("MR"));
     put(tags::ROWS, VR::US, PrimitiveValue::from(2u16));
     put(tags::COLUMNS, VR::US, PrimitiveValue::from(3u16));
     put(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16));
-    put(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, PrimitiveValue::from("MONOCHROME2"));
+    put(
+        tags::PHOTOMETRIC_INTERPRETATION,
+        VR::CS,
+        PrimitiveValue::from("MONOCHROME2"),
+    );
     put(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16));
     put(tags::BITS_STORED, VR::US, PrimitiveValue::from(16u16));
     put(tags::HIGH_BIT, VR::US, PrimitiveValue::from(15u16));
-    put(tags::PIXEL_REPRESENTATION, VR::US, PrimitiveValue::from(0u16));
-    obj.put(DataElement::new(tags::PIXEL_DATA, VR::OB, Value::PixelSequence(PixelFragmentSequence::new(vec![], vec![frame]))));
-    let file = obj.with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::RLE_LOSSLESS)).unwrap();
+    put(
+        tags::PIXEL_REPRESENTATION,
+        VR::US,
+        PrimitiveValue::from(0u16),
+    );
+    obj.put(DataElement::new(
+        tags::PIXEL_DATA,
+        VR::OB,
+        Value::PixelSequence(PixelFragmentSequence::new(vec![], vec![frame])),
+    ));
+    let file = obj
+        .with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::RLE_LOSSLESS))
+        .unwrap();
     let path = std::env::temp_dir().join(format!("medxr-fuzz-rle-{}.dcm", std::process::id()));
     file.write_to_file(&path).unwrap();
     let e = open(&path, &LoadOptions::default()).expect_err("must not load");
@@ -102,21 +134,49 @@ fn rle_frame_declaring_billions_of_segments_is_refused_before_decoding() {
     let mut put = |tag, vr, value: PrimitiveValue| {
         obj.put(DataElement::new(tag, vr, value));
     };
-    put(tags::SOP_CLASS_UID, VR::UI, PrimitiveValue::from(uids::MR_IMAGE_STORAGE));
-    put(tags::SOP_INSTANCE_UID, VR::UI, PrimitiveValue::from("1.2.826.0.1.3680043.2.1125.79"));
+    put(
+        tags::SOP_CLASS_UID,
+        VR::UI,
+        PrimitiveValue::from(uids::MR_IMAGE_STORAGE),
+    );
+    put(
+        tags::SOP_INSTANCE_UID,
+        VR::UI,
+        PrimitiveValue::from("1.2.826.0.1.3680043.2.1125.79"),
+    );
     put(tags::ROWS, VR::US, PrimitiveValue::from(2u16));
     put(tags::COLUMNS, VR::US, PrimitiveValue::from(3u16));
     put(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16));
-    put(tags::PHOTOMETRIC_INTERPRETATION, VR::CS, PrimitiveValue::from("MONOCHROME2"));
+    put(
+        tags::PHOTOMETRIC_INTERPRETATION,
+        VR::CS,
+        PrimitiveValue::from("MONOCHROME2"),
+    );
     put(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(8u16));
     put(tags::BITS_STORED, VR::US, PrimitiveValue::from(8u16));
-    put(tags::PIXEL_REPRESENTATION, VR::US, PrimitiveValue::from(0u16));
-    obj.put(DataElement::new(tags::PIXEL_DATA, VR::OB, Value::PixelSequence(PixelFragmentSequence::new(vec![], vec![frame]))));
-    let file = obj.with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::RLE_LOSSLESS)).unwrap();
-    let path = std::env::temp_dir().join(format!("medxr-fuzz-rle-count-{}.dcm", std::process::id()));
+    put(
+        tags::PIXEL_REPRESENTATION,
+        VR::US,
+        PrimitiveValue::from(0u16),
+    );
+    obj.put(DataElement::new(
+        tags::PIXEL_DATA,
+        VR::OB,
+        Value::PixelSequence(PixelFragmentSequence::new(vec![], vec![frame])),
+    ));
+    let file = obj
+        .with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::RLE_LOSSLESS))
+        .unwrap();
+    let path =
+        std::env::temp_dir().join(format!("medxr-fuzz-rle-count-{}.dcm", std::process::id()));
     file.write_to_file(&path).unwrap();
     let e = open(&path, &LoadOptions::default()).expect_err("must not load");
-    assert!(e.problem.ends_with("RLE frame 0 declares 4294967295 segments (at most 15 exist)"), "{}", e.problem);
+    assert!(
+        e.problem
+            .ends_with("RLE frame 0 declares 4294967295 segments (at most 15 exist)"),
+        "{}",
+        e.problem
+    );
     std::fs::remove_file(&path).unwrap();
 }
 
@@ -139,10 +199,20 @@ fn file_meta(transfer_syntax: &str) -> Vec<u8> {
 
 /// An explicit VR element (tag, VR, 4-byte length) declaring 0x7ffffff0 bytes of OB.
 fn huge_ob_header(big_endian: bool) -> Vec<u8> {
-    let word = |v: u16| if big_endian { v.to_be_bytes() } else { v.to_le_bytes() };
+    let word = |v: u16| {
+        if big_endian {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
     let mut bytes = [word(0x0009), word(0x1010)].concat();
     bytes.extend([b'O', b'B', 0, 0]);
-    bytes.extend(if big_endian { 0x7fff_fff0u32.to_be_bytes() } else { 0x7fff_fff0u32.to_le_bytes() });
+    bytes.extend(if big_endian {
+        0x7fff_fff0u32.to_be_bytes()
+    } else {
+        0x7fff_fff0u32.to_le_bytes()
+    });
     bytes
 }
 
@@ -157,7 +227,11 @@ fn group_two_element_in_a_big_endian_data_set_is_walked_as_the_parser_reads_it()
     bytes.extend([b'1'; 256]);
     bytes.extend(huge_ob_header(true));
     bytes.extend([0u8; 64]);
-    assert_refused("be-group2.dcm", &bytes, "element (0009,1010) declares 2147483632 bytes but only 64 remain: the file is truncated or corrupt");
+    assert_refused(
+        "be-group2.dcm",
+        &bytes,
+        "element (0009,1010) declares 2147483632 bytes but only 64 remain: the file is truncated or corrupt",
+    );
 }
 
 #[test]
@@ -168,11 +242,16 @@ fn deflated_data_set_declaring_more_than_it_inflates_to_is_refused() {
     let mut data_set = vec![0x08, 0x00, 0x60, 0x00, b'C', b'S', 2, 0, b'C', b'T'];
     data_set.extend(huge_ob_header(false));
     data_set.extend([0u8; 32]);
-    let mut deflate = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::default());
+    let mut deflate =
+        flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::default());
     deflate.write_all(&data_set).unwrap();
     let mut bytes = file_meta("1.2.840.10008.1.2.1.99");
     bytes.extend(deflate.finish().unwrap());
-    assert_refused("deflated.dcm", &bytes, "element (0009,1010) declares 2147483632 bytes but only 32 remain: the file is truncated or corrupt");
+    assert_refused(
+        "deflated.dcm",
+        &bytes,
+        "element (0009,1010) declares 2147483632 bytes but only 32 remain: the file is truncated or corrupt",
+    );
 }
 
 #[test]
@@ -186,7 +265,11 @@ fn file_meta_group_length_reaching_into_the_data_set_is_walked_as_the_parser_rea
     // Big endian (0008,0060) CS "MR"; read as little endian: (0800,6000) CS of 512 bytes.
     bytes.extend([0x00, 0x08, 0x00, 0x60, b'C', b'S', 0, 2, b'M', b'R']);
     bytes.extend([0u8; 64]);
-    assert_refused("meta-length.dcm", &bytes, "file meta element (0800,6000) declares 512 bytes but only 66 remain: the file is truncated or corrupt");
+    assert_refused(
+        "meta-length.dcm",
+        &bytes,
+        "file meta element (0800,6000) declares 512 bytes but only 66 remain: the file is truncated or corrupt",
+    );
 }
 
 /// `bytes` written to a file must be refused with one line naming the file and ending `ending`.

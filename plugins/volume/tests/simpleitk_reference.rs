@@ -9,11 +9,17 @@ use std::path::{Path, PathBuf};
 
 fn shared_dir() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared");
-    dir.join("data/expected/simpleitk.json").exists().then_some(dir)
+    dir.join("data/expected/simpleitk.json")
+        .exists()
+        .then_some(dir)
 }
 
 fn numbers(v: &Value) -> Vec<f64> {
-    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect()
 }
 
 fn close(a: f64, b: f64, tolerance: f64) -> bool {
@@ -32,8 +38,22 @@ fn check(shared: &Path, key: &str, expected: &Value) -> Result<Vec<String>, Stri
     };
     let path = shared.join(source);
     let dims = expected["dimension"].as_u64().expect("dimension") as usize;
-    let frames = if dims == 4 { expected["size"][3].as_u64().expect("size") as usize } else { 1 };
-    let load = |frame| open(&path, &LoadOptions { frame, series: series.clone(), ..Default::default() }).map_err(|e| e.to_string());
+    let frames = if dims == 4 {
+        expected["size"][3].as_u64().expect("size") as usize
+    } else {
+        1
+    };
+    let load = |frame| {
+        open(
+            &path,
+            &LoadOptions {
+                frame,
+                series: series.clone(),
+                ..Default::default()
+            },
+        )
+        .map_err(|e| e.to_string())
+    };
     let volume = load(0)?;
     let mut problems = Vec::new();
     let g = &volume.geometry;
@@ -64,7 +84,9 @@ fn check(shared: &Path, key: &str, expected: &Value) -> Result<Vec<String>, Stri
             }
         }
     }
-    let volumes: Vec<Volume> = std::iter::once(Ok(volume)).chain((1..frames).map(load)).collect::<Result<_, _>>()?;
+    let volumes: Vec<Volume> = std::iter::once(Ok(volume))
+        .chain((1..frames).map(load))
+        .collect::<Result<_, _>>()?;
     let (mut min, mut max, mut sum, mut count) = (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0usize);
     for v in &volumes {
         let s = v.stats();
@@ -81,7 +103,10 @@ fn check(shared: &Path, key: &str, expected: &Value) -> Result<Vec<String>, Stri
         }
     }
     for sample in expected["samples"].as_array().expect("samples") {
-        let index: Vec<usize> = numbers(&sample["index"]).iter().map(|&i| i as usize).collect();
+        let index: Vec<usize> = numbers(&sample["index"])
+            .iter()
+            .map(|&i| i as usize)
+            .collect();
         let want = sample["value"].as_f64().expect("value");
         let frame = if dims == 4 { index[3] } else { 0 };
         let (i, j, k) = (index[0], index[1], if dims >= 3 { index[2] } else { 0 });
@@ -92,7 +117,11 @@ fn check(shared: &Path, key: &str, expected: &Value) -> Result<Vec<String>, Stri
     }
     // The probe positions agree in physical space too (trilinear sampling at a voxel centre).
     let centre = volumes[0].geometry.index_to_lps(DVec3::ZERO);
-    if volumes[0].sample_lps(centre).map(|v| relative_close(v, volumes[0].value(0, 0, 0))) != Some(true) {
+    if volumes[0]
+        .sample_lps(centre)
+        .map(|v| relative_close(v, volumes[0].value(0, 0, 0)))
+        != Some(true)
+    {
         problems.push("sampling at voxel (0,0,0) disagrees with its value".into());
     }
     Ok(problems)
@@ -115,7 +144,13 @@ fn every_reference_volume_matches_simpleitk() {
             Err(e) => failures.push(format!("{key}: load failed: {e}")),
         }
     }
-    assert!(failures.is_empty(), "{} of {} volumes disagree with SimpleITK:\n{}", failures.len(), checked + failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} of {} volumes disagree with SimpleITK:\n{}",
+        failures.len(),
+        checked + failures.len(),
+        failures.join("\n")
+    );
     println!("{checked} volumes agree with SimpleITK");
     assert!(checked >= 12, "only {checked} reference volumes checked");
 }
@@ -129,15 +164,40 @@ fn nifti2_matches_nibabel() {
         return;
     };
     let path = shared.join("data/nifti/example_nifti2.nii.gz");
-    let v = open(&path, &LoadOptions { frame: 0, ..Default::default() }).unwrap();
+    let v = open(
+        &path,
+        &LoadOptions {
+            frame: 0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let g = &v.geometry;
     assert_eq!(g.size, [32, 20, 12]);
-    assert!((g.spacing - DVec3::new(2.0, 2.0, 2.2)).abs().max_element() < 1e-3, "{}", g.spacing);
-    assert!((g.origin - DVec3::new(-117.85510254, 35.72294235, -7.24879837)).abs().max_element() < 1e-3, "{}", g.origin);
-    let rows = [[1.0, 0.0, 0.0], [0.0, -0.986855719, 0.161603803], [0.0, 0.161603804, 0.986855719]];
+    assert!(
+        (g.spacing - DVec3::new(2.0, 2.0, 2.2)).abs().max_element() < 1e-3,
+        "{}",
+        g.spacing
+    );
+    assert!(
+        (g.origin - DVec3::new(-117.85510254, 35.72294235, -7.24879837))
+            .abs()
+            .max_element()
+            < 1e-3,
+        "{}",
+        g.origin
+    );
+    let rows = [
+        [1.0, 0.0, 0.0],
+        [0.0, -0.986855719, 0.161603803],
+        [0.0, 0.161603804, 0.986855719],
+    ];
     for (r, row) in rows.iter().enumerate() {
         for (c, want) in row.iter().enumerate() {
-            assert!((g.direction.col(c)[r] - want).abs() < 1e-6, "direction[{r}][{c}]");
+            assert!(
+                (g.direction.col(c)[r] - want).abs() < 1e-6,
+                "direction[{r}][{c}]"
+            );
         }
     }
     let s = v.stats();
@@ -145,7 +205,27 @@ fn nifti2_matches_nibabel() {
     assert!((s.mean - 450.7484375).abs() < 1e-9);
     assert_eq!((v.value(1, 2, 3), v.value(31, 19, 11)), (367.0, 484.0));
     assert!(v.description.starts_with("NIfTI-2"));
-    assert!(open(&path, &LoadOptions { frame: 1, ..Default::default() }).is_ok());
-    let e = open(&path, &LoadOptions { frame: 2, ..Default::default() }).unwrap_err();
-    assert!(e.to_string().ends_with("frame 2 requested but the file has 2"), "{e}");
+    assert!(
+        open(
+            &path,
+            &LoadOptions {
+                frame: 1,
+                ..Default::default()
+            }
+        )
+        .is_ok()
+    );
+    let e = open(
+        &path,
+        &LoadOptions {
+            frame: 2,
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .ends_with("frame 2 requested but the file has 2"),
+        "{e}"
+    );
 }
