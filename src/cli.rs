@@ -31,6 +31,11 @@ pub struct Cli {
     #[arg(long)]
     pub overlay: Option<PathBuf>,
 
+    /// A segmentation to edit (.seg.nrrd, or a label map in NIfTI/NRRD) on the volume's grid.
+    /// It is never written over: save under another name.
+    #[arg(long)]
+    pub segmentation: Option<PathBuf>,
+
     /// What the overlay holds: labels or dose.
     #[arg(long, default_value = "labels", value_parser = PossibleValuesParser::new(["labels", "dose"]))]
     pub overlay_kind: String,

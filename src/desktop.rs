@@ -105,6 +105,8 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
         medxr_mesh::plugin::SurfacePlugin,
         ScenePlugin,
     ))
+    .add_plugins(medxr_segmentation::plugin::SegmentationPlugin)
+    .init_resource::<crate::segment_ui::SegmentTools>()
     .init_resource::<FrameTime>()
     .init_resource::<Loading>()
     .add_systems(

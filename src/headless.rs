@@ -196,6 +196,7 @@ impl HeadlessRenderer {
             medxr_mesh::plugin::SurfacePlugin,
             ScenePlugin,
         ))
+        .add_plugins(medxr_segmentation::plugin::SegmentationPlugin)
         .insert_resource(ShownVolume(Some(Shown {
             stats: volume.stats(),
             volume,
@@ -279,7 +280,12 @@ impl HeadlessRenderer {
             .query::<&medxr_mesh::plugin::SurfaceTask>()
             .iter(world)
             .count()
-            > 0;
+            > 0
+            || world
+                .query::<&medxr_segmentation::plugin::SegmentSurfaceTask>()
+                .iter(world)
+                .count()
+                > 0;
         slices && (!wants_volume || volume) && !surfaces_pending
     }
 

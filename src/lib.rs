@@ -9,6 +9,7 @@ pub mod headless;
 pub mod info;
 pub mod scene;
 pub mod segment;
+pub mod segment_ui;
 pub mod slice;
 pub mod ui;
 

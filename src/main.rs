@@ -296,6 +296,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 None => None,
             };
             let mut app = medxr::desktop::desktop_app(cli.source, cli.view, cli.projection);
+            if let Some(path) = cli.segmentation {
+                let mut editor = medxr_segmentation::plugin::SegmentEditor::default();
+                editor.pending = Some(path);
+                app.insert_resource(editor);
+            }
             if let Some((volume, kind)) = overlay {
                 app.insert_resource(medxr_slicing::plugin::SliceOverlay {
                     volume: Arc::new(volume),

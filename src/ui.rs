@@ -3,6 +3,7 @@
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
 use crate::desktop::Loading;
 use crate::scene::{ShownVolume, VolumeStyle};
+use crate::segment_ui::{BrushTool, Dab, SegmentTools, apply_dabs, segment_controls};
 use bevy::camera::Viewport;
 use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
@@ -11,6 +12,8 @@ use glam::DVec3;
 use medxr_mesh::plugin::{Surface, SurfaceRequest};
 use medxr_rendering::plugin::VolumeTextures;
 use medxr_rendering::{GradientOperator, Mode, Preset};
+use medxr_segmentation::measure::SegmentStats;
+use medxr_segmentation::plugin::SegmentEditor;
 use medxr_slicing::plugin::{
     SliceCursor, SliceOverlay, SliceRender, SliceView, SliceWindow, outline_color,
 };
@@ -55,8 +58,12 @@ pub fn side_panel(
     window: Single<&Window, With<PrimaryWindow>>,
     mut commands: Commands,
     patient_volumes: Query<Entity, With<PatientVolume>>,
-    mut overlay: Option<ResMut<SliceOverlay>>,
-    mut cursor: ResMut<SliceCursor>,
+    (mut overlay, mut cursor): (Option<ResMut<SliceOverlay>>, ResMut<SliceCursor>),
+    (mut editor, mut tools, mut segment_stats): (
+        ResMut<SegmentEditor>,
+        ResMut<SegmentTools>,
+        Local<Option<((u64, u8), SegmentStats)>>,
+    ),
     (mut surfaces, mut surface_iso): (
         Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>,
         Local<Option<f64>>,
@@ -172,6 +179,11 @@ pub fn side_panel(
                 surface_controls(ui, &mut commands, volume, &summary.stats, &patient_volumes, &mut surfaces, &mut surface_iso);
 
                 ui.separator();
+                egui::CollapsingHeader::new(egui::RichText::new("Segmentation").strong()).default_open(true).show(ui, |ui| {
+                    segment_controls(ui, &mut editor, &mut tools, volume, cursor.0, &mut segment_stats);
+                });
+
+                ui.separator();
                 ui.strong("Slices");
                 for (entity, mut slice, mut visibility, _) in &mut slices {
                     let (lo, hi) = position_range_along(geometry, slice.normal());
@@ -276,12 +288,14 @@ pub fn side_panel(
         .width();
 
     let mut edit = ViewEdit::default();
+    let brush =
+        (tools.brush != BrushTool::Off && editor.active.is_some()).then_some(tools.brush_radius_mm);
     let bottom_height = match &shown.0 {
         Some(_) if !views.is_empty() => egui::Panel::bottom("medxr-2d-views")
             .resizable(true)
             .default_size(300.0)
             .show(&mut root, |ui| {
-                slice_views(ui, &views, window_level.0, &mut edit)
+                slice_views(ui, &views, window_level.0, brush, &mut edit)
             })
             .response
             .rect
@@ -290,6 +304,9 @@ pub fn side_panel(
     };
     if let Some(w) = edit.window {
         window_level.0 = w;
+    }
+    if !edit.dabs.is_empty() || edit.stroke_ended {
+        apply_dabs(&mut editor, &mut tools, &edit.dabs, edit.stroke_ended);
     }
     for (entity, mut slice, _, _) in &mut slices {
         if let Some(point) = edit.crosshair {
@@ -376,6 +393,9 @@ struct ViewEdit {
     scroll: Option<(Entity, f64)>,
     /// New window/level (right drag).
     window: Option<WindowLevel>,
+    /// Brush dabs (left drag with a brush tool) and whether the stroke ended.
+    dabs: Vec<Dab>,
+    stroke_ended: bool,
 }
 
 fn egui_color(color: Color) -> egui::Color32 {
@@ -403,8 +423,15 @@ fn direction_letter(d: DVec3) -> &'static str {
 
 /// One view per plane, side by side: the resliced image with orientation letters, a scale bar and
 /// the other planes as a crosshair. Click moves all planes through the point, the wheel steps the
-/// plane, right drag changes window (horizontal) and level (vertical).
-fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, edit: &mut ViewEdit) {
+/// plane, right drag changes window (horizontal) and level (vertical). With a brush of
+/// `brush` mm radius, left drag paints instead of moving the crosshair.
+fn slice_views(
+    ui: &mut egui::Ui,
+    views: &[SliceView2d],
+    window: WindowLevel,
+    brush: Option<f64>,
+    edit: &mut ViewEdit,
+) {
     ui.horizontal(|ui| {
         let cell = egui::vec2(
             ui.available_width() / views.len() as f32 - 8.0,
@@ -508,17 +535,40 @@ fn slice_views(ui: &mut egui::Ui, views: &[SliceView2d], window: WindowLevel, ed
                         egui::Color32::WHITE,
                     );
                 }
-                if response.clicked() {
-                    if let Some(pos) = response.interact_pointer_pos() {
-                        let (fx, fy) = (
-                            (pos.x - rect.left()) / rect.width(),
-                            (pos.y - rect.top()) / rect.height(),
-                        );
-                        edit.crosshair = Some(
-                            top_left
-                                + plane.u * (fx as f64 * plane.width_mm)
-                                + plane.v * (fy as f64 * plane.height_mm),
-                        );
+                let to_patient = |pos: egui::Pos2| {
+                    let (fx, fy) = (
+                        (pos.x - rect.left()) / rect.width(),
+                        (pos.y - rect.top()) / rect.height(),
+                    );
+                    top_left
+                        + plane.u * (fx as f64 * plane.width_mm)
+                        + plane.v * (fy as f64 * plane.height_mm)
+                };
+                match brush {
+                    Some(radius_mm) => {
+                        if let Some(pos) = response.hover_pos() {
+                            let stroke =
+                                egui::Stroke::new(1.0, egui::Color32::from_rgb(255, 230, 120));
+                            painter.circle_stroke(pos, (radius_mm * px_per_mm) as f32, stroke);
+                        }
+                        let painting =
+                            response.clicked() || response.dragged_by(egui::PointerButton::Primary);
+                        if let Some(pos) = response.interact_pointer_pos().filter(|_| painting) {
+                            edit.dabs.push(Dab {
+                                center: to_patient(pos),
+                                normal: view.normal,
+                            });
+                        }
+                        edit.stroke_ended |= response.clicked()
+                            || response.drag_stopped_by(egui::PointerButton::Primary);
+                    }
+                    None => {
+                        if let Some(pos) = response
+                            .interact_pointer_pos()
+                            .filter(|_| response.clicked())
+                        {
+                            edit.crosshair = Some(to_patient(pos));
+                        }
                     }
                 }
                 if response.hovered() {

@@ -574,3 +574,71 @@ fn a_translucent_mesh_behind_the_isosurface_respects_the_depth_the_volume_writes
         "{before:?} -> {after:?}"
     );
 }
+
+#[test]
+fn an_edited_segment_shows_on_the_slices_at_once_and_then_as_its_surface() {
+    use medxr_mesh::plugin::Surface;
+    use medxr_segmentation::plugin::{SegmentEditor, SegmentSurface};
+    use medxr_segmentation::{Overwrite, brush};
+    let options = RenderOptions::slices(256, StandardView::Anterior, ProjectionKind::Ortho);
+    let mut renderer =
+        medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
+    let before = renderer.capture(None).expect("first frame");
+    // A 15 mm ball of a pure red segment around the tumour, which the coronal plane cuts.
+    let radius = 15.0;
+    let world = renderer.world_mut();
+    let mut editor = world.resource_mut::<SegmentEditor>();
+    let map = editor
+        .map
+        .as_mut()
+        .expect("the shown volume has a label map");
+    let value = map.add_segment("ball", Some([1.0, 0.0, 0.0])).unwrap();
+    let cells = brush::sphere(&map.geometry, TUMOUR_CENTER, radius);
+    let summary = map.paint(value, &cells, Overwrite::Others, "paint");
+    editor.active = Some(value);
+    editor.changed(&summary);
+    let painted = renderer.capture(None).expect("painted frame");
+    let grey = grey_of(Structure::Tumour) as f32;
+    let blend = |c: f32| (0.5 * grey + 0.5 * c).round() as u8;
+    let expected = [blend(255.0), blend(0.0), blend(0.0)];
+    let at = painted.pixel_at_lps(TUMOUR_CENTER).unwrap();
+    for c in 0..3 {
+        assert!(
+            at[c].abs_diff(expected[c]) <= 2,
+            "the tumour shows red over its grey: {at:?}, expected {expected:?}"
+        );
+    }
+    let heart = DVec3::new(HEART_CENTER.x, 0.0, HEART_CENTER.z);
+    assert_eq!(
+        painted.pixel_at_lps(heart),
+        before.pixel_at_lps(heart),
+        "elsewhere nothing changes"
+    );
+
+    // With surfaces on, the ball appears as a closed surface of its volume.
+    renderer
+        .world_mut()
+        .resource_mut::<SegmentEditor>()
+        .surfaces = true;
+    renderer
+        .world_mut()
+        .resource_mut::<SegmentEditor>()
+        .changed_all();
+    let with_surface = renderer.capture(None).expect("surface frame");
+    let world = renderer.world_mut();
+    let mut surfaces = world.query::<(&SegmentSurface, &Surface)>();
+    let (segment, surface) = surfaces.single(world).expect("one segment surface");
+    assert_eq!(segment.0, value);
+    assert!(medxr_mesh::measure::topology(&surface.0).is_closed_manifold());
+    let enclosed = medxr_mesh::measure::enclosed_volume(&surface.0);
+    let ball = 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3);
+    assert!(
+        (enclosed - ball).abs() / ball < 0.05,
+        "enclosed {enclosed:.0} mm³ vs {ball:.0} mm³"
+    );
+    // Its front half stands before the coronal plane: the pixel is now the lit surface.
+    assert_ne!(
+        with_surface.pixel_at_lps(TUMOUR_CENTER),
+        painted.pixel_at_lps(TUMOUR_CENTER)
+    );
+}

@@ -12,6 +12,7 @@ use medxr_slicing::overlay::OverlayKind;
 use medxr_slicing::plugin::SliceOverlay;
 use medxr_volume::Volume;
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
+use std::path::PathBuf;
 use std::sync::Arc;
 
 /// The label map being edited, on the grid of the volume it was made for.
@@ -26,11 +27,19 @@ pub struct SegmentEditor {
     pub hidden: Vec<u8>,
     /// Show segments as surfaces in the 3D view.
     pub surfaces: bool,
-    /// A label map to put on the next volume instead of an empty one (e.g. from `--segmentation`).
-    pub pending: Option<LabelMap>,
+    /// A label file to open on the next volume's grid instead of an empty map
+    /// (`--segmentation`).
+    pub pending: Option<PathBuf>,
+    /// The file the map was opened from: never written over.
+    pub source: Option<PathBuf>,
+    /// What the last operation did, or why it failed, for the panel.
+    pub status: String,
     /// Bumped by every change the slices and surfaces must follow.
     revision: u64,
     shown_revision: u64,
+    /// The slice overlay shows this map (once it has had a segment; until then another overlay,
+    /// such as a dose, stays).
+    owns_overlay: bool,
     /// Segments whose surfaces are out of date.
     dirty: Vec<u8>,
 }
@@ -44,6 +53,11 @@ impl SegmentEditor {
                 self.dirty.push(v);
             }
         }
+    }
+
+    /// Counts changes; equal revisions mean equal labels and segments.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
     /// Every segment's surface and the overlay are out of date (a new map, a style change).
@@ -64,7 +78,7 @@ pub struct SegmentSurface(pub u8);
 
 /// A segment surface being extracted.
 #[derive(Component)]
-struct SegmentSurfaceTask(Task<medxr_mesh::Mesh>);
+pub struct SegmentSurfaceTask(Task<medxr_mesh::Mesh>);
 
 pub struct SegmentationPlugin;
 
@@ -99,10 +113,23 @@ fn attach_to_volume(
     {
         return;
     }
-    let map = match editor.pending.take() {
-        Some(map) if map.geometry == volume.geometry => map,
-        Some(_) => {
-            warn!("the segmentation is not on the grid of the volume shown; starting an empty one");
+    let pending = editor.pending.take();
+    let map = match pending
+        .as_deref()
+        .map(|path| (path, crate::io::read_labels(path, Some(&volume.geometry))))
+    {
+        Some((path, Ok(map))) => {
+            editor.status = format!(
+                "opened {} ({} segments)",
+                path.display(),
+                map.segments().len()
+            );
+            editor.source = Some(path.to_path_buf());
+            map
+        }
+        Some((_, Err(e))) => {
+            warn!("{e}");
+            editor.status = format!("{e}; starting an empty segmentation");
             LabelMap::new(&volume.geometry)
         }
         None => LabelMap::new(&volume.geometry),
@@ -125,6 +152,9 @@ fn show_on_slices(
     }
     editor.shown_revision = editor.revision;
     let Some(map) = &editor.map else { return };
+    if map.segments().is_empty() && !editor.owns_overlay {
+        return;
+    }
     let colors = map
         .segments()
         .iter()
@@ -137,6 +167,7 @@ fn show_on_slices(
         kind: OverlayKind::Labels { colors },
         opacity,
     });
+    editor.owns_overlay = true;
 }
 
 /// Re-extract the surfaces of the segments an edit touched, each on its own task; a newer task
@@ -184,14 +215,18 @@ fn start_surfaces(
         let task = AsyncComputeTaskPool::get()
             .spawn(async move { crate::surface::surface_of(&geometry, &labels, value) });
         match surfaces.iter().find(|(_, s, _)| s.0 == value) {
-            Some((entity, _, _)) => commands.entity(entity).insert(SegmentSurfaceTask(task)),
-            None => commands.spawn((
-                SegmentSurface(value),
-                SegmentSurfaceTask(task),
-                Name::new(format!("segment {value}")),
-                ChildOf(volume),
-            )),
-        };
+            Some((entity, _, _)) => {
+                commands.entity(entity).insert(SegmentSurfaceTask(task));
+            }
+            None => {
+                commands.spawn((
+                    SegmentSurface(value),
+                    SegmentSurfaceTask(task),
+                    Name::new(format!("segment {value}")),
+                    ChildOf(volume),
+                ));
+            }
+        }
     }
 }
 
