@@ -176,9 +176,11 @@ const ROTATE_SPEED: f32 = 0.008;
 const ZOOM_PER_WHEEL_LINE: f32 = 1.1;
 
 /// Left drag rotates, right or middle drag pans, the wheel zooms, while the pointer is over the
-/// camera's part of the window (the panels around it are egui's).
+/// camera's part of the window (the panels around it are egui's). Ctrl + left drag is the
+/// segmentation brush's, not a rotation.
 pub fn mouse_orbit(
     buttons: Res<ButtonInput<MouseButton>>,
+    keys: Res<ButtonInput<KeyCode>>,
     motion: Res<AccumulatedMouseMotion>,
     scroll: Res<AccumulatedMouseScroll>,
     window: Single<&Window, With<bevy::window::PrimaryWindow>>,
@@ -195,7 +197,8 @@ pub fn mouse_orbit(
             continue;
         }
         let delta = motion.delta;
-        if buttons.pressed(MouseButton::Left) && delta != Vec2::ZERO {
+        let ctrl = keys.any_pressed([KeyCode::ControlLeft, KeyCode::ControlRight]);
+        if buttons.pressed(MouseButton::Left) && !ctrl && delta != Vec2::ZERO {
             let yaw = Quat::from_rotation_y(-delta.x * ROTATE_SPEED);
             let pitch = Quat::from_rotation_x(-delta.y * ROTATE_SPEED);
             orbit.rotation = (yaw * orbit.rotation * pitch).normalize();

@@ -115,6 +115,7 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
             measure_frame_time,
             finish_loading,
             mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
+            crate::segment_ui::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
             keyboard_views.run_if(not(egui_wants_any_keyboard_input)),
         ),
     )

@@ -9,6 +9,7 @@ use medxr_segmentation::grow::{Accept, region_grow};
 use medxr_segmentation::measure::{SegmentStats, segment_stats};
 use medxr_segmentation::plugin::SegmentEditor;
 use medxr_segmentation::{
+    IndexBox,
     Connectivity, EditSummary, Overwrite, brush, components, interpolate, io, morphology, threshold,
 };
 use medxr_volume::Volume;
@@ -41,6 +42,8 @@ pub struct SegmentTools {
     /// Axis (0 = i, 1 = j, 2 = k) to fill between painted slices along.
     pub interpolation_axis: usize,
     pub save_path: String,
+    /// Growing stays inside this box (the rendering's crop box, when it crops).
+    pub grow_bounds: Option<IndexBox>,
     /// Where the open stroke's last dab was, so a fast drag paints a continuous line.
     pub last_dab: Option<DVec3>,
 }
@@ -58,6 +61,7 @@ impl Default for SegmentTools {
             overwrite: Overwrite::Others,
             interpolation_axis: 2,
             save_path: "segmentation.seg.nrrd".into(),
+            grow_bounds: None,
             last_dab: None,
         }
     }
@@ -91,12 +95,14 @@ enum Op {
 }
 
 /// Paint the dabs of this frame with the selected segment, filling in dabs a quarter of the
-/// radius apart along the way from the previous one; `stroke_ended` closes the stroke.
+/// radius apart along the way from the previous one; `stroke_ended` closes the stroke. `ball`
+/// paints balls whatever the tool (the 3D pointer's brush).
 pub fn apply_dabs(
     editor: &mut SegmentEditor,
     tools: &mut SegmentTools,
     dabs: &[Dab],
     stroke_ended: bool,
+    ball: bool,
 ) {
     let (Some(value), Some(map)) = (editor.active, editor.map.as_mut()) else {
         return;
@@ -118,9 +124,10 @@ pub fn apply_dabs(
     }
     for dab in &along {
         map.begin_stroke();
-        let cells = match tools.brush {
-            BrushTool::Sphere => brush::sphere(&map.geometry, dab.center, tools.brush_radius_mm),
-            _ => brush::disc(&map.geometry, dab.center, dab.normal, tools.brush_radius_mm),
+        let cells = if ball || tools.brush == BrushTool::Sphere {
+            brush::sphere(&map.geometry, dab.center, tools.brush_radius_mm)
+        } else {
+            brush::disc(&map.geometry, dab.center, dab.normal, tools.brush_radius_mm)
         };
         let s = match tools.brush {
             BrushTool::Erase => map.erase(value, &cells, "erase"),
@@ -142,6 +149,64 @@ pub fn apply_dabs(
     if !summary.touched.is_empty() || !along.is_empty() {
         editor.changed(&summary);
     }
+}
+
+/// Ctrl + left drag in the 3D view: the pointer's ray lands on the first tissue in the
+/// intensity range; the sphere brush (or the eraser) paints there. With the brush off, a Ctrl +
+/// click there moves the crosshair and every slice through that point, e.g. to seed growing.
+#[allow(clippy::too_many_arguments)]
+pub fn paint_in_3d(
+    buttons: Res<ButtonInput<MouseButton>>,
+    keys: Res<ButtonInput<KeyCode>>,
+    window: Single<&Window, With<bevy::window::PrimaryWindow>>,
+    cameras: Query<(&Camera, &GlobalTransform)>,
+    volumes: Query<&GlobalTransform, With<medxr_volume::plugin::PatientVolume>>,
+    mut editor: ResMut<SegmentEditor>,
+    mut tools: ResMut<SegmentTools>,
+    mut cursor: ResMut<medxr_slicing::plugin::SliceCursor>,
+    mut slices: Query<&mut medxr_slicing::plugin::SliceView>,
+) {
+    let ctrl = keys.any_pressed([KeyCode::ControlLeft, KeyCode::ControlRight]);
+    if buttons.just_released(MouseButton::Left) && tools.last_dab.is_some() {
+        apply_dabs(&mut editor, &mut tools, &[], true, true);
+    }
+    // A quick click can press and release within one frame.
+    let left = buttons.pressed(MouseButton::Left) || buttons.just_pressed(MouseButton::Left);
+    let (Some(pointer), true, true) = (window.cursor_position(), ctrl, left) else { return };
+    let Some(reference) = editor.reference.clone() else { return };
+    let Ok(volume) = volumes.single() else { return };
+    for (camera, camera_transform) in &cameras {
+        if !camera.logical_viewport_rect().is_some_and(|r| r.contains(pointer)) {
+            continue;
+        }
+        let Ok(ray) = camera.viewport_to_world(camera_transform, pointer) else { continue };
+        // Into the volume's frame, then from Bevy metres to LPS millimetres.
+        let to_local = volume.affine().inverse();
+        let origin = medxr_volume::bevy_to_lps(to_local.transform_point3(ray.origin));
+        let direction = medxr_volume::bevy_to_lps(to_local.transform_vector3(*ray.direction));
+        let (lo, hi) = tools.threshold;
+        let Some(hit) = medxr_segmentation::brush::pick_in_range(&reference, origin, direction, lo, hi) else { continue };
+        if tools.brush == BrushTool::Off {
+            if buttons.just_pressed(MouseButton::Left) {
+                cursor.0 = Some(hit);
+                for mut slice in &mut slices {
+                    slice.position_mm = hit.dot(slice.normal());
+                }
+            }
+        } else {
+            apply_dabs(&mut editor, &mut tools, &[Dab { center: hit, normal: direction.normalize() }], false, true);
+        }
+    }
+}
+
+/// The voxel box a crop box (fractions of the extent along i, j, k) keeps; `None` for the
+/// whole grid.
+pub fn crop_bounds(size: [usize; 3], crop: [DVec3; 2]) -> Option<IndexBox> {
+    if crop == [DVec3::ZERO, DVec3::ONE] {
+        return None;
+    }
+    let at = |f: f64, a: usize| ((f.clamp(0.0, 1.0) * (size[a] - 1) as f64).round()) as usize;
+    Some(IndexBox { min: [0, 1, 2].map(|a| at(crop[0][a], a)), max: [0, 1, 2].map(|a| at(crop[1][a], a)) })
 }
 
 /// The Segmentation section. `cursor` is the crosshair point (the seed for growing).
@@ -314,7 +379,7 @@ pub fn segment_controls(
             ui.horizontal(|ui| {
                 if ui
                     .button("grow from crosshair")
-                    .on_hover_text("click a 2D view to place the seed")
+                    .on_hover_text("click a 2D view, or Ctrl+click the 3D view, to place the seed; stays in the crop box")
                     .clicked()
                 {
                     op = cursor.map(Op::Grow);
@@ -489,7 +554,7 @@ fn run(
                     hi: tools.threshold.1,
                 },
             };
-            let region = region_grow(volume, &[seed], accept, tools.connectivity, None)?;
+            let region = region_grow(volume, &[seed], accept, tools.connectivity, tools.grow_bounds)?;
             with_mask("grow", map, &|m| {
                 Ok(m.iter().zip(&region).map(|(a, b)| *a || *b).collect())
             })?
@@ -571,4 +636,16 @@ fn run(
     let changed = summary.changed_voxels;
     editor.changed(&summary);
     Ok(format!("{changed} voxels changed"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_crop_box_bounds_growing_in_voxels() {
+        assert_eq!(crop_bounds([11, 21, 5], [DVec3::ZERO, DVec3::ONE]), None);
+        let b = crop_bounds([11, 21, 5], [DVec3::new(0.2, 0.0, 0.5), DVec3::new(0.8, 0.5, 1.0)]).unwrap();
+        assert_eq!(b, IndexBox { min: [2, 0, 2], max: [8, 10, 4] });
+    }
 }

@@ -180,6 +180,7 @@ pub fn side_panel(
 
                 ui.separator();
                 egui::CollapsingHeader::new(egui::RichText::new("Segmentation").strong()).default_open(true).show(ui, |ui| {
+                    tools.grow_bounds = crate::segment_ui::crop_bounds(geometry.size, style.crop);
                     segment_controls(ui, &mut editor, &mut tools, volume, cursor.0, &mut segment_stats);
                 });
 
@@ -306,7 +307,7 @@ pub fn side_panel(
         window_level.0 = w;
     }
     if !edit.dabs.is_empty() || edit.stroke_ended {
-        apply_dabs(&mut editor, &mut tools, &edit.dabs, edit.stroke_ended);
+        apply_dabs(&mut editor, &mut tools, &edit.dabs, edit.stroke_ended, false);
     }
     for (entity, mut slice, _, _) in &mut slices {
         if let Some(point) = edit.crosshair {

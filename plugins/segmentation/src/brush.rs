@@ -30,6 +30,42 @@ pub fn disc(geometry: &Geometry, center: DVec3, normal: DVec3, radius_mm: f64) -
     })
 }
 
+/// The first point along the ray from `origin` in `direction` (LPS) where `volume`'s
+/// (trilinear) value lies in `[lo, hi]`: where a 3D pointer's brush lands on the tissue of
+/// that range. Steps half the smallest voxel spacing; `None` when the ray finds none.
+pub fn pick_in_range(volume: &medxr_volume::Volume, origin: DVec3, direction: DVec3, lo: f64, hi: f64) -> Option<DVec3> {
+    let g = &volume.geometry;
+    let d = direction.normalize();
+    // Clip the ray to the box spanned by the voxel centres, in index space.
+    let (o, v) = (g.lps_to_index(origin), g.lps_to_index(origin + d) - g.lps_to_index(origin));
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for a in 0..3 {
+        let max = g.size[a] as f64 - 1.0;
+        if v[a].abs() < 1e-12 {
+            if o[a] < 0.0 || o[a] > max {
+                return None;
+            }
+            continue;
+        }
+        let (ta, tb) = ((0.0 - o[a]) / v[a], (max - o[a]) / v[a]);
+        t0 = t0.max(ta.min(tb));
+        t1 = t1.min(ta.max(tb));
+    }
+    if t0 > t1 {
+        return None;
+    }
+    let step = 0.5 * g.spacing.min_element();
+    let mut t = t0;
+    while t <= t1 {
+        let p = origin + d * t;
+        if volume.sample_lps(p).is_some_and(|value| value >= lo && value <= hi) {
+            return Some(p);
+        }
+        t += step;
+    }
+    None
+}
+
 /// Voxels within the axis box of `reach` mm around `center` for which `inside(centre - center)`.
 fn covered(
     geometry: &Geometry,
@@ -121,6 +157,30 @@ mod tests {
             assert_eq!(dab.len(), 29, "z = {z}");
             assert!(dab.iter().all(|&n| n / (40 * 40) == k), "z = {z}");
         }
+    }
+
+    #[test]
+    fn a_pointer_ray_lands_on_the_first_tissue_in_range() {
+        use medxr_volume::{Modality, Rescale, Volume, Voxels};
+        // A 40 mm grid of air with a bone slab from y = 10 mm to 14 mm and soft tissue beyond.
+        let g = Geometry::axis_aligned([41, 41, 41], DVec3::ONE, DVec3::ZERO).unwrap();
+        let v: Vec<i16> = (0..41 * 41 * 41)
+            .map(|n| match (n / 41) % 41 {
+                10..=14 => 1000,
+                15.. => 40,
+                _ => -1000,
+            })
+            .collect();
+        let volume = Volume::new(g, Voxels::I16(v), Rescale::IDENTITY, Modality::Ct, "slab").unwrap();
+        let from = DVec3::new(20.0, -50.0, 20.0);
+        let bone = pick_in_range(&volume, from, DVec3::Y, 300.0, 3000.0).unwrap();
+        // Trilinear values pass 300 HU 0.35 voxel before the slab's first voxel centre.
+        assert!((bone.y - 9.65).abs() <= 0.5 + 1e-9, "{bone}");
+        // From inside the bone, the soft tissue beyond it (at the half-millimetre steps).
+        let soft = pick_in_range(&volume, DVec3::new(20.0, 12.0, 20.0), DVec3::Y, 0.0, 100.0).unwrap();
+        assert_eq!(soft.y, 15.0, "{soft}");
+        assert_eq!(pick_in_range(&volume, from, DVec3::X, 300.0, 3000.0), None, "misses the grid");
+        assert_eq!(pick_in_range(&volume, from, -DVec3::Y, 300.0, 3000.0), None, "points away");
     }
 
     #[test]
