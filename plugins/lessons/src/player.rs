@@ -1,0 +1,181 @@
+//! Playing a lesson: which step is shown, the answers given, their grades and the score, and
+//! the results file.
+
+use crate::format::{Lesson, Question};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// What a student answers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Answer {
+    /// The index of the option chosen.
+    Choice(usize),
+    /// The LPS point pointed at (mm).
+    Point([f64; 3]),
+    /// The length measured (mm).
+    Measure(f64),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Graded {
+    pub step: usize,
+    pub answer: Answer,
+    pub correct: bool,
+    pub feedback: String,
+}
+
+/// Grade `answer` to `question`. `structure_at` names the structure at an LPS point.
+pub fn grade(question: &Question, answer: &Answer, structure_at: &dyn Fn(DVec3) -> Option<String>) -> (bool, String) {
+    match (question, answer) {
+        (Question::Choice { options, answer: right, .. }, Answer::Choice(chosen)) => {
+            if chosen == right {
+                (true, format!("Right: {}.", options[*right]))
+            } else {
+                let said = options.get(*chosen).map_or("no option", String::as_str);
+                (false, format!("Not {said}: the answer is {}.", options[*right]))
+            }
+        }
+        (Question::Point { structure, .. }, Answer::Point(p)) => match structure_at(DVec3::from_array(*p)) {
+            Some(found) if &found == structure => (true, format!("Right: that is the {structure}.")),
+            Some(found) => (false, format!("That is the {found}, not the {structure}.")),
+            None => (false, format!("That point is on no labelled structure; look for the {structure}.")),
+        },
+        (Question::Measure { value_mm, tolerance_mm, .. }, Answer::Measure(mm)) => {
+            if (mm - value_mm).abs() <= *tolerance_mm {
+                (true, format!("Right: {mm:.1} mm (expected {value_mm:.1} ± {tolerance_mm:.1} mm)."))
+            } else {
+                (false, format!("{mm:.1} mm is off: expected {value_mm:.1} ± {tolerance_mm:.1} mm."))
+            }
+        }
+        _ => (false, "That kind of answer does not fit this question.".into()),
+    }
+}
+
+/// A lesson being played.
+#[derive(Clone, Debug)]
+pub struct Player {
+    pub lesson: Lesson,
+    pub current: usize,
+    /// The last graded answer of each step with a question.
+    pub answers: Vec<Option<Graded>>,
+}
+
+impl Player {
+    pub fn new(lesson: Lesson) -> Self {
+        let answers = vec![None; lesson.steps.len()];
+        Self { lesson, current: 0, answers }
+    }
+
+    pub fn next(&mut self) -> bool {
+        let moved = self.current + 1 < self.lesson.steps.len();
+        self.current += moved as usize;
+        moved
+    }
+
+    pub fn back(&mut self) -> bool {
+        let moved = self.current > 0;
+        self.current -= moved as usize;
+        moved
+    }
+
+    /// Grade an answer to the current step's question and keep it (a new answer replaces the
+    /// old). `None` when the step asks nothing.
+    pub fn answer(&mut self, answer: Answer, structure_at: &dyn Fn(DVec3) -> Option<String>) -> Option<&Graded> {
+        let step = self.current;
+        let question = self.lesson.steps[step].question.as_ref()?;
+        let (correct, feedback) = grade(question, &answer, structure_at);
+        self.answers[step] = Some(Graded { step, answer, correct, feedback });
+        self.answers[step].as_ref()
+    }
+
+    /// (right answers, questions).
+    pub fn score(&self) -> (usize, usize) {
+        let questions = self.lesson.steps.iter().filter(|s| s.question.is_some()).count();
+        (self.answers.iter().flatten().filter(|g| g.correct).count(), questions)
+    }
+
+    /// The results to save: who, when (UTC), the lesson, every graded answer and the score.
+    pub fn results(&self, who: &str, unix_seconds: u64) -> Results {
+        let (right, questions) = self.score();
+        Results {
+            who: who.to_string(),
+            when: utc_timestamp(unix_seconds),
+            lesson: self.lesson.title.clone(),
+            answers: self.answers.iter().flatten().cloned().collect(),
+            score: right,
+            questions,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Results {
+    pub who: String,
+    pub when: String,
+    pub lesson: String,
+    pub answers: Vec<Graded>,
+    pub score: usize,
+    pub questions: usize,
+}
+
+/// Scripted answers (`medxr lesson run --answers`): who answers, and an answer per step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScriptedAnswers {
+    #[serde(default = "ScriptedAnswers::anonymous")]
+    pub who: String,
+    pub answers: Vec<ScriptedAnswer>,
+}
+
+impl ScriptedAnswers {
+    fn anonymous() -> String {
+        "anonymous".into()
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScriptedAnswer {
+    /// The step (from 0) answered.
+    pub step: usize,
+    #[serde(flatten)]
+    pub answer: Answer,
+}
+
+/// ISO 8601 UTC time of a Unix timestamp.
+pub fn utc_timestamp(unix_seconds: u64) -> String {
+    let (days, rest) = ((unix_seconds / 86_400) as i64, unix_seconds % 86_400);
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + (month <= 2) as i64;
+    format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z", rest / 3600, (rest / 60) % 60, rest % 60)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timestamps_are_utc_calendar_times() {
+        assert_eq!(utc_timestamp(0), "1970-01-01T00:00:00Z");
+        assert_eq!(utc_timestamp(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(utc_timestamp(1_796_300_000), "2026-12-03T12:13:20Z");
+    }
+
+    #[test]
+    fn scripted_answers_read_as_written() {
+        let json = r#"{"who": "student 7", "answers": [{"step": 2, "choice": 1}, {"step": 4, "point": [-80, 0, 40]}, {"step": 5, "measure": 19.5}]}"#;
+        let a: ScriptedAnswers = serde_json::from_str(json).unwrap();
+        assert_eq!(a.answers[0].answer, Answer::Choice(1));
+        assert_eq!(a.answers[1].answer, Answer::Point([-80.0, 0.0, 40.0]));
+        assert_eq!(a.answers[2].answer, Answer::Measure(19.5));
+    }
+}
