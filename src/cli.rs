@@ -56,9 +56,45 @@ pub enum Command {
     Bench(BenchCommand),
     /// Render the volume to a PNG with no window or display (Vulkan, e.g. Mesa's lavapipe on the CPU).
     Render(RenderArgs),
+    /// Check or play an anatomy lesson.
+    #[command(subcommand)]
+    Lesson(LessonCommand),
     /// Segment the volume by threshold or region growing, clean the result up, append it as a
     /// segment to a Slicer .seg.nrrd (created if missing) and print its volume.
     Segment(SegmentArgs),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum LessonCommand {
+    /// Validate a lesson: syntax, names, answers, its dataset and structures (each problem with
+    /// its line and field).
+    Check {
+        file: PathBuf,
+    },
+    /// Play a lesson in the viewer, or headless: every step to DIR/step-NN.png and, with
+    /// scripted answers, the score (and DIR/results.json).
+    Run(LessonRunArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct LessonRunArgs {
+    pub file: PathBuf,
+
+    /// No window: render each step to --screenshots.
+    #[arg(long, requires = "screenshots")]
+    pub headless: bool,
+
+    /// Folder for step-NN.png (and results.json).
+    #[arg(long, value_name = "DIR")]
+    pub screenshots: Option<PathBuf>,
+
+    /// Scripted answers (JSON: {"who": ..., "answers": [{"step": N, "choice": I} | {"step": N, "point": [x, y, z]} | {"step": N, "measure": MM}]}).
+    #[arg(long, value_name = "FILE", requires = "headless")]
+    pub answers: Option<PathBuf>,
+
+    /// Size of the headless images in pixels.
+    #[arg(long, default_value_t = 512)]
+    pub size: u32,
 }
 
 #[derive(clap::Args, Debug)]

@@ -105,7 +105,7 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
         medxr_mesh::plugin::SurfacePlugin,
         ScenePlugin,
     ))
-    .add_plugins(medxr_segmentation::plugin::SegmentationPlugin)
+    .add_plugins((medxr_segmentation::plugin::SegmentationPlugin, crate::lesson::LessonScenePlugin))
     .init_resource::<crate::segment_ui::SegmentTools>()
     .init_resource::<FrameTime>()
     .init_resource::<Loading>()
@@ -119,7 +119,9 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
             keyboard_views.run_if(not(egui_wants_any_keyboard_input)),
         ),
     )
-    .add_systems(EguiPrimaryContextPass, side_panel);
+    .insert_resource(crate::lesson_ui::LessonSession::empty(source.path.as_deref()))
+    .add_systems(Update, crate::lesson_ui::lesson_scene)
+    .add_systems(EguiPrimaryContextPass, (side_panel, crate::lesson_ui::lesson_window));
     if source.path.is_none() {
         // The phantom takes a fraction of a second: show it from the first frame.
         app.insert_resource(ShownVolume(Some(Shown::from_loaded(Loaded::generated(

@@ -196,7 +196,7 @@ impl HeadlessRenderer {
             medxr_mesh::plugin::SurfacePlugin,
             ScenePlugin,
         ))
-        .add_plugins(medxr_segmentation::plugin::SegmentationPlugin)
+        .add_plugins((medxr_segmentation::plugin::SegmentationPlugin, crate::lesson::LessonScenePlugin))
         .insert_resource(ShownVolume(Some(Shown {
             stats: volume.stats(),
             volume,

@@ -7,6 +7,8 @@ pub mod desktop;
 pub mod gpu;
 pub mod headless;
 pub mod info;
+pub mod lesson;
+pub mod lesson_ui;
 pub mod scene;
 pub mod segment;
 pub mod segment_ui;

@@ -12,6 +12,7 @@ pub mod io;
 pub mod labelmap;
 pub mod measure;
 pub mod morphology;
+pub mod phantom;
 pub mod surface;
 pub mod threshold;
 

@@ -10,7 +10,7 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
 use medxr_mesh::plugin::Surface;
 use medxr_slicing::overlay::OverlayKind;
 use medxr_slicing::plugin::SliceOverlay;
-use medxr_volume::Volume;
+use medxr_volume::{Volume, Voxels};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -30,6 +30,10 @@ pub struct SegmentEditor {
     /// A label file to open on the next volume's grid instead of an empty map
     /// (`--segmentation`).
     pub pending: Option<PathBuf>,
+    /// A label map to put on the next volume (e.g. the phantom's anatomy for a lesson).
+    pub pending_map: Option<LabelMap>,
+    /// When not empty, only these segments get surfaces (a lesson's highlighted structures).
+    pub highlighted: Vec<u8>,
     /// The file the map was opened from: never written over.
     pub source: Option<PathBuf>,
     /// What the last operation did, or why it failed, for the panel.
@@ -114,6 +118,7 @@ fn attach_to_volume(
         return;
     }
     let pending = editor.pending.take();
+    let pending_map = editor.pending_map.take().filter(|m| m.geometry == volume.geometry);
     let map = match pending
         .as_deref()
         .map(|path| (path, crate::io::read_labels(path, Some(&volume.geometry))))
@@ -132,7 +137,7 @@ fn attach_to_volume(
             editor.status = format!("{e}; starting an empty segmentation");
             LabelMap::new(&volume.geometry)
         }
-        None => LabelMap::new(&volume.geometry),
+        None => pending_map.unwrap_or_else(|| LabelMap::new(&volume.geometry)),
     };
     editor.active = map.segments().first().map(|s| s.value);
     editor.reference = Some(volume.clone());
@@ -162,8 +167,15 @@ fn show_on_slices(
         .map(|s| (s.value as i64, s.color))
         .collect();
     let opacity = overlay.as_deref().map_or(0.5, |o| o.opacity);
+    // Hidden segments are background here (the overlay would give unknown labels a colour).
+    let mut shown = map.to_volume();
+    if let (false, Voxels::U8(values)) = (editor.hidden.is_empty(), &mut shown.voxels) {
+        let mut hidden = [false; 256];
+        editor.hidden.iter().for_each(|&v| hidden[v as usize] = true);
+        values.iter_mut().filter(|v| hidden[**v as usize]).for_each(|v| *v = 0);
+    }
     commands.insert_resource(SliceOverlay {
-        volume: Arc::new(map.to_volume()),
+        volume: Arc::new(shown),
         kind: OverlayKind::Labels { colors },
         opacity,
     });
@@ -187,7 +199,8 @@ fn start_surfaces(
     for (entity, surface, mut visibility) in &mut surfaces {
         let shown = editor.surfaces
             && map.segment(surface.0).is_some()
-            && !editor.hidden.contains(&surface.0);
+            && !editor.hidden.contains(&surface.0)
+            && (editor.highlighted.is_empty() || editor.highlighted.contains(&surface.0));
         let wanted = if shown {
             Visibility::Inherited
         } else {
@@ -208,7 +221,7 @@ fn start_surfaces(
     // One copy of the labels shared by this frame's tasks.
     let labels: Arc<[u8]> = map.labels().into();
     for value in dirty {
-        if map.segment(value).is_none() {
+        if map.segment(value).is_none() || !(editor.highlighted.is_empty() || editor.highlighted.contains(&value)) {
             continue;
         }
         let (geometry, labels) = (map.geometry.clone(), labels.clone());

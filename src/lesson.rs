@@ -1,0 +1,361 @@
+//! Lessons in the app: reading and checking a lesson against its dataset, putting a step's state
+//! into the scene (and taking the scene's state into a step, for authors), the annotations and
+//! camera transitions, and `medxr lesson run --headless`.
+
+use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
+use crate::scene::VolumeStyle;
+use bevy::prelude::*;
+use glam::DVec3;
+use medxr_lessons::format::{Annotation, Camera as StepCamera, Crop, Slices, StructureStyle, Vocabulary};
+use medxr_lessons::{Lesson, Player, ScriptedAnswers, Step};
+use medxr_rendering::{Mode, Preset};
+use medxr_segmentation::LabelMap;
+use medxr_segmentation::plugin::SegmentEditor;
+use medxr_slicing::plugin::{SliceView, SliceWindow};
+use medxr_slicing::{Orientation, WindowLevel};
+use medxr_volume::{Volume, bevy_to_lps, lps_to_bevy};
+use std::path::{Path, PathBuf};
+
+/// A lesson file read and checked, with what it needs.
+pub struct LoadedLesson {
+    pub path: PathBuf,
+    pub lesson: Lesson,
+}
+
+const MODE_NAMES: [&str; 6] = ["slices", "dvr", "mip", "minip", "average", "iso"];
+
+fn vocabulary_lists() -> (Vec<&'static str>, Vec<&'static str>, Vec<&'static str>) {
+    let presets = Preset::ALL.iter().map(|p| p.name()).collect();
+    let windows = WindowLevel::PRESETS.iter().map(|(n, _)| *n).collect();
+    let views = StandardView::ALL.iter().map(|v| v.name()).collect();
+    (presets, windows, views)
+}
+
+/// Read `path`, parse and validate it (names, answers, the dataset and its structures). Every
+/// problem is one line: the file, the line and field, what is wrong.
+pub fn read(path: &Path) -> Result<LoadedLesson, Vec<String>> {
+    let at = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
+    let source = std::fs::read_to_string(path).map_err(|e| vec![at(&format!("cannot read: {e}"))])?;
+    let lesson = medxr_lessons::parse(&source).map_err(|e| vec![at(&e)])?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut problems = Vec::new();
+    let line_of = |key: &str| source.lines().position(|l| l.trim_start().starts_with(key)).map_or(String::new(), |n| format!("line {}, ", n + 1));
+    if let Some(volume) = lesson.dataset.volume_path(dir).filter(|p| !p.exists()) {
+        problems.push(at(&format!("{}field `dataset.volume`: the dataset {} does not exist", line_of("volume"), volume.display())));
+    }
+    let structures = match structure_names(&lesson, dir) {
+        Ok(names) => names,
+        Err(e) => {
+            problems.push(at(&format!("{}field `dataset.labels`: {e}", line_of("labels"))));
+            Vec::new()
+        }
+    };
+    let (presets, windows, views) = vocabulary_lists();
+    let vocabulary = Vocabulary { modes: &MODE_NAMES, presets: &presets, windows: &windows, views: &views, projections: &["perspective", "ortho"] };
+    problems.extend(medxr_lessons::validate(&lesson, &source, &vocabulary, &structures).iter().map(|e| at(e)));
+    if problems.is_empty() { Ok(LoadedLesson { path: path.to_path_buf(), lesson }) } else { Err(problems) }
+}
+
+/// The structures a lesson's dataset names: the phantom's anatomy, or the label file's segments.
+fn structure_names(lesson: &Lesson, dir: &Path) -> Result<Vec<String>, String> {
+    if lesson.dataset.is_phantom() && lesson.dataset.labels.is_none() {
+        return Ok(medxr_volume::phantom::Structure::ALL[1..].iter().map(|s| s.name().to_string()).collect());
+    }
+    match lesson.dataset.labels_path(dir) {
+        None => Ok(Vec::new()),
+        Some(path) if !path.exists() => Err(format!("the label map {} does not exist", path.display())),
+        Some(path) => {
+            let map = medxr_segmentation::io::read_labels(&path, None).map_err(|e| e.to_string())?;
+            Ok(map.segments().iter().map(|s| s.name.clone()).collect())
+        }
+    }
+}
+
+/// The lesson's volume and label map (the phantom's anatomy for the phantom).
+pub fn dataset(loaded: &LoadedLesson) -> Result<(Volume, Option<LabelMap>), String> {
+    let dir = loaded.path.parent().unwrap_or(Path::new("."));
+    let dataset = &loaded.lesson.dataset;
+    let volume = match dataset.volume_path(dir) {
+        None => medxr_volume::phantom::generate(),
+        Some(path) => medxr_volume::open(&path, &Default::default()).map_err(|e| e.to_string())?,
+    };
+    let labels = match dataset.labels_path(dir) {
+        Some(path) => Some(medxr_segmentation::io::read_labels(&path, Some(&volume.geometry)).map_err(|e| e.to_string())?),
+        None if dataset.is_phantom() => Some(medxr_segmentation::phantom::labels()),
+        None => None,
+    };
+    Ok((volume, labels))
+}
+
+/// The state of step `index`: each field as the last step up to it that set it left it
+/// (annotations and questions belong to their own step).
+pub fn resolved(lesson: &Lesson, index: usize) -> Step {
+    let mut state = Step::default();
+    for step in &lesson.steps[..=index] {
+        macro_rules! inherit {
+            ($($field:ident),*) => { $( if step.$field.is_some() { state.$field = step.$field.clone(); } )* };
+        }
+        inherit!(mode, preset, iso, window, crop, structures);
+        if let Some(c) = &step.camera {
+            let mut camera = state.camera.take().unwrap_or_default();
+            if c.view.is_some() || c.rotation.is_some() {
+                (camera.view, camera.rotation) = (c.view.clone(), c.rotation);
+            }
+            camera.zoom = c.zoom.or(camera.zoom);
+            camera.focus_mm = c.focus_mm.or(camera.focus_mm);
+            camera.projection = c.projection.clone().or(camera.projection);
+            state.camera = Some(camera);
+        }
+        if let Some(s) = &step.slices {
+            let mut slices = state.slices.take().unwrap_or_default();
+            slices.axial = s.axial.or(slices.axial);
+            slices.coronal = s.coronal.or(slices.coronal);
+            slices.sagittal = s.sagittal.or(slices.sagittal);
+            slices.in_3d = s.in_3d.or(slices.in_3d);
+            state.slices = Some(slices);
+        }
+        state.highlight = step.highlight.clone();
+    }
+    let own = &lesson.steps[index];
+    state.title = own.title.clone();
+    state.narration = own.narration.clone();
+    state.annotations = own.annotations.clone();
+    state.question = own.question.clone();
+    state.advance_after_s = own.advance_after_s;
+    state
+}
+
+/// The 3D labels of the step on show.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct Annotations(pub Vec<Annotation>);
+
+/// Where the camera is heading, and since when (seconds of `Time`), for a smooth transition.
+#[derive(Resource, Clone, Debug)]
+pub struct CameraGoal {
+    pub from: (Quat, f32, Vec3),
+    pub to: (Quat, f32, Vec3),
+    pub started: f32,
+}
+
+/// Seconds a transition between steps takes.
+pub const TRANSITION_SECONDS: f32 = 0.8;
+
+pub struct LessonScenePlugin;
+
+impl Plugin for LessonScenePlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<Annotations>().add_systems(Update, (draw_annotations, move_camera));
+    }
+}
+
+fn draw_annotations(mut gizmos: Gizmos, annotations: Res<Annotations>) {
+    let color = Color::srgb(1.0, 0.85, 0.2);
+    for a in &annotations.0 {
+        let at = DVec3::from_array(a.at_mm);
+        let label = at + DVec3::from_array(a.offset_mm);
+        gizmos.line(lps_to_bevy(at), lps_to_bevy(label), color);
+        gizmos.sphere(Isometry3d::from_translation(lps_to_bevy(at)), 0.003, color);
+    }
+}
+
+/// Ease the orbit camera from the last step's pose to this one's.
+fn move_camera(time: Res<Time>, goal: Option<Res<CameraGoal>>, mut cameras: Query<&mut OrbitCamera>, mut commands: Commands) {
+    let Some(goal) = goal else { return };
+    let t = ((time.elapsed_secs() - goal.started) / TRANSITION_SECONDS).clamp(0.0, 1.0);
+    let s = t * t * (3.0 - 2.0 * t);
+    for mut orbit in &mut cameras {
+        orbit.rotation = goal.from.0.slerp(goal.to.0, s);
+        orbit.zoom = goal.from.1 + (goal.to.1 - goal.from.1) * s;
+        orbit.focus = goal.from.2.lerp(goal.to.2, s);
+    }
+    if t >= 1.0 {
+        commands.remove_resource::<CameraGoal>();
+    }
+}
+
+/// Put step `index`'s state into the scene; `animate` eases the camera there.
+pub fn apply_step(world: &mut World, lesson: &Lesson, index: usize, animate: bool) {
+    let step = resolved(lesson, index);
+    let centre = world.resource::<crate::camera::HomeFocus>().0;
+    {
+        let mut style = world.resource_mut::<VolumeStyle>();
+        let mode = Mode::ALL.into_iter().find(|m| Some(m.name()) == step.mode.as_deref());
+        let mut next = match (step.mode.as_deref(), mode) {
+            (Some("slices"), _) => VolumeStyle::slices(),
+            (_, Some(mode)) => VolumeStyle::rendered(mode),
+            _ => VolumeStyle::rendered(Mode::Dvr),
+        };
+        next.preset = step.preset.as_deref().and_then(Preset::from_name);
+        next.iso_hu = step.iso.unwrap_or(next.iso_hu);
+        if let Some(crop) = &step.crop {
+            next.crop = [DVec3::from_array(crop.min), DVec3::from_array(crop.max)];
+        }
+        if let Some(in_3d) = step.slices.as_ref().and_then(|s| s.in_3d) {
+            next.slices_in_3d = in_3d;
+        }
+        if *style != next {
+            *style = next;
+        }
+    }
+    if let Some((_, w)) = step.window.as_deref().and_then(|name| WindowLevel::PRESETS.iter().find(|(n, _)| *n == name)) {
+        world.resource_mut::<SliceWindow>().0 = *w;
+    }
+    let centre_lps = bevy_to_lps(centre);
+    let mut views = world.query::<&mut SliceView>();
+    for mut view in views.iter_mut(world) {
+        if view.tilt_deg != [0.0; 2] {
+            continue;
+        }
+        let set = step.slices.as_ref().and_then(|s| match view.orientation {
+            Orientation::Axial => s.axial,
+            Orientation::Coronal => s.coronal,
+            Orientation::Sagittal => s.sagittal,
+        });
+        let position = set.unwrap_or_else(|| centre_lps.dot(view.normal()));
+        if view.position_mm != position {
+            view.position_mm = position;
+        }
+    }
+    let camera = step.camera.clone().unwrap_or_default();
+    let rotation = match (camera.rotation, camera.view.as_deref()) {
+        (Some([x, y, z, w]), _) => Quat::from_xyzw(x, y, z, w).normalize(),
+        (None, Some(name)) => StandardView::ALL.into_iter().find(|v| v.name() == name).unwrap_or(StandardView::Anterior).rotation(),
+        (None, None) => StandardView::Anterior.rotation(),
+    };
+    let to = (rotation, camera.zoom.unwrap_or(1.0), camera.focus_mm.map_or(centre, |f| lps_to_bevy(DVec3::from_array(f))));
+    let projection = match camera.projection.as_deref() {
+        Some("ortho") => ProjectionKind::Ortho,
+        _ => ProjectionKind::Perspective,
+    };
+    let now = world.resource::<Time>().elapsed_secs();
+    let mut orbits = world.query::<&mut OrbitCamera>();
+    let mut from = None;
+    for mut orbit in orbits.iter_mut(world) {
+        from = Some((orbit.rotation, orbit.zoom, orbit.focus));
+        orbit.projection = projection;
+        if !animate {
+            (orbit.rotation, orbit.zoom, orbit.focus) = to;
+        }
+    }
+    if let (true, Some(from)) = (animate, from) {
+        world.insert_resource(CameraGoal { from, to, started: now });
+    }
+    let mut editor = world.resource_mut::<SegmentEditor>();
+    if let Some(map) = editor.map.as_mut() {
+        let shown = step.structures.clone().unwrap_or_default();
+        let mut hidden = Vec::new();
+        let mut restyle = Vec::new();
+        for s in map.segments() {
+            match shown.iter().find(|w| w.name == s.name) {
+                Some(StructureStyle { color: Some(c), .. }) if *c != s.color => restyle.push((s.value, s.name.clone(), *c)),
+                Some(_) => {}
+                None => hidden.push(s.value),
+            }
+        }
+        for (value, name, color) in restyle {
+            map.set_segment_style(value, &name, color);
+        }
+        let highlighted: Vec<u8> = step.highlight.iter().filter_map(|h| map.segment_named(h).map(|s| s.value)).collect();
+        editor.surfaces = !highlighted.is_empty();
+        editor.highlighted = highlighted;
+        editor.hidden = hidden;
+        editor.changed_all();
+    }
+    world.resource_mut::<Annotations>().0 = step.annotations.clone();
+}
+
+/// The scene's state as a step (for authors): what is on show, from where; narration empty.
+pub fn capture_step(world: &mut World) -> Step {
+    let style = world.resource::<VolumeStyle>().clone();
+    let window = world.resource::<SliceWindow>().0;
+    let mut step = Step {
+        mode: Some(style.mode.map_or("slices", |m| m.name()).to_string()),
+        preset: style.preset.map(|p| p.name().to_string()),
+        iso: (style.mode == Some(Mode::Iso)).then_some(style.iso_hu),
+        window: WindowLevel::PRESETS.iter().find(|(_, w)| *w == window).map(|(n, _)| n.to_string()),
+        crop: (style.crop != [DVec3::ZERO, DVec3::ONE]).then(|| Crop { min: style.crop[0].to_array(), max: style.crop[1].to_array() }),
+        ..Default::default()
+    };
+    let mut slices = Slices { in_3d: Some(style.slices_in_3d), ..Default::default() };
+    let mut views = world.query::<&SliceView>();
+    for view in views.iter(world).filter(|v| v.tilt_deg == [0.0; 2]) {
+        let p = Some(view.position_mm);
+        match view.orientation {
+            Orientation::Axial => slices.axial = p,
+            Orientation::Coronal => slices.coronal = p,
+            Orientation::Sagittal => slices.sagittal = p,
+        }
+    }
+    step.slices = Some(slices);
+    let mut orbits = world.query::<&OrbitCamera>();
+    if let Some(orbit) = orbits.iter(world).next() {
+        let r = orbit.rotation;
+        step.camera = Some(StepCamera {
+            view: None,
+            rotation: Some([r.x, r.y, r.z, r.w]),
+            zoom: Some(orbit.zoom),
+            focus_mm: Some(bevy_to_lps(orbit.focus).to_array()),
+            projection: Some(match orbit.projection {
+                ProjectionKind::Perspective => "perspective",
+                ProjectionKind::Ortho => "ortho",
+            }
+            .to_string()),
+        });
+    }
+    let editor = world.resource::<SegmentEditor>();
+    if let Some(map) = &editor.map {
+        step.structures = Some(
+            map.segments().iter().filter(|s| !editor.hidden.contains(&s.value)).map(|s| StructureStyle { name: s.name.clone(), color: Some(s.color) }).collect(),
+        );
+        step.highlight = editor.highlighted.iter().filter_map(|v| map.segment(*v).map(|s| s.name.clone())).collect();
+    }
+    step
+}
+
+/// `medxr lesson run --headless`: every step rendered to `DIR/step-NN.png`; with scripted
+/// answers, each graded and the score printed, and the results written to `DIR/results.json`.
+pub fn run_headless(loaded: &LoadedLesson, screenshots: &Path, answers: Option<&Path>, size: u32) -> Result<String, String> {
+    let (volume, labels) = dataset(loaded)?;
+    let lesson = &loaded.lesson;
+    std::fs::create_dir_all(screenshots).map_err(|e| format!("{}: cannot create: {e}", screenshots.display()))?;
+    let volume = std::sync::Arc::new(volume);
+    let options = crate::headless::RenderOptions::slices(size, StandardView::Anterior, ProjectionKind::Perspective);
+    let mut renderer = crate::headless::HeadlessRenderer::new(volume, &options)?;
+    if let Some(map) = labels.clone() {
+        renderer.world_mut().resource_mut::<SegmentEditor>().pending_map = Some(map);
+    }
+    // One frame first: the volume, its slices and its label map are in the scene.
+    renderer.capture(None)?;
+    let mut report = Vec::new();
+    for index in 0..lesson.steps.len() {
+        apply_step(renderer.world_mut(), lesson, index, false);
+        let frame = renderer.capture(None)?;
+        let path = screenshots.join(format!("step-{:02}.png", index + 1));
+        frame.write_png(&path)?;
+        report.push(format!("step {}: {}", index + 1, path.display()));
+    }
+    if let Some(answers_path) = answers {
+        let text = std::fs::read_to_string(answers_path).map_err(|e| format!("{}: cannot read: {e}", answers_path.display()))?;
+        let scripted: ScriptedAnswers = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", answers_path.display()))?;
+        let mut player = Player::new(lesson.clone());
+        let structure_at = |p: DVec3| labels.as_ref().and_then(|m| m.segment_at(p).map(|s| s.name.clone()));
+        for a in &scripted.answers {
+            if a.step >= lesson.steps.len() {
+                return Err(format!("{}: step {} does not exist (the lesson has {})", answers_path.display(), a.step, lesson.steps.len()));
+            }
+            player.current = a.step;
+            match player.answer(a.answer.clone(), &structure_at) {
+                Some(g) => report.push(format!("step {} answer: {} {}", a.step + 1, if g.correct { "right" } else { "wrong" }, g.feedback)),
+                None => report.push(format!("step {} asks nothing; answer ignored", a.step + 1)),
+            }
+        }
+        let (right, questions) = player.score();
+        let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        let results = player.results(&scripted.who, now);
+        let results_path = screenshots.join("results.json");
+        std::fs::write(&results_path, serde_json::to_string_pretty(&results).expect("results serialise"))
+            .map_err(|e| format!("{}: cannot write: {e}", results_path.display()))?;
+        report.push(format!("score {right}/{questions}"));
+    }
+    Ok(report.join("\n"))
+}

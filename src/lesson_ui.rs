@@ -1,0 +1,264 @@
+//! The lesson window of the viewer: the player (narration, progress, questions, feedback, score,
+//! results) and authoring (add a step from the current view, edit, reorder, delete, save).
+
+use crate::lesson::{LoadedLesson, apply_step, capture_step};
+use bevy::prelude::*;
+use bevy_egui::{EguiContexts, egui};
+use glam::DVec3;
+use medxr_lessons::format::{Dataset, FORMAT};
+use medxr_lessons::{Answer, Lesson, Player, Question};
+use medxr_segmentation::plugin::SegmentEditor;
+use medxr_slicing::plugin::{SliceCursor, SliceView};
+use std::path::PathBuf;
+
+/// The lesson being played or written.
+#[derive(Resource)]
+pub struct LessonSession {
+    pub player: Player,
+    /// Where the lesson is saved.
+    pub save_path: String,
+    /// The file the lesson was read from: never written over.
+    read_from: Option<PathBuf>,
+    /// The step whose state is in the scene.
+    shown: Option<usize>,
+    /// Seconds (of `Time`) when the shown step came up, for steps that move on by themselves.
+    shown_since: f32,
+    capture: bool,
+    choice: usize,
+    measure_mm: f64,
+    who: String,
+    status: String,
+}
+
+impl LessonSession {
+    pub fn new(lesson: Lesson, save_path: String) -> Self {
+        Self {
+            player: Player::new(lesson),
+            save_path,
+            read_from: None,
+            shown: None,
+            shown_since: 0.0,
+            capture: false,
+            choice: 0,
+            measure_mm: 0.0,
+            who: "student".into(),
+            status: String::new(),
+        }
+    }
+
+    /// An empty lesson on `volume` (a path, or the phantom) for an author to fill.
+    pub fn empty(volume: Option<&std::path::Path>) -> Self {
+        let dataset = Dataset { volume: volume.map_or("phantom".into(), |p| p.display().to_string()), labels: None };
+        let lesson = Lesson { format: FORMAT, title: "New lesson".into(), author: String::new(), dataset, steps: Vec::new() };
+        Self::new(lesson, "lesson.toml".into())
+    }
+}
+
+/// Open the viewer on a lesson's dataset and play it.
+pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
+    crate::gpu::probe_adapter()?;
+    let (volume, labels) = crate::lesson::dataset(&loaded)?;
+    let dir = loaded.path.parent().map(PathBuf::from).unwrap_or_default();
+    let source = crate::cli::SourceArgs { path: loaded.lesson.dataset.volume_path(&dir), frame: 0, series: None };
+    drop(volume);
+    let mut app = crate::desktop::desktop_app(source, crate::camera::StandardView::Anterior, crate::camera::ProjectionKind::Perspective);
+    let mut editor = SegmentEditor::default();
+    editor.pending_map = labels;
+    app.insert_resource(editor);
+    // Authors save an edited copy: the lesson read is never written over.
+    let edited = loaded.path.with_file_name(format!("{}-edited.toml", loaded.path.file_stem().map_or("lesson".into(), |s| s.to_string_lossy())));
+    let mut session = LessonSession::new(loaded.lesson, edited.display().to_string());
+    session.read_from = Some(loaded.path.clone());
+    app.insert_resource(session);
+    match app.run() {
+        AppExit::Success => Ok(()),
+        AppExit::Error(code) => Err(format!("the viewer stopped with error code {code}")),
+    }
+}
+
+/// Put the current step into the scene when it changes (easing the camera), capture the scene
+/// into a new step when the author asks, and move on from timed steps.
+pub fn lesson_scene(world: &mut World) {
+    let Some(mut session) = world.remove_resource::<LessonSession>() else { return };
+    let ready = world.query::<&SliceView>().iter(world).next().is_some() && world.resource::<SegmentEditor>().map.is_some();
+    let now = world.resource::<Time>().elapsed_secs();
+    if ready {
+        if session.capture {
+            session.capture = false;
+            let step = capture_step(world);
+            let at = if session.player.lesson.steps.is_empty() { 0 } else { session.player.current + 1 };
+            session.player.lesson.steps.insert(at, step);
+            session.player.answers.insert(at, None);
+            session.player.current = at;
+            session.shown = Some(at);
+            session.status = format!("added step {} from the current view", at + 1);
+        }
+        let steps = session.player.lesson.steps.len();
+        if let Some(after) = session.shown.and_then(|s| session.player.lesson.steps.get(s)).and_then(|s| s.advance_after_s) {
+            if now - session.shown_since >= after as f32 && session.player.current + 1 < steps {
+                session.player.next();
+            }
+        }
+        if steps > 0 && session.shown != Some(session.player.current) {
+            apply_step(world, &session.player.lesson, session.player.current, session.shown.is_some());
+            session.shown = Some(session.player.current);
+            session.shown_since = now;
+        }
+    }
+    world.insert_resource(session);
+}
+
+/// The floating lesson window.
+pub fn lesson_window(
+    mut contexts: EguiContexts,
+    mut session: ResMut<LessonSession>,
+    editor: Res<SegmentEditor>,
+    cursor: Res<SliceCursor>,
+    annotations: Res<crate::lesson::Annotations>,
+    cameras: Query<(&Camera, &GlobalTransform)>,
+) -> Result {
+    let ctx = contexts.ctx_mut()?.clone();
+    // Each annotation's text at the end of its leader line.
+    let painter = ctx.layer_painter(egui::LayerId::new(egui::Order::Foreground, egui::Id::new("medxr-annotations")));
+    for (camera, transform) in &cameras {
+        for a in &annotations.0 {
+            let end = DVec3::from_array(a.at_mm) + DVec3::from_array(a.offset_mm);
+            if let Ok(at) = camera.world_to_viewport(transform, medxr_volume::lps_to_bevy(end)) {
+                painter.text(egui::pos2(at.x, at.y), egui::Align2::CENTER_BOTTOM, &a.text, egui::FontId::proportional(15.0), egui::Color32::from_rgb(255, 217, 51));
+            }
+        }
+    }
+    egui::Window::new("Lesson").default_pos(egui::pos2(340.0, 10.0)).default_width(320.0).show(&ctx, |ui| {
+        let session = &mut *session;
+        ui.strong(&session.player.lesson.title);
+        let steps = session.player.lesson.steps.len();
+        if steps == 0 {
+            ui.label("No steps yet: set up the view and add one.");
+        } else {
+            let current = session.player.current;
+            ui.add(egui::ProgressBar::new((current + 1) as f32 / steps as f32).text(format!("step {} of {steps}", current + 1)));
+            let step = session.player.lesson.steps[current].clone();
+            if !step.title.is_empty() {
+                ui.strong(&step.title);
+            }
+            ui.label(&step.narration);
+            if let Some(question) = &step.question {
+                ui.separator();
+                ui.label(question.prompt());
+                let mut answer = None;
+                match question {
+                    Question::Choice { options, .. } => {
+                        for (n, option) in options.iter().enumerate() {
+                            ui.radio_value(&mut session.choice, n, option);
+                        }
+                        if ui.button("answer").clicked() {
+                            answer = Some(Answer::Choice(session.choice));
+                        }
+                    }
+                    Question::Point { .. } => {
+                        let point = cursor.0;
+                        let label = point.map_or("click the structure in a 2D view (or Ctrl+click the 3D view)".to_string(), |p| format!("answer with the crosshair ({:.0}, {:.0}, {:.0}) mm", p.x, p.y, p.z));
+                        if ui.add_enabled(point.is_some(), egui::Button::new(label)).clicked() {
+                            answer = point.map(|p| Answer::Point(p.to_array()));
+                        }
+                    }
+                    Question::Measure { .. } => {
+                        ui.horizontal(|ui| {
+                            ui.add(egui::DragValue::new(&mut session.measure_mm).range(0.0..=1000.0).speed(0.1).suffix(" mm"));
+                            if ui.button("answer").clicked() {
+                                answer = Some(Answer::Measure(session.measure_mm));
+                            }
+                        });
+                    }
+                }
+                if let Some(answer) = answer {
+                    let map = editor.map.as_ref();
+                    let structure_at = |p: DVec3| map.and_then(|m| m.segment_at(p).map(|s| s.name.clone()));
+                    session.player.answer(answer, &structure_at);
+                }
+                if let Some(graded) = &session.player.answers[current] {
+                    let color = if graded.correct { egui::Color32::from_rgb(120, 210, 120) } else { egui::Color32::from_rgb(240, 130, 110) };
+                    ui.colored_label(color, &graded.feedback);
+                }
+            }
+            ui.horizontal(|ui| {
+                if ui.add_enabled(current > 0, egui::Button::new("back")).clicked() {
+                    session.player.back();
+                }
+                if ui.add_enabled(current + 1 < steps, egui::Button::new("next")).clicked() {
+                    session.player.next();
+                }
+                let (right, questions) = session.player.score();
+                if questions > 0 {
+                    ui.label(format!("score {right}/{questions}"));
+                }
+            });
+            ui.horizontal(|ui| {
+                ui.add(egui::TextEdit::singleline(&mut session.who).desired_width(90.0));
+                if ui.button("save results").on_hover_text("results.json: who, when, answers, score").clicked() {
+                    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+                    let results = session.player.results(&session.who, now);
+                    let json = serde_json::to_string_pretty(&results).expect("results serialise");
+                    session.status = match std::fs::write("results.json", json) {
+                        Ok(()) => "wrote results.json".into(),
+                        Err(e) => format!("results.json: cannot write: {e}"),
+                    };
+                }
+            });
+        }
+        egui::CollapsingHeader::new("Author").show(ui, |ui| {
+            ui.horizontal(|ui| {
+                ui.label("title");
+                ui.text_edit_singleline(&mut session.player.lesson.title);
+            });
+            if ui.button("add step from current view").on_hover_text("after the current step: mode, preset, window, slices, crop, camera, structures").clicked() {
+                session.capture = true;
+            }
+            if steps > 0 {
+                let current = session.player.current;
+                let step = &mut session.player.lesson.steps[current];
+                ui.horizontal(|ui| {
+                    ui.label("step title");
+                    ui.text_edit_singleline(&mut step.title);
+                });
+                ui.label("narration");
+                ui.add(egui::TextEdit::multiline(&mut step.narration).desired_rows(3));
+                ui.horizontal(|ui| {
+                    let lesson = &mut session.player.lesson;
+                    if ui.add_enabled(current > 0, egui::Button::new("move up")).clicked() {
+                        lesson.steps.swap(current, current - 1);
+                        session.player.answers.swap(current, current - 1);
+                        session.player.current -= 1;
+                        session.shown = None;
+                    } else if ui.add_enabled(current + 1 < steps, egui::Button::new("move down")).clicked() {
+                        lesson.steps.swap(current, current + 1);
+                        session.player.answers.swap(current, current + 1);
+                        session.player.current += 1;
+                        session.shown = None;
+                    } else if ui.button("delete").clicked() {
+                        lesson.steps.remove(current);
+                        session.player.answers.remove(current);
+                        session.player.current = current.min(lesson.steps.len().saturating_sub(1));
+                        session.shown = None;
+                    }
+                });
+            }
+            ui.horizontal(|ui| {
+                ui.add(egui::TextEdit::singleline(&mut session.save_path).desired_width(160.0));
+                if ui.button("save lesson").clicked() {
+                    let text = medxr_lessons::to_toml(&session.player.lesson);
+                    let target = std::path::Path::new(&session.save_path);
+                    let same = session.read_from.as_ref().is_some_and(|r| r.canonicalize().ok() == target.canonicalize().ok());
+                    session.status = match if same { Err(std::io::Error::other("that is the lesson read; save under another name")) } else { std::fs::write(target, text) } {
+                        Ok(()) => format!("wrote {}", session.save_path),
+                        Err(e) => format!("{}: cannot write: {e}", session.save_path),
+                    };
+                }
+            });
+        });
+        if !session.status.is_empty() {
+            ui.small(&session.status);
+        }
+    });
+    Ok(())
+}
