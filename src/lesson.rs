@@ -255,10 +255,12 @@ pub fn apply_step(world: &mut World, lesson: &Lesson, index: usize, animate: boo
         for (value, name, color) in restyle {
             map.set_segment_style(value, &name, color);
         }
+        let opacity: Vec<(u8, f32)> = shown.iter().filter_map(|w| Some((map.segment_named(&w.name)?.value, w.opacity?))).collect();
         let highlighted: Vec<u8> = step.highlight.iter().filter_map(|h| map.segment_named(h).map(|s| s.value)).collect();
         editor.surfaces = !highlighted.is_empty();
         editor.highlighted = highlighted;
         editor.hidden = hidden;
+        editor.opacity = opacity;
         editor.changed_all();
     }
     world.resource_mut::<Annotations>().0 = step.annotations.clone();
@@ -305,7 +307,15 @@ pub fn capture_step(world: &mut World) -> Step {
     let editor = world.resource::<SegmentEditor>();
     if let Some(map) = &editor.map {
         step.structures = Some(
-            map.segments().iter().filter(|s| !editor.hidden.contains(&s.value)).map(|s| StructureStyle { name: s.name.clone(), color: Some(s.color) }).collect(),
+            map.segments()
+                .iter()
+                .filter(|s| !editor.hidden.contains(&s.value))
+                .map(|s| StructureStyle {
+                    name: s.name.clone(),
+                    color: Some(s.color),
+                    opacity: editor.opacity.iter().find(|(v, _)| *v == s.value).map(|(_, o)| *o),
+                })
+                .collect(),
         );
         step.highlight = editor.highlighted.iter().filter_map(|v| map.segment(*v).map(|s| s.name.clone())).collect();
     }

@@ -223,6 +223,8 @@ pub fn lesson_window(
                 });
                 ui.label("narration");
                 ui.add(egui::TextEdit::multiline(&mut step.narration).desired_rows(3));
+                let structures: Vec<String> = editor.map.iter().flat_map(|m| m.segments().iter().map(|s| s.name.clone())).collect();
+                question_editor(ui, &mut step.question, &structures, cursor.0);
                 ui.horizontal(|ui| {
                     let lesson = &mut session.player.lesson;
                     if ui.add_enabled(current > 0, egui::Button::new("move up")).clicked() {
@@ -261,4 +263,66 @@ pub fn lesson_window(
         }
     });
     Ok(())
+}
+
+/// Set the current step's question: none, a choice (options one per line, the right one
+/// picked), a structure to point at, or a length to measure.
+fn question_editor(ui: &mut egui::Ui, question: &mut Option<Question>, structures: &[String], cursor: Option<DVec3>) {
+    let kind = match question {
+        None => "none",
+        Some(Question::Choice { .. }) => "choice",
+        Some(Question::Point { .. }) => "point",
+        Some(Question::Measure { .. }) => "measure",
+    };
+    let mut chosen = kind;
+    ui.horizontal(|ui| {
+        ui.label("question");
+        for k in ["none", "choice", "point", "measure"] {
+            ui.selectable_value(&mut chosen, k, k);
+        }
+    });
+    if chosen != kind {
+        let prompt = question.as_ref().map_or_else(String::new, |q| q.prompt().to_string());
+        *question = match chosen {
+            "choice" => Some(Question::Choice { prompt, options: vec!["yes".into(), "no".into()], answer: 0 }),
+            "point" => Some(Question::Point { prompt, structure: structures.first().cloned().unwrap_or_default() }),
+            "measure" => Some(Question::Measure { prompt, value_mm: 10.0, tolerance_mm: 1.0 }),
+            _ => None,
+        };
+    }
+    let Some(q) = question.as_mut() else { return };
+    match q {
+        Question::Choice { prompt, options, answer } => {
+            ui.text_edit_singleline(prompt);
+            let mut lines = options.join("\n");
+            if ui.add(egui::TextEdit::multiline(&mut lines).desired_rows(2).hint_text("one option per line")).changed() {
+                *options = lines.lines().map(str::to_string).collect();
+            }
+            ui.horizontal_wrapped(|ui| {
+                ui.label("right:");
+                for (n, option) in options.iter().enumerate() {
+                    ui.radio_value(answer, n, option);
+                }
+            });
+        }
+        Question::Point { prompt, structure } => {
+            ui.text_edit_singleline(prompt);
+            egui::ComboBox::from_id_salt("point-structure").selected_text(structure.as_str()).show_ui(ui, |ui| {
+                for s in structures {
+                    ui.selectable_value(structure, s.clone(), s);
+                }
+            });
+            if let Some(p) = cursor {
+                ui.small(format!("the crosshair is at ({:.0}, {:.0}, {:.0}) mm", p.x, p.y, p.z));
+            }
+        }
+        Question::Measure { prompt, value_mm, tolerance_mm } => {
+            ui.text_edit_singleline(prompt);
+            ui.horizontal(|ui| {
+                ui.add(egui::DragValue::new(value_mm).range(0.0..=1000.0).speed(0.1).suffix(" mm"));
+                ui.label("±");
+                ui.add(egui::DragValue::new(tolerance_mm).range(0.01..=100.0).speed(0.05).suffix(" mm"));
+            });
+        }
+    }
 }

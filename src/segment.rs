@@ -344,6 +344,7 @@ pub fn bench(volume: &Volume) -> Result<(), String> {
             .iter()
             .map(|s| (s.value as i64, s.color))
             .collect(),
+        opacity: Vec::new(),
     };
     // The slices' grey images stay; an edit re-samples only the labels on their pixels.
     let images: Vec<_> = medxr_slicing::Orientation::ALL

@@ -133,6 +133,9 @@ pub struct StructureStyle {
     /// sRGB in [0, 1]; the label map's colour when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub color: Option<[f32; 3]>,
+    /// Opacity over the slices in [0, 1] (default 1, times the overlay's opacity).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub opacity: Option<f32>,
 }
 
 /// A 3D label: `text` at `offset_mm` from the point `at_mm` (LPS), joined to it by a leader line.
@@ -290,6 +293,9 @@ pub fn validate(lesson: &Lesson, source: &str, vocabulary: &Vocabulary, structur
             if (0..3).any(|a| !(0.0..=1.0).contains(&crop.min[a]) || !(0.0..=1.0).contains(&crop.max[a]) || crop.min[a] >= crop.max[a]) {
                 fail("crop", "crop", "each axis needs 0 <= min < max <= 1".into());
             }
+        }
+        if step.structures.iter().flatten().any(|s| s.opacity.is_some_and(|o| !(0.0..=1.0).contains(&o))) {
+            fail("structures", "structures", "opacity must be between 0 and 1".into());
         }
         let mut named: Vec<(&str, &str)> = step.structures.iter().flatten().map(|s| ("structures", s.name.as_str())).collect();
         named.extend(step.highlight.iter().map(|h| ("highlight", h.as_str())));

@@ -32,6 +32,8 @@ pub struct SegmentEditor {
     pub pending: Option<PathBuf>,
     /// A label map to put on the next volume (e.g. the phantom's anatomy for a lesson).
     pub pending_map: Option<LabelMap>,
+    /// Opacity on the slices per segment (1 for those not listed), on top of the overlay's.
+    pub opacity: Vec<(u8, f32)>,
     /// When not empty, only these segments get surfaces (a lesson's highlighted structures).
     pub highlighted: Vec<u8>,
     /// The file the map was opened from: never written over.
@@ -176,7 +178,7 @@ fn show_on_slices(
     }
     commands.insert_resource(SliceOverlay {
         volume: Arc::new(shown),
-        kind: OverlayKind::Labels { colors },
+        kind: OverlayKind::Labels { colors, opacity: editor.opacity.iter().map(|&(v, o)| (v as i64, o)).collect() },
         opacity,
     });
     editor.owns_overlay = true;
