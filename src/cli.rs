@@ -68,9 +68,7 @@ pub enum Command {
 pub enum LessonCommand {
     /// Validate a lesson: syntax, names, answers, its dataset and structures (each problem with
     /// its line and field).
-    Check {
-        file: PathBuf,
-    },
+    Check { file: PathBuf },
     /// Play a lesson in the viewer, or headless: every step to DIR/step-NN.png and, with
     /// scripted answers, the score (and DIR/results.json).
     Run(LessonRunArgs),

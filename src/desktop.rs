@@ -3,7 +3,7 @@
 
 use crate::camera::{ProjectionKind, StandardView, keyboard_views, mouse_orbit};
 use crate::cli::SourceArgs;
-use crate::scene::{ScenePlugin, SceneSetup, Shown, ShownVolume, VolumeStyle};
+use crate::scene::{MedxrScenePlugins, SceneSetup, Shown, ShownVolume, VolumeStyle};
 use crate::ui::{FrameTime, measure_frame_time, side_panel};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
@@ -11,10 +11,8 @@ use bevy::window::WindowResolution;
 use bevy_egui::input::{egui_wants_any_keyboard_input, egui_wants_any_pointer_input};
 use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
 use medxr_rendering::Mode;
-use medxr_rendering::plugin::{AdaptiveQuality, VolumeRenderingPlugin};
-use medxr_slicing::plugin::SlicingPlugin;
+use medxr_rendering::plugin::AdaptiveQuality;
 use medxr_volume::load::Progress;
-use medxr_volume::plugin::VolumePlugin;
 use medxr_volume::{Loaded, phantom};
 use std::sync::Arc;
 
@@ -98,14 +96,7 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
     })
     .insert_resource(VolumeStyle::rendered(Mode::Dvr))
     .insert_resource(AdaptiveQuality::default())
-    .add_plugins((
-        VolumePlugin,
-        SlicingPlugin,
-        VolumeRenderingPlugin,
-        medxr_mesh::plugin::SurfacePlugin,
-        ScenePlugin,
-    ))
-    .add_plugins((medxr_segmentation::plugin::SegmentationPlugin, crate::lesson::LessonScenePlugin))
+    .add_plugins(MedxrScenePlugins)
     .init_resource::<crate::segment_ui::SegmentTools>()
     .init_resource::<FrameTime>()
     .init_resource::<Loading>()
@@ -119,9 +110,14 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
             keyboard_views.run_if(not(egui_wants_any_keyboard_input)),
         ),
     )
-    .insert_resource(crate::lesson_ui::LessonSession::empty(source.path.as_deref()))
+    .insert_resource(crate::lesson_ui::LessonSession::empty(
+        source.path.as_deref(),
+    ))
     .add_systems(Update, crate::lesson_ui::lesson_scene)
-    .add_systems(EguiPrimaryContextPass, (side_panel, crate::lesson_ui::lesson_window));
+    .add_systems(
+        EguiPrimaryContextPass,
+        (side_panel, crate::lesson_ui::lesson_window),
+    );
     if source.path.is_none() {
         // The phantom takes a fraction of a second: show it from the first frame.
         app.insert_resource(ShownVolume(Some(Shown::from_loaded(Loaded::generated(

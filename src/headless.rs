@@ -3,7 +3,7 @@
 
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
 use crate::scene::{
-    BACKGROUND, ScenePlugin, SceneSetup, Shown, ShownVolume, VolumeStyle, scene_radius,
+    BACKGROUND, MedxrScenePlugins, SceneSetup, Shown, ShownVolume, VolumeStyle, scene_radius,
 };
 use bevy::app::PluginsState;
 use bevy::log::LogPlugin;
@@ -16,11 +16,10 @@ use bevy::winit::WinitPlugin;
 use glam::DVec3;
 use medxr_rendering::VolumeGrid;
 use medxr_rendering::VolumeRendering;
-use medxr_rendering::plugin::{MAX_VOLUME_TEXTURE_BYTES, VolumeRenderingPlugin, VolumeTextures};
+use medxr_rendering::plugin::{MAX_VOLUME_TEXTURE_BYTES, VolumeTextures};
 use medxr_rendering::raycast::RayCamera;
-use medxr_slicing::plugin::{SliceRender, SliceWindow, SlicingPlugin};
+use medxr_slicing::plugin::{SliceRender, SliceWindow};
 use medxr_slicing::{WindowLevel, default_window};
-use medxr_volume::plugin::VolumePlugin;
 use medxr_volume::{Volume, lps_to_bevy};
 use std::path::Path;
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -189,14 +188,7 @@ impl HeadlessRenderer {
             target: Some(target.clone()),
         })
         .insert_resource(options.style.clone())
-        .add_plugins((
-            VolumePlugin,
-            SlicingPlugin,
-            VolumeRenderingPlugin,
-            medxr_mesh::plugin::SurfacePlugin,
-            ScenePlugin,
-        ))
-        .add_plugins((medxr_segmentation::plugin::SegmentationPlugin, crate::lesson::LessonScenePlugin))
+        .add_plugins(MedxrScenePlugins)
         .insert_resource(ShownVolume(Some(Shown {
             stats: volume.stats(),
             volume,

@@ -6,7 +6,9 @@ use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
 use crate::scene::VolumeStyle;
 use bevy::prelude::*;
 use glam::DVec3;
-use medxr_lessons::format::{Annotation, Camera as StepCamera, Crop, Slices, StructureStyle, Vocabulary};
+use medxr_lessons::format::{
+    Annotation, Camera as StepCamera, Crop, Slices, StructureStyle, Vocabulary,
+};
 use medxr_lessons::{Lesson, Player, ScriptedAnswers, Step};
 use medxr_rendering::{Mode, Preset};
 use medxr_segmentation::LabelMap;
@@ -35,37 +37,73 @@ fn vocabulary_lists() -> (Vec<&'static str>, Vec<&'static str>, Vec<&'static str
 /// problem is one line: the file, the line and field, what is wrong.
 pub fn read(path: &Path) -> Result<LoadedLesson, Vec<String>> {
     let at = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let source = std::fs::read_to_string(path).map_err(|e| vec![at(&format!("cannot read: {e}"))])?;
+    let source =
+        std::fs::read_to_string(path).map_err(|e| vec![at(&format!("cannot read: {e}"))])?;
     let lesson = medxr_lessons::parse(&source).map_err(|e| vec![at(&e)])?;
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut problems = Vec::new();
-    let line_of = |key: &str| source.lines().position(|l| l.trim_start().starts_with(key)).map_or(String::new(), |n| format!("line {}, ", n + 1));
+    let line_of = |key: &str| {
+        source
+            .lines()
+            .position(|l| l.trim_start().starts_with(key))
+            .map_or(String::new(), |n| format!("line {}, ", n + 1))
+    };
     if let Some(volume) = lesson.dataset.volume_path(dir).filter(|p| !p.exists()) {
-        problems.push(at(&format!("{}field `dataset.volume`: the dataset {} does not exist", line_of("volume"), volume.display())));
+        problems.push(at(&format!(
+            "{}field `dataset.volume`: the dataset {} does not exist",
+            line_of("volume"),
+            volume.display()
+        )));
     }
     let structures = match structure_names(&lesson, dir) {
         Ok(names) => names,
         Err(e) => {
-            problems.push(at(&format!("{}field `dataset.labels`: {e}", line_of("labels"))));
+            problems.push(at(&format!(
+                "{}field `dataset.labels`: {e}",
+                line_of("labels")
+            )));
             Vec::new()
         }
     };
     let (presets, windows, views) = vocabulary_lists();
-    let vocabulary = Vocabulary { modes: &MODE_NAMES, presets: &presets, windows: &windows, views: &views, projections: &["perspective", "ortho"] };
-    problems.extend(medxr_lessons::validate(&lesson, &source, &vocabulary, &structures).iter().map(|e| at(e)));
-    if problems.is_empty() { Ok(LoadedLesson { path: path.to_path_buf(), lesson }) } else { Err(problems) }
+    let vocabulary = Vocabulary {
+        modes: &MODE_NAMES,
+        presets: &presets,
+        windows: &windows,
+        views: &views,
+        projections: &["perspective", "ortho"],
+    };
+    problems.extend(
+        medxr_lessons::validate(&lesson, &source, &vocabulary, &structures)
+            .iter()
+            .map(|e| at(e)),
+    );
+    if problems.is_empty() {
+        Ok(LoadedLesson {
+            path: path.to_path_buf(),
+            lesson,
+        })
+    } else {
+        Err(problems)
+    }
 }
 
 /// The structures a lesson's dataset names: the phantom's anatomy, or the label file's segments.
 fn structure_names(lesson: &Lesson, dir: &Path) -> Result<Vec<String>, String> {
     if lesson.dataset.is_phantom() && lesson.dataset.labels.is_none() {
-        return Ok(medxr_volume::phantom::Structure::ALL[1..].iter().map(|s| s.name().to_string()).collect());
+        return Ok(medxr_volume::phantom::Structure::ALL[1..]
+            .iter()
+            .map(|s| s.name().to_string())
+            .collect());
     }
     match lesson.dataset.labels_path(dir) {
         None => Ok(Vec::new()),
-        Some(path) if !path.exists() => Err(format!("the label map {} does not exist", path.display())),
+        Some(path) if !path.exists() => {
+            Err(format!("the label map {} does not exist", path.display()))
+        }
         Some(path) => {
-            let map = medxr_segmentation::io::read_labels(&path, None).map_err(|e| e.to_string())?;
+            let map =
+                medxr_segmentation::io::read_labels(&path, None).map_err(|e| e.to_string())?;
             Ok(map.segments().iter().map(|s| s.name.clone()).collect())
         }
     }
@@ -80,7 +118,10 @@ pub fn dataset(loaded: &LoadedLesson) -> Result<(Volume, Option<LabelMap>), Stri
         Some(path) => medxr_volume::open(&path, &Default::default()).map_err(|e| e.to_string())?,
     };
     let labels = match dataset.labels_path(dir) {
-        Some(path) => Some(medxr_segmentation::io::read_labels(&path, Some(&volume.geometry)).map_err(|e| e.to_string())?),
+        Some(path) => Some(
+            medxr_segmentation::io::read_labels(&path, Some(&volume.geometry))
+                .map_err(|e| e.to_string())?,
+        ),
         None if dataset.is_phantom() => Some(medxr_segmentation::phantom::labels()),
         None => None,
     };
@@ -144,7 +185,8 @@ pub struct LessonScenePlugin;
 
 impl Plugin for LessonScenePlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<Annotations>().add_systems(Update, (draw_annotations, move_camera));
+        app.init_resource::<Annotations>()
+            .add_systems(Update, (draw_annotations, move_camera));
     }
 }
 
@@ -159,7 +201,12 @@ fn draw_annotations(mut gizmos: Gizmos, annotations: Res<Annotations>) {
 }
 
 /// Ease the orbit camera from the last step's pose to this one's.
-fn move_camera(time: Res<Time>, goal: Option<Res<CameraGoal>>, mut cameras: Query<&mut OrbitCamera>, mut commands: Commands) {
+fn move_camera(
+    time: Res<Time>,
+    goal: Option<Res<CameraGoal>>,
+    mut cameras: Query<&mut OrbitCamera>,
+    mut commands: Commands,
+) {
     let Some(goal) = goal else { return };
     let t = ((time.elapsed_secs() - goal.started) / TRANSITION_SECONDS).clamp(0.0, 1.0);
     let s = t * t * (3.0 - 2.0 * t);
@@ -179,7 +226,9 @@ pub fn apply_step(world: &mut World, lesson: &Lesson, index: usize, animate: boo
     let centre = world.resource::<crate::camera::HomeFocus>().0;
     {
         let mut style = world.resource_mut::<VolumeStyle>();
-        let mode = Mode::ALL.into_iter().find(|m| Some(m.name()) == step.mode.as_deref());
+        let mode = Mode::ALL
+            .into_iter()
+            .find(|m| Some(m.name()) == step.mode.as_deref());
         let mut next = match (step.mode.as_deref(), mode) {
             (Some("slices"), _) => VolumeStyle::slices(),
             (_, Some(mode)) => VolumeStyle::rendered(mode),
@@ -197,7 +246,11 @@ pub fn apply_step(world: &mut World, lesson: &Lesson, index: usize, animate: boo
             *style = next;
         }
     }
-    if let Some((_, w)) = step.window.as_deref().and_then(|name| WindowLevel::PRESETS.iter().find(|(n, _)| *n == name)) {
+    if let Some((_, w)) = step
+        .window
+        .as_deref()
+        .and_then(|name| WindowLevel::PRESETS.iter().find(|(n, _)| *n == name))
+    {
         world.resource_mut::<SliceWindow>().0 = *w;
     }
     let centre_lps = bevy_to_lps(centre);
@@ -219,10 +272,20 @@ pub fn apply_step(world: &mut World, lesson: &Lesson, index: usize, animate: boo
     let camera = step.camera.clone().unwrap_or_default();
     let rotation = match (camera.rotation, camera.view.as_deref()) {
         (Some([x, y, z, w]), _) => Quat::from_xyzw(x, y, z, w).normalize(),
-        (None, Some(name)) => StandardView::ALL.into_iter().find(|v| v.name() == name).unwrap_or(StandardView::Anterior).rotation(),
+        (None, Some(name)) => StandardView::ALL
+            .into_iter()
+            .find(|v| v.name() == name)
+            .unwrap_or(StandardView::Anterior)
+            .rotation(),
         (None, None) => StandardView::Anterior.rotation(),
     };
-    let to = (rotation, camera.zoom.unwrap_or(1.0), camera.focus_mm.map_or(centre, |f| lps_to_bevy(DVec3::from_array(f))));
+    let to = (
+        rotation,
+        camera.zoom.unwrap_or(1.0),
+        camera
+            .focus_mm
+            .map_or(centre, |f| lps_to_bevy(DVec3::from_array(f))),
+    );
     let projection = match camera.projection.as_deref() {
         Some("ortho") => ProjectionKind::Ortho,
         _ => ProjectionKind::Perspective,
@@ -238,7 +301,11 @@ pub fn apply_step(world: &mut World, lesson: &Lesson, index: usize, animate: boo
         }
     }
     if let (true, Some(from)) = (animate, from) {
-        world.insert_resource(CameraGoal { from, to, started: now });
+        world.insert_resource(CameraGoal {
+            from,
+            to,
+            started: now,
+        });
     }
     let mut editor = world.resource_mut::<SegmentEditor>();
     if let Some(map) = editor.map.as_mut() {
@@ -247,7 +314,9 @@ pub fn apply_step(world: &mut World, lesson: &Lesson, index: usize, animate: boo
         let mut restyle = Vec::new();
         for s in map.segments() {
             match shown.iter().find(|w| w.name == s.name) {
-                Some(StructureStyle { color: Some(c), .. }) if *c != s.color => restyle.push((s.value, s.name.clone(), *c)),
+                Some(StructureStyle { color: Some(c), .. }) if *c != s.color => {
+                    restyle.push((s.value, s.name.clone(), *c))
+                }
                 Some(_) => {}
                 None => hidden.push(s.value),
             }
@@ -255,8 +324,15 @@ pub fn apply_step(world: &mut World, lesson: &Lesson, index: usize, animate: boo
         for (value, name, color) in restyle {
             map.set_segment_style(value, &name, color);
         }
-        let opacity: Vec<(u8, f32)> = shown.iter().filter_map(|w| Some((map.segment_named(&w.name)?.value, w.opacity?))).collect();
-        let highlighted: Vec<u8> = step.highlight.iter().filter_map(|h| map.segment_named(h).map(|s| s.value)).collect();
+        let opacity: Vec<(u8, f32)> = shown
+            .iter()
+            .filter_map(|w| Some((map.segment_named(&w.name)?.value, w.opacity?)))
+            .collect();
+        let highlighted: Vec<u8> = step
+            .highlight
+            .iter()
+            .filter_map(|h| map.segment_named(h).map(|s| s.value))
+            .collect();
         editor.surfaces = !highlighted.is_empty();
         editor.highlighted = highlighted;
         editor.hidden = hidden;
@@ -274,11 +350,20 @@ pub fn capture_step(world: &mut World) -> Step {
         mode: Some(style.mode.map_or("slices", |m| m.name()).to_string()),
         preset: style.preset.map(|p| p.name().to_string()),
         iso: (style.mode == Some(Mode::Iso)).then_some(style.iso_hu),
-        window: WindowLevel::PRESETS.iter().find(|(_, w)| *w == window).map(|(n, _)| n.to_string()),
-        crop: (style.crop != [DVec3::ZERO, DVec3::ONE]).then(|| Crop { min: style.crop[0].to_array(), max: style.crop[1].to_array() }),
+        window: WindowLevel::PRESETS
+            .iter()
+            .find(|(_, w)| *w == window)
+            .map(|(n, _)| n.to_string()),
+        crop: (style.crop != [DVec3::ZERO, DVec3::ONE]).then(|| Crop {
+            min: style.crop[0].to_array(),
+            max: style.crop[1].to_array(),
+        }),
         ..Default::default()
     };
-    let mut slices = Slices { in_3d: Some(style.slices_in_3d), ..Default::default() };
+    let mut slices = Slices {
+        in_3d: Some(style.slices_in_3d),
+        ..Default::default()
+    };
     let mut views = world.query::<&SliceView>();
     for view in views.iter(world).filter(|v| v.tilt_deg == [0.0; 2]) {
         let p = Some(view.position_mm);
@@ -297,11 +382,13 @@ pub fn capture_step(world: &mut World) -> Step {
             rotation: Some([r.x, r.y, r.z, r.w]),
             zoom: Some(orbit.zoom),
             focus_mm: Some(bevy_to_lps(orbit.focus).to_array()),
-            projection: Some(match orbit.projection {
-                ProjectionKind::Perspective => "perspective",
-                ProjectionKind::Ortho => "ortho",
-            }
-            .to_string()),
+            projection: Some(
+                match orbit.projection {
+                    ProjectionKind::Perspective => "perspective",
+                    ProjectionKind::Ortho => "ortho",
+                }
+                .to_string(),
+            ),
         });
     }
     let editor = world.resource::<SegmentEditor>();
@@ -313,26 +400,47 @@ pub fn capture_step(world: &mut World) -> Step {
                 .map(|s| StructureStyle {
                     name: s.name.clone(),
                     color: Some(s.color),
-                    opacity: editor.opacity.iter().find(|(v, _)| *v == s.value).map(|(_, o)| *o),
+                    opacity: editor
+                        .opacity
+                        .iter()
+                        .find(|(v, _)| *v == s.value)
+                        .map(|(_, o)| *o),
                 })
                 .collect(),
         );
-        step.highlight = editor.highlighted.iter().filter_map(|v| map.segment(*v).map(|s| s.name.clone())).collect();
+        step.highlight = editor
+            .highlighted
+            .iter()
+            .filter_map(|v| map.segment(*v).map(|s| s.name.clone()))
+            .collect();
     }
     step
 }
 
 /// `medxr lesson run --headless`: every step rendered to `DIR/step-NN.png`; with scripted
 /// answers, each graded and the score printed, and the results written to `DIR/results.json`.
-pub fn run_headless(loaded: &LoadedLesson, screenshots: &Path, answers: Option<&Path>, size: u32) -> Result<String, String> {
+pub fn run_headless(
+    loaded: &LoadedLesson,
+    screenshots: &Path,
+    answers: Option<&Path>,
+    size: u32,
+) -> Result<String, String> {
     let (volume, labels) = dataset(loaded)?;
     let lesson = &loaded.lesson;
-    std::fs::create_dir_all(screenshots).map_err(|e| format!("{}: cannot create: {e}", screenshots.display()))?;
+    std::fs::create_dir_all(screenshots)
+        .map_err(|e| format!("{}: cannot create: {e}", screenshots.display()))?;
     let volume = std::sync::Arc::new(volume);
-    let options = crate::headless::RenderOptions::slices(size, StandardView::Anterior, ProjectionKind::Perspective);
+    let options = crate::headless::RenderOptions::slices(
+        size,
+        StandardView::Anterior,
+        ProjectionKind::Perspective,
+    );
     let mut renderer = crate::headless::HeadlessRenderer::new(volume, &options)?;
     if let Some(map) = labels.clone() {
-        renderer.world_mut().resource_mut::<SegmentEditor>().pending_map = Some(map);
+        renderer
+            .world_mut()
+            .resource_mut::<SegmentEditor>()
+            .pending_map = Some(map);
     }
     // One frame first: the volume, its slices and its label map are in the scene.
     renderer.capture(None)?;
@@ -345,26 +453,47 @@ pub fn run_headless(loaded: &LoadedLesson, screenshots: &Path, answers: Option<&
         report.push(format!("step {}: {}", index + 1, path.display()));
     }
     if let Some(answers_path) = answers {
-        let text = std::fs::read_to_string(answers_path).map_err(|e| format!("{}: cannot read: {e}", answers_path.display()))?;
-        let scripted: ScriptedAnswers = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", answers_path.display()))?;
+        let text = std::fs::read_to_string(answers_path)
+            .map_err(|e| format!("{}: cannot read: {e}", answers_path.display()))?;
+        let scripted: ScriptedAnswers =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", answers_path.display()))?;
         let mut player = Player::new(lesson.clone());
-        let structure_at = |p: DVec3| labels.as_ref().and_then(|m| m.segment_at(p).map(|s| s.name.clone()));
+        let structure_at = |p: DVec3| {
+            labels
+                .as_ref()
+                .and_then(|m| m.segment_at(p).map(|s| s.name.clone()))
+        };
         for a in &scripted.answers {
             if a.step >= lesson.steps.len() {
-                return Err(format!("{}: step {} does not exist (the lesson has {})", answers_path.display(), a.step, lesson.steps.len()));
+                return Err(format!(
+                    "{}: step {} does not exist (the lesson has {})",
+                    answers_path.display(),
+                    a.step,
+                    lesson.steps.len()
+                ));
             }
             player.current = a.step;
             match player.answer(a.answer.clone(), &structure_at) {
-                Some(g) => report.push(format!("step {} answer: {} {}", a.step + 1, if g.correct { "right" } else { "wrong" }, g.feedback)),
+                Some(g) => report.push(format!(
+                    "step {} answer: {} {}",
+                    a.step + 1,
+                    if g.correct { "right" } else { "wrong" },
+                    g.feedback
+                )),
                 None => report.push(format!("step {} asks nothing; answer ignored", a.step + 1)),
             }
         }
         let (right, questions) = player.score();
-        let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
         let results = player.results(&scripted.who, now);
         let results_path = screenshots.join("results.json");
-        std::fs::write(&results_path, serde_json::to_string_pretty(&results).expect("results serialise"))
-            .map_err(|e| format!("{}: cannot write: {e}", results_path.display()))?;
+        std::fs::write(
+            &results_path,
+            serde_json::to_string_pretty(&results).expect("results serialise"),
+        )
+        .map_err(|e| format!("{}: cannot write: {e}", results_path.display()))?;
         report.push(format!("score {right}/{questions}"));
     }
     Ok(report.join("\n"))

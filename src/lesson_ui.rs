@@ -48,8 +48,17 @@ impl LessonSession {
 
     /// An empty lesson on `volume` (a path, or the phantom) for an author to fill.
     pub fn empty(volume: Option<&std::path::Path>) -> Self {
-        let dataset = Dataset { volume: volume.map_or("phantom".into(), |p| p.display().to_string()), labels: None };
-        let lesson = Lesson { format: FORMAT, title: "New lesson".into(), author: String::new(), dataset, steps: Vec::new() };
+        let dataset = Dataset {
+            volume: volume.map_or("phantom".into(), |p| p.display().to_string()),
+            labels: None,
+        };
+        let lesson = Lesson {
+            format: FORMAT,
+            title: "New lesson".into(),
+            author: String::new(),
+            dataset,
+            steps: Vec::new(),
+        };
         Self::new(lesson, "lesson.toml".into())
     }
 }
@@ -59,14 +68,28 @@ pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
     crate::gpu::probe_adapter()?;
     let (volume, labels) = crate::lesson::dataset(&loaded)?;
     let dir = loaded.path.parent().map(PathBuf::from).unwrap_or_default();
-    let source = crate::cli::SourceArgs { path: loaded.lesson.dataset.volume_path(&dir), frame: 0, series: None };
+    let source = crate::cli::SourceArgs {
+        path: loaded.lesson.dataset.volume_path(&dir),
+        frame: 0,
+        series: None,
+    };
     drop(volume);
-    let mut app = crate::desktop::desktop_app(source, crate::camera::StandardView::Anterior, crate::camera::ProjectionKind::Perspective);
+    let mut app = crate::desktop::desktop_app(
+        source,
+        crate::camera::StandardView::Anterior,
+        crate::camera::ProjectionKind::Perspective,
+    );
     let mut editor = SegmentEditor::default();
     editor.pending_map = labels;
     app.insert_resource(editor);
     // Authors save an edited copy: the lesson read is never written over.
-    let edited = loaded.path.with_file_name(format!("{}-edited.toml", loaded.path.file_stem().map_or("lesson".into(), |s| s.to_string_lossy())));
+    let edited = loaded.path.with_file_name(format!(
+        "{}-edited.toml",
+        loaded
+            .path
+            .file_stem()
+            .map_or("lesson".into(), |s| s.to_string_lossy())
+    ));
     let mut session = LessonSession::new(loaded.lesson, edited.display().to_string());
     session.read_from = Some(loaded.path.clone());
     app.insert_resource(session);
@@ -79,14 +102,21 @@ pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
 /// Put the current step into the scene when it changes (easing the camera), capture the scene
 /// into a new step when the author asks, and move on from timed steps.
 pub fn lesson_scene(world: &mut World) {
-    let Some(mut session) = world.remove_resource::<LessonSession>() else { return };
-    let ready = world.query::<&SliceView>().iter(world).next().is_some() && world.resource::<SegmentEditor>().map.is_some();
+    let Some(mut session) = world.remove_resource::<LessonSession>() else {
+        return;
+    };
+    let ready = world.query::<&SliceView>().iter(world).next().is_some()
+        && world.resource::<SegmentEditor>().map.is_some();
     let now = world.resource::<Time>().elapsed_secs();
     if ready {
         if session.capture {
             session.capture = false;
             let step = capture_step(world);
-            let at = if session.player.lesson.steps.is_empty() { 0 } else { session.player.current + 1 };
+            let at = if session.player.lesson.steps.is_empty() {
+                0
+            } else {
+                session.player.current + 1
+            };
             session.player.lesson.steps.insert(at, step);
             session.player.answers.insert(at, None);
             session.player.current = at;
@@ -94,13 +124,22 @@ pub fn lesson_scene(world: &mut World) {
             session.status = format!("added step {} from the current view", at + 1);
         }
         let steps = session.player.lesson.steps.len();
-        if let Some(after) = session.shown.and_then(|s| session.player.lesson.steps.get(s)).and_then(|s| s.advance_after_s) {
+        if let Some(after) = session
+            .shown
+            .and_then(|s| session.player.lesson.steps.get(s))
+            .and_then(|s| s.advance_after_s)
+        {
             if now - session.shown_since >= after as f32 && session.player.current + 1 < steps {
                 session.player.next();
             }
         }
         if steps > 0 && session.shown != Some(session.player.current) {
-            apply_step(world, &session.player.lesson, session.player.current, session.shown.is_some());
+            apply_step(
+                world,
+                &session.player.lesson,
+                session.player.current,
+                session.shown.is_some(),
+            );
             session.shown = Some(session.player.current);
             session.shown_since = now;
         }
@@ -119,12 +158,21 @@ pub fn lesson_window(
 ) -> Result {
     let ctx = contexts.ctx_mut()?.clone();
     // Each annotation's text at the end of its leader line.
-    let painter = ctx.layer_painter(egui::LayerId::new(egui::Order::Foreground, egui::Id::new("medxr-annotations")));
+    let painter = ctx.layer_painter(egui::LayerId::new(
+        egui::Order::Foreground,
+        egui::Id::new("medxr-annotations"),
+    ));
     for (camera, transform) in &cameras {
         for a in &annotations.0 {
             let end = DVec3::from_array(a.at_mm) + DVec3::from_array(a.offset_mm);
             if let Ok(at) = camera.world_to_viewport(transform, medxr_volume::lps_to_bevy(end)) {
-                painter.text(egui::pos2(at.x, at.y), egui::Align2::CENTER_BOTTOM, &a.text, egui::FontId::proportional(15.0), egui::Color32::from_rgb(255, 217, 51));
+                painter.text(
+                    egui::pos2(at.x, at.y),
+                    egui::Align2::CENTER_BOTTOM,
+                    &a.text,
+                    egui::FontId::proportional(15.0),
+                    egui::Color32::from_rgb(255, 217, 51),
+                );
             }
         }
     }
@@ -267,7 +315,12 @@ pub fn lesson_window(
 
 /// Set the current step's question: none, a choice (options one per line, the right one
 /// picked), a structure to point at, or a length to measure.
-fn question_editor(ui: &mut egui::Ui, question: &mut Option<Question>, structures: &[String], cursor: Option<DVec3>) {
+fn question_editor(
+    ui: &mut egui::Ui,
+    question: &mut Option<Question>,
+    structures: &[String],
+    cursor: Option<DVec3>,
+) {
     let kind = match question {
         None => "none",
         Some(Question::Choice { .. }) => "choice",
@@ -282,20 +335,44 @@ fn question_editor(ui: &mut egui::Ui, question: &mut Option<Question>, structure
         }
     });
     if chosen != kind {
-        let prompt = question.as_ref().map_or_else(String::new, |q| q.prompt().to_string());
+        let prompt = question
+            .as_ref()
+            .map_or_else(String::new, |q| q.prompt().to_string());
         *question = match chosen {
-            "choice" => Some(Question::Choice { prompt, options: vec!["yes".into(), "no".into()], answer: 0 }),
-            "point" => Some(Question::Point { prompt, structure: structures.first().cloned().unwrap_or_default() }),
-            "measure" => Some(Question::Measure { prompt, value_mm: 10.0, tolerance_mm: 1.0 }),
+            "choice" => Some(Question::Choice {
+                prompt,
+                options: vec!["yes".into(), "no".into()],
+                answer: 0,
+            }),
+            "point" => Some(Question::Point {
+                prompt,
+                structure: structures.first().cloned().unwrap_or_default(),
+            }),
+            "measure" => Some(Question::Measure {
+                prompt,
+                value_mm: 10.0,
+                tolerance_mm: 1.0,
+            }),
             _ => None,
         };
     }
     let Some(q) = question.as_mut() else { return };
     match q {
-        Question::Choice { prompt, options, answer } => {
+        Question::Choice {
+            prompt,
+            options,
+            answer,
+        } => {
             ui.text_edit_singleline(prompt);
             let mut lines = options.join("\n");
-            if ui.add(egui::TextEdit::multiline(&mut lines).desired_rows(2).hint_text("one option per line")).changed() {
+            if ui
+                .add(
+                    egui::TextEdit::multiline(&mut lines)
+                        .desired_rows(2)
+                        .hint_text("one option per line"),
+                )
+                .changed()
+            {
                 *options = lines.lines().map(str::to_string).collect();
             }
             ui.horizontal_wrapped(|ui| {
@@ -307,21 +384,40 @@ fn question_editor(ui: &mut egui::Ui, question: &mut Option<Question>, structure
         }
         Question::Point { prompt, structure } => {
             ui.text_edit_singleline(prompt);
-            egui::ComboBox::from_id_salt("point-structure").selected_text(structure.as_str()).show_ui(ui, |ui| {
-                for s in structures {
-                    ui.selectable_value(structure, s.clone(), s);
-                }
-            });
+            egui::ComboBox::from_id_salt("point-structure")
+                .selected_text(structure.as_str())
+                .show_ui(ui, |ui| {
+                    for s in structures {
+                        ui.selectable_value(structure, s.clone(), s);
+                    }
+                });
             if let Some(p) = cursor {
-                ui.small(format!("the crosshair is at ({:.0}, {:.0}, {:.0}) mm", p.x, p.y, p.z));
+                ui.small(format!(
+                    "the crosshair is at ({:.0}, {:.0}, {:.0}) mm",
+                    p.x, p.y, p.z
+                ));
             }
         }
-        Question::Measure { prompt, value_mm, tolerance_mm } => {
+        Question::Measure {
+            prompt,
+            value_mm,
+            tolerance_mm,
+        } => {
             ui.text_edit_singleline(prompt);
             ui.horizontal(|ui| {
-                ui.add(egui::DragValue::new(value_mm).range(0.0..=1000.0).speed(0.1).suffix(" mm"));
+                ui.add(
+                    egui::DragValue::new(value_mm)
+                        .range(0.0..=1000.0)
+                        .speed(0.1)
+                        .suffix(" mm"),
+                );
                 ui.label("±");
-                ui.add(egui::DragValue::new(tolerance_mm).range(0.01..=100.0).speed(0.05).suffix(" mm"));
+                ui.add(
+                    egui::DragValue::new(tolerance_mm)
+                        .range(0.01..=100.0)
+                        .speed(0.05)
+                        .suffix(" mm"),
+                );
             });
         }
     }

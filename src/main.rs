@@ -89,16 +89,36 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Some(Command::Lesson(medxr::cli::LessonCommand::Check { file })) => {
-            let loaded = medxr::lesson::read(&file).map_err(|problems| problems.join("\nmedxr: "))?;
-            let questions = loaded.lesson.steps.iter().filter(|s| s.question.is_some()).count();
-            println!("{}: ok, {} steps, {questions} question{}", file.display(), loaded.lesson.steps.len(), if questions == 1 { "" } else { "s" });
+            let loaded =
+                medxr::lesson::read(&file).map_err(|problems| problems.join("\nmedxr: "))?;
+            let questions = loaded
+                .lesson
+                .steps
+                .iter()
+                .filter(|s| s.question.is_some())
+                .count();
+            println!(
+                "{}: ok, {} steps, {questions} question{}",
+                file.display(),
+                loaded.lesson.steps.len(),
+                if questions == 1 { "" } else { "s" }
+            );
             Ok(())
         }
         Some(Command::Lesson(medxr::cli::LessonCommand::Run(args))) => {
-            let loaded = medxr::lesson::read(&args.file).map_err(|problems| problems.join("\nmedxr: "))?;
+            let loaded =
+                medxr::lesson::read(&args.file).map_err(|problems| problems.join("\nmedxr: "))?;
             match (&args.screenshots, args.headless) {
                 (Some(dir), true) => {
-                    println!("{}", medxr::lesson::run_headless(&loaded, dir, args.answers.as_deref(), args.size)?);
+                    println!(
+                        "{}",
+                        medxr::lesson::run_headless(
+                            &loaded,
+                            dir,
+                            args.answers.as_deref(),
+                            args.size
+                        )?
+                    );
                     Ok(())
                 }
                 _ => medxr::lesson_ui::run_desktop(loaded),

@@ -9,8 +9,8 @@ use medxr_segmentation::grow::{Accept, region_grow};
 use medxr_segmentation::measure::{SegmentStats, segment_stats};
 use medxr_segmentation::plugin::SegmentEditor;
 use medxr_segmentation::{
-    IndexBox,
-    Connectivity, EditSummary, Overwrite, brush, components, interpolate, io, morphology, threshold,
+    Connectivity, EditSummary, IndexBox, Overwrite, brush, components, interpolate, io, morphology,
+    threshold,
 };
 use medxr_volume::Volume;
 
@@ -172,20 +172,33 @@ pub fn paint_in_3d(
     }
     // A quick click can press and release within one frame.
     let left = buttons.pressed(MouseButton::Left) || buttons.just_pressed(MouseButton::Left);
-    let (Some(pointer), true, true) = (window.cursor_position(), ctrl, left) else { return };
-    let Some(reference) = editor.reference.clone() else { return };
+    let (Some(pointer), true, true) = (window.cursor_position(), ctrl, left) else {
+        return;
+    };
+    let Some(reference) = editor.reference.clone() else {
+        return;
+    };
     let Ok(volume) = volumes.single() else { return };
     for (camera, camera_transform) in &cameras {
-        if !camera.logical_viewport_rect().is_some_and(|r| r.contains(pointer)) {
+        if !camera
+            .logical_viewport_rect()
+            .is_some_and(|r| r.contains(pointer))
+        {
             continue;
         }
-        let Ok(ray) = camera.viewport_to_world(camera_transform, pointer) else { continue };
+        let Ok(ray) = camera.viewport_to_world(camera_transform, pointer) else {
+            continue;
+        };
         // Into the volume's frame, then from Bevy metres to LPS millimetres.
         let to_local = volume.affine().inverse();
         let origin = medxr_volume::bevy_to_lps(to_local.transform_point3(ray.origin));
         let direction = medxr_volume::bevy_to_lps(to_local.transform_vector3(*ray.direction));
         let (lo, hi) = tools.threshold;
-        let Some(hit) = medxr_segmentation::brush::pick_in_range(&reference, origin, direction, lo, hi) else { continue };
+        let Some(hit) =
+            medxr_segmentation::brush::pick_in_range(&reference, origin, direction, lo, hi)
+        else {
+            continue;
+        };
         if tools.brush == BrushTool::Off {
             if buttons.just_pressed(MouseButton::Left) {
                 cursor.0 = Some(hit);
@@ -194,7 +207,16 @@ pub fn paint_in_3d(
                 }
             }
         } else {
-            apply_dabs(&mut editor, &mut tools, &[Dab { center: hit, normal: direction.normalize() }], false, true);
+            apply_dabs(
+                &mut editor,
+                &mut tools,
+                &[Dab {
+                    center: hit,
+                    normal: direction.normalize(),
+                }],
+                false,
+                true,
+            );
         }
     }
 }
@@ -206,7 +228,10 @@ pub fn crop_bounds(size: [usize; 3], crop: [DVec3; 2]) -> Option<IndexBox> {
         return None;
     }
     let at = |f: f64, a: usize| ((f.clamp(0.0, 1.0) * (size[a] - 1) as f64).round()) as usize;
-    Some(IndexBox { min: [0, 1, 2].map(|a| at(crop[0][a], a)), max: [0, 1, 2].map(|a| at(crop[1][a], a)) })
+    Some(IndexBox {
+        min: [0, 1, 2].map(|a| at(crop[0][a], a)),
+        max: [0, 1, 2].map(|a| at(crop[1][a], a)),
+    })
 }
 
 /// The Segmentation section. `cursor` is the crosshair point (the seed for growing).
@@ -554,7 +579,13 @@ fn run(
                     hi: tools.threshold.1,
                 },
             };
-            let region = region_grow(volume, &[seed], accept, tools.connectivity, tools.grow_bounds)?;
+            let region = region_grow(
+                volume,
+                &[seed],
+                accept,
+                tools.connectivity,
+                tools.grow_bounds,
+            )?;
             with_mask("grow", map, &|m| {
                 Ok(m.iter().zip(&region).map(|(a, b)| *a || *b).collect())
             })?
@@ -645,7 +676,17 @@ mod tests {
     #[test]
     fn the_crop_box_bounds_growing_in_voxels() {
         assert_eq!(crop_bounds([11, 21, 5], [DVec3::ZERO, DVec3::ONE]), None);
-        let b = crop_bounds([11, 21, 5], [DVec3::new(0.2, 0.0, 0.5), DVec3::new(0.8, 0.5, 1.0)]).unwrap();
-        assert_eq!(b, IndexBox { min: [2, 0, 2], max: [8, 10, 4] });
+        let b = crop_bounds(
+            [11, 21, 5],
+            [DVec3::new(0.2, 0.0, 0.5), DVec3::new(0.8, 0.5, 1.0)],
+        )
+        .unwrap();
+        assert_eq!(
+            b,
+            IndexBox {
+                min: [2, 0, 2],
+                max: [8, 10, 4]
+            }
+        );
     }
 }

@@ -132,11 +132,20 @@ pub fn load_overlay(path: &std::path::Path, kind: &str) -> Result<(Volume, Overl
             .collect();
         return Ok((
             segmentation.layers.swap_remove(0),
-            OverlayKind::Labels { colors, opacity: Vec::new() },
+            OverlayKind::Labels {
+                colors,
+                opacity: Vec::new(),
+            },
         ));
     }
     let volume = medxr_volume::open(path, &options).map_err(|e| e.to_string())?;
-    Ok((volume, OverlayKind::Labels { colors: Vec::new(), opacity: Vec::new() }))
+    Ok((
+        volume,
+        OverlayKind::Labels {
+            colors: Vec::new(),
+            opacity: Vec::new(),
+        },
+    ))
 }
 
 pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {

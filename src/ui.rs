@@ -307,7 +307,13 @@ pub fn side_panel(
         window_level.0 = w;
     }
     if !edit.dabs.is_empty() || edit.stroke_ended {
-        apply_dabs(&mut editor, &mut tools, &edit.dabs, edit.stroke_ended, false);
+        apply_dabs(
+            &mut editor,
+            &mut tools,
+            &edit.dabs,
+            edit.stroke_ended,
+            false,
+        );
     }
     for (entity, mut slice, _, _) in &mut slices {
         if let Some(point) = edit.crosshair {

@@ -594,27 +594,59 @@ fn segment_grows_the_chest_ct_tumour_close_to_its_mask() {
 
 #[test]
 fn lesson_check_accepts_the_samples_and_reports_broken_lessons_by_line_and_field() {
-    let sample = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/phantom-thorax.toml");
+    let sample =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/phantom-thorax.toml");
     let output = medxr(&["lesson", "check", sample.to_str().unwrap()]);
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
-    assert!(String::from_utf8(output.stdout).unwrap().ends_with("ok, 6 steps, 3 questions\n"));
+    assert!(
+        output.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(
+        String::from_utf8(output.stdout)
+            .unwrap()
+            .ends_with("ok, 6 steps, 3 questions\n")
+    );
 
     let dir = std::env::temp_dir().join(format!("medxr-cli-lesson-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let text = std::fs::read_to_string(&sample).unwrap();
     for (broken, expected) in [
-        (text.replace("preset = \"ct-bone\"\ncamera = { view = \"anterior\", zoom = 1.0 }", "preset = \"ct-bone\"\ncamera = { view = \"anterior\", zoom = \"far\" }"), "line 14, field `camera`: invalid type"),
-        (text.replace("answer = 1", "answer = 5"), "line 28, field `step[1].question.answer`: answer 5 is not an option (0 to 1)"),
-        (text.replace("structure = \"tumour\"", "structure = \"liver\""), "line 59, field `step[4].question.structure`: no structure named \"liver\""),
-        (text.replace("volume = \"phantom\"", "volume = \"missing/ct.nrrd\""), "line 7, field `dataset.volume`: the dataset"),
+        (
+            text.replace(
+                "preset = \"ct-bone\"\ncamera = { view = \"anterior\", zoom = 1.0 }",
+                "preset = \"ct-bone\"\ncamera = { view = \"anterior\", zoom = \"far\" }",
+            ),
+            "line 14, field `camera`: invalid type",
+        ),
+        (
+            text.replace("answer = 1", "answer = 5"),
+            "line 28, field `step[1].question.answer`: answer 5 is not an option (0 to 1)",
+        ),
+        (
+            text.replace("structure = \"tumour\"", "structure = \"liver\""),
+            "line 59, field `step[4].question.structure`: no structure named \"liver\"",
+        ),
+        (
+            text.replace("volume = \"phantom\"", "volume = \"missing/ct.nrrd\""),
+            "line 7, field `dataset.volume`: the dataset",
+        ),
     ] {
         let path = dir.join("broken.toml");
         std::fs::write(&path, broken).unwrap();
         let output = medxr(&["lesson", "check", path.to_str().unwrap()]);
         assert!(!output.status.success());
         let stderr = String::from_utf8(output.stderr).unwrap();
-        assert!(stderr.contains(expected), "expected {expected:?} in {stderr}");
-        assert!(stderr.lines().all(|l| l.starts_with("medxr: ") && l.contains("broken.toml")), "{stderr}");
+        assert!(
+            stderr.contains(expected),
+            "expected {expected:?} in {stderr}"
+        );
+        assert!(
+            stderr
+                .lines()
+                .all(|l| l.starts_with("medxr: ") && l.contains("broken.toml")),
+            "{stderr}"
+        );
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -661,28 +661,46 @@ fn png_pixels(path: &std::path::Path) -> Vec<u8> {
 
 #[test]
 fn the_phantom_lesson_plays_headless_one_distinct_image_per_step_and_scores_scripted_answers() {
-    let lesson = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/phantom-thorax.toml");
+    let lesson =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/phantom-thorax.toml");
     let loaded = medxr::lesson::read(&lesson).expect("the sample lesson is valid");
     let steps = loaded.lesson.steps.len();
     let dir = lesson_dir("play");
     let right = dir.join("right.json");
     std::fs::write(&right, r#"{"who": "A", "answers": [{"step": 1, "choice": 1}, {"step": 4, "point": [-80, 0, 40]}, {"step": 5, "measure": 21.0}]}"#).unwrap();
-    let report = medxr::lesson::run_headless(&loaded, &dir.join("right"), Some(&right), 192).unwrap();
+    let report =
+        medxr::lesson::run_headless(&loaded, &dir.join("right"), Some(&right), 192).unwrap();
     assert!(report.ends_with("score 3/3"), "{report}");
     let mut previous: Option<Vec<u8>> = None;
     for n in 1..=steps {
         let image = png_pixels(&dir.join(format!("right/step-{n:02}.png")));
-        assert!(previous.as_ref().is_none_or(|p| *p != image), "step {n} looks like the step before");
+        assert!(
+            previous.as_ref().is_none_or(|p| *p != image),
+            "step {n} looks like the step before"
+        );
         previous = Some(image);
     }
-    let results: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("right/results.json")).unwrap()).unwrap();
-    assert_eq!((results["who"].as_str(), results["score"].as_u64(), results["questions"].as_u64()), (Some("A"), Some(3), Some(3)));
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("right/results.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        (
+            results["who"].as_str(),
+            results["score"].as_u64(),
+            results["questions"].as_u64()
+        ),
+        (Some("A"), Some(3), Some(3))
+    );
 
     // Wrong answers: the right lung, a point in the heart, 30 mm.
     let wrong = dir.join("wrong.json");
     std::fs::write(&wrong, r#"{"who": "B", "answers": [{"step": 1, "choice": 0}, {"step": 4, "point": [25, -35, -15]}, {"step": 5, "measure": 30.0}]}"#).unwrap();
-    let report = medxr::lesson::run_headless(&loaded, &dir.join("wrong"), Some(&wrong), 192).unwrap();
-    assert!(report.contains("step 5 answer: wrong That is the blood pool (contrast), not the tumour."), "{report}");
+    let report =
+        medxr::lesson::run_headless(&loaded, &dir.join("wrong"), Some(&wrong), 192).unwrap();
+    assert!(
+        report.contains("step 5 answer: wrong That is the blood pool (contrast), not the tumour."),
+        "{report}"
+    );
     assert!(report.ends_with("score 0/3"), "{report}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -694,8 +712,12 @@ fn an_authored_lesson_saved_and_reloaded_renders_what_the_author_captured() {
     use medxr_slicing::plugin::{SliceView, SliceWindow};
     let size = 160;
     let options = RenderOptions::slices(size, StandardView::Anterior, ProjectionKind::Perspective);
-    let mut renderer = medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
-    renderer.world_mut().resource_mut::<SegmentEditor>().pending_map = Some(medxr_segmentation::phantom::labels());
+    let mut renderer =
+        medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
+    renderer
+        .world_mut()
+        .resource_mut::<SegmentEditor>()
+        .pending_map = Some(medxr_segmentation::phantom::labels());
     renderer.capture(None).unwrap();
     let dir = lesson_dir("author");
     let mut steps = Vec::new();
@@ -712,12 +734,36 @@ fn an_authored_lesson_saved_and_reloaded_renders_what_the_author_captured() {
                     view.position_mm = TUMOUR_CENTER.dot(view.normal());
                 }
                 for mut orbit in world.query::<&mut OrbitCamera>().iter_mut(world) {
-                    orbit.rotation = StandardView::Left.rotation() * bevy::prelude::Quat::from_rotation_y(0.3);
+                    orbit.rotation =
+                        StandardView::Left.rotation() * bevy::prelude::Quat::from_rotation_y(0.3);
                     orbit.zoom = 1.4;
                 }
                 let mut editor = world.resource_mut::<SegmentEditor>();
-                let keep = [editor.map.as_ref().unwrap().segment_named("tumour").unwrap().value, editor.map.as_ref().unwrap().segment_named("lung").unwrap().value];
-                editor.hidden = editor.map.as_ref().unwrap().segments().iter().map(|s| s.value).filter(|v| !keep.contains(v)).collect();
+                let keep = [
+                    editor
+                        .map
+                        .as_ref()
+                        .unwrap()
+                        .segment_named("tumour")
+                        .unwrap()
+                        .value,
+                    editor
+                        .map
+                        .as_ref()
+                        .unwrap()
+                        .segment_named("lung")
+                        .unwrap()
+                        .value,
+                ];
+                editor.hidden = editor
+                    .map
+                    .as_ref()
+                    .unwrap()
+                    .segments()
+                    .iter()
+                    .map(|s| s.value)
+                    .filter(|v| !keep.contains(v))
+                    .collect();
                 editor.changed_all();
             }
             _ => {
@@ -736,7 +782,10 @@ fn an_authored_lesson_saved_and_reloaded_renders_what_the_author_captured() {
         format: medxr_lessons::format::FORMAT,
         title: "authored".into(),
         author: String::new(),
-        dataset: medxr_lessons::format::Dataset { volume: "phantom".into(), labels: None },
+        dataset: medxr_lessons::format::Dataset {
+            volume: "phantom".into(),
+            labels: None,
+        },
         steps,
     };
     let path = dir.join("authored.toml");
@@ -747,7 +796,11 @@ fn an_authored_lesson_saved_and_reloaded_renders_what_the_author_captured() {
     for (n, expected) in captured.iter().enumerate() {
         let played = png_pixels(&dir.join(format!("played/step-{:02}.png", n + 1)));
         let (mean, max) = difference(&played, expected);
-        assert!(max <= 1 && mean < 0.01, "step {}: played differs from captured (mean {mean}, max {max})", n + 1);
+        assert!(
+            max <= 1 && mean < 0.01,
+            "step {}: played differs from captured (mean {mean}, max {max})",
+            n + 1
+        );
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -158,17 +158,27 @@ impl Annotation {
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Question {
     /// Pick one option; `answer` is its index (from 0).
-    Choice { prompt: String, options: Vec<String>, answer: usize },
+    Choice {
+        prompt: String,
+        options: Vec<String>,
+        answer: usize,
+    },
     /// Point at a structure; checked against the label map at the point.
     Point { prompt: String, structure: String },
     /// Measure a length in mm, right within the tolerance.
-    Measure { prompt: String, value_mm: f64, tolerance_mm: f64 },
+    Measure {
+        prompt: String,
+        value_mm: f64,
+        tolerance_mm: f64,
+    },
 }
 
 impl Question {
     pub fn prompt(&self) -> &str {
         match self {
-            Self::Choice { prompt, .. } | Self::Point { prompt, .. } | Self::Measure { prompt, .. } => prompt,
+            Self::Choice { prompt, .. }
+            | Self::Point { prompt, .. }
+            | Self::Measure { prompt, .. } => prompt,
         }
     }
 }
@@ -195,9 +205,17 @@ impl std::fmt::Display for LessonError {
 /// Parse a lesson. Syntax and type errors come back with their line and the key there.
 pub fn parse(source: &str) -> Result<Lesson, LessonError> {
     toml::from_str::<Lesson>(source).map_err(|e| {
-        let line = e.span().map(|s| source[..s.start.min(source.len())].matches('\n').count() + 1);
-        let field = line.and_then(|l| key_on_line(source, l)).or_else(|| quoted_field(e.message()));
-        LessonError { line, field, message: e.message().trim().to_string() }
+        let line = e
+            .span()
+            .map(|s| source[..s.start.min(source.len())].matches('\n').count() + 1);
+        let field = line
+            .and_then(|l| key_on_line(source, l))
+            .or_else(|| quoted_field(e.message()));
+        LessonError {
+            line,
+            field,
+            message: e.message().trim().to_string(),
+        }
     })
 }
 
@@ -205,7 +223,12 @@ pub fn parse(source: &str) -> Result<Lesson, LessonError> {
 fn key_on_line(source: &str, line: usize) -> Option<String> {
     let text = source.lines().nth(line - 1)?.trim();
     if let Some(header) = text.strip_prefix('[') {
-        return Some(header.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+        return Some(
+            header
+                .trim_matches(|c| c == '[' || c == ']')
+                .trim()
+                .to_string(),
+        );
     }
     let (key, _) = text.split_once('=')?;
     Some(key.trim().to_string())
@@ -222,18 +245,28 @@ fn quoted_field(message: &str) -> Option<String> {
 /// field (`question.answer`) is looked for inside its table, inline or not.
 pub fn step_line(source: &str, step: usize, field: &str) -> Option<usize> {
     let lines: Vec<&str> = source.lines().collect();
-    let headers: Vec<usize> = lines.iter().enumerate().filter(|(_, l)| l.trim() == "[[step]]").map(|(n, _)| n).collect();
+    let headers: Vec<usize> = lines
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.trim() == "[[step]]")
+        .map(|(n, _)| n)
+        .collect();
     let start = *headers.get(step)?;
     let end = headers.get(step + 1).copied().unwrap_or(lines.len());
     let sets = |line: &str, key: &str| {
         let t = line.trim();
-        t.starts_with(&format!("{key} ")) || t.starts_with(&format!("{key}=")) || t == format!("[step.{key}]") || t.starts_with(&format!("[[step.{key}]]"))
+        t.starts_with(&format!("{key} "))
+            || t.starts_with(&format!("{key}="))
+            || t == format!("[step.{key}]")
+            || t.starts_with(&format!("[[step.{key}]]"))
     };
     let (table, sub) = match field.split_once('.') {
         Some((table, sub)) => (table, Some(sub)),
         None => (field, None),
     };
-    let Some(at) = (start + 1..end).find(|&n| sets(lines[n], table)) else { return Some(start + 1) };
+    let Some(at) = (start + 1..end).find(|&n| sets(lines[n], table)) else {
+        return Some(start + 1);
+    };
     let Some(sub) = sub else { return Some(at + 1) };
     if lines[at].contains(&format!("{sub} =")) || lines[at].contains(&format!("{sub}=")) {
         return Some(at + 1);
@@ -252,76 +285,199 @@ pub struct Vocabulary<'a> {
 
 /// Check what parsing cannot: the version, names against `vocabulary` and the dataset's
 /// `structures`, answers against their options, ranges. Every problem is reported.
-pub fn validate(lesson: &Lesson, source: &str, vocabulary: &Vocabulary, structures: &[String]) -> Vec<LessonError> {
+pub fn validate(
+    lesson: &Lesson,
+    source: &str,
+    vocabulary: &Vocabulary,
+    structures: &[String],
+) -> Vec<LessonError> {
     let mut errors = Vec::new();
-    let top_line = |key: &str| source.lines().position(|l| l.trim_start().starts_with(key)).map(|n| n + 1);
+    let top_line = |key: &str| {
+        source
+            .lines()
+            .position(|l| l.trim_start().starts_with(key))
+            .map(|n| n + 1)
+    };
     if lesson.format != FORMAT {
-        errors.push(LessonError { line: top_line("format"), field: Some("format".into()), message: format!("format {} is not {FORMAT}, the version this medxr reads", lesson.format) });
+        errors.push(LessonError {
+            line: top_line("format"),
+            field: Some("format".into()),
+            message: format!(
+                "format {} is not {FORMAT}, the version this medxr reads",
+                lesson.format
+            ),
+        });
     }
     if lesson.steps.is_empty() {
-        errors.push(LessonError { line: None, field: Some("step".into()), message: "the lesson has no steps".into() });
+        errors.push(LessonError {
+            line: None,
+            field: Some("step".into()),
+            message: "the lesson has no steps".into(),
+        });
     }
     for (n, step) in lesson.steps.iter().enumerate() {
         let mut fail = |field: &str, located: &str, message: String| {
-            errors.push(LessonError { line: step_line(source, n, located), field: Some(format!("step[{n}].{field}")), message });
+            errors.push(LessonError {
+                line: step_line(source, n, located),
+                field: Some(format!("step[{n}].{field}")),
+                message,
+            });
         };
         let one_of = |value: &str, names: &[&str]| names.contains(&value);
-        if let Some(mode) = step.mode.as_deref().filter(|m| !one_of(m, vocabulary.modes)) {
-            fail("mode", "mode", format!("{mode:?} is not one of {}", vocabulary.modes.join(", ")));
+        if let Some(mode) = step
+            .mode
+            .as_deref()
+            .filter(|m| !one_of(m, vocabulary.modes))
+        {
+            fail(
+                "mode",
+                "mode",
+                format!("{mode:?} is not one of {}", vocabulary.modes.join(", ")),
+            );
         }
-        if let Some(preset) = step.preset.as_deref().filter(|p| !one_of(p, vocabulary.presets)) {
-            fail("preset", "preset", format!("{preset:?} is not one of {}", vocabulary.presets.join(", ")));
+        if let Some(preset) = step
+            .preset
+            .as_deref()
+            .filter(|p| !one_of(p, vocabulary.presets))
+        {
+            fail(
+                "preset",
+                "preset",
+                format!("{preset:?} is not one of {}", vocabulary.presets.join(", ")),
+            );
         }
-        if let Some(window) = step.window.as_deref().filter(|w| !one_of(w, vocabulary.windows)) {
-            fail("window", "window", format!("{window:?} is not one of {}", vocabulary.windows.join(", ")));
+        if let Some(window) = step
+            .window
+            .as_deref()
+            .filter(|w| !one_of(w, vocabulary.windows))
+        {
+            fail(
+                "window",
+                "window",
+                format!("{window:?} is not one of {}", vocabulary.windows.join(", ")),
+            );
         }
         if let Some(camera) = &step.camera {
-            if let Some(view) = camera.view.as_deref().filter(|v| !one_of(v, vocabulary.views)) {
-                fail("camera.view", "camera.view", format!("{view:?} is not one of {}", vocabulary.views.join(", ")));
+            if let Some(view) = camera
+                .view
+                .as_deref()
+                .filter(|v| !one_of(v, vocabulary.views))
+            {
+                fail(
+                    "camera.view",
+                    "camera.view",
+                    format!("{view:?} is not one of {}", vocabulary.views.join(", ")),
+                );
             }
-            if let Some(p) = camera.projection.as_deref().filter(|p| !one_of(p, vocabulary.projections)) {
-                fail("camera.projection", "camera.projection", format!("{p:?} is not one of {}", vocabulary.projections.join(", ")));
+            if let Some(p) = camera
+                .projection
+                .as_deref()
+                .filter(|p| !one_of(p, vocabulary.projections))
+            {
+                fail(
+                    "camera.projection",
+                    "camera.projection",
+                    format!("{p:?} is not one of {}", vocabulary.projections.join(", ")),
+                );
             }
             if camera.zoom.is_some_and(|z| !(0.1..=50.0).contains(&z)) {
-                fail("camera.zoom", "camera.zoom", "zoom must be between 0.1 and 50".into());
+                fail(
+                    "camera.zoom",
+                    "camera.zoom",
+                    "zoom must be between 0.1 and 50".into(),
+                );
             }
-            if camera.rotation.is_some_and(|q| (q.iter().map(|c| c * c).sum::<f32>().sqrt() - 1.0).abs() > 1e-3) {
-                fail("camera.rotation", "camera.rotation", "rotation must be a unit quaternion (x, y, z, w)".into());
+            if camera
+                .rotation
+                .is_some_and(|q| (q.iter().map(|c| c * c).sum::<f32>().sqrt() - 1.0).abs() > 1e-3)
+            {
+                fail(
+                    "camera.rotation",
+                    "camera.rotation",
+                    "rotation must be a unit quaternion (x, y, z, w)".into(),
+                );
             }
         }
         if let Some(crop) = &step.crop {
-            if (0..3).any(|a| !(0.0..=1.0).contains(&crop.min[a]) || !(0.0..=1.0).contains(&crop.max[a]) || crop.min[a] >= crop.max[a]) {
+            if (0..3).any(|a| {
+                !(0.0..=1.0).contains(&crop.min[a])
+                    || !(0.0..=1.0).contains(&crop.max[a])
+                    || crop.min[a] >= crop.max[a]
+            }) {
                 fail("crop", "crop", "each axis needs 0 <= min < max <= 1".into());
             }
         }
-        if step.structures.iter().flatten().any(|s| s.opacity.is_some_and(|o| !(0.0..=1.0).contains(&o))) {
-            fail("structures", "structures", "opacity must be between 0 and 1".into());
+        if step
+            .structures
+            .iter()
+            .flatten()
+            .any(|s| s.opacity.is_some_and(|o| !(0.0..=1.0).contains(&o)))
+        {
+            fail(
+                "structures",
+                "structures",
+                "opacity must be between 0 and 1".into(),
+            );
         }
-        let mut named: Vec<(&str, &str)> = step.structures.iter().flatten().map(|s| ("structures", s.name.as_str())).collect();
+        let mut named: Vec<(&str, &str)> = step
+            .structures
+            .iter()
+            .flatten()
+            .map(|s| ("structures", s.name.as_str()))
+            .collect();
         named.extend(step.highlight.iter().map(|h| ("highlight", h.as_str())));
         if let Some(Question::Point { structure, .. }) = &step.question {
             named.push(("question.structure", structure.as_str()));
         }
         for (field, name) in named {
             if !structures.iter().any(|s| s == name) {
-                let known = if structures.is_empty() { "the dataset has no label map".to_string() } else { format!("the dataset has {}", structures.join(", ")) };
-                fail(field, field, format!("no structure named {name:?}: {known}"));
+                let known = if structures.is_empty() {
+                    "the dataset has no label map".to_string()
+                } else {
+                    format!("the dataset has {}", structures.join(", "))
+                };
+                fail(
+                    field,
+                    field,
+                    format!("no structure named {name:?}: {known}"),
+                );
             }
         }
         match &step.question {
-            Some(Question::Choice { options, answer, .. }) if *answer >= options.len() => {
-                fail("question.answer", "question.answer", format!("answer {answer} is not an option (0 to {})", options.len().saturating_sub(1)));
+            Some(Question::Choice {
+                options, answer, ..
+            }) if *answer >= options.len() => {
+                fail(
+                    "question.answer",
+                    "question.answer",
+                    format!(
+                        "answer {answer} is not an option (0 to {})",
+                        options.len().saturating_sub(1)
+                    ),
+                );
             }
             Some(Question::Choice { options, .. }) if options.len() < 2 => {
-                fail("question.options", "question.options", "a choice needs at least two options".into());
+                fail(
+                    "question.options",
+                    "question.options",
+                    "a choice needs at least two options".into(),
+                );
             }
             Some(Question::Measure { tolerance_mm, .. }) if !(*tolerance_mm > 0.0) => {
-                fail("question.tolerance_mm", "question.tolerance_mm", "the tolerance must be positive".into());
+                fail(
+                    "question.tolerance_mm",
+                    "question.tolerance_mm",
+                    "the tolerance must be positive".into(),
+                );
             }
             _ => {}
         }
         if step.advance_after_s.is_some_and(|s| !(s > 0.0)) {
-            fail("advance_after_s", "advance_after_s", "must be a positive number of seconds".into());
+            fail(
+                "advance_after_s",
+                "advance_after_s",
+                "must be a positive number of seconds".into(),
+            );
         }
     }
     errors

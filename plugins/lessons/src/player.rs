@@ -26,29 +26,66 @@ pub struct Graded {
 }
 
 /// Grade `answer` to `question`. `structure_at` names the structure at an LPS point.
-pub fn grade(question: &Question, answer: &Answer, structure_at: &dyn Fn(DVec3) -> Option<String>) -> (bool, String) {
+pub fn grade(
+    question: &Question,
+    answer: &Answer,
+    structure_at: &dyn Fn(DVec3) -> Option<String>,
+) -> (bool, String) {
     match (question, answer) {
-        (Question::Choice { options, answer: right, .. }, Answer::Choice(chosen)) => {
+        (
+            Question::Choice {
+                options,
+                answer: right,
+                ..
+            },
+            Answer::Choice(chosen),
+        ) => {
             if chosen == right {
                 (true, format!("Right: {}.", options[*right]))
             } else {
                 let said = options.get(*chosen).map_or("no option", String::as_str);
-                (false, format!("Not {said}: the answer is {}.", options[*right]))
+                (
+                    false,
+                    format!("Not {said}: the answer is {}.", options[*right]),
+                )
             }
         }
-        (Question::Point { structure, .. }, Answer::Point(p)) => match structure_at(DVec3::from_array(*p)) {
-            Some(found) if &found == structure => (true, format!("Right: that is the {structure}.")),
-            Some(found) => (false, format!("That is the {found}, not the {structure}.")),
-            None => (false, format!("That point is on no labelled structure; look for the {structure}.")),
-        },
-        (Question::Measure { value_mm, tolerance_mm, .. }, Answer::Measure(mm)) => {
+        (Question::Point { structure, .. }, Answer::Point(p)) => {
+            match structure_at(DVec3::from_array(*p)) {
+                Some(found) if &found == structure => {
+                    (true, format!("Right: that is the {structure}."))
+                }
+                Some(found) => (false, format!("That is the {found}, not the {structure}.")),
+                None => (
+                    false,
+                    format!("That point is on no labelled structure; look for the {structure}."),
+                ),
+            }
+        }
+        (
+            Question::Measure {
+                value_mm,
+                tolerance_mm,
+                ..
+            },
+            Answer::Measure(mm),
+        ) => {
             if (mm - value_mm).abs() <= *tolerance_mm {
-                (true, format!("Right: {mm:.1} mm (expected {value_mm:.1} ± {tolerance_mm:.1} mm)."))
+                (
+                    true,
+                    format!("Right: {mm:.1} mm (expected {value_mm:.1} ± {tolerance_mm:.1} mm)."),
+                )
             } else {
-                (false, format!("{mm:.1} mm is off: expected {value_mm:.1} ± {tolerance_mm:.1} mm."))
+                (
+                    false,
+                    format!("{mm:.1} mm is off: expected {value_mm:.1} ± {tolerance_mm:.1} mm."),
+                )
             }
         }
-        _ => (false, "That kind of answer does not fit this question.".into()),
+        _ => (
+            false,
+            "That kind of answer does not fit this question.".into(),
+        ),
     }
 }
 
@@ -64,7 +101,11 @@ pub struct Player {
 impl Player {
     pub fn new(lesson: Lesson) -> Self {
         let answers = vec![None; lesson.steps.len()];
-        Self { lesson, current: 0, answers }
+        Self {
+            lesson,
+            current: 0,
+            answers,
+        }
     }
 
     pub fn next(&mut self) -> bool {
@@ -81,18 +122,35 @@ impl Player {
 
     /// Grade an answer to the current step's question and keep it (a new answer replaces the
     /// old). `None` when the step asks nothing.
-    pub fn answer(&mut self, answer: Answer, structure_at: &dyn Fn(DVec3) -> Option<String>) -> Option<&Graded> {
+    pub fn answer(
+        &mut self,
+        answer: Answer,
+        structure_at: &dyn Fn(DVec3) -> Option<String>,
+    ) -> Option<&Graded> {
         let step = self.current;
         let question = self.lesson.steps[step].question.as_ref()?;
         let (correct, feedback) = grade(question, &answer, structure_at);
-        self.answers[step] = Some(Graded { step, answer, correct, feedback });
+        self.answers[step] = Some(Graded {
+            step,
+            answer,
+            correct,
+            feedback,
+        });
         self.answers[step].as_ref()
     }
 
     /// (right answers, questions).
     pub fn score(&self) -> (usize, usize) {
-        let questions = self.lesson.steps.iter().filter(|s| s.question.is_some()).count();
-        (self.answers.iter().flatten().filter(|g| g.correct).count(), questions)
+        let questions = self
+            .lesson
+            .steps
+            .iter()
+            .filter(|s| s.question.is_some())
+            .count();
+        (
+            self.answers.iter().flatten().filter(|g| g.correct).count(),
+            questions,
+        )
     }
 
     /// The results to save: who, when (UTC), the lesson, every graded answer and the score.
@@ -156,7 +214,12 @@ pub fn utc_timestamp(unix_seconds: u64) -> String {
     let day = doy - (153 * mp + 2) / 5 + 1;
     let month = if mp < 10 { mp + 3 } else { mp - 9 };
     let year = yoe + era * 400 + (month <= 2) as i64;
-    format!("{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z", rest / 3600, (rest / 60) % 60, rest % 60)
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
+        rest / 3600,
+        (rest / 60) % 60,
+        rest % 60
+    )
 }
 
 #[cfg(test)]

@@ -54,7 +54,11 @@ fn a_good_lesson_parses_validates_and_round_trips() {
     let lesson = parse(GOOD).unwrap();
     assert_eq!(lesson.steps.len(), 3);
     assert_eq!(lesson.steps[1].slices.as_ref().unwrap().axial, Some(40.0));
-    assert_eq!(lesson.steps[1].annotations[0].offset_mm, [0.0, 0.0, 40.0], "the default leader");
+    assert_eq!(
+        lesson.steps[1].annotations[0].offset_mm,
+        [0.0, 0.0, 40.0],
+        "the default leader"
+    );
     assert_eq!(validate(&lesson, GOOD, &VOCABULARY, &structures()), vec![]);
     let written = to_toml(&lesson);
     assert_eq!(parse(&written).unwrap(), lesson);
@@ -76,44 +80,100 @@ fn syntax_and_type_errors_name_their_line_and_field() {
 
     let unclosed = GOOD.replace("title = \"Lungs\"", "title = \"Lungs");
     let e = parse(&unclosed).unwrap_err();
-    assert_eq!((e.line, e.field.as_deref()), (Some(2), Some("title")), "{e}");
+    assert_eq!(
+        (e.line, e.field.as_deref()),
+        (Some(2), Some("title")),
+        "{e}"
+    );
     assert!(e.to_string().starts_with("line 2, field `title`: "), "{e}");
 }
 
 #[test]
 fn names_answers_and_structures_are_checked_with_their_lines() {
-    let bad = GOOD.replace("mode = \"dvr\"", "mode = \"dvx\"").replace("answer = 1", "answer = 2").replace("structure = \"tumour\"", "structure = \"heart\"");
+    let bad = GOOD
+        .replace("mode = \"dvr\"", "mode = \"dvx\"")
+        .replace("answer = 1", "answer = 2")
+        .replace("structure = \"tumour\"", "structure = \"heart\"");
     let lesson = parse(&bad).unwrap();
     let errors = validate(&lesson, &bad, &VOCABULARY, &structures());
-    let found: Vec<(Option<usize>, &str)> = errors.iter().map(|e| (e.line, e.field.as_deref().unwrap())).collect();
-    assert_eq!(found, vec![(Some(11), "step[0].mode"), (Some(27), "step[1].question.answer"), (Some(31), "step[2].question.structure")]);
-    assert!(errors[0].message.contains("\"dvx\" is not one of slices, dvr"), "{}", errors[0]);
-    assert_eq!(errors[2].message, "no structure named \"heart\": the dataset has lung, tumour");
+    let found: Vec<(Option<usize>, &str)> = errors
+        .iter()
+        .map(|e| (e.line, e.field.as_deref().unwrap()))
+        .collect();
+    assert_eq!(
+        found,
+        vec![
+            (Some(11), "step[0].mode"),
+            (Some(27), "step[1].question.answer"),
+            (Some(31), "step[2].question.structure")
+        ]
+    );
+    assert!(
+        errors[0]
+            .message
+            .contains("\"dvx\" is not one of slices, dvr"),
+        "{}",
+        errors[0]
+    );
+    assert_eq!(
+        errors[2].message,
+        "no structure named \"heart\": the dataset has lung, tumour"
+    );
     assert_eq!(step_line(&bad, 1, "question"), Some(23));
     assert_eq!(step_line(&bad, 0, "camera.zoom"), Some(13));
     let future = GOOD.replace("format = 1", "format = 2");
-    let e = &validate(&parse(&future).unwrap(), &future, &VOCABULARY, &structures())[0];
+    let e = &validate(
+        &parse(&future).unwrap(),
+        &future,
+        &VOCABULARY,
+        &structures(),
+    )[0];
     assert_eq!((e.line, e.field.as_deref()), (Some(1), Some("format")));
 }
 
 #[test]
 fn the_player_grades_right_and_wrong_answers_and_keeps_the_score() {
     let mut player = Player::new(parse(GOOD).unwrap());
-    let at = |p: glam::DVec3| (p.distance(glam::DVec3::new(-80.0, 0.0, 40.0)) <= 10.0).then(|| "tumour".to_string());
-    assert!(player.answer(Answer::Choice(0), &at).is_none(), "step 0 asks nothing");
+    let at = |p: glam::DVec3| {
+        (p.distance(glam::DVec3::new(-80.0, 0.0, 40.0)) <= 10.0).then(|| "tumour".to_string())
+    };
+    assert!(
+        player.answer(Answer::Choice(0), &at).is_none(),
+        "step 0 asks nothing"
+    );
     assert!(player.next());
     let graded = player.answer(Answer::Choice(0), &at).unwrap();
     assert!(!graded.correct);
     assert_eq!(graded.feedback, "Not left: the answer is right.");
-    assert!(player.answer(Answer::Choice(1), &at).unwrap().correct, "a new answer replaces the old");
+    assert!(
+        player.answer(Answer::Choice(1), &at).unwrap().correct,
+        "a new answer replaces the old"
+    );
     player.next();
-    assert!(!player.answer(Answer::Point([80.0, 0.0, 40.0]), &at).unwrap().correct);
+    assert!(
+        !player
+            .answer(Answer::Point([80.0, 0.0, 40.0]), &at)
+            .unwrap()
+            .correct
+    );
     assert_eq!(player.score(), (1, 2));
-    assert!(player.answer(Answer::Point([-75.0, 2.0, 41.0]), &at).unwrap().correct);
+    assert!(
+        player
+            .answer(Answer::Point([-75.0, 2.0, 41.0]), &at)
+            .unwrap()
+            .correct
+    );
     assert!(!player.next(), "the last step");
     let results = player.results("student", 0);
-    assert_eq!((results.score, results.questions, results.when.as_str()), (2, 2, "1970-01-01T00:00:00Z"));
-    let measure = Question::Measure { prompt: "d".into(), value_mm: 20.0, tolerance_mm: 2.0 };
+    assert_eq!(
+        (results.score, results.questions, results.when.as_str()),
+        (2, 2, "1970-01-01T00:00:00Z")
+    );
+    let measure = Question::Measure {
+        prompt: "d".into(),
+        value_mm: 20.0,
+        tolerance_mm: 2.0,
+    };
     assert!(medxr_lessons::grade(&measure, &Answer::Measure(21.5), &at).0);
     assert!(!medxr_lessons::grade(&measure, &Answer::Measure(17.9), &at).0);
 }

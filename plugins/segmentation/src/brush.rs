@@ -33,11 +33,20 @@ pub fn disc(geometry: &Geometry, center: DVec3, normal: DVec3, radius_mm: f64) -
 /// The first point along the ray from `origin` in `direction` (LPS) where `volume`'s
 /// (trilinear) value lies in `[lo, hi]`: where a 3D pointer's brush lands on the tissue of
 /// that range. Steps half the smallest voxel spacing; `None` when the ray finds none.
-pub fn pick_in_range(volume: &medxr_volume::Volume, origin: DVec3, direction: DVec3, lo: f64, hi: f64) -> Option<DVec3> {
+pub fn pick_in_range(
+    volume: &medxr_volume::Volume,
+    origin: DVec3,
+    direction: DVec3,
+    lo: f64,
+    hi: f64,
+) -> Option<DVec3> {
     let g = &volume.geometry;
     let d = direction.normalize();
     // Clip the ray to the box spanned by the voxel centres, in index space.
-    let (o, v) = (g.lps_to_index(origin), g.lps_to_index(origin + d) - g.lps_to_index(origin));
+    let (o, v) = (
+        g.lps_to_index(origin),
+        g.lps_to_index(origin + d) - g.lps_to_index(origin),
+    );
     let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
     for a in 0..3 {
         let max = g.size[a] as f64 - 1.0;
@@ -58,7 +67,10 @@ pub fn pick_in_range(volume: &medxr_volume::Volume, origin: DVec3, direction: DV
     let mut t = t0;
     while t <= t1 {
         let p = origin + d * t;
-        if volume.sample_lps(p).is_some_and(|value| value >= lo && value <= hi) {
+        if volume
+            .sample_lps(p)
+            .is_some_and(|value| value >= lo && value <= hi)
+        {
             return Some(p);
         }
         t += step;
@@ -171,16 +183,26 @@ mod tests {
                 _ => -1000,
             })
             .collect();
-        let volume = Volume::new(g, Voxels::I16(v), Rescale::IDENTITY, Modality::Ct, "slab").unwrap();
+        let volume =
+            Volume::new(g, Voxels::I16(v), Rescale::IDENTITY, Modality::Ct, "slab").unwrap();
         let from = DVec3::new(20.0, -50.0, 20.0);
         let bone = pick_in_range(&volume, from, DVec3::Y, 300.0, 3000.0).unwrap();
         // Trilinear values pass 300 HU 0.35 voxel before the slab's first voxel centre.
         assert!((bone.y - 9.65).abs() <= 0.5 + 1e-9, "{bone}");
         // From inside the bone, the soft tissue beyond it (at the half-millimetre steps).
-        let soft = pick_in_range(&volume, DVec3::new(20.0, 12.0, 20.0), DVec3::Y, 0.0, 100.0).unwrap();
+        let soft =
+            pick_in_range(&volume, DVec3::new(20.0, 12.0, 20.0), DVec3::Y, 0.0, 100.0).unwrap();
         assert_eq!(soft.y, 15.0, "{soft}");
-        assert_eq!(pick_in_range(&volume, from, DVec3::X, 300.0, 3000.0), None, "misses the grid");
-        assert_eq!(pick_in_range(&volume, from, -DVec3::Y, 300.0, 3000.0), None, "points away");
+        assert_eq!(
+            pick_in_range(&volume, from, DVec3::X, 300.0, 3000.0),
+            None,
+            "misses the grid"
+        );
+        assert_eq!(
+            pick_in_range(&volume, from, -DVec3::Y, 300.0, 3000.0),
+            None,
+            "points away"
+        );
     }
 
     #[test]

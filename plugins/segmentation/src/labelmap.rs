@@ -203,7 +203,9 @@ impl LabelMap {
         if index.cmplt(glam::DVec3::ZERO).any() || index.cmpgt(g.max_index()).any() {
             return None;
         }
-        self.segment(self.labels[g.linear_index(index.x as usize, index.y as usize, index.z as usize)])
+        self.segment(
+            self.labels[g.linear_index(index.x as usize, index.y as usize, index.z as usize)],
+        )
     }
 
     /// The voxels of segment `value`.

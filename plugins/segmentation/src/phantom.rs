@@ -29,14 +29,30 @@ fn color(structure: Structure) -> [f32; 3] {
 pub fn labels() -> LabelMap {
     let g = phantom::geometry();
     let [nx, ny, _] = g.size;
-    let value_of = |s: Structure| Structure::ALL.iter().position(|&t| t == s).expect("every structure is listed") as u8;
+    let value_of = |s: Structure| {
+        Structure::ALL
+            .iter()
+            .position(|&t| t == s)
+            .expect("every structure is listed") as u8
+    };
     let labels: Vec<u8> = (0..g.voxel_count())
         .into_par_iter()
-        .map(|n| value_of(phantom::structure_at(g.index_to_lps(DVec3::new((n % nx) as f64, ((n / nx) % ny) as f64, (n / (nx * ny)) as f64)))))
+        .map(|n| {
+            value_of(phantom::structure_at(g.index_to_lps(DVec3::new(
+                (n % nx) as f64,
+                ((n / nx) % ny) as f64,
+                (n / (nx * ny)) as f64,
+            ))))
+        })
         .collect();
     let segments = Structure::ALL[1..]
         .iter()
-        .map(|&s| SegmentInfo { id: format!("Segment_{}", value_of(s)), name: s.name().to_string(), color: color(s), value: value_of(s) })
+        .map(|&s| SegmentInfo {
+            id: format!("Segment_{}", value_of(s)),
+            name: s.name().to_string(),
+            color: color(s),
+            value: value_of(s),
+        })
         .collect();
     LabelMap::from_parts(g, labels, segments).expect("every phantom label has a segment")
 }
@@ -49,9 +65,21 @@ mod tests {
     fn the_phantom_labels_name_its_structures_where_they_are() {
         let map = labels();
         assert_eq!(map.segments().len(), 12);
-        assert_eq!(map.segment_at(phantom::anatomy::TUMOUR_CENTER).map(|s| s.name.as_str()), Some("tumour"));
-        assert_eq!(map.segment_at(DVec3::new(80.0, -5.0, 35.0)).map(|s| s.name.as_str()), Some("lung"));
-        assert_eq!(map.segment_at(DVec3::new(0.0, -150.0, 0.0)), None, "air in front of the chest");
+        assert_eq!(
+            map.segment_at(phantom::anatomy::TUMOUR_CENTER)
+                .map(|s| s.name.as_str()),
+            Some("tumour")
+        );
+        assert_eq!(
+            map.segment_at(DVec3::new(80.0, -5.0, 35.0))
+                .map(|s| s.name.as_str()),
+            Some("lung")
+        );
+        assert_eq!(
+            map.segment_at(DVec3::new(0.0, -150.0, 0.0)),
+            None,
+            "air in front of the chest"
+        );
         assert_eq!(map.segment_at(DVec3::splat(1e4)), None);
     }
 }

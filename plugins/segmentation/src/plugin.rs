@@ -10,8 +10,8 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
 use medxr_mesh::plugin::Surface;
 use medxr_slicing::overlay::OverlayKind;
 use medxr_slicing::plugin::SliceOverlay;
-use medxr_volume::{Volume, Voxels};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
+use medxr_volume::{Volume, Voxels};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -120,7 +120,10 @@ fn attach_to_volume(
         return;
     }
     let pending = editor.pending.take();
-    let pending_map = editor.pending_map.take().filter(|m| m.geometry == volume.geometry);
+    let pending_map = editor
+        .pending_map
+        .take()
+        .filter(|m| m.geometry == volume.geometry);
     let map = match pending
         .as_deref()
         .map(|path| (path, crate::io::read_labels(path, Some(&volume.geometry))))
@@ -173,12 +176,21 @@ fn show_on_slices(
     let mut shown = map.to_volume();
     if let (false, Voxels::U8(values)) = (editor.hidden.is_empty(), &mut shown.voxels) {
         let mut hidden = [false; 256];
-        editor.hidden.iter().for_each(|&v| hidden[v as usize] = true);
-        values.iter_mut().filter(|v| hidden[**v as usize]).for_each(|v| *v = 0);
+        editor
+            .hidden
+            .iter()
+            .for_each(|&v| hidden[v as usize] = true);
+        values
+            .iter_mut()
+            .filter(|v| hidden[**v as usize])
+            .for_each(|v| *v = 0);
     }
     commands.insert_resource(SliceOverlay {
         volume: Arc::new(shown),
-        kind: OverlayKind::Labels { colors, opacity: editor.opacity.iter().map(|&(v, o)| (v as i64, o)).collect() },
+        kind: OverlayKind::Labels {
+            colors,
+            opacity: editor.opacity.iter().map(|&(v, o)| (v as i64, o)).collect(),
+        },
         opacity,
     });
     editor.owns_overlay = true;
@@ -223,7 +235,9 @@ fn start_surfaces(
     // One copy of the labels shared by this frame's tasks.
     let labels: Arc<[u8]> = map.labels().into();
     for value in dirty {
-        if map.segment(value).is_none() || !(editor.highlighted.is_empty() || editor.highlighted.contains(&value)) {
+        if map.segment(value).is_none()
+            || !(editor.highlighted.is_empty() || editor.highlighted.contains(&value))
+        {
             continue;
         }
         let (geometry, labels) = (map.geometry.clone(), labels.clone());

@@ -12,7 +12,10 @@ pub enum OverlayKind {
     /// Integer labels; 0 is background. Colours from `colors` (label value, sRGB in [0, 1]), as a
     /// Slicer segmentation names them, else from [`LABEL_PALETTE`].
     /// `opacity` scales the overlay's opacity per label (1 for labels it does not list).
-    Labels { colors: Vec<(i64, [f32; 3])>, opacity: Vec<(i64, f32)> },
+    Labels {
+        colors: Vec<(i64, [f32; 3])>,
+        opacity: Vec<(i64, f32)>,
+    },
     /// A dose in Gy: a colour wash from 10 % of `max_gy` (blue) to `max_gy` (red).
     Dose { max_gy: f64 },
 }
@@ -101,7 +104,10 @@ pub fn overlay_color(kind: &OverlayKind, value: f32) -> Option<[f32; 3]> {
 /// usually drawn), leaving pixels where it shows nothing as they were.
 pub fn blend_overlay(rgba: &mut [u8], overlay: &SliceImage, kind: &OverlayKind, opacity: f32) {
     let scale = |value: f32| match kind {
-        OverlayKind::Labels { opacity, .. } => opacity.iter().find(|(v, _)| *v == value.round() as i64).map_or(1.0, |(_, o)| *o),
+        OverlayKind::Labels { opacity, .. } => opacity
+            .iter()
+            .find(|(v, _)| *v == value.round() as i64)
+            .map_or(1.0, |(_, o)| *o),
         OverlayKind::Dose { .. } => 1.0,
     };
     for (pixel, &value) in rgba.chunks_mut(4).zip(&overlay.values) {
@@ -173,11 +179,18 @@ mod tests {
         assert_eq!(rgba[8..11], [178, 50, 50]);
         assert_eq!(rgba[12..16], [100, 100, 100, 255]);
         // Label 2 at half its opacity: a quarter of the colour over the grey.
-        let faded = OverlayKind::Labels { colors: vec![(2, [1.0, 0.0, 0.0])], opacity: vec![(2, 0.5)] };
+        let faded = OverlayKind::Labels {
+            colors: vec![(2, [1.0, 0.0, 0.0])],
+            opacity: vec![(2, 0.5)],
+        };
         let mut rgba = vec![100u8, 100, 100, 255].repeat(4);
         blend_overlay(&mut rgba, &overlay, &faded, 0.5);
         assert_eq!(rgba[8..11], [139, 75, 75]);
-        assert_eq!(rgba[4..7], palette, "other labels keep the overlay's opacity");
+        assert_eq!(
+            rgba[4..7],
+            palette,
+            "other labels keep the overlay's opacity"
+        );
     }
 
     #[test]
