@@ -2,12 +2,14 @@
 //! millimetres, their measures, and files to print or load elsewhere.
 
 pub mod clip;
+pub mod decimate;
 pub mod export;
 pub mod labels;
 pub mod marching_cubes;
 pub mod measure;
 pub mod metrics;
 pub mod smooth;
+pub mod subdivide;
 
 #[cfg(feature = "plugin")]
 pub mod plugin;

@@ -1,0 +1,302 @@
+//! Quadric-error decimation (Garland and Heckbert 1997): edges collapse cheapest first, each to
+//! the point minimising the summed squared distances to its vertices' planes. A collapse is taken
+//! only when it keeps the surface a manifold of the same topology (the link condition), flips no
+//! triangle and keeps boundaries where they are (a boundary vertex only moves along its boundary).
+//! Cost: O(n log n) in the triangles.
+
+use crate::Mesh;
+use glam::{DMat3, DVec3};
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// A symmetric 4x4 quadric: `v^T A v + 2 b.v + c`.
+#[derive(Clone, Copy, Debug, Default)]
+struct Quadric {
+    a: [f64; 6],
+    b: DVec3,
+    c: f64,
+}
+
+impl Quadric {
+    /// The squared distance to the plane through `p` with unit normal `n`, times `weight`.
+    fn plane(n: DVec3, p: DVec3, weight: f64) -> Self {
+        let d = -n.dot(p);
+        Self {
+            a: [
+                n.x * n.x,
+                n.x * n.y,
+                n.x * n.z,
+                n.y * n.y,
+                n.y * n.z,
+                n.z * n.z,
+            ]
+            .map(|v| v * weight),
+            b: n * d * weight,
+            c: d * d * weight,
+        }
+    }
+
+    fn add(&self, o: &Self) -> Self {
+        let mut a = self.a;
+        a.iter_mut().zip(o.a).for_each(|(x, y)| *x += y);
+        Self {
+            a,
+            b: self.b + o.b,
+            c: self.c + o.c,
+        }
+    }
+
+    fn matrix(&self) -> DMat3 {
+        let a = self.a;
+        DMat3::from_cols_array(&[a[0], a[1], a[2], a[1], a[3], a[4], a[2], a[4], a[5]])
+    }
+
+    fn error(&self, v: DVec3) -> f64 {
+        (v.dot(self.matrix() * v) + 2.0 * self.b.dot(v) + self.c).max(0.0)
+    }
+
+    /// The point of least error: the quadric's minimum when well conditioned, else the best of
+    /// the two ends and the midpoint.
+    fn best(&self, p: DVec3, q: DVec3) -> DVec3 {
+        let m = self.matrix();
+        if m.determinant().abs() > 1e-10 {
+            let v = m.inverse() * -self.b;
+            if v.is_finite() && v.distance(p.midpoint(q)) <= 2.0 * p.distance(q) + 1e-9 {
+                return v;
+            }
+        }
+        [p, q, p.midpoint(q)]
+            .into_iter()
+            .min_by(|a, b| self.error(*a).total_cmp(&self.error(*b)))
+            .expect("three candidates")
+    }
+}
+
+/// A candidate collapse, ordered cheapest first; stale once either vertex has changed since.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    cost: f64,
+    u: u32,
+    v: u32,
+    stamps: (u32, u32),
+}
+
+impl PartialEq for Candidate {
+    fn eq(&self, o: &Self) -> bool {
+        self.cost == o.cost
+    }
+}
+impl Eq for Candidate {}
+impl PartialOrd for Candidate {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Candidate {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.cost.total_cmp(&self.cost)
+    }
+}
+
+/// Weight of the planes that hold a boundary in place, relative to the surface's own planes.
+const BOUNDARY_WEIGHT: f64 = 1e3;
+
+/// Reduce `mesh` to at most `target_triangles` triangles (or as close as the topology and
+/// boundaries allow). Normals are recomputed from the faces.
+pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
+    let mut positions: Vec<DVec3> = mesh
+        .positions
+        .iter()
+        .map(|p| DVec3::from_array(p.map(f64::from)))
+        .collect();
+    let mut triangles: Vec<[u32; 3]> = mesh.triangles.clone();
+    let mut alive = vec![true; triangles.len()];
+    let mut faces_of: Vec<Vec<u32>> = vec![Vec::new(); positions.len()];
+    for (f, t) in triangles.iter().enumerate() {
+        for &v in t {
+            faces_of[v as usize].push(f as u32);
+        }
+    }
+    let normal = |t: &[u32; 3], positions: &[DVec3]| {
+        let [a, b, c] = t.map(|v| positions[v as usize]);
+        (b - a).cross(c - a)
+    };
+    // Edges seen once are boundary edges.
+    let mut edge_count: std::collections::HashMap<(u32, u32), u32> =
+        std::collections::HashMap::new();
+    for t in &triangles {
+        for n in 0..3 {
+            let (a, b) = (t[n].min(t[(n + 1) % 3]), t[n].max(t[(n + 1) % 3]));
+            *edge_count.entry((a, b)).or_default() += 1;
+        }
+    }
+    let mut on_boundary = vec![false; positions.len()];
+    let mut quadrics = vec![Quadric::default(); positions.len()];
+    for t in &triangles {
+        let n = normal(t, &positions);
+        if n.length() == 0.0 {
+            continue;
+        }
+        let q = Quadric::plane(n.normalize(), positions[t[0] as usize], 1.0);
+        for &v in t {
+            quadrics[v as usize] = quadrics[v as usize].add(&q);
+        }
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            if edge_count[&(a.min(b), a.max(b))] == 1 {
+                // A plane through the boundary edge, perpendicular to the face, holds it.
+                let along = positions[b as usize] - positions[a as usize];
+                let side = along.cross(n).normalize_or_zero();
+                let q = Quadric::plane(side, positions[a as usize], BOUNDARY_WEIGHT);
+                for v in [a, b] {
+                    quadrics[v as usize] = quadrics[v as usize].add(&q);
+                    on_boundary[v as usize] = true;
+                }
+            }
+        }
+    }
+    let is_boundary_edge =
+        |a: u32, b: u32, edge_count: &std::collections::HashMap<(u32, u32), u32>| {
+            edge_count.get(&(a.min(b), a.max(b))) == Some(&1)
+        };
+    let mut stamps = vec![0u32; positions.len()];
+    let mut heap = BinaryHeap::new();
+    let candidate = |u: u32, v: u32, quadrics: &[Quadric], positions: &[DVec3], stamps: &[u32]| {
+        let q = quadrics[u as usize].add(&quadrics[v as usize]);
+        let at = q.best(positions[u as usize], positions[v as usize]);
+        Candidate {
+            cost: q.error(at),
+            u,
+            v,
+            stamps: (stamps[u as usize], stamps[v as usize]),
+        }
+    };
+    for &(a, b) in edge_count.keys() {
+        heap.push(candidate(a, b, &quadrics, &positions, &stamps));
+    }
+    let mut remaining = triangles.len();
+    let neighbours = |v: u32, faces_of: &[Vec<u32>], triangles: &[[u32; 3]]| {
+        let mut out: Vec<u32> = faces_of[v as usize]
+            .iter()
+            .flat_map(|&f| triangles[f as usize])
+            .filter(|&w| w != v)
+            .collect();
+        out.sort_unstable();
+        out.dedup();
+        out
+    };
+    while remaining > target_triangles.max(4) {
+        let Some(c) = heap.pop() else { break };
+        let (u, v) = (c.u, c.v);
+        if c.stamps != (stamps[u as usize], stamps[v as usize])
+            || faces_of[u as usize].is_empty()
+            || faces_of[v as usize].is_empty()
+        {
+            continue;
+        }
+        let shared: Vec<u32> = faces_of[u as usize]
+            .iter()
+            .copied()
+            .filter(|f| triangles[*f as usize].contains(&v))
+            .collect();
+        if shared.is_empty() {
+            continue;
+        }
+        let boundary_edge = is_boundary_edge(u, v, &edge_count);
+        // A boundary vertex may only slide along its own boundary.
+        if (on_boundary[u as usize] || on_boundary[v as usize]) && !boundary_edge {
+            continue;
+        }
+        // Link condition: the vertices adjacent to both are exactly the faces' opposite corners.
+        let (nu, nv) = (
+            neighbours(u, &faces_of, &triangles),
+            neighbours(v, &faces_of, &triangles),
+        );
+        let common = nu.iter().filter(|w| nv.binary_search(w).is_ok()).count();
+        if common != shared.len() {
+            continue;
+        }
+        let q = quadrics[u as usize].add(&quadrics[v as usize]);
+        let at = q.best(positions[u as usize], positions[v as usize]);
+        // No face around u or v may flip, fold past 75 degrees or degenerate.
+        let corner = |w: u32| {
+            if w == u || w == v {
+                at
+            } else {
+                positions[w as usize]
+            }
+        };
+        let flips = faces_of[u as usize]
+            .iter()
+            .chain(&faces_of[v as usize])
+            .filter(|f| !shared.contains(f))
+            .any(|&f| {
+                let t = triangles[f as usize];
+                let before = normal(&t, &positions);
+                let [a, b, c] = t.map(corner);
+                let after = (b - a).cross(c - a);
+                after.length() <= 1e-12 * before.length()
+                    || before.dot(after) < 0.26 * before.length() * after.length()
+            });
+        if flips {
+            continue;
+        }
+        for &f in &shared {
+            alive[f as usize] = false;
+            remaining -= 1;
+            for w in triangles[f as usize] {
+                faces_of[w as usize].retain(|g| *g != f);
+            }
+        }
+        let moved: Vec<u32> = std::mem::take(&mut faces_of[v as usize]);
+        for &f in &moved {
+            for w in triangles[f as usize].iter_mut() {
+                if *w == v {
+                    *w = u;
+                }
+            }
+        }
+        faces_of[u as usize].extend(moved);
+        // Edges of v are now u's: carry their boundary status.
+        for w in nv {
+            if w == u {
+                continue;
+            }
+            if let Some(count) = edge_count.remove(&(v.min(w), v.max(w))) {
+                let key = (u.min(w), u.max(w));
+                let merged = edge_count.get(&key).map_or(count, |c| (*c + count).min(2));
+                edge_count.insert(key, merged);
+            }
+        }
+        edge_count.remove(&(u.min(v), u.max(v)));
+        positions[u as usize] = at;
+        quadrics[u as usize] = q;
+        on_boundary[u as usize] |= on_boundary[v as usize];
+        stamps[u as usize] += 1;
+        stamps[v as usize] += 1;
+        for w in neighbours(u, &faces_of, &triangles) {
+            heap.push(candidate(u, w, &quadrics, &positions, &stamps));
+        }
+    }
+    compact(&positions, &triangles, &alive)
+}
+
+/// The live triangles over the vertices they use, with face-averaged normals.
+fn compact(positions: &[DVec3], triangles: &[[u32; 3]], alive: &[bool]) -> Mesh {
+    let mut index = vec![u32::MAX; positions.len()];
+    let mut out = Mesh::default();
+    for (t, _) in triangles.iter().zip(alive).filter(|(_, a)| **a) {
+        let mapped = t.map(|v| {
+            if index[v as usize] == u32::MAX {
+                index[v as usize] = out.positions.len() as u32;
+                out.positions
+                    .push(positions[v as usize].as_vec3().to_array());
+            }
+            index[v as usize]
+        });
+        out.triangles.push(mapped);
+    }
+    out.normals = vec![[0.0; 3]; out.positions.len()];
+    crate::smooth::recompute_normals(&mut out);
+    out
+}

@@ -1,0 +1,183 @@
+//! Decimation, subdivision, components and holes on analytic surfaces, checked for topology and
+//! geometry in mm.
+
+use glam::{DMat3, DVec3, Vec3};
+use medxr_mesh::clip::{HalfSpace, clip};
+use medxr_mesh::decimate::decimate;
+use medxr_mesh::measure::{components, enclosed_volume, holes, keep_components, topology};
+use medxr_mesh::metrics::surface_distances;
+use medxr_mesh::subdivide::loop_subdivide;
+use medxr_mesh::{Mesh, isosurface};
+use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
+
+fn field(size: usize, f: impl Fn(DVec3) -> f64) -> Volume {
+    let origin = DVec3::splat(-(size as f64 - 1.0) / 2.0);
+    let g = Geometry::new([size; 3], DVec3::ONE, origin, DMat3::IDENTITY).unwrap();
+    let mut v = Vec::with_capacity(g.voxel_count());
+    for k in 0..size {
+        for j in 0..size {
+            for i in 0..size {
+                v.push(f(g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64))) as f32);
+            }
+        }
+    }
+    Volume::new(
+        g,
+        Voxels::F32(v),
+        Rescale::IDENTITY,
+        Modality::Other,
+        "field",
+    )
+    .unwrap()
+}
+
+/// A 20 mm sphere, outside positive.
+fn sphere() -> Mesh {
+    isosurface(&field(48, |p| p.length() - 20.0), 0.0)
+}
+
+/// A torus of radii 14 and 5 mm around S.
+fn torus() -> Mesh {
+    isosurface(
+        &field(44, |p| (p.x.hypot(p.y) - 14.0).hypot(p.z) - 5.0),
+        0.0,
+    )
+}
+
+/// V - E + F.
+fn euler(mesh: &Mesh) -> i64 {
+    let mut edges = std::collections::HashSet::new();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            edges.insert((a.min(b), a.max(b)));
+        }
+    }
+    let used: std::collections::HashSet<u32> = mesh.triangles.iter().flatten().copied().collect();
+    used.len() as i64 - edges.len() as i64 + mesh.triangles.len() as i64
+}
+
+fn radius_error(mesh: &Mesh) -> f64 {
+    mesh.positions
+        .iter()
+        .map(|p| (Vec3::from_array(*p).length() as f64 - 20.0).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn decimating_a_sphere_to_a_tenth_keeps_it_closed_a_sphere_and_within_half_a_millimetre() {
+    let full = sphere();
+    let target = full.triangles.len() / 10;
+    let small = decimate(&full, target);
+    assert!(
+        small.triangles.len() <= target && small.triangles.len() > target - 4,
+        "{} for {target}",
+        small.triangles.len()
+    );
+    assert!(topology(&small).is_closed_manifold());
+    assert_eq!(euler(&small), 2);
+    let d = surface_distances(&small, &full);
+    println!(
+        "{} -> {} triangles: Hausdorff {:.3} mm, mean {:.3} mm",
+        full.triangles.len(),
+        small.triangles.len(),
+        d.hausdorff,
+        d.mean
+    );
+    assert!(d.hausdorff < 0.5, "Hausdorff {} mm", d.hausdorff);
+    assert!(radius_error(&small) < 0.6);
+    let (v0, v1) = (enclosed_volume(&full), enclosed_volume(&small));
+    assert!((v1 - v0).abs() / v0 < 0.01, "volume {v0:.0} -> {v1:.0} mm³");
+}
+
+#[test]
+fn decimation_keeps_the_genus_of_a_torus_and_the_boundary_of_an_open_surface() {
+    let t = torus();
+    assert_eq!(euler(&t), 0);
+    let small = decimate(&t, t.triangles.len() / 20);
+    assert!(topology(&small).is_closed_manifold());
+    assert_eq!(euler(&small), 0, "still one hole through it");
+
+    // The upper half of the sphere: its rim must stay on the cutting plane.
+    let half = clip(
+        &sphere(),
+        &[HalfSpace {
+            normal: Vec3::Z,
+            offset: 0.0,
+        }],
+    );
+    let rim = holes(&half);
+    assert_eq!(rim.len(), 1);
+    let small = decimate(&half, half.triangles.len() / 8);
+    let after = holes(&small);
+    assert_eq!(after.len(), 1, "one rim, still open");
+    for &v in &after[0].vertices {
+        assert!(
+            small.positions[v as usize][2].abs() < 1e-3,
+            "rim vertex off the plane: {:?}",
+            small.positions[v as usize]
+        );
+    }
+    assert!((after[0].perimeter_mm - rim[0].perimeter_mm).abs() / rim[0].perimeter_mm < 0.02);
+}
+
+#[test]
+fn loop_subdivision_quadruples_the_triangles_and_smooths_towards_the_sphere() {
+    let coarse = decimate(&sphere(), 400);
+    let fine = loop_subdivide(&coarse);
+    assert_eq!(fine.triangles.len(), 4 * coarse.triangles.len());
+    assert!(topology(&fine).is_closed_manifold());
+    assert_eq!(euler(&fine), 2);
+    // Loop's limit surface lies inside the control mesh; it stays within a millimetre here.
+    assert!(radius_error(&fine) < 1.0, "{}", radius_error(&fine));
+    // A flat square grid stays flat and its interior vertices stay where they are.
+    let mut flat = Mesh::default();
+    for j in 0..5 {
+        for i in 0..5 {
+            flat.positions.push([i as f32, j as f32, 0.0]);
+        }
+    }
+    for j in 0..4u32 {
+        for i in 0..4u32 {
+            let a = i + 5 * j;
+            flat.triangles.push([a, a + 1, a + 6]);
+            flat.triangles.push([a, a + 6, a + 5]);
+        }
+    }
+    let fine = loop_subdivide(&flat);
+    assert!(fine.positions.iter().all(|p| p[2] == 0.0));
+    assert_eq!(fine.positions[12], [2.0, 2.0, 0.0]);
+}
+
+#[test]
+fn components_are_counted_kept_and_dropped_by_size() {
+    let big = sphere();
+    let small = isosurface(&field(20, |p| p.length() - 5.0), 0.0);
+    let mut both = big.clone();
+    let offset = both.positions.len() as u32;
+    both.positions
+        .extend(small.positions.iter().map(|p| [p[0] + 60.0, p[1], p[2]]));
+    both.normals.extend(small.normals.iter().copied());
+    both.triangles
+        .extend(small.triangles.iter().map(|t| t.map(|v| v + offset)));
+    let (label, sizes) = components(&both);
+    assert_eq!(sizes, vec![big.triangles.len(), small.triangles.len()]);
+    assert!(label[..big.triangles.len()].iter().all(|&l| l == 0));
+    assert_eq!(
+        keep_components(&both, usize::MAX).triangles.len(),
+        big.triangles.len()
+    );
+    assert_eq!(
+        keep_components(&both, small.triangles.len())
+            .triangles
+            .len(),
+        both.triangles.len()
+    );
+    assert_eq!(
+        keep_components(&both, small.triangles.len() + 1)
+            .positions
+            .len(),
+        big.positions.len()
+    );
+    assert!(holes(&both).is_empty());
+}
