@@ -88,3 +88,101 @@ pub fn laplacian(mesh: &mut Mesh, iterations: usize, lambda: f32) {
 pub fn taubin(mesh: &mut Mesh, iterations: usize) {
     relax(mesh, &[0.5, -0.53], iterations);
 }
+
+/// Median edge length (mm): the scale the bilateral filter's spatial sigma is set from.
+pub fn median_edge_length(mesh: &Mesh) -> f32 {
+    let mut lengths: Vec<f32> = mesh
+        .triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |k| (t[k], t[(k + 1) % 3])))
+        .map(|(a, b)| {
+            Vec3::from_array(mesh.positions[a as usize])
+                .distance(Vec3::from_array(mesh.positions[b as usize]))
+        })
+        .collect();
+    if lengths.is_empty() {
+        return 0.0;
+    }
+    let mid = lengths.len() / 2;
+    *lengths.select_nth_unstable_by(mid, f32::total_cmp).1
+}
+
+/// Bilateral mesh denoising (Fleishman, Drori and Cohen-Or 2003) with the NIfTI-to-mesh paper's
+/// weights: each vertex moves along its normal by the weighted mean height of the vertices
+/// within `2 sigma_d` mm, weighted by `exp(-d²/2 sigma_d²) exp(-(1 - n_i.n_j)²/2 sigma_theta²)`
+/// (distance, and how alike the normals are), so noise goes and creases stay. Boundary vertices
+/// stay. On a curved surface those heights average below the tangent plane, so on a closed
+/// mesh every vertex then moves out along its normal by the one distance that restores the
+/// enclosed volume (the paper's "volume preservation"). Normals are recomputed after each of
+/// `iterations`.
+pub fn bilateral(mesh: &mut Mesh, sigma_d: f32, sigma_theta: f32, iterations: usize) {
+    let (_, boundary) = neighbourhoods(mesh);
+    let closed = !boundary.iter().any(|&b| b);
+    let radius = 2.0 * sigma_d;
+    for _ in 0..iterations {
+        recompute_normals(mesh);
+        let volume_before = crate::measure::enclosed_volume(mesh);
+        let positions: Vec<Vec3> = mesh
+            .positions
+            .iter()
+            .map(|p| Vec3::from_array(*p))
+            .collect();
+        let normals: Vec<Vec3> = mesh.normals.iter().map(|n| Vec3::from_array(*n)).collect();
+        // A grid of cells one radius wide: the neighbours are in the 27 cells around.
+        let cell = |p: Vec3| (p / radius).floor().as_ivec3();
+        let mut grid: std::collections::HashMap<glam::IVec3, Vec<u32>> =
+            std::collections::HashMap::new();
+        for (v, &p) in positions.iter().enumerate() {
+            grid.entry(cell(p)).or_default().push(v as u32);
+        }
+        mesh.positions = (0..positions.len())
+            .into_par_iter()
+            .map(|i| {
+                let (p, n) = (positions[i], normals[i]);
+                if boundary[i] || n == Vec3::ZERO {
+                    return p.to_array();
+                }
+                let c = cell(p);
+                let (mut sum, mut weight) = (0.0f32, 0.0f32);
+                for dz in -1..=1 {
+                    for dy in -1..=1 {
+                        for dx in -1..=1 {
+                            let Some(list) = grid.get(&(c + glam::IVec3::new(dx, dy, dz))) else {
+                                continue;
+                            };
+                            for &j in list {
+                                let offset = positions[j as usize] - p;
+                                let d2 = offset.length_squared();
+                                if j as usize == i || d2 > radius * radius {
+                                    continue;
+                                }
+                                let similarity = 1.0 - n.dot(normals[j as usize]);
+                                let w = (-d2 / (2.0 * sigma_d * sigma_d)).exp()
+                                    * (-(similarity * similarity)
+                                        / (2.0 * sigma_theta * sigma_theta))
+                                        .exp();
+                                sum += w * offset.dot(n);
+                                weight += w;
+                            }
+                        }
+                    }
+                }
+                if weight > 0.0 {
+                    (p + n * (sum / weight)).to_array()
+                } else {
+                    p.to_array()
+                }
+            })
+            .collect();
+        if closed {
+            let area = crate::measure::area(mesh);
+            if area > 0.0 {
+                let delta = ((volume_before - crate::measure::enclosed_volume(mesh)) / area) as f32;
+                for (p, n) in mesh.positions.iter_mut().zip(&normals) {
+                    *p = (Vec3::from_array(*p) + *n * delta).to_array();
+                }
+            }
+        }
+    }
+    recompute_normals(mesh);
+}

@@ -31,9 +31,9 @@ fn field(size: usize, f: impl Fn(DVec3) -> f64) -> Volume {
     .unwrap()
 }
 
-/// A 20 mm sphere, outside positive.
+/// A 20 mm sphere (inside positive, so triangles face out).
 fn sphere() -> Mesh {
-    isosurface(&field(48, |p| p.length() - 20.0), 0.0)
+    isosurface(&field(48, |p| 20.0 - p.length()), 0.0)
 }
 
 /// A torus of radii 14 and 5 mm around S.
@@ -87,6 +87,10 @@ fn decimating_a_sphere_to_a_tenth_keeps_it_closed_a_sphere_and_within_half_a_mil
     assert!(d.hausdorff < 0.5, "Hausdorff {} mm", d.hausdorff);
     assert!(radius_error(&small) < 0.6);
     let (v0, v1) = (enclosed_volume(&full), enclosed_volume(&small));
+    assert!(
+        v0 > 33_000.0,
+        "outward triangles enclose the sphere's 33,510 mm³: {v0}"
+    );
     assert!((v1 - v0).abs() / v0 < 0.01, "volume {v0:.0} -> {v1:.0} mm³");
 }
 
@@ -152,7 +156,7 @@ fn loop_subdivision_quadruples_the_triangles_and_smooths_towards_the_sphere() {
 #[test]
 fn components_are_counted_kept_and_dropped_by_size() {
     let big = sphere();
-    let small = isosurface(&field(20, |p| p.length() - 5.0), 0.0);
+    let small = isosurface(&field(20, |p| 5.0 - p.length()), 0.0);
     let mut both = big.clone();
     let offset = both.positions.len() as u32;
     both.positions
@@ -180,4 +184,67 @@ fn components_are_counted_kept_and_dropped_by_size() {
         big.positions.len()
     );
     assert!(holes(&both).is_empty());
+}
+
+/// The sphere with every vertex pushed along its normal by up to 0.3 mm (deterministic noise).
+fn noisy_sphere() -> Mesh {
+    let mut mesh = sphere();
+    let mut state = 7u64;
+    for (p, n) in mesh.positions.iter_mut().zip(&mesh.normals) {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let amount = ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.6;
+        *p = (Vec3::from_array(*p) + Vec3::from_array(*n) * amount).to_array();
+    }
+    mesh
+}
+
+fn rms_radius_error(mesh: &Mesh) -> f64 {
+    let sum: f64 = mesh
+        .positions
+        .iter()
+        .map(|p| (Vec3::from_array(*p).length() as f64 - 20.0).powi(2))
+        .sum();
+    (sum / mesh.positions.len() as f64).sqrt()
+}
+
+#[test]
+fn bilateral_smoothing_removes_noise_keeps_volume_and_keeps_a_box_square() {
+    use medxr_mesh::smooth::{bilateral, laplacian, median_edge_length};
+    let mut noisy = noisy_sphere();
+    let before = rms_radius_error(&noisy);
+    let v0 = enclosed_volume(&sphere());
+    let sigma_d = 2.0 * median_edge_length(&noisy);
+    bilateral(&mut noisy, sigma_d, 0.15, 2);
+    let after = rms_radius_error(&noisy);
+    println!("RMS radius error {before:.3} -> {after:.3} mm (sigma_d {sigma_d:.2} mm)");
+    assert!(after < 0.5 * before, "{before} -> {after}");
+    assert!((enclosed_volume(&noisy) - v0).abs() / v0 < 0.01);
+
+    // A 24 mm box: the filter keeps its volume where Laplacian smoothing loses it; with the
+    // paper's sigma_d its edges are rounded by under a millimetre (measured 0.86 mm).
+    let boxed = isosurface(&field(40, |p| 12.0 - p.abs().max_element()), 0.0);
+    let off_box = |m: &Mesh| {
+        m.positions
+            .iter()
+            .map(|p| (Vec3::from_array(*p).abs().max_element() - 12.0).abs())
+            .fold(0.0, f32::max)
+    };
+    let mut b = boxed.clone();
+    bilateral(&mut b, 2.0 * median_edge_length(&boxed), 0.15, 2);
+    let mut l = boxed.clone();
+    laplacian(&mut l, 2, 0.5);
+    let (vb, vl, v0) = (
+        enclosed_volume(&b),
+        enclosed_volume(&l),
+        enclosed_volume(&boxed),
+    );
+    println!(
+        "box: bilateral off by {:.3} mm, volume {vb:.0}; Laplacian off by {:.3} mm, volume {vl:.0}; box {v0:.0} mm³",
+        off_box(&b),
+        off_box(&l)
+    );
+    assert!((vb - v0).abs() / v0 < 1e-3 && (vl - v0).abs() / v0 > 5e-3);
+    assert!(off_box(&b) < 1.0);
 }
