@@ -289,6 +289,11 @@ pub struct BenchMeshArgs {
     /// Number of timed runs.
     #[arg(long, default_value_t = 5)]
     pub runs: usize,
+
+    /// Also time decimating the surface to this fraction of its triangles
+    /// (`decimate_seconds_median S`, with the Hausdorff distance to the full surface).
+    #[arg(long, value_name = "RATIO")]
+    pub decimate: Option<f64>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -351,9 +356,28 @@ pub struct MeshArgs {
     #[arg(long)]
     pub ras: bool,
 
-    /// Smooth the surface: `taubin:N` (N non-shrinking iterations) or `laplace:N:LAMBDA`.
+    /// Smooth the surface: `taubin:N` (N non-shrinking iterations), `laplace:N:LAMBDA`, or
+    /// `bilateral[:N]` (N passes of normal-weighted bilateral smoothing, sigma_d twice the median
+    /// edge length, sigma_theta 0.15).
     #[arg(long)]
     pub smooth: Option<String>,
+
+    /// Keep only the largest connected piece of each surface.
+    #[arg(long)]
+    pub keep_largest: bool,
+
+    /// Drop connected pieces of fewer triangles than this.
+    #[arg(long, value_name = "N")]
+    pub min_triangles: Option<usize>,
+
+    /// Quadric-error decimation (after smoothing) to this fraction of the triangles (below 1)
+    /// or this many triangles; keeps topology and boundaries.
+    #[arg(long, value_name = "RATIO_OR_COUNT")]
+    pub decimate: Option<f64>,
+
+    /// Levels of Loop subdivision (last), each 4x the triangles.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub subdivide: usize,
 }
 
 #[derive(clap::Args, Debug)]

@@ -9,6 +9,7 @@ pub mod headless;
 pub mod info;
 pub mod lesson;
 pub mod lesson_ui;
+pub mod mesh;
 pub mod scene;
 pub mod segment;
 pub mod segment_ui;

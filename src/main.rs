@@ -238,71 +238,18 @@ fn run(cli: Cli) -> Result<(), String> {
                 "mc_seconds_median {:.4} triangles {triangles}",
                 seconds[seconds.len() / 2]
             );
-            Ok(())
-        }
-        Some(Command::Mesh(args)) => {
-            let format = medxr_mesh::export::Format::from_path(&args.out)
-                .ok_or_else(|| format!("{}: write .stl, .obj or .ply", args.out.display()))?;
-            let volume = loaded_volume(&args.source)?;
-            let surfaces: Vec<(std::path::PathBuf, medxr_mesh::Mesh)> = match args.iso {
-                Some(iso) => {
-                    let mesh = medxr_mesh::isosurface(&volume, iso);
-                    if mesh.triangles.is_empty() {
-                        return Err(format!(
-                            "no surface at {iso} {}: the volume does not cross it",
-                            volume.modality.unit()
-                        ));
-                    }
-                    vec![(args.out.clone(), mesh)]
-                }
-                None => {
-                    let labels = medxr_mesh::labels::labels_present(&volume);
-                    if labels.is_empty() {
-                        return Err("no labels: every voxel is 0".into());
-                    }
-                    let stem = args
-                        .out
-                        .file_stem()
-                        .map(|s| s.to_string_lossy().to_string())
-                        .unwrap_or_default();
-                    let extension = args
-                        .out
-                        .extension()
-                        .map(|e| e.to_string_lossy().to_string())
-                        .unwrap_or_default();
-                    labels
-                        .into_iter()
-                        .map(|label| {
-                            (
-                                args.out
-                                    .with_file_name(format!("{stem}-{label}.{extension}")),
-                                medxr_mesh::labels::label_surface(&volume, label),
-                            )
-                        })
-                        .collect()
-                }
-            };
-            for (path, mut mesh) in surfaces {
-                if let Some(spec) = &args.smooth {
-                    smooth(&mut mesh, spec)?;
-                }
-                medxr_mesh::export::write(&mesh, &path, format, args.ras)?;
-                let topology = medxr_mesh::measure::topology(&mesh);
-                println!(
-                    "wrote {} ({} vertices, {} triangles, area {:.1} mm², {}; enclosed volume {:.1} mL)",
-                    path.display(),
-                    mesh.positions.len(),
-                    mesh.triangles.len(),
-                    medxr_mesh::measure::area(&mesh),
-                    if topology.is_closed_manifold() {
-                        "closed".to_string()
-                    } else {
-                        format!("open: {} boundary edges", topology.boundary_edges)
-                    },
-                    medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0
+            if let Some(ratio) = args.decimate {
+                medxr::mesh::bench_decimate(
+                    &medxr_mesh::isosurface(&volume, args.iso),
+                    ratio,
+                    args.runs,
                 );
             }
             Ok(())
+        }
+        Some(Command::Mesh(args)) => {
+            let volume = loaded_volume(&args.source)?;
+            medxr::mesh::run(&args, &volume)
         }
         Some(Command::Render(args)) => {
             let volume = Arc::new(loaded_volume(&args.source)?);
@@ -429,23 +376,5 @@ fn bench_render(args: medxr::cli::BenchRenderArgs) -> Result<(), String> {
     println!("| ray casting, unshaded | none | {a:.2} | {b:.2} |");
     let mip = fps(VolumeStyle::rendered(Mode::Mip))?;
     println!("| MIP | none | {mip:.2} | |");
-    Ok(())
-}
-
-/// `--smooth taubin:N` or `--smooth laplace:N:LAMBDA`.
-fn smooth(mesh: &mut medxr_mesh::Mesh, spec: &str) -> Result<(), String> {
-    let parts: Vec<&str> = spec.split(':').collect();
-    let bad = || format!("--smooth {spec:?}: expected taubin:N or laplace:N:LAMBDA");
-    match parts.as_slice() {
-        ["taubin", n] => medxr_mesh::smooth::taubin(mesh, n.parse().map_err(|_| bad())?),
-        ["laplace", n, lambda] => {
-            let lambda: f32 = lambda.parse().map_err(|_| bad())?;
-            if !(0.0..=1.0).contains(&lambda) {
-                return Err(format!("--smooth {spec:?}: LAMBDA must be in 0..1"));
-            }
-            medxr_mesh::smooth::laplacian(mesh, n.parse().map_err(|_| bad())?, lambda)
-        }
-        _ => return Err(bad()),
-    }
     Ok(())
 }

@@ -6,6 +6,7 @@
 
 use crate::Mesh;
 use glam::{DMat3, DVec3};
+use rayon::prelude::*;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -155,12 +156,7 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             }
         }
     }
-    let is_boundary_edge =
-        |a: u32, b: u32, edge_count: &std::collections::HashMap<(u32, u32), u32>| {
-            edge_count.get(&(a.min(b), a.max(b))) == Some(&1)
-        };
     let mut stamps = vec![0u32; positions.len()];
-    let mut heap = BinaryHeap::new();
     let candidate = |u: u32, v: u32, quadrics: &[Quadric], positions: &[DVec3], stamps: &[u32]| {
         let q = quadrics[u as usize].add(&quadrics[v as usize]);
         let at = q.best(positions[u as usize], positions[v as usize]);
@@ -171,9 +167,12 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             stamps: (stamps[u as usize], stamps[v as usize]),
         }
     };
-    for &(a, b) in edge_count.keys() {
-        heap.push(candidate(a, b, &quadrics, &positions, &stamps));
-    }
+    let edges: Vec<(u32, u32)> = edge_count.into_keys().collect();
+    let mut heap: BinaryHeap<Candidate> = edges
+        .par_iter()
+        .map(|&(a, b)| candidate(a, b, &quadrics, &positions, &stamps))
+        .collect::<Vec<_>>()
+        .into();
     let mut remaining = triangles.len();
     let neighbours = |v: u32, faces_of: &[Vec<u32>], triangles: &[[u32; 3]]| {
         let mut out: Vec<u32> = faces_of[v as usize]
@@ -202,7 +201,8 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         if shared.is_empty() {
             continue;
         }
-        let boundary_edge = is_boundary_edge(u, v, &edge_count);
+        // On a manifold an edge with one face is a boundary edge.
+        let boundary_edge = shared.len() == 1;
         // A boundary vertex may only slide along its own boundary.
         if (on_boundary[u as usize] || on_boundary[v as usize]) && !boundary_edge {
             continue;
@@ -257,24 +257,17 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             }
         }
         faces_of[u as usize].extend(moved);
-        // Edges of v are now u's: carry their boundary status.
-        for w in nv {
-            if w == u {
-                continue;
-            }
-            if let Some(count) = edge_count.remove(&(v.min(w), v.max(w))) {
-                let key = (u.min(w), u.max(w));
-                let merged = edge_count.get(&key).map_or(count, |c| (*c + count).min(2));
-                edge_count.insert(key, merged);
-            }
-        }
-        edge_count.remove(&(u.min(v), u.max(v)));
         positions[u as usize] = at;
         quadrics[u as usize] = q;
         on_boundary[u as usize] |= on_boundary[v as usize];
         stamps[u as usize] += 1;
         stamps[v as usize] += 1;
-        for w in neighbours(u, &faces_of, &triangles) {
+        // u's neighbours now: those of u and of v, but not u or v.
+        let mut around = nu;
+        around.extend(nv);
+        around.sort_unstable();
+        around.dedup();
+        for w in around.into_iter().filter(|&w| w != u && w != v) {
             heap.push(candidate(u, w, &quadrics, &positions, &stamps));
         }
     }

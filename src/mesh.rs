@@ -1,0 +1,150 @@
+//! `medxr mesh`: surfaces of a volume or of each label of a label map, cleaned up, smoothed,
+//! decimated or subdivided as asked, written with their measures.
+
+use crate::cli::MeshArgs;
+use medxr_mesh::Mesh;
+use medxr_volume::Volume;
+use std::path::PathBuf;
+
+/// Apply `--smooth SPEC`.
+pub fn smooth(mesh: &mut Mesh, spec: &str) -> Result<(), String> {
+    let parts: Vec<&str> = spec.split(':').collect();
+    let bad = || format!("--smooth {spec:?}: expected taubin:N, laplace:N:LAMBDA or bilateral[:N]");
+    match parts.as_slice() {
+        ["taubin", n] => medxr_mesh::smooth::taubin(mesh, n.parse().map_err(|_| bad())?),
+        ["laplace", n, lambda] => {
+            let lambda: f32 = lambda.parse().map_err(|_| bad())?;
+            if !(0.0..=1.0).contains(&lambda) {
+                return Err(format!("--smooth {spec:?}: LAMBDA must be in 0..1"));
+            }
+            medxr_mesh::smooth::laplacian(mesh, n.parse().map_err(|_| bad())?, lambda)
+        }
+        ["bilateral", rest @ ..] if rest.len() <= 1 => {
+            let passes = rest
+                .first()
+                .map_or(Ok(1), |n| n.parse())
+                .map_err(|_| bad())?;
+            let sigma_d = 2.0 * medxr_mesh::smooth::median_edge_length(mesh);
+            medxr_mesh::smooth::bilateral(mesh, sigma_d, 0.15, passes)
+        }
+        _ => return Err(bad()),
+    }
+    Ok(())
+}
+
+/// The triangle count `--decimate X` asks of a mesh of `triangles`.
+fn decimation_target(x: f64, triangles: usize) -> Result<usize, String> {
+    if !(x > 0.0) {
+        return Err("--decimate: give a fraction in (0, 1) or a triangle count".into());
+    }
+    Ok(if x < 1.0 {
+        (triangles as f64 * x).round() as usize
+    } else {
+        x as usize
+    })
+}
+
+pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
+    let format = medxr_mesh::export::Format::from_path(&args.out)
+        .ok_or_else(|| format!("{}: write .stl, .obj or .ply", args.out.display()))?;
+    let surfaces: Vec<(PathBuf, Mesh)> = match args.iso {
+        Some(iso) => {
+            let mesh = medxr_mesh::isosurface(volume, iso);
+            if mesh.triangles.is_empty() {
+                return Err(format!(
+                    "no surface at {iso} {}: the volume does not cross it",
+                    volume.modality.unit()
+                ));
+            }
+            vec![(args.out.clone(), mesh)]
+        }
+        None => {
+            let labels = medxr_mesh::labels::labels_present(volume);
+            if labels.is_empty() {
+                return Err("no labels: every voxel is 0".into());
+            }
+            let stem = args
+                .out
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default();
+            let extension = args
+                .out
+                .extension()
+                .map(|e| e.to_string_lossy().to_string())
+                .unwrap_or_default();
+            labels
+                .into_iter()
+                .map(|label| {
+                    (
+                        args.out
+                            .with_file_name(format!("{stem}-{label}.{extension}")),
+                        medxr_mesh::labels::label_surface(volume, label),
+                    )
+                })
+                .collect()
+        }
+    };
+    for (path, mut mesh) in surfaces {
+        if args.keep_largest {
+            mesh = medxr_mesh::measure::keep_components(&mesh, usize::MAX);
+        } else if let Some(n) = args.min_triangles {
+            mesh = medxr_mesh::measure::keep_components(&mesh, n);
+        }
+        if let Some(spec) = &args.smooth {
+            smooth(&mut mesh, spec)?;
+        }
+        if let Some(x) = args.decimate {
+            mesh =
+                medxr_mesh::decimate::decimate(&mesh, decimation_target(x, mesh.triangles.len())?);
+        }
+        for _ in 0..args.subdivide {
+            mesh = medxr_mesh::subdivide::loop_subdivide(&mesh);
+        }
+        medxr_mesh::export::write(&mesh, &path, format, args.ras)?;
+        let topology = medxr_mesh::measure::topology(&mesh);
+        let pieces = medxr_mesh::measure::components(&mesh).1.len();
+        let shape = if topology.is_closed_manifold() {
+            "closed".to_string()
+        } else {
+            format!(
+                "open: {} holes, {} boundary edges",
+                medxr_mesh::measure::holes(&mesh).len(),
+                topology.boundary_edges
+            )
+        };
+        println!(
+            "wrote {} ({} vertices, {} triangles, {pieces} piece{}, area {:.1} mm², {shape}; enclosed volume {:.1} mL)",
+            path.display(),
+            mesh.positions.len(),
+            mesh.triangles.len(),
+            if pieces == 1 { "" } else { "s" },
+            medxr_mesh::measure::area(&mesh),
+            medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0
+        );
+    }
+    Ok(())
+}
+
+/// `medxr bench mesh --decimate RATIO`: median decimation time and the result's distance to
+/// the full surface.
+pub fn bench_decimate(mesh: &Mesh, ratio: f64, runs: usize) {
+    let target = (mesh.triangles.len() as f64 * ratio).round() as usize;
+    let mut seconds = Vec::new();
+    let mut small = Mesh::default();
+    for _ in 0..runs.max(1) {
+        let start = std::time::Instant::now();
+        small = medxr_mesh::decimate::decimate(mesh, target);
+        seconds.push(start.elapsed().as_secs_f64());
+    }
+    seconds.sort_by(f64::total_cmp);
+    let d = medxr_mesh::metrics::surface_distances(&small, mesh);
+    println!(
+        "decimate_seconds_median {:.4} triangles_in {} triangles_out {} hausdorff_mm {:.3} mean_mm {:.4}",
+        seconds[seconds.len() / 2],
+        mesh.triangles.len(),
+        small.triangles.len(),
+        d.hausdorff,
+        d.mean
+    );
+}
