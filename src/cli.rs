@@ -348,7 +348,8 @@ pub struct MeshArgs {
     #[arg(long)]
     pub labels: bool,
 
-    /// Mesh file to write: .stl (binary), .obj (with normals) or .ply (binary).
+    /// Mesh file to write: .stl (binary), .obj (with normals), .ply (binary) or .glb (glTF 2.0,
+    /// metres, Y up; with --labels one file, a node and material per label).
     #[arg(long)]
     pub out: PathBuf,
 

@@ -46,8 +46,20 @@ fn decimation_target(x: f64, triangles: usize) -> Result<usize, String> {
 
 pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
     let format = medxr_mesh::export::Format::from_path(&args.out)
-        .ok_or_else(|| format!("{}: write .stl, .obj or .ply", args.out.display()))?;
-    let surfaces: Vec<(PathBuf, Mesh)> = match args.iso {
+        .ok_or_else(|| format!("{}: write .stl, .obj, .ply or .glb", args.out.display()))?;
+    let one_glb = args.labels && format == medxr_mesh::export::Format::Glb;
+    if one_glb && args.ras {
+        return Err("--ras: glTF has its own frame (metres, Y up)".into());
+    }
+    // Names and colours of the labels, from a segmentation file when the source is one.
+    let segments = match (&args.source.path, args.labels) {
+        (Some(path), true) => medxr_segmentation::io::read_labels(path, None)
+            .map(|m| m.segments().to_vec())
+            .unwrap_or_default(),
+        _ => Vec::new(),
+    };
+    let mut parts: Vec<(String, [f32; 3], Mesh)> = Vec::new();
+    let surfaces: Vec<(PathBuf, i64, Mesh)> = match args.iso {
         Some(iso) => {
             let mesh = medxr_mesh::isosurface(volume, iso);
             if mesh.triangles.is_empty() {
@@ -56,7 +68,7 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
                     volume.modality.unit()
                 ));
             }
-            vec![(args.out.clone(), mesh)]
+            vec![(args.out.clone(), 0, mesh)]
         }
         None => {
             let labels = medxr_mesh::labels::labels_present(volume);
@@ -79,13 +91,14 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
                     (
                         args.out
                             .with_file_name(format!("{stem}-{label}.{extension}")),
+                        label,
                         medxr_mesh::labels::label_surface(volume, label),
                     )
                 })
                 .collect()
         }
     };
-    for (path, mut mesh) in surfaces {
+    for (path, label, mut mesh) in surfaces {
         if args.keep_largest {
             mesh = medxr_mesh::measure::keep_components(&mesh, usize::MAX);
         } else if let Some(n) = args.min_triangles {
@@ -100,6 +113,19 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
         }
         for _ in 0..args.subdivide {
             mesh = medxr_mesh::subdivide::loop_subdivide(&mesh);
+        }
+        if one_glb {
+            let palette = medxr_slicing::overlay::LABEL_PALETTE;
+            let (name, color) = match segments.iter().find(|s| s.value as i64 == label) {
+                Some(s) => (s.name.clone(), s.color),
+                None => (
+                    format!("label {label}"),
+                    palette[(label.unsigned_abs() as usize).saturating_sub(1) % palette.len()],
+                ),
+            };
+            println!("label {label} ({name}): {} triangles", mesh.triangles.len());
+            parts.push((name, color, mesh));
+            continue;
         }
         medxr_mesh::export::write(&mesh, &path, format, args.ras)?;
         let topology = medxr_mesh::measure::topology(&mesh);
@@ -121,6 +147,22 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
             if pieces == 1 { "" } else { "s" },
             medxr_mesh::measure::area(&mesh),
             medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0
+        );
+    }
+    if one_glb {
+        let parts: Vec<medxr_mesh::gltf::Part> = parts
+            .iter()
+            .map(|(name, color, mesh)| medxr_mesh::gltf::Part {
+                name: name.clone(),
+                mesh,
+                color: *color,
+            })
+            .collect();
+        medxr_mesh::gltf::write_glb(&parts, &args.out)?;
+        println!(
+            "wrote {} ({} labels, one node and material each)",
+            args.out.display(),
+            parts.len()
         );
     }
     Ok(())

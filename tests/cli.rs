@@ -650,3 +650,65 @@ fn lesson_check_accepts_the_samples_and_reports_broken_lessons_by_line_and_field
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn mesh_writes_a_segmentations_labels_into_one_glb_with_their_names_and_colours() {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-glb-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let seg = dir.join("tumour.seg.nrrd");
+    let output = medxr(&[
+        "segment",
+        "--grow=-80,0,40:-500:3071",
+        "--name",
+        "tumour",
+        "--color",
+        "1,0.5,0",
+        "--out",
+        seg.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let glb = dir.join("tumour.glb");
+    let output = medxr(&[
+        "mesh",
+        seg.to_str().unwrap(),
+        "--labels",
+        "--smooth",
+        "bilateral",
+        "--decimate",
+        "0.5",
+        "--out",
+        glb.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let bytes = std::fs::read(&glb).unwrap();
+    assert_eq!(&bytes[0..4], b"glTF");
+    let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let doc: serde_json::Value = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
+    assert_eq!(doc["nodes"][0]["name"], "tumour");
+    let red = doc["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"][0]
+        .as_f64()
+        .unwrap();
+    assert_eq!(red, 1.0, "sRGB 1 is linear 1");
+    // The 10 mm sphere at (-80, 0, 40) LPS mm: x = L/1000, y = S/1000, z = -P/1000 (metres).
+    let max: Vec<f64> = doc["accessors"][0]["max"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert!(
+        (max[0] + 0.070).abs() < 0.001
+            && (max[1] - 0.050).abs() < 0.002
+            && (max[2] - 0.010).abs() < 0.001,
+        "{max:?}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

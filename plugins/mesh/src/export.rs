@@ -1,5 +1,5 @@
 //! Mesh files: binary STL (3D printing), OBJ with normals, binary PLY. Coordinates are LPS mm, or
-//! RAS (3D Slicer's) on request.
+//! RAS (3D Slicer's) on request. glTF (`.glb`, metres, Y up) is written by [`crate::gltf`].
 
 use crate::Mesh;
 use std::io::Write;
@@ -10,6 +10,7 @@ pub enum Format {
     Stl,
     Obj,
     Ply,
+    Glb,
 }
 
 impl Format {
@@ -18,6 +19,7 @@ impl Format {
             "stl" => Some(Self::Stl),
             "obj" => Some(Self::Obj),
             "ply" => Some(Self::Ply),
+            "glb" => Some(Self::Glb),
             _ => None,
         }
     }
@@ -30,6 +32,15 @@ fn to_ras(p: [f32; 3]) -> [f32; 3] {
 
 /// Write `mesh` to `path` in `format`, in RAS coordinates when `ras` is set.
 pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), String> {
+    if format == Format::Glb {
+        // glTF has its own frame; one part in a bone white.
+        let part = crate::gltf::Part {
+            name: "surface".into(),
+            mesh,
+            color: [0.9, 0.85, 0.75],
+        };
+        return crate::gltf::write_glb(&[part], path);
+    }
     let frame = |p: [f32; 3]| if ras { to_ras(p) } else { p };
     let mut out = Vec::new();
     match format {
@@ -69,6 +80,7 @@ pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), 
                 writeln!(out, "f {a}//{a} {b}//{b} {c}//{c}").map_err(|e| e.to_string())?;
             }
         }
+        Format::Glb => unreachable!("written above"),
         Format::Ply => {
             write!(
                 out,

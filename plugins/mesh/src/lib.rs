@@ -4,6 +4,7 @@
 pub mod clip;
 pub mod decimate;
 pub mod export;
+pub mod gltf;
 pub mod labels;
 pub mod marching_cubes;
 pub mod measure;
