@@ -338,10 +338,16 @@ pub struct MeshArgs {
     #[arg(
         long,
         allow_negative_numbers = true,
-        required_unless_present = "labels",
-        conflicts_with = "labels"
+        required_unless_present_any = ["labels", "pipeline"],
+        conflicts_with_all = ["labels", "pipeline"]
     )]
     pub iso: Option<f64>,
+
+    /// Like --labels, each label through one of the NIfTI-to-mesh paper's pipelines: model1
+    /// (Gaussian, MC), model2 (B-spline 1.5x, Perona-Malik, multi-scale Gaussian, normalise, MC)
+    /// or model3 (B-spline 1.5x, Perona-Malik, MC, bilateral smoothing).
+    #[arg(long, value_parser = PossibleValuesParser::new(["model1", "model2", "model3"]), conflicts_with = "labels")]
+    pub pipeline: Option<String>,
 
     /// Treat the volume as a label map: one closed surface per label, written to OUT with the
     /// label's value before the extension (OUT-1.stl, OUT-2.stl, ...).

@@ -47,12 +47,17 @@ fn decimation_target(x: f64, triangles: usize) -> Result<usize, String> {
 pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
     let format = medxr_mesh::export::Format::from_path(&args.out)
         .ok_or_else(|| format!("{}: write .stl, .obj, .ply or .glb", args.out.display()))?;
-    let one_glb = args.labels && format == medxr_mesh::export::Format::Glb;
+    let pipeline = args
+        .pipeline
+        .as_deref()
+        .and_then(medxr_mesh::pipelines::Pipeline::from_name);
+    let per_label = args.labels || pipeline.is_some();
+    let one_glb = per_label && format == medxr_mesh::export::Format::Glb;
     if one_glb && args.ras {
         return Err("--ras: glTF has its own frame (metres, Y up)".into());
     }
     // Names and colours of the labels, from a segmentation file when the source is one.
-    let segments = match (&args.source.path, args.labels) {
+    let segments = match (&args.source.path, per_label) {
         (Some(path), true) => medxr_segmentation::io::read_labels(path, None)
             .map(|m| m.segments().to_vec())
             .unwrap_or_default(),
@@ -92,7 +97,10 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
                         args.out
                             .with_file_name(format!("{stem}-{label}.{extension}")),
                         label,
-                        medxr_mesh::labels::label_surface(volume, label),
+                        match pipeline {
+                            Some(p) => medxr_mesh::pipelines::reconstruct(volume, label, p),
+                            None => medxr_mesh::labels::label_surface(volume, label),
+                        },
                     )
                 })
                 .collect()

@@ -4,11 +4,13 @@
 pub mod clip;
 pub mod decimate;
 pub mod export;
+pub mod filters;
 pub mod gltf;
 pub mod labels;
 pub mod marching_cubes;
 pub mod measure;
 pub mod metrics;
+pub mod pipelines;
 pub mod smooth;
 pub mod subdivide;
 

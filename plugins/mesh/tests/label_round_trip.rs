@@ -57,3 +57,54 @@ fn every_class_of_the_seven_class_segmentation_survives_the_round_trip() {
         assert!(d > 0.99, "label {label}: Dice {d}");
     }
 }
+
+#[test]
+fn the_papers_pipelines_on_real_label_maps() {
+    use medxr_mesh::metrics::surface_distances;
+    use medxr_mesh::pipelines::{Pipeline, reconstruct};
+    for path in [
+        "ct-chest-nrrd/lung1_label.nrrd",
+        "nifti/KmeansTest_T1KmeansPrelimSegmentation.nii.gz",
+    ] {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../../shared/data")
+            .join(path);
+        if !p.exists() {
+            println!("skipped: {} not found", p.display());
+            continue;
+        }
+        let labels = open(&p, &LoadOptions::default()).unwrap();
+        let voxel = labels.geometry.spacing.min_element();
+        // The smallest label: the hardest case.
+        let label = labels_present(&labels)
+            .into_iter()
+            .min_by_key(|&l| padded_mask(&labels, l).1.iter().filter(|&&m| m).count())
+            .unwrap();
+        let mask: Vec<bool> = (0..labels.voxels.len())
+            .map(|n| labels.rescale.apply(labels.voxels.stored(n)).round() as i64 == label)
+            .collect();
+        let reference = label_surface(&labels, label);
+        for pipeline in Pipeline::ALL {
+            let mesh = reconstruct(&labels, label, pipeline);
+            let dice_score = dice(&mask, &voxelise(&mesh, &labels.geometry));
+            let d = surface_distances(&mesh, &reference);
+            println!(
+                "{path} label {label} {}: Dice {dice_score:.4}, HD95 {:.3} mm ({:.2} voxels), Hausdorff {:.3} mm",
+                pipeline.name(),
+                d.hd95,
+                d.hd95 / voxel,
+                d.hausdorff
+            );
+            if pipeline == Pipeline::Model3 {
+                assert!(topology(&mesh).is_closed_manifold());
+                assert!(d.hd95 < voxel, "model3 on {path}: HD95 {} mm", d.hd95);
+                // The tumour is a compact structure; the smallest K-means class is a speckle of
+                // one-voxel-thin pieces, where smoothing moves the surface across voxel centres
+                // (measured Dice 0.94, reported in the README).
+                if path.starts_with("ct-chest") {
+                    assert!(dice_score > 0.99, "model3 on {path}: Dice {dice_score}");
+                }
+            }
+        }
+    }
+}

@@ -248,3 +248,66 @@ fn bilateral_smoothing_removes_noise_keeps_volume_and_keeps_a_box_square() {
     assert!((vb - v0).abs() / v0 < 1e-3 && (vl - v0).abs() / v0 > 5e-3);
     assert!(off_box(&b) < 1.0);
 }
+
+/// Dice of the mesh voxelised on the mask's grid, and HD95 / Hausdorff to the mask's own
+/// surface (mm).
+fn against_mask(mesh: &Mesh, labels: &Volume, label: i64) -> (f64, f64, f64) {
+    let mask: Vec<bool> = (0..labels.voxels.len())
+        .map(|n| labels.voxels.stored(n) as i64 == label)
+        .collect();
+    let voxelised = medxr_mesh::metrics::voxelise(mesh, &labels.geometry);
+    let d = surface_distances(mesh, &medxr_mesh::labels::label_surface(labels, label));
+    (
+        medxr_mesh::metrics::dice(&mask, &voxelised),
+        d.hd95,
+        d.hausdorff,
+    )
+}
+
+#[test]
+fn the_three_pipelines_of_the_paper_reconstruct_a_ball_mask() {
+    use medxr_mesh::pipelines::{Pipeline, reconstruct};
+    // A 12 mm ball labelled 3 on a 1 x 1 x 2 mm grid.
+    let g = Geometry::axis_aligned(
+        [40, 40, 20],
+        DVec3::new(1.0, 1.0, 2.0),
+        DVec3::new(-19.5, -19.5, -19.0),
+    )
+    .unwrap();
+    let labels: Vec<u8> = (0..g.voxel_count())
+        .map(|n| {
+            let p = g.index_to_lps(DVec3::new(
+                (n % 40) as f64,
+                ((n / 40) % 40) as f64,
+                (n / 1600) as f64,
+            ));
+            if p.length() <= 12.0 { 3 } else { 0 }
+        })
+        .collect();
+    let volume = Volume::new(
+        g,
+        Voxels::U8(labels),
+        Rescale::IDENTITY,
+        Modality::Other,
+        "ball",
+    )
+    .unwrap();
+    for pipeline in Pipeline::ALL {
+        let mesh = reconstruct(&volume, 3, pipeline);
+        assert!(topology(&mesh).is_closed_manifold(), "{}", pipeline.name());
+        let (dice, hd95, hausdorff) = against_mask(&mesh, &volume, 3);
+        println!(
+            "{}: {} triangles, Dice {dice:.4}, HD95 {hd95:.3} mm, Hausdorff {hausdorff:.3} mm",
+            pipeline.name(),
+            mesh.triangles.len()
+        );
+        assert!(dice > 0.95, "{}: Dice {dice}", pipeline.name());
+        if pipeline == Pipeline::Model3 {
+            // The bar: Dice > 0.99 and HD95 under one voxel (1 mm here).
+            assert!(
+                dice > 0.99 && hd95 < 1.0,
+                "model3: Dice {dice}, HD95 {hd95}"
+            );
+        }
+    }
+}
