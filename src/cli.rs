@@ -349,6 +349,12 @@ pub struct MeshArgs {
     #[arg(long, value_parser = PossibleValuesParser::new(["model1", "model2", "model3"]), conflicts_with = "labels")]
     pub pipeline: Option<String>,
 
+    /// With --labels: multi-material surfaces by surface nets, every interface shared by the
+    /// two labels it separates (no gaps or overlaps). A .ply holds them all, each face with its
+    /// two labels; other formats get one closed surface per label.
+    #[arg(long, requires = "labels")]
+    pub multi_material: bool,
+
     /// Treat the volume as a label map: one closed surface per label, written to OUT with the
     /// label's value before the extension (OUT-1.stl, OUT-2.stl, ...).
     #[arg(long)]

@@ -64,6 +64,19 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
         _ => Vec::new(),
     };
     let mut parts: Vec<(String, [f32; 3], Mesh)> = Vec::new();
+    let nets = args
+        .multi_material
+        .then(|| medxr_mesh::multilabel::surface_nets(volume, 16));
+    if let (Some(nets), medxr_mesh::export::Format::Ply) = (&nets, format) {
+        medxr_mesh::export::write_ply_with_sides(&nets.mesh, &nets.sides, &args.out, args.ras)?;
+        println!(
+            "wrote {} ({} triangles, {} interfaces between touching labels, each face with its two labels)",
+            args.out.display(),
+            nets.mesh.triangles.len(),
+            nets.touching().len()
+        );
+        return Ok(());
+    }
     let surfaces: Vec<(PathBuf, i64, Mesh)> = match args.iso {
         Some(iso) => {
             let mesh = medxr_mesh::isosurface(volume, iso);
@@ -97,9 +110,10 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
                         args.out
                             .with_file_name(format!("{stem}-{label}.{extension}")),
                         label,
-                        match pipeline {
-                            Some(p) => medxr_mesh::pipelines::reconstruct(volume, label, p),
-                            None => medxr_mesh::labels::label_surface(volume, label),
+                        match (pipeline, &nets) {
+                            (Some(p), _) => medxr_mesh::pipelines::reconstruct(volume, label, p),
+                            (None, Some(nets)) => nets.surface_of(label),
+                            (None, None) => medxr_mesh::labels::label_surface(volume, label),
                         },
                     )
                 })

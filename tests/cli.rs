@@ -348,7 +348,7 @@ fn mesh_writes_the_phantom_bone_surface_as_binary_stl() {
         dir.join("bone.xyz").to_str().unwrap(),
     ]);
     assert!(!output.status.success());
-    assert!(String::from_utf8_lossy(&output.stderr).contains("write .stl, .obj or .ply"));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("write .stl, .obj, .ply or .glb"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -709,6 +709,95 @@ fn mesh_writes_a_segmentations_labels_into_one_glb_with_their_names_and_colours(
             && (max[1] - 0.050).abs() < 0.002
             && (max[2] - 0.010).abs() < 0.001,
         "{max:?}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn mesh_multi_material_writes_every_interface_once_with_the_two_labels_it_separates() {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-mm-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let seg = dir.join("two.seg.nrrd");
+    let seg_arg = seg.to_str().unwrap();
+    // The right lung, holes filled (so it holds the tumour's place), then the tumour inside it.
+    for args in [
+        vec![
+            "segment",
+            "--grow=-80,-30,35:-900:-700",
+            "--fill-holes",
+            "--name",
+            "lung",
+            "--out",
+            seg_arg,
+        ],
+        vec![
+            "segment",
+            "--grow=-80,0,40:-500:3071",
+            "--name",
+            "tumour",
+            "--out",
+            seg_arg,
+        ],
+    ] {
+        let output = medxr(&args);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    let ply = dir.join("both.ply");
+    let output = medxr(&[
+        "mesh",
+        seg_arg,
+        "--labels",
+        "--multi-material",
+        "--out",
+        ply.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let bytes = std::fs::read(&ply).unwrap();
+    let end = bytes
+        .windows(11)
+        .position(|w| w == b"end_header\n")
+        .unwrap()
+        + 11;
+    let header = std::str::from_utf8(&bytes[..end]).unwrap();
+    assert!(
+        header.contains("property int label_inside\nproperty int label_outside\n"),
+        "{header}"
+    );
+    let count = |element: &str| -> usize {
+        header
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("element {element} ")))
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (vertices, faces) = (count("vertex"), count("face"));
+    let mut at = end + vertices * 24;
+    let mut pairs = std::collections::BTreeMap::new();
+    for _ in 0..faces {
+        let label = |o: usize| i32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
+        *pairs
+            .entry((label(at + 13), label(at + 17)))
+            .or_insert(0usize) += 1;
+        at += 21;
+    }
+    assert_eq!(at, bytes.len());
+    // Lung is label 1, the tumour 2: each face lies between lung and background or between
+    // tumour and lung (either way round, as the face's normal points), and nowhere else.
+    let unordered: std::collections::BTreeSet<(i32, i32)> =
+        pairs.keys().map(|&(a, b)| (a.min(b), a.max(b))).collect();
+    assert_eq!(
+        unordered.into_iter().collect::<Vec<_>>(),
+        vec![(0, 1), (1, 2)],
+        "{pairs:?}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -105,3 +105,38 @@ pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), 
     }
     std::fs::write(path, out).map_err(|e| format!("{}: cannot write: {e}", path.display()))
 }
+
+/// Binary PLY of multi-material surfaces: each face also carries the label behind it
+/// (`label_inside`) and the one its normal points into (`label_outside`).
+pub fn write_ply_with_sides(
+    mesh: &Mesh,
+    sides: &[[i64; 2]],
+    path: &Path,
+    ras: bool,
+) -> Result<(), String> {
+    let frame = |p: [f32; 3]| if ras { to_ras(p) } else { p };
+    let mut out = Vec::new();
+    write!(
+        out,
+        "ply\nformat binary_little_endian 1.0\ncomment medxr multi-material surfaces, {} mm\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nelement face {}\nproperty list uchar uint vertex_indices\nproperty int label_inside\nproperty int label_outside\nend_header\n",
+        if ras { "RAS" } else { "LPS" },
+        mesh.positions.len(),
+        mesh.triangles.len()
+    )
+    .map_err(|e| e.to_string())?;
+    for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
+        for x in frame(*p).into_iter().chain(frame(*n)) {
+            out.extend(x.to_le_bytes());
+        }
+    }
+    for (t, side) in mesh.triangles.iter().zip(sides) {
+        out.push(3);
+        for v in t {
+            out.extend(v.to_le_bytes());
+        }
+        for label in side {
+            out.extend((*label as i32).to_le_bytes());
+        }
+    }
+    std::fs::write(path, out).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}

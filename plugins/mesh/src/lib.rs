@@ -10,6 +10,7 @@ pub mod labels;
 pub mod marching_cubes;
 pub mod measure;
 pub mod metrics;
+pub mod multilabel;
 pub mod pipelines;
 pub mod smooth;
 pub mod subdivide;

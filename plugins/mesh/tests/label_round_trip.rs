@@ -108,3 +108,53 @@ fn the_papers_pipelines_on_real_label_maps() {
         }
     }
 }
+
+#[test]
+fn multi_material_surfaces_of_the_7_class_segmentation_share_interfaces_exactly() {
+    use medxr_mesh::measure::enclosed_volume;
+    use medxr_mesh::multilabel::surface_nets;
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/nifti/KmeansTest_T1KmeansPrelimSegmentation.nii.gz");
+    if !p.exists() {
+        println!("skipped: {} not found", p.display());
+        return;
+    }
+    let labels = open(&p, &LoadOptions::default()).unwrap();
+    let start = std::time::Instant::now();
+    let nets = surface_nets(&labels, 16);
+    let seconds = start.elapsed().as_secs_f64();
+    let voxel = labels.geometry.spacing.x * labels.geometry.spacing.y * labels.geometry.spacing.z;
+    let mut total = 0.0;
+    for label in labels_present(&labels) {
+        let surface = nets.surface_of(label);
+        let t = topology(&surface);
+        assert_eq!(
+            (t.boundary_edges, t.inconsistent_edges),
+            (0, 0),
+            "label {label}"
+        );
+        let count = padded_mask(&labels, label).1.iter().filter(|&&m| m).count() as f64;
+        let v = enclosed_volume(&surface);
+        println!(
+            "label {label}: {} triangles, {} non-manifold edges, {v:.0} mm³ for {:.0} mm³ of voxels",
+            surface.triangles.len(),
+            t.non_manifold_edges,
+            count * voxel
+        );
+        total += v;
+    }
+    let outside: f64 = nets
+        .touching()
+        .iter()
+        .filter(|(a, _)| *a == 0)
+        .map(|&(_, b)| enclosed_volume(&nets.interface(b, 0)))
+        .sum();
+    println!(
+        "{} interfaces in {seconds:.2} s; labels {total:.0} mm³, inside the background {outside:.0} mm³",
+        nets.touching().len()
+    );
+    assert!(
+        (total - outside).abs() < 1e-6 * total,
+        "no gaps or overlaps"
+    );
+}
