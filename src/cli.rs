@@ -56,12 +56,29 @@ pub enum Command {
     Bench(BenchCommand),
     /// Render the volume to a PNG with no window or display (Vulkan, e.g. Mesa's lavapipe on the CPU).
     Render(RenderArgs),
+    /// Compare two surfaces or masks (mesh .stl/.obj/.ply, or a label volume): Dice, Hausdorff,
+    /// HD95 and mean surface distance, volumes.
+    Compare(CompareArgs),
     /// Check or play an anatomy lesson.
     #[command(subcommand)]
     Lesson(LessonCommand),
     /// Segment the volume by threshold or region growing, clean the result up, append it as a
     /// segment to a Slicer .seg.nrrd (created if missing) and print its volume.
     Segment(SegmentArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct CompareArgs {
+    /// A mesh (.stl, .obj, .ply) or a mask / label map (NIfTI, NRRD, DICOM).
+    pub a: PathBuf,
+    /// The same kinds; two masks must share a grid.
+    pub b: PathBuf,
+    /// Which label of a label map is the mask (default: every non-zero voxel).
+    #[arg(long)]
+    pub label: Option<i64>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Subcommand, Debug)]

@@ -124,6 +124,10 @@ fn run(cli: Cli) -> Result<(), String> {
                 _ => medxr::lesson_ui::run_desktop(loaded),
             }
         }
+        Some(Command::Compare(args)) => {
+            println!("{}", medxr::mesh::compare(&args)?);
+            Ok(())
+        }
         Some(Command::Segment(args)) => {
             let volume = loaded_volume(&args.source)?;
             println!("{}", medxr::segment::run(&args, &volume)?);

@@ -212,3 +212,98 @@ pub fn bench_decimate(mesh: &Mesh, ratio: f64, runs: usize) {
         d.mean
     );
 }
+
+/// One side of `medxr compare`: a surface, or a mask on a grid with its surface.
+enum Side {
+    Surface(Mesh),
+    Mask {
+        grid: medxr_volume::Geometry,
+        mask: Vec<bool>,
+        surface: Mesh,
+    },
+}
+
+fn side(path: &std::path::Path, label: Option<i64>) -> Result<Side, String> {
+    if medxr_mesh::export::Format::from_path(path)
+        .is_some_and(|f| f != medxr_mesh::export::Format::Glb)
+    {
+        return medxr_mesh::export::read(path).map(Side::Surface);
+    }
+    let volume = medxr_volume::open(path, &Default::default()).map_err(|e| e.to_string())?;
+    let value = |n: usize| volume.rescale.apply(volume.voxels.stored(n)).round() as i64;
+    let mask: Vec<bool> = (0..volume.voxels.len())
+        .map(|n| label.map_or(value(n) != 0, |l| value(n) == l))
+        .collect();
+    if !mask.contains(&true) {
+        return Err(format!("{}: the mask is empty", path.display()));
+    }
+    let binary = Volume::new(
+        volume.geometry.clone(),
+        medxr_volume::Voxels::U8(mask.iter().map(|&m| m as u8).collect()),
+        medxr_volume::Rescale::IDENTITY,
+        medxr_volume::Modality::Other,
+        "mask",
+    )
+    .expect("sizes match");
+    Ok(Side::Mask {
+        grid: volume.geometry.clone(),
+        surface: medxr_mesh::labels::label_surface(&binary, 1),
+        mask,
+    })
+}
+
+/// `medxr compare A B`: the metrics between two surfaces, two masks, or a surface and a mask.
+pub fn compare(args: &crate::cli::CompareArgs) -> Result<String, String> {
+    let (a, b) = (side(&args.a, args.label)?, side(&args.b, args.label)?);
+    let surface = |s: &Side| match s {
+        Side::Surface(m) | Side::Mask { surface: m, .. } => m.clone(),
+    };
+    let distances = medxr_mesh::metrics::surface_distances(&surface(&a), &surface(&b));
+    let dice = match (&a, &b) {
+        (
+            Side::Mask {
+                grid: ga, mask: ma, ..
+            },
+            Side::Mask {
+                grid: gb, mask: mb, ..
+            },
+        ) => {
+            if ga.size != gb.size
+                || (ga.origin - gb.origin).abs().max_element() > 1e-3
+                || (ga.spacing - gb.spacing).abs().max_element() > 1e-6
+            {
+                return Err(
+                    "the two masks are on different grids; compare a mesh with a mask instead"
+                        .into(),
+                );
+            }
+            Some(medxr_mesh::metrics::dice(ma, mb))
+        }
+        (Side::Mask { grid, mask, .. }, Side::Surface(m))
+        | (Side::Surface(m), Side::Mask { grid, mask, .. }) => Some(medxr_mesh::metrics::dice(
+            mask,
+            &medxr_mesh::metrics::voxelise(m, grid),
+        )),
+        _ => None,
+    };
+    let volume_ml = |s: &Side| medxr_mesh::measure::enclosed_volume(&surface(s)).abs() / 1000.0;
+    let (va, vb) = (volume_ml(&a), volume_ml(&b));
+    if args.json {
+        return Ok(serde_json::json!({
+            "a": args.a.display().to_string(), "b": args.b.display().to_string(),
+            "dice": dice, "hausdorff_mm": distances.hausdorff, "hd95_mm": distances.hd95, "mean_mm": distances.mean,
+            "volume_a_ml": va, "volume_b_ml": vb,
+        })
+        .to_string());
+    }
+    let mut out = String::new();
+    if let Some(d) = dice {
+        out += &format!("Dice {d:.5}\n");
+    }
+    out += &format!(
+        "Hausdorff {:.3} mm, HD95 {:.3} mm, mean surface distance {:.3} mm\n",
+        distances.hausdorff, distances.hd95, distances.mean
+    );
+    out += &format!("enclosed volume: A {va:.3} ml, B {vb:.3} ml");
+    Ok(out)
+}

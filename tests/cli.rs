@@ -801,3 +801,66 @@ fn mesh_multi_material_writes_every_interface_once_with_the_two_labels_it_separa
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-compare-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let seg = dir.join("t.seg.nrrd");
+    let output = medxr(&[
+        "segment",
+        "--grow=-80,0,40:-500:3071",
+        "--name",
+        "tumour",
+        "--out",
+        seg.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let output = medxr(&[
+        "mesh",
+        seg.to_str().unwrap(),
+        "--labels",
+        "--out",
+        dir.join("t.ply").to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let output = medxr(&[
+        "compare",
+        dir.join("t-1.ply").to_str().unwrap(),
+        seg.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let metrics: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(metrics["dice"].as_f64(), Some(1.0), "{metrics}");
+    assert_eq!(
+        metrics["hausdorff_mm"].as_f64(),
+        Some(0.0),
+        "the mask's surface is this mesh"
+    );
+    // The 10 mm tumour: 4.19 ml as a sphere; its voxel surface encloses a little less.
+    assert!(
+        (metrics["volume_a_ml"].as_f64().unwrap() - 4.19).abs() < 0.2,
+        "{metrics}"
+    );
+    let output = medxr(&[
+        "compare",
+        dir.join("t-1.ply").to_str().unwrap(),
+        dir.join("missing.stl").to_str().unwrap(),
+    ]);
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("missing.stl: cannot read"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

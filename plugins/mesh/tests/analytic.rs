@@ -311,3 +311,44 @@ fn surface_distances_measure_a_known_shift() {
         "{d:?}"
     );
 }
+
+#[test]
+fn stl_obj_and_ply_read_back_what_medxr_wrote() {
+    let mesh = isosurface(
+        &field([24, 24, 24], DVec3::splat(-11.5), |p| 8.0 - p.length()),
+        0.0,
+    );
+    let dir = std::env::temp_dir().join(format!("medxr-read-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, format) in [
+        ("m.stl", Format::Stl),
+        ("m.obj", Format::Obj),
+        ("m.ply", Format::Ply),
+    ] {
+        let path = dir.join(name);
+        write(&mesh, &path, format, false).unwrap();
+        let back = medxr_mesh::export::read(&path).unwrap();
+        assert_eq!(back.triangles.len(), mesh.triangles.len(), "{name}");
+        assert_eq!(
+            back.positions.len(),
+            mesh.positions.len(),
+            "{name}: vertices welded"
+        );
+        assert!(
+            (enclosed_volume(&back) - enclosed_volume(&mesh)).abs() < 1e-3 * enclosed_volume(&mesh),
+            "{name}"
+        );
+        assert!(topology(&back).is_closed_manifold(), "{name}");
+    }
+    std::fs::write(
+        dir.join("short.stl"),
+        [&[0u8; 80][..], &100u32.to_le_bytes()].concat(),
+    )
+    .unwrap();
+    let err = medxr_mesh::export::read(&dir.join("short.stl")).unwrap_err();
+    assert!(
+        err.ends_with("short.stl: declares 100 triangles but holds 0"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
