@@ -56,6 +56,9 @@ pub enum Command {
     Bench(BenchCommand),
     /// Render the volume to a PNG with no window or display (Vulkan, e.g. Mesa's lavapipe on the CPU).
     Render(RenderArgs),
+    /// Every case of a KiTS-style folder (DIR/CASE/segmentation.nii.gz) through a pipeline, in
+    /// parallel, resumable, with a CSV of metrics per case and label against its mask.
+    Batch(BatchArgs),
     /// Compare two surfaces or masks (mesh .stl/.obj/.ply, or a label volume): Dice, Hausdorff,
     /// HD95 and mean surface distance, volumes.
     Compare(CompareArgs),
@@ -65,6 +68,19 @@ pub enum Command {
     /// Segment the volume by threshold or region growing, clean the result up, append it as a
     /// segment to a Slicer .seg.nrrd (created if missing) and print its volume.
     Segment(SegmentArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BatchArgs {
+    /// Folder of cases, each a folder with a label map (segmentation.nii.gz, or the one
+    /// .nii/.nii.gz/.nrrd/.seg.nrrd file whose name says seg or label).
+    pub dir: PathBuf,
+    /// Pipeline for every label: model1, model2, model3, or mc (marching cubes of the mask).
+    #[arg(long, value_parser = PossibleValuesParser::new(["mc", "model1", "model2", "model3"]))]
+    pub pipeline: String,
+    /// Output folder: OUT/CASE/label-N.ply per label, OUT/metrics.csv.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(clap::Args, Debug)]

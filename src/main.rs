@@ -124,6 +124,10 @@ fn run(cli: Cli) -> Result<(), String> {
                 _ => medxr::lesson_ui::run_desktop(loaded),
             }
         }
+        Some(Command::Batch(args)) => {
+            println!("{}", medxr::mesh::batch(&args)?);
+            Ok(())
+        }
         Some(Command::Compare(args)) => {
             println!("{}", medxr::mesh::compare(&args)?);
             Ok(())

@@ -307,3 +307,162 @@ pub fn compare(args: &crate::cli::CompareArgs) -> Result<String, String> {
     out += &format!("enclosed volume: A {va:.3} ml, B {vb:.3} ml");
     Ok(out)
 }
+
+/// The label map of a case folder: `segmentation.nii.gz`, else the one volume whose name says
+/// `seg` or `label`.
+fn case_labels(case: &std::path::Path) -> Option<PathBuf> {
+    let kits = case.join("segmentation.nii.gz");
+    if kits.exists() {
+        return Some(kits);
+    }
+    let mut found: Vec<PathBuf> = std::fs::read_dir(case)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let name = p
+                .file_name()
+                .map(|n| n.to_string_lossy().to_ascii_lowercase())
+                .unwrap_or_default();
+            (name.ends_with(".nii") || name.ends_with(".nii.gz") || name.ends_with(".nrrd"))
+                && (name.contains("seg") || name.contains("label"))
+        })
+        .collect();
+    found.sort();
+    (found.len() == 1).then(|| found.remove(0))
+}
+
+/// One case: every label's surface written to `out/CASE/label-N.ply`, and its CSV rows.
+fn batch_case(
+    labels_path: &std::path::Path,
+    case_out: &std::path::Path,
+    pipeline: Option<medxr_mesh::pipelines::Pipeline>,
+) -> Result<Vec<String>, String> {
+    let volume = medxr_volume::open(labels_path, &Default::default()).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(case_out).map_err(|e| format!("{}: {e}", case_out.display()))?;
+    let case = case_out
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let voxel_ml =
+        volume.geometry.spacing.x * volume.geometry.spacing.y * volume.geometry.spacing.z / 1000.0;
+    let mut rows = Vec::new();
+    for label in medxr_mesh::labels::labels_present(&volume) {
+        let start = std::time::Instant::now();
+        let mesh = match pipeline {
+            Some(p) => medxr_mesh::pipelines::reconstruct(&volume, label, p),
+            None => medxr_mesh::labels::label_surface(&volume, label),
+        };
+        let seconds = start.elapsed().as_secs_f64();
+        medxr_mesh::export::write(
+            &mesh,
+            &case_out.join(format!("label-{label}.ply")),
+            medxr_mesh::export::Format::Ply,
+            false,
+        )?;
+        let mask: Vec<bool> = (0..volume.voxels.len())
+            .map(|n| volume.rescale.apply(volume.voxels.stored(n)).round() as i64 == label)
+            .collect();
+        let dice = medxr_mesh::metrics::dice(
+            &mask,
+            &medxr_mesh::metrics::voxelise(&mesh, &volume.geometry),
+        );
+        let d = medxr_mesh::metrics::surface_distances(
+            &mesh,
+            &medxr_mesh::labels::label_surface(&volume, label),
+        );
+        let voxels = mask.iter().filter(|&&m| m).count();
+        rows.push(format!(
+            "{case},{label},{voxels},{:.4},{:.4},{},{dice:.5},{:.4},{:.4},{:.4},{},{seconds:.3}",
+            voxels as f64 * voxel_ml,
+            medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0,
+            mesh.triangles.len(),
+            d.hausdorff,
+            d.hd95,
+            d.mean,
+            medxr_mesh::measure::topology(&mesh).is_closed_manifold(),
+        ));
+    }
+    // Written last: a case with this file is done and is skipped when the batch runs again.
+    std::fs::write(case_out.join("metrics.csv"), rows.join("\n") + "\n")
+        .map_err(|e| format!("{}: {e}", case_out.display()))?;
+    Ok(rows)
+}
+
+/// `medxr batch`: cases in parallel, finished ones skipped, one CSV of every case's rows.
+pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
+    use rayon::prelude::*;
+    use std::io::IsTerminal;
+    let pipeline = medxr_mesh::pipelines::Pipeline::from_name(&args.pipeline);
+    let mut cases: Vec<PathBuf> = std::fs::read_dir(&args.dir)
+        .map_err(|e| format!("{}: cannot read: {e}", args.dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    cases.sort();
+    if cases.is_empty() {
+        return Err(format!("{}: no case folders", args.dir.display()));
+    }
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let skipped = std::sync::atomic::AtomicUsize::new(0);
+    let total = cases.len();
+    let progress = std::io::stderr().is_terminal();
+    let results: Vec<(PathBuf, Result<(), String>)> = cases
+        .par_iter()
+        .map(|case| {
+            let case_out = args
+                .out
+                .join(case.file_name().expect("a folder has a name"));
+            let result = if case_out.join("metrics.csv").exists() {
+                skipped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                Ok(())
+            } else {
+                match case_labels(case) {
+                    Some(labels) => batch_case(&labels, &case_out, pipeline).map(|_| ()),
+                    None => Err(
+                        "no label map (segmentation.nii.gz, or one file named *seg* or *label*)"
+                            .into(),
+                    ),
+                }
+            };
+            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            if progress {
+                eprint!("\rmedxr: {n}/{total} cases");
+            }
+            (case.clone(), result)
+        })
+        .collect();
+    if progress {
+        eprintln!();
+    }
+    let mut csv = String::from(
+        "case,label,voxels,mask_ml,mesh_ml,triangles,dice,hausdorff_mm,hd95_mm,mean_mm,closed,seconds\n",
+    );
+    let mut failures = Vec::new();
+    for (case, result) in &results {
+        match result {
+            Ok(()) => {
+                csv += &std::fs::read_to_string(
+                    args.out
+                        .join(case.file_name().expect("named"))
+                        .join("metrics.csv"),
+                )
+                .unwrap_or_default()
+            }
+            Err(e) => failures.push(format!("{}: {e}", case.display())),
+        }
+    }
+    let table = args.out.join("metrics.csv");
+    std::fs::write(&table, csv).map_err(|e| format!("{}: cannot write: {e}", table.display()))?;
+    let skipped = skipped.into_inner();
+    let mut report = format!(
+        "{} cases: {} done now, {skipped} already done, {} failed; wrote {}",
+        total,
+        total - skipped - failures.len(),
+        failures.len(),
+        table.display()
+    );
+    for f in failures {
+        report += &format!("\n  {f}");
+    }
+    Ok(report)
+}

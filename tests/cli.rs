@@ -864,3 +864,92 @@ fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
     assert!(String::from_utf8_lossy(&output.stderr).contains("missing.stl: cannot read"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn batch_meshes_every_case_writes_metrics_and_resumes() {
+    use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
+    let dir = std::env::temp_dir().join(format!("medxr-cli-batch-{}", std::process::id()));
+    let (cases, out) = (dir.join("kits"), dir.join("meshes"));
+    // Three cases, each a ball of label 1 (kidney) with a smaller ball of label 2 (tumour).
+    for (n, radius) in [8.0, 10.0, 12.0].into_iter().enumerate() {
+        let g = Geometry::axis_aligned(
+            [32, 32, 24],
+            glam::DVec3::new(1.0, 1.0, 1.5),
+            glam::DVec3::ZERO,
+        )
+        .unwrap();
+        let centre = glam::DVec3::new(16.0, 16.0, 18.0);
+        let v: Vec<u8> = (0..g.voxel_count())
+            .map(|i| {
+                let p = g.index_to_lps(glam::DVec3::new(
+                    (i % 32) as f64,
+                    ((i / 32) % 32) as f64,
+                    (i / 1024) as f64,
+                ));
+                if p.distance(centre + glam::DVec3::X * radius * 0.5) < 3.0 {
+                    2
+                } else if p.distance(centre) < radius {
+                    1
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let case = cases.join(format!("case_{n:05}"));
+        std::fs::create_dir_all(&case).unwrap();
+        let volume = Volume::new(
+            g,
+            Voxels::U8(v),
+            Rescale::IDENTITY,
+            Modality::Other,
+            "labels",
+        )
+        .unwrap();
+        medxr_volume::write::write_nifti(&volume, &case.join("segmentation.nii.gz"), true).unwrap();
+    }
+    std::fs::create_dir_all(cases.join("case_00003")).unwrap(); // no label map
+    let args = [
+        "batch",
+        cases.to_str().unwrap(),
+        "--pipeline",
+        "model3",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let output = medxr(&args);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    assert!(
+        stdout.starts_with("4 cases: 3 done now, 0 already done, 1 failed"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("case_00003: no label map"), "{stdout}");
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 6, "two labels in each of three cases:\n{csv}");
+    for row in &rows {
+        let dice: f64 = row[6].parse().unwrap();
+        assert!(dice > 0.95, "{row:?}");
+        assert_eq!(row[10], "true", "closed: {row:?}");
+    }
+    assert!(out.join("case_00001/label-2.ply").exists());
+    // A second run finds them all done.
+    let stdout = String::from_utf8(medxr(&args).stdout).unwrap();
+    assert!(
+        stdout.starts_with("4 cases: 0 done now, 3 already done, 1 failed"),
+        "{stdout}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("metrics.csv")).unwrap(),
+        csv
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
