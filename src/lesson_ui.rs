@@ -176,7 +176,9 @@ pub fn lesson_window(
             }
         }
     }
-    egui::Window::new("Lesson").default_pos(egui::pos2(340.0, 10.0)).default_width(320.0).show(&ctx, |ui| {
+    egui::Window::new("Lesson")
+        // Collapsed in the plain viewer (no steps yet), open when a lesson is played.
+        .default_open(!session.player.lesson.steps.is_empty()).default_pos(egui::pos2(340.0, 10.0)).default_width(320.0).show(&ctx, |ui| {
         let session = &mut *session;
         ui.strong(&session.player.lesson.title);
         let steps = session.player.lesson.steps.len();

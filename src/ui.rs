@@ -64,9 +64,19 @@ pub fn side_panel(
         ResMut<SegmentTools>,
         Local<Option<((u64, u8), SegmentStats)>>,
     ),
-    (mut surfaces, mut surface_iso): (
-        Query<(Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility), Without<SliceView>>,
+    (mut surfaces, mut surface_iso, mut materials): (
+        Query<
+            (
+                Entity,
+                &SurfaceRequest,
+                Option<&Surface>,
+                &mut Visibility,
+                Option<&MeshMaterial3d<StandardMaterial>>,
+            ),
+            Without<SliceView>,
+        >,
         Local<Option<f64>>,
+        ResMut<Assets<StandardMaterial>>,
     ),
     mut style: ResMut<VolumeStyle>,
     textures: Query<&VolumeTextures>,
@@ -176,7 +186,7 @@ pub fn side_panel(
 
                 ui.separator();
                 ui.strong("Surfaces");
-                surface_controls(ui, &mut commands, volume, &summary.stats, &patient_volumes, &mut surfaces, &mut surface_iso);
+                surface_controls(ui, &mut commands, volume, &summary.stats, &patient_volumes, &mut surfaces, &mut surface_iso, &mut materials);
 
                 ui.separator();
                 egui::CollapsingHeader::new(egui::RichText::new("Segmentation").strong()).default_open(true).show(ui, |ui| {
@@ -897,6 +907,7 @@ fn transfer_function_editor(
 }
 
 /// Extract isosurfaces (on a background task), list them with their size, visibility and export.
+#[allow(clippy::too_many_arguments)]
 fn surface_controls(
     ui: &mut egui::Ui,
     commands: &mut Commands,
@@ -904,10 +915,17 @@ fn surface_controls(
     stats: &medxr_volume::ValueStats,
     parents: &Query<Entity, With<PatientVolume>>,
     surfaces: &mut Query<
-        (Entity, &SurfaceRequest, Option<&Surface>, &mut Visibility),
+        (
+            Entity,
+            &SurfaceRequest,
+            Option<&Surface>,
+            &mut Visibility,
+            Option<&MeshMaterial3d<StandardMaterial>>,
+        ),
         Without<SliceView>,
     >,
     iso: &mut Option<f64>,
+    materials: &mut Assets<StandardMaterial>,
 ) {
     // Bone for CT values, the middle of the range otherwise.
     let value = iso.get_or_insert(if crate::scene::is_ct(volume, stats) {
@@ -937,7 +955,7 @@ fn surface_controls(
             }
         }
     });
-    for (entity, request, surface, mut visibility) in surfaces.iter_mut() {
+    for (entity, request, surface, mut visibility, material) in surfaces.iter_mut() {
         ui.horizontal(|ui| {
             let mut shown = *visibility != Visibility::Hidden;
             let label = match surface {
@@ -955,6 +973,28 @@ fn surface_controls(
                 } else {
                     Visibility::Hidden
                 };
+            }
+            // Colour and opacity change the material, not the request (that would re-extract).
+            if let Some(mut m) = material.and_then(|m| materials.get_mut(&m.0)) {
+                let c = m.base_color.to_srgba();
+                let (mut rgb, mut alpha) = ([c.red, c.green, c.blue], c.alpha);
+                let recoloured = ui.color_edit_button_rgb(&mut rgb).changed();
+                let faded = ui
+                    .add(
+                        egui::DragValue::new(&mut alpha)
+                            .range(0.05..=1.0)
+                            .speed(0.01)
+                            .prefix("opacity "),
+                    )
+                    .changed();
+                if recoloured || faded {
+                    m.base_color = Color::srgba(rgb[0], rgb[1], rgb[2], alpha);
+                    m.alpha_mode = if alpha < 1.0 {
+                        AlphaMode::Blend
+                    } else {
+                        AlphaMode::Opaque
+                    };
+                }
             }
             if let Some(s) = surface {
                 if ui
