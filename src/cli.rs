@@ -371,8 +371,8 @@ pub struct MeshArgs {
     #[arg(
         long,
         allow_negative_numbers = true,
-        required_unless_present_any = ["labels", "pipeline"],
-        conflicts_with_all = ["labels", "pipeline"]
+        required_unless_present_any = ["labels", "pipeline", "roi"],
+        conflicts_with_all = ["labels", "pipeline", "roi"]
     )]
     pub iso: Option<f64>,
 
@@ -381,6 +381,11 @@ pub struct MeshArgs {
     /// or model3 (B-spline 1.5x, Perona-Malik, MC, bilateral smoothing).
     #[arg(long, value_parser = PossibleValuesParser::new(["model1", "model2", "model3"]), conflicts_with = "labels")]
     pub pipeline: Option<String>,
+
+    /// PATH is an RTSTRUCT: the closed surface through this ROI's planar contours (by name or
+    /// number), tiled between consecutive contours and capped by constrained Delaunay.
+    #[arg(long, conflicts_with_all = ["labels", "pipeline"])]
+    pub roi: Option<String>,
 
     /// With --labels: multi-material surfaces by surface nets, every interface shared by the
     /// two labels it separates (no gaps or overlaps). A .ply holds them all, each face with its

@@ -255,6 +255,7 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             Ok(())
         }
+        Some(Command::Mesh(args)) if args.roi.is_some() => medxr::mesh::run_roi(&args),
         Some(Command::Mesh(args)) => {
             let volume = loaded_volume(&args.source)?;
             medxr::mesh::run(&args, &volume)

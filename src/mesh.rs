@@ -466,3 +466,61 @@ pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
     }
     Ok(report)
 }
+
+/// `medxr mesh RTSTRUCT --roi NAME`: the surface through the ROI's closed planar contours.
+pub fn run_roi(args: &MeshArgs) -> Result<(), String> {
+    let path = args
+        .source
+        .path
+        .as_ref()
+        .ok_or("--roi needs the RTSTRUCT file as PATH")?;
+    let wanted = args.roi.as_deref().expect("checked by the caller");
+    let set = medxr_volume::rt::read_structure_set(path).map_err(|e| e.to_string())?;
+    let roi = set
+        .rois
+        .iter()
+        .find(|r| r.name == wanted || r.number.to_string() == wanted)
+        .ok_or_else(|| {
+            let names: Vec<String> = set
+                .rois
+                .iter()
+                .map(|r| format!("{} ({})", r.name, r.number))
+                .collect();
+            format!(
+                "{}: no ROI {wanted:?}; it has {}",
+                path.display(),
+                names.join(", ")
+            )
+        })?;
+    let contours: Vec<Vec<glam::DVec3>> = roi
+        .contours
+        .iter()
+        .filter(|c| c.kind == medxr_volume::rt::ContourKind::ClosedPlanar)
+        .map(|c| c.points.clone())
+        .collect();
+    let mut mesh = medxr_mesh::contours::surface_from_contours(&contours)
+        .map_err(|e| format!("{}: ROI {:?}: {e}", path.display(), roi.name))?;
+    let format = medxr_mesh::export::Format::from_path(&args.out)
+        .ok_or_else(|| format!("{}: write .stl, .obj, .ply or .glb", args.out.display()))?;
+    if let Some(spec) = &args.smooth {
+        smooth(&mut mesh, spec)?;
+    }
+    for _ in 0..args.subdivide {
+        mesh = medxr_mesh::subdivide::loop_subdivide(&mesh);
+    }
+    medxr_mesh::export::write(&mesh, &args.out, format, args.ras)?;
+    println!(
+        "wrote {} (ROI {:?}: {} contours, {} triangles, {}; enclosed volume {:.1} mL)",
+        args.out.display(),
+        roi.name,
+        contours.len(),
+        mesh.triangles.len(),
+        if medxr_mesh::measure::topology(&mesh).is_closed_manifold() {
+            "closed"
+        } else {
+            "open"
+        },
+        medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0
+    );
+    Ok(())
+}

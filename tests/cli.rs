@@ -953,3 +953,48 @@ fn batch_meshes_every_case_writes_metrics_and_resumes() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn mesh_builds_the_closed_surface_of_an_rtstruct_roi_from_its_contours() {
+    let rt =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rt/rtstruct.dcm");
+    if !rt.exists() {
+        println!("skipped: {} not found", rt.display());
+        return;
+    }
+    let out = std::env::temp_dir().join(format!("medxr-roi-{}.stl", std::process::id()));
+    // "patient": three 400 x 300 mm rectangles at S = -200, -190 and -180 mm: a 2400 ml box.
+    let output = medxr(&[
+        "mesh",
+        rt.to_str().unwrap(),
+        "--roi",
+        "patient",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    assert!(
+        stdout.contains("ROI \"patient\": 3 contours")
+            && stdout.contains("closed; enclosed volume 2400.0 mL"),
+        "{stdout}"
+    );
+    let output = medxr(&[
+        "mesh",
+        rt.to_str().unwrap(),
+        "--roi",
+        "liver",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        String::from_utf8(output.stderr)
+            .unwrap()
+            .contains("no ROI \"liver\"; it has patient (1), Isocenter 1 (2), Isocenter 2 (3)")
+    );
+    std::fs::remove_file(&out).unwrap();
+}

@@ -2,6 +2,7 @@
 //! millimetres, their measures, and files to print or load elsewhere.
 
 pub mod clip;
+pub mod contours;
 pub mod decimate;
 pub mod export;
 pub mod filters;
