@@ -2,13 +2,11 @@
 //! the point minimising the summed squared distances to its vertices' planes. A collapse is taken
 //! only when it keeps the surface a manifold of the same topology (the link condition), flips no
 //! triangle and keeps boundaries where they are (a boundary vertex only moves along its boundary).
-//! Cost: O(n log n) in the triangles.
+//! Cost: about linear in the triangles (a bucketed priority queue).
 
 use crate::Mesh;
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 
 /// A symmetric 4x4 quadric: `v^T A v + 2 b.v + c`.
 #[derive(Clone, Copy, Debug, Default)]
@@ -73,29 +71,50 @@ impl Quadric {
     }
 }
 
-/// A candidate collapse, ordered cheapest first; stale once either vertex has changed since.
+/// A candidate collapse; stale once either vertex has changed since.
 #[derive(Clone, Copy, Debug)]
 struct Candidate {
-    cost: f64,
+    cost: f32,
     u: u32,
     v: u32,
     stamps: (u32, u32),
 }
 
-impl PartialEq for Candidate {
-    fn eq(&self, o: &Self) -> bool {
-        self.cost == o.cost
-    }
+/// A priority queue of candidates by cost, bucketed by the top 16 bits of the cost's `f32`
+/// pattern (monotonic for non-negative floats): pushes and pops are O(1), and costs within
+/// 1/128 of each other share a bucket (their order there is last in, first out). Profiling
+/// found a binary heap's `pop` to be most of the decimation time.
+struct BucketQueue {
+    buckets: Vec<Vec<Candidate>>,
+    lowest: usize,
 }
-impl Eq for Candidate {}
-impl PartialOrd for Candidate {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
+
+impl BucketQueue {
+    fn new() -> Self {
+        Self {
+            buckets: (0..1 << 16).map(|_| Vec::new()).collect(),
+            lowest: 1 << 16,
+        }
     }
-}
-impl Ord for Candidate {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.cost.total_cmp(&self.cost)
+
+    fn bucket(cost: f32) -> usize {
+        (cost.max(0.0).to_bits() >> 16) as usize
+    }
+
+    fn push(&mut self, c: Candidate) {
+        let b = Self::bucket(c.cost);
+        self.buckets[b].push(c);
+        self.lowest = self.lowest.min(b);
+    }
+
+    fn pop(&mut self) -> Option<Candidate> {
+        while self.lowest < self.buckets.len() {
+            if let Some(c) = self.buckets[self.lowest].pop() {
+                return Some(c);
+            }
+            self.lowest += 1;
+        }
+        None
     }
 }
 
@@ -161,18 +180,21 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         let q = quadrics[u as usize].add(&quadrics[v as usize]);
         let at = q.best(positions[u as usize], positions[v as usize]);
         Candidate {
-            cost: q.error(at),
+            cost: q.error(at) as f32,
             u,
             v,
             stamps: (stamps[u as usize], stamps[v as usize]),
         }
     };
     let edges: Vec<(u32, u32)> = edge_count.into_keys().collect();
-    let mut heap: BinaryHeap<Candidate> = edges
+    let mut heap = BucketQueue::new();
+    for c in edges
         .par_iter()
         .map(|&(a, b)| candidate(a, b, &quadrics, &positions, &stamps))
         .collect::<Vec<_>>()
-        .into();
+    {
+        heap.push(c);
+    }
     let mut remaining = triangles.len();
     let neighbours = |v: u32, faces_of: &[Vec<u32>], triangles: &[[u32; 3]]| {
         let mut out: Vec<u32> = faces_of[v as usize]
