@@ -77,13 +77,19 @@ impl Field {
     }
 }
 
-/// Apply `f` to every line of the grid along `axis`, in parallel.
-fn along_axis(values: &mut [f32], size: [usize; 3], axis: usize, f: &(dyn Fn(&mut [f32]) + Sync)) {
+/// Apply `f` to every line of the grid along `axis` (0 = i, 1 = j, 2 = k), in parallel: the
+/// loop of every separable filter.
+pub fn along_axis<T: Copy + Default + Send + Sync>(
+    values: &mut [T],
+    size: [usize; 3],
+    axis: usize,
+    f: &(dyn Fn(&mut [T]) + Sync),
+) {
     let [nx, ny, nz] = size;
     match axis {
         0 => values.par_chunks_mut(nx).for_each(|row| f(row)),
         1 => values.par_chunks_mut(nx * ny).for_each(|plane| {
-            let mut line = vec![0.0; ny];
+            let mut line = vec![T::default(); ny];
             for i in 0..nx {
                 (0..ny).for_each(|j| line[j] = plane[i + nx * j]);
                 f(&mut line);
@@ -91,10 +97,10 @@ fn along_axis(values: &mut [f32], size: [usize; 3], axis: usize, f: &(dyn Fn(&mu
             }
         }),
         _ => {
-            let columns: Vec<Vec<f32>> = (0..nx * ny)
+            let columns: Vec<Vec<T>> = (0..nx * ny)
                 .into_par_iter()
                 .map(|c| {
-                    let mut line: Vec<f32> = (0..nz).map(|k| values[c + nx * ny * k]).collect();
+                    let mut line: Vec<T> = (0..nz).map(|k| values[c + nx * ny * k]).collect();
                     f(&mut line);
                     line
                 })

@@ -102,38 +102,12 @@ fn within_distance(
 /// Squared distance in mm² from each voxel centre to the nearest `true` voxel centre (infinite
 /// when there is none), separably along i, j and k.
 pub fn squared_distance(features: &[bool], size: [usize; 3], spacing: DVec3) -> Vec<f64> {
-    let [nx, ny, nz] = size;
     let mut d: Vec<f64> = features
         .par_iter()
         .map(|&f| if f { 0.0 } else { f64::INFINITY })
         .collect();
-    d.par_chunks_mut(nx)
-        .for_each(|row| distance_1d(row, spacing.x));
-    d.par_chunks_mut(nx * ny).for_each(|plane| {
-        let mut line = vec![0.0; ny];
-        for i in 0..nx {
-            (0..ny).for_each(|j| line[j] = plane[i + nx * j]);
-            distance_1d(&mut line, spacing.y);
-            (0..ny).for_each(|j| plane[i + nx * j] = line[j]);
-        }
-    });
-    if nz > 1 {
-        let columns: Vec<Vec<f64>> = (0..nx * ny)
-            .into_par_iter()
-            .map(|c| {
-                let mut line: Vec<f64> = (0..nz).map(|k| d[c + nx * ny * k]).collect();
-                distance_1d(&mut line, spacing.z);
-                line
-            })
-            .collect();
-        d.par_chunks_mut(nx * ny)
-            .enumerate()
-            .for_each(|(k, plane)| {
-                plane
-                    .iter_mut()
-                    .enumerate()
-                    .for_each(|(c, v)| *v = columns[c][k])
-            });
+    for (axis, s) in spacing.to_array().into_iter().enumerate() {
+        medxr_mesh::filters::along_axis(&mut d, size, axis, &|line| distance_1d(line, s));
     }
     d
 }
