@@ -13,7 +13,11 @@ if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import vtk" 2>/dev/nu
 fi
 cargo build --locked --bin medxr >&2
 medxr=$("${CARGO_TARGET_DIR:-target}/debug/medxr" bench mesh "$data" --iso "$iso" --runs 5 | tail -1)
-vtk=$("$venv/bin/python" bench/vtk_flying_edges.py "$data" "$iso" 5)
+surfaces="$(mktemp -d)"
+vtk=$("$venv/bin/python" bench/vtk_flying_edges.py "$data" "$iso" 5 "$surfaces/vtk.stl")
 echo "medxr $medxr"
 echo "VTK   $vtk"
 python3 -c "m, v = '$medxr'.split(), '$vtk'.split(); print(f'triangles {int(m[3])} vs {int(v[3])} ({100 * (int(m[3]) / int(v[3]) - 1):+.2f}%), time ratio VTK/medxr {float(v[1]) / float(m[1]):.2f}')"
+"${CARGO_TARGET_DIR:-target}/debug/medxr" mesh "$data" --iso "$iso" --out "$surfaces/medxr.stl" > /dev/null
+echo "distance between the two surfaces:"
+"${CARGO_TARGET_DIR:-target}/debug/medxr" compare "$surfaces/medxr.stl" "$surfaces/vtk.stl"

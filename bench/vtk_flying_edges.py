@@ -1,5 +1,7 @@
 """Triangle count and median seconds of VTK's vtkFlyingEdges3D on a NRRD volume at an iso value,
-for comparison with `medxr bench mesh`. Usage: vtk_flying_edges.py VOLUME.nrrd ISO RUNS"""
+for comparison with `medxr bench mesh`. Usage: vtk_flying_edges.py VOLUME.nrrd ISO RUNS [OUT.stl]
+(with OUT.stl, the surface is also written there, in the NRRD's coordinates: LPS mm for an
+axis-aligned LPS volume)."""
 import sys
 import time
 
@@ -20,3 +22,9 @@ for _ in range(runs):
     seconds.append(time.perf_counter() - start)
 seconds.sort()
 print(f"fe_seconds_median {seconds[len(seconds) // 2]:.4f} triangles {fe.GetOutput().GetNumberOfPolys()}")
+if len(sys.argv) > 4:
+    writer = vtk.vtkSTLWriter()
+    writer.SetFileName(sys.argv[4])
+    writer.SetFileTypeToBinary()
+    writer.SetInputData(fe.GetOutput())
+    writer.Write()
