@@ -426,6 +426,11 @@ pub struct MeshArgs {
     #[arg(long, value_name = "RATIO_OR_COUNT")]
     pub decimate: Option<f64>,
 
+    /// Write N points spread evenly over each surface (with normals) instead of the surface: a
+    /// point cloud, as .ply.
+    #[arg(long, value_name = "N")]
+    pub points: Option<usize>,
+
     /// Levels of Loop subdivision (last), each 4x the triangles.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub subdivide: usize,

@@ -136,6 +136,23 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
         for _ in 0..args.subdivide {
             mesh = medxr_mesh::subdivide::loop_subdivide(&mesh);
         }
+        if let Some(n) = args.points {
+            if format != medxr_mesh::export::Format::Ply {
+                return Err(format!(
+                    "{}: a point cloud is written as .ply",
+                    path.display()
+                ));
+            }
+            let points = medxr_mesh::export::sample_points(&mesh, n);
+            medxr_mesh::export::write_point_cloud(&points, &path, args.ras)?;
+            println!(
+                "wrote {} ({} points on a surface of {} triangles)",
+                path.display(),
+                points.len(),
+                mesh.triangles.len()
+            );
+            continue;
+        }
         if one_glb {
             let palette = medxr_slicing::overlay::LABEL_PALETTE;
             let (name, color) = match segments.iter().find(|s| s.value as i64 == label) {

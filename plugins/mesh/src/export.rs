@@ -344,3 +344,65 @@ fn read_ply(bytes: &[u8]) -> Result<Mesh, String> {
     }
     Ok(mesh)
 }
+
+/// `count` points spread uniformly over the surface (triangles chosen by area, points uniform in
+/// each), with the triangle's normal; the same points every time (a fixed pseudo-random seed).
+pub fn sample_points(mesh: &Mesh, count: usize) -> Vec<([f32; 3], [f32; 3])> {
+    let corners = |t: &[u32; 3]| t.map(|v| glam::Vec3::from_array(mesh.positions[v as usize]));
+    let mut cumulative = Vec::with_capacity(mesh.triangles.len());
+    let mut total = 0.0f64;
+    for t in &mesh.triangles {
+        let [a, b, c] = corners(t);
+        total += 0.5 * (b - a).cross(c - a).length() as f64;
+        cumulative.push(total);
+    }
+    if total == 0.0 {
+        return Vec::new();
+    }
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut uniform = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..count)
+        .map(|_| {
+            let pick = uniform() * total;
+            let t = cumulative
+                .partition_point(|&c| c < pick)
+                .min(mesh.triangles.len() - 1);
+            let [a, b, c] = corners(&mesh.triangles[t]);
+            // Uniform in the triangle: the square root folds the unit square onto it.
+            let (r1, r2) = (uniform().sqrt() as f32, uniform() as f32);
+            let p = a * (1.0 - r1) + b * (r1 * (1.0 - r2)) + c * (r1 * r2);
+            (
+                p.to_array(),
+                (b - a).cross(c - a).normalize_or_zero().to_array(),
+            )
+        })
+        .collect()
+}
+
+/// Binary PLY of points with normals (no faces), LPS mm or RAS.
+pub fn write_point_cloud(
+    points: &[([f32; 3], [f32; 3])],
+    path: &Path,
+    ras: bool,
+) -> Result<(), String> {
+    let frame = |p: [f32; 3]| if ras { to_ras(p) } else { p };
+    let mut out = Vec::new();
+    write!(
+        out,
+        "ply\nformat binary_little_endian 1.0\ncomment medxr point cloud, {} mm\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nend_header\n",
+        if ras { "RAS" } else { "LPS" },
+        points.len()
+    )
+    .map_err(|e| e.to_string())?;
+    for (p, n) in points {
+        for x in frame(*p).into_iter().chain(frame(*n)) {
+            out.extend(x.to_le_bytes());
+        }
+    }
+    std::fs::write(path, out).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}

@@ -352,3 +352,41 @@ fn stl_obj_and_ply_read_back_what_medxr_wrote() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn points_sampled_on_a_sphere_lie_on_it_spread_evenly_and_read_back() {
+    use medxr_mesh::export::{read, sample_points, write_point_cloud};
+    let mesh = isosurface(
+        &field([48, 48, 48], DVec3::splat(-23.5), |p| 20.0 - p.length()),
+        0.0,
+    );
+    let points = sample_points(&mesh, 4000);
+    assert_eq!(points.len(), 4000);
+    assert_eq!(
+        points,
+        sample_points(&mesh, 4000),
+        "the same points every time"
+    );
+    let radius_error = points
+        .iter()
+        .map(|(p, _)| (DVec3::from_array(p.map(f64::from)).length() - 20.0).abs())
+        .fold(0.0, f64::max);
+    assert!(radius_error < 0.15, "{radius_error}");
+    // Evenly spread: each octant holds an eighth, within sampling noise.
+    for octant in 0..8 {
+        let n = points
+            .iter()
+            .filter(|(p, _)| (0..3).all(|a| (p[a] >= 0.0) == (octant >> a & 1 == 1)))
+            .count();
+        assert!((n as f64 - 500.0).abs() < 80.0, "octant {octant}: {n}");
+    }
+    // Normals point out.
+    assert!(points.iter().all(|(p, n)| {
+        DVec3::from_array(p.map(f64::from)).dot(DVec3::from_array(n.map(f64::from))) > 0.0
+    }));
+    let path = std::env::temp_dir().join(format!("medxr-points-{}.ply", std::process::id()));
+    write_point_cloud(&points, &path, false).unwrap();
+    let back = read(&path).unwrap();
+    assert_eq!((back.positions.len(), back.triangles.len()), (4000, 0));
+    std::fs::remove_file(&path).unwrap();
+}
