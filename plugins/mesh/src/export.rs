@@ -82,19 +82,20 @@ pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), 
         }
         Format::Glb => unreachable!("written above"),
         Format::Ply => {
-            write!(
-                out,
-                "ply\nformat binary_little_endian 1.0\ncomment medxr isosurface, {} mm\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nelement face {}\nproperty list uchar uint vertex_indices\nend_header\n",
-                if ras { "RAS" } else { "LPS" },
-                mesh.positions.len(),
-                mesh.triangles.len()
-            )
-            .map_err(|e| e.to_string())?;
-            for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
-                for x in frame(*p).into_iter().chain(frame(*n)) {
-                    out.extend(x.to_le_bytes());
-                }
-            }
+            let vertices = mesh
+                .positions
+                .iter()
+                .copied()
+                .zip(mesh.normals.iter().copied());
+            out = ply_with_vertices(
+                "isosurface",
+                vertices,
+                ras,
+                &format!(
+                    "element face {}\nproperty list uchar uint vertex_indices\n",
+                    mesh.triangles.len()
+                ),
+            );
             for t in &mesh.triangles {
                 out.push(3);
                 for v in t {
@@ -114,21 +115,16 @@ pub fn write_ply_with_sides(
     path: &Path,
     ras: bool,
 ) -> Result<(), String> {
-    let frame = |p: [f32; 3]| if ras { to_ras(p) } else { p };
-    let mut out = Vec::new();
-    write!(
-        out,
-        "ply\nformat binary_little_endian 1.0\ncomment medxr multi-material surfaces, {} mm\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nelement face {}\nproperty list uchar uint vertex_indices\nproperty int label_inside\nproperty int label_outside\nend_header\n",
-        if ras { "RAS" } else { "LPS" },
-        mesh.positions.len(),
+    let vertices = mesh
+        .positions
+        .iter()
+        .copied()
+        .zip(mesh.normals.iter().copied());
+    let faces = format!(
+        "element face {}\nproperty list uchar uint vertex_indices\nproperty int label_inside\nproperty int label_outside\n",
         mesh.triangles.len()
-    )
-    .map_err(|e| e.to_string())?;
-    for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
-        for x in frame(*p).into_iter().chain(frame(*n)) {
-            out.extend(x.to_le_bytes());
-        }
-    }
+    );
+    let mut out = ply_with_vertices("multi-material surfaces", vertices, ras, &faces);
     for (t, side) in mesh.triangles.iter().zip(sides) {
         out.push(3);
         for v in t {
@@ -390,19 +386,29 @@ pub fn write_point_cloud(
     path: &Path,
     ras: bool,
 ) -> Result<(), String> {
+    let out = ply_with_vertices("point cloud", points.iter().copied(), ras, "");
+    std::fs::write(path, out).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+}
+
+/// A binary PLY's header (vertices with normals, then `faces_header`'s elements) and its
+/// vertex data; the caller appends the rest.
+fn ply_with_vertices(
+    comment: &str,
+    vertices: impl ExactSizeIterator<Item = ([f32; 3], [f32; 3])>,
+    ras: bool,
+    faces_header: &str,
+) -> Vec<u8> {
     let frame = |p: [f32; 3]| if ras { to_ras(p) } else { p };
-    let mut out = Vec::new();
-    write!(
-        out,
-        "ply\nformat binary_little_endian 1.0\ncomment medxr point cloud, {} mm\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\nend_header\n",
+    let mut out = format!(
+        "ply\nformat binary_little_endian 1.0\ncomment medxr {comment}, {} mm\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\n{faces_header}end_header\n",
         if ras { "RAS" } else { "LPS" },
-        points.len()
+        vertices.len()
     )
-    .map_err(|e| e.to_string())?;
-    for (p, n) in points {
-        for x in frame(*p).into_iter().chain(frame(*n)) {
+    .into_bytes();
+    for (p, n) in vertices {
+        for x in frame(p).into_iter().chain(frame(n)) {
             out.extend(x.to_le_bytes());
         }
     }
-    std::fs::write(path, out).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    out
 }
