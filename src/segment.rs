@@ -61,22 +61,12 @@ fn mask(args: &SegmentArgs, volume: &Volume) -> Result<Vec<bool>, String> {
                 .ok_or_else(|| format!("--grow: expected X,Y,Z:LO:HI, got {spec:?}"))?;
             let seed_mm = triple(seed, "--grow seed")?;
             let (lo, hi) = interval(range, "--grow")?;
-            let index = g.lps_to_index(seed_mm).round();
-            let inside = index.cmpge(DVec3::ZERO).all()
-                && index
-                    .cmplt(DVec3::new(
-                        g.size[0] as f64,
-                        g.size[1] as f64,
-                        g.size[2] as f64,
-                    ))
-                    .all();
-            if !inside {
-                return Err(format!(
+            let seed = g.nearest_voxel(seed_mm).ok_or_else(|| {
+                format!(
                     "--grow: the seed ({}, {}, {}) mm is outside the volume",
                     seed_mm.x, seed_mm.y, seed_mm.z
-                ));
-            }
-            let seed = index.to_array().map(|v| v as usize);
+                )
+            })?;
             region_grow(
                 volume,
                 &[seed],

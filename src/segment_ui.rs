@@ -523,13 +523,8 @@ fn run(
     let map = editor.map.as_mut().ok_or("no segmentation")?;
     let g = map.geometry.clone();
     let seed_of = |p: DVec3| -> Result<[usize; 3], String> {
-        let index = g.lps_to_index(p).round();
-        let max = g.max_index();
-        if index.cmpge(DVec3::ZERO).all() && index.cmple(max).all() {
-            Ok(index.to_array().map(|v| v as usize))
-        } else {
-            Err("the crosshair is outside the volume".into())
-        }
+        g.nearest_voxel(p)
+            .ok_or_else(|| "the crosshair is outside the volume".into())
     };
     let (active, overwrite) = (editor.active, tools.overwrite);
     let with_mask = |name: &str,

@@ -85,12 +85,7 @@ fn covered(
     reach: f64,
     inside: impl Fn(DVec3) -> bool,
 ) -> Vec<usize> {
-    let size = geometry.size;
-    let max_index = DVec3::new(
-        size[0] as f64 - 1.0,
-        size[1] as f64 - 1.0,
-        size[2] as f64 - 1.0,
-    );
+    let max_index = geometry.max_index();
     let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
     for corner in 0..8 {
         let sign = DVec3::new(
@@ -117,9 +112,8 @@ fn covered(
             }
         }
     }
-    let nearest = geometry.lps_to_index(center).round();
-    if nearest.cmpge(DVec3::ZERO).all() && nearest.cmple(max_index).all() {
-        let n = geometry.linear_index(nearest.x as usize, nearest.y as usize, nearest.z as usize);
+    if let Some([i, j, k]) = geometry.nearest_voxel(center) {
+        let n = geometry.linear_index(i, j, k);
         if !out.contains(&n) {
             out.push(n);
         }

@@ -198,14 +198,8 @@ impl LabelMap {
 
     /// The segment at an LPS point (its nearest voxel); `None` on background or off the grid.
     pub fn segment_at(&self, lps: glam::DVec3) -> Option<&SegmentInfo> {
-        let g = &self.geometry;
-        let index = g.lps_to_index(lps).round();
-        if index.cmplt(glam::DVec3::ZERO).any() || index.cmpgt(g.max_index()).any() {
-            return None;
-        }
-        self.segment(
-            self.labels[g.linear_index(index.x as usize, index.y as usize, index.z as usize)],
-        )
+        let [i, j, k] = self.geometry.nearest_voxel(lps)?;
+        self.segment(self.labels[self.geometry.linear_index(i, j, k)])
     }
 
     /// The voxels of segment `value`.

@@ -2,7 +2,6 @@
 //! labels, so no label is invented between two others; trilinear for dose) and blended in colour.
 
 use crate::reslice::{SliceImage, reslice};
-use glam::DVec3;
 use medxr_volume::Volume;
 use rayon::prelude::*;
 
@@ -38,7 +37,6 @@ pub const DOSE_FLOOR: f64 = 0.1;
 /// `volume` sampled at the centres of `image`'s pixels by nearest neighbour; `NaN` outside.
 pub fn reslice_nearest(volume: &Volume, image: &SliceImage) -> SliceImage {
     let g = &volume.geometry;
-    let size = DVec3::new(g.size[0] as f64, g.size[1] as f64, g.size[2] as f64);
     let mut out = SliceImage {
         values: vec![f32::NAN; image.width * image.height],
         ..image.clone()
@@ -48,10 +46,8 @@ pub fn reslice_nearest(volume: &Volume, image: &SliceImage) -> SliceImage {
         .enumerate()
         .for_each(|(row, values)| {
             for (column, value) in values.iter_mut().enumerate() {
-                let index = g.lps_to_index(image.pixel_center(column, row)).round();
-                if index.cmpge(DVec3::ZERO).all() && index.cmplt(size).all() {
-                    *value =
-                        volume.value(index.x as usize, index.y as usize, index.z as usize) as f32;
+                if let Some([i, j, k]) = g.nearest_voxel(image.pixel_center(column, row)) {
+                    *value = volume.value(i, j, k) as f32;
                 }
             }
         });
@@ -125,6 +121,7 @@ pub fn blend_overlay(rgba: &mut [u8], overlay: &SliceImage, kind: &OverlayKind, 
 mod tests {
     use super::*;
     use crate::reslice::{Orientation, SlicePlane};
+    use glam::DVec3;
     use medxr_volume::{Geometry, Modality, Rescale, Voxels};
 
     fn labels() -> Volume {

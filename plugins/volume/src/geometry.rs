@@ -128,6 +128,13 @@ impl Geometry {
         )
     }
 
+    /// The voxel whose centre is nearest an LPS point (mm); `None` outside the grid.
+    pub fn nearest_voxel(&self, lps: DVec3) -> Option<[usize; 3]> {
+        let index = self.lps_to_index(lps).round();
+        (index.cmpge(DVec3::ZERO).all() && index.cmple(self.max_index()).all())
+            .then(|| index.to_array().map(|v| v as usize))
+    }
+
     /// The eight corners of the box spanned by the voxel centres, in LPS mm; corner `n` takes
     /// index bit 0 of `n` for i, bit 1 for j and bit 2 for k.
     pub fn corners_lps(&self) -> [DVec3; 8] {
