@@ -43,10 +43,8 @@ pub fn read(path: &Path) -> Result<LoadedLesson, Vec<String>> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut problems = Vec::new();
     let line_of = |key: &str| {
-        source
-            .lines()
-            .position(|l| l.trim_start().starts_with(key))
-            .map_or(String::new(), |n| format!("line {}, ", n + 1))
+        medxr_lessons::format::key_line(&source, key)
+            .map_or(String::new(), |n| format!("line {n}, "))
     };
     if let Some(volume) = lesson.dataset.volume_path(dir).filter(|p| !p.exists()) {
         problems.push(at(&format!(

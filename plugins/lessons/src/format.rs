@@ -274,6 +274,14 @@ pub fn step_line(source: &str, step: usize, field: &str) -> Option<usize> {
     Some((at + 1..end).find(|&n| sets(lines[n], sub)).unwrap_or(at) + 1)
 }
 
+/// The first line (1-based) that starts with `key`: where a top-level or dataset key is set.
+pub fn key_line(source: &str, key: &str) -> Option<usize> {
+    source
+        .lines()
+        .position(|l| l.trim_start().starts_with(key))
+        .map(|n| n + 1)
+}
+
 /// Names medxr knows for the fields that take one of a set of names.
 pub struct Vocabulary<'a> {
     pub modes: &'a [&'a str],
@@ -292,12 +300,7 @@ pub fn validate(
     structures: &[String],
 ) -> Vec<LessonError> {
     let mut errors = Vec::new();
-    let top_line = |key: &str| {
-        source
-            .lines()
-            .position(|l| l.trim_start().starts_with(key))
-            .map(|n| n + 1)
-    };
+    let top_line = |key: &str| key_line(source, key);
     if lesson.format != FORMAT {
         errors.push(LessonError {
             line: top_line("format"),
