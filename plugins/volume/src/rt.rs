@@ -214,12 +214,18 @@ pub struct Beam {
     pub radiation_type: String,
     /// Source to isocentre (mm).
     pub source_axis_distance: Option<f64>,
+    /// MLC leaf-pair boundaries (mm at the isocentre plane, across the leaves' travel): one more than
+    /// the pairs. Empty when the beam has no MLC.
+    pub leaf_boundaries: Vec<f64>,
     pub control_points: Vec<ControlPoint>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plan {
     pub label: String,
+    /// The patient's position on the couch (DICOM Patient Position: HFS, HFP, FFS, FFP, ...), from
+    /// the first patient setup; `None` when the plan does not say.
+    pub patient_position: Option<String>,
     pub beams: Vec<Beam>,
 }
 
@@ -284,12 +290,25 @@ pub fn read_plan(path: &Path) -> Result<Plan, LoadError> {
                 name: text(beam, tags::BEAM_NAME).unwrap_or_default(),
                 radiation_type: text(beam, tags::RADIATION_TYPE).unwrap_or_default(),
                 source_axis_distance: float(beam, tags::SOURCE_AXIS_DISTANCE),
+                leaf_boundaries: items(beam, tags::BEAM_LIMITING_DEVICE_SEQUENCE)
+                    .iter()
+                    .find(|d| {
+                        matches!(
+                            text(d, tags::RT_BEAM_LIMITING_DEVICE_TYPE).as_deref(),
+                            Some("MLCX" | "MLCY")
+                        )
+                    })
+                    .and_then(|d| floats(d, tags::LEAF_POSITION_BOUNDARIES))
+                    .unwrap_or_default(),
                 control_points,
             }
         })
         .collect();
     Ok(Plan {
         label: text(&obj, tags::RT_PLAN_LABEL).unwrap_or_default(),
+        patient_position: items(&obj, tags::PATIENT_SETUP_SEQUENCE)
+            .first()
+            .and_then(|setup| text(setup, tags::PATIENT_POSITION)),
         beams,
     })
 }

@@ -1,0 +1,566 @@
+//! Digitally reconstructed radiographs: perspective rays from a point source through the CT onto
+//! a flat detector, summing the linear attenuation along each ray (the optical length of the
+//! paper's Eq 5.2-5.4), with tissue-class weights and the two-energy beam-hardening model
+//! (Eq 5.9-5.12) folded into one attenuation volume.
+//!
+//! Two integrators: `Sampled` (trilinear samples at equal steps tied to the voxel size: the GPU
+//! node's math) and `Siddon` (exact path length through each voxel, nearest values), for checks.
+
+use crate::beam::BeamFrame;
+use glam::{DMat3, DVec3};
+use medxr_volume::{Geometry, Volume};
+use rayon::prelude::*;
+
+/// Linear attenuation of water (mm^-1) near diagnostic/kV energies, the default of the issue.
+pub const MU_WATER: f64 = 0.02;
+
+/// Tissue classes of the transfer function and the HU each is anchored at; weights interpolate
+/// linearly between anchors and hold beyond the ends.
+pub const TISSUE_ANCHORS_HU: [(&str, f64); 4] = [
+    ("air", -1000.0),
+    ("fat", -100.0),
+    ("soft tissue", 40.0),
+    ("bone", 1000.0),
+];
+
+/// HU to attenuation: `mu = mu_water * max(0, 1 + HU/1000)`, scaled by the tissue weights.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Attenuation {
+    pub mu_water: f64,
+    /// Weights of air, fat, soft tissue and bone (1 = physical).
+    pub weights: [f64; 4],
+}
+
+impl Default for Attenuation {
+    fn default() -> Self {
+        Self {
+            mu_water: MU_WATER,
+            weights: [1.0; 4],
+        }
+    }
+}
+
+impl Attenuation {
+    pub fn mu(&self, hu: f64) -> f64 {
+        let physical = self.mu_water * (1.0 + hu / 1000.0).max(0.0);
+        physical * self.weight(hu)
+    }
+
+    fn weight(&self, hu: f64) -> f64 {
+        let a = TISSUE_ANCHORS_HU;
+        if hu <= a[0].1 {
+            return self.weights[0];
+        }
+        for n in 1..a.len() {
+            if hu <= a[n].1 {
+                let t = (hu - a[n - 1].1) / (a[n].1 - a[n - 1].1);
+                return self.weights[n - 1] + (self.weights[n] - self.weights[n - 1]) * t;
+            }
+        }
+        self.weights[3]
+    }
+}
+
+/// The two-energy beam-hardening model inside a mask: `mu_eff = S(E0) mu + (1 - S(E0)) w mu`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BeamHardening {
+    /// Attenuation weight `w` in [0, 2].
+    pub weight: f64,
+    /// Share of the low energy, S(E0) (0.5 by default).
+    pub low_energy_share: f64,
+    /// One flag per voxel of the CT grid.
+    pub mask: Vec<bool>,
+}
+
+impl BeamHardening {
+    pub fn factor(&self) -> f64 {
+        self.low_energy_share + (1.0 - self.low_energy_share) * self.weight
+    }
+}
+
+/// Attenuation per voxel (mm^-1) on the CT's grid, ready to integrate.
+pub struct MuVolume {
+    pub geometry: Geometry,
+    pub mu: Vec<f32>,
+    /// Index-space box (voxel edges) of the voxels that attenuate at all; rays are clipped to it.
+    occupied: Option<([f64; 3], [f64; 3])>,
+}
+
+impl MuVolume {
+    pub fn new(
+        ct: &Volume,
+        attenuation: &Attenuation,
+        hardening: Option<&BeamHardening>,
+    ) -> Result<Self, String> {
+        let g = &ct.geometry;
+        if let Some(h) = hardening {
+            if h.mask.len() != g.voxel_count() {
+                return Err(format!(
+                    "the beam-hardening mask has {} voxels but the CT has {}",
+                    h.mask.len(),
+                    g.voxel_count()
+                ));
+            }
+            if !(0.0..=2.0).contains(&h.weight) || !(0.0..=1.0).contains(&h.low_energy_share) {
+                return Err(format!(
+                    "beam hardening needs a weight in [0, 2] and S(E0) in [0, 1], not {} and {}",
+                    h.weight, h.low_energy_share
+                ));
+            }
+        }
+        let factor = hardening.map_or(1.0, BeamHardening::factor);
+        let [nx, ny, _] = g.size;
+        let mu: Vec<f32> = (0..g.voxel_count())
+            .into_par_iter()
+            .map(|n| {
+                let (i, j, k) = (n % nx, (n / nx) % ny, n / (nx * ny));
+                let mut m = attenuation.mu(ct.value(i, j, k));
+                if hardening.is_some_and(|h| h.mask[n]) {
+                    m *= factor;
+                }
+                m as f32
+            })
+            .collect();
+        Ok(Self::from_mu(g.clone(), mu))
+    }
+
+    pub fn from_mu(geometry: Geometry, mu: Vec<f32>) -> Self {
+        let [nx, ny, _] = geometry.size;
+        let mut lo = [usize::MAX; 3];
+        let mut hi = [0usize; 3];
+        for (n, _) in mu.iter().enumerate().filter(|(_, m)| **m > 0.0) {
+            let p = [n % nx, (n / nx) % ny, n / (nx * ny)];
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        // One voxel beyond the occupied ones, so trilinear ramps at their faces are kept whole.
+        let occupied = (lo[0] != usize::MAX).then(|| {
+            (
+                lo.map(|v| v as f64 - 1.5),
+                [0, 1, 2].map(|a| hi[a] as f64 + 1.5),
+            )
+        });
+        Self {
+            geometry,
+            mu,
+            occupied,
+        }
+    }
+
+    /// Trilinear attenuation at a continuous index, clamped to the edge voxels (the GPU sampler's
+    /// clamp-to-edge), so a ray inside the voxels' box always samples.
+    #[inline]
+    fn sample(&self, p: DVec3) -> f32 {
+        let [nx, ny, nz] = self.geometry.size;
+        let clamp = |v: f64, n: usize| v.clamp(0.0, (n - 1) as f64);
+        let (x, y, z) = (clamp(p.x, nx), clamp(p.y, ny), clamp(p.z, nz));
+        let (i, j, k) = (
+            (x as usize).min(nx.saturating_sub(2)),
+            (y as usize).min(ny.saturating_sub(2)),
+            (z as usize).min(nz.saturating_sub(2)),
+        );
+        let (tx, ty, tz) = ((x - i as f64) as f32, (y - j as f64) as f32, (z - k as f64) as f32);
+        let si = (nx > 1) as usize;
+        let sj = if ny > 1 { nx } else { 0 };
+        let sk = if nz > 1 { nx * ny } else { 0 };
+        let o = i + nx * (j + ny * k);
+        let m = &self.mu;
+        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+        let row = |o: usize| lerp(m[o], m[o + si], tx);
+        let plane = |o: usize| lerp(row(o), row(o + sj), ty);
+        lerp(plane(o), plane(o + sk), tz)
+    }
+}
+
+/// A flat detector perpendicular to the beam axis, centred on it, `sid` mm from the source.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Detector {
+    pub sid: f64,
+    /// Width (along the beam's X) and height (along Y), mm.
+    pub size_mm: [f64; 2],
+    pub pixels: [usize; 2],
+}
+
+impl Detector {
+    pub fn validate(&self) -> Result<(), String> {
+        let [w, h] = self.pixels;
+        if w == 0 || h == 0 || w > 8192 || h > 8192 {
+            return Err(format!(
+                "a DRR of {w}x{h} pixels is outside 1..8192 per side"
+            ));
+        }
+        if !(self.sid > 0.0 && self.size_mm.iter().all(|s| *s > 0.0 && s.is_finite())) {
+            return Err(format!(
+                "the detector needs a positive SID and size, not SID {} and {}x{} mm",
+                self.sid, self.size_mm[0], self.size_mm[1]
+            ));
+        }
+        Ok(())
+    }
+
+    /// LPS centre of pixel (column, row); row 0 is the top (the beam's +Y side).
+    pub fn pixel_lps(&self, frame: &BeamFrame, column: usize, row: usize) -> DVec3 {
+        let u = ((column as f64 + 0.5) / self.pixels[0] as f64 - 0.5) * self.size_mm[0];
+        let v = (0.5 - (row as f64 + 0.5) / self.pixels[1] as f64) * self.size_mm[1];
+        frame.source - frame.towards_source * self.sid + frame.x * u + frame.y * v
+    }
+
+    /// The detector as a one-slice grid in LPS: i along the beam's X, j down the image rows.
+    pub fn geometry(&self, frame: &BeamFrame) -> Geometry {
+        let spacing = DVec3::new(
+            self.size_mm[0] / self.pixels[0] as f64,
+            self.size_mm[1] / self.pixels[1] as f64,
+            1.0,
+        );
+        let direction = DMat3::from_cols(frame.x, -frame.y, -frame.towards_source);
+        Geometry::new(
+            [self.pixels[0], self.pixels[1], 1],
+            spacing,
+            self.pixel_lps(frame, 0, 0),
+            direction,
+        )
+        .expect("a beam frame is orthonormal")
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Integrator {
+    Sampled,
+    Siddon,
+}
+
+/// Fraction of the smallest voxel spacing between samples.
+pub const STEP_PER_VOXEL: f64 = 0.5;
+
+/// The optical length sum(mu dx) per pixel, row-major from the top row.
+pub fn optical_length(
+    mu: &MuVolume,
+    frame: &BeamFrame,
+    detector: &Detector,
+    integrator: Integrator,
+) -> Result<Vec<f32>, String> {
+    detector.validate()?;
+    let g = &mu.geometry;
+    let to_index = g.index_to_physical_matrix().inverse();
+    let source_index = to_index * (frame.source - g.origin);
+    let step = g.spacing.min_element() * STEP_PER_VOXEL;
+    let [w, h] = detector.pixels;
+    let mut image = vec![0f32; w * h];
+    image
+        .par_chunks_mut(w)
+        .enumerate()
+        .for_each(|(row, out)| {
+            for (column, pixel) in out.iter_mut().enumerate() {
+                let target = detector.pixel_lps(frame, column, row);
+                let along = target - frame.source;
+                let length = along.length();
+                // Index-space direction per mm of ray.
+                let d = to_index * (along / length);
+                *pixel = match integrator {
+                    Integrator::Sampled => sampled(mu, source_index, d, length, step),
+                    Integrator::Siddon => siddon(mu, source_index, d, length),
+                } as f32;
+            }
+        });
+    Ok(image)
+}
+
+/// Ray parameters (mm from the source) where the ray is inside the index box `[lo, hi]`.
+fn clip(a: DVec3, d: DVec3, lo: [f64; 3], hi: [f64; 3], t_max: f64) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, t_max);
+    for axis in 0..3 {
+        let (o, v) = (a[axis], d[axis]);
+        if v.abs() < 1e-12 {
+            if o < lo[axis] || o > hi[axis] {
+                return None;
+            }
+            continue;
+        }
+        let (ta, tb) = ((lo[axis] - o) / v, (hi[axis] - o) / v);
+        t0 = t0.max(ta.min(tb));
+        t1 = t1.min(ta.max(tb));
+    }
+    (t1 > t0).then_some((t0, t1))
+}
+
+fn voxel_box(g: &Geometry) -> ([f64; 3], [f64; 3]) {
+    ([-0.5; 3], g.size.map(|n| n as f64 - 0.5))
+}
+
+fn sampled(mu: &MuVolume, a: DVec3, d: DVec3, length: f64, step: f64) -> f64 {
+    let (lo, hi) = mu.occupied.unwrap_or_else(|| voxel_box(&mu.geometry));
+    let (elo, ehi) = voxel_box(&mu.geometry);
+    let lo = [0, 1, 2].map(|n| lo[n].max(elo[n]));
+    let hi = [0, 1, 2].map(|n| hi[n].min(ehi[n]));
+    let Some((t0, t1)) = clip(a, d, lo, hi, length) else {
+        return 0.0;
+    };
+    // Equal steps that fit the clipped segment exactly; samples at their midpoints.
+    let n = ((t1 - t0) / step).ceil().max(1.0) as usize;
+    let dt = (t1 - t0) / n as f64;
+    let mut p = a + d * (t0 + 0.5 * dt);
+    let dp = d * dt;
+    let mut sum = 0f32;
+    for _ in 0..n {
+        sum += mu.sample(p);
+        p += dp;
+    }
+    sum as f64 * dt
+}
+
+/// Exact path length through each voxel (Siddon's algorithm in Jacobs' incremental form), voxel
+/// cells `[i - 0.5, i + 0.5]` in index space.
+fn siddon(mu: &MuVolume, a: DVec3, d: DVec3, length: f64) -> f64 {
+    let g = &mu.geometry;
+    let (lo, hi) = voxel_box(g);
+    let Some((t0, t1)) = clip(a, d, lo, hi, length) else {
+        return 0.0;
+    };
+    let entry = a + d * (t0 + 1e-9 * (t1 - t0));
+    let mut cell = [0usize; 3];
+    let mut t_next = [f64::INFINITY; 3];
+    let mut t_delta = [f64::INFINITY; 3];
+    let mut step = [0isize; 3];
+    for axis in 0..3 {
+        let n = g.size[axis];
+        let c = (entry[axis] + 0.5).floor().clamp(0.0, (n - 1) as f64);
+        cell[axis] = c as usize;
+        let v = d[axis];
+        if v > 1e-12 {
+            step[axis] = 1;
+            t_delta[axis] = 1.0 / v;
+            t_next[axis] = (c + 0.5 - a[axis]) / v;
+        } else if v < -1e-12 {
+            step[axis] = -1;
+            t_delta[axis] = -1.0 / v;
+            t_next[axis] = (c - 0.5 - a[axis]) / v;
+        }
+    }
+    let [nx, ny, _] = g.size;
+    let mut t = t0;
+    let mut sum = 0.0;
+    loop {
+        let axis = if t_next[0] <= t_next[1] && t_next[0] <= t_next[2] {
+            0
+        } else if t_next[1] <= t_next[2] {
+            1
+        } else {
+            2
+        };
+        let t_exit = t_next[axis].min(t1);
+        sum += mu.mu[cell[0] + nx * (cell[1] + ny * cell[2])] as f64 * (t_exit - t);
+        if t_next[axis] >= t1 {
+            break;
+        }
+        t = t_exit;
+        let c = cell[axis] as isize + step[axis];
+        if c < 0 || c >= g.size[axis] as isize {
+            break;
+        }
+        cell[axis] = c as usize;
+        t_next[axis] += t_delta[axis];
+    }
+    sum
+}
+
+/// Display intensity of an optical length: `I = 1 - exp(-L)`, then `I^(1/gamma)`.
+pub fn intensity(optical_length: f32, gamma: f64) -> f64 {
+    (1.0 - (-(optical_length as f64)).exp())
+        .clamp(0.0, 1.0)
+        .powf(1.0 / gamma)
+}
+
+/// Image-level blending of a DRR with a surface rendering (both in [0, 1]): additive with weight
+/// `w` (Eq 5.13), or weighted by the surface's depth (Eq 5.14-5.15) when `depth` gives
+/// `(z_surface, z_min, z_max, w_d)`.
+pub fn blend(drr: f64, surface: f64, w: f64, depth: Option<(f64, f64, f64, f64)>) -> f64 {
+    let d_o = depth.map_or(1.0, |(z_s, z_min, z_max, w_d)| {
+        (1.0 - (z_min - z_s) / (z_min - z_max) * w_d).max(0.0).sqrt()
+    });
+    (drr + w * d_o * surface).min(1.0)
+}
+
+/// Eq 5.16: mix two renderings by which surface is nearer; `w` goes to the nearer one.
+pub fn blend_by_depth(near: (f64, f64), far: (f64, f64), w: f64) -> f64 {
+    let ((i_a, d_a), (i_b, d_b)) = (near, far);
+    if d_a <= d_b {
+        w * i_a + (1.0 - w) * i_b
+    } else {
+        w * i_b + (1.0 - w) * i_a
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::beam::{BeamPose, PatientPosition};
+    use glam::DVec2;
+    use medxr_volume::{Modality, Rescale, Voxels};
+
+    /// A water box (HU 0) of 40x30x20 voxels at 2 mm inside air, in a 60x50x40 grid, with its faces
+    /// on voxel edges so its analytic extent is exact for both integrators.
+    fn box_phantom() -> (Volume, DVec3, DVec3) {
+        let size = [60, 50, 40];
+        let spacing = DVec3::splat(2.0);
+        let origin = DVec3::new(-59.0, -49.0, -39.0);
+        let g = Geometry::axis_aligned(size, spacing, origin).unwrap();
+        let lo = [10, 10, 10];
+        let hi = [50, 40, 30];
+        let voxels = (0..g.voxel_count())
+            .map(|n| {
+                let p = [n % 60, (n / 60) % 50, n / 3000];
+                let inside = (0..3).all(|a| p[a] >= lo[a] && p[a] < hi[a]);
+                if inside { 0i16 } else { -1000 }
+            })
+            .collect();
+        let v = Volume::new(g.clone(), Voxels::I16(voxels), Rescale::IDENTITY, Modality::Ct, "box")
+            .unwrap();
+        let edge = |i: [usize; 3]| g.index_to_lps(DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) - 0.5);
+        (v, edge(lo), edge(hi))
+    }
+
+    fn slab_length(source: DVec3, target: DVec3, lo: DVec3, hi: DVec3) -> (f64, f64) {
+        let d = target - source;
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        let mut margin = f64::INFINITY;
+        for a in 0..3 {
+            let (ta, tb) = ((lo[a] - source[a]) / d[a], (hi[a] - source[a]) / d[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+        if t1 <= t0 {
+            return (0.0, 0.0);
+        }
+        // Distance of the entry and exit points from the box's edges (within their faces).
+        for t in [t0, t1] {
+            let p = source + d * t;
+            let mut inside_face: Vec<f64> = (0..3)
+                .map(|a| (p[a] - lo[a]).min(hi[a] - p[a]))
+                .collect();
+            inside_face.sort_by(f64::total_cmp);
+            margin = margin.min(inside_face[1]);
+        }
+        ((t1 - t0) * d.length(), margin)
+    }
+
+    #[test]
+    fn a_water_box_gives_mu_times_the_analytic_path_length() {
+        let (ct, lo, hi) = box_phantom();
+        let mu = MuVolume::new(&ct, &Attenuation::default(), None).unwrap();
+        let detector = Detector {
+            sid: 1500.0,
+            size_mm: [200.0, 160.0],
+            pixels: [64, 48],
+        };
+        for gantry in [0.0, 35.0, 90.0] {
+            let pose = BeamPose {
+                gantry,
+                collimator: 10.0,
+                couch: 0.0,
+                isocenter: DVec3::new(1.0, -2.0, 3.0),
+                sad: 1000.0,
+                patient_position: PatientPosition::HeadFirstSupine,
+            };
+            let frame = pose.frame();
+            let sampled = optical_length(&mu, &frame, &detector, Integrator::Sampled).unwrap();
+            let exact = optical_length(&mu, &frame, &detector, Integrator::Siddon).unwrap();
+            let mut checked = 0;
+            for row in 0..48 {
+                for column in 0..64 {
+                    let target = detector.pixel_lps(&frame, column, row);
+                    let (length, margin) = slab_length(frame.source, target, lo, hi);
+                    let expected = MU_WATER * length;
+                    let n = row * 64 + column;
+                    if length == 0.0 {
+                        assert_eq!(exact[n], 0.0);
+                        continue;
+                    }
+                    // Siddon is exact wherever the ray goes; samples need a voxel from the edges.
+                    assert!(
+                        (exact[n] as f64 - expected).abs() <= 1e-4 * expected.max(1e-3),
+                        "siddon at gantry {gantry} ({column},{row}): {} vs {expected}",
+                        exact[n]
+                    );
+                    if margin > 3.0 && length > 20.0 {
+                        let e = (sampled[n] as f64 - expected).abs() / expected;
+                        assert!(e < 0.005, "sampled at gantry {gantry} ({column},{row}): {e}");
+                        checked += 1;
+                    }
+                }
+            }
+            assert!(checked > 200, "{checked} pixels checked at gantry {gantry}");
+        }
+    }
+
+    #[test]
+    fn tissue_weights_and_beam_hardening_scale_the_attenuation() {
+        let a = Attenuation::default();
+        assert_eq!(a.mu(-1024.0), 0.0);
+        assert!((a.mu(0.0) - 0.02).abs() < 1e-12);
+        assert!((a.mu(1000.0) - 0.04).abs() < 1e-12);
+        let bone_heavy = Attenuation {
+            weights: [1.0, 1.0, 1.0, 3.0],
+            ..a
+        };
+        assert!((bone_heavy.mu(1000.0) - 0.12).abs() < 1e-12);
+        // Half-way between soft tissue (40) and bone (1000) the weight is half-way too: 2.
+        assert!((bone_heavy.mu(520.0) - 0.02 * 1.52 * 2.0).abs() < 1e-12);
+        let (ct, _, _) = box_phantom();
+        let mask: Vec<bool> = (0..ct.geometry.voxel_count()).map(|n| n % 2 == 0).collect();
+        let h = BeamHardening {
+            weight: 2.0,
+            low_energy_share: 0.5,
+            mask,
+        };
+        assert_eq!(h.factor(), 1.5);
+        let mu = MuVolume::new(&ct, &a, Some(&h)).unwrap();
+        let centre = ct.geometry.linear_index(30, 25, 20);
+        assert!((mu.mu[centre] - 0.03).abs() < 1e-7 && (mu.mu[centre + 1] - 0.02).abs() < 1e-7);
+        let bad = BeamHardening {
+            weight: 2.5,
+            ..h.clone()
+        };
+        assert!(MuVolume::new(&ct, &a, Some(&bad)).err().unwrap().contains("[0, 2]"));
+    }
+
+    #[test]
+    fn the_detector_grid_puts_the_beam_axis_at_its_centre() {
+        let frame = BeamPose {
+            gantry: 0.0,
+            collimator: 0.0,
+            couch: 0.0,
+            isocenter: DVec3::ZERO,
+            sad: 1000.0,
+            patient_position: PatientPosition::HeadFirstSupine,
+        }
+        .frame();
+        let det = Detector {
+            sid: 1500.0,
+            size_mm: [400.0, 300.0],
+            pixels: [4, 3],
+        };
+        let g = det.geometry(&frame);
+        // Anterior beam: image right is the patient's left, top is superior; detector behind.
+        let first = det.pixel_lps(&frame, 0, 0);
+        assert!((first - DVec3::new(-150.0, 500.0, 100.0)).length() < 1e-9);
+        assert!((g.index_to_lps(DVec3::new(1.5, 1.0, 0.0)) - DVec3::new(0.0, 500.0, 0.0)).length() < 1e-9);
+        assert_eq!(
+            frame.project_to_isocenter_plane(det.pixel_lps(&frame, 3, 2)),
+            Some(DVec2::new(100.0, -100.0 / 1.5))
+        );
+        assert!(Detector { pixels: [0, 3], ..det }.validate().unwrap_err().contains("0x3"));
+    }
+
+    #[test]
+    fn blending_follows_eq_5_13_to_5_16() {
+        assert_eq!(blend(0.5, 0.4, 0.5, None), 0.7);
+        assert_eq!(blend(0.9, 0.4, 1.0, None), 1.0);
+        // At the far end of the box with w_d = 1 the surface fades out entirely.
+        assert_eq!(blend(0.2, 0.5, 1.0, Some((10.0, 0.0, 10.0, 1.0))), 0.2);
+        assert!((blend(0.2, 0.5, 1.0, Some((2.5, 0.0, 10.0, 1.0))) - (0.2 + 0.5 * 0.75f64.sqrt())).abs() < 1e-12);
+        assert_eq!(blend_by_depth((1.0, 5.0), (0.0, 9.0), 0.8), 0.8);
+        assert!((blend_by_depth((1.0, 9.0), (0.0, 5.0), 0.8) - 0.2).abs() < 1e-12);
+    }
+}

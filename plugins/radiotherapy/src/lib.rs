@@ -1,0 +1,6 @@
+//! Radiotherapy simulation on CT: beams in patient coordinates (IEC 61217), DRRs, body masks
+//! and surfaces, source-to-skin distance, the light field on the skin and respiration-artifact
+//! smoothing of the body surface (after the CT-simulation paper in `shared/papers`).
+
+pub mod beam;
+pub mod drr;
