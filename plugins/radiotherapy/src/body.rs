@@ -1,0 +1,274 @@
+//! Masks by region growing (the paper's section 5.4) and the body surface: background air grown
+//! from the volume's corners, the body as the largest connected rest (which leaves the couch
+//! behind), the airway grown from a picked point; the skin as a sub-voxel isosurface of the CT
+//! inside the body mask, or from the EXTERNAL/BODY contours of a structure set.
+
+use glam::DVec3;
+use medxr_mesh::Mesh;
+use medxr_segmentation::components::keep_largest;
+use medxr_segmentation::grow::{Accept, region_grow};
+use medxr_segmentation::morphology::{dilate, erode};
+use medxr_segmentation::{Connectivity, IndexBox};
+use medxr_volume::rt::{ContourKind, StructureSet};
+use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
+
+/// Skin threshold (HU): half-way between air and fat, where treatment planning systems draw the
+/// external contour.
+pub const SKIN_HU: f64 = -500.0;
+
+/// Settings of the body mask.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BodyOptions {
+    pub skin_hu: f64,
+    /// Erode by this much before keeping the largest piece (then grow back inside the original),
+    /// to cut thin bridges between the body and the couch or immobilisation devices; 0 skips it.
+    pub bridge_cut_mm: f64,
+}
+
+impl Default for BodyOptions {
+    fn default() -> Self {
+        Self {
+            skin_hu: SKIN_HU,
+            bridge_cut_mm: 0.0,
+        }
+    }
+}
+
+/// The air around the patient: voxels below `skin_hu` 6-connected to any corner of the volume
+/// that is itself air.
+pub fn background(ct: &Volume, skin_hu: f64) -> Result<Vec<bool>, String> {
+    let [nx, ny, nz] = ct.geometry.size;
+    let seeds: Vec<[usize; 3]> = [0, nx - 1]
+        .into_iter()
+        .flat_map(|i| [0, ny - 1].into_iter().map(move |j| (i, j)))
+        .flat_map(|(i, j)| [0, nz - 1].into_iter().map(move |k| [i, j, k]))
+        .filter(|&[i, j, k]| ct.value(i, j, k) < skin_hu)
+        .collect();
+    if seeds.is_empty() {
+        return Err(format!(
+            "no corner of the volume is air (below {skin_hu} HU), so the background cannot be grown"
+        ));
+    }
+    region_grow(
+        ct,
+        &seeds,
+        Accept::Interval {
+            lo: f64::NEG_INFINITY,
+            hi: skin_hu,
+        },
+        Connectivity::Six,
+        None,
+    )
+}
+
+/// The patient's body: everything not background, reduced to its largest connected piece (the
+/// couch and other separate objects drop out). Lungs and airways stay inside.
+pub fn body_mask(ct: &Volume, options: &BodyOptions) -> Result<Vec<bool>, String> {
+    let g = &ct.geometry;
+    let outside = background(ct, options.skin_hu)?;
+    let candidate: Vec<bool> = outside.iter().map(|b| !b).collect();
+    let body = if options.bridge_cut_mm > 0.0 {
+        let core = keep_largest(
+            &erode(&candidate, g.size, g.spacing, options.bridge_cut_mm),
+            g.size,
+            Connectivity::Six,
+        );
+        let grown = dilate(&core, g.size, g.spacing, options.bridge_cut_mm);
+        grown.iter().zip(&candidate).map(|(a, b)| *a && *b).collect()
+    } else {
+        candidate
+    };
+    let body = keep_largest(&body, g.size, Connectivity::Six);
+    if !body.iter().any(|b| *b) {
+        return Err("the volume holds no body (every voxel is background air)".into());
+    }
+    Ok(body)
+}
+
+/// Airway or lung air grown 6-connected from a picked LPS point within `[lo, hi]` HU, then dilated
+/// by `dilate_mm` (to cover the partial-volume rim, as the paper dilates its background volume).
+pub fn airway_mask(
+    ct: &Volume,
+    seed_lps: DVec3,
+    (lo, hi): (f64, f64),
+    dilate_mm: f64,
+) -> Result<Vec<bool>, String> {
+    let g = &ct.geometry;
+    let seed = g.nearest_voxel(seed_lps).ok_or_else(|| {
+        format!(
+            "the airway seed ({:.1}, {:.1}, {:.1}) mm is outside the volume",
+            seed_lps.x, seed_lps.y, seed_lps.z
+        )
+    })?;
+    let value = ct.value(seed[0], seed[1], seed[2]);
+    if !(lo..=hi).contains(&value) {
+        return Err(format!(
+            "the airway seed voxel {seed:?} is {value:.0} HU, outside the airway range {lo}..{hi} HU"
+        ));
+    }
+    let grown = region_grow(
+        ct,
+        &[seed],
+        Accept::Interval { lo, hi },
+        Connectivity::Six,
+        None,
+    )?;
+    Ok(if dilate_mm > 0.0 {
+        dilate(&grown, g.size, g.spacing, dilate_mm)
+    } else {
+        grown
+    })
+}
+
+/// The skin: the CT's isosurface at `skin_hu` with everything outside `body` set to air and the air
+/// inside raised above the level, so the surface is sub-voxel accurate, single and couch-free. Extracted over the body's extent.
+pub fn body_surface(ct: &Volume, body: &[bool], skin_hu: f64) -> Mesh {
+    let g = &ct.geometry;
+    let Some(extent) = IndexBox::of_mask(g.size, |n| body[n]) else {
+        return Mesh::default();
+    };
+    // One voxel of air around the extent closes the surface where the body meets the grid's border.
+    let size = [0, 1, 2].map(|a| extent.max[a] - extent.min[a] + 3);
+    let start = DVec3::new(
+        extent.min[0] as f64 - 1.0,
+        extent.min[1] as f64 - 1.0,
+        extent.min[2] as f64 - 1.0,
+    );
+    let grid = Geometry::new(size, g.spacing, g.index_to_lps(start), g.direction)
+        .expect("a sub-grid of a valid grid is valid");
+    // Outside the body (room air, couch) reads as air, so the skin's crossing interpolates to air.
+    let air = (skin_hu - 1.0).min(-1000.0) as f32;
+    let mut values = vec![air; grid.voxel_count()];
+    for k in 1..size[2] - 1 {
+        for j in 1..size[1] - 1 {
+            for i in 1..size[0] - 1 {
+                let (si, sj, sk) = (
+                    extent.min[0] + i - 1,
+                    extent.min[1] + j - 1,
+                    extent.min[2] + k - 1,
+                );
+                let n = g.linear_index(si, sj, sk);
+                if body[n] {
+                    // Enclosed air (lungs, airway) counts as body: only the skin crosses the level.
+                    values[grid.linear_index(i, j, k)] =
+                        ct.value(si, sj, sk).max(skin_hu + 1.0) as f32;
+                }
+            }
+        }
+    }
+    let sub = Volume::new(
+        grid,
+        Voxels::F32(values),
+        Rescale::IDENTITY,
+        Modality::Ct,
+        "body",
+    )
+    .expect("values match the grid");
+    medxr_mesh::isosurface(&sub, skin_hu)
+}
+
+/// Names planning systems give the body outline.
+const BODY_ROI_NAMES: [&str; 5] = ["external", "body", "skin", "outline", "patient"];
+
+/// The body surface from a structure set's EXTERNAL/BODY ROI (the first whose name matches, ignoring
+/// case), built through its planar contours.
+pub fn body_from_structures(set: &StructureSet) -> Result<(String, Mesh), String> {
+    let roi = set
+        .rois
+        .iter()
+        .find(|r| BODY_ROI_NAMES.contains(&r.name.trim().to_lowercase().as_str()))
+        .ok_or_else(|| {
+            format!(
+                "the structure set has no body outline ROI (named one of {}); it has: {}",
+                BODY_ROI_NAMES.join(", "),
+                set.rois
+                    .iter()
+                    .map(|r| r.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
+    let contours: Vec<Vec<DVec3>> = roi
+        .contours
+        .iter()
+        .filter(|c| c.kind == ContourKind::ClosedPlanar)
+        .map(|c| c.points.clone())
+        .collect();
+    let mesh = medxr_mesh::contours::surface_from_contours(&contours)
+        .map_err(|e| format!("ROI {:?}: {e}", roi.name))?;
+    Ok((roi.name.clone(), mesh))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use medxr_volume::phantom::{self, Structure};
+
+    #[test]
+    fn the_phantom_body_mask_is_the_torso_without_the_couch() {
+        let ct = phantom::generate();
+        let g = &ct.geometry;
+        let body = body_mask(&ct, &BodyOptions::default()).unwrap();
+        let mut wrong = 0;
+        for n in 0..g.voxel_count() {
+            let (i, j, k) = (n % g.size[0], (n / g.size[0]) % g.size[1], n / (g.size[0] * g.size[1]));
+            let s = phantom::structure_at(g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64)));
+            let expected = !matches!(s, Structure::Air | Structure::Couch);
+            wrong += (body[n] != expected) as usize;
+        }
+        assert_eq!(wrong, 0, "lungs and airway inside, couch and room air outside");
+        let trachea = DVec3::new(0.0, -15.0, 130.0);
+        let airway = airway_mask(&ct, trachea, (-1024.0, -500.0), 0.0).unwrap();
+        assert!(airway[g.linear_index(160, 116, 115)]);
+        let e = airway_mask(&ct, DVec3::ZERO, (-700.0, -500.0), 0.0).unwrap_err();
+        assert!(e.contains("outside the airway range -700..-500 HU"), "{e}");
+    }
+
+    #[test]
+    fn the_skin_surface_sits_on_the_torso_ellipse_and_contours_give_a_body() {
+        let ct = phantom::generate();
+        let body = body_mask(&ct, &BodyOptions::default()).unwrap();
+        let skin = body_surface(&ct, &body, SKIN_HU);
+        let (a, b) = phantom::anatomy::TORSO_SEMI_AXES;
+        // Every vertex lies on the ellipse within what a point-sampled edge allows: the crossing
+        // sits 5/9 of a 1.25 mm voxel from the air sample (-500 between -1000 and -100), so the true
+        // edge can be up to 0.69 mm away along the grid line.
+        let worst = skin
+            .positions
+            .iter()
+            .filter(|p| p[2].abs() < 150.0)
+            .map(|p| {
+                let (x, y) = (p[0] as f64, p[1] as f64);
+                // First-order distance to the ellipse: |F| / |grad F|.
+                let f = (x / a).powi(2) + (y / b).powi(2) - 1.0;
+                f.abs() / (2.0 * x / (a * a)).hypot(2.0 * y / (b * b))
+            })
+            .fold(0.0, f64::max);
+        assert!(worst < 0.7, "worst {worst} mm");
+        let set = StructureSet {
+            label: "box".into(),
+            rois: vec![medxr_volume::rt::Roi {
+                number: 1,
+                name: "BODY".into(),
+                color: [0, 255, 0],
+                contours: [-10.0, 0.0, 10.0]
+                    .iter()
+                    .map(|&z| medxr_volume::rt::Contour {
+                        kind: ContourKind::ClosedPlanar,
+                        points: vec![
+                            DVec3::new(-50.0, -40.0, z),
+                            DVec3::new(50.0, -40.0, z),
+                            DVec3::new(50.0, 40.0, z),
+                            DVec3::new(-50.0, 40.0, z),
+                        ],
+                    })
+                    .collect(),
+            }],
+        };
+        let (name, mesh) = body_from_structures(&set).unwrap();
+        assert_eq!(name, "BODY");
+        assert!((medxr_mesh::measure::enclosed_volume(&mesh) - 100.0 * 80.0 * 20.0).abs() < 1e-6);
+        let none = StructureSet { rois: vec![], ..set };
+        assert!(body_from_structures(&none).unwrap_err().contains("no body outline ROI"));
+    }
+}
