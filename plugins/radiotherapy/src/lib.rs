@@ -5,3 +5,4 @@
 pub mod beam;
 pub mod drr;
 pub mod body;
+pub mod skin;
