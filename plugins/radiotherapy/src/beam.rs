@@ -150,10 +150,7 @@ impl Aperture {
         let rects = (0..pairs)
             .filter_map(|n| {
                 let lo = DVec2::new(leaves[n].max(x1), leaf_boundaries[n].max(y1));
-                let hi = DVec2::new(
-                    leaves[pairs + n].min(x2),
-                    leaf_boundaries[n + 1].min(y2),
-                );
+                let hi = DVec2::new(leaves[pairs + n].min(x2), leaf_boundaries[n + 1].min(y2));
                 (hi.x > lo.x && hi.y > lo.y).then_some([lo, hi])
             })
             .collect();
@@ -262,7 +259,10 @@ pub fn beam_at(
         sad: beam.source_axis_distance.unwrap_or(1000.0),
         patient_position,
     };
-    Ok((pose, Aperture::from_control_point(cp, &beam.leaf_boundaries)?))
+    Ok((
+        pose,
+        Aperture::from_control_point(cp, &beam.leaf_boundaries)?,
+    ))
 }
 
 #[cfg(test)]
@@ -318,7 +318,10 @@ mod tests {
         let deeper = f.source + (on_plane - f.source) * 1.3;
         let back = f.project_to_isocenter_plane(deeper).unwrap();
         assert!((back - DVec2::new(12.0, -7.0)).length() < 1e-9);
-        assert!(f.project_to_isocenter_plane(f.source + f.towards_source).is_none());
+        assert!(
+            f.project_to_isocenter_plane(f.source + f.towards_source)
+                .is_none()
+        );
     }
 
     #[test]
@@ -344,10 +347,17 @@ mod tests {
         assert_eq!(loops.len(), 2, "two separate openings");
         let perimeter: f64 = loops
             .iter()
-            .map(|l| (0..l.len()).map(|n| l[n].distance(l[(n + 1) % l.len()])).sum::<f64>())
+            .map(|l| {
+                (0..l.len())
+                    .map(|n| l[n].distance(l[(n + 1) % l.len()]))
+                    .sum::<f64>()
+            })
             .sum();
         assert!((perimeter - (2.0 * 70.0 + 2.0 * 40.0)).abs() < 1e-9);
         let bad = Aperture::from_control_point(&cp, &[0.0, 1.0]).unwrap_err();
-        assert!(bad.contains("6 leaf positions but 2 leaf boundaries"), "{bad}");
+        assert!(
+            bad.contains("6 leaf positions but 2 leaf boundaries"),
+            "{bad}"
+        );
     }
 }

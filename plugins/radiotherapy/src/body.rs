@@ -74,7 +74,11 @@ pub fn body_mask(ct: &Volume, options: &BodyOptions) -> Result<Vec<bool>, String
             Connectivity::Six,
         );
         let grown = dilate(&core, g.size, g.spacing, options.bridge_cut_mm);
-        grown.iter().zip(&candidate).map(|(a, b)| *a && *b).collect()
+        grown
+            .iter()
+            .zip(&candidate)
+            .map(|(a, b)| *a && *b)
+            .collect()
     } else {
         candidate
     };
@@ -120,8 +124,21 @@ pub fn airway_mask(
     })
 }
 
-/// The skin: the CT's isosurface at `skin_hu` with everything outside `body` set to air and the air
-/// inside raised above the level, so the surface is sub-voxel accurate, single and couch-free. Extracted over the body's extent.
+/// The value the skin is traced on: the CT inside the body raised above the skin level (enclosed
+/// air such as lungs counts as body), and outside it the room air as scanned (its partial-volume
+/// rim keeps the crossing sub-voxel) with anything denser (couch, devices) read as air.
+pub fn skin_value(hu: f64, in_body: bool, skin_hu: f64) -> f64 {
+    if in_body {
+        hu.max(skin_hu + 1.0)
+    } else if hu <= skin_hu {
+        hu
+    } else {
+        (skin_hu - 1.0).min(-1000.0)
+    }
+}
+
+/// The skin: the isosurface at `skin_hu` of [`skin_value`]s, so the surface is sub-voxel accurate,
+/// single and couch-free. Extracted over the body's extent.
 pub fn body_surface(ct: &Volume, body: &[bool], skin_hu: f64) -> Mesh {
     let g = &ct.geometry;
     let Some(extent) = IndexBox::of_mask(g.size, |n| body[n]) else {
@@ -136,9 +153,7 @@ pub fn body_surface(ct: &Volume, body: &[bool], skin_hu: f64) -> Mesh {
     );
     let grid = Geometry::new(size, g.spacing, g.index_to_lps(start), g.direction)
         .expect("a sub-grid of a valid grid is valid");
-    // Outside the body (room air, couch) reads as air, so the skin's crossing interpolates to air.
-    let air = (skin_hu - 1.0).min(-1000.0) as f32;
-    let mut values = vec![air; grid.voxel_count()];
+    let mut values = vec![skin_value(f64::INFINITY, false, skin_hu) as f32; grid.voxel_count()];
     for k in 1..size[2] - 1 {
         for j in 1..size[1] - 1 {
             for i in 1..size[0] - 1 {
@@ -148,11 +163,8 @@ pub fn body_surface(ct: &Volume, body: &[bool], skin_hu: f64) -> Mesh {
                     extent.min[2] + k - 1,
                 );
                 let n = g.linear_index(si, sj, sk);
-                if body[n] {
-                    // Enclosed air (lungs, airway) counts as body: only the skin crosses the level.
-                    values[grid.linear_index(i, j, k)] =
-                        ct.value(si, sj, sk).max(skin_hu + 1.0) as f32;
-                }
+                values[grid.linear_index(i, j, k)] =
+                    skin_value(ct.value(si, sj, sk), body[n], skin_hu) as f32;
             }
         }
     }
@@ -211,12 +223,19 @@ mod tests {
         let body = body_mask(&ct, &BodyOptions::default()).unwrap();
         let mut wrong = 0;
         for n in 0..g.voxel_count() {
-            let (i, j, k) = (n % g.size[0], (n / g.size[0]) % g.size[1], n / (g.size[0] * g.size[1]));
+            let (i, j, k) = (
+                n % g.size[0],
+                (n / g.size[0]) % g.size[1],
+                n / (g.size[0] * g.size[1]),
+            );
             let s = phantom::structure_at(g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64)));
             let expected = !matches!(s, Structure::Air | Structure::Couch);
             wrong += (body[n] != expected) as usize;
         }
-        assert_eq!(wrong, 0, "lungs and airway inside, couch and room air outside");
+        assert_eq!(
+            wrong, 0,
+            "lungs and airway inside, couch and room air outside"
+        );
         let trachea = DVec3::new(0.0, -15.0, 130.0);
         let airway = airway_mask(&ct, trachea, (-1024.0, -500.0), 0.0).unwrap();
         assert!(airway[g.linear_index(160, 116, 115)]);
@@ -268,7 +287,14 @@ mod tests {
         let (name, mesh) = body_from_structures(&set).unwrap();
         assert_eq!(name, "BODY");
         assert!((medxr_mesh::measure::enclosed_volume(&mesh) - 100.0 * 80.0 * 20.0).abs() < 1e-6);
-        let none = StructureSet { rois: vec![], ..set };
-        assert!(body_from_structures(&none).unwrap_err().contains("no body outline ROI"));
+        let none = StructureSet {
+            rois: vec![],
+            ..set
+        };
+        assert!(
+            body_from_structures(&none)
+                .unwrap_err()
+                .contains("no body outline ROI")
+        );
     }
 }

@@ -161,7 +161,11 @@ impl MuVolume {
             (y as usize).min(ny.saturating_sub(2)),
             (z as usize).min(nz.saturating_sub(2)),
         );
-        let (tx, ty, tz) = ((x - i as f64) as f32, (y - j as f64) as f32, (z - k as f64) as f32);
+        let (tx, ty, tz) = (
+            (x - i as f64) as f32,
+            (y - j as f64) as f32,
+            (z - k as f64) as f32,
+        );
         let si = (nx > 1) as usize;
         let sj = if ny > 1 { nx } else { 0 };
         let sk = if nz > 1 { nx * ny } else { 0 };
@@ -248,22 +252,19 @@ pub fn optical_length(
     let step = g.spacing.min_element() * STEP_PER_VOXEL;
     let [w, h] = detector.pixels;
     let mut image = vec![0f32; w * h];
-    image
-        .par_chunks_mut(w)
-        .enumerate()
-        .for_each(|(row, out)| {
-            for (column, pixel) in out.iter_mut().enumerate() {
-                let target = detector.pixel_lps(frame, column, row);
-                let along = target - frame.source;
-                let length = along.length();
-                // Index-space direction per mm of ray.
-                let d = to_index * (along / length);
-                *pixel = match integrator {
-                    Integrator::Sampled => sampled(mu, source_index, d, length, step),
-                    Integrator::Siddon => siddon(mu, source_index, d, length),
-                } as f32;
-            }
-        });
+    image.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
+        for (column, pixel) in out.iter_mut().enumerate() {
+            let target = detector.pixel_lps(frame, column, row);
+            let along = target - frame.source;
+            let length = along.length();
+            // Index-space direction per mm of ray.
+            let d = to_index * (along / length);
+            *pixel = match integrator {
+                Integrator::Sampled => sampled(mu, source_index, d, length, step),
+                Integrator::Siddon => siddon(mu, source_index, d, length),
+            } as f32;
+        }
+    });
     Ok(image)
 }
 
@@ -377,7 +378,9 @@ pub fn intensity(optical_length: f32, gamma: f64) -> f64 {
 /// `(z_surface, z_min, z_max, w_d)`.
 pub fn blend(drr: f64, surface: f64, w: f64, depth: Option<(f64, f64, f64, f64)>) -> f64 {
     let d_o = depth.map_or(1.0, |(z_s, z_min, z_max, w_d)| {
-        (1.0 - (z_min - z_s) / (z_min - z_max) * w_d).max(0.0).sqrt()
+        (1.0 - (z_min - z_s) / (z_min - z_max) * w_d)
+            .max(0.0)
+            .sqrt()
     });
     (drr + w * d_o * surface).min(1.0)
 }
@@ -415,9 +418,16 @@ mod tests {
                 if inside { 0i16 } else { -1000 }
             })
             .collect();
-        let v = Volume::new(g.clone(), Voxels::I16(voxels), Rescale::IDENTITY, Modality::Ct, "box")
-            .unwrap();
-        let edge = |i: [usize; 3]| g.index_to_lps(DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) - 0.5);
+        let v = Volume::new(
+            g.clone(),
+            Voxels::I16(voxels),
+            Rescale::IDENTITY,
+            Modality::Ct,
+            "box",
+        )
+        .unwrap();
+        let edge =
+            |i: [usize; 3]| g.index_to_lps(DVec3::new(i[0] as f64, i[1] as f64, i[2] as f64) - 0.5);
         (v, edge(lo), edge(hi))
     }
 
@@ -436,9 +446,8 @@ mod tests {
         // Distance of the entry and exit points from the box's edges (within their faces).
         for t in [t0, t1] {
             let p = source + d * t;
-            let mut inside_face: Vec<f64> = (0..3)
-                .map(|a| (p[a] - lo[a]).min(hi[a] - p[a]))
-                .collect();
+            let mut inside_face: Vec<f64> =
+                (0..3).map(|a| (p[a] - lo[a]).min(hi[a] - p[a])).collect();
             inside_face.sort_by(f64::total_cmp);
             margin = margin.min(inside_face[1]);
         }
@@ -485,7 +494,10 @@ mod tests {
                     );
                     if margin > 3.0 && length > 20.0 {
                         let e = (sampled[n] as f64 - expected).abs() / expected;
-                        assert!(e < 0.005, "sampled at gantry {gantry} ({column},{row}): {e}");
+                        assert!(
+                            e < 0.005,
+                            "sampled at gantry {gantry} ({column},{row}): {e}"
+                        );
                         checked += 1;
                     }
                 }
@@ -522,7 +534,12 @@ mod tests {
             weight: 2.5,
             ..h.clone()
         };
-        assert!(MuVolume::new(&ct, &a, Some(&bad)).err().unwrap().contains("[0, 2]"));
+        assert!(
+            MuVolume::new(&ct, &a, Some(&bad))
+                .err()
+                .unwrap()
+                .contains("[0, 2]")
+        );
     }
 
     #[test]
@@ -545,12 +562,23 @@ mod tests {
         // Anterior beam: image right is the patient's left, top is superior; detector behind.
         let first = det.pixel_lps(&frame, 0, 0);
         assert!((first - DVec3::new(-150.0, 500.0, 100.0)).length() < 1e-9);
-        assert!((g.index_to_lps(DVec3::new(1.5, 1.0, 0.0)) - DVec3::new(0.0, 500.0, 0.0)).length() < 1e-9);
+        assert!(
+            (g.index_to_lps(DVec3::new(1.5, 1.0, 0.0)) - DVec3::new(0.0, 500.0, 0.0)).length()
+                < 1e-9
+        );
         assert_eq!(
             frame.project_to_isocenter_plane(det.pixel_lps(&frame, 3, 2)),
             Some(DVec2::new(100.0, -100.0 / 1.5))
         );
-        assert!(Detector { pixels: [0, 3], ..det }.validate().unwrap_err().contains("0x3"));
+        assert!(
+            Detector {
+                pixels: [0, 3],
+                ..det
+            }
+            .validate()
+            .unwrap_err()
+            .contains("0x3")
+        );
     }
 
     #[test]
@@ -559,7 +587,11 @@ mod tests {
         assert_eq!(blend(0.9, 0.4, 1.0, None), 1.0);
         // At the far end of the box with w_d = 1 the surface fades out entirely.
         assert_eq!(blend(0.2, 0.5, 1.0, Some((10.0, 0.0, 10.0, 1.0))), 0.2);
-        assert!((blend(0.2, 0.5, 1.0, Some((2.5, 0.0, 10.0, 1.0))) - (0.2 + 0.5 * 0.75f64.sqrt())).abs() < 1e-12);
+        assert!(
+            (blend(0.2, 0.5, 1.0, Some((2.5, 0.0, 10.0, 1.0))) - (0.2 + 0.5 * 0.75f64.sqrt()))
+                .abs()
+                < 1e-12
+        );
         assert_eq!(blend_by_depth((1.0, 5.0), (0.0, 9.0), 0.8), 0.8);
         assert!((blend_by_depth((1.0, 9.0), (0.0, 5.0), 0.8) - 0.2).abs() < 1e-12);
     }

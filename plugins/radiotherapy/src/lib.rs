@@ -3,6 +3,7 @@
 //! smoothing of the body surface (after the CT-simulation paper in `shared/papers`).
 
 pub mod beam;
-pub mod drr;
 pub mod body;
+pub mod drr;
+pub mod respiration;
 pub mod skin;

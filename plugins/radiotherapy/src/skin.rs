@@ -251,7 +251,10 @@ mod tests {
             assert!(d < 0.7, "{p} is {d} mm off the skin");
         }
         // The field diverges: at the skin (about 890 mm from the source) it spans 89 mm, not 100.
-        let width = lines[0].iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max)
+        let width = lines[0]
+            .iter()
+            .map(|p| p.x)
+            .fold(f64::NEG_INFINITY, f64::max)
             - lines[0].iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
         assert!((width - 100.0 * 0.89).abs() < 1.5, "{width}");
     }
@@ -261,15 +264,34 @@ mod tests {
         let mut mesh = Mesh::default();
         let c = |x: f32, y: f32, z: f32| [x, y, z];
         mesh.positions = vec![
-            c(0., 0., 0.), c(1., 0., 0.), c(1., 1., 0.), c(0., 1., 0.),
-            c(0., 0., 1.), c(1., 0., 1.), c(1., 1., 1.), c(0., 1., 1.),
+            c(0., 0., 0.),
+            c(1., 0., 0.),
+            c(1., 1., 0.),
+            c(0., 1., 0.),
+            c(0., 0., 1.),
+            c(1., 0., 1.),
+            c(1., 1., 1.),
+            c(0., 1., 1.),
         ];
         mesh.triangles = vec![
-            [0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
-            [2, 3, 7], [2, 7, 6], [1, 2, 6], [1, 6, 5], [0, 4, 7], [0, 7, 3],
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [2, 3, 7],
+            [2, 7, 6],
+            [1, 2, 6],
+            [1, 6, 5],
+            [0, 4, 7],
+            [0, 7, 3],
         ];
         let rm = RayMesh::new(&mesh);
-        assert_eq!(rm.first_hit(DVec3::new(0.5, 0.5, -2.0), DVec3::Z), Some(2.0));
+        assert_eq!(
+            rm.first_hit(DVec3::new(0.5, 0.5, -2.0), DVec3::Z),
+            Some(2.0)
+        );
         assert_eq!(rm.first_hit(DVec3::new(0.5, 0.5, 0.5), DVec3::Z), Some(0.5));
         assert_eq!(rm.first_hit(DVec3::new(2.0, 0.5, -2.0), DVec3::Z), None);
     }
