@@ -211,6 +211,17 @@ impl Detector {
         frame.source - frame.towards_source * self.sid + frame.x * u + frame.y * v
     }
 
+    /// Continuous pixel coordinates (column, row; centres at +0.5) where the ray from the source
+    /// through LPS point `p` meets the detector.
+    pub fn project(&self, frame: &BeamFrame, p: DVec3) -> Option<[f64; 2]> {
+        let at_iso = frame.project_to_isocenter_plane(p)?;
+        let on_detector = at_iso * (self.sid / frame.sad);
+        Some([
+            (on_detector.x / self.size_mm[0] + 0.5) * self.pixels[0] as f64,
+            (0.5 - on_detector.y / self.size_mm[1]) * self.pixels[1] as f64,
+        ])
+    }
+
     /// The detector as a one-slice grid in LPS: i along the beam's X, j down the image rows.
     pub fn geometry(&self, frame: &BeamFrame) -> Geometry {
         let spacing = DVec3::new(

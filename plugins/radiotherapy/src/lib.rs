@@ -7,3 +7,4 @@ pub mod body;
 pub mod drr;
 pub mod respiration;
 pub mod skin;
+pub mod plan;
