@@ -68,6 +68,15 @@ pub enum Command {
     /// Segment the volume by threshold or region growing, clean the result up, append it as a
     /// segment to a Slicer .seg.nrrd (created if missing) and print its volume.
     Segment(SegmentArgs),
+    /// A digitally reconstructed radiograph from a plan's beam or given angles (perspective from
+    /// the source through the CT onto a detector).
+    Drr(DrrArgs),
+    /// List a plan's beams: angles, isocentre, field, and the source-to-skin distance computed on
+    /// the body next to the plan's own.
+    Rt(RtArgs),
+    /// Respiration-artifact smoothing of the body surface: trace, smooth along the slices, report
+    /// displacements and volume change, write the surface.
+    SmoothBody(SmoothBodyArgs),
 }
 
 #[derive(clap::Args, Debug)]
@@ -308,6 +317,21 @@ pub enum BenchCommand {
     /// Marching cubes on a volume at an iso value, timed in this process
     /// (`mc_seconds_median S triangles T`).
     Mesh(BenchMeshArgs),
+    /// A DRR on the CPU (trilinear samples, and Siddon) at one geometry, timed in this process
+    /// (`drr_cpu_seconds_median S`, `drr_siddon_seconds_median S`).
+    Drr(BenchDrrArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchDrrArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// Detector pixels per side.
+    #[arg(long, default_value_t = 512)]
+    pub pixels: usize,
+    /// Timed runs.
+    #[arg(long, default_value_t = 3)]
+    pub runs: usize,
 }
 
 #[derive(clap::Args, Debug)]
@@ -546,4 +570,158 @@ pub enum SlabModeArg {
     Mip,
     Minip,
     Average,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BeamArgs {
+    /// RTPLAN whose beam to use (with --beam); otherwise the beam is given by the angles below.
+    #[arg(long)]
+    pub plan: Option<PathBuf>,
+    /// Beam number in the plan (default: the first beam).
+    #[arg(long, requires = "plan")]
+    pub beam: Option<i64>,
+    /// Control point of the plan's beam.
+    #[arg(long, default_value_t = 0, requires = "plan")]
+    pub control_point: usize,
+    /// Gantry angle, degrees (IEC 61217).
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        allow_negative_numbers = true,
+        conflicts_with = "plan"
+    )]
+    pub gantry: f64,
+    /// Couch angle, degrees (IEC 61217).
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        allow_negative_numbers = true,
+        conflicts_with = "plan"
+    )]
+    pub couch: f64,
+    /// Collimator angle, degrees (IEC 61217).
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        allow_negative_numbers = true,
+        conflicts_with = "plan"
+    )]
+    pub collimator: f64,
+    /// Isocentre X,Y,Z in LPS mm (default: the volume's centre).
+    #[arg(
+        long,
+        value_name = "X,Y,Z",
+        allow_hyphen_values = true,
+        conflicts_with = "plan"
+    )]
+    pub isocenter: Option<String>,
+    /// Jaws X1,X2,Y1,Y2 in mm at the isocentre plane, for the field outline.
+    #[arg(
+        long,
+        value_name = "X1,X2,Y1,Y2",
+        allow_hyphen_values = true,
+        conflicts_with = "plan"
+    )]
+    pub jaws: Option<String>,
+    /// Source to isocentre distance, mm (a plan's own SAD wins).
+    #[arg(long, default_value_t = 1000.0)]
+    pub sad: f64,
+    /// How the patient lies: HFS, HFP, FFS, FFP (a plan's own position wins).
+    #[arg(long, default_value = "HFS", conflicts_with = "plan")]
+    pub position: String,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct DrrArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+    #[command(flatten)]
+    pub beam: BeamArgs,
+    /// Source to detector distance, mm.
+    #[arg(long, default_value_t = 1500.0)]
+    pub sid: f64,
+    /// Detector width x height, mm.
+    #[arg(long, default_value = "400x400")]
+    pub detector: String,
+    /// Detector width x height, pixels.
+    #[arg(long, default_value = "512x512")]
+    pub pixels: String,
+    /// Linear attenuation of water, 1/mm.
+    #[arg(long, default_value_t = medxr_radiotherapy::drr::MU_WATER)]
+    pub mu_water: f64,
+    /// Tissue weights AIR,FAT,SOFT,BONE of the attenuation transfer function.
+    #[arg(long, default_value = "1,1,1,1")]
+    pub weights: String,
+    /// Display gamma: pixel = (1 - exp(-L))^(1/gamma).
+    #[arg(long, default_value_t = 1.0)]
+    pub gamma: f64,
+    /// Where the beam-hardening model applies: `lungs` (air inside the body), `airway:X,Y,Z`
+    /// (grown from that LPS point within --airway-hu, dilated 2 mm) or a label-map file on the CT's grid.
+    #[arg(long, value_name = "lungs|airway:X,Y,Z|FILE")]
+    pub mask: Option<String>,
+    /// HU interval the airway grows in.
+    #[arg(long, default_value = "-1024:-500", allow_hyphen_values = true)]
+    pub airway_hu: String,
+    /// Attenuation weight w in [0, 2] of the beam-hardening model inside --mask.
+    #[arg(long, default_value_t = 2.0)]
+    pub hardening_weight: f64,
+    /// Share S(E0) of the low energy in the two-energy model.
+    #[arg(long, default_value_t = 0.5)]
+    pub low_energy_share: f64,
+    /// Exact path lengths (Siddon) instead of trilinear samples.
+    #[arg(long)]
+    pub siddon: bool,
+    /// Project this RTSTRUCT's contours onto the image, in their colours.
+    #[arg(long)]
+    pub structures: Option<PathBuf>,
+    /// The DRR as a PNG (with the field outline in yellow when the beam has a field).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the optical length sum(mu dx) per pixel as float32 NRRD, placed on the detector.
+    #[arg(long)]
+    pub out_raw: Option<PathBuf>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RtArgs {
+    /// The RTPLAN.
+    #[arg(long)]
+    pub plan: PathBuf,
+    /// RTSTRUCT whose EXTERNAL/BODY ROI is the skin (as planning systems compute SSD).
+    #[arg(long)]
+    pub structures: Option<PathBuf>,
+    /// CT whose body mask gives the skin when there is no structure set.
+    #[arg(long)]
+    pub ct: Option<PathBuf>,
+    /// Control point of every beam.
+    #[arg(long, default_value_t = 0)]
+    pub control_point: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SmoothBodyArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// Angles traced per slice.
+    #[arg(long, default_value_t = 80)]
+    pub angles: usize,
+    /// Slices whose smoothing is kept, FIRST:LAST (0-based, inclusive).
+    #[arg(long)]
+    pub slices: Option<String>,
+    /// Angles whose smoothing is kept, DEG:DEG from the patient's left towards posterior (may
+    /// pass 360).
+    #[arg(long, allow_hyphen_values = true)]
+    pub angle_range: Option<String>,
+    /// Moving-average kernel (odd, slices).
+    #[arg(long, default_value_t = 3)]
+    pub kernel: usize,
+    /// A plan whose beams' SSD is reported before and after.
+    #[arg(long)]
+    pub plan: Option<PathBuf>,
+    /// The smoothed body surface (.ply, .stl, .obj, .glb).
+    #[arg(long)]
+    pub out: PathBuf,
 }

@@ -10,6 +10,7 @@ pub mod info;
 pub mod lesson;
 pub mod lesson_ui;
 pub mod mesh;
+pub mod rt;
 pub mod scene;
 pub mod segment;
 pub mod segment_ui;

@@ -132,6 +132,24 @@ fn run(cli: Cli) -> Result<(), String> {
             println!("{}", medxr::mesh::compare(&args)?);
             Ok(())
         }
+        Some(Command::Drr(args)) => {
+            let ct = loaded_volume(&args.source)?;
+            println!("{}", medxr::rt::run_drr(&args, &ct)?);
+            Ok(())
+        }
+        Some(Command::Rt(args)) => {
+            println!("{}", medxr::rt::run_rt(&args)?);
+            Ok(())
+        }
+        Some(Command::SmoothBody(args)) => {
+            let ct = loaded_volume(&args.source)?;
+            println!("{}", medxr::rt::run_smooth_body(&args, &ct)?);
+            Ok(())
+        }
+        Some(Command::Bench(BenchCommand::Drr(args))) => {
+            let ct = loaded_volume(&args.source)?;
+            medxr::rt::bench_drr(&args, &ct)
+        }
         Some(Command::Segment(args)) => {
             let volume = loaded_volume(&args.source)?;
             println!("{}", medxr::segment::run(&args, &volume)?);

@@ -3,8 +3,9 @@
 //! paper's Eq 5.2-5.4), with tissue-class weights and the two-energy beam-hardening model
 //! (Eq 5.9-5.12) folded into one attenuation volume.
 //!
-//! Two integrators: `Sampled` (trilinear samples at equal steps tied to the voxel size: the GPU
-//! node's math) and `Siddon` (exact path length through each voxel, nearest values), for checks.
+//! Two integrators: `Sampled` (Joseph's method: a sample per voxel plane crossed, interpolated
+//! within the plane; the GPU node's math) and `Siddon` (exact path length through each voxel,
+//! nearest values), for checks.
 
 use crate::beam::BeamFrame;
 use glam::{DMat3, DVec3};
@@ -148,34 +149,6 @@ impl MuVolume {
             occupied,
         }
     }
-
-    /// Trilinear attenuation at a continuous index, clamped to the edge voxels (the GPU sampler's
-    /// clamp-to-edge), so a ray inside the voxels' box always samples.
-    #[inline]
-    fn sample(&self, p: DVec3) -> f32 {
-        let [nx, ny, nz] = self.geometry.size;
-        let clamp = |v: f64, n: usize| v.clamp(0.0, (n - 1) as f64);
-        let (x, y, z) = (clamp(p.x, nx), clamp(p.y, ny), clamp(p.z, nz));
-        let (i, j, k) = (
-            (x as usize).min(nx.saturating_sub(2)),
-            (y as usize).min(ny.saturating_sub(2)),
-            (z as usize).min(nz.saturating_sub(2)),
-        );
-        let (tx, ty, tz) = (
-            (x - i as f64) as f32,
-            (y - j as f64) as f32,
-            (z - k as f64) as f32,
-        );
-        let si = (nx > 1) as usize;
-        let sj = if ny > 1 { nx } else { 0 };
-        let sk = if nz > 1 { nx * ny } else { 0 };
-        let o = i + nx * (j + ny * k);
-        let m = &self.mu;
-        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
-        let row = |o: usize| lerp(m[o], m[o + si], tx);
-        let plane = |o: usize| lerp(row(o), row(o + sj), ty);
-        lerp(plane(o), plane(o + sk), tz)
-    }
 }
 
 /// A flat detector perpendicular to the beam axis, centred on it, `sid` mm from the source.
@@ -246,9 +219,6 @@ pub enum Integrator {
     Siddon,
 }
 
-/// Fraction of the smallest voxel spacing between samples.
-pub const STEP_PER_VOXEL: f64 = 0.5;
-
 /// The optical length sum(mu dx) per pixel, row-major from the top row.
 pub fn optical_length(
     mu: &MuVolume,
@@ -260,20 +230,28 @@ pub fn optical_length(
     let g = &mu.geometry;
     let to_index = g.index_to_physical_matrix().inverse();
     let source_index = to_index * (frame.source - g.origin);
-    let step = g.spacing.min_element() * STEP_PER_VOXEL;
     let [w, h] = detector.pixels;
     let mut image = vec![0f32; w * h];
     image.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
-        for (column, pixel) in out.iter_mut().enumerate() {
+        let rays = (0..w).map(|column| {
             let target = detector.pixel_lps(frame, column, row);
             let along = target - frame.source;
             let length = along.length();
             // Index-space direction per mm of ray.
-            let d = to_index * (along / length);
-            *pixel = match integrator {
-                Integrator::Sampled => sampled(mu, source_index, d, length, step),
-                Integrator::Siddon => siddon(mu, source_index, d, length),
-            } as f32;
+            (to_index * (along / length), length)
+        });
+        match integrator {
+            Integrator::Sampled => {
+                let plans: Vec<Option<RayPlan>> = rays
+                    .map(|(d, length)| ray_plan(mu, source_index, d, length))
+                    .collect();
+                integrate_row(mu, &plans, out);
+            }
+            Integrator::Siddon => {
+                for ((d, length), pixel) in rays.zip(out.iter_mut()) {
+                    *pixel = siddon(mu, source_index, d, length) as f32;
+                }
+            }
         }
     });
     Ok(image)
@@ -301,25 +279,128 @@ fn voxel_box(g: &Geometry) -> ([f64; 3], [f64; 3]) {
     ([-0.5; 3], g.size.map(|n| n as f64 - 0.5))
 }
 
-fn sampled(mu: &MuVolume, a: DVec3, d: DVec3, length: f64, step: f64) -> f64 {
-    let (lo, hi) = mu.occupied.unwrap_or_else(|| voxel_box(&mu.geometry));
-    let (elo, ehi) = voxel_box(&mu.geometry);
+/// Joseph's method for one ray: one sample where the ray crosses each voxel plane of the axis
+/// it runs most along (so the step is one voxel of that axis), bilinear within the plane, each
+/// weighted by the ray's length per plane. At plane centres a trilinear lookup is this bilinear
+/// one, so the GPU's hardware filtering at the same points gives the same sum.
+struct RayPlan {
+    /// The dominant axis and the planes `first..first + planes` the ray samples, in increasing
+    /// index order; the in-plane position (axes `dom + 1`, `dom + 2`) at the first plane and its
+    /// change per plane.
+    dom: usize,
+    first: usize,
+    planes: usize,
+    pu: f32,
+    pv: f32,
+    du: f32,
+    dv: f32,
+    mm_per_plane: f32,
+}
+
+fn ray_plan(mu: &MuVolume, a: DVec3, d: DVec3, length: f64) -> Option<RayPlan> {
+    let g = &mu.geometry;
+    let (elo, ehi) = voxel_box(g);
+    let (lo, hi) = mu.occupied.unwrap_or((elo, ehi));
     let lo = [0, 1, 2].map(|n| lo[n].max(elo[n]));
     let hi = [0, 1, 2].map(|n| hi[n].min(ehi[n]));
-    let Some((t0, t1)) = clip(a, d, lo, hi, length) else {
-        return 0.0;
-    };
-    // Equal steps that fit the clipped segment exactly; samples at their midpoints.
-    let n = ((t1 - t0) / step).ceil().max(1.0) as usize;
-    let dt = (t1 - t0) / n as f64;
-    let mut p = a + d * (t0 + 0.5 * dt);
-    let dp = d * dt;
-    let mut sum = 0f32;
-    for _ in 0..n {
-        sum += mu.sample(p);
-        p += dp;
+    let (t0, t1) = clip(a, d, lo, hi, length)?;
+    let dom = d.abs().max_position();
+    let (u, v) = ((dom + 1) % 3, (dom + 2) % 3);
+    let dd = d[dom];
+    // Planes of the dominant axis whose centres lie inside the clipped segment.
+    let (e0, e1) = (a[dom] + dd * t0, a[dom] + dd * t1);
+    let (first, last) = (e0.min(e1).ceil(), e0.max(e1).floor());
+    if last < first {
+        return None;
     }
-    sum as f64 * dt
+    let t_first = (first - a[dom]) / dd;
+    Some(RayPlan {
+        dom,
+        first: first as usize,
+        planes: (last - first) as usize + 1,
+        pu: (a[u] + d[u] * t_first) as f32,
+        pv: (a[v] + d[v] * t_first) as f32,
+        du: (d[u] / dd) as f32,
+        dv: (d[v] / dd) as f32,
+        mm_per_plane: (1.0 / dd.abs()) as f32,
+    })
+}
+
+/// Fractional bits of the fixed-point in-plane positions: exact to 2^-32 voxel per plane, and no
+/// float-to-integer conversion in the inner loop.
+const FRACTION_BITS: u32 = 32;
+const ONE: f64 = (1u64 << FRACTION_BITS) as f64;
+
+/// Integrates a detector row's rays plane by plane into `out`: neighbouring rays read
+/// neighbouring voxels of the same plane, so the volume streams through the cache once per row.
+fn integrate_row(mu: &MuVolume, plans: &[Option<RayPlan>], out: &mut [f32]) {
+    out.fill(0.0);
+    let size = mu.geometry.size;
+    let stride = [1, size[0], size[0] * size[1]];
+    let m = mu.mu.as_slice();
+    for dom in 0..3 {
+        let rays: Vec<(usize, &RayPlan)> = plans
+            .iter()
+            .enumerate()
+            .filter_map(|(r, p)| p.as_ref().filter(|p| p.dom == dom).map(|p| (r, p)))
+            .collect();
+        let Some(start) = rays.iter().map(|(_, p)| p.first).min() else {
+            continue;
+        };
+        let end = rays
+            .iter()
+            .map(|(_, p)| p.first + p.planes)
+            .max()
+            .unwrap_or(0);
+        let (u, v) = ((dom + 1) % 3, (dom + 2) % 3);
+        // Positions clamp to the edge voxels (the GPU sampler's clamp-to-edge); the cell's lower
+        // corner stops one short of the last voxel so its upper neighbour exists.
+        let (max_u, max_v) = (
+            ((size[u] - 1) as i64) << FRACTION_BITS,
+            ((size[v] - 1) as i64) << FRACTION_BITS,
+        );
+        let (cell_u, cell_v) = (
+            size[u].saturating_sub(2) as i64,
+            size[v].saturating_sub(2) as i64,
+        );
+        let su = if size[u] > 1 { stride[u] } else { 0 };
+        let sv = if size[v] > 1 { stride[v] } else { 0 };
+        let (stride_u, stride_v) = (stride[u] as i64, stride[v] as i64);
+        let fixed = |x: f64| (x * ONE).round() as i64;
+        let mut pu: Vec<i64> = rays.iter().map(|(_, p)| fixed(p.pu as f64)).collect();
+        let mut pv: Vec<i64> = rays.iter().map(|(_, p)| fixed(p.pv as f64)).collect();
+        let du: Vec<i64> = rays.iter().map(|(_, p)| fixed(p.du as f64)).collect();
+        let dv: Vec<i64> = rays.iter().map(|(_, p)| fixed(p.dv as f64)).collect();
+        let from: Vec<usize> = rays.iter().map(|(_, p)| p.first).collect();
+        let to: Vec<usize> = rays.iter().map(|(_, p)| p.first + p.planes).collect();
+        let mut sum = vec![0f32; rays.len()];
+        let scale = 1.0 / ONE as f32;
+        for plane in start..end {
+            let offset = (plane * stride[dom]) as i64;
+            for r in 0..rays.len() {
+                if plane < from[r] || plane >= to[r] {
+                    continue;
+                }
+                let (x, y) = (pu[r].clamp(0, max_u), pv[r].clamp(0, max_v));
+                let (i, j) = (
+                    (x >> FRACTION_BITS).min(cell_u),
+                    (y >> FRACTION_BITS).min(cell_v),
+                );
+                let tx = (x - (i << FRACTION_BITS)) as f32 * scale;
+                let ty = (y - (j << FRACTION_BITS)) as f32 * scale;
+                let o = (offset + i * stride_u + j * stride_v) as usize;
+                let cell = &m[o..=o + su + sv];
+                let near = cell[0] + (cell[su] - cell[0]) * tx;
+                let far = cell[sv] + (cell[sv + su] - cell[sv]) * tx;
+                sum[r] += near + (far - near) * ty;
+                pu[r] += du[r];
+                pv[r] += dv[r];
+            }
+        }
+        for (n, (r, p)) in rays.iter().enumerate() {
+            out[*r] = sum[n] * p.mm_per_plane;
+        }
+    }
 }
 
 /// Exact path length through each voxel (Siddon's algorithm in Jacobs' incremental form), voxel
@@ -413,18 +494,18 @@ mod tests {
     use glam::DVec2;
     use medxr_volume::{Modality, Rescale, Voxels};
 
-    /// A water box (HU 0) of 40x30x20 voxels at 2 mm inside air, in a 60x50x40 grid, with its faces
-    /// on voxel edges so its analytic extent is exact for both integrators.
+    /// A water box (HU 0) of 160x120x80 mm in 1 mm voxels inside air, its faces on voxel edges so
+    /// its analytic extent is exact for both integrators.
     fn box_phantom() -> (Volume, DVec3, DVec3) {
-        let size = [60, 50, 40];
-        let spacing = DVec3::splat(2.0);
-        let origin = DVec3::new(-59.0, -49.0, -39.0);
+        let size = [200, 160, 120];
+        let spacing = DVec3::splat(1.0);
+        let origin = DVec3::new(-99.5, -79.5, -59.5);
         let g = Geometry::axis_aligned(size, spacing, origin).unwrap();
-        let lo = [10, 10, 10];
-        let hi = [50, 40, 30];
+        let lo = [20, 20, 20];
+        let hi = [180, 140, 100];
         let voxels = (0..g.voxel_count())
             .map(|n| {
-                let p = [n % 60, (n / 60) % 50, n / 3000];
+                let p = [n % 200, (n / 200) % 160, n / (200 * 160)];
                 let inside = (0..3).all(|a| p[a] >= lo[a] && p[a] < hi[a]);
                 if inside { 0i16 } else { -1000 }
             })
@@ -442,25 +523,34 @@ mod tests {
         (v, edge(lo), edge(hi))
     }
 
+    /// The ray's length inside the box [lo, hi], and how near it comes to two faces at once: where
+    /// the trilinear ramps of two faces (each half a voxel either side) overlap, the interpolated
+    /// box is no longer the box, so the sampled integral is only compared away from there.
     fn slab_length(source: DVec3, target: DVec3, lo: DVec3, hi: DVec3) -> (f64, f64) {
         let d = target - source;
-        let (mut t0, mut t1) = (0.0f64, 1.0f64);
-        let mut margin = f64::INFINITY;
-        for a in 0..3 {
-            let (ta, tb) = ((lo[a] - source[a]) / d[a], (hi[a] - source[a]) / d[a]);
-            t0 = t0.max(ta.min(tb));
-            t1 = t1.min(ta.max(tb));
-        }
+        let inside = |lo: DVec3, hi: DVec3| {
+            let (mut t0, mut t1) = (0.0f64, 1.0f64);
+            for a in 0..3 {
+                let (ta, tb) = ((lo[a] - source[a]) / d[a], (hi[a] - source[a]) / d[a]);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+            (t0, t1)
+        };
+        let (t0, t1) = inside(lo, hi);
         if t1 <= t0 {
             return (0.0, 0.0);
         }
-        // Distance of the entry and exit points from the box's edges (within their faces).
-        for t in [t0, t1] {
-            let p = source + d * t;
-            let mut inside_face: Vec<f64> =
-                (0..3).map(|a| (p[a] - lo[a]).min(hi[a] - p[a])).collect();
-            inside_face.sort_by(f64::total_cmp);
-            margin = margin.min(inside_face[1]);
+        let (r0, r1) = inside(lo - 0.5, hi + 0.5);
+        let mut margin = f64::INFINITY;
+        let steps = ((r1 - r0) * d.length() / 0.25).ceil() as usize;
+        for s in 0..=steps {
+            let p = source + d * (r0 + (r1 - r0) * s as f64 / steps as f64);
+            let mut f: Vec<f64> = (0..3)
+                .map(|a| (p[a] - lo[a]).abs().min((hi[a] - p[a]).abs()))
+                .collect();
+            f.sort_by(f64::total_cmp);
+            margin = margin.min(f[1]);
         }
         ((t1 - t0) * d.length(), margin)
     }
@@ -471,9 +561,10 @@ mod tests {
         let mu = MuVolume::new(&ct, &Attenuation::default(), None).unwrap();
         let detector = Detector {
             sid: 1500.0,
-            size_mm: [200.0, 160.0],
+            size_mm: [300.0, 240.0],
             pixels: [64, 48],
         };
+        let mut worst: f64 = 0.0;
         for gantry in [0.0, 35.0, 90.0] {
             let pose = BeamPose {
                 gantry,
@@ -497,14 +588,15 @@ mod tests {
                         assert_eq!(exact[n], 0.0);
                         continue;
                     }
-                    // Siddon is exact wherever the ray goes; samples need a voxel from the edges.
+                    // Siddon is exact wherever the ray goes; samples where no two ramps overlap.
                     assert!(
                         (exact[n] as f64 - expected).abs() <= 1e-4 * expected.max(1e-3),
                         "siddon at gantry {gantry} ({column},{row}): {} vs {expected}",
                         exact[n]
                     );
-                    if margin > 3.0 && length > 20.0 {
+                    if margin > 0.75 && length > 20.0 {
                         let e = (sampled[n] as f64 - expected).abs() / expected;
+                        worst = worst.max(e);
                         assert!(
                             e < 0.005,
                             "sampled at gantry {gantry} ({column},{row}): {e}"
@@ -515,6 +607,7 @@ mod tests {
             }
             assert!(checked > 200, "{checked} pixels checked at gantry {gantry}");
         }
+        eprintln!("worst sampled error {:.3} %", 100.0 * worst);
     }
 
     #[test]
@@ -539,7 +632,7 @@ mod tests {
         };
         assert_eq!(h.factor(), 1.5);
         let mu = MuVolume::new(&ct, &a, Some(&h)).unwrap();
-        let centre = ct.geometry.linear_index(30, 25, 20);
+        let centre = ct.geometry.linear_index(100, 80, 60);
         assert!((mu.mu[centre] - 0.03).abs() < 1e-7 && (mu.mu[centre + 1] - 0.02).abs() < 1e-7);
         let bad = BeamHardening {
             weight: 2.5,

@@ -5,6 +5,6 @@
 pub mod beam;
 pub mod body;
 pub mod drr;
+pub mod plan;
 pub mod respiration;
 pub mod skin;
-pub mod plan;
