@@ -30,6 +30,8 @@ struct RayMarch {
     crop_hi: vec3<f32>,
     // Texture-space planes: t is kept where dot(xyz, t) >= w.
     clip_planes: array<vec4<f32>, 4>,
+    // DRR (the volume holds attenuation, 1/mm): unused, gamma, attenuation at intensities 0 and 1.
+    drr: vec4<f32>,
 }
 
 const MODE_DVR: u32 = 0u;
@@ -37,6 +39,7 @@ const MODE_MIP: u32 = 1u;
 const MODE_MINIP: u32 = 2u;
 const MODE_AVERAGE: u32 = 3u;
 const MODE_ISO: u32 = 4u;
+const MODE_DRR: u32 = 5u;
 
 const GRADIENT_INTERMEDIATE: u32 = 0u;
 const GRADIENT_CENTRAL: u32 = 1u;
@@ -53,6 +56,7 @@ const FLAG_SHADING: u32 = 1u;
 const FLAG_PRECOMPUTED: u32 = 2u;
 const FLAG_SKIP_EMPTY: u32 = 4u;
 const FLAG_JITTER: u32 = 8u;
+const FLAG_DRR_RAW: u32 = 16u;
 
 const BRICK: f32 = 8.0;
 const TABLE_SIZE: f32 = 1024.0;
@@ -188,12 +192,65 @@ fn grey(value: f32) -> vec4<f32> {
     return vec4(vec3(srgb_to_linear(g)), 1.0);
 }
 
+fn unit(axis: i32) -> vec3<i32> {
+    return vec3<i32>(select(0, 1, axis == 0), select(0, 1, axis == 1), select(0, 1, axis == 2));
+}
+
+// Joseph's method on an attenuation volume (1/mm), as medxr_radiotherapy::drr: a sample at each voxel plane of the axis the ray
+// runs most along, interpolated bilinearly within the plane from four texel loads (the sampler's
+// hardware weights are too coarse on some devices for 1 % agreement), each standing for the
+// ray's length across one voxel of that axis. t is in world metres.
+fn optical_length(o: vec3<f32>, d: vec3<f32>, t0: f32, t1: f32) -> f32 {
+    let n = u.size;
+    let per_metre = abs(d * n);
+    var a = 0;
+    if per_metre.y > per_metre.x && per_metre.y >= per_metre.z {
+        a = 1;
+    } else if per_metre.z > per_metre.x && per_metre.z > per_metre.y {
+        a = 2;
+    }
+    let b = (a + 1) % 3;
+    let c = (a + 2) % 3;
+    let e0 = (o[a] + d[a] * t0) * n[a] - 0.5;
+    let e1 = (o[a] + d[a] * t1) * n[a] - 0.5;
+    let first = ceil(min(e0, e1));
+    let last = floor(max(e0, e1));
+    // Upper neighbours within the grid (none along an axis of one voxel).
+    let step_b = select(1, 0, n[b] < 2.0);
+    let step_c = select(1, 0, n[c] < 2.0);
+    var sum = 0.0;
+    for (var k = first; k <= last; k += 1.0) {
+        let t = ((k + 0.5) / n[a] - o[a]) / d[a];
+        let p = (o + d * t) * n - 0.5;
+        let x = clamp(p[b], 0.0, n[b] - 1.0);
+        let y = clamp(p[c], 0.0, n[c] - 1.0);
+        let i = min(floor(x), max(n[b] - 2.0, 0.0));
+        let j = min(floor(y), max(n[c] - 2.0, 0.0));
+        let at = unit(a) * i32(k) + unit(b) * i32(i) + unit(c) * i32(j);
+        let along_b = unit(b) * step_b;
+        let along_c = unit(c) * step_c;
+        let v00 = textureLoad(volume_texture, at, 0).r;
+        let v10 = textureLoad(volume_texture, at + along_b, 0).r;
+        let v01 = textureLoad(volume_texture, at + along_c, 0).r;
+        let v11 = textureLoad(volume_texture, at + along_b + along_c, 0).r;
+        let near = mix(v00, v10, x - i);
+        let far = mix(v01, v11, x - i);
+        let value = mix(near, far, y - j);
+        sum += mix(u.drr.z, u.drr.w, value);
+    }
+    // Metres of ray per plane, in mm.
+    return sum * 1000.0 / per_metre[a];
+}
+
 @fragment
 fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
     let pixel = frag.xy - u.viewport_origin;
     let ndc = vec2(pixel.x / u.viewport_size.x * 2.0 - 1.0, 1.0 - pixel.y / u.viewport_size.y * 2.0);
     let origin = unproject(ndc, 1.0);
-    let dir = normalize(unproject(ndc, 0.5) - origin);
+    // A DRR's ray is measured against the volume's faces to a fraction of a plane: take its
+    // direction over a long baseline (a hundred near distances under reverse-Z perspective).
+    let toward = select(0.5, 0.01, RAY_MODE == MODE_DRR);
+    let dir = normalize(unproject(ndc, toward) - origin);
     let o = (u.tex_from_world * vec4(origin, 1.0)).xyz;
     let d_raw = (u.tex_from_world * vec4(dir, 0.0)).xyz;
     let d = vec3(safe_component(d_raw.x), safe_component(d_raw.y), safe_component(d_raw.z));
@@ -219,6 +276,16 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
     if t_end <= t0 {
         discard;
         return FragmentOutput(vec4(0.0), 0.0);
+    }
+    if RAY_MODE == MODE_DRR {
+        let length = optical_length(o, d, t0, t_end);
+        if (u.flags & FLAG_DRR_RAW) != 0u {
+            let bits = bitcast<u32>(length);
+            let bytes = vec4(f32(bits & 255u), f32((bits >> 8u) & 255u), f32((bits >> 16u) & 255u), f32(bits >> 24u));
+            return FragmentOutput(bytes / 255.0, 0.0);
+        }
+        let intensity = pow(clamp(1.0 - exp(-length), 0.0, 1.0), 1.0 / u.drr.y);
+        return FragmentOutput(vec4(vec3(srgb_to_linear(intensity)), 1.0), 0.0);
     }
     var offset = 0.0;
     if (u.flags & FLAG_JITTER) != 0u {

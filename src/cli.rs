@@ -668,9 +668,13 @@ pub struct DrrArgs {
     /// Share S(E0) of the low energy in the two-energy model.
     #[arg(long, default_value_t = 0.5)]
     pub low_energy_share: f64,
-    /// Exact path lengths (Siddon) instead of trilinear samples.
+    /// Exact path lengths (Siddon, CPU) instead of a sample per voxel plane.
     #[arg(long)]
     pub siddon: bool,
+    /// Where to integrate: the GPU node (`gpu`; needs a Vulkan adapter) or its CPU twin (--siddon
+    /// runs on the CPU).
+    #[arg(long, default_value = "cpu", value_parser = PossibleValuesParser::new(["gpu", "cpu"]))]
+    pub backend: String,
     /// Project this RTSTRUCT's contours onto the image, in their colours.
     #[arg(long)]
     pub structures: Option<PathBuf>,

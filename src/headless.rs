@@ -120,15 +120,15 @@ impl RenderedFrame {
 }
 
 /// Frames after the scene is built before giving up on a picture.
-const MAX_FRAMES: u32 = 600;
+pub(crate) const MAX_FRAMES: u32 = 600;
 /// Consecutive frames with no pipeline still compiling before the picture is taken.
-const SETTLE_FRAMES: u32 = 3;
+pub(crate) const SETTLE_FRAMES: u32 = 3;
 
 /// Counts, in the render world, consecutive frames in which no pipeline was still compiling.
 #[derive(Resource, Clone, Default)]
-struct SettledFrames(Arc<AtomicU32>);
+pub(crate) struct SettledFrames(pub(crate) Arc<AtomicU32>);
 
-fn count_settled_frames(cache: Res<PipelineCache>, settled: Res<SettledFrames>) {
+pub(crate) fn count_settled_frames(cache: Res<PipelineCache>, settled: Res<SettledFrames>) {
     if cache.waiting_pipelines().next().is_none() {
         settled.0.fetch_add(1, Ordering::Relaxed);
     } else {

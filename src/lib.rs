@@ -4,6 +4,7 @@
 pub mod camera;
 pub mod cli;
 pub mod desktop;
+pub mod drr_gpu;
 pub mod gpu;
 pub mod headless;
 pub mod info;

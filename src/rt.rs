@@ -159,15 +159,29 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
         low_energy_share: args.low_energy_share,
         mask,
     });
-    let mu = MuVolume::new(ct, &attenuation, hardening.as_ref())?;
     let frame = beam.pose.frame();
-    let integrator = if args.siddon {
-        Integrator::Siddon
-    } else {
-        Integrator::Sampled
-    };
+    let gpu = args.backend == "gpu";
+    if gpu && args.siddon {
+        return Err("--siddon runs on the CPU: leave out --backend gpu".into());
+    }
+    let mu = MuVolume::new(ct, &attenuation, hardening.as_ref())?;
     let start = Instant::now();
-    let lengths = optical_length(&mu, &frame, &detector, integrator)?;
+    let lengths = if gpu {
+        let shading = medxr_rendering::DrrShading {
+            gamma: args.gamma,
+            raw: true,
+        };
+        let mut renderer = crate::drr_gpu::GpuDrr::new(&mu, &detector, shading, true)?;
+        renderer.set_beam(&frame, &detector);
+        renderer.optical_length()?
+    } else {
+        let integrator = if args.siddon {
+            Integrator::Siddon
+        } else {
+            Integrator::Sampled
+        };
+        optical_length(&mu, &frame, &detector, integrator)?
+    };
     let seconds = start.elapsed().as_secs_f64();
     let mut rgba: Vec<u8> = lengths
         .iter()
@@ -227,7 +241,11 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
         beam.pose.sad,
         detector.sid,
         seconds,
-        if args.siddon { "Siddon" } else { "sampled" }
+        match (gpu, args.siddon) {
+            (true, _) => "GPU",
+            (false, true) => "CPU, Siddon",
+            (false, false) => "CPU",
+        }
     ))
 }
 

@@ -715,6 +715,8 @@ fn rendering_controls(
             ui.small("Grey levels follow the window / level below.");
             return;
         }
+        // DRRs are drawn from the beam's source (Radiotherapy section), not in the 3D view.
+        Mode::Drr => return,
     }
     ui.checkbox(&mut style.shading, "Phong shading");
     if !style.shading {

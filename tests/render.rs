@@ -804,3 +804,138 @@ fn an_authored_lesson_saved_and_reloaded_renders_what_the_author_captured() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The GPU DRR node's optical lengths for a beam, and its CPU twin's at the same geometry.
+fn gpu_and_cpu_drr(
+    ct: &Volume,
+    pose: medxr_radiotherapy::beam::BeamPose,
+    detector: &medxr_radiotherapy::drr::Detector,
+) -> (Vec<f32>, Vec<f32>) {
+    use medxr_radiotherapy::drr::{Attenuation, Integrator, MuVolume, optical_length};
+    let mu = MuVolume::new(ct, &Attenuation::default(), None).unwrap();
+    let frame = pose.frame();
+    let mut gpu =
+        medxr::drr_gpu::GpuDrr::new(&mu, detector, medxr_rendering::DrrShading::default(), true)
+            .expect("GPU DRR");
+    gpu.set_beam(&frame, detector);
+    let on_gpu = gpu.optical_length().expect("GPU DRR readback");
+    let on_cpu = optical_length(&mu, &frame, detector, Integrator::Sampled).unwrap();
+    (on_gpu, on_cpu)
+}
+
+fn pose(
+    gantry: f64,
+    collimator: f64,
+    couch: f64,
+    isocenter: DVec3,
+) -> medxr_radiotherapy::beam::BeamPose {
+    medxr_radiotherapy::beam::BeamPose {
+        gantry,
+        collimator,
+        couch,
+        isocenter,
+        sad: 1000.0,
+        patient_position: medxr_radiotherapy::beam::PatientPosition::HeadFirstSupine,
+    }
+}
+
+/// Every pixel within 1 % of the CPU twin (and 1e-4 absolute, for rays that barely graze the CT).
+fn assert_drrs_agree(gpu: &[f32], cpu: &[f32], what: &str) {
+    assert_eq!(gpu.len(), cpu.len());
+    let mut worst: f32 = 0.0;
+    for (n, (g, c)) in gpu.iter().zip(cpu).enumerate() {
+        let error = (g - c).abs();
+        assert!(
+            error <= 0.01 * c + 1e-4,
+            "{what}: pixel {n}: GPU {g} vs CPU {c}"
+        );
+        worst = worst.max(error / c.max(1e-3));
+    }
+    eprintln!("{what}: worst relative difference {worst:.2e}");
+}
+
+#[test]
+fn the_gpu_drr_of_a_water_box_is_mu_times_the_analytic_path_length() {
+    use medxr_radiotherapy::drr::{Detector, MU_WATER};
+    use medxr_volume::{Geometry, Modality, Rescale, Voxels};
+    // 160x120x80 mm of water in 1 mm voxels, faces on voxel edges, in air.
+    let (size, lo, hi) = ([200, 160, 120], [20, 20, 20], [180, 140, 100]);
+    let g = Geometry::axis_aligned(size, DVec3::ONE, DVec3::new(-99.5, -79.5, -59.5)).unwrap();
+    let voxels = (0..g.voxel_count())
+        .map(|n| {
+            let p = [n % 200, (n / 200) % 160, n / (200 * 160)];
+            if (0..3).all(|a| p[a] >= lo[a] && p[a] < hi[a]) {
+                0i16
+            } else {
+                -1000
+            }
+        })
+        .collect();
+    let ct = Volume::new(
+        g,
+        Voxels::I16(voxels),
+        Rescale::IDENTITY,
+        Modality::Ct,
+        "box",
+    )
+    .unwrap();
+    let detector = Detector {
+        sid: 1500.0,
+        size_mm: [300.0, 240.0],
+        pixels: [100, 80],
+    };
+    let beam = pose(0.0, 0.0, 0.0, DVec3::ZERO);
+    let (gpu, cpu) = gpu_and_cpu_drr(&ct, beam, &detector);
+    assert_drrs_agree(&gpu, &cpu, "water box");
+    // Anterior beam: rays that enter the front face (y = -60) and leave the back face (y = 60)
+    // at least 1.5 mm inside their edges cross exactly 120 mm of water, over their cosine.
+    let frame = beam.frame();
+    let mut checked = 0;
+    for row in 0..80 {
+        for column in 0..100 {
+            let target = detector.pixel_lps(&frame, column, row);
+            let d = target - frame.source;
+            let at = |y: f64| frame.source + d * ((y - frame.source.y) / d.y);
+            let inside = |p: DVec3| p.x.abs() < 80.0 - 1.5 && p.z.abs() < 40.0 - 1.5;
+            if !(inside(at(-60.0)) && inside(at(60.0))) {
+                continue;
+            }
+            let length = 120.0 * d.length() / d.y;
+            let value = gpu[row * 100 + column] as f64;
+            let error = (value - MU_WATER * length).abs() / (MU_WATER * length);
+            assert!(
+                error < 0.005,
+                "pixel ({column}, {row}): {value} vs {}",
+                MU_WATER * length
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 1000, "{checked} pixels checked");
+}
+
+#[test]
+fn the_gpu_drr_matches_its_cpu_twin_on_the_phantom_and_the_chest_ct() {
+    use medxr_radiotherapy::drr::Detector;
+    let detector = Detector {
+        sid: 1500.0,
+        size_mm: [400.0, 400.0],
+        pixels: [128, 128],
+    };
+    let phantom = phantom_volume();
+    let (gpu, cpu) = gpu_and_cpu_drr(&phantom, pose(30.0, 15.0, 10.0, TUMOUR_CENTER), &detector);
+    assert_drrs_agree(&gpu, &cpu, "phantom, oblique beam");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/ct-chest-nrrd/lung1_image.nrrd");
+    if !path.exists() {
+        eprintln!("skipping the chest CT DRR: {} is absent", path.display());
+        return;
+    }
+    let ct = medxr_volume::open(&path, &Default::default()).unwrap();
+    let (gpu, cpu) = gpu_and_cpu_drr(
+        &ct,
+        pose(0.0, 0.0, 0.0, ct.geometry.center_lps()),
+        &detector,
+    );
+    assert_drrs_agree(&gpu, &cpu, "chest CT, anterior beam");
+}

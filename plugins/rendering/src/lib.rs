@@ -16,5 +16,5 @@ pub use grid::{Bricks, VolumeGrid};
 pub use raycast::{
     Classification, CpuRenderer, Fragment, Mode, Phong, RayCamera, RayParams, composite_srgb8,
 };
-pub use settings::{ClipPlane, VolumeRendering};
+pub use settings::{ClipPlane, DrrShading, VolumeRendering};
 pub use transfer::{ControlPoint, Preset, TransferFunction};

@@ -4,7 +4,7 @@
 
 use crate::GradientOperator;
 use crate::grid::{Bricks, VolumeGrid};
-use crate::raycast::RayParams;
+use crate::raycast::{Mode, RayParams};
 use crate::settings::VolumeRendering;
 use crate::transfer::TABLE_SIZE;
 use bevy::asset::RenderAssetUsages;
@@ -431,6 +431,8 @@ struct RayMarchUniform {
     crop_lo: Vec3,
     crop_hi: Vec3,
     clip_planes: [Vec4; crate::raycast::MAX_CLIP_PLANES],
+    /// DRR: unused, gamma, attenuation at intensities 0 and 1.
+    drr: Vec4,
 }
 
 #[derive(Resource, Default)]
@@ -503,8 +505,10 @@ impl RayMarchPipeline {
                     ],
                     targets: vec![Some(ColorTargetState {
                         format: key.format,
-                        // Premultiplied colour over what the opaque pass drew.
-                        blend: Some(BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                        // Premultiplied colour over what the opaque pass drew; a DRR is a whole
+                        // image (and its raw form is bits that must arrive unblended).
+                        blend: (key.mode != Mode::Drr.id())
+                            .then_some(BlendState::PREMULTIPLIED_ALPHA_BLENDING),
                         write_mask: ColorWrites::ALL,
                     })],
                     ..default()
@@ -535,7 +539,7 @@ struct RayMarchDraws {
 
 /// The switches the uniform carries (bits as in the shader's FLAG_*).
 fn runtime_flags(p: &RayParams) -> u32 {
-    (p.skip_empty as u32) << 2 | (p.jitter as u32) << 3
+    (p.skip_empty as u32) << 2 | (p.jitter as u32) << 3 | (p.drr.raw as u32) << 4
 }
 
 /// What a pipeline is specialised to: the colour format, the mode, the gradient operator and the
@@ -629,6 +633,7 @@ fn prepare_draws(
                     crop_lo: p.crop[0],
                     crop_hi: p.crop[1],
                     clip_planes: p.clip_planes,
+                    drr: Vec4::new(0.0, p.drr.gamma, p.drr.range.x, p.drr.range.y),
                 }),
             ));
         }

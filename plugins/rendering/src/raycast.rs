@@ -21,6 +21,10 @@ pub enum Mode {
     Average,
     /// First crossing of the iso value, refined by bisection.
     Iso,
+    /// A digitally reconstructed radiograph of an attenuation volume: summed along the ray by
+    /// Joseph's method (a sample per voxel plane). GPU only here: its CPU twin, with the same sampling, is
+    /// `medxr_radiotherapy::drr`, and the headless DRR tests hold the two together.
+    Drr,
 }
 
 impl Mode {
@@ -37,6 +41,7 @@ impl Mode {
             Self::MinIp => "minip",
             Self::Average => "average",
             Self::Iso => "iso",
+            Self::Drr => "drr",
         }
     }
 }
@@ -87,6 +92,19 @@ pub struct RayParams {
     /// Clip planes in texture coordinates: a point t is kept where dot(xyz, t) >= w.
     pub clip_planes: [Vec4; MAX_CLIP_PLANES],
     pub clip_count: u32,
+    pub drr: DrrParams,
+}
+
+/// What the DRR mode needs: the volume holds attenuation (1/mm, built by the radiotherapy
+/// plugin with its tissue weights and beam hardening), summed along the ray; the display gamma,
+/// and whether to write the optical length itself (its f32 bits in the four 8-bit channels of a
+/// linear RGBA8 target) instead of a grey level.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DrrParams {
+    pub gamma: f32,
+    /// Physical values at normalised intensity 0 and 1.
+    pub range: Vec2,
+    pub raw: bool,
 }
 
 /// Clip planes a volume can have at once.
@@ -124,6 +142,11 @@ impl RayParams {
             crop: [Vec3::ZERO, Vec3::ONE],
             clip_planes: [Vec4::ZERO; MAX_CLIP_PLANES],
             clip_count: 0,
+            drr: DrrParams {
+                gamma: 1.0,
+                range: Vec2::new(grid.lo as f32, grid.hi as f32),
+                raw: false,
+            },
         }
     }
 }
@@ -168,7 +191,7 @@ impl Classification {
                 .iter()
                 .map(|&lo| ((lo as u32 * 255) / 65535).saturating_sub(1) as u8)
                 .collect(),
-            Mode::Average => vec![1; bricks.min.len()],
+            Mode::Average | Mode::Drr => vec![1; bricks.min.len()],
         };
         Self {
             table,
@@ -323,6 +346,10 @@ impl<'a> CpuRenderer<'a> {
     }
 
     pub fn pixel(&self, x: u32, y: u32, scene_depth: f32) -> Option<Fragment> {
+        if self.params.mode == Mode::Drr {
+            // The DRR's CPU twin is medxr_radiotherapy::drr (beam and detector geometry, Siddon).
+            return None;
+        }
         let (origin, dir) = self.ray(x, y);
         let o = self.tex_from_world.transform_point3(origin);
         let d = safe_direction(self.tex_from_world.transform_vector3(dir));
@@ -390,7 +417,7 @@ impl<'a> CpuRenderer<'a> {
                     Mode::Dvr | Mode::Iso => level == 0,
                     Mode::Mip => depth_t >= 0.0 && level as f32 / 255.0 <= extreme,
                     Mode::MinIp => depth_t >= 0.0 && level as f32 / 255.0 >= extreme,
-                    Mode::Average => false,
+                    Mode::Average | Mode::Drr => false,
                 };
                 if skip {
                     // Exit of this brick (the outer bricks reach the box faces), in whole steps.
@@ -444,6 +471,7 @@ impl<'a> CpuRenderer<'a> {
                     sum += u;
                     count += 1;
                 }
+                Mode::Drr => {}
                 Mode::Iso => {
                     if u >= p.iso {
                         let (mut lo, mut hi) = ((t - p.step).max(t0), t);

@@ -4,10 +4,11 @@
 use crate::gradient::GradientOperator;
 use crate::grid::{Bricks, VolumeGrid};
 use crate::raycast::{
-    Classification, CpuRenderer, MAX_CLIP_PLANES, Mode, RayCamera, RayParams, composite_srgb8,
+    Classification, CpuRenderer, DrrParams, MAX_CLIP_PLANES, Mode, RayCamera, RayParams,
+    composite_srgb8,
 };
 use crate::transfer::{Preset, TransferFunction};
-use glam::DVec3;
+use glam::{DVec3, Vec2};
 
 /// The settings of one volume's rendering; changing them at run time switches mode, transfer
 /// function, gradients or quality.
@@ -28,6 +29,25 @@ pub struct VolumeRendering {
     pub crop: [DVec3; 2],
     /// Planes that cut the volume away (at most [`MAX_CLIP_PLANES`]; more are ignored).
     pub clip_planes: Vec<ClipPlane>,
+    /// Attenuation and display of the DRR mode.
+    pub drr: DrrShading,
+}
+
+/// The DRR mode's output (see `raycast::DrrParams`); the volume it draws holds attenuation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DrrShading {
+    pub gamma: f64,
+    /// Write the optical length's f32 bits instead of a grey level (for exact readback).
+    pub raw: bool,
+}
+
+impl Default for DrrShading {
+    fn default() -> Self {
+        Self {
+            gamma: 1.0,
+            raw: false,
+        }
+    }
 }
 
 /// A plane in patient space keeping the side its normal points to: LPS points x with
@@ -53,6 +73,7 @@ impl VolumeRendering {
             quality_scale: 1.0,
             crop: [DVec3::ZERO, DVec3::ONE],
             clip_planes: Vec::new(),
+            drr: DrrShading::default(),
         }
     }
 
@@ -71,6 +92,11 @@ impl VolumeRendering {
                 .extend((plane.offset_mm - plane.normal.dot(b)) as f32);
         }
         params.clip_count = self.clip_planes.len().min(MAX_CLIP_PLANES) as u32;
+        params.drr = DrrParams {
+            gamma: self.drr.gamma as f32,
+            range: Vec2::new(grid.lo as f32, grid.hi as f32),
+            raw: self.drr.raw,
+        };
         params
     }
 

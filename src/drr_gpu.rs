@@ -1,0 +1,206 @@
+//! The GPU DRR: the ray-march node's DRR mode rendered headless from a beam's source onto its
+//! detector, read back as optical lengths (f32 bits packed in a linear RGBA8 target) or as the
+//! grey image.
+
+use crate::headless::{MAX_FRAMES, SETTLE_FRAMES, SettledFrames, count_settled_frames};
+use bevy::app::PluginsState;
+use bevy::camera::RenderTarget;
+use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
+use bevy::log::LogPlugin;
+use bevy::prelude::*;
+use bevy::render::render_resource::{TextureFormat, TextureUsages};
+use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
+use bevy::render::{Render, RenderApp, RenderSystems};
+use bevy::window::ExitCondition;
+use bevy::winit::WinitPlugin;
+use medxr_radiotherapy::beam::BeamFrame;
+use medxr_radiotherapy::drr::{Detector, MuVolume};
+use medxr_rendering::plugin::VolumeTextures;
+use medxr_rendering::{DrrShading, Mode, Preset, VolumeRendering};
+use medxr_volume::plugin::{PatientVolume, VolumeAsset};
+use medxr_volume::{Modality, Rescale, Volume, Voxels, lps_direction_to_bevy, lps_to_bevy};
+use std::sync::atomic::Ordering;
+use std::sync::{Arc, Mutex};
+
+/// Marks the camera standing at the beam's source.
+#[derive(Component)]
+struct SourceCamera;
+
+/// A headless app that renders DRRs of one CT on the GPU.
+pub struct GpuDrr {
+    app: App,
+    target: Handle<Image>,
+    settled: SettledFrames,
+    raw: bool,
+}
+
+impl GpuDrr {
+    /// `mu`: the attenuation volume (the CPU twin's, so both integrate the same field). `raw`: read
+    /// back optical lengths; otherwise the display image (sRGB grey).
+    pub fn new(
+        mu: &MuVolume,
+        detector: &Detector,
+        mut shading: DrrShading,
+        raw: bool,
+    ) -> Result<Self, String> {
+        detector.validate()?;
+        // Bevy sets a perspective camera's aspect from its target, so pixels must be square.
+        let pixel = [0, 1].map(|a| detector.size_mm[a] / detector.pixels[a] as f64);
+        if (pixel[0] - pixel[1]).abs() > 1e-6 * pixel[0] {
+            return Err(format!(
+                "the GPU DRR needs square pixels; {:.3}x{:.3} mm ones need --backend cpu",
+                pixel[0], pixel[1]
+            ));
+        }
+        crate::gpu::probe_adapter()?;
+        let mut app = App::new();
+        app.add_plugins(
+            DefaultPlugins
+                .set(WindowPlugin {
+                    primary_window: None,
+                    exit_condition: ExitCondition::DontExit,
+                    ..default()
+                })
+                .set(crate::gpu::render_plugin(true))
+                .disable::<WinitPlugin>()
+                .disable::<LogPlugin>(),
+        )
+        .add_plugins((
+            medxr_volume::plugin::VolumePlugin,
+            medxr_rendering::plugin::VolumeRenderingPlugin,
+        ));
+        // Raw bits must arrive as written: a linear target, no sRGB encoding.
+        let format = if raw {
+            TextureFormat::Rgba8Unorm
+        } else {
+            TextureFormat::Rgba8UnormSrgb
+        };
+        let [w, h] = detector.pixels;
+        let mut target = Image::new_target_texture(w as u32, h as u32, format, None);
+        target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
+        let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
+        shading.raw = raw;
+        let mut rendering = VolumeRendering::new(Mode::Drr, Preset::CtBone, (-1000.0, 1000.0));
+        rendering.drr = shading;
+        let attenuation = Volume::new(
+            mu.geometry.clone(),
+            Voxels::F32(mu.mu.clone()),
+            Rescale::IDENTITY,
+            Modality::Other,
+            "attenuation (1/mm)",
+        )
+        .map_err(|e| e.to_string())?;
+        let handle = app
+            .world_mut()
+            .resource_mut::<Assets<VolumeAsset>>()
+            .add(VolumeAsset(Arc::new(attenuation)));
+        app.world_mut()
+            .spawn((PatientVolume(handle), rendering, Transform::default()));
+        app.world_mut().spawn((
+            Camera3d::default(),
+            Camera {
+                clear_color: ClearColorConfig::Custom(Color::NONE),
+                ..default()
+            },
+            RenderTarget::Image(target.clone().into()),
+            Msaa::Off,
+            Tonemapping::None,
+            DebandDither::Disabled,
+            Projection::Perspective(PerspectiveProjection::default()),
+            Transform::default(),
+            SourceCamera,
+        ));
+        let settled = SettledFrames::default();
+        app.sub_app_mut(RenderApp)
+            .insert_resource(settled.clone())
+            .add_systems(Render, count_settled_frames.after(RenderSystems::Render));
+        while app.plugins_state() == PluginsState::Adding {
+            bevy::tasks::tick_global_task_pools_on_main_thread();
+        }
+        app.finish();
+        app.cleanup();
+        Ok(Self {
+            app,
+            target,
+            settled,
+            raw,
+        })
+    }
+
+    /// Put the camera at the beam's source looking along its axis, its frustum through the
+    /// detector's edges (image right = the beam's X, up = its Y).
+    pub fn set_beam(&mut self, frame: &BeamFrame, detector: &Detector) {
+        let world = self.app.world_mut();
+        let mut cameras =
+            world.query_filtered::<(&mut Transform, &mut Projection), With<SourceCamera>>();
+        let (mut transform, mut projection) = cameras.single_mut(world).expect("one camera");
+        let eye = lps_to_bevy(frame.source);
+        *transform = Transform::from_translation(eye).looking_to(
+            lps_direction_to_bevy(-frame.towards_source),
+            lps_direction_to_bevy(frame.y),
+        );
+        *projection = Projection::Perspective(PerspectiveProjection {
+            fov: 2.0 * ((0.5 * detector.size_mm[1]) / detector.sid).atan() as f32,
+            aspect_ratio: (detector.pixels[0] as f64 / detector.pixels[1] as f64) as f32,
+            near: 0.01,
+            far: 10.0,
+            ..default()
+        });
+        self.settled.0.store(0, Ordering::Relaxed);
+    }
+
+    fn ready(&mut self) -> bool {
+        let world = self.app.world_mut();
+        let mut q = world.query::<(&VolumeRendering, Option<&VolumeTextures>)>();
+        q.iter(world)
+            .any(|(r, t)| t.is_some_and(|t| t.built_for() == r))
+    }
+
+    /// Run frames until the DRR is drawn and return the target's RGBA8 bytes.
+    fn capture(&mut self) -> Result<(u32, u32, Vec<u8>), String> {
+        let captured: Arc<Mutex<Option<Image>>> = Arc::default();
+        let mut requested = false;
+        for _ in 0..MAX_FRAMES {
+            self.app.update();
+            if let Some(image) = captured.lock().expect("capture lock").take() {
+                let size = image.size();
+                let data = image.data.ok_or("the screenshot has no pixel data")?;
+                return Ok((size.x, size.y, data));
+            }
+            let ready = self.ready();
+            if !requested && ready && self.settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
+                let slot = captured.clone();
+                self.app
+                    .world_mut()
+                    .spawn(Screenshot::image(self.target.clone()))
+                    .observe(move |capture: On<ScreenshotCaptured>| {
+                        *slot.lock().expect("capture lock") = Some(capture.image.clone());
+                    });
+                requested = true;
+            }
+        }
+        Err(format!(
+            "the GPU DRR produced no image within {MAX_FRAMES} frames"
+        ))
+    }
+
+    /// Optical length per pixel, row-major from the top (a renderer made with `raw`).
+    pub fn optical_length(&mut self) -> Result<Vec<f32>, String> {
+        if !self.raw {
+            return Err("this GPU DRR renders display images; make one with raw".into());
+        }
+        let (_, _, bytes) = self.capture()?;
+        Ok(bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_bits(u32::from_le_bytes([b[0], b[1], b[2], b[3]])))
+            .collect())
+    }
+
+    /// The grey DRR as RGBA8 sRGB (a renderer made without `raw`).
+    pub fn image(&mut self) -> Result<Vec<u8>, String> {
+        if self.raw {
+            return Err("this GPU DRR reads back optical lengths; make one without raw".into());
+        }
+        Ok(self.capture()?.2)
+    }
+}
