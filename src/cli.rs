@@ -317,8 +317,8 @@ pub enum BenchCommand {
     /// Marching cubes on a volume at an iso value, timed in this process
     /// (`mc_seconds_median S triangles T`).
     Mesh(BenchMeshArgs),
-    /// A DRR on the CPU (trilinear samples, and Siddon) at one geometry, timed in this process
-    /// (`drr_cpu_seconds_median S`, `drr_siddon_seconds_median S`).
+    /// A DRR on the CPU (a sample per voxel plane, and Siddon) and optionally the GPU at one
+    /// geometry, timed in this process (`drr_cpu_seconds_median S`, `drr_siddon_seconds_median S`).
     Drr(BenchDrrArgs),
 }
 
@@ -332,6 +332,9 @@ pub struct BenchDrrArgs {
     /// Timed runs.
     #[arg(long, default_value_t = 3)]
     pub runs: usize,
+    /// Also time the GPU node (`drr_gpu_seconds`, per frame over 10 frames).
+    #[arg(long)]
+    pub gpu: bool,
 }
 
 #[derive(clap::Args, Debug)]

@@ -32,6 +32,8 @@ pub struct GpuDrr {
     target: Handle<Image>,
     settled: SettledFrames,
     raw: bool,
+    /// Frames the last capture ran.
+    capture_frames: u32,
 }
 
 impl GpuDrr {
@@ -124,6 +126,7 @@ impl GpuDrr {
             target,
             settled,
             raw,
+            capture_frames: 0,
         })
     }
 
@@ -156,13 +159,26 @@ impl GpuDrr {
             .any(|(r, t)| t.is_some_and(|t| t.built_for() == r))
     }
 
+    /// Seconds per DRR over `frames` frames once the pipeline is ready, ending with a capture so
+    /// the GPU work queued is included.
+    pub fn time_frames(&mut self, frames: u32) -> Result<f64, String> {
+        self.capture()?;
+        let start = std::time::Instant::now();
+        for _ in 0..frames {
+            self.app.update();
+        }
+        self.capture()?;
+        Ok(start.elapsed().as_secs_f64() / (frames + self.capture_frames) as f64)
+    }
+
     /// Run frames until the DRR is drawn and return the target's RGBA8 bytes.
     fn capture(&mut self) -> Result<(u32, u32, Vec<u8>), String> {
         let captured: Arc<Mutex<Option<Image>>> = Arc::default();
         let mut requested = false;
-        for _ in 0..MAX_FRAMES {
+        for frame in 1..=MAX_FRAMES {
             self.app.update();
             if let Some(image) = captured.lock().expect("capture lock").take() {
+                self.capture_frames = frame;
                 let size = image.size();
                 let data = image.data.ok_or("the screenshot has no pixel data")?;
                 return Ok((size.x, size.y, data));

@@ -466,5 +466,16 @@ pub fn bench_drr(args: &BenchDrrArgs, ct: &Volume) -> Result<(), String> {
             .collect();
         println!("drr_{name}_seconds_median {:.4}", median(times));
     }
+    if args.gpu {
+        let mut gpu = crate::drr_gpu::GpuDrr::new(
+            &mu,
+            &detector,
+            medxr_rendering::DrrShading::default(),
+            false,
+        )?;
+        gpu.set_beam(&frame, &detector);
+        println!("gpu_adapter {}", crate::gpu::probe_adapter()?);
+        println!("drr_gpu_seconds {:.4}", gpu.time_frames(10)?);
+    }
     Ok(())
 }
