@@ -36,6 +36,15 @@ pub struct Cli {
     #[arg(long)]
     pub segmentation: Option<PathBuf>,
 
+    /// An RTPLAN whose beams to show with the volume (field, light field, SSD, beam's-eye DRR).
+    #[arg(long)]
+    pub plan: Option<PathBuf>,
+
+    /// An RTSTRUCT: its EXTERNAL/BODY ROI is the skin for SSD and the light field, and its
+    /// contours are projected in the beam's-eye view.
+    #[arg(long, requires = "plan")]
+    pub structures: Option<PathBuf>,
+
     /// What the overlay holds: labels or dose.
     #[arg(long, default_value = "labels", value_parser = PossibleValuesParser::new(["labels", "dose"]))]
     pub overlay_kind: String,

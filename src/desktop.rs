@@ -116,7 +116,11 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
     .add_systems(Update, crate::lesson_ui::lesson_scene)
     .add_systems(
         EguiPrimaryContextPass,
-        (side_panel, crate::lesson_ui::lesson_window),
+        (
+            side_panel,
+            crate::lesson_ui::lesson_window,
+            crate::rt_ui::rt_window,
+        ),
     );
     if source.path.is_none() {
         // The phantom takes a fraction of a second: show it from the first frame.

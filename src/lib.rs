@@ -12,6 +12,7 @@ pub mod lesson;
 pub mod lesson_ui;
 pub mod mesh;
 pub mod rt;
+pub mod rt_ui;
 pub mod scene;
 pub mod segment;
 pub mod segment_ui;

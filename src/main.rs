@@ -305,7 +305,14 @@ fn run(cli: Cli) -> Result<(), String> {
                 Some(path) => Some(medxr::slice::load_overlay(path, &cli.overlay_kind)?),
                 None => None,
             };
+            let rt = match &cli.plan {
+                Some(plan) => Some(medxr::rt::rt_scene(plan, cli.structures.as_deref())?),
+                None => None,
+            };
             let mut app = medxr::desktop::desktop_app(cli.source, cli.view, cli.projection);
+            if let Some(rt) = rt {
+                app.insert_resource(rt);
+            }
             if let Some(path) = cli.segmentation {
                 let mut editor = medxr_segmentation::plugin::SegmentEditor::default();
                 editor.pending = Some(path);

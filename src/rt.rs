@@ -352,6 +352,20 @@ pub fn run_rt(args: &RtArgs) -> Result<String, String> {
     Ok(out.trim_end().to_string())
 }
 
+/// The viewer's radiotherapy scene: the plan's beams at their first control point, with the
+/// structure set when given.
+pub fn rt_scene(
+    plan: &Path,
+    structures: Option<&Path>,
+) -> Result<medxr_radiotherapy::plugin::RtScene, String> {
+    let beams = plan_beams(plan, 0)?;
+    let set = match structures {
+        Some(path) => Some(read_structure_set(path).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    Ok(medxr_radiotherapy::plugin::RtScene::new(beams, set))
+}
+
 fn range(text: &str, what: &str) -> Result<(f64, f64), String> {
     let [a, b] = numbers::<2>(text, what, ':')?;
     Ok((a, b))

@@ -149,7 +149,7 @@ pub fn is_ct(volume: &Volume, stats: &ValueStats) -> bool {
 pub struct ScenePlugin;
 
 /// Everything a medxr app shows a volume with, in a window or headless: the volume, its slices,
-/// ray marching, surfaces, the scene and camera, segmentation and lesson annotations.
+/// ray marching, surfaces, the scene and camera, segmentation, lesson annotations and beams.
 pub struct MedxrScenePlugins;
 
 impl Plugin for MedxrScenePlugins {
@@ -162,6 +162,7 @@ impl Plugin for MedxrScenePlugins {
             ScenePlugin,
             medxr_segmentation::plugin::SegmentationPlugin,
             crate::lesson::LessonScenePlugin,
+            medxr_radiotherapy::plugin::RadiotherapyPlugin,
         ));
     }
 }

@@ -939,3 +939,119 @@ fn the_gpu_drr_matches_its_cpu_twin_on_the_phantom_and_the_chest_ct() {
     );
     assert_drrs_agree(&gpu, &cpu, "chest CT, anterior beam");
 }
+
+/// The CPU twin's BEV image of the phantom at `pose`, as the viewer shows it.
+fn bev_drr(
+    pose: &medxr_radiotherapy::beam::BeamPose,
+    detector: &medxr_radiotherapy::drr::Detector,
+) -> Vec<u8> {
+    use medxr_radiotherapy::drr::{Attenuation, Integrator, MuVolume, intensity, optical_length};
+    let mu = MuVolume::new(&phantom_volume(), &Attenuation::default(), None).unwrap();
+    optical_length(&mu, &pose.frame(), detector, Integrator::Sampled)
+        .unwrap()
+        .iter()
+        .flat_map(|&l| {
+            let v = (intensity(l, 1.0) * 255.0).round() as u8;
+            [v, v, v, 255]
+        })
+        .collect()
+}
+
+#[test]
+fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_the_gantry() {
+    use medxr_radiotherapy::plugin::RtScene;
+    let plan =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rt/06MV_plan.dcm");
+    let beams = if plan.exists() {
+        let plan = medxr_volume::rt::read_plan(&plan).unwrap();
+        medxr_radiotherapy::plan::planned_beams(&plan, 0).unwrap()
+    } else {
+        eprintln!(
+            "{} is absent: a 10x10 cm beam made here stands in",
+            plan.display()
+        );
+        vec![medxr_radiotherapy::plan::PlannedBeam {
+            number: 6,
+            name: "10x10".into(),
+            pose: pose(0.0, 0.0, 0.0, DVec3::new(0.0, -200.0, 0.0)),
+            aperture: medxr_radiotherapy::beam::Aperture {
+                rects: vec![[glam::DVec2::splat(-50.0), glam::DVec2::splat(50.0)]],
+            },
+            plan_ssd: Some(900.0),
+        }]
+    };
+    let mut renderer = medxr::headless::HeadlessRenderer::new(
+        phantom_volume(),
+        &RenderOptions::slices(128, StandardView::Anterior, ProjectionKind::Perspective),
+    )
+    .unwrap();
+    let ten = beams.iter().position(|b| b.name == "10x10").unwrap();
+    let mut scene = RtScene::new(beams, None);
+    scene.select(ten);
+    renderer.world_mut().insert_resource(scene);
+    let settle = |renderer: &mut medxr::headless::HeadlessRenderer| {
+        for _ in 0..200 {
+            renderer.capture(None).unwrap();
+            if renderer.world_mut().resource::<RtScene>().settled() {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        panic!("the beam's SSD, light field and DRR never settled");
+    };
+    settle(&mut renderer);
+    let (a, b) = medxr_volume::phantom::anatomy::TORSO_SEMI_AXES;
+    let on_skin = |p: &DVec3| {
+        let f = (p.x / a).powi(2) + (p.y / b).powi(2) - 1.0;
+        f.abs() / (2.0 * p.x / (a * a)).hypot(2.0 * p.y / (b * b)) < 0.7
+    };
+    let (front_field, front_drr) = {
+        let scene = renderer.world_mut().resource::<RtScene>();
+        // Anterior beam, isocentre 200 mm in front of the phantom's centre: the source is 1200 mm
+        // in front, the skin 110 mm.
+        assert!((scene.ssd.unwrap() - 1090.0).abs() < 0.5, "{:?}", scene.ssd);
+        assert_eq!(scene.light_field.len(), 1);
+        assert!(scene.light_field[0].iter().all(on_skin));
+        let drr = scene.drr.as_ref().unwrap();
+        // The view is the CPU twin's DRR at the beam's pose, on the BEV detector.
+        assert_eq!(drr.rgba, bev_drr(&drr.pose, &drr.detector));
+        (scene.light_field[0].clone(), drr.rgba.clone())
+    };
+    // Drag the gantry to 30 degrees: the source swings to the patient's left and, the isocentre
+    // being 90 mm in front of the skin, the field on the skin swings to the right.
+    let mut turned = renderer.world_mut().resource::<RtScene>().pose.unwrap();
+    turned.gantry = 30.0;
+    renderer
+        .world_mut()
+        .resource_mut::<RtScene>()
+        .set_pose(turned);
+    settle(&mut renderer);
+    let scene = renderer.world_mut().resource::<RtScene>();
+    let field = &scene.light_field[0];
+    assert!(field.iter().all(on_skin));
+    let mean_x = |f: &[DVec3]| f.iter().map(|p| p.x).sum::<f64>() / f.len() as f64;
+    assert!(
+        mean_x(field) < mean_x(&front_field) - 20.0,
+        "{} vs {}",
+        mean_x(field),
+        mean_x(&front_field)
+    );
+    let drr = scene.drr.as_ref().unwrap();
+    assert_eq!(drr.pose.gantry, 30.0);
+    assert_ne!(drr.rgba, front_drr);
+    // The tilted axis meets the torso's ellipse where the quadratic says.
+    let f = turned.frame();
+    let (o, d) = (f.source, -f.towards_source);
+    let (ox, oy, dx, dy) = (o.x / a, o.y / b, d.x / a, d.y / b);
+    let (qa, qb, qc) = (
+        dx * dx + dy * dy,
+        2.0 * (ox * dx + oy * dy),
+        ox * ox + oy * oy - 1.0,
+    );
+    let expected = (-qb - (qb * qb - 4.0 * qa * qc).sqrt()) / (2.0 * qa);
+    assert!(
+        (scene.ssd.unwrap() - expected).abs() < 0.7,
+        "{:?} vs {expected}",
+        scene.ssd
+    );
+}

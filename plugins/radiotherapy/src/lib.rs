@@ -8,3 +8,6 @@ pub mod drr;
 pub mod plan;
 pub mod respiration;
 pub mod skin;
+
+#[cfg(feature = "plugin")]
+pub mod plugin;

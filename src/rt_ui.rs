@@ -1,0 +1,140 @@
+//! The viewer's Radiotherapy window: the plan's beams, the active beam's angles to drag, its
+//! source-to-skin distance and the beam's-eye DRR with the field and the structures over it.
+
+use bevy::prelude::*;
+use bevy_egui::{EguiContexts, egui};
+use medxr_radiotherapy::plugin::{BEV_PIXELS, RtScene};
+
+/// The BEV texture egui draws, and the revision of the DRR it shows.
+#[derive(Default)]
+pub struct BevTexture(Option<(egui::TextureHandle, u64)>);
+
+pub fn rt_window(
+    mut contexts: EguiContexts,
+    mut scene: ResMut<RtScene>,
+    mut texture: Local<BevTexture>,
+) {
+    if scene.beams.is_empty() {
+        return;
+    }
+    let Ok(ctx) = contexts.ctx_mut() else { return };
+    egui::Window::new("Radiotherapy")
+        .default_pos([20.0, 520.0])
+        .show(ctx, |ui| {
+            let mut active = scene.active;
+            egui::ComboBox::from_label("beam")
+                .selected_text(
+                    scene
+                        .active_beam()
+                        .map(|b| format!("{} {}", b.number, b.name))
+                        .unwrap_or_default(),
+                )
+                .show_ui(ui, |ui| {
+                    for (n, beam) in scene.beams.iter().enumerate() {
+                        ui.selectable_value(
+                            &mut active,
+                            n,
+                            format!("{} {}", beam.number, beam.name),
+                        );
+                    }
+                });
+            if active != scene.active {
+                scene.select(active);
+            }
+            let Some(mut pose) = scene.pose else { return };
+            let angle = |ui: &mut egui::Ui, value: &mut f64, name: &str| {
+                ui.add(
+                    egui::DragValue::new(value)
+                        .speed(0.5)
+                        .range(0.0..=359.9)
+                        .suffix(" deg")
+                        .prefix(format!("{name} ")),
+                );
+            };
+            ui.horizontal(|ui| {
+                angle(ui, &mut pose.gantry, "gantry");
+                angle(ui, &mut pose.collimator, "collimator");
+                angle(ui, &mut pose.couch, "couch");
+            });
+            ui.add(egui::Slider::new(&mut pose.gantry, 0.0..=359.9).text("gantry (drag)"));
+            if ui.button("As planned").clicked()
+                && let Some(beam) = scene.active_beam()
+            {
+                pose = beam.pose;
+            }
+            scene.set_pose(pose);
+            let iso = pose.isocenter;
+            ui.label(format!(
+                "isocentre ({:.1}, {:.1}, {:.1}) mm LPS, SAD {:.0} mm",
+                iso.x, iso.y, iso.z, pose.sad
+            ));
+            let plan_ssd = scene.active_beam().and_then(|b| b.plan_ssd);
+            ui.label(match (scene.ssd, plan_ssd) {
+                (Some(s), Some(p)) => format!("SSD {s:.1} mm (plan {p:.1} mm, {:+.1})", s - p),
+                (Some(s), None) => format!("SSD {s:.1} mm"),
+                (None, _) if scene.skin_source.is_some() => {
+                    "the central axis misses the skin".to_string()
+                }
+                (None, _) => "SSD: finding the skin...".to_string(),
+            });
+            ui.small(&scene.status);
+            let Some(drr) = &scene.drr else {
+                ui.label("beam's-eye view: rendering...");
+                return;
+            };
+            let key = drr.revision;
+            if texture.0.as_ref().is_none_or(|(_, k)| *k != key) {
+                let image =
+                    egui::ColorImage::from_rgba_unmultiplied([BEV_PIXELS, BEV_PIXELS], &drr.rgba);
+                texture.0 = Some((
+                    ui.ctx()
+                        .load_texture("beam's-eye view", image, egui::TextureOptions::LINEAR),
+                    key,
+                ));
+            }
+            let Some((handle, _)) = &texture.0 else {
+                return;
+            };
+            ui.label("beam's-eye view (DRR; field in yellow, structures in their colours)");
+            let response = ui.image((handle.id(), egui::vec2(320.0, 320.0)));
+            let rect = response.rect;
+            let painter = ui.painter_at(rect);
+            let frame = drr.pose.frame();
+            let to_screen = |p: [f64; 2]| {
+                rect.min
+                    + egui::vec2(
+                        (p[0] / BEV_PIXELS as f64) as f32 * rect.width(),
+                        (p[1] / BEV_PIXELS as f64) as f32 * rect.height(),
+                    )
+            };
+            if let Some(beam) = scene.active_beam() {
+                for outline in beam.aperture.outline(f64::INFINITY) {
+                    let points: Vec<egui::Pos2> = outline
+                        .iter()
+                        .chain(outline.first())
+                        .filter_map(|p| drr.detector.project(&frame, frame.at_isocenter_plane(*p)))
+                        .map(to_screen)
+                        .collect();
+                    painter.add(egui::Shape::line(
+                        points,
+                        egui::Stroke::new(1.5, egui::Color32::from_rgb(255, 220, 0)),
+                    ));
+                }
+            }
+            if let Some(set) = &scene.structures {
+                for roi in &set.rois {
+                    let colour = egui::Color32::from_rgb(roi.color[0], roi.color[1], roi.color[2]);
+                    for contour in &roi.contours {
+                        let points: Vec<egui::Pos2> = contour
+                            .points
+                            .iter()
+                            .chain(contour.points.first())
+                            .filter_map(|p| drr.detector.project(&frame, *p))
+                            .map(to_screen)
+                            .collect();
+                        painter.add(egui::Shape::line(points, egui::Stroke::new(1.0, colour)));
+                    }
+                }
+            }
+        });
+}
