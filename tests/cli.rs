@@ -998,3 +998,160 @@ fn mesh_builds_the_closed_surface_of_an_rtstruct_roi_from_its_contours() {
     );
     std::fs::remove_file(&out).unwrap();
 }
+
+#[test]
+fn drr_writes_the_optical_length_on_the_detector_and_names_bad_geometry() {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-drr-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (png, raw) = (dir.join("drr.png"), dir.join("drr.nrrd"));
+    let output = medxr(&[
+        "drr",
+        "--gantry",
+        "90",
+        "--isocenter",
+        "0,0,0",
+        "--pixels",
+        "64x64",
+        "--jaws=-50,50,-50,50",
+        "--out",
+        png.to_str().unwrap(),
+        "--out-raw",
+        raw.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("DRR 64x64 px") && stdout.contains("gantry 90.0"),
+        "{stdout}"
+    );
+    let image = medxr_volume::open(&raw, &Default::default()).unwrap();
+    // The detector sits 500 mm beyond the isocentre, on the patient's right, facing the source.
+    let g = &image.geometry;
+    assert_eq!(g.size, [64, 64, 1]);
+    let centre = g.index_to_lps(glam::DVec3::new(31.5, 31.5, 0.0));
+    assert!(
+        (centre - glam::DVec3::new(-500.0, 0.0, 0.0)).length() < 1e-6,
+        "{centre}"
+    );
+    // A lateral ray through the middle crosses 340 mm of torso (fat, muscle, lung, heart...):
+    // at least the 24 mm of fat at 0.018/mm, and never more than all of it as bone.
+    let middle = image.value(32, 32, 0);
+    assert!(middle > 2.0 && middle < 0.04 * 340.0, "{middle}");
+    // The corners look past the phantom's ends at the detector's scale: nothing attenuates.
+    assert_eq!(image.value(0, 0, 0), 0.0);
+    let (w, h, _) = decode_png(&png);
+    assert_eq!((w, h), (64, 64));
+    let bad = medxr(&["drr", "--pixels", "0x64", "--out", png.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("0x64 pixels"));
+    let gpu_siddon = medxr(&[
+        "drr",
+        "--siddon",
+        "--backend",
+        "gpu",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&gpu_siddon.stderr).contains("--siddon runs on the CPU"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn rt_lists_beams_with_their_ssd_on_the_body_and_the_plans_own() {
+    let plan =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rt/06MV_plan.dcm");
+    if !plan.exists() {
+        println!("skipped: {} not found", plan.display());
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("medxr-cli-rt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ct = dir.join("phantom.nrrd");
+    medxr_volume::write::write_nrrd(&medxr_volume::phantom::generate(), &ct, false).unwrap();
+    let output = medxr(&[
+        "rt",
+        "--plan",
+        plan.to_str().unwrap(),
+        "--ct",
+        ct.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let beams = json["beams"].as_array().unwrap();
+    assert_eq!(beams.len(), 10);
+    // Every beam is anterior with its isocentre 200 mm in front of the phantom's centre: the
+    // phantom's skin is 110 mm in front, so 1090 mm from the source (the plan's 900 mm is for
+    // the water tank it was made on).
+    for beam in beams {
+        assert!(
+            (beam["ssd_mm"].as_f64().unwrap() - 1090.0).abs() < 0.5,
+            "{beam}"
+        );
+        assert_eq!(beam["plan_ssd_mm"].as_f64(), Some(900.0));
+        assert_eq!(beam["source_mm"], serde_json::json!([0.0, -1200.0, 0.0]));
+    }
+    let areas: Vec<f64> = beams
+        .iter()
+        .map(|b| b["field_area_cm2"].as_f64().unwrap())
+        .collect();
+    assert_eq!(areas[..3], [4.0, 9.0, 16.0]);
+    assert_eq!(json["skin"], "CT body at -500 HU");
+    let text = medxr(&["rt", "--plan", plan.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&text.stdout).contains("beam 6 \"10x10\": gantry 0.0"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn smooth_body_reports_displacements_and_volume_and_writes_the_surface() {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-smooth-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("body.ply");
+    let output = medxr(&[
+        "smooth-body",
+        "--angles",
+        "72",
+        "--slices",
+        "10:100",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        stdout.contains("traced 128 slices at 72 angles"),
+        "{stdout}"
+    );
+    // The phantom does not breathe: its elliptical cylinder barely moves.
+    let line = stdout.lines().find(|l| l.starts_with("volume")).unwrap();
+    let change: f64 = line
+        .split('(')
+        .nth(1)
+        .unwrap()
+        .trim_end_matches(" %)")
+        .parse()
+        .unwrap();
+    assert!(change.abs() < 0.1, "{line}");
+    let mesh = medxr_mesh::export::read(&out).unwrap();
+    assert!(medxr_mesh::measure::topology(&mesh).is_closed_manifold());
+    let bad = medxr(&[
+        "smooth-body",
+        "--slices",
+        "10:500",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("outside the 128 slices"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

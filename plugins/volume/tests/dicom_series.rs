@@ -649,6 +649,9 @@ fn rt_plans_give_beams_with_control_points_carried_forward() {
     );
     let cp = &plan.beams[5].control_points[0];
     assert_eq!(cp.mlc.as_ref().map(Vec::len), Some(160));
+    // 80 leaf pairs need 81 boundaries; the patient lies head first supine.
+    assert_eq!(plan.beams[5].leaf_boundaries.len(), 81);
+    assert_eq!(plan.patient_position.as_deref(), Some("HFS"));
     assert_eq!(
         (cp.isocenter, cp.source_to_surface_distance),
         (Some(DVec3::new(0.0, -200.0, 0.0)), Some(900.0))
