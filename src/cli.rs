@@ -690,6 +690,16 @@ pub struct DrrArgs {
     /// Project this RTSTRUCT's contours onto the image, in their colours.
     #[arg(long)]
     pub structures: Option<PathBuf>,
+    /// Blend a surface rendering of this --structures ROI into the DRR (Eq 5.13:
+    /// I = min(I_drr + w I_surface, 1), in the ROI's colour).
+    #[arg(long, requires = "structures", value_name = "ROI")]
+    pub blend_roi: Option<String>,
+    /// The blending weight w.
+    #[arg(long, default_value_t = 0.5)]
+    pub blend_weight: f64,
+    /// Depth weight w_d of Eq 5.14-5.15: deeper parts of the surface fade (0: no depth cue).
+    #[arg(long, default_value_t = 0.0)]
+    pub depth_weight: f64,
     /// The DRR as a PNG (with the field outline in yellow when the beam has a field).
     #[arg(long)]
     pub out: PathBuf,

@@ -190,6 +190,13 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
             [v, v, v, 255]
         })
         .collect();
+    if let Some(name) = &args.blend_roi {
+        let path = args
+            .structures
+            .as_deref()
+            .expect("clap requires --structures");
+        blend_roi(&mut rgba, path, name, &frame, &detector, args)?;
+    }
     let size = detector.pixels;
     let at_iso = |p: DVec2| detector.project(&frame, frame.at_isocenter_plane(p));
     for outline in beam.aperture.outline(1.0) {
@@ -247,6 +254,48 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
             (false, false) => "CPU",
         }
     ))
+}
+
+/// Eq 5.13-5.15: the ROI's surface as seen from the source, blended over the DRR in its colour.
+fn blend_roi(
+    rgba: &mut [u8],
+    structures: &Path,
+    name: &str,
+    frame: &medxr_radiotherapy::beam::BeamFrame,
+    detector: &Detector,
+    args: &DrrArgs,
+) -> Result<(), String> {
+    let set = read_structure_set(structures).map_err(|e| e.to_string())?;
+    let roi = set
+        .rois
+        .iter()
+        .find(|r| r.name == name || r.number.to_string() == name)
+        .ok_or_else(|| format!("{}: no ROI {name:?}", structures.display()))?;
+    let contours: Vec<Vec<DVec3>> = roi
+        .contours
+        .iter()
+        .filter(|c| c.kind == medxr_volume::rt::ContourKind::ClosedPlanar)
+        .map(|c| c.points.clone())
+        .collect();
+    let mesh = medxr_mesh::contours::surface_from_contours(&contours)
+        .map_err(|e| format!("ROI {name:?}: {e}"))?;
+    let view = medxr_radiotherapy::drr::surface_rendering(frame, detector, &RayMesh::new(&mesh));
+    let depths = view.iter().flatten().map(|(t, _)| *t);
+    let (near, far) = depths.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
+        (a.min(t), b.max(t))
+    });
+    for (pixel, hit) in rgba.chunks_exact_mut(4).zip(&view) {
+        let Some((t, shade)) = hit else { continue };
+        let depth =
+            (args.depth_weight > 0.0 && far > near).then_some((*t, near, far, args.depth_weight));
+        for c in 0..3 {
+            let drr = pixel[c] as f64 / 255.0;
+            let surface = shade * roi.color[c] as f64 / 255.0;
+            let mixed = medxr_radiotherapy::drr::blend(drr, surface, args.blend_weight, depth);
+            pixel[c] = (mixed * 255.0).round() as u8;
+        }
+    }
+    Ok(())
 }
 
 /// The skin to measure SSD on: a structure set's body outline (as planning systems use), else the

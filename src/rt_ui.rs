@@ -1,9 +1,12 @@
 //! The viewer's Radiotherapy window: the plan's beams, the active beam's angles to drag, its
 //! source-to-skin distance and the beam's-eye DRR with the field and the structures over it.
 
+use crate::scene::ShownVolume;
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, egui};
-use medxr_radiotherapy::plugin::{BEV_PIXELS, RtScene};
+use medxr_radiotherapy::plugin::{BEV_PIXELS, RtScene, RtVolume};
+use medxr_radiotherapy::skin::ssd_through;
+use medxr_slicing::plugin::SliceCursor;
 
 /// The BEV texture egui draws, and the revision of the DRR it shows.
 #[derive(Default)]
@@ -13,14 +16,31 @@ pub fn rt_window(
     mut contexts: EguiContexts,
     mut scene: ResMut<RtScene>,
     mut texture: Local<BevTexture>,
+    cursor: Res<SliceCursor>,
+    shown: Res<ShownVolume>,
+    volume: Option<Res<RtVolume>>,
 ) {
-    if scene.beams.is_empty() {
-        return;
-    }
     let Ok(ctx) = contexts.ctx_mut() else { return };
+    let skin = volume.as_ref().and_then(|v| v.skin.clone());
     egui::Window::new("Radiotherapy")
         .default_pos([20.0, 520.0])
+        .default_open(!scene.beams.is_empty())
         .show(ctx, |ui| {
+            let centre = shown.0.as_ref().map(|s| s.volume.geometry.center_lps());
+            if let Some(at) = cursor.0.or(centre)
+                && ui
+                    .button("New beam at the crosshair")
+                    .on_hover_text(
+                        "10x10 cm, gantry 0, isocentre at the crosshair (or the volume's centre)",
+                    )
+                    .clicked()
+            {
+                scene.add_beam(at);
+            }
+            if scene.beams.is_empty() {
+                ui.small("no beams: open a plan with --plan, or make one here");
+                return;
+            }
             let mut active = scene.active;
             egui::ComboBox::from_label("beam")
                 .selected_text(
@@ -96,7 +116,10 @@ pub fn rt_window(
                 return;
             };
             ui.label("beam's-eye view (DRR; field in yellow, structures in their colours)");
-            let response = ui.image((handle.id(), egui::vec2(320.0, 320.0)));
+            let response = ui.add(
+                egui::Image::new((handle.id(), egui::vec2(320.0, 320.0)))
+                    .sense(egui::Sense::hover()),
+            );
             let rect = response.rect;
             let painter = ui.painter_at(rect);
             let frame = drr.pose.frame();
@@ -120,6 +143,18 @@ pub fn rt_window(
                         egui::Stroke::new(1.5, egui::Color32::from_rgb(255, 220, 0)),
                     ));
                 }
+            }
+            // The SSD along the ray under the pointer.
+            if let (Some(pointer), Some(skin)) = (response.hover_pos(), skin.as_deref()) {
+                let pixel = (pointer - rect.min) / rect.size();
+                let u = (pixel.x as f64 - 0.5) * drr.detector.size_mm[0];
+                let v = (0.5 - pixel.y as f64) * drr.detector.size_mm[1];
+                let on_iso_plane = glam::DVec2::new(u, v) * (frame.sad / drr.detector.sid);
+                let text = match ssd_through(&frame, skin, on_iso_plane) {
+                    Some((d, _)) => format!("SSD here {d:.1} mm"),
+                    None => "this ray misses the skin".into(),
+                };
+                response.on_hover_text(text);
             }
             if let Some(set) = &scene.structures {
                 for roi in &set.rois {

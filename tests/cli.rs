@@ -1155,3 +1155,68 @@ fn smooth_body_reports_displacements_and_volume_and_writes_the_surface() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("outside the 128 slices"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn drr_blends_a_structure_surface_in_its_colour() {
+    let structures =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rt/rtstruct.dcm");
+    if !structures.exists() {
+        println!("skipped: {} not found", structures.display());
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("medxr-cli-blend-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (plain, blended) = (dir.join("plain.png"), dir.join("blended.png"));
+    // The ROI "patient" is a 400x300 mm box 20 mm thick at z -200..-180; the phantom ends at
+    // z -160, so a beam from the feet (couch 90, gantry 90) looks at the box face on; a weak
+    // attenuation keeps the DRR from saturating along the phantom's length.
+    let common = [
+        "drr",
+        "--gantry",
+        "90",
+        "--couch",
+        "90",
+        "--isocenter",
+        "0,0,-190",
+        "--pixels",
+        "64x64",
+        "--mu-water",
+        "0.001",
+        "--structures",
+        structures.to_str().unwrap(),
+    ];
+    let run = |extra: &[&str], out: &std::path::Path| {
+        let mut args: Vec<&str> = common.to_vec();
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+        let output = medxr(&args);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        decode_png(out).2
+    };
+    let a = run(&[], &plain);
+    let b = run(&["--blend-roi", "patient", "--blend-weight", "1"], &blended);
+    // Where the box is seen the surface adds its colour; the pixel never darkens.
+    let centre = 4 * (32 * 64 + 32);
+    assert!(
+        b[centre..centre + 3] != a[centre..centre + 3],
+        "{:?} {:?}",
+        &a[centre..centre + 4],
+        &b[centre..centre + 4]
+    );
+    assert!((0..a.len()).all(|n| b[n] >= a[n]));
+    let missing = medxr(&[
+        "drr",
+        "--structures",
+        structures.to_str().unwrap(),
+        "--blend-roi",
+        "liver",
+        "--out",
+        plain.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("no ROI \"liver\""));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -465,6 +465,26 @@ pub fn intensity(optical_length: f32, gamma: f64) -> f64 {
         .powf(1.0 / gamma)
 }
 
+/// A surface rendering from the source onto the detector: per pixel, where the ray first meets
+/// `surface` (mm from the source) and its headlight shading `|n . d|`, or `None`.
+pub fn surface_rendering(
+    frame: &BeamFrame,
+    detector: &Detector,
+    surface: &crate::skin::RayMesh,
+) -> Vec<Option<(f64, f64)>> {
+    let [w, h] = detector.pixels;
+    (0..w * h)
+        .into_par_iter()
+        .map(|n| {
+            let target = detector.pixel_lps(frame, n % w, n / w);
+            let dir = (target - frame.source).normalize();
+            surface
+                .first_hit_normal(frame.source, dir)
+                .map(|(t, normal)| (t, normal.dot(dir).abs()))
+        })
+        .collect()
+}
+
 /// Image-level blending of a DRR with a surface rendering (both in [0, 1]): additive with weight
 /// `w` (Eq 5.13), or weighted by the surface's depth (Eq 5.14-5.15) when `depth` gives
 /// `(z_surface, z_min, z_max, w_d)`.
@@ -683,6 +703,59 @@ mod tests {
             .unwrap_err()
             .contains("0x3")
         );
+    }
+
+    #[test]
+    fn a_surface_rendering_sees_a_sphere_from_the_source() {
+        // A 30 mm sphere at the isocentre, seen from 1000 mm: its disc on a 1500 mm detector has
+        // a radius of about 45 mm; the centre faces the source squarely and is nearest.
+        let mut sphere = medxr_mesh::Mesh::default();
+        let (rings, segments) = (32, 64);
+        for r in 0..=rings {
+            let theta = std::f64::consts::PI * r as f64 / rings as f64;
+            for s in 0..segments {
+                let phi = std::f64::consts::TAU * s as f64 / segments as f64;
+                let p = DVec3::new(
+                    theta.sin() * phi.cos(),
+                    theta.sin() * phi.sin(),
+                    theta.cos(),
+                ) * 30.0;
+                sphere.positions.push([p.x as f32, p.y as f32, p.z as f32]);
+            }
+        }
+        for r in 0..rings as u32 {
+            for s in 0..segments as u32 {
+                let (a, b) = (
+                    r * segments as u32 + s,
+                    r * segments as u32 + (s + 1) % segments as u32,
+                );
+                let (c, d) = (a + segments as u32, b + segments as u32);
+                sphere.triangles.push([a, c, b]);
+                sphere.triangles.push([b, c, d]);
+            }
+        }
+        let surface = crate::skin::RayMesh::new(&sphere);
+        let frame = BeamPose {
+            gantry: 0.0,
+            collimator: 0.0,
+            couch: 0.0,
+            isocenter: DVec3::ZERO,
+            sad: 1000.0,
+            patient_position: PatientPosition::HeadFirstSupine,
+        }
+        .frame();
+        let det = Detector {
+            sid: 1500.0,
+            size_mm: [200.0, 200.0],
+            pixels: [101, 101],
+        };
+        let view = surface_rendering(&frame, &det, &surface);
+        let (t, shade) = view[50 * 101 + 50].unwrap();
+        assert!((t - 970.0).abs() < 0.5 && shade > 0.99, "{t} {shade}");
+        assert!(view[50 * 101 + 5].is_none(), "outside the disc");
+        let disc = view.iter().filter(|v| v.is_some()).count() as f64;
+        let expected = std::f64::consts::PI * (45.0f64 / (200.0 / 101.0)).powi(2);
+        assert!((disc / expected - 1.0).abs() < 0.05, "{disc} vs {expected}");
     }
 
     #[test]

@@ -79,6 +79,28 @@ impl RtScene {
         }
     }
 
+    /// A beam made in the app: 10x10 cm jaws, gantry 0, isocentre at `isocenter`, head first supine.
+    pub fn add_beam(&mut self, isocenter: DVec3) {
+        let number = self.beams.iter().map(|b| b.number).max().unwrap_or(0) + 1;
+        self.beams.push(PlannedBeam {
+            number,
+            name: format!("new {number}"),
+            pose: BeamPose {
+                gantry: 0.0,
+                collimator: 0.0,
+                couch: 0.0,
+                isocenter,
+                sad: 1000.0,
+                patient_position: crate::beam::PatientPosition::HeadFirstSupine,
+            },
+            aperture: crate::beam::Aperture {
+                rects: vec![[DVec2::splat(-50.0), DVec2::splat(50.0)]],
+            },
+            plan_ssd: None,
+        });
+        self.select(self.beams.len() - 1);
+    }
+
     pub fn select(&mut self, index: usize) {
         if let Some(beam) = self.beams.get(index) {
             self.active = index;

@@ -45,11 +45,22 @@ impl RayMesh {
 
     /// Distance (mm) along the unit direction `dir` from `origin` to the nearest triangle.
     pub fn first_hit(&self, origin: DVec3, dir: DVec3) -> Option<f64> {
+        self.nearest(origin, dir).map(|(t, _)| t)
+    }
+
+    /// [`Self::first_hit`] and the unit normal of the triangle hit.
+    pub fn first_hit_normal(&self, origin: DVec3, dir: DVec3) -> Option<(f64, DVec3)> {
+        self.nearest(origin, dir)
+            .map(|(t, [a, b, c])| (t, (b - a).cross(c - a).normalize()))
+    }
+
+    fn nearest(&self, origin: DVec3, dir: DVec3) -> Option<(f64, [DVec3; 3])> {
         if self.nodes.is_empty() {
             return None;
         }
         let inv = dir.recip();
         let mut best = f64::INFINITY;
+        let mut hit = None;
         let mut stack = vec![0usize];
         while let Some(n) = stack.pop() {
             let node = &self.nodes[n];
@@ -58,8 +69,9 @@ impl RayMesh {
             }
             if node.count > 0 {
                 for tri in &self.triangles[node.first..node.first + node.count] {
-                    if let Some(t) = intersect(origin, dir, tri) {
-                        best = best.min(t);
+                    if let Some(t) = intersect(origin, dir, tri).filter(|t| *t < best) {
+                        best = t;
+                        hit = Some(*tri);
                     }
                 }
             } else {
@@ -67,7 +79,7 @@ impl RayMesh {
                 stack.push(node.first + 1);
             }
         }
-        best.is_finite().then_some(best)
+        hit.map(|tri| (best, tri))
     }
 }
 
@@ -294,5 +306,9 @@ mod tests {
         );
         assert_eq!(rm.first_hit(DVec3::new(0.5, 0.5, 0.5), DVec3::Z), Some(0.5));
         assert_eq!(rm.first_hit(DVec3::new(2.0, 0.5, -2.0), DVec3::Z), None);
+        let (_, normal) = rm
+            .first_hit_normal(DVec3::new(0.5, 0.5, -2.0), DVec3::Z)
+            .unwrap();
+        assert_eq!(normal.abs(), DVec3::Z);
     }
 }
