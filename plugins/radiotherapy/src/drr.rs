@@ -326,10 +326,35 @@ fn ray_plan(mu: &MuVolume, a: DVec3, d: DVec3, length: f64) -> Option<RayPlan> {
     })
 }
 
-/// Fractional bits of the fixed-point in-plane positions: exact to 2^-32 voxel per plane, and no
-/// float-to-integer conversion in the inner loop.
-const FRACTION_BITS: u32 = 32;
-const ONE: f64 = (1u64 << FRACTION_BITS) as f64;
+/// The rays of a detector row that run along one dominant axis, as flat lanes: in-plane position
+/// at plane 0 and per plane, and the planes each samples. Padded to a whole number of SIMD lanes
+/// with rays that sample nothing.
+struct Lanes {
+    pu0: Vec<f32>,
+    pv0: Vec<f32>,
+    du: Vec<f32>,
+    dv: Vec<f32>,
+    from: Vec<i32>,
+    to: Vec<i32>,
+}
+
+/// Rays integrated side by side (an AVX2 register of f32).
+const LANES: usize = 8;
+
+/// The in-plane grid of one dominant axis: where positions clamp, the last cell, strides.
+#[derive(Clone, Copy)]
+struct PlaneGrid {
+    max_u: f32,
+    max_v: f32,
+    cell_u: i32,
+    cell_v: i32,
+    stride_u: i32,
+    stride_v: i32,
+    stride_dom: i32,
+    /// Offsets of the cell's upper neighbours (0 along an axis of one voxel).
+    su: i32,
+    sv: i32,
+}
 
 /// Integrates a detector row's rays plane by plane into `out`: neighbouring rays read
 /// neighbouring voxels of the same plane, so the volume streams through the cache once per row.
@@ -337,7 +362,6 @@ fn integrate_row(mu: &MuVolume, plans: &[Option<RayPlan>], out: &mut [f32]) {
     out.fill(0.0);
     let size = mu.geometry.size;
     let stride = [1, size[0], size[0] * size[1]];
-    let m = mu.mu.as_slice();
     for dom in 0..3 {
         let rays: Vec<(usize, &RayPlan)> = plans
             .iter()
@@ -355,50 +379,186 @@ fn integrate_row(mu: &MuVolume, plans: &[Option<RayPlan>], out: &mut [f32]) {
         let (u, v) = ((dom + 1) % 3, (dom + 2) % 3);
         // Positions clamp to the edge voxels (the GPU sampler's clamp-to-edge); the cell's lower
         // corner stops one short of the last voxel so its upper neighbour exists.
-        let (max_u, max_v) = (
-            ((size[u] - 1) as i64) << FRACTION_BITS,
-            ((size[v] - 1) as i64) << FRACTION_BITS,
-        );
-        let (cell_u, cell_v) = (
-            size[u].saturating_sub(2) as i64,
-            size[v].saturating_sub(2) as i64,
-        );
-        let su = if size[u] > 1 { stride[u] } else { 0 };
-        let sv = if size[v] > 1 { stride[v] } else { 0 };
-        let (stride_u, stride_v) = (stride[u] as i64, stride[v] as i64);
-        let fixed = |x: f64| (x * ONE).round() as i64;
-        let mut pu: Vec<i64> = rays.iter().map(|(_, p)| fixed(p.pu as f64)).collect();
-        let mut pv: Vec<i64> = rays.iter().map(|(_, p)| fixed(p.pv as f64)).collect();
-        let du: Vec<i64> = rays.iter().map(|(_, p)| fixed(p.du as f64)).collect();
-        let dv: Vec<i64> = rays.iter().map(|(_, p)| fixed(p.dv as f64)).collect();
-        let from: Vec<usize> = rays.iter().map(|(_, p)| p.first).collect();
-        let to: Vec<usize> = rays.iter().map(|(_, p)| p.first + p.planes).collect();
-        let mut sum = vec![0f32; rays.len()];
-        let scale = 1.0 / ONE as f32;
-        for plane in start..end {
-            let offset = (plane * stride[dom]) as i64;
-            for r in 0..rays.len() {
-                if plane < from[r] || plane >= to[r] {
-                    continue;
-                }
-                let (x, y) = (pu[r].clamp(0, max_u), pv[r].clamp(0, max_v));
-                let (i, j) = (
-                    (x >> FRACTION_BITS).min(cell_u),
-                    (y >> FRACTION_BITS).min(cell_v),
-                );
-                let tx = (x - (i << FRACTION_BITS)) as f32 * scale;
-                let ty = (y - (j << FRACTION_BITS)) as f32 * scale;
-                let o = (offset + i * stride_u + j * stride_v) as usize;
-                let cell = &m[o..=o + su + sv];
-                let near = cell[0] + (cell[su] - cell[0]) * tx;
-                let far = cell[sv] + (cell[sv + su] - cell[sv]) * tx;
-                sum[r] += near + (far - near) * ty;
-                pu[r] += du[r];
-                pv[r] += dv[r];
-            }
-        }
+        let grid = PlaneGrid {
+            max_u: (size[u] - 1) as f32,
+            max_v: (size[v] - 1) as f32,
+            cell_u: size[u].saturating_sub(2) as i32,
+            cell_v: size[v].saturating_sub(2) as i32,
+            stride_u: stride[u] as i32,
+            stride_v: stride[v] as i32,
+            stride_dom: stride[dom] as i32,
+            su: if size[u] > 1 { stride[u] as i32 } else { 0 },
+            sv: if size[v] > 1 { stride[v] as i32 } else { 0 },
+        };
+        let padded = rays.len().div_ceil(LANES) * LANES;
+        let lane = |f: &dyn Fn(&RayPlan) -> f32| -> Vec<f32> {
+            let mut v: Vec<f32> = rays.iter().map(|(_, p)| f(p)).collect();
+            v.resize(padded, 0.0);
+            v
+        };
+        let mut from: Vec<i32> = rays.iter().map(|(_, p)| p.first as i32).collect();
+        let mut to: Vec<i32> = rays
+            .iter()
+            .map(|(_, p)| (p.first + p.planes) as i32)
+            .collect();
+        from.resize(padded, i32::MAX);
+        to.resize(padded, 0);
+        let lanes = Lanes {
+            pu0: lane(&|p| p.pu - p.first as f32 * p.du),
+            pv0: lane(&|p| p.pv - p.first as f32 * p.dv),
+            du: lane(&|p| p.du),
+            dv: lane(&|p| p.dv),
+            from,
+            to,
+        };
+        let mut sum = vec![0f32; padded];
+        integrate_planes(&mu.mu, &grid, &lanes, start..end, &mut sum);
         for (n, (r, p)) in rays.iter().enumerate() {
             out[*r] = sum[n] * p.mm_per_plane;
+        }
+    }
+}
+
+/// Adds each lane's samples on `planes` to `sum`: with AVX2 eight lanes at once (gathers), else
+/// one by one, the same arithmetic either way.
+fn integrate_planes(
+    m: &[f32],
+    grid: &PlaneGrid,
+    lanes: &Lanes,
+    planes: std::ops::Range<usize>,
+    sum: &mut [f32],
+) {
+    // The gathers take 32-bit offsets.
+    #[cfg(target_arch = "x86_64")]
+    if m.len() < i32::MAX as usize
+        && std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+    {
+        // SAFETY: AVX2 and FMA are present (checked above); every lane's offset is clamped into the grid
+        // (as in `sample_offsets`), so each gather reads inside `m`.
+        unsafe { simd::integrate_planes(m, grid, lanes, planes, sum) };
+        return;
+    }
+    integrate_planes_scalar(m, grid, lanes, planes, sum);
+}
+
+/// The cell's lower corner (offset in `m`) and the fractions within it of one lane at `plane`.
+#[inline]
+fn sample_offsets(grid: &PlaneGrid, plane: i32, pu: f32, pv: f32) -> (usize, f32, f32) {
+    let (x, y) = (pu.max(0.0).min(grid.max_u), pv.max(0.0).min(grid.max_v));
+    let (i, j) = ((x as i32).min(grid.cell_u), (y as i32).min(grid.cell_v));
+    let o = plane as usize * grid.stride_dom as usize
+        + i as usize * grid.stride_u as usize
+        + j as usize * grid.stride_v as usize;
+    (o, x - i as f32, y - j as f32)
+}
+
+fn integrate_planes_scalar(
+    m: &[f32],
+    grid: &PlaneGrid,
+    lanes: &Lanes,
+    planes: std::ops::Range<usize>,
+    sum: &mut [f32],
+) {
+    let (su, sv) = (grid.su as usize, grid.sv as usize);
+    for plane in planes {
+        let (p, pf) = (plane as i32, plane as f32);
+        for l in 0..sum.len() {
+            if p < lanes.from[l] || p >= lanes.to[l] {
+                continue;
+            }
+            let pu = lanes.pu0[l] + pf * lanes.du[l];
+            let pv = lanes.pv0[l] + pf * lanes.dv[l];
+            let (o, tx, ty) = sample_offsets(grid, p, pu, pv);
+            let cell = &m[o..=o + su + sv];
+            let near = cell[0] + (cell[su] - cell[0]) * tx;
+            let far = cell[sv] + (cell[sv + su] - cell[sv]) * tx;
+            sum[l] += near + (far - near) * ty;
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use super::{LANES, Lanes, PlaneGrid};
+    use std::arch::x86_64::*;
+
+    /// [`super::integrate_planes_scalar`] eight lanes at a time.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn integrate_planes(
+        m: &[f32],
+        grid: &PlaneGrid,
+        lanes: &Lanes,
+        planes: std::ops::Range<usize>,
+        sum: &mut [f32],
+    ) {
+        let zero = _mm256_setzero_ps();
+        let (max_u, max_v) = (_mm256_set1_ps(grid.max_u), _mm256_set1_ps(grid.max_v));
+        let (cell_u, cell_v) = (
+            _mm256_set1_epi32(grid.cell_u),
+            _mm256_set1_epi32(grid.cell_v),
+        );
+        let (stride_u, stride_v) = (
+            _mm256_set1_epi32(grid.stride_u),
+            _mm256_set1_epi32(grid.stride_v),
+        );
+        let (su, sv) = (_mm256_set1_epi32(grid.su), _mm256_set1_epi32(grid.sv));
+        let base = m.as_ptr();
+        for plane in planes {
+            let (p, pf) = (plane as i32, _mm256_set1_ps(plane as f32));
+            let (pi, offset) = (_mm256_set1_epi32(p), _mm256_set1_epi32(p * grid.stride_dom));
+            let next = _mm256_set1_epi32(p + 1);
+            for l in (0..sum.len()).step_by(LANES) {
+                // SAFETY (loads and stores): the lane arrays are padded to whole registers.
+                let (pu0, du, pv0, dv, from, to, acc) = unsafe {
+                    (
+                        _mm256_loadu_ps(lanes.pu0.as_ptr().add(l)),
+                        _mm256_loadu_ps(lanes.du.as_ptr().add(l)),
+                        _mm256_loadu_ps(lanes.pv0.as_ptr().add(l)),
+                        _mm256_loadu_ps(lanes.dv.as_ptr().add(l)),
+                        _mm256_loadu_si256(lanes.from.as_ptr().add(l).cast()),
+                        _mm256_loadu_si256(lanes.to.as_ptr().add(l).cast()),
+                        _mm256_loadu_ps(sum.as_ptr().add(l)),
+                    )
+                };
+                let pu = _mm256_fmadd_ps(pf, du, pu0);
+                let pv = _mm256_fmadd_ps(pf, dv, pv0);
+                let x = _mm256_min_ps(_mm256_max_ps(pu, zero), max_u);
+                let y = _mm256_min_ps(_mm256_max_ps(pv, zero), max_v);
+                let i = _mm256_min_epi32(_mm256_cvttps_epi32(x), cell_u);
+                let j = _mm256_min_epi32(_mm256_cvttps_epi32(y), cell_v);
+                let tx = _mm256_sub_ps(x, _mm256_cvtepi32_ps(i));
+                let ty = _mm256_sub_ps(y, _mm256_cvtepi32_ps(j));
+                let o = _mm256_add_epi32(
+                    offset,
+                    _mm256_add_epi32(
+                        _mm256_mullo_epi32(i, stride_u),
+                        _mm256_mullo_epi32(j, stride_v),
+                    ),
+                );
+                // SAFETY: o, o + su, o + sv and o + su + sv lie inside the grid (clamped above).
+                let (a, b, c, d) = unsafe {
+                    (
+                        _mm256_i32gather_ps::<4>(base, o),
+                        _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(o, su)),
+                        _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(o, sv)),
+                        _mm256_i32gather_ps::<4>(
+                            base,
+                            _mm256_add_epi32(o, _mm256_add_epi32(su, sv)),
+                        ),
+                    )
+                };
+                let near = _mm256_fmadd_ps(_mm256_sub_ps(b, a), tx, a);
+                let far = _mm256_fmadd_ps(_mm256_sub_ps(d, c), tx, c);
+                let value = _mm256_fmadd_ps(_mm256_sub_ps(far, near), ty, near);
+                // Lanes with from <= plane < to.
+                let active =
+                    _mm256_and_si256(_mm256_cmpgt_epi32(next, from), _mm256_cmpgt_epi32(to, pi));
+                let add = _mm256_and_ps(_mm256_castsi256_ps(active), value);
+                let total = _mm256_add_ps(acc, add);
+                // SAFETY: as the loads.
+                unsafe { _mm256_storeu_ps(sum.as_mut_ptr().add(l), total) };
+            }
         }
     }
 }
@@ -628,6 +788,56 @@ mod tests {
             assert!(checked > 200, "{checked} pixels checked at gantry {gantry}");
         }
         eprintln!("worst sampled error {:.3} %", 100.0 * worst);
+    }
+
+    #[test]
+    fn the_simd_and_scalar_integrators_agree() {
+        // A pseudo-random attenuation grid and rays starting, ending and wandering past its edges.
+        let size = [37usize, 23, 19];
+        let mut state = 12345u32;
+        let mut next = || {
+            state = state.wrapping_mul(1664525).wrapping_add(1013904223);
+            (state >> 8) as f32 / (1u32 << 24) as f32
+        };
+        let m: Vec<f32> = (0..size.iter().product::<usize>())
+            .map(|_| 0.05 * next())
+            .collect();
+        let grid = PlaneGrid {
+            max_u: (size[2] - 1) as f32,
+            max_v: (size[0] - 1) as f32,
+            cell_u: size[2] as i32 - 2,
+            cell_v: size[0] as i32 - 2,
+            stride_u: (size[0] * size[1]) as i32,
+            stride_v: 1,
+            stride_dom: size[0] as i32,
+            su: (size[0] * size[1]) as i32,
+            sv: 1,
+        };
+        let rays = 21usize;
+        let padded = rays.div_ceil(LANES) * LANES;
+        let mut lanes = Lanes {
+            pu0: (0..padded).map(|_| 22.0 * next() - 2.0).collect(),
+            pv0: (0..padded).map(|_| 40.0 * next() - 2.0).collect(),
+            du: (0..padded).map(|_| 0.4 * next() - 0.2).collect(),
+            dv: (0..padded).map(|_| 0.6 * next() - 0.3).collect(),
+            from: (0..padded).map(|l| (l % 5) as i32).collect(),
+            to: (0..padded).map(|l| 23 - (l % 7) as i32).collect(),
+        };
+        for l in rays..padded {
+            (lanes.from[l], lanes.to[l]) = (i32::MAX, 0);
+        }
+        let (mut fast, mut plain) = (vec![0f32; padded], vec![0f32; padded]);
+        integrate_planes(&m, &grid, &lanes, 0..size[1], &mut fast);
+        integrate_planes_scalar(&m, &grid, &lanes, 0..size[1], &mut plain);
+        for l in 0..padded {
+            assert!(
+                (fast[l] - plain[l]).abs() <= 1e-6 * plain[l].max(1.0),
+                "lane {l}: {} vs {}",
+                fast[l],
+                plain[l]
+            );
+        }
+        assert!(plain[..rays].iter().all(|s| *s > 0.0) && plain[rays..].iter().all(|s| *s == 0.0));
     }
 
     #[test]
