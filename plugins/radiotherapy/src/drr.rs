@@ -356,12 +356,32 @@ struct PlaneGrid {
     sv: i32,
 }
 
+impl PlaneGrid {
+    /// The grid of the planes across axis `dom` of a volume of `size`: in-plane axes `dom + 1`
+    /// and `dom + 2`. Positions clamp to the edge voxels (the GPU sampler's clamp-to-edge); the
+    /// cell's lower corner stops one short of the last voxel so its upper neighbour exists.
+    fn new(size: [usize; 3], dom: usize) -> Self {
+        let stride = [1, size[0], size[0] * size[1]];
+        let (u, v) = ((dom + 1) % 3, (dom + 2) % 3);
+        Self {
+            max_u: (size[u] - 1) as f32,
+            max_v: (size[v] - 1) as f32,
+            cell_u: size[u].saturating_sub(2) as i32,
+            cell_v: size[v].saturating_sub(2) as i32,
+            stride_u: stride[u] as i32,
+            stride_v: stride[v] as i32,
+            stride_dom: stride[dom] as i32,
+            su: if size[u] > 1 { stride[u] as i32 } else { 0 },
+            sv: if size[v] > 1 { stride[v] as i32 } else { 0 },
+        }
+    }
+}
+
 /// Integrates a detector row's rays plane by plane into `out`: neighbouring rays read
 /// neighbouring voxels of the same plane, so the volume streams through the cache once per row.
 fn integrate_row(mu: &MuVolume, plans: &[Option<RayPlan>], out: &mut [f32]) {
     out.fill(0.0);
     let size = mu.geometry.size;
-    let stride = [1, size[0], size[0] * size[1]];
     for dom in 0..3 {
         let rays: Vec<(usize, &RayPlan)> = plans
             .iter()
@@ -376,20 +396,7 @@ fn integrate_row(mu: &MuVolume, plans: &[Option<RayPlan>], out: &mut [f32]) {
             .map(|(_, p)| p.first + p.planes)
             .max()
             .unwrap_or(0);
-        let (u, v) = ((dom + 1) % 3, (dom + 2) % 3);
-        // Positions clamp to the edge voxels (the GPU sampler's clamp-to-edge); the cell's lower
-        // corner stops one short of the last voxel so its upper neighbour exists.
-        let grid = PlaneGrid {
-            max_u: (size[u] - 1) as f32,
-            max_v: (size[v] - 1) as f32,
-            cell_u: size[u].saturating_sub(2) as i32,
-            cell_v: size[v].saturating_sub(2) as i32,
-            stride_u: stride[u] as i32,
-            stride_v: stride[v] as i32,
-            stride_dom: stride[dom] as i32,
-            su: if size[u] > 1 { stride[u] as i32 } else { 0 },
-            sv: if size[v] > 1 { stride[v] as i32 } else { 0 },
-        };
+        let grid = PlaneGrid::new(size, dom);
         let padded = rays.len().div_ceil(LANES) * LANES;
         let lane = |f: &dyn Fn(&RayPlan) -> f32| -> Vec<f32> {
             let mut v: Vec<f32> = rays.iter().map(|(_, p)| f(p)).collect();
@@ -483,6 +490,31 @@ mod simd {
     use super::{LANES, Lanes, PlaneGrid};
     use std::arch::x86_64::*;
 
+    /// `m[o]` and `m[o + 1]` of each lane, as two registers: where one in-plane axis is the grid's
+    /// fastest, a corner and its neighbour are one 64-bit gather element (half the gathered
+    /// elements of four separate gathers).
+    ///
+    /// SAFETY: every `o + 1` must lie inside the slice `base` points into.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn pairs(base: *const f32, o: __m256i) -> (__m256, __m256) {
+        let base = base.cast::<f64>();
+        // SAFETY: as the caller promises; gathers need no alignment.
+        let (low, high) = unsafe {
+            (
+                _mm256_i32gather_pd::<4>(base, _mm256_castsi256_si128(o)),
+                _mm256_i32gather_pd::<4>(base, _mm256_extracti128_si256::<1>(o)),
+            )
+        };
+        let (low, high) = (_mm256_castpd_ps(low), _mm256_castpd_ps(high));
+        // [a0 b0 a1 b1 | a2 b2 a3 b3] and [a4 b4 ...] to [a0 .. a7] and [b0 .. b7].
+        let firsts = _mm256_shuffle_ps::<0b10_00_10_00>(low, high);
+        let seconds = _mm256_shuffle_ps::<0b11_01_11_01>(low, high);
+        let order = |v: __m256| {
+            _mm256_castpd_ps(_mm256_permute4x64_pd::<0b11_01_10_00>(_mm256_castps_pd(v)))
+        };
+        (order(firsts), order(seconds))
+    }
+
     /// [`super::integrate_planes_scalar`] eight lanes at a time.
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn integrate_planes(
@@ -538,15 +570,25 @@ mod simd {
                 );
                 // SAFETY: o, o + su, o + sv and o + su + sv lie inside the grid (clamped above).
                 let (a, b, c, d) = unsafe {
-                    (
-                        _mm256_i32gather_ps::<4>(base, o),
-                        _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(o, su)),
-                        _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(o, sv)),
-                        _mm256_i32gather_ps::<4>(
-                            base,
-                            _mm256_add_epi32(o, _mm256_add_epi32(su, sv)),
-                        ),
-                    )
+                    if grid.sv == 1 {
+                        let (a, c) = pairs(base, o);
+                        let (b, d) = pairs(base, _mm256_add_epi32(o, su));
+                        (a, b, c, d)
+                    } else if grid.su == 1 {
+                        let (a, b) = pairs(base, o);
+                        let (c, d) = pairs(base, _mm256_add_epi32(o, sv));
+                        (a, b, c, d)
+                    } else {
+                        (
+                            _mm256_i32gather_ps::<4>(base, o),
+                            _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(o, su)),
+                            _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(o, sv)),
+                            _mm256_i32gather_ps::<4>(
+                                base,
+                                _mm256_add_epi32(o, _mm256_add_epi32(su, sv)),
+                            ),
+                        )
+                    }
                 };
                 let near = _mm256_fmadd_ps(_mm256_sub_ps(b, a), tx, a);
                 let far = _mm256_fmadd_ps(_mm256_sub_ps(d, c), tx, c);
@@ -802,17 +844,6 @@ mod tests {
         let m: Vec<f32> = (0..size.iter().product::<usize>())
             .map(|_| 0.05 * next())
             .collect();
-        let grid = PlaneGrid {
-            max_u: (size[2] - 1) as f32,
-            max_v: (size[0] - 1) as f32,
-            cell_u: size[2] as i32 - 2,
-            cell_v: size[0] as i32 - 2,
-            stride_u: (size[0] * size[1]) as i32,
-            stride_v: 1,
-            stride_dom: size[0] as i32,
-            su: (size[0] * size[1]) as i32,
-            sv: 1,
-        };
         let rays = 21usize;
         let padded = rays.div_ceil(LANES) * LANES;
         let mut lanes = Lanes {
@@ -826,18 +857,25 @@ mod tests {
         for l in rays..padded {
             (lanes.from[l], lanes.to[l]) = (i32::MAX, 0);
         }
-        let (mut fast, mut plain) = (vec![0f32; padded], vec![0f32; padded]);
-        integrate_planes(&m, &grid, &lanes, 0..size[1], &mut fast);
-        integrate_planes_scalar(&m, &grid, &lanes, 0..size[1], &mut plain);
-        for l in 0..padded {
-            assert!(
-                (fast[l] - plain[l]).abs() <= 1e-6 * plain[l].max(1.0),
-                "lane {l}: {} vs {}",
-                fast[l],
-                plain[l]
-            );
+        // Planes across each axis: the fastest axis in the plane second (pairs), first (pairs),
+        // or not in the plane (four gathers).
+        for dom in [1, 2, 0] {
+            let grid = PlaneGrid::new(size, dom);
+            let planes = 0..size[dom];
+            let (mut fast, mut plain) = (vec![0f32; padded], vec![0f32; padded]);
+            integrate_planes(&m, &grid, &lanes, planes.clone(), &mut fast);
+            integrate_planes_scalar(&m, &grid, &lanes, planes, &mut plain);
+            for l in 0..padded {
+                assert!(
+                    (fast[l] - plain[l]).abs() <= 1e-6 * plain[l].max(1.0),
+                    "planes across {dom}, lane {l}: {} vs {}",
+                    fast[l],
+                    plain[l]
+                );
+            }
+            assert!(plain[..rays].iter().all(|s| *s > 0.0));
+            assert!(plain[rays..].iter().all(|s| *s == 0.0));
         }
-        assert!(plain[..rays].iter().all(|s| *s > 0.0) && plain[rays..].iter().all(|s| *s == 0.0));
     }
 
     #[test]
