@@ -252,6 +252,11 @@ pub struct RenderArgs {
     /// Render on the GPU (through Bevy) or with the CPU reference ray marcher.
     #[arg(long, default_value = "gpu", value_parser = PossibleValuesParser::new(["gpu", "cpu"]))]
     pub backend: String,
+
+    /// Read the body's outer MM as air (the background grown from the corners and dilated), so
+    /// the rendering shows what lies under the skin.
+    #[arg(long, value_name = "MM")]
+    pub strip_skin: Option<f64>,
 }
 
 impl RenderArgs {

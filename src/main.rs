@@ -279,7 +279,11 @@ fn run(cli: Cli) -> Result<(), String> {
             medxr::mesh::run(&args, &volume)
         }
         Some(Command::Render(args)) => {
-            let volume = Arc::new(loaded_volume(&args.source)?);
+            let mut volume = loaded_volume(&args.source)?;
+            if let Some(depth) = args.strip_skin {
+                volume = medxr_radiotherapy::body::strip_skin(&volume, depth)?;
+            }
+            let volume = Arc::new(volume);
             let options = RenderOptions {
                 height: args.height,
                 log: true,

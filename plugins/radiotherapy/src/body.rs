@@ -179,6 +179,41 @@ pub fn body_surface(ct: &Volume, body: &[bool], skin_hu: f64) -> Mesh {
     medxr_mesh::isosurface(&sub, skin_hu)
 }
 
+/// The volume with its outer `depth_mm` of body read as air: the background grown from the
+/// corners, dilated by `depth_mm`, set to the volume's lowest value. Volume rendering then shows
+/// what lies under the skin (the paper's section 5.5.1, where the dilated background gets zero
+/// opacity).
+pub fn strip_skin(ct: &Volume, depth_mm: f64) -> Result<Volume, String> {
+    if !(depth_mm >= 0.0 && depth_mm <= 100.0) {
+        return Err(format!(
+            "a skin depth of {depth_mm} mm is outside 0..100 mm"
+        ));
+    }
+    let g = &ct.geometry;
+    let outside = dilate(&background(ct, SKIN_HU)?, g.size, g.spacing, depth_mm);
+    let air = ct.stats().min;
+    let [nx, ny, _] = g.size;
+    let values = (0..g.voxel_count())
+        .map(|n| {
+            if outside[n] {
+                air as f32
+            } else {
+                ct.value(n % nx, (n / nx) % ny, n / (nx * ny)) as f32
+            }
+        })
+        .collect();
+    let mut stripped = Volume::new(
+        g.clone(),
+        Voxels::F32(values),
+        Rescale::IDENTITY,
+        ct.modality,
+        format!("{} without {depth_mm} mm of skin", ct.description),
+    )
+    .map_err(|e| e.to_string())?;
+    stripped.inverted_display = ct.inverted_display;
+    Ok(stripped)
+}
+
 /// Names planning systems give the body outline.
 const BODY_ROI_NAMES: [&str; 5] = ["external", "body", "skin", "outline", "patient"];
 
@@ -241,6 +276,26 @@ mod tests {
         assert!(airway[g.linear_index(160, 116, 115)]);
         let e = airway_mask(&ct, DVec3::ZERO, (-700.0, -500.0), 0.0).unwrap_err();
         assert!(e.contains("outside the airway range -700..-500 HU"), "{e}");
+    }
+
+    #[test]
+    fn stripping_the_skin_clears_the_outer_layer_only() {
+        let ct = phantom::generate();
+        let stripped = strip_skin(&ct, 5.0).unwrap();
+        let g = &ct.geometry;
+        let at = |v: &Volume, p: DVec3| {
+            let [i, j, k] = g.nearest_voxel(p).unwrap();
+            v.value(i, j, k)
+        };
+        // Fat 2 mm under the front skin (y = -110) is gone; muscle 20 mm under it stays.
+        assert_eq!(at(&stripped, DVec3::new(0.0, -108.0, 0.0)), -1000.0);
+        assert_eq!(at(&ct, DVec3::new(0.0, -108.0, 0.0)), -100.0);
+        assert_eq!(at(&stripped, DVec3::new(0.0, -90.0, 0.0)), 40.0);
+        assert!(
+            strip_skin(&ct, -1.0)
+                .unwrap_err()
+                .contains("outside 0..100 mm")
+        );
     }
 
     #[test]
