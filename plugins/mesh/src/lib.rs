@@ -13,6 +13,7 @@ pub mod measure;
 pub mod metrics;
 pub mod multilabel;
 pub mod pipelines;
+pub mod raycast;
 pub mod smooth;
 pub mod subdivide;
 
