@@ -36,6 +36,11 @@ pub struct Cli {
     #[arg(long)]
     pub segmentation: Option<PathBuf>,
 
+    /// Start in VR/AR through OpenXR when a runtime is present; otherwise say why in one line and
+    /// continue on the desktop.
+    #[arg(long)]
+    pub xr: bool,
+
     /// An RTPLAN whose beams to show with the volume (field, light field, SSD, beam's-eye DRR).
     #[arg(long)]
     pub plan: Option<PathBuf>,
@@ -86,6 +91,20 @@ pub enum Command {
     /// Respiration-artifact smoothing of the body surface: trace, smooth along the slices, report
     /// displacements and volume change, write the surface.
     SmoothBody(SmoothBodyArgs),
+    /// Replay a recorded rehearsal (head, hands or controllers per frame) through the gesture
+    /// tools and print each tool event with its result (a pick in LPS mm, a distance...).
+    Replay(ReplayArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ReplayArgs {
+    /// The recording (JSON, as assets/recordings/measure-tumour.json).
+    pub recording: PathBuf,
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// No window: replay through the tools only (the viewer's replay comes with the XR work).
+    #[arg(long)]
+    pub headless: bool,
 }
 
 #[derive(clap::Args, Debug)]

@@ -18,6 +18,7 @@ pub mod segment;
 pub mod segment_ui;
 pub mod slice;
 pub mod ui;
+pub mod xr;
 
 use cli::SourceArgs;
 use medxr_volume::load::Progress;

@@ -132,6 +132,28 @@ fn run(cli: Cli) -> Result<(), String> {
             println!("{}", medxr::mesh::compare(&args)?);
             Ok(())
         }
+        Some(Command::Replay(args)) => {
+            if !args.headless {
+                return Err(
+                    "replay in the viewer is not built yet: add --headless to replay through the tools"
+                        .into(),
+                );
+            }
+            let recording = medxr_gestures::record::Recording::read(&args.recording)?;
+            let volume = loaded_volume(&args.source)?;
+            println!(
+                "{}: {} frames, {:.2} s: {}",
+                args.recording.display(),
+                recording.frames.len(),
+                recording.frames.last().map_or(0.0, |f| f.time),
+                recording.description
+            );
+            let (events, _) = recording.replay(Some(&volume));
+            for (time, event) in events {
+                println!("{time:7.3} s  {event}");
+            }
+            Ok(())
+        }
         Some(Command::Drr(args)) => {
             let ct = loaded_volume(&args.source)?;
             println!("{}", medxr::rt::run_drr(&args, &ct)?);
@@ -304,6 +326,12 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         None => {
+            if cli.xr {
+                eprintln!(
+                    "medxr: {}",
+                    medxr::xr::fallback_message(&medxr::xr::probe())
+                );
+            }
             medxr::gpu::probe_adapter()?;
             let overlay = match &cli.overlay {
                 Some(path) => Some(medxr::slice::load_overlay(path, &cli.overlay_kind)?),

@@ -1220,3 +1220,91 @@ fn drr_blends_a_structure_surface_in_its_colour() {
     assert!(String::from_utf8_lossy(&missing.stderr).contains("no ROI \"liver\""));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn replaying_the_shipped_recording_measures_the_phantoms_tumour_diameter() {
+    let recording = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/recordings/measure-tumour.json");
+    let output = medxr(&["replay", recording.to_str().unwrap(), "--headless"]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    // Two trigger presses, each wobbling across the press threshold, make exactly two picks.
+    assert_eq!(stdout.matches("select (Right hand)").count(), 2, "{stdout}");
+    let line = stdout.lines().find(|l| l.contains("distance")).unwrap();
+    let mm: f64 = line
+        .split("distance ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let diameter = 2.0 * medxr_volume::phantom::anatomy::TUMOUR_RADIUS;
+    assert!((mm - diameter).abs() < 0.5, "{line}");
+    let viewer = medxr(&["replay", recording.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&viewer.stderr).contains("add --headless"));
+    let missing = medxr(&["replay", "no-such-recording.json", "--headless"]);
+    assert!(
+        String::from_utf8_lossy(&missing.stderr).contains("no-such-recording.json: cannot read")
+    );
+}
+
+#[test]
+fn xr_without_a_runtime_says_so_in_one_line_and_runs_on_the_desktop() {
+    use std::io::BufRead;
+    // A private X server; -displayfd prints the display number it took.
+    let Ok(mut xvfb) = Command::new("Xvfb")
+        .args([
+            "-displayfd",
+            "1",
+            "-screen",
+            "0",
+            "1280x800x24",
+            "-nolisten",
+            "tcp",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+    else {
+        println!("skipped: Xvfb is not installed (Debian package xvfb)");
+        return;
+    };
+    let mut display = String::new();
+    std::io::BufReader::new(xvfb.stdout.take().unwrap())
+        .read_line(&mut display)
+        .unwrap();
+    let mut viewer = Command::new(env!("CARGO_BIN_EXE_medxr"))
+        .arg("--xr")
+        .env("DISPLAY", format!(":{}", display.trim()))
+        .env("XR_RUNTIME_JSON", "/nonexistent/active_runtime.json")
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("start medxr");
+    // The viewer keeps running: give it time to open its window, then stop it and the server.
+    std::thread::sleep(std::time::Duration::from_secs(12));
+    let still_running = viewer.try_wait().unwrap().is_none();
+    let _ = viewer.kill();
+    let output = viewer.wait_with_output().unwrap();
+    let _ = xvfb.kill();
+    let _ = xvfb.wait();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let lines: Vec<&str> = stderr.lines().filter(|l| l.contains("OpenXR")).collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(
+        lines[0].starts_with("medxr: no OpenXR runtime")
+            && lines[0].ends_with("continuing on the desktop"),
+        "{}",
+        lines[0]
+    );
+    assert!(
+        still_running,
+        "the desktop viewer should still be running: {stderr}"
+    );
+}
