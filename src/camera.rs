@@ -197,8 +197,14 @@ pub fn mouse_orbit(
             continue;
         }
         let delta = motion.delta;
-        let ctrl = keys.any_pressed([KeyCode::ControlLeft, KeyCode::ControlRight]);
-        if buttons.pressed(MouseButton::Left) && !ctrl && delta != Vec2::ZERO {
+        // Ctrl+drag paints and Shift+click picks (the tools), so neither turns the view.
+        let tool_key = keys.any_pressed([
+            KeyCode::ControlLeft,
+            KeyCode::ControlRight,
+            KeyCode::ShiftLeft,
+            KeyCode::ShiftRight,
+        ]);
+        if buttons.pressed(MouseButton::Left) && !tool_key && delta != Vec2::ZERO {
             let yaw = Quat::from_rotation_y(-delta.x * ROTATE_SPEED);
             let pitch = Quat::from_rotation_x(-delta.y * ROTATE_SPEED);
             orbit.rotation = (yaw * orbit.rotation * pitch).normalize();

@@ -98,6 +98,7 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
     .insert_resource(AdaptiveQuality::default())
     .add_plugins(MedxrScenePlugins)
     .init_resource::<crate::segment_ui::SegmentTools>()
+    .init_resource::<crate::tools_ui::DesktopTools>()
     .init_resource::<FrameTime>()
     .init_resource::<Loading>()
     .add_systems(
@@ -107,6 +108,9 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
             finish_loading,
             mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
             crate::segment_ui::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
+            crate::tools_ui::mouse_as_hand.run_if(not(egui_wants_any_pointer_input)),
+            crate::tools_ui::turntable,
+            crate::tools_ui::draw_measurements,
             keyboard_views.run_if(not(egui_wants_any_keyboard_input)),
         ),
     )
@@ -120,6 +124,7 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
             side_panel,
             crate::lesson_ui::lesson_window,
             crate::rt_ui::rt_window,
+            crate::tools_ui::measure_window,
         ),
     );
     if source.path.is_none() {

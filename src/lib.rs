@@ -17,6 +17,7 @@ pub mod scene;
 pub mod segment;
 pub mod segment_ui;
 pub mod slice;
+pub mod tools_ui;
 pub mod ui;
 pub mod xr;
 

@@ -1,0 +1,159 @@
+//! The gesture tools on the desktop: the mouse is a hand (its ray the pointer, Shift+left click a
+//! select), feeding the same tools an XR controller or a tracked hand does; the Measure window
+//! picks the tool and the iso value picks stop at, lists results, and sets the turntable.
+
+use crate::camera::OrbitCamera;
+use crate::scene::{ShownVolume, VolumeStyle};
+use bevy::prelude::*;
+use bevy_egui::{EguiContexts, egui};
+use glam::DVec3;
+use medxr_gestures::input::{DeviceFrame, HandSource, Mouse, Placement, Pose, Ray};
+use medxr_gestures::tools::{Targets, Tool, ToolEvent, Tools};
+use medxr_volume::lps_to_bevy;
+
+/// Events kept in the window's list.
+const SHOWN_EVENTS: usize = 8;
+
+#[derive(Resource)]
+pub struct DesktopTools {
+    pub tools: Tools,
+    /// Volume picks stop at the first sample at or above this value.
+    pub iso: f64,
+    /// Turntable speed about the vertical, degrees per second.
+    pub turntable: f32,
+    pub events: Vec<String>,
+    /// Points picked (LPS) and the segments measured between them.
+    pub points: Vec<DVec3>,
+    pub segments: Vec<(DVec3, DVec3)>,
+}
+
+impl Default for DesktopTools {
+    fn default() -> Self {
+        Self {
+            tools: Tools::new(Tool::Ruler, Placement::default()),
+            iso: 300.0,
+            turntable: 0.0,
+            events: Vec::new(),
+            points: Vec::new(),
+            segments: Vec::new(),
+        }
+    }
+}
+
+/// Feeds the mouse to the tools every frame (a select while Shift and the left button are down
+/// over the 3D view) and keeps what they report.
+pub fn mouse_as_hand(
+    time: Res<Time>,
+    buttons: Res<ButtonInput<MouseButton>>,
+    keys: Res<ButtonInput<KeyCode>>,
+    window: Single<&Window, With<bevy::window::PrimaryWindow>>,
+    cameras: Query<(&Camera, &GlobalTransform), With<OrbitCamera>>,
+    shown: Res<ShownVolume>,
+    style: Res<VolumeStyle>,
+    mut desk: ResMut<DesktopTools>,
+) {
+    let shift = keys.any_pressed([KeyCode::ShiftLeft, KeyCode::ShiftRight]);
+    let ray = window.cursor_position().and_then(|pointer| {
+        let (camera, transform) = cameras.single().ok()?;
+        if !camera.logical_viewport_rect()?.contains(pointer) {
+            return None;
+        }
+        let ray = camera.viewport_to_world(transform, pointer).ok()?;
+        Some(Ray::new(ray.origin.as_dvec3(), ray.direction.as_dvec3()))
+    });
+    let hand = match ray {
+        Some(ray) => HandSource::Mouse(Mouse {
+            ray,
+            // A quick click can press and release within one frame.
+            left: shift
+                && (buttons.pressed(MouseButton::Left) || buttons.just_pressed(MouseButton::Left)),
+            right: false,
+        }),
+        None => HandSource::Absent,
+    };
+    let frame = DeviceFrame {
+        time: time.elapsed_secs_f64(),
+        head: Pose::IDENTITY,
+        left: HandSource::Absent,
+        right: hand,
+    };
+    let volume = shown.0.as_ref().map(|s| s.volume.clone());
+    // The Rendering section's crop box, as an LPS box.
+    let crop = volume.as_ref().map(|v| {
+        let g = &v.geometry;
+        let corner = |f: DVec3| g.index_to_lps(f * g.max_index());
+        let (a, b) = (corner(style.crop[0]), corner(style.crop[1]));
+        (a.min(b), a.max(b))
+    });
+    let targets = Targets {
+        volume: volume.as_deref(),
+        iso: desk.iso,
+        crop,
+        meshes: Vec::new(),
+    };
+    let dt = time.delta_secs_f64();
+    let events = desk.tools.step(&frame, dt, &targets);
+    for event in events {
+        match &event {
+            ToolEvent::Picked { lps, .. } => desk.points.push(*lps),
+            ToolEvent::Distance { from, to, .. } => desk.segments.push((*from, *to)),
+            ToolEvent::Selected { .. } => continue,
+            _ => {}
+        }
+        desk.events.push(event.to_string());
+    }
+    let excess = desk.events.len().saturating_sub(SHOWN_EVENTS);
+    desk.events.drain(..excess);
+}
+
+/// The turntable turns the view about the vertical at its speed, whatever the frame rate.
+pub fn turntable(time: Res<Time>, desk: Res<DesktopTools>, mut orbits: Query<&mut OrbitCamera>) {
+    if desk.turntable == 0.0 {
+        return;
+    }
+    let turn = Quat::from_rotation_y((desk.turntable * time.delta_secs()).to_radians());
+    for mut orbit in &mut orbits {
+        orbit.rotation = (turn * orbit.rotation).normalize();
+    }
+}
+
+pub fn draw_measurements(mut gizmos: Gizmos, desk: Res<DesktopTools>) {
+    let colour = Color::srgb(0.3, 1.0, 0.4);
+    for p in &desk.points {
+        gizmos.sphere(Isometry3d::from_translation(lps_to_bevy(*p)), 0.002, colour);
+    }
+    for (a, b) in &desk.segments {
+        gizmos.line(lps_to_bevy(*a), lps_to_bevy(*b), colour);
+    }
+}
+
+pub fn measure_window(mut contexts: EguiContexts, mut desk: ResMut<DesktopTools>) {
+    let Ok(ctx) = contexts.ctx_mut() else { return };
+    egui::Window::new("Measure")
+        .default_open(false)
+        .default_pos([20.0, 420.0])
+        .show(ctx, |ui| {
+            ui.small("Shift+click in the 3D view picks where the ray first reaches the iso value (inside the crop box)");
+            let mut tool = desk.tools.tool;
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut tool, Tool::Pick, "point");
+                ui.selectable_value(&mut tool, Tool::Ruler, "ruler");
+                ui.selectable_value(&mut tool, Tool::Angle, "angle");
+            });
+            if tool != desk.tools.tool {
+                desk.tools.tool = tool;
+                desk.tools.picks.clear();
+            }
+            ui.add(egui::DragValue::new(&mut desk.iso).speed(5.0).prefix("pick at ").suffix(" (HU)"));
+            ui.add(egui::Slider::new(&mut desk.turntable, -90.0..=90.0).text("turntable deg/s"));
+            if ui.button("Clear").clicked() {
+                desk.points.clear();
+                desk.segments.clear();
+                desk.events.clear();
+                desk.tools.picks.clear();
+            }
+            for line in desk.events.iter().rev() {
+                ui.monospace(line);
+            }
+        });
+}
