@@ -2,17 +2,15 @@
 //! detector, read back as optical lengths (f32 bits packed in a linear RGBA8 target) or as the
 //! grey image.
 
-use crate::headless::{MAX_FRAMES, SETTLE_FRAMES, SettledFrames, count_settled_frames};
-use bevy::app::PluginsState;
+use crate::headless::{
+    MAX_FRAMES, SETTLE_FRAMES, SettledFrames, finish_headless_app, headless_plugins, image_target,
+    request_screenshot,
+};
 use bevy::camera::RenderTarget;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::log::LogPlugin;
 use bevy::prelude::*;
-use bevy::render::render_resource::{TextureFormat, TextureUsages};
-use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
-use bevy::render::{Render, RenderApp, RenderSystems};
-use bevy::window::ExitCondition;
-use bevy::winit::WinitPlugin;
+use bevy::render::render_resource::TextureFormat;
 use medxr_radiotherapy::beam::BeamFrame;
 use medxr_radiotherapy::drr::{Detector, MuVolume};
 use medxr_rendering::plugin::VolumeTextures;
@@ -56,21 +54,11 @@ impl GpuDrr {
         }
         crate::gpu::probe_adapter()?;
         let mut app = App::new();
-        app.add_plugins(
-            DefaultPlugins
-                .set(WindowPlugin {
-                    primary_window: None,
-                    exit_condition: ExitCondition::DontExit,
-                    ..default()
-                })
-                .set(crate::gpu::render_plugin(true))
-                .disable::<WinitPlugin>()
-                .disable::<LogPlugin>(),
-        )
-        .add_plugins((
-            medxr_volume::plugin::VolumePlugin,
-            medxr_rendering::plugin::VolumeRenderingPlugin,
-        ));
+        app.add_plugins(headless_plugins().disable::<LogPlugin>())
+            .add_plugins((
+                medxr_volume::plugin::VolumePlugin,
+                medxr_rendering::plugin::VolumeRenderingPlugin,
+            ));
         // Raw bits must arrive as written: a linear target, no sRGB encoding.
         let format = if raw {
             TextureFormat::Rgba8Unorm
@@ -78,9 +66,7 @@ impl GpuDrr {
             TextureFormat::Rgba8UnormSrgb
         };
         let [w, h] = detector.pixels;
-        let mut target = Image::new_target_texture(w as u32, h as u32, format, None);
-        target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
-        let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
+        let target = image_target(&mut app, w as u32, h as u32, format);
         shading.raw = raw;
         let mut rendering = VolumeRendering::new(Mode::Drr, Preset::CtBone, (-1000.0, 1000.0));
         rendering.drr = shading;
@@ -112,15 +98,7 @@ impl GpuDrr {
             Transform::default(),
             SourceCamera,
         ));
-        let settled = SettledFrames::default();
-        app.sub_app_mut(RenderApp)
-            .insert_resource(settled.clone())
-            .add_systems(Render, count_settled_frames.after(RenderSystems::Render));
-        while app.plugins_state() == PluginsState::Adding {
-            bevy::tasks::tick_global_task_pools_on_main_thread();
-        }
-        app.finish();
-        app.cleanup();
+        let settled = finish_headless_app(&mut app);
         Ok(Self {
             app,
             target,
@@ -173,26 +151,24 @@ impl GpuDrr {
 
     /// Run frames until the DRR is drawn and return the target's RGBA8 bytes.
     fn capture(&mut self) -> Result<(u32, u32, Vec<u8>), String> {
-        let captured: Arc<Mutex<Option<Image>>> = Arc::default();
-        let mut requested = false;
+        let mut captured: Option<Arc<Mutex<Option<Image>>>> = None;
         for frame in 1..=MAX_FRAMES {
             self.app.update();
-            if let Some(image) = captured.lock().expect("capture lock").take() {
+            if let Some(image) = captured
+                .as_ref()
+                .and_then(|c| c.lock().expect("capture lock").take())
+            {
                 self.capture_frames = frame;
                 let size = image.size();
                 let data = image.data.ok_or("the screenshot has no pixel data")?;
                 return Ok((size.x, size.y, data));
             }
             let ready = self.ready();
-            if !requested && ready && self.settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
-                let slot = captured.clone();
-                self.app
-                    .world_mut()
-                    .spawn(Screenshot::image(self.target.clone()))
-                    .observe(move |capture: On<ScreenshotCaptured>| {
-                        *slot.lock().expect("capture lock") = Some(capture.image.clone());
-                    });
-                requested = true;
+            if captured.is_none()
+                && ready
+                && self.settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES
+            {
+                captured = Some(request_screenshot(self.app.world_mut(), &self.target));
             }
         }
         Err(format!(

@@ -136,6 +136,59 @@ pub(crate) fn count_settled_frames(cache: Res<PipelineCache>, settled: Res<Settl
     }
 }
 
+/// Bevy's default plugins for an app with no window that renders into images.
+pub(crate) fn headless_plugins() -> bevy::app::PluginGroupBuilder {
+    DefaultPlugins
+        .set(WindowPlugin {
+            primary_window: None,
+            exit_condition: ExitCondition::DontExit,
+            ..default()
+        })
+        .set(crate::gpu::render_plugin(true))
+        .disable::<WinitPlugin>()
+}
+
+/// An image target of `width` x `height` that screenshots can read back.
+pub(crate) fn image_target(
+    app: &mut App,
+    width: u32,
+    height: u32,
+    format: TextureFormat,
+) -> Handle<Image> {
+    let mut target = Image::new_target_texture(width, height, format, None);
+    target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
+    app.world_mut().resource_mut::<Assets<Image>>().add(target)
+}
+
+/// Counts settled frames from now on, and finishes building the app.
+pub(crate) fn finish_headless_app(app: &mut App) -> SettledFrames {
+    let settled = SettledFrames::default();
+    app.sub_app_mut(RenderApp)
+        .insert_resource(settled.clone())
+        .add_systems(Render, count_settled_frames.after(RenderSystems::Render));
+    while app.plugins_state() == PluginsState::Adding {
+        bevy::tasks::tick_global_task_pools_on_main_thread();
+    }
+    app.finish();
+    app.cleanup();
+    settled
+}
+
+/// Asks for a screenshot of `target`; the slot holds the image once it is taken.
+pub(crate) fn request_screenshot(
+    world: &mut World,
+    target: &Handle<Image>,
+) -> Arc<Mutex<Option<Image>>> {
+    let slot: Arc<Mutex<Option<Image>>> = Arc::default();
+    let filled = slot.clone();
+    world.spawn(Screenshot::image(target.clone())).observe(
+        move |capture: On<ScreenshotCaptured>| {
+            *filled.lock().expect("capture lock") = Some(capture.image.clone());
+        },
+    );
+    slot
+}
+
 /// Render `volume` once with the app's plugins and return the image.
 pub fn render_frame(volume: Arc<Volume>, options: &RenderOptions) -> Result<RenderedFrame, String> {
     let mut renderer = HeadlessRenderer::new(volume, options)?;
@@ -158,30 +211,19 @@ impl HeadlessRenderer {
         crate::gpu::probe_adapter()?;
 
         let mut app = App::new();
-        let plugins = DefaultPlugins
-            .set(WindowPlugin {
-                primary_window: None,
-                exit_condition: ExitCondition::DontExit,
-                ..default()
-            })
-            .set(crate::gpu::render_plugin(true))
-            .disable::<WinitPlugin>();
+        let plugins = headless_plugins();
         if options.log {
             app.add_plugins(plugins);
         } else {
             app.add_plugins(plugins.disable::<LogPlugin>());
         }
 
-        let mut target = Image::new_target_texture(
+        let target = image_target(
+            &mut app,
             options.width,
             options.height,
             TextureFormat::Rgba8UnormSrgb,
-            None,
         );
-        target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
-        let target = app.world_mut().resource_mut::<Assets<Image>>().add(target);
-
-        let settled = SettledFrames::default();
         app.insert_resource(SceneSetup {
             view: options.view,
             projection: options.projection,
@@ -230,15 +272,7 @@ impl HeadlessRenderer {
             })
             .collect();
         app.world_mut().spawn_batch(markers);
-        app.sub_app_mut(RenderApp)
-            .insert_resource(settled.clone())
-            .add_systems(Render, count_settled_frames.after(RenderSystems::Render));
-
-        while app.plugins_state() == PluginsState::Adding {
-            bevy::tasks::tick_global_task_pools_on_main_thread();
-        }
-        app.finish();
-        app.cleanup();
+        let settled = finish_headless_app(&mut app);
         Ok(Self {
             app,
             target,
@@ -284,12 +318,14 @@ impl HeadlessRenderer {
     /// Run frames until everything is drawn (first changing the display window to `window`, if
     /// given) and return the image.
     pub fn capture(&mut self, window: Option<WindowLevel>) -> Result<RenderedFrame, String> {
-        let captured: Arc<Mutex<Option<Image>>> = Arc::default();
-        let mut requested = false;
+        let mut captured: Option<Arc<Mutex<Option<Image>>>> = None;
         let mut window_change = window;
         for frame in 1..=MAX_FRAMES {
             self.app.update();
-            if let Some(image) = captured.lock().expect("capture lock").take() {
+            if let Some(image) = captured
+                .as_ref()
+                .and_then(|c| c.lock().expect("capture lock").take())
+            {
                 self.capture_frames = frame;
                 return finish(&mut self.app, image);
             }
@@ -301,14 +337,11 @@ impl HeadlessRenderer {
                 self.settled.0.store(0, Ordering::Relaxed);
                 continue;
             }
-            if !requested && ready && self.settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
-                let slot = captured.clone();
-                world.spawn(Screenshot::image(self.target.clone())).observe(
-                    move |capture: On<ScreenshotCaptured>| {
-                        *slot.lock().expect("capture lock") = Some(capture.image.clone());
-                    },
-                );
-                requested = true;
+            if captured.is_none()
+                && ready
+                && self.settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES
+            {
+                captured = Some(request_screenshot(world, &self.target));
             }
         }
         Err(format!(

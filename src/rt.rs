@@ -499,15 +499,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 pub fn bench_drr(args: &BenchDrrArgs, ct: &Volume) -> Result<(), String> {
     let mu = MuVolume::new(ct, &Attenuation::default(), None)?;
-    let frame = BeamPose {
-        gantry: 0.0,
-        collimator: 0.0,
-        couch: 0.0,
-        isocenter: ct.geometry.center_lps(),
-        sad: 1000.0,
-        patient_position: PatientPosition::HeadFirstSupine,
-    }
-    .frame();
+    let frame = BeamPose::head_first_supine(0.0, 0.0, 0.0, ct.geometry.center_lps()).frame();
     let detector = Detector {
         sid: 1500.0,
         size_mm: [400.0, 400.0],

@@ -10,7 +10,7 @@ fn medxr(args: &[&str]) -> std::process::Output {
 }
 
 mod common;
-use common::decode_png;
+use common::{decode_png, scratch_dir, shared_data};
 
 #[test]
 fn render_writes_a_1024_square_png_of_the_phantom_without_a_display() {
@@ -242,8 +242,7 @@ fn without_any_graphics_adapter_render_says_so_and_fails() {
 
 #[test]
 fn the_cpu_backend_renders_where_no_graphics_adapter_exists() {
-    let dir = std::env::temp_dir().join(format!("medxr-cli-cpu-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("cpu");
     let out = dir.join("mip.png");
     let output = Command::new(env!("CARGO_BIN_EXE_medxr"))
         .args([
@@ -296,8 +295,7 @@ fn the_cpu_backend_renders_where_no_graphics_adapter_exists() {
 
 #[test]
 fn mesh_writes_the_phantom_bone_surface_as_binary_stl() {
-    let dir = std::env::temp_dir().join(format!("medxr-cli-mesh-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("mesh");
     let out = dir.join("bone.stl");
     let output = medxr(&["mesh", "--iso", "300", "--out", out.to_str().unwrap()]);
     assert!(
@@ -356,8 +354,7 @@ fn mesh_writes_the_phantom_bone_surface_as_binary_stl() {
 fn mesh_labels_writes_one_closed_surface_per_label() {
     use glam::DVec3;
     use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
-    let dir = std::env::temp_dir().join(format!("medxr-cli-labels-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("labels");
     // Two boxes, the second touching the grid's border (it must close there too).
     let g = Geometry::axis_aligned([20, 16, 12], DVec3::ONE, DVec3::ZERO).unwrap();
     let mut v = Vec::new();
@@ -414,8 +411,7 @@ fn mesh_labels_writes_one_closed_surface_per_label() {
 
 #[test]
 fn segment_grows_the_phantom_tumour_appends_segments_and_prints_their_volume() {
-    let dir = std::env::temp_dir().join(format!("medxr-cli-segment-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("segment");
     let out = dir.join("phantom.seg.nrrd");
     let out_arg = out.to_str().unwrap();
     // The tumour: centre (-80, 0, 40) mm, radius 10 mm, 60 HU, inside -800 HU lung.
@@ -552,14 +548,10 @@ fn segment_grows_the_phantom_tumour_appends_segments_and_prints_their_volume() {
 
 #[test]
 fn segment_grows_the_chest_ct_tumour_close_to_its_mask() {
-    let data =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/ct-chest-nrrd");
-    if !data.exists() {
-        println!("skipped: {} not found", data.display());
+    let Some(data) = shared_data("ct-chest-nrrd") else {
         return;
-    }
-    let dir = std::env::temp_dir().join(format!("medxr-cli-segment-ct-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    };
+    let dir = scratch_dir("segment-ct");
     let out = dir.join("tumour.seg.nrrd");
     let image = data.join("lung1_image.nrrd");
     let output = medxr(&[
@@ -608,8 +600,7 @@ fn lesson_check_accepts_the_samples_and_reports_broken_lessons_by_line_and_field
             .ends_with("ok, 6 steps, 3 questions\n")
     );
 
-    let dir = std::env::temp_dir().join(format!("medxr-cli-lesson-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("lesson");
     let text = std::fs::read_to_string(&sample).unwrap();
     for (broken, expected) in [
         (
@@ -653,8 +644,7 @@ fn lesson_check_accepts_the_samples_and_reports_broken_lessons_by_line_and_field
 
 #[test]
 fn mesh_writes_a_segmentations_labels_into_one_glb_with_their_names_and_colours() {
-    let dir = std::env::temp_dir().join(format!("medxr-cli-glb-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("glb");
     let seg = dir.join("tumour.seg.nrrd");
     let output = medxr(&[
         "segment",
@@ -715,8 +705,7 @@ fn mesh_writes_a_segmentations_labels_into_one_glb_with_their_names_and_colours(
 
 #[test]
 fn mesh_multi_material_writes_every_interface_once_with_the_two_labels_it_separates() {
-    let dir = std::env::temp_dir().join(format!("medxr-cli-mm-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("mm");
     let seg = dir.join("two.seg.nrrd");
     let seg_arg = seg.to_str().unwrap();
     // The right lung, holes filled (so it holds the tumour's place), then the tumour inside it.
@@ -804,8 +793,7 @@ fn mesh_multi_material_writes_every_interface_once_with_the_two_labels_it_separa
 
 #[test]
 fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
-    let dir = std::env::temp_dir().join(format!("medxr-cli-compare-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("compare");
     let seg = dir.join("t.seg.nrrd");
     let output = medxr(&[
         "segment",
@@ -956,12 +944,9 @@ fn batch_meshes_every_case_writes_metrics_and_resumes() {
 
 #[test]
 fn mesh_builds_the_closed_surface_of_an_rtstruct_roi_from_its_contours() {
-    let rt =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rt/rtstruct.dcm");
-    if !rt.exists() {
-        println!("skipped: {} not found", rt.display());
+    let Some(rt) = shared_data("rt/rtstruct.dcm") else {
         return;
-    }
+    };
     let out = std::env::temp_dir().join(format!("medxr-roi-{}.stl", std::process::id()));
     // "patient": three 400 x 300 mm rectangles at S = -200, -190 and -180 mm: a 2400 ml box.
     let output = medxr(&[
@@ -1001,8 +986,7 @@ fn mesh_builds_the_closed_surface_of_an_rtstruct_roi_from_its_contours() {
 
 #[test]
 fn drr_writes_the_optical_length_on_the_detector_and_names_bad_geometry() {
-    let dir = std::env::temp_dir().join(format!("medxr-cli-drr-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("drr");
     let (png, raw) = (dir.join("drr.png"), dir.join("drr.nrrd"));
     let output = medxr(&[
         "drr",
@@ -1061,14 +1045,10 @@ fn drr_writes_the_optical_length_on_the_detector_and_names_bad_geometry() {
 
 #[test]
 fn rt_lists_beams_with_their_ssd_on_the_body_and_the_plans_own() {
-    let plan =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rt/06MV_plan.dcm");
-    if !plan.exists() {
-        println!("skipped: {} not found", plan.display());
+    let Some(plan) = shared_data("rt/06MV_plan.dcm") else {
         return;
-    }
-    let dir = std::env::temp_dir().join(format!("medxr-cli-rt-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    };
+    let dir = scratch_dir("rt");
     let ct = dir.join("phantom.nrrd");
     medxr_volume::write::write_nrrd(&medxr_volume::phantom::generate(), &ct, false).unwrap();
     let output = medxr(&[
@@ -1111,8 +1091,7 @@ fn rt_lists_beams_with_their_ssd_on_the_body_and_the_plans_own() {
 
 #[test]
 fn smooth_body_reports_displacements_and_volume_and_writes_the_surface() {
-    let dir = std::env::temp_dir().join(format!("medxr-cli-smooth-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("smooth");
     let out = dir.join("body.ply");
     let output = medxr(&[
         "smooth-body",
@@ -1158,14 +1137,10 @@ fn smooth_body_reports_displacements_and_volume_and_writes_the_surface() {
 
 #[test]
 fn drr_blends_a_structure_surface_in_its_colour() {
-    let structures =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rt/rtstruct.dcm");
-    if !structures.exists() {
-        println!("skipped: {} not found", structures.display());
+    let Some(structures) = shared_data("rt/rtstruct.dcm") else {
         return;
-    }
-    let dir = std::env::temp_dir().join(format!("medxr-cli-blend-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    };
+    let dir = scratch_dir("blend");
     let (plain, blended) = (dir.join("plain.png"), dir.join("blended.png"));
     // The ROI "patient" is a 400x300 mm box 20 mm thick at z -200..-180; the phantom ends at
     // z -160, so a beam from the feet (couch 90, gantry 90) looks at the box face on; a weak

@@ -6,6 +6,7 @@ use medxr::camera::{ProjectionKind, StandardView};
 use medxr::headless::{RenderOptions, RenderedFrame, render_frame, render_frame_cpu};
 use medxr::scene::BACKGROUND;
 use medxr::scene::VolumeStyle;
+use medxr_radiotherapy::beam::BeamPose;
 use medxr_rendering::plugin::MAX_VOLUME_TEXTURE_BYTES;
 use medxr_rendering::raycast::{RayCamera, pixel_ray};
 use medxr_rendering::{ClipPlane, GradientOperator, Mode, Preset, VolumeGrid};
@@ -823,22 +824,6 @@ fn gpu_and_cpu_drr(
     (on_gpu, on_cpu)
 }
 
-fn pose(
-    gantry: f64,
-    collimator: f64,
-    couch: f64,
-    isocenter: DVec3,
-) -> medxr_radiotherapy::beam::BeamPose {
-    medxr_radiotherapy::beam::BeamPose {
-        gantry,
-        collimator,
-        couch,
-        isocenter,
-        sad: 1000.0,
-        patient_position: medxr_radiotherapy::beam::PatientPosition::HeadFirstSupine,
-    }
-}
-
 /// Every pixel within 1 % of the CPU twin (and 1e-4 absolute, for rays that barely graze the CT).
 fn assert_drrs_agree(gpu: &[f32], cpu: &[f32], what: &str) {
     assert_eq!(gpu.len(), cpu.len());
@@ -884,7 +869,7 @@ fn the_gpu_drr_of_a_water_box_is_mu_times_the_analytic_path_length() {
         size_mm: [300.0, 240.0],
         pixels: [100, 80],
     };
-    let beam = pose(0.0, 0.0, 0.0, DVec3::ZERO);
+    let beam = BeamPose::head_first_supine(0.0, 0.0, 0.0, DVec3::ZERO);
     let (gpu, cpu) = gpu_and_cpu_drr(&ct, beam, &detector);
     assert_drrs_agree(&gpu, &cpu, "water box");
     // Anterior beam: rays that enter the front face (y = -60) and leave the back face (y = 60)
@@ -923,7 +908,11 @@ fn the_gpu_drr_matches_its_cpu_twin_on_the_phantom_and_the_chest_ct() {
         pixels: [128, 128],
     };
     let phantom = phantom_volume();
-    let (gpu, cpu) = gpu_and_cpu_drr(&phantom, pose(30.0, 15.0, 10.0, TUMOUR_CENTER), &detector);
+    let (gpu, cpu) = gpu_and_cpu_drr(
+        &phantom,
+        BeamPose::head_first_supine(30.0, 15.0, 10.0, TUMOUR_CENTER),
+        &detector,
+    );
     assert_drrs_agree(&gpu, &cpu, "phantom, oblique beam");
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/data/ct-chest-nrrd/lung1_image.nrrd");
@@ -934,7 +923,7 @@ fn the_gpu_drr_matches_its_cpu_twin_on_the_phantom_and_the_chest_ct() {
     let ct = medxr_volume::open(&path, &Default::default()).unwrap();
     let (gpu, cpu) = gpu_and_cpu_drr(
         &ct,
-        pose(0.0, 0.0, 0.0, ct.geometry.center_lps()),
+        BeamPose::head_first_supine(0.0, 0.0, 0.0, ct.geometry.center_lps()),
         &detector,
     );
     assert_drrs_agree(&gpu, &cpu, "chest CT, anterior beam");
@@ -973,7 +962,7 @@ fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_t
         vec![medxr_radiotherapy::plan::PlannedBeam {
             number: 6,
             name: "10x10".into(),
-            pose: pose(0.0, 0.0, 0.0, DVec3::new(0.0, -200.0, 0.0)),
+            pose: BeamPose::head_first_supine(0.0, 0.0, 0.0, DVec3::new(0.0, -200.0, 0.0)),
             aperture: medxr_radiotherapy::beam::Aperture {
                 rects: vec![[glam::DVec2::splat(-50.0), glam::DVec2::splat(50.0)]],
             },

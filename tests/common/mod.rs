@@ -1,3 +1,5 @@
+#![allow(dead_code)] // Each test binary uses some of these helpers.
+
 //! Helpers shared by the integration tests.
 
 /// Width, height and RGBA8 pixels of a PNG medxr wrote.
@@ -9,4 +11,24 @@ pub fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
     assert_eq!(info.color_type, png::ColorType::Rgba);
     buf.truncate(info.buffer_size());
     (info.width, info.height, buf)
+}
+
+/// A file under `../shared/data`, or `None` (saying so) when the shared data is absent.
+pub fn shared_data(relative: &str) -> Option<std::path::PathBuf> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data")
+        .join(relative);
+    if path.exists() {
+        Some(path)
+    } else {
+        println!("skipped: {} not found", path.display());
+        None
+    }
+}
+
+/// A fresh scratch folder for one test (this process's own).
+pub fn scratch_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("medxr-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
 }

@@ -65,6 +65,18 @@ pub struct BeamFrame {
 }
 
 impl BeamPose {
+    /// A head-first supine patient's beam at the usual 1000 mm source-axis distance.
+    pub fn head_first_supine(gantry: f64, collimator: f64, couch: f64, isocenter: DVec3) -> Self {
+        Self {
+            gantry,
+            collimator,
+            couch,
+            isocenter,
+            sad: 1000.0,
+            patient_position: PatientPosition::HeadFirstSupine,
+        }
+    }
+
     pub fn frame(&self) -> BeamFrame {
         let (g, c, t) = (
             self.gantry.to_radians(),
@@ -270,14 +282,7 @@ mod tests {
     use super::*;
 
     fn pose(gantry: f64, collimator: f64, couch: f64) -> BeamPose {
-        BeamPose {
-            gantry,
-            collimator,
-            couch,
-            isocenter: DVec3::new(10.0, 20.0, 30.0),
-            sad: 1000.0,
-            patient_position: PatientPosition::HeadFirstSupine,
-        }
+        BeamPose::head_first_supine(gantry, collimator, couch, DVec3::new(10.0, 20.0, 30.0))
     }
 
     fn close(a: DVec3, b: DVec3) {

@@ -712,7 +712,7 @@ pub fn blend_by_depth(near: (f64, f64), far: (f64, f64), w: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::beam::{BeamPose, PatientPosition};
+    use crate::beam::BeamPose;
     use glam::DVec2;
     use medxr_volume::{Modality, Rescale, Voxels};
 
@@ -788,14 +788,7 @@ mod tests {
         };
         let mut worst: f64 = 0.0;
         for gantry in [0.0, 35.0, 90.0] {
-            let pose = BeamPose {
-                gantry,
-                collimator: 10.0,
-                couch: 0.0,
-                isocenter: DVec3::new(1.0, -2.0, 3.0),
-                sad: 1000.0,
-                patient_position: PatientPosition::HeadFirstSupine,
-            };
+            let pose = BeamPose::head_first_supine(gantry, 10.0, 0.0, DVec3::new(1.0, -2.0, 3.0));
             let frame = pose.frame();
             let sampled = optical_length(&mu, &frame, &detector, Integrator::Sampled).unwrap();
             let exact = optical_length(&mu, &frame, &detector, Integrator::Siddon).unwrap();
@@ -916,15 +909,7 @@ mod tests {
 
     #[test]
     fn the_detector_grid_puts_the_beam_axis_at_its_centre() {
-        let frame = BeamPose {
-            gantry: 0.0,
-            collimator: 0.0,
-            couch: 0.0,
-            isocenter: DVec3::ZERO,
-            sad: 1000.0,
-            patient_position: PatientPosition::HeadFirstSupine,
-        }
-        .frame();
+        let frame = BeamPose::head_first_supine(0.0, 0.0, 0.0, DVec3::ZERO).frame();
         let det = Detector {
             sid: 1500.0,
             size_mm: [400.0, 300.0],
@@ -983,15 +968,7 @@ mod tests {
             }
         }
         let surface = crate::skin::RayMesh::new(&sphere);
-        let frame = BeamPose {
-            gantry: 0.0,
-            collimator: 0.0,
-            couch: 0.0,
-            isocenter: DVec3::ZERO,
-            sad: 1000.0,
-            patient_position: PatientPosition::HeadFirstSupine,
-        }
-        .frame();
+        let frame = BeamPose::head_first_supine(0.0, 0.0, 0.0, DVec3::ZERO).frame();
         let det = Detector {
             sid: 1500.0,
             size_mm: [200.0, 200.0],

@@ -85,14 +85,7 @@ impl RtScene {
         self.beams.push(PlannedBeam {
             number,
             name: format!("new {number}"),
-            pose: BeamPose {
-                gantry: 0.0,
-                collimator: 0.0,
-                couch: 0.0,
-                isocenter,
-                sad: 1000.0,
-                patient_position: crate::beam::PatientPosition::HeadFirstSupine,
-            },
+            pose: BeamPose::head_first_supine(0.0, 0.0, 0.0, isocenter),
             aperture: crate::beam::Aperture {
                 rects: vec![[DVec2::splat(-50.0), DVec2::splat(50.0)]],
             },

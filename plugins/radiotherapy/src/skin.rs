@@ -46,7 +46,7 @@ pub fn light_field(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::beam::{BeamPose, PatientPosition};
+    use crate::beam::BeamPose;
     use crate::body::{BodyOptions, SKIN_HU, body_mask, body_surface};
     use medxr_volume::phantom;
 
@@ -67,14 +67,7 @@ mod tests {
         let skin = RayMesh::new(&body_surface(&ct, &body, SKIN_HU));
         let mut worst: f64 = 0.0;
         for gantry in [0.0, 30.0, 45.0, 90.0, 135.0, 270.0, 315.0] {
-            let pose = BeamPose {
-                gantry,
-                collimator: 0.0,
-                couch: 0.0,
-                isocenter: DVec3::new(-40.0, 10.0, 20.0),
-                sad: 1000.0,
-                patient_position: PatientPosition::HeadFirstSupine,
-            };
+            let pose = BeamPose::head_first_supine(gantry, 0.0, 0.0, DVec3::new(-40.0, 10.0, 20.0));
             let f = pose.frame();
             let measured = ssd(&f, &skin).unwrap();
             let expected = ellipse_entry(f.source, -f.towards_source);
@@ -94,14 +87,7 @@ mod tests {
         }
         eprintln!("worst SSD error {worst:.3} mm");
         // A 10x10 cm field from the front: the light field is one closed loop on the skin.
-        let pose = BeamPose {
-            gantry: 0.0,
-            collimator: 0.0,
-            couch: 0.0,
-            isocenter: DVec3::ZERO,
-            sad: 1000.0,
-            patient_position: PatientPosition::HeadFirstSupine,
-        };
+        let pose = BeamPose::head_first_supine(0.0, 0.0, 0.0, DVec3::ZERO);
         let aperture = Aperture {
             rects: vec![[DVec2::splat(-50.0), DVec2::splat(50.0)]],
         };
