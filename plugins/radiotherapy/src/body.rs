@@ -10,7 +10,7 @@ use medxr_segmentation::grow::{Accept, region_grow};
 use medxr_segmentation::morphology::{dilate, erode};
 use medxr_segmentation::{Connectivity, IndexBox};
 use medxr_volume::rt::{ContourKind, StructureSet};
-use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
+use medxr_volume::{Modality, Rescale, Volume, Voxels};
 
 /// Skin threshold (HU): half-way between air and fat, where treatment planning systems draw the
 /// external contour.
@@ -145,14 +145,8 @@ pub fn body_surface(ct: &Volume, body: &[bool], skin_hu: f64) -> Mesh {
         return Mesh::default();
     };
     // One voxel of air around the extent closes the surface where the body meets the grid's border.
-    let size = [0, 1, 2].map(|a| extent.max[a] - extent.min[a] + 3);
-    let start = DVec3::new(
-        extent.min[0] as f64 - 1.0,
-        extent.min[1] as f64 - 1.0,
-        extent.min[2] as f64 - 1.0,
-    );
-    let grid = Geometry::new(size, g.spacing, g.index_to_lps(start), g.direction)
-        .expect("a sub-grid of a valid grid is valid");
+    let grid = extent.padded_grid(g);
+    let size = grid.size;
     let mut values = vec![skin_value(f64::INFINITY, false, skin_hu) as f32; grid.voxel_count()];
     for k in 1..size[2] - 1 {
         for j in 1..size[1] - 1 {

@@ -1,5 +1,8 @@
 //! Voxel neighbourhoods on a grid, shared by region growing, components and hole filling.
 
+use glam::DVec3;
+use medxr_volume::Geometry;
+
 /// Which voxels touch: across faces (6) or across faces, edges and corners (26).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Connectivity {
@@ -88,6 +91,20 @@ pub struct IndexBox {
 impl IndexBox {
     pub fn contains(&self, p: [usize; 3]) -> bool {
         (0..3).all(|a| p[a] >= self.min[a] && p[a] <= self.max[a])
+    }
+
+    /// This box's grid on `g` with one voxel more on every side (where a surface extracted
+    /// over the box closes), and that margin's index offset: sub-grid voxel (i, j, k) is
+    /// `g`'s voxel `min - 1 + (i, j, k)`.
+    pub fn padded_grid(&self, g: &Geometry) -> Geometry {
+        let size = [0, 1, 2].map(|a| self.max[a] - self.min[a] + 3);
+        let start = DVec3::new(
+            self.min[0] as f64 - 1.0,
+            self.min[1] as f64 - 1.0,
+            self.min[2] as f64 - 1.0,
+        );
+        Geometry::new(size, g.spacing, g.index_to_lps(start), g.direction)
+            .expect("a sub-grid of a valid grid is valid")
     }
 
     /// The smallest box holding every `true` voxel of `mask`, `None` when there is none.

@@ -3,7 +3,6 @@
 
 use crate::grid::IndexBox;
 use crate::labelmap::LabelMap;
-use glam::DVec3;
 use medxr_mesh::Mesh;
 use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
 use rayon::prelude::*;
@@ -20,14 +19,8 @@ pub fn surface_of(g: &Geometry, labels: &[u8], value: u8) -> Mesh {
         return Mesh::default();
     };
     // One voxel of background around the extent, so the surface closes there.
-    let size = [0, 1, 2].map(|a| extent.max[a] - extent.min[a] + 3);
-    let start = DVec3::new(
-        extent.min[0] as f64 - 1.0,
-        extent.min[1] as f64 - 1.0,
-        extent.min[2] as f64 - 1.0,
-    );
-    let grid = Geometry::new(size, g.spacing, g.index_to_lps(start), g.direction)
-        .expect("a sub-grid of a valid grid is valid");
+    let grid = extent.padded_grid(g);
+    let size = grid.size;
     let mut mask = vec![0u8; grid.voxel_count()];
     mask.par_chunks_mut(size[0] * size[1])
         .enumerate()
@@ -58,6 +51,7 @@ pub fn surface_of(g: &Geometry, labels: &[u8], value: u8) -> Mesh {
 mod tests {
     use super::*;
     use crate::labelmap::Overwrite;
+    use glam::DVec3;
     use medxr_mesh::measure::{enclosed_volume, topology};
 
     #[test]
