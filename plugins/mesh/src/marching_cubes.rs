@@ -163,8 +163,38 @@ fn fan(polygon: &[usize], share_face: &dyn Fn(usize, usize) -> bool) -> Vec<[u8;
     panic!("cell loop {polygon:?} has no diagonal off the faces");
 }
 
-/// The surface where `volume` crosses `iso` (physical units), cells in parallel by slice.
-/// Cost: one pass over the voxels plus one interpolation per crossed edge.
+/// For each case, whether each used (row q, axis) edge at the cell's own position is crossed,
+/// read from the cell's corners: the x edge of row q joins corners 2q and 2q + 1, the y edges of
+/// rows 0 and 2 join corners 0-2 and 4-6, the z edges of rows 0 and 1 join corners 0-4 and 2-6.
+static CROSSED_HERE: std::sync::LazyLock<[[[bool; 3]; 4]; 256]> = std::sync::LazyLock::new(|| {
+    std::array::from_fn(|case| {
+        let differ = |a: usize, b: usize| (case >> a & 1) != (case >> b & 1);
+        let mut here = [[false; 3]; 4];
+        for (q, row) in here.iter_mut().enumerate() {
+            row[0] = differ(2 * q, 2 * q + 1);
+        }
+        here[0][1] = differ(0, 2);
+        here[2][1] = differ(4, 6);
+        here[0][2] = differ(0, 4);
+        here[1][2] = differ(2, 6);
+        here
+    })
+});
+
+/// What one grid row (fixed j, k) holds: its crossed edges per axis (x to i+1, y to j+1, z to
+/// k+1, each starting at a voxel of the row) and the span of positions where any is crossed.
+#[derive(Clone, Copy)]
+struct Row {
+    crossed: [u32; 3],
+    first: usize,
+    end: usize,
+}
+
+/// The surface where `volume` crosses `iso` (physical units). Flying-edges style: one pass counts
+/// each grid row's crossed edges, so every vertex gets its number from its row's offset and its
+/// rank along the row (no sorting or hashing to weld); then rows compute their vertices and
+/// slabs of cells their triangles, in parallel, each cell row trimmed to where its four grid
+/// rows have crossings.
 pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
     let g = &volume.geometry;
     let [nx, ny, nz] = g.size;
@@ -174,64 +204,59 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
     let table = case_table();
     let edges = edges();
     let value = |i: usize, j: usize, k: usize| volume.value(i, j, k);
-    // An edge is named by its lower corner's linear index and its axis.
-    let edge_id = |i: usize, j: usize, k: usize, e: usize| {
-        let (a, b) = edges[e];
-        let o = corner_offset(a);
-        let axis = (a ^ b).trailing_zeros() as u64;
-        (((i + o[0]) + nx * ((j + o[1]) + ny * (k + o[2]))) as u64) * 3 + axis
-    };
     // Which voxels are at or above the iso value, once: each is a corner of up to 8 cells.
-    let mut above = vec![false; nx * ny * nz];
-    above
-        .par_chunks_mut(nx * ny)
-        .enumerate()
-        .for_each(|(k, plane)| {
-            for (n, a) in plane.iter_mut().enumerate() {
-                *a = volume.rescale.apply(volume.voxels.stored(n + k * nx * ny)) >= iso;
-            }
-        });
-    let corner_steps: [usize; 8] = std::array::from_fn(|c| {
-        let o = corner_offset(c);
-        o[0] + nx * (o[1] + ny * o[2])
-    });
-    let cells: Vec<[u64; 3]> = (0..nz - 1)
+    let above = volume.at_or_above(iso);
+    let above = above.as_slice();
+    let steps = [1, nx, nx * ny];
+    // Whether the edge from voxel `p` along `axis` is crossed (the caller keeps it in the grid).
+    let crossed = |p: usize, axis: usize| above[p] != above[p + steps[axis]];
+    let rows: Vec<Row> = (0..ny * nz)
         .into_par_iter()
-        .flat_map_iter(|k| {
-            let mut out = Vec::new();
-            for j in 0..ny - 1 {
-                for i in 0..nx - 1 {
-                    let base = i + nx * (j + ny * k);
-                    let mut case = 0;
-                    for (c, step) in corner_steps.iter().enumerate() {
-                        case |= (above[base + step] as usize) << c;
-                    }
-                    for t in &table[case] {
-                        out.push(t.map(|e| edge_id(i, j, k, e as usize)));
-                    }
-                }
+        .map(|r| {
+            let (j, k) = (r % ny, r / ny);
+            let row = &above[nx * r..nx * (r + 1)];
+            let next = |step: usize, exists: bool| {
+                exists.then(|| &above[nx * r + step..nx * (r + 1) + step])
+            };
+            let (up, on) = (next(nx, j + 1 < ny), next(nx * ny, k + 1 < nz));
+            // Most rows of a scan cross nothing: uniform and equal to their neighbours.
+            let uniform = row.iter().all(|&a| a == row[0]);
+            if uniform && up.is_none_or(|u| u == row) && on.is_none_or(|o| o == row) {
+                return Row {
+                    crossed: [0; 3],
+                    first: usize::MAX,
+                    end: 0,
+                };
             }
-            out
+            let differ = |other: Option<&[u8]>| {
+                other.map_or(0, |o| {
+                    row.iter().zip(o).filter(|(a, b)| a != b).count() as u32
+                })
+            };
+            let along = row.windows(2).filter(|w| w[0] != w[1]).count() as u32;
+            let any = |i: usize| {
+                (i + 1 < nx && row[i] != row[i + 1])
+                    || up.is_some_and(|u| u[i] != row[i])
+                    || on.is_some_and(|o| o[i] != row[i])
+            };
+            let first = (0..nx).find(|&i| any(i)).unwrap_or(usize::MAX);
+            let end = (0..nx).rev().find(|&i| any(i)).map_or(0, |i| i + 1);
+            Row {
+                crossed: [along, differ(up), differ(on)],
+                first,
+                end,
+            }
         })
         .collect();
-    // Weld: sort the triangles' corner edges, number each distinct edge once, and write the
-    // numbers back to the corners they came from.
-    let mut corners: Vec<(u64, u32)> = cells
-        .iter()
-        .flatten()
-        .enumerate()
-        .map(|(n, &id)| (id, n as u32))
-        .collect();
-    corners.par_sort_unstable_by_key(|&(id, _)| id);
-    let mut ids: Vec<u64> = Vec::new();
-    let mut flat = vec![0u32; corners.len()];
-    for &(id, at) in &corners {
-        if ids.last() != Some(&id) {
-            ids.push(id);
-        }
-        flat[at as usize] = ids.len() as u32 - 1;
+    // Where each row's vertices start: x crossings, then y, then z, in order along the row.
+    let mut row_start = Vec::with_capacity(rows.len() + 1);
+    let mut total = 0u32;
+    for row in &rows {
+        row_start.push(total);
+        total += row.crossed.iter().sum::<u32>();
     }
-    drop(corners);
+    let axis_start =
+        |r: usize, axis: usize| row_start[r] + rows[r].crossed[..axis].iter().sum::<u32>();
     // Each vertex: where the edge crosses the iso value, and the normal there from the central
     // differences at the edge's two grid points, interpolated alike (lower values outward).
     let grid_gradient = |p: [usize; 3]| {
@@ -245,46 +270,137 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
         }
         gradient
     };
-    let vertices: Vec<(DVec3, Vec3)> = ids
-        .par_iter()
-        .map(|&id| {
-            let (linear, axis) = ((id / 3) as usize, (id % 3) as usize);
-            let lower = [linear % nx, linear / nx % ny, linear / (nx * ny)];
-            let mut upper = lower;
-            upper[axis] += 1;
-            let (a, b) = (
-                value(lower[0], lower[1], lower[2]),
-                value(upper[0], upper[1], upper[2]),
-            );
-            let t = if a != b {
-                ((iso - a) / (b - a)).clamp(0.0, 1.0)
-            } else {
-                0.5
-            };
-            let mut index = DVec3::new(lower[0] as f64, lower[1] as f64, lower[2] as f64);
-            index[axis] += t;
-            let gradient = grid_gradient(lower).lerp(grid_gradient(upper), t);
-            (
-                index,
-                (-(g.direction * gradient)).normalize_or_zero().as_vec3(),
-            )
+    let vertex = |lower: [usize; 3], axis: usize| {
+        let mut upper = lower;
+        upper[axis] += 1;
+        let (a, b) = (
+            value(lower[0], lower[1], lower[2]),
+            value(upper[0], upper[1], upper[2]),
+        );
+        let t = if a != b {
+            ((iso - a) / (b - a)).clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        let mut index = DVec3::new(lower[0] as f64, lower[1] as f64, lower[2] as f64);
+        index[axis] += t;
+        let gradient = grid_gradient(lower).lerp(grid_gradient(upper), t);
+        (
+            g.index_to_lps(index).as_vec3().to_array(),
+            (-(g.direction * gradient))
+                .normalize_or_zero()
+                .as_vec3()
+                .to_array(),
+        )
+    };
+    let vertices: Vec<([f32; 3], [f32; 3])> = (0..ny * nz)
+        .into_par_iter()
+        .flat_map_iter(|r| {
+            let (j, k) = (r % ny, r / ny);
+            let row = rows[r];
+            let mut out = Vec::with_capacity(row.crossed.iter().sum::<u32>() as usize);
+            if row.first != usize::MAX {
+                let has = [true, j + 1 < ny, k + 1 < nz];
+                for axis in 0..3 {
+                    for i in row.first..row.end {
+                        if has[axis] && (axis != 0 || i + 1 < nx) && crossed(nx * r + i, axis) {
+                            out.push(vertex([i, j, k], axis));
+                        }
+                    }
+                }
+            }
+            out
         })
         .collect();
-    let positions = vertices
-        .iter()
-        .map(|(p, _)| g.index_to_lps(*p).as_vec3().to_array())
+    // The edges a cell uses, by the grid row they lie in (q = dj + 2 dk of their lower corner),
+    // their axis and whether they start one voxel on (di = 1).
+    let cell_edges: [(usize, usize, usize); 12] = std::array::from_fn(|e| {
+        let (a, b) = edges[e];
+        let o = corner_offset(a);
+        (o[1] + 2 * o[2], (a ^ b).trailing_zeros() as usize, o[0])
+    });
+    // The (row, axis) pairs cells use: x edges in all four rows, y in the two at dj = 0, z in the
+    // two at dk = 0.
+    const USED: [(usize, usize); 8] = [
+        (0, 0),
+        (1, 0),
+        (2, 0),
+        (3, 0),
+        (0, 1),
+        (2, 1),
+        (0, 2),
+        (1, 2),
+    ];
+    let triangles: Vec<[u32; 3]> = (0..nz - 1)
+        .into_par_iter()
+        .flat_map_iter(|k| {
+            let mut out = Vec::new();
+            for j in 0..ny - 1 {
+                let quad = [
+                    j + ny * k,
+                    j + 1 + ny * k,
+                    j + ny * (k + 1),
+                    j + 1 + ny * (k + 1),
+                ];
+                let first = quad
+                    .iter()
+                    .map(|&r| rows[r].first)
+                    .min()
+                    .unwrap_or(usize::MAX);
+                if first == usize::MAX {
+                    continue;
+                }
+                let end = quad
+                    .iter()
+                    .map(|&r| rows[r].end)
+                    .max()
+                    .unwrap_or(0)
+                    .min(nx - 1);
+                let starts: [[u32; 3]; 4] =
+                    std::array::from_fn(|q| std::array::from_fn(|axis| axis_start(quad[q], axis)));
+                // Crossings of each used (row, axis) before the current cell's position.
+                let mut before = [[0u32; 3]; 4];
+                let start = first.saturating_sub(1);
+                let bit = |q: usize, i: usize| above[nx * quad[q] + i] as usize;
+                // Corner c = dx + 2 (dy + 2 dz): row q = dy + 2 dz holds corners 2q (dx = 0) and
+                // 2q + 1 (dx = 1). Moving one cell on, the dx = 1 corners become the dx = 0 ones.
+                let mut case = 0;
+                for q in 0..4 {
+                    case |= bit(q, start) << (2 * q + 1);
+                }
+                for i in start..end {
+                    case = (case >> 1 & 0b0101_0101) | {
+                        let mut next = 0;
+                        for q in 0..4 {
+                            next |= bit(q, i + 1) << (2 * q + 1);
+                        }
+                        next
+                    };
+                    let here = &CROSSED_HERE[case];
+                    for t in &table[case] {
+                        out.push(t.map(|e| {
+                            let (q, axis, di) = cell_edges[e as usize];
+                            let at_i = di == 1 && here[q][axis];
+                            starts[q][axis] + before[q][axis] + at_i as u32
+                        }));
+                    }
+                    for &(q, axis) in &USED {
+                        before[q][axis] += here[q][axis] as u32;
+                    }
+                }
+            }
+            out
+        })
         .collect();
-    let normals = vertices.iter().map(|(_, n)| n.to_array()).collect();
-    let triangles = flat
-        .chunks_exact(3)
-        .map(|t| [t[0], t[1], t[2]])
-        // Corners exactly at the iso value can collapse a triangle onto an edge: drop those.
-        .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
-        .collect();
+    let (positions, normals) = vertices.into_iter().unzip();
     Mesh {
         positions,
         normals,
-        triangles,
+        // Corners exactly at the iso value can collapse a triangle onto an edge: drop those.
+        triangles: triangles
+            .into_iter()
+            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+            .collect(),
     }
 }
 

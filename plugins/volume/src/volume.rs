@@ -199,6 +199,17 @@ impl Volume {
         })
     }
 
+    /// 1 where the physical value is at or above `threshold`, 0 elsewhere, in voxel order (one
+    /// typed pass, in parallel).
+    pub fn at_or_above(&self, threshold: f64) -> Vec<u8> {
+        use rayon::prelude::*;
+        let r = self.rescale;
+        each_voxel_type!(&self.voxels, v => v
+            .par_iter()
+            .map(|&x| (r.apply(x as f64) >= threshold) as u8)
+            .collect())
+    }
+
     /// Physical value (HU for CT) of voxel (i, j, k); panics outside the grid like slice indexing.
     #[inline]
     pub fn value(&self, i: usize, j: usize, k: usize) -> f64 {
