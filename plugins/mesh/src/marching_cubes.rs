@@ -9,7 +9,7 @@
 
 use crate::Mesh;
 use glam::{DVec3, Vec3};
-use medxr_volume::Volume;
+use medxr_volume::{Geometry, Volume, Voxels};
 use rayon::prelude::*;
 use std::sync::OnceLock;
 
@@ -190,6 +190,75 @@ struct Row {
     end: usize,
 }
 
+/// Every crossed edge's vertex, row by row (x, then y, then z crossings, each in order along the
+/// row: the numbering the cells use): where the edge crosses the iso value, and the normal there
+/// from the central differences at its two grid points, interpolated alike (lower values
+/// outward). `value` reads a voxel's physical value by linear index.
+fn row_vertices(
+    value: impl Fn(usize) -> f64 + Sync,
+    (g, iso, above, rows): (&Geometry, f64, &[u8], &[Row]),
+) -> Vec<([f32; 3], [f32; 3])> {
+    let [nx, ny, nz] = g.size;
+    let steps = [1, nx, nx * ny];
+    let grid_gradient = |p: usize, at: [usize; 3]| {
+        let mut gradient = DVec3::ZERO;
+        for axis in 0..3 {
+            let down = (at[axis] > 0) as usize;
+            let up = (at[axis] + 1 < g.size[axis]) as usize;
+            let span = ((down + up) as f64 * g.spacing[axis]).max(f64::EPSILON);
+            gradient[axis] = (value(p + up * steps[axis]) - value(p - down * steps[axis])) / span;
+        }
+        gradient
+    };
+    let vertex = |p: usize, lower: [usize; 3], axis: usize| {
+        let mut upper = lower;
+        upper[axis] += 1;
+        let q = p + steps[axis];
+        let (a, b) = (value(p), value(q));
+        let t = if a != b {
+            ((iso - a) / (b - a)).clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        let mut index = DVec3::new(lower[0] as f64, lower[1] as f64, lower[2] as f64);
+        index[axis] += t;
+        let gradient = grid_gradient(p, lower).lerp(grid_gradient(q, upper), t);
+        (
+            g.index_to_lps(index).as_vec3().to_array(),
+            (-(g.direction * gradient))
+                .normalize_or_zero()
+                .as_vec3()
+                .to_array(),
+        )
+    };
+    (0..ny * nz)
+        .into_par_iter()
+        .flat_map_iter(|r| {
+            let (j, k) = (r % ny, r / ny);
+            let row = rows[r];
+            let mut by_axis: [Vec<_>; 3] =
+                std::array::from_fn(|axis| Vec::with_capacity(row.crossed[axis] as usize));
+            if row.first != usize::MAX {
+                let has = [true, j + 1 < ny, k + 1 < nz];
+                // One sweep along the row; x crossings stop one short of its end.
+                for i in row.first..row.end {
+                    let p = nx * r + i;
+                    for axis in 0..3 {
+                        if has[axis]
+                            && (axis != 0 || i + 1 < nx)
+                            && above[p] != above[p + steps[axis]]
+                        {
+                            by_axis[axis].push(vertex(p, [i, j, k], axis));
+                        }
+                    }
+                }
+            }
+            let [x, y, z] = by_axis;
+            x.into_iter().chain(y).chain(z)
+        })
+        .collect()
+}
+
 /// The surface where `volume` crosses `iso` (physical units). Flying-edges style: one pass counts
 /// each grid row's crossed edges, so every vertex gets its number from its row's offset and its
 /// rank along the row (no sorting or hashing to weld); then rows compute their vertices and
@@ -203,13 +272,9 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
     }
     let table = case_table();
     let edges = edges();
-    let value = |i: usize, j: usize, k: usize| volume.value(i, j, k);
     // Which voxels are at or above the iso value, once: each is a corner of up to 8 cells.
     let above = volume.at_or_above(iso);
     let above = above.as_slice();
-    let steps = [1, nx, nx * ny];
-    // Whether the edge from voxel `p` along `axis` is crossed (the caller keeps it in the grid).
-    let crossed = |p: usize, axis: usize| above[p] != above[p + steps[axis]];
     let rows: Vec<Row> = (0..ny * nz)
         .into_par_iter()
         .map(|r| {
@@ -257,61 +322,19 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
     }
     let axis_start =
         |r: usize, axis: usize| row_start[r] + rows[r].crossed[..axis].iter().sum::<u32>();
-    // Each vertex: where the edge crosses the iso value, and the normal there from the central
-    // differences at the edge's two grid points, interpolated alike (lower values outward).
-    let grid_gradient = |p: [usize; 3]| {
-        let mut gradient = DVec3::ZERO;
-        for axis in 0..3 {
-            let (mut lo, mut hi) = (p, p);
-            lo[axis] = lo[axis].saturating_sub(1);
-            hi[axis] = (hi[axis] + 1).min(g.size[axis] - 1);
-            let span = ((hi[axis] - lo[axis]) as f64 * g.spacing[axis]).max(f64::EPSILON);
-            gradient[axis] = (value(hi[0], hi[1], hi[2]) - value(lo[0], lo[1], lo[2])) / span;
-        }
-        gradient
+    // Values are read many times per vertex: through the voxels' own type, not the enum.
+    let r = volume.rescale;
+    let at = (g, iso, above, rows.as_slice());
+    let vertices = match &volume.voxels {
+        Voxels::U8(v) => row_vertices(|p| r.apply(v[p] as f64), at),
+        Voxels::I8(v) => row_vertices(|p| r.apply(v[p] as f64), at),
+        Voxels::U16(v) => row_vertices(|p| r.apply(v[p] as f64), at),
+        Voxels::I16(v) => row_vertices(|p| r.apply(v[p] as f64), at),
+        Voxels::U32(v) => row_vertices(|p| r.apply(v[p] as f64), at),
+        Voxels::I32(v) => row_vertices(|p| r.apply(v[p] as f64), at),
+        Voxels::F32(v) => row_vertices(|p| r.apply(v[p] as f64), at),
+        Voxels::F64(v) => row_vertices(|p| r.apply(v[p]), at),
     };
-    let vertex = |lower: [usize; 3], axis: usize| {
-        let mut upper = lower;
-        upper[axis] += 1;
-        let (a, b) = (
-            value(lower[0], lower[1], lower[2]),
-            value(upper[0], upper[1], upper[2]),
-        );
-        let t = if a != b {
-            ((iso - a) / (b - a)).clamp(0.0, 1.0)
-        } else {
-            0.5
-        };
-        let mut index = DVec3::new(lower[0] as f64, lower[1] as f64, lower[2] as f64);
-        index[axis] += t;
-        let gradient = grid_gradient(lower).lerp(grid_gradient(upper), t);
-        (
-            g.index_to_lps(index).as_vec3().to_array(),
-            (-(g.direction * gradient))
-                .normalize_or_zero()
-                .as_vec3()
-                .to_array(),
-        )
-    };
-    let vertices: Vec<([f32; 3], [f32; 3])> = (0..ny * nz)
-        .into_par_iter()
-        .flat_map_iter(|r| {
-            let (j, k) = (r % ny, r / ny);
-            let row = rows[r];
-            let mut out = Vec::with_capacity(row.crossed.iter().sum::<u32>() as usize);
-            if row.first != usize::MAX {
-                let has = [true, j + 1 < ny, k + 1 < nz];
-                for axis in 0..3 {
-                    for i in row.first..row.end {
-                        if has[axis] && (axis != 0 || i + 1 < nx) && crossed(nx * r + i, axis) {
-                            out.push(vertex([i, j, k], axis));
-                        }
-                    }
-                }
-            }
-            out
-        })
-        .collect();
     // The edges a cell uses, by the grid row they lie in (q = dj + 2 dk of their lower corner),
     // their axis and whether they start one voxel on (di = 1).
     let cell_edges: [(usize, usize, usize); 12] = std::array::from_fn(|e| {
@@ -331,6 +354,7 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
         (0, 2),
         (1, 2),
     ];
+    let crossed_here = &*CROSSED_HERE;
     let triangles: Vec<[u32; 3]> = (0..nz - 1)
         .into_par_iter()
         .flat_map_iter(|k| {
@@ -376,7 +400,7 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
                         }
                         next
                     };
-                    let here = &CROSSED_HERE[case];
+                    let here = &crossed_here[case];
                     for t in &table[case] {
                         out.push(t.map(|e| {
                             let (q, axis, di) = cell_edges[e as usize];
