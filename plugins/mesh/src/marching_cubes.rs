@@ -197,7 +197,7 @@ struct Row {
 fn row_vertices(
     value: impl Fn(usize) -> f64 + Sync,
     (g, iso, above, rows): (&Geometry, f64, &[u8], &[Row]),
-) -> Vec<([f32; 3], [f32; 3])> {
+) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
     let [nx, ny, nz] = g.size;
     let steps = [1, nx, nx * ny];
     let grid_gradient = |p: usize, at: [usize; 3]| {
@@ -256,7 +256,7 @@ fn row_vertices(
             let [x, y, z] = by_axis;
             x.into_iter().chain(y).chain(z)
         })
-        .collect()
+        .unzip()
 }
 
 /// The surface where `volume` crosses `iso` (physical units). Flying-edges style: one pass counts
@@ -402,11 +402,16 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
                     };
                     let here = &crossed_here[case];
                     for t in &table[case] {
-                        out.push(t.map(|e| {
+                        let t = t.map(|e| {
                             let (q, axis, di) = cell_edges[e as usize];
                             let at_i = di == 1 && here[q][axis];
                             starts[q][axis] + before[q][axis] + at_i as u32
-                        }));
+                        });
+                        // Corners exactly at the iso value can collapse a triangle onto an
+                        // edge: drop those.
+                        if t[0] != t[1] && t[1] != t[2] && t[0] != t[2] {
+                            out.push(t);
+                        }
                     }
                     for &(q, axis) in &USED {
                         before[q][axis] += here[q][axis] as u32;
@@ -416,15 +421,11 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
             out
         })
         .collect();
-    let (positions, normals) = vertices.into_iter().unzip();
+    let (positions, normals) = vertices;
     Mesh {
         positions,
         normals,
-        // Corners exactly at the iso value can collapse a triangle onto an edge: drop those.
-        triangles: triangles
-            .into_iter()
-            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
-            .collect(),
+        triangles,
     }
 }
 
