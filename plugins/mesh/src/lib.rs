@@ -1,6 +1,7 @@
 //! Mesh reconstruction: isosurfaces of volumes as indexed triangle meshes in patient LPS
 //! millimetres, their measures, and files to print or load elsewhere.
 
+pub mod alpha;
 pub mod clip;
 pub mod contours;
 pub mod decimate;
