@@ -102,7 +102,8 @@ pub struct ReplayArgs {
     pub recording: PathBuf,
     #[command(flatten)]
     pub source: SourceArgs,
-    /// No window: replay through the tools only (the viewer's replay comes with the XR work).
+    /// No window: replay through the tools and print each event (otherwise the viewer plays it,
+    /// listing events in its Measure window).
     #[arg(long)]
     pub headless: bool,
 }

@@ -109,6 +109,7 @@ pub fn desktop_app(source: SourceArgs, view: StandardView, projection: Projectio
             mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
             crate::segment_ui::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
             crate::tools_ui::mouse_as_hand.run_if(not(egui_wants_any_pointer_input)),
+            crate::tools_ui::replay_tick,
             crate::tools_ui::turntable,
             crate::tools_ui::draw_measurements,
             keyboard_views.run_if(not(egui_wants_any_keyboard_input)),

@@ -133,13 +133,24 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         Some(Command::Replay(args)) => {
-            if !args.headless {
-                return Err(
-                    "replay in the viewer is not built yet: add --headless to replay through the tools"
-                        .into(),
-                );
-            }
             let recording = medxr_gestures::record::Recording::read(&args.recording)?;
+            if !args.headless {
+                medxr::gpu::probe_adapter()?;
+                let mut app = medxr::desktop::desktop_app(
+                    args.source,
+                    medxr::camera::StandardView::Anterior,
+                    medxr::camera::ProjectionKind::Perspective,
+                );
+                app.world_mut()
+                    .resource_mut::<medxr::tools_ui::DesktopTools>()
+                    .pending_replay = Some(recording);
+                return match app.run() {
+                    bevy::app::AppExit::Success => Ok(()),
+                    bevy::app::AppExit::Error(code) => {
+                        Err(format!("the viewer stopped with error code {code}"))
+                    }
+                };
+            }
             let volume = loaded_volume(&args.source)?;
             println!(
                 "{}: {} frames, {:.2} s: {}",

@@ -8,6 +8,7 @@ use bevy::prelude::*;
 use bevy_egui::{EguiContexts, egui};
 use glam::DVec3;
 use medxr_gestures::input::{DeviceFrame, HandSource, Mouse, Placement, Pose, Ray};
+use medxr_gestures::record::{FORMAT, Player, Recording};
 use medxr_gestures::tools::{Targets, Tool, ToolEvent, Tools};
 use medxr_volume::lps_to_bevy;
 
@@ -25,6 +26,25 @@ pub struct DesktopTools {
     /// Points picked (LPS) and the segments measured between them.
     pub points: Vec<DVec3>,
     pub segments: Vec<(DVec3, DVec3)>,
+    /// Frames recorded so far (the mouse as the right hand), and where they are saved.
+    pub recording: Option<Vec<DeviceFrame>>,
+    pub record_path: String,
+    /// A recording being replayed through the tools, and when it started (app seconds).
+    pub player: Option<(Player, f64)>,
+    pub replay_path: String,
+    /// A recording to start replaying on the next frame (the window has no clock).
+    pub pending_replay: Option<Recording>,
+}
+
+impl DesktopTools {
+    /// Replay `recording` from now on, with its own tool, iso value, crop box and placement.
+    pub fn replay(&mut self, recording: Recording, now: f64) {
+        self.tools = Tools::new(recording.tool, recording.placement);
+        self.iso = recording.iso;
+        self.events
+            .push(format!("replaying: {}", recording.description));
+        self.player = Some((Player::new(recording), now));
+    }
 }
 
 impl Default for DesktopTools {
@@ -36,6 +56,11 @@ impl Default for DesktopTools {
             events: Vec::new(),
             points: Vec::new(),
             segments: Vec::new(),
+            recording: None,
+            record_path: "rehearsal.json".into(),
+            player: None,
+            replay_path: "assets/recordings/measure-tumour.json".into(),
+            pending_replay: None,
         }
     }
 }
@@ -71,12 +96,18 @@ pub fn mouse_as_hand(
         }),
         None => HandSource::Absent,
     };
+    if desk.player.is_some() {
+        return;
+    }
     let frame = DeviceFrame {
         time: time.elapsed_secs_f64(),
         head: Pose::IDENTITY,
         left: HandSource::Absent,
         right: hand,
     };
+    if let Some(recorded) = &mut desk.recording {
+        recorded.push(frame.clone());
+    }
     let volume = shown.0.as_ref().map(|s| s.volume.clone());
     // The Rendering section's crop box, as an LPS box.
     let crop = volume.as_ref().map(|v| {
@@ -85,22 +116,68 @@ pub fn mouse_as_hand(
         let (a, b) = (corner(style.crop[0]), corner(style.crop[1]));
         (a.min(b), a.max(b))
     });
+    feed(
+        &mut desk,
+        &[frame],
+        volume.as_deref(),
+        crop,
+        time.delta_secs_f64(),
+    );
+}
+
+/// Plays a recording through the tools in real time (whatever the pointer is over).
+pub fn replay_tick(time: Res<Time>, shown: Res<ShownVolume>, mut desk: ResMut<DesktopTools>) {
+    // Wait for the volume, so the recording's picks have something to hit.
+    if shown.0.is_none() {
+        return;
+    }
+    if let Some(recording) = desk.pending_replay.take() {
+        desk.replay(recording, time.elapsed_secs_f64());
+    }
+    let Some((player, start)) = &mut desk.player else {
+        return;
+    };
+    let frames = player.due(time.elapsed_secs_f64() - *start).to_vec();
+    let crop = player.recording.crop.map(|[a, b]| (a, b));
+    let finished = player.finished();
+    let volume = shown.0.as_ref().map(|s| s.volume.clone());
+    feed(
+        &mut desk,
+        &frames,
+        volume.as_deref(),
+        crop,
+        time.delta_secs_f64(),
+    );
+    if finished {
+        desk.player = None;
+        desk.events.push("replay finished".into());
+    }
+}
+
+/// Device frames through the tools; what they report goes to the window and the 3D view.
+fn feed(
+    desk: &mut DesktopTools,
+    frames: &[DeviceFrame],
+    volume: Option<&medxr_volume::Volume>,
+    crop: Option<(DVec3, DVec3)>,
+    dt: f64,
+) {
     let targets = Targets {
-        volume: volume.as_deref(),
+        volume,
         iso: desk.iso,
         crop,
         meshes: Vec::new(),
     };
-    let dt = time.delta_secs_f64();
-    let events = desk.tools.step(&frame, dt, &targets);
-    for event in events {
-        match &event {
-            ToolEvent::Picked { lps, .. } => desk.points.push(*lps),
-            ToolEvent::Distance { from, to, .. } => desk.segments.push((*from, *to)),
-            ToolEvent::Selected { .. } => continue,
-            _ => {}
+    for frame in frames {
+        for event in desk.tools.step(frame, dt, &targets) {
+            match &event {
+                ToolEvent::Picked { lps, .. } => desk.points.push(*lps),
+                ToolEvent::Distance { from, to, .. } => desk.segments.push((*from, *to)),
+                ToolEvent::Selected { .. } => continue,
+                _ => {}
+            }
+            desk.events.push(event.to_string());
         }
-        desk.events.push(event.to_string());
     }
     let excess = desk.events.len().saturating_sub(SHOWN_EVENTS);
     desk.events.drain(..excess);
@@ -146,6 +223,41 @@ pub fn measure_window(mut contexts: EguiContexts, mut desk: ResMut<DesktopTools>
             }
             ui.add(egui::DragValue::new(&mut desk.iso).speed(5.0).prefix("pick at ").suffix(" (HU)"));
             ui.add(egui::Slider::new(&mut desk.turntable, -90.0..=90.0).text("turntable deg/s"));
+            ui.horizontal(|ui| {
+                if desk.recording.is_none() {
+                    if ui.button("Record").on_hover_text("record the mouse as a hand, frame by frame").clicked() {
+                        desk.recording = Some(Vec::new());
+                    }
+                } else if ui.button("Stop and save").clicked() {
+                    let frames = desk.recording.take().unwrap_or_default();
+                    let recording = Recording {
+                        format: FORMAT,
+                        description: format!("{} frames recorded in the viewer", frames.len()),
+                        tool: desk.tools.tool,
+                        iso: desk.iso,
+                        crop: None,
+                        placement: desk.tools.placement,
+                        frames,
+                    };
+                    let path = std::path::PathBuf::from(&desk.record_path);
+                    let message = match recording.write(&path) {
+                        Ok(()) => format!("saved {}", path.display()),
+                        Err(e) => e,
+                    };
+                    desk.events.push(message);
+                }
+                ui.text_edit_singleline(&mut desk.record_path);
+            });
+            ui.horizontal(|ui| {
+                if ui.button("Replay").clicked() {
+                    let path = std::path::PathBuf::from(&desk.replay_path);
+                    match Recording::read(&path) {
+                        Ok(recording) => desk.pending_replay = Some(recording),
+                        Err(e) => desk.events.push(e),
+                    }
+                }
+                ui.text_edit_singleline(&mut desk.replay_path);
+            });
             if ui.button("Clear").clicked() {
                 desk.points.clear();
                 desk.segments.clear();

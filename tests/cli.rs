@@ -1221,8 +1221,6 @@ fn replaying_the_shipped_recording_measures_the_phantoms_tumour_diameter() {
         .unwrap();
     let diameter = 2.0 * medxr_volume::phantom::anatomy::TUMOUR_RADIUS;
     assert!((mm - diameter).abs() < 0.5, "{line}");
-    let viewer = medxr(&["replay", recording.to_str().unwrap()]);
-    assert!(String::from_utf8_lossy(&viewer.stderr).contains("add --headless"));
     let missing = medxr(&["replay", "no-such-recording.json", "--headless"]);
     assert!(
         String::from_utf8_lossy(&missing.stderr).contains("no-such-recording.json: cannot read")

@@ -10,6 +10,34 @@ use std::path::Path;
 /// The recording format's version.
 pub const FORMAT: u32 = 1;
 
+/// Plays a recording back in real time: the frames due by each moment, each once.
+#[derive(Clone, Debug)]
+pub struct Player {
+    pub recording: Recording,
+    next: usize,
+}
+
+impl Player {
+    pub fn new(recording: Recording) -> Self {
+        Self { recording, next: 0 }
+    }
+
+    /// The frames whose time has come `elapsed` seconds after the start (not given before).
+    pub fn due(&mut self, elapsed: f64) -> &[DeviceFrame] {
+        let frames = &self.recording.frames;
+        let t0 = frames.first().map_or(0.0, |f| f.time);
+        let from = self.next;
+        while self.next < frames.len() && frames[self.next].time - t0 <= elapsed {
+            self.next += 1;
+        }
+        &frames[from..self.next]
+    }
+
+    pub fn finished(&self) -> bool {
+        self.next >= self.recording.frames.len()
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Recording {
     pub format: u32,
@@ -70,5 +98,53 @@ impl Recording {
             );
         }
         (events, tools)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::{HandSource, Pose};
+
+    #[test]
+    fn a_player_hands_out_each_frame_once_when_its_time_comes_and_recordings_round_trip() {
+        let frames: Vec<DeviceFrame> = (0..10)
+            .map(|n| DeviceFrame {
+                time: 5.0 + n as f64 * 0.1,
+                head: Pose::IDENTITY,
+                left: HandSource::Absent,
+                right: HandSource::Absent,
+            })
+            .collect();
+        let recording = Recording {
+            format: FORMAT,
+            description: "test".into(),
+            tool: Tool::Ruler,
+            iso: 300.0,
+            crop: None,
+            placement: Placement::default(),
+            frames,
+        };
+        let dir = std::env::temp_dir().join(format!("medxr-recording-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.json");
+        recording.write(&path).unwrap();
+        assert_eq!(Recording::read(&path).unwrap(), recording);
+        let mut player = Player::new(recording.clone());
+        assert_eq!(player.due(0.0).len(), 1);
+        assert_eq!(player.due(0.25).len(), 2);
+        assert_eq!(player.due(0.25).len(), 0);
+        assert!(!player.finished());
+        assert_eq!(player.due(10.0).len(), 7);
+        assert!(player.finished());
+        let mut backwards = recording;
+        backwards.frames.swap(0, 1);
+        backwards.write(&path).unwrap();
+        assert!(
+            Recording::read(&path)
+                .unwrap_err()
+                .contains("frame times go backwards")
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
