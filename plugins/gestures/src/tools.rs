@@ -264,22 +264,8 @@ fn volume_hit(volume: &Volume, ray: &Ray, iso: f64, crop: Option<(DVec3, DVec3)>
         lo = lo.max(a.min(b));
         hi = hi.min(a.max(b));
     }
-    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-    for axis in 0..3 {
-        let (o, d) = (ray.origin[axis], ray.direction[axis]);
-        if d.abs() < 1e-12 {
-            if o < lo[axis] || o > hi[axis] {
-                return None;
-            }
-            continue;
-        }
-        let (a, b) = ((lo[axis] - o) / d, (hi[axis] - o) / d);
-        t0 = t0.max(a.min(b));
-        t1 = t1.min(a.max(b));
-    }
-    if t1 <= t0 {
-        return None;
-    }
+    let (t0, t1) =
+        medxr_volume::geometry::ray_box(ray.origin, ray.direction, lo, hi, f64::INFINITY)?;
     let step = 0.25 * volume.geometry.spacing.min_element();
     let value = |t: f64| volume.sample_lps(ray.at(t));
     let mut previous = t0;

@@ -259,20 +259,7 @@ pub fn optical_length(
 
 /// Ray parameters (mm from the source) where the ray is inside the index box `[lo, hi]`.
 fn clip(a: DVec3, d: DVec3, lo: [f64; 3], hi: [f64; 3], t_max: f64) -> Option<(f64, f64)> {
-    let (mut t0, mut t1) = (0.0f64, t_max);
-    for axis in 0..3 {
-        let (o, v) = (a[axis], d[axis]);
-        if v.abs() < 1e-12 {
-            if o < lo[axis] || o > hi[axis] {
-                return None;
-            }
-            continue;
-        }
-        let (ta, tb) = ((lo[axis] - o) / v, (hi[axis] - o) / v);
-        t0 = t0.max(ta.min(tb));
-        t1 = t1.min(ta.max(tb));
-    }
-    (t1 > t0).then_some((t0, t1))
+    medxr_volume::geometry::ray_box(a, d, DVec3::from(lo), DVec3::from(hi), t_max)
 }
 
 fn voxel_box(g: &Geometry) -> ([f64; 3], [f64; 3]) {

@@ -159,6 +159,31 @@ impl Geometry {
 
 /// Patient LPS millimetres to Bevy world metres (Y up, -Z forward): the patient stands upright,
 /// facing a viewer who looks along -Z. Every conversion into the scene goes through this function.
+/// The parameters `t` in `[0, t_max]` where `origin + t * direction` is inside the axis-aligned
+/// box `[lo, hi]` (slabs), or `None` when the ray misses it.
+pub fn ray_box(
+    origin: DVec3,
+    direction: DVec3,
+    lo: DVec3,
+    hi: DVec3,
+    t_max: f64,
+) -> Option<(f64, f64)> {
+    let (mut t0, mut t1) = (0.0f64, t_max);
+    for axis in 0..3 {
+        let (o, d) = (origin[axis], direction[axis]);
+        if d.abs() < 1e-12 {
+            if o < lo[axis] || o > hi[axis] {
+                return None;
+            }
+            continue;
+        }
+        let (a, b) = ((lo[axis] - o) / d, (hi[axis] - o) / d);
+        t0 = t0.max(a.min(b));
+        t1 = t1.min(a.max(b));
+    }
+    (t1 > t0).then_some((t0, t1))
+}
+
 pub fn lps_to_bevy(lps: DVec3) -> Vec3 {
     Vec3::new(lps.x as f32, lps.z as f32, -lps.y as f32) / 1000.0
 }
