@@ -141,15 +141,23 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         let [a, b, c] = t.map(|v| positions[v as usize]);
         (b - a).cross(c - a)
     };
-    // Edges seen once are boundary edges.
-    let mut edge_count: std::collections::HashMap<(u32, u32), u32> =
-        std::collections::HashMap::new();
-    for t in &triangles {
-        for n in 0..3 {
-            let (a, b) = (t[n].min(t[(n + 1) % 3]), t[n].max(t[(n + 1) % 3]));
-            *edge_count.entry((a, b)).or_default() += 1;
+    // Every edge once (sorted pairs), and those seen once: boundary edges.
+    let mut pairs: Vec<(u32, u32)> = triangles
+        .par_iter()
+        .flat_map_iter(|t| {
+            (0..3).map(move |n| (t[n].min(t[(n + 1) % 3]), t[n].max(t[(n + 1) % 3])))
+        })
+        .collect();
+    pairs.par_sort_unstable();
+    let mut edges: Vec<(u32, u32)> = Vec::with_capacity(pairs.len() / 2 + 1);
+    let mut boundary: std::collections::HashSet<(u32, u32)> = std::collections::HashSet::new();
+    for run in pairs.chunk_by(|a, b| a == b) {
+        edges.push(run[0]);
+        if run.len() == 1 {
+            boundary.insert(run[0]);
         }
     }
+    drop(pairs);
     let mut on_boundary = vec![false; positions.len()];
     let mut quadrics = vec![Quadric::default(); positions.len()];
     for t in &triangles {
@@ -163,7 +171,7 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         }
         for k in 0..3 {
             let (a, b) = (t[k], t[(k + 1) % 3]);
-            if edge_count[&(a.min(b), a.max(b))] == 1 {
+            if !boundary.is_empty() && boundary.contains(&(a.min(b), a.max(b))) {
                 // A plane through the boundary edge, perpendicular to the face, holds it.
                 let along = positions[b as usize] - positions[a as usize];
                 let side = along.cross(n).normalize_or_zero();
@@ -186,7 +194,6 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             stamps: (stamps[u as usize], stamps[v as usize]),
         }
     };
-    let edges: Vec<(u32, u32)> = edge_count.into_keys().collect();
     let mut heap = BucketQueue::new();
     for c in edges
         .par_iter()
@@ -196,16 +203,19 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         heap.push(c);
     }
     let mut remaining = triangles.len();
-    let neighbours = |v: u32, faces_of: &[Vec<u32>], triangles: &[[u32; 3]]| {
-        let mut out: Vec<u32> = faces_of[v as usize]
-            .iter()
-            .flat_map(|&f| triangles[f as usize])
-            .filter(|&w| w != v)
-            .collect();
+    // The vertices around v (sorted, without v), into a reused buffer.
+    let neighbours = |v: u32, faces_of: &[Vec<u32>], triangles: &[[u32; 3]], out: &mut Vec<u32>| {
+        out.clear();
+        out.extend(
+            faces_of[v as usize]
+                .iter()
+                .flat_map(|&f| triangles[f as usize])
+                .filter(|&w| w != v),
+        );
         out.sort_unstable();
         out.dedup();
-        out
     };
+    let (mut nu, mut nv, mut shared) = (Vec::new(), Vec::new(), Vec::new());
     while remaining > target_triangles.max(4) {
         let Some(c) = heap.pop() else { break };
         let (u, v) = (c.u, c.v);
@@ -215,11 +225,13 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         {
             continue;
         }
-        let shared: Vec<u32> = faces_of[u as usize]
-            .iter()
-            .copied()
-            .filter(|f| triangles[*f as usize].contains(&v))
-            .collect();
+        shared.clear();
+        shared.extend(
+            faces_of[u as usize]
+                .iter()
+                .copied()
+                .filter(|f| triangles[*f as usize].contains(&v)),
+        );
         if shared.is_empty() {
             continue;
         }
@@ -230,10 +242,8 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             continue;
         }
         // Link condition: the vertices adjacent to both are exactly the faces' opposite corners.
-        let (nu, nv) = (
-            neighbours(u, &faces_of, &triangles),
-            neighbours(v, &faces_of, &triangles),
-        );
+        neighbours(u, &faces_of, &triangles, &mut nu);
+        neighbours(v, &faces_of, &triangles, &mut nv);
         let common = nu.iter().filter(|w| nv.binary_search(w).is_ok()).count();
         if common != shared.len() {
             continue;
@@ -285,11 +295,10 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         stamps[u as usize] += 1;
         stamps[v as usize] += 1;
         // u's neighbours now: those of u and of v, but not u or v.
-        let mut around = nu;
-        around.extend(nv);
-        around.sort_unstable();
-        around.dedup();
-        for w in around.into_iter().filter(|&w| w != u && w != v) {
+        nu.extend_from_slice(&nv);
+        nu.sort_unstable();
+        nu.dedup();
+        for &w in nu.iter().filter(|&&w| w != u && w != v) {
             heap.push(candidate(u, w, &quadrics, &positions, &stamps));
         }
     }
