@@ -3,6 +3,7 @@
 //! picks the tool and the iso value picks stop at, lists results, and sets the turntable.
 
 use crate::camera::OrbitCamera;
+use crate::lesson::Annotations;
 use crate::scene::{ShownVolume, VolumeStyle};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, egui};
@@ -10,6 +11,7 @@ use glam::DVec3;
 use medxr_gestures::input::{DeviceFrame, HandSource, Mouse, Placement, Pose, Ray};
 use medxr_gestures::record::{FORMAT, Player, Recording};
 use medxr_gestures::tools::{Targets, Tool, ToolEvent, Tools};
+use medxr_lessons::format::Annotation;
 use medxr_volume::lps_to_bevy;
 
 /// Events kept in the window's list.
@@ -34,6 +36,8 @@ pub struct DesktopTools {
     pub replay_path: String,
     /// A recording to start replaying on the next frame (the window has no clock).
     pub pending_replay: Option<Recording>,
+    /// The 3D labels the tools added (a lesson's own stay when these are cleared).
+    pub labels: Vec<Annotation>,
 }
 
 impl DesktopTools {
@@ -61,6 +65,7 @@ impl Default for DesktopTools {
             player: None,
             replay_path: "assets/recordings/measure-tumour.json".into(),
             pending_replay: None,
+            labels: Vec::new(),
         }
     }
 }
@@ -76,6 +81,7 @@ pub fn mouse_as_hand(
     shown: Res<ShownVolume>,
     style: Res<VolumeStyle>,
     mut desk: ResMut<DesktopTools>,
+    mut labels: ResMut<Annotations>,
 ) {
     let shift = keys.any_pressed([KeyCode::ShiftLeft, KeyCode::ShiftRight]);
     let ray = window.cursor_position().and_then(|pointer| {
@@ -118,6 +124,7 @@ pub fn mouse_as_hand(
     });
     feed(
         &mut desk,
+        &mut labels,
         &[frame],
         volume.as_deref(),
         crop,
@@ -126,7 +133,12 @@ pub fn mouse_as_hand(
 }
 
 /// Plays a recording through the tools in real time (whatever the pointer is over).
-pub fn replay_tick(time: Res<Time>, shown: Res<ShownVolume>, mut desk: ResMut<DesktopTools>) {
+pub fn replay_tick(
+    time: Res<Time>,
+    shown: Res<ShownVolume>,
+    mut desk: ResMut<DesktopTools>,
+    mut labels: ResMut<Annotations>,
+) {
     // Wait for the volume, so the recording's picks have something to hit.
     if shown.0.is_none() {
         return;
@@ -143,6 +155,7 @@ pub fn replay_tick(time: Res<Time>, shown: Res<ShownVolume>, mut desk: ResMut<De
     let volume = shown.0.as_ref().map(|s| s.volume.clone());
     feed(
         &mut desk,
+        &mut labels,
         &frames,
         volume.as_deref(),
         crop,
@@ -154,9 +167,11 @@ pub fn replay_tick(time: Res<Time>, shown: Res<ShownVolume>, mut desk: ResMut<De
     }
 }
 
-/// Device frames through the tools; what they report goes to the window and the 3D view.
+/// Device frames through the tools; what they report goes to the window and the 3D view, and
+/// results and labels become 3D annotations (text on a leader line, as lessons show theirs).
 fn feed(
     desk: &mut DesktopTools,
+    labels: &mut Annotations,
     frames: &[DeviceFrame],
     volume: Option<&medxr_volume::Volume>,
     crop: Option<(DVec3, DVec3)>,
@@ -170,9 +185,23 @@ fn feed(
     };
     for frame in frames {
         for event in desk.tools.step(frame, dt, &targets) {
+            let mut label = |text: String, at: DVec3| {
+                let annotation = Annotation {
+                    text,
+                    at_mm: at.to_array(),
+                    offset_mm: [0.0, 0.0, 15.0],
+                };
+                desk.labels.push(annotation.clone());
+                labels.0.push(annotation);
+            };
             match &event {
                 ToolEvent::Picked { lps, .. } => desk.points.push(*lps),
-                ToolEvent::Distance { from, to, .. } => desk.segments.push((*from, *to)),
+                ToolEvent::Distance { mm, from, to } => {
+                    desk.segments.push((*from, *to));
+                    label(format!("{mm:.1} mm"), (*from + *to) * 0.5);
+                }
+                ToolEvent::Angle { degrees, at } => label(format!("{degrees:.1} deg"), *at),
+                ToolEvent::Annotated { label: text, at } => label(text.clone(), *at),
                 ToolEvent::Selected { .. } => continue,
                 _ => {}
             }
@@ -204,7 +233,11 @@ pub fn draw_measurements(mut gizmos: Gizmos, desk: Res<DesktopTools>) {
     }
 }
 
-pub fn measure_window(mut contexts: EguiContexts, mut desk: ResMut<DesktopTools>) {
+pub fn measure_window(
+    mut contexts: EguiContexts,
+    mut desk: ResMut<DesktopTools>,
+    mut annotations: ResMut<Annotations>,
+) {
     let Ok(ctx) = contexts.ctx_mut() else { return };
     egui::Window::new("Measure")
         .default_open(false)
@@ -216,6 +249,7 @@ pub fn measure_window(mut contexts: EguiContexts, mut desk: ResMut<DesktopTools>
                 ui.selectable_value(&mut tool, Tool::Pick, "point");
                 ui.selectable_value(&mut tool, Tool::Ruler, "ruler");
                 ui.selectable_value(&mut tool, Tool::Angle, "angle");
+                ui.selectable_value(&mut tool, Tool::Annotate, "label");
             });
             if tool != desk.tools.tool {
                 desk.tools.tool = tool;
@@ -259,6 +293,8 @@ pub fn measure_window(mut contexts: EguiContexts, mut desk: ResMut<DesktopTools>
                 ui.text_edit_singleline(&mut desk.replay_path);
             });
             if ui.button("Clear").clicked() {
+                let ours = std::mem::take(&mut desk.labels);
+                annotations.0.retain(|a| !ours.contains(a));
                 desk.points.clear();
                 desk.segments.clear();
                 desk.events.clear();

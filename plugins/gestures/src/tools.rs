@@ -20,6 +20,8 @@ pub enum Tool {
     Ruler,
     /// Angle at the second of three points.
     Angle,
+    /// A numbered label at each point.
+    Annotate,
 }
 
 /// What the pointer can hit, in patient LPS mm.
@@ -46,6 +48,7 @@ pub enum ToolEvent {
     Missed { hand: Hand },
     Distance { mm: f64, from: DVec3, to: DVec3 },
     Angle { degrees: f64, at: DVec3 },
+    Annotated { label: String, at: DVec3 },
     Grabbed { hands: usize },
     Released { placement: Placement },
 }
@@ -61,6 +64,7 @@ impl std::fmt::Display for ToolEvent {
                 write!(f, "distance {mm:.2} mm from {} to {}", p(from), p(to))
             }
             Self::Angle { degrees, at } => write!(f, "angle {degrees:.1} deg at {}", p(at)),
+            Self::Annotated { label, at } => write!(f, "label {label:?} at {} mm LPS", p(at)),
             Self::Grabbed { hands } => write!(f, "grab with {hands} hand(s)"),
             Self::Released { placement } => write!(
                 f,
@@ -96,6 +100,8 @@ pub struct Tools {
     /// Turntable speed about the world's X, Y and Z axes, degrees per second.
     pub turntable: DVec3,
     pub picks: Vec<DVec3>,
+    /// Labels placed so far by the annotate tool.
+    pub labels: usize,
     gestures: [HandGestures; 2],
     previous: [ToolInput; 2],
     grab: Grab,
@@ -108,6 +114,7 @@ impl Tools {
             placement,
             turntable: DVec3::ZERO,
             picks: Vec::new(),
+            labels: 0,
             gestures: Default::default(),
             previous: [ToolInput::NONE; 2],
             grab: Grab::None,
@@ -166,6 +173,14 @@ impl Tools {
                 self.picks.clear();
             }
             (Tool::Pick, _) => self.picks.clear(),
+            (Tool::Annotate, _) => {
+                self.labels += 1;
+                events.push(ToolEvent::Annotated {
+                    label: format!("P{}", self.labels),
+                    at: lps,
+                });
+                self.picks.clear();
+            }
             _ => {}
         }
         events
@@ -512,6 +527,27 @@ mod tests {
         };
         // (-20,0,0), (0,-20,0), (0,0,20): 60 degrees at the middle point.
         assert!((degrees - 60.0).abs() < 1e-6, "{degrees}");
+        tools.tool = Tool::Annotate;
+        let first = press(
+            &mut tools,
+            world_ray(DVec3::new(-100.0, 0.0, 0.0), DVec3::ZERO),
+        );
+        let second = press(
+            &mut tools,
+            world_ray(DVec3::new(100.0, 0.0, 0.0), DVec3::ZERO),
+        );
+        assert!(
+            first
+                .iter()
+                .any(|e| matches!(e, ToolEvent::Annotated { label, at }
+                if label == "P1" && at.distance(DVec3::new(-20.0, 0.0, 0.0)) < 1e-6)),
+            "{first:?}"
+        );
+        assert!(
+            second
+                .iter()
+                .any(|e| matches!(e, ToolEvent::Annotated { label, .. } if label == "P2"))
+        );
         let miss = press(
             &mut tools,
             world_ray(DVec3::new(0.0, 500.0, 500.0), DVec3::new(0.0, 600.0, 500.0)),
