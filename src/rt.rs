@@ -7,7 +7,7 @@ use medxr_mesh::Mesh;
 use medxr_radiotherapy::beam::{Aperture, BeamPose, PatientPosition};
 use medxr_radiotherapy::body::{self, BodyOptions, SKIN_HU};
 use medxr_radiotherapy::drr::{
-    Attenuation, BeamHardening, Detector, Integrator, MuVolume, intensity, optical_length,
+    Attenuation, BeamHardening, Detector, Integrator, MuVolume, grey_rgba, optical_length,
 };
 use medxr_radiotherapy::plan::{PlannedBeam, planned_beams};
 use medxr_radiotherapy::respiration::{self, SmoothOptions};
@@ -183,13 +183,7 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
         optical_length(&mu, &frame, &detector, integrator)?
     };
     let seconds = start.elapsed().as_secs_f64();
-    let mut rgba: Vec<u8> = lengths
-        .iter()
-        .flat_map(|&l| {
-            let v = (intensity(l, args.gamma) * 255.0).round() as u8;
-            [v, v, v, 255]
-        })
-        .collect();
+    let mut rgba = grey_rgba(&lengths, args.gamma);
     if let Some(name) = &args.blend_roi {
         let path = args
             .structures

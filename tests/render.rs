@@ -934,16 +934,12 @@ fn bev_drr(
     pose: &medxr_radiotherapy::beam::BeamPose,
     detector: &medxr_radiotherapy::drr::Detector,
 ) -> Vec<u8> {
-    use medxr_radiotherapy::drr::{Attenuation, Integrator, MuVolume, intensity, optical_length};
+    use medxr_radiotherapy::drr::{Attenuation, Integrator, MuVolume, grey_rgba, optical_length};
     let mu = MuVolume::new(&phantom_volume(), &Attenuation::default(), None).unwrap();
-    optical_length(&mu, &pose.frame(), detector, Integrator::Sampled)
-        .unwrap()
-        .iter()
-        .flat_map(|&l| {
-            let v = (intensity(l, 1.0) * 255.0).round() as u8;
-            [v, v, v, 255]
-        })
-        .collect()
+    grey_rgba(
+        &optical_length(&mu, &pose.frame(), detector, Integrator::Sampled).unwrap(),
+        1.0,
+    )
 }
 
 #[test]

@@ -674,6 +674,18 @@ pub fn surface_rendering(
         .collect()
 }
 
+/// A DRR's optical lengths as grey RGBA8 (the [`intensity`] of each, as 8-bit sRGB), top row
+/// first.
+pub fn grey_rgba(lengths: &[f32], gamma: f64) -> Vec<u8> {
+    lengths
+        .iter()
+        .flat_map(|&l| {
+            let v = (intensity(l, gamma) * 255.0).round() as u8;
+            [v, v, v, 255]
+        })
+        .collect()
+}
+
 /// Image-level blending of a DRR with a surface rendering (both in [0, 1]): additive with weight
 /// `w` (Eq 5.13), or weighted by the surface's depth (Eq 5.14-5.15) when `depth` gives
 /// `(z_surface, z_min, z_max, w_d)`.

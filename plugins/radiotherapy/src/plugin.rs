@@ -4,7 +4,7 @@
 
 use crate::beam::BeamPose;
 use crate::body::{self, BodyOptions, SKIN_HU};
-use crate::drr::{Attenuation, Detector, Integrator, MuVolume, intensity, optical_length};
+use crate::drr::{Attenuation, Detector, Integrator, MuVolume, grey_rgba, optical_length};
 use crate::plan::PlannedBeam;
 use crate::skin::{RayMesh, light_field, ssd};
 use bevy::prelude::*;
@@ -252,13 +252,7 @@ fn start_drr(
     let revision = scene.revision;
     let task = AsyncComputeTaskPool::get().spawn(async move {
         let lengths = optical_length(&mu, &pose.frame(), &detector, Integrator::Sampled)?;
-        let rgba = lengths
-            .iter()
-            .flat_map(|&l| {
-                let v = (intensity(l, 1.0) * 255.0).round() as u8;
-                [v, v, v, 255]
-            })
-            .collect();
+        let rgba = grey_rgba(&lengths, 1.0);
         Ok(BevImage {
             rgba,
             detector,
