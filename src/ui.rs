@@ -39,6 +39,20 @@ pub fn measure_frame_time(time: Res<Time>, mut frame: ResMut<FrameTime>) {
 }
 
 #[allow(clippy::too_many_arguments)]
+/// The surfaces the panel lists: request, surface once built, visibility, material.
+type SurfaceRows<'w, 's> = Query<
+    'w,
+    's,
+    (
+        Entity,
+        &'static SurfaceRequest,
+        Option<&'static Surface>,
+        &'static mut Visibility,
+        Option<&'static MeshMaterial3d<StandardMaterial>>,
+    ),
+    Without<SliceView>,
+>;
+
 pub fn side_panel(
     mut contexts: EguiContexts,
     shown: Res<ShownVolume>,
@@ -65,16 +79,7 @@ pub fn side_panel(
         Local<Option<((u64, u8), SegmentStats)>>,
     ),
     (mut surfaces, mut surface_iso, mut materials): (
-        Query<
-            (
-                Entity,
-                &SurfaceRequest,
-                Option<&Surface>,
-                &mut Visibility,
-                Option<&MeshMaterial3d<StandardMaterial>>,
-            ),
-            Without<SliceView>,
-        >,
+        SurfaceRows,
         Local<Option<f64>>,
         ResMut<Assets<StandardMaterial>>,
     ),
@@ -916,16 +921,7 @@ fn surface_controls(
     volume: &Arc<medxr_volume::Volume>,
     stats: &medxr_volume::ValueStats,
     parents: &Query<Entity, With<PatientVolume>>,
-    surfaces: &mut Query<
-        (
-            Entity,
-            &SurfaceRequest,
-            Option<&Surface>,
-            &mut Visibility,
-            Option<&MeshMaterial3d<StandardMaterial>>,
-        ),
-        Without<SliceView>,
-    >,
+    surfaces: &mut SurfaceRows,
     iso: &mut Option<f64>,
     materials: &mut Assets<StandardMaterial>,
 ) {
