@@ -1,31 +1,11 @@
 //! Isosurfaces of analytic volumes against their exact answers.
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use medxr_mesh::export::{Format, write};
 use medxr_mesh::measure::{area, enclosed_volume, topology};
 use medxr_mesh::{Mesh, isosurface};
-use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
-
-/// A float volume of `size` 1 mm voxels at `origin` whose value is `f(LPS point)`.
-fn field(size: [usize; 3], origin: DVec3, f: impl Fn(DVec3) -> f64) -> Volume {
-    let g = Geometry::new(size, DVec3::ONE, origin, DMat3::IDENTITY).unwrap();
-    let mut v = Vec::with_capacity(g.voxel_count());
-    for k in 0..size[2] {
-        for j in 0..size[1] {
-            for i in 0..size[0] {
-                v.push(f(g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64))) as f32);
-            }
-        }
-    }
-    Volume::new(
-        g,
-        Voxels::F32(v),
-        Rescale::IDENTITY,
-        Modality::Other,
-        "field",
-    )
-    .unwrap()
-}
+mod common;
+use common::field;
 
 fn point(mesh: &Mesh, v: u32) -> DVec3 {
     DVec3::from_array(mesh.positions[v as usize].map(f64::from))

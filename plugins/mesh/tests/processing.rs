@@ -1,7 +1,7 @@
 //! Decimation, subdivision, components and holes on analytic surfaces, checked for topology and
 //! geometry in mm.
 
-use glam::{DMat3, DVec3, Vec3};
+use glam::{DVec3, Vec3};
 use medxr_mesh::clip::{HalfSpace, clip};
 use medxr_mesh::decimate::decimate;
 use medxr_mesh::measure::{components, enclosed_volume, holes, keep_components, topology};
@@ -10,25 +10,11 @@ use medxr_mesh::subdivide::loop_subdivide;
 use medxr_mesh::{Mesh, isosurface};
 use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
 
+mod common;
+
+/// A cube of `size` 1 mm voxels centred on the origin whose value is `f(LPS point)`.
 fn field(size: usize, f: impl Fn(DVec3) -> f64) -> Volume {
-    let origin = DVec3::splat(-(size as f64 - 1.0) / 2.0);
-    let g = Geometry::new([size; 3], DVec3::ONE, origin, DMat3::IDENTITY).unwrap();
-    let mut v = Vec::with_capacity(g.voxel_count());
-    for k in 0..size {
-        for j in 0..size {
-            for i in 0..size {
-                v.push(f(g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64))) as f32);
-            }
-        }
-    }
-    Volume::new(
-        g,
-        Voxels::F32(v),
-        Rescale::IDENTITY,
-        Modality::Other,
-        "field",
-    )
-    .unwrap()
+    common::field([size; 3], DVec3::splat(-(size as f64 - 1.0) / 2.0), f)
 }
 
 /// A 20 mm sphere (inside positive, so triangles face out).
