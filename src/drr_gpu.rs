@@ -3,8 +3,8 @@
 //! grey image.
 
 use crate::headless::{
-    MAX_FRAMES, SETTLE_FRAMES, SettledFrames, finish_headless_app, headless_plugins, image_target,
-    request_screenshot,
+    MAX_FRAMES, SettledFrames, capture_when_ready, finish_headless_app, headless_plugins,
+    image_target,
 };
 use bevy::camera::RenderTarget;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
@@ -17,8 +17,8 @@ use medxr_rendering::plugin::VolumeTextures;
 use medxr_rendering::{DrrShading, Mode, Preset, VolumeRendering};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 use medxr_volume::{Modality, Rescale, Volume, Voxels, lps_direction_to_bevy, lps_to_bevy};
+use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use std::sync::{Arc, Mutex};
 
 /// Marks the camera standing at the beam's source.
 #[derive(Component)]
@@ -130,8 +130,7 @@ impl GpuDrr {
         self.settled.0.store(0, Ordering::Relaxed);
     }
 
-    fn ready(&mut self) -> bool {
-        let world = self.app.world_mut();
+    fn ready(world: &mut World) -> bool {
         let mut q = world.query::<(&VolumeRendering, Option<&VolumeTextures>)>();
         q.iter(world)
             .any(|(r, t)| t.is_some_and(|t| t.built_for() == r))
@@ -151,29 +150,17 @@ impl GpuDrr {
 
     /// Run frames until the DRR is drawn and return the target's RGBA8 bytes.
     fn capture(&mut self) -> Result<(u32, u32, Vec<u8>), String> {
-        let mut captured: Option<Arc<Mutex<Option<Image>>>> = None;
-        for frame in 1..=MAX_FRAMES {
-            self.app.update();
-            if let Some(image) = captured
-                .as_ref()
-                .and_then(|c| c.lock().expect("capture lock").take())
-            {
-                self.capture_frames = frame;
-                let size = image.size();
-                let data = image.data.ok_or("the screenshot has no pixel data")?;
-                return Ok((size.x, size.y, data));
-            }
-            let ready = self.ready();
-            if captured.is_none()
-                && ready
-                && self.settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES
-            {
-                captured = Some(request_screenshot(self.app.world_mut(), &self.target));
-            }
-        }
-        Err(format!(
-            "the GPU DRR produced no image within {MAX_FRAMES} frames"
-        ))
+        let (image, frames) =
+            capture_when_ready(&mut self.app, &self.target, &self.settled, |app| {
+                Self::ready(app.world_mut())
+            })
+            .ok_or(format!(
+                "the GPU DRR produced no image within {MAX_FRAMES} frames"
+            ))?;
+        self.capture_frames = frames;
+        let size = image.size();
+        let data = image.data.ok_or("the screenshot has no pixel data")?;
+        Ok((size.x, size.y, data))
     }
 
     /// Optical length per pixel, row-major from the top (a renderer made with `raw`).

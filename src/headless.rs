@@ -174,6 +174,30 @@ pub(crate) fn finish_headless_app(app: &mut App) -> SettledFrames {
     settled
 }
 
+/// Runs `app` frame by frame until `ready` holds on a settled frame, then screenshots `target`:
+/// the image and the frames it took, or `None` within [`MAX_FRAMES`].
+pub(crate) fn capture_when_ready(
+    app: &mut App,
+    target: &Handle<Image>,
+    settled: &SettledFrames,
+    mut ready: impl FnMut(&mut App) -> bool,
+) -> Option<(Image, u32)> {
+    let mut captured: Option<Arc<Mutex<Option<Image>>>> = None;
+    for frame in 1..=MAX_FRAMES {
+        app.update();
+        if let Some(image) = captured
+            .as_ref()
+            .and_then(|c| c.lock().expect("capture lock").take())
+        {
+            return Some((image, frame));
+        }
+        if ready(app) && captured.is_none() && settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
+            captured = Some(request_screenshot(app.world_mut(), target));
+        }
+    }
+    None
+}
+
 /// Asks for a screenshot of `target`; the slot holds the image once it is taken.
 pub(crate) fn request_screenshot(
     world: &mut World,
@@ -294,8 +318,7 @@ impl HeadlessRenderer {
     }
 
     /// Whether the slices and the volume's textures match the current style.
-    fn scene_ready(&mut self) -> bool {
-        let world = self.app.world_mut();
+    fn scene_ready(world: &mut World) -> bool {
         let wants_volume = world.resource::<VolumeStyle>().mode.is_some();
         let slices = world.query::<&SliceRender>().iter(world).count() > 0;
         let mut volumes = world.query::<(Option<&VolumeRendering>, Option<&VolumeTextures>)>();
@@ -318,35 +341,27 @@ impl HeadlessRenderer {
     /// Run frames until everything is drawn (first changing the display window to `window`, if
     /// given) and return the image.
     pub fn capture(&mut self, window: Option<WindowLevel>) -> Result<RenderedFrame, String> {
-        let mut captured: Option<Arc<Mutex<Option<Image>>>> = None;
         let mut window_change = window;
-        for frame in 1..=MAX_FRAMES {
-            self.app.update();
-            if let Some(image) = captured
-                .as_ref()
-                .and_then(|c| c.lock().expect("capture lock").take())
-            {
-                self.capture_frames = frame;
-                return finish(&mut self.app, image);
+        let settled = self.settled.clone();
+        // Once the scene is drawn, the window changes first (and the frames settle again).
+        let ready = |app: &mut App| {
+            let world = app.world_mut();
+            let ready = Self::scene_ready(world);
+            match window_change.take_if(|_| ready) {
+                Some(window) => {
+                    world.resource_mut::<SliceWindow>().0 = window;
+                    settled.0.store(0, Ordering::Relaxed);
+                    false
+                }
+                None => ready,
             }
-            let ready = self.scene_ready();
-            let world = self.app.world_mut();
-            if let Some(window) = window_change.filter(|_| ready) {
-                window_change = None;
-                world.resource_mut::<SliceWindow>().0 = window;
-                self.settled.0.store(0, Ordering::Relaxed);
-                continue;
-            }
-            if captured.is_none()
-                && ready
-                && self.settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES
-            {
-                captured = Some(request_screenshot(world, &self.target));
-            }
-        }
-        Err(format!(
-            "the renderer produced no image within {MAX_FRAMES} frames"
-        ))
+        };
+        let (image, frames) = capture_when_ready(&mut self.app, &self.target, &self.settled, ready)
+            .ok_or(format!(
+                "the renderer produced no image within {MAX_FRAMES} frames"
+            ))?;
+        self.capture_frames = frames;
+        finish(&mut self.app, image)
     }
 
     /// Seconds per frame over `frames` frames of the current (settled) scene, ending with a
