@@ -152,6 +152,15 @@ impl Placement {
         Ray::new(origin, self.lps_of(ray.origin + ray.direction) - origin)
     }
 
+    /// The inverse placement as (translation, rotation, scale), applied scale first: where a
+    /// room point goes when the scene stays put and the room (the XR tracking space, with the
+    /// head and hands in it) moves instead. Seen from the headset the two are the same.
+    pub fn room_in_scene(&self) -> (DVec3, DQuat, f64) {
+        let rotation = self.rotation.inverse();
+        let scale = 1.0 / self.scale;
+        (-(rotation * self.position) * scale, rotation, scale)
+    }
+
     /// This placement moved rigidly with a hand going from `from` to `to`.
     pub fn carried(&self, from: &Pose, to: &Pose) -> Self {
         let turn = to.rotation * from.rotation.inverse();
@@ -188,5 +197,21 @@ mod tests {
         };
         assert!((relative(&moved, &to) - relative(&p, &from)).length() < 1e-9);
         assert_eq!(moved.scale, 2.0);
+    }
+
+    #[test]
+    fn moving_the_room_by_the_inverse_placement_puts_the_scene_where_the_placement_says() {
+        let p = Placement {
+            position: DVec3::new(0.1, 1.2, -0.5),
+            rotation: DQuat::from_rotation_y(0.7) * DQuat::from_rotation_x(0.2),
+            scale: 2.5,
+        };
+        let (translation, rotation, scale) = p.room_in_scene();
+        let lps = DVec3::new(-80.0, 30.0, 40.0);
+        // The head sees the LPS point at world_of(lps) in the room; in the unmoved scene it sits
+        // at its plain LPS-to-world position.
+        let room = p.world_of(lps);
+        let scene = translation + rotation * (room * scale);
+        assert!((scene - lps_to_world(lps)).length() < 1e-12, "{scene}");
     }
 }

@@ -3,7 +3,9 @@
 //! on a placed scene object (the volume and its meshes), emitting events with their results.
 //! Recordings of device frames replay through the same path, headless, in tests and in the app.
 
+pub mod bindings;
 pub mod gesture;
 pub mod input;
+pub mod panel;
 pub mod record;
 pub mod tools;

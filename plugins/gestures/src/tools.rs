@@ -1,10 +1,13 @@
 //! The tools: pick a point on a mesh or on the volume (first hit at the iso value, inside the crop
 //! box), a ruler between two picks, an angle between three, grab-and-carry with one hand, scale
-//! and turn with two, and a turntable at a set speed per axis (r = rs * dt, frame-rate
-//! independent). Tools act on the scene object's placement and report events with results.
+//! and turn with two, fly along the pointer and snap-turn with the thumbstick, teleport to a
+//! picked point, and a turntable at a set speed per axis (r = rs * dt, frame-rate independent).
+//! Tools act on the scene object's placement (moving the scene is moving the user, seen from the
+//! user) and report events with results.
 
-use crate::gesture::{HandGestures, ToolInput};
+use crate::gesture::{HandGestures, Hysteresis, ToolInput};
 use crate::input::{DeviceFrame, Placement, Pose, Ray};
+use crate::panel::{Panel, PanelMount};
 use glam::{DQuat, DVec3};
 use medxr_mesh::raycast::RayMesh;
 use medxr_volume::Volume;
@@ -22,6 +25,24 @@ pub enum Tool {
     Angle,
     /// A numbered label at each point.
     Annotate,
+    /// Bring the picked point to just in front of the head.
+    Teleport,
+}
+
+impl Tool {
+    pub const ALL: [Tool; 5] = [
+        Tool::Pick,
+        Tool::Ruler,
+        Tool::Angle,
+        Tool::Annotate,
+        Tool::Teleport,
+    ];
+
+    /// The one after this, round the list (a controller button steps through them).
+    pub fn next(self) -> Tool {
+        let n = Self::ALL.iter().position(|&t| t == self).unwrap_or(0);
+        Self::ALL[(n + 1) % Self::ALL.len()]
+    }
 }
 
 /// What the pointer can hit, in patient LPS mm.
@@ -43,14 +64,54 @@ pub enum Hand {
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum ToolEvent {
-    Selected { hand: Hand },
-    Picked { hand: Hand, lps: DVec3 },
-    Missed { hand: Hand },
-    Distance { mm: f64, from: DVec3, to: DVec3 },
-    Angle { degrees: f64, at: DVec3 },
-    Annotated { label: String, at: DVec3 },
-    Grabbed { hands: usize },
-    Released { placement: Placement },
+    Selected {
+        hand: Hand,
+    },
+    Picked {
+        hand: Hand,
+        lps: DVec3,
+    },
+    Missed {
+        hand: Hand,
+    },
+    Distance {
+        mm: f64,
+        from: DVec3,
+        to: DVec3,
+    },
+    Angle {
+        degrees: f64,
+        at: DVec3,
+    },
+    Annotated {
+        label: String,
+        at: DVec3,
+    },
+    Grabbed {
+        hands: usize,
+    },
+    Released {
+        placement: Placement,
+    },
+    Teleported {
+        lps: DVec3,
+    },
+    /// The hand's pointer is on the panel at `uv` (fractions from its top-left corner), its
+    /// select held or not; a select there goes to the panel, not to the scene.
+    Panel {
+        hand: Hand,
+        uv: [f64; 2],
+        pressed: bool,
+    },
+    /// The hand's pointer left the panel.
+    PanelLeft {
+        hand: Hand,
+    },
+    /// A snap turn of the user, positive to the right (the scene turns the other way about the
+    /// head).
+    Turned {
+        degrees: f64,
+    },
 }
 
 impl std::fmt::Display for ToolEvent {
@@ -71,12 +132,30 @@ impl std::fmt::Display for ToolEvent {
                 "release: object at ({:.3}, {:.3}, {:.3}) m, scale {:.3}",
                 placement.position.x, placement.position.y, placement.position.z, placement.scale
             ),
+            Self::Teleported { lps } => write!(f, "teleport to {} mm LPS", p(lps)),
+            Self::Turned { degrees } => write!(f, "turn {degrees:+.0} deg"),
+            Self::Panel { hand, uv, pressed } => write!(
+                f,
+                "panel at ({:.2}, {:.2}){} ({hand:?} hand)",
+                uv[0],
+                uv[1],
+                if *pressed { " pressed" } else { "" }
+            ),
+            Self::PanelLeft { hand } => write!(f, "off the panel ({hand:?} hand)"),
         }
     }
 }
 
 /// Distance (m) at which the mouse holds what it grabbed along its ray.
 const MOUSE_HOLD_M: f64 = 0.6;
+/// Flying speed at full thumbstick deflection (m/s), and the deflection below which it rests.
+pub const FLY_SPEED_M_S: f64 = 1.0;
+const STICK_DEAD_ZONE: f64 = 0.2;
+/// A snap turn's angle; the stick turns once when pushed sideways past 0.7 and re-arms below 0.3
+/// (smooth turning makes many users sick).
+pub const SNAP_TURN_DEG: f64 = 30.0;
+/// Teleporting brings the picked point this far in front of the head.
+pub const TELEPORT_DISTANCE_M: f64 = 0.4;
 
 #[derive(Clone, Debug, PartialEq)]
 enum Grab {
@@ -102,9 +181,15 @@ pub struct Tools {
     pub picks: Vec<DVec3>,
     /// Labels placed so far by the annotate tool.
     pub labels: usize,
+    /// The panel in the headset, and where it was this frame (None: not shown or its hand
+    /// untracked).
+    pub panel: Option<Panel>,
+    pub panel_pose: Option<Pose>,
+    on_panel: [bool; 2],
     gestures: [HandGestures; 2],
     previous: [ToolInput; 2],
     grab: Grab,
+    snap: [Hysteresis; 2],
 }
 
 impl Tools {
@@ -115,29 +200,44 @@ impl Tools {
             turntable: DVec3::ZERO,
             picks: Vec::new(),
             labels: 0,
+            panel: None,
+            panel_pose: None,
+            on_panel: [false; 2],
             gestures: Default::default(),
             previous: [ToolInput::NONE; 2],
             grab: Grab::None,
+            snap: [Hysteresis::new(0.7, 0.3); 2],
         }
     }
 
-    /// One frame: gestures from the devices, then selects, grabs and the turntable.
+    /// One frame: gestures from the devices, then selects, grabs, flying and the turntable.
     pub fn step(&mut self, frame: &DeviceFrame, dt: f64, targets: &Targets) -> Vec<ToolEvent> {
         let inputs = [
             self.gestures[0].update(&frame.left),
             self.gestures[1].update(&frame.right),
         ];
         let mut events = Vec::new();
+        self.panel_pose = self
+            .panel
+            .and_then(|panel| panel.pose(inputs[0].grip.as_ref()));
         for (n, input) in inputs.iter().enumerate() {
             let hand = if n == 0 { Hand::Left } else { Hand::Right };
+            if self.point_at_panel(n, input, &mut events) {
+                continue;
+            }
             if input.select && !self.previous[n].select {
                 events.push(ToolEvent::Selected { hand });
                 if let Some(ray) = input.pointer {
-                    events.extend(self.select(hand, &ray, targets));
+                    events.extend(self.select(hand, &ray, &frame.head, targets));
                 }
             }
         }
         self.update_grab(&inputs, &mut events);
+        if self.grab == Grab::None {
+            for (n, input) in inputs.iter().enumerate() {
+                events.extend(self.fly(n, input, &frame.head, dt));
+            }
+        }
         if self.turntable != DVec3::ZERO && self.grab == Grab::None {
             let r = self.turntable * dt;
             let turn = DQuat::from_euler(
@@ -152,7 +252,29 @@ impl Tools {
         events
     }
 
-    fn select(&mut self, hand: Hand, ray: &Ray, targets: &Targets) -> Vec<ToolEvent> {
+    /// Panel events for a hand whose pointer is on the panel (not the hand that holds it);
+    /// whether it is.
+    fn point_at_panel(&mut self, n: usize, input: &ToolInput, events: &mut Vec<ToolEvent>) -> bool {
+        let hand = if n == 0 { Hand::Left } else { Hand::Right };
+        let holds_it = n == 0 && self.panel.is_some_and(|p| p.mount == PanelMount::LeftHand);
+        let hit = match (self.panel, self.panel_pose, input.pointer) {
+            (Some(panel), Some(pose), Some(ray)) if !holds_it => panel.hit(&pose, &ray),
+            _ => None,
+        };
+        let was_on = std::mem::replace(&mut self.on_panel[n], hit.is_some());
+        match hit {
+            Some((_, uv)) => events.push(ToolEvent::Panel {
+                hand,
+                uv,
+                pressed: input.select,
+            }),
+            None if was_on => events.push(ToolEvent::PanelLeft { hand }),
+            None => {}
+        }
+        hit.is_some()
+    }
+
+    fn select(&mut self, hand: Hand, ray: &Ray, head: &Pose, targets: &Targets) -> Vec<ToolEvent> {
         let Some(lps) = pick(&self.placement.ray_in_lps(ray), targets) else {
             return vec![ToolEvent::Missed { hand }];
         };
@@ -181,9 +303,36 @@ impl Tools {
                 });
                 self.picks.clear();
             }
+            (Tool::Teleport, _) => {
+                let hit = self.placement.world_of(lps);
+                let toward = (hit - head.position).normalize_or(ray.direction);
+                self.placement.position += head.position + toward * TELEPORT_DISTANCE_M - hit;
+                events.push(ToolEvent::Teleported { lps });
+                self.picks.clear();
+            }
             _ => {}
         }
         events
+    }
+
+    /// The thumbstick: forward flies along the pointer (the scene comes towards the user),
+    /// sideways snap-turns the user about the head's vertical.
+    fn fly(&mut self, hand: usize, input: &ToolInput, head: &Pose, dt: f64) -> Option<ToolEvent> {
+        let [x, y] = input.thumbstick;
+        if let Some(ray) = input.pointer.filter(|_| y.abs() > STICK_DEAD_ZONE) {
+            self.placement.position -= ray.direction * (y * FLY_SPEED_M_S * dt);
+        }
+        let was_turning = self.snap[hand].state;
+        if !self.snap[hand].update(x.abs()) || was_turning {
+            return None;
+        }
+        // Turning the user right (clockwise seen from above) turns the scene anticlockwise, a
+        // positive turn about +Y, about the head.
+        let degrees = SNAP_TURN_DEG * x.signum();
+        let turn = DQuat::from_rotation_y(degrees.to_radians());
+        self.placement.position = head.position + turn * (self.placement.position - head.position);
+        self.placement.rotation = (turn * self.placement.rotation).normalize();
+        Some(ToolEvent::Turned { degrees })
     }
 
     /// Where a hand holds: its grip, or for the mouse a point along its ray.
@@ -441,9 +590,8 @@ mod tests {
         assert!((fast.angle_between(DQuat::IDENTITY).to_degrees() - 60.0).abs() < 1e-9);
     }
 
-    #[test]
-    fn the_ruler_measures_between_two_picks_and_the_angle_between_three() {
-        // A 40 mm cube of "bone" in air, picked from three sides.
+    /// A 40 mm cube of "bone" (1000) in air (-1000), centred on the LPS origin.
+    fn cube() -> Volume {
         let g = medxr_volume::Geometry::axis_aligned([60, 60, 60], DVec3::ONE, DVec3::splat(-29.5))
             .unwrap();
         let voxels = (0..g.voxel_count())
@@ -456,14 +604,20 @@ mod tests {
                 }
             })
             .collect();
-        let v = Volume::new(
+        Volume::new(
             g,
             medxr_volume::Voxels::I16(voxels),
             medxr_volume::Rescale::IDENTITY,
             medxr_volume::Modality::Ct,
             "cube",
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn the_ruler_measures_between_two_picks_and_the_angle_between_three() {
+        // Picked from three sides.
+        let v = cube();
         let targets = Targets {
             volume: Some(&v),
             iso: 0.0,
@@ -553,5 +707,182 @@ mod tests {
             world_ray(DVec3::new(0.0, 500.0, 500.0), DVec3::new(0.0, 600.0, 500.0)),
         );
         assert!(miss.contains(&ToolEvent::Missed { hand: Hand::Right }));
+    }
+
+    fn stick(position: DVec3, toward: DVec3, thumbstick: [f64; 2]) -> HandSource {
+        let HandSource::Controller(c) = controller(position, toward, 0.0, 0.0) else {
+            unreachable!()
+        };
+        HandSource::Controller(Controller { thumbstick, ..c })
+    }
+
+    #[test]
+    fn the_thumbstick_flies_along_the_pointer_at_its_speed_whatever_the_frame_rate() {
+        let start = Placement {
+            position: DVec3::new(0.0, 1.2, -2.0),
+            ..Default::default()
+        };
+        let run = |hz: f64| {
+            let mut tools = Tools::new(Tool::Pick, start);
+            let t = no_targets();
+            let hand = DVec3::new(0.2, 1.2, -0.3);
+            // Pointing along -Z at three quarters deflection, for 2 s.
+            let right = stick(hand, hand - DVec3::Z, [0.0, 0.75]);
+            for n in 0..(2.0 * hz) as usize {
+                tools.step(
+                    &frame(n as f64 / hz, HandSource::Absent, right.clone()),
+                    1.0 / hz,
+                    &t,
+                );
+            }
+            tools.placement.position
+        };
+        let (fast, slow) = (run(90.0), run(30.0));
+        assert!((fast - slow).length() < 1e-9);
+        // Flying 1.5 m forwards brings the scene 1.5 m closer.
+        let expected = start.position + DVec3::Z * (0.75 * FLY_SPEED_M_S * 2.0);
+        assert!((fast - expected).length() < 1e-9, "{fast}");
+    }
+
+    #[test]
+    fn a_sideways_stick_snap_turns_once_about_the_head_until_it_recentres() {
+        let start = Placement {
+            position: DVec3::new(0.0, 1.6, -1.0),
+            ..Default::default()
+        };
+        let mut tools = Tools::new(Tool::Pick, start);
+        let t = no_targets();
+        let hand = DVec3::new(0.2, 1.2, -0.3);
+        let mut events = Vec::new();
+        // Pushed right and held, wobbling around the threshold, then released and pushed again.
+        for (n, x) in [0.8, 0.9, 0.65, 0.8, 0.1, 0.0, 0.75].iter().enumerate() {
+            let right = stick(hand, hand - DVec3::Z, [*x, 0.0]);
+            events.extend(tools.step(
+                &frame(n as f64 * 0.011, HandSource::Absent, right),
+                0.011,
+                &t,
+            ));
+        }
+        assert_eq!(
+            events,
+            [
+                ToolEvent::Turned {
+                    degrees: SNAP_TURN_DEG
+                },
+                ToolEvent::Turned {
+                    degrees: SNAP_TURN_DEG
+                }
+            ]
+        );
+        // The user turned right 60 degrees: the scene, 1 m ahead of the head, is now 60 degrees
+        // to the user's left of where it was, still 1 m away.
+        let head = DVec3::new(0.0, 1.6, 0.5);
+        let offset = tools.placement.position - head;
+        let expected = DQuat::from_rotation_y(60f64.to_radians()) * (start.position - head);
+        assert!((offset - expected).length() < 1e-9, "{offset}");
+        assert!(offset.x < 0.0);
+    }
+
+    #[test]
+    fn teleport_brings_the_picked_point_in_front_of_the_head() {
+        let v = cube();
+        let targets = Targets {
+            volume: Some(&v),
+            iso: 0.0,
+            crop: None,
+            meshes: Vec::new(),
+        };
+        let start = Placement {
+            position: DVec3::new(0.0, 1.2, -3.0),
+            ..Default::default()
+        };
+        let mut tools = Tools::new(Tool::Teleport, start);
+        // From the left of the head, point at the cube's anterior face (LPS y = -20 mm).
+        let hand = DVec3::new(-0.3, 1.2, 0.3);
+        let face = start.world_of(DVec3::new(0.0, -20.0, 0.0));
+        let mut events = Vec::new();
+        for (n, trigger) in [1.0, 0.0].iter().enumerate() {
+            events.extend(tools.step(
+                &frame(
+                    n as f64 * 0.011,
+                    HandSource::Absent,
+                    controller(hand, face, *trigger, 0.0),
+                ),
+                0.011,
+                &targets,
+            ));
+        }
+        let Some(ToolEvent::Teleported { lps }) = events
+            .iter()
+            .find(|e| matches!(e, ToolEvent::Teleported { .. }))
+        else {
+            panic!("{events:?}");
+        };
+        assert!(lps.distance(DVec3::new(0.0, -20.0, 0.0)) < 0.1, "{lps}");
+        let head = DVec3::new(0.0, 1.6, 0.5);
+        let now = tools.placement.world_of(*lps);
+        assert!((now.distance(head) - TELEPORT_DISTANCE_M).abs() < 1e-9);
+        // Straight ahead of where it was, seen from the head; the scene is not turned or scaled.
+        assert!((now - head).normalize().dot((face - head).normalize()) > 1.0 - 1e-4);
+        assert_eq!(tools.placement.rotation, start.rotation);
+    }
+
+    #[test]
+    fn a_select_on_the_hand_panel_presses_the_panel_and_picks_nothing_behind_it() {
+        let v = cube();
+        let targets = Targets {
+            volume: Some(&v),
+            iso: 0.0,
+            crop: None,
+            meshes: Vec::new(),
+        };
+        // The cube 0.5 m ahead; the panel held up in the left hand between it and the right.
+        let start = Placement {
+            position: DVec3::new(0.0, 1.2, -0.8),
+            ..Default::default()
+        };
+        let mut tools = Tools::new(Tool::Pick, start);
+        tools.panel = Some(Panel::on_left_hand());
+        let grip = DVec3::new(0.0, 1.08, -0.26);
+        let left = controller(grip, grip - DVec3::Z, 0.0, 0.0);
+        let mut t = 0.0;
+        let mut step = |tools: &mut Tools, from: DVec3, aim_at: DVec3, trigger: f64| {
+            t += 0.011;
+            let right = controller(from, aim_at, trigger, 0.0);
+            tools.step(&frame(t, left.clone(), right), 0.011, &targets)
+        };
+        let (ahead, beside) = (DVec3::new(0.0, 1.2, 0.0), DVec3::new(0.3, 1.2, 0.0));
+        let panel_centre = DVec3::new(0.0, 1.2, -0.3);
+        let mut events = step(&mut tools, ahead, panel_centre, 0.0);
+        events.extend(step(&mut tools, ahead, panel_centre, 1.0));
+        events.extend(step(&mut tools, ahead, panel_centre, 0.0));
+        let presses: Vec<bool> = events
+            .iter()
+            .map(|e| match e {
+                ToolEvent::Panel {
+                    hand: Hand::Right,
+                    uv,
+                    pressed,
+                } => {
+                    // Aimed at the panel's centre: the middle of its face.
+                    assert!(
+                        (uv[0] - 0.5).abs() < 0.01 && (uv[1] - 0.5).abs() < 0.1,
+                        "{uv:?}"
+                    );
+                    *pressed
+                }
+                other => panic!("only panel events expected: {other:?}"),
+            })
+            .collect();
+        assert_eq!(presses, [false, true, false]);
+        // From beside the panel, at the cube: off the panel, and the select picks.
+        let cube = start.world_of(DVec3::ZERO);
+        let off = step(&mut tools, beside, cube, 0.0);
+        assert_eq!(off, [ToolEvent::PanelLeft { hand: Hand::Right }]);
+        let pick = step(&mut tools, beside, cube, 1.0);
+        assert!(
+            pick.iter().any(|e| matches!(e, ToolEvent::Picked { .. })),
+            "{pick:?}"
+        );
     }
 }
