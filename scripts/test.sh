@@ -2,7 +2,7 @@
 # The test command: installs the software Vulkan renderer (lavapipe) if missing, then runs every test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh mesa-vulkan-drivers libvulkan1 pkg-config cmake g++ xvfb
+bash scripts/setup.sh mesa-vulkan-drivers libvulkan1 pkg-config cmake g++ xvfb libopenxr-dev
 # Render on Vulkan only: a GL fallback would render nothing headless.
 export WGPU_BACKEND="${WGPU_BACKEND:-vulkan}"
 # The Vulkan loader asks for a runtime dir even headless; give it a private one.

@@ -74,60 +74,74 @@ fn finish_loading(mut loading: ResMut<Loading>, mut shown: ResMut<ShownVolume>) 
     }
 }
 
-pub fn desktop_app(source: SourceArgs, view: StandardView, projection: ProjectionKind) -> App {
+/// The viewer; with `xr` it also starts an OpenXR session (the window is then the spectator's
+/// view, and the app is the plain desktop one where no session can start).
+pub fn desktop_app(
+    source: SourceArgs,
+    view: StandardView,
+    projection: ProjectionKind,
+    xr: bool,
+) -> App {
     let mut app = App::new();
-    app.add_plugins(
-        DefaultPlugins
-            .set(WindowPlugin {
-                primary_window: Some(Window {
-                    title: "medxr".into(),
-                    resolution: WindowResolution::new(1600, 1000),
-                    ..default()
-                }),
+    let plugins = DefaultPlugins
+        .set(WindowPlugin {
+            primary_window: Some(Window {
+                title: "medxr".into(),
+                resolution: WindowResolution::new(1600, 1000),
                 ..default()
-            })
-            .set(crate::gpu::render_plugin(false)),
-    )
-    .add_plugins(EguiPlugin::default())
-    .insert_resource(SceneSetup {
-        view,
-        projection,
-        target: None,
-    })
-    .insert_resource(VolumeStyle::rendered(Mode::Dvr))
-    .insert_resource(AdaptiveQuality::default())
-    .add_plugins(MedxrScenePlugins)
-    .init_resource::<crate::segment_ui::SegmentTools>()
-    .init_resource::<crate::tools_ui::DesktopTools>()
-    .init_resource::<FrameTime>()
-    .init_resource::<Loading>()
-    .add_systems(
-        Update,
-        (
-            measure_frame_time,
-            finish_loading,
-            mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
-            crate::segment_ui::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
-            crate::tools_ui::mouse_as_hand.run_if(not(egui_wants_any_pointer_input)),
-            crate::tools_ui::replay_tick,
-            crate::tools_ui::turntable,
-            crate::tools_ui::draw_measurements,
-            keyboard_views.run_if(not(egui_wants_any_keyboard_input)),
-        ),
-    )
-    .insert_resource(crate::lesson_ui::LessonSession::empty(
-        source.path.as_deref(),
-    ))
-    .add_systems(Update, crate::lesson_ui::lesson_scene)
-    .add_systems(
-        EguiPrimaryContextPass,
-        (
-            side_panel,
-            crate::lesson_ui::lesson_window,
-            crate::rt_ui::rt_window,
-            crate::tools_ui::measure_window,
-        ),
-    );
+            }),
+            ..default()
+        })
+        .set(crate::gpu::render_plugin(false));
+    if xr {
+        app.add_plugins(crate::xr_session::xr_plugins(plugins))
+            .add_plugins(crate::xr_session::MedxrXrPlugin);
+    } else {
+        app.add_plugins(plugins);
+    }
+    app.add_plugins(EguiPlugin::default())
+        .insert_resource(SceneSetup {
+            view,
+            projection,
+            target: None,
+        })
+        .insert_resource(VolumeStyle::rendered(Mode::Dvr))
+        .insert_resource(AdaptiveQuality::default())
+        .add_plugins(MedxrScenePlugins)
+        .init_resource::<crate::segment_ui::SegmentTools>()
+        .init_resource::<crate::tools_ui::DesktopTools>()
+        .init_resource::<FrameTime>()
+        .init_resource::<Loading>()
+        .add_systems(
+            Update,
+            (
+                measure_frame_time,
+                finish_loading,
+                mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
+                crate::segment_ui::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
+                crate::tools_ui::mouse_as_hand.run_if(
+                    not(egui_wants_any_pointer_input)
+                        .and_then(not(crate::xr_session::session_running)),
+                ),
+                crate::tools_ui::replay_tick,
+                crate::tools_ui::turntable,
+                crate::tools_ui::draw_measurements,
+                keyboard_views.run_if(not(egui_wants_any_keyboard_input)),
+            ),
+        )
+        .insert_resource(crate::lesson_ui::LessonSession::empty(
+            source.path.as_deref(),
+        ))
+        .add_systems(Update, crate::lesson_ui::lesson_scene)
+        .add_systems(
+            EguiPrimaryContextPass,
+            (
+                side_panel,
+                crate::lesson_ui::lesson_window,
+                crate::rt_ui::rt_window,
+                crate::tools_ui::measure_window,
+            ),
+        );
     if source.path.is_none() {
         // The phantom takes a fraction of a second: show it from the first frame.
         app.insert_resource(ShownVolume(Some(Shown::from_loaded(Loaded::generated(

@@ -78,6 +78,7 @@ pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
         source,
         crate::camera::StandardView::Anterior,
         crate::camera::ProjectionKind::Perspective,
+        false,
     );
     let mut editor = SegmentEditor::default();
     editor.pending_map = labels;

@@ -20,6 +20,8 @@ pub mod slice;
 pub mod tools_ui;
 pub mod ui;
 pub mod xr;
+pub mod xr_panel;
+pub mod xr_session;
 
 use cli::SourceArgs;
 use medxr_volume::load::Progress;

@@ -140,6 +140,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     args.source,
                     medxr::camera::StandardView::Anterior,
                     medxr::camera::ProjectionKind::Perspective,
+                    false,
                 );
                 app.world_mut()
                     .resource_mut::<medxr::tools_ui::DesktopTools>()
@@ -337,12 +338,13 @@ fn run(cli: Cli) -> Result<(), String> {
             Ok(())
         }
         None => {
-            if cli.xr {
-                eprintln!(
-                    "medxr: {}",
-                    medxr::xr::fallback_message(&medxr::xr::probe())
-                );
-            }
+            let runtime = if cli.xr {
+                medxr::xr::probe()
+                    .inspect_err(|message| eprintln!("medxr: {message}"))
+                    .ok()
+            } else {
+                None
+            };
             medxr::gpu::probe_adapter()?;
             let overlay = match &cli.overlay {
                 Some(path) => Some(medxr::slice::load_overlay(path, &cli.overlay_kind)?),
@@ -352,7 +354,27 @@ fn run(cli: Cli) -> Result<(), String> {
                 Some(plan) => Some(medxr::rt::rt_scene(plan, cli.structures.as_deref())?),
                 None => None,
             };
-            let mut app = medxr::desktop::desktop_app(cli.source, cli.view, cli.projection);
+            let mut app = medxr::desktop::desktop_app(
+                cli.source,
+                cli.view,
+                cli.projection,
+                runtime.is_some(),
+            );
+            if let Some(path) = &runtime {
+                // Without a session bevy_mod_openxr has logged its error and rendered as usual.
+                let started = app
+                    .world()
+                    .get_resource::<bevy_mod_xr::session::XrState>()
+                    .is_some_and(|s| *s != bevy_mod_xr::session::XrState::Unavailable);
+                eprintln!(
+                    "medxr: {}",
+                    if started {
+                        medxr::xr::starting_message(path)
+                    } else {
+                        medxr::xr::failed_runtime_message(path)
+                    }
+                );
+            }
             if let Some(rt) = rt {
                 app.insert_resource(rt);
             }

@@ -38,9 +38,21 @@ pub struct DesktopTools {
     pub pending_replay: Option<Recording>,
     /// The 3D labels the tools added (a lesson's own stay when these are cleared).
     pub labels: Vec<Annotation>,
+    /// Pointer events on the headset panel, for it to take as egui input.
+    pub panel_events: Vec<ToolEvent>,
 }
 
 impl DesktopTools {
+    /// Forget measurements, picks and the labels the tools added.
+    pub fn clear(&mut self, annotations: &mut Annotations) {
+        let ours = std::mem::take(&mut self.labels);
+        annotations.0.retain(|a| !ours.contains(a));
+        self.points.clear();
+        self.segments.clear();
+        self.events.clear();
+        self.tools.picks.clear();
+    }
+
     /// Replay `recording` from now on, with its own tool, iso value, crop box and placement.
     pub fn replay(&mut self, recording: Recording, now: f64) {
         self.tools = Tools::new(recording.tool, recording.placement);
@@ -66,6 +78,7 @@ impl Default for DesktopTools {
             replay_path: "assets/recordings/measure-tumour.json".into(),
             pending_replay: None,
             labels: Vec::new(),
+            panel_events: Vec::new(),
         }
     }
 }
@@ -115,13 +128,7 @@ pub fn mouse_as_hand(
         recorded.push(frame.clone());
     }
     let volume = shown.0.as_ref().map(|s| s.volume.clone());
-    // The Rendering section's crop box, as an LPS box.
-    let crop = volume.as_ref().map(|v| {
-        let g = &v.geometry;
-        let corner = |f: DVec3| g.index_to_lps(f * g.max_index());
-        let (a, b) = (corner(style.crop[0]), corner(style.crop[1]));
-        (a.min(b), a.max(b))
-    });
+    let crop = volume.as_deref().map(|v| crop_box(v, &style));
     feed(
         &mut desk,
         &mut labels,
@@ -130,6 +137,14 @@ pub fn mouse_as_hand(
         crop,
         time.delta_secs_f64(),
     );
+}
+
+/// The Rendering section's crop box, as an LPS box (low, high corners).
+pub(crate) fn crop_box(volume: &medxr_volume::Volume, style: &VolumeStyle) -> (DVec3, DVec3) {
+    let g = &volume.geometry;
+    let corner = |f: DVec3| g.index_to_lps(f * g.max_index());
+    let (a, b) = (corner(style.crop[0]), corner(style.crop[1]));
+    (a.min(b), a.max(b))
 }
 
 /// Plays a recording through the tools in real time (whatever the pointer is over).
@@ -169,7 +184,7 @@ pub fn replay_tick(
 
 /// Device frames through the tools; what they report goes to the window and the 3D view, and
 /// results and labels become 3D annotations (text on a leader line, as lessons show theirs).
-fn feed(
+pub(crate) fn feed(
     desk: &mut DesktopTools,
     labels: &mut Annotations,
     frames: &[DeviceFrame],
@@ -203,6 +218,10 @@ fn feed(
                 ToolEvent::Angle { degrees, at } => label(format!("{degrees:.1} deg"), *at),
                 ToolEvent::Annotated { label: text, at } => label(text.clone(), *at),
                 ToolEvent::Selected { .. } => continue,
+                ToolEvent::Panel { .. } | ToolEvent::PanelLeft { .. } => {
+                    desk.panel_events.push(event);
+                    continue;
+                }
                 _ => {}
             }
             desk.events.push(event.to_string());
@@ -250,6 +269,7 @@ pub fn measure_window(
                 ui.selectable_value(&mut tool, Tool::Ruler, "ruler");
                 ui.selectable_value(&mut tool, Tool::Angle, "angle");
                 ui.selectable_value(&mut tool, Tool::Annotate, "label");
+                ui.selectable_value(&mut tool, Tool::Teleport, "teleport");
             });
             if tool != desk.tools.tool {
                 desk.tools.tool = tool;
@@ -293,12 +313,7 @@ pub fn measure_window(
                 ui.text_edit_singleline(&mut desk.replay_path);
             });
             if ui.button("Clear").clicked() {
-                let ours = std::mem::take(&mut desk.labels);
-                annotations.0.retain(|a| !ours.contains(a));
-                desk.points.clear();
-                desk.segments.clear();
-                desk.events.clear();
-                desk.tools.picks.clear();
+                desk.clear(&mut annotations);
             }
             for line in desk.events.iter().rev() {
                 ui.monospace(line);

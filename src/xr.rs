@@ -1,36 +1,25 @@
 //! Whether an OpenXR session could start: the loader library and an active runtime, looked up as
 //! the OpenXR loader itself does on Linux, so `medxr --xr` can say in one line why it stays on
-//! the desktop.
+//! the desktop (or that the runtime refused the session).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-#[derive(Clone, Debug, PartialEq)]
-pub enum XrAvailability {
-    /// No `libopenxr_loader.so.1` could be loaded.
-    NoLoader,
-    /// A loader, but no active runtime manifest.
-    NoRuntime,
-    /// The active runtime's manifest.
-    Runtime(PathBuf),
-}
-
-const LOADERS: [&str; 2] = ["libopenxr_loader.so.1", "libopenxr_loader.so"];
+/// The name the openxr crate (so bevy_mod_openxr) opens; Debian's libopenxr-dev has it (the
+/// runtime package libopenxr-loader1 only has the versioned libopenxr_loader.so.1).
+const LOADER: &str = "libopenxr_loader.so";
 
 fn loader_present() -> bool {
-    LOADERS.iter().any(|name| {
-        let name = std::ffi::CString::new(*name).expect("no NUL in the name");
-        // SAFETY: dlopen with a valid C string; the handle is closed at once and nothing from the
-        // library is called.
-        unsafe {
-            let handle = libc::dlopen(name.as_ptr(), libc::RTLD_LAZY | libc::RTLD_LOCAL);
-            if handle.is_null() {
-                false
-            } else {
-                libc::dlclose(handle);
-                true
-            }
+    let name = std::ffi::CString::new(LOADER).expect("no NUL in the name");
+    // SAFETY: dlopen with a valid C string; the handle is closed at once and nothing from the
+    // library is called.
+    unsafe {
+        let handle = libc::dlopen(name.as_ptr(), libc::RTLD_LAZY | libc::RTLD_LOCAL);
+        if handle.is_null() {
+            return false;
         }
-    })
+        libc::dlclose(handle);
+    }
+    true
 }
 
 /// The active runtime manifest: `XR_RUNTIME_JSON`, else `active_runtime.json` under
@@ -53,24 +42,28 @@ fn active_runtime() -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-pub fn probe() -> XrAvailability {
+/// The active runtime's manifest, or the one line `medxr --xr` prints when there is none before
+/// it continues on the desktop.
+pub fn probe() -> Result<PathBuf, String> {
     if !loader_present() {
-        return XrAvailability::NoLoader;
+        return Err("no OpenXR runtime: the OpenXR loader (libopenxr_loader.so, Debian's libopenxr-dev) is not installed; continuing on the desktop".into());
     }
-    match active_runtime() {
-        Some(path) => XrAvailability::Runtime(path),
-        None => XrAvailability::NoRuntime,
-    }
+    active_runtime().ok_or_else(|| "no OpenXR runtime: the loader finds no active runtime (set XR_RUNTIME_JSON or start SteamVR, Monado or WiVRn); continuing on the desktop".into())
 }
 
-/// The one line `medxr --xr` prints before it continues on the desktop.
-pub fn fallback_message(availability: &XrAvailability) -> String {
-    match availability {
-        XrAvailability::NoLoader => "no OpenXR runtime: the OpenXR loader (libopenxr_loader.so.1, Debian's libopenxr-loader1) is not installed; continuing on the desktop".into(),
-        XrAvailability::NoRuntime => "no OpenXR runtime: the loader finds no active runtime (set XR_RUNTIME_JSON or start SteamVR, Monado or WiVRn); continuing on the desktop".into(),
-        XrAvailability::Runtime(path) => format!(
-            "an OpenXR runtime is active ({}), but this build cannot start XR sessions yet; continuing on the desktop",
-            path.display()
-        ),
-    }
+/// The line `medxr --xr` prints when the active runtime takes the session.
+pub fn starting_message(runtime: &Path) -> String {
+    format!(
+        "OpenXR runtime {}: the session starts when the headset is ready; the window shows the spectator's view",
+        runtime.display()
+    )
+}
+
+/// The line `medxr --xr` prints when the active runtime fails to start (its own error is logged
+/// just before).
+pub fn failed_runtime_message(runtime: &Path) -> String {
+    format!(
+        "the OpenXR runtime {} could not start a session (see the error above); continuing on the desktop",
+        runtime.display()
+    )
 }

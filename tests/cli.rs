@@ -1227,8 +1227,9 @@ fn replaying_the_shipped_recording_measures_the_phantoms_tumour_diameter() {
     );
 }
 
-#[test]
-fn xr_without_a_runtime_says_so_in_one_line_and_runs_on_the_desktop() {
+/// Runs `medxr --xr` for 12 s on a private Xvfb with `XR_RUNTIME_JSON` set to `runtime`: its
+/// stderr and whether it was still running, or None (and why, printed) without Xvfb.
+fn xr_viewer_under_xvfb(runtime: &std::path::Path) -> Option<(String, bool)> {
     use std::io::BufRead;
     // A private X server; -displayfd prints the display number it took.
     let Ok(mut xvfb) = Command::new("Xvfb")
@@ -1246,7 +1247,7 @@ fn xr_without_a_runtime_says_so_in_one_line_and_runs_on_the_desktop() {
         .spawn()
     else {
         println!("skipped: Xvfb is not installed (Debian package xvfb)");
-        return;
+        return None;
     };
     let mut display = String::new();
     std::io::BufReader::new(xvfb.stdout.take().unwrap())
@@ -1255,7 +1256,7 @@ fn xr_without_a_runtime_says_so_in_one_line_and_runs_on_the_desktop() {
     let mut viewer = Command::new(env!("CARGO_BIN_EXE_medxr"))
         .arg("--xr")
         .env("DISPLAY", format!(":{}", display.trim()))
-        .env("XR_RUNTIME_JSON", "/nonexistent/active_runtime.json")
+        .env("XR_RUNTIME_JSON", runtime)
         .stderr(std::process::Stdio::piped())
         .stdout(std::process::Stdio::null())
         .spawn()
@@ -1267,8 +1268,28 @@ fn xr_without_a_runtime_says_so_in_one_line_and_runs_on_the_desktop() {
     let output = viewer.wait_with_output().unwrap();
     let _ = xvfb.kill();
     let _ = xvfb.wait();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    let lines: Vec<&str> = stderr.lines().filter(|l| l.contains("OpenXR")).collect();
+    Some((
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+        still_running,
+    ))
+}
+
+/// The lines of medxr's own that mention OpenXR (Bevy's log lines start with a time stamp).
+fn openxr_lines(stderr: &str) -> Vec<&str> {
+    stderr
+        .lines()
+        .filter(|l| l.starts_with("medxr:") && l.contains("OpenXR"))
+        .collect()
+}
+
+#[test]
+fn xr_without_a_runtime_says_so_in_one_line_and_runs_on_the_desktop() {
+    let Some((stderr, still_running)) =
+        xr_viewer_under_xvfb(std::path::Path::new("/nonexistent/active_runtime.json"))
+    else {
+        return;
+    };
+    let lines = openxr_lines(&stderr);
     assert_eq!(lines.len(), 1, "{stderr}");
     assert!(
         lines[0].starts_with("medxr: no OpenXR runtime")
@@ -1280,4 +1301,40 @@ fn xr_without_a_runtime_says_so_in_one_line_and_runs_on_the_desktop() {
         still_running,
         "the desktop viewer should still be running: {stderr}"
     );
+}
+
+#[test]
+fn xr_with_a_runtime_that_cannot_start_says_so_and_runs_on_the_desktop() {
+    if !std::path::Path::new("/usr/lib/x86_64-linux-gnu/libopenxr_loader.so").exists() {
+        println!("skipped: the OpenXR loader is not installed (Debian package libopenxr-dev)");
+        return;
+    }
+    // An active-runtime manifest whose library is missing: the loader finds the runtime, the
+    // session cannot start.
+    let dir = std::env::temp_dir().join(format!("medxr-xr-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let manifest = dir.join("broken_runtime.json");
+    std::fs::write(
+        &manifest,
+        r#"{"file_format_version": "1.0.0", "runtime": {"name": "missing", "library_path": "/nonexistent/libmissing_openxr.so"}}"#,
+    )
+    .unwrap();
+    let Some((stderr, still_running)) = xr_viewer_under_xvfb(&manifest) else {
+        return;
+    };
+    let lines = openxr_lines(&stderr);
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert_eq!(
+        lines[0],
+        format!(
+            "medxr: the OpenXR runtime {} could not start a session (see the error above); continuing on the desktop",
+            manifest.display()
+        ),
+        "{stderr}"
+    );
+    assert!(
+        still_running,
+        "the desktop viewer should still be running: {stderr}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -176,8 +176,10 @@ enum Grab {
 pub struct Tools {
     pub tool: Tool,
     pub placement: Placement,
-    /// Turntable speed about the world's X, Y and Z axes, degrees per second.
+    /// Turntable speed about the world's X, Y and Z axes, degrees per second, and the LPS point
+    /// it turns the scene about (the volume's centre, say).
     pub turntable: DVec3,
+    pub pivot_lps: DVec3,
     pub picks: Vec<DVec3>,
     /// Labels placed so far by the annotate tool.
     pub labels: usize,
@@ -198,6 +200,7 @@ impl Tools {
             tool,
             placement,
             turntable: DVec3::ZERO,
+            pivot_lps: DVec3::ZERO,
             picks: Vec::new(),
             labels: 0,
             panel: None,
@@ -246,6 +249,8 @@ impl Tools {
                 r.y.to_radians(),
                 r.z.to_radians(),
             );
+            let pivot = self.placement.world_of(self.pivot_lps);
+            self.placement.position = pivot + turn * (self.placement.position - pivot);
             self.placement.rotation = (turn * self.placement.rotation).normalize();
         }
         self.previous = inputs;
@@ -572,9 +577,11 @@ mod tests {
 
     #[test]
     fn the_turntable_turns_by_speed_times_time_whatever_the_frame_rate() {
+        let pivot = DVec3::new(10.0, -150.0, 40.0);
         let run = |hz: f64| {
             let mut tools = Tools::new(Tool::Pick, Placement::default());
             tools.turntable = DVec3::new(0.0, 30.0, 0.0);
+            tools.pivot_lps = pivot;
             let t = no_targets();
             for n in 0..(2.0 * hz) as usize {
                 tools.step(
@@ -583,11 +590,15 @@ mod tests {
                     &t,
                 );
             }
-            tools.placement.rotation
+            tools.placement
         };
         let (fast, slow) = (run(90.0), run(30.0));
-        assert!(fast.angle_between(slow) < 1e-9);
-        assert!((fast.angle_between(DQuat::IDENTITY).to_degrees() - 60.0).abs() < 1e-9);
+        assert!(fast.rotation.angle_between(slow.rotation) < 1e-9);
+        assert!((fast.rotation.angle_between(DQuat::IDENTITY).to_degrees() - 60.0).abs() < 1e-9);
+        // It turns about the pivot, which stays put.
+        let still = Placement::default().world_of(pivot);
+        assert!((fast.world_of(pivot) - still).length() < 1e-12);
+        assert!((fast.position - slow.position).length() < 1e-12);
     }
 
     /// A 40 mm cube of "bone" (1000) in air (-1000), centred on the LPS origin.
