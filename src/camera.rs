@@ -210,6 +210,7 @@ pub fn mouse_orbit(
             orbit.rotation = (yaw * orbit.rotation * pitch).normalize();
         }
         if (buttons.pressed(MouseButton::Right) || buttons.pressed(MouseButton::Middle))
+            && !tool_key
             && delta != Vec2::ZERO
         {
             let height_px = camera.logical_viewport_size().map_or(1.0, |s| s.y.max(1.0));

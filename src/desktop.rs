@@ -110,6 +110,7 @@ pub fn desktop_app(
         .add_plugins(MedxrScenePlugins)
         .init_resource::<crate::segment_ui::SegmentTools>()
         .init_resource::<crate::tools_ui::DesktopTools>()
+        .init_resource::<crate::handles::GrabHandles>()
         .init_resource::<FrameTime>()
         .init_resource::<Loading>()
         .add_systems(
@@ -119,11 +120,19 @@ pub fn desktop_app(
                 finish_loading,
                 mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
                 crate::segment_ui::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
-                crate::tools_ui::mouse_as_hand.run_if(
-                    not(egui_wants_any_pointer_input)
-                        .and_then(not(crate::xr_session::session_running)),
-                ),
-                crate::tools_ui::replay_tick,
+                (
+                    crate::handles::collect_handles,
+                    (
+                        crate::tools_ui::mouse_as_hand.run_if(
+                            not(egui_wants_any_pointer_input)
+                                .and_then(not(crate::xr_session::session_running)),
+                        ),
+                        crate::tools_ui::replay_tick,
+                    ),
+                    crate::handles::apply_handles,
+                )
+                    .chain(),
+                crate::handles::draw_handles,
                 crate::tools_ui::turntable,
                 crate::tools_ui::draw_measurements,
                 keyboard_views.run_if(not(egui_wants_any_keyboard_input)),

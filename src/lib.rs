@@ -6,6 +6,7 @@ pub mod cli;
 pub mod desktop;
 pub mod drr_gpu;
 pub mod gpu;
+pub mod handles;
 pub mod headless;
 pub mod info;
 pub mod lesson;

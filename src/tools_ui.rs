@@ -10,7 +10,7 @@ use bevy_egui::{EguiContexts, egui};
 use glam::DVec3;
 use medxr_gestures::input::{DeviceFrame, HandSource, Mouse, Placement, Pose, Ray};
 use medxr_gestures::record::{FORMAT, Player, Recording};
-use medxr_gestures::tools::{Targets, Tool, ToolEvent, Tools};
+use medxr_gestures::tools::{Handle, Targets, Tool, ToolEvent, Tools};
 use medxr_lessons::format::Annotation;
 use medxr_volume::lps_to_bevy;
 
@@ -40,6 +40,9 @@ pub struct DesktopTools {
     pub labels: Vec<Annotation>,
     /// Pointer events on the headset panel, for it to take as egui input.
     pub panel_events: Vec<ToolEvent>,
+    /// What a grab can take hold of this frame, and what the tools did with it.
+    pub handles: Vec<Handle>,
+    pub handle_events: Vec<ToolEvent>,
 }
 
 impl DesktopTools {
@@ -65,8 +68,11 @@ impl DesktopTools {
 
 impl Default for DesktopTools {
     fn default() -> Self {
+        // The desktop's view does not follow the scene's placement: grabs take handles only.
+        let mut tools = Tools::new(Tool::Ruler, Placement::default());
+        tools.scene_grab = false;
         Self {
-            tools: Tools::new(Tool::Ruler, Placement::default()),
+            tools,
             iso: 300.0,
             turntable: 0.0,
             events: Vec::new(),
@@ -79,6 +85,8 @@ impl Default for DesktopTools {
             pending_replay: None,
             labels: Vec::new(),
             panel_events: Vec::new(),
+            handles: Vec::new(),
+            handle_events: Vec::new(),
         }
     }
 }
@@ -111,7 +119,8 @@ pub fn mouse_as_hand(
             // A quick click can press and release within one frame.
             left: shift
                 && (buttons.pressed(MouseButton::Left) || buttons.just_pressed(MouseButton::Left)),
-            right: false,
+            // Shift+right-drag carries a handle (a slicing plane, a crop corner, a beam).
+            right: shift && buttons.pressed(MouseButton::Right),
         }),
         None => HandSource::Absent,
     };
@@ -197,6 +206,7 @@ pub(crate) fn feed(
         iso: desk.iso,
         crop,
         meshes: Vec::new(),
+        handles: desk.handles.clone(),
     };
     for frame in frames {
         for event in desk.tools.step(frame, dt, &targets) {
@@ -221,6 +231,13 @@ pub(crate) fn feed(
                 ToolEvent::Panel { .. } | ToolEvent::PanelLeft { .. } => {
                     desk.panel_events.push(event);
                     continue;
+                }
+                ToolEvent::HandleMoved { .. } => {
+                    desk.handle_events.push(event);
+                    continue;
+                }
+                ToolEvent::HandleGrabbed { .. } | ToolEvent::HandleReleased { .. } => {
+                    desk.handle_events.push(event.clone());
                 }
                 _ => {}
             }

@@ -94,8 +94,12 @@ impl Plugin for MedxrXrPlugin {
             Update,
             (
                 place_new_volume,
-                (devices_to_tools, place_room, place_panel, panel_pointer).chain(),
+                (devices_to_tools, place_room, place_panel, panel_pointer)
+                    .chain()
+                    .after(crate::handles::collect_handles)
+                    .before(crate::handles::apply_handles),
                 see_through_where_blended,
+                report_frame_time,
             )
                 .run_if(openxr_session_running),
         );
@@ -434,6 +438,8 @@ fn spawn_panel(
 ) {
     let panel = Panel::on_left_hand();
     desk.tools.panel = Some(panel);
+    // The headset sees the scene where the placement puts it: grabbing it moves it.
+    desk.tools.scene_grab = true;
     let size = Extent3d {
         width: PANEL_POINTS[0] as u32,
         height: PANEL_POINTS[1] as u32,
@@ -548,4 +554,41 @@ fn panel_pointer(
             _ => {}
         }
     }
+}
+
+/// Seconds between the frame-time lines `medxr --xr` prints.
+const FRAME_REPORT_S: f64 = 10.0;
+
+/// Every ten seconds of session, one line with the median and 95th-percentile frame time and the
+/// eyes' resolution, so a user (or a test on a simulated headset) sees whether the 90 Hz budget
+/// holds.
+fn report_frame_time(
+    time: Res<Time<Real>>,
+    eyes: Query<&Camera, With<XrCamera>>,
+    mut frames: Local<Vec<f64>>,
+    mut since: Local<f64>,
+) {
+    frames.push(time.delta_secs_f64());
+    *since += time.delta_secs_f64();
+    if *since < FRAME_REPORT_S {
+        return;
+    }
+    let mut sorted = std::mem::take(&mut *frames);
+    sorted.sort_by(f64::total_cmp);
+    let at = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize] * 1000.0;
+    let sizes: Vec<String> = eyes
+        .iter()
+        .filter_map(|c| c.physical_target_size())
+        .map(|s| format!("{}x{}", s.x, s.y))
+        .collect();
+    eprintln!(
+        "medxr: XR frame time median {:.1} ms, 95th percentile {:.1} ms over {} frames ({} eyes at {}; budget {:.1} ms)",
+        at(0.5),
+        at(0.95),
+        sorted.len(),
+        sizes.len(),
+        sizes.join(", "),
+        XR_FRAME_BUDGET_S * 1000.0
+    );
+    *since = 0.0;
 }

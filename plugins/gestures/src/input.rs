@@ -133,6 +133,11 @@ fn lps_to_world(lps: DVec3) -> DVec3 {
     DVec3::new(lps.x, lps.z, -lps.y) / 1000.0
 }
 
+/// `lps_to_world`'s axis change as a rotation (L stays, P goes to -Z, S to +Y).
+fn lps_axes_in_world() -> DQuat {
+    DQuat::from_rotation_x(-std::f64::consts::FRAC_PI_2)
+}
+
 fn world_to_lps(w: DVec3) -> DVec3 {
     DVec3::new(w.x, -w.z, w.y) * 1000.0
 }
@@ -144,6 +149,12 @@ impl Placement {
 
     pub fn lps_of(&self, world: DVec3) -> DVec3 {
         world_to_lps(self.rotation.inverse() * (world - self.position) / self.scale)
+    }
+
+    /// A turn of the room (a hand's, say) as the same turn seen in LPS.
+    pub fn turn_in_lps(&self, turn: DQuat) -> DQuat {
+        let to_lps = (self.rotation * lps_axes_in_world()).inverse();
+        (to_lps * turn * to_lps.inverse()).normalize()
     }
 
     /// A world ray in LPS mm (its direction a unit vector there).
@@ -197,6 +208,23 @@ mod tests {
         };
         assert!((relative(&moved, &to) - relative(&p, &from)).length() < 1e-9);
         assert_eq!(moved.scale, 2.0);
+    }
+
+    #[test]
+    fn a_turn_in_the_room_turns_lps_directions_the_same_way() {
+        let p = Placement {
+            position: DVec3::new(0.1, 1.2, -0.5),
+            rotation: DQuat::from_rotation_y(0.7) * DQuat::from_rotation_x(0.2),
+            scale: 2.5,
+        };
+        let turn = DQuat::from_rotation_z(0.4) * DQuat::from_rotation_y(-1.1);
+        let lps_turn = p.turn_in_lps(turn);
+        let direction = DVec3::new(0.3, -0.8, 0.52).normalize();
+        // The direction seen in the room, turned there, read back in LPS.
+        let room = p.world_of(direction) - p.world_of(DVec3::ZERO);
+        let back = p.lps_of(p.world_of(DVec3::ZERO) + turn * room);
+        assert!((back - lps_turn * direction).length() < 1e-9, "{back}");
+        assert!((lps_axes_in_world() * DVec3::Y - DVec3::new(0.0, 0.0, -1.0)).length() < 1e-12);
     }
 
     #[test]

@@ -84,6 +84,7 @@ impl Recording {
             iso: self.iso,
             crop: self.crop.map(|[a, b]| (a, b)),
             meshes: Vec::new(),
+            handles: Vec::new(),
         };
         let mut events = Vec::new();
         let mut last = self.frames.first().map_or(0.0, |f| f.time);

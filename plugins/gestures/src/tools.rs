@@ -53,6 +53,16 @@ pub struct Targets<'a> {
     /// Volume picks only inside this LPS box (low, high corners).
     pub crop: Option<(DVec3, DVec3)>,
     pub meshes: Vec<&'a RayMesh>,
+    /// Things a grab takes hold of instead of the scene when the hand is at one.
+    pub handles: Vec<Handle>,
+}
+
+/// A point (LPS) of something a hand can grab: a slicing plane, a crop-box corner, a beam. The
+/// id is the caller's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Handle {
+    pub id: usize,
+    pub lps: DVec3,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -96,6 +106,18 @@ pub enum ToolEvent {
     Teleported {
         lps: DVec3,
     },
+    HandleGrabbed {
+        id: usize,
+    },
+    /// A grabbed handle's point now (LPS), and the hand's turn since it took hold, seen in LPS.
+    HandleMoved {
+        id: usize,
+        lps: DVec3,
+        turn: DQuat,
+    },
+    HandleReleased {
+        id: usize,
+    },
     /// The hand's pointer is on the panel at `uv` (fractions from its top-left corner), its
     /// select held or not; a select there goes to the panel, not to the scene.
     Panel {
@@ -133,6 +155,14 @@ impl std::fmt::Display for ToolEvent {
                 placement.position.x, placement.position.y, placement.position.z, placement.scale
             ),
             Self::Teleported { lps } => write!(f, "teleport to {} mm LPS", p(lps)),
+            Self::HandleGrabbed { id } => write!(f, "grab handle {id}"),
+            Self::HandleMoved { id, lps, turn } => write!(
+                f,
+                "handle {id} at {} mm LPS, turned {:.1} deg",
+                p(lps),
+                turn.angle_between(DQuat::IDENTITY).to_degrees()
+            ),
+            Self::HandleReleased { id } => write!(f, "release handle {id}"),
             Self::Turned { degrees } => write!(f, "turn {degrees:+.0} deg"),
             Self::Panel { hand, uv, pressed } => write!(
                 f,
@@ -154,8 +184,24 @@ const STICK_DEAD_ZONE: f64 = 0.2;
 /// A snap turn's angle; the stick turns once when pushed sideways past 0.7 and re-arms below 0.3
 /// (smooth turning makes many users sick).
 pub const SNAP_TURN_DEG: f64 = 30.0;
+/// A hand takes hold of a handle within this distance (m) of its grip; the mouse, of one within
+/// this distance of its ray.
+pub const HANDLE_REACH_M: f64 = 0.06;
+pub const MOUSE_HANDLE_REACH_M: f64 = 0.012;
 /// Teleporting brings the picked point this far in front of the head.
 pub const TELEPORT_DISTANCE_M: f64 = 0.4;
+
+/// A handle held by one hand.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct HandleGrab {
+    hand: usize,
+    id: usize,
+    /// The hand when it took hold, and the handle's room position then.
+    from: Pose,
+    start: DVec3,
+    /// For the mouse: how far along its ray the handle is held.
+    along_ray: Option<f64>,
+}
 
 #[derive(Clone, Debug, PartialEq)]
 enum Grab {
@@ -176,6 +222,9 @@ enum Grab {
 pub struct Tools {
     pub tool: Tool,
     pub placement: Placement,
+    /// Whether a grab away from every handle takes hold of the scene (the desktop, whose view
+    /// does not follow the placement, turns this off).
+    pub scene_grab: bool,
     /// Turntable speed about the world's X, Y and Z axes, degrees per second, and the LPS point
     /// it turns the scene about (the volume's centre, say).
     pub turntable: DVec3,
@@ -191,6 +240,7 @@ pub struct Tools {
     gestures: [HandGestures; 2],
     previous: [ToolInput; 2],
     grab: Grab,
+    handle: Option<HandleGrab>,
     snap: [Hysteresis; 2],
 }
 
@@ -199,6 +249,7 @@ impl Tools {
         Self {
             tool,
             placement,
+            scene_grab: true,
             turntable: DVec3::ZERO,
             pivot_lps: DVec3::ZERO,
             picks: Vec::new(),
@@ -209,6 +260,7 @@ impl Tools {
             gestures: Default::default(),
             previous: [ToolInput::NONE; 2],
             grab: Grab::None,
+            handle: None,
             snap: [Hysteresis::new(0.7, 0.3); 2],
         }
     }
@@ -235,8 +287,15 @@ impl Tools {
                 }
             }
         }
-        self.update_grab(&inputs, &mut events);
-        if self.grab == Grab::None {
+        self.update_handle(&inputs, targets, &mut events);
+        let mut scene_inputs = inputs;
+        for (n, input) in scene_inputs.iter_mut().enumerate() {
+            if !self.scene_grab || self.handle.is_some_and(|h| h.hand == n) {
+                input.grab = false;
+            }
+        }
+        self.update_grab(&scene_inputs, &mut events);
+        if self.grab == Grab::None && self.handle.is_none() {
             for (n, input) in inputs.iter().enumerate() {
                 events.extend(self.fly(n, input, &frame.head, dt));
             }
@@ -338,6 +397,81 @@ impl Tools {
         self.placement.position = head.position + turn * (self.placement.position - head.position);
         self.placement.rotation = (turn * self.placement.rotation).normalize();
         Some(ToolEvent::Turned { degrees })
+    }
+
+    /// Takes hold of the handle nearest a hand that starts a grab (when one is within reach),
+    /// moves it with the hand, lets go when the grab ends.
+    fn update_handle(
+        &mut self,
+        inputs: &[ToolInput; 2],
+        targets: &Targets,
+        events: &mut Vec<ToolEvent>,
+    ) {
+        if let Some(held) = self.handle {
+            let input = &inputs[held.hand];
+            let pose = match (held.along_ray, input.pointer) {
+                (Some(t), Some(ray)) => Some(Pose::at(ray.at(t))),
+                (Some(_), None) => None,
+                (None, _) => input.grip,
+            };
+            match pose.filter(|_| input.grab) {
+                Some(pose) => {
+                    let room = held.start + (pose.position - held.from.position);
+                    events.push(ToolEvent::HandleMoved {
+                        id: held.id,
+                        lps: self.placement.lps_of(room),
+                        turn: self
+                            .placement
+                            .turn_in_lps(pose.rotation * held.from.rotation.inverse()),
+                    });
+                }
+                None => {
+                    events.push(ToolEvent::HandleReleased { id: held.id });
+                    self.handle = None;
+                }
+            }
+            return;
+        }
+        for (n, input) in inputs.iter().enumerate() {
+            if !input.grab || self.previous[n].grab {
+                continue;
+            }
+            let nearest = targets
+                .handles
+                .iter()
+                .filter_map(|h| {
+                    let at = self.placement.world_of(h.lps);
+                    match (input.grip, input.pointer) {
+                        (Some(grip), _) => {
+                            let d = grip.position.distance(at);
+                            (d <= HANDLE_REACH_M).then_some((d, h, grip, None))
+                        }
+                        (None, Some(ray)) => {
+                            let t = (at - ray.origin).dot(ray.direction);
+                            let d = ray.at(t).distance(at);
+                            (t > 0.0 && d <= MOUSE_HANDLE_REACH_M).then_some((
+                                d,
+                                h,
+                                Pose::at(ray.at(t)),
+                                Some(t),
+                            ))
+                        }
+                        (None, None) => None,
+                    }
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            if let Some((_, h, from, along_ray)) = nearest {
+                self.handle = Some(HandleGrab {
+                    hand: n,
+                    id: h.id,
+                    from,
+                    start: self.placement.world_of(h.lps),
+                    along_ray,
+                });
+                events.push(ToolEvent::HandleGrabbed { id: h.id });
+                return;
+            }
+        }
     }
 
     /// Where a hand holds: its grip, or for the mouse a point along its ray.
@@ -464,7 +598,7 @@ fn volume_hit(volume: &Volume, ray: &Ray, iso: f64, crop: Option<(DVec3, DVec3)>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::input::{Controller, HandSource};
+    use crate::input::{Controller, HandSource, Mouse};
 
     fn controller(position: DVec3, toward: DVec3, trigger: f64, squeeze: f64) -> HandSource {
         let rotation = DQuat::from_rotation_arc(-DVec3::Z, (toward - position).normalize());
@@ -493,6 +627,7 @@ mod tests {
             iso: 0.0,
             crop: None,
             meshes: Vec::new(),
+            handles: Vec::new(),
         }
     }
 
@@ -634,6 +769,7 @@ mod tests {
             iso: 0.0,
             crop: None,
             meshes: Vec::new(),
+            handles: Vec::new(),
         };
         let mut tools = Tools::new(Tool::Ruler, Placement::default());
         let placement = tools.placement;
@@ -802,6 +938,7 @@ mod tests {
             iso: 0.0,
             crop: None,
             meshes: Vec::new(),
+            handles: Vec::new(),
         };
         let start = Placement {
             position: DVec3::new(0.0, 1.2, -3.0),
@@ -846,6 +983,7 @@ mod tests {
             iso: 0.0,
             crop: None,
             meshes: Vec::new(),
+            handles: Vec::new(),
         };
         // The cube 0.5 m ahead; the panel held up in the left hand between it and the right.
         let start = Placement {
@@ -894,6 +1032,129 @@ mod tests {
         assert!(
             pick.iter().any(|e| matches!(e, ToolEvent::Picked { .. })),
             "{pick:?}"
+        );
+    }
+
+    #[test]
+    fn a_grab_at_a_handle_moves_and_turns_the_handle_and_leaves_the_scene_where_it_is() {
+        let start = Placement {
+            position: DVec3::new(0.0, 1.2, -0.5),
+            ..Default::default()
+        };
+        let mut tools = Tools::new(Tool::Pick, start);
+        let plane_centre = DVec3::new(0.0, 0.0, 30.0);
+        let targets = Targets {
+            volume: None,
+            iso: 0.0,
+            crop: None,
+            meshes: Vec::new(),
+            handles: vec![
+                Handle {
+                    id: 7,
+                    lps: plane_centre,
+                },
+                Handle {
+                    id: 8,
+                    lps: DVec3::new(0.0, 0.0, -200.0),
+                },
+            ],
+        };
+        // The hand 2 cm from the plane's handle (in the room), squeezing.
+        let at = start.world_of(plane_centre) + DVec3::new(0.02, 0.0, 0.0);
+        let hand =
+            |p: DVec3, forward: DVec3, squeeze: f64| controller(p, p + forward, 0.0, squeeze);
+        let events = tools.step(
+            &frame(0.0, HandSource::Absent, hand(at, -DVec3::Z, 1.0)),
+            0.011,
+            &targets,
+        );
+        assert_eq!(events, [ToolEvent::HandleGrabbed { id: 7 }]);
+        // 5 cm to the patient's left (room +X) and a quarter turn about the room's vertical.
+        let moved = at + DVec3::new(0.05, 0.0, 0.0);
+        let events = tools.step(
+            &frame(0.1, HandSource::Absent, hand(moved, -DVec3::X, 1.0)),
+            0.011,
+            &targets,
+        );
+        let [ToolEvent::HandleMoved { id: 7, lps, turn }] = events[..] else {
+            panic!("{events:?}");
+        };
+        assert!(
+            (lps - (plane_centre + DVec3::new(50.0, 0.0, 0.0))).length() < 1e-9,
+            "{lps}"
+        );
+        // The room's vertical is the patient's superior axis: a quarter turn about S.
+        let expected = DQuat::from_rotation_z(std::f64::consts::FRAC_PI_2);
+        assert!(turn.angle_between(expected) < 1e-9, "{turn:?}");
+        assert_eq!(tools.placement, start);
+        let events = tools.step(
+            &frame(0.2, HandSource::Absent, hand(moved, -DVec3::X, 0.0)),
+            0.011,
+            &targets,
+        );
+        assert_eq!(events, [ToolEvent::HandleReleased { id: 7 }]);
+        // Away from every handle a grab takes the scene, unless scene grabs are off.
+        let away = DVec3::new(0.5, 0.5, 0.5);
+        let events = tools.step(
+            &frame(0.3, HandSource::Absent, hand(away, -DVec3::Z, 1.0)),
+            0.011,
+            &targets,
+        );
+        assert_eq!(events, [ToolEvent::Grabbed { hands: 1 }]);
+        tools.step(
+            &frame(0.4, HandSource::Absent, hand(away, -DVec3::Z, 0.0)),
+            0.011,
+            &targets,
+        );
+        tools.scene_grab = false;
+        let events = tools.step(
+            &frame(0.5, HandSource::Absent, hand(away, -DVec3::Z, 1.0)),
+            0.011,
+            &targets,
+        );
+        assert!(events.is_empty(), "{events:?}");
+    }
+
+    #[test]
+    fn the_mouse_drags_a_handle_it_points_at_along_its_ray() {
+        let mut tools = Tools::new(Tool::Pick, Placement::default());
+        tools.scene_grab = false;
+        let corner = DVec3::new(100.0, -50.0, 0.0);
+        let targets = Targets {
+            volume: None,
+            iso: 0.0,
+            crop: None,
+            meshes: Vec::new(),
+            handles: vec![Handle { id: 1, lps: corner }],
+        };
+        let eye = DVec3::new(0.0, 0.0, 0.6);
+        let mouse = |toward: DVec3, right: bool| {
+            HandSource::Mouse(Mouse {
+                ray: Ray::new(eye, toward - eye),
+                left: false,
+                right,
+            })
+        };
+        let at = Placement::default().world_of(corner);
+        let events = tools.step(
+            &frame(0.0, HandSource::Absent, mouse(at, true)),
+            0.011,
+            &targets,
+        );
+        assert_eq!(events, [ToolEvent::HandleGrabbed { id: 1 }]);
+        // The cursor moves so the ray passes 2 cm higher at the handle's distance.
+        let events = tools.step(
+            &frame(0.1, HandSource::Absent, mouse(at + DVec3::Y * 0.02, true)),
+            0.011,
+            &targets,
+        );
+        let [ToolEvent::HandleMoved { lps, .. }] = events[..] else {
+            panic!("{events:?}");
+        };
+        // Held at the same distance along the ray: about 20 mm superior.
+        assert!(
+            (lps.z - 20.0).abs() < 0.5 && (lps.x - 100.0).abs() < 1.0,
+            "{lps}"
         );
     }
 }

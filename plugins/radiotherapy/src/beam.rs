@@ -77,12 +77,40 @@ impl BeamPose {
         }
     }
 
-    pub fn frame(&self) -> BeamFrame {
-        let (g, c, t) = (
-            self.gantry.to_radians(),
-            self.collimator.to_radians(),
-            self.couch.to_radians(),
+    /// The gantry angle (degrees, 0 to 360) that puts the source most nearly in `direction`
+    /// (LPS) from the isocentre, collimator and couch as they are: how a hand turns the gantry.
+    pub fn gantry_towards(&self, direction: DVec3) -> f64 {
+        best_angle(
+            |gantry| Self { gantry, ..*self }.frame().towards_source,
+            direction,
+        )
+    }
+
+    /// The gantry's rotation axis in LPS (IEC fixed Y: from the isocentre towards the gantry).
+    pub fn gantry_axis(&self) -> DVec3 {
+        (self.to_lps() * DVec3::Y).normalize()
+    }
+
+    /// The couch angle (degrees, 0 to 360) that turns the gantry axis most nearly towards
+    /// `direction` (LPS): how a hand turns the couch under the patient.
+    pub fn couch_towards(&self, direction: DVec3) -> f64 {
+        best_angle(|couch| Self { couch, ..*self }.gantry_axis(), direction)
+    }
+
+    /// Fixed-frame (IEC) vectors to patient LPS, through the couch's turn.
+    fn to_lps(&self) -> DMat3 {
+        let t = self.couch.to_radians();
+        // Couch: the patient support turns about Zf; a fixed-frame vector seen in the support frame.
+        let (xs, ys) = (
+            DVec3::new(t.cos(), t.sin(), 0.0),
+            DVec3::new(-t.sin(), t.cos(), 0.0),
         );
+        let fixed_to_support = DMat3::from_cols(xs, ys, DVec3::Z).transpose();
+        self.patient_position.support_to_lps() * fixed_to_support
+    }
+
+    pub fn frame(&self) -> BeamFrame {
+        let (g, c) = (self.gantry.to_radians(), self.collimator.to_radians());
         // Gantry frame in the fixed frame: rotation about Yf (the source moves from +Zf towards +Xf).
         let zg = DVec3::new(g.sin(), 0.0, g.cos());
         let xg = DVec3::new(g.cos(), 0.0, -g.sin());
@@ -90,13 +118,7 @@ impl BeamPose {
         // Collimator: rotation about Zg, counter-clockwise seen from the source.
         let xb = xg * c.cos() + yg * c.sin();
         let yb = -xg * c.sin() + yg * c.cos();
-        // Couch: the patient support turns about Zf; a fixed-frame vector seen in the support frame.
-        let (xs, ys) = (
-            DVec3::new(t.cos(), t.sin(), 0.0),
-            DVec3::new(-t.sin(), t.cos(), 0.0),
-        );
-        let fixed_to_support = DMat3::from_cols(xs, ys, DVec3::Z).transpose();
-        let to_lps = self.patient_position.support_to_lps() * fixed_to_support;
+        let to_lps = self.to_lps();
         let towards_source = (to_lps * zg).normalize();
         BeamFrame {
             source: self.isocenter + towards_source * self.sad,
@@ -107,6 +129,24 @@ impl BeamPose {
             sad: self.sad,
         }
     }
+}
+
+/// The angle (degrees, 0 to 360, to 0.01) at which `along(angle)` points most nearly towards
+/// `direction`: a whole turn in 1 degree steps, then finer steps around the best.
+fn best_angle(along: impl Fn(f64) -> DVec3, direction: DVec3) -> f64 {
+    let target = direction.normalize_or_zero();
+    let score = |a: f64| along(a).dot(target);
+    let mut best = (0..360)
+        .map(f64::from)
+        .max_by(|a, b| score(*a).total_cmp(&score(*b)))
+        .expect("360 angles");
+    for step in [0.1, 0.01] {
+        best = (-10..=10)
+            .map(|k| best + k as f64 * step)
+            .max_by(|a, b| score(*a).total_cmp(&score(*b)))
+            .expect("21 angles");
+    }
+    best.rem_euclid(360.0)
 }
 
 impl BeamFrame {
@@ -287,6 +327,21 @@ mod tests {
 
     fn close(a: DVec3, b: DVec3) {
         assert!((a - b).length() < 1e-9, "{a} != {b}");
+    }
+
+    #[test]
+    fn a_hand_direction_turns_the_gantry_and_the_couch_to_it() {
+        for (gantry, couch) in [(0.0, 0.0), (37.5, 0.0), (212.25, 15.0), (300.0, 270.0)] {
+            let wanted = pose(gantry, 10.0, couch);
+            let start = pose(0.0, 10.0, couch);
+            let found = start.gantry_towards(wanted.frame().towards_source * 3.0);
+            assert!((found - gantry).abs() < 0.011, "{gantry}: {found}");
+            let found = pose(gantry, 10.0, 0.0).couch_towards(wanted.gantry_axis());
+            assert!((found - couch).abs() < 0.011, "{couch}: {found}");
+        }
+        // Gantry 90 for a supine patient: the source on the patient's left (LPS +x).
+        let g = pose(0.0, 0.0, 0.0).gantry_towards(DVec3::new(1.0, 0.0, 0.0));
+        assert!((g - 90.0).abs() < 0.011, "{g}");
     }
 
     #[test]

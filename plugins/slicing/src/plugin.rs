@@ -72,6 +72,18 @@ impl SliceView {
         self.axes().2
     }
 
+    /// Tilts the plane so its normal is `normal` and moves it through `point` (LPS), as a hand
+    /// holding the plane turns and carries it.
+    pub fn orient_through(&mut self, normal: DVec3, point: DVec3) {
+        let (u, v, n) = Self {
+            tilt_deg: [0.0; 2],
+            ..self.clone()
+        }
+        .axes();
+        self.tilt_deg = crate::reslice::tilts_towards(u, v, n, normal);
+        self.position_mm = self.normal().dot(point);
+    }
+
     /// The plane this view shows on `geometry`, spanning the volume. Untilted, its axes are the
     /// standard ones exactly (pixel centres on voxel centres for an axis-aligned grid).
     pub fn plane(&self, geometry: &medxr_volume::Geometry) -> SlicePlane {

@@ -370,10 +370,46 @@ pub fn to_rgba8(image: &SliceImage, window: WindowLevel, inverted: bool) -> Vec<
         .collect()
 }
 
+/// The two tilts (degrees: about `u`, then about `v`, as a slice view applies them) that turn the
+/// frame's normal `n` onto `target`, for a hand turning a plane.
+pub fn tilts_towards(u: DVec3, v: DVec3, n: DVec3, target: DVec3) -> [f64; 2] {
+    let t = target.normalize();
+    // Turning n about v moves it along v x n, about u along u x n: each is +-u or +-v.
+    let s1 = v.cross(n).dot(u).signum();
+    let s2 = u.cross(n).dot(v).signum();
+    let b = (s1 * t.dot(u)).clamp(-1.0, 1.0).asin();
+    let a = (s2 * t.dot(v)).atan2(t.dot(n));
+    [a.to_degrees(), b.to_degrees()]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::DMat3;
+    use glam::{DMat3, DQuat};
+
+    #[test]
+    fn tilts_towards_a_normal_reproduce_it_in_every_standard_frame() {
+        let targets = [
+            DVec3::new(0.3, -0.2, 0.93),
+            DVec3::new(-0.7, 0.1, 0.2),
+            DVec3::new(0.0, 0.9, -0.4),
+            DVec3::Z,
+        ];
+        for orientation in Orientation::ALL {
+            let (u, v) = orientation.image_axes();
+            let n = orientation.normal();
+            for target in targets {
+                let [a, b] = tilts_towards(u, v, n, target);
+                let tilt = DQuat::from_axis_angle(u, a.to_radians())
+                    * DQuat::from_axis_angle(v, b.to_radians());
+                let got = tilt * n;
+                assert!(
+                    (got - target.normalize()).length() < 1e-9,
+                    "{orientation:?} {target}: {got}"
+                );
+            }
+        }
+    }
     use medxr_volume::{Modality, Rescale, Voxels, phantom};
 
     /// Volume whose value is its LPS x coordinate + 1000 * z, so any sample tells where it was taken.

@@ -1,0 +1,369 @@
+//! What a hand (or Shift+right-drag on the desktop) can grab besides the scene: each slicing
+//! plane at its centre (carried along and turned with the hand), the crop box's two corners, and
+//! the active beam's gantry and couch. The tools report grabs of these points; here they become
+//! plane tilts, crop fractions and beam angles.
+
+use crate::scene::{ShownVolume, VolumeStyle};
+use crate::tools_ui::DesktopTools;
+use bevy::prelude::*;
+use glam::{DQuat, DVec3};
+use medxr_gestures::tools::{Handle, ToolEvent};
+use medxr_radiotherapy::beam::BeamPose;
+use medxr_radiotherapy::plugin::RtScene;
+use medxr_slicing::plugin::SliceView;
+use medxr_volume::lps_to_bevy;
+
+/// How far (mm) from the isocentre the beam's handles sit: on the source side of the central
+/// axis (gantry) and along the gantry's rotation axis (couch).
+const BEAM_HANDLE_MM: f64 = 300.0;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HandleTarget {
+    Slice(Entity),
+    /// The crop box's corner at the low (0) or high (1) fractions.
+    CropCorner(usize),
+    Gantry,
+    Couch,
+}
+
+/// What a held handle's target was when the hand took hold.
+#[derive(Clone, Copy, Debug)]
+enum Start {
+    Slice { normal: DVec3 },
+    Crop,
+    Beam(BeamPose),
+}
+
+/// This frame's handles (their index is the id the tools report) and the one held.
+#[derive(Resource, Default)]
+pub struct GrabHandles {
+    pub list: Vec<(HandleTarget, DVec3)>,
+    held: Option<(HandleTarget, Start)>,
+}
+
+/// Every handle where its target is now, handed to the tools.
+pub fn collect_handles(
+    shown: Res<ShownVolume>,
+    style: Res<VolumeStyle>,
+    slices: Query<(Entity, &SliceView)>,
+    rt: Option<Res<RtScene>>,
+    mut handles: ResMut<GrabHandles>,
+    mut desk: ResMut<DesktopTools>,
+) {
+    let mut list = Vec::new();
+    if let Some(shown) = shown.0.as_ref() {
+        let g = &shown.volume.geometry;
+        let centre = g.center_lps();
+        for (entity, view) in &slices {
+            // The plane's point nearest the volume's centre.
+            let n = view.normal();
+            list.push((
+                HandleTarget::Slice(entity),
+                centre + n * (view.position_mm - n.dot(centre)),
+            ));
+        }
+        for (corner, fraction) in style.crop.iter().enumerate() {
+            list.push((
+                HandleTarget::CropCorner(corner),
+                g.index_to_lps(*fraction * g.max_index()),
+            ));
+        }
+    }
+    if let Some(pose) = rt.as_ref().and_then(|rt| rt.pose) {
+        let frame = pose.frame();
+        list.push((
+            HandleTarget::Gantry,
+            pose.isocenter + frame.towards_source * BEAM_HANDLE_MM,
+        ));
+        list.push((
+            HandleTarget::Couch,
+            pose.isocenter + pose.gantry_axis() * BEAM_HANDLE_MM,
+        ));
+    }
+    desk.handles = list
+        .iter()
+        .enumerate()
+        .map(|(id, (_, lps))| Handle { id, lps: *lps })
+        .collect();
+    handles.list = list;
+}
+
+/// The tools' handle events applied to their targets.
+pub fn apply_handles(
+    shown: Res<ShownVolume>,
+    mut style: ResMut<VolumeStyle>,
+    mut slices: Query<&mut SliceView>,
+    mut rt: Option<ResMut<RtScene>>,
+    mut handles: ResMut<GrabHandles>,
+    mut desk: ResMut<DesktopTools>,
+) {
+    for event in std::mem::take(&mut desk.handle_events) {
+        match event {
+            ToolEvent::HandleGrabbed { id } => {
+                let Some(&(target, _)) = handles.list.get(id) else {
+                    continue;
+                };
+                let start = match target {
+                    HandleTarget::Slice(entity) => slices
+                        .get(entity)
+                        .ok()
+                        .map(|v| Start::Slice { normal: v.normal() }),
+                    HandleTarget::CropCorner(_) => Some(Start::Crop),
+                    HandleTarget::Gantry | HandleTarget::Couch => {
+                        rt.as_ref().and_then(|rt| rt.pose).map(Start::Beam)
+                    }
+                };
+                handles.held = start.map(|s| (target, s));
+            }
+            ToolEvent::HandleMoved { lps, turn, .. } => {
+                let Some((target, start)) = handles.held else {
+                    continue;
+                };
+                move_target(
+                    target,
+                    start,
+                    lps,
+                    turn,
+                    &shown,
+                    &mut style,
+                    &mut slices,
+                    &mut rt,
+                );
+            }
+            ToolEvent::HandleReleased { .. } => handles.held = None,
+            _ => {}
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn move_target(
+    target: HandleTarget,
+    start: Start,
+    lps: DVec3,
+    turn: DQuat,
+    shown: &ShownVolume,
+    style: &mut VolumeStyle,
+    slices: &mut Query<&mut SliceView>,
+    rt: &mut Option<ResMut<RtScene>>,
+) {
+    match (target, start) {
+        (HandleTarget::Slice(entity), Start::Slice { normal }) => {
+            if let Ok(mut view) = slices.get_mut(entity) {
+                view.orient_through(turn * normal, lps);
+            }
+        }
+        (HandleTarget::CropCorner(corner), Start::Crop) => {
+            if let Some(shown) = shown.0.as_ref() {
+                let g = &shown.volume.geometry;
+                let fraction = (g.lps_to_index(lps) / g.max_index().max(DVec3::ONE))
+                    .clamp(DVec3::ZERO, DVec3::ONE);
+                // A corner stops short of the other one: the box never turns inside out.
+                let gap = DVec3::splat(0.01);
+                style.crop[corner] = if corner == 0 {
+                    fraction.min(style.crop[1] - gap)
+                } else {
+                    fraction.max(style.crop[0] + gap)
+                };
+            }
+        }
+        (HandleTarget::Gantry, Start::Beam(pose)) => {
+            if let Some(rt) = rt.as_mut() {
+                let gantry = pose.gantry_towards(lps - pose.isocenter);
+                rt.set_pose(BeamPose { gantry, ..pose });
+            }
+        }
+        (HandleTarget::Couch, Start::Beam(pose)) => {
+            if let Some(rt) = rt.as_mut() {
+                let couch = pose.couch_towards(lps - pose.isocenter);
+                rt.set_pose(BeamPose { couch, ..pose });
+            }
+        }
+        _ => {}
+    }
+}
+
+/// The handles as small spheres, the held one larger.
+pub fn draw_handles(mut gizmos: Gizmos, handles: Res<GrabHandles>) {
+    let colour = Color::srgb(1.0, 0.6, 0.1);
+    for (target, lps) in &handles.list {
+        let held = handles.held.is_some_and(|(t, _)| t == *target);
+        let radius = if held { 0.008 } else { 0.005 };
+        gizmos.sphere(
+            Isometry3d::from_translation(lps_to_bevy(*lps)),
+            radius,
+            colour,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lesson::Annotations;
+    use crate::scene::Shown;
+    use medxr_gestures::input::{Controller, DeviceFrame, HandSource, Placement, Pose};
+    use medxr_rendering::Mode;
+    use medxr_slicing::Orientation;
+    use medxr_volume::{Loaded, phantom};
+
+    /// The handle systems in an app of their own, with the phantom, one axial plane through
+    /// the volume's centre and a beam at gantry 0.
+    fn app() -> (App, Entity) {
+        let mut app = App::new();
+        let shown = Shown::from_loaded(Loaded::generated(phantom::generate()));
+        let centre = shown.volume.geometry.center_lps();
+        let mut rt = RtScene::new(Vec::new(), None);
+        rt.add_beam(centre);
+        app.insert_resource(ShownVolume(Some(shown)))
+            .insert_resource(VolumeStyle::rendered(Mode::Dvr))
+            .insert_resource(rt)
+            .init_resource::<DesktopTools>()
+            .init_resource::<GrabHandles>()
+            .add_systems(Update, (collect_handles, apply_handles).chain());
+        let plane = app
+            .world_mut()
+            .spawn(SliceView::new(Orientation::Axial, centre.z))
+            .id();
+        app.update();
+        (app, plane)
+    }
+
+    /// A squeezing controller at `at` (room m) turned by `rotation`.
+    fn hand(at: DVec3, rotation: DQuat, squeeze: f64) -> HandSource {
+        let pose = Pose {
+            position: at,
+            rotation,
+        };
+        HandSource::Controller(Controller {
+            aim: pose,
+            grip: pose,
+            trigger: 0.0,
+            squeeze,
+            thumbstick: [0.0; 2],
+        })
+    }
+
+    /// The frames through the tools as the app feeds them, then one update to apply them.
+    fn feed(app: &mut App, frames: &[HandSource]) {
+        let world = app.world_mut();
+        let volume = world
+            .resource::<ShownVolume>()
+            .0
+            .as_ref()
+            .map(|s| s.volume.clone());
+        world.resource_scope(|world, mut desk: Mut<DesktopTools>| {
+            let mut labels = world.resource_mut::<Annotations>();
+            for (n, right) in frames.iter().enumerate() {
+                let frame = DeviceFrame {
+                    time: n as f64 * 0.011,
+                    head: Pose::at(DVec3::new(0.0, 0.0, 0.6)),
+                    left: HandSource::Absent,
+                    right: right.clone(),
+                };
+                crate::tools_ui::feed(
+                    &mut desk,
+                    &mut labels,
+                    &[frame],
+                    volume.as_deref(),
+                    None,
+                    0.011,
+                );
+            }
+        });
+        app.update();
+    }
+
+    fn handle_of(app: &App, target: HandleTarget) -> DVec3 {
+        let handles = app.world().resource::<GrabHandles>();
+        handles.list.iter().find(|(t, _)| *t == target).unwrap().1
+    }
+
+    #[test]
+    fn a_hand_carries_and_turns_a_slicing_plane_held_at_its_handle() {
+        let (mut app, plane) = app();
+        app.init_resource::<Annotations>();
+        let placement = Placement::default();
+        let at = placement.world_of(handle_of(&app, HandleTarget::Slice(plane)));
+        // Take hold, move 20 mm superior (room +Y) and tilt 30 degrees about the room's X
+        // (the patient's left-right axis).
+        let tilt = DQuat::from_rotation_x(30f64.to_radians());
+        feed(
+            &mut app,
+            &[
+                hand(at, DQuat::IDENTITY, 1.0),
+                hand(at + DVec3::Y * 0.02, tilt, 1.0),
+            ],
+        );
+        let view = app.world().get::<SliceView>(plane).unwrap().clone();
+        let expected_normal = placement.turn_in_lps(tilt) * DVec3::Z;
+        assert!(
+            (view.normal() - expected_normal).length() < 1e-9,
+            "{}",
+            view.normal()
+        );
+        // The plane passes through where the hand put its handle.
+        let centre = app
+            .world()
+            .resource::<ShownVolume>()
+            .0
+            .as_ref()
+            .unwrap()
+            .volume
+            .geometry
+            .center_lps();
+        let moved_to = centre + DVec3::Z * 20.0;
+        assert!((view.normal().dot(moved_to) - view.position_mm).abs() < 1e-6);
+        feed(&mut app, &[hand(at, tilt, 0.0)]);
+        assert!(app.world().resource::<GrabHandles>().held.is_none());
+    }
+
+    #[test]
+    fn a_hand_drags_a_crop_corner_and_swings_the_gantry() {
+        let (mut app, _) = app();
+        app.init_resource::<Annotations>();
+        let placement = Placement::default();
+        let corner = placement.world_of(handle_of(&app, HandleTarget::CropCorner(1)));
+        // The high corner 30 mm towards the patient's right (room -X): the box narrows.
+        feed(
+            &mut app,
+            &[
+                hand(corner, DQuat::IDENTITY, 1.0),
+                hand(corner - DVec3::X * 0.03, DQuat::IDENTITY, 1.0),
+                hand(corner - DVec3::X * 0.03, DQuat::IDENTITY, 0.0),
+            ],
+        );
+        let style = app.world().resource::<VolumeStyle>();
+        let g = &app
+            .world()
+            .resource::<ShownVolume>()
+            .0
+            .as_ref()
+            .unwrap()
+            .volume
+            .geometry;
+        let width_mm = (style.crop[1].x - style.crop[0].x) * g.max_index().x * g.spacing.x;
+        let full_mm = g.max_index().x * g.spacing.x;
+        assert!(
+            (full_mm - width_mm - 30.0).abs() < 1e-6,
+            "{width_mm} of {full_mm}"
+        );
+        assert_eq!(style.crop[1].y, 1.0);
+        // The gantry handle, above the patient at gantry 0, carried round to the patient's left:
+        // gantry 90.
+        let gantry = handle_of(&app, HandleTarget::Gantry);
+        let pose = app.world().resource::<RtScene>().pose.unwrap();
+        let left = pose.isocenter + DVec3::X * BEAM_HANDLE_MM;
+        let (from, to) = (placement.world_of(gantry), placement.world_of(left));
+        feed(
+            &mut app,
+            &[
+                hand(from, DQuat::IDENTITY, 1.0),
+                hand(to, DQuat::IDENTITY, 1.0),
+            ],
+        );
+        let turned = app.world().resource::<RtScene>().pose.unwrap();
+        assert!((turned.gantry - 90.0).abs() < 0.011, "{}", turned.gantry);
+        assert_eq!(turned.couch, pose.couch);
+    }
+}
