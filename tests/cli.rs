@@ -1227,9 +1227,9 @@ fn replaying_the_shipped_recording_measures_the_phantoms_tumour_diameter() {
     );
 }
 
-/// Runs `medxr --xr` for 12 s on a private Xvfb with `XR_RUNTIME_JSON` set to `runtime`: its
-/// stderr and whether it was still running, or None (and why, printed) without Xvfb.
-fn xr_viewer_under_xvfb(runtime: &std::path::Path) -> Option<(String, bool)> {
+/// Runs `medxr --xr` for `seconds` on a private Xvfb with `XR_RUNTIME_JSON` set to `runtime`:
+/// its stderr and whether it was still running, or None (and why, printed) without Xvfb.
+fn xr_viewer_under_xvfb(runtime: &std::path::Path, seconds: u64) -> Option<(String, bool)> {
     use std::io::BufRead;
     // A private X server; -displayfd prints the display number it took.
     let Ok(mut xvfb) = Command::new("Xvfb")
@@ -1262,7 +1262,7 @@ fn xr_viewer_under_xvfb(runtime: &std::path::Path) -> Option<(String, bool)> {
         .spawn()
         .expect("start medxr");
     // The viewer keeps running: give it time to open its window, then stop it and the server.
-    std::thread::sleep(std::time::Duration::from_secs(12));
+    std::thread::sleep(std::time::Duration::from_secs(seconds));
     let still_running = viewer.try_wait().unwrap().is_none();
     let _ = viewer.kill();
     let output = viewer.wait_with_output().unwrap();
@@ -1285,7 +1285,7 @@ fn openxr_lines(stderr: &str) -> Vec<&str> {
 #[test]
 fn xr_without_a_runtime_says_so_in_one_line_and_runs_on_the_desktop() {
     let Some((stderr, still_running)) =
-        xr_viewer_under_xvfb(std::path::Path::new("/nonexistent/active_runtime.json"))
+        xr_viewer_under_xvfb(std::path::Path::new("/nonexistent/active_runtime.json"), 12)
     else {
         return;
     };
@@ -1319,7 +1319,7 @@ fn xr_with_a_runtime_that_cannot_start_says_so_and_runs_on_the_desktop() {
         r#"{"file_format_version": "1.0.0", "runtime": {"name": "missing", "library_path": "/nonexistent/libmissing_openxr.so"}}"#,
     )
     .unwrap();
-    let Some((stderr, still_running)) = xr_viewer_under_xvfb(&manifest) else {
+    let Some((stderr, still_running)) = xr_viewer_under_xvfb(&manifest, 12) else {
         return;
     };
     let lines = openxr_lines(&stderr);
@@ -1338,3 +1338,33 @@ fn xr_with_a_runtime_that_cannot_start_says_so_and_runs_on_the_desktop() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn xr_on_an_installed_runtime_reaches_a_focused_session_with_two_eyes() {
+    // Needs a runtime: Monado's simulated headset with its null compositor
+    // (XRT_COMPOSITOR_NULL=1) runs on lavapipe; so does any headset's runtime.
+    let Some(manifest) = std::env::var_os("MEDXR_TEST_OPENXR_RUNTIME") else {
+        println!("skipped: set MEDXR_TEST_OPENXR_RUNTIME to an OpenXR runtime manifest to run a session");
+        return;
+    };
+    let manifest = std::path::PathBuf::from(manifest);
+    let Some((stderr, still_running)) = xr_viewer_under_xvfb(&manifest, 30) else {
+        return;
+    };
+    assert!(still_running, "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "medxr: OpenXR runtime {}: the session starts",
+            manifest.display()
+        )),
+        "{stderr}"
+    );
+    assert!(stderr.contains("entered XR state FOCUSED"), "{stderr}");
+    let report = stderr
+        .lines()
+        .find(|l| l.starts_with("medxr: XR frame time median"))
+        .unwrap_or_else(|| panic!("no frame time line: {stderr}"));
+    println!("{report}");
+    assert!(report.contains("(2 eyes at "), "{report}");
+}
+
