@@ -106,6 +106,10 @@ pub struct ReplayArgs {
     /// listing events in its Measure window).
     #[arg(long)]
     pub headless: bool,
+    /// With --headless: after each pick and measurement, a PNG of the scene (the iso surface the
+    /// picks stop at, the points picked so far as green markers) in this folder.
+    #[arg(long, requires = "headless")]
+    pub screenshots: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]

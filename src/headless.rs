@@ -42,6 +42,8 @@ pub struct RenderOptions {
     /// Their opacity: 1 draws them opaque (before the volume); below 1 they blend in the
     /// transparent pass (after it, against the depth it writes).
     pub sphere_opacity: f32,
+    /// Frame this LPS sphere (centre, radius mm) instead of the whole volume.
+    pub frame: Option<(DVec3, f64)>,
 }
 
 /// Colour of the marker spheres: unlit, so the pixel is exactly this.
@@ -71,6 +73,7 @@ impl RenderOptions {
             style: VolumeStyle::slices(),
             spheres: Vec::new(),
             sphere_opacity: 1.0,
+            frame: None,
         }
     }
 }
@@ -248,6 +251,7 @@ impl HeadlessRenderer {
             options.height,
             TextureFormat::Rgba8UnormSrgb,
         );
+        let volume_for_framing = volume.clone();
         app.insert_resource(SceneSetup {
             view: options.view,
             projection: options.projection,
@@ -296,6 +300,11 @@ impl HeadlessRenderer {
             })
             .collect();
         app.world_mut().spawn_batch(markers);
+        if options.frame.is_some() {
+            let (centre, radius) = framing(&volume_for_framing, options);
+            app.insert_resource(FramedRegion(centre, radius))
+                .add_systems(PostUpdate, frame_region.before(crate::camera::apply_orbit));
+        }
         let settled = finish_headless_app(&mut app);
         Ok(Self {
             app,
@@ -404,17 +413,35 @@ fn finish(app: &mut App, image: Image) -> Result<RenderedFrame, String> {
 
 /// The camera matrix the headless app's camera gets for `volume` at `options`' size and view.
 pub fn camera_clip_from_world(volume: &Volume, options: &RenderOptions) -> Mat4 {
-    let center = lps_to_bevy(volume.geometry.center_lps());
-    let orbit = OrbitCamera::new(
-        center,
-        scene_radius(volume),
-        options.view,
-        options.projection,
-    );
+    let (center, radius) = framing(volume, options);
+    let orbit = OrbitCamera::new(center, radius, options.view, options.projection);
     let mut projection = orbit.projection_component();
     projection.update(options.width as f32, options.height as f32);
     let aspect = options.width as f32 / options.height as f32;
     projection.get_clip_from_view() * orbit.transform(aspect).to_matrix().inverse()
+}
+
+/// The sphere the camera frames (Bevy world, m): the options' region, or the whole volume.
+fn framing(volume: &Volume, options: &RenderOptions) -> (Vec3, f32) {
+    match options.frame {
+        Some((centre, radius_mm)) => (lps_to_bevy(centre), (radius_mm / 1000.0) as f32),
+        None => (
+            lps_to_bevy(volume.geometry.center_lps()),
+            scene_radius(volume),
+        ),
+    }
+}
+
+/// The region a headless camera frames, kept after the scene frames the whole volume.
+#[derive(Resource, Clone, Copy)]
+struct FramedRegion(Vec3, f32);
+
+fn frame_region(region: Res<FramedRegion>, mut orbits: Query<&mut OrbitCamera>) {
+    for mut orbit in &mut orbits {
+        orbit.focus = region.0;
+        orbit.scene_radius = region.1;
+        orbit.zoom = 1.0;
+    }
 }
 
 /// Render with the CPU reference ray marcher (no GPU): the same camera, grid and ray parameters

@@ -161,8 +161,22 @@ fn run(cli: Cli) -> Result<(), String> {
                 recording.description
             );
             let (events, _) = recording.replay(Some(&volume));
-            for (time, event) in events {
+            let volume = std::sync::Arc::new(volume);
+            let mut points = Vec::new();
+            for (n, (time, event)) in events.iter().enumerate() {
                 println!("{time:7.3} s  {event}");
+                if let Some(dir) = &args.screenshots {
+                    if let Some(path) = medxr::tools_ui::event_screenshot(
+                        &volume,
+                        &recording,
+                        dir,
+                        n,
+                        event,
+                        &mut points,
+                    )? {
+                        println!("           screenshot {}", path.display());
+                    }
+                }
             }
             Ok(())
         }

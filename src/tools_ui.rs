@@ -28,8 +28,10 @@ pub struct DesktopTools {
     /// Points picked (LPS) and the segments measured between them.
     pub points: Vec<DVec3>,
     pub segments: Vec<(DVec3, DVec3)>,
-    /// Frames recorded so far (the mouse as the right hand), and where they are saved.
+    /// Frames recorded so far (the mouse as the right hand, or the XR devices), where the scene
+    /// was when the recording began, and where they are saved.
     pub recording: Option<Vec<DeviceFrame>>,
+    recording_from: Placement,
     pub record_path: String,
     /// A recording being replayed through the tools, and when it started (app seconds).
     pub player: Option<(Player, f64)>,
@@ -46,6 +48,32 @@ pub struct DesktopTools {
 }
 
 impl DesktopTools {
+    pub fn start_recording(&mut self) {
+        self.recording = Some(Vec::new());
+        self.recording_from = self.tools.placement;
+    }
+
+    /// Ends the recording and writes it to `record_path` (what happened goes to the events).
+    pub fn save_recording(&mut self) {
+        let frames = self.recording.take().unwrap_or_default();
+        let recording = Recording {
+            format: FORMAT,
+            description: format!("{} frames recorded in the viewer", frames.len()),
+            tool: self.tools.tool,
+            iso: self.iso,
+            crop: None,
+            // Replays start where the recording did.
+            placement: self.recording_from,
+            frames,
+        };
+        let path = std::path::PathBuf::from(&self.record_path);
+        let message = match recording.write(&path) {
+            Ok(()) => format!("saved {}", path.display()),
+            Err(e) => e,
+        };
+        self.events.push(message);
+    }
+
     /// Forget measurements, picks and the labels the tools added.
     pub fn clear(&mut self, annotations: &mut Annotations) {
         let ours = std::mem::take(&mut self.labels);
@@ -58,7 +86,9 @@ impl DesktopTools {
 
     /// Replay `recording` from now on, with its own tool, iso value, crop box and placement.
     pub fn replay(&mut self, recording: Recording, now: f64) {
+        let scene_grab = self.tools.scene_grab;
         self.tools = Tools::new(recording.tool, recording.placement);
+        self.tools.scene_grab = scene_grab;
         self.iso = recording.iso;
         self.events
             .push(format!("replaying: {}", recording.description));
@@ -79,6 +109,7 @@ impl Default for DesktopTools {
             points: Vec::new(),
             segments: Vec::new(),
             recording: None,
+            recording_from: Placement::default(),
             record_path: "rehearsal.json".into(),
             player: None,
             replay_path: "assets/recordings/measure-tumour.json".into(),
@@ -146,6 +177,76 @@ pub fn mouse_as_hand(
         crop,
         time.delta_secs_f64(),
     );
+}
+
+/// For a replay's pick or result, a picture of the volume's iso surface at the recording's iso
+/// value from the front, the points picked so far as markers, written to `dir` as
+/// `NNN-kind.png`; None for other events.
+pub fn event_screenshot(
+    volume: &std::sync::Arc<medxr_volume::Volume>,
+    recording: &Recording,
+    dir: &std::path::Path,
+    index: usize,
+    event: &ToolEvent,
+    points: &mut Vec<DVec3>,
+) -> Result<Option<std::path::PathBuf>, String> {
+    let kind = match event {
+        ToolEvent::Picked { lps, .. } => {
+            points.push(*lps);
+            "pick"
+        }
+        ToolEvent::Distance { .. } => "distance",
+        ToolEvent::Angle { .. } => "angle",
+        ToolEvent::Annotated { .. } => "label",
+        _ => return Ok(None),
+    };
+    std::fs::create_dir_all(dir).map_err(|e| {
+        format!(
+            "{}: cannot create the screenshot folder: {e}",
+            dir.display()
+        )
+    })?;
+    let mut style = VolumeStyle::rendered(medxr_rendering::Mode::Iso);
+    style.iso_hu = recording.iso;
+    // Inside the recording's crop box, as its picks were.
+    if let Some([a, b]) = recording.crop {
+        let g = &volume.geometry;
+        let fraction = |p: DVec3| {
+            (g.lps_to_index(p) / g.max_index().max(DVec3::ONE)).clamp(DVec3::ZERO, DVec3::ONE)
+        };
+        let (fa, fb) = (fraction(a), fraction(b));
+        style.crop = [fa.min(fb), fa.max(fb)];
+    }
+    let options = crate::headless::RenderOptions {
+        style,
+        // Markers 2 mm across: visible, small next to what is measured.
+        spheres: points.iter().map(|p| (*p, 2.0)).collect(),
+        // Close on what was measured: the crop box, or else the points with a margin.
+        frame: Some(screenshot_region(recording, points)),
+        ..crate::headless::RenderOptions::slices(
+            512,
+            crate::camera::StandardView::Anterior,
+            crate::camera::ProjectionKind::Ortho,
+        )
+    };
+    let frame = crate::headless::render_frame(volume.clone(), &options)?;
+    let path = dir.join(format!("{index:03}-{kind}.png"));
+    frame.write_png(&path)?;
+    Ok(Some(path))
+}
+
+/// What a replay's screenshot frames (LPS centre, radius mm): the recording's crop box, else
+/// the points picked with 30 mm around them.
+fn screenshot_region(recording: &Recording, points: &[DVec3]) -> (DVec3, f64) {
+    if let Some([a, b]) = recording.crop {
+        return ((a + b) * 0.5, a.distance(b) * 0.5);
+    }
+    let centre = points.iter().sum::<DVec3>() / points.len().max(1) as f64;
+    let spread = points
+        .iter()
+        .map(|p| p.distance(centre))
+        .fold(0.0, f64::max);
+    (centre, spread + 30.0)
 }
 
 /// The Rendering section's crop box, as an LPS box (low, high corners).
@@ -297,25 +398,10 @@ pub fn measure_window(
             ui.horizontal(|ui| {
                 if desk.recording.is_none() {
                     if ui.button("Record").on_hover_text("record the mouse as a hand, frame by frame").clicked() {
-                        desk.recording = Some(Vec::new());
+                        desk.start_recording();
                     }
                 } else if ui.button("Stop and save").clicked() {
-                    let frames = desk.recording.take().unwrap_or_default();
-                    let recording = Recording {
-                        format: FORMAT,
-                        description: format!("{} frames recorded in the viewer", frames.len()),
-                        tool: desk.tools.tool,
-                        iso: desk.iso,
-                        crop: None,
-                        placement: desk.tools.placement,
-                        frames,
-                    };
-                    let path = std::path::PathBuf::from(&desk.record_path);
-                    let message = match recording.write(&path) {
-                        Ok(()) => format!("saved {}", path.display()),
-                        Err(e) => e,
-                    };
-                    desk.events.push(message);
+                    desk.save_recording();
                 }
                 ui.text_edit_singleline(&mut desk.record_path);
             });

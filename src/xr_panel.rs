@@ -7,6 +7,7 @@ use crate::lesson::Annotations;
 use crate::scene::VolumeStyle;
 use crate::tools_ui::DesktopTools;
 use bevy_egui::egui;
+use medxr_gestures::panel::PanelMount;
 use medxr_gestures::tools::Tool;
 use medxr_rendering::Mode;
 
@@ -30,6 +31,10 @@ pub enum PanelButton {
     Reset,
     /// Clear measurements and labels.
     Clear,
+    /// Leave the panel floating where it is, or put it back on the left hand.
+    Pin,
+    /// Start recording the rehearsal, or stop and save it.
+    Record,
 }
 
 impl PanelButton {
@@ -44,13 +49,15 @@ impl PanelButton {
             PanelButton::Turntable => "turntable".into(),
             PanelButton::Reset => "reset view".into(),
             PanelButton::Clear => "clear".into(),
+            PanelButton::Pin => "pin panel".into(),
+            PanelButton::Record => "record".into(),
         }
     }
 }
 
-/// Every button and its rectangle on the canvas: three rows of five, the results below.
+/// Every button and its rectangle on the canvas: rows of up to five, the results below.
 pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
-    let rows: [Vec<PanelButton>; 3] = [
+    let rows: [Vec<PanelButton>; 4] = [
         Mode::ALL.iter().map(|&m| PanelButton::Mode(m)).collect(),
         Tool::ALL.iter().map(|&t| PanelButton::Tool(t)).collect(),
         vec![
@@ -60,6 +67,7 @@ pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
             PanelButton::Reset,
             PanelButton::Clear,
         ],
+        vec![PanelButton::Pin, PanelButton::Record],
     ];
     let (margin, gap, height) = (10.0, 8.0, 56.0);
     let columns = 5.0;
@@ -104,6 +112,11 @@ pub fn panel_ui(
                 PanelButton::Mode(m) => style.mode == Some(*m),
                 PanelButton::Tool(t) => desk.tools.tool == *t,
                 PanelButton::Turntable => desk.tools.turntable != glam::DVec3::ZERO,
+                PanelButton::Pin => desk
+                    .tools
+                    .panel
+                    .is_some_and(|p| matches!(p.mount, PanelMount::Floating(_))),
+                PanelButton::Record => desk.recording.is_some(),
                 _ => false,
             };
             let widget = egui::Button::new(button.label()).selected(on);
@@ -166,6 +179,22 @@ pub fn apply(
         }
         PanelButton::Reset => desk.tools.placement = home,
         PanelButton::Clear => desk.clear(annotations),
+        PanelButton::Pin => {
+            let pose = desk.tools.panel_pose;
+            if let Some(panel) = desk.tools.panel.as_mut() {
+                panel.mount = match (panel.mount, pose) {
+                    (PanelMount::LeftHand, Some(pose)) => PanelMount::Floating(pose),
+                    _ => PanelMount::LeftHand,
+                };
+            }
+        }
+        PanelButton::Record => {
+            if desk.recording.is_some() {
+                desk.save_recording();
+            } else {
+                desk.start_recording();
+            }
+        }
     }
 }
 
@@ -266,7 +295,7 @@ mod tests {
                 assert!(!ra.intersects(*rb), "{a:?} overlaps {b:?}");
             }
         }
-        assert_eq!(layout.len(), 15);
+        assert_eq!(layout.len(), 17);
     }
 
     #[test]
@@ -308,5 +337,32 @@ mod tests {
             home,
         );
         assert_eq!(desk.tools.turntable, glam::DVec3::ZERO);
+    }
+
+    #[test]
+    fn pin_leaves_the_panel_where_the_hand_held_it_and_a_second_press_takes_it_back() {
+        let mut style = VolumeStyle::rendered(Mode::Dvr);
+        let mut desk = DesktopTools::default();
+        let mut annotations = Annotations::default();
+        let home = desk.tools.placement;
+        desk.tools.panel = Some(medxr_gestures::panel::Panel::on_left_hand());
+        let held = medxr_gestures::input::Pose::at(glam::DVec3::new(-0.2, 1.3, -0.3));
+        desk.tools.panel_pose = Some(held);
+        apply(
+            PanelButton::Pin,
+            &mut style,
+            &mut desk,
+            &mut annotations,
+            home,
+        );
+        assert_eq!(desk.tools.panel.unwrap().mount, PanelMount::Floating(held));
+        apply(
+            PanelButton::Pin,
+            &mut style,
+            &mut desk,
+            &mut annotations,
+            home,
+        );
+        assert_eq!(desk.tools.panel.unwrap().mount, PanelMount::LeftHand);
     }
 }

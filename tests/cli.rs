@@ -1227,6 +1227,67 @@ fn replaying_the_shipped_recording_measures_the_phantoms_tumour_diameter() {
     );
 }
 
+#[test]
+fn replay_screenshots_show_the_picked_points_on_the_surface_they_measured() {
+    let recording = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/recordings/measure-tumour.json");
+    let dir = std::env::temp_dir().join(format!("medxr-shots-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let output = medxr(&[
+        "replay",
+        recording.to_str().unwrap(),
+        "--headless",
+        "--screenshots",
+        dir.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    // Event numbers: the first select is event 0, its pick 1; the second select 2, pick 3 and
+    // the distance 4.
+    assert_eq!(
+        names,
+        ["001-pick.png", "003-pick.png", "004-distance.png"],
+        "{stdout}"
+    );
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(dir.join("004-distance.png")).unwrap(),
+    ));
+    let mut reader = decoder.read_info().unwrap();
+    let mut rgba = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut rgba).unwrap();
+    let (w, h) = (info.width as usize, info.height as usize);
+    let pixel = |x: usize, y: usize| &rgba[(y * w + x) * 4..(y * w + x) * 4 + 3];
+    // The two markers (unlit green) either side of the tumour, which fills the middle.
+    let green: Vec<usize> = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .filter(|&(x, y)| pixel(x, y) == [0, 255, 0])
+        .map(|(x, _)| x)
+        .collect();
+    assert!(
+        green.iter().any(|&x| x < w / 2 - 40),
+        "no marker on the left"
+    );
+    assert!(
+        green.iter().any(|&x| x > w / 2 + 40),
+        "no marker on the right"
+    );
+    let centre = pixel(w / 2, h / 2);
+    assert!(
+        centre.iter().all(|&c| c > 150),
+        "the tumour's surface: {centre:?}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// Runs `medxr --xr` for `seconds` on a private Xvfb with `XR_RUNTIME_JSON` set to `runtime`:
 /// its stderr and whether it was still running, or None (and why, printed) without Xvfb.
 fn xr_viewer_under_xvfb(runtime: &std::path::Path, seconds: u64) -> Option<(String, bool)> {
@@ -1344,7 +1405,9 @@ fn xr_on_an_installed_runtime_reaches_a_focused_session_with_two_eyes() {
     // Needs a runtime: Monado's simulated headset with its null compositor
     // (XRT_COMPOSITOR_NULL=1) runs on lavapipe; so does any headset's runtime.
     let Some(manifest) = std::env::var_os("MEDXR_TEST_OPENXR_RUNTIME") else {
-        println!("skipped: set MEDXR_TEST_OPENXR_RUNTIME to an OpenXR runtime manifest to run a session");
+        println!(
+            "skipped: set MEDXR_TEST_OPENXR_RUNTIME to an OpenXR runtime manifest to run a session"
+        );
         return;
     };
     let manifest = std::path::PathBuf::from(manifest);
@@ -1367,4 +1430,3 @@ fn xr_on_an_installed_runtime_reaches_a_focused_session_with_two_eyes() {
     println!("{report}");
     assert!(report.contains("(2 eyes at "), "{report}");
 }
-
