@@ -6,6 +6,7 @@ use crate::scene::{
     BACKGROUND, MedxrScenePlugins, SceneSetup, Shown, ShownVolume, VolumeStyle, scene_radius,
 };
 use bevy::app::PluginsState;
+use bevy::camera::RenderTarget;
 use bevy::log::LogPlugin;
 use bevy::prelude::*;
 use bevy::render::render_resource::{PipelineCache, TextureFormat, TextureUsages};
@@ -222,6 +223,86 @@ pub fn render_frame(volume: Arc<Volume>, options: &RenderOptions) -> Result<Rend
     renderer.capture(options.window)
 }
 
+/// Both eyes of a stereo pair in one app: the left eye is the scene's camera, the right eye a
+/// second camera `ipd_m` to its right (as a headset's per-eye views); each rendered into its own
+/// image by the same frames, so the ray-march node runs once per eye.
+pub fn render_stereo(
+    volume: Arc<Volume>,
+    options: &RenderOptions,
+    ipd_m: f32,
+) -> Result<[RenderedFrame; 2], String> {
+    let mut renderer = HeadlessRenderer::new(volume, options)?;
+    // The scene's camera exists once the app has run.
+    renderer.capture(None)?;
+    let right_target = image_target(
+        &mut renderer.app,
+        options.width,
+        options.height,
+        TextureFormat::Rgba8UnormSrgb,
+    );
+    let world = renderer.app.world_mut();
+    let (left, projection) = world
+        .query_filtered::<(Entity, &Projection), With<OrbitCamera>>()
+        .single(world)
+        .map(|(e, p)| (e, p.clone()))
+        .map_err(|e| format!("render camera: {e}"))?;
+    let right = world
+        .spawn((
+            Camera3d::default(),
+            Camera {
+                order: 1,
+                ..default()
+            },
+            RenderTarget::Image(right_target.clone().into()),
+            projection,
+            Msaa::Off,
+            bevy::core_pipeline::tonemapping::Tonemapping::None,
+            bevy::core_pipeline::tonemapping::DebandDither::Disabled,
+            Transform::from_xyz(ipd_m, 0.0, 0.0),
+            ChildOf(left),
+        ))
+        .id();
+    // Settle again with the second eye (its own pipelines), then take both images from one frame.
+    renderer.settled.0.store(0, Ordering::Relaxed);
+    renderer.capture(None)?;
+    let app = &mut renderer.app;
+    let slots = [
+        request_screenshot(app.world_mut(), &renderer.target),
+        request_screenshot(app.world_mut(), &right_target),
+    ];
+    let mut images: [Option<Image>; 2] = [None, None];
+    for _ in 0..MAX_FRAMES {
+        app.update();
+        for (slot, image) in slots.iter().zip(images.iter_mut()) {
+            if image.is_none() {
+                *image = slot.lock().expect("capture lock").take();
+            }
+        }
+        if images.iter().all(Option::is_some) {
+            break;
+        }
+    }
+    let [Some(left_image), Some(right_image)] = images else {
+        return Err(format!(
+            "the eyes produced no images within {MAX_FRAMES} frames"
+        ));
+    };
+    let world = app.world_mut();
+    let clip_of = |world: &mut World, eye: Entity| -> Result<Mat4, String> {
+        let mut query = world.query::<(&Camera, &GlobalTransform)>();
+        let (camera, transform) = query
+            .get(world, eye)
+            .map_err(|e| format!("eye camera: {e}"))?;
+        Ok(camera.clip_from_view() * transform.to_matrix().inverse())
+    };
+    let eyes = [
+        (left_image, clip_of(world, left)?),
+        (right_image, clip_of(world, right)?),
+    ];
+    let [l, r] = eyes.map(|(image, clip_from_world)| frame_of(image, clip_from_world));
+    Ok([l?, r?])
+}
+
 /// The app rendering into an image target, kept between captures so a benchmark can time frames
 /// and switch styles without starting over.
 pub struct HeadlessRenderer {
@@ -393,6 +474,11 @@ fn finish(app: &mut App, image: Image) -> Result<RenderedFrame, String> {
         .single(world)
         .map_err(|e| format!("render camera: {e}"))?;
     let clip_from_world = camera.clip_from_view() * transform.to_matrix().inverse();
+    frame_of(image, clip_from_world)
+}
+
+/// A screenshot as a frame seen through `clip_from_world`.
+fn frame_of(image: Image, clip_from_world: Mat4) -> Result<RenderedFrame, String> {
     let size = image.size();
     let rgba = image.data.ok_or("the screenshot has no pixel data")?;
     if rgba.len() != 4 * size.x as usize * size.y as usize {
@@ -450,6 +536,16 @@ pub fn render_frame_cpu(
     volume: Arc<Volume>,
     options: &RenderOptions,
 ) -> Result<RenderedFrame, String> {
+    let clip_from_world = camera_clip_from_world(&volume, options);
+    render_cpu_from(volume, options, clip_from_world)
+}
+
+/// The CPU reference through any camera (Bevy world metres to reverse-Z clip space).
+pub fn render_cpu_from(
+    volume: Arc<Volume>,
+    options: &RenderOptions,
+    clip_from_world: Mat4,
+) -> Result<RenderedFrame, String> {
     options.check_size()?;
     let rendering = options
         .style
@@ -461,7 +557,6 @@ pub fn render_frame_cpu(
         .ok_or("the CPU backend ray-marches volumes; slice planes need the GPU backend")?;
     // The GPU's own limit applies there; 2048 a side is WebGPU's guaranteed minimum.
     let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES);
-    let clip_from_world = camera_clip_from_world(&volume, options);
     let camera = RayCamera {
         world_from_clip: clip_from_world.inverse(),
         clip_from_world,

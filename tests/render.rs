@@ -312,6 +312,48 @@ fn every_ray_marching_mode_on_the_gpu_matches_the_cpu_reference() {
 }
 
 #[test]
+fn both_eyes_of_a_stereo_pair_ray_march_their_own_view_as_the_cpu_reference_does() {
+    // A headset's eyes are 64 mm apart: each eye's camera is a view of its own in one frame.
+    let options = rendered(
+        Mode::Dvr,
+        128,
+        StandardView::Anterior,
+        ProjectionKind::Perspective,
+    );
+    let eyes = medxr::headless::render_stereo(phantom_volume(), &options, 0.064).expect("stereo");
+    for (name, eye) in ["left", "right"].iter().zip(&eyes) {
+        let cpu =
+            medxr::headless::render_cpu_from(phantom_volume(), &options, eye.clip_from_world())
+                .expect("cpu render");
+        let (mean, p99) = difference(&eye.rgba, &cpu.rgba);
+        println!("{name} eye: mean difference {mean:.3}/255, 99th percentile {p99}/255");
+        assert!(
+            mean < 1.0 && p99 < 4,
+            "{name} eye: GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile"
+        );
+    }
+    // The eyes see the phantom from 64 mm apart: the images differ (parallax), the cameras by
+    // exactly that offset.
+    let (differs, _) = difference(&eyes[0].rgba, &eyes[1].rgba);
+    assert!(differs > 1.0, "the eyes' images are alike: {differs}");
+    // Two world points on each eye's central ray: on its near plane (reverse Z: depth 1) and
+    // further out (depth 0.5).
+    let central_ray = |m: bevy::math::Mat4| {
+        let inverse = m.inverse();
+        (
+            inverse.project_point3(bevy::math::Vec3::new(0.0, 0.0, 1.0)),
+            inverse.project_point3(bevy::math::Vec3::new(0.0, 0.0, 0.5)),
+        )
+    };
+    let (l_near, l_mid) = central_ray(eyes[0].clip_from_world());
+    let (r_near, r_mid) = central_ray(eyes[1].clip_from_world());
+    let baseline = (r_near - l_near).length();
+    assert!((baseline - 0.064).abs() < 1e-4, "eyes {baseline} m apart");
+    // Parallel eyes: the same view direction.
+    assert!(((l_mid - l_near).normalize() - (r_mid - r_near).normalize()).length() < 1e-4);
+}
+
+#[test]
 fn orthographic_anterior_mip_is_the_maximum_of_the_voxels_along_anterior_posterior() {
     let volume = phantom_volume();
     let frame = render_frame(
