@@ -141,6 +141,11 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         let [a, b, c] = t.map(|v| positions[v as usize]);
         (b - a).cross(c - a)
     };
+    // Each face's (unnormalised) normal, kept up to date as collapses move its corners.
+    let mut face_normals: Vec<DVec3> = triangles
+        .par_iter()
+        .map(|t| normal(t, &positions))
+        .collect();
     // Every edge once (sorted pairs), and those seen once: boundary edges.
     let mut pairs: Vec<(u32, u32)> = triangles
         .par_iter()
@@ -160,8 +165,7 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
     drop(pairs);
     let mut on_boundary = vec![false; positions.len()];
     let mut quadrics = vec![Quadric::default(); positions.len()];
-    for t in &triangles {
-        let n = normal(t, &positions);
+    for (t, &n) in triangles.iter().zip(&face_normals) {
         if n.length() == 0.0 {
             continue;
         }
@@ -203,19 +207,11 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         heap.push(c);
     }
     let mut remaining = triangles.len();
-    // The vertices around v (sorted, without v), into a reused buffer.
-    let neighbours = |v: u32, faces_of: &[Vec<u32>], triangles: &[[u32; 3]], out: &mut Vec<u32>| {
-        out.clear();
-        out.extend(
-            faces_of[v as usize]
-                .iter()
-                .flat_map(|&f| triangles[f as usize])
-                .filter(|&w| w != v),
-        );
-        out.sort_unstable();
-        out.dedup();
-    };
-    let (mut nu, mut nv, mut shared) = (Vec::new(), Vec::new(), Vec::new());
+    // Per-vertex marks for neighbourhood tests without sorting: a vertex is marked when its mark
+    // equals the current token, and every collapse takes fresh tokens.
+    let mut marks = vec![0u32; positions.len()];
+    let mut token = 0u32;
+    let (mut shared, mut after, mut around) = (Vec::new(), Vec::new(), Vec::new());
     while remaining > target_triangles.max(4) {
         let Some(c) = heap.pop() else { break };
         let (u, v) = (c.u, c.v);
@@ -242,9 +238,24 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             continue;
         }
         // Link condition: the vertices adjacent to both are exactly the faces' opposite corners.
-        neighbours(u, &faces_of, &triangles, &mut nu);
-        neighbours(v, &faces_of, &triangles, &mut nv);
-        let common = nu.iter().filter(|w| nv.binary_search(w).is_ok()).count();
+        let (around_u, counted) = (token + 1, token + 2);
+        token += 2;
+        for &f in &faces_of[u as usize] {
+            for w in triangles[f as usize] {
+                if w != u {
+                    marks[w as usize] = around_u;
+                }
+            }
+        }
+        let mut common = 0;
+        for &f in &faces_of[v as usize] {
+            for w in triangles[f as usize] {
+                if w != v && marks[w as usize] == around_u {
+                    marks[w as usize] = counted;
+                    common += 1;
+                }
+            }
+        }
         if common != shared.len() {
             continue;
         }
@@ -258,20 +269,27 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
                 positions[w as usize]
             }
         };
-        let flips = faces_of[u as usize]
-            .iter()
-            .chain(&faces_of[v as usize])
-            .filter(|f| !shared.contains(f))
-            .any(|&f| {
-                let t = triangles[f as usize];
-                let before = normal(&t, &positions);
-                let [a, b, c] = t.map(corner);
-                let after = (b - a).cross(c - a);
-                after.length() <= 1e-12 * before.length()
-                    || before.dot(after) < 0.26 * before.length() * after.length()
-            });
+        after.clear();
+        let mut flips = false;
+        for &f in faces_of[u as usize].iter().chain(&faces_of[v as usize]) {
+            if shared.contains(&f) {
+                continue;
+            }
+            let before = face_normals[f as usize];
+            let [a, b, c] = triangles[f as usize].map(corner);
+            let now = (b - a).cross(c - a);
+            let (lb, la) = (before.length(), now.length());
+            if la <= 1e-12 * lb || before.dot(now) < 0.26 * lb * la {
+                flips = true;
+                break;
+            }
+            after.push((f, now));
+        }
         if flips {
             continue;
+        }
+        for &(f, n) in &after {
+            face_normals[f as usize] = n;
         }
         for &f in &shared {
             alive[f as usize] = false;
@@ -294,11 +312,19 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         on_boundary[u as usize] |= on_boundary[v as usize];
         stamps[u as usize] += 1;
         stamps[v as usize] += 1;
-        // u's neighbours now: those of u and of v, but not u or v.
-        nu.extend_from_slice(&nv);
-        nu.sort_unstable();
-        nu.dedup();
-        for &w in nu.iter().filter(|&&w| w != u && w != v) {
+        // u's neighbours now, each once.
+        let seen = token + 1;
+        token += 1;
+        around.clear();
+        for &f in &faces_of[u as usize] {
+            for w in triangles[f as usize] {
+                if w != u && marks[w as usize] != seen {
+                    marks[w as usize] = seen;
+                    around.push(w);
+                }
+            }
+        }
+        for &w in &around {
             heap.push(candidate(u, w, &quadrics, &positions, &stamps));
         }
     }
