@@ -2,7 +2,9 @@
 //! the point minimising the summed squared distances to its vertices' planes. A collapse is taken
 //! only when it keeps the surface a manifold of the same topology (the link condition), flips no
 //! triangle and keeps boundaries where they are (a boundary vertex only moves along its boundary).
-//! Cost: about linear in the triangles (a bucketed priority queue).
+//! Order: passes over the candidate collapses in memory order (cache-friendly), each taking those
+//! under the cost below which about as many candidates lie as collapses are still needed; the
+//! changed edges' new candidates join the next pass.
 
 use crate::Mesh;
 use glam::{DMat3, DVec3};
@@ -78,44 +80,6 @@ struct Candidate {
     u: u32,
     v: u32,
     stamps: (u32, u32),
-}
-
-/// A priority queue of candidates by cost, bucketed by the top 16 bits of the cost's `f32`
-/// pattern (monotonic for non-negative floats): pushes and pops are O(1), and costs within
-/// 1/128 of each other share a bucket (their order there is last in, first out). Profiling
-/// found a binary heap's `pop` to be most of the decimation time.
-struct BucketQueue {
-    buckets: Vec<Vec<Candidate>>,
-    lowest: usize,
-}
-
-impl BucketQueue {
-    fn new() -> Self {
-        Self {
-            buckets: (0..1 << 16).map(|_| Vec::new()).collect(),
-            lowest: 1 << 16,
-        }
-    }
-
-    fn bucket(cost: f32) -> usize {
-        (cost.max(0.0).to_bits() >> 16) as usize
-    }
-
-    fn push(&mut self, c: Candidate) {
-        let b = Self::bucket(c.cost);
-        self.buckets[b].push(c);
-        self.lowest = self.lowest.min(b);
-    }
-
-    fn pop(&mut self) -> Option<Candidate> {
-        while self.lowest < self.buckets.len() {
-            if let Some(c) = self.buckets[self.lowest].pop() {
-                return Some(c);
-            }
-            self.lowest += 1;
-        }
-        None
-    }
 }
 
 /// Weight of the planes that hold a boundary in place, relative to the surface's own planes.
@@ -198,134 +162,154 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             stamps: (stamps[u as usize], stamps[v as usize]),
         }
     };
-    let mut heap = BucketQueue::new();
-    for c in edges
+    let mut list: Vec<Candidate> = edges
         .par_iter()
         .map(|&(a, b)| candidate(a, b, &quadrics, &positions, &stamps))
-        .collect::<Vec<_>>()
-    {
-        heap.push(c);
-    }
+        .collect();
+    drop(edges);
+    let mut costs: Vec<f32> = Vec::new();
     let mut remaining = triangles.len();
     // Per-vertex marks for neighbourhood tests without sorting: a vertex is marked when its mark
     // equals the current token, and every collapse takes fresh tokens.
     let mut marks = vec![0u32; positions.len()];
     let mut token = 0u32;
     let (mut shared, mut after, mut around) = (Vec::new(), Vec::new(), Vec::new());
-    while remaining > target_triangles.max(4) {
-        let Some(c) = heap.pop() else { break };
-        let (u, v) = (c.u, c.v);
-        if c.stamps != (stamps[u as usize], stamps[v as usize])
-            || faces_of[u as usize].is_empty()
-            || faces_of[v as usize].is_empty()
-        {
-            continue;
-        }
-        shared.clear();
-        shared.extend(
-            faces_of[u as usize]
-                .iter()
-                .copied()
-                .filter(|f| triangles[*f as usize].contains(&v)),
-        );
-        if shared.is_empty() {
-            continue;
-        }
-        // On a manifold an edge with one face is a boundary edge.
-        let boundary_edge = shared.len() == 1;
-        // A boundary vertex may only slide along its own boundary.
-        if (on_boundary[u as usize] || on_boundary[v as usize]) && !boundary_edge {
-            continue;
-        }
-        // Link condition: the vertices adjacent to both are exactly the faces' opposite corners.
-        let (around_u, counted) = (token + 1, token + 2);
-        token += 2;
-        for &f in &faces_of[u as usize] {
-            for w in triangles[f as usize] {
-                if w != u {
-                    marks[w as usize] = around_u;
-                }
-            }
-        }
-        let mut common = 0;
-        for &f in &faces_of[v as usize] {
-            for w in triangles[f as usize] {
-                if w != v && marks[w as usize] == around_u {
-                    marks[w as usize] = counted;
-                    common += 1;
-                }
-            }
-        }
-        if common != shared.len() {
-            continue;
-        }
-        let q = quadrics[u as usize].add(&quadrics[v as usize]);
-        let at = q.best(positions[u as usize], positions[v as usize]);
-        // No face around u or v may flip, fold past 75 degrees or degenerate.
-        let corner = |w: u32| {
-            if w == u || w == v {
-                at
-            } else {
-                positions[w as usize]
-            }
-        };
-        after.clear();
-        let mut flips = false;
-        for &f in faces_of[u as usize].iter().chain(&faces_of[v as usize]) {
-            if shared.contains(&f) {
-                continue;
-            }
-            let before = face_normals[f as usize];
-            let [a, b, c] = triangles[f as usize].map(corner);
-            let now = (b - a).cross(c - a);
-            let (lb, la) = (before.length(), now.length());
-            if la <= 1e-12 * lb || before.dot(now) < 0.26 * lb * la {
-                flips = true;
+    let target = target_triangles.max(4);
+    while remaining > target && !list.is_empty() {
+        // This pass collapses the candidates under the cost below which lie about as many as
+        // collapses are still needed, in the list's order.
+        let need = (remaining - target).div_ceil(2);
+        // The quantile from a sample of the costs (a few hundred thousand at most).
+        let every = (list.len() / (1 << 18)).max(1);
+        costs.clear();
+        costs.extend(list.iter().step_by(every).map(|c| c.cost));
+        let rank = (need / every).min(costs.len() - 1);
+        let threshold = *costs.select_nth_unstable_by(rank, f32::total_cmp).1;
+        for c in std::mem::take(&mut list) {
+            if remaining <= target {
                 break;
             }
-            after.push((f, now));
-        }
-        if flips {
-            continue;
-        }
-        for &(f, n) in &after {
-            face_normals[f as usize] = n;
-        }
-        for &f in &shared {
-            alive[f as usize] = false;
-            remaining -= 1;
-            for w in triangles[f as usize] {
-                faces_of[w as usize].retain(|g| *g != f);
+            let (u, v) = (c.u, c.v);
+            let fresh = c.stamps == (stamps[u as usize], stamps[v as usize]);
+            if c.cost > threshold {
+                // Stale ones go: a newer candidate for the edge is in the list.
+                if fresh {
+                    list.push(c);
+                }
+                continue;
             }
-        }
-        let moved: Vec<u32> = std::mem::take(&mut faces_of[v as usize]);
-        for &f in &moved {
-            for w in triangles[f as usize].iter_mut() {
-                if *w == v {
-                    *w = u;
+            if c.stamps != (stamps[u as usize], stamps[v as usize])
+                || faces_of[u as usize].is_empty()
+                || faces_of[v as usize].is_empty()
+            {
+                continue;
+            }
+            shared.clear();
+            shared.extend(
+                faces_of[u as usize]
+                    .iter()
+                    .copied()
+                    .filter(|f| triangles[*f as usize].contains(&v)),
+            );
+            if shared.is_empty() {
+                continue;
+            }
+            // On a manifold an edge with one face is a boundary edge.
+            let boundary_edge = shared.len() == 1;
+            // A boundary vertex may only slide along its own boundary.
+            if (on_boundary[u as usize] || on_boundary[v as usize]) && !boundary_edge {
+                continue;
+            }
+            // Link condition: the vertices adjacent to both are exactly the faces' opposite corners.
+            let (around_u, counted) = (token + 1, token + 2);
+            token += 2;
+            for &f in &faces_of[u as usize] {
+                for w in triangles[f as usize] {
+                    if w != u {
+                        marks[w as usize] = around_u;
+                    }
                 }
             }
-        }
-        faces_of[u as usize].extend(moved);
-        positions[u as usize] = at;
-        quadrics[u as usize] = q;
-        on_boundary[u as usize] |= on_boundary[v as usize];
-        stamps[u as usize] += 1;
-        stamps[v as usize] += 1;
-        // u's neighbours now, each once.
-        let seen = token + 1;
-        token += 1;
-        around.clear();
-        for &f in &faces_of[u as usize] {
-            for w in triangles[f as usize] {
-                if w != u && marks[w as usize] != seen {
-                    marks[w as usize] = seen;
-                    around.push(w);
+            let mut common = 0;
+            for &f in &faces_of[v as usize] {
+                for w in triangles[f as usize] {
+                    if w != v && marks[w as usize] == around_u {
+                        marks[w as usize] = counted;
+                        common += 1;
+                    }
                 }
             }
-        }
-        for &w in &around {
-            heap.push(candidate(u, w, &quadrics, &positions, &stamps));
+            if common != shared.len() {
+                continue;
+            }
+            let q = quadrics[u as usize].add(&quadrics[v as usize]);
+            let at = q.best(positions[u as usize], positions[v as usize]);
+            // No face around u or v may flip, fold past 75 degrees or degenerate.
+            let corner = |w: u32| {
+                if w == u || w == v {
+                    at
+                } else {
+                    positions[w as usize]
+                }
+            };
+            after.clear();
+            let mut flips = false;
+            for &f in faces_of[u as usize].iter().chain(&faces_of[v as usize]) {
+                if shared.contains(&f) {
+                    continue;
+                }
+                let before = face_normals[f as usize];
+                let [a, b, c] = triangles[f as usize].map(corner);
+                let now = (b - a).cross(c - a);
+                let (lb, la) = (before.length(), now.length());
+                if la <= 1e-12 * lb || before.dot(now) < 0.26 * lb * la {
+                    flips = true;
+                    break;
+                }
+                after.push((f, now));
+            }
+            if flips {
+                continue;
+            }
+            for &(f, n) in &after {
+                face_normals[f as usize] = n;
+            }
+            for &f in &shared {
+                alive[f as usize] = false;
+                remaining -= 1;
+                for w in triangles[f as usize] {
+                    faces_of[w as usize].retain(|g| *g != f);
+                }
+            }
+            let moved: Vec<u32> = std::mem::take(&mut faces_of[v as usize]);
+            for &f in &moved {
+                for w in triangles[f as usize].iter_mut() {
+                    if *w == v {
+                        *w = u;
+                    }
+                }
+            }
+            faces_of[u as usize].extend(moved);
+            positions[u as usize] = at;
+            quadrics[u as usize] = q;
+            on_boundary[u as usize] |= on_boundary[v as usize];
+            stamps[u as usize] += 1;
+            stamps[v as usize] += 1;
+            // u's neighbours now, each once.
+            let seen = token + 1;
+            token += 1;
+            around.clear();
+            for &f in &faces_of[u as usize] {
+                for w in triangles[f as usize] {
+                    if w != u && marks[w as usize] != seen {
+                        marks[w as usize] = seen;
+                        around.push(w);
+                    }
+                }
+            }
+            for &w in &around {
+                list.push(candidate(u, w, &quadrics, &positions, &stamps));
+            }
         }
     }
     compact(&positions, &triangles, &alive)
