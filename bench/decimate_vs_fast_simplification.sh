@@ -15,9 +15,11 @@ medxr="$CARGO_TARGET_DIR/debug/medxr"
 surface="$(mktemp -d)/surface.ply"
 "$medxr" mesh "$volume" --iso "$iso" --out "$surface" > /dev/null
 ours=$("$medxr" bench mesh "$volume" --iso "$iso" --runs "$runs" --decimate "$ratio" | grep decimate_seconds_median)
-theirs=$("$venv/bin/python" bench/fast_simplification_decimate.py "$surface" "$ratio" "$runs")
+peer_surface="$(dirname "$surface")/peer.ply"
+theirs=$("$venv/bin/python" bench/fast_simplification_decimate.py "$surface" "$ratio" "$runs" "$peer_surface")
 echo "medxr: $ours"
 echo "peer:  $theirs"
+echo "peer's surface against the full one: $("$medxr" compare "$surface" "$peer_surface" | head -1)"
 a=$(echo "$ours" | awk '{print $2}')
 b=$(echo "$theirs" | awk '{print $2}')
 echo "medxr / fast-simplification time: $(awk -v a="$a" -v b="$b" 'BEGIN { printf "%.2f", a / b }')"

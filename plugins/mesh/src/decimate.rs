@@ -82,6 +82,71 @@ struct Candidate {
     stamps: (u32, u32),
 }
 
+/// Each vertex's faces in one flat array (a vertex's run is moved to the end when it grows), so
+/// collapses allocate nothing and neighbouring runs sit together in memory.
+struct FaceLists {
+    start: Vec<u32>,
+    len: Vec<u32>,
+    refs: Vec<u32>,
+}
+
+impl FaceLists {
+    fn new(vertices: usize, triangles: &[[u32; 3]]) -> Self {
+        let mut len = vec![0u32; vertices];
+        for t in triangles {
+            for &v in t {
+                len[v as usize] += 1;
+            }
+        }
+        let mut start = Vec::with_capacity(vertices);
+        let mut next = 0u32;
+        for &n in &len {
+            start.push(next);
+            next += n;
+        }
+        let mut refs = vec![0u32; next as usize];
+        let mut fill = start.clone();
+        for (f, t) in triangles.iter().enumerate() {
+            for &v in t {
+                refs[fill[v as usize] as usize] = f as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        Self { start, len, refs }
+    }
+
+    fn of(&self, v: u32) -> &[u32] {
+        let s = self.start[v as usize] as usize;
+        &self.refs[s..s + self.len[v as usize] as usize]
+    }
+
+    /// Drops face `f` from `v`'s run (order within a run does not matter).
+    fn remove(&mut self, v: u32, f: u32) {
+        let (s, n) = (
+            self.start[v as usize] as usize,
+            self.len[v as usize] as usize,
+        );
+        let run = &mut self.refs[s..s + n];
+        if let Some(i) = run.iter().position(|&g| g == f) {
+            run.swap(i, n - 1);
+            self.len[v as usize] -= 1;
+        }
+    }
+
+    /// `u` takes `v`'s faces as well; `v` keeps none.
+    fn merge_into(&mut self, u: u32, v: u32) {
+        let at = self.refs.len() as u32;
+        for w in [u, v] {
+            let s = self.start[w as usize] as usize;
+            let n = self.len[w as usize] as usize;
+            self.refs.extend_from_within(s..s + n);
+        }
+        self.len[u as usize] += self.len[v as usize];
+        self.start[u as usize] = at;
+        self.len[v as usize] = 0;
+    }
+}
+
 /// Weight of the planes that hold a boundary in place, relative to the surface's own planes.
 const BOUNDARY_WEIGHT: f64 = 1e3;
 
@@ -95,12 +160,7 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         .collect();
     let mut triangles: Vec<[u32; 3]> = mesh.triangles.clone();
     let mut alive = vec![true; triangles.len()];
-    let mut faces_of: Vec<Vec<u32>> = vec![Vec::new(); positions.len()];
-    for (f, t) in triangles.iter().enumerate() {
-        for &v in t {
-            faces_of[v as usize].push(f as u32);
-        }
-    }
+    let mut faces_of = FaceLists::new(positions.len(), &triangles);
     let normal = |t: &[u32; 3], positions: &[DVec3]| {
         let [a, b, c] = t.map(|v| positions[v as usize]);
         (b - a).cross(c - a)
@@ -183,7 +243,7 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
         let every = (list.len() / (1 << 18)).max(1);
         costs.clear();
         costs.extend(list.iter().step_by(every).map(|c| c.cost));
-        let rank = (need / every).min(costs.len() - 1);
+        let rank = (2 * need / every).min(costs.len() - 1);
         let threshold = *costs.select_nth_unstable_by(rank, f32::total_cmp).1;
         for c in std::mem::take(&mut list) {
             if remaining <= target {
@@ -199,14 +259,15 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
                 continue;
             }
             if c.stamps != (stamps[u as usize], stamps[v as usize])
-                || faces_of[u as usize].is_empty()
-                || faces_of[v as usize].is_empty()
+                || faces_of.of(u).is_empty()
+                || faces_of.of(v).is_empty()
             {
                 continue;
             }
             shared.clear();
             shared.extend(
-                faces_of[u as usize]
+                faces_of
+                    .of(u)
                     .iter()
                     .copied()
                     .filter(|f| triangles[*f as usize].contains(&v)),
@@ -223,7 +284,7 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             // Link condition: the vertices adjacent to both are exactly the faces' opposite corners.
             let (around_u, counted) = (token + 1, token + 2);
             token += 2;
-            for &f in &faces_of[u as usize] {
+            for &f in faces_of.of(u) {
                 for w in triangles[f as usize] {
                     if w != u {
                         marks[w as usize] = around_u;
@@ -231,7 +292,7 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
                 }
             }
             let mut common = 0;
-            for &f in &faces_of[v as usize] {
+            for &f in faces_of.of(v) {
                 for w in triangles[f as usize] {
                     if w != v && marks[w as usize] == around_u {
                         marks[w as usize] = counted;
@@ -254,7 +315,7 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             };
             after.clear();
             let mut flips = false;
-            for &f in faces_of[u as usize].iter().chain(&faces_of[v as usize]) {
+            for &f in faces_of.of(u).iter().chain(faces_of.of(v)) {
                 if shared.contains(&f) {
                     continue;
                 }
@@ -278,18 +339,17 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
                 alive[f as usize] = false;
                 remaining -= 1;
                 for w in triangles[f as usize] {
-                    faces_of[w as usize].retain(|g| *g != f);
+                    faces_of.remove(w, f);
                 }
             }
-            let moved: Vec<u32> = std::mem::take(&mut faces_of[v as usize]);
-            for &f in &moved {
+            for &f in faces_of.of(v) {
                 for w in triangles[f as usize].iter_mut() {
                     if *w == v {
                         *w = u;
                     }
                 }
             }
-            faces_of[u as usize].extend(moved);
+            faces_of.merge_into(u, v);
             positions[u as usize] = at;
             quadrics[u as usize] = q;
             on_boundary[u as usize] |= on_boundary[v as usize];
@@ -299,7 +359,7 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
             let seen = token + 1;
             token += 1;
             around.clear();
-            for &f in &faces_of[u as usize] {
+            for &f in faces_of.of(u) {
                 for w in triangles[f as usize] {
                     if w != u && marks[w as usize] != seen {
                         marks[w as usize] = seen;
