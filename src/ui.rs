@@ -9,7 +9,7 @@ use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
 use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
 use glam::DVec3;
-use medxr_mesh::plugin::{Surface, SurfaceRequest};
+use medxr_mesh::plugin::{Surface, SurfaceRequest, SurfaceTask};
 use medxr_rendering::plugin::VolumeTextures;
 use medxr_rendering::{GradientOperator, Mode, Preset};
 use medxr_segmentation::measure::SegmentStats;
@@ -47,6 +47,7 @@ type SurfaceRows<'w, 's> = Query<
         Entity,
         &'static SurfaceRequest,
         Option<&'static Surface>,
+        Option<&'static SurfaceTask>,
         &'static mut Visibility,
         Option<&'static MeshMaterial3d<StandardMaterial>>,
     ),
@@ -953,7 +954,7 @@ fn surface_controls(
             }
         }
     });
-    for (entity, request, surface, mut visibility, material) in surfaces.iter_mut() {
+    for (entity, request, surface, task, mut visibility, material) in surfaces.iter_mut() {
         ui.horizontal(|ui| {
             let mut shown = *visibility != Visibility::Hidden;
             let label = match surface {
@@ -963,7 +964,7 @@ fn surface_controls(
                     volume.modality.unit(),
                     s.0.triangles.len()
                 ),
-                None => format!("{} {}: extracting …", request.iso, volume.modality.unit()),
+                None => format!("{} {}: extracting", request.iso, volume.modality.unit()),
             };
             if ui.checkbox(&mut shown, label).changed() {
                 *visibility = if shown {
@@ -971,6 +972,19 @@ fn surface_controls(
                 } else {
                     Visibility::Hidden
                 };
+            }
+            if let Some(task) = task {
+                let (done, total) = task.progress.get();
+                let stage = if done == 0 {
+                    "marching cubes".to_string()
+                } else {
+                    format!("smoothing {}/{}", done - 1, total - 1)
+                };
+                ui.add(
+                    egui::ProgressBar::new(done as f32 / total.max(1) as f32)
+                        .desired_width(120.0)
+                        .text(stage),
+                );
             }
             // Colour and opacity change the material, not the request (that would re-extract).
             if let Some(mut m) = material.and_then(|m| materials.get_mut(&m.0)) {

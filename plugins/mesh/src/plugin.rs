@@ -8,9 +8,11 @@ use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
+use medxr_volume::load::Progress;
 use medxr_volume::lps_to_bevy;
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 
 /// Ask for the isosurface of the parent volume at `iso` (physical units), smoothed by `taubin`
 /// non-shrinking iterations, shown in `color`.
@@ -30,9 +32,13 @@ pub struct Surface(pub Arc<SurfaceMesh>);
 #[derive(Resource, Clone, Debug, Default, PartialEq)]
 pub struct SurfaceClip(pub Vec<HalfSpace>);
 
-/// A surface still being extracted.
+/// A surface still being extracted, and how far it has got: steps done of 1 (marching cubes)
+/// plus one per smoothing iteration.
 #[derive(Component)]
-pub struct SurfaceTask(Task<SurfaceMesh>);
+pub struct SurfaceTask {
+    task: Task<SurfaceMesh>,
+    pub progress: Arc<Progress>,
+}
 
 pub struct SurfacePlugin;
 
@@ -59,14 +65,22 @@ fn start_surfaces(
             continue;
         };
         let (volume, iso, taubin) = (volume.clone(), request.iso, request.taubin);
+        let progress = Arc::new(Progress::default());
+        progress.total.store(1 + taubin, Ordering::Relaxed);
+        let report = progress.clone();
         let task = AsyncComputeTaskPool::get().spawn(async move {
             let mut mesh = crate::isosurface(&volume, iso);
+            report.done.store(1, Ordering::Relaxed);
             if taubin > 0 {
-                crate::smooth::taubin(&mut mesh, taubin);
+                crate::smooth::taubin_reporting(&mut mesh, taubin, |k| {
+                    report.done.store(1 + k, Ordering::Relaxed)
+                });
             }
             mesh
         });
-        commands.entity(entity).insert(SurfaceTask(task));
+        commands
+            .entity(entity)
+            .insert(SurfaceTask { task, progress });
     }
 }
 
@@ -77,7 +91,7 @@ fn finish_surfaces(
     mut materials: ResMut<Assets<StandardMaterial>>,
 ) {
     for (entity, mut task, request) in &mut tasks {
-        let Some(surface) = block_on(poll_once(&mut task.0)) else {
+        let Some(surface) = block_on(poll_once(&mut task.task)) else {
             continue;
         };
         let mesh = meshes.add(Mesh::new(

@@ -32,7 +32,8 @@ fn neighbourhoods(mesh: &Mesh) -> (Vec<Vec<u32>>, Vec<bool>) {
 
 /// Move every interior vertex `factor` of the way to the mean of its neighbours, `iterations`
 /// times, alternating factors as given (Taubin: `[lambda, mu]`; Laplacian: `[lambda]`).
-fn relax(mesh: &mut Mesh, factors: &[f32], iterations: usize) {
+/// `iterations` rounds of one umbrella step per factor; `done(k)` after round k.
+fn relax(mesh: &mut Mesh, factors: &[f32], iterations: usize, mut done: impl FnMut(usize)) {
     let (neighbours, boundary) = neighbourhoods(mesh);
     let mut positions: Vec<Vec3> = mesh
         .positions
@@ -56,6 +57,9 @@ fn relax(mesh: &mut Mesh, factors: &[f32], iterations: usize) {
                 p + (mean - p) * factor
             })
             .collect();
+        if step % factors.len() == factors.len() - 1 {
+            done(step / factors.len() + 1);
+        }
     }
     mesh.positions = positions.iter().map(|p| p.to_array()).collect();
     recompute_normals(mesh);
@@ -80,13 +84,18 @@ pub fn recompute_normals(mesh: &mut Mesh) {
 
 /// Laplacian smoothing: `iterations` steps of `lambda` (0..1) toward the neighbours' mean.
 pub fn laplacian(mesh: &mut Mesh, iterations: usize, lambda: f32) {
-    relax(mesh, &[lambda], iterations);
+    relax(mesh, &[lambda], iterations, |_| {});
 }
 
 /// Taubin's non-shrinking smoothing: each iteration a `lambda` step and a `mu` step back, with
 /// the usual pass-band lambda = 0.5, mu = -0.53.
 pub fn taubin(mesh: &mut Mesh, iterations: usize) {
-    relax(mesh, &[0.5, -0.53], iterations);
+    taubin_reporting(mesh, iterations, |_| {});
+}
+
+/// [`taubin`], calling `done(k)` after the k-th iteration (for a progress display).
+pub fn taubin_reporting(mesh: &mut Mesh, iterations: usize, done: impl FnMut(usize)) {
+    relax(mesh, &[0.5, -0.53], iterations, done);
 }
 
 /// Median edge length (mm): the scale the bilateral filter's spatial sigma is set from.

@@ -171,7 +171,10 @@ fn taubin_smoothing_keeps_the_volume_where_laplacian_shrinks_it() {
     let mesh = isosurface(&vol, 0.0);
     let before = enclosed_volume(&mesh);
     let mut taubin = mesh.clone();
-    medxr_mesh::smooth::taubin(&mut taubin, 50);
+    // Progress is reported after each of the 50 iterations, in order.
+    let mut reported = Vec::new();
+    medxr_mesh::smooth::taubin_reporting(&mut taubin, 50, |k| reported.push(k));
+    assert_eq!(reported, (1..=50).collect::<Vec<_>>());
     let change = enclosed_volume(&taubin) / before - 1.0;
     assert!(
         change.abs() < 0.01,
