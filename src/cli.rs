@@ -123,6 +123,9 @@ pub struct BatchArgs {
     /// Output folder: OUT/CASE/label-N.ply per label, OUT/metrics.csv.
     #[arg(long)]
     pub out: PathBuf,
+    /// Weights of Dice and voxel accuracy in the combined accuracy A_total.
+    #[arg(long, value_delimiter = ',', num_args = 1, default_values_t = [0.5, 0.5], value_name = "W_DICE,W_VOX")]
+    pub weights: Vec<f64>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -134,6 +137,9 @@ pub struct CompareArgs {
     /// Which label of a label map is the mask (default: every non-zero voxel).
     #[arg(long)]
     pub label: Option<i64>,
+    /// Weights of Dice and voxel accuracy in the combined accuracy A_total.
+    #[arg(long, value_delimiter = ',', num_args = 1, default_values_t = [0.5, 0.5], value_name = "W_DICE,W_VOX")]
+    pub weights: Vec<f64>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,

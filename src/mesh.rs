@@ -270,6 +270,24 @@ fn side(path: &std::path::Path, label: Option<i64>) -> Result<Side, String> {
 }
 
 /// `medxr compare A B`: the metrics between two surfaces, two masks, or a surface and a mask.
+/// Dice and voxel accuracy of two masks on one grid.
+fn overlap(a: &[bool], b: &[bool], size: [usize; 3]) -> (f64, f64) {
+    (
+        medxr_mesh::metrics::dice(a, b),
+        medxr_mesh::metrics::voxel_accuracy(a, b, size),
+    )
+}
+
+/// The two A_total weights, non-negative and not both zero.
+fn weights(given: &[f64]) -> Result<[f64; 2], String> {
+    match given {
+        [d, v] if *d >= 0.0 && *v >= 0.0 && d + v > 0.0 => Ok([*d, *v]),
+        _ => Err(format!(
+            "--weights takes two non-negative numbers, W_DICE,W_VOX, not both zero (got {given:?})"
+        )),
+    }
+}
+
 pub fn compare(args: &crate::cli::CompareArgs) -> Result<String, String> {
     let (a, b) = (side(&args.a, args.label)?, side(&args.b, args.label)?);
     let surface = |s: &Side| match s {
@@ -294,28 +312,41 @@ pub fn compare(args: &crate::cli::CompareArgs) -> Result<String, String> {
                         .into(),
                 );
             }
-            Some(medxr_mesh::metrics::dice(ma, mb))
+            Some(overlap(ma, mb, ga.size))
         }
         (Side::Mask { grid, mask, .. }, Side::Surface(m))
-        | (Side::Surface(m), Side::Mask { grid, mask, .. }) => Some(medxr_mesh::metrics::dice(
+        | (Side::Surface(m), Side::Mask { grid, mask, .. }) => Some(overlap(
             mask,
             &medxr_mesh::metrics::voxelise(m, grid),
+            grid.size,
         )),
         _ => None,
     };
+    let weights = weights(&args.weights)?;
+    let accuracy = dice.map(|(d, a_vox)| {
+        (
+            d,
+            a_vox,
+            medxr_mesh::metrics::combined_accuracy(d, a_vox, weights),
+        )
+    });
     let volume_ml = |s: &Side| medxr_mesh::measure::enclosed_volume(&surface(s)).abs() / 1000.0;
     let (va, vb) = (volume_ml(&a), volume_ml(&b));
     if args.json {
         return Ok(serde_json::json!({
             "a": args.a.display().to_string(), "b": args.b.display().to_string(),
-            "dice": dice, "hausdorff_mm": distances.hausdorff, "hd95_mm": distances.hd95, "mean_mm": distances.mean,
+            "dice": accuracy.map(|a| a.0), "a_vox": accuracy.map(|a| a.1), "a_total": accuracy.map(|a| a.2),
+            "hausdorff_mm": distances.hausdorff, "hd95_mm": distances.hd95, "mean_mm": distances.mean,
             "volume_a_ml": va, "volume_b_ml": vb,
         })
         .to_string());
     }
     let mut out = String::new();
-    if let Some(d) = dice {
-        out += &format!("Dice {d:.5}\n");
+    if let Some((d, a_vox, a_total)) = accuracy {
+        out += &format!(
+            "Dice {d:.5}, voxel accuracy A_vox {a_vox:.5}, combined A_total {a_total:.5} (weights {}, {})\n",
+            weights[0], weights[1]
+        );
     }
     out += &format!(
         "Hausdorff {:.3} mm, HD95 {:.3} mm, mean surface distance {:.3} mm\n",
@@ -353,6 +384,7 @@ fn batch_case(
     labels_path: &std::path::Path,
     case_out: &std::path::Path,
     pipeline: Option<medxr_mesh::pipelines::Pipeline>,
+    weights: [f64; 2],
 ) -> Result<Vec<String>, String> {
     let volume = medxr_volume::open(labels_path, &Default::default()).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(case_out).map_err(|e| format!("{}: {e}", case_out.display()))?;
@@ -379,17 +411,17 @@ fn batch_case(
         let mask: Vec<bool> = (0..volume.voxels.len())
             .map(|n| volume.rescale.apply(volume.voxels.stored(n)).round() as i64 == label)
             .collect();
-        let dice = medxr_mesh::metrics::dice(
-            &mask,
-            &medxr_mesh::metrics::voxelise(&mesh, &volume.geometry),
-        );
+        let back = medxr_mesh::metrics::voxelise(&mesh, &volume.geometry);
+        let dice = medxr_mesh::metrics::dice(&mask, &back);
+        let a_vox = medxr_mesh::metrics::voxel_accuracy(&mask, &back, volume.geometry.size);
+        let a_total = medxr_mesh::metrics::combined_accuracy(dice, a_vox, weights);
         let d = medxr_mesh::metrics::surface_distances(
             &mesh,
             &medxr_mesh::labels::label_surface(&volume, label),
         );
         let voxels = mask.iter().filter(|&&m| m).count();
         rows.push(format!(
-            "{case},{label},{voxels},{:.4},{:.4},{},{dice:.5},{:.4},{:.4},{:.4},{},{seconds:.3}",
+            "{case},{label},{voxels},{:.4},{:.4},{},{dice:.5},{a_vox:.5},{a_total:.5},{:.4},{:.4},{:.4},{},{seconds:.3}",
             voxels as f64 * voxel_ml,
             medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0,
             mesh.triangles.len(),
@@ -410,6 +442,7 @@ pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
     use rayon::prelude::*;
     use std::io::IsTerminal;
     let pipeline = medxr_mesh::pipelines::Pipeline::from_name(&args.pipeline);
+    let weights = weights(&args.weights)?;
     let mut cases: Vec<PathBuf> = std::fs::read_dir(&args.dir)
         .map_err(|e| format!("{}: cannot read: {e}", args.dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -434,7 +467,7 @@ pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
                 Ok(())
             } else {
                 match case_labels(case) {
-                    Some(labels) => batch_case(&labels, &case_out, pipeline).map(|_| ()),
+                    Some(labels) => batch_case(&labels, &case_out, pipeline, weights).map(|_| ()),
                     None => Err(
                         "no label map (segmentation.nii.gz, or one file named *seg* or *label*)"
                             .into(),
@@ -452,7 +485,7 @@ pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
         eprintln!();
     }
     let mut csv = String::from(
-        "case,label,voxels,mask_ml,mesh_ml,triangles,dice,hausdorff_mm,hd95_mm,mean_mm,closed,seconds\n",
+        "case,label,voxels,mask_ml,mesh_ml,triangles,dice,a_vox,a_total,hausdorff_mm,hd95_mm,mean_mm,closed,seconds\n",
     );
     let mut failures = Vec::new();
     for (case, result) in &results {

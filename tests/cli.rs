@@ -833,6 +833,8 @@ fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
     );
     let metrics: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert_eq!(metrics["dice"].as_f64(), Some(1.0), "{metrics}");
+    assert_eq!(metrics["a_vox"].as_f64(), Some(1.0), "{metrics}");
+    assert_eq!(metrics["a_total"].as_f64(), Some(1.0), "{metrics}");
     assert_eq!(
         metrics["hausdorff_mm"].as_f64(),
         Some(0.0),
@@ -850,6 +852,19 @@ fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
     ]);
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("missing.stl: cannot read"));
+    let output = medxr(&[
+        "compare",
+        dir.join("t-1.ply").to_str().unwrap(),
+        seg.to_str().unwrap(),
+        "--weights",
+        "0,0",
+    ]);
+    assert!(
+        String::from_utf8_lossy(&output.stderr)
+            .starts_with("medxr: --weights takes two non-negative numbers"),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -923,10 +938,17 @@ fn batch_meshes_every_case_writes_metrics_and_resumes() {
         .map(|l| l.split(',').collect())
         .collect();
     assert_eq!(rows.len(), 6, "two labels in each of three cases:\n{csv}");
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
     for row in &rows {
-        let dice: f64 = row[6].parse().unwrap();
+        let dice: f64 = row[column("dice")].parse().unwrap();
         assert!(dice > 0.95, "{row:?}");
-        assert_eq!(row[10], "true", "closed: {row:?}");
+        let a_vox: f64 = row[column("a_vox")].parse().unwrap();
+        let a_total: f64 = row[column("a_total")].parse().unwrap();
+        // Most of the box around the label agrees; the default weights average the two.
+        assert!(a_vox > 0.95 && a_vox <= 1.0, "{row:?}");
+        assert!((a_total - (dice + a_vox) / 2.0).abs() < 1e-4, "{row:?}");
+        assert_eq!(row[column("closed")], "true", "closed: {row:?}");
     }
     assert!(out.join("case_00001/label-2.ply").exists());
     // A second run finds them all done.
