@@ -196,7 +196,7 @@ struct Row {
 /// outward). `value` reads a voxel's physical value by linear index.
 fn row_vertices(
     value: impl Fn(usize) -> f64 + Sync,
-    (g, iso, above, rows): (&Geometry, f64, &[u8], &[Row]),
+    (g, iso, above, rows, total): (&Geometry, f64, &[u8], &[Row], usize),
 ) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
     let [nx, ny, nz] = g.size;
     let steps = [1, nx, nx * ny];
@@ -231,32 +231,39 @@ fn row_vertices(
                 .to_array(),
         )
     };
-    (0..ny * nz)
-        .into_par_iter()
-        .flat_map_iter(|r| {
-            let (j, k) = (r % ny, r / ny);
-            let row = rows[r];
-            let mut by_axis: [Vec<_>; 3] =
-                std::array::from_fn(|axis| Vec::with_capacity(row.crossed[axis] as usize));
-            if row.first != usize::MAX {
-                let has = [true, j + 1 < ny, k + 1 < nz];
-                // One sweep along the row; x crossings stop one short of its end.
-                for i in row.first..row.end {
-                    let p = nx * r + i;
-                    for axis in 0..3 {
-                        if has[axis]
-                            && (axis != 0 || i + 1 < nx)
-                            && above[p] != above[p + steps[axis]]
-                        {
-                            by_axis[axis].push(vertex(p, [i, j, k], axis));
-                        }
-                    }
+    // Every row writes its own run of the outputs, numbered as the counts said: no gathering.
+    let mut positions = vec![[0f32; 3]; total];
+    let mut normals = vec![[0f32; 3]; total];
+    let mut runs = Vec::with_capacity(rows.len());
+    let (mut p_rest, mut n_rest) = (positions.as_mut_slice(), normals.as_mut_slice());
+    for (r, row) in rows.iter().enumerate() {
+        let n = row.crossed.iter().sum::<u32>() as usize;
+        let (p_run, p_tail) = std::mem::take(&mut p_rest).split_at_mut(n);
+        let (n_run, n_tail) = std::mem::take(&mut n_rest).split_at_mut(n);
+        (p_rest, n_rest) = (p_tail, n_tail);
+        if n > 0 {
+            runs.push((r, p_run, n_run));
+        }
+    }
+    runs.into_par_iter().for_each(|(r, p_run, n_run)| {
+        let (j, k) = (r % ny, r / ny);
+        let row = rows[r];
+        let mut next = [0, row.crossed[0], row.crossed[0] + row.crossed[1]].map(|c| c as usize);
+        let has = [true, j + 1 < ny, k + 1 < nz];
+        // One sweep along the row; x crossings stop one short of its end.
+        for i in row.first..row.end {
+            let p = nx * r + i;
+            for axis in 0..3 {
+                if has[axis] && (axis != 0 || i + 1 < nx) && above[p] != above[p + steps[axis]] {
+                    let (position, normal) = vertex(p, [i, j, k], axis);
+                    p_run[next[axis]] = position;
+                    n_run[next[axis]] = normal;
+                    next[axis] += 1;
                 }
             }
-            let [x, y, z] = by_axis;
-            x.into_iter().chain(y).chain(z)
-        })
-        .unzip()
+        }
+    });
+    (positions, normals)
 }
 
 /// The surface where `volume` crosses `iso` (physical units). Flying-edges style: one pass counts
@@ -324,7 +331,7 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
         |r: usize, axis: usize| row_start[r] + rows[r].crossed[..axis].iter().sum::<u32>();
     // Values are read many times per vertex: through the voxels' own type, not the enum.
     let r = volume.rescale;
-    let at = (g, iso, above, rows.as_slice());
+    let at = (g, iso, above, rows.as_slice(), total as usize);
     let vertices = match &volume.voxels {
         Voxels::U8(v) => row_vertices(|p| r.apply(v[p] as f64), at),
         Voxels::I8(v) => row_vertices(|p| r.apply(v[p] as f64), at),
