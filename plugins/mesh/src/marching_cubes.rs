@@ -253,8 +253,16 @@ fn row_vertices(
         // One sweep along the row; x crossings stop one short of its end.
         for i in row.first..row.end {
             let p = nx * r + i;
+            let crossed = [
+                i + 1 < nx && above[p] != above[p + 1],
+                has[1] && above[p] != above[p + nx],
+                has[2] && above[p] != above[p + nx * ny],
+            ];
+            if crossed == [false; 3] {
+                continue;
+            }
             for axis in 0..3 {
-                if has[axis] && (axis != 0 || i + 1 < nx) && above[p] != above[p + steps[axis]] {
+                if crossed[axis] {
                     let (position, normal) = vertex(p, [i, j, k], axis);
                     p_run[next[axis]] = position;
                     n_run[next[axis]] = normal;
@@ -300,12 +308,11 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
                     end: 0,
                 };
             }
-            let differ = |other: Option<&[u8]>| {
-                other.map_or(0, |o| {
-                    row.iter().zip(o).filter(|(a, b)| a != b).count() as u32
-                })
-            };
-            let along = row.windows(2).filter(|w| w[0] != w[1]).count() as u32;
+            // Flags are 0 or 1: a difference is their xor, summed branch-free (vectorised).
+            let differences =
+                |a: &[u8], b: &[u8]| a.iter().zip(b).map(|(x, y)| (x ^ y) as u32).sum::<u32>();
+            let differ = |other: Option<&[u8]>| other.map_or(0, |o| differences(row, o));
+            let along = differences(&row[..nx - 1], &row[1..]);
             let any = |i: usize| {
                 (i + 1 < nx && row[i] != row[i + 1])
                     || up.is_some_and(|u| u[i] != row[i])
@@ -407,6 +414,10 @@ pub fn isosurface(volume: &Volume, iso: f64) -> Mesh {
                         }
                         next
                     };
+                    // All inside or all outside: no triangles, no crossings to count.
+                    if case == 0 || case == 0xff {
+                        continue;
+                    }
                     let here = &crossed_here[case];
                     for t in &table[case] {
                         let t = t.map(|e| {
