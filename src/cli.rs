@@ -76,6 +76,9 @@ pub enum Command {
     /// Compare two surfaces or masks (mesh .stl/.obj/.ply, or a label volume): Dice, Hausdorff,
     /// HD95 and mean surface distance, volumes.
     Compare(CompareArgs),
+    /// The alpha shape of a point cloud (the vertices of a .ply, .obj or .stl): the boundary of
+    /// its Delaunay tetrahedra with circumradius at most --alpha.
+    Alpha(AlphaArgs),
     /// Check or play an anatomy lesson.
     #[command(subcommand)]
     Lesson(LessonCommand),
@@ -126,6 +129,19 @@ pub struct BatchArgs {
     /// Weights of Dice and voxel accuracy in the combined accuracy A_total.
     #[arg(long, value_delimiter = ',', num_args = 1, default_values_t = [0.5, 0.5], value_name = "W_DICE,W_VOX")]
     pub weights: Vec<f64>,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct AlphaArgs {
+    /// The points: a .ply point cloud (as `medxr mesh --points` writes), or any mesh's vertices.
+    pub points: PathBuf,
+    /// Largest circumradius (mm) of the tetrahedra kept: about the cloud's point spacing, or
+    /// more to bridge gaps.
+    #[arg(long)]
+    pub alpha: f64,
+    /// The surface: .stl, .obj, .ply or .glb.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(clap::Args, Debug)]

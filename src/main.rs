@@ -128,6 +128,10 @@ fn run(cli: Cli) -> Result<(), String> {
             println!("{}", medxr::mesh::batch(&args)?);
             Ok(())
         }
+        Some(Command::Alpha(args)) => {
+            println!("{}", medxr::mesh::alpha(&args)?);
+            Ok(())
+        }
         Some(Command::Compare(args)) => {
             println!("{}", medxr::mesh::compare(&args)?);
             Ok(())

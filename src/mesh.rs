@@ -270,6 +270,45 @@ fn side(path: &std::path::Path, label: Option<i64>) -> Result<Side, String> {
 }
 
 /// `medxr compare A B`: the metrics between two surfaces, two masks, or a surface and a mask.
+/// `medxr alpha`: the cloud's alpha shape, written and described.
+pub fn alpha(args: &crate::cli::AlphaArgs) -> Result<String, String> {
+    let format = medxr_mesh::export::Format::from_path(&args.out)
+        .ok_or_else(|| format!("{}: write .stl, .obj, .ply or .glb", args.out.display()))?;
+    let cloud = medxr_mesh::export::read(&args.points)?;
+    let points: Vec<glam::DVec3> = cloud
+        .positions
+        .iter()
+        .map(|p| glam::DVec3::from_array(p.map(f64::from)))
+        .collect();
+    let mesh = medxr_mesh::delaunay3::alpha_shape(&points, args.alpha)
+        .map_err(|e| format!("{}: {e}", args.points.display()))?;
+    if mesh.triangles.is_empty() {
+        return Err(format!(
+            "{}: no tetrahedron of the {} points has a circumradius within {} mm; try a larger --alpha",
+            args.points.display(),
+            points.len(),
+            args.alpha
+        ));
+    }
+    medxr_mesh::export::write(&mesh, &args.out, format, false)?;
+    let topology = medxr_mesh::measure::topology(&mesh);
+    Ok(format!(
+        "wrote {} (alpha {} mm over {} points: {} vertices, {} triangles, {}; area {:.1} mm², enclosed volume {:.2} mL)",
+        args.out.display(),
+        args.alpha,
+        points.len(),
+        mesh.positions.len(),
+        mesh.triangles.len(),
+        if topology.is_closed_manifold() {
+            "closed"
+        } else {
+            "not a closed manifold"
+        },
+        medxr_mesh::measure::area(&mesh),
+        medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0
+    ))
+}
+
 /// Dice and voxel accuracy of two masks on one grid.
 fn overlap(a: &[bool], b: &[bool], size: [usize; 3]) -> (f64, f64) {
     (

@@ -1452,3 +1452,68 @@ fn xr_on_an_installed_runtime_reaches_a_focused_session_with_two_eyes() {
     println!("{report}");
     assert!(report.contains("(2 eyes at "), "{report}");
 }
+
+#[test]
+fn alpha_outlines_a_solid_point_cloud_as_a_closed_surface() {
+    let dir = scratch_dir("alpha");
+    // A ball of radius 10 mm sampled every 1 mm, as a binary PLY point cloud.
+    let points: Vec<[f32; 3]> = (-10..=10)
+        .flat_map(|k| {
+            (-10..=10).flat_map(move |j| (-10..=10).map(move |i| [i as f32, j as f32, k as f32]))
+        })
+        .filter(|p| p.iter().map(|c| c * c).sum::<f32>() <= 100.0)
+        .collect();
+    let mut ply = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+        points.len()
+    )
+    .into_bytes();
+    for p in &points {
+        for c in p {
+            ply.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    let cloud = dir.join("ball.ply");
+    std::fs::write(&cloud, ply).unwrap();
+    let out = dir.join("ball.stl");
+    let output = medxr(&[
+        "alpha",
+        cloud.to_str().unwrap(),
+        "--alpha",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(stdout.contains(", closed;"), "{stdout}");
+    // Inscribed in the 4.19 mL ball, within a grid step of its surface.
+    let ml: f64 = stdout
+        .split("enclosed volume ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(ml < 4.19 && ml > 0.7 * 4.19, "{stdout}");
+    let output = medxr(&[
+        "alpha",
+        cloud.to_str().unwrap(),
+        "--alpha",
+        "0.1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        String::from_utf8_lossy(&output.stderr).contains("no tetrahedron of the"),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

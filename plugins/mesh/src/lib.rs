@@ -5,6 +5,7 @@ pub mod alpha;
 pub mod clip;
 pub mod contours;
 pub mod decimate;
+pub mod delaunay3;
 pub mod export;
 pub mod filters;
 pub mod gltf;
