@@ -1157,4 +1157,71 @@ mod tests {
             "{lps}"
         );
     }
+
+    /// An open tracked hand whose index finger points from `tip - toward` to `tip` (unit
+    /// `toward`), its thumb tip `pinch` metres from the index tip.
+    fn tracked_hand(tip: DVec3, toward: DVec3, pinch: f64) -> HandSource {
+        use crate::input::{HandJoints, joint};
+        let palm = tip - toward * 0.09;
+        let side = toward.cross(DVec3::Y).normalize();
+        let mut joints = vec![palm; joint::COUNT];
+        joints[joint::WRIST] = palm - toward * 0.08;
+        joints[joint::INDEX_PROXIMAL] = tip - toward * 0.07;
+        joints[joint::INDEX_TIP] = tip;
+        joints[joint::THUMB_TIP] = tip + side * pinch;
+        // The other fingers out straight: no fist.
+        for t in [joint::MIDDLE_TIP, joint::RING_TIP, joint::LITTLE_TIP] {
+            joints[t] = palm + toward * 0.09 - side * 0.02;
+        }
+        HandSource::Hand(HandJoints(joints))
+    }
+
+    #[test]
+    fn two_pinches_of_tracked_hands_measure_the_phantoms_tumour() {
+        use medxr_volume::phantom::{anatomy, generate};
+        let phantom = generate();
+        let c = anatomy::TUMOUR_CENTER;
+        let r = anatomy::TUMOUR_RADIUS;
+        // As the shipped recording: a crop box around the tumour, picks half-way between lung
+        // and tumour.
+        let targets = Targets {
+            volume: Some(&phantom),
+            iso: -370.0,
+            crop: Some((c - DVec3::splat(15.0), c + DVec3::splat(15.0))),
+            meshes: Vec::new(),
+            handles: Vec::new(),
+        };
+        let mut tools = Tools::new(Tool::Ruler, Placement::default());
+        let centre = tools.placement.world_of(c);
+        let mut events = Vec::new();
+        let mut time = 0.0;
+        // The left hand points from the patient's right (LPS -x), the right hand from the left
+        // (+x), each pinching with a jittery thumb, then opening.
+        for (n, side) in [-1.0, 1.0].into_iter().enumerate() {
+            let toward = DVec3::new(-side, 0.0, 0.0);
+            let tip = centre - toward * 0.15;
+            for pinch in [0.05, 0.02, 0.012, 0.016, 0.011, 0.03, 0.05] {
+                time += 0.011;
+                let hand = tracked_hand(tip, toward, pinch);
+                let (left, right) = if n == 0 {
+                    (hand, HandSource::Absent)
+                } else {
+                    (HandSource::Absent, hand)
+                };
+                events.extend(tools.step(&frame(time, left, right), 0.011, &targets));
+            }
+        }
+        let selects = events
+            .iter()
+            .filter(|e| matches!(e, ToolEvent::Selected { .. }))
+            .count();
+        assert_eq!(selects, 2, "{events:?}");
+        let Some(ToolEvent::Distance { mm, .. }) = events
+            .iter()
+            .find(|e| matches!(e, ToolEvent::Distance { .. }))
+        else {
+            panic!("{events:?}");
+        };
+        assert!((mm - 2.0 * r).abs() < 0.5, "{mm} mm");
+    }
 }
