@@ -164,19 +164,32 @@ pub fn mouse_as_hand(
         left: HandSource::Absent,
         right: hand,
     };
+    record_and_feed(
+        &mut desk,
+        &mut labels,
+        frame,
+        &shown,
+        &style,
+        time.delta_secs_f64(),
+    );
+}
+
+/// A live frame (the mouse's, or the XR devices'): recorded when a recording runs, then through
+/// the tools on the volume on show, inside the Rendering section's crop box.
+pub(crate) fn record_and_feed(
+    desk: &mut DesktopTools,
+    labels: &mut Annotations,
+    frame: DeviceFrame,
+    shown: &ShownVolume,
+    style: &VolumeStyle,
+    dt: f64,
+) {
     if let Some(recorded) = &mut desk.recording {
         recorded.push(frame.clone());
     }
     let volume = shown.0.as_ref().map(|s| s.volume.clone());
-    let crop = volume.as_deref().map(|v| crop_box(v, &style));
-    feed(
-        &mut desk,
-        &mut labels,
-        &[frame],
-        volume.as_deref(),
-        crop,
-        time.delta_secs_f64(),
-    );
+    let crop = volume.as_deref().map(|v| crop_box(v, style));
+    feed(desk, labels, &[frame], volume.as_deref(), crop, dt);
 }
 
 /// For a replay's pick or result, a picture of the volume's iso surface at the recording's iso

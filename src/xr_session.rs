@@ -341,19 +341,12 @@ fn devices_to_tools(
             was_pressed[n] = pressed;
         }
     }
-    if let Some(recorded) = &mut desk.recording {
-        recorded.push(frame.clone());
-    }
-    let volume = shown.0.as_ref().map(|s| s.volume.clone());
-    let crop = volume
-        .as_deref()
-        .map(|v| crate::tools_ui::crop_box(v, &style));
-    crate::tools_ui::feed(
+    crate::tools_ui::record_and_feed(
         &mut desk,
         &mut labels,
-        &[frame],
-        volume.as_deref(),
-        crop,
+        frame,
+        &shown,
+        &style,
         time.delta_secs_f64(),
     );
 }

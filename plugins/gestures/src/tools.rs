@@ -621,6 +621,17 @@ mod tests {
         }
     }
 
+    /// The volume to pick on at iso 0, nothing else.
+    fn on_volume(v: &Volume) -> Targets<'_> {
+        Targets {
+            volume: Some(v),
+            iso: 0.0,
+            crop: None,
+            meshes: Vec::new(),
+            handles: Vec::new(),
+        }
+    }
+
     fn no_targets() -> Targets<'static> {
         Targets {
             volume: None,
@@ -764,13 +775,7 @@ mod tests {
     fn the_ruler_measures_between_two_picks_and_the_angle_between_three() {
         // Picked from three sides.
         let v = cube();
-        let targets = Targets {
-            volume: Some(&v),
-            iso: 0.0,
-            crop: None,
-            meshes: Vec::new(),
-            handles: Vec::new(),
-        };
+        let targets = on_volume(&v);
         let mut tools = Tools::new(Tool::Ruler, Placement::default());
         let placement = tools.placement;
         // Rays in LPS along +x and -x through the centre, given as world rays.
@@ -933,13 +938,7 @@ mod tests {
     #[test]
     fn teleport_brings_the_picked_point_in_front_of_the_head() {
         let v = cube();
-        let targets = Targets {
-            volume: Some(&v),
-            iso: 0.0,
-            crop: None,
-            meshes: Vec::new(),
-            handles: Vec::new(),
-        };
+        let targets = on_volume(&v);
         let start = Placement {
             position: DVec3::new(0.0, 1.2, -3.0),
             ..Default::default()
@@ -978,13 +977,7 @@ mod tests {
     #[test]
     fn a_select_on_the_hand_panel_presses_the_panel_and_picks_nothing_behind_it() {
         let v = cube();
-        let targets = Targets {
-            volume: Some(&v),
-            iso: 0.0,
-            crop: None,
-            meshes: Vec::new(),
-            handles: Vec::new(),
-        };
+        let targets = on_volume(&v);
         // The cube 0.5 m ahead; the panel held up in the left hand between it and the right.
         let start = Placement {
             position: DVec3::new(0.0, 1.2, -0.8),
