@@ -54,7 +54,10 @@ pub fn collect_handles(
     if let Some(shown) = shown.0.as_ref() {
         let g = &shown.volume.geometry;
         let centre = g.center_lps();
-        for (entity, view) in &slices {
+        // Only what is on show can be grabbed: the planes when the 3D view shows them, the crop
+        // box when the volume is ray-marched.
+        let planes_shown = style.slices_in_3d || style.mode.is_none();
+        for (entity, view) in slices.iter().filter(|_| planes_shown) {
             // The plane's point nearest the volume's centre.
             let n = view.normal();
             list.push((
@@ -62,7 +65,12 @@ pub fn collect_handles(
                 centre + n * (view.position_mm - n.dot(centre)),
             ));
         }
-        for (corner, fraction) in style.crop.iter().enumerate() {
+        for (corner, fraction) in style
+            .crop
+            .iter()
+            .enumerate()
+            .filter(|_| style.mode.is_some())
+        {
             list.push((
                 HandleTarget::CropCorner(corner),
                 g.index_to_lps(*fraction * g.max_index()),
@@ -216,7 +224,10 @@ mod tests {
         let mut rt = RtScene::new(Vec::new(), None);
         rt.add_beam(centre);
         app.insert_resource(ShownVolume(Some(shown)))
-            .insert_resource(VolumeStyle::rendered(Mode::Dvr))
+            .insert_resource(VolumeStyle {
+                slices_in_3d: true,
+                ..VolumeStyle::rendered(Mode::Dvr)
+            })
             .insert_resource(rt)
             .init_resource::<DesktopTools>()
             .init_resource::<GrabHandles>()
