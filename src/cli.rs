@@ -802,3 +802,20 @@ pub struct SmoothBodyArgs {
     #[arg(long)]
     pub out: PathBuf,
 }
+
+/// `N` numbers separated by `sep` (as `--isocenter X,Y,Z` or `--airway-hu LO:HI` take them), or
+/// an error naming the flag.
+pub(crate) fn numbers<const N: usize>(
+    text: &str,
+    what: &str,
+    sep: char,
+) -> Result<[f64; N], String> {
+    let values: Vec<f64> = text
+        .split(sep)
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("{what}: {text:?} is not {N} numbers"))?;
+    values
+        .try_into()
+        .map_err(|_| format!("{what}: {text:?} is not {N} numbers"))
+}

@@ -18,17 +18,6 @@ use serde_json::json;
 use std::path::Path;
 use std::time::Instant;
 
-fn numbers<const N: usize>(text: &str, what: &str, sep: char) -> Result<[f64; N], String> {
-    let values: Vec<f64> = text
-        .split(sep)
-        .map(|t| t.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("{what}: {text:?} is not {N} numbers"))?;
-    values
-        .try_into()
-        .map_err(|_| format!("{what}: {text:?} is not {N} numbers"))
-}
-
 fn plan_beams(path: &Path, control_point: usize) -> Result<Vec<PlannedBeam>, String> {
     let plan = read_plan(path).map_err(|e| e.to_string())?;
     planned_beams(&plan, control_point).map_err(|e| format!("{}: {e}", path.display()))
@@ -47,12 +36,12 @@ pub fn beam_from_args(args: &BeamArgs, volume: &Volume) -> Result<PlannedBeam, S
         };
     }
     let isocenter = match &args.isocenter {
-        Some(text) => DVec3::from(numbers::<3>(text, "--isocenter", ',')?),
+        Some(text) => DVec3::from(crate::cli::numbers::<3>(text, "--isocenter", ',')?),
         None => volume.geometry.center_lps(),
     };
     let aperture = match &args.jaws {
         Some(text) => {
-            let [x1, x2, y1, y2] = numbers::<4>(text, "--jaws", ',')?;
+            let [x1, x2, y1, y2] = crate::cli::numbers::<4>(text, "--jaws", ',')?;
             if x1 >= x2 || y1 >= y2 {
                 return Err(format!(
                     "--jaws: X1 < X2 and Y1 < Y2 are needed, not {text}"
@@ -84,7 +73,7 @@ pub fn beam_from_args(args: &BeamArgs, volume: &Volume) -> Result<PlannedBeam, S
 }
 
 fn size_pair(text: &str, what: &str) -> Result<[f64; 2], String> {
-    numbers::<2>(text, what, 'x')
+    crate::cli::numbers::<2>(text, what, 'x')
 }
 
 fn hardening_mask(args: &DrrArgs, ct: &Volume) -> Result<Option<Vec<bool>>, String> {
@@ -105,8 +94,8 @@ fn hardening_mask(args: &DrrArgs, ct: &Volume) -> Result<Option<Vec<bool>>, Stri
             })
             .collect()
     } else if let Some(point) = spec.strip_prefix("airway:") {
-        let seed = DVec3::from(numbers::<3>(point, "--mask airway", ',')?);
-        let [lo, hi] = numbers::<2>(&args.airway_hu, "--airway-hu", ':')?;
+        let seed = DVec3::from(crate::cli::numbers::<3>(point, "--mask airway", ',')?);
+        let [lo, hi] = crate::cli::numbers::<2>(&args.airway_hu, "--airway-hu", ':')?;
         body::airway_mask(ct, seed, (lo, hi), 2.0)?
     } else {
         let path = Path::new(spec);
@@ -149,7 +138,7 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
         pixels: [pw as usize, ph as usize],
     };
     detector.validate()?;
-    let weights = numbers::<4>(&args.weights, "--weights", ',')?;
+    let weights = crate::cli::numbers::<4>(&args.weights, "--weights", ',')?;
     let attenuation = Attenuation {
         mu_water: args.mu_water,
         weights,
@@ -410,7 +399,7 @@ pub fn rt_scene(
 }
 
 fn range(text: &str, what: &str) -> Result<(f64, f64), String> {
-    let [a, b] = numbers::<2>(text, what, ':')?;
+    let [a, b] = crate::cli::numbers::<2>(text, what, ':')?;
     Ok((a, b))
 }
 

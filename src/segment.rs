@@ -10,15 +10,7 @@ use medxr_segmentation::{Connectivity, LabelMap, Overwrite, components, morpholo
 use medxr_volume::Volume;
 
 fn interval(text: &str, what: &str) -> Result<(f64, f64), String> {
-    let parse = |t: &str| {
-        t.trim()
-            .parse::<f64>()
-            .map_err(|_| format!("{what}: {t:?} is not a number"))
-    };
-    let (lo, hi) = text
-        .split_once(':')
-        .ok_or_else(|| format!("{what}: expected LO:HI, got {text:?}"))?;
-    let (lo, hi) = (parse(lo)?, parse(hi)?);
+    let [lo, hi] = crate::cli::numbers::<2>(text, what, ':')?;
     if lo > hi {
         return Err(format!("{what}: the interval {lo}:{hi} is empty"));
     }
@@ -26,15 +18,7 @@ fn interval(text: &str, what: &str) -> Result<(f64, f64), String> {
 }
 
 fn triple(text: &str, what: &str) -> Result<DVec3, String> {
-    let values: Vec<f64> = text
-        .split(',')
-        .map(|t| t.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("{what}: {text:?} is not three numbers"))?;
-    match values[..] {
-        [x, y, z] => Ok(DVec3::new(x, y, z)),
-        _ => Err(format!("{what}: {text:?} is not three numbers")),
-    }
+    crate::cli::numbers::<3>(text, what, ',').map(DVec3::from)
 }
 
 /// The segment's mask as the flags ask: the region, opened, its largest island, closed, filled.

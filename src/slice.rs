@@ -11,13 +11,11 @@ use medxr_slicing::{
 use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
 
 fn parse_vector(flag: &str, text: &str) -> Result<DVec3, String> {
-    let parts: Vec<_> = text.split(',').map(|p| p.trim().parse::<f64>()).collect();
-    match parts.as_slice() {
-        [Ok(x), Ok(y), Ok(z)] if DVec3::new(*x, *y, *z).length() > 1e-9 => {
-            Ok(DVec3::new(*x, *y, *z))
-        }
-        _ => Err(format!("{flag} {text:?} is not a non-zero vector X,Y,Z")),
-    }
+    crate::cli::numbers::<3>(text, flag, ',')
+        .map(DVec3::from)
+        .ok()
+        .filter(|v| v.length() > 1e-9)
+        .ok_or_else(|| format!("{flag} {text:?} is not a non-zero vector X,Y,Z"))
 }
 
 /// Image axes (column, row directions) of an oblique plane seen from the side its `normal` points
