@@ -398,14 +398,16 @@ fn place_room(desk: Res<DesktopTools>, mut root: Query<&mut Transform, With<XrTr
 /// clear to transparent so only the anatomy is drawn over the room.
 fn see_through_where_blended(
     modes: Option<Res<OxrEnvironmentBlendModes>>,
-    mut eyes: Query<&mut Camera, Added<XrCamera>>,
+    mut eyes: Query<&mut Camera, With<XrCamera>>,
 ) {
     let blended = modes.is_some_and(|m| m.blend_mode() != EnvironmentBlendMode::OPAQUE);
     if !blended {
         return;
     }
     for mut camera in &mut eyes {
-        camera.clear_color = ClearColorConfig::Custom(Color::NONE);
+        if !matches!(camera.clear_color, ClearColorConfig::Custom(c) if c == Color::NONE) {
+            camera.clear_color = ClearColorConfig::Custom(Color::NONE);
+        }
     }
 }
 
@@ -421,6 +423,8 @@ struct HeadsetPanelContext;
 #[derive(Component)]
 struct HeadsetPanelQuad;
 
+/// At session start: the panel on the left hand, and grabs away from handles take the scene
+/// (the headset sees it where the placement puts it).
 fn spawn_panel(
     mut commands: Commands,
     mut images: ResMut<Assets<Image>>,
@@ -431,7 +435,6 @@ fn spawn_panel(
 ) {
     let panel = Panel::on_left_hand();
     desk.tools.panel = Some(panel);
-    // The headset sees the scene where the placement puts it: grabbing it moves it.
     desk.tools.scene_grab = true;
     let size = Extent3d {
         width: PANEL_POINTS[0] as u32,
