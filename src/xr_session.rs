@@ -24,6 +24,8 @@ use bevy_mod_openxr::action_binding::{OxrSendActionBindings, OxrSuggestActionBin
 use bevy_mod_openxr::action_set_attaching::OxrAttachActionSet;
 use bevy_mod_openxr::action_set_syncing::{OxrActionSetSyncSet, OxrSyncActionSet};
 use bevy_mod_openxr::environment_blend_mode::OxrEnvironmentBlendModes;
+use bevy_mod_openxr::exts::{OxrEnabledExtensions, OxrExtensions};
+use bevy_mod_openxr::features::fb_passthrough::OxrFbPassthroughPlugin;
 use bevy_mod_openxr::init::OxrInitPlugin;
 use bevy_mod_openxr::resources::{OxrInstance, OxrSessionConfig};
 use bevy_mod_openxr::session::OxrSession;
@@ -58,6 +60,12 @@ pub fn xr_plugins(desktop: PluginGroupBuilder) -> PluginGroupBuilder {
                 name: "medxr".into(),
                 ..AppInfo::BEVY
             },
+            // Requested where the runtime has them: tracked hands, and Meta's passthrough layer.
+            exts: {
+                let mut exts = OxrExtensions::default();
+                exts.enable_hand_tracking().enable_fb_passthrough();
+                exts
+            },
             ..default()
         })
 }
@@ -66,6 +74,8 @@ pub struct MedxrXrPlugin;
 
 impl Plugin for MedxrXrPlugin {
     fn build(&self, app: &mut App) {
+        // Quest-style passthrough (XR_FB_passthrough) under the scene, where the runtime has it.
+        app.add_plugins(OxrFbPassthroughPlugin);
         app.insert_resource(OxrSessionConfig {
             // Passthrough AR where the runtime offers it, else additive (see-through displays),
             // else VR.
@@ -394,13 +404,16 @@ fn place_room(desk: Res<DesktopTools>, mut root: Query<&mut Transform, With<XrTr
     }
 }
 
-/// Where the runtime blends with the real world (passthrough or see-through optics), the eyes
+/// Where the runtime blends with the real world (passthrough, its own or Meta's layer, or
+/// see-through optics), the eyes
 /// clear to transparent so only the anatomy is drawn over the room.
 fn see_through_where_blended(
     modes: Option<Res<OxrEnvironmentBlendModes>>,
+    extensions: Option<Res<OxrEnabledExtensions>>,
     mut eyes: Query<&mut Camera, With<XrCamera>>,
 ) {
-    let blended = modes.is_some_and(|m| m.blend_mode() != EnvironmentBlendMode::OPAQUE);
+    let blended = modes.is_some_and(|m| m.blend_mode() != EnvironmentBlendMode::OPAQUE)
+        || extensions.is_some_and(|e| e.fb_passthrough);
     if !blended {
         return;
     }
