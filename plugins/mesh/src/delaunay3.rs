@@ -12,6 +12,8 @@ use glam::DVec3;
 use robust::{Coord3D, insphere, orient3d};
 
 const NONE: u32 = u32::MAX;
+/// The largest cloud taken: its tetrahedra need about 300 bytes a point.
+pub const MAX_POINTS: usize = 10_000_000;
 
 #[derive(Clone, Copy, Debug)]
 struct Tet {
@@ -62,6 +64,12 @@ impl Delaunay {
         if points.len() < 4 {
             return Err(format!(
                 "{} points: a tetrahedralisation needs four",
+                points.len()
+            ));
+        }
+        if points.len() > MAX_POINTS {
+            return Err(format!(
+                "{} points: at most {MAX_POINTS} are tetrahedralised (about 6 tetrahedra a point); thin the cloud first",
                 points.len()
             ));
         }
@@ -449,5 +457,17 @@ mod tests {
         assert_eq!(v - e + f, 0, "Euler characteristic of a torus");
         assert!(alpha_shape(&torus, 0.0).is_err());
         assert!(alpha_shape(&torus[..3], 1.0).is_err());
+        // A flat cloud has no volume to bound: an answer or a message, never a panic.
+        let flat = cloud(1.0, 5.0, |p| p.z == 0.0);
+        if let Ok(mesh) = alpha_shape(&flat, 1.0) {
+            assert!(crate::measure::enclosed_volume(&mesh).abs() < 1e-3);
+        }
+        let far = [
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::Y,
+            DVec3::new(f64::NAN, 0.0, 0.0),
+        ];
+        assert!(Delaunay::new(&far).err().unwrap().contains("not finite"));
     }
 }
