@@ -407,6 +407,15 @@ pub fn measure_window(
                 desk.tools.picks.clear();
             }
             ui.add(egui::DragValue::new(&mut desk.iso).speed(5.0).prefix("pick at ").suffix(" (HU)"));
+            if desk.tools.tool == Tool::Annotate {
+                ui.horizontal(|ui| {
+                    ui.label("next label");
+                    let mut text = desk.tools.next_label.clone().unwrap_or_default();
+                    if ui.text_edit_singleline(&mut text).on_hover_text("empty: numbered P1, P2, ...").changed() {
+                        desk.tools.next_label = Some(text);
+                    }
+                });
+            }
             ui.add(egui::Slider::new(&mut desk.turntable, -90.0..=90.0).text("turntable deg/s"));
             ui.horizontal(|ui| {
                 if desk.recording.is_none() {

@@ -230,8 +230,10 @@ pub struct Tools {
     pub turntable: DVec3,
     pub pivot_lps: DVec3,
     pub picks: Vec<DVec3>,
-    /// Labels placed so far by the annotate tool.
+    /// Labels placed so far by the annotate tool, and the text the next one gets (else it is
+    /// numbered: P1, P2, ...).
     pub labels: usize,
+    pub next_label: Option<String>,
     /// The panel in the headset, and where it was this frame (None: not shown or its hand
     /// untracked).
     pub panel: Option<Panel>,
@@ -254,6 +256,7 @@ impl Tools {
             pivot_lps: DVec3::ZERO,
             picks: Vec::new(),
             labels: 0,
+            next_label: None,
             panel: None,
             panel_pose: None,
             on_panel: [false; 2],
@@ -361,10 +364,12 @@ impl Tools {
             (Tool::Pick, _) => self.picks.clear(),
             (Tool::Annotate, _) => {
                 self.labels += 1;
-                events.push(ToolEvent::Annotated {
-                    label: format!("P{}", self.labels),
-                    at: lps,
-                });
+                let label = self
+                    .next_label
+                    .take()
+                    .filter(|t| !t.trim().is_empty())
+                    .unwrap_or_else(|| format!("P{}", self.labels));
+                events.push(ToolEvent::Annotated { label, at: lps });
                 self.picks.clear();
             }
             (Tool::Teleport, _) => {
@@ -854,6 +859,24 @@ mod tests {
                 .iter()
                 .any(|e| matches!(e, ToolEvent::Annotated { label, .. } if label == "P2"))
         );
+        // A label with a text of its own, once; the next is numbered again.
+        tools.next_label = Some("nodule".into());
+        let named = press(
+            &mut tools,
+            world_ray(DVec3::new(-100.0, 0.0, 0.0), DVec3::ZERO),
+        );
+        let numbered = press(
+            &mut tools,
+            world_ray(DVec3::new(-100.0, 0.0, 0.0), DVec3::ZERO),
+        );
+        let text = |events: &[ToolEvent]| {
+            events.iter().find_map(|e| match e {
+                ToolEvent::Annotated { label, .. } => Some(label.clone()),
+                _ => None,
+            })
+        };
+        assert_eq!(text(&named).as_deref(), Some("nodule"));
+        assert_eq!(text(&numbered).as_deref(), Some("P4"));
         let miss = press(
             &mut tools,
             world_ray(DVec3::new(0.0, 500.0, 500.0), DVec3::new(0.0, 600.0, 500.0)),
