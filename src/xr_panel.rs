@@ -245,8 +245,7 @@ mod tests {
     #[test]
     fn a_pointer_press_and_release_on_a_button_clicks_that_button_only() {
         let ctx = egui::Context::default();
-        let mut style = VolumeStyle::rendered(Mode::Dvr);
-        let mut desk = DesktopTools::default();
+        let mut state = Pressed::new(Mode::Dvr);
         let layout = panel_layout();
         let mip = layout
             .iter()
@@ -259,27 +258,30 @@ mod tests {
             (mip.center().y / PANEL_POINTS[1]) as f64,
         ];
         let at = canvas_point(uv);
-        assert_eq!(frame(&ctx, vec![], &style, &desk), None);
+        assert_eq!(frame(&ctx, vec![], &state.style, &state.desk), None);
         let hover = egui::Event::PointerMoved(at);
-        assert_eq!(frame(&ctx, vec![hover], &style, &desk), None);
-        assert_eq!(frame(&ctx, vec![press(at, true)], &style, &desk), None);
-        let clicked = frame(&ctx, vec![press(at, false)], &style, &desk);
-        assert_eq!(clicked, Some(PanelButton::Mode(Mode::Mip)));
-        let mut annotations = Annotations::default();
-        let home = desk.tools.placement;
-        apply(
-            clicked.unwrap(),
-            &mut style,
-            &mut desk,
-            &mut annotations,
-            home,
+        assert_eq!(frame(&ctx, vec![hover], &state.style, &state.desk), None);
+        assert_eq!(
+            frame(&ctx, vec![press(at, true)], &state.style, &state.desk),
+            None
         );
-        assert_eq!(style.mode, Some(Mode::Mip));
+        let clicked = frame(&ctx, vec![press(at, false)], &state.style, &state.desk);
+        assert_eq!(clicked, Some(PanelButton::Mode(Mode::Mip)));
+        state.press(clicked.unwrap());
+        assert_eq!(state.style.mode, Some(Mode::Mip));
         // A press on the results below the buttons clicks nothing.
         let gap = egui::pos2(mip.center().x, PANEL_POINTS[1] - 40.0);
-        frame(&ctx, vec![egui::Event::PointerMoved(gap)], &style, &desk);
-        frame(&ctx, vec![press(gap, true)], &style, &desk);
-        assert_eq!(frame(&ctx, vec![press(gap, false)], &style, &desk), None);
+        frame(
+            &ctx,
+            vec![egui::Event::PointerMoved(gap)],
+            &state.style,
+            &state.desk,
+        );
+        frame(&ctx, vec![press(gap, true)], &state.style, &state.desk);
+        assert_eq!(
+            frame(&ctx, vec![press(gap, false)], &state.style, &state.desk),
+            None
+        );
     }
 
     #[test]
@@ -298,71 +300,60 @@ mod tests {
         assert_eq!(layout.len(), 17);
     }
 
+    /// What the panel's buttons act on.
+    struct Pressed {
+        style: VolumeStyle,
+        desk: DesktopTools,
+        annotations: Annotations,
+    }
+
+    impl Pressed {
+        fn new(mode: Mode) -> Self {
+            Self {
+                style: VolumeStyle::rendered(mode),
+                desk: DesktopTools::default(),
+                annotations: Annotations::default(),
+            }
+        }
+
+        fn press(&mut self, button: PanelButton) {
+            let home = self.desk.tools.placement;
+            apply(
+                button,
+                &mut self.style,
+                &mut self.desk,
+                &mut self.annotations,
+                home,
+            );
+        }
+    }
+
     #[test]
     fn iso_buttons_move_the_shown_surface_and_the_pick_level_together() {
-        let mut style = VolumeStyle::rendered(Mode::Iso);
-        let mut desk = DesktopTools::default();
-        let mut annotations = Annotations::default();
-        let home = desk.tools.placement;
-        let before = style.iso_hu;
-        apply(
-            PanelButton::IsoUp,
-            &mut style,
-            &mut desk,
-            &mut annotations,
-            home,
-        );
-        apply(
-            PanelButton::IsoUp,
-            &mut style,
-            &mut desk,
-            &mut annotations,
-            home,
-        );
-        assert_eq!(style.iso_hu, before + 2.0 * ISO_STEP);
-        assert_eq!(desk.iso, style.iso_hu);
-        apply(
-            PanelButton::Turntable,
-            &mut style,
-            &mut desk,
-            &mut annotations,
-            home,
-        );
-        assert_eq!(desk.tools.turntable.y, TURNTABLE_DEG_S);
-        apply(
-            PanelButton::Turntable,
-            &mut style,
-            &mut desk,
-            &mut annotations,
-            home,
-        );
-        assert_eq!(desk.tools.turntable, glam::DVec3::ZERO);
+        let mut state = Pressed::new(Mode::Iso);
+        let before = state.style.iso_hu;
+        state.press(PanelButton::IsoUp);
+        state.press(PanelButton::IsoUp);
+        assert_eq!(state.style.iso_hu, before + 2.0 * ISO_STEP);
+        assert_eq!(state.desk.iso, state.style.iso_hu);
+        state.press(PanelButton::Turntable);
+        assert_eq!(state.desk.tools.turntable.y, TURNTABLE_DEG_S);
+        state.press(PanelButton::Turntable);
+        assert_eq!(state.desk.tools.turntable, glam::DVec3::ZERO);
     }
 
     #[test]
     fn pin_leaves_the_panel_where_the_hand_held_it_and_a_second_press_takes_it_back() {
-        let mut style = VolumeStyle::rendered(Mode::Dvr);
-        let mut desk = DesktopTools::default();
-        let mut annotations = Annotations::default();
-        let home = desk.tools.placement;
-        desk.tools.panel = Some(medxr_gestures::panel::Panel::on_left_hand());
+        let mut state = Pressed::new(Mode::Dvr);
+        state.desk.tools.panel = Some(medxr_gestures::panel::Panel::on_left_hand());
         let held = medxr_gestures::input::Pose::at(glam::DVec3::new(-0.2, 1.3, -0.3));
-        desk.tools.panel_pose = Some(held);
-        apply(
-            PanelButton::Pin,
-            &mut style,
-            &mut desk,
-            &mut annotations,
-            home,
+        state.desk.tools.panel_pose = Some(held);
+        state.press(PanelButton::Pin);
+        assert_eq!(
+            state.desk.tools.panel.unwrap().mount,
+            PanelMount::Floating(held)
         );
-        assert_eq!(desk.tools.panel.unwrap().mount, PanelMount::Floating(held));
-        apply(
-            PanelButton::Pin,
-            &mut style,
-            &mut desk,
-            &mut annotations,
-            home,
-        );
-        assert_eq!(desk.tools.panel.unwrap().mount, PanelMount::LeftHand);
+        state.press(PanelButton::Pin);
+        assert_eq!(state.desk.tools.panel.unwrap().mount, PanelMount::LeftHand);
     }
 }
