@@ -9,6 +9,17 @@ fn medxr(args: &[&str]) -> std::process::Output {
         .expect("run medxr")
 }
 
+/// Runs medxr, which must succeed (else the test fails with its stderr); its stdout.
+fn medxr_ok(args: &[&str]) -> String {
+    let output = medxr(args);
+    assert!(
+        output.status.success(),
+        "medxr {args:?}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
 mod common;
 use common::{decode_png, scratch_dir, shared_data};
 
@@ -646,7 +657,7 @@ fn lesson_check_accepts_the_samples_and_reports_broken_lessons_by_line_and_field
 fn mesh_writes_a_segmentations_labels_into_one_glb_with_their_names_and_colours() {
     let dir = scratch_dir("glb");
     let seg = dir.join("tumour.seg.nrrd");
-    let output = medxr(&[
+    medxr_ok(&[
         "segment",
         "--grow=-80,0,40:-500:3071",
         "--name",
@@ -656,13 +667,8 @@ fn mesh_writes_a_segmentations_labels_into_one_glb_with_their_names_and_colours(
         "--out",
         seg.to_str().unwrap(),
     ]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
     let glb = dir.join("tumour.glb");
-    let output = medxr(&[
+    medxr_ok(&[
         "mesh",
         seg.to_str().unwrap(),
         "--labels",
@@ -673,11 +679,6 @@ fn mesh_writes_a_segmentations_labels_into_one_glb_with_their_names_and_colours(
         "--out",
         glb.to_str().unwrap(),
     ]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
     let bytes = std::fs::read(&glb).unwrap();
     assert_eq!(&bytes[0..4], b"glTF");
     let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
@@ -736,7 +737,7 @@ fn mesh_multi_material_writes_every_interface_once_with_the_two_labels_it_separa
         );
     }
     let ply = dir.join("both.ply");
-    let output = medxr(&[
+    medxr_ok(&[
         "mesh",
         seg_arg,
         "--labels",
@@ -744,11 +745,6 @@ fn mesh_multi_material_writes_every_interface_once_with_the_two_labels_it_separa
         "--out",
         ply.to_str().unwrap(),
     ]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
     let bytes = std::fs::read(&ply).unwrap();
     let end = bytes
         .windows(11)
@@ -795,7 +791,7 @@ fn mesh_multi_material_writes_every_interface_once_with_the_two_labels_it_separa
 fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
     let dir = scratch_dir("compare");
     let seg = dir.join("t.seg.nrrd");
-    let output = medxr(&[
+    medxr_ok(&[
         "segment",
         "--grow=-80,0,40:-500:3071",
         "--name",
@@ -803,23 +799,13 @@ fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
         "--out",
         seg.to_str().unwrap(),
     ]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let output = medxr(&[
+    medxr_ok(&[
         "mesh",
         seg.to_str().unwrap(),
         "--labels",
         "--out",
         dir.join("t.ply").to_str().unwrap(),
     ]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
     let output = medxr(&[
         "compare",
         dir.join("t-1.ply").to_str().unwrap(),
@@ -1255,19 +1241,13 @@ fn replay_screenshots_show_the_picked_points_on_the_surface_they_measured() {
         .join("assets/recordings/measure-tumour.json");
     let dir = std::env::temp_dir().join(format!("medxr-shots-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let output = medxr(&[
+    let stdout = medxr_ok(&[
         "replay",
         recording.to_str().unwrap(),
         "--headless",
         "--screenshots",
         dir.to_str().unwrap(),
     ]);
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(
-        output.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
     let mut names: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -1476,7 +1456,7 @@ fn alpha_outlines_a_solid_point_cloud_as_a_closed_surface() {
     let cloud = dir.join("ball.ply");
     std::fs::write(&cloud, ply).unwrap();
     let out = dir.join("ball.stl");
-    let output = medxr(&[
+    let stdout = medxr_ok(&[
         "alpha",
         cloud.to_str().unwrap(),
         "--alpha",
@@ -1484,12 +1464,6 @@ fn alpha_outlines_a_solid_point_cloud_as_a_closed_surface() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
     assert!(stdout.contains(", closed;"), "{stdout}");
     // Inscribed in the 4.19 mL ball, within a grid step of its surface.
     let ml: f64 = stdout
