@@ -86,9 +86,9 @@ impl DesktopTools {
 
     /// Replay `recording` from now on, with its own tool, iso value, crop box and placement.
     pub fn replay(&mut self, recording: Recording, now: f64) {
-        let scene_grab = self.tools.scene_grab;
+        let moves_scene = self.tools.moves_scene;
         self.tools = Tools::new(recording.tool, recording.placement);
-        self.tools.scene_grab = scene_grab;
+        self.tools.moves_scene = moves_scene;
         self.iso = recording.iso;
         self.events
             .push(format!("replaying: {}", recording.description));
@@ -98,9 +98,10 @@ impl DesktopTools {
 
 impl Default for DesktopTools {
     fn default() -> Self {
-        // The desktop's view does not follow the scene's placement: grabs take handles only.
+        // The desktop's view does not follow the scene's placement: grabs take handles only,
+        // and nothing else moves the scene either.
         let mut tools = Tools::new(Tool::Ruler, Placement::default());
-        tools.scene_grab = false;
+        tools.moves_scene = false;
         Self {
             tools,
             iso: 300.0,
@@ -400,7 +401,10 @@ pub fn measure_window(
                 ui.selectable_value(&mut tool, Tool::Ruler, "ruler");
                 ui.selectable_value(&mut tool, Tool::Angle, "angle");
                 ui.selectable_value(&mut tool, Tool::Annotate, "label");
-                ui.selectable_value(&mut tool, Tool::Teleport, "teleport");
+                // Teleporting moves the scene: a tool for the headset.
+                if desk.tools.moves_scene {
+                    ui.selectable_value(&mut tool, Tool::Teleport, "teleport");
+                }
             });
             if tool != desk.tools.tool {
                 desk.tools.tool = tool;

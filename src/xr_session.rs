@@ -448,7 +448,7 @@ fn spawn_panel(
 ) {
     let panel = Panel::on_left_hand();
     desk.tools.panel = Some(panel);
-    desk.tools.scene_grab = true;
+    desk.tools.moves_scene = true;
     let size = Extent3d {
         width: PANEL_POINTS[0] as u32,
         height: PANEL_POINTS[1] as u32,

@@ -222,9 +222,10 @@ enum Grab {
 pub struct Tools {
     pub tool: Tool,
     pub placement: Placement,
-    /// Whether a grab away from every handle takes hold of the scene (the desktop, whose view
-    /// does not follow the placement, turns this off).
-    pub scene_grab: bool,
+    /// Whether the tools may move the scene (grabs away from every handle, teleports, flying
+    /// and snap turns): the desktop, whose view does not follow the placement, turns this off,
+    /// so its picks stay where its view shows them.
+    pub moves_scene: bool,
     /// Turntable speed about the world's X, Y and Z axes, degrees per second, and the LPS point
     /// it turns the scene about (the volume's centre, say).
     pub turntable: DVec3,
@@ -251,7 +252,7 @@ impl Tools {
         Self {
             tool,
             placement,
-            scene_grab: true,
+            moves_scene: true,
             turntable: DVec3::ZERO,
             pivot_lps: DVec3::ZERO,
             picks: Vec::new(),
@@ -293,12 +294,12 @@ impl Tools {
         self.update_handle(&inputs, targets, &mut events);
         let mut scene_inputs = inputs;
         for (n, input) in scene_inputs.iter_mut().enumerate() {
-            if !self.scene_grab || self.handle.is_some_and(|h| h.hand == n) {
+            if !self.moves_scene || self.handle.is_some_and(|h| h.hand == n) {
                 input.grab = false;
             }
         }
         self.update_grab(&scene_inputs, &mut events);
-        if self.grab == Grab::None && self.handle.is_none() {
+        if self.moves_scene && self.grab == Grab::None && self.handle.is_none() {
             for (n, input) in inputs.iter().enumerate() {
                 events.extend(self.fly(n, input, &frame.head, dt));
             }
@@ -372,7 +373,7 @@ impl Tools {
                 events.push(ToolEvent::Annotated { label, at: lps });
                 self.picks.clear();
             }
-            (Tool::Teleport, _) => {
+            (Tool::Teleport, _) if self.moves_scene => {
                 let hit = self.placement.world_of(lps);
                 let toward = (hit - head.position).normalize_or(ray.direction);
                 self.placement.position += head.position + toward * TELEPORT_DISTANCE_M - hit;
@@ -995,6 +996,34 @@ mod tests {
         // Straight ahead of where it was, seen from the head; the scene is not turned or scaled.
         assert!((now - head).normalize().dot((face - head).normalize()) > 1.0 - 1e-4);
         assert_eq!(tools.placement.rotation, start.rotation);
+        // Where the view does not follow the placement (the desktop), a teleport only picks and
+        // the thumbstick flies nowhere: picks stay where the view shows them.
+        let mut fixed = Tools::new(Tool::Teleport, start);
+        fixed.moves_scene = false;
+        let mut events = Vec::new();
+        for (n, trigger) in [1.0, 0.0].iter().enumerate() {
+            events.extend(fixed.step(
+                &frame(
+                    n as f64 * 0.011,
+                    HandSource::Absent,
+                    controller(hand, face, *trigger, 0.0),
+                ),
+                0.011,
+                &targets,
+            ));
+        }
+        fixed.step(
+            &frame(0.1, HandSource::Absent, stick(hand, face, [0.9, 1.0])),
+            0.5,
+            &targets,
+        );
+        assert!(events.iter().any(|e| matches!(e, ToolEvent::Picked { .. })));
+        assert!(
+            !events
+                .iter()
+                .any(|e| matches!(e, ToolEvent::Teleported { .. }))
+        );
+        assert_eq!(fixed.placement, start);
     }
 
     #[test]
@@ -1122,7 +1151,7 @@ mod tests {
             0.011,
             &targets,
         );
-        tools.scene_grab = false;
+        tools.moves_scene = false;
         let events = tools.step(
             &frame(0.5, HandSource::Absent, hand(away, -DVec3::Z, 1.0)),
             0.011,
@@ -1134,7 +1163,7 @@ mod tests {
     #[test]
     fn the_mouse_drags_a_handle_it_points_at_along_its_ray() {
         let mut tools = Tools::new(Tool::Pick, Placement::default());
-        tools.scene_grab = false;
+        tools.moves_scene = false;
         let corner = DVec3::new(100.0, -50.0, 0.0);
         let targets = Targets {
             volume: None,
