@@ -3,7 +3,7 @@
 //! the active beam's gantry and couch. The tools report grabs of these points; here they become
 //! plane tilts, crop fractions and beam angles.
 
-use crate::scene::{ShownVolume, VolumeStyle};
+use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps, crop_fraction};
 use crate::tools_ui::DesktopTools;
 use bevy::prelude::*;
 use glam::{DQuat, DVec3};
@@ -73,7 +73,7 @@ pub fn collect_handles(
         {
             list.push((
                 HandleTarget::CropCorner(corner),
-                g.index_to_lps(*fraction * g.max_index()),
+                crop_corner_lps(g, *fraction),
             ));
         }
     }
@@ -163,9 +163,7 @@ fn move_target(
         }
         (HandleTarget::CropCorner(corner), Start::Crop) => {
             if let Some(shown) = shown.0.as_ref() {
-                let g = &shown.volume.geometry;
-                let fraction = (g.lps_to_index(lps) / g.max_index().max(DVec3::ONE))
-                    .clamp(DVec3::ZERO, DVec3::ONE);
+                let fraction = crop_fraction(&shown.volume.geometry, lps);
                 // A corner stops short of the other one: the box never turns inside out.
                 let gap = DVec3::splat(0.01);
                 style.crop[corner] = if corner == 0 {

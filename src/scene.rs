@@ -13,7 +13,7 @@ use medxr_rendering::{
 use medxr_slicing::plugin::{SliceView, SliceWindow};
 use medxr_slicing::{WindowLevel, default_window};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
-use medxr_volume::{Loaded, SeriesSummary, ValueStats, Volume, lps_to_bevy};
+use medxr_volume::{Geometry, Loaded, SeriesSummary, ValueStats, Volume, lps_to_bevy};
 use std::sync::Arc;
 
 /// Background of every view: a dark slate, distinct from the black of air in a CT window.
@@ -179,6 +179,17 @@ impl Plugin for ScenePlugin {
             .add_systems(Update, (show_volume, apply_style).chain())
             .add_systems(PostUpdate, apply_orbit.before(TransformSystems::Propagate));
     }
+}
+
+/// A crop-box corner given as fractions of the volume's extent along i, j, k, in LPS mm.
+pub fn crop_corner_lps(geometry: &Geometry, fraction: DVec3) -> DVec3 {
+    geometry.index_to_lps(fraction * geometry.max_index())
+}
+
+/// The crop-box fractions of an LPS point, clamped to the volume.
+pub fn crop_fraction(geometry: &Geometry, lps: DVec3) -> DVec3 {
+    (geometry.lps_to_index(lps) / geometry.max_index().max(DVec3::ONE))
+        .clamp(DVec3::ZERO, DVec3::ONE)
 }
 
 /// Radius (m) of the sphere around the volume's voxel box.

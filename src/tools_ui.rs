@@ -4,7 +4,7 @@
 
 use crate::camera::OrbitCamera;
 use crate::lesson::Annotations;
-use crate::scene::{ShownVolume, VolumeStyle};
+use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps, crop_fraction};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, egui};
 use glam::DVec3;
@@ -225,10 +225,7 @@ pub fn event_screenshot(
     // Inside the recording's crop box, as its picks were.
     if let Some([a, b]) = recording.crop {
         let g = &volume.geometry;
-        let fraction = |p: DVec3| {
-            (g.lps_to_index(p) / g.max_index().max(DVec3::ONE)).clamp(DVec3::ZERO, DVec3::ONE)
-        };
-        let (fa, fb) = (fraction(a), fraction(b));
+        let (fa, fb) = (crop_fraction(g, a), crop_fraction(g, b));
         style.crop = [fa.min(fb), fa.max(fb)];
     }
     let options = crate::headless::RenderOptions {
@@ -266,8 +263,10 @@ fn screenshot_region(recording: &Recording, points: &[DVec3]) -> (DVec3, f64) {
 /// The Rendering section's crop box, as an LPS box (low, high corners).
 pub(crate) fn crop_box(volume: &medxr_volume::Volume, style: &VolumeStyle) -> (DVec3, DVec3) {
     let g = &volume.geometry;
-    let corner = |f: DVec3| g.index_to_lps(f * g.max_index());
-    let (a, b) = (corner(style.crop[0]), corner(style.crop[1]));
+    let (a, b) = (
+        crop_corner_lps(g, style.crop[0]),
+        crop_corner_lps(g, style.crop[1]),
+    );
     (a.min(b), a.max(b))
 }
 
