@@ -126,9 +126,29 @@ pub struct BatchArgs {
     /// Output folder: OUT/CASE/label-N.ply per label, OUT/metrics.csv.
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub accuracy: AccuracyWeights,
+}
+
+/// How `compare` and `batch` weigh Dice against voxel accuracy in A_total.
+#[derive(clap::Args, Debug)]
+pub struct AccuracyWeights {
     /// Weights of Dice and voxel accuracy in the combined accuracy A_total.
     #[arg(long, value_delimiter = ',', num_args = 1, default_values_t = [0.5, 0.5], value_name = "W_DICE,W_VOX")]
     pub weights: Vec<f64>,
+}
+
+impl AccuracyWeights {
+    /// The two weights, non-negative and not both zero.
+    pub fn get(&self) -> Result<[f64; 2], String> {
+        match self.weights[..] {
+            [d, v] if d >= 0.0 && v >= 0.0 && d + v > 0.0 => Ok([d, v]),
+            _ => Err(format!(
+                "--weights takes two non-negative numbers, W_DICE,W_VOX, not both zero (got {:?})",
+                self.weights
+            )),
+        }
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -153,9 +173,8 @@ pub struct CompareArgs {
     /// Which label of a label map is the mask (default: every non-zero voxel).
     #[arg(long)]
     pub label: Option<i64>,
-    /// Weights of Dice and voxel accuracy in the combined accuracy A_total.
-    #[arg(long, value_delimiter = ',', num_args = 1, default_values_t = [0.5, 0.5], value_name = "W_DICE,W_VOX")]
-    pub weights: Vec<f64>,
+    #[command(flatten)]
+    pub accuracy: AccuracyWeights,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,

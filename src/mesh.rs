@@ -317,16 +317,6 @@ fn overlap(a: &[bool], b: &[bool], size: [usize; 3]) -> (f64, f64) {
     )
 }
 
-/// The two A_total weights, non-negative and not both zero.
-fn weights(given: &[f64]) -> Result<[f64; 2], String> {
-    match given {
-        [d, v] if *d >= 0.0 && *v >= 0.0 && d + v > 0.0 => Ok([*d, *v]),
-        _ => Err(format!(
-            "--weights takes two non-negative numbers, W_DICE,W_VOX, not both zero (got {given:?})"
-        )),
-    }
-}
-
 pub fn compare(args: &crate::cli::CompareArgs) -> Result<String, String> {
     let (a, b) = (side(&args.a, args.label)?, side(&args.b, args.label)?);
     let surface = |s: &Side| match s {
@@ -361,7 +351,7 @@ pub fn compare(args: &crate::cli::CompareArgs) -> Result<String, String> {
         )),
         _ => None,
     };
-    let weights = weights(&args.weights)?;
+    let weights = args.accuracy.get()?;
     let accuracy = dice.map(|(d, a_vox)| {
         (
             d,
@@ -481,7 +471,7 @@ pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
     use rayon::prelude::*;
     use std::io::IsTerminal;
     let pipeline = medxr_mesh::pipelines::Pipeline::from_name(&args.pipeline);
-    let weights = weights(&args.weights)?;
+    let weights = args.accuracy.get()?;
     let mut cases: Vec<PathBuf> = std::fs::read_dir(&args.dir)
         .map_err(|e| format!("{}: cannot read: {e}", args.dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
