@@ -91,7 +91,12 @@ impl Plugin for MedxrXrPlugin {
         .init_resource::<XrHome>()
         .add_systems(
             XrSessionCreated,
-            (attach_actions, spawn_controller_spaces, spawn_panel),
+            (
+                attach_actions,
+                spawn_controller_spaces,
+                spawn_panel,
+                start_headset,
+            ),
         )
         .add_systems(HeadsetPanelPass, headset_panel)
         .add_systems(
@@ -365,13 +370,11 @@ fn devices_to_tools(
 #[derive(Resource, Default)]
 struct XrHome(Placement);
 
-/// A newly shown volume starts life-size, centred in front of the user, and the ray marcher
-/// keeps to a 90 Hz frame.
+/// A newly shown volume starts life-size, centred in front of the user.
 fn place_new_volume(
     shown: Res<ShownVolume>,
     mut desk: ResMut<DesktopTools>,
     mut home: ResMut<XrHome>,
-    mut quality: ResMut<AdaptiveQuality>,
 ) {
     if !shown.is_changed() {
         return;
@@ -386,6 +389,12 @@ fn place_new_volume(
     };
     desk.tools.placement = home.0;
     desk.tools.pivot_lps = centre_lps;
+}
+
+/// At session start: the tools may move the scene (the headset sees it where the placement
+/// puts it), and the ray marcher keeps to a 90 Hz frame.
+fn start_headset(mut desk: ResMut<DesktopTools>, mut quality: ResMut<AdaptiveQuality>) {
+    desk.tools.moves_scene = true;
     quality.frame_budget = XR_FRAME_BUDGET_S;
 }
 
@@ -436,8 +445,7 @@ struct HeadsetPanelContext;
 #[derive(Component)]
 struct HeadsetPanelQuad;
 
-/// At session start: the panel on the left hand, and grabs away from handles take the scene
-/// (the headset sees it where the placement puts it).
+/// At session start: the panel on the left hand.
 fn spawn_panel(
     mut commands: Commands,
     mut images: ResMut<Assets<Image>>,
@@ -448,7 +456,6 @@ fn spawn_panel(
 ) {
     let panel = Panel::on_left_hand();
     desk.tools.panel = Some(panel);
-    desk.tools.moves_scene = true;
     let size = Extent3d {
         width: PANEL_POINTS[0] as u32,
         height: PANEL_POINTS[1] as u32,
