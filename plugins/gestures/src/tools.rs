@@ -638,6 +638,29 @@ mod tests {
         }
     }
 
+    /// A trigger press and release of the right controller at `from`, aimed at `at`, starting
+    /// at `time`: the two frames' events.
+    fn click(
+        tools: &mut Tools,
+        time: f64,
+        from: DVec3,
+        at: DVec3,
+        targets: &Targets,
+    ) -> Vec<ToolEvent> {
+        [1.0, 0.0]
+            .into_iter()
+            .enumerate()
+            .flat_map(|(n, trigger)| {
+                let right = controller(from, at, trigger, 0.0);
+                tools.step(
+                    &frame(time + n as f64 * 0.011, HandSource::Absent, right),
+                    0.011,
+                    targets,
+                )
+            })
+            .collect()
+    }
+
     fn no_targets() -> Targets<'static> {
         Targets {
             volume: None,
@@ -788,20 +811,8 @@ mod tests {
         let world_ray = |from: DVec3, to: DVec3| (placement.world_of(from), placement.world_of(to));
         let mut time = 0.0;
         let mut press = |tools: &mut Tools, (origin, target): (DVec3, DVec3)| {
-            let mut events = Vec::new();
-            for trigger in [1.0, 0.0] {
-                time += 0.011;
-                events.extend(tools.step(
-                    &frame(
-                        time,
-                        HandSource::Absent,
-                        controller(origin, target, trigger, 0.0),
-                    ),
-                    0.011,
-                    &targets,
-                ));
-            }
-            events
+            time += 0.022;
+            click(tools, time, origin, target, &targets)
         };
         press(
             &mut tools,
@@ -971,18 +982,7 @@ mod tests {
         // From the left of the head, point at the cube's anterior face (LPS y = -20 mm).
         let hand = DVec3::new(-0.3, 1.2, 0.3);
         let face = start.world_of(DVec3::new(0.0, -20.0, 0.0));
-        let mut events = Vec::new();
-        for (n, trigger) in [1.0, 0.0].iter().enumerate() {
-            events.extend(tools.step(
-                &frame(
-                    n as f64 * 0.011,
-                    HandSource::Absent,
-                    controller(hand, face, *trigger, 0.0),
-                ),
-                0.011,
-                &targets,
-            ));
-        }
+        let events = click(&mut tools, 0.0, hand, face, &targets);
         let Some(ToolEvent::Teleported { lps }) = events
             .iter()
             .find(|e| matches!(e, ToolEvent::Teleported { .. }))
@@ -1000,18 +1000,7 @@ mod tests {
         // the thumbstick flies nowhere: picks stay where the view shows them.
         let mut fixed = Tools::new(Tool::Teleport, start);
         fixed.moves_scene = false;
-        let mut events = Vec::new();
-        for (n, trigger) in [1.0, 0.0].iter().enumerate() {
-            events.extend(fixed.step(
-                &frame(
-                    n as f64 * 0.011,
-                    HandSource::Absent,
-                    controller(hand, face, *trigger, 0.0),
-                ),
-                0.011,
-                &targets,
-            ));
-        }
+        let events = click(&mut fixed, 0.0, hand, face, &targets);
         fixed.step(
             &frame(0.1, HandSource::Absent, stick(hand, face, [0.9, 1.0])),
             0.5,
