@@ -9,6 +9,11 @@ fn medxr(args: &[&str]) -> std::process::Output {
         .expect("run medxr")
 }
 
+/// Runs medxr and returns what it printed on stderr (its one-line errors).
+fn stderr_of(args: &[&str]) -> String {
+    String::from_utf8_lossy(&medxr(args).stderr).into_owned()
+}
+
 /// Runs medxr, which must succeed (else the test fails with its stderr); its stdout.
 fn medxr_ok(args: &[&str]) -> String {
     let output = medxr(args);
@@ -1037,9 +1042,9 @@ fn drr_writes_the_optical_length_on_the_detector_and_names_bad_geometry() {
     assert_eq!(image.value(0, 0, 0), 0.0);
     let (w, h, _) = decode_png(&png);
     assert_eq!((w, h), (64, 64));
-    let bad = medxr(&["drr", "--pixels", "0x64", "--out", png.to_str().unwrap()]);
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("0x64 pixels"));
-    let gpu_siddon = medxr(&[
+    let bad = stderr_of(&["drr", "--pixels", "0x64", "--out", png.to_str().unwrap()]);
+    assert!(bad.contains("0x64 pixels"));
+    let gpu_siddon = stderr_of(&[
         "drr",
         "--siddon",
         "--backend",
@@ -1047,7 +1052,7 @@ fn drr_writes_the_optical_length_on_the_detector_and_names_bad_geometry() {
         "--out",
         png.to_str().unwrap(),
     ]);
-    assert!(String::from_utf8_lossy(&gpu_siddon.stderr).contains("--siddon runs on the CPU"));
+    assert!(gpu_siddon.contains("--siddon runs on the CPU"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -1132,14 +1137,14 @@ fn smooth_body_reports_displacements_and_volume_and_writes_the_surface() {
     assert!(change.abs() < 0.1, "{line}");
     let mesh = medxr_mesh::export::read(&out).unwrap();
     assert!(medxr_mesh::measure::topology(&mesh).is_closed_manifold());
-    let bad = medxr(&[
+    let bad = stderr_of(&[
         "smooth-body",
         "--slices",
         "10:500",
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("outside the 128 slices"));
+    assert!(bad.contains("outside the 128 slices"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -1191,7 +1196,7 @@ fn drr_blends_a_structure_surface_in_its_colour() {
         &b[centre..centre + 4]
     );
     assert!((0..a.len()).all(|n| b[n] >= a[n]));
-    let missing = medxr(&[
+    let missing = stderr_of(&[
         "drr",
         "--structures",
         structures.to_str().unwrap(),
@@ -1200,7 +1205,7 @@ fn drr_blends_a_structure_surface_in_its_colour() {
         "--out",
         plain.to_str().unwrap(),
     ]);
-    assert!(String::from_utf8_lossy(&missing.stderr).contains("no ROI \"liver\""));
+    assert!(missing.contains("no ROI \"liver\""));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -1229,10 +1234,8 @@ fn replaying_the_shipped_recording_measures_the_phantoms_tumour_diameter() {
         .unwrap();
     let diameter = 2.0 * medxr_volume::phantom::anatomy::TUMOUR_RADIUS;
     assert!((mm - diameter).abs() < 0.5, "{line}");
-    let missing = medxr(&["replay", "no-such-recording.json", "--headless"]);
-    assert!(
-        String::from_utf8_lossy(&missing.stderr).contains("no-such-recording.json: cannot read")
-    );
+    let missing = stderr_of(&["replay", "no-such-recording.json", "--headless"]);
+    assert!(missing.contains("no-such-recording.json: cannot read"));
 }
 
 #[test]
