@@ -61,6 +61,7 @@ const FLAG_DRR_RAW: u32 = 16u;
 const BRICK: f32 = 8.0;
 const TABLE_SIZE: f32 = 1024.0;
 const ISO_BISECTIONS: u32 = 6u;
+const PROJECTION_SEED_STRIDE: u32 = 16u;
 const OPAQUE: f32 = 0.99;
 const DEPTH_OPACITY: f32 = 0.5;
 const GRADIENT_EPSILON: f32 = 1e-5;
@@ -299,6 +300,23 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
     var extreme = select(0.0, 1.0, RAY_MODE == MODE_MINIP);
     var sum = 0.0;
     var count = 0u;
+    // MIP and MinIP skip bricks that cannot beat `limit`, the extreme of the samples seen so far.
+    // Seeding it with every PROJECTION_SEED_STRIDE-th sample (a subset of the ray's own samples,
+    // so the image and its depth stay exactly those of the full march) lets rays skip from their
+    // entry instead of only behind what they have already passed.
+    let bounded = (u.flags & FLAG_SKIP_EMPTY) != 0u && (RAY_MODE == MODE_MIP || RAY_MODE == MODE_MINIP);
+    var limit = extreme;
+    if bounded {
+        limit = sample_volume(o + d * (t0 + offset * u.step));
+        for (var j = PROJECTION_SEED_STRIDE; ; j += PROJECTION_SEED_STRIDE) {
+            let t = t0 + (f32(j) + offset) * u.step;
+            if t >= t_end {
+                break;
+            }
+            let value = sample_volume(o + d * t);
+            limit = select(min(limit, value), max(limit, value), RAY_MODE == MODE_MIP);
+        }
+    }
     var i = 0u;
     loop {
         let t = t0 + (f32(i) + offset) * u.step;
@@ -312,9 +330,9 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
             let level = textureLoad(occupancy_texture, vec3<i32>(b), 0).r;
             var skip = level == 0u;
             if RAY_MODE == MODE_MIP {
-                skip = depth_t >= 0.0 && f32(level) / 255.0 <= extreme;
+                skip = f32(level) / 255.0 < limit;
             } else if RAY_MODE == MODE_MINIP {
-                skip = depth_t >= 0.0 && f32(level) / 255.0 >= extreme;
+                skip = f32(level) / 255.0 > limit;
             } else if RAY_MODE == MODE_AVERAGE {
                 skip = false;
             }
@@ -350,11 +368,13 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
             if value > extreme || depth_t < 0.0 {
                 extreme = value;
                 depth_t = t;
+                limit = max(limit, value);
             }
         } else if RAY_MODE == MODE_MINIP {
             if value < extreme || depth_t < 0.0 {
                 extreme = value;
                 depth_t = t;
+                limit = min(limit, value);
             }
         } else if RAY_MODE == MODE_AVERAGE {
             sum += value;

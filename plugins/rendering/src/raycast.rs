@@ -112,6 +112,9 @@ pub const MAX_CLIP_PLANES: usize = 4;
 
 /// Bisection steps that refine an isosurface hit: the error is 1/64 of a ray step.
 pub const ISO_BISECTIONS: u32 = 6;
+/// MIP and MinIP rays first read every this many of their samples, to skip from their entry the
+/// bricks that cannot beat those.
+pub const PROJECTION_SEED_STRIDE: u32 = 16;
 /// Accumulated opacity at which a ray stops.
 pub const OPAQUE: f32 = 0.99;
 /// Accumulated opacity at which a DVR ray writes its depth.
@@ -179,7 +182,9 @@ impl Classification {
             }),
             Mode::Iso => bricks.occupancy(|_, hi| hi >= params.iso),
             // A brick's maximum (rounded up a level) for MIP, its minimum (down) for MinIP: a ray
-            // skips bricks that cannot beat what it has.
+            // skips bricks strictly below (above) what it has seen, so the first sample of its
+            // extreme, which sets its depth, is never skipped; the margin level absorbs the
+            // GPU's rounding of 16-bit texels to floats.
             Mode::Mip => bricks
                 .min
                 .iter()
@@ -401,6 +406,25 @@ impl<'a> CpuRenderer<'a> {
             0.0f32
         };
         let (mut sum, mut count) = (0.0f32, 0u32);
+        // MIP and MinIP skip bricks that cannot beat `limit`, seeded from every
+        // PROJECTION_SEED_STRIDE-th of the ray's own samples (see the shader).
+        let bounded = p.skip_empty && matches!(p.mode, Mode::Mip | Mode::MinIp);
+        let mut limit = extreme;
+        if bounded {
+            limit = self.sample(o + d * (t0 + offset * p.step));
+            for j in (PROJECTION_SEED_STRIDE..).step_by(PROJECTION_SEED_STRIDE as usize) {
+                let t = t0 + (j as f32 + offset) * p.step;
+                if t >= t_end {
+                    break;
+                }
+                let value = self.sample(o + d * t);
+                limit = if p.mode == Mode::Mip {
+                    limit.max(value)
+                } else {
+                    limit.min(value)
+                };
+            }
+        }
         let mut i = 0u32;
         loop {
             let t = t0 + (i as f32 + offset) * p.step;
@@ -415,8 +439,8 @@ impl<'a> CpuRenderer<'a> {
                 let level = self.classification.occupancy[index];
                 let skip = match p.mode {
                     Mode::Dvr | Mode::Iso => level == 0,
-                    Mode::Mip => depth_t >= 0.0 && level as f32 / 255.0 <= extreme,
-                    Mode::MinIp => depth_t >= 0.0 && level as f32 / 255.0 >= extreme,
+                    Mode::Mip => (level as f32 / 255.0) < limit,
+                    Mode::MinIp => level as f32 / 255.0 > limit,
                     Mode::Average | Mode::Drr => false,
                 };
                 if skip {
@@ -459,12 +483,14 @@ impl<'a> CpuRenderer<'a> {
                     if u > extreme || depth_t < 0.0 {
                         extreme = u;
                         depth_t = t;
+                        limit = limit.max(u);
                     }
                 }
                 Mode::MinIp => {
                     if u < extreme || depth_t < 0.0 {
                         extreme = u;
                         depth_t = t;
+                        limit = limit.min(u);
                     }
                 }
                 Mode::Average => {
