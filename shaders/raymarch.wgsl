@@ -32,6 +32,8 @@ struct RayMarch {
     clip_planes: array<vec4<f32>, 4>,
     // DRR (the volume holds attenuation, 1/mm): unused, gamma, attenuation at intensities 0 and 1.
     drr: vec4<f32>,
+    // Voxels an empty-space-skipping brick spans along each axis.
+    brick: vec3<f32>,
 }
 
 const MODE_DVR: u32 = 0u;
@@ -58,7 +60,6 @@ const FLAG_SKIP_EMPTY: u32 = 4u;
 const FLAG_JITTER: u32 = 8u;
 const FLAG_DRR_RAW: u32 = 16u;
 
-const BRICK: f32 = 8.0;
 const TABLE_SIZE: f32 = 1024.0;
 const ISO_BISECTIONS: u32 = 6u;
 const PROJECTION_SEED_STRIDE: u32 = 16u;
@@ -326,7 +327,7 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
         let pos = o + d * t;
         if (u.flags & FLAG_SKIP_EMPTY) != 0u {
             let v = clamp(pos * n - 0.5, vec3(0.0), n - 1.0);
-            let b = min(floor(v / BRICK), u.bricks - 1.0);
+            let b = min(floor(v / u.brick), u.bricks - 1.0);
             let level = textureLoad(occupancy_texture, vec3<i32>(b), 0).r;
             var skip = level == 0u;
             if RAY_MODE == MODE_MIP {
@@ -338,8 +339,8 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
             }
             if skip {
                 // Exit of this brick (the outer bricks reach the box faces), in whole steps.
-                let lo = select((b * BRICK + 0.5) / n, vec3(0.0), b == vec3(0.0));
-                let hi = select(((b + 1.0) * BRICK + 0.5) / n, vec3(1.0), b == u.bricks - 1.0);
+                let lo = select((b * u.brick + 0.5) / n, vec3(0.0), b == vec3(0.0));
+                let hi = select(((b + 1.0) * u.brick + 0.5) / n, vec3(1.0), b == u.bricks - 1.0);
                 let brick_exit = slab(o, d, lo, hi).y;
                 let next = ceil((brick_exit - t0) / u.step - offset);
                 i = max(i + 1u, u32(max(next, 0.0)));

@@ -7,8 +7,18 @@ use glam::{DAffine3, DMat3, DVec3, Mat4, Vec3, Vec4};
 use medxr_volume::{Volume, lps_to_bevy};
 use rayon::prelude::*;
 
-/// Voxels a side of one empty-space-skipping brick.
+/// Voxels a side of one empty-space-skipping brick along the grid's finest axes.
 pub const BRICK: usize = 8;
+
+/// Voxels a brick spans along each axis: BRICK along the finest, fewer along coarser axes, so
+/// bricks are about as deep in millimetres as they are wide (a 0.57 mm CT with 5 mm slices gets
+/// one slice a brick, not a slab 40 mm deep that rarely holds nothing).
+pub fn brick_voxels(spacing: DVec3) -> [usize; 3] {
+    let finest = spacing.min_element();
+    spacing
+        .to_array()
+        .map(|s| ((BRICK as f64 * finest / s).round() as usize).clamp(1, BRICK))
+}
 
 /// Normalised 16-bit intensities (u = q / 65535 spans physical values `lo..hi`) on a grid whose
 /// texture coordinates [0, 1]^3 span the voxels' full extent, as a GPU 3D texture is addressed.
@@ -228,27 +238,33 @@ pub fn world_from_tex(lps_from_tex: &DAffine3) -> Mat4 {
     )
 }
 
-/// Min/max intensity per brick of BRICK^3 voxels, over the voxels a trilinear sample inside the
-/// brick can touch (its own and the next plane along each axis).
+/// Min/max intensity per brick of [`brick_voxels`], over the voxels a trilinear sample inside
+/// the brick can touch (its own and the next plane along each axis).
 #[derive(Clone, Debug)]
 pub struct Bricks {
+    /// Bricks along each axis.
     pub size: [usize; 3],
+    /// Voxels a brick spans along each axis.
+    pub voxels: [usize; 3],
     pub min: Vec<u16>,
     pub max: Vec<u16>,
 }
 
 impl Bricks {
     fn new(grid: &VolumeGrid) -> Self {
-        let size = grid.size.map(|n| n.div_ceil(BRICK));
+        let voxels = brick_voxels(grid.spacing);
+        let size = [0, 1, 2].map(|a| grid.size[a].div_ceil(voxels[a]));
         let count = size.iter().product();
         let (mut min, mut max) = (vec![u16::MAX; count], vec![0u16; count]);
         let [nx, ny, nz] = grid.size;
         for (b, (lo, hi)) in min.iter_mut().zip(max.iter_mut()).enumerate() {
             let (bx, by, bz) = (b % size[0], b / size[0] % size[1], b / (size[0] * size[1]));
-            let range = |b: usize, n: usize| b * BRICK..=(b * BRICK + BRICK).min(n - 1);
-            for k in range(bz, nz) {
-                for j in range(by, ny) {
-                    for i in range(bx, nx) {
+            let range = |b: usize, a: usize, n: usize| {
+                b * voxels[a]..=(b * voxels[a] + voxels[a]).min(n - 1)
+            };
+            for k in range(bz, 2, nz) {
+                for j in range(by, 1, ny) {
+                    for i in range(bx, 0, nx) {
                         let v = grid.data[i + nx * (j + ny * k)];
                         *lo = (*lo).min(v);
                         *hi = (*hi).max(v);
@@ -256,7 +272,12 @@ impl Bricks {
                 }
             }
         }
-        Self { size, min, max }
+        Self {
+            size,
+            voxels,
+            min,
+            max,
+        }
     }
 
     /// 1 for each brick where `visible(min_u, max_u)` holds, 0 where a ray may skip it.
@@ -346,18 +367,27 @@ mod tests {
     }
 
     #[test]
+    fn bricks_are_about_as_deep_in_millimetres_as_they_are_wide() {
+        assert_eq!(brick_voxels(DVec3::splat(0.7)), [8, 8, 8]);
+        // The chest CT: 0.57 mm pixels, 5 mm slices.
+        assert_eq!(brick_voxels(DVec3::new(0.5703, 0.5703, 5.0)), [8, 8, 1]);
+        assert_eq!(brick_voxels(DVec3::new(1.0, 2.5, 1.0)), [8, 3, 8]);
+    }
+
+    #[test]
     fn bricks_bound_every_value_a_sample_inside_them_can_read() {
         let vol = ramp_volume([20, 9, 9], DMat3::IDENTITY);
         let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
         let bricks = grid.bricks();
-        assert_eq!(bricks.size, [3, 2, 2]);
-        // Brick (1, 0, 0) holds i in 8..=16, j and k in 0..=8.
+        // Spacing 1, 2 and 3 mm: bricks of 8, 4 and 3 voxels.
+        assert_eq!((bricks.voxels, bricks.size), ([8, 4, 3], [3, 3, 3]));
+        // Brick (1, 0, 0) holds i in 8..=16, j in 0..=4 and k in 0..=3.
         let q = |v: f64| ((v - grid.lo) / (grid.hi - grid.lo) * 65535.0).round() as u16;
         assert_eq!(
             (bricks.min[1], bricks.max[1]),
-            (q(8.0), q(16.0 + 16.0 + 24.0))
+            (q(8.0), q(16.0 + 2.0 * 4.0 + 3.0 * 3.0))
         );
-        let occupied = bricks.occupancy(|_, hi| hi > grid.normalised(50.0));
+        let occupied = bricks.occupancy(|_, hi| hi > grid.normalised(30.0));
         assert_eq!(occupied[..3], [0, 1, 1]);
     }
 }

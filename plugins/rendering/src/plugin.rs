@@ -367,6 +367,7 @@ struct ExtractedVolume {
     gradient_to_world: Mat3,
     size: Vec3,
     bricks: Vec3,
+    brick: Vec3,
 }
 
 #[derive(Resource, Default)]
@@ -395,11 +396,8 @@ fn extract_volumes(
                     grid.size[1] as f32,
                     grid.size[2] as f32,
                 ),
-                bricks: Vec3::new(
-                    t.bricks.size[0] as f32,
-                    t.bricks.size[1] as f32,
-                    t.bricks.size[2] as f32,
-                ),
+                bricks: Vec3::from_array(t.bricks.size.map(|n| n as f32)),
+                brick: Vec3::from_array(t.bricks.voxels.map(|n| n as f32)),
             }
         })
         .collect();
@@ -433,6 +431,7 @@ struct RayMarchUniform {
     clip_planes: [Vec4; crate::raycast::MAX_CLIP_PLANES],
     /// DRR: unused, gamma, attenuation at intensities 0 and 1.
     drr: Vec4,
+    brick: Vec3,
 }
 
 #[derive(Resource, Default)]
@@ -634,6 +633,7 @@ fn prepare_draws(
                     crop_hi: p.crop[1],
                     clip_planes: p.clip_planes,
                     drr: Vec4::new(0.0, p.drr.gamma, p.drr.range.x, p.drr.range.y),
+                    brick: v.brick,
                 }),
             ));
         }

@@ -3,7 +3,7 @@
 //! it and `medxr render --backend cpu` can stand in where no GPU exists.
 
 use crate::gradient::GradientOperator;
-use crate::grid::{BRICK, Bricks, GRADIENT_EPSILON, VolumeGrid, trilinear};
+use crate::grid::{Bricks, GRADIENT_EPSILON, VolumeGrid, trilinear};
 use crate::transfer::{TABLE_SIZE, TransferFunction, srgb_to_linear};
 use glam::{Mat3, Mat4, Vec2, Vec3, Vec4, Vec4Swizzles};
 use half::f16;
@@ -159,6 +159,7 @@ impl RayParams {
 pub struct Classification {
     pub table: Vec<[f16; 4]>,
     pub bricks: [usize; 3],
+    pub brick_voxels: [usize; 3],
     pub occupancy: Vec<u8>,
 }
 
@@ -201,6 +202,7 @@ impl Classification {
         Self {
             table,
             bricks: bricks.size,
+            brick_voxels: bricks.voxels,
             occupancy,
         }
     }
@@ -392,6 +394,8 @@ impl<'a> CpuRenderer<'a> {
         );
         let bricks = self.classification.bricks;
         let brick_count = Vec3::new(bricks[0] as f32, bricks[1] as f32, bricks[2] as f32);
+        let brick = self.classification.brick_voxels.map(|v| v as f32);
+        let brick = Vec3::from_array(brick);
         let depth_at = |t: f32| {
             let clip = self.camera.clip_from_world * (origin + dir * t).extend(1.0);
             clip.z / clip.w
@@ -434,7 +438,7 @@ impl<'a> CpuRenderer<'a> {
             let pos = o + d * t;
             if p.skip_empty {
                 let v = (pos * n - 0.5).clamp(Vec3::ZERO, n - 1.0);
-                let b = (v / BRICK as f32).floor().min(brick_count - 1.0);
+                let b = (v / brick).floor().min(brick_count - 1.0);
                 let index = b.x as usize + bricks[0] * (b.y as usize + bricks[1] * b.z as usize);
                 let level = self.classification.occupancy[index];
                 let skip = match p.mode {
@@ -445,13 +449,9 @@ impl<'a> CpuRenderer<'a> {
                 };
                 if skip {
                     // Exit of this brick (the outer bricks reach the box faces), in whole steps.
-                    let lo = Vec3::select(
-                        b.cmpeq(Vec3::ZERO),
-                        Vec3::ZERO,
-                        (b * BRICK as f32 + 0.5) / n,
-                    );
+                    let lo = Vec3::select(b.cmpeq(Vec3::ZERO), Vec3::ZERO, (b * brick + 0.5) / n);
                     let last = b.cmpeq(brick_count - 1.0);
-                    let hi = Vec3::select(last, Vec3::ONE, ((b + 1.0) * BRICK as f32 + 0.5) / n);
+                    let hi = Vec3::select(last, Vec3::ONE, ((b + 1.0) * brick + 0.5) / n);
                     let (_, brick_exit) = slab(o, d, lo, hi);
                     let next = ((brick_exit - t0) / p.step - offset).ceil();
                     i = (i + 1).max(next.max(0.0) as u32);
