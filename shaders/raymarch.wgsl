@@ -63,6 +63,7 @@ const FLAG_DRR_RAW: u32 = 16u;
 const TABLE_SIZE: f32 = 1024.0;
 const ISO_BISECTIONS: u32 = 6u;
 const PROJECTION_SEED_STRIDE: u32 = 16u;
+const PROJECTION_RUN: u32 = 2u;
 const OPAQUE: f32 = 0.99;
 const DEPTH_OPACITY: f32 = 0.5;
 const GRADIENT_EPSILON: f32 = 1e-5;
@@ -347,6 +348,22 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
                 continue;
             }
         }
+        if RAY_MODE == MODE_MIP || RAY_MODE == MODE_MINIP {
+            // A run of samples per brick test: sampling more than skipping would is harmless
+            // here, as only samples beyond `limit` change the result.
+            for (var k = 0u; k < PROJECTION_RUN; k++) {
+                let tk = t0 + (f32(i + k) + offset) * u.step;
+                let value = sample_volume(o + d * tk);
+                let beats = select((value < extreme), (value > extreme), RAY_MODE == MODE_MIP);
+                if tk < t_end && (beats || depth_t < 0.0) {
+                    extreme = value;
+                    depth_t = tk;
+                    limit = select(min(limit, value), max(limit, value), RAY_MODE == MODE_MIP);
+                }
+            }
+            i += PROJECTION_RUN;
+            continue;
+        }
         let value = sample_volume(pos);
         if RAY_MODE == MODE_DVR {
             let entry = textureSampleLevel(table_texture, linear_sampler, vec2(value, 0.5), 0.0);
@@ -364,18 +381,6 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
                 if alpha >= OPAQUE {
                     break;
                 }
-            }
-        } else if RAY_MODE == MODE_MIP {
-            if value > extreme || depth_t < 0.0 {
-                extreme = value;
-                depth_t = t;
-                limit = max(limit, value);
-            }
-        } else if RAY_MODE == MODE_MINIP {
-            if value < extreme || depth_t < 0.0 {
-                extreme = value;
-                depth_t = t;
-                limit = min(limit, value);
             }
         } else if RAY_MODE == MODE_AVERAGE {
             sum += value;

@@ -115,6 +115,8 @@ pub const ISO_BISECTIONS: u32 = 6;
 /// MIP and MinIP rays first read every this many of their samples, to skip from their entry the
 /// bricks that cannot beat those.
 pub const PROJECTION_SEED_STRIDE: u32 = 16;
+/// MIP and MinIP rays take this many samples per brick test.
+pub const PROJECTION_RUN: u32 = 2;
 /// Accumulated opacity at which a ray stops.
 pub const OPAQUE: f32 = 0.99;
 /// Accumulated opacity at which a DVR ray writes its depth.
@@ -458,6 +460,30 @@ impl<'a> CpuRenderer<'a> {
                     continue;
                 }
             }
+            if matches!(p.mode, Mode::Mip | Mode::MinIp) {
+                // A run of samples per brick test: sampling more than skipping would is harmless
+                // here, as only samples beyond `limit` change the result.
+                for k in 0..PROJECTION_RUN {
+                    let tk = t0 + ((i + k) as f32 + offset) * p.step;
+                    let u = self.sample(o + d * tk);
+                    let beats = if p.mode == Mode::Mip {
+                        u > extreme
+                    } else {
+                        u < extreme
+                    };
+                    if tk < t_end && (beats || depth_t < 0.0) {
+                        extreme = u;
+                        depth_t = tk;
+                        limit = if p.mode == Mode::Mip {
+                            limit.max(u)
+                        } else {
+                            limit.min(u)
+                        };
+                    }
+                }
+                i += PROJECTION_RUN;
+                continue;
+            }
             let u = self.sample(pos);
             match p.mode {
                 Mode::Dvr => {
@@ -479,25 +505,11 @@ impl<'a> CpuRenderer<'a> {
                         }
                     }
                 }
-                Mode::Mip => {
-                    if u > extreme || depth_t < 0.0 {
-                        extreme = u;
-                        depth_t = t;
-                        limit = limit.max(u);
-                    }
-                }
-                Mode::MinIp => {
-                    if u < extreme || depth_t < 0.0 {
-                        extreme = u;
-                        depth_t = t;
-                        limit = limit.min(u);
-                    }
-                }
                 Mode::Average => {
                     sum += u;
                     count += 1;
                 }
-                Mode::Drr => {}
+                Mode::Mip | Mode::MinIp | Mode::Drr => {}
                 Mode::Iso => {
                     if u >= p.iso {
                         let (mut lo, mut hi) = ((t - p.step).max(t0), t);
