@@ -127,7 +127,7 @@ impl GpuDrr {
             far: 10.0,
             ..default()
         });
-        self.settled.0.store(0, Ordering::Relaxed);
+        self.settled.count.store(0, Ordering::Relaxed);
     }
 
     fn ready(world: &mut World) -> bool {
@@ -153,7 +153,7 @@ impl GpuDrr {
         let (image, frames) =
             capture_when_ready(&mut self.app, &self.target, &self.settled, |app| {
                 Self::ready(app.world_mut())
-            })
+            })?
             .ok_or(format!(
                 "the GPU DRR produced no image within {MAX_FRAMES} frames"
             ))?;

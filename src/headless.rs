@@ -9,9 +9,12 @@ use bevy::app::PluginsState;
 use bevy::camera::RenderTarget;
 use bevy::log::LogPlugin;
 use bevy::prelude::*;
-use bevy::render::render_resource::{PipelineCache, TextureFormat, TextureUsages};
+use bevy::render::render_resource::{
+    CachedPipelineState, PipelineCache, PipelineDescriptor, TextureFormat, TextureUsages,
+};
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
 use bevy::render::{Render, RenderApp, RenderSystems};
+use bevy::shader::ShaderCacheError;
 use bevy::window::ExitCondition;
 use bevy::winit::WinitPlugin;
 use glam::DVec3;
@@ -128,15 +131,40 @@ pub(crate) const MAX_FRAMES: u32 = 600;
 /// Consecutive frames with no pipeline still compiling before the picture is taken.
 pub(crate) const SETTLE_FRAMES: u32 = 3;
 
-/// Counts, in the render world, consecutive frames in which no pipeline was still compiling.
+/// Counts, in the render world, consecutive frames in which no pipeline was still compiling,
+/// and keeps the first pipeline that failed to build (a picture without it would be wrong).
 #[derive(Resource, Clone, Default)]
-pub(crate) struct SettledFrames(pub(crate) Arc<AtomicU32>);
+pub(crate) struct SettledFrames {
+    pub(crate) count: Arc<AtomicU32>,
+    failed: Arc<Mutex<Option<String>>>,
+}
 
 pub(crate) fn count_settled_frames(cache: Res<PipelineCache>, settled: Res<SettledFrames>) {
     if cache.waiting_pipelines().next().is_none() {
-        settled.0.fetch_add(1, Ordering::Relaxed);
+        settled.count.fetch_add(1, Ordering::Relaxed);
     } else {
-        settled.0.store(0, Ordering::Relaxed);
+        settled.count.store(0, Ordering::Relaxed);
+    }
+    let mut failed = settled.failed.lock().expect("pipeline failure lock");
+    if failed.is_none() {
+        *failed = cache.pipelines().find_map(|pipeline| {
+            // Shaders still loading are retried; these two are final.
+            let CachedPipelineState::Err(
+                error @ (ShaderCacheError::ProcessShaderError(_)
+                | ShaderCacheError::CreateShaderModule(_)),
+            ) = &pipeline.state
+            else {
+                return None;
+            };
+            let label = match &pipeline.descriptor {
+                PipelineDescriptor::RenderPipelineDescriptor(d) => d.label.clone(),
+                PipelineDescriptor::ComputePipelineDescriptor(d) => d.label.clone(),
+            };
+            Some(format!(
+                "the GPU pipeline {} failed to build: {error}",
+                label.as_deref().unwrap_or("(unnamed)")
+            ))
+        });
     }
 }
 
@@ -179,27 +207,39 @@ pub(crate) fn finish_headless_app(app: &mut App) -> SettledFrames {
 }
 
 /// Runs `app` frame by frame until `ready` holds on a settled frame, then screenshots `target`:
-/// the image and the frames it took, or `None` within [`MAX_FRAMES`].
+/// the image and the frames it took, or `None` within [`MAX_FRAMES`]; an error if a pipeline
+/// failed to build.
 pub(crate) fn capture_when_ready(
     app: &mut App,
     target: &Handle<Image>,
     settled: &SettledFrames,
     mut ready: impl FnMut(&mut App) -> bool,
-) -> Option<(Image, u32)> {
+) -> Result<Option<(Image, u32)>, String> {
     let mut captured: Option<Arc<Mutex<Option<Image>>>> = None;
     for frame in 1..=MAX_FRAMES {
         app.update();
+        if let Some(error) = settled
+            .failed
+            .lock()
+            .expect("pipeline failure lock")
+            .clone()
+        {
+            return Err(error);
+        }
         if let Some(image) = captured
             .as_ref()
             .and_then(|c| c.lock().expect("capture lock").take())
         {
-            return Some((image, frame));
+            return Ok(Some((image, frame)));
         }
-        if ready(app) && captured.is_none() && settled.0.load(Ordering::Relaxed) >= SETTLE_FRAMES {
+        if ready(app)
+            && captured.is_none()
+            && settled.count.load(Ordering::Relaxed) >= SETTLE_FRAMES
+        {
             captured = Some(request_screenshot(app.world_mut(), target));
         }
     }
-    None
+    Ok(None)
 }
 
 /// Asks for a screenshot of `target`; the slot holds the image once it is taken.
@@ -263,7 +303,7 @@ pub fn render_stereo(
         ))
         .id();
     // Settle again with the second eye (its own pipelines), then take both images from one frame.
-    renderer.settled.0.store(0, Ordering::Relaxed);
+    renderer.settled.count.store(0, Ordering::Relaxed);
     renderer.capture(None)?;
     let app = &mut renderer.app;
     let slots = [
@@ -397,14 +437,14 @@ impl HeadlessRenderer {
 
     /// The app's world, to place or change entities between captures.
     pub fn world_mut(&mut self) -> &mut World {
-        self.settled.0.store(0, Ordering::Relaxed);
+        self.settled.count.store(0, Ordering::Relaxed);
         self.app.world_mut()
     }
 
     /// Switch how the volume is drawn; the next capture waits for the new textures and pipelines.
     pub fn set_style(&mut self, style: VolumeStyle) {
         *self.app.world_mut().resource_mut::<VolumeStyle>() = style;
-        self.settled.0.store(0, Ordering::Relaxed);
+        self.settled.count.store(0, Ordering::Relaxed);
     }
 
     /// Whether the slices and the volume's textures match the current style.
@@ -440,16 +480,16 @@ impl HeadlessRenderer {
             match window_change.take_if(|_| ready) {
                 Some(window) => {
                     world.resource_mut::<SliceWindow>().0 = window;
-                    settled.0.store(0, Ordering::Relaxed);
+                    settled.count.store(0, Ordering::Relaxed);
                     false
                 }
                 None => ready,
             }
         };
-        let (image, frames) = capture_when_ready(&mut self.app, &self.target, &self.settled, ready)
-            .ok_or(format!(
-                "the renderer produced no image within {MAX_FRAMES} frames"
-            ))?;
+        let (image, frames) =
+            capture_when_ready(&mut self.app, &self.target, &self.settled, ready)?.ok_or(
+                format!("the renderer produced no image within {MAX_FRAMES} frames"),
+            )?;
         self.capture_frames = frames;
         finish(&mut self.app, image)
     }
@@ -572,4 +612,45 @@ pub fn render_cpu_from(
         rgba,
         clip_from_world,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bevy::render::RenderStartup;
+    use bevy::render::render_resource::{RenderPipelineDescriptor, VertexState};
+
+    #[test]
+    fn a_pipeline_that_fails_to_build_is_an_error_not_a_picture() {
+        if let Err(reason) = crate::gpu::probe_adapter() {
+            eprintln!("skipped: {reason}");
+            return;
+        }
+        let mut app = App::new();
+        app.add_plugins(headless_plugins());
+        let target = image_target(&mut app, 16, 16, TextureFormat::Rgba8UnormSrgb);
+        let broken = app
+            .world_mut()
+            .resource_mut::<Assets<Shader>>()
+            .add(Shader::from_wgsl("@vertex fn vertex( -> {", "broken.wgsl"));
+        app.sub_app_mut(RenderApp)
+            .add_systems(RenderStartup, move |cache: Res<PipelineCache>| {
+                cache.queue_render_pipeline(RenderPipelineDescriptor {
+                    label: Some("deliberately_broken".into()),
+                    vertex: VertexState {
+                        shader: broken.clone(),
+                        ..default()
+                    },
+                    ..default()
+                });
+            });
+        let settled = finish_headless_app(&mut app);
+        let error = capture_when_ready(&mut app, &target, &settled, |_| true)
+            .err()
+            .expect("a picture was taken without the broken pipeline");
+        assert!(
+            error.starts_with("the GPU pipeline deliberately_broken failed to build:"),
+            "{error}"
+        );
+    }
 }
