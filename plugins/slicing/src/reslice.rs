@@ -254,6 +254,10 @@ pub fn reslice_slab(
         .enumerate()
         .for_each(|(row, out)| {
             let row_start = first + dj * row as f64;
+            if steps == 0 {
+                volume.sample_index_run(row_start, di, out);
+                return;
+            }
             for (column, pixel) in out.iter_mut().enumerate() {
                 let p = row_start + di * column as f64;
                 let samples = offsets.iter().filter_map(|o| volume.sample_index(p + *o));

@@ -220,6 +220,23 @@ impl Volume {
     /// Trilinear interpolation of the physical value at a continuous index; `None` outside the box
     /// spanned by the voxel centres.
     pub fn sample_index(&self, index: DVec3) -> Option<f64> {
+        each_voxel_type!(&self.voxels, v => self.sample_in(v, index))
+    }
+
+    /// [`Self::sample_index`] at `start + step * n` into each `out[n]` (`NaN` outside), with the
+    /// voxel type dispatched once for the run rather than per sample: a resliced row.
+    pub fn sample_index_run(&self, start: DVec3, step: DVec3, out: &mut [f32]) {
+        each_voxel_type!(&self.voxels, v => {
+            for (n, value) in out.iter_mut().enumerate() {
+                *value = self
+                    .sample_in(v, start + step * n as f64)
+                    .map_or(f32::NAN, |x| x as f32);
+            }
+        })
+    }
+
+    #[inline(always)]
+    fn sample_in<T: Copy + Into<f64>>(&self, voxels: &[T], index: DVec3) -> Option<f64> {
         let max = self.geometry.max_index();
         // Points on the box's faces arrive with rounding error; a millionth of a voxel is inside.
         const EDGE: f64 = 1e-6;
@@ -241,8 +258,7 @@ impl Volume {
             if nz > 1 { nx * ny } else { 0 },
         );
         let at = self.geometry.linear_index(i0, j0, k0);
-        // One type dispatch per sample; the eight reads are then plain typed loads.
-        let stored = each_voxel_type!(&self.voxels, v => trilinear(v, at, [si, sj, sk], t));
+        let stored = trilinear(voxels, at, [si, sj, sk], t);
         // The rescale is linear, so it applies once to the interpolated stored value.
         Some(self.rescale.apply(stored))
     }
@@ -311,6 +327,19 @@ mod tests {
         assert_eq!((s.min, s.max), (-1000.0, 2.0 * 112.0 - 1000.0));
         // Mean of i + 10j + 100k over the grid is 1 + 5 + 50 = 56.
         assert!((s.mean - (2.0 * 56.0 - 1000.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_run_of_samples_is_sample_index_at_each_step_and_nan_outside() {
+        let vol = ramp(DMat3::IDENTITY);
+        let (start, step) = (DVec3::new(-0.5, 0.25, 0.75), DVec3::new(0.5, 0.1, 0.0));
+        let mut run = [0.0f32; 7];
+        vol.sample_index_run(start, step, &mut run);
+        assert!(run[0].is_nan() && run[6].is_nan(), "{run:?}");
+        for (n, value) in run.iter().enumerate().take(6).skip(1) {
+            let expected = vol.sample_index(start + step * n as f64).unwrap() as f32;
+            assert_eq!(*value, expected, "sample {n}");
+        }
     }
 
     #[test]
