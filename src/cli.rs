@@ -383,7 +383,8 @@ pub enum BenchCommand {
     /// (`load_seconds_median S`).
     Load(BenchLoadArgs),
     /// Reslice planes swept through a volume, as dragging a plane in the app does, and print the
-    /// median time per plane (`slice_seconds_median S`).
+    /// median time per plane (`slice_seconds_median S`) and per 10 mm MIP slab
+    /// (`slab_10mm_mip_seconds_median S`).
     Slice(BenchLoadArgs),
     /// Segment Editor operations as the app runs them on every edit (grow, brush dab, undo,
     /// slice overlay refresh, surface of the edited segment), each as `NAME_seconds S`. Without

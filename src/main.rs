@@ -273,25 +273,36 @@ fn run(cli: Cli) -> Result<(), String> {
             let g = &volume.geometry;
             let (lo, hi) = medxr_slicing::position_range(g, medxr_slicing::Orientation::Axial);
             let planes = args.runs.max(1) * 10;
-            let mut seconds = Vec::with_capacity(planes);
             let mut size = (0, 0);
-            for n in 0..planes {
-                // Sweep the axial plane through the volume, as a drag does.
-                let position = lo + (hi - lo) * (n as f64 + 0.5) / planes as f64;
-                let plane = medxr_slicing::SlicePlane::standard(
-                    g,
-                    medxr_slicing::Orientation::Axial,
-                    position,
-                );
-                let pixel = medxr_slicing::native_pixel_size(g, plane.u, plane.v);
-                let start = std::time::Instant::now();
-                let image = medxr_slicing::reslice(&volume, &plane, pixel);
-                seconds.push(start.elapsed().as_secs_f64());
-                size = (image.width, image.height);
-            }
-            seconds.sort_by(f64::total_cmp);
+            // Median seconds per plane, sweeping the axial plane through the volume as a drag does.
+            let mut sweep = |slab_mm: f64| {
+                let mut seconds = Vec::with_capacity(planes);
+                for n in 0..planes {
+                    let position = lo + (hi - lo) * (n as f64 + 0.5) / planes as f64;
+                    let plane = medxr_slicing::SlicePlane::standard(
+                        g,
+                        medxr_slicing::Orientation::Axial,
+                        position,
+                    );
+                    let pixel = medxr_slicing::native_pixel_size(g, plane.u, plane.v);
+                    let start = std::time::Instant::now();
+                    let image = medxr_slicing::reslice_slab(
+                        &volume,
+                        &plane,
+                        pixel,
+                        slab_mm,
+                        medxr_slicing::SlabMode::Mip,
+                    );
+                    seconds.push(start.elapsed().as_secs_f64());
+                    size = (image.width, image.height);
+                }
+                seconds.sort_by(f64::total_cmp);
+                seconds[seconds.len() / 2]
+            };
+            let (plain, slab) = (sweep(0.0), sweep(SLAB_BENCH_MM));
             println!("{planes} axial planes of {}x{} pixels", size.0, size.1);
-            println!("slice_seconds_median {:.5}", seconds[seconds.len() / 2]);
+            println!("slice_seconds_median {plain:.5}");
+            println!("slab_{SLAB_BENCH_MM}mm_mip_seconds_median {slab:.5}");
             Ok(())
         }
         Some(Command::Bench(BenchCommand::Render(args))) => bench_render(args),
@@ -417,6 +428,9 @@ fn run(cli: Cli) -> Result<(), String> {
         }
     }
 }
+
+/// Thickness of the MIP slab `medxr bench slice` times besides the plain plane.
+const SLAB_BENCH_MM: f64 = 10.0;
 
 /// `medxr bench render`: one app, each configuration settled and then timed.
 fn bench_render(args: medxr::cli::BenchRenderArgs) -> Result<(), String> {

@@ -254,26 +254,40 @@ pub fn reslice_slab(
         .enumerate()
         .for_each(|(row, out)| {
             let row_start = first + dj * row as f64;
+            volume.sample_index_run(row_start + offsets[0], di, out);
             if steps == 0 {
-                volume.sample_index_run(row_start, di, out);
                 return;
             }
-            for (column, pixel) in out.iter_mut().enumerate() {
-                let p = row_start + di * column as f64;
-                let samples = offsets.iter().filter_map(|o| volume.sample_index(p + *o));
-                let value = match mode {
-                    SlabMode::Mip => {
-                        samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))))
+            // The slab's further layers a row at a time, combined into the first (NaN: outside).
+            let mut layer = vec![0.0f32; width];
+            let mut sums: Vec<(f64, u32)> = out
+                .iter()
+                .map(|v| if v.is_nan() { (0.0, 0) } else { (*v as f64, 1) })
+                .collect();
+            for offset in &offsets[1..] {
+                volume.sample_index_run(row_start + *offset, di, &mut layer);
+                for ((value, sum), sample) in out.iter_mut().zip(&mut sums).zip(&layer) {
+                    let beats = match mode {
+                        SlabMode::Mip => *sample > *value,
+                        SlabMode::Minip => *sample < *value,
+                        SlabMode::Average => false,
+                    };
+                    if beats || value.is_nan() {
+                        *value = *sample;
                     }
-                    SlabMode::Minip => {
-                        samples.fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.min(v))))
+                    if !sample.is_nan() {
+                        *sum = (sum.0 + *sample as f64, sum.1 + 1);
                     }
-                    SlabMode::Average => {
-                        let (sum, n) = samples.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
-                        (n > 0).then(|| sum / n as f64)
-                    }
-                };
-                *pixel = value.map_or(f32::NAN, |v| v as f32);
+                }
+            }
+            if mode == SlabMode::Average {
+                for (value, (sum, count)) in out.iter_mut().zip(sums) {
+                    *value = if count > 0 {
+                        (sum / count as f64) as f32
+                    } else {
+                        f32::NAN
+                    };
+                }
             }
         });
     image.values = values;
@@ -557,6 +571,24 @@ mod tests {
         assert!((at(SlabMode::Mip) - (x + 2000.0)).abs() < 1e-3);
         assert!((at(SlabMode::Minip) - (x - 2000.0)).abs() < 1e-3);
         assert!((at(SlabMode::Average) - x).abs() < 1e-3);
+    }
+
+    #[test]
+    fn a_slab_past_the_volume_combines_only_the_samples_inside() {
+        // The top voxel plane is z = 10: a 4 mm slab at z = 9 samples z = 7..11, 11 outside.
+        let vol = coordinate_volume(DMat3::IDENTITY);
+        let plane = SlicePlane::standard(&vol.geometry, Orientation::Axial, 9.0);
+        let at = |mode| reslice_slab(&vol, &plane, (1.0, 2.0), 4.0, mode).values[5] as f64;
+        let x = reslice(&vol, &plane, (1.0, 2.0)).pixel_center(5, 0).x;
+        assert!((at(SlabMode::Mip) - (x + 10_000.0)).abs() < 1e-3);
+        assert!((at(SlabMode::Minip) - (x + 7000.0)).abs() < 1e-3);
+        assert!((at(SlabMode::Average) - (x + 8500.0)).abs() < 1e-3);
+        // Wholly above the volume, nothing is inside.
+        let above = SlicePlane::standard(&vol.geometry, Orientation::Axial, 14.0);
+        for mode in [SlabMode::Mip, SlabMode::Minip, SlabMode::Average] {
+            let image = reslice_slab(&vol, &above, (1.0, 2.0), 4.0, mode);
+            assert!(image.values.iter().all(|v| v.is_nan()), "{mode:?}");
+        }
     }
 
     #[test]
