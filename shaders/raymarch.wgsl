@@ -332,9 +332,9 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
             let level = textureLoad(occupancy_texture, vec3<i32>(b), 0).r;
             var skip = level == 0u;
             if RAY_MODE == MODE_MIP {
-                skip = f32(level) / 255.0 < limit;
+                skip = f32(level) / 65535.0 < limit;
             } else if RAY_MODE == MODE_MINIP {
-                skip = f32(level) / 255.0 > limit;
+                skip = f32(level) / 65535.0 > limit;
             } else if RAY_MODE == MODE_AVERAGE {
                 skip = false;
             }

@@ -281,11 +281,11 @@ impl Bricks {
     }
 
     /// 1 for each brick where `visible(min_u, max_u)` holds, 0 where a ray may skip it.
-    pub fn occupancy(&self, visible: impl Fn(f32, f32) -> bool) -> Vec<u8> {
+    pub fn occupancy(&self, visible: impl Fn(f32, f32) -> bool) -> Vec<u16> {
         self.min
             .iter()
             .zip(&self.max)
-            .map(|(&lo, &hi)| visible(lo as f32 / 65535.0, hi as f32 / 65535.0) as u8)
+            .map(|(&lo, &hi)| visible(lo as f32 / 65535.0, hi as f32 / 65535.0) as u16)
             .collect()
     }
 }

@@ -300,8 +300,12 @@ fn build_textures(
         let mut occupancy_image = image(
             bricks.size,
             TextureDimension::D3,
-            classification.occupancy,
-            TextureFormat::R8Uint,
+            classification
+                .occupancy
+                .iter()
+                .flat_map(|level| level.to_le_bytes())
+                .collect(),
+            TextureFormat::R16Uint,
         );
         occupancy_image.sampler = ImageSampler::nearest();
         let occupancy = images.add(occupancy_image);

@@ -115,6 +115,9 @@ pub const ISO_BISECTIONS: u32 = 6;
 /// MIP and MinIP rays first read every this many of their samples, to skip from their entry the
 /// bricks that cannot beat those.
 pub const PROJECTION_SEED_STRIDE: u32 = 16;
+/// How far (in 16-bit steps) a MIP brick's bound lies above its maximum, and a MinIP brick's
+/// below its minimum.
+pub const OCCUPANCY_MARGIN: u16 = 64;
 /// MIP and MinIP rays take this many samples per brick test.
 pub const PROJECTION_RUN: u32 = 2;
 /// Accumulated opacity at which a ray stops.
@@ -162,7 +165,9 @@ pub struct Classification {
     pub table: Vec<[f16; 4]>,
     pub bricks: [usize; 3],
     pub brick_voxels: [usize; 3],
-    pub occupancy: Vec<u8>,
+    /// Per brick: 1 to march and 0 to skip (DVR, isosurface), or the normalised 16-bit bound
+    /// a ray must beat to march it (MIP, MinIP).
+    pub occupancy: Vec<u16>,
 }
 
 impl Classification {
@@ -184,20 +189,19 @@ impl Classification {
                     .any(|e| e[3].to_f32() > 0.0)
             }),
             Mode::Iso => bricks.occupancy(|_, hi| hi >= params.iso),
-            // A brick's maximum (rounded up a level) for MIP, its minimum (down) for MinIP: a ray
-            // skips bricks strictly below (above) what it has seen, so the first sample of its
-            // extreme, which sets its depth, is never skipped; the margin level absorbs the
-            // GPU's rounding of 16-bit texels to floats.
+            // A brick's maximum (raised by a margin) for MIP, its minimum (lowered) for MinIP: a
+            // ray skips bricks strictly below (above) what it has seen, so the first sample of
+            // its extreme, which sets its depth, is never skipped. The margin, 1/1024 of the
+            // range, covers GPUs that filter 16-bit texels at half-float precision.
             Mode::Mip => bricks
-                .min
+                .max
                 .iter()
-                .zip(&bricks.max)
-                .map(|(_, &hi)| ((hi as u32 * 255).div_ceil(65535) + 1).min(255) as u8)
+                .map(|&hi| hi.saturating_add(OCCUPANCY_MARGIN))
                 .collect(),
             Mode::MinIp => bricks
                 .min
                 .iter()
-                .map(|&lo| ((lo as u32 * 255) / 65535).saturating_sub(1) as u8)
+                .map(|&lo| lo.saturating_sub(OCCUPANCY_MARGIN))
                 .collect(),
             Mode::Average | Mode::Drr => vec![1; bricks.min.len()],
         };
@@ -445,8 +449,8 @@ impl<'a> CpuRenderer<'a> {
                 let level = self.classification.occupancy[index];
                 let skip = match p.mode {
                     Mode::Dvr | Mode::Iso => level == 0,
-                    Mode::Mip => (level as f32 / 255.0) < limit,
-                    Mode::MinIp => level as f32 / 255.0 > limit,
+                    Mode::Mip => (level as f32 / 65535.0) < limit,
+                    Mode::MinIp => level as f32 / 65535.0 > limit,
                     Mode::Average | Mode::Drr => false,
                 };
                 if skip {
