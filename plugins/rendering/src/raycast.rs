@@ -400,8 +400,7 @@ impl<'a> CpuRenderer<'a> {
         );
         let bricks = self.classification.bricks;
         let brick_count = Vec3::new(bricks[0] as f32, bricks[1] as f32, bricks[2] as f32);
-        let brick = self.classification.brick_voxels.map(|v| v as f32);
-        let brick = Vec3::from_array(brick);
+        let brick = Vec3::from_array(self.classification.brick_voxels.map(|v| v as f32));
         let depth_at = |t: f32| {
             let clip = self.camera.clip_from_world * (origin + dir * t).extend(1.0);
             clip.z / clip.w
