@@ -560,29 +560,33 @@ mod tests {
         assert_eq!(index_position(g, DVec3::Z, 6), None, "past the last slice");
     }
 
+    /// MIP, MinIP and mean of a 4 mm axial slab at `z_mm` through the coordinate volume (value
+    /// x + 1000 z) at one pixel, less that pixel's x.
+    fn slab_at_pixel_5(vol: &Volume, z_mm: f64) -> [f64; 3] {
+        let plane = SlicePlane::standard(&vol.geometry, Orientation::Axial, z_mm);
+        let x = reslice(vol, &plane, (1.0, 2.0)).pixel_center(5, 0).x;
+        [SlabMode::Mip, SlabMode::Minip, SlabMode::Average]
+            .map(|mode| reslice_slab(vol, &plane, (1.0, 2.0), 4.0, mode).values[5] as f64 - x)
+    }
+
+    fn assert_near(got: [f64; 3], expected: [f64; 3]) {
+        for (g, e) in got.iter().zip(expected) {
+            assert!((g - e).abs() < 1e-3, "{got:?} vs {expected:?}");
+        }
+    }
+
     #[test]
     fn slabs_combine_samples_through_their_thickness() {
-        // Value x + 1000 z: along the normal (S) the maximum of a slab is at its top face.
+        // The finest spacing is 1 mm, so samples sit at z = -2..2: the maximum at the top face.
         let vol = coordinate_volume(DMat3::IDENTITY);
-        let plane = SlicePlane::standard(&vol.geometry, Orientation::Axial, 0.0);
-        let at = |mode| reslice_slab(&vol, &plane, (1.0, 2.0), 4.0, mode).values[5] as f64;
-        let x = reslice(&vol, &plane, (1.0, 2.0)).pixel_center(5, 0).x;
-        // The finest spacing is 1 mm, so samples sit at z = -2..2.
-        assert!((at(SlabMode::Mip) - (x + 2000.0)).abs() < 1e-3);
-        assert!((at(SlabMode::Minip) - (x - 2000.0)).abs() < 1e-3);
-        assert!((at(SlabMode::Average) - x).abs() < 1e-3);
+        assert_near(slab_at_pixel_5(&vol, 0.0), [2000.0, -2000.0, 0.0]);
     }
 
     #[test]
     fn a_slab_past_the_volume_combines_only_the_samples_inside() {
         // The top voxel plane is z = 10: a 4 mm slab at z = 9 samples z = 7..11, 11 outside.
         let vol = coordinate_volume(DMat3::IDENTITY);
-        let plane = SlicePlane::standard(&vol.geometry, Orientation::Axial, 9.0);
-        let at = |mode| reslice_slab(&vol, &plane, (1.0, 2.0), 4.0, mode).values[5] as f64;
-        let x = reslice(&vol, &plane, (1.0, 2.0)).pixel_center(5, 0).x;
-        assert!((at(SlabMode::Mip) - (x + 10_000.0)).abs() < 1e-3);
-        assert!((at(SlabMode::Minip) - (x + 7000.0)).abs() < 1e-3);
-        assert!((at(SlabMode::Average) - (x + 8500.0)).abs() < 1e-3);
+        assert_near(slab_at_pixel_5(&vol, 9.0), [10_000.0, 7000.0, 8500.0]);
         // Wholly above the volume, nothing is inside.
         let above = SlicePlane::standard(&vol.geometry, Orientation::Axial, 14.0);
         for mode in [SlabMode::Mip, SlabMode::Minip, SlabMode::Average] {
