@@ -151,6 +151,15 @@ impl XrActions {
     }
 }
 
+/// One of the tools' actions in `set`, for both hands (its value type from where it goes).
+fn create_action<T: openxr::ActionTy>(
+    set: &openxr::ActionSet,
+    action: Action,
+    hands: &[openxr::Path],
+) -> openxr::Result<openxr::Action<T>> {
+    set.create_action(action.name(), action.localized_name(), hands)
+}
+
 fn create_actions(instance: Res<OxrInstance>, mut commands: Commands) {
     let made = (|| -> openxr::Result<XrActions> {
         let hands = [
@@ -158,27 +167,14 @@ fn create_actions(instance: Res<OxrInstance>, mut commands: Commands) {
             instance.string_to_path(HAND_PATHS[1])?,
         ];
         let set = instance.create_action_set("medxr", "medxr tools", 0)?;
-        let name = |a: Action| (a.name(), a.localized_name());
-        let (n, l) = name(Action::Aim);
-        let aim = set.create_action(n, l, &hands)?;
-        let (n, l) = name(Action::Grip);
-        let grip = set.create_action(n, l, &hands)?;
-        let (n, l) = name(Action::Select);
-        let select = set.create_action(n, l, &hands)?;
-        let (n, l) = name(Action::Grab);
-        let grab = set.create_action(n, l, &hands)?;
-        let (n, l) = name(Action::Thumbstick);
-        let thumbstick = set.create_action(n, l, &hands)?;
-        let (n, l) = name(Action::NextTool);
-        let next_tool = set.create_action(n, l, &hands)?;
         Ok(XrActions {
+            aim: create_action(&set, Action::Aim, &hands)?,
+            grip: create_action(&set, Action::Grip, &hands)?,
+            select: create_action(&set, Action::Select, &hands)?,
+            grab: create_action(&set, Action::Grab, &hands)?,
+            thumbstick: create_action(&set, Action::Thumbstick, &hands)?,
+            next_tool: create_action(&set, Action::NextTool, &hands)?,
             set,
-            aim,
-            grip,
-            select,
-            grab,
-            thumbstick,
-            next_tool,
             hands,
         })
     })();
