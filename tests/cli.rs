@@ -843,7 +843,7 @@ fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
     ]);
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("missing.stl: cannot read"));
-    let output = medxr(&[
+    let stderr = stderr_of(&[
         "compare",
         dir.join("t-1.ply").to_str().unwrap(),
         seg.to_str().unwrap(),
@@ -851,10 +851,8 @@ fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
         "0,0",
     ]);
     assert!(
-        String::from_utf8_lossy(&output.stderr)
-            .starts_with("medxr: --weights takes two non-negative numbers"),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
+        stderr.starts_with("medxr: --weights takes two non-negative numbers"),
+        "{stderr}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -1479,7 +1477,7 @@ fn alpha_outlines_a_solid_point_cloud_as_a_closed_surface() {
         .parse()
         .unwrap();
     assert!(ml < 4.19 && ml > 0.7 * 4.19, "{stdout}");
-    let output = medxr(&[
+    let stderr = stderr_of(&[
         "alpha",
         cloud.to_str().unwrap(),
         "--alpha",
@@ -1487,10 +1485,6 @@ fn alpha_outlines_a_solid_point_cloud_as_a_closed_surface() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(
-        String::from_utf8_lossy(&output.stderr).contains("no tetrahedron of the"),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    assert!(stderr.contains("no tetrahedron of the"), "{stderr}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
