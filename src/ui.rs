@@ -105,13 +105,7 @@ pub fn side_panel(
         })
         .collect();
     let ctx = contexts.ctx_mut()?.clone();
-    let mut root = egui::Ui::new(
-        ctx.clone(),
-        "medxr-root".into(),
-        egui::UiBuilder::new()
-            .layer_id(egui::LayerId::background())
-            .max_rect(ctx.viewport_rect()),
-    );
+    let mut root = root_ui(&ctx, "medxr-root");
     let panel_width = egui::Panel::left("medxr-panel")
         .resizable(true)
         .default_size(300.0)
@@ -1031,4 +1025,15 @@ fn surface_controls(
             }
         });
     }
+}
+
+/// A top-level egui `Ui` over the whole viewport, for panels drawn into it.
+pub(crate) fn root_ui(ctx: &egui::Context, id: &'static str) -> egui::Ui {
+    egui::Ui::new(
+        ctx.clone(),
+        id.into(),
+        egui::UiBuilder::new()
+            .layer_id(egui::LayerId::background())
+            .max_rect(ctx.viewport_rect()),
+    )
 }

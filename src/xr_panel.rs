@@ -95,13 +95,7 @@ pub fn panel_ui(
     desk: &DesktopTools,
 ) -> Option<PanelButton> {
     let mut clicked = None;
-    let mut root = egui::Ui::new(
-        ctx.clone(),
-        "medxr-headset-panel".into(),
-        egui::UiBuilder::new()
-            .layer_id(egui::LayerId::background())
-            .max_rect(ctx.viewport_rect()),
-    );
+    let mut root = crate::ui::root_ui(ctx, "medxr-headset-panel");
     egui::CentralPanel::default().show(&mut root, |ui| {
         ui.style_mut()
             .text_styles
