@@ -13,11 +13,23 @@ seed() {
     shift
     for f in "$@"; do [ -f "$f" ] && cp -n "$f" "corpus/$target/" || true; done
 }
-for target in ${TARGETS:-nrrd nifti dicom_series}; do
+# Mesh seeds are the test fixtures with their format byte in front.
+seed_meshes() {
+    mkdir -p corpus/mesh
+    local n=0
+    for f in ../plugins/mesh/tests/fixtures/*.{stl,obj,ply,glb}; do
+        [ -f "$f" ] || continue
+        case $f in *.stl) b='\x00' ;; *.obj) b='\x01' ;; *.ply) b='\x02' ;; *.glb) b='\x03' ;; esac
+        { printf "$b"; cat "$f"; } >"corpus/mesh/seed$((n++))"
+    done
+}
+for target in ${TARGETS:-nrrd nifti dicom_series mesh}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
         dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/malformed/*.dcm ;;
+        # The format byte first: 0 STL, 1 OBJ, 2 PLY, 3 GLB.
+        mesh) seed_meshes ;;
     esac
     cargo +nightly fuzz run "$target" "corpus/$target" -- \
         -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1

@@ -7,7 +7,7 @@ use clap::{Parser, Subcommand};
 use medxr_rendering::{GradientOperator, Mode, Preset};
 use std::path::PathBuf;
 
-/// medxr: CT/MRI volumes in 3D, on the desktop, headless and (later) in VR/AR.
+/// medxr: CT/MRI volumes, surfaces, beams and lessons in VR/AR (OpenXR), on the desktop and headless.
 ///
 /// With no subcommand, opens the desktop viewer. With no PATH, shows the embedded chest CT phantom.
 #[derive(Parser, Debug)]
@@ -70,6 +70,9 @@ pub enum Command {
     Bench(BenchCommand),
     /// Render the volume to a PNG with no window or display (Vulkan, e.g. Mesa's lavapipe on the CPU).
     Render(RenderArgs),
+    /// Print the graphics adapter medxr renders with (name, type, backend, driver); fails when
+    /// there is none.
+    Gpu,
     /// Every case of a KiTS-style folder (DIR/CASE/segmentation.nii.gz) through a pipeline, in
     /// parallel, resumable, with a CSV of metrics per case and label against its mask.
     Batch(BatchArgs),
@@ -375,6 +378,22 @@ pub struct SourceArgs {
     /// DICOM series to open, by the id `medxr info` lists (default: the one with most slices).
     #[arg(long, value_name = "UID")]
     pub series: Option<String>,
+
+    /// Without PATH: the phantom's anatomy on a grid of this many voxels (e.g. 512x512x512) over
+    /// the same field of view, instead of its own 320x256x128: a large CT made on the spot.
+    #[arg(long, value_name = "NXxNYxNZ", value_parser = parse_grid, conflicts_with = "path")]
+    pub phantom_grid: Option<[usize; 3]>,
+}
+
+/// `NXxNYxNZ` voxels, 1..=4096 each.
+fn parse_grid(text: &str) -> Result<[usize; 3], String> {
+    let sizes: Vec<usize> = text
+        .split('x')
+        .map(|n| n.trim().parse().ok().filter(|n| (1..=4096).contains(n)))
+        .collect::<Option<_>>()
+        .ok_or_else(|| format!("{text:?}: expected three sizes of 1..=4096 as NXxNYxNZ"))?;
+    <[usize; 3]>::try_from(sizes)
+        .map_err(|_| format!("{text:?}: expected three sizes of 1..=4096 as NXxNYxNZ"))
 }
 
 #[derive(Subcommand, Debug)]
@@ -394,6 +413,10 @@ pub enum BenchCommand {
     /// pre-computed or on the fly (4, 6, 27 points) under a semi-transparent and an opaque
     /// transfer function, as Table 1 of the gradients paper, plus MIP and unshaded DVR.
     Render(BenchRenderArgs),
+    /// A headset's two eyes rendered by the same frames, as in an OpenXR session: seconds per
+    /// stereo frame and per eye for MIP, shaded DVR and the iso surface, against 90 Hz
+    /// (`stereo_NAME_frame_seconds S per_eye_seconds S fits_90hz BOOL`).
+    Stereo(BenchStereoArgs),
     /// Marching cubes on a volume at an iso value, timed in this process
     /// (`mc_seconds_median S triangles T`).
     Mesh(BenchMeshArgs),
@@ -441,9 +464,9 @@ pub struct BenchRenderArgs {
     #[command(flatten)]
     pub source: SourceArgs,
 
-    /// Image width and height in pixels.
-    #[arg(long, default_value_t = 1024)]
-    pub size: u32,
+    /// Image size in pixels: N (square) or WIDTHxHEIGHT.
+    #[arg(long, default_value = "1024", value_parser = parse_image_size)]
+    pub size: ImageSize,
 
     /// Timed frames per configuration.
     #[arg(long, default_value_t = 10)]
@@ -457,6 +480,53 @@ pub struct BenchRenderArgs {
     /// differences, ct-soft-tissue), printed as `fps_mip` and `fps_dvr`, and the ray step.
     #[arg(long)]
     pub vtk_comparison: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchStereoArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// One eye's image in pixels: N (square) or WIDTHxHEIGHT (default: a Quest 3 eye).
+    #[arg(long, default_value = "2064x2208", value_parser = parse_image_size)]
+    pub size: ImageSize,
+
+    /// Distance between the eyes in millimetres.
+    #[arg(long, default_value_t = 63.0)]
+    pub ipd_mm: f32,
+
+    /// Timed stereo frames per rendering mode.
+    #[arg(long, default_value_t = 10)]
+    pub frames: u32,
+}
+
+/// An image's size in pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImageSize {
+    pub width: u32,
+    pub height: u32,
+}
+
+impl std::fmt::Display for ImageSize {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}x{}", self.width, self.height)
+    }
+}
+
+/// `N` (a square) or `WIDTHxHEIGHT`, 1..=8192 pixels a side.
+fn parse_image_size(text: &str) -> Result<ImageSize, String> {
+    let side = |s: &str| {
+        s.trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|n| (1..=8192).contains(n))
+    };
+    let size = match text.split_once('x') {
+        Some((w, h)) => side(w).zip(side(h)),
+        None => side(text).map(|n| (n, n)),
+    };
+    size.map(|(width, height)| ImageSize { width, height })
+        .ok_or_else(|| format!("{text:?}: expected N or WIDTHxHEIGHT, 1..=8192 pixels a side"))
 }
 
 #[derive(clap::Args, Debug)]
@@ -519,6 +589,16 @@ pub struct MeshArgs {
     /// edge length, sigma_theta 0.15).
     #[arg(long)]
     pub smooth: Option<String>,
+
+    /// With --iso: close the surface where it reaches the volume's bounds, with caps in the planes
+    /// of the outermost voxel centres, as 3D printing needs. On by default for .stl.
+    #[arg(long, requires = "iso", overrides_with = "no_cap")]
+    pub cap: bool,
+
+    /// With --iso: leave the surface open where it reaches the volume's bounds (the default for
+    /// formats other than .stl).
+    #[arg(long, requires = "iso", overrides_with = "cap")]
+    pub no_cap: bool,
 
     /// Keep only the largest connected piece of each surface.
     #[arg(long)]

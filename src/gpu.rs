@@ -25,10 +25,14 @@ pub fn probe_adapter() -> Result<String, String> {
             )
         })?;
     let info = adapter.get_info();
-    Ok(format!(
-        "{} ({:?}, {:?})",
-        info.name, info.device_type, info.backend
-    ))
+    let driver = format!("{} {}", info.driver, info.driver_info);
+    Ok(match driver.trim() {
+        "" => format!("{} ({:?}, {:?})", info.name, info.device_type, info.backend),
+        driver => format!(
+            "{} ({:?}, {:?}, driver {driver})",
+            info.name, info.device_type, info.backend
+        ),
+    })
 }
 
 pub fn render_plugin(synchronous_pipeline_compilation: bool) -> RenderPlugin {

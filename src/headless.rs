@@ -272,38 +272,12 @@ pub fn render_stereo(
     ipd_m: f32,
 ) -> Result<[RenderedFrame; 2], String> {
     let mut renderer = HeadlessRenderer::new(volume, options)?;
-    // The scene's camera exists once the app has run.
-    renderer.capture(None)?;
-    let right_target = image_target(
-        &mut renderer.app,
-        options.width,
-        options.height,
-        TextureFormat::Rgba8UnormSrgb,
-    );
-    let world = renderer.app.world_mut();
-    let (left, projection) = world
-        .query_filtered::<(Entity, &Projection), With<OrbitCamera>>()
-        .single(world)
-        .map(|(e, p)| (e, p.clone()))
-        .map_err(|e| format!("render camera: {e}"))?;
-    let right = world
-        .spawn((
-            Camera3d::default(),
-            Camera {
-                order: 1,
-                ..default()
-            },
-            RenderTarget::Image(right_target.clone().into()),
-            projection,
-            Msaa::Off,
-            bevy::core_pipeline::tonemapping::Tonemapping::None,
-            bevy::core_pipeline::tonemapping::DebandDither::Disabled,
-            Transform::from_xyz(ipd_m, 0.0, 0.0),
-            ChildOf(left),
-        ))
-        .id();
+    let RightEye {
+        left,
+        right,
+        target: right_target,
+    } = renderer.add_right_eye(ipd_m)?;
     // Settle again with the second eye (its own pipelines), then take both images from one frame.
-    renderer.settled.count.store(0, Ordering::Relaxed);
     renderer.capture(None)?;
     let app = &mut renderer.app;
     let slots = [
@@ -341,6 +315,13 @@ pub fn render_stereo(
     ];
     let [l, r] = eyes.map(|(image, clip_from_world)| frame_of(image, clip_from_world));
     Ok([l?, r?])
+}
+
+/// The eyes of a stereo pair once [`HeadlessRenderer::add_right_eye`] has added the second.
+pub struct RightEye {
+    pub left: Entity,
+    pub right: Entity,
+    pub target: Handle<Image>,
 }
 
 /// The app rendering into an image target, kept between captures so a benchmark can time frames
@@ -432,6 +413,50 @@ impl HeadlessRenderer {
             target,
             settled,
             capture_frames: 0,
+        })
+    }
+
+    /// A second eye `ipd_m` to the right of the scene's camera (as a headset's per-eye views),
+    /// rendering the same frames into its own image of the same size: from here on each frame
+    /// runs the ray-march node once per eye.
+    pub fn add_right_eye(&mut self, ipd_m: f32) -> Result<RightEye, String> {
+        // The scene's camera exists once the app has run.
+        self.capture(None)?;
+        let size = self
+            .app
+            .world()
+            .resource::<Assets<Image>>()
+            .get(&self.target)
+            .map(|image| image.size())
+            .ok_or("the render target is gone")?;
+        let target = image_target(&mut self.app, size.x, size.y, TextureFormat::Rgba8UnormSrgb);
+        let world = self.app.world_mut();
+        let (left, projection) = world
+            .query_filtered::<(Entity, &Projection), With<OrbitCamera>>()
+            .single(world)
+            .map(|(e, p)| (e, p.clone()))
+            .map_err(|e| format!("render camera: {e}"))?;
+        let right = world
+            .spawn((
+                Camera3d::default(),
+                Camera {
+                    order: 1,
+                    ..default()
+                },
+                RenderTarget::Image(target.clone().into()),
+                projection,
+                Msaa::Off,
+                bevy::core_pipeline::tonemapping::Tonemapping::None,
+                bevy::core_pipeline::tonemapping::DebandDither::Disabled,
+                Transform::from_xyz(ipd_m, 0.0, 0.0),
+                ChildOf(left),
+            ))
+            .id();
+        self.settled.count.store(0, Ordering::Relaxed);
+        Ok(RightEye {
+            left,
+            right,
+            target,
         })
     }
 

@@ -72,6 +72,7 @@ pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
         path: loaded.lesson.dataset.volume_path(&dir),
         frame: 0,
         series: None,
+        phantom_grid: None,
     };
     drop(volume);
     let mut app = crate::desktop::desktop_app(

@@ -3,21 +3,17 @@
 
 pub mod camera;
 pub mod cli;
+pub mod commands;
 pub mod desktop;
 pub mod drr_gpu;
 pub mod gpu;
 pub mod handles;
 pub mod headless;
-pub mod info;
 pub mod lesson;
 pub mod lesson_ui;
-pub mod mesh;
-pub mod rt;
 pub mod rt_ui;
 pub mod scene;
-pub mod segment;
 pub mod segment_ui;
-pub mod slice;
 pub mod tools_ui;
 pub mod ui;
 pub mod xr;
@@ -33,7 +29,10 @@ use std::sync::Arc;
 /// given, counts the files read.
 pub fn load_source(source: &SourceArgs, progress: Option<Arc<Progress>>) -> Result<Loaded, String> {
     match &source.path {
-        None => Ok(Loaded::generated(phantom::generate())),
+        None => Ok(Loaded::generated(match source.phantom_grid {
+            Some(size) => phantom::resampled(size),
+            None => phantom::generate(),
+        })),
         Some(path) => {
             let options = LoadOptions {
                 frame: source.frame,
@@ -43,6 +42,16 @@ pub fn load_source(source: &SourceArgs, progress: Option<Arc<Progress>>) -> Resu
             medxr_volume::load(path, &options).map_err(|e| e.to_string())
         }
     }
+}
+
+/// The volume of `source` (with a progress bar on stderr when it is a terminal), its warnings
+/// printed there.
+pub fn load_volume(source: &SourceArgs) -> Result<medxr_volume::Volume, String> {
+    let loaded = load_source_reporting(source)?;
+    for warning in &loaded.warnings {
+        eprintln!("medxr: warning: {warning}");
+    }
+    Ok(loaded.volume)
 }
 
 /// Load with a progress bar on stderr when it is a terminal.

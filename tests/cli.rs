@@ -155,14 +155,10 @@ fn info_json_reports_the_phantom_geometry_and_probes() {
 
 #[test]
 fn info_json_on_a_real_ct_matches_simpleitk() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/ct-chest-nrrd/lung1_image.nrrd"
-    );
-    if !std::path::Path::new(path).exists() {
-        println!("skipped: {path} not found");
+    let Some(path) = shared_data("ct-chest-nrrd/lung1_image.nrrd") else {
         return;
-    }
+    };
+    let path = path.to_str().unwrap();
     // SimpleITK 2.5 (../shared/data/expected/simpleitk.json) for this file.
     let info = info_json(&["info", path, "--json", "--probe", "256,256,24"]);
     assert_eq!(info["size"], serde_json::json!([512, 512, 48]));
@@ -327,7 +323,13 @@ fn mesh_writes_the_phantom_bone_surface_as_binary_stl() {
         report.contains(&format!("{triangles} triangles")),
         "{report}"
     );
-    // Every vertex of the bone surface lies in the phantom's bone: ribs and vertebrae.
+    // The spine runs out of the grid at both ends: an STL (for printing) is capped there.
+    assert!(
+        report.contains("closed, capped at the volume's bounds"),
+        "{report}"
+    );
+    // Every vertex of the bone surface lies in the phantom's bone: ribs and vertebrae (the caps
+    // cut through their marrow).
     let vertex = |t: usize, v: usize| {
         let at = 84 + 50 * t + 12 + 12 * v;
         let f = |o: usize| f32::from_le_bytes(bytes[at + o..at + o + 4].try_into().unwrap()) as f64;
@@ -350,10 +352,23 @@ fn mesh_writes_the_phantom_bone_surface_as_binary_stl() {
                 medxr_volume::phantom::structure_at(p + *d * 2.5),
                 medxr_volume::phantom::Structure::Rib
                     | medxr_volume::phantom::Structure::VertebralCortex
+                    | medxr_volume::phantom::Structure::VertebralMarrow
             )
         });
         assert!(near_bone, "vertex {p} of triangle {t} is not at bone");
     }
+    let open = medxr_ok(&[
+        "mesh",
+        "--iso",
+        "300",
+        "--no-cap",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        open.contains("open: ") && open.contains("not capped at the volume's bounds"),
+        "{open}"
+    );
     let output = medxr(&[
         "mesh",
         "--iso",
@@ -857,6 +872,35 @@ fn compare_reports_dice_and_surface_distances_between_a_mesh_and_its_mask() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The two crashes once found on malformed meshes: each is now one error line and exit code 1.
+#[test]
+fn compare_answers_malformed_meshes_with_one_error_line() {
+    let dir = scratch_dir("compare-malformed");
+    let obj = dir.join("bad.obj");
+    std::fs::write(&obj, "v 0 0 0\nv 1 2\nf 1 2 3\n").unwrap();
+    let ply = dir.join("huge.ply");
+    let header = "ply\nformat binary_little_endian 1.0\nelement vertex 4611686018427387904\n\
+        property float x\nproperty float y\nproperty float z\nend_header\n";
+    std::fs::write(&ply, [header.as_bytes(), &[0u8; 36]].concat()).unwrap();
+    for (path, problem) in [
+        (&obj, "bad.obj: line 2: 3 numbers expected, 2 found"),
+        (
+            &ply,
+            "huge.ply: declares 4611686018427387904 vertex items but the data cannot hold them",
+        ),
+    ] {
+        let output = medxr(&["compare", path.to_str().unwrap(), path.to_str().unwrap()]);
+        assert_eq!(output.status.code(), Some(1), "{path:?}");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.starts_with("medxr: ") && stderr.trim_end().ends_with(problem),
+            "{stderr}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn batch_meshes_every_case_writes_metrics_and_resumes() {
     use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
@@ -1133,7 +1177,7 @@ fn smooth_body_reports_displacements_and_volume_and_writes_the_surface() {
         .parse()
         .unwrap();
     assert!(change.abs() < 0.1, "{line}");
-    let mesh = medxr_mesh::export::read(&out).unwrap();
+    let mesh = medxr_mesh::readers::read(&out).unwrap();
     assert!(medxr_mesh::measure::topology(&mesh).is_closed_manifold());
     let bad = stderr_of(&[
         "smooth-body",
@@ -1486,5 +1530,92 @@ fn alpha_outlines_a_solid_point_cloud_as_a_closed_surface() {
         out.to_str().unwrap(),
     ]);
     assert!(stderr.contains("no tetrahedron of the"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The Khronos glTF validator's error count and first errors for a `.glb`, or `None` (saying
+/// so) where the validator is not installed; scripts/test.sh installs it for CI, where it must be.
+fn gltf_validator_errors(glb: &std::path::Path) -> Option<(u64, String)> {
+    let validator = std::env::var_os("MEDXR_GLTF_VALIDATOR")
+        .map(std::path::PathBuf::from)
+        .filter(|v| v.join("package.json").exists());
+    let Some(validator) = validator else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but MEDXR_GLTF_VALIDATOR names no gltf-validator package"
+        );
+        println!("skipped: set MEDXR_GLTF_VALIDATOR to an npm gltf-validator package");
+        return None;
+    };
+    let script = "const v = require(process.argv[1]);\
+        v.validateBytes(new Uint8Array(require('fs').readFileSync(process.argv[2])))\
+        .then(r => console.log(JSON.stringify({errors: r.issues.numErrors,\
+        first: r.issues.messages.filter(m => m.severity == 0).slice(0, 3)})));";
+    let output = Command::new("node")
+        .args(["-e", script])
+        .arg(&validator)
+        .arg(glb)
+        .output()
+        .expect("run node");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    Some((
+        report["errors"].as_u64().unwrap(),
+        report["first"].to_string(),
+    ))
+}
+
+#[test]
+fn glb_exports_pass_the_khronos_validator() {
+    let dir = scratch_dir("glb-validator");
+    let raw = dir.join("raw.glb");
+    let mut runs = vec![(
+        raw.clone(),
+        vec!["mesh", "--iso", "300", "--out", raw.to_str().unwrap()],
+    )];
+    let chest = shared_data("ct-chest-nrrd/lung1_image.nrrd");
+    let smoothed = dir.join("smoothed.glb");
+    if let Some(chest) = &chest {
+        runs.push((
+            smoothed.clone(),
+            vec![
+                "mesh",
+                chest.to_str().unwrap(),
+                "--iso",
+                "300",
+                "--smooth",
+                "taubin:20",
+                "--decimate",
+                "0.1",
+                "--out",
+                smoothed.to_str().unwrap(),
+            ],
+        ));
+    }
+    let classes = shared_data("nifti/KmeansTest_T1KmeansPrelimSegmentation.nii.gz");
+    let labels = dir.join("labels.glb");
+    if let Some(classes) = &classes {
+        runs.push((
+            labels.clone(),
+            vec![
+                "mesh",
+                classes.to_str().unwrap(),
+                "--labels",
+                "--out",
+                labels.to_str().unwrap(),
+            ],
+        ));
+    }
+    for (glb, args) in &runs {
+        medxr_ok(args);
+        let Some((errors, first)) = gltf_validator_errors(glb) else {
+            break;
+        };
+        assert_eq!(errors, 0, "{}: {first}", glb.display());
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

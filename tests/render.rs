@@ -956,12 +956,9 @@ fn the_gpu_drr_matches_its_cpu_twin_on_the_phantom_and_the_chest_ct() {
         &detector,
     );
     assert_drrs_agree(&gpu, &cpu, "phantom, oblique beam");
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/ct-chest-nrrd/lung1_image.nrrd");
-    if !path.exists() {
-        eprintln!("skipping the chest CT DRR: {} is absent", path.display());
+    let Some(path) = medxr_volume::shared_data("ct-chest-nrrd/lung1_image.nrrd") else {
         return;
-    }
+    };
     let ct = medxr_volume::open(&path, &Default::default()).unwrap();
     let (gpu, cpu) = gpu_and_cpu_drr(
         &ct,
@@ -987,16 +984,11 @@ fn bev_drr(
 #[test]
 fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_the_gantry() {
     use medxr_radiotherapy::plugin::RtScene;
-    let plan =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/rt/06MV_plan.dcm");
-    let beams = if plan.exists() {
+    let beams = if let Some(plan) = medxr_volume::shared_data("rt/06MV_plan.dcm") {
         let plan = medxr_volume::rt::read_plan(&plan).unwrap();
         medxr_radiotherapy::plan::planned_beams(&plan, 0).unwrap()
     } else {
-        eprintln!(
-            "{} is absent: a 10x10 cm beam made here stands in",
-            plan.display()
-        );
+        // Without the plan (not in CI, where shared_data insists on it) a beam made here stands in.
         vec![medxr_radiotherapy::plan::PlannedBeam {
             number: 6,
             name: "10x10".into(),

@@ -38,17 +38,7 @@ fn slice(args: &[&str], name: &str) -> Volume {
     open(&raw, &LoadOptions::default()).unwrap()
 }
 
-fn shared(path: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data")
-        .join(path);
-    if p.exists() {
-        Some(p)
-    } else {
-        println!("skipped: {} not found", p.display());
-        None
-    }
-}
+use common::shared_data as shared;
 
 #[test]
 fn axial_phantom_slice_is_seen_from_the_feet() {

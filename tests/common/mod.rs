@@ -13,18 +13,7 @@ pub fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
     (info.width, info.height, buf)
 }
 
-/// A file under `../shared/data`, or `None` (saying so) when the shared data is absent.
-pub fn shared_data(relative: &str) -> Option<std::path::PathBuf> {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data")
-        .join(relative);
-    if path.exists() {
-        Some(path)
-    } else {
-        println!("skipped: {} not found", path.display());
-        None
-    }
-}
+pub use medxr_volume::shared_data;
 
 /// A fresh scratch folder for one test (this process's own).
 pub fn scratch_dir(name: &str) -> std::path::PathBuf {

@@ -2,6 +2,7 @@
 //! that puts the patient's LPS millimetres into that world.
 
 use glam::{DQuat, DVec3};
+use medxr_volume::coords::{lps_axes_in_world, lps_to_world, world_to_lps};
 use serde::{Deserialize, Serialize};
 
 /// A position (m) and orientation in the world.
@@ -126,20 +127,6 @@ impl Default for Placement {
             scale: 1.0,
         }
     }
-}
-
-/// LPS mm to the world's axes in metres, as `medxr_volume::lps_to_bevy` (x_L, z_S, -y_P) / 1000.
-fn lps_to_world(lps: DVec3) -> DVec3 {
-    DVec3::new(lps.x, lps.z, -lps.y) / 1000.0
-}
-
-/// `lps_to_world`'s axis change as a rotation (L stays, P goes to -Z, S to +Y).
-fn lps_axes_in_world() -> DQuat {
-    DQuat::from_rotation_x(-std::f64::consts::FRAC_PI_2)
-}
-
-fn world_to_lps(w: DVec3) -> DVec3 {
-    DVec3::new(w.x, -w.z, w.y) * 1000.0
 }
 
 impl Placement {

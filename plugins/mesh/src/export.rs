@@ -2,6 +2,7 @@
 //! RAS (3D Slicer's) on request. glTF (`.glb`, metres, Y up) is written by [`crate::gltf`].
 
 use crate::Mesh;
+use medxr_volume::coords::lps_to_ras_f32;
 use std::io::Write;
 use std::path::Path;
 
@@ -25,11 +26,6 @@ impl Format {
     }
 }
 
-/// LPS to RAS flips x and y; a reflection-free map, so triangle winding is kept.
-fn to_ras(p: [f32; 3]) -> [f32; 3] {
-    [-p[0], -p[1], p[2]]
-}
-
 /// Write `mesh` to `path` in `format`, in RAS coordinates when `ras` is set.
 pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), String> {
     if format == Format::Glb {
@@ -41,7 +37,7 @@ pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), 
         };
         return crate::gltf::write_glb(&[part], path);
     }
-    let frame = |p: [f32; 3]| if ras { to_ras(p) } else { p };
+    let frame = |p: [f32; 3]| if ras { lps_to_ras_f32(p) } else { p };
     let mut out = Vec::new();
     match format {
         Format::Stl => {
@@ -137,210 +133,6 @@ pub fn write_ply_with_sides(
     std::fs::write(path, out).map_err(|e| format!("{}: cannot write: {e}", path.display()))
 }
 
-/// Read a mesh file: binary STL (corners welded where they coincide exactly), OBJ (`v`, `vn`,
-/// `f`, polygons fanned) or binary little-endian PLY with float `x y z` (and optionally
-/// `nx ny nz`) and a face list. Normals are recomputed from the faces when the file has none.
-pub fn read(path: &Path) -> Result<Mesh, String> {
-    let fail = |problem: String| format!("{}: {problem}", path.display());
-    let bytes = std::fs::read(path).map_err(|e| fail(format!("cannot read: {e}")))?;
-    let format = Format::from_path(path).ok_or_else(|| fail("read .stl, .obj or .ply".into()))?;
-    let mut mesh = match format {
-        Format::Stl => read_stl(&bytes),
-        Format::Obj => read_obj(&bytes),
-        Format::Ply => read_ply(&bytes),
-        Format::Glb => Err("reading .glb is not supported; use .stl, .obj or .ply".into()),
-    }
-    .map_err(fail)?;
-    if mesh
-        .triangles
-        .iter()
-        .flatten()
-        .any(|&v| v as usize >= mesh.positions.len())
-    {
-        return Err(fail(
-            "a face refers to a vertex the file does not have".into(),
-        ));
-    }
-    if mesh.normals.len() != mesh.positions.len() {
-        mesh.normals = vec![[0.0; 3]; mesh.positions.len()];
-        crate::smooth::recompute_normals(&mut mesh);
-    }
-    Ok(mesh)
-}
-
-fn read_stl(bytes: &[u8]) -> Result<Mesh, String> {
-    if bytes.len() < 84 {
-        return Err("too short for a binary STL".into());
-    }
-    let count = u32::from_le_bytes(bytes[80..84].try_into().expect("4 bytes")) as usize;
-    if bytes.len() < 84 + count * 50 {
-        return Err(format!(
-            "declares {count} triangles but holds {}",
-            (bytes.len() - 84) / 50
-        ));
-    }
-    let mut mesh = Mesh::default();
-    let mut index: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
-    for t in 0..count {
-        let at = 84 + 50 * t + 12;
-        let corner = |c: usize| -> [f32; 3] {
-            [0, 1, 2].map(|k| {
-                f32::from_le_bytes(
-                    bytes[at + 12 * c + 4 * k..at + 12 * c + 4 * k + 4]
-                        .try_into()
-                        .expect("4 bytes"),
-                )
-            })
-        };
-        let tri = [0, 1, 2].map(|c| {
-            let p = corner(c);
-            *index.entry(p.map(f32::to_bits)).or_insert_with(|| {
-                mesh.positions.push(p);
-                mesh.positions.len() as u32 - 1
-            })
-        });
-        mesh.triangles.push(tri);
-    }
-    Ok(mesh)
-}
-
-fn read_obj(bytes: &[u8]) -> Result<Mesh, String> {
-    let text = std::str::from_utf8(bytes).map_err(|_| "not UTF-8 text".to_string())?;
-    let mut mesh = Mesh::default();
-    let mut normals = Vec::new();
-    for (n, line) in text.lines().enumerate() {
-        let mut words = line.split_whitespace();
-        let numbers = |words: std::str::SplitWhitespace| -> Result<Vec<f32>, String> {
-            words
-                .map(|w| {
-                    w.parse::<f32>()
-                        .map_err(|_| format!("line {}: {w:?} is not a number", n + 1))
-                })
-                .collect()
-        };
-        match words.next() {
-            Some("v") => {
-                let v = numbers(words)?;
-                mesh.positions.push([v[0], v[1], v[2]]);
-            }
-            Some("vn") => {
-                let v = numbers(words)?;
-                normals.push([v[0], v[1], v[2]]);
-            }
-            Some("f") => {
-                let corners: Vec<u32> = words
-                    .map(|w| {
-                        w.split('/')
-                            .next()
-                            .and_then(|i| i.parse::<i64>().ok())
-                            .map(|i| {
-                                if i < 0 {
-                                    mesh.positions.len() as i64 + i
-                                } else {
-                                    i - 1
-                                }
-                            })
-                    })
-                    .map(|i| {
-                        i.filter(|&i| i >= 0)
-                            .map(|i| i as u32)
-                            .ok_or_else(|| format!("line {}: bad face", n + 1))
-                    })
-                    .collect::<Result<_, _>>()?;
-                for k in 1..corners.len().saturating_sub(1) {
-                    mesh.triangles
-                        .push([corners[0], corners[k], corners[k + 1]]);
-                }
-            }
-            _ => {}
-        }
-    }
-    if normals.len() == mesh.positions.len() {
-        mesh.normals = normals;
-    }
-    Ok(mesh)
-}
-
-fn read_ply(bytes: &[u8]) -> Result<Mesh, String> {
-    let end = bytes
-        .windows(11)
-        .position(|w| w == b"end_header\n")
-        .ok_or("no end_header")?
-        + 11;
-    let header =
-        std::str::from_utf8(&bytes[..end]).map_err(|_| "header is not text".to_string())?;
-    if !header.contains("format binary_little_endian 1.0") {
-        return Err("only binary little-endian PLY is read".into());
-    }
-    // Element sizes in bytes per item, from their properties.
-    let (mut vertices, mut faces, mut vertex_floats, mut face_extra) =
-        (0usize, 0usize, 0usize, 0usize);
-    let mut current = "";
-    for line in header.lines() {
-        let w: Vec<&str> = line.split_whitespace().collect();
-        match w.as_slice() {
-            ["element", name, n] => {
-                current = name;
-                let n: usize = n.parse().map_err(|_| format!("bad count in {line:?}"))?;
-                if *name == "vertex" {
-                    vertices = n;
-                } else if *name == "face" {
-                    faces = n;
-                }
-            }
-            ["property", "float" | "float32", _] if current == "vertex" => vertex_floats += 1,
-            [
-                "property",
-                "list",
-                "uchar" | "uint8",
-                "uint" | "int" | "uint32" | "int32",
-                _,
-            ] if current == "face" => {}
-            ["property", "int" | "uint" | "int32" | "uint32" | "float", _] if current == "face" => {
-                face_extra += 4
-            }
-            ["property", ..] => return Err(format!("unsupported property {line:?}")),
-            _ => {}
-        }
-    }
-    if vertex_floats < 3 {
-        return Err("vertices need float x, y and z".into());
-    }
-    let float = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
-    let mut mesh = Mesh::default();
-    let mut at = end;
-    if bytes.len() < at + vertices * 4 * vertex_floats {
-        return Err("truncated vertex data".into());
-    }
-    for _ in 0..vertices {
-        mesh.positions
-            .push([float(at), float(at + 4), float(at + 8)]);
-        if vertex_floats >= 6 {
-            mesh.normals
-                .push([float(at + 12), float(at + 16), float(at + 20)]);
-        }
-        at += 4 * vertex_floats;
-    }
-    for _ in 0..faces {
-        let n = *bytes.get(at).ok_or("truncated face data")? as usize;
-        if bytes.len() < at + 1 + 4 * n + face_extra {
-            return Err("truncated face data".into());
-        }
-        let corner = |k: usize| {
-            u32::from_le_bytes(
-                bytes[at + 1 + 4 * k..at + 5 + 4 * k]
-                    .try_into()
-                    .expect("4 bytes"),
-            )
-        };
-        for k in 1..n.saturating_sub(1) {
-            mesh.triangles.push([corner(0), corner(k), corner(k + 1)]);
-        }
-        at += 1 + 4 * n + face_extra;
-    }
-    Ok(mesh)
-}
-
 /// `count` points spread uniformly over the surface (triangles chosen by area, points uniform in
 /// each), with the triangle's normal; the same points every time (a fixed pseudo-random seed).
 pub fn sample_points(mesh: &Mesh, count: usize) -> Vec<([f32; 3], [f32; 3])> {
@@ -398,7 +190,7 @@ fn ply_with_vertices(
     ras: bool,
     faces_header: &str,
 ) -> Vec<u8> {
-    let frame = |p: [f32; 3]| if ras { to_ras(p) } else { p };
+    let frame = |p: [f32; 3]| if ras { lps_to_ras_f32(p) } else { p };
     let mut out = format!(
         "ply\nformat binary_little_endian 1.0\ncomment medxr {comment}, {} mm\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty float nx\nproperty float ny\nproperty float nz\n{faces_header}end_header\n",
         if ras { "RAS" } else { "LPS" },

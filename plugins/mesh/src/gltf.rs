@@ -1,8 +1,9 @@
 //! Binary glTF 2.0 (`.glb`): one node, mesh and material per part (e.g. per label), for viewers,
-//! game engines and headsets. glTF is metres with Y up: LPS millimetres map as in the app,
-//! `(x_L, z_S, -y_P) / 1000`, a rotation, so the patient faces +Z and windings are kept.
+//! game engines and headsets. glTF is metres with Y up, the app's world frame:
+//! [`medxr_volume::coords::lps_to_world_f32`] maps the points.
 
 use crate::Mesh;
+use medxr_volume::coords::lps_to_world_f32 as to_gltf;
 use serde_json::json;
 use std::path::Path;
 
@@ -14,16 +15,45 @@ pub struct Part<'a> {
     pub color: [f32; 3],
 }
 
-fn to_gltf(p: [f32; 3]) -> [f32; 3] {
-    [p[0] / 1000.0, p[2] / 1000.0, -p[1] / 1000.0]
-}
-
 fn srgb_to_linear(c: f32) -> f32 {
     if c <= 0.04045 {
         c / 12.92
     } else {
         ((c + 0.055) / 1.055).powf(2.4)
     }
+}
+
+/// One unit normal per vertex, as glTF requires of every element: the mesh's own where it has a
+/// usable one, else the faces' area-weighted normal, else (a vertex on no face with area) +S.
+fn unit_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
+    use glam::Vec3;
+    let usable = |n: Vec3| n.is_finite() && (n.length() - 1.0).abs() < 1e-3;
+    let own: Vec<Vec3> = (0..mesh.positions.len())
+        .map(|v| {
+            mesh.normals
+                .get(v)
+                .map_or(Vec3::ZERO, |n| Vec3::from_array(*n))
+        })
+        .collect();
+    if own.iter().all(|&n| usable(n)) {
+        return own.iter().map(|n| n.to_array()).collect();
+    }
+    let mut faces = mesh.clone();
+    crate::smooth::recompute_normals(&mut faces);
+    own.iter()
+        .zip(&faces.normals)
+        .map(|(&n, &f)| {
+            let f = Vec3::from_array(f);
+            if usable(n) {
+                n.normalize()
+            } else if usable(f) {
+                f
+            } else {
+                Vec3::Z
+            }
+            .to_array()
+        })
+        .collect()
 }
 
 /// The `.glb` bytes of `parts`.
@@ -33,9 +63,7 @@ pub fn glb(parts: &[Part]) -> Vec<u8> {
         (vec![], vec![], vec![], vec![], vec![]);
     for (n, part) in parts.iter().enumerate() {
         let positions: Vec<[f32; 3]> = part.mesh.positions.iter().map(|p| to_gltf(*p)).collect();
-        let normals: Vec<[f32; 3]> = part
-            .mesh
-            .normals
+        let normals: Vec<[f32; 3]> = unit_normals(part.mesh)
             .iter()
             .map(|v| to_gltf(v.map(|c| c * 1000.0)))
             .collect();
@@ -186,5 +214,32 @@ mod tests {
         assert_eq!(f32s(min), vec![0.05, 0.0, -0.01]);
         assert_eq!(f32s(max), vec![0.06, 0.01, 0.0]);
         assert_eq!(doc["accessors"][5]["count"], 12);
+    }
+
+    #[test]
+    fn every_written_normal_is_unit_length() {
+        let mut mesh = tetrahedron(0.0);
+        // A vertex no face uses, one whose normal collapsed to zero, one never normalised.
+        mesh.positions.push([5.0, 5.0, 5.0]);
+        mesh.normals.push([0.0; 3]);
+        mesh.normals[0] = [0.0; 3];
+        mesh.normals[1] = [3.0, 0.0, 0.0];
+        let normals = unit_normals(&mesh);
+        for n in &normals {
+            let length = n.iter().map(|c| c * c).sum::<f32>().sqrt();
+            assert!((length - 1.0).abs() < 1e-6, "{n:?}");
+        }
+        let mut faces = mesh.clone();
+        crate::smooth::recompute_normals(&mut faces);
+        assert_eq!(
+            normals[0], faces.normals[0],
+            "the faces' normal where its own is zero"
+        );
+        assert_eq!(normals[1], [1.0, 0.0, 0.0], "its own, normalised");
+        assert_eq!(
+            normals[4],
+            [0.0, 0.0, 1.0],
+            "superior for a vertex on no face"
+        );
     }
 }

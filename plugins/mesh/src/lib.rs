@@ -16,6 +16,7 @@ pub mod metrics;
 pub mod multilabel;
 pub mod pipelines;
 pub mod raycast;
+pub mod readers;
 pub mod smooth;
 pub mod subdivide;
 

@@ -274,6 +274,78 @@ fn row_vertices(
     (positions, normals)
 }
 
+/// [`isosurface`], closed where the region at or above `iso` reaches the grid's bounds (as 3D
+/// printing and Slicer's closed surfaces need): the grid is padded by one voxel of the stored
+/// type's physically lowest value, and the vertices that land on that padding are put back on
+/// the bounds, so each cap lies in the plane of the outermost voxel centres.
+pub fn capped_isosurface(volume: &Volume, iso: f64) -> Mesh {
+    let g = &volume.geometry;
+    let [nx, ny, nz] = g.size;
+    let padded_geometry = Geometry::new(
+        [nx + 2, ny + 2, nz + 2],
+        g.spacing,
+        g.index_to_lps(DVec3::splat(-1.0)),
+        g.direction,
+    )
+    .expect("a grid one voxel larger is valid");
+    fn pad<T: Copy + Send + Sync>(v: &[T], [nx, ny, nz]: [usize; 3], fill: T) -> Vec<T> {
+        let mut out = vec![fill; (nx + 2) * (ny + 2) * (nz + 2)];
+        out.par_chunks_mut((nx + 2) * (ny + 2))
+            .enumerate()
+            .filter(|(k, _)| (1..=nz).contains(k))
+            .for_each(|(k, plane)| {
+                for j in 0..ny {
+                    let row = &v[nx * (j + ny * (k - 1))..][..nx];
+                    plane[1 + (nx + 2) * (j + 1)..][..nx].copy_from_slice(row);
+                }
+            });
+        out
+    }
+    // Whichever end of the stored type maps lower (a rescale slope may be negative).
+    let lowest = |min: f64, max: f64| volume.rescale.apply(min) <= volume.rescale.apply(max);
+    macro_rules! padded {
+        ($variant:ident, $v:expr, $t:ty) => {
+            Voxels::$variant(pad(
+                $v,
+                g.size,
+                if lowest(<$t>::MIN as f64, <$t>::MAX as f64) {
+                    <$t>::MIN
+                } else {
+                    <$t>::MAX
+                },
+            ))
+        };
+    }
+    let voxels = match &volume.voxels {
+        Voxels::U8(v) => padded!(U8, v, u8),
+        Voxels::I8(v) => padded!(I8, v, i8),
+        Voxels::U16(v) => padded!(U16, v, u16),
+        Voxels::I16(v) => padded!(I16, v, i16),
+        Voxels::U32(v) => padded!(U32, v, u32),
+        Voxels::I32(v) => padded!(I32, v, i32),
+        Voxels::F32(v) => padded!(F32, v, f32),
+        Voxels::F64(v) => padded!(F64, v, f64),
+    };
+    let padded = Volume::new(
+        padded_geometry,
+        voxels,
+        volume.rescale,
+        volume.modality,
+        volume.description.clone(),
+    )
+    .expect("sizes match");
+    let mut mesh = isosurface(&padded, iso);
+    let last = g.max_index();
+    for p in &mut mesh.positions {
+        let index = g.lps_to_index(DVec3::from_array(p.map(f64::from)));
+        let on_grid = index.clamp(DVec3::ZERO, last);
+        if on_grid != index {
+            *p = g.index_to_lps(on_grid).as_vec3().to_array();
+        }
+    }
+    mesh
+}
+
 /// The surface where `volume` crosses `iso` (physical units). Flying-edges style: one pass counts
 /// each grid row's crossed edges, so every vertex gets its number from its row's offset and its
 /// rank along the row (no sorting or hashing to weld); then rows compute their vertices and

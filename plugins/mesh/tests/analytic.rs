@@ -310,7 +310,7 @@ fn stl_obj_and_ply_read_back_what_medxr_wrote() {
     ] {
         let path = dir.join(name);
         write(&mesh, &path, format, false).unwrap();
-        let back = medxr_mesh::export::read(&path).unwrap();
+        let back = medxr_mesh::readers::read(&path).unwrap();
         assert_eq!(back.triangles.len(), mesh.triangles.len(), "{name}");
         assert_eq!(
             back.positions.len(),
@@ -328,7 +328,9 @@ fn stl_obj_and_ply_read_back_what_medxr_wrote() {
         [&[0u8; 80][..], &100u32.to_le_bytes()].concat(),
     )
     .unwrap();
-    let err = medxr_mesh::export::read(&dir.join("short.stl")).unwrap_err();
+    let err = medxr_volume::error::error_line(
+        &medxr_mesh::readers::read(&dir.join("short.stl")).unwrap_err(),
+    );
     assert!(
         err.ends_with("short.stl: declares 100 triangles but holds 0"),
         "{err}"
@@ -338,7 +340,8 @@ fn stl_obj_and_ply_read_back_what_medxr_wrote() {
 
 #[test]
 fn points_sampled_on_a_sphere_lie_on_it_spread_evenly_and_read_back() {
-    use medxr_mesh::export::{read, sample_points, write_point_cloud};
+    use medxr_mesh::export::{sample_points, write_point_cloud};
+    use medxr_mesh::readers::read;
     let mesh = isosurface(
         &field([48, 48, 48], DVec3::splat(-23.5), |p| 20.0 - p.length()),
         0.0,
@@ -372,4 +375,44 @@ fn points_sampled_on_a_sphere_lie_on_it_spread_evenly_and_read_back() {
     let back = read(&path).unwrap();
     assert_eq!((back.positions.len(), back.triangles.len()), (4000, 0));
     std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
+fn a_capped_isosurface_closes_at_the_grid_bounds_and_keeps_the_inside() {
+    use medxr_mesh::marching_cubes::capped_isosurface;
+    // A ball of radius 14 mm on a grid that cuts it at x = 8.5 mm: open there uncapped.
+    let ball = field([24, 32, 32], DVec3::new(-15.5, -15.5, -15.5), |p| {
+        14.0 - p.length()
+    });
+    let open = isosurface(&ball, 0.0);
+    assert!(!topology(&open).is_closed_manifold());
+    let capped = capped_isosurface(&ball, 0.0);
+    assert!(topology(&capped).is_closed_manifold());
+    // The cap lies in the plane of the last voxel centres, x = 7.5 mm; no vertex goes past it.
+    let max_x = capped
+        .positions
+        .iter()
+        .map(|p| p[0])
+        .fold(f32::MIN, f32::max);
+    assert!((max_x - 7.5).abs() < 1e-4, "{max_x}");
+    // The ball cut at x = 7.5: the spherical cap past it removed from the sphere's volume.
+    let (r, d) = (14.0f64, 7.5f64);
+    let h = r - d;
+    let expected = 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
+        - std::f64::consts::PI * h * h * (3.0 * r - h) / 3.0;
+    let volume = enclosed_volume(&capped);
+    assert!(
+        (volume - expected).abs() < 0.01 * expected,
+        "{volume} mm³ against {expected}"
+    );
+    // Where the grid does not reach the surface, capping changes nothing.
+    let inside = field([32, 32, 32], DVec3::splat(-15.5), |p| 10.0 - p.length());
+    let (capped, plain) = (capped_isosurface(&inside, 0.0), isosurface(&inside, 0.0));
+    assert_eq!(capped.triangles, plain.triangles);
+    for (a, b) in capped.positions.iter().zip(&plain.positions) {
+        assert!(
+            (0..3).all(|c| (a[c] - b[c]).abs() < 1e-4),
+            "{a:?} against {b:?}"
+        );
+    }
 }

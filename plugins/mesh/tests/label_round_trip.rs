@@ -5,17 +5,10 @@ use medxr_mesh::labels::{label_surface, labels_present, padded_mask};
 use medxr_mesh::measure::topology;
 use medxr_mesh::metrics::{dice, voxelise};
 use medxr_volume::{LoadOptions, open};
-use std::path::Path;
 
 /// Dice of each label's mask against its surface voxelised back, with the label's voxel count.
 fn round_trip(path: &str) -> Option<Vec<(i64, usize, f64)>> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(path);
-    if !p.exists() {
-        println!("skipped: {} not found", p.display());
-        return None;
-    }
+    let p = medxr_volume::shared_data(path)?;
     let labels = open(&p, &LoadOptions::default()).unwrap();
     let results = labels_present(&labels)
         .into_iter()
@@ -66,13 +59,9 @@ fn the_papers_pipelines_on_real_label_maps() {
         "ct-chest-nrrd/lung1_label.nrrd",
         "nifti/KmeansTest_T1KmeansPrelimSegmentation.nii.gz",
     ] {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/data")
-            .join(path);
-        if !p.exists() {
-            println!("skipped: {} not found", p.display());
+        let Some(p) = medxr_volume::shared_data(path) else {
             continue;
-        }
+        };
         let labels = open(&p, &LoadOptions::default()).unwrap();
         let voxel = labels.geometry.spacing.min_element();
         // The smallest label: the hardest case.
@@ -113,12 +102,10 @@ fn the_papers_pipelines_on_real_label_maps() {
 fn multi_material_surfaces_of_the_7_class_segmentation_share_interfaces_exactly() {
     use medxr_mesh::measure::enclosed_volume;
     use medxr_mesh::multilabel::surface_nets;
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/nifti/KmeansTest_T1KmeansPrelimSegmentation.nii.gz");
-    if !p.exists() {
-        println!("skipped: {} not found", p.display());
+    let Some(p) = medxr_volume::shared_data("nifti/KmeansTest_T1KmeansPrelimSegmentation.nii.gz")
+    else {
         return;
-    }
+    };
     let labels = open(&p, &LoadOptions::default()).unwrap();
     let start = std::time::Instant::now();
     let nets = surface_nets(&labels, 16);

@@ -10,7 +10,6 @@ use medxr_segmentation::morphology::{close, fill_holes};
 use medxr_segmentation::{Connectivity, LabelMap, Overwrite};
 use medxr_volume::phantom::{self, Structure, anatomy};
 use medxr_volume::{LoadOptions, open};
-use std::path::Path;
 
 fn seed_index(geometry: &medxr_volume::Geometry, lps: DVec3) -> [usize; 3] {
     geometry
@@ -109,11 +108,9 @@ fn undo_restores_the_label_volume_bit_for_bit_after_each_tool() {
 
 #[test]
 fn growing_from_inside_the_chest_ct_tumour_reproduces_its_mask() {
-    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ct-chest-nrrd");
-    if !data.exists() {
-        println!("skipped: {} not found", data.display());
+    let Some(data) = medxr_volume::shared_data("ct-chest-nrrd") else {
         return;
-    }
+    };
     let ct = open(&data.join("lung1_image.nrrd"), &LoadOptions::default()).unwrap();
     let truth = read_labels(&data.join("lung1_label.nrrd"), Some(&ct.geometry)).unwrap();
     // The centroid of the mask, and the interval reported in the README.

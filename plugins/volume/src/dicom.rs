@@ -475,7 +475,7 @@ fn parse_checked(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDi
     };
     options()
         .from_reader(body)
-        .map_err(|e| format!("cannot read as DICOM: {}", error_chain(&e)))
+        .map_err(|e| format!("cannot read as DICOM: {}", crate::error::error_line(&e)))
 }
 
 /// A data set with no file meta group: little endian, implicit VR unless the first element
@@ -499,7 +499,7 @@ fn parse_bare_dataset(bytes: &[u8]) -> Result<dicom_object::DefaultDicomObject, 
     let dataset = InMemDicomObject::read_dataset_with_ts(bytes, &ts).map_err(|e| {
         format!(
             "cannot read the data set (no file meta group): {}",
-            error_chain(&e)
+            crate::error::error_line(&e)
         )
     })?;
     dataset
@@ -507,24 +507,9 @@ fn parse_bare_dataset(bytes: &[u8]) -> Result<dicom_object::DefaultDicomObject, 
         .map_err(|e| {
             format!(
                 "cannot read the data set (no file meta group): {}",
-                error_chain(&e)
+                crate::error::error_line(&e)
             )
         })
-}
-
-/// An error and its causes on one line ("outer: inner: innermost").
-fn error_chain(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        let s_text = s.to_string();
-        if !text.contains(&s_text) {
-            text.push_str(": ");
-            text.push_str(&s_text);
-        }
-        source = s.source();
-    }
-    text
 }
 
 /// The header of one file as a (partial) series of its planes; `None` for non-image objects
@@ -1019,7 +1004,7 @@ fn decode_file<T: Sample>(
         check_rle_headers(&obj)?;
     }
     let pixels = guarded_decode(|| obj.decode_pixel_data(), transfer_syntax)?
-        .map_err(|e| format!("cannot decode pixel data: {}", error_chain(&e)))?;
+        .map_err(|e| format!("cannot decode pixel data: {}", crate::error::error_line(&e)))?;
     if pixels.rows() as usize != series.rows || pixels.columns() as usize != series.columns {
         return Err(format!(
             "image is {}x{} but its series is {}x{}",

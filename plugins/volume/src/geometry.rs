@@ -1,7 +1,7 @@
 //! Patient geometry of a voxel grid: the one place where voxel indices, patient LPS millimetres and
 //! Bevy world metres meet.
 
-use glam::{DMat3, DVec3, Vec3};
+use glam::{DMat3, DVec3};
 
 /// Where a voxel grid sits in the patient, exactly as SimpleITK reports it.
 ///
@@ -157,8 +157,6 @@ impl Geometry {
     }
 }
 
-/// Patient LPS millimetres to Bevy world metres (Y up, -Z forward): the patient stands upright,
-/// facing a viewer who looks along -Z. Every conversion into the scene goes through this function.
 /// The parameters `t` in `[0, t_max]` where `origin + t * direction` is inside the axis-aligned
 /// box `[lo, hi]` (slabs), or `None` when the ray misses it.
 pub fn ray_box(
@@ -182,20 +180,6 @@ pub fn ray_box(
         t1 = t1.min(a.max(b));
     }
     (t1 > t0).then_some((t0, t1))
-}
-
-pub fn lps_to_bevy(lps: DVec3) -> Vec3 {
-    Vec3::new(lps.x as f32, lps.z as f32, -lps.y as f32) / 1000.0
-}
-
-/// Inverse of [`lps_to_bevy`].
-pub fn bevy_to_lps(world: Vec3) -> DVec3 {
-    DVec3::new(world.x as f64, -world.z as f64, world.y as f64) * 1000.0
-}
-
-/// A patient direction (unit vector in LPS) as a Bevy world direction.
-pub fn lps_direction_to_bevy(direction: DVec3) -> Vec3 {
-    lps_to_bevy(direction).normalize()
 }
 
 #[cfg(test)]
@@ -272,23 +256,5 @@ mod tests {
         let skew = DMat3::from_cols(DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Z);
         let e = Geometry::new([4, 4, 4], DVec3::ONE, DVec3::ZERO, skew).unwrap_err();
         assert!(e.to_string().contains("not an orthonormal basis"));
-    }
-
-    #[test]
-    fn lps_maps_to_an_upright_patient_facing_the_viewer() {
-        // Patient left is world +X, superior is +Y, anterior (-P) faces the viewer at +Z; mm -> m.
-        assert_eq!(lps_to_bevy(DVec3::new(1000.0, 0.0, 0.0)), Vec3::X);
-        assert_eq!(lps_to_bevy(DVec3::new(0.0, 0.0, 1000.0)), Vec3::Y);
-        assert_eq!(lps_to_bevy(DVec3::new(0.0, -1000.0, 0.0)), Vec3::Z);
-        let p = DVec3::new(12.5, -40.0, 310.0);
-        // Bevy works in f32: a round trip keeps well under a micrometre at chest scale.
-        assert!((bevy_to_lps(lps_to_bevy(p)) - p).abs().max_element() < 1e-4);
-        // A rotation, not a mirror: L x P = S in LPS and X x (-Z) = Y in Bevy.
-        let m = glam::Mat3::from_cols(
-            lps_direction_to_bevy(DVec3::X),
-            lps_direction_to_bevy(DVec3::Y),
-            lps_direction_to_bevy(DVec3::Z),
-        );
-        assert!((m.determinant() - 1.0).abs() < 1e-6);
     }
 }

@@ -1,6 +1,7 @@
 //! Volumes in patient space: the data model every medxr plugin shares, the embedded phantom, and
 //! (feature `plugin`) the Bevy adapter.
 
+pub mod coords;
 pub mod dicom;
 pub mod error;
 pub mod geometry;
@@ -10,13 +11,16 @@ pub mod nrrd;
 pub mod phantom;
 pub mod rt;
 pub mod scalar;
+pub mod shared_data;
 pub mod volume;
 pub mod write;
 
 #[cfg(feature = "plugin")]
 pub mod plugin;
 
+pub use coords::{bevy_to_lps, lps_direction_to_bevy, lps_to_bevy};
 pub use error::LoadError;
-pub use geometry::{Geometry, GeometryError, bevy_to_lps, lps_direction_to_bevy, lps_to_bevy};
+pub use geometry::{Geometry, GeometryError};
 pub use load::{Format, LoadOptions, Loaded, SeriesSummary, load, open};
+pub use shared_data::shared_data;
 pub use volume::{Modality, Rescale, ValueStats, Volume, VolumeError, Voxels};

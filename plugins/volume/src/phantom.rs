@@ -238,35 +238,41 @@ fn on_rib(p: DVec3) -> bool {
 
 /// The phantom's grid, centred on the LPS origin.
 pub fn geometry() -> Geometry {
-    let size = DVec3::new(SIZE[0] as f64, SIZE[1] as f64, SIZE[2] as f64);
-    let origin = -(size - DVec3::ONE) * 0.5 * SPACING;
-    Geometry::axis_aligned(SIZE, SPACING, origin).expect("phantom geometry is valid")
+    centred_grid(SIZE, SPACING)
+}
+
+fn centred_grid(size: [usize; 3], spacing: DVec3) -> Geometry {
+    let extent = DVec3::new(size[0] as f64, size[1] as f64, size[2] as f64);
+    let origin = -(extent - DVec3::ONE) * 0.5 * spacing;
+    Geometry::axis_aligned(size, spacing, origin).expect("a centred grid of positive size is valid")
 }
 
 /// Generate the phantom volume, one structure sampled at each voxel centre.
 pub fn generate() -> Volume {
-    let geometry = geometry();
-    let [nx, ny, nz] = SIZE;
+    sampled(SIZE, SPACING)
+}
+
+/// The phantom's anatomy sampled at the voxel centres of a centred grid of `size` voxels of
+/// `spacing` mm (each at least 1 voxel and a positive spacing): larger or finer CTs of the same
+/// patient, for benchmarks and tests of large volumes.
+pub fn sampled(size: [usize; 3], spacing: DVec3) -> Volume {
+    use rayon::prelude::*;
+    let geometry = centred_grid(size, spacing);
+    let [nx, ny, nz] = size;
     let mut voxels = vec![0i16; geometry.voxel_count()];
-    let slab = nx * ny;
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let slices_per_thread = nz.div_ceil(threads);
-    std::thread::scope(|scope| {
-        for (chunk_index, chunk) in voxels.chunks_mut(slab * slices_per_thread).enumerate() {
-            let geometry = &geometry;
-            scope.spawn(move || {
-                for (n, value) in chunk.iter_mut().enumerate() {
-                    let k = chunk_index * slices_per_thread + n / slab;
-                    let (j, i) = ((n % slab) / nx, n % nx);
-                    let p = geometry.index_to_lps(DVec3::new(i as f64, j as f64, k as f64));
-                    *value = (structure_at(p).hu() as f64 - RESCALE_INTERCEPT) as i16;
-                }
-            });
-        }
-    });
+    voxels
+        .par_chunks_mut(nx * ny)
+        .enumerate()
+        .for_each(|(k, slice)| {
+            for (n, value) in slice.iter_mut().enumerate() {
+                let index = DVec3::new((n % nx) as f64, (n / nx) as f64, k as f64);
+                let hu = structure_at(geometry.index_to_lps(index)).hu();
+                *value = (hu as f64 - RESCALE_INTERCEPT) as i16;
+            }
+        });
     let description = format!(
         "Embedded chest CT phantom, {nx}x{ny}x{nz} voxels of {} x {} x {} mm",
-        SPACING.x, SPACING.y, SPACING.z
+        spacing.x, spacing.y, spacing.z
     );
     Volume::new(
         geometry,
@@ -279,6 +285,14 @@ pub fn generate() -> Volume {
         description,
     )
     .expect("phantom voxel count matches its grid")
+}
+
+/// The phantom's field of view (mm along each axis, its grid's extent) sampled by `size` voxels:
+/// the same patient at another resolution.
+pub fn resampled(size: [usize; 3]) -> Volume {
+    let field = DVec3::new(SIZE[0] as f64, SIZE[1] as f64, SIZE[2] as f64) * SPACING;
+    let spacing = field / DVec3::new(size[0] as f64, size[1] as f64, size[2] as f64);
+    sampled(size, spacing)
 }
 
 #[cfg(test)]

@@ -131,8 +131,7 @@ pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), Strin
     }
     put(70, &datatype.to_le_bytes());
     put(72, &bitpix.to_le_bytes());
-    // RAS: negate the L and P rows of the LPS matrix.
-    let ras = |v: glam::DVec3| glam::DVec3::new(-v.x, -v.y, v.z);
+    let ras = crate::coords::lps_to_ras;
     let columns: Vec<glam::DVec3> = (0..3).map(|a| ras(g.direction.col(a))).collect();
     let det = glam::DMat3::from_cols(columns[0], columns[1], columns[2]).determinant();
     let qfac: f32 = if det < 0.0 { -1.0 } else { 1.0 };

@@ -44,13 +44,9 @@ fn nrrd_and_nifti_files_load_as_volume_assets() {
     )
     .unwrap();
     std::fs::write(dir.join("broken.nii"), b"not a nifti header at all").unwrap();
-    let mr = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/dicom-multiframe/emri_small.dcm");
-    let has_mr = mr.exists();
-    if has_mr {
-        std::fs::copy(&mr, dir.join("emri.dcm")).unwrap();
-    } else {
-        println!("skipped the DICOM asset: {} not found", mr.display());
+    let mr = medxr_volume::shared_data("dicom-multiframe/emri_small.dcm");
+    if let Some(mr) = &mr {
+        std::fs::copy(mr, dir.join("emri.dcm")).unwrap();
     }
     let mut app = app_with_assets_in(&dir);
     let server = app.world().resource::<AssetServer>().clone();
@@ -62,10 +58,10 @@ fn nrrd_and_nifti_files_load_as_volume_assets() {
     assert_eq!(volume.geometry.size, [2, 2, 1]);
     assert_eq!(volume.geometry.origin, glam::DVec3::new(1.0, 2.0, 3.0));
     assert_eq!(volume.value(1, 1, 0), 40.0);
-    if has_mr {
+    if let Some(mr) = &mr {
         let handle: Handle<VolumeAsset> = server.load("emri.dcm");
         assert!(matches!(wait_for(&mut app, &handle), LoadState::Loaded));
-        let direct = medxr_volume::open(&mr, &Default::default()).unwrap();
+        let direct = medxr_volume::open(mr, &Default::default()).unwrap();
         let assets = app.world().resource::<Assets<VolumeAsset>>();
         assert_eq!(assets.get(&handle).unwrap().0.voxels, direct.voxels);
     }

@@ -337,17 +337,7 @@ fn a_single_image_is_a_one_slice_volume_and_junk_is_refused_by_name() {
     );
 }
 
-fn shared(path: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(path);
-    if p.exists() {
-        Some(p)
-    } else {
-        println!("skipped: {} not found", p.display());
-        None
-    }
-}
+use medxr_volume::shared_data as shared;
 
 #[test]
 fn every_transfer_syntax_decodes_to_the_uncompressed_pixels() {

@@ -3,7 +3,6 @@
 //! naming the file or decode correctly, never panic.
 
 use medxr_volume::{LoadOptions, open};
-use std::path::Path;
 
 #[test]
 fn nifti_with_a_vox_offset_near_u64_max_is_refused() {
@@ -40,12 +39,9 @@ fn jpeg2000_that_the_openjp2_port_mishandled_decodes_with_openjpeg() {
     // Found by the dicom_series target on its very first input, pydicom's MR_small_jp2klossless:
     // the pure-Rust openjp2 port hit undefined behaviour (a null pointer freed) dropping its
     // decoder. medxr now decodes JPEG 2000 with OpenJPEG; the image is the 64x64 MR.
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/dicom-syntaxes/MR_small_jp2klossless.dcm");
-    if !path.exists() {
-        println!("skipped: {} not found", path.display());
+    let Some(path) = medxr_volume::shared_data("dicom-syntaxes/MR_small_jp2klossless.dcm") else {
         return;
-    }
+    };
     let v = open(&path, &LoadOptions::default()).unwrap();
     assert_eq!(v.geometry.size, [64, 64, 1]);
     let s = v.stats();

@@ -7,11 +7,10 @@ use medxr_volume::{LoadOptions, Volume, open};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
+/// The `shared` folder, when it holds the SimpleITK reference.
 fn shared_dir() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared");
-    dir.join("data/expected/simpleitk.json")
-        .exists()
-        .then_some(dir)
+    let reference = medxr_volume::shared_data("expected/simpleitk.json")?;
+    Some(reference.ancestors().nth(3)?.to_path_buf())
 }
 
 fn numbers(v: &Value) -> Vec<f64> {
@@ -130,7 +129,6 @@ fn check(shared: &Path, key: &str, expected: &Value) -> Result<Vec<String>, Stri
 #[test]
 fn every_reference_volume_matches_simpleitk() {
     let Some(shared) = shared_dir() else {
-        println!("skipped: ../shared/data/expected/simpleitk.json not found");
         return;
     };
     let text = std::fs::read_to_string(shared.join("data/expected/simpleitk.json")).unwrap();
@@ -160,7 +158,6 @@ fn every_reference_volume_matches_simpleitk() {
 #[test]
 fn nifti2_matches_nibabel() {
     let Some(shared) = shared_dir() else {
-        println!("skipped: ../shared/data not found");
         return;
     };
     let path = shared.join("data/nifti/example_nifti2.nii.gz");

@@ -181,32 +181,7 @@ pub fn run(args: &SegmentArgs, volume: &Volume) -> Result<String, String> {
 /// A 512x512x100 CT (0.7 x 0.5 x 3 mm) sampled from the phantom's anatomy: the size the
 /// Segment Editor's live-feedback target is set for.
 pub fn bench_ct() -> Volume {
-    use medxr_volume::phantom::structure_at;
-    use medxr_volume::{Geometry, Modality, Rescale, Voxels};
-    use rayon::prelude::*;
-    let size = [512, 512, 100];
-    let spacing = DVec3::new(0.7, 0.5, 3.0);
-    let origin = -(DVec3::new(511.0, 511.0, 99.0) * 0.5) * spacing;
-    let g = Geometry::axis_aligned(size, spacing, origin).expect("valid grid");
-    let voxels: Vec<i16> = (0..g.voxel_count())
-        .into_par_iter()
-        .map(|n| {
-            let p = g.index_to_lps(DVec3::new(
-                (n % 512) as f64,
-                ((n / 512) % 512) as f64,
-                (n / (512 * 512)) as f64,
-            ));
-            structure_at(p).hu()
-        })
-        .collect();
-    Volume::new(
-        g,
-        Voxels::I16(voxels),
-        Rescale::IDENTITY,
-        Modality::Ct,
-        "512x512x100 CT of the phantom's anatomy",
-    )
-    .expect("sizes match")
+    medxr_volume::phantom::sampled([512, 512, 100], DVec3::new(0.7, 0.5, 3.0))
 }
 
 /// Time each step of an edit as the app performs it, median of five runs each.

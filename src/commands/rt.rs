@@ -1,7 +1,7 @@
-//! `medxr drr`, `medxr rt`, `medxr smooth-body` and `medxr bench drr`: the radiotherapy plugin's
+//! `medxr drr`, `medxr rt` and `medxr smooth-body`: the radiotherapy plugin's
 //! algorithms on files.
 
-use crate::cli::{BeamArgs, BenchDrrArgs, DrrArgs, RtArgs, SmoothBodyArgs};
+use crate::cli::{BeamArgs, DrrArgs, RtArgs, SmoothBodyArgs};
 use glam::{DVec2, DVec3};
 use medxr_mesh::Mesh;
 use medxr_radiotherapy::beam::{Aperture, BeamPose, PatientPosition};
@@ -473,47 +473,4 @@ pub fn run_smooth_body(args: &SmoothBodyArgs, ct: &Volume) -> Result<String, Str
     }
     out += &format!("wrote {}", args.out.display());
     Ok(out)
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-pub fn bench_drr(args: &BenchDrrArgs, ct: &Volume) -> Result<(), String> {
-    let mu = MuVolume::new(ct, &Attenuation::default(), None)?;
-    let frame = BeamPose::head_first_supine(0.0, 0.0, 0.0, ct.geometry.center_lps()).frame();
-    let detector = Detector {
-        sid: 1500.0,
-        size_mm: [400.0, 400.0],
-        pixels: [args.pixels, args.pixels],
-    };
-    println!(
-        "DRR {0}x{0} px, SAD 1000, SID 1500, detector 400x400 mm, gantry 0, isocentre at the volume centre, {1} threads",
-        args.pixels,
-        rayon::current_num_threads()
-    );
-    for (name, integrator) in [("cpu", Integrator::Sampled), ("siddon", Integrator::Siddon)] {
-        let times: Vec<f64> = (0..args.runs.max(1))
-            .map(|_| {
-                let start = Instant::now();
-                let image = optical_length(&mu, &frame, &detector, integrator);
-                std::hint::black_box(image).ok();
-                start.elapsed().as_secs_f64()
-            })
-            .collect();
-        println!("drr_{name}_seconds_median {:.4}", median(times));
-    }
-    if args.gpu {
-        let mut gpu = crate::drr_gpu::GpuDrr::new(
-            &mu,
-            &detector,
-            medxr_rendering::DrrShading::default(),
-            false,
-        )?;
-        gpu.set_beam(&frame, &detector);
-        println!("gpu_adapter {}", crate::gpu::probe_adapter()?);
-        println!("drr_gpu_seconds {:.4}", gpu.time_frames(10)?);
-    }
-    Ok(())
 }

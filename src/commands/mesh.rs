@@ -77,9 +77,20 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
         );
         return Ok(());
     }
+    // Printing needs closed surfaces: STL exports are capped unless told otherwise.
+    let cap = args.cap || (format == medxr_mesh::export::Format::Stl && !args.no_cap);
+    let bounds = match (args.iso, cap) {
+        (None, _) => "",
+        (Some(_), true) => ", capped at the volume's bounds",
+        (Some(_), false) => ", not capped at the volume's bounds",
+    };
     let surfaces: Vec<(PathBuf, i64, Mesh)> = match args.iso {
         Some(iso) => {
-            let mesh = medxr_mesh::isosurface(volume, iso);
+            let mesh = if cap {
+                medxr_mesh::marching_cubes::capped_isosurface(volume, iso)
+            } else {
+                medxr_mesh::isosurface(volume, iso)
+            };
             if mesh.triangles.is_empty() {
                 return Err(format!(
                     "no surface at {iso} {}: the volume does not cross it",
@@ -179,7 +190,7 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
             )
         };
         println!(
-            "wrote {} ({} vertices, {} triangles, {pieces} piece{}, area {:.1} mm², {shape}; enclosed volume {:.1} mL)",
+            "wrote {} ({} vertices, {} triangles, {pieces} piece{}, area {:.1} mm², {shape}{bounds}; enclosed volume {:.1} mL)",
             path.display(),
             mesh.positions.len(),
             mesh.triangles.len(),
@@ -207,29 +218,6 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
     Ok(())
 }
 
-/// `medxr bench mesh --decimate RATIO`: median decimation time and the result's distance to
-/// the full surface.
-pub fn bench_decimate(mesh: &Mesh, ratio: f64, runs: usize) {
-    let target = (mesh.triangles.len() as f64 * ratio).round() as usize;
-    let mut seconds = Vec::new();
-    let mut small = Mesh::default();
-    for _ in 0..runs.max(1) {
-        let start = std::time::Instant::now();
-        small = medxr_mesh::decimate::decimate(mesh, target);
-        seconds.push(start.elapsed().as_secs_f64());
-    }
-    seconds.sort_by(f64::total_cmp);
-    let d = medxr_mesh::metrics::surface_distances(&small, mesh);
-    println!(
-        "decimate_seconds_median {:.4} triangles_in {} triangles_out {} hausdorff_mm {:.3} mean_mm {:.4}",
-        seconds[seconds.len() / 2],
-        mesh.triangles.len(),
-        small.triangles.len(),
-        d.hausdorff,
-        d.mean
-    );
-}
-
 /// One side of `medxr compare`: a surface, or a mask on a grid with its surface.
 enum Side {
     Surface(Mesh),
@@ -241,10 +229,10 @@ enum Side {
 }
 
 fn side(path: &std::path::Path, label: Option<i64>) -> Result<Side, String> {
-    if medxr_mesh::export::Format::from_path(path)
-        .is_some_and(|f| f != medxr_mesh::export::Format::Glb)
-    {
-        return medxr_mesh::export::read(path).map(Side::Surface);
+    if medxr_mesh::export::Format::from_path(path).is_some() {
+        return medxr_mesh::readers::read(path)
+            .map(Side::Surface)
+            .map_err(|e| medxr_volume::error::error_line(&e));
     }
     let volume = medxr_volume::open(path, &Default::default()).map_err(|e| e.to_string())?;
     let value = |n: usize| volume.rescale.apply(volume.voxels.stored(n)).round() as i64;
@@ -274,7 +262,8 @@ fn side(path: &std::path::Path, label: Option<i64>) -> Result<Side, String> {
 pub fn alpha(args: &crate::cli::AlphaArgs) -> Result<String, String> {
     let format = medxr_mesh::export::Format::from_path(&args.out)
         .ok_or_else(|| format!("{}: write .stl, .obj, .ply or .glb", args.out.display()))?;
-    let cloud = medxr_mesh::export::read(&args.points)?;
+    let cloud =
+        medxr_mesh::readers::read(&args.points).map_err(|e| medxr_volume::error::error_line(&e))?;
     let points: Vec<glam::DVec3> = cloud
         .positions
         .iter()

@@ -1,7 +1,49 @@
 //! `medxr info`: what a file holds and where it sits in the patient, as text or JSON.
 
+use crate::cli::InfoArgs;
 use medxr_volume::{Loaded, Volume};
 use serde_json::{Value, json};
+
+/// `medxr info`: a volume's description, or an RT plan's or structure set's when the file is not
+/// an image.
+pub fn run(args: InfoArgs) -> Result<(), String> {
+    let probes = args
+        .probe
+        .iter()
+        .map(|p| parse_probe(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let loaded = match crate::load_source_reporting(&args.source) {
+        Ok(loaded) => loaded,
+        Err(e) => {
+            // Not an image: it may be an RT plan or structure set.
+            let rt = args
+                .source
+                .path
+                .as_deref()
+                .filter(|p| p.is_file())
+                .and_then(rt_json);
+            let Some(rt) = rt else { return Err(e) };
+            println!(
+                "{}",
+                if args.json {
+                    rt.to_string()
+                } else {
+                    serde_json::to_string_pretty(&rt).unwrap_or_default()
+                }
+            );
+            return Ok(());
+        }
+    };
+    for warning in &loaded.warnings {
+        eprintln!("medxr: warning: {warning}");
+    }
+    if args.json {
+        println!("{}", to_json(&loaded, &probes, args.show_phi)?);
+    } else {
+        print!("{}", to_text(&loaded, &probes, args.show_phi)?);
+    }
+    Ok(())
+}
 
 /// Voxel indices to report values at, parsed from "i,j,k".
 pub fn parse_probe(text: &str) -> Result<[usize; 3], String> {

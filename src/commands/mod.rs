@@ -1,0 +1,51 @@
+//! One module per subcommand; [`run`] dispatches the parsed command line to it.
+
+pub mod bench;
+pub mod convert;
+pub mod info;
+pub mod lesson;
+pub mod mesh;
+pub mod render;
+pub mod replay;
+pub mod rt;
+pub mod segment;
+pub mod slice;
+pub mod viewer;
+
+use crate::cli::{Cli, Command, LessonCommand};
+
+pub fn run(cli: Cli) -> Result<(), String> {
+    let print = |report: String| println!("{report}");
+    match cli.command {
+        Some(Command::Info(args)) => info::run(args),
+        Some(Command::Lesson(LessonCommand::Check { file })) => lesson::check(&file),
+        Some(Command::Lesson(LessonCommand::Run(args))) => lesson::run(args),
+        Some(Command::Batch(args)) => mesh::batch(&args).map(print),
+        Some(Command::Alpha(args)) => mesh::alpha(&args).map(print),
+        Some(Command::Compare(args)) => mesh::compare(&args).map(print),
+        Some(Command::Replay(args)) => replay::run(args),
+        Some(Command::Drr(args)) => {
+            rt::run_drr(&args, &crate::load_volume(&args.source)?).map(print)
+        }
+        Some(Command::Rt(args)) => rt::run_rt(&args).map(print),
+        Some(Command::SmoothBody(args)) => {
+            rt::run_smooth_body(&args, &crate::load_volume(&args.source)?).map(print)
+        }
+        Some(Command::Segment(args)) => {
+            segment::run(&args, &crate::load_volume(&args.source)?).map(print)
+        }
+        Some(Command::Slice(args)) => {
+            slice::run(&args, &crate::load_volume(&args.source)?).map(print)
+        }
+        Some(Command::Convert(args)) => convert::run(args),
+        Some(Command::Bench(command)) => bench::run(command),
+        Some(Command::Gpu) => {
+            println!("adapter: {}", crate::gpu::probe_adapter()?);
+            Ok(())
+        }
+        Some(Command::Mesh(args)) if args.roi.is_some() => mesh::run_roi(&args),
+        Some(Command::Mesh(args)) => mesh::run(&args, &crate::load_volume(&args.source)?),
+        Some(Command::Render(args)) => render::run(args),
+        None => viewer::run(cli),
+    }
+}
