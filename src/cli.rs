@@ -55,6 +55,8 @@ pub struct Cli {
     pub overlay_kind: String,
 }
 
+// Parsed once per run: the size of its largest variant costs nothing worth boxing for.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Print a volume's geometry (LPS, as SimpleITK reports it) and value statistics.

@@ -7,9 +7,12 @@ use crate::scene::{MedxrScenePlugins, SceneSetup, Shown, ShownVolume, VolumeStyl
 use crate::ui::{FrameTime, measure_frame_time, side_panel};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
-use bevy::window::WindowResolution;
+use bevy::window::{
+    Monitor, MonitorSelection, PrimaryMonitor, PrimaryWindow, WindowMode, WindowPosition,
+    WindowResolution,
+};
 use bevy_egui::input::{egui_wants_any_keyboard_input, egui_wants_any_pointer_input};
-use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
+use bevy_egui::{EguiGlobalSettings, EguiPlugin, EguiPrimaryContextPass, PrimaryEguiContext};
 use medxr_rendering::Mode;
 use medxr_rendering::plugin::AdaptiveQuality;
 use medxr_volume::load::Progress;
@@ -100,6 +103,12 @@ pub fn desktop_app(
         app.add_plugins(plugins);
     }
     app.add_plugins(EguiPlugin::default())
+        .insert_resource(EguiGlobalSettings {
+            auto_create_primary_context: false,
+            ..default()
+        })
+        .add_systems(Startup, spawn_ui_camera)
+        .add_systems(Update, (fit_window_to_monitor, toggle_fullscreen))
         .insert_resource(SceneSetup {
             view,
             projection,
@@ -160,4 +169,58 @@ pub fn desktop_app(
         app.world_mut().resource_mut::<Loading>().start(source);
     }
     app
+}
+
+/// The window's first size: 1600x1000 where the monitor has room, else 90 % of the monitor (a
+/// 1366x768 laptop gets 1229x691), centred on it. Waits for the monitor to be known.
+fn fit_window_to_monitor(
+    mut done: Local<bool>,
+    monitors: Query<&Monitor, With<PrimaryMonitor>>,
+    mut window: Single<&mut Window, With<PrimaryWindow>>,
+) {
+    if *done {
+        return;
+    }
+    let Some(monitor) = monitors.iter().next() else {
+        return;
+    };
+    *done = true;
+    let monitor_size = Vec2::new(
+        monitor.physical_width as f32,
+        monitor.physical_height as f32,
+    ) / monitor.scale_factor as f32;
+    let size = Vec2::new(1600.0, 1000.0).min(monitor_size * 0.9).floor();
+    if size != window.size() {
+        window.resolution.set(size.x, size.y);
+        window.position = WindowPosition::Centered(MonitorSelection::Primary);
+    }
+}
+
+/// F11 switches between the window and full screen (borderless, on the window's monitor).
+fn toggle_fullscreen(
+    keys: Res<ButtonInput<KeyCode>>,
+    mut window: Single<&mut Window, With<PrimaryWindow>>,
+) {
+    if keys.just_pressed(KeyCode::F11) {
+        window.mode = match window.mode {
+            WindowMode::Windowed => WindowMode::BorderlessFullscreen(MonitorSelection::Current),
+            _ => WindowMode::Windowed,
+        };
+    }
+}
+
+/// egui draws over the whole window through a camera of its own, after the 3D view: the 3D
+/// camera's viewport is only the area the panels leave, and egui drawn through it would be
+/// squeezed and shifted into that area.
+fn spawn_ui_camera(mut commands: Commands) {
+    commands.spawn((
+        Camera2d,
+        Camera {
+            order: 100,
+            clear_color: ClearColorConfig::None,
+            ..default()
+        },
+        PrimaryEguiContext,
+        Name::new("ui camera"),
+    ));
 }

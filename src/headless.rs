@@ -671,8 +671,7 @@ mod tests {
             });
         let settled = finish_headless_app(&mut app);
         let error = capture_when_ready(&mut app, &target, &settled, |_| true)
-            .err()
-            .expect("a picture was taken without the broken pipeline");
+            .expect_err("a picture was taken without the broken pipeline");
         assert!(
             error.starts_with("the GPU pipeline deliberately_broken failed to build:"),
             "{error}"

@@ -130,10 +130,10 @@ pub fn lesson_scene(world: &mut World) {
             .shown
             .and_then(|s| session.player.lesson.steps.get(s))
             .and_then(|s| s.advance_after_s)
+            && now - session.shown_since >= after as f32
+            && session.player.current + 1 < steps
         {
-            if now - session.shown_since >= after as f32 && session.player.current + 1 < steps {
-                session.player.next();
-            }
+            session.player.next_step();
         }
         if steps > 0 && session.shown != Some(session.player.current) {
             apply_step(
@@ -178,9 +178,9 @@ pub fn lesson_window(
             }
         }
     }
-    egui::Window::new("Lesson")
+    crate::ui::floating_window(&ctx, "Lesson", 2)
         // Collapsed in the plain viewer (no steps yet), open when a lesson is played.
-        .default_open(!session.player.lesson.steps.is_empty()).default_pos(egui::pos2(340.0, 10.0)).default_width(320.0).show(&ctx, |ui| {
+        .default_open(!session.player.lesson.steps.is_empty()).default_width(320.0).show(&ctx, |ui| {
         let session = &mut *session;
         ui.strong(&session.player.lesson.title);
         let steps = session.player.lesson.steps.len();
@@ -238,7 +238,7 @@ pub fn lesson_window(
                     session.player.back();
                 }
                 if ui.add_enabled(current + 1 < steps, egui::Button::new("next")).clicked() {
-                    session.player.next();
+                    session.player.next_step();
                 }
                 let (right, questions) = session.player.score();
                 if questions > 0 {

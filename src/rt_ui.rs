@@ -22,8 +22,7 @@ pub fn rt_window(
 ) {
     let Ok(ctx) = contexts.ctx_mut() else { return };
     let skin = volume.as_ref().and_then(|v| v.skin.clone());
-    egui::Window::new("Radiotherapy")
-        .default_pos([20.0, 520.0])
+    crate::ui::floating_window(ctx, "Radiotherapy", 1)
         .default_open(!scene.beams.is_empty())
         .show(ctx, |ui| {
             let centre = shown.0.as_ref().map(|s| s.volume.geometry.center_lps());

@@ -644,13 +644,13 @@ fn run(
         Op::Redo => map.redo().ok_or("nothing to redo")?,
         Op::SaveSeg | Op::SaveNifti => {
             let path = std::path::PathBuf::from(&tools.save_path);
-            if let (Some(source), Ok(target)) = (&source, path.canonicalize()) {
-                if source.canonicalize().is_ok_and(|s| s == target) {
-                    return Err(format!(
-                        "{}: that is the file the segmentation came from; save under another name",
-                        path.display()
-                    ));
-                }
+            if let (Some(source), Ok(target)) = (&source, path.canonicalize())
+                && source.canonicalize().is_ok_and(|s| s == target)
+            {
+                return Err(format!(
+                    "{}: that is the file the segmentation came from; save under another name",
+                    path.display()
+                ));
             }
             match op {
                 Op::SaveNifti => io::write_nifti(map, &path)?,

@@ -389,9 +389,8 @@ pub fn measure_window(
     mut annotations: ResMut<Annotations>,
 ) {
     let Ok(ctx) = contexts.ctx_mut() else { return };
-    egui::Window::new("Measure")
+    crate::ui::floating_window(ctx, "Measure", 0)
         .default_open(false)
-        .default_pos([20.0, 420.0])
         .show(ctx, |ui| {
             ui.small("Shift+click in the 3D view picks where the ray first reaches the iso value (inside the crop box)");
             let mut tool = desk.tools.tool;

@@ -333,13 +333,13 @@ pub fn side_panel(
                 slice.position_mm = position;
             }
         }
-        if let (Some((scrolled, steps)), Some(shown)) = (edit.scroll, &shown.0) {
-            if scrolled == entity {
-                let g = &shown.volume.geometry;
-                let step = spacing_along(g, slice.normal());
-                let (lo, hi) = position_range_along(g, slice.normal());
-                slice.position_mm = (slice.position_mm + steps * step).clamp(lo, hi);
-            }
+        if let (Some((scrolled, steps)), Some(shown)) = (edit.scroll, &shown.0)
+            && scrolled == entity
+        {
+            let g = &shown.volume.geometry;
+            let step = spacing_along(g, slice.normal());
+            let (lo, hi) = position_range_along(g, slice.normal());
+            slice.position_mm = (slice.position_mm + steps * step).clamp(lo, hi);
         }
     }
 
@@ -856,13 +856,13 @@ fn transfer_function_editor(
         if response.drag_started() || response.clicked() {
             selected = nearest(at);
         }
-        if response.dragged() {
-            if let Some(n) = selected {
-                let (value, opacity) = from_screen(at);
-                tf.points[n].value = value;
-                tf.points[n].opacity = opacity;
-                changed = true;
-            }
+        if response.dragged()
+            && let Some(n) = selected
+        {
+            let (value, opacity) = from_screen(at);
+            tf.points[n].value = value;
+            tf.points[n].opacity = opacity;
+            changed = true;
         }
         if response.double_clicked() && nearest(at).is_none() {
             let (value, opacity) = from_screen(at);
@@ -875,12 +875,13 @@ fn transfer_function_editor(
             });
             changed = true;
         }
-        if response.secondary_clicked() && tf.points.len() > 1 {
-            if let Some(n) = nearest(at) {
-                tf.points.remove(n);
-                selected = None;
-                changed = true;
-            }
+        if response.secondary_clicked()
+            && tf.points.len() > 1
+            && let Some(n) = nearest(at)
+        {
+            tf.points.remove(n);
+            selected = None;
+            changed = true;
         }
     }
     if changed {
@@ -1002,22 +1003,17 @@ fn surface_controls(
                     };
                 }
             }
-            if let Some(s) = surface {
-                if ui
+            if let Some(s) = surface
+                && ui
                     .button("export STL")
                     .on_hover_text("to the working folder, LPS mm")
                     .clicked()
+            {
+                let path = std::path::PathBuf::from(format!("surface-{}.stl", request.iso));
+                match medxr_mesh::export::write(&s.0, &path, medxr_mesh::export::Format::Stl, false)
                 {
-                    let path = std::path::PathBuf::from(format!("surface-{}.stl", request.iso));
-                    match medxr_mesh::export::write(
-                        &s.0,
-                        &path,
-                        medxr_mesh::export::Format::Stl,
-                        false,
-                    ) {
-                        Ok(()) => info!("wrote {}", path.display()),
-                        Err(e) => error!("{e}"),
-                    }
+                    Ok(()) => info!("wrote {}", path.display()),
+                    Err(e) => error!("{e}"),
                 }
             }
             if ui.button("remove").clicked() {
@@ -1025,6 +1021,19 @@ fn surface_controls(
             }
         });
     }
+}
+
+/// A floating window where it hides no control at start: stacked down the window's right edge,
+/// over the 3D view, clear of the side panel. egui remembers where the user moves it.
+pub(crate) fn floating_window(
+    ctx: &egui::Context,
+    title: &'static str,
+    slot: u8,
+) -> egui::Window<'static> {
+    let right = ctx.viewport_rect().right() - 10.0;
+    egui::Window::new(title)
+        .pivot(egui::Align2::RIGHT_TOP)
+        .default_pos(egui::pos2(right, 10.0 + 34.0 * f32::from(slot)))
 }
 
 /// A top-level egui `Ui` over the whole viewport, for panels drawn into it.

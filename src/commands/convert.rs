@@ -8,17 +8,16 @@ pub fn run(args: ConvertArgs) -> Result<(), String> {
         .file_name()
         .map(|n| n.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    if let Ok(out) = args.out.canonicalize() {
-        if args
+    if let Ok(out) = args.out.canonicalize()
+        && args
             .input
             .canonicalize()
             .is_ok_and(|i| out == i || out.starts_with(&i))
-        {
-            return Err(format!(
-                "{}: refusing to overwrite the input",
-                args.out.display()
-            ));
-        }
+    {
+        return Err(format!(
+            "{}: refusing to overwrite the input",
+            args.out.display()
+        ));
     }
     let source = crate::cli::SourceArgs {
         path: Some(args.input.clone()),

@@ -36,12 +36,11 @@ pub fn run(args: ReplayArgs) -> Result<(), String> {
     let mut points = Vec::new();
     for (n, (time, event)) in events.iter().enumerate() {
         println!("{time:7.3} s  {event}");
-        if let Some(dir) = &args.screenshots {
-            if let Some(path) =
+        if let Some(dir) = &args.screenshots
+            && let Some(path) =
                 crate::tools_ui::event_screenshot(&volume, &recording, dir, n, event, &mut points)?
-            {
-                println!("           screenshot {}", path.display());
-            }
+        {
+            println!("           screenshot {}", path.display());
         }
     }
     Ok(())

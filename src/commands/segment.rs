@@ -90,16 +90,15 @@ pub fn run(args: &SegmentArgs, volume: &Volume) -> Result<String, String> {
             out.display()
         ));
     }
-    if let (Some(input), Ok(target)) = (&args.source.path, out.canonicalize()) {
-        if input
+    if let (Some(input), Ok(target)) = (&args.source.path, out.canonicalize())
+        && input
             .canonicalize()
             .is_ok_and(|i| target == i || target.starts_with(&i))
-        {
-            return Err(format!(
-                "{}: refusing to overwrite the input",
-                out.display()
-            ));
-        }
+    {
+        return Err(format!(
+            "{}: refusing to overwrite the input",
+            out.display()
+        ));
     }
     for (flag, r) in [("--open", args.open), ("--close", args.close)] {
         if r.is_some_and(|r| !(r.is_finite() && r > 0.0)) {

@@ -401,14 +401,14 @@ pub fn validate(
                 );
             }
         }
-        if let Some(crop) = &step.crop {
-            if (0..3).any(|a| {
+        if let Some(crop) = &step.crop
+            && (0..3).any(|a| {
                 !(0.0..=1.0).contains(&crop.min[a])
                     || !(0.0..=1.0).contains(&crop.max[a])
                     || crop.min[a] >= crop.max[a]
-            }) {
-                fail("crop", "crop", "each axis needs 0 <= min < max <= 1".into());
-            }
+            })
+        {
+            fail("crop", "crop", "each axis needs 0 <= min < max <= 1".into());
         }
         if step
             .structures

@@ -108,7 +108,7 @@ impl Player {
         }
     }
 
-    pub fn next(&mut self) -> bool {
+    pub fn next_step(&mut self) -> bool {
         let moved = self.current + 1 < self.lesson.steps.len();
         self.current += moved as usize;
         moved

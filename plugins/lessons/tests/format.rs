@@ -141,7 +141,7 @@ fn the_player_grades_right_and_wrong_answers_and_keeps_the_score() {
         player.answer(Answer::Choice(0), &at).is_none(),
         "step 0 asks nothing"
     );
-    assert!(player.next());
+    assert!(player.next_step());
     let graded = player.answer(Answer::Choice(0), &at).unwrap();
     assert!(!graded.correct);
     assert_eq!(graded.feedback, "Not left: the answer is right.");
@@ -149,7 +149,7 @@ fn the_player_grades_right_and_wrong_answers_and_keeps_the_score() {
         player.answer(Answer::Choice(1), &at).unwrap().correct,
         "a new answer replaces the old"
     );
-    player.next();
+    player.next_step();
     assert!(
         !player
             .answer(Answer::Point([80.0, 0.0, 40.0]), &at)
@@ -163,7 +163,7 @@ fn the_player_grades_right_and_wrong_answers_and_keeps_the_score() {
             .unwrap()
             .correct
     );
-    assert!(!player.next(), "the last step");
+    assert!(!player.next_step(), "the last step");
     let results = player.results("student", 0);
     assert_eq!(
         (results.score, results.questions, results.when.as_str()),

@@ -87,7 +87,7 @@ pub fn along_axis<T: Copy + Default + Send + Sync>(
 ) {
     let [nx, ny, nz] = size;
     match axis {
-        0 => values.par_chunks_mut(nx).for_each(|row| f(row)),
+        0 => values.par_chunks_mut(nx).for_each(f),
         1 => values.par_chunks_mut(nx * ny).for_each(|plane| {
             let mut line = vec![T::default(); ny];
             for i in 0..nx {

@@ -77,7 +77,7 @@ pub fn glb(parts: &[Part]) -> Vec<u8> {
         let mut view = |bytes: &[u8], target: u32| {
             let offset = bin.len();
             bin.extend_from_slice(bytes);
-            while bin.len() % 4 != 0 {
+            while !bin.len().is_multiple_of(4) {
                 bin.push(0);
             }
             views.push(json!({"buffer": 0, "byteOffset": offset, "byteLength": bytes.len(), "target": target}));
@@ -120,7 +120,7 @@ pub fn glb(parts: &[Part]) -> Vec<u8> {
         "buffers": [{"byteLength": bin.len()}],
     });
     let mut text = serde_json::to_vec(&document).expect("JSON of plain values");
-    while text.len() % 4 != 0 {
+    while !text.len().is_multiple_of(4) {
         text.push(b' ');
     }
     let total = 12 + 8 + text.len() + 8 + bin.len();

@@ -1106,7 +1106,7 @@ mod tests {
         // 0.1 m up in glTF is 100 mm superior in LPS.
         doc["nodes"][0]["translation"] = serde_json::json!([0.0, 0.1, 0.0]);
         let mut text = serde_json::to_vec(&doc).unwrap();
-        while text.len() % 4 != 0 {
+        while !text.len().is_multiple_of(4) {
             text.push(b' ');
         }
         let bin = &bytes[20 + json_len..];

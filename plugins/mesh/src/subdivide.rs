@@ -38,22 +38,24 @@ pub fn loop_subdivide(mesh: &Mesh) -> Mesh {
             boundary_neighbours[b as usize].push(a);
         }
     }
-    let mut out = Mesh::default();
-    out.positions = (0..p.len())
-        .map(|v| {
-            let (ring, edge) = (&neighbours[v], &boundary_neighbours[v]);
-            let moved = if edge.len() == 2 {
-                p[v] * 0.75 + (p[edge[0] as usize] + p[edge[1] as usize]) * 0.125
-            } else if !edge.is_empty() || ring.is_empty() {
-                p[v]
-            } else {
-                let b = beta(ring.len());
-                p[v] * (1.0 - ring.len() as f32 * b)
-                    + ring.iter().map(|&w| p[w as usize]).sum::<Vec3>() * b
-            };
-            moved.to_array()
-        })
-        .collect();
+    let mut out = Mesh {
+        positions: (0..p.len())
+            .map(|v| {
+                let (ring, edge) = (&neighbours[v], &boundary_neighbours[v]);
+                let moved = if edge.len() == 2 {
+                    p[v] * 0.75 + (p[edge[0] as usize] + p[edge[1] as usize]) * 0.125
+                } else if !edge.is_empty() || ring.is_empty() {
+                    p[v]
+                } else {
+                    let b = beta(ring.len());
+                    p[v] * (1.0 - ring.len() as f32 * b)
+                        + ring.iter().map(|&w| p[w as usize]).sum::<Vec3>() * b
+                };
+                moved.to_array()
+            })
+            .collect(),
+        ..Mesh::default()
+    };
     let mut edge_point: HashMap<(u32, u32), u32> = HashMap::with_capacity(opposite.len());
     let mut keys: Vec<&(u32, u32)> = opposite.keys().collect();
     keys.sort_unstable();

@@ -98,7 +98,7 @@ impl BeamPose {
     }
 
     /// Fixed-frame (IEC) vectors to patient LPS, through the couch's turn.
-    fn to_lps(&self) -> DMat3 {
+    fn to_lps(self) -> DMat3 {
         let t = self.couch.to_radians();
         // Couch: the patient support turns about Zf; a fixed-frame vector seen in the support frame.
         let (xs, ys) = (

@@ -178,7 +178,7 @@ pub fn body_surface(ct: &Volume, body: &[bool], skin_hu: f64) -> Mesh {
 /// what lies under the skin (the paper's section 5.5.1, where the dilated background gets zero
 /// opacity).
 pub fn strip_skin(ct: &Volume, depth_mm: f64) -> Result<Volume, String> {
-    if !(depth_mm >= 0.0 && depth_mm <= 100.0) {
+    if !(0.0..=100.0).contains(&depth_mm) {
         return Err(format!(
             "a skin depth of {depth_mm} mm is outside 0..100 mm"
         ));

@@ -228,7 +228,7 @@ pub fn smooth(
     contours: &BodyContours,
     options: &SmoothOptions,
 ) -> Result<(BodyContours, SmoothReport), String> {
-    if options.kernel < 3 || options.kernel % 2 == 0 {
+    if options.kernel < 3 || options.kernel.is_multiple_of(2) {
         return Err(format!(
             "the moving-average kernel must be odd and at least 3, not {}",
             options.kernel

@@ -514,7 +514,6 @@ impl RayMarchPipeline {
                             .then_some(BlendState::PREMULTIPLIED_ALPHA_BLENDING),
                         write_mask: ColorWrites::ALL,
                     })],
-                    ..default()
                 }),
                 depth_stencil: Some(DepthStencilState {
                     format: TextureFormat::Depth32Float,

@@ -104,7 +104,7 @@ fn orthographic_anterior_mip_is_the_maximum_along_the_anterior_posterior_axis() 
     let image = medxr_rendering::composite_srgb8(&frags, |_| [0, 0, 0]);
     assert_max_projection(&vol, &image, window, 0..size[0]);
     // The marker: patient left is image right, superior is up.
-    assert_eq!(image[4 * (1 * size[0] + 13)], 255);
+    assert_eq!(image[4 * (size[0] + 13)], 255);
 }
 
 #[test]

@@ -314,10 +314,10 @@ mod tests {
             for j in 1..6 {
                 for i in 1..6 {
                     let p = [i, j, k];
-                    let shell = p.iter().any(|&c| c == 1 || c == 5);
+                    // The whole 5x5x5 block but the cavity and the tunnel to it.
                     let cavity = p == [3, 3, 3];
-                    let tunnel_wall = !(i == 3 && j == 3 && k < 3) && !cavity;
-                    mask[index(size, p)] = (shell || !cavity) && tunnel_wall;
+                    let tunnel = i == 3 && j == 3 && k < 3;
+                    mask[index(size, p)] = !(cavity || tunnel);
                 }
             }
         }

@@ -168,7 +168,7 @@ mod tests {
                 (4.0, 4.0),
             )
         };
-        let mut rgba = vec![100u8, 100, 100, 255].repeat(4);
+        let mut rgba = [100u8, 100, 100, 255].repeat(4);
         blend_overlay(&mut rgba, &overlay, &kind, 0.5);
         assert_eq!(rgba[0..4], [100, 100, 100, 255]);
         let palette = LABEL_PALETTE[0].map(|c| (50.0 + 0.5 * c * 255.0).round() as u8);
@@ -180,7 +180,7 @@ mod tests {
             colors: vec![(2, [1.0, 0.0, 0.0])],
             opacity: vec![(2, 0.5)],
         };
-        let mut rgba = vec![100u8, 100, 100, 255].repeat(4);
+        let mut rgba = [100u8, 100, 100, 255].repeat(4);
         blend_overlay(&mut rgba, &overlay, &faded, 0.5);
         assert_eq!(rgba[8..11], [139, 75, 75]);
         assert_eq!(

@@ -149,10 +149,10 @@ pub(crate) fn open(
                 return parse(&prefix, extent);
             }
             // A header cut by the prefix is read again with more bytes, never parsed cut.
-            if declared_lengths_fit(&prefix, true).is_ok() {
-                if let Ok(obj) = parse_checked(&prefix, extent) {
-                    return Ok(obj);
-                }
+            if declared_lengths_fit(&prefix, true).is_ok()
+                && let Ok(obj) = parse_checked(&prefix, extent)
+            {
+                return Ok(obj);
             }
             limit *= 4;
         }
@@ -537,13 +537,13 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         .ok()
         .flatten()
         .and_then(|e| e.items());
-    if let Some(groups) = &per_frame {
-        if groups.len() != frames as usize {
-            return Err(format!(
-                "{} per-frame functional groups for {frames} frames",
-                groups.len()
-            ));
-        }
+    if let Some(groups) = &per_frame
+        && groups.len() != frames as usize
+    {
+        return Err(format!(
+            "{} per-frame functional groups for {frames} frames",
+            groups.len()
+        ));
     }
     let group = |f: usize| per_frame.as_ref().map(|g| &g[f]);
     let orientation = functional(

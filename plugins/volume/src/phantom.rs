@@ -202,8 +202,7 @@ fn spine_at(p: DVec3) -> Option<Structure> {
     Some(if phase < DISC_HEIGHT {
         Structure::Disc
     } else if r > VERTEBRA_RADIUS - CORTEX_THICKNESS
-        || phase < DISC_HEIGHT + CORTEX_THICKNESS
-        || phase > VERTEBRA_PERIOD - CORTEX_THICKNESS
+        || !(DISC_HEIGHT + CORTEX_THICKNESS..=VERTEBRA_PERIOD - CORTEX_THICKNESS).contains(&phase)
     {
         Structure::VertebralCortex
     } else {

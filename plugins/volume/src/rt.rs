@@ -86,14 +86,13 @@ pub fn read_structure_set(path: &Path) -> Result<StructureSet, LoadError> {
             .ok()
             .flatten()
             .and_then(|e| e.to_multi_int::<i64>().ok())
+            && c.len() == 3
         {
-            if c.len() == 3 {
-                roi.color = [c[0], c[1], c[2]].map(|v| v.clamp(0, 255) as u8);
-            }
+            roi.color = [c[0], c[1], c[2]].map(|v| v.clamp(0, 255) as u8);
         }
         for contour in items(item, tags::CONTOUR_SEQUENCE) {
             let data = floats(contour, tags::CONTOUR_DATA).unwrap_or_default();
-            if data.len() % 3 != 0 {
+            if !data.len().is_multiple_of(3) {
                 return Err(fail(format!(
                     "ROI {:?} has contour data of {} numbers, not x/y/z triples",
                     roi.name,

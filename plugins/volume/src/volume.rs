@@ -44,6 +44,8 @@ impl Voxels {
 
     /// Stored (not rescaled) value at a linear index; exact for every type.
     #[inline]
+    // One body for every voxel type: for f64 voxels the cast is the identity.
+    #[allow(clippy::unnecessary_cast)]
     pub fn stored(&self, index: usize) -> f64 {
         each_voxel_type!(self, v => v[index] as f64)
     }
@@ -201,6 +203,8 @@ impl Volume {
 
     /// 1 where the physical value is at or above `threshold`, 0 elsewhere, in voxel order (one
     /// typed pass, in parallel).
+    // One body for every voxel type: for f64 voxels the cast is the identity.
+    #[allow(clippy::unnecessary_cast)]
     pub fn at_or_above(&self, threshold: f64) -> Vec<u8> {
         use rayon::prelude::*;
         let r = self.rescale;
