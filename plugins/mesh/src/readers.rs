@@ -921,26 +921,27 @@ mod tests {
 
     #[test]
     fn an_obj_vertex_with_two_coordinates_is_an_error_not_a_crash() {
-        assert_eq!(
-            problem(b"v 1 2\nf 1 1 1\n", Format::Obj),
-            "line 1: 3 numbers expected, 2 found"
-        );
-        assert_eq!(
-            problem(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", Format::Obj),
-            "a face refers to vertex 3, but the file has 3 vertices"
-        );
-        assert_eq!(
-            problem(b"v 0 0 0\nf 0 1 1\n", Format::Obj),
-            "line 2: vertex index 0 (OBJ counts from 1)"
-        );
-        assert_eq!(
-            problem(b"v 0 0 0\nf -9 1 1\n", Format::Obj),
-            "vertex index -8 is out of range"
-        );
-        assert_eq!(
-            problem(b"v 0 0 0\nf 1 1\n", Format::Obj),
-            "the face on line 2 has 2 corners; a face needs 3"
-        );
+        for (file, expected) in [
+            (
+                &b"v 1 2\nf 1 1 1\n"[..],
+                "line 1: 3 numbers expected, 2 found",
+            ),
+            (
+                b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n",
+                "a face refers to vertex 3, but the file has 3 vertices",
+            ),
+            (
+                b"v 0 0 0\nf 0 1 1\n",
+                "line 2: vertex index 0 (OBJ counts from 1)",
+            ),
+            (b"v 0 0 0\nf -9 1 1\n", "vertex index -8 is out of range"),
+            (
+                b"v 0 0 0\nf 1 1\n",
+                "the face on line 2 has 2 corners; a face needs 3",
+            ),
+        ] {
+            assert_eq!(problem(file, Format::Obj), expected);
+        }
     }
 
     #[test]
@@ -1009,21 +1010,22 @@ mod tests {
         let mesh = parse(text.as_bytes(), Format::Stl).unwrap();
         assert_eq!(mesh.positions.len(), 4, "the shared corners are welded");
         assert_eq!(mesh.triangles, vec![[0, 1, 2], [0, 2, 3]]);
-        assert_eq!(
-            problem(
-                b"solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0\n",
-                Format::Stl
+        for (file, expected) in [
+            (
+                &b"solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0\n"[..],
+                "line 4: 3 numbers expected, 2 found",
             ),
-            "line 4: 3 numbers expected, 2 found"
-        );
-        assert_eq!(
-            problem(b"solid t\nvertex 0 0 0\n", Format::Stl),
-            "line 2: \"vertex 0 0 0\" outside a facet's loop"
-        );
-        assert_eq!(
-            problem(b"solid t\nouter loop\nvertex 0 0 0\n", Format::Stl),
-            "the file ends inside a facet's loop"
-        );
+            (
+                b"solid t\nvertex 0 0 0\n",
+                "line 2: \"vertex 0 0 0\" outside a facet's loop",
+            ),
+            (
+                b"solid t\nouter loop\nvertex 0 0 0\n",
+                "the file ends inside a facet's loop",
+            ),
+        ] {
+            assert_eq!(problem(file, Format::Stl), expected);
+        }
     }
 
     #[test]
