@@ -103,29 +103,21 @@ fn mesh(args: &BenchMeshArgs, volume: &Volume) -> Result<(), String> {
     Ok(())
 }
 
-/// Median decimation time and the result's distance to the full surface, for medxr's quadric
-/// decimation (`decimate_...`) and meshoptimizer's (`decimate_meshopt_...`).
+/// Median decimation time and the result's distance to the full surface.
 fn decimate(mesh: &Mesh, ratio: f64, runs: usize) {
-    use medxr_mesh::decimate::{decimate, decimate_meshopt};
     let target = (mesh.triangles.len() as f64 * ratio).round() as usize;
-    let decimators: [(&str, fn(&Mesh, usize) -> Mesh); 2] = [
-        ("decimate", decimate),
-        ("decimate_meshopt", decimate_meshopt),
-    ];
-    for (name, decimator) in decimators {
-        let (median, small) = median_seconds(runs, || decimator(mesh, target));
-        let d = medxr_mesh::metrics::surface_distances(&small, mesh);
-        let topology = medxr_mesh::measure::topology(&small);
-        println!(
-            "{name}_seconds_median {median:.4} triangles_in {} triangles_out {} hausdorff_mm {:.3} mean_mm {:.4} boundary_edges {} non_manifold_edges {}",
-            mesh.triangles.len(),
-            small.triangles.len(),
-            d.hausdorff,
-            d.mean,
-            topology.boundary_edges,
-            topology.non_manifold_edges
-        );
-    }
+    let (median, small) = median_seconds(runs, || medxr_mesh::decimate::decimate(mesh, target));
+    let d = medxr_mesh::metrics::surface_distances(&small, mesh);
+    let topology = medxr_mesh::measure::topology(&small);
+    println!(
+        "decimate_seconds_median {median:.4} triangles_in {} triangles_out {} hausdorff_mm {:.3} mean_mm {:.4} boundary_edges {} non_manifold_edges {}",
+        mesh.triangles.len(),
+        small.triangles.len(),
+        d.hausdorff,
+        d.mean,
+        topology.boundary_edges,
+        topology.non_manifold_edges
+    );
 }
 
 fn drr(args: &BenchDrrArgs, ct: &Volume) -> Result<(), String> {

@@ -375,31 +375,6 @@ pub fn decimate(mesh: &Mesh, target_triangles: usize) -> Mesh {
     compact(&positions, &triangles, &alive)
 }
 
-/// meshoptimizer's edge-collapse simplifier (`meshopt_simplify`, quadric error) to at most
-/// `target_triangles`, with no error limit and the boundary vertices locked, as [`decimate`]
-/// keeps boundaries. It keeps no link condition, so a collapse may change the topology where
-/// [`decimate`] would refuse it. Normals are recomputed from the faces.
-pub fn decimate_meshopt(mesh: &Mesh, target_triangles: usize) -> Mesh {
-    let adapter = meshopt::VertexDataAdapter::new(meshopt::typed_to_bytes(&mesh.positions), 12, 0)
-        .expect("positions are 12 bytes each");
-    let indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
-    let kept = meshopt::simplify(
-        &indices,
-        &adapter,
-        3 * target_triangles,
-        f32::MAX,
-        meshopt::SimplifyOptions::LockBorder,
-        None,
-    );
-    let positions: Vec<DVec3> = mesh
-        .positions
-        .iter()
-        .map(|p| DVec3::from_array(p.map(f64::from)))
-        .collect();
-    let triangles: Vec<[u32; 3]> = kept.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
-    compact(&positions, &triangles, &vec![true; triangles.len()])
-}
-
 /// The live triangles over the vertices they use, with face-averaged normals.
 fn compact(positions: &[DVec3], triangles: &[[u32; 3]], alive: &[bool]) -> Mesh {
     let mut index = vec![u32::MAX; positions.len()];
