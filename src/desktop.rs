@@ -3,10 +3,10 @@
 
 use crate::camera::{ProjectionKind, StandardView, keyboard_views, mouse_orbit};
 use crate::cli::SourceArgs;
-use crate::scene::{MedxrScenePlugins, SceneSetup, Shown, ShownVolume, VolumeStyle};
+use crate::scene::{SceneSetup, Shown, ShownVolume, VolumeStyle};
+use crate::scene_plugins::MedxrScenePlugins;
 use crate::ui::{FrameTime, measure_frame_time, side_panel};
 use bevy::prelude::*;
-use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use bevy::window::{
     Monitor, MonitorSelection, PrimaryMonitor, PrimaryWindow, WindowMode, WindowPosition,
     WindowResolution,
@@ -15,67 +15,7 @@ use bevy_egui::input::{egui_wants_any_keyboard_input, egui_wants_any_pointer_inp
 use bevy_egui::{EguiGlobalSettings, EguiPlugin, EguiPrimaryContextPass, PrimaryEguiContext};
 use medxr_rendering::Mode;
 use medxr_rendering::plugin::AdaptiveQuality;
-use medxr_volume::load::Progress;
 use medxr_volume::{Loaded, phantom};
-use std::sync::Arc;
-
-/// A load running off the main thread, and how the last one ended.
-#[derive(Resource, Default)]
-pub struct Loading {
-    task: Option<Task<Result<Loaded, String>>>,
-    pub progress: Arc<Progress>,
-    /// What is being loaded, for the panel.
-    pub label: String,
-    /// Why the last load failed; the app keeps showing what it had.
-    pub error: Option<String>,
-    /// The source of the volume on show (a series choice reloads it).
-    pub source: Option<SourceArgs>,
-}
-
-impl Loading {
-    pub fn is_running(&self) -> bool {
-        self.task.is_some()
-    }
-
-    /// Start loading `source` in the background.
-    pub fn start(&mut self, source: SourceArgs) {
-        let progress = Arc::new(Progress::default());
-        self.progress = progress.clone();
-        self.label = source
-            .path
-            .as_ref()
-            .map(|p| p.display().to_string())
-            .unwrap_or_else(|| "phantom".into());
-        self.error = None;
-        self.source = Some(source.clone());
-        self.task = Some(
-            AsyncComputeTaskPool::get()
-                .spawn(async move { crate::load_source(&source, Some(progress)) }),
-        );
-    }
-}
-
-fn finish_loading(mut loading: ResMut<Loading>, mut shown: ResMut<ShownVolume>) {
-    let Some(task) = loading.task.as_mut() else {
-        return;
-    };
-    let Some(result) = check_ready(task) else {
-        return;
-    };
-    loading.task = None;
-    match result {
-        Ok(loaded) => {
-            for warning in &loaded.warnings {
-                warn!("{warning}");
-            }
-            shown.0 = Some(Shown::from_loaded(loaded));
-        }
-        Err(message) => {
-            error!("{message}");
-            loading.error = Some(message);
-        }
-    }
-}
 
 /// The viewer; with `xr` it also starts an OpenXR session (the window is then the spectator's
 /// view, and the app is the plain desktop one where no session can start).
@@ -121,12 +61,12 @@ pub fn desktop_app(
         .init_resource::<crate::tools_ui::DesktopTools>()
         .init_resource::<crate::handles::GrabHandles>()
         .init_resource::<FrameTime>()
-        .init_resource::<Loading>()
+        .init_resource::<crate::loading::Loading>()
         .add_systems(
             Update,
             (
                 measure_frame_time,
-                finish_loading,
+                crate::loading::finish_loading,
                 mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
                 crate::segment_ui::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
                 (
@@ -166,7 +106,9 @@ pub fn desktop_app(
             phantom::generate(),
         )))));
     } else {
-        app.world_mut().resource_mut::<Loading>().start(source);
+        app.world_mut()
+            .resource_mut::<crate::loading::Loading>()
+            .start(source);
     }
     app
 }

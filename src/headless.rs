@@ -2,9 +2,8 @@
 //! with a screenshot.
 
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
-use crate::scene::{
-    BACKGROUND, MedxrScenePlugins, SceneSetup, Shown, ShownVolume, VolumeStyle, scene_radius,
-};
+use crate::scene::{BACKGROUND, SceneSetup, Shown, ShownVolume, VolumeStyle, scene_radius};
+use crate::scene_plugins::MedxrScenePlugins;
 use bevy::app::PluginsState;
 use bevy::camera::RenderTarget;
 use bevy::log::LogPlugin;

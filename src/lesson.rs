@@ -9,7 +9,7 @@ use glam::DVec3;
 use medxr_lessons::format::{
     Annotation, Camera as StepCamera, Crop, Slices, StructureStyle, Vocabulary,
 };
-use medxr_lessons::{Lesson, Player, ScriptedAnswers, Step};
+use medxr_lessons::{Lesson, Step};
 use medxr_rendering::{Mode, Preset};
 use medxr_segmentation::LabelMap;
 use medxr_segmentation::plugin::SegmentEditor;
@@ -413,86 +413,4 @@ pub fn capture_step(world: &mut World) -> Step {
             .collect();
     }
     step
-}
-
-/// `medxr lesson run --headless`: every step rendered to `DIR/step-NN.png`; with scripted
-/// answers, each graded and the score printed, and the results written to `DIR/results.json`.
-pub fn run_headless(
-    loaded: &LoadedLesson,
-    screenshots: &Path,
-    answers: Option<&Path>,
-    size: u32,
-) -> Result<String, String> {
-    let (volume, labels) = dataset(loaded)?;
-    let lesson = &loaded.lesson;
-    std::fs::create_dir_all(screenshots)
-        .map_err(|e| format!("{}: cannot create: {e}", screenshots.display()))?;
-    let volume = std::sync::Arc::new(volume);
-    let options = crate::headless::RenderOptions::slices(
-        size,
-        StandardView::Anterior,
-        ProjectionKind::Perspective,
-    );
-    let mut renderer = crate::headless::HeadlessRenderer::new(volume, &options)?;
-    if let Some(map) = labels.clone() {
-        renderer
-            .world_mut()
-            .resource_mut::<SegmentEditor>()
-            .pending_map = Some(map);
-    }
-    // One frame first: the volume, its slices and its label map are in the scene.
-    renderer.capture(None)?;
-    let mut report = Vec::new();
-    for index in 0..lesson.steps.len() {
-        apply_step(renderer.world_mut(), lesson, index, false);
-        let frame = renderer.capture(None)?;
-        let path = screenshots.join(format!("step-{:02}.png", index + 1));
-        frame.write_png(&path)?;
-        report.push(format!("step {}: {}", index + 1, path.display()));
-    }
-    if let Some(answers_path) = answers {
-        let text = std::fs::read_to_string(answers_path)
-            .map_err(|e| format!("{}: cannot read: {e}", answers_path.display()))?;
-        let scripted: ScriptedAnswers =
-            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", answers_path.display()))?;
-        let mut player = Player::new(lesson.clone());
-        let structure_at = |p: DVec3| {
-            labels
-                .as_ref()
-                .and_then(|m| m.segment_at(p).map(|s| s.name.clone()))
-        };
-        for a in &scripted.answers {
-            if a.step >= lesson.steps.len() {
-                return Err(format!(
-                    "{}: step {} does not exist (the lesson has {})",
-                    answers_path.display(),
-                    a.step,
-                    lesson.steps.len()
-                ));
-            }
-            player.current = a.step;
-            match player.answer(a.answer.clone(), &structure_at) {
-                Some(g) => report.push(format!(
-                    "step {} answer: {} {}",
-                    a.step + 1,
-                    if g.correct { "right" } else { "wrong" },
-                    g.feedback
-                )),
-                None => report.push(format!("step {} asks nothing; answer ignored", a.step + 1)),
-            }
-        }
-        let (right, questions) = player.score();
-        let now = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_secs());
-        let results = player.results(&scripted.who, now);
-        let results_path = screenshots.join("results.json");
-        std::fs::write(
-            &results_path,
-            serde_json::to_string_pretty(&results).expect("results serialise"),
-        )
-        .map_err(|e| format!("{}: cannot write: {e}", results_path.display()))?;
-        report.push(format!("score {right}/{questions}"));
-    }
-    Ok(report.join("\n"))
 }

@@ -1,7 +1,7 @@
 //! The lesson window of the viewer: the player (narration, progress, questions, feedback, score,
 //! results) and authoring (add a step from the current view, edit, reorder, delete, save).
 
-use crate::lesson::{LoadedLesson, apply_step, capture_step};
+use crate::lesson::{apply_step, capture_step};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, egui};
 use glam::DVec3;
@@ -18,7 +18,7 @@ pub struct LessonSession {
     /// Where the lesson is saved.
     pub save_path: String,
     /// The file the lesson was read from: never written over.
-    read_from: Option<PathBuf>,
+    pub read_from: Option<PathBuf>,
     /// The step whose state is in the scene.
     shown: Option<usize>,
     /// Seconds (of `Time`) when the shown step came up, for steps that move on by themselves.
@@ -60,44 +60,6 @@ impl LessonSession {
             steps: Vec::new(),
         };
         Self::new(lesson, "lesson.toml".into())
-    }
-}
-
-/// Open the viewer on a lesson's dataset and play it.
-pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
-    crate::gpu::probe_adapter()?;
-    let (volume, labels) = crate::lesson::dataset(&loaded)?;
-    let dir = loaded.path.parent().map(PathBuf::from).unwrap_or_default();
-    let source = crate::cli::SourceArgs {
-        path: loaded.lesson.dataset.volume_path(&dir),
-        frame: 0,
-        series: None,
-        phantom_grid: None,
-    };
-    drop(volume);
-    let mut app = crate::desktop::desktop_app(
-        source,
-        crate::camera::StandardView::Anterior,
-        crate::camera::ProjectionKind::Perspective,
-        false,
-    );
-    let mut editor = SegmentEditor::default();
-    editor.pending_map = labels;
-    app.insert_resource(editor);
-    // Authors save an edited copy: the lesson read is never written over.
-    let edited = loaded.path.with_file_name(format!(
-        "{}-edited.toml",
-        loaded
-            .path
-            .file_stem()
-            .map_or("lesson".into(), |s| s.to_string_lossy())
-    ));
-    let mut session = LessonSession::new(loaded.lesson, edited.display().to_string());
-    session.read_from = Some(loaded.path.clone());
-    app.insert_resource(session);
-    match app.run() {
-        AppExit::Success => Ok(()),
-        AppExit::Error(code) => Err(format!("the viewer stopped with error code {code}")),
     }
 }
 

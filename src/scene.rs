@@ -148,25 +148,6 @@ pub fn is_ct(volume: &Volume, stats: &ValueStats) -> bool {
 
 pub struct ScenePlugin;
 
-/// Everything a medxr app shows a volume with, in a window or headless: the volume, its slices,
-/// ray marching, surfaces, the scene and camera, segmentation, lesson annotations and beams.
-pub struct MedxrScenePlugins;
-
-impl Plugin for MedxrScenePlugins {
-    fn build(&self, app: &mut App) {
-        app.add_plugins((
-            medxr_volume::plugin::VolumePlugin,
-            medxr_slicing::plugin::SlicingPlugin,
-            medxr_rendering::plugin::VolumeRenderingPlugin,
-            medxr_mesh::plugin::SurfacePlugin,
-            ScenePlugin,
-            medxr_segmentation::plugin::SegmentationPlugin,
-            crate::lesson::LessonScenePlugin,
-            medxr_radiotherapy::plugin::RadiotherapyPlugin,
-        ));
-    }
-}
-
 impl Plugin for ScenePlugin {
     fn build(&self, app: &mut App) {
         if !app.world().contains_resource::<VolumeStyle>() {

@@ -1,7 +1,7 @@
 //! The desktop side panel: what is loaded, the view, the slices, window/level and frame time.
 
 use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
-use crate::desktop::Loading;
+use crate::loading::Loading;
 use crate::scene::{ShownVolume, VolumeStyle};
 use crate::segment_ui::{BrushTool, Dab, SegmentTools, apply_dabs, segment_controls};
 use bevy::camera::Viewport;

@@ -712,7 +712,8 @@ fn the_phantom_lesson_plays_headless_one_distinct_image_per_step_and_scores_scri
     let right = dir.join("right.json");
     std::fs::write(&right, r#"{"who": "A", "answers": [{"step": 1, "choice": 1}, {"step": 4, "point": [-80, 0, 40]}, {"step": 5, "measure": 21.0}]}"#).unwrap();
     let report =
-        medxr::lesson::run_headless(&loaded, &dir.join("right"), Some(&right), 192).unwrap();
+        medxr::commands::lesson::run_headless(&loaded, &dir.join("right"), Some(&right), 192)
+            .unwrap();
     assert!(report.ends_with("score 3/3"), "{report}");
     let mut previous: Option<Vec<u8>> = None;
     for n in 1..=steps {
@@ -739,7 +740,8 @@ fn the_phantom_lesson_plays_headless_one_distinct_image_per_step_and_scores_scri
     let wrong = dir.join("wrong.json");
     std::fs::write(&wrong, r#"{"who": "B", "answers": [{"step": 1, "choice": 0}, {"step": 4, "point": [25, -35, -15]}, {"step": 5, "measure": 30.0}]}"#).unwrap();
     let report =
-        medxr::lesson::run_headless(&loaded, &dir.join("wrong"), Some(&wrong), 192).unwrap();
+        medxr::commands::lesson::run_headless(&loaded, &dir.join("wrong"), Some(&wrong), 192)
+            .unwrap();
     assert!(
         report.contains("step 5 answer: wrong That is the blood pool (contrast), not the tumour."),
         "{report}"
@@ -835,7 +837,7 @@ fn an_authored_lesson_saved_and_reloaded_renders_what_the_author_captured() {
     std::fs::write(&path, medxr_lessons::to_toml(&lesson)).unwrap();
     let loaded = medxr::lesson::read(&path).expect("the saved lesson is valid");
     assert_eq!(loaded.lesson, lesson, "saved and reloaded unchanged");
-    medxr::lesson::run_headless(&loaded, &dir.join("played"), None, size).unwrap();
+    medxr::commands::lesson::run_headless(&loaded, &dir.join("played"), None, size).unwrap();
     for (n, expected) in captured.iter().enumerate() {
         let played = png_pixels(&dir.join(format!("played/step-{:02}.png", n + 1)));
         let (mean, max) = difference(&played, expected);

@@ -1,8 +1,15 @@
 //! `medxr lesson check` and `medxr lesson run`: a lesson file validated, or played in the viewer
 //! or headless.
 
+use crate::camera::{ProjectionKind, StandardView};
 use crate::cli::LessonRunArgs;
-use std::path::Path;
+use crate::lesson::{LoadedLesson, apply_step, dataset};
+use crate::lesson_ui::LessonSession;
+use bevy::prelude::*;
+use glam::DVec3;
+use medxr_lessons::{Player, ScriptedAnswers};
+use medxr_segmentation::plugin::SegmentEditor;
+use std::path::{Path, PathBuf};
 
 /// `medxr lesson check FILE`: every problem with its line and field, or a one-line summary.
 pub fn check(file: &Path) -> Result<(), String> {
@@ -29,10 +36,130 @@ pub fn run(args: LessonRunArgs) -> Result<(), String> {
         (Some(dir), true) => {
             println!(
                 "{}",
-                crate::lesson::run_headless(&loaded, dir, args.answers.as_deref(), args.size)?
+                run_headless(&loaded, dir, args.answers.as_deref(), args.size)?
             );
             Ok(())
         }
-        _ => crate::lesson_ui::run_desktop(loaded),
+        _ => run_desktop(loaded),
     }
+}
+
+/// Open the viewer on a lesson's dataset and play it.
+pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
+    crate::gpu::probe_adapter()?;
+    let (volume, labels) = dataset(&loaded)?;
+    let dir = loaded.path.parent().map(PathBuf::from).unwrap_or_default();
+    let source = crate::cli::SourceArgs {
+        path: loaded.lesson.dataset.volume_path(&dir),
+        frame: 0,
+        series: None,
+        phantom_grid: None,
+    };
+    drop(volume);
+    let mut app = crate::desktop::desktop_app(
+        source,
+        crate::camera::StandardView::Anterior,
+        crate::camera::ProjectionKind::Perspective,
+        false,
+    );
+    let mut editor = SegmentEditor::default();
+    editor.pending_map = labels;
+    app.insert_resource(editor);
+    // Authors save an edited copy: the lesson read is never written over.
+    let edited = loaded.path.with_file_name(format!(
+        "{}-edited.toml",
+        loaded
+            .path
+            .file_stem()
+            .map_or("lesson".into(), |s| s.to_string_lossy())
+    ));
+    let mut session = LessonSession::new(loaded.lesson, edited.display().to_string());
+    session.read_from = Some(loaded.path.clone());
+    app.insert_resource(session);
+    match app.run() {
+        AppExit::Success => Ok(()),
+        AppExit::Error(code) => Err(format!("the viewer stopped with error code {code}")),
+    }
+}
+
+/// `medxr lesson run --headless`: every step rendered to `DIR/step-NN.png`; with scripted
+/// answers, each graded and the score printed, and the results written to `DIR/results.json`.
+pub fn run_headless(
+    loaded: &LoadedLesson,
+    screenshots: &Path,
+    answers: Option<&Path>,
+    size: u32,
+) -> Result<String, String> {
+    let (volume, labels) = dataset(loaded)?;
+    let lesson = &loaded.lesson;
+    std::fs::create_dir_all(screenshots)
+        .map_err(|e| format!("{}: cannot create: {e}", screenshots.display()))?;
+    let volume = std::sync::Arc::new(volume);
+    let options = crate::headless::RenderOptions::slices(
+        size,
+        StandardView::Anterior,
+        ProjectionKind::Perspective,
+    );
+    let mut renderer = crate::headless::HeadlessRenderer::new(volume, &options)?;
+    if let Some(map) = labels.clone() {
+        renderer
+            .world_mut()
+            .resource_mut::<SegmentEditor>()
+            .pending_map = Some(map);
+    }
+    // One frame first: the volume, its slices and its label map are in the scene.
+    renderer.capture(None)?;
+    let mut report = Vec::new();
+    for index in 0..lesson.steps.len() {
+        apply_step(renderer.world_mut(), lesson, index, false);
+        let frame = renderer.capture(None)?;
+        let path = screenshots.join(format!("step-{:02}.png", index + 1));
+        frame.write_png(&path)?;
+        report.push(format!("step {}: {}", index + 1, path.display()));
+    }
+    if let Some(answers_path) = answers {
+        let text = std::fs::read_to_string(answers_path)
+            .map_err(|e| format!("{}: cannot read: {e}", answers_path.display()))?;
+        let scripted: ScriptedAnswers =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", answers_path.display()))?;
+        let mut player = Player::new(lesson.clone());
+        let structure_at = |p: DVec3| {
+            labels
+                .as_ref()
+                .and_then(|m| m.segment_at(p).map(|s| s.name.clone()))
+        };
+        for a in &scripted.answers {
+            if a.step >= lesson.steps.len() {
+                return Err(format!(
+                    "{}: step {} does not exist (the lesson has {})",
+                    answers_path.display(),
+                    a.step,
+                    lesson.steps.len()
+                ));
+            }
+            player.current = a.step;
+            match player.answer(a.answer.clone(), &structure_at) {
+                Some(g) => report.push(format!(
+                    "step {} answer: {} {}",
+                    a.step + 1,
+                    if g.correct { "right" } else { "wrong" },
+                    g.feedback
+                )),
+                None => report.push(format!("step {} asks nothing; answer ignored", a.step + 1)),
+            }
+        }
+        let (right, questions) = player.score();
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let results = player.results(&scripted.who, now);
+        let results_path = screenshots.join("results.json");
+        std::fs::write(
+            &results_path,
+            serde_json::to_string_pretty(&results).expect("results serialise"),
+        )
+        .map_err(|e| format!("{}: cannot write: {e}", results_path.display()))?;
+        report.push(format!("score {right}/{questions}"));
+    }
+    Ok(report.join("\n"))
 }
