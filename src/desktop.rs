@@ -67,6 +67,7 @@ pub fn desktop_app(
             (
                 measure_frame_time,
                 crate::loading::finish_loading,
+                crate::loading::open_dropped,
                 mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
                 crate::segment_ui::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
                 (

@@ -5,6 +5,7 @@ use crate::cli::SourceArgs;
 use crate::scene::{Shown, ShownVolume};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
+use bevy::window::FileDragAndDrop;
 use medxr_volume::Loaded;
 use medxr_volume::load::Progress;
 use std::sync::Arc;
@@ -64,5 +65,81 @@ pub fn finish_loading(mut loading: ResMut<Loading>, mut shown: ResMut<ShownVolum
             error!("{message}");
             loading.error = Some(message);
         }
+    }
+}
+
+/// Files or folders dropped on the window open as the viewer's volume, in the background like
+/// any load. Several files dropped together from one folder (a DICOM series picked file by
+/// file) open as that folder.
+pub fn open_dropped(mut drops: MessageReader<FileDragAndDrop>, mut loading: ResMut<Loading>) {
+    let dropped: Vec<&std::path::Path> = drops
+        .read()
+        .filter_map(|drop| match drop {
+            FileDragAndDrop::DroppedFile { path_buf, .. } => Some(path_buf.as_path()),
+            _ => None,
+        })
+        .collect();
+    let Some(first) = dropped.first() else {
+        return;
+    };
+    let folder = first
+        .parent()
+        .filter(|parent| dropped.len() > 1 && dropped.iter().all(|p| p.parent() == Some(*parent)));
+    let path = folder.unwrap_or(first).to_path_buf();
+    loading.start(SourceArgs {
+        path: Some(path),
+        frame: 0,
+        series: None,
+        phantom_grid: None,
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn app() -> App {
+        let mut app = App::new();
+        app.add_plugins(MinimalPlugins)
+            .add_message::<FileDragAndDrop>()
+            .init_resource::<Loading>()
+            .add_systems(Update, open_dropped);
+        app
+    }
+
+    fn drop_files(app: &mut App, paths: &[&str]) -> Option<PathBuf> {
+        for path in paths {
+            app.world_mut().write_message(FileDragAndDrop::DroppedFile {
+                window: Entity::PLACEHOLDER,
+                path_buf: PathBuf::from(path),
+            });
+        }
+        app.update();
+        let loading = app.world().resource::<Loading>();
+        loading.source.as_ref().and_then(|s| s.path.clone())
+    }
+
+    #[test]
+    fn a_dropped_file_or_folder_starts_loading_it() {
+        let mut app = app();
+        assert_eq!(drop_files(&mut app, &[]), None);
+        assert_eq!(
+            drop_files(&mut app, &["/scans/chest.nii.gz"]),
+            Some(PathBuf::from("/scans/chest.nii.gz"))
+        );
+        assert_eq!(
+            app.world().resource::<Loading>().label,
+            "/scans/chest.nii.gz"
+        );
+        // A series picked file by file opens as its folder; files from two folders, the first.
+        assert_eq!(
+            drop_files(&mut app, &["/scans/ct/1.dcm", "/scans/ct/2.dcm"]),
+            Some(PathBuf::from("/scans/ct"))
+        );
+        assert_eq!(
+            drop_files(&mut app, &["/a/1.dcm", "/b/2.dcm"]),
+            Some(PathBuf::from("/a/1.dcm"))
+        );
     }
 }

@@ -112,6 +112,7 @@ pub fn side_panel(
         .show(&mut root, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| {
                 ui.heading("medxr");
+                ui.small("Drop a scan's file or folder on the window to open it.");
                 if loading.is_running() {
                     let (done, total) = loading.progress.get();
                     ui.label(format!("Loading {} …", loading.label));

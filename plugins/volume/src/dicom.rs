@@ -42,6 +42,8 @@ pub struct Series {
     pub orientation: Option<[f64; 6]>,
     /// (between columns, between rows) in mm, i.e. spacing along i then j.
     pub pixel_spacing: Option<[f64; 2]>,
+    /// The element `pixel_spacing` came from, when not PixelSpacing itself.
+    pub spacing_fallback: Option<&'static str>,
     pub slice_thickness: Option<f64>,
     pub layout: SampleLayout,
     /// PhotometricInterpretation is MONOCHROME1 (low values display white).
@@ -561,17 +563,32 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         }
     })
     .transpose()?;
-    let pixel_spacing = functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| {
-        floats(o, tags::PIXEL_SPACING)
-    })
-    .map(|v| {
-        if v.len() == 2 {
-            Ok([v[1], v[0]])
-        } else {
-            Err(format!("PixelSpacing has {} values", v.len()))
+    // PixelSpacing; where it is absent or not positive, ImagerPixelSpacing (projection
+    // radiographs), then NominalScannedPixelSpacing (scanned film), as GDCM and so SimpleITK do.
+    let mut spacing_fallback = None;
+    let mut pixel_spacing = None;
+    for (tag, name) in [
+        (tags::PIXEL_SPACING, "PixelSpacing"),
+        (tags::IMAGER_PIXEL_SPACING, "ImagerPixelSpacing"),
+        (
+            tags::NOMINAL_SCANNED_PIXEL_SPACING,
+            "NominalScannedPixelSpacing",
+        ),
+    ] {
+        let Some(v) = functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| {
+            floats(o, tag)
+        }) else {
+            continue;
+        };
+        if v.len() != 2 {
+            return Err(format!("{name} has {} values", v.len()));
         }
-    })
-    .transpose()?;
+        if v.iter().all(|s| s.is_finite() && *s > 0.0) {
+            pixel_spacing = Some([v[1], v[0]]);
+            spacing_fallback = (name != "PixelSpacing").then_some(name);
+            break;
+        }
+    }
     let slice_thickness = functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| {
         float(o, tags::SLICE_THICKNESS)
     });
@@ -653,6 +670,7 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         columns: columns as usize,
         orientation,
         pixel_spacing,
+        spacing_fallback,
         slice_thickness,
         layout,
         monochrome1: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).as_deref() == Some("MONOCHROME1"),
@@ -1193,6 +1211,16 @@ fn stack(
     }
     let (row_dir, col_dir, normal) = (row_dir.normalize(), col_dir.normalize(), normal.normalize());
     let mut warnings = Vec::new();
+    match (series.pixel_spacing, series.spacing_fallback) {
+        (None, _) => warnings.push(
+            "no PixelSpacing, ImagerPixelSpacing or NominalScannedPixelSpacing: 1 mm pixels assumed, as SimpleITK does"
+                .to_string(),
+        ),
+        (Some(_), Some(element)) => warnings.push(format!(
+            "no PixelSpacing: {element} used for the pixel spacing, as SimpleITK does"
+        )),
+        (Some(_), None) => {}
+    }
 
     // Order along the normal when every plane has a position; otherwise by instance and frame.
     let mut slices = series.slices.clone();

@@ -704,3 +704,77 @@ fn junk_after_the_pixel_data_is_ignored_whatever_length_it_declares() {
     let with_junk = open(&path, &LoadOptions::default()).unwrap();
     assert_eq!(with_junk.voxels, clean.voxels);
 }
+
+/// `path` rewritten with its PixelSpacing replaced by `element` (or removed).
+fn respace(path: &Path, element: Option<(dicom_object::Tag, &[f64])>) {
+    let mut obj = dicom_object::open_file(path).unwrap();
+    obj.remove_element(tags::PIXEL_SPACING);
+    if let Some((tag, values)) = element {
+        obj.put(DataElement::new(tag, VR::DS, ds(values)));
+    }
+    obj.write_to_file(path).unwrap();
+}
+
+#[test]
+fn spacing_falls_back_to_imager_then_scanned_pixel_spacing_then_1_mm_as_simpleitk_does() {
+    let dir = temp_dir("spacing-fallback");
+    let one = |name: &str| {
+        let path = dir.join(name);
+        write_slice(
+            &path,
+            &Slice {
+                series: "8.8",
+                position: DVec3::ZERO,
+                orientation: AXIAL,
+                instance: 1,
+                base: 0,
+            },
+        );
+        path
+    };
+    let cases: [(&str, Option<(dicom_object::Tag, &[f64])>, [f64; 2], &str); 3] = [
+        (
+            "radiograph.dcm",
+            Some((tags::IMAGER_PIXEL_SPACING, &[0.143, 0.139])),
+            [0.139, 0.143],
+            "no PixelSpacing: ImagerPixelSpacing used for the pixel spacing, as SimpleITK does",
+        ),
+        (
+            "film.dcm",
+            Some((tags::NOMINAL_SCANNED_PIXEL_SPACING, &[0.2, 0.25])),
+            [0.25, 0.2],
+            "no PixelSpacing: NominalScannedPixelSpacing used for the pixel spacing, as SimpleITK does",
+        ),
+        (
+            "bare.dcm",
+            None,
+            [1.0, 1.0],
+            "no PixelSpacing, ImagerPixelSpacing or NominalScannedPixelSpacing: 1 mm pixels assumed, as SimpleITK does",
+        ),
+    ];
+    for (name, element, spacing, warning) in cases {
+        let path = one(name);
+        respace(&path, element);
+        let loaded = medxr_volume::load(&path, &LoadOptions::default()).unwrap();
+        let g = &loaded.volume.geometry;
+        assert_eq!([g.spacing.x, g.spacing.y], spacing, "{name}");
+        assert!(
+            loaded.warnings.iter().any(|w| w == warning),
+            "{name}: {:?}",
+            loaded.warnings
+        );
+    }
+    // A PixelSpacing of zeros is no spacing: the imager's is used.
+    let zeros = one("zeros.dcm");
+    respace(&zeros, Some((tags::PIXEL_SPACING, &[0.0, 0.0])));
+    let mut obj = dicom_object::open_file(&zeros).unwrap();
+    obj.put(DataElement::new(
+        tags::IMAGER_PIXEL_SPACING,
+        VR::DS,
+        ds(&[0.3, 0.3]),
+    ));
+    obj.write_to_file(&zeros).unwrap();
+    let g = open(&zeros, &LoadOptions::default()).unwrap().geometry;
+    assert_eq!([g.spacing.x, g.spacing.y], [0.3, 0.3]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
