@@ -49,6 +49,11 @@ pub fn desktop_app(
         })
         .add_systems(Startup, spawn_ui_camera)
         .add_systems(Update, (fit_window_to_monitor, toggle_fullscreen))
+        .init_resource::<crate::help::HelpOverlay>()
+        .add_systems(
+            Update,
+            crate::help::help_keys.run_if(not(egui_wants_any_keyboard_input)),
+        )
         .insert_resource(SceneSetup {
             view,
             projection,
@@ -99,6 +104,7 @@ pub fn desktop_app(
                 crate::lesson_ui::lesson_window,
                 crate::rt_ui::rt_window,
                 crate::tools_ui::measure_window,
+                crate::help::help_window,
             ),
         );
     if source.path.is_none() {

@@ -9,6 +9,7 @@ pub mod drr_gpu;
 pub mod gpu;
 pub mod handles;
 pub mod headless;
+pub mod help;
 pub mod lesson;
 pub mod lesson_ui;
 pub mod loading;

@@ -112,7 +112,7 @@ pub fn side_panel(
         .show(&mut root, |ui| {
             egui::ScrollArea::vertical().show(ui, |ui| {
                 ui.heading("medxr");
-                ui.small("Drop a scan's file or folder on the window to open it.");
+                ui.small("Drop a scan's file or folder on the window to open it. F1 lists the controls; F12 saves a screenshot.");
                 if loading.is_running() {
                     let (done, total) = loading.progress.get();
                     ui.label(format!("Loading {} …", loading.label));
