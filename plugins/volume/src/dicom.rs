@@ -7,6 +7,7 @@ use crate::error::LoadError;
 use crate::geometry::Geometry;
 use crate::scalar::MAX_VOLUME_BYTES;
 use crate::volume::{Modality, Rescale, Volume, Voxels};
+use dicom_core::{PrimitiveValue, VR};
 use dicom_dictionary_std::tags;
 use dicom_object::OpenFileOptions;
 use dicom_object::file::ReadPreamble;
@@ -68,27 +69,73 @@ pub struct PatientIdentity {
     pub birth_date: String,
 }
 
+/// An element's value. An explicit VR file's UN value (GDCM writes elements it has no VR for
+/// so) is read as the dictionary's VR, as GDCM and pydicom read it: text for the string VRs,
+/// little endian numbers for the binary ones.
+fn value(
+    obj: &InMemDicomObject,
+    tag: dicom_object::Tag,
+) -> Option<std::borrow::Cow<'_, PrimitiveValue>> {
+    use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry, VirtualVr};
+    let element = obj.element_opt(tag).ok()??;
+    let value = element.value().primitive()?;
+    if element.vr() != VR::UN {
+        return Some(std::borrow::Cow::Borrowed(value));
+    }
+    let bytes = value.to_bytes();
+    let vr = match dicom_dictionary_std::StandardDataDictionary
+        .by_tag(tag)?
+        .vr()
+    {
+        VirtualVr::Exact(vr) => vr,
+        VirtualVr::Xs => VR::US,
+        _ => return None,
+    };
+    macro_rules! numbers {
+        ($variant:ident, $t:ty) => {
+            PrimitiveValue::$variant(
+                bytes
+                    .chunks_exact(std::mem::size_of::<$t>())
+                    .map(|c| <$t>::from_le_bytes(c.try_into().expect("chunk size")))
+                    .collect(),
+            )
+        };
+    }
+    Some(std::borrow::Cow::Owned(match vr {
+        VR::US => numbers!(U16, u16),
+        VR::SS => numbers!(I16, i16),
+        VR::UL => numbers!(U32, u32),
+        VR::SL => numbers!(I32, i32),
+        VR::FL => numbers!(F32, f32),
+        VR::FD => numbers!(F64, f64),
+        VR::SQ | VR::OB | VR::OW | VR::OF | VR::OD | VR::OL | VR::OV | VR::UN | VR::AT => {
+            return None;
+        }
+        _ => PrimitiveValue::Strs(
+            String::from_utf8_lossy(&bytes)
+                .trim_end_matches(['\0', ' '])
+                .split('\\')
+                .map(|part| part.trim_matches(['\0', ' ']).to_string())
+                .collect(),
+        ),
+    }))
+}
+
 pub(crate) fn text(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<String> {
-    let s = obj
-        .element_opt(tag)
-        .ok()??
-        .to_str()
-        .ok()?
-        .trim()
-        .to_string();
+    let s = value(obj, tag)?.to_str().trim().to_string();
     (!s.is_empty()).then_some(s)
 }
 
 pub(crate) fn floats(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<Vec<f64>> {
-    obj.element_opt(tag).ok()??.to_multi_float64().ok()
+    value(obj, tag)?.to_multi_float64().ok()
 }
 
 pub(crate) fn float(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<f64> {
-    obj.element_opt(tag).ok()??.to_float64().ok()
+    value(obj, tag)?.to_float64().ok()
 }
 
 pub(crate) fn int(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<i64> {
-    obj.element_opt(tag).ok()??.to_int::<i64>().ok()
+    value(obj, tag)?.to_int::<i64>().ok()
 }
 
 /// The first item of a sequence.
@@ -259,6 +306,7 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
 }
 
 /// Walks DICOM element headers by their lengths, without reading values.
+#[derive(Clone, Copy)]
 struct LengthWalker<'a> {
     bytes: &'a [u8],
     explicit: bool,
@@ -385,7 +433,18 @@ impl LengthWalker<'_> {
             self.u16_at(pos + 2, self.big_endian),
         ) == (0xfffe, 0xe000);
         if length > 0 && (explicit_sq || is_item || item_tag(start)) && depth < MAX_NESTING {
-            self.walk(start, value_end, depth + 1)?;
+            // A sequence stored as UN holds implicit VR little endian items (PS3.5 6.2.2), as
+            // GDCM writes private and retired sequences.
+            let un = self.explicit && header == 12 && &self.bytes[pos + 4..pos + 6] == b"UN";
+            if un && !self.big_endian {
+                let implicit = LengthWalker {
+                    explicit: false,
+                    ..*self
+                };
+                implicit.walk(start, value_end, depth + 1)?;
+            } else {
+                self.walk(start, value_end, depth + 1)?;
+            }
         }
         Ok(value_end)
     }
@@ -962,6 +1021,78 @@ fn check_rle_headers(obj: &dicom_object::DefaultDicomObject) -> Result<(), Strin
     }
     Ok(())
 }
+/// One RLE Lossless frame of one sample a pixel (PS3.5 Annex G): a segment per byte of the
+/// samples, most significant first, each PackBits-coded; returned as little-endian samples.
+/// The header was checked by [`check_rle_headers`].
+fn decode_rle_frame(
+    fragment: &[u8],
+    pixels: usize,
+    sample_bytes: usize,
+) -> Result<Vec<u8>, String> {
+    let word = |i: usize| {
+        u32::from_le_bytes([
+            fragment[4 * i],
+            fragment[4 * i + 1],
+            fragment[4 * i + 2],
+            fragment[4 * i + 3],
+        ]) as usize
+    };
+    let segments = word(0);
+    if segments != sample_bytes {
+        return Err(format!(
+            "{segments} segments for samples of {sample_bytes} bytes"
+        ));
+    }
+    let mut out = vec![0u8; pixels * sample_bytes];
+    for segment in 0..segments {
+        let (start, end) = (
+            word(1 + segment),
+            match segment + 1 < segments {
+                true => word(2 + segment),
+                false => fragment.len(),
+            },
+        );
+        let data = fragment
+            .get(start..end)
+            .ok_or_else(|| format!("segment {segment} runs outside the frame"))?;
+        let byte = sample_bytes - 1 - segment;
+        let (mut written, mut at) = (0, 0);
+        let mut put = |value: u8, written: &mut usize| {
+            if *written < pixels {
+                out[*written * sample_bytes + byte] = value;
+                *written += 1;
+            }
+        };
+        while written < pixels && at < data.len() {
+            let header = data[at] as i8;
+            at += 1;
+            if header >= 0 {
+                let run = data
+                    .get(at..at + header as usize + 1)
+                    .ok_or_else(|| format!("segment {segment} ends inside a literal run"))?;
+                for &value in run {
+                    put(value, &mut written);
+                }
+                at += run.len();
+            } else if header != -128 {
+                let value = *data
+                    .get(at)
+                    .ok_or_else(|| format!("segment {segment} ends inside a repeat"))?;
+                at += 1;
+                for _ in 0..1 - header as isize {
+                    put(value, &mut written);
+                }
+            }
+        }
+        if written < pixels {
+            return Err(format!(
+                "segment {segment} holds {written} of the frame's {pixels} pixels"
+            ));
+        }
+    }
+    Ok(out)
+}
+
 const EXPLICIT_LE: &str = "1.2.840.10008.1.2.1";
 
 /// The pixel bytes of an uncompressed little-endian file whose last element is its PixelData of
@@ -1020,6 +1151,24 @@ fn decode_file<T: Sample>(
     let obj = parse(bytes, Extent::Pixels)?;
     if transfer_syntax == RLE_LOSSLESS {
         check_rle_headers(&obj)?;
+        // dicom-rs decodes 8- and 16-bit RLE; 32-bit (RT dose grids) is decoded here.
+        if series.layout.bits_allocated == 32 {
+            let fragments = obj
+                .element_opt(tags::PIXEL_DATA)
+                .ok()
+                .flatten()
+                .and_then(|e| e.value().fragments())
+                .ok_or("RLE pixel data without fragments")?;
+            for (&f, out) in frames.iter().zip(planes.iter_mut()) {
+                let fragment = fragments
+                    .get(f as usize)
+                    .ok_or_else(|| format!("RLE frame {f} is missing"))?;
+                let data = decode_rle_frame(fragment, plane, 4)
+                    .map_err(|e| format!("RLE frame {f}: {e}"))?;
+                unpack(&data, series.layout, out)?;
+            }
+            return Ok(());
+        }
     }
     let pixels = guarded_decode(|| obj.decode_pixel_data(), transfer_syntax)?
         .map_err(|e| format!("cannot decode pixel data: {}", crate::error::error_line(&e)))?;

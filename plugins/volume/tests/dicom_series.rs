@@ -778,3 +778,28 @@ fn spacing_falls_back_to_imager_then_scanned_pixel_spacing_then_1_mm_as_simpleit
     assert_eq!([g.spacing.x, g.spacing.y], [0.3, 0.3]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A GDCM-rewritten RT dose: elements and a sequence stored as UN (their contents in implicit VR,
+/// as the standard says), pixels as 32-bit RLE. The same grid as the uncompressed file.
+#[test]
+fn a_32_bit_rle_dose_with_un_elements_reads_as_its_uncompressed_twin() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let plain = open(&fixtures.join("rtdose.dcm"), &LoadOptions::default()).unwrap();
+    let rle = open(&fixtures.join("rtdose_rle.dcm"), &LoadOptions::default()).unwrap();
+    assert_eq!(plain.geometry.size, [10, 10, 15]);
+    assert_eq!(rle.geometry, plain.geometry);
+    assert_eq!(rle.rescale, plain.rescale);
+    assert!(matches!(rle.voxels, Voxels::U32(_)));
+    assert_eq!(rle.voxels, plain.voxels);
+    // Cut short inside its pixel data, it is an error naming the problem, not a panic.
+    let dir = temp_dir("rle-cut");
+    let bytes = std::fs::read(fixtures.join("rtdose_rle.dcm")).unwrap();
+    let cut = dir.join("cut.dcm");
+    std::fs::write(&cut, &bytes[..bytes.len() - 200]).unwrap();
+    let e = open(&cut, &LoadOptions::default()).unwrap_err();
+    assert!(
+        e.to_string().starts_with(&format!("{}: ", cut.display())),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
