@@ -977,6 +977,16 @@ const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
 const RLE_LOSSLESS: &str = "1.2.840.10008.1.2.5";
 const DEFLATED_EXPLICIT_LE: &str = "1.2.840.10008.1.2.1.99";
 
+/// Word `i` of an RLE frame's 64-byte header (0: the segment count, 1-15: their offsets).
+fn rle_header_word(frame: &[u8], i: usize) -> u32 {
+    u32::from_le_bytes([
+        frame[4 * i],
+        frame[4 * i + 1],
+        frame[4 * i + 2],
+        frame[4 * i + 3],
+    ])
+}
+
 /// An RLE frame starts with its segment count (at most 15) and their offsets into the frame; a
 /// corrupt count would make the decoder allocate for billions of segments.
 fn check_rle_headers(obj: &dicom_object::DefaultDicomObject) -> Result<(), String> {
@@ -995,14 +1005,7 @@ fn check_rle_headers(obj: &dicom_object::DefaultDicomObject) -> Result<(), Strin
                 fragment.len()
             ));
         };
-        let word = |i: usize| {
-            u32::from_le_bytes([
-                header[4 * i],
-                header[4 * i + 1],
-                header[4 * i + 2],
-                header[4 * i + 3],
-            ])
-        };
+        let word = |i: usize| rle_header_word(header, i);
         let segments = word(0);
         if segments > 15 {
             return Err(format!(
@@ -1029,14 +1032,7 @@ fn decode_rle_frame(
     pixels: usize,
     sample_bytes: usize,
 ) -> Result<Vec<u8>, String> {
-    let word = |i: usize| {
-        u32::from_le_bytes([
-            fragment[4 * i],
-            fragment[4 * i + 1],
-            fragment[4 * i + 2],
-            fragment[4 * i + 3],
-        ]) as usize
-    };
+    let word = |i: usize| rle_header_word(fragment, i) as usize;
     let segments = word(0);
     if segments != sample_bytes {
         return Err(format!(

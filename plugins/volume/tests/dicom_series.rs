@@ -103,6 +103,20 @@ fn write_slice(path: &Path, s: &Slice) {
 
 const AXIAL: [f64; 6] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
 
+/// One axial slice at the origin, alone in its series.
+fn write_single_slice(path: &Path) {
+    write_slice(
+        path,
+        &Slice {
+            series: "8.8",
+            position: DVec3::ZERO,
+            orientation: AXIAL,
+            instance: 1,
+            base: 0,
+        },
+    );
+}
+
 fn axial_stack(dir: &Path, series: &'static str, zs: &[f64]) {
     std::fs::create_dir_all(dir).unwrap();
     for (n, &z) in zs.iter().enumerate() {
@@ -480,16 +494,7 @@ fn rt_dose_grid_is_placed_by_its_frame_offsets_in_gray() {
 fn absurd_declared_sizes_are_refused_before_allocating() {
     let dir = temp_dir("absurd");
     let path = dir.join("huge.dcm");
-    write_slice(
-        &path,
-        &Slice {
-            series: "8.8",
-            position: DVec3::ZERO,
-            orientation: AXIAL,
-            instance: 1,
-            base: 0,
-        },
-    );
+    write_single_slice(&path);
     let mut bytes = std::fs::read(&path).unwrap();
     // Rows 2 -> 60000 and Columns 3 -> 60000: 7.2 GB declared, 12 bytes present.
     for (element, old) in [(0x10u8, 2u16), (0x11, 3)] {
@@ -720,16 +725,7 @@ fn spacing_falls_back_to_imager_then_scanned_pixel_spacing_then_1_mm_as_simpleit
     let dir = temp_dir("spacing-fallback");
     let one = |name: &str| {
         let path = dir.join(name);
-        write_slice(
-            &path,
-            &Slice {
-                series: "8.8",
-                position: DVec3::ZERO,
-                orientation: AXIAL,
-                instance: 1,
-                base: 0,
-            },
-        );
+        write_single_slice(&path);
         path
     };
     let cases: [(&str, Option<(dicom_object::Tag, &[f64])>, [f64; 2], &str); 3] = [
