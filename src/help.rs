@@ -1,6 +1,6 @@
 //! The viewer's help overlay (F1 or ?) listing every mouse and keyboard control, and the
-//! screenshot action (F12, or the panel's button) that saves the window as a PNG named by the
-//! time, never by the patient.
+//! screenshot action (F12) that saves the window as a PNG named by the time, never by the
+//! patient.
 
 use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
@@ -86,28 +86,11 @@ pub fn save_screenshot(commands: &mut Commands) -> String {
 /// `medxr-YYYYMMDD-HHMMSS.png` (UTC) for a time in seconds since 1970: the time, nothing about
 /// the patient.
 pub fn screenshot_name(unix_seconds: u64) -> String {
-    let (days, rest) = (unix_seconds / 86_400, unix_seconds % 86_400);
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days as i64 + 719_468;
-    let era = z.div_euclid(146_097);
-    let day_of_era = z - era * 146_097;
-    let year_of_era =
-        (day_of_era - day_of_era / 1460 + day_of_era / 36_524 - day_of_era / 146_096) / 365;
-    let day_of_year = day_of_era - (365 * year_of_era + year_of_era / 4 - year_of_era / 100);
-    let month_index = (5 * day_of_year + 2) / 153;
-    let day = day_of_year - (153 * month_index + 2) / 5 + 1;
-    let month = if month_index < 10 {
-        month_index + 3
-    } else {
-        month_index - 9
-    };
-    let year = year_of_era + era * 400 + i64::from(month <= 2);
-    format!(
-        "medxr-{year:04}{month:02}{day:02}-{:02}{:02}{:02}.png",
-        rest / 3600,
-        rest / 60 % 60,
-        rest % 60
-    )
+    let time = i64::try_from(unix_seconds)
+        .ok()
+        .and_then(|s| chrono::DateTime::from_timestamp(s, 0))
+        .unwrap_or_default();
+    time.format("medxr-%Y%m%d-%H%M%S.png").to_string()
 }
 
 /// The overlay, centred over the window while open, and for three seconds after a screenshot

@@ -47,18 +47,22 @@ pub fn load_source(source: &SourceArgs, progress: Option<Arc<Progress>>) -> Resu
     }
 }
 
-/// The volume of `source` (with a progress bar on stderr when it is a terminal), its warnings
-/// printed there.
+/// The volume of `source`, loaded as [`load_source_reporting`] does.
 pub fn load_volume(source: &SourceArgs) -> Result<medxr_volume::Volume, String> {
-    let loaded = load_source_reporting(source)?;
+    load_source_reporting(source).map(|loaded| loaded.volume)
+}
+
+/// Load with a progress bar on stderr when it is a terminal, and the load's warnings printed
+/// there.
+pub fn load_source_reporting(source: &SourceArgs) -> Result<Loaded, String> {
+    let loaded = load_with_progress_bar(source)?;
     for warning in &loaded.warnings {
         eprintln!("medxr: warning: {warning}");
     }
-    Ok(loaded.volume)
+    Ok(loaded)
 }
 
-/// Load with a progress bar on stderr when it is a terminal.
-pub fn load_source_reporting(source: &SourceArgs) -> Result<Loaded, String> {
+fn load_with_progress_bar(source: &SourceArgs) -> Result<Loaded, String> {
     use std::io::{IsTerminal, Write};
     if !std::io::stderr().is_terminal() || source.path.is_none() {
         return load_source(source, None);

@@ -1,8 +1,10 @@
 //! `medxr bench ...`: each benchmark times work in this process and prints `name_unit value`
 //! lines that scripts in `bench/` read. Targets are met here, never in timed tests.
 
+use crate::camera::{ProjectionKind, StandardView};
 use crate::cli::{
     BenchCommand, BenchDrrArgs, BenchLoadArgs, BenchMeshArgs, BenchRenderArgs, BenchStereoArgs,
+    ImageSize, SourceArgs,
 };
 use crate::headless::{HeadlessRenderer, RenderOptions};
 use crate::scene::VolumeStyle;
@@ -51,7 +53,7 @@ fn load(args: &BenchLoadArgs) -> Result<(), String> {
         return Err("--runs must be at least 1".into());
     }
     let mut run = 0;
-    let (median, _) = median_seconds(args.runs, || -> Result<(), String> {
+    let (median, last) = median_seconds(args.runs, || -> Result<(), String> {
         let start = Instant::now();
         let loaded = crate::load_source(&args.source, None)?;
         let [nx, ny, nz] = loaded.volume.geometry.size;
@@ -62,6 +64,8 @@ fn load(args: &BenchLoadArgs) -> Result<(), String> {
         run += 1;
         Ok(())
     });
+    // Every run loads the same source: the last one's failure is theirs.
+    last?;
     println!("load_seconds_median {median:.4}");
     Ok(())
 }
@@ -156,21 +160,28 @@ fn drr(args: &BenchDrrArgs, ct: &Volume) -> Result<(), String> {
     Ok(())
 }
 
-fn render(args: &BenchRenderArgs) -> Result<(), String> {
+/// The adapter, the volume of `source` and a headless renderer of it at `size` from `view`
+/// (perspective), starting on MIP.
+fn timed_renderer(
+    source: &SourceArgs,
+    size: ImageSize,
+    view: StandardView,
+) -> Result<(String, Arc<Volume>, HeadlessRenderer), String> {
     let adapter = crate::gpu::probe_adapter()?;
-    let volume = Arc::new(crate::load_volume(&args.source)?);
+    let volume = Arc::new(crate::load_volume(source)?);
+    let options = RenderOptions {
+        height: size.height,
+        style: VolumeStyle::rendered(Mode::Mip),
+        ..RenderOptions::slices(size.width, view, ProjectionKind::Perspective)
+    };
+    let renderer = HeadlessRenderer::new(volume.clone(), &options)?;
+    Ok((adapter, volume, renderer))
+}
+
+fn render(args: &BenchRenderArgs) -> Result<(), String> {
+    let (adapter, volume, mut renderer) = timed_renderer(&args.source, args.size, args.view)?;
     let [nx, ny, nz] = volume.geometry.size;
     let volume_min_spacing = volume.geometry.spacing.min_element();
-    let options = RenderOptions {
-        height: args.size.height,
-        style: VolumeStyle::rendered(Mode::Mip),
-        ..RenderOptions::slices(
-            args.size.width,
-            args.view,
-            crate::camera::ProjectionKind::Perspective,
-        )
-    };
-    let mut renderer = HeadlessRenderer::new(volume, &options)?;
     let mut fps = |style: VolumeStyle| -> Result<f64, String> {
         renderer.set_style(style);
         Ok(1.0 / renderer.time_frames(args.frames)?)
@@ -237,19 +248,9 @@ fn shaded(preset: Preset) -> VolumeStyle {
 /// Both eyes of a headset rendered by the same frames, as the XR session does: the time of one
 /// stereo frame and per eye, against a 90 Hz frame.
 fn stereo(args: &BenchStereoArgs) -> Result<(), String> {
-    let adapter = crate::gpu::probe_adapter()?;
-    let volume = Arc::new(crate::load_volume(&args.source)?);
+    let (adapter, volume, mut renderer) =
+        timed_renderer(&args.source, args.size, StandardView::Anterior)?;
     let [nx, ny, nz] = volume.geometry.size;
-    let options = RenderOptions {
-        height: args.size.height,
-        style: VolumeStyle::rendered(Mode::Mip),
-        ..RenderOptions::slices(
-            args.size.width,
-            crate::camera::StandardView::Anterior,
-            crate::camera::ProjectionKind::Perspective,
-        )
-    };
-    let mut renderer = HeadlessRenderer::new(volume, &options)?;
     renderer.add_right_eye(args.ipd_mm / 1000.0)?;
     println!("adapter: {adapter}");
     println!(

@@ -34,9 +34,6 @@ pub fn run(args: InfoArgs) -> Result<(), String> {
             return Ok(());
         }
     };
-    for warning in &loaded.warnings {
-        eprintln!("medxr: warning: {warning}");
-    }
     if args.json {
         println!("{}", to_json(&loaded, &probes, args.show_phi)?);
     } else {

@@ -27,7 +27,7 @@ fn srgb_to_linear(c: f32) -> f32 {
 /// usable one, else the faces' area-weighted normal, else (a vertex on no face with area) +S.
 fn unit_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
     use glam::Vec3;
-    let usable = |n: Vec3| n.is_finite() && (n.length() - 1.0).abs() < 1e-3;
+    let usable = |n: Vec3| crate::smooth::is_unit_normal(n.to_array());
     let own: Vec<Vec3> = (0..mesh.positions.len())
         .map(|v| {
             mesh.normals

@@ -2,7 +2,7 @@
 //! voxel of background so that labels reaching the grid's border close there too.
 
 use crate::{Mesh, isosurface};
-use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
+use medxr_volume::{Modality, Rescale, Volume, Voxels};
 use rayon::prelude::*;
 use std::collections::BTreeSet;
 
@@ -28,13 +28,7 @@ pub fn labels_present(volume: &Volume) -> Vec<i64> {
 pub fn padded_mask(volume: &Volume, label: i64) -> (Volume, Vec<bool>) {
     let g = &volume.geometry;
     let [nx, ny, nz] = g.size;
-    let grown = Geometry::new(
-        [nx + 2, ny + 2, nz + 2],
-        g.spacing,
-        g.index_to_lps(glam::DVec3::splat(-1.0)),
-        g.direction,
-    )
-    .expect("a grid one voxel larger is valid");
+    let grown = g.grown_by_one();
     let mut mask = vec![false; grown.voxel_count()];
     mask.par_chunks_mut((nx + 2) * (ny + 2))
         .enumerate()

@@ -280,14 +280,6 @@ fn row_vertices(
 /// the bounds, so each cap lies in the plane of the outermost voxel centres.
 pub fn capped_isosurface(volume: &Volume, iso: f64) -> Mesh {
     let g = &volume.geometry;
-    let [nx, ny, nz] = g.size;
-    let padded_geometry = Geometry::new(
-        [nx + 2, ny + 2, nz + 2],
-        g.spacing,
-        g.index_to_lps(DVec3::splat(-1.0)),
-        g.direction,
-    )
-    .expect("a grid one voxel larger is valid");
     fn pad<T: Copy + Send + Sync>(v: &[T], [nx, ny, nz]: [usize; 3], fill: T) -> Vec<T> {
         let mut out = vec![fill; (nx + 2) * (ny + 2) * (nz + 2)];
         out.par_chunks_mut((nx + 2) * (ny + 2))
@@ -327,7 +319,7 @@ pub fn capped_isosurface(volume: &Volume, iso: f64) -> Mesh {
         Voxels::F64(v) => padded!(F64, v, f64),
     };
     let padded = Volume::new(
-        padded_geometry,
+        g.grown_by_one(),
         voxels,
         volume.rescale,
         volume.modality,

@@ -85,11 +85,12 @@ pub fn parse(bytes: &[u8], format: Format) -> Parsed<Mesh> {
             mesh.positions.len()
         ));
     }
-    let unit = |n: &[f32; 3]| {
-        let length = n.iter().map(|c| c * c).sum::<f32>().sqrt();
-        (length - 1.0).abs() < 1e-3
-    };
-    if mesh.normals.len() != mesh.positions.len() || !mesh.normals.iter().all(unit) {
+    if mesh.normals.len() != mesh.positions.len()
+        || !mesh
+            .normals
+            .iter()
+            .all(|n| crate::smooth::is_unit_normal(*n))
+    {
         crate::smooth::recompute_normals(&mut mesh);
     }
     Ok(mesh)
@@ -807,7 +808,10 @@ impl Gltf<'_> {
             .get(m)
             .and_then(|m| m["primitives"].as_array())
             .ok_or_else(|| Malformed(format!("mesh {m} has no primitives")))?;
-        let normal_matrix = DMat3::from_mat4(transform).inverse().transpose();
+        let linear = DMat3::from_mat4(transform);
+        let normal_matrix = linear.inverse().transpose();
+        // A mirroring transform turns every triangle inside out; keep them facing out.
+        let mirrored = linear.determinant() < 0.0;
         // glTF is the world frame (metres, Y up): back to LPS mm as the writer's map inverted.
         let to_lps = |v: DVec3| medxr_volume::coords::world_to_lps(v).as_vec3().to_array();
         for (p, primitive) in primitives.iter().enumerate() {
@@ -881,8 +885,6 @@ impl Gltf<'_> {
                     .map(|k| [corners[0], corners[k], corners[k + 1]])
                     .collect(),
             };
-            // A mirroring transform turns every triangle inside out; keep them facing out.
-            let mirrored = DMat3::from_mat4(transform).determinant() < 0.0;
             mesh.triangles.extend(
                 triangles
                     .into_iter()

@@ -65,6 +65,12 @@ fn relax(mesh: &mut Mesh, factors: &[f32], iterations: usize, mut done: impl FnM
     recompute_normals(mesh);
 }
 
+/// Whether `n` is a usable normal: finite and of unit length within 1e-3.
+pub fn is_unit_normal(n: [f32; 3]) -> bool {
+    let length = n.iter().map(|c| c * c).sum::<f32>().sqrt();
+    (length - 1.0).abs() < 1e-3
+}
+
 /// Vertex normals as the area-weighted mean of the adjacent triangles' normals (once vertices
 /// have moved, the volume gradient no longer describes them).
 pub fn recompute_normals(mesh: &mut Mesh) {

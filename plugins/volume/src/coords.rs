@@ -57,6 +57,11 @@ pub fn lps_to_ras(p: DVec3) -> DVec3 {
     DVec3::new(-p.x, -p.y, p.z)
 }
 
+/// Patient RAS to LPS: the same flip as [`lps_to_ras`].
+pub fn ras_to_lps(p: DVec3) -> DVec3 {
+    lps_to_ras(p)
+}
+
 /// [`lps_to_ras`] on a mesh file's single-precision point.
 pub fn lps_to_ras_f32(p: [f32; 3]) -> [f32; 3] {
     [-p[0], -p[1], p[2]]

@@ -119,6 +119,19 @@ impl Geometry {
         self.index_to_lps(self.max_index() * 0.5)
     }
 
+    /// The grid grown by one voxel on every side, with the same spacing and axes: room for a
+    /// layer of padding around the volume.
+    pub fn grown_by_one(&self) -> Geometry {
+        let [nx, ny, nz] = self.size;
+        Geometry::new(
+            [nx + 2, ny + 2, nz + 2],
+            self.spacing,
+            self.index_to_lps(DVec3::splat(-1.0)),
+            self.direction,
+        )
+        .expect("a valid grid one voxel larger is valid")
+    }
+
     /// Continuous index of the last voxel centre.
     pub fn max_index(&self) -> DVec3 {
         DVec3::new(

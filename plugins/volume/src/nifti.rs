@@ -337,8 +337,8 @@ pub fn geometry(header: &NiftiHeader) -> Result<Geometry, String> {
         _ if header.qform_code != XFORM_UNKNOWN => qform,
         _ => return Err("neither the qform nor the sform is an orthonormal transform (ITK refuses such files too)".into()),
     };
-    let cols = columns(&chosen).map(|c| crate::coords::lps_to_ras(c).normalize());
-    let origin = crate::coords::lps_to_ras(DVec3::new(chosen[0][3], chosen[1][3], chosen[2][3]));
+    let cols = columns(&chosen).map(|c| crate::coords::ras_to_lps(c).normalize());
+    let origin = crate::coords::ras_to_lps(DVec3::new(chosen[0][3], chosen[1][3], chosen[2][3]));
     let direction = DMat3::from_cols(cols[0], cols[1], cols[2]);
     Geometry::new(size, spacing, origin, direction).map_err(|e| e.to_string())
 }
