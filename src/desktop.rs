@@ -120,8 +120,8 @@ pub fn desktop_app(
     app
 }
 
-/// The window's first size: 1600x1000 where the monitor has room, else 90 % of the monitor (a
-/// 1366x768 laptop gets 1229x691), centred on it. Waits for the monitor to be known.
+/// The window's first size: 1600x1000, each side at most 90 % of the monitor's (1600x972 on
+/// 1920x1080, 1229x691 on a 1366x768 laptop), centred on it. Waits for the monitor to be known.
 fn fit_window_to_monitor(
     mut done: Local<bool>,
     monitors: Query<&Monitor, With<PrimaryMonitor>>,
