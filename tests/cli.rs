@@ -1619,3 +1619,111 @@ fn glb_exports_pass_the_khronos_validator() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn rt_on_a_real_breast_set_gives_each_beams_ssd_on_the_body_roi_within_2_mm_of_the_plans() {
+    let Some(set) = shared_data("rt-breast") else {
+        return;
+    };
+    let path = |name: &str| set.join(name).to_str().unwrap().to_string();
+    let output = medxr(&[
+        "rt",
+        "--plan",
+        &path("rtplan.dcm"),
+        "--structures",
+        &path("rtss.dcm"),
+        "--ct",
+        &path("ct.0.dcm"),
+        "--json",
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(json["skin"], "ROI BODY");
+    let beams = json["beams"].as_array().unwrap();
+    let plan: Vec<f64> = beams
+        .iter()
+        .map(|b| b["plan_ssd_mm"].as_f64().unwrap())
+        .collect();
+    assert_eq!(plan, [927.0, 944.0, 937.049293093977, 895.049384513678]);
+    for beam in beams {
+        let (ssd, planned) = (
+            beam["ssd_mm"].as_f64().unwrap(),
+            beam["plan_ssd_mm"].as_f64().unwrap(),
+        );
+        assert!((ssd - planned).abs() < 2.0, "{beam}");
+    }
+}
+
+#[test]
+fn every_roi_of_a_real_structure_set_becomes_a_closed_surface_with_its_contour_stack_volume() {
+    let Some(rtss) = shared_data("rt-breast/rtss.dcm") else {
+        return;
+    };
+    let dir = scratch_dir("rois");
+    // The stack volumes (Σ even-odd area × 3 mm), checked against dicompyler-core's volumes:
+    // BODY 14882.1, Breast 400.39, Heart 440.23, Lt Lung 2004.5 mL (it counts pixel centres on
+    // the 2.5 mm dose grid, so it differs by up to 1 %).
+    let expected = [
+        ("BODY", 14880.49),
+        ("Borders", 1.29),
+        ("Breast", 400.05),
+        ("Heart", 439.70),
+        ("Lt Lung", 2005.11),
+        ("Nodes", 0.67),
+        ("Scar", 0.51),
+        ("Tumor Bed", 13.16),
+        ("Tumor Bed Block", 63.83),
+    ];
+    for (roi, stack_ml) in expected {
+        let out = dir.join(format!("{}.stl", roi.replace(' ', "_")));
+        let output = medxr(&[
+            "mesh",
+            rtss.to_str().unwrap(),
+            "--roi",
+            roi,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let text = String::from_utf8_lossy(&output.stdout);
+        assert!(
+            output.status.success(),
+            "{roi}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let mesh = medxr_mesh::readers::read(&out).unwrap();
+        assert!(
+            medxr_mesh::measure::topology(&mesh).is_closed_manifold(),
+            "{roi}: {text}"
+        );
+        let enclosed = medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0;
+        let stack: f64 = text
+            .split("contour stack ")
+            .nth(1)
+            .and_then(|t| t.split(' ').next())
+            .and_then(|t| t.parse().ok())
+            .unwrap_or_else(|| panic!("{roi}: {text}"));
+        assert!((stack - stack_ml).abs() < 0.006, "{roi}: {text}");
+        assert!(
+            (enclosed / stack - 1.0).abs() < 0.02,
+            "{roi}: {enclosed} vs {stack} mL"
+        );
+    }
+    // An ROI without contours is refused by name.
+    let areola = medxr(&[
+        "mesh",
+        rtss.to_str().unwrap(),
+        "--roi",
+        "Areola",
+        "--out",
+        dir.join("a.stl").to_str().unwrap(),
+    ]);
+    assert_eq!(
+        String::from_utf8_lossy(&areola.stderr).trim(),
+        format!("medxr: {}: ROI \"Areola\" has no contours", rtss.display())
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

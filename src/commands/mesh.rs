@@ -3,6 +3,7 @@
 
 use crate::cli::MeshArgs;
 use medxr_mesh::Mesh;
+use medxr_radiotherapy::structures::PlanarStructure;
 use medxr_volume::Volume;
 use std::path::PathBuf;
 
@@ -545,50 +546,48 @@ pub fn run_roi(args: &MeshArgs) -> Result<(), String> {
     let wanted = args.roi.as_deref().expect("checked by the caller");
     let set = medxr_volume::rt::read_structure_set(path).map_err(|e| e.to_string())?;
     let roi = set
-        .rois
-        .iter()
-        .find(|r| r.name == wanted || r.number.to_string() == wanted)
-        .ok_or_else(|| {
-            let names: Vec<String> = set
-                .rois
-                .iter()
-                .map(|r| format!("{} ({})", r.name, r.number))
-                .collect();
-            format!(
-                "{}: no ROI {wanted:?}; it has {}",
-                path.display(),
-                names.join(", ")
-            )
-        })?;
-    let contours: Vec<Vec<glam::DVec3>> = roi
-        .contours
-        .iter()
-        .filter(|c| c.kind == medxr_volume::rt::ContourKind::ClosedPlanar)
-        .map(|c| c.points.clone())
-        .collect();
-    let mut mesh = medxr_mesh::contours::surface_from_contours(&contours)
-        .map_err(|e| format!("{}: ROI {:?}: {e}", path.display(), roi.name))?;
+        .roi(wanted)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let structure =
+        PlanarStructure::from_roi(roi).map_err(|e| format!("{}: {e}", path.display()))?;
+    for issue in &structure.issues {
+        eprintln!(
+            "medxr: warning: {}: ROI {:?}: {issue}",
+            path.display(),
+            roi.name
+        );
+    }
+    let mut mesh = structure.surface(structure.default_pixel_mm());
     let format = medxr_mesh::export::Format::from_path(&args.out)
         .ok_or_else(|| format!("{}: write .stl, .obj, .ply or .glb", args.out.display()))?;
     if let Some(spec) = &args.smooth {
         smooth(&mut mesh, spec)?;
     }
+    if let Some(x) = args.decimate {
+        mesh = medxr_mesh::decimate::decimate(&mesh, decimation_target(x, mesh.triangles.len())?);
+    }
     for _ in 0..args.subdivide {
         mesh = medxr_mesh::subdivide::loop_subdivide(&mesh);
     }
     medxr_mesh::export::write(&mesh, &args.out, format, args.ras)?;
+    let (enclosed, stack) = (
+        medxr_mesh::measure::enclosed_volume(&mesh),
+        structure.stack_volume(),
+    );
     println!(
-        "wrote {} (ROI {:?}: {} contours, {} triangles, {}; enclosed volume {:.1} mL)",
+        "wrote {} (ROI {:?}: {} planes of contours, {} triangles, {}; enclosed volume {:.3} mL, contour stack {:.3} mL, {:+.2} %)",
         args.out.display(),
         roi.name,
-        contours.len(),
+        structure.planes.len(),
         mesh.triangles.len(),
         if medxr_mesh::measure::topology(&mesh).is_closed_manifold() {
             "closed"
         } else {
             "open"
         },
-        medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0
+        enclosed / 1000.0,
+        stack / 1000.0,
+        100.0 * (enclosed / stack - 1.0)
     );
     Ok(())
 }

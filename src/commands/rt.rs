@@ -12,6 +12,7 @@ use medxr_radiotherapy::drr::{
 use medxr_radiotherapy::plan::{PlannedBeam, planned_beams};
 use medxr_radiotherapy::respiration::{self, SmoothOptions};
 use medxr_radiotherapy::skin::{RayMesh, ssd};
+use medxr_radiotherapy::structures::PlanarStructure;
 use medxr_volume::rt::{read_plan, read_structure_set};
 use medxr_volume::{Modality, Rescale, Volume, Voxels};
 use serde_json::json;
@@ -250,18 +251,11 @@ fn blend_roi(
 ) -> Result<(), String> {
     let set = read_structure_set(structures).map_err(|e| e.to_string())?;
     let roi = set
-        .rois
-        .iter()
-        .find(|r| r.name == name || r.number.to_string() == name)
-        .ok_or_else(|| format!("{}: no ROI {name:?}", structures.display()))?;
-    let contours: Vec<Vec<DVec3>> = roi
-        .contours
-        .iter()
-        .filter(|c| c.kind == medxr_volume::rt::ContourKind::ClosedPlanar)
-        .map(|c| c.points.clone())
-        .collect();
-    let mesh = medxr_mesh::contours::surface_from_contours(&contours)
-        .map_err(|e| format!("ROI {name:?}: {e}"))?;
+        .roi(name)
+        .map_err(|e| format!("{}: {e}", structures.display()))?;
+    let structure =
+        PlanarStructure::from_roi(roi).map_err(|e| format!("{}: {e}", structures.display()))?;
+    let mesh = structure.surface(structure.default_pixel_mm());
     let view = medxr_radiotherapy::drr::surface_rendering(frame, detector, &RayMesh::new(&mesh));
     let depths = view.iter().flatten().map(|(t, _)| *t);
     let (near, far) = depths.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
@@ -289,9 +283,16 @@ pub fn skin_surface(
 ) -> Result<(String, Mesh), String> {
     if let Some(path) = structures {
         let set = read_structure_set(path).map_err(|e| e.to_string())?;
-        let (name, mesh) =
+        let (body, mesh) =
             body::body_from_structures(&set).map_err(|e| format!("{}: {e}", path.display()))?;
-        return Ok((format!("ROI {name}"), mesh));
+        for issue in &body.issues {
+            eprintln!(
+                "medxr: warning: {}: ROI {:?}: {issue}",
+                path.display(),
+                body.name
+            );
+        }
+        return Ok((format!("ROI {}", body.name), mesh));
     }
     let ct = ct.ok_or("SSD needs the body: give --structures (EXTERNAL/BODY ROI) or --ct")?;
     let mask = body::body_mask(ct, &BodyOptions::default())?;

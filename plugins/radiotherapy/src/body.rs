@@ -3,13 +3,14 @@
 //! behind), the airway grown from a picked point; the skin as a sub-voxel isosurface of the CT
 //! inside the body mask, or from the EXTERNAL/BODY contours of a structure set.
 
+use crate::structures::PlanarStructure;
 use glam::DVec3;
 use medxr_mesh::Mesh;
 use medxr_segmentation::components::keep_largest;
 use medxr_segmentation::grow::{Accept, region_grow};
 use medxr_segmentation::morphology::{dilate, erode};
 use medxr_segmentation::{Connectivity, IndexBox};
-use medxr_volume::rt::{ContourKind, StructureSet};
+use medxr_volume::rt::StructureSet;
 use medxr_volume::{Modality, Rescale, Volume, Voxels};
 
 /// Skin threshold (HU): half-way between air and fat, where treatment planning systems draw the
@@ -212,8 +213,9 @@ pub fn strip_skin(ct: &Volume, depth_mm: f64) -> Result<Volume, String> {
 const BODY_ROI_NAMES: [&str; 5] = ["external", "body", "skin", "outline", "patient"];
 
 /// The body surface from a structure set's EXTERNAL/BODY ROI (the first whose name matches, ignoring
-/// case), built through its planar contours.
-pub fn body_from_structures(set: &StructureSet) -> Result<(String, Mesh), String> {
+/// case): the closed surface around its contour slabs, whatever its contours do (islands, holes,
+/// branches), with the contours that were skipped or repaired.
+pub fn body_from_structures(set: &StructureSet) -> Result<(PlanarStructure, Mesh), String> {
     let roi = set
         .rois
         .iter()
@@ -229,15 +231,9 @@ pub fn body_from_structures(set: &StructureSet) -> Result<(String, Mesh), String
                     .join(", ")
             )
         })?;
-    let contours: Vec<Vec<DVec3>> = roi
-        .contours
-        .iter()
-        .filter(|c| c.kind == ContourKind::ClosedPlanar)
-        .map(|c| c.points.clone())
-        .collect();
-    let mesh = medxr_mesh::contours::surface_from_contours(&contours)
-        .map_err(|e| format!("ROI {:?}: {e}", roi.name))?;
-    Ok((roi.name.clone(), mesh))
+    let structure = PlanarStructure::from_roi(roi).map_err(|e| e.to_string())?;
+    let mesh = structure.surface(structure.default_pixel_mm());
+    Ok((structure, mesh))
 }
 
 #[cfg(test)]
@@ -322,7 +318,7 @@ mod tests {
                 contours: [-10.0, 0.0, 10.0]
                     .iter()
                     .map(|&z| medxr_volume::rt::Contour {
-                        kind: ContourKind::ClosedPlanar,
+                        kind: medxr_volume::rt::ContourKind::ClosedPlanar,
                         points: vec![
                             DVec3::new(-50.0, -40.0, z),
                             DVec3::new(50.0, -40.0, z),
@@ -333,9 +329,11 @@ mod tests {
                     .collect(),
             }],
         };
-        let (name, mesh) = body_from_structures(&set).unwrap();
-        assert_eq!(name, "BODY");
-        assert!((medxr_mesh::measure::enclosed_volume(&mesh) - 100.0 * 80.0 * 20.0).abs() < 1e-6);
+        let (body, mesh) = body_from_structures(&set).unwrap();
+        assert_eq!(body.name, "BODY");
+        // Three 10 mm slabs; the box's corners are rounded by less than a pixel.
+        let v = medxr_mesh::measure::enclosed_volume(&mesh);
+        assert!((v / (100.0 * 80.0 * 30.0) - 1.0).abs() < 0.002, "{v}");
         let none = StructureSet {
             rois: vec![],
             ..set

@@ -8,6 +8,7 @@ pub mod drr;
 pub mod plan;
 pub mod respiration;
 pub mod skin;
+pub mod structures;
 
 #[cfg(feature = "plugin")]
 pub mod plugin;

@@ -164,7 +164,7 @@ fn start_volume_task(
             .map(body::body_from_structures)
             .and_then(Result::ok);
         let (source, mesh) = match from_roi {
-            Some((name, mesh)) => (format!("ROI {name}"), mesh),
+            Some((body, mesh)) => (format!("ROI {}", body.name), mesh),
             None => {
                 let mask = body::body_mask(&ct, &BodyOptions::default())?;
                 (

@@ -38,6 +38,23 @@ pub struct StructureSet {
     pub rois: Vec<Roi>,
 }
 
+impl StructureSet {
+    /// The ROI named `wanted` (or numbered, as text); the error lists what the set has.
+    pub fn roi(&self, wanted: &str) -> Result<&Roi, String> {
+        self.rois
+            .iter()
+            .find(|r| r.name == wanted || r.number.to_string() == wanted)
+            .ok_or_else(|| {
+                let names: Vec<String> = self
+                    .rois
+                    .iter()
+                    .map(|r| format!("{} ({})", r.name, r.number))
+                    .collect();
+                format!("no ROI {wanted:?}; it has {}", names.join(", "))
+            })
+    }
+}
+
 fn items(obj: &InMemDicomObject, tag: dicom_object::Tag) -> &[InMemDicomObject] {
     obj.element_opt(tag)
         .ok()
