@@ -331,9 +331,10 @@ mod tests {
         };
         let (body, mesh) = body_from_structures(&set).unwrap();
         assert_eq!(body.name, "BODY");
-        // Three 10 mm slabs; the box's corners are rounded by less than a pixel.
+        // Three 10 mm slabs: the ends flat half a slab out, the walls straight, the corners rounded
+        // within a pixel.
         let v = medxr_mesh::measure::enclosed_volume(&mesh);
-        assert!((v / (100.0 * 80.0 * 30.0) - 1.0).abs() < 0.002, "{v}");
+        assert!((v / (100.0 * 80.0 * 30.0) - 1.0).abs() < 5e-4, "{v}");
         let none = StructureSet {
             rois: vec![],
             ..set

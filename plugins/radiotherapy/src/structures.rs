@@ -399,8 +399,8 @@ impl PlanarStructure {
 
     /// A raster pixel fine enough for the ROI's size: an eightieth of the typical plane's width,
     /// between 0.1 and 1 mm, coarser only where the raster would not fit in memory. (Where the
-    /// surface closes past an end plane its pixels at the outline bend it inwards, by a volume
-    /// proportional to the pixel; small, flat ROIs need fine pixels to keep that under 1 %.)
+    /// outline changes between planes the surface rounds the step by about a pixel, so small
+    /// ROIs need fine pixels to keep their volume within 1 % of the stack's.)
     pub fn default_pixel_mm(&self) -> f64 {
         let mean_area =
             self.planes.iter().map(Plane::area).sum::<f64>().max(0.0) / self.planes.len() as f64;
@@ -458,6 +458,36 @@ impl PlanarStructure {
                 }
             }
         });
+        // Where a plane has no neighbour (the ends, gaps), an empty layer would let the surface
+        // close at the isovalue's crossing, which for a pixel of coverage c is (c - ½)/c of a
+        // step out: the outline's pixels would round the rim inwards. min(c, 1 - c) there puts
+        // every crossing half a step out (a flat cap on a vertical wall, as the slab model has)
+        // and stays below the isovalue, so the stack is still closed.
+        let occupied: Vec<bool> = (0..nz)
+            .map(|k| {
+                k.checked_sub(1)
+                    .is_some_and(|step| self.planes.iter().any(|p| p.step == step))
+            })
+            .collect();
+        for k in 0..nz {
+            if occupied[k] {
+                continue;
+            }
+            for neighbour in [k.wrapping_sub(1), k + 1] {
+                if neighbour >= nz || !occupied[neighbour] {
+                    continue;
+                }
+                let (below, above) = values.split_at_mut(k.max(neighbour) * layer);
+                let (target, source) = if neighbour < k {
+                    (&mut above[..layer], &below[neighbour * layer..][..layer])
+                } else {
+                    (&mut below[k * layer..][..layer], &above[..layer])
+                };
+                for (t, &c) in target.iter_mut().zip(source) {
+                    *t = (*t).max(c.min(255 - c));
+                }
+            }
+        }
         let geometry = Geometry::new(
             [nx, ny, nz],
             DVec3::new(pixel_mm, pixel_mm, self.thickness),
