@@ -96,6 +96,9 @@ pub enum Command {
     /// List a plan's beams: angles, isocentre, field, and the source-to-skin distance computed on
     /// the body next to the plan's own.
     Rt(RtArgs),
+    /// Cumulative dose-volume histograms of a structure set's ROIs on an RTDOSE grid, with
+    /// volume, min, max, mean, D95, D50, D2 and V(x Gy).
+    Dvh(DvhArgs),
     /// Respiration-artifact smoothing of the body surface: trace, smooth along the slices, report
     /// displacements and volume change, write the surface.
     SmoothBody(SmoothBodyArgs),
@@ -878,6 +881,46 @@ pub struct RtArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Go on when the structure set and the plan name different frames of reference.
+    #[arg(long)]
+    pub ignore_frame_of_reference: bool,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct DvhArgs {
+    /// The RTDOSE grid (in Gy).
+    #[arg(long)]
+    pub dose: PathBuf,
+    /// The RTSTRUCT.
+    #[arg(long)]
+    pub structures: PathBuf,
+    /// Only this ROI (name or number); every ROI with contours otherwise.
+    #[arg(long)]
+    pub roi: Option<String>,
+    /// Report V(x Gy) at these doses too.
+    #[arg(
+        long,
+        value_name = "GY,...",
+        value_delimiter = ',',
+        default_value = "10"
+    )]
+    pub volume_at: Vec<f64>,
+    /// Report D(x %) at these volume percentages too (D95, D50 and D2 always).
+    #[arg(long, value_name = "PERCENT,...", value_delimiter = ',')]
+    pub dose_at: Vec<f64>,
+    /// Subdivide each dose pixel this many times along both in-plane axes (for ROIs a few pixels
+    /// wide).
+    #[arg(long, default_value_t = 1)]
+    pub subdivide: usize,
+    /// Print one JSON object with the statistics and each cumulative curve.
+    #[arg(long, conflicts_with = "csv")]
+    pub json: bool,
+    /// Print the cumulative curves as CSV: dose (Gy), then each ROI's volume (cm³).
+    #[arg(long)]
+    pub csv: bool,
+    /// Go on when the structure set and the dose name different frames of reference.
+    #[arg(long)]
+    pub ignore_frame_of_reference: bool,
 }
 
 #[derive(clap::Args, Debug)]

@@ -142,7 +142,7 @@ pub fn is_ct(volume: &Volume, stats: &ValueStats) -> bool {
     match volume.modality {
         medxr_volume::Modality::Ct => true,
         medxr_volume::Modality::Other => stats.min <= -900.0 && stats.max >= 300.0,
-        medxr_volume::Modality::Mr => false,
+        medxr_volume::Modality::Mr | medxr_volume::Modality::Dose => false,
     }
 }
 

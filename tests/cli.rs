@@ -1727,3 +1727,165 @@ fn every_roi_of_a_real_structure_set_becomes_a_closed_surface_with_its_contour_s
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// dicompyler-core 0.5.6's `dvhcalc.get_dvh` on the breast set (bench/dvh_vs_dicompyler.sh runs
+/// it): volume cm³, mean, max and D95 in Gy.
+const DICOMPYLER_BREAST_SET: [(&str, [f64; 4]); 5] = [
+    ("Breast", [400.3875, 5.58195, 14.69, 0.08]),
+    ("Heart", [440.23125, 0.647533, 3.1, 0.04]),
+    ("Lt Lung", [2004.525, 0.905831, 12.11, 0.05]),
+    ("Tumor Bed", [13.06875, 14.291671, 14.57, 14.13]),
+    ("Tumor Bed Block", [63.3375, 14.28127, 14.66, 13.85]),
+];
+
+#[test]
+fn dvh_on_a_real_treatment_set_agrees_with_dicompyler_core() {
+    let Some(set) = shared_data("rt-breast") else {
+        return;
+    };
+    let (dose, rtss) = (set.join("rtdose.dcm"), set.join("rtss.dcm"));
+    let (dose, rtss) = (dose.to_str().unwrap(), rtss.to_str().unwrap());
+    let text = medxr_ok(&[
+        "dvh",
+        "--dose",
+        dose,
+        "--structures",
+        rtss,
+        "--json",
+        "--volume-at",
+        "10,14",
+    ]);
+    let json: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(json["dose_summation_type"], "PLAN");
+    let rois = json["rois"].as_array().unwrap();
+    let names: Vec<&str> = rois.iter().map(|r| r["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "BODY",
+            "Borders",
+            "Breast",
+            "Heart",
+            "Lt Lung",
+            "Nodes",
+            "Scar",
+            "Tumor Bed",
+            "Tumor Bed Block"
+        ],
+        "every ROI with contours (Areola has none)"
+    );
+    for (name, [volume, mean, max, d95]) in DICOMPYLER_BREAST_SET {
+        let roi = rois.iter().find(|r| r["name"] == name).unwrap();
+        let get = |key: &str| roi[key].as_f64().unwrap();
+        let stat = |key: &str| roi["statistics"][key].as_f64().unwrap();
+        let close = |a: f64, b: f64, tolerance: f64| (a - b).abs() <= tolerance * b;
+        assert!(close(get("volume_cm3"), volume, 0.03), "{name}: {roi}");
+        assert!(close(get("mean_gy"), mean, 0.02), "{name}");
+        assert!(close(get("max_gy"), max, 0.02), "{name}");
+        let ours = stat("D95_gy");
+        assert!(
+            close(ours, d95, 0.02) || (ours - d95).abs() <= 0.1,
+            "{name}: {ours}"
+        );
+        // The cumulative curve starts at the whole volume and falls to nothing past the maximum.
+        let curve = roi["cumulative"]["volume_cm3"].as_array().unwrap();
+        assert!((curve[0].as_f64().unwrap() - get("volume_cm3")).abs() < 1e-9);
+        assert_eq!(curve.last().unwrap().as_f64().unwrap(), 0.0);
+    }
+    let tumour_bed = rois.iter().find(|r| r["name"] == "Tumor Bed").unwrap();
+    // The whole tumour bed gets over 14 Gy except its coldest few pixels.
+    let v14 = tumour_bed["statistics"]["V14Gy_cm3"].as_f64().unwrap();
+    assert!(v14 > 0.9 * 13.16 && v14 < 13.16, "{v14}");
+    let csv = medxr_ok(&[
+        "dvh",
+        "--dose",
+        dose,
+        "--structures",
+        rtss,
+        "--roi",
+        "Heart",
+        "--csv",
+    ]);
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "dose_gy,Heart cm3");
+    assert_eq!(lines[1], "0.00,439.6989");
+    let table = medxr_ok(&["dvh", "--dose", dose, "--structures", rtss, "--roi", "9"]);
+    assert!(table.contains("Tumor Bed "), "{table}");
+}
+
+#[test]
+fn dvh_and_rt_refuse_a_structure_set_from_another_frame_of_reference() {
+    let Some(set) = shared_data("rt-breast") else {
+        return;
+    };
+    let dir = scratch_dir("frame");
+    // The same set with its frame of reference UID's last digit changed.
+    let uid = b"2.16.840.1.113662.2.12.0.3057.1241703565.36";
+    let mut bytes = std::fs::read(set.join("rtss.dcm")).unwrap();
+    let mut replaced = 0;
+    for start in 0..bytes.len() - uid.len() {
+        if &bytes[start..start + uid.len()] == uid {
+            bytes[start + uid.len() - 1] = b'7';
+            replaced += 1;
+        }
+    }
+    assert!(replaced > 0);
+    let moved = dir.join("rtss.dcm");
+    std::fs::write(&moved, bytes).unwrap();
+    let dose = set.join("rtdose.dcm");
+    let output = medxr(&[
+        "dvh",
+        "--dose",
+        dose.to_str().unwrap(),
+        "--structures",
+        moved.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        String::from_utf8_lossy(&output.stderr).trim(),
+        format!(
+            "medxr: {}: the structure set is in frame of reference 2.16.840.1.113662.2.12.0.3057.1241703565.37, the dose in 2.16.840.1.113662.2.12.0.3057.1241703565.36: their coordinates do not match (--ignore-frame-of-reference to go on anyway)",
+            moved.display()
+        )
+    );
+    let plan = set.join("rtplan.dcm");
+    let rt = medxr(&[
+        "rt",
+        "--plan",
+        plan.to_str().unwrap(),
+        "--structures",
+        moved.to_str().unwrap(),
+    ]);
+    assert!(!rt.status.success());
+    assert!(String::from_utf8_lossy(&rt.stderr).contains("the plan in 2.16"));
+    medxr_ok(&[
+        "dvh",
+        "--dose",
+        dose.to_str().unwrap(),
+        "--structures",
+        moved.to_str().unwrap(),
+        "--ignore-frame-of-reference",
+    ]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn info_reports_an_rtdose_grid_as_rtdose_in_gy_with_its_summation_type() {
+    let Some(dose) = shared_data("rt-breast/rtdose.dcm") else {
+        return;
+    };
+    let text = medxr_ok(&["info", dose.to_str().unwrap()]);
+    assert!(text.contains("modality      RTDOSE\n"), "{text}");
+    assert!(text.contains("max 14.680764 mean 0.1520 Gy\n"), "{text}");
+    assert!(
+        text.contains("dose          units GY, summation PLAN"),
+        "{text}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&medxr_ok(&["info", dose.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(json["modality"], "RTDOSE");
+    assert_eq!(json["dose"]["summation_type"], "PLAN");
+    let plan = shared_data("rt-breast/rtplan.dcm").unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&medxr_ok(&["info", plan.to_str().unwrap(), "--json"])).unwrap();
+    assert_eq!(json["rt_plan"]["prescription_gy"], 14.0);
+}

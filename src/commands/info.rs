@@ -1,7 +1,7 @@
 //! `medxr info`: what a file holds and where it sits in the patient, as text or JSON.
 
 use crate::cli::InfoArgs;
-use medxr_volume::{Loaded, Volume};
+use medxr_volume::{Loaded, Modality, Volume};
 use serde_json::{Value, json};
 
 /// `medxr info`: a volume's description, or an RT plan's or structure set's when the file is not
@@ -34,10 +34,28 @@ pub fn run(args: InfoArgs) -> Result<(), String> {
             return Ok(());
         }
     };
+    // An RTDOSE grid's units and summation type, beside the grid.
+    let dose = args
+        .source
+        .path
+        .as_deref()
+        .filter(|p| loaded.volume.modality == Modality::Dose && p.is_file())
+        .and_then(|p| medxr_volume::rt::read_dose_info(p).ok());
     if args.json {
-        println!("{}", to_json(&loaded, &probes, args.show_phi)?);
+        let mut value = to_json(&loaded, &probes, args.show_phi)?;
+        if let Some(d) = &dose {
+            value["dose"] = json!({ "units": d.units, "summation_type": d.summation_type,
+                                    "frame_of_reference": d.frame_of_reference });
+        }
+        println!("{value}");
     } else {
         print!("{}", to_text(&loaded, &probes, args.show_phi)?);
+        if let Some(d) = &dose {
+            println!(
+                "dose          units {}, summation {}",
+                d.units, d.summation_type
+            );
+        }
     }
     Ok(())
 }
@@ -200,7 +218,10 @@ pub fn rt_json(path: &std::path::Path) -> Option<Value> {
                         "source_axis_distance": b.source_axis_distance, "control_points": cps })
             })
             .collect();
-        return Some(json!({ "rt_plan": { "label": plan.label, "beams": beams } }));
+        return Some(
+            json!({ "rt_plan": { "label": plan.label, "frame_of_reference": plan.frame_of_reference,
+                                         "prescription_gy": plan.prescription_gy, "beams": beams } }),
+        );
     }
     let set = read_structure_set(path).ok()?;
     let rois: Vec<Value> = set
@@ -209,5 +230,8 @@ pub fn rt_json(path: &std::path::Path) -> Option<Value> {
         .map(|r| json!({ "number": r.number, "name": r.name, "color": r.color, "contours": r.contours.len(),
                          "points": r.contours.iter().map(|c| c.points.len()).sum::<usize>() }))
         .collect();
-    Some(json!({ "rt_structure_set": { "label": set.label, "rois": rois } }))
+    Some(
+        json!({ "rt_structure_set": { "label": set.label, "frame_of_reference": set.frame_of_reference,
+                                        "rois": rois } }),
+    )
 }

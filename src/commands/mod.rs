@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod convert;
+pub mod dvh;
 pub mod info;
 pub mod lesson;
 pub mod mesh;
@@ -28,6 +29,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
             rt::run_drr(&args, &crate::load_volume(&args.source)?).map(print)
         }
         Some(Command::Rt(args)) => rt::run_rt(&args).map(print),
+        Some(Command::Dvh(args)) => dvh::run(&args).map(print),
         Some(Command::SmoothBody(args)) => {
             rt::run_smooth_body(&args, &crate::load_volume(&args.source)?).map(print)
         }

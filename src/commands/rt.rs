@@ -304,6 +304,17 @@ pub fn skin_surface(
 
 pub fn run_rt(args: &RtArgs) -> Result<String, String> {
     let beams = plan_beams(&args.plan, args.control_point)?;
+    if let (Some(structures), false) = (&args.structures, args.ignore_frame_of_reference) {
+        let plan = read_plan(&args.plan).map_err(|e| e.to_string())?;
+        let set = read_structure_set(structures).map_err(|e| e.to_string())?;
+        medxr_volume::rt::check_frame_of_reference(
+            "structure set",
+            set.frame_of_reference.as_deref(),
+            "plan",
+            plan.frame_of_reference.as_deref(),
+        )
+        .map_err(|e| format!("{}: {e}", structures.display()))?;
+    }
     let ct = match &args.ct {
         Some(path) => {
             Some(medxr_volume::open(path, &Default::default()).map_err(|e| e.to_string())?)

@@ -311,6 +311,7 @@ mod tests {
         assert!(worst < 0.7, "worst {worst} mm");
         let set = StructureSet {
             label: "box".into(),
+            frame_of_reference: None,
             rois: vec![medxr_volume::rt::Roi {
                 number: 1,
                 name: "BODY".into(),

@@ -5,6 +5,7 @@
 pub mod beam;
 pub mod body;
 pub mod drr;
+pub mod dvh;
 pub mod plan;
 pub mod respiration;
 pub mod skin;

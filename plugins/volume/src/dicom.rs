@@ -1519,6 +1519,7 @@ fn stack(
     let modality = match series.modality.as_str() {
         "CT" => Modality::Ct,
         "MR" => Modality::Mr,
+        "RTDOSE" => Modality::Dose,
         _ => Modality::Other,
     };
     let description = format!(

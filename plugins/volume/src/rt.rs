@@ -35,6 +35,8 @@ pub struct Roi {
 #[derive(Clone, Debug, PartialEq)]
 pub struct StructureSet {
     pub label: String,
+    /// The frame of reference the contours are in (from the set's referenced frames).
+    pub frame_of_reference: Option<String>,
     pub rois: Vec<Roi>,
 }
 
@@ -131,8 +133,17 @@ pub fn read_structure_set(path: &Path) -> Result<StructureSet, LoadError> {
             });
         }
     }
+    let frame_of_reference = items(&obj, tags::STRUCTURE_SET_ROI_SEQUENCE)
+        .iter()
+        .find_map(|item| text(item, tags::REFERENCED_FRAME_OF_REFERENCE_UID))
+        .or_else(|| {
+            items(&obj, tags::REFERENCED_FRAME_OF_REFERENCE_SEQUENCE)
+                .iter()
+                .find_map(|item| text(item, tags::FRAME_OF_REFERENCE_UID))
+        });
     Ok(StructureSet {
         label: text(&obj, tags::STRUCTURE_SET_LABEL).unwrap_or_default(),
+        frame_of_reference,
         rois,
     })
 }
@@ -242,6 +253,10 @@ pub struct Plan {
     /// The patient's position on the couch (DICOM Patient Position: HFS, HFP, FFS, FFP, ...), from
     /// the first patient setup; `None` when the plan does not say.
     pub patient_position: Option<String>,
+    pub frame_of_reference: Option<String>,
+    /// The target prescription (Gy) of the plan's dose references: the first target site or
+    /// volume, else the first target point.
+    pub prescription_gy: Option<f64>,
     pub beams: Vec<Beam>,
 }
 
@@ -320,8 +335,25 @@ pub fn read_plan(path: &Path) -> Result<Plan, LoadError> {
             }
         })
         .collect();
+    let targets: Vec<(String, f64)> = items(&obj, tags::DOSE_REFERENCE_SEQUENCE)
+        .iter()
+        .filter(|r| text(r, tags::DOSE_REFERENCE_TYPE).as_deref() == Some("TARGET"))
+        .filter_map(|r| {
+            Some((
+                text(r, tags::DOSE_REFERENCE_STRUCTURE_TYPE).unwrap_or_default(),
+                float(r, tags::TARGET_PRESCRIPTION_DOSE).filter(|d| *d > 0.0)?,
+            ))
+        })
+        .collect();
+    let prescription_gy = targets
+        .iter()
+        .find(|(kind, _)| kind == "SITE" || kind == "VOLUME")
+        .or(targets.first())
+        .map(|(_, dose)| *dose);
     Ok(Plan {
         label: text(&obj, tags::RT_PLAN_LABEL).unwrap_or_default(),
+        frame_of_reference: text(&obj, tags::FRAME_OF_REFERENCE_UID),
+        prescription_gy,
         patient_position: items(&obj, tags::PATIENT_SETUP_SEQUENCE)
             .first()
             .and_then(|setup| text(setup, tags::PATIENT_POSITION)),
@@ -375,5 +407,47 @@ mod tests {
                 .unwrap_err()
                 .contains("does not lie in a slice")
         );
+    }
+}
+
+/// What an RTDOSE file says about its values, beside the grid itself.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DoseInfo {
+    /// DoseUnits: GY or RELATIVE.
+    pub units: String,
+    /// DoseSummationType: PLAN, BEAM, FRACTION, ...
+    pub summation_type: String,
+    pub frame_of_reference: Option<String>,
+}
+
+const RT_DOSE: &str = "1.2.840.10008.5.1.4.1.1.481.2";
+
+/// Read an RTDOSE file's units, summation type and frame of reference (not its pixels).
+pub fn read_dose_info(path: &Path) -> Result<DoseInfo, LoadError> {
+    let fail = |problem: String| LoadError::new(path, problem);
+    let obj = open(path, Extent::Header).map_err(fail)?;
+    if sop_class(&obj) != RT_DOSE {
+        return Err(fail("not an RT dose".into()));
+    }
+    Ok(DoseInfo {
+        units: text(&obj, tags::DOSE_UNITS).unwrap_or_default(),
+        summation_type: text(&obj, tags::DOSE_SUMMATION_TYPE).unwrap_or_default(),
+        frame_of_reference: text(&obj, tags::FRAME_OF_REFERENCE_UID),
+    })
+}
+
+/// Refuse a structure set, plan or dose in another frame of reference than the image or dose it
+/// goes with: its coordinates would be silently misplaced. Objects that name no frame pass.
+pub fn check_frame_of_reference(
+    what: &str,
+    uid: Option<&str>,
+    against: &str,
+    other: Option<&str>,
+) -> Result<(), String> {
+    match (uid, other) {
+        (Some(a), Some(b)) if a != b => Err(format!(
+            "the {what} is in frame of reference {a}, the {against} in {b}: their coordinates do not match (--ignore-frame-of-reference to go on anyway)"
+        )),
+        _ => Ok(()),
     }
 }

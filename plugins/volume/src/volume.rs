@@ -98,6 +98,8 @@ impl Rescale {
 pub enum Modality {
     Ct,
     Mr,
+    /// An RTDOSE grid, values in Gy.
+    Dose,
     Other,
 }
 
@@ -106,6 +108,7 @@ impl Modality {
     pub fn unit(&self) -> &'static str {
         match self {
             Self::Ct => "HU",
+            Self::Dose => "Gy",
             Self::Mr | Self::Other => "",
         }
     }
@@ -114,6 +117,7 @@ impl Modality {
         match self {
             Self::Ct => "CT",
             Self::Mr => "MR",
+            Self::Dose => "RTDOSE",
             Self::Other => "OT",
         }
     }
