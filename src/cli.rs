@@ -731,6 +731,19 @@ pub struct SliceArgs {
     /// Opacity of the overlay colours.
     #[arg(long, default_value_t = 0.5)]
     pub overlay_opacity: f32,
+
+    /// With a dose overlay: isodose lines at these levels, each in Gy or in % of the
+    /// prescription (e.g. 50%,95%,12.5).
+    #[arg(long, value_name = "LEVEL,...", value_delimiter = ',')]
+    pub isodose: Vec<String>,
+
+    /// The prescription dose (Gy) that isodose percentages refer to.
+    #[arg(long, value_name = "GY", conflicts_with = "plan")]
+    pub prescription: Option<f64>,
+
+    /// An RTPLAN whose target prescription isodose percentages refer to.
+    #[arg(long)]
+    pub plan: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]

@@ -1889,3 +1889,107 @@ fn info_reports_an_rtdose_grid_as_rtdose_in_gy_with_its_summation_type() {
         serde_json::from_str(&medxr_ok(&["info", plan.to_str().unwrap(), "--json"])).unwrap();
     assert_eq!(json["rt_plan"]["prescription_gy"], 14.0);
 }
+
+#[test]
+fn the_breast_plans_95_percent_isodose_surface_is_closed_and_holds_the_dvhs_v13_3gy() {
+    let Some(set) = shared_data("rt-breast") else {
+        return;
+    };
+    let dir = scratch_dir("isodose");
+    let dose = set.join("rtdose.dcm");
+    let out = dir.join("iso95.stl");
+    // 95 % of the plan's 14 Gy.
+    medxr_ok(&[
+        "mesh",
+        dose.to_str().unwrap(),
+        "--iso",
+        "13.3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let mesh = medxr_mesh::readers::read(&out).unwrap();
+    assert!(medxr_mesh::measure::topology(&mesh).is_closed_manifold());
+    let enclosed = medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0;
+    let dvh: serde_json::Value = serde_json::from_str(&medxr_ok(&[
+        "dvh",
+        "--dose",
+        dose.to_str().unwrap(),
+        "--structures",
+        set.join("rtss.dcm").to_str().unwrap(),
+        "--roi",
+        "BODY",
+        "--volume-at",
+        "13.3",
+        "--json",
+    ]))
+    .unwrap();
+    let v = dvh["rois"][0]["statistics"]["V13_3Gy_cm3"]
+        .as_f64()
+        .unwrap();
+    // Two samplings of one region: the isosurface between the 2.5 mm grid's samples, the DVH at
+    // the contour planes' pixel centres.
+    assert!((enclosed / v - 1.0).abs() < 0.05, "{enclosed} vs {v} cm³");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn slice_draws_isodose_lines_at_percentages_of_the_plans_prescription() {
+    let Some(set) = shared_data("rt-breast") else {
+        return;
+    };
+    let dir = scratch_dir("isolines");
+    let dose = set.join("rtdose.dcm");
+    let png = dir.join("iso.png");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "slice",
+            dose.to_str().unwrap(),
+            "--plane",
+            "axial",
+            "--position",
+            "-8.4407",
+            "--overlay",
+            dose.to_str().unwrap(),
+            "--overlay-kind",
+            "dose",
+            "--overlay-opacity",
+            "0",
+            "--window",
+            "1000",
+            "--level",
+            "10000",
+            "--out",
+            png.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let plan = set.join("rtplan.dcm");
+    let run = |extra: &[&str]| {
+        let a = args(extra);
+        medxr(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let ok = run(&["--isodose", "95%", "--plan", plan.to_str().unwrap()]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    // A black image (window far above the dose) with only the 95 % line on it, in the wash's
+    // colour at 13.3 Gy.
+    let (_, _, rgba) = decode_png(&png);
+    let color = medxr_slicing::isodose::line_color(
+        &medxr_slicing::overlay::OverlayKind::Dose { max_gy: 14.680764 },
+        13.3,
+    );
+    let drawn = rgba.chunks(4).filter(|p| p[..3] == color).count();
+    let black = rgba.chunks(4).filter(|p| p[..3] == [0, 0, 0]).count();
+    // About 170 mm of line at 2.5 mm pixels.
+    assert!(drawn > 50, "{drawn} line pixels");
+    assert_eq!(drawn + black, rgba.len() / 4, "only the line is drawn");
+    let missing = run(&["--isodose", "95%"]);
+    assert!(
+        String::from_utf8_lossy(&missing.stderr).contains("isodose level 95% needs a prescription")
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

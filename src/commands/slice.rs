@@ -3,6 +3,7 @@
 
 use crate::cli::{PlaneKind, SlabModeArg, SliceArgs};
 use glam::DVec3;
+use medxr_slicing::isodose::{self, IsodoseLevel};
 use medxr_slicing::overlay::{OverlayKind, blend_overlay, reslice_overlay};
 use medxr_slicing::{
     Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, default_window, index_position,
@@ -146,6 +147,28 @@ pub fn load_overlay(path: &std::path::Path, kind: &str) -> Result<(Volume, Overl
     ))
 }
 
+/// The prescription isodose percentages refer to: given, or the plan's target prescription.
+pub fn prescription_gy(
+    given: Option<f64>,
+    plan: Option<&std::path::Path>,
+) -> Result<Option<f64>, String> {
+    if let Some(gy) = given {
+        return if gy > 0.0 && gy.is_finite() {
+            Ok(Some(gy))
+        } else {
+            Err(format!("--prescription {gy} must be a positive dose in Gy"))
+        };
+    }
+    let Some(path) = plan else { return Ok(None) };
+    let plan = medxr_volume::rt::read_plan(path).map_err(|e| e.to_string())?;
+    plan.prescription_gy.map(Some).ok_or_else(|| {
+        format!(
+            "{}: the plan names no target prescription dose",
+            path.display()
+        )
+    })
+}
+
 pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {
     if args.slab.is_some_and(|s| !(s >= 0.0 && s.is_finite())) {
         return Err("--slab must be a thickness in mm".into());
@@ -185,12 +208,29 @@ pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {
             ));
         }
         let (overlay, kind) = load_overlay(path, &args.overlay_kind)?;
-        blend_overlay(
-            &mut rgba,
-            &reslice_overlay(&overlay, &kind, &shown),
-            &kind,
-            args.overlay_opacity,
-        );
+        let values = reslice_overlay(&overlay, &kind, &shown);
+        blend_overlay(&mut rgba, &values, &kind, args.overlay_opacity);
+        if !args.isodose.is_empty() {
+            if !matches!(kind, OverlayKind::Dose { .. }) {
+                return Err("--isodose needs a dose overlay (--overlay-kind dose)".into());
+            }
+            let prescription = prescription_gy(args.prescription, args.plan.as_deref())?;
+            let levels = args
+                .isodose
+                .iter()
+                .map(|t| IsodoseLevel::parse(t).and_then(|l| l.gy(prescription)))
+                .collect::<Result<Vec<f64>, String>>()?;
+            let lines: Vec<_> = isodose::isolines(&values, &levels)
+                .into_iter()
+                .map(|l| {
+                    let color = isodose::line_color(&kind, l.level_gy);
+                    (l, color)
+                })
+                .collect();
+            isodose::draw(&mut rgba, shown.width, shown.height, 1.0, &lines);
+        }
+    } else if !args.isodose.is_empty() {
+        return Err("--isodose needs a dose overlay (--overlay RTDOSE --overlay-kind dose)".into());
     }
     crate::write_rgba_png(&args.out, shown.width as u32, shown.height as u32, &rgba)?;
     let mut report = format!(

@@ -1,6 +1,7 @@
 //! Slicing planes: reslicing volumes on planes in patient space and (feature `plugin`) showing
 //! the planes as textured quads in the 3D scene.
 
+pub mod isodose;
 pub mod overlay;
 pub mod reslice;
 
