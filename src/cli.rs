@@ -45,10 +45,25 @@ pub struct Cli {
     #[arg(long)]
     pub plan: Option<PathBuf>,
 
-    /// An RTSTRUCT: its EXTERNAL/BODY ROI is the skin for SSD and the light field, and its
-    /// contours are projected in the beam's-eye view.
-    #[arg(long, requires = "plan")]
+    /// An RTSTRUCT: every ROI as a surface in its colour (toggled in the Dose & structures
+    /// window, with its DVH when there is a dose); its EXTERNAL/BODY ROI is the skin for SSD and
+    /// the light field, and its contours are projected in the beam's-eye view.
+    #[arg(long)]
     pub structures: Option<PathBuf>,
+
+    /// An RTDOSE grid: a colour wash and isodose lines on the slices, isodose surfaces in 3D,
+    /// the dose under the pointer and, with --structures, dose-volume histograms.
+    #[arg(long, conflicts_with = "overlay")]
+    pub dose: Option<PathBuf>,
+
+    /// The prescription (Gy) isodose percentages refer to [default: the plan's target
+    /// prescription].
+    #[arg(long, value_name = "GY")]
+    pub prescription: Option<f64>,
+
+    /// Go on when the structure set, plan and dose name different frames of reference.
+    #[arg(long)]
+    pub ignore_frame_of_reference: bool,
 
     /// What the overlay holds: labels or dose.
     #[arg(long, default_value = "labels", value_parser = PossibleValuesParser::new(["labels", "dose"]))]

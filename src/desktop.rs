@@ -62,6 +62,7 @@ pub fn desktop_app(
         .insert_resource(VolumeStyle::rendered(Mode::Dvr))
         .insert_resource(AdaptiveQuality::default())
         .add_plugins(MedxrScenePlugins)
+        .add_plugins(crate::dose_ui::DoseUiPlugin)
         .init_resource::<crate::segment_ui::SegmentTools>()
         .init_resource::<crate::tools_ui::DesktopTools>()
         .init_resource::<crate::handles::GrabHandles>()
@@ -103,6 +104,7 @@ pub fn desktop_app(
                 side_panel,
                 crate::lesson_ui::lesson_window,
                 crate::rt_ui::rt_window,
+                crate::dose_ui::dose_window,
                 crate::tools_ui::measure_window,
                 crate::help::help_window,
             ),

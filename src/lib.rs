@@ -5,6 +5,7 @@ pub mod camera;
 pub mod cli;
 pub mod commands;
 pub mod desktop;
+pub mod dose_ui;
 pub mod drr_gpu;
 pub mod gpu;
 pub mod handles;

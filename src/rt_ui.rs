@@ -22,7 +22,7 @@ pub fn rt_window(
 ) {
     let Ok(ctx) = contexts.ctx_mut() else { return };
     let skin = volume.as_ref().and_then(|v| v.skin.clone());
-    crate::ui::floating_window(ctx, "Radiotherapy", 1)
+    crate::ui::column_window(ctx, "Radiotherapy", 0)
         .default_open(!scene.beams.is_empty())
         .show(ctx, |ui| {
             let centre = shown.0.as_ref().map(|s| s.volume.geometry.center_lps());
@@ -115,9 +115,10 @@ pub fn rt_window(
                 return;
             };
             ui.label("beam's-eye view (DRR; field in yellow, structures in their colours)");
+            // Small enough on a laptop that the window ends above the 2D views.
+            let side = (ui.ctx().viewport_rect().height() - 540.0).clamp(140.0, 320.0);
             let response = ui.add(
-                egui::Image::new((handle.id(), egui::vec2(320.0, 320.0)))
-                    .sense(egui::Sense::hover()),
+                egui::Image::new((handle.id(), egui::vec2(side, side))).sense(egui::Sense::hover()),
             );
             let rect = response.rect;
             let painter = ui.painter_at(rect);

@@ -73,7 +73,11 @@ pub fn side_panel(
     window: Single<&Window, With<PrimaryWindow>>,
     mut commands: Commands,
     patient_volumes: Query<Entity, With<PatientVolume>>,
-    (mut overlay, mut cursor): (Option<ResMut<SliceOverlay>>, ResMut<SliceCursor>),
+    (mut overlay, mut cursor, dose_scene): (
+        Option<ResMut<SliceOverlay>>,
+        ResMut<SliceCursor>,
+        Option<Res<crate::dose_ui::DoseScene>>,
+    ),
     (mut editor, mut tools, mut segment_stats): (
         ResMut<SegmentEditor>,
         ResMut<SegmentTools>,
@@ -307,7 +311,14 @@ pub fn side_panel(
             .resizable(true)
             .default_size(300.0)
             .show(&mut root, |ui| {
-                slice_views(ui, &views, window_level.0, brush, &mut edit)
+                let probe = |lps: DVec3| {
+                    pointer_values(
+                        shown.0.as_ref().map(|s| &*s.volume),
+                        dose_scene.as_deref(),
+                        lps,
+                    )
+                };
+                slice_views(ui, &views, window_level.0, brush, &mut edit, &probe)
             })
             .response
             .rect
@@ -449,6 +460,7 @@ fn slice_views(
     window: WindowLevel,
     brush: Option<f64>,
     edit: &mut ViewEdit,
+    probe: &dyn Fn(DVec3) -> String,
 ) {
     ui.horizontal(|ui| {
         let cell = egui::vec2(
@@ -589,6 +601,15 @@ fn slice_views(
                         }
                     }
                 }
+                if let Some(pos) = response.hover_pos() {
+                    painter.text(
+                        rect.left_top() + egui::vec2(4.0, 4.0),
+                        egui::Align2::LEFT_TOP,
+                        probe(to_patient(pos)),
+                        font.clone(),
+                        egui::Color32::WHITE,
+                    );
+                }
                 if response.hovered() {
                     // Whole wheel events, not the smoothed delta: one notch is one slice.
                     let wheel: f32 = ui.input(|i| {
@@ -619,6 +640,23 @@ fn slice_views(
             });
         }
     });
+}
+
+/// What the 2D views show under the pointer: the LPS point, the volume's value there and the
+/// dose, when one is shown.
+fn pointer_values(
+    volume: Option<&medxr_volume::Volume>,
+    dose: Option<&crate::dose_ui::DoseScene>,
+    lps: DVec3,
+) -> String {
+    let mut text = format!("({:.1}, {:.1}, {:.1}) mm LPS", lps.x, lps.y, lps.z);
+    if let Some(v) = volume.and_then(|v| v.sample_lps(lps).map(|x| (x, v.modality.unit()))) {
+        text += &format!("  {:.1} {}", v.0, v.1);
+    }
+    if let Some(gy) = crate::dose_ui::dose_at(dose, lps) {
+        text += &format!("  dose {gy:.2} Gy");
+    }
+    text
 }
 
 /// Mode, transfer function, iso value, shading and gradients of the 3D rendering.
@@ -1032,9 +1070,52 @@ pub(crate) fn floating_window(
     slot: u8,
 ) -> egui::Window<'static> {
     let right = ctx.viewport_rect().right() - 10.0;
-    egui::Window::new(title)
-        .pivot(egui::Align2::RIGHT_TOP)
-        .default_pos(egui::pos2(right, 10.0 + 34.0 * f32::from(slot)))
+    docked(ctx, title, egui::pos2(right, 10.0 + 34.0 * f32::from(slot)))
+}
+
+/// Width kept at the window's right edge for the stack of collapsed floating windows, and the
+/// width of each column an open-by-default window gets to the left of it (two columns and the
+/// stack fit beside the side panel on a 1366x768 laptop).
+const STACK_WIDTH: f32 = 135.0;
+const COLUMN_WIDTH: f32 = 350.0;
+
+/// A floating window that opens expanded: in its own column left of the collapsed stack (column 0
+/// next to the stack), so it covers neither the stack nor another open window.
+pub(crate) fn column_window(
+    ctx: &egui::Context,
+    title: &'static str,
+    column: u8,
+) -> egui::Window<'static> {
+    let right = ctx.viewport_rect().right() - 10.0 - STACK_WIDTH - COLUMN_WIDTH * f32::from(column);
+    docked(ctx, title, egui::pos2(right, 10.0))
+}
+
+/// A window whose top-right corner starts at `corner`, and goes back there whenever the viewport's
+/// size changes (the first frames run before the window is fitted to its monitor, and a resized
+/// window should keep its panels at its edge); in between the user may move it.
+fn docked(ctx: &egui::Context, title: &'static str, corner: egui::Pos2) -> egui::Window<'static> {
+    let size = ctx.viewport_rect().size();
+    let frame = ctx.cumulative_frame_nr();
+    let id = egui::Id::new(("medxr-docked", title));
+    // Kept for a few frames after the change: egui may lay a frame out more than once.
+    let moved = ctx.data_mut(|d| {
+        let (last, since) = d
+            .get_temp::<(egui::Vec2, u64)>(id)
+            .unwrap_or((egui::Vec2::ZERO, 0));
+        let since = if last == size { since } else { frame };
+        d.insert_temp(id, (size, since));
+        frame - since < 3
+    });
+    let window = egui::Window::new(title).pivot(egui::Align2::RIGHT_TOP);
+    if moved {
+        // Not draggable for those frames: egui 0.36 restores a title-bar-draggable window's
+        // stored position over `current_pos`.
+        window
+            .drag_area(egui::containers::WindowDrag::Off)
+            .current_pos(corner)
+    } else {
+        window.default_pos(corner)
+    }
 }
 
 /// A top-level egui `Ui` over the whole viewport, for panels drawn into it.

@@ -212,6 +212,11 @@ pub fn strip_skin(ct: &Volume, depth_mm: f64) -> Result<Volume, String> {
 /// Names planning systems give the body outline.
 const BODY_ROI_NAMES: [&str; 5] = ["external", "body", "skin", "outline", "patient"];
 
+/// Whether an ROI's name is one planning systems give the body outline (ignoring case).
+pub fn is_body_outline(name: &str) -> bool {
+    BODY_ROI_NAMES.contains(&name.trim().to_lowercase().as_str())
+}
+
 /// The body surface from a structure set's EXTERNAL/BODY ROI (the first whose name matches, ignoring
 /// case): the closed surface around its contour slabs, whatever its contours do (islands, holes,
 /// branches), with the contours that were skipped or repaired.
@@ -219,7 +224,7 @@ pub fn body_from_structures(set: &StructureSet) -> Result<(PlanarStructure, Mesh
     let roi = set
         .rois
         .iter()
-        .find(|r| BODY_ROI_NAMES.contains(&r.name.trim().to_lowercase().as_str()))
+        .find(|r| is_body_outline(&r.name))
         .ok_or_else(|| {
             format!(
                 "the structure set has no body outline ROI (named one of {}); it has: {}",

@@ -192,6 +192,7 @@ fn show_on_slices(
             opacity: editor.opacity.iter().map(|&(v, o)| (v as i64, o)).collect(),
         },
         opacity,
+        isodose_gy: Vec::new(),
     });
     editor.owns_overlay = true;
 }

@@ -1,6 +1,7 @@
 //! Bevy adapter: each slicing plane is a child entity of a [`PatientVolume`] showing the
 //! resliced image as a textured quad, outlined in the plane's colour.
 
+use crate::isodose;
 use crate::overlay::{OverlayKind, blend_overlay, reslice_overlay};
 use crate::reslice::{
     Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range,
@@ -99,12 +100,14 @@ impl SliceView {
     }
 }
 
-/// A label map or dose volume drawn over every slice at `opacity`.
+/// A label map or dose volume drawn over every slice at `opacity`, a dose with isodose lines at
+/// `isodose_gy`.
 #[derive(Resource, Clone)]
 pub struct SliceOverlay {
     pub volume: std::sync::Arc<medxr_volume::Volume>,
     pub kind: OverlayKind,
     pub opacity: f32,
+    pub isodose_gy: Vec<f64>,
 }
 
 /// The 3D cursor: the LPS point the crosshair of the 2D views marks, drawn in the scene.
@@ -202,6 +205,16 @@ fn slice_texture(
     let mut rgba = to_rgba8(image, window, inverted);
     if let Some((values, o)) = overlay {
         blend_overlay(&mut rgba, values, &o.kind, o.opacity);
+        if matches!(o.kind, OverlayKind::Dose { .. }) && !o.isodose_gy.is_empty() {
+            let lines: Vec<_> = isodose::isolines(values, &o.isodose_gy)
+                .into_iter()
+                .map(|l| {
+                    let color = isodose::line_color(&o.kind, l.level_gy);
+                    (l, color)
+                })
+                .collect();
+            isodose::draw(&mut rgba, image.width, image.height, 1.0, &lines);
+        }
     }
     Image::new(
         Extent3d {
