@@ -23,13 +23,32 @@ seed_meshes() {
         { printf "$b"; cat "$f"; } >"corpus/mesh/seed$((n++))"
     done
 }
-for target in ${TARGETS:-nrrd nifti dicom_series mesh}; do
+# RT seeds: real structure sets and plans (mode byte 0), and a two-plane square (mode byte 1).
+seed_rt() {
+    mkdir -p corpus/rt
+    local n=0
+    for f in "$data"/rt/*.dcm "$data"/rt-breast/rtplan.dcm; do
+        [ -f "$f" ] || continue
+        { printf '\x00'; cat "$f"; } >"corpus/rt/seed$((n++))"
+    done
+    python3 -c "
+import struct, sys
+square = [(0, 0), (40, 0), (40, 30), (0, 30)]
+out = b'\\x01'
+for z in (0.0, 3.0):
+    out += struct.pack('<3f', float('nan'), 0, 0)
+    for x, y in square:
+        out += struct.pack('<3f', x, y, z)
+sys.stdout.buffer.write(out)" >corpus/rt/square
+}
+for target in ${TARGETS:-nrrd nifti dicom_series mesh rt}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
         dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/malformed/*.dcm ;;
         # The format byte first: 0 STL, 1 OBJ, 2 PLY, 3 GLB.
         mesh) seed_meshes ;;
+        rt) seed_rt ;;
     esac
     cargo +nightly fuzz run "$target" "corpus/$target" -- \
         -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1

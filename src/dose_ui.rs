@@ -437,7 +437,7 @@ pub fn dose_window(
         return;
     };
     let current = page.get_or_insert(first);
-    crate::ui::column_window(ctx, "Dose & structures", 1)
+    crate::windows::column_window(ctx, "Dose & structures", 1)
         .default_open(true)
         .show(ctx, |ui| {
             ui.horizontal(|ui| {

@@ -140,7 +140,7 @@ pub fn lesson_window(
             }
         }
     }
-    crate::ui::floating_window(&ctx, "Lesson", 1)
+    crate::windows::floating_window(&ctx, "Lesson", 1)
         // Collapsed in the plain viewer (no steps yet), open when a lesson is played.
         .default_open(!session.player.lesson.steps.is_empty()).default_width(320.0).show(&ctx, |ui| {
         let session = &mut *session;

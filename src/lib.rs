@@ -20,6 +20,7 @@ pub mod scene_plugins;
 pub mod segment_ui;
 pub mod tools_ui;
 pub mod ui;
+pub mod windows;
 pub mod xr;
 pub mod xr_panel;
 pub mod xr_session;

@@ -22,7 +22,7 @@ pub fn rt_window(
 ) {
     let Ok(ctx) = contexts.ctx_mut() else { return };
     let skin = volume.as_ref().and_then(|v| v.skin.clone());
-    crate::ui::column_window(ctx, "Radiotherapy", 0)
+    crate::windows::column_window(ctx, "Radiotherapy", 0)
         .default_open(!scene.beams.is_empty())
         .show(ctx, |ui| {
             let centre = shown.0.as_ref().map(|s| s.volume.geometry.center_lps());

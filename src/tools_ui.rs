@@ -389,7 +389,7 @@ pub fn measure_window(
     mut annotations: ResMut<Annotations>,
 ) {
     let Ok(ctx) = contexts.ctx_mut() else { return };
-    crate::ui::floating_window(ctx, "Measure", 0)
+    crate::windows::floating_window(ctx, "Measure", 0)
         .default_open(false)
         .show(ctx, |ui| {
             ui.small("Shift+click in the 3D view picks where the ray first reaches the iso value (inside the crop box)");

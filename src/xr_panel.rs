@@ -95,7 +95,7 @@ pub fn panel_ui(
     desk: &DesktopTools,
 ) -> Option<PanelButton> {
     let mut clicked = None;
-    let mut root = crate::ui::root_ui(ctx, "medxr-headset-panel");
+    let mut root = crate::windows::root_ui(ctx, "medxr-headset-panel");
     egui::CentralPanel::default().show(&mut root, |ui| {
         ui.style_mut()
             .text_styles

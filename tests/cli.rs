@@ -1003,7 +1003,8 @@ fn mesh_builds_the_closed_surface_of_an_rtstruct_roi_from_its_contours() {
         return;
     };
     let out = std::env::temp_dir().join(format!("medxr-roi-{}.stl", std::process::id()));
-    // "patient": three 400 x 300 mm rectangles at S = -200, -190 and -180 mm: a 2400 ml box.
+    // "patient": three 400 x 300 mm rectangles at S = -200, -190 and -180 mm: three 10 mm
+    // slabs, 3600 mL, the surface's corners rounded within a pixel.
     let output = medxr(&[
         "mesh",
         rt.to_str().unwrap(),
@@ -1019,8 +1020,9 @@ fn mesh_builds_the_closed_surface_of_an_rtstruct_roi_from_its_contours() {
     );
     let stdout = String::from_utf8(output.stdout).unwrap();
     assert!(
-        stdout.contains("ROI \"patient\": 3 contours")
-            && stdout.contains("closed; enclosed volume 2400.0 mL"),
+        stdout.contains("ROI \"patient\": 3 planes of contours")
+            && stdout.contains("closed; enclosed volume 3600.0")
+            && stdout.contains("contour stack 3600.000 mL"),
         "{stdout}"
     );
     let output = medxr(&[

@@ -32,7 +32,14 @@ pub enum DvhError {
     TooSmall { roi: String },
     #[error("ROI {roi:?} lies outside the dose grid")]
     OutsideGrid { roi: String },
+    #[error(
+        "ROI {roi:?} would take {samples:.0} samples on this dose grid (at most {MAX_SAMPLES})"
+    )]
+    TooManySamples { roi: String, samples: f64 },
 }
+
+/// The most samples one DVH may take (a 2 m body in 0.5 mm pixels is under a tenth of this).
+pub const MAX_SAMPLES: f64 = 2e9;
 
 /// How far (mm) outside the first or last dose slice a contour plane still takes that slice's dose.
 const SLICE_TOLERANCE_MM: f64 = 0.5;
@@ -51,6 +58,33 @@ impl Dvh {
         let (step_i, step_j, step_k) = (axis(0), axis(1), axis(2));
         let normal = structure.normal;
         let parallel = step_k.normalize().cross(normal).length() < 1e-6;
+        // Bound the work before doing it: rows times columns per plane, subdivided.
+        let planes = structure.planes.len() as f64;
+        let lattice = if parallel {
+            (g.size[0] * g.size[1]) as f64 * (n * n) as f64
+        } else {
+            let pitch = g.spacing.min_element() / n as f64;
+            structure
+                .planes
+                .iter()
+                .map(|p| {
+                    let (lo, hi) = p
+                        .rings
+                        .iter()
+                        .flatten()
+                        .fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(lo, hi), q| {
+                            (lo.min(*q), hi.max(*q))
+                        });
+                    ((hi.x - lo.x) / pitch + 2.0) * ((hi.y - lo.y) / pitch + 2.0)
+                })
+                .fold(0.0, f64::max)
+        };
+        if !(lattice * planes <= MAX_SAMPLES) {
+            return Err(DvhError::TooManySamples {
+                roi: structure.name.clone(),
+                samples: lattice * planes,
+            });
+        }
         let mut doses = Vec::new();
         let mut outside = 0usize;
         let mut total = 0usize;

@@ -25,6 +25,14 @@ pub enum StructureError {
     NoContours { roi: String },
     #[error("ROI {roi:?} has contours in one plane only, so no spacing to give it a thickness")]
     OnePlane { roi: String },
+    #[error(
+        "ROI {roi:?}: its contour planes span {steps} steps of {thickness} mm (at most {MAX_STEPS})"
+    )]
+    TooManySteps {
+        roi: String,
+        steps: f64,
+        thickness: f64,
+    },
 }
 
 /// A contour that was skipped or repaired; the rest of the ROI still works.
@@ -75,6 +83,10 @@ const SAME_PLANE_MM: f64 = 0.05;
 const SUB_ROWS: usize = 8;
 /// The coverage stack's limit, so a huge ROI gets coarser pixels rather than exhausting memory.
 const MAX_RASTER_VOXELS: f64 = 64e6;
+/// How far (mm) from the origin a contour point may be: a patient is within a few metres.
+const MAX_COORDINATE_MM: f64 = 1e5;
+/// The most contour spacings an ROI may span (4 m of 1 mm slices).
+pub const MAX_STEPS: f64 = 4096.0;
 
 fn newell(points: &[DVec3]) -> DVec3 {
     (0..points.len())
@@ -224,10 +236,18 @@ impl PlanarStructure {
             }
             let mut ring: Vec<DVec3> = Vec::with_capacity(contour.points.len());
             let mut repeated = 0;
+            if contour
+                .points
+                .iter()
+                .any(|p| !p.is_finite() || p.abs().max_element() > MAX_COORDINATE_MM)
+            {
+                issue(format!(
+                    "has points that are not numbers or beyond {} m: skipped",
+                    MAX_COORDINATE_MM / 1000.0
+                ));
+                continue;
+            }
             for &p in &contour.points {
-                if !p.is_finite() {
-                    continue;
-                }
                 if ring.last().is_some_and(|q: &DVec3| q.distance(p) <= 1e-6) {
                     repeated += 1;
                 } else {
@@ -338,6 +358,14 @@ impl PlanarStructure {
             .map(|w| w[1].offset - w[0].offset)
             .fold(f64::INFINITY, f64::min);
         let first = planes[0].offset;
+        let steps = (planes[planes.len() - 1].offset - first) / thickness;
+        if !(steps <= MAX_STEPS) {
+            return Err(StructureError::TooManySteps {
+                roi: roi.name.clone(),
+                steps: steps.round(),
+                thickness,
+            });
+        }
         let mut irregular = 0;
         for plane in &mut planes {
             let step = (plane.offset - first) / thickness;
@@ -768,6 +796,18 @@ mod tests {
         assert_eq!(
             PlanarStructure::from_roi(&none).unwrap_err().to_string(),
             "ROI \"test\" has no usable closed planar contours"
+        );
+        let mut far = circle(DVec2::ZERO, 3.0, 5.0, 8, false);
+        far.points[2].x = 1e9;
+        let thin = roi(vec![
+            circle(DVec2::ZERO, 0.0, 5.0, 8, false),
+            circle(DVec2::ZERO, 0.06, 5.0, 8, false),
+            circle(DVec2::ZERO, 300.0, 5.0, 8, false),
+            far,
+        ]);
+        assert_eq!(
+            PlanarStructure::from_roi(&thin).unwrap_err().to_string(),
+            "ROI \"test\": its contour planes span 5000 steps of 0.06 mm (at most 4096)"
         );
         let flat = roi(vec![circle(DVec2::ZERO, 0.0, 5.0, 8, false)]);
         assert_eq!(
