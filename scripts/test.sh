@@ -17,6 +17,16 @@ if [ ! -f "$peers/node_modules/gltf-validator/package.json" ]; then
     npm install --silent --prefix "$peers" gltf-validator@2.0.0-dev.3.10 >/dev/null
 fi
 export MEDXR_GLTF_VALIDATOR="$peers/node_modules/gltf-validator"
+# Snakemake and its executor and storage plugins, for the cohort workflow's test (a venv outside
+# the repository; the project never depends on it).
+workflow_venv="${MEDXR_WORKFLOW_VENV:-$HOME/.cache/medxr/snakemake-venv}"
+if [ ! -x "$workflow_venv/bin/snakemake" ]; then
+    python3 -m venv "$workflow_venv" || { bash scripts/setup.sh python3-venv && python3 -m venv "$workflow_venv"; }
+    "$workflow_venv/bin/pip" install -q snakemake==9.27.1 snakemake-executor-plugin-slurm==2.8.0 \
+        snakemake-executor-plugin-kubernetes==0.5.1 snakemake-storage-plugin-s3==0.3.6 \
+        snakemake-storage-plugin-fs==1.1.3 matplotlib==3.11.2
+fi
+export MEDXR_SNAKEMAKE="$workflow_venv/bin/snakemake"
 cargo fmt --all --check
 cargo test --workspace --locked "$@"
 # The GPU benchmark script, at small sizes on this machine's adapter, so it is known to work

@@ -93,6 +93,12 @@ pub enum Command {
     /// Every case of a KiTS-style folder (DIR/CASE/segmentation.nii.gz) through a pipeline, in
     /// parallel, resumable, with a CSV of metrics per case and label against its mask.
     Batch(BatchArgs),
+    /// One case of a cohort, as a workflow job runs it: OUT/CASE/label-N.ply, metrics.csv and
+    /// status.txt ("ok", or "failed: " and the error; a failed case is not a failed job).
+    BatchCase(BatchCaseArgs),
+    /// The cohort CSV of the cases `batch-case` recorded in OUT, as `medxr batch` writes it, and
+    /// OUT/failures.txt.
+    BatchCollect(BatchCollectArgs),
     /// Compare two surfaces or masks (mesh .stl/.obj/.ply, or a label volume): Dice, Hausdorff,
     /// HD95 and mean surface distance, volumes.
     Compare(CompareArgs),
@@ -151,6 +157,36 @@ pub struct BatchArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub accuracy: AccuracyWeights,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BatchCaseArgs {
+    /// A case folder, its label map found as `medxr batch` finds it.
+    #[arg(conflicts_with = "labels")]
+    pub case: Option<PathBuf>,
+    /// The label map itself (with --name), for cohorts listed in a manifest.
+    #[arg(long, requires = "name")]
+    pub labels: Option<PathBuf>,
+    /// The case's name: its folder under OUT [default: the CASE folder's name].
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Pipeline for every label: model1, model2, model3, or mc (marching cubes of the mask).
+    #[arg(long, value_parser = PossibleValuesParser::new(["mc", "model1", "model2", "model3"]))]
+    pub pipeline: String,
+    /// The cohort's output folder (the case goes in OUT/CASE).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub accuracy: AccuracyWeights,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BatchCollectArgs {
+    /// The cohort's output folder.
+    pub out: PathBuf,
+    /// Where to write the CSV [default: OUT/metrics.csv].
+    #[arg(long)]
+    pub table: Option<PathBuf>,
 }
 
 /// How `compare` and `batch` weigh Dice against voxel accuracy in A_total.

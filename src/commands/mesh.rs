@@ -456,6 +456,43 @@ fn batch_case(
     Ok(rows)
 }
 
+/// The header of the cohort CSV `medxr batch` and `medxr batch-collect` write.
+const BATCH_HEADER: &str = "case,label,voxels,mask_ml,mesh_ml,triangles,dice,a_vox,a_total,hausdorff_mm,hd95_mm,mean_mm,closed,seconds\n";
+
+/// Why a case folder cannot be meshed, before anything is read.
+const NO_LABEL_MAP: &str = "no label map (segmentation.nii.gz, or one file named *seg* or *label*)";
+
+/// One case of a cohort into `out/CASE`: its label map found (or given) and meshed, every label's
+/// row in `out/CASE/metrics.csv`.
+fn mesh_case(
+    labels: Option<&std::path::Path>,
+    case_out: &std::path::Path,
+    pipeline: Option<medxr_mesh::pipelines::Pipeline>,
+    weights: [f64; 2],
+) -> Result<(), String> {
+    let labels = labels.ok_or(NO_LABEL_MAP)?;
+    batch_case(labels, case_out, pipeline, weights).map(|_| ())
+}
+
+/// The cohort CSV from each finished case's rows, in case order, and the failures' lines.
+fn collect_rows(
+    out: &std::path::Path,
+    cases: &[(String, Result<(), String>)],
+) -> (String, Vec<String>) {
+    let mut csv = String::from(BATCH_HEADER);
+    let mut failures = Vec::new();
+    for (case, result) in cases {
+        match result {
+            Ok(()) => {
+                csv +=
+                    &std::fs::read_to_string(out.join(case).join("metrics.csv")).unwrap_or_default()
+            }
+            Err(e) => failures.push(format!("{case}: {e}")),
+        }
+    }
+    (csv, failures)
+}
+
 /// `medxr batch`: cases in parallel, finished ones skipped, one CSV of every case's rows.
 pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
     use rayon::prelude::*;
@@ -475,51 +512,32 @@ pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
     let skipped = std::sync::atomic::AtomicUsize::new(0);
     let total = cases.len();
     let progress = std::io::stderr().is_terminal();
-    let results: Vec<(PathBuf, Result<(), String>)> = cases
+    let results: Vec<(String, Result<(), String>)> = cases
         .par_iter()
         .map(|case| {
-            let case_out = args
-                .out
-                .join(case.file_name().expect("a folder has a name"));
+            let name = case
+                .file_name()
+                .expect("a folder has a name")
+                .to_string_lossy()
+                .to_string();
+            let case_out = args.out.join(&name);
             let result = if case_out.join("metrics.csv").exists() {
                 skipped.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 Ok(())
             } else {
-                match case_labels(case) {
-                    Some(labels) => batch_case(&labels, &case_out, pipeline, weights).map(|_| ()),
-                    None => Err(
-                        "no label map (segmentation.nii.gz, or one file named *seg* or *label*)"
-                            .into(),
-                    ),
-                }
+                mesh_case(case_labels(case).as_deref(), &case_out, pipeline, weights)
             };
             let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             if progress {
                 eprint!("\rmedxr: {n}/{total} cases");
             }
-            (case.clone(), result)
+            (name, result)
         })
         .collect();
     if progress {
         eprintln!();
     }
-    let mut csv = String::from(
-        "case,label,voxels,mask_ml,mesh_ml,triangles,dice,a_vox,a_total,hausdorff_mm,hd95_mm,mean_mm,closed,seconds\n",
-    );
-    let mut failures = Vec::new();
-    for (case, result) in &results {
-        match result {
-            Ok(()) => {
-                csv += &std::fs::read_to_string(
-                    args.out
-                        .join(case.file_name().expect("named"))
-                        .join("metrics.csv"),
-                )
-                .unwrap_or_default()
-            }
-            Err(e) => failures.push(format!("{}: {e}", case.display())),
-        }
-    }
+    let (csv, failures) = collect_rows(&args.out, &results);
     let table = args.out.join("metrics.csv");
     std::fs::write(&table, csv).map_err(|e| format!("{}: cannot write: {e}", table.display()))?;
     let skipped = skipped.into_inner();
@@ -529,6 +547,95 @@ pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
         total - skipped - failures.len(),
         failures.len(),
         table.display()
+    );
+    for f in failures {
+        report += &format!("\n  {f}");
+    }
+    Ok(report)
+}
+
+/// What `medxr batch-case` leaves in `OUT/CASE/status.txt`: "ok", or "failed: " and the error.
+const STATUS_FILE: &str = "status.txt";
+
+/// `medxr batch-case`: one case as a workflow job runs it. A case that fails (bad or missing
+/// labels) is recorded in its status file and is not an error of the job, so the workflow goes on
+/// and reports it; only failing to write the record is.
+pub fn batch_case_command(args: &crate::cli::BatchCaseArgs) -> Result<String, String> {
+    let pipeline = medxr_mesh::pipelines::Pipeline::from_name(&args.pipeline);
+    let weights = args.accuracy.get()?;
+    let (name, labels) = match (&args.case, &args.labels, &args.name) {
+        (Some(dir), None, name) => (
+            name.clone().unwrap_or_else(|| {
+                dir.file_name()
+                    .map(|n| n.to_string_lossy().to_string())
+                    .unwrap_or_default()
+            }),
+            case_labels(dir),
+        ),
+        (None, Some(labels), Some(name)) => (name.clone(), Some(labels.clone())),
+        _ => return Err("give a CASE folder, or --labels FILE with --name CASE".into()),
+    };
+    if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+        return Err(format!("{name:?} cannot name a case folder"));
+    }
+    let case_out = args.out.join(&name);
+    std::fs::create_dir_all(&case_out).map_err(|e| format!("{}: {e}", case_out.display()))?;
+    // A stale row file from an earlier failed try must not be collected.
+    let _ = std::fs::remove_file(case_out.join("metrics.csv"));
+    let result = mesh_case(labels.as_deref(), &case_out, pipeline, weights);
+    let status = match &result {
+        Ok(()) => "ok\n".to_string(),
+        Err(e) => format!("failed: {e}\n"),
+    };
+    let path = case_out.join(STATUS_FILE);
+    std::fs::write(&path, &status).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+    Ok(format!("{name}: {}", status.trim_end()))
+}
+
+/// `medxr batch-collect OUT`: the cohort CSV of every case folder `batch-case` recorded in OUT,
+/// exactly as `medxr batch` assembles it, and the failures.
+pub fn batch_collect(args: &crate::cli::BatchCollectArgs) -> Result<String, String> {
+    let mut names: Vec<String> = std::fs::read_dir(&args.out)
+        .map_err(|e| format!("{}: cannot read: {e}", args.out.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join(STATUS_FILE).is_file())
+        .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().to_string()))
+        .collect();
+    names.sort();
+    let cases: Vec<(String, Result<(), String>)> = names
+        .into_iter()
+        .map(|name| {
+            let status =
+                std::fs::read_to_string(args.out.join(&name).join(STATUS_FILE)).unwrap_or_default();
+            let result = match status.trim_end().strip_prefix("failed: ") {
+                Some(error) => Err(error.to_string()),
+                None if status.trim_end() == "ok" => Ok(()),
+                None => Err(format!("unreadable status {:?}", status.trim_end())),
+            };
+            (name, result)
+        })
+        .collect();
+    let (csv, failures) = collect_rows(&args.out, &cases);
+    let table = args
+        .table
+        .clone()
+        .unwrap_or_else(|| args.out.join("metrics.csv"));
+    std::fs::write(&table, csv).map_err(|e| format!("{}: cannot write: {e}", table.display()))?;
+    let failed = args.out.join("failures.txt");
+    std::fs::write(
+        &failed,
+        failures
+            .iter()
+            .map(|f| format!("{f}\n"))
+            .collect::<String>(),
+    )
+    .map_err(|e| format!("{}: cannot write: {e}", failed.display()))?;
+    let mut report = format!(
+        "{} cases, {} failed; wrote {} and {}",
+        cases.len(),
+        failures.len(),
+        table.display(),
+        failed.display()
     );
     for f in failures {
         report += &format!("\n  {f}");

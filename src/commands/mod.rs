@@ -22,6 +22,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Lesson(LessonCommand::Check { file })) => lesson::check(&file),
         Some(Command::Lesson(LessonCommand::Run(args))) => lesson::run(args),
         Some(Command::Batch(args)) => mesh::batch(&args).map(print),
+        Some(Command::BatchCase(args)) => mesh::batch_case_command(&args).map(print),
+        Some(Command::BatchCollect(args)) => mesh::batch_collect(&args).map(print),
         Some(Command::Alpha(args)) => mesh::alpha(&args).map(print),
         Some(Command::Compare(args)) => mesh::compare(&args).map(print),
         Some(Command::Replay(args)) => replay::run(args),

@@ -1,0 +1,302 @@
+//! The cohort workflow (`workflows/cohort`) through Snakemake with the local profile: its cohort
+//! CSV is `medxr batch`'s on the same cases, a failed case is recorded and the others go on, an
+//! interrupted run finishes only what is missing, and the Kubernetes profile plans every job.
+//! Snakemake comes from `MEDXR_SNAKEMAKE` (scripts/test.sh installs it into a venv for CI).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+mod common;
+use common::{scratch_dir, shared_data};
+
+fn snakemake() -> Option<PathBuf> {
+    let found = std::env::var_os("MEDXR_SNAKEMAKE")
+        .map(PathBuf::from)
+        .filter(|p| p.is_file());
+    if found.is_none() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but MEDXR_SNAKEMAKE names no snakemake executable"
+        );
+        println!("skipped: set MEDXR_SNAKEMAKE to a snakemake executable");
+    }
+    found
+}
+
+/// Balls of label 1 with a smaller ball of label 2, one case folder each (the KiTS layout).
+fn synthetic_cohort(root: &Path, cases: usize) {
+    use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
+    for n in 0..cases {
+        let radius = 6.0 + n as f64;
+        let g = Geometry::axis_aligned(
+            [32, 32, 24],
+            glam::DVec3::new(1.0, 1.0, 1.5),
+            glam::DVec3::ZERO,
+        )
+        .unwrap();
+        let centre = glam::DVec3::new(16.0, 16.0, 18.0);
+        let v: Vec<u8> = (0..g.voxel_count())
+            .map(|i| {
+                let p = g.index_to_lps(glam::DVec3::new(
+                    (i % 32) as f64,
+                    ((i / 32) % 32) as f64,
+                    (i / 1024) as f64,
+                ));
+                if p.distance(centre + glam::DVec3::X * radius * 0.5) < 3.0 {
+                    2
+                } else if p.distance(centre) < radius {
+                    1
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let case = root.join(format!("case_{n:05}"));
+        std::fs::create_dir_all(&case).unwrap();
+        let volume = Volume::new(
+            g,
+            Voxels::U8(v),
+            Rescale::IDENTITY,
+            Modality::Other,
+            "labels",
+        )
+        .unwrap();
+        medxr_volume::write::write_nifti(&volume, &case.join("segmentation.nii.gz"), true).unwrap();
+    }
+}
+
+/// The CSV without its `seconds` column (each run times itself), rows in file order.
+fn without_seconds(csv: &str) -> Vec<String> {
+    let header: Vec<&str> = csv.lines().next().unwrap_or_default().split(',').collect();
+    let seconds = header.iter().position(|h| *h == "seconds").unwrap();
+    csv.lines()
+        .map(|line| {
+            let mut fields: Vec<&str> = line.split(',').collect();
+            fields.remove(seconds);
+            fields.join(",")
+        })
+        .collect()
+}
+
+fn workflow_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("workflows/cohort")
+}
+
+fn run_snakemake(
+    snakemake: &Path,
+    work: &Path,
+    cohort: &Path,
+    out: &Path,
+    profile: &str,
+    extra: &[&str],
+) -> std::process::Child {
+    let flow = workflow_dir();
+    Command::new(snakemake)
+        .arg("--snakefile")
+        .arg(flow.join("Snakefile"))
+        .arg("--profile")
+        .arg(flow.join("profiles").join(profile))
+        .arg("--directory")
+        .arg(work)
+        .arg("--config")
+        .arg(format!("cohort={}", cohort.display()))
+        .arg(format!("out={}", out.display()))
+        .arg(format!("medxr={}", env!("CARGO_BIN_EXE_medxr")))
+        .arg("pipeline=mc")
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("snakemake runs")
+}
+
+fn finished(child: std::process::Child) -> (bool, String) {
+    let output = child.wait_with_output().unwrap();
+    (
+        output.status.success(),
+        String::from_utf8_lossy(&output.stdout).to_string()
+            + &String::from_utf8_lossy(&output.stderr),
+    )
+}
+
+#[test]
+fn the_cohort_workflow_gives_batchs_csv_records_failures_and_resumes() {
+    let Some(snakemake) = snakemake() else {
+        return;
+    };
+    let dir = scratch_dir("workflow");
+    let (cohort, work) = (dir.join("cohort"), dir.join("work"));
+    synthetic_cohort(&cohort, 4);
+    // The shared chest CT's tumour labels as a fifth case, and a case with no label map.
+    if let Some(labels) = shared_data("ct-chest-nrrd/lung1_label.nrrd") {
+        std::fs::create_dir_all(cohort.join("chest")).unwrap();
+        std::fs::copy(labels, cohort.join("chest/lung1_label.nrrd")).unwrap();
+    }
+    std::fs::create_dir_all(cohort.join("empty")).unwrap();
+    std::fs::create_dir_all(&work).unwrap();
+
+    let batch_out = dir.join("batch");
+    let batch = Command::new(env!("CARGO_BIN_EXE_medxr"))
+        .args([
+            "batch",
+            cohort.to_str().unwrap(),
+            "--pipeline",
+            "mc",
+            "--out",
+        ])
+        .arg(&batch_out)
+        .output()
+        .unwrap();
+    assert!(
+        batch.status.success(),
+        "{}",
+        String::from_utf8_lossy(&batch.stderr)
+    );
+
+    let out = dir.join("results");
+    let (ok, log) = finished(run_snakemake(
+        &snakemake,
+        &work,
+        &cohort,
+        &out,
+        "local",
+        &["--cores", "2"],
+    ));
+    assert!(ok, "{log}");
+    let ours = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let theirs = std::fs::read_to_string(batch_out.join("metrics.csv")).unwrap();
+    assert_eq!(without_seconds(&ours), without_seconds(&theirs));
+    assert!(ours.lines().count() >= 1 + 4 * 2, "{ours}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("failures.txt")).unwrap(),
+        "empty: no label map (segmentation.nii.gz, or one file named *seg* or *label*)\n"
+    );
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(summary.starts_with("pipeline,label,metric,cases,median,q1,q3,min,max"));
+    assert!(summary.contains("mc,1,dice,"), "{summary}");
+    let page = std::fs::read_to_string(out.join("index.html")).unwrap();
+    assert!(page.contains("failed</h1>") && page.contains("empty: no label map"));
+    assert!(out.join("plots/dice.png").exists());
+
+    // A second run has nothing to do.
+    let (ok, log) = finished(run_snakemake(
+        &snakemake,
+        &work,
+        &cohort,
+        &out,
+        "local",
+        &["--cores", "2"],
+    ));
+    assert!(ok && log.contains("Nothing to be done"), "{log}");
+
+    // Interrupted halfway: stop Snakemake as soon as some cases are done, run it again, and
+    // only the missing ones are made.
+    synthetic_cohort(&cohort, 12);
+    let mut child = run_snakemake(&snakemake, &work, &cohort, &out, "local", &["--cores", "1"]);
+    let statuses = |out: &Path| -> Vec<(String, std::time::SystemTime)> {
+        let mut found: Vec<_> = std::fs::read_dir(out)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter_map(|e| {
+                let status = e.path().join("status.txt");
+                let time = std::fs::metadata(&status).ok()?.modified().ok()?;
+                Some((e.file_name().to_string_lossy().to_string(), time))
+            })
+            .collect();
+        found.sort();
+        found
+    };
+    let before = statuses(&out).len();
+    let start = std::time::Instant::now();
+    while statuses(&out).len() < before + 2 && start.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    // SIGINT, as Ctrl+C: Snakemake stops its jobs and marks what was being written incomplete.
+    Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    let _ = child.wait();
+    let done = statuses(&out);
+    assert!(
+        done.len() < 6 + 8,
+        "the run was stopped before the end: {done:?}"
+    );
+    // What Snakemake plans now: every missing case, and a job it was writing when stopped
+    // (marked incomplete), but none it had finished.
+    let (ok, plan) = finished(run_snakemake(
+        &snakemake,
+        &work,
+        &cohort,
+        &out,
+        "local",
+        &["--dry-run"],
+    ));
+    assert!(ok, "{plan}");
+    let planned: std::collections::BTreeSet<String> = plan
+        .split("case=")
+        .skip(1)
+        .filter_map(|rest| rest.split_whitespace().next())
+        .map(|c| c.trim_end_matches(',').to_string())
+        .collect();
+    for n in 0..12 {
+        let case = format!("case_{n:05}");
+        if !done.iter().any(|(c, _)| *c == case) {
+            assert!(
+                planned.contains(&case),
+                "{case} missing but not planned:\n{plan}"
+            );
+        }
+    }
+    let kept: Vec<_> = done.iter().filter(|(c, _)| !planned.contains(c)).collect();
+    assert!(
+        kept.len() >= 6 + 1,
+        "finished cases are not planned again:\n{plan}"
+    );
+    let (ok, log) = finished(run_snakemake(
+        &snakemake,
+        &work,
+        &cohort,
+        &out,
+        "local",
+        &["--cores", "2"],
+    ));
+    assert!(ok, "{log}");
+    let after = statuses(&out);
+    assert_eq!(after.len(), 6 + 8, "every case recorded: {after:?}");
+    for (case, time) in kept {
+        let again = after.iter().find(|(c, _)| c == case).unwrap();
+        assert_eq!(&again.1, time, "{case} was made again");
+    }
+    let rows = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert_eq!(
+        rows.lines().filter(|l| l.starts_with("case_")).count(),
+        12 * 2
+    );
+
+    // The Kubernetes profile plans every job without a cluster. Its S3 storage would need
+    // credentials even to look, so the plan is made against the filesystem storage provider.
+    let fresh = dir.join("planned");
+    let storage = dir.join("storage");
+    let (ok, log) = finished(run_snakemake(
+        &snakemake,
+        &work,
+        &cohort,
+        &fresh,
+        "kubernetes",
+        &[
+            "--dry-run",
+            "--default-storage-provider",
+            "fs",
+            "--default-storage-prefix",
+            storage.to_str().unwrap(),
+        ],
+    ));
+    assert!(ok, "{log}");
+    assert!(
+        log.contains("surfaces") && log.contains("aggregate"),
+        "{log}"
+    );
+    assert!(log.contains("surfaces        14"), "a job per case:\n{log}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
