@@ -5,7 +5,7 @@
 # build), then clippy with warnings as errors.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh mesa-vulkan-drivers libvulkan1 pkg-config cmake g++ xvfb openbox xdotool x11-apps libopenxr-dev
+bash scripts/setup.sh mesa-vulkan-drivers libvulkan1 pkg-config cmake g++ xvfb openbox xdotool x11-apps libopenxr-dev slurm-wlm munge python3-venv
 # Render on Vulkan only: a GL fallback would render nothing headless.
 export WGPU_BACKEND="${WGPU_BACKEND:-vulkan}"
 # The Vulkan loader asks for a runtime dir even headless; give it a private one.

@@ -300,3 +300,123 @@ fn the_cohort_workflow_gives_batchs_csv_records_failures_and_resumes() {
     assert!(log.contains("surfaces        14"), "a job per case:\n{log}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Stops the test's Slurm daemons however the test ends.
+struct LocalCluster(PathBuf);
+
+impl Drop for LocalCluster {
+    fn drop(&mut self) {
+        let _ = Command::new("bash")
+            .arg(workflow_dir().join("slurm/local-cluster.sh"))
+            .arg("stop")
+            .arg(&self.0)
+            .status();
+    }
+}
+
+#[test]
+fn the_slurm_profile_sends_every_job_through_sbatch_and_gives_the_same_csv() {
+    let Some(snakemake) = snakemake() else {
+        return;
+    };
+    let have_slurm = Command::new("slurmctld").arg("-V").output().is_ok()
+        && Command::new("munged").arg("-V").output().is_ok();
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| o.stdout.starts_with(b"0\n"));
+    if !(have_slurm && root) {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but slurm-wlm and munge are not installed, or this is not root"
+        );
+        println!("skipped: needs Debian's slurm-wlm and munge, and root");
+        return;
+    }
+    let dir = scratch_dir("slurm");
+    let (cohort, work, cluster) = (dir.join("cohort"), dir.join("work"), dir.join("cluster"));
+    synthetic_cohort(&cohort, 3);
+    std::fs::create_dir_all(cohort.join("empty")).unwrap();
+    std::fs::create_dir_all(&work).unwrap();
+    let started = Command::new("bash")
+        .arg(workflow_dir().join("slurm/local-cluster.sh"))
+        .arg("start")
+        .arg(&cluster)
+        .output()
+        .unwrap();
+    let _stop = LocalCluster(cluster.clone());
+    assert!(
+        started.status.success(),
+        "{}",
+        String::from_utf8_lossy(&started.stderr)
+    );
+    let conf = cluster.join("slurm.conf");
+    let path = format!(
+        "{}:{}",
+        cluster.join("bin").display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let batch_out = dir.join("batch");
+    let batch = Command::new(env!("CARGO_BIN_EXE_medxr"))
+        .args([
+            "batch",
+            cohort.to_str().unwrap(),
+            "--pipeline",
+            "mc",
+            "--out",
+        ])
+        .arg(&batch_out)
+        .output()
+        .unwrap();
+    assert!(batch.status.success());
+    let out = dir.join("results");
+    let flow = workflow_dir();
+    let run = Command::new(&snakemake)
+        .env("SLURM_CONF", &conf)
+        .env("PATH", &path)
+        .arg("--snakefile")
+        .arg(flow.join("Snakefile"))
+        .arg("--profile")
+        .arg(flow.join("profiles/slurm"))
+        .arg("--directory")
+        .arg(&work)
+        .arg("--config")
+        .arg(format!("cohort={}", cohort.display()))
+        .arg(format!("out={}", out.display()))
+        .arg(format!("medxr={}", env!("CARGO_BIN_EXE_medxr")))
+        .arg("pipeline=mc")
+        // No accounting database here: job states from squeue, and no account to charge.
+        .args([
+            "--slurm-status-command",
+            "squeue",
+            "--slurm-no-account",
+            "--slurm-init-seconds-before-status-checks",
+            "1",
+        ])
+        .output()
+        .unwrap();
+    let log =
+        String::from_utf8_lossy(&run.stdout).to_string() + &String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{log}");
+    let ours = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let theirs = std::fs::read_to_string(batch_out.join("metrics.csv")).unwrap();
+    assert_eq!(without_seconds(&ours), without_seconds(&theirs));
+    // Every job (one per case, and the aggregate) ran as a Slurm batch job, as the job
+    // completion log shows.
+    let sacct = Command::new("sacct")
+        .env("SLURM_CONF", &conf)
+        .args([
+            "--completion",
+            "--noheader",
+            "--parsable2",
+            "--format=JobID,State",
+        ])
+        .output()
+        .unwrap();
+    let jobs = String::from_utf8_lossy(&sacct.stdout).to_string();
+    let completed = jobs.lines().filter(|l| l.ends_with("|COMPLETED")).count();
+    assert_eq!(completed, 4 + 1, "{jobs}\n{log}");
+    assert!(log.contains("has been submitted with SLURM jobid"), "{log}");
+    drop(_stop);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

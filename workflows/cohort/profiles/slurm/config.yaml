@@ -8,4 +8,3 @@ rerun-incomplete: true
 latency-wait: 30
 default-resources:
   slurm_partition: "debug"
-  slurm_account: ""
