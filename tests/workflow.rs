@@ -166,7 +166,8 @@ fn the_cohort_workflow_gives_batchs_csv_records_failures_and_resumes() {
     let ours = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
     let theirs = std::fs::read_to_string(batch_out.join("metrics.csv")).unwrap();
     assert_eq!(without_seconds(&ours), without_seconds(&theirs));
-    assert!(ours.lines().count() >= 1 + 4 * 2, "{ours}");
+    // The header and two labels in each synthetic case, at least.
+    assert!(ours.lines().count() > 4 * 2, "{ours}");
     assert_eq!(
         std::fs::read_to_string(out.join("failures.txt")).unwrap(),
         "empty: no label map (segmentation.nii.gz, or one file named *seg* or *label*)\n"
@@ -250,7 +251,8 @@ fn the_cohort_workflow_gives_batchs_csv_records_failures_and_resumes() {
     }
     let kept: Vec<_> = done.iter().filter(|(c, _)| !planned.contains(c)).collect();
     assert!(
-        kept.len() >= 6 + 1,
+        // The six cases of the first run, and one or more of this one.
+        kept.len() > 6,
         "finished cases are not planned again:\n{plan}"
     );
     let (ok, log) = finished(run_snakemake(
