@@ -57,6 +57,9 @@ pub struct DoseScene {
     pub wash_opacity: f32,
     pub surface_opacity: f32,
     pub status: String,
+    /// The "add level" field and why its last entry was refused.
+    pub new_level: String,
+    pub level_error: String,
     task: Option<Task<Vec<RoiResult>>>,
     started: bool,
 }
@@ -125,6 +128,8 @@ impl DoseScene {
             wash_opacity: 0.4,
             surface_opacity: 0.6,
             status: String::new(),
+            new_level: String::new(),
+            level_error: String::new(),
             task: None,
             started: false,
         }
@@ -495,6 +500,40 @@ fn dose_controls(ui: &mut egui::Ui, scene: &mut DoseScene) {
                 ui.end_row();
             }
         });
+    // Another level, in Gy or (with a prescription) in %.
+    ui.horizontal(|ui| {
+        let field = ui.add(
+            egui::TextEdit::singleline(&mut scene.new_level)
+                .desired_width(70.0)
+                .hint_text(if prescription.is_some() {
+                    "80% or 12.5"
+                } else {
+                    "12.5"
+                }),
+        );
+        let entered = (field.has_focus() || field.lost_focus())
+            && ui.input(|i| i.key_pressed(egui::Key::Enter));
+        if (ui.button("add level").clicked() || entered) && !scene.new_level.trim().is_empty() {
+            match IsodoseLevel::parse(&scene.new_level).and_then(|l| l.gy(prescription).map(|_| l))
+            {
+                Ok(level) => {
+                    scene.levels.push(IsodoseEntry {
+                        level,
+                        lines: true,
+                        surface: false,
+                        entity: None,
+                        task: None,
+                    });
+                    scene.new_level.clear();
+                    scene.level_error.clear();
+                }
+                Err(e) => scene.level_error = e,
+            }
+        }
+    });
+    if !scene.level_error.is_empty() {
+        ui.colored_label(egui::Color32::from_rgb(240, 110, 100), &scene.level_error);
+    }
     legend(ui, scene.max_gy, prescription);
 }
 
