@@ -1,12 +1,12 @@
-//! DICOM-RT objects: structure sets (named, coloured ROIs of planar contours in LPS, rasterised
-//! onto a volume grid) and plans (beams with their control points), for the radiotherapy plugin.
+//! DICOM-RT objects: structure sets (named, coloured ROIs of planar contours in LPS), plans (beams
+//! with their control points, the prescription) and what a dose file says of its values, for the
+//! radiotherapy plugin (which turns ROIs into masks and surfaces).
 
 use crate::dicom::{Extent, float, floats, int, open, text};
 use crate::error::LoadError;
-use crate::geometry::Geometry;
 use dicom_dictionary_std::tags;
 use dicom_object::mem::InMemDicomObject;
-use glam::{DVec2, DVec3};
+use glam::DVec3;
 use std::path::Path;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -146,74 +146,6 @@ pub fn read_structure_set(path: &Path) -> Result<StructureSet, LoadError> {
         frame_of_reference,
         rois,
     })
-}
-
-/// Even-odd test of a point against a polygon (in any 2D frame).
-fn inside(polygon: &[DVec2], p: DVec2) -> bool {
-    let mut inside = false;
-    let mut j = polygon.len() - 1;
-    for i in 0..polygon.len() {
-        let (a, b) = (polygon[i], polygon[j]);
-        if (a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x {
-            inside = !inside;
-        }
-        j = i;
-    }
-    inside
-}
-
-/// Rasterise an ROI's closed planar contours onto `geometry`: a voxel is inside when its centre
-/// is inside an odd number of the contours on its slice (so inner contours cut holes). Contours
-/// must lie in the grid's slice planes (within a quarter of the slice spacing).
-pub fn rasterize(roi: &Roi, geometry: &Geometry) -> Result<Vec<u8>, String> {
-    let [nx, ny, nz] = geometry.size;
-    let mut mask = vec![0u8; geometry.voxel_count()];
-    for contour in roi
-        .contours
-        .iter()
-        .filter(|c| c.kind == ContourKind::ClosedPlanar && c.points.len() >= 3)
-    {
-        let index: Vec<DVec3> = contour
-            .points
-            .iter()
-            .map(|&p| geometry.lps_to_index(p))
-            .collect();
-        let k = index[0].z.round();
-        if index.iter().any(|p| (p.z - k).abs() > 0.25) {
-            return Err(format!(
-                "a contour of {:?} does not lie in a slice of the volume grid",
-                roi.name
-            ));
-        }
-        if k < 0.0 || k >= nz as f64 {
-            continue;
-        }
-        let polygon: Vec<DVec2> = index.iter().map(|p| p.truncate()).collect();
-        let (lo, hi) = polygon
-            .iter()
-            .fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(*p), hi.max(*p))
-            });
-        let (i0, i1) = (
-            lo.x.ceil().max(0.0) as usize,
-            (hi.x.floor().min(nx as f64 - 1.0)).max(-1.0),
-        );
-        let (j0, j1) = (
-            lo.y.ceil().max(0.0) as usize,
-            (hi.y.floor().min(ny as f64 - 1.0)).max(-1.0),
-        );
-        if i1 < 0.0 || j1 < 0.0 {
-            continue;
-        }
-        for j in j0..=j1 as usize {
-            for i in i0..=i1 as usize {
-                if inside(&polygon, DVec2::new(i as f64, j as f64)) {
-                    mask[geometry.linear_index(i, j, k as usize)] ^= 1;
-                }
-            }
-        }
-    }
-    Ok(mask)
 }
 
 /// One field shape and pose of a beam.
@@ -359,55 +291,6 @@ pub fn read_plan(path: &Path) -> Result<Plan, LoadError> {
             .and_then(|setup| text(setup, tags::PATIENT_POSITION)),
         beams,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn rasterising_a_square_with_a_hole_fills_the_ring_only() {
-        let g =
-            Geometry::axis_aligned([10, 10, 3], DVec3::ONE, DVec3::new(0.0, 0.0, -1.0)).unwrap();
-        let square = |lo: f64, hi: f64| Contour {
-            kind: ContourKind::ClosedPlanar,
-            points: [(lo, lo), (hi, lo), (hi, hi), (lo, hi)]
-                .iter()
-                .map(|&(x, y)| DVec3::new(x, y, 0.0))
-                .collect(),
-        };
-        let roi = Roi {
-            number: 1,
-            name: "ring".into(),
-            color: [255, 0, 0],
-            contours: vec![square(0.5, 8.5), square(2.5, 6.5)],
-        };
-        let mask = rasterize(&roi, &g).unwrap();
-        // Slice k = 1 is z = 0. Voxel centres 1..=8 are inside the outer square, 3..=6 in the hole.
-        let at = |i, j, k| mask[g.linear_index(i, j, k)];
-        assert_eq!(at(1, 1, 1), 1);
-        assert_eq!(at(8, 4, 1), 1);
-        assert_eq!(at(4, 4, 1), 0, "the hole");
-        assert_eq!(at(0, 0, 1), 0);
-        assert_eq!(at(4, 1, 0), 0, "other slices untouched");
-        assert_eq!(mask.iter().map(|&v| v as usize).sum::<usize>(), 64 - 16);
-        let tilted = Roi {
-            contours: vec![Contour {
-                kind: ContourKind::ClosedPlanar,
-                points: vec![
-                    DVec3::new(0.0, 0.0, 0.0),
-                    DVec3::new(5.0, 0.0, 1.0),
-                    DVec3::new(0.0, 5.0, 0.0),
-                ],
-            }],
-            ..roi
-        };
-        assert!(
-            rasterize(&tilted, &g)
-                .unwrap_err()
-                .contains("does not lie in a slice")
-        );
-    }
 }
 
 /// What an RTDOSE file says about its values, beside the grid itself.

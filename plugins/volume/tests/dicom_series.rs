@@ -516,7 +516,7 @@ fn absurd_declared_sizes_are_refused_before_allocating() {
 
 #[test]
 fn rt_structure_set_rois_contours_and_rasterised_masks() {
-    use medxr_volume::rt::{ContourKind, rasterize, read_structure_set};
+    use medxr_volume::rt::{ContourKind, read_structure_set};
     let Some(path) = shared("rt/rtstruct.dcm") else {
         return;
     };
@@ -544,35 +544,6 @@ fn rt_structure_set_rois_contours_and_rasterised_masks() {
         DVec3::new(-200.0, 150.0, -200.0)
     );
     assert_eq!(set.rois[1].contours[0].kind, ContourKind::Point);
-    // On a 2 mm grid through z = -200, the mask area of the first contour matches its polygon area.
-    let grid = medxr_volume::Geometry::axis_aligned(
-        [221, 221, 3],
-        DVec3::new(2.0, 2.0, 10.0),
-        DVec3::new(-220.0, -220.0, -210.0),
-    )
-    .unwrap();
-    let mask = rasterize(
-        &medxr_volume::rt::Roi {
-            contours: vec![patient.contours[0].clone()],
-            ..patient.clone()
-        },
-        &grid,
-    )
-    .unwrap();
-    let pts = &patient.contours[0].points;
-    let area: f64 = (0..pts.len())
-        .map(|i| {
-            let (a, b) = (pts[i], pts[(i + 1) % pts.len()]);
-            a.x * b.y - b.x * a.y
-        })
-        .sum::<f64>()
-        .abs()
-        / 2.0;
-    let counted = mask.iter().map(|&v| v as f64).sum::<f64>() * 4.0;
-    assert!(
-        (counted - area).abs() / area < 0.02,
-        "mask {counted} mm2 vs polygon {area} mm2"
-    );
     // The catphan series' structure set holds three isocentre points.
     let Some(catphan) = shared(
         "dicom-cbct-catphan/RS.1.2.246.352.61.4.4629243971856054928.10351809266615445418.dcm",
