@@ -167,7 +167,8 @@ pub struct BatchCaseArgs {
     /// The label map itself (with --name), for cohorts listed in a manifest.
     #[arg(long, requires = "name")]
     pub labels: Option<PathBuf>,
-    /// The case's name: its folder under OUT [default: the CASE folder's name].
+    /// The case's name: its folder under OUT [default: the CASE folder's name]. Without CASE or
+    /// --labels the case has no label map, which is recorded as its failure.
     #[arg(long)]
     pub name: Option<String>,
     /// Pipeline for every label: model1, model2, model3, or mc (marching cubes of the mask).

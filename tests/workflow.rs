@@ -427,3 +427,70 @@ fn the_slurm_profile_sends_every_job_through_sbatch_and_gives_the_same_csv() {
     drop(_stop);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_manifest_cohort_is_described_meshed_and_rendered_case_by_case() {
+    let Some(snakemake) = snakemake() else {
+        return;
+    };
+    let Some(breast) = shared_data("rt-breast") else {
+        return;
+    };
+    let dir = scratch_dir("manifest");
+    let (cohort, work) = (dir.join("cohort"), dir.join("work"));
+    synthetic_cohort(&cohort, 1);
+    std::fs::create_dir_all(&work).unwrap();
+    let ball = cohort.join("case_00000/segmentation.nii.gz");
+    // A label map that is its own image, and a CT slice with a plan but no labels.
+    let manifest = dir.join("cohort.csv");
+    std::fs::write(
+        &manifest,
+        format!(
+            "case,image,labels,plan\nball,{},{},\nbreast,{},,{}\n",
+            ball.display(),
+            ball.display(),
+            breast.join("ct.0.dcm").display(),
+            breast.join("rtplan.dcm").display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("results");
+    let flow = workflow_dir();
+    let run = Command::new(&snakemake)
+        .arg("--snakefile")
+        .arg(flow.join("Snakefile"))
+        .arg("--profile")
+        .arg(flow.join("profiles/local"))
+        .arg("--directory")
+        .arg(&work)
+        .args(["--cores", "2", "--config"])
+        .arg(format!("manifest={}", manifest.display()))
+        .arg(format!("out={}", out.display()))
+        .arg(format!("medxr={}", env!("CARGO_BIN_EXE_medxr")))
+        .arg("pipeline=mc")
+        .output()
+        .unwrap();
+    let log =
+        String::from_utf8_lossy(&run.stdout).to_string() + &String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{log}");
+    let info = |case: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(out.join(case).join("info.json")).unwrap())
+            .unwrap()
+    };
+    assert_eq!(info("ball")["size"], serde_json::json!([32, 32, 24]));
+    assert_eq!(info("breast")["modality"], "CT");
+    assert_eq!(
+        std::fs::read_to_string(out.join("ball/status.txt")).unwrap(),
+        "ok\n"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("failures.txt")).unwrap(),
+        "breast: no label map (segmentation.nii.gz, or one file named *seg* or *label*)\n"
+    );
+    let drr = std::fs::read_to_string(out.join("breast/drr.txt")).unwrap();
+    assert!(drr.starts_with("DRR 512x512 px of beam 1 (3 RAO)"), "{drr}");
+    assert!(out.join("breast/drr.png").exists());
+    let rows = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert_eq!(rows.lines().filter(|l| l.starts_with("ball,")).count(), 2);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -572,8 +572,8 @@ pub fn batch_case_command(args: &crate::cli::BatchCaseArgs) -> Result<String, St
             }),
             case_labels(dir),
         ),
-        (None, Some(labels), Some(name)) => (name.clone(), Some(labels.clone())),
-        _ => return Err("give a CASE folder, or --labels FILE with --name CASE".into()),
+        (None, labels, Some(name)) => (name.clone(), labels.clone()),
+        _ => return Err("give a CASE folder, or --name CASE (with --labels FILE)".into()),
     };
     if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
         return Err(format!("{name:?} cannot name a case folder"));
