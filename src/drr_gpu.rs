@@ -6,7 +6,7 @@ use crate::headless::{
     MAX_FRAMES, SettledFrames, capture_when_ready, finish_headless_app, headless_plugins,
     image_target,
 };
-use bevy::camera::RenderTarget;
+use bevy::camera::{CameraProjection, RenderTarget};
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::log::LogPlugin;
 use bevy::prelude::*;
@@ -23,6 +23,32 @@ use std::sync::atomic::Ordering;
 /// Marks the camera standing at the beam's source.
 #[derive(Component)]
 struct SourceCamera;
+
+/// The source camera's perspective through the detector's edges. Bevy gives a perspective
+/// projection its target's aspect (pixels); a detector's pixels need not be square, so its
+/// frustum keeps the detector's own aspect (millimetres) whatever the target's size.
+#[derive(Clone, Debug)]
+struct DetectorProjection(PerspectiveProjection);
+
+impl CameraProjection for DetectorProjection {
+    fn get_clip_from_view(&self) -> Mat4 {
+        self.0.get_clip_from_view()
+    }
+
+    fn get_clip_from_view_for_sub(&self, sub_view: &bevy::camera::SubCameraView) -> Mat4 {
+        self.0.get_clip_from_view_for_sub(sub_view)
+    }
+
+    fn update(&mut self, _width: f32, _height: f32) {}
+
+    fn far(&self) -> f32 {
+        self.0.far
+    }
+
+    fn get_frustum_corners(&self, z_near: f32, z_far: f32) -> [bevy::math::Vec3A; 8] {
+        self.0.get_frustum_corners(z_near, z_far)
+    }
+}
 
 /// A headless app that renders DRRs of one CT on the GPU.
 pub struct GpuDrr {
@@ -44,14 +70,6 @@ impl GpuDrr {
         raw: bool,
     ) -> Result<Self, String> {
         detector.validate()?;
-        // Bevy sets a perspective camera's aspect from its target, so pixels must be square.
-        let pixel = [0, 1].map(|a| detector.size_mm[a] / detector.pixels[a] as f64);
-        if (pixel[0] - pixel[1]).abs() > 1e-6 * pixel[0] {
-            return Err(format!(
-                "the GPU DRR needs square pixels; {:.3}x{:.3} mm ones need --backend cpu",
-                pixel[0], pixel[1]
-            ));
-        }
         crate::gpu::probe_adapter()?;
         let mut app = App::new();
         app.add_plugins(headless_plugins().disable::<LogPlugin>())
@@ -120,13 +138,13 @@ impl GpuDrr {
             lps_direction_to_bevy(-frame.towards_source),
             lps_direction_to_bevy(frame.y),
         );
-        *projection = Projection::Perspective(PerspectiveProjection {
+        *projection = Projection::custom(DetectorProjection(PerspectiveProjection {
             fov: 2.0 * ((0.5 * detector.size_mm[1]) / detector.sid).atan() as f32,
-            aspect_ratio: (detector.pixels[0] as f64 / detector.pixels[1] as f64) as f32,
+            aspect_ratio: (detector.size_mm[0] / detector.size_mm[1]) as f32,
             near: 0.01,
             far: 10.0,
             ..default()
-        });
+        }));
         self.settled.count.store(0, Ordering::Relaxed);
     }
 

@@ -958,6 +958,18 @@ fn the_gpu_drr_matches_its_cpu_twin_on_the_phantom_and_the_chest_ct() {
         &detector,
     );
     assert_drrs_agree(&gpu, &cpu, "phantom, oblique beam");
+    // Pixels 3.125 mm wide and 6.25 mm tall, as a detector binned unevenly has.
+    let binned = Detector {
+        sid: 1500.0,
+        size_mm: [400.0, 400.0],
+        pixels: [128, 64],
+    };
+    let (gpu, cpu) = gpu_and_cpu_drr(
+        &phantom,
+        BeamPose::head_first_supine(30.0, 15.0, 10.0, TUMOUR_CENTER),
+        &binned,
+    );
+    assert_drrs_agree(&gpu, &cpu, "phantom, non-square pixels");
     let Some(path) = medxr_volume::shared_data("ct-chest-nrrd/lung1_image.nrrd") else {
         return;
     };
