@@ -149,14 +149,28 @@ pub struct BatchArgs {
     /// Folder of cases, each a folder with a label map (segmentation.nii.gz, or the one
     /// .nii/.nii.gz/.nrrd/.seg.nrrd file whose name says seg or label).
     pub dir: PathBuf,
-    /// Pipeline for every label: model1, model2, model3, or mc (marching cubes of the mask).
-    #[arg(long, value_parser = PossibleValuesParser::new(["mc", "model1", "model2", "model3"]))]
-    pub pipeline: String,
+    #[command(flatten)]
+    pub pipeline: CohortPipeline,
     /// Output folder: OUT/CASE/label-N.ply per label, OUT/metrics.csv.
     #[arg(long)]
     pub out: PathBuf,
     #[command(flatten)]
     pub accuracy: AccuracyWeights,
+}
+
+/// How `batch` and `batch-case` mesh every label.
+#[derive(clap::Args, Debug)]
+pub struct CohortPipeline {
+    /// Pipeline for every label: model1, model2, model3, or mc (marching cubes of the mask).
+    #[arg(long, value_parser = PossibleValuesParser::new(["mc", "model1", "model2", "model3"]))]
+    pub pipeline: String,
+}
+
+impl CohortPipeline {
+    /// The pipeline, `None` for plain marching cubes of the mask.
+    pub fn get(&self) -> Option<medxr_mesh::pipelines::Pipeline> {
+        medxr_mesh::pipelines::Pipeline::from_name(&self.pipeline)
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -171,9 +185,8 @@ pub struct BatchCaseArgs {
     /// --labels the case has no label map, which is recorded as its failure.
     #[arg(long)]
     pub name: Option<String>,
-    /// Pipeline for every label: model1, model2, model3, or mc (marching cubes of the mask).
-    #[arg(long, value_parser = PossibleValuesParser::new(["mc", "model1", "model2", "model3"]))]
-    pub pipeline: String,
+    #[command(flatten)]
+    pub pipeline: CohortPipeline,
     /// The cohort's output folder (the case goes in OUT/CASE).
     #[arg(long)]
     pub out: PathBuf,

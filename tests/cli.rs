@@ -903,45 +903,11 @@ fn compare_answers_malformed_meshes_with_one_error_line() {
 
 #[test]
 fn batch_meshes_every_case_writes_metrics_and_resumes() {
-    use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
     let dir = std::env::temp_dir().join(format!("medxr-cli-batch-{}", std::process::id()));
     let (cases, out) = (dir.join("kits"), dir.join("meshes"));
     // Three cases, each a ball of label 1 (kidney) with a smaller ball of label 2 (tumour).
     for (n, radius) in [8.0, 10.0, 12.0].into_iter().enumerate() {
-        let g = Geometry::axis_aligned(
-            [32, 32, 24],
-            glam::DVec3::new(1.0, 1.0, 1.5),
-            glam::DVec3::ZERO,
-        )
-        .unwrap();
-        let centre = glam::DVec3::new(16.0, 16.0, 18.0);
-        let v: Vec<u8> = (0..g.voxel_count())
-            .map(|i| {
-                let p = g.index_to_lps(glam::DVec3::new(
-                    (i % 32) as f64,
-                    ((i / 32) % 32) as f64,
-                    (i / 1024) as f64,
-                ));
-                if p.distance(centre + glam::DVec3::X * radius * 0.5) < 3.0 {
-                    2
-                } else if p.distance(centre) < radius {
-                    1
-                } else {
-                    0
-                }
-            })
-            .collect();
-        let case = cases.join(format!("case_{n:05}"));
-        std::fs::create_dir_all(&case).unwrap();
-        let volume = Volume::new(
-            g,
-            Voxels::U8(v),
-            Rescale::IDENTITY,
-            Modality::Other,
-            "labels",
-        )
-        .unwrap();
-        medxr_volume::write::write_nifti(&volume, &case.join("segmentation.nii.gz"), true).unwrap();
+        common::write_ball_case(&cases.join(format!("case_{n:05}")), radius);
     }
     std::fs::create_dir_all(cases.join("case_00003")).unwrap(); // no label map
     let args = [

@@ -25,43 +25,8 @@ fn snakemake() -> Option<PathBuf> {
 
 /// Balls of label 1 with a smaller ball of label 2, one case folder each (the KiTS layout).
 fn synthetic_cohort(root: &Path, cases: usize) {
-    use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
     for n in 0..cases {
-        let radius = 6.0 + n as f64;
-        let g = Geometry::axis_aligned(
-            [32, 32, 24],
-            glam::DVec3::new(1.0, 1.0, 1.5),
-            glam::DVec3::ZERO,
-        )
-        .unwrap();
-        let centre = glam::DVec3::new(16.0, 16.0, 18.0);
-        let v: Vec<u8> = (0..g.voxel_count())
-            .map(|i| {
-                let p = g.index_to_lps(glam::DVec3::new(
-                    (i % 32) as f64,
-                    ((i / 32) % 32) as f64,
-                    (i / 1024) as f64,
-                ));
-                if p.distance(centre + glam::DVec3::X * radius * 0.5) < 3.0 {
-                    2
-                } else if p.distance(centre) < radius {
-                    1
-                } else {
-                    0
-                }
-            })
-            .collect();
-        let case = root.join(format!("case_{n:05}"));
-        std::fs::create_dir_all(&case).unwrap();
-        let volume = Volume::new(
-            g,
-            Voxels::U8(v),
-            Rescale::IDENTITY,
-            Modality::Other,
-            "labels",
-        )
-        .unwrap();
-        medxr_volume::write::write_nifti(&volume, &case.join("segmentation.nii.gz"), true).unwrap();
+        common::write_ball_case(&root.join(format!("case_{n:05}")), 6.0 + n as f64);
     }
 }
 
@@ -82,6 +47,25 @@ fn workflow_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("workflows/cohort")
 }
 
+/// Snakemake on the cohort workflow with a profile and `--config` entries (the medxr built for
+/// these tests and plain marching cubes always).
+fn snakemake_command(snakemake: &Path, work: &Path, profile: &str, config: &[String]) -> Command {
+    let flow = workflow_dir();
+    let mut command = Command::new(snakemake);
+    command
+        .arg("--snakefile")
+        .arg(flow.join("Snakefile"))
+        .arg("--profile")
+        .arg(flow.join("profiles").join(profile))
+        .arg("--directory")
+        .arg(work)
+        .arg("--config")
+        .args(config)
+        .arg(format!("medxr={}", env!("CARGO_BIN_EXE_medxr")))
+        .arg("pipeline=mc");
+    command
+}
+
 fn run_snakemake(
     snakemake: &Path,
     work: &Path,
@@ -90,19 +74,11 @@ fn run_snakemake(
     profile: &str,
     extra: &[&str],
 ) -> std::process::Child {
-    let flow = workflow_dir();
-    Command::new(snakemake)
-        .arg("--snakefile")
-        .arg(flow.join("Snakefile"))
-        .arg("--profile")
-        .arg(flow.join("profiles").join(profile))
-        .arg("--directory")
-        .arg(work)
-        .arg("--config")
-        .arg(format!("cohort={}", cohort.display()))
-        .arg(format!("out={}", out.display()))
-        .arg(format!("medxr={}", env!("CARGO_BIN_EXE_medxr")))
-        .arg("pipeline=mc")
+    let config = [
+        format!("cohort={}", cohort.display()),
+        format!("out={}", out.display()),
+    ];
+    snakemake_command(snakemake, work, profile, &config)
         .args(extra)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -377,21 +353,13 @@ fn the_slurm_profile_sends_every_job_through_sbatch_and_gives_the_same_csv() {
         .unwrap();
     assert!(batch.status.success());
     let out = dir.join("results");
-    let flow = workflow_dir();
-    let run = Command::new(&snakemake)
+    let config = [
+        format!("cohort={}", cohort.display()),
+        format!("out={}", out.display()),
+    ];
+    let run = snakemake_command(&snakemake, &work, "slurm", &config)
         .env("SLURM_CONF", &conf)
         .env("PATH", &path)
-        .arg("--snakefile")
-        .arg(flow.join("Snakefile"))
-        .arg("--profile")
-        .arg(flow.join("profiles/slurm"))
-        .arg("--directory")
-        .arg(&work)
-        .arg("--config")
-        .arg(format!("cohort={}", cohort.display()))
-        .arg(format!("out={}", out.display()))
-        .arg(format!("medxr={}", env!("CARGO_BIN_EXE_medxr")))
-        .arg("pipeline=mc")
         // No accounting database here: job states from squeue, and no account to charge.
         .args([
             "--slurm-status-command",
@@ -455,19 +423,12 @@ fn a_manifest_cohort_is_described_meshed_and_rendered_case_by_case() {
     )
     .unwrap();
     let out = dir.join("results");
-    let flow = workflow_dir();
-    let run = Command::new(&snakemake)
-        .arg("--snakefile")
-        .arg(flow.join("Snakefile"))
-        .arg("--profile")
-        .arg(flow.join("profiles/local"))
-        .arg("--directory")
-        .arg(&work)
-        .args(["--cores", "2", "--config"])
-        .arg(format!("manifest={}", manifest.display()))
-        .arg(format!("out={}", out.display()))
-        .arg(format!("medxr={}", env!("CARGO_BIN_EXE_medxr")))
-        .arg("pipeline=mc")
+    let config = [
+        format!("manifest={}", manifest.display()),
+        format!("out={}", out.display()),
+    ];
+    let run = snakemake_command(&snakemake, &work, "local", &config)
+        .args(["--cores", "2"])
         .output()
         .unwrap();
     let log =

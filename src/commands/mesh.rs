@@ -497,7 +497,7 @@ fn collect_rows(
 pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
     use rayon::prelude::*;
     use std::io::IsTerminal;
-    let pipeline = medxr_mesh::pipelines::Pipeline::from_name(&args.pipeline);
+    let pipeline = args.pipeline.get();
     let weights = args.accuracy.get()?;
     let mut cases: Vec<PathBuf> = std::fs::read_dir(&args.dir)
         .map_err(|e| format!("{}: cannot read: {e}", args.dir.display()))?
@@ -561,7 +561,7 @@ const STATUS_FILE: &str = "status.txt";
 /// labels) is recorded in its status file and is not an error of the job, so the workflow goes on
 /// and reports it; only failing to write the record is.
 pub fn batch_case_command(args: &crate::cli::BatchCaseArgs) -> Result<String, String> {
-    let pipeline = medxr_mesh::pipelines::Pipeline::from_name(&args.pipeline);
+    let pipeline = args.pipeline.get();
     let weights = args.accuracy.get()?;
     let (name, labels) = match (&args.case, &args.labels, &args.name) {
         (Some(dir), None, name) => (

@@ -21,3 +21,42 @@ pub fn scratch_dir(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+/// A KiTS-style case folder: `case/segmentation.nii.gz`, a ball of label 1 (kidney) of `radius`
+/// mm with a 3 mm ball of label 2 (tumour) half-way out, on a 32x32x24 grid of 1 x 1 x 1.5 mm.
+pub fn write_ball_case(case: &std::path::Path, radius: f64) {
+    use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
+    let g = Geometry::axis_aligned(
+        [32, 32, 24],
+        glam::DVec3::new(1.0, 1.0, 1.5),
+        glam::DVec3::ZERO,
+    )
+    .unwrap();
+    let centre = glam::DVec3::new(16.0, 16.0, 18.0);
+    let v: Vec<u8> = (0..g.voxel_count())
+        .map(|i| {
+            let p = g.index_to_lps(glam::DVec3::new(
+                (i % 32) as f64,
+                ((i / 32) % 32) as f64,
+                (i / 1024) as f64,
+            ));
+            if p.distance(centre + glam::DVec3::X * radius * 0.5) < 3.0 {
+                2
+            } else if p.distance(centre) < radius {
+                1
+            } else {
+                0
+            }
+        })
+        .collect();
+    std::fs::create_dir_all(case).unwrap();
+    let volume = Volume::new(
+        g,
+        Voxels::U8(v),
+        Rescale::IDENTITY,
+        Modality::Other,
+        "labels",
+    )
+    .unwrap();
+    medxr_volume::write::write_nifti(&volume, &case.join("segmentation.nii.gz"), true).unwrap();
+}
