@@ -43,6 +43,27 @@ fn without_seconds(csv: &str) -> Vec<String> {
         .collect()
 }
 
+/// `medxr batch` on the cohort with marching cubes, and the CSV it writes.
+fn batch_csv(cohort: &Path, out: &Path) -> String {
+    let batch = Command::new(env!("CARGO_BIN_EXE_medxr"))
+        .args([
+            "batch",
+            cohort.to_str().unwrap(),
+            "--pipeline",
+            "mc",
+            "--out",
+        ])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        batch.status.success(),
+        "{}",
+        String::from_utf8_lossy(&batch.stderr)
+    );
+    std::fs::read_to_string(out.join("metrics.csv")).unwrap()
+}
+
 fn workflow_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("workflows/cohort")
 }
@@ -111,23 +132,7 @@ fn the_cohort_workflow_gives_batchs_csv_records_failures_and_resumes() {
     std::fs::create_dir_all(cohort.join("empty")).unwrap();
     std::fs::create_dir_all(&work).unwrap();
 
-    let batch_out = dir.join("batch");
-    let batch = Command::new(env!("CARGO_BIN_EXE_medxr"))
-        .args([
-            "batch",
-            cohort.to_str().unwrap(),
-            "--pipeline",
-            "mc",
-            "--out",
-        ])
-        .arg(&batch_out)
-        .output()
-        .unwrap();
-    assert!(
-        batch.status.success(),
-        "{}",
-        String::from_utf8_lossy(&batch.stderr)
-    );
+    let theirs = batch_csv(&cohort, &dir.join("batch"));
 
     let out = dir.join("results");
     let (ok, log) = finished(run_snakemake(
@@ -140,7 +145,6 @@ fn the_cohort_workflow_gives_batchs_csv_records_failures_and_resumes() {
     ));
     assert!(ok, "{log}");
     let ours = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
-    let theirs = std::fs::read_to_string(batch_out.join("metrics.csv")).unwrap();
     assert_eq!(without_seconds(&ours), without_seconds(&theirs));
     // The header and two labels in each synthetic case, at least.
     assert!(ours.lines().count() > 4 * 2, "{ours}");
@@ -339,19 +343,7 @@ fn the_slurm_profile_sends_every_job_through_sbatch_and_gives_the_same_csv() {
         cluster.join("bin").display(),
         std::env::var("PATH").unwrap_or_default()
     );
-    let batch_out = dir.join("batch");
-    let batch = Command::new(env!("CARGO_BIN_EXE_medxr"))
-        .args([
-            "batch",
-            cohort.to_str().unwrap(),
-            "--pipeline",
-            "mc",
-            "--out",
-        ])
-        .arg(&batch_out)
-        .output()
-        .unwrap();
-    assert!(batch.status.success());
+    let theirs = batch_csv(&cohort, &dir.join("batch"));
     let out = dir.join("results");
     let config = [
         format!("cohort={}", cohort.display()),
@@ -374,7 +366,6 @@ fn the_slurm_profile_sends_every_job_through_sbatch_and_gives_the_same_csv() {
         String::from_utf8_lossy(&run.stdout).to_string() + &String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{log}");
     let ours = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
-    let theirs = std::fs::read_to_string(batch_out.join("metrics.csv")).unwrap();
     assert_eq!(without_seconds(&ours), without_seconds(&theirs));
     // Every job (one per case, and the aggregate) ran as a Slurm batch job, as the job
     // completion log shows.
