@@ -41,7 +41,7 @@ for z in (0.0, 3.0):
         out += struct.pack('<3f', x, y, z)
 sys.stdout.buffer.write(out)" >corpus/rt/square
 }
-for target in ${TARGETS:-nrrd nifti dicom_series mesh rt}; do
+for target in ${TARGETS:-nrrd nifti dicom_series mesh rt metaimage}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
@@ -49,6 +49,7 @@ for target in ${TARGETS:-nrrd nifti dicom_series mesh rt}; do
         # The format byte first: 0 STL, 1 OBJ, 2 PLY, 3 GLB.
         mesh) seed_meshes ;;
         rt) seed_rt ;;
+        metaimage) seed metaimage ../plugins/volume/tests/fixtures/metaimage/*.mha ;;
     esac
     cargo +nightly fuzz run "$target" "corpus/$target" -- \
         -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1

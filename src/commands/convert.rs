@@ -1,4 +1,4 @@
-//! `medxr convert`: a volume rewritten as NRRD or NIfTI-1 with its geometry and values.
+//! `medxr convert`: a volume rewritten as NRRD, NIfTI-1 or MetaImage with its geometry and values.
 
 use crate::cli::ConvertArgs;
 
@@ -8,12 +8,16 @@ pub fn run(args: ConvertArgs) -> Result<(), String> {
         .file_name()
         .map(|n| n.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
-    if let Ok(out) = args.out.canonicalize()
-        && args
-            .input
-            .canonicalize()
-            .is_ok_and(|i| out == i || out.starts_with(&i))
-    {
+    // A .mhd writes its data beside it, under the same stem: that file must not be the input either.
+    let data_file = (name.ends_with(".mhd")).then(|| args.out.with_extension("raw"));
+    let overwrites = |target: &std::path::Path| {
+        target.canonicalize().is_ok_and(|out| {
+            args.input
+                .canonicalize()
+                .is_ok_and(|i| out == i || out.starts_with(&i))
+        })
+    };
+    if overwrites(&args.out) || data_file.as_deref().is_some_and(overwrites) {
         return Err(format!(
             "{}: refusing to overwrite the input",
             args.out.display()
@@ -32,9 +36,11 @@ pub fn run(args: ConvertArgs) -> Result<(), String> {
         medxr_volume::write::write_nifti(&volume, &args.out, true)?;
     } else if name.ends_with(".nii") {
         medxr_volume::write::write_nifti(&volume, &args.out, false)?;
+    } else if name.ends_with(".mha") || name.ends_with(".mhd") {
+        medxr_volume::metaimage::write(&volume, &args.out)?;
     } else {
         return Err(format!(
-            "{}: the output must end in .nrrd, .nii or .nii.gz",
+            "{}: the output must end in .nrrd, .nii, .nii.gz, .mha or .mhd",
             args.out.display()
         ));
     }

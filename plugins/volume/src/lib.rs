@@ -6,6 +6,7 @@ pub mod dicom;
 pub mod error;
 pub mod geometry;
 pub mod load;
+pub mod metaimage;
 pub mod nifti;
 pub mod nrrd;
 pub mod phantom;

@@ -41,6 +41,7 @@ pub enum Format {
     Nrrd,
     Nifti,
     Dicom,
+    MetaImage,
 }
 
 /// A DICOM series as listed to the user (no patient identifiers).
@@ -99,6 +100,13 @@ pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
         .file_name()
         .map(|n| n.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
+    if name.ends_with(".mha")
+        || name.ends_with(".mhd")
+        || head.starts_with(b"ObjectType")
+        || head.starts_with(b"NDims")
+    {
+        return Ok(Format::MetaImage);
+    }
     if [".nii", ".nii.gz", ".hdr", ".hdr.gz"]
         .iter()
         .any(|s| name.ends_with(s))
@@ -120,7 +128,7 @@ pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
     }
     Err(LoadError::new(
         path,
-        "not a volume medxr reads (DICOM, NIfTI or NRRD)",
+        "not a volume medxr reads (DICOM, NIfTI, NRRD or MetaImage)",
     ))
 }
 
@@ -142,6 +150,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
     match format {
         Format::Nrrd => crate::nrrd::read(path).map(plain),
         Format::Nifti => crate::nifti::read(path, options.frame).map(plain),
+        Format::MetaImage => crate::metaimage::read(path).map(plain),
         Format::Dicom => {
             let all = dicom::scan(path)?;
             let chosen = match &options.series {

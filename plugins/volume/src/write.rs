@@ -7,7 +7,7 @@ use std::path::Path;
 
 /// Voxels ready to write: the stored values when there is no rescale, otherwise the physical
 /// values in the narrowest type that holds them exactly.
-fn physical_voxels(volume: &Volume) -> Voxels {
+pub(crate) fn physical_voxels(volume: &Volume) -> Voxels {
     if volume.rescale == Rescale::IDENTITY {
         return volume.voxels.clone();
     }
@@ -29,7 +29,7 @@ fn physical_voxels(volume: &Volume) -> Voxels {
     }
 }
 
-fn le_bytes(voxels: &Voxels) -> Vec<u8> {
+pub(crate) fn le_bytes(voxels: &Voxels) -> Vec<u8> {
     match voxels {
         Voxels::U8(v) => v.clone(),
         Voxels::I8(v) => v.iter().map(|&x| x as u8).collect(),
