@@ -66,6 +66,9 @@ pub struct DoseScene {
 
 type RoiResult = Result<(PlanarStructure, SurfaceMesh, Option<Dvh>), String>;
 
+/// The most triangles one ROI's surface is shown with.
+const SHOWN_TRIANGLES: usize = 150_000;
+
 /// A surface this module spawned, at this fraction of the window's surface opacity (the body
 /// outline and isodose surfaces fainter, so what they enclose shows).
 #[derive(Component)]
@@ -180,7 +183,12 @@ fn start_roi_task(mut scene: ResMut<DoseScene>) {
             .iter()
             .map(|roi| {
                 let structure = PlanarStructure::from_roi(roi).map_err(|e| e.to_string())?;
-                let mesh = structure.surface(structure.default_pixel_mm());
+                let mut mesh = structure.surface(structure.default_pixel_mm());
+                // Sub-pixel rasters make dense surfaces (a body outline: over 600k triangles);
+                // shown, each is decimated to a headset's budget, keeping its volume.
+                if mesh.triangles.len() > SHOWN_TRIANGLES {
+                    mesh = medxr_mesh::decimate::decimate(&mesh, SHOWN_TRIANGLES);
+                }
                 let dvh = match &dose {
                     Some(d) => Some(Dvh::compute(&structure, d, 1).map_err(|e| e.to_string())?),
                     None => None,
