@@ -4,7 +4,7 @@
 //! (optionally subdivided), inside by the even-odd rule, the dose interpolated between slices;
 //! each sample stands for its pixel's area times the contour spacing.
 
-use crate::structures::{PlanarStructure, row_hits};
+use crate::structures::{PlanarStructure, inside_indices};
 use glam::{DVec2, DVec3};
 use medxr_volume::Volume;
 
@@ -68,13 +68,7 @@ impl Dvh {
                 .planes
                 .iter()
                 .map(|p| {
-                    let (lo, hi) = p
-                        .rings
-                        .iter()
-                        .flatten()
-                        .fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(lo, hi), q| {
-                            (lo.min(*q), hi.max(*q))
-                        });
+                    let (lo, hi) = p.bounds();
                     ((hi.x - lo.x) / pitch + 2.0) * ((hi.y - lo.y) / pitch + 2.0)
                 })
                 .fold(0.0, f64::max)
@@ -89,6 +83,7 @@ impl Dvh {
         let mut outside = 0usize;
         let mut total = 0usize;
         let flat = |p: DVec3| DVec2::new(p.dot(structure.u), p.dot(structure.v));
+        let mut hits = Vec::new();
         for plane in &structure.planes {
             if parallel {
                 // The continuous slice index of the plane; i and j do not move along the normal.
@@ -103,22 +98,14 @@ impl Dvh {
                     for q in 0..n {
                         let i0 = (q as f64 + 0.5) / n as f64 - 0.5;
                         let start = g.origin + step_i * i0 + step_j * j + step_k * k;
-                        let mut hits = row_hits(plane, flat(start), flat(step_i));
-                        hits.sort_by(f64::total_cmp);
-                        for span in hits.chunks_exact(2) {
-                            let first = span[0].ceil().max(0.0) as usize;
-                            let last_i = span[1].floor().min(g.size[0] as f64 - 1.0);
-                            if last_i < first as f64 {
-                                continue;
-                            }
-                            for i in first..=last_i as usize {
-                                total += 1;
-                                match k_in.and_then(|k| {
-                                    dose.sample_index(DVec3::new(i as f64 + i0, j, k))
-                                }) {
-                                    Some(d) => doses.push(d),
-                                    None => outside += 1,
-                                }
+                        plane.line_crossings(flat(start), flat(step_i), &mut hits);
+                        for i in inside_indices(&hits, g.size[0]) {
+                            total += 1;
+                            match k_in
+                                .and_then(|k| dose.sample_index(DVec3::new(i as f64 + i0, j, k)))
+                            {
+                                Some(d) => doses.push(d),
+                                None => outside += 1,
                             }
                         }
                     }
@@ -127,34 +114,20 @@ impl Dvh {
                 // Dose slices oblique to the contours: a lattice in the contour plane at the dose
                 // grid's finest in-plane spacing, the dose interpolated in 3D.
                 let pitch = g.spacing.min_element() / n as f64;
-                let (lo, hi) = plane
-                    .rings
-                    .iter()
-                    .flatten()
-                    .fold((DVec2::INFINITY, DVec2::NEG_INFINITY), |(lo, hi), p| {
-                        (lo.min(*p), hi.max(*p))
-                    });
+                let (lo, hi) = plane.bounds();
                 let columns = ((hi.x - lo.x) / pitch).ceil() as usize + 1;
                 let rows = ((hi.y - lo.y) / pitch).ceil() as usize + 1;
                 for r in 0..rows {
                     let y = lo.y + r as f64 * pitch;
                     let start = DVec2::new(lo.x, y);
-                    let mut hits = row_hits(plane, start, DVec2::new(pitch, 0.0));
-                    hits.sort_by(f64::total_cmp);
-                    for span in hits.chunks_exact(2) {
-                        let first = span[0].ceil().max(0.0) as usize;
-                        let last = span[1].floor().min(columns as f64);
-                        if last < first as f64 {
-                            continue;
-                        }
-                        for c in first..=last as usize {
-                            total += 1;
-                            let p = structure
-                                .to_lps(DVec2::new(lo.x + c as f64 * pitch, y), plane.offset);
-                            match dose.sample_lps(p) {
-                                Some(d) => doses.push(d),
-                                None => outside += 1,
-                            }
+                    plane.line_crossings(start, DVec2::new(pitch, 0.0), &mut hits);
+                    for c in inside_indices(&hits, columns) {
+                        total += 1;
+                        let p =
+                            structure.to_lps(DVec2::new(lo.x + c as f64 * pitch, y), plane.offset);
+                        match dose.sample_lps(p) {
+                            Some(d) => doses.push(d),
+                            None => outside += 1,
                         }
                     }
                 }

@@ -148,22 +148,19 @@ fn inside_ring(ring: &[DVec2], p: DVec2) -> bool {
     inside
 }
 
-/// Where the line at height `y` crosses the plane's edges, sorted: by the even-odd rule the
-/// inside is between crossings 0 and 1, 2 and 3, and so on. An edge counts when it spans `y`
-/// half-open, so a vertex exactly at `y` is crossed once.
-fn crossings(rings: &[Vec<DVec2>], y: f64, out: &mut Vec<f64>) {
-    out.clear();
-    for ring in rings {
-        let mut j = ring.len() - 1;
-        for i in 0..ring.len() {
-            let (a, b) = (ring[j], ring[i]);
-            if (a.y > y) != (b.y > y) {
-                out.push(a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x));
-            }
-            j = i;
+/// The indices in `0..count` inside the even-odd spans of sorted line `crossings` (the inside
+/// is between crossings 0 and 1, 2 and 3, ...): the lattice points along a line that the
+/// crossings were measured in units of.
+pub(crate) fn inside_indices(crossings: &[f64], count: usize) -> impl Iterator<Item = usize> + '_ {
+    crossings.chunks_exact(2).flat_map(move |span| {
+        let first = span[0].ceil().max(0.0);
+        let last = span[1].floor().min(count as f64 - 1.0);
+        if last >= first {
+            first as usize..=last as usize
+        } else {
+            1..=0
         }
-    }
-    out.sort_by(f64::total_cmp);
+    })
 }
 
 impl Plane {
@@ -186,12 +183,33 @@ impl Plane {
             .sum()
     }
 
+    /// Where the in-plane line `s + t·d` crosses the plane's edges, as sorted parameters t in
+    /// `out`: by the even-odd rule the inside is between crossings 0 and 1, 2 and 3, and so on.
+    /// An edge counts half-open across the line, so a vertex on the line is crossed once.
+    pub(crate) fn line_crossings(&self, s: DVec2, d: DVec2, out: &mut Vec<f64>) {
+        out.clear();
+        let normal = d.perp();
+        for ring in &self.rings {
+            let mut j = ring.len() - 1;
+            for i in 0..ring.len() {
+                let (a, b) = (ring[j], ring[i]);
+                let (ha, hb) = ((a - s).dot(normal), (b - s).dot(normal));
+                if (ha > 0.0) != (hb > 0.0) {
+                    let x = a + (b - a) * (ha / (ha - hb));
+                    out.push((x - s).dot(d) / d.length_squared());
+                }
+                j = i;
+            }
+        }
+        out.sort_by(f64::total_cmp);
+    }
+
     /// Whether the in-plane point is inside (even-odd over all rings).
     pub fn contains(&self, p: DVec2) -> bool {
         self.rings.iter().filter(|r| inside_ring(r, p)).count() % 2 == 1
     }
 
-    fn bounds(&self) -> (DVec2, DVec2) {
+    pub(crate) fn bounds(&self) -> (DVec2, DVec2) {
         self.rings
             .iter()
             .flatten()
@@ -465,7 +483,7 @@ impl PlanarStructure {
                 let centre = origin.y + j as f64 * pixel_mm;
                 for q in 0..SUB_ROWS {
                     let y = centre + ((q as f64 + 0.5) / SUB_ROWS as f64 - 0.5) * pixel_mm;
-                    crossings(&plane.rings, y, &mut xs);
+                    plane.line_crossings(DVec2::new(0.0, y), DVec2::X, &mut xs);
                     for span in xs.chunks_exact(2) {
                         // Pixel i covers [i, i + 1) in these units.
                         let a = (span[0] - origin.x) / pixel_mm + 0.5;
@@ -556,17 +574,10 @@ impl PlanarStructure {
                     return;
                 };
                 let s = DVec2::new(start.dot(self.u), start.dot(self.v));
-                let mut hits = row_hits(plane, s, along);
-                hits.sort_by(f64::total_cmp);
-                for span in hits.chunks_exact(2) {
-                    let first = span[0].ceil().max(0.0) as usize;
-                    let last = span[1].floor().min(nx as f64 - 1.0);
-                    if last < 0.0 {
-                        continue;
-                    }
-                    for cell in row.iter_mut().take(last as usize + 1).skip(first) {
-                        *cell = 1;
-                    }
+                let mut hits = Vec::new();
+                plane.line_crossings(s, along, &mut hits);
+                for i in inside_indices(&hits, nx) {
+                    row[i] = 1;
                 }
             } else {
                 for (i, cell) in row.iter_mut().enumerate() {
@@ -579,26 +590,6 @@ impl PlanarStructure {
         });
         mask
     }
-}
-
-/// Parameters t where the in-plane line `s + t·d` crosses the plane's edges (unsorted), each edge
-/// counted half-open in the direction across the line so a vertex on the line counts once.
-pub(crate) fn row_hits(plane: &Plane, s: DVec2, d: DVec2) -> Vec<f64> {
-    let normal = d.perp();
-    let mut hits = Vec::new();
-    for ring in &plane.rings {
-        let mut j = ring.len() - 1;
-        for i in 0..ring.len() {
-            let (a, b) = (ring[j], ring[i]);
-            let (ha, hb) = ((a - s).dot(normal), (b - s).dot(normal));
-            if (ha > 0.0) != (hb > 0.0) {
-                let x = a + (b - a) * (ha / (ha - hb));
-                hits.push((x - s).dot(d) / d.length_squared());
-            }
-            j = i;
-        }
-    }
-    hits
 }
 
 #[cfg(test)]
