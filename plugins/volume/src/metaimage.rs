@@ -7,7 +7,7 @@
 
 use crate::error::LoadError;
 use crate::geometry::Geometry;
-use crate::scalar::{ScalarType, payload_bytes};
+use crate::scalar::{ScalarType, decode_exact, payload_bytes, skip_bytes};
 use crate::volume::{Modality, Rescale, Volume};
 use glam::{DMat3, DVec3};
 use std::io::Read;
@@ -162,13 +162,12 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
             Some(v) => Err(fail(format!("{what} has {} numbers for {n} axes", v.len()))),
         }
     };
-    let spacing = match header
-        .numbers(&["ElementSpacing"], "ElementSpacing")
-        .map_err(fail)?
-    {
-        Some(_) => per_axis(&["ElementSpacing"], "ElementSpacing", 1.0)?,
-        None => per_axis(&["ElementSize"], "ElementSize", 1.0)?,
+    let spacing_key = if header.get(&["ElementSpacing"]).is_some() {
+        "ElementSpacing"
+    } else {
+        "ElementSize"
     };
+    let spacing = per_axis(&[spacing_key], spacing_key, 1.0)?;
     let offset = per_axis(&["Offset", "Origin", "Position"], "Offset", 0.0)?;
     let matrix = header
         .numbers(
@@ -178,8 +177,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
         .map_err(fail)?;
     let mut direction = DMat3::IDENTITY;
     if let Some(m) = matrix {
-        let stored = dims;
-        if m.len() != stored * stored {
+        if m.len() != dims * dims {
             return Err(fail(format!(
                 "TransformMatrix has {} numbers for {dims} dimensions",
                 m.len()
@@ -189,7 +187,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
         for (axis, column) in columns.iter_mut().enumerate().take(n) {
             let mut c = DVec3::ZERO;
             for row in 0..n {
-                c[row] = m[axis * stored + row];
+                c[row] = m[axis * dims + row];
             }
             *column = c;
         }
@@ -239,41 +237,25 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
         (data_path, &detached[..])
     };
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
-    let raw = match skip {
-        -1 => raw,
-        s if s >= 0 => raw
-            .get(s as usize..)
-            .ok_or_else(|| data_fail(format!("HeaderSize {s} is past the end of the data")))?,
-        s => return Err(fail(format!("HeaderSize {s} is negative"))),
-    };
-    let body: Vec<u8>;
-    let body: &[u8] = if compressed {
+    let count = geometry.voxel_count();
+    let voxels = if compressed {
+        // HeaderSize skips bytes before the compressed stream; -1 (the data at the end) cannot
+        // be told apart there, so the whole rest is inflated.
+        let stream = if skip == -1 {
+            raw
+        } else {
+            skip_bytes(raw, skip, expected, "HeaderSize").map_err(data_fail)?
+        };
         let mut inflated = Vec::new();
-        flate2::read::ZlibDecoder::new(raw)
+        flate2::read::ZlibDecoder::new(stream)
             .take(expected + 1)
             .read_to_end(&mut inflated)
             .map_err(|e| data_fail(format!("zlib data is corrupt: {e}")))?;
-        body = inflated;
-        &body
-    } else if skip == -1 {
-        // HeaderSize -1: the data are the file's last bytes.
-        let start = (raw.len() as u64).checked_sub(expected).ok_or_else(|| {
-            data_fail(format!(
-                "data has {} bytes, the header declares {expected}",
-                raw.len()
-            ))
-        })?;
-        &raw[start as usize..]
+        decode_exact(&inflated, scalar, count, expected, big_endian).map_err(data_fail)?
     } else {
-        raw
+        let body = skip_bytes(raw, skip, expected, "HeaderSize").map_err(data_fail)?;
+        decode_exact(body, scalar, count, expected, big_endian).map_err(data_fail)?
     };
-    if (body.len() as u64) < expected {
-        return Err(data_fail(format!(
-            "data is truncated: {} bytes, the header declares {expected}",
-            body.len()
-        )));
-    }
-    let voxels = scalar.decode(body, geometry.voxel_count(), big_endian);
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

@@ -4,7 +4,7 @@
 
 use crate::error::LoadError;
 use crate::geometry::Geometry;
-use crate::scalar::{ScalarType, payload_bytes};
+use crate::scalar::{ScalarType, decode_exact, payload_bytes, skip_bytes};
 use crate::volume::{Modality, Rescale, Volume, Voxels};
 use glam::{DMat3, DVec3};
 use std::io::Read;
@@ -457,7 +457,8 @@ pub fn decode_components(bytes: &[u8], path: &Path) -> Result<Vec<Volume>, LoadE
 
     let voxels = match header.encoding.as_str() {
         "raw" => {
-            let body = skip_bytes(raw, header.byte_skip, expected).map_err(data_fail)?;
+            let body =
+                skip_bytes(raw, header.byte_skip, expected, "byte skip").map_err(data_fail)?;
             decode_exact(body, scalar, count, expected, header.big_endian).map_err(data_fail)?
         }
         "gzip" | "gz" => {
@@ -469,7 +470,8 @@ pub fn decode_components(bytes: &[u8], path: &Path) -> Result<Vec<Volume>, LoadE
                 .take(expected + 1)
                 .read_to_end(&mut body)
                 .map_err(|e| data_fail(format!("gzip data is corrupt: {e}")))?;
-            let body = skip_bytes(&body, header.byte_skip, expected).map_err(data_fail)?;
+            let body =
+                skip_bytes(&body, header.byte_skip, expected, "byte skip").map_err(data_fail)?;
             decode_exact(body, scalar, count, expected, header.big_endian).map_err(data_fail)?
         }
         "ascii" | "text" | "txt" => {
@@ -536,38 +538,6 @@ fn skip_lines(raw: &[u8], lines: usize) -> Result<&[u8], String> {
         rest = &rest[n + 1..];
     }
     Ok(rest)
-}
-
-/// Apply "byte skip" (-1: the data is the last `expected` bytes).
-fn skip_bytes(raw: &[u8], skip: i64, expected: u64) -> Result<&[u8], String> {
-    if skip == -1 {
-        let start = (raw.len() as u64).checked_sub(expected).ok_or_else(|| {
-            format!(
-                "data has {} bytes, the header declares {expected}",
-                raw.len()
-            )
-        })?;
-        return Ok(&raw[start as usize..]);
-    }
-    let skip = usize::try_from(skip).map_err(|_| format!("byte skip {skip} is negative"))?;
-    raw.get(skip..)
-        .ok_or_else(|| format!("byte skip {skip} is past the end of the data"))
-}
-
-fn decode_exact(
-    body: &[u8],
-    scalar: ScalarType,
-    count: usize,
-    expected: u64,
-    big_endian: bool,
-) -> Result<Voxels, String> {
-    if (body.len() as u64) < expected {
-        return Err(format!(
-            "data is truncated: {} bytes, the header declares {expected}",
-            body.len()
-        ));
-    }
-    Ok(scalar.decode(body, count, big_endian))
 }
 
 #[cfg(test)]

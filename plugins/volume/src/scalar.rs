@@ -101,6 +101,45 @@ pub fn payload_bytes(size: &[usize], scalar: ScalarType) -> Result<u64, String> 
     }
 }
 
+/// Skip `skip` bytes of `raw` as the header's `field` (NRRD's "byte skip", MetaImage's
+/// HeaderSize) says; -1: the data are its last `expected` bytes.
+pub(crate) fn skip_bytes<'a>(
+    raw: &'a [u8],
+    skip: i64,
+    expected: u64,
+    field: &str,
+) -> Result<&'a [u8], String> {
+    if skip == -1 {
+        let start = (raw.len() as u64).checked_sub(expected).ok_or_else(|| {
+            format!(
+                "data has {} bytes, the header declares {expected}",
+                raw.len()
+            )
+        })?;
+        return Ok(&raw[start as usize..]);
+    }
+    let skip = usize::try_from(skip).map_err(|_| format!("{field} {skip} is negative"))?;
+    raw.get(skip..)
+        .ok_or_else(|| format!("{field} {skip} is past the end of the data"))
+}
+
+/// `count` voxels of `scalar` from `body`, refused when it is shorter than the `expected` bytes.
+pub(crate) fn decode_exact(
+    body: &[u8],
+    scalar: ScalarType,
+    count: usize,
+    expected: u64,
+    big_endian: bool,
+) -> Result<Voxels, String> {
+    if (body.len() as u64) < expected {
+        return Err(format!(
+            "data is truncated: {} bytes, the header declares {expected}",
+            body.len()
+        ));
+    }
+    Ok(scalar.decode(body, count, big_endian))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
