@@ -154,12 +154,9 @@ fn inside_ring(ring: &[DVec2], p: DVec2) -> bool {
 pub(crate) fn inside_indices(crossings: &[f64], count: usize) -> impl Iterator<Item = usize> + '_ {
     crossings.chunks_exact(2).flat_map(move |span| {
         let first = span[0].ceil().max(0.0);
-        let last = span[1].floor().min(count as f64 - 1.0);
-        if last >= first {
-            first as usize..=last as usize
-        } else {
-            1..=0
-        }
+        // One past the last index inside, never before the first (an empty span).
+        let end = (span[1].floor() + 1.0).min(count as f64).max(first);
+        first as usize..end as usize
     })
 }
 
