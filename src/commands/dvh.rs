@@ -3,22 +3,34 @@
 use crate::cli::DvhArgs;
 use medxr_radiotherapy::dvh::Dvh;
 use medxr_radiotherapy::structures::PlanarStructure;
-use medxr_volume::Modality;
-use medxr_volume::rt::{check_frame_of_reference, read_dose_info, read_structure_set};
+use medxr_volume::rt::{DoseInfo, check_frame_of_reference, read_dose_info, read_structure_set};
+use medxr_volume::{Modality, Volume};
 use serde_json::json;
+use std::path::Path;
 
 /// The step of the cumulative curves (Gy): 1 cGy, as planning systems and dicompyler-core bin.
 const CURVE_STEP_GY: f64 = 0.01;
 
-pub fn run(args: &DvhArgs) -> Result<String, String> {
-    let info = read_dose_info(&args.dose).map_err(|e| e.to_string())?;
+/// An RTDOSE file's grid in Gy with what it says of its values; refused when its dose is not
+/// absolute (DoseUnits other than GY) or it is not a dose grid.
+pub fn open_dose(path: &Path) -> Result<(DoseInfo, Volume), String> {
+    let info = read_dose_info(path).map_err(|e| e.to_string())?;
     if !info.units.eq_ignore_ascii_case("GY") {
         return Err(format!(
-            "{}: dose units are {:?}, not GY: a DVH in Gy needs absolute dose",
-            args.dose.display(),
+            "{}: dose units are {:?}, not GY: absolute dose in Gy is needed",
+            path.display(),
             info.units
         ));
     }
+    let dose = medxr_volume::open(path, &Default::default()).map_err(|e| e.to_string())?;
+    if dose.modality != Modality::Dose {
+        return Err(format!("{}: not an RT dose grid", path.display()));
+    }
+    Ok((info, dose))
+}
+
+pub fn run(args: &DvhArgs) -> Result<String, String> {
+    let (info, dose) = open_dose(&args.dose)?;
     let set = read_structure_set(&args.structures).map_err(|e| e.to_string())?;
     if !args.ignore_frame_of_reference {
         check_frame_of_reference(
@@ -28,10 +40,6 @@ pub fn run(args: &DvhArgs) -> Result<String, String> {
             info.frame_of_reference.as_deref(),
         )
         .map_err(|e| format!("{}: {e}", args.structures.display()))?;
-    }
-    let dose = medxr_volume::open(&args.dose, &Default::default()).map_err(|e| e.to_string())?;
-    if dose.modality != Modality::Dose {
-        return Err(format!("{}: not an RT dose grid", args.dose.display()));
     }
     let rois: Vec<_> = match &args.roi {
         Some(wanted) => vec![
@@ -45,13 +53,7 @@ pub fn run(args: &DvhArgs) -> Result<String, String> {
         let result = PlanarStructure::from_roi(roi)
             .map_err(|e| e.to_string())
             .and_then(|s| {
-                for issue in &s.issues {
-                    eprintln!(
-                        "medxr: warning: {}: ROI {:?}: {issue}",
-                        args.structures.display(),
-                        roi.name
-                    );
-                }
+                super::rt::warn_contour_issues(&args.structures, &s);
                 Dvh::compute(&s, &dose, args.subdivide).map_err(|e| e.to_string())
             });
         match result {

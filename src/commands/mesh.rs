@@ -657,13 +657,7 @@ pub fn run_roi(args: &MeshArgs) -> Result<(), String> {
         .map_err(|e| format!("{}: {e}", path.display()))?;
     let structure =
         PlanarStructure::from_roi(roi).map_err(|e| format!("{}: {e}", path.display()))?;
-    for issue in &structure.issues {
-        eprintln!(
-            "medxr: warning: {}: ROI {:?}: {issue}",
-            path.display(),
-            roi.name
-        );
-    }
+    super::rt::warn_contour_issues(path, &structure);
     let mut mesh = structure.surface(structure.default_pixel_mm());
     let format = medxr_mesh::export::Format::from_path(&args.out)
         .ok_or_else(|| format!("{}: write .stl, .obj, .ply or .glb", args.out.display()))?;

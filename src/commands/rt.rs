@@ -13,7 +13,7 @@ use medxr_radiotherapy::plan::{PlannedBeam, planned_beams};
 use medxr_radiotherapy::respiration::{self, SmoothOptions};
 use medxr_radiotherapy::skin::{RayMesh, ssd};
 use medxr_radiotherapy::structures::PlanarStructure;
-use medxr_volume::rt::{read_plan, read_structure_set};
+use medxr_volume::rt::{StructureSet, read_plan, read_structure_set};
 use medxr_volume::{Modality, Rescale, Volume, Voxels};
 use serde_json::json;
 use std::path::Path;
@@ -275,23 +275,27 @@ fn blend_roi(
     Ok(())
 }
 
+/// The contours a structure skipped or repaired, one warning line each, naming the file.
+pub fn warn_contour_issues(path: &Path, structure: &PlanarStructure) {
+    for issue in &structure.issues {
+        eprintln!(
+            "medxr: warning: {}: ROI {:?}: {issue}",
+            path.display(),
+            structure.name
+        );
+    }
+}
+
 /// The skin to measure SSD on: a structure set's body outline (as planning systems use), else the
 /// CT's body surface.
-pub fn skin_surface(
-    structures: Option<&Path>,
+fn skin_surface(
+    structures: Option<(&Path, &StructureSet)>,
     ct: Option<&Volume>,
 ) -> Result<(String, Mesh), String> {
-    if let Some(path) = structures {
-        let set = read_structure_set(path).map_err(|e| e.to_string())?;
+    if let Some((path, set)) = structures {
         let (body, mesh) =
-            body::body_from_structures(&set).map_err(|e| format!("{}: {e}", path.display()))?;
-        for issue in &body.issues {
-            eprintln!(
-                "medxr: warning: {}: ROI {:?}: {issue}",
-                path.display(),
-                body.name
-            );
-        }
+            body::body_from_structures(set).map_err(|e| format!("{}: {e}", path.display()))?;
+        warn_contour_issues(path, &body);
         return Ok((format!("ROI {}", body.name), mesh));
     }
     let ct = ct.ok_or("SSD needs the body: give --structures (EXTERNAL/BODY ROI) or --ct")?;
@@ -303,17 +307,24 @@ pub fn skin_surface(
 }
 
 pub fn run_rt(args: &RtArgs) -> Result<String, String> {
-    let beams = plan_beams(&args.plan, args.control_point)?;
-    if let (Some(structures), false) = (&args.structures, args.ignore_frame_of_reference) {
-        let plan = read_plan(&args.plan).map_err(|e| e.to_string())?;
-        let set = read_structure_set(structures).map_err(|e| e.to_string())?;
+    let plan = read_plan(&args.plan).map_err(|e| e.to_string())?;
+    let beams = planned_beams(&plan, args.control_point)
+        .map_err(|e| format!("{}: {e}", args.plan.display()))?;
+    let set = match &args.structures {
+        Some(path) => Some((
+            path.as_path(),
+            read_structure_set(path).map_err(|e| e.to_string())?,
+        )),
+        None => None,
+    };
+    if let (Some((path, set)), false) = (&set, args.ignore_frame_of_reference) {
         medxr_volume::rt::check_frame_of_reference(
             "structure set",
             set.frame_of_reference.as_deref(),
             "plan",
             plan.frame_of_reference.as_deref(),
         )
-        .map_err(|e| format!("{}: {e}", structures.display()))?;
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     }
     let ct = match &args.ct {
         Some(path) => {
@@ -321,8 +332,8 @@ pub fn run_rt(args: &RtArgs) -> Result<String, String> {
         }
         None => None,
     };
-    let skin = if args.structures.is_some() || ct.is_some() {
-        let (source, mesh) = skin_surface(args.structures.as_deref(), ct.as_ref())?;
+    let skin = if set.is_some() || ct.is_some() {
+        let (source, mesh) = skin_surface(set.as_ref().map(|(p, s)| (*p, s)), ct.as_ref())?;
         Some((source, RayMesh::new(&mesh)))
     } else {
         None
@@ -394,20 +405,6 @@ pub fn run_rt(args: &RtArgs) -> Result<String, String> {
         out += "\n";
     }
     Ok(out.trim_end().to_string())
-}
-
-/// The viewer's radiotherapy scene: the plan's beams at their first control point, with the
-/// structure set when given.
-pub fn rt_scene(
-    plan: &Path,
-    structures: Option<&Path>,
-) -> Result<medxr_radiotherapy::plugin::RtScene, String> {
-    let beams = plan_beams(plan, 0)?;
-    let set = match structures {
-        Some(path) => Some(read_structure_set(path).map_err(|e| e.to_string())?),
-        None => None,
-    };
-    Ok(medxr_radiotherapy::plugin::RtScene::new(beams, set))
 }
 
 fn range(text: &str, what: &str) -> Result<(f64, f64), String> {

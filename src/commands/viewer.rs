@@ -16,15 +16,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Some(path) => Some(super::slice::load_overlay(path, &cli.overlay_kind)?),
         None => None,
     };
-    let rt = match &cli.plan {
-        Some(plan) => Some(super::rt::rt_scene(plan, cli.structures.as_deref())?),
-        None => None,
-    };
-    let dose_scene = if cli.dose.is_some() || cli.structures.is_some() {
-        Some(dose_scene(&cli)?)
-    } else {
-        None
-    };
+    let (rt, dose_scene) = rt_scenes(&cli)?;
     let mut app =
         crate::desktop::desktop_app(cli.source, cli.view, cli.projection, runtime.is_some());
     if let Some(path) = &runtime {
@@ -69,12 +61,19 @@ pub fn run(cli: Cli) -> Result<(), String> {
     }
 }
 
-/// The dose grid, structure set and prescription the command line names, checked to share one
-/// frame of reference (with each other and the plan).
-fn dose_scene(cli: &Cli) -> Result<crate::dose_ui::DoseScene, String> {
-    use medxr_volume::rt::{
-        check_frame_of_reference, read_dose_info, read_plan, read_structure_set,
-    };
+/// The radiotherapy scene (a plan's beams at their first control point) and the dose and
+/// structures scene the command line asks for, each file read once; the plan, structure set and
+/// dose checked to share one frame of reference.
+fn rt_scenes(
+    cli: &Cli,
+) -> Result<
+    (
+        Option<medxr_radiotherapy::plugin::RtScene>,
+        Option<crate::dose_ui::DoseScene>,
+    ),
+    String,
+> {
+    use medxr_volume::rt::{check_frame_of_reference, read_plan, read_structure_set};
     let plan = match &cli.plan {
         Some(path) => Some((path, read_plan(path).map_err(|e| e.to_string())?)),
         None => None,
@@ -84,19 +83,7 @@ fn dose_scene(cli: &Cli) -> Result<crate::dose_ui::DoseScene, String> {
         None => None,
     };
     let dose = match &cli.dose {
-        Some(path) => {
-            let info = read_dose_info(path).map_err(|e| e.to_string())?;
-            if !info.units.eq_ignore_ascii_case("GY") {
-                return Err(format!(
-                    "{}: dose units are {:?}, not GY",
-                    path.display(),
-                    info.units
-                ));
-            }
-            let volume =
-                medxr_volume::open(path, &Default::default()).map_err(|e| e.to_string())?;
-            Some((path, info, volume))
-        }
+        Some(path) => Some((path, super::dvh::open_dose(path)?)),
         None => None,
     };
     if !cli.ignore_frame_of_reference {
@@ -105,7 +92,7 @@ fn dose_scene(cli: &Cli) -> Result<crate::dose_ui::DoseScene, String> {
                 .as_ref()
                 .map(|(p, s)| (p, "structure set", s.frame_of_reference.clone())),
             dose.as_ref()
-                .map(|(p, i, _)| (p, "dose", i.frame_of_reference.clone())),
+                .map(|(p, (i, _))| (p, "dose", i.frame_of_reference.clone())),
             plan.as_ref()
                 .map(|(p, pl)| (p, "plan", pl.frame_of_reference.clone())),
         ];
@@ -116,14 +103,26 @@ fn dose_scene(cli: &Cli) -> Result<crate::dose_ui::DoseScene, String> {
                 .map_err(|e| format!("{}: {e}", path.display()))?;
         }
     }
+    let rt = match &plan {
+        Some((path, plan)) => Some(medxr_radiotherapy::plugin::RtScene::new(
+            medxr_radiotherapy::plan::planned_beams(plan, 0)
+                .map_err(|e| format!("{}: {e}", path.display()))?,
+            structures.as_ref().map(|(_, s)| s.clone()),
+        )),
+        None => None,
+    };
+    if dose.is_none() && structures.is_none() {
+        return Ok((rt, None));
+    }
     let prescription = match cli.prescription {
         Some(gy) if gy > 0.0 && gy.is_finite() => Some(gy),
         Some(gy) => return Err(format!("--prescription {gy} must be a positive dose in Gy")),
         None => plan.as_ref().and_then(|(_, p)| p.prescription_gy),
     };
-    Ok(crate::dose_ui::DoseScene::new(
-        dose.map(|(_, info, volume)| (volume, info.summation_type)),
+    let scene = crate::dose_ui::DoseScene::new(
+        dose.map(|(_, (info, volume))| (volume, info.summation_type)),
         structures.map(|(_, s)| s),
         prescription,
-    ))
+    );
+    Ok((rt, Some(scene)))
 }
