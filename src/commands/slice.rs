@@ -220,14 +220,7 @@ pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {
                 .iter()
                 .map(|t| IsodoseLevel::parse(t).and_then(|l| l.gy(prescription)))
                 .collect::<Result<Vec<f64>, String>>()?;
-            let lines: Vec<_> = isodose::isolines(&values, &levels)
-                .into_iter()
-                .map(|l| {
-                    let color = isodose::line_color(&kind, l.level_gy);
-                    (l, color)
-                })
-                .collect();
-            isodose::draw(&mut rgba, shown.width, shown.height, 1.0, &lines);
+            isodose::draw_levels(&mut rgba, &values, &kind, &levels);
         }
     } else if !args.isodose.is_empty() {
         return Err("--isodose needs a dose overlay (--overlay RTDOSE --overlay-kind dose)".into());

@@ -208,28 +208,24 @@ pub fn line_color(kind: &OverlayKind, level_gy: f64) -> [u8; 3] {
         .map(|c| (c * 255.0).round() as u8)
 }
 
-/// Draw the lines into an RGBA8 image of `width` x `height` pixels (the one `isolines` ran on,
-/// or a scaled copy: coordinates are multiplied by `scale`), one pixel wide.
-pub fn draw(
-    rgba: &mut [u8],
-    width: usize,
-    height: usize,
-    scale: f64,
-    isolines: &[(Isoline, [u8; 3])],
-) {
-    for (isoline, color) in isolines {
+/// Draw the isodose lines of `dose` (a resliced dose image) at each level into the RGBA8 pixels
+/// of the same plane, one pixel wide, each in the wash's colour for its dose.
+pub fn draw_levels(rgba: &mut [u8], dose: &SliceImage, kind: &OverlayKind, levels_gy: &[f64]) {
+    let width = dose.width;
+    for isoline in isolines(dose, levels_gy) {
+        let color = line_color(kind, isoline.level_gy);
         for line in &isoline.lines {
             for pair in line.windows(2) {
-                let (a, b) = (pair[0] * scale, pair[1] * scale);
+                let (a, b) = (pair[0], pair[1]);
                 let steps = ((b - a).length() * 3.0).ceil().max(1.0) as usize;
                 for s in 0..=steps {
                     let p = a + (b - a) * (s as f64 / steps as f64);
                     let (x, y) = (p.x.floor(), p.y.floor());
-                    if x < 0.0 || y < 0.0 || x >= width as f64 || y >= height as f64 {
+                    if x < 0.0 || y < 0.0 || x >= width as f64 || y >= dose.height as f64 {
                         continue;
                     }
                     let at = (y as usize * width + x as usize) * 4;
-                    rgba[at..at + 3].copy_from_slice(color);
+                    rgba[at..at + 3].copy_from_slice(&color);
                 }
             }
         }
@@ -285,11 +281,7 @@ mod tests {
         }
         let mut rgba = vec![0u8; image.width * image.height * 4];
         let kind = OverlayKind::Dose { max_gy: 20.0 };
-        let coloured: Vec<_> = lines
-            .iter()
-            .map(|l| (l.clone(), line_color(&kind, l.level_gy)))
-            .collect();
-        draw(&mut rgba, image.width, image.height, 1.0, &coloured);
+        draw_levels(&mut rgba, &image, &kind, &[10.0, 15.0]);
         // The 10 Gy ring passes 10 mm right of the centre: the pixel there has its colour.
         let centre = image.width / 2;
         let at = |x: usize, y: usize| &rgba[(y * image.width + x) * 4..][..3];

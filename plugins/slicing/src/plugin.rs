@@ -206,14 +206,7 @@ fn slice_texture(
     if let Some((values, o)) = overlay {
         blend_overlay(&mut rgba, values, &o.kind, o.opacity);
         if matches!(o.kind, OverlayKind::Dose { .. }) && !o.isodose_gy.is_empty() {
-            let lines: Vec<_> = isodose::isolines(values, &o.isodose_gy)
-                .into_iter()
-                .map(|l| {
-                    let color = isodose::line_color(&o.kind, l.level_gy);
-                    (l, color)
-                })
-                .collect();
-            isodose::draw(&mut rgba, image.width, image.height, 1.0, &lines);
+            isodose::draw_levels(&mut rgba, values, &o.kind, &o.isodose_gy);
         }
     }
     Image::new(
