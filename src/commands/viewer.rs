@@ -114,11 +114,9 @@ fn rt_scenes(
     if dose.is_none() && structures.is_none() {
         return Ok((rt, None));
     }
-    let prescription = match cli.prescription {
-        Some(gy) if gy > 0.0 && gy.is_finite() => Some(gy),
-        Some(gy) => return Err(format!("--prescription {gy} must be a positive dose in Gy")),
-        None => plan.as_ref().and_then(|(_, p)| p.prescription_gy),
-    };
+    // Given, else the plan's (a plan without one leaves percentages of the maximum).
+    let prescription = super::slice::prescription_gy(cli.prescription, None)?
+        .or_else(|| plan.as_ref().and_then(|(_, p)| p.prescription_gy));
     let scene = crate::dose_ui::DoseScene::new(
         dose.map(|(_, (info, volume))| (volume, info.summation_type)),
         structures.map(|(_, s)| s),
