@@ -1,4 +1,7 @@
-"""Median time for SimpleITK to read a DICOM series folder (or any single file) in one process."""
+"""Median time for SimpleITK to read a DICOM series folder (or any single file) in one process,
+and the process's peak resident memory."""
+import os
+import resource
 import statistics
 import sys
 import time
@@ -7,11 +10,13 @@ import SimpleITK as sitk
 
 
 def load(path):
-    reader = sitk.ImageSeriesReader()
-    ids = reader.GetGDCMSeriesIDs(path)
-    if ids:
+    if os.path.isdir(path):
+        reader = sitk.ImageSeriesReader()
         # Largest series, as medxr chooses by default.
-        files = max((reader.GetGDCMSeriesFileNames(path, i) for i in ids), key=len)
+        files = max(
+            (reader.GetGDCMSeriesFileNames(path, i) for i in reader.GetGDCMSeriesIDs(path)),
+            key=len,
+        )
         reader.SetFileNames(files)
         return reader.Execute()
     return sitk.ReadImage(path)
@@ -21,6 +26,8 @@ path, runs = sys.argv[1], int(sys.argv[2])
 times = []
 for _ in range(runs):
     start = time.perf_counter()
-    load(path)
+    image = load(path)
     times.append(time.perf_counter() - start)
-print(f"{statistics.median(times):.4f}")
+    del image
+peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e6
+print(f"{statistics.median(times):.4f} {peak_mb:.1f}")

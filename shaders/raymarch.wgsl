@@ -34,6 +34,9 @@ struct RayMarch {
     drr: vec4<f32>,
     // Voxels an empty-space-skipping brick spans along each axis.
     brick: vec3<f32>,
+    // The volume texture holds the file's own 8- or 16-bit values where it can: raw texel value
+    // to normalised intensity, scale and offset.
+    texel_map: vec2<f32>,
 }
 
 const MODE_DVR: u32 = 0u;
@@ -122,8 +125,12 @@ fn depth_of(world: vec3<f32>) -> f32 {
     return clip.z / clip.w;
 }
 
+fn intensity(raw: f32) -> f32 {
+    return raw * u.texel_map.x + u.texel_map.y;
+}
+
 fn sample_volume(p: vec3<f32>) -> f32 {
-    return textureSampleLevel(volume_texture, linear_sampler, p, 0.0).r;
+    return intensity(textureSampleLevel(volume_texture, linear_sampler, p, 0.0).r);
 }
 
 fn at_offset(p: vec3<f32>, texel: vec3<f32>, a: i32, b: i32, c: i32) -> f32 {
@@ -232,10 +239,10 @@ fn optical_length(o: vec3<f32>, d: vec3<f32>, t0: f32, t1: f32) -> f32 {
         let at = unit(a) * i32(k) + unit(b) * i32(i) + unit(c) * i32(j);
         let along_b = unit(b) * step_b;
         let along_c = unit(c) * step_c;
-        let v00 = textureLoad(volume_texture, at, 0).r;
-        let v10 = textureLoad(volume_texture, at + along_b, 0).r;
-        let v01 = textureLoad(volume_texture, at + along_c, 0).r;
-        let v11 = textureLoad(volume_texture, at + along_b + along_c, 0).r;
+        let v00 = intensity(textureLoad(volume_texture, at, 0).r);
+        let v10 = intensity(textureLoad(volume_texture, at + along_b, 0).r);
+        let v01 = intensity(textureLoad(volume_texture, at + along_c, 0).r);
+        let v11 = intensity(textureLoad(volume_texture, at + along_b + along_c, 0).r);
         let near = mix(v00, v10, x - i);
         let far = mix(v01, v11, x - i);
         let value = mix(near, far, y - j);

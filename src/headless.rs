@@ -619,8 +619,9 @@ pub fn render_cpu_from(
             options.window.unwrap_or_else(|| default_window(&volume)),
         )
         .ok_or("the CPU backend ray-marches volumes; slice planes need the GPU backend")?;
-    // The GPU's own limit applies there; 2048 a side is WebGPU's guaranteed minimum.
-    let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES);
+    // The GPU's own limit applies there; 2048 a side is WebGPU's guaranteed minimum. The texels
+    // are the GPU's on a device with 16-bit normalised textures.
+    let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES, true);
     let camera = RayCamera {
         world_from_clip: clip_from_world.inverse(),
         clip_from_world,

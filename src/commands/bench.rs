@@ -53,10 +53,12 @@ fn load(args: &BenchLoadArgs) -> Result<(), String> {
         return Err("--runs must be at least 1".into());
     }
     let mut run = 0;
+    let mut voxel_bytes = 0;
     let (median, last) = median_seconds(args.runs, || -> Result<(), String> {
         let start = Instant::now();
         let loaded = crate::load_source(&args.source, None)?;
         let [nx, ny, nz] = loaded.volume.geometry.size;
+        voxel_bytes = loaded.volume.voxels.as_bytes().len();
         println!(
             "run {run}: {:.4} s ({nx}x{ny}x{nz})",
             start.elapsed().as_secs_f64()
@@ -66,8 +68,24 @@ fn load(args: &BenchLoadArgs) -> Result<(), String> {
     });
     // Every run loads the same source: the last one's failure is theirs.
     last?;
-    println!("load_seconds_median {median:.4}");
+    // One volume is held at a time, so the process's peak is one load's.
+    match peak_resident_bytes() {
+        Some(peak) => println!(
+            "load_seconds_median {median:.4} peak_rss_mb {:.1} voxel_mb {:.1}",
+            peak as f64 / 1e6,
+            voxel_bytes as f64 / 1e6
+        ),
+        None => println!("load_seconds_median {median:.4}"),
+    }
     Ok(())
+}
+
+/// The process's peak resident memory (Linux's VmHWM); `None` where it is not reported.
+fn peak_resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 /// Median seconds per plane, sweeping the axial plane through the volume as a drag does.

@@ -1,11 +1,13 @@
-//! The volume as both renderers see it: 16-bit normalised intensities on a texture grid placed in
-//! the world, with the coarse min/max bricks for empty-space skipping and the optional
+//! The volume as both renderers see it: normalised intensities on a texture grid placed in the
+//! world (the volume's own 8- or 16-bit voxels where a normalised texture holds them, else
+//! quantised to 16 bits), with the coarse min/max bricks for empty-space skipping and the optional
 //! pre-computed gradients.
 
 use crate::gradient::GradientOperator;
 use glam::{DAffine3, DMat3, DVec3, Mat4, Vec3, Vec4};
-use medxr_volume::{Volume, lps_to_bevy};
+use medxr_volume::{Volume, Voxels, lps_to_bevy};
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// Voxels a side of one empty-space-skipping brick along the grid's finest axes.
 pub const BRICK: usize = 8;
@@ -20,12 +22,27 @@ pub fn brick_voxels(spacing: DVec3) -> [usize; 3] {
         .map(|s| ((BRICK as f64 * finest / s).round() as usize).clamp(1, BRICK))
 }
 
-/// Normalised 16-bit intensities (u = q / 65535 spans physical values `lo..hi`) on a grid whose
-/// texture coordinates [0, 1]^3 span the voxels' full extent, as a GPU 3D texture is addressed.
+/// What a grid's texels hold, read as a normalised texture reads them (`raw`): the texture is
+/// made from these bytes as they are.
+#[derive(Clone, Debug)]
+pub enum Texels {
+    /// The volume's own 8- or 16-bit voxels (no copy): raw = stored / 255, 127, 65535 or
+    /// 32767 (unsigned or signed normalised formats).
+    Stored(Arc<Volume>),
+    /// Intensities quantised to 16 bits, raw = q / 65535: other voxel types, averaged-down
+    /// grids and devices without 16-bit normalised textures.
+    Quantized(Vec<u16>),
+}
+
+/// Normalised intensities (u spans physical values `lo..hi`; u = raw * `texel_map`[0] +
+/// `texel_map`[1]) on a grid whose texture coordinates [0, 1]^3 span the voxels' full extent,
+/// as a GPU 3D texture is addressed.
 #[derive(Clone, Debug)]
 pub struct VolumeGrid {
     pub size: [usize; 3],
-    pub data: Vec<u16>,
+    pub texels: Texels,
+    /// Raw texel value to normalised intensity: scale, offset.
+    pub texel_map: [f32; 2],
     pub lo: f64,
     pub hi: f64,
     /// Texture coordinates to Bevy world metres.
@@ -39,9 +56,16 @@ pub struct VolumeGrid {
 }
 
 impl VolumeGrid {
-    /// The volume quantised to 16 bits over its value range, averaged down by the smallest factor
-    /// that fits `max_dimension` voxels a side and `max_bytes` in all (the device's limits).
-    pub fn from_volume(volume: &Volume, max_dimension: usize, max_bytes: usize) -> Self {
+    /// The volume as a texture grid, averaged down by the smallest factor that fits
+    /// `max_dimension` voxels a side and `max_bytes` in all (the device's limits). Its own voxels
+    /// are used when they are 8-bit, or 16-bit and `norm16` (the device filters 16-bit normalised
+    /// textures); otherwise they are quantised to 16 bits over the value range.
+    pub fn from_volume(
+        volume: &Arc<Volume>,
+        max_dimension: usize,
+        max_bytes: usize,
+        norm16: bool,
+    ) -> Self {
         let g = &volume.geometry;
         let mut factor = 1;
         loop {
@@ -63,33 +87,28 @@ impl VolumeGrid {
                 stats.min + 1.0
             },
         );
-        let scale = 65535.0 / (hi - lo);
-        let [nx, ny, _] = size;
-        let mut data = vec![0u16; size.iter().product()];
-        data.par_chunks_mut(nx * ny)
-            .enumerate()
-            .for_each(|(k, plane)| {
-                for j in 0..ny {
-                    for i in 0..nx {
-                        let (mut sum, mut count) = (0.0, 0usize);
-                        for dk in 0..factor {
-                            for dj in 0..factor {
-                                for di in 0..factor {
-                                    let (a, b, c) =
-                                        (i * factor + di, j * factor + dj, k * factor + dk);
-                                    if a < g.size[0] && b < g.size[1] && c < g.size[2] {
-                                        sum += volume.value(a, b, c);
-                                        count += 1;
-                                    }
-                                }
-                            }
-                        }
-                        plane[i + nx * j] = ((sum / count as f64 - lo) * scale)
-                            .round()
-                            .clamp(0.0, 65535.0) as u16;
-                    }
-                }
-            });
+        let stored_unit = match &volume.voxels {
+            Voxels::U8(_) => Some(255.0),
+            Voxels::I8(_) => Some(127.0),
+            Voxels::U16(_) if norm16 => Some(65535.0),
+            Voxels::I16(_) if norm16 => Some(32767.0),
+            _ => None,
+        };
+        let (texels, texel_map) = match stored_unit {
+            Some(unit) if factor == 1 => {
+                // u = (slope * raw * unit + intercept - lo) / (hi - lo)
+                let r = volume.rescale;
+                let map = [
+                    (r.slope * unit / (hi - lo)) as f32,
+                    ((r.intercept - lo) / (hi - lo)) as f32,
+                ];
+                (Texels::Stored(volume.clone()), map)
+            }
+            _ => (
+                Texels::Quantized(quantized(volume, size, factor, lo, hi)),
+                [1.0, 0.0],
+            ),
+        };
         let spacing = g.spacing * factor as f64;
         // A grid voxel's centre is the centre of the block it averages.
         let origin = g.origin + g.direction * (g.spacing * ((factor - 1) as f64 * 0.5));
@@ -97,13 +116,42 @@ impl VolumeGrid {
         let world_from_tex = world_from_tex(&lps_from_tex);
         Self {
             size,
-            data,
+            texels,
+            texel_map,
             lo,
             hi,
             world_from_tex,
             lps_from_tex,
             spacing,
             downsampled: factor,
+        }
+    }
+
+    /// The texels' bytes as a texture of the grid's size is filled with them.
+    pub fn texel_bytes(&self) -> &[u8] {
+        match &self.texels {
+            Texels::Stored(volume) => volume.voxels.as_bytes(),
+            Texels::Quantized(q) => bytemuck::cast_slice(q),
+        }
+    }
+
+    /// Texels on the grid.
+    pub fn texel_count(&self) -> usize {
+        self.size.iter().product()
+    }
+
+    /// The raw value (as the texture reads it) of texel `n`.
+    #[inline]
+    fn raw(&self, n: usize) -> f32 {
+        match &self.texels {
+            Texels::Quantized(q) => q[n] as f32 / 65535.0,
+            Texels::Stored(volume) => match &volume.voxels {
+                Voxels::U8(v) => v[n] as f32 / 255.0,
+                Voxels::I8(v) => (v[n] as f32 / 127.0).max(-1.0),
+                Voxels::U16(v) => v[n] as f32 / 65535.0,
+                Voxels::I16(v) => (v[n] as f32 / 32767.0).max(-1.0),
+                _ => unreachable!("only 8- and 16-bit voxels are used as they are"),
+            },
         }
     }
 
@@ -117,13 +165,15 @@ impl VolumeGrid {
     }
 
     fn at(&self, i: usize, j: usize, k: usize) -> f32 {
-        self.data[i + self.size[0] * (j + self.size[1] * k)] as f32 / 65535.0
+        let [scale, offset] = self.texel_map;
+        self.raw(i + self.size[0] * (j + self.size[1] * k)) * scale + offset
     }
 
     /// Trilinear sample at texture coordinates, clamped to the edge: what a GPU's linear filter
-    /// returns.
+    /// returns (the filter runs on raw texels, then they are mapped, as in the shader).
     pub fn sample(&self, p: Vec3) -> f32 {
-        trilinear(self.size, p, |n| self.data[n] as f32 / 65535.0)
+        let [scale, offset] = self.texel_map;
+        trilinear(self.size, p, |n| self.raw(n)) * scale + offset
     }
 
     /// Texture coordinates of one voxel step along each axis.
@@ -160,7 +210,7 @@ impl VolumeGrid {
     /// signed 8 bits as the GPU's gradient texture stores them.
     pub fn precomputed_gradients(&self, op: GradientOperator) -> Vec<[i8; 4]> {
         let [nx, ny, nz] = self.size;
-        let mut out = vec![[0i8; 4]; self.data.len()];
+        let mut out = vec![[0i8; 4]; self.texel_count()];
         out.par_chunks_mut(nx * ny)
             .enumerate()
             .for_each(|(k, plane)| {
@@ -185,6 +235,39 @@ impl VolumeGrid {
             });
         out
     }
+}
+
+/// The volume's physical values averaged over blocks of `factor`^3 voxels and quantised to 16
+/// bits over `lo..hi`, on a grid of `size`.
+fn quantized(volume: &Volume, size: [usize; 3], factor: usize, lo: f64, hi: f64) -> Vec<u16> {
+    let g = &volume.geometry;
+    let scale = 65535.0 / (hi - lo);
+    let [nx, ny, _] = size;
+    let mut data = vec![0u16; size.iter().product()];
+    data.par_chunks_mut(nx * ny)
+        .enumerate()
+        .for_each(|(k, plane)| {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let (mut sum, mut count) = (0.0, 0usize);
+                    for dk in 0..factor {
+                        for dj in 0..factor {
+                            for di in 0..factor {
+                                let (a, b, c) = (i * factor + di, j * factor + dj, k * factor + dk);
+                                if a < g.size[0] && b < g.size[1] && c < g.size[2] {
+                                    sum += volume.value(a, b, c);
+                                    count += 1;
+                                }
+                            }
+                        }
+                    }
+                    plane[i + nx * j] = ((sum / count as f64 - lo) * scale)
+                        .round()
+                        .clamp(0.0, 65535.0) as u16;
+                }
+            }
+        });
+    data
 }
 
 /// Trilinear interpolation at texture coordinates `p` of values on a `size` grid (`at` reads the
@@ -246,32 +329,36 @@ pub struct Bricks {
     pub size: [usize; 3],
     /// Voxels a brick spans along each axis.
     pub voxels: [usize; 3],
-    pub min: Vec<u16>,
-    pub max: Vec<u16>,
+    /// Normalised intensities.
+    pub min: Vec<f32>,
+    pub max: Vec<f32>,
 }
 
 impl Bricks {
     fn new(grid: &VolumeGrid) -> Self {
         let voxels = brick_voxels(grid.spacing);
         let size = [0, 1, 2].map(|a| grid.size[a].div_ceil(voxels[a]));
-        let count = size.iter().product();
-        let (mut min, mut max) = (vec![u16::MAX; count], vec![0u16; count]);
         let [nx, ny, nz] = grid.size;
-        for (b, (lo, hi)) in min.iter_mut().zip(max.iter_mut()).enumerate() {
-            let (bx, by, bz) = (b % size[0], b / size[0] % size[1], b / (size[0] * size[1]));
-            let range = |b: usize, a: usize, n: usize| {
-                b * voxels[a]..=(b * voxels[a] + voxels[a]).min(n - 1)
-            };
-            for k in range(bz, 2, nz) {
-                for j in range(by, 1, ny) {
-                    for i in range(bx, 0, nx) {
-                        let v = grid.data[i + nx * (j + ny * k)];
-                        *lo = (*lo).min(v);
-                        *hi = (*hi).max(v);
+        let (min, max) = (0..size.iter().product::<usize>())
+            .into_par_iter()
+            .map(|b| {
+                let (bx, by, bz) = (b % size[0], b / size[0] % size[1], b / (size[0] * size[1]));
+                let range = |b: usize, a: usize, n: usize| {
+                    b * voxels[a]..=(b * voxels[a] + voxels[a]).min(n - 1)
+                };
+                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                for k in range(bz, 2, nz) {
+                    for j in range(by, 1, ny) {
+                        for i in range(bx, 0, nx) {
+                            let v = grid.at(i, j, k);
+                            lo = lo.min(v);
+                            hi = hi.max(v);
+                        }
                     }
                 }
-            }
-        }
+                (lo, hi)
+            })
+            .unzip();
         Self {
             size,
             voxels,
@@ -285,7 +372,7 @@ impl Bricks {
         self.min
             .iter()
             .zip(&self.max)
-            .map(|(&lo, &hi)| visible(lo as f32 / 65535.0, hi as f32 / 65535.0) as u16)
+            .map(|(&lo, &hi)| visible(lo, hi) as u16)
             .collect()
     }
 }
@@ -295,7 +382,7 @@ mod tests {
     use super::*;
     use medxr_volume::{Geometry, Modality, Rescale, Voxels};
 
-    fn ramp_volume(size: [usize; 3], direction: DMat3) -> Volume {
+    fn ramp_volume(size: [usize; 3], direction: DMat3) -> Arc<Volume> {
         let g = Geometry::new(
             size,
             DVec3::new(1.0, 2.0, 3.0),
@@ -311,14 +398,16 @@ mod tests {
                 }
             }
         }
-        Volume::new(g, Voxels::I16(v), Rescale::IDENTITY, Modality::Ct, "ramp").unwrap()
+        Volume::new(g, Voxels::I16(v), Rescale::IDENTITY, Modality::Ct, "ramp")
+            .map(Arc::new)
+            .unwrap()
     }
 
     #[test]
     fn texture_coordinates_of_voxel_centres_land_on_their_lps_positions() {
         let dir = DMat3::from_cols(DVec3::Y, -DVec3::X, DVec3::Z);
         let vol = ramp_volume([4, 5, 6], dir);
-        let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+        let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
         assert_eq!(grid.downsampled, 1);
         for index in [
             DVec3::ZERO,
@@ -338,7 +427,7 @@ mod tests {
     #[test]
     fn samples_at_voxel_centres_are_the_quantised_values_and_interpolate_between() {
         let vol = ramp_volume([4, 5, 6], DMat3::IDENTITY);
-        let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+        let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
         assert_eq!((grid.lo, grid.hi), (0.0, 26.0));
         let centre =
             |i: f32, j: f32, k: f32| Vec3::new((i + 0.5) / 4.0, (j + 0.5) / 5.0, (k + 0.5) / 6.0);
@@ -350,9 +439,32 @@ mod tests {
     }
 
     #[test]
+    fn sixteen_bit_voxels_are_the_texture_as_they_are_and_sample_as_quantised_ones() {
+        let mut vol = ramp_volume([4, 5, 6], DMat3::IDENTITY);
+        Arc::get_mut(&mut vol).unwrap().rescale = Rescale {
+            slope: 2.0,
+            intercept: -1024.0,
+        };
+        let own = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
+        // The texture is made from the volume's own buffer: no copy of the voxels.
+        assert_eq!(own.texel_bytes().as_ptr(), vol.voxels.as_bytes().as_ptr());
+        let quantised = VolumeGrid::from_volume(&vol, 2048, 1 << 30, false);
+        assert!(matches!(quantised.texels, Texels::Quantized(_)));
+        assert_eq!(quantised.texel_bytes().len(), own.texel_bytes().len());
+        for p in [Vec3::splat(0.3), Vec3::new(0.9, 0.1, 0.55), Vec3::ONE] {
+            let (a, b) = (
+                own.physical(own.sample(p)),
+                quantised.physical(quantised.sample(p)),
+            );
+            assert!((a - b).abs() < 1e-3, "{p}: {a} vs {b}");
+        }
+        assert!((own.physical(own.at(3, 4, 5)) - (2.0 * 26.0 - 1024.0)).abs() < 1e-3);
+    }
+
+    #[test]
     fn volumes_over_the_device_limits_are_averaged_down() {
         let vol = ramp_volume([9, 4, 4], DMat3::IDENTITY);
-        let grid = VolumeGrid::from_volume(&vol, 4, 1 << 30);
+        let grid = VolumeGrid::from_volume(&vol, 4, 1 << 30, true);
         assert_eq!((grid.size, grid.downsampled), ([3, 2, 2], 3));
         assert_eq!(grid.spacing, DVec3::new(3.0, 6.0, 9.0));
         // Grid voxel (0, 0, 0) averages i, j, k in 0..3 (j, k only to 3 of 4): 1 + 2*1 + 3*1.
@@ -377,16 +489,17 @@ mod tests {
     #[test]
     fn bricks_bound_every_value_a_sample_inside_them_can_read() {
         let vol = ramp_volume([20, 9, 9], DMat3::IDENTITY);
-        let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+        let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
         let bricks = grid.bricks();
         // Spacing 1, 2 and 3 mm: bricks of 8, 4 and 3 voxels.
         assert_eq!((bricks.voxels, bricks.size), ([8, 4, 3], [3, 3, 3]));
         // Brick (1, 0, 0) holds i in 8..=16, j in 0..=4 and k in 0..=3.
-        let q = |v: f64| ((v - grid.lo) / (grid.hi - grid.lo) * 65535.0).round() as u16;
-        assert_eq!(
-            (bricks.min[1], bricks.max[1]),
-            (q(8.0), q(16.0 + 2.0 * 4.0 + 3.0 * 3.0))
-        );
+        let close = |a: f32, b: f32| (a - b).abs() < 1e-6;
+        assert!(close(bricks.min[1], grid.normalised(8.0)));
+        assert!(close(
+            bricks.max[1],
+            grid.normalised(16.0 + 2.0 * 4.0 + 3.0 * 3.0)
+        ));
         let occupied = bricks.occupancy(|_, hi| hi > grid.normalised(30.0));
         assert_eq!(occupied[..3], [0, 1, 1]);
     }

@@ -3,7 +3,7 @@
 //! between the opaque and transparent passes, stopping at and writing scene depth.
 
 use crate::GradientOperator;
-use crate::grid::{Bricks, VolumeGrid};
+use crate::grid::{Bricks, Texels, VolumeGrid};
 use crate::raycast::{Mode, RayParams};
 use crate::settings::VolumeRendering;
 use crate::transfer::TABLE_SIZE;
@@ -70,7 +70,7 @@ impl VolumeTextures {
 
     /// GPU memory of the intensity texture and of the pre-computed gradients, in bytes.
     pub fn memory(&self) -> (usize, usize) {
-        (self.grid.data.len() * 2, self.grid.data.len() * 4)
+        (self.grid.texel_bytes().len(), self.grid.texel_count() * 4)
     }
 }
 
@@ -106,7 +106,10 @@ impl Plugin for VolumeRenderingPlugin {
             .add_systems(ExtractSchedule, extract_volumes)
             .add_systems(
                 Render,
-                prepare_draws.in_set(RenderSystems::PrepareBindGroups),
+                (
+                    upload_volumes.in_set(RenderSystems::PrepareResources),
+                    prepare_draws.in_set(RenderSystems::PrepareBindGroups),
+                ),
             )
             .add_systems(
                 Core3d,
@@ -204,11 +207,7 @@ fn image(
     format: TextureFormat,
 ) -> Image {
     let mut image = Image::new(
-        Extent3d {
-            width: size[0] as u32,
-            height: size[1] as u32,
-            depth_or_array_layers: size[2] as u32,
-        },
+        extent(size),
         dimension,
         data,
         format,
@@ -216,6 +215,111 @@ fn image(
     );
     image.sampler = ImageSampler::linear();
     image
+}
+
+fn extent(size: [usize; 3]) -> Extent3d {
+    Extent3d {
+        width: size[0] as u32,
+        height: size[1] as u32,
+        depth_or_array_layers: size[2] as u32,
+    }
+}
+
+/// The texture format that reads the grid's texels as its raw values: the volume's own type
+/// where it is used as it is, else 16-bit steps (as half floats where the device has no 16-bit
+/// normalised textures).
+fn texture_format(grid: &VolumeGrid, unorm16: bool) -> TextureFormat {
+    use medxr_volume::Voxels;
+    match &grid.texels {
+        Texels::Stored(volume) => match volume.voxels {
+            Voxels::U8(_) => TextureFormat::R8Unorm,
+            Voxels::I8(_) => TextureFormat::R8Snorm,
+            Voxels::U16(_) => TextureFormat::R16Unorm,
+            Voxels::I16(_) => TextureFormat::R16Snorm,
+            _ => unreachable!("the grid uses 8- and 16-bit voxels as they are"),
+        },
+        Texels::Quantized(_) if unorm16 => TextureFormat::R16Unorm,
+        Texels::Quantized(_) => TextureFormat::R16Float,
+    }
+}
+
+/// Each write to a volume texture carries at most this many bytes (whole planes): the staging
+/// copy the queue makes stays small.
+const UPLOAD_SLAB_BYTES: usize = 16 << 20;
+
+/// Fill each newly prepared volume texture from its grid's texels, a slab of planes at a time.
+fn upload_volumes(
+    volumes: Option<Res<ExtractedVolumes>>,
+    images: Res<RenderAssets<GpuImage>>,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+    mut uploaded: Local<bevy::platform::collections::HashSet<AssetId<Image>>>,
+) {
+    let Some(volumes) = volumes else { return };
+    uploaded.retain(|id| volumes.0.iter().any(|v| v.volume == *id));
+    for v in &volumes.0 {
+        if uploaded.contains(&v.volume) {
+            continue;
+        }
+        let Some(image) = images.get(v.volume) else {
+            continue;
+        };
+        upload_grid(
+            &device,
+            &queue,
+            &image.texture,
+            image.texture_descriptor.format,
+            &v.grid,
+        );
+        uploaded.insert(v.volume);
+    }
+}
+
+fn upload_grid(
+    device: &RenderDevice,
+    queue: &RenderQueue,
+    texture: &Texture,
+    format: TextureFormat,
+    grid: &VolumeGrid,
+) {
+    let [nx, ny, nz] = grid.size;
+    let bytes = grid.texel_bytes();
+    let texel = bytes.len() / grid.texel_count();
+    let plane = nx * ny * texel;
+    let planes_per_slab = (UPLOAD_SLAB_BYTES / plane).max(1);
+    let mut half = Vec::new();
+    for first in (0..nz).step_by(planes_per_slab) {
+        let last = (first + planes_per_slab).min(nz);
+        let mut data = &bytes[first * plane..last * plane];
+        if format == TextureFormat::R16Float {
+            // Quantised 16-bit steps as half floats of the same normalised value.
+            half.clear();
+            half.extend(bytemuck::cast_slice::<u8, u16>(data).iter().flat_map(|&q| {
+                half::f16::from_f32(q as f32 / 65535.0)
+                    .to_bits()
+                    .to_le_bytes()
+            }));
+            data = &half;
+        }
+        let mut target = texture.as_image_copy();
+        target.origin.z = first as u32;
+        queue.write_texture(
+            target,
+            data,
+            TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some((nx * texel) as u32),
+                rows_per_image: Some(ny as u32),
+            },
+            extent([nx, ny, last - first]),
+        );
+        // Each write is staged in memory until a submission has run: submit and wait, so
+        // one slab's staging is alive at a time instead of a copy of the whole volume.
+        queue.submit([]);
+        if let Err(e) = device.poll(PollType::wait_indefinitely()) {
+            warn!("waiting for a volume upload: {e}");
+        }
+    }
 }
 
 /// (Re)build a volume's textures when its asset or its rendering settings change; the
@@ -249,6 +353,7 @@ fn build_textures(
                     &asset.0,
                     caps.max_texture_3d as usize,
                     MAX_VOLUME_TEXTURE_BYTES,
+                    caps.unorm16,
                 );
                 if grid.downsampled > 1 {
                     warn!(
@@ -262,23 +367,16 @@ fn build_textures(
                         grid.size[2]
                     );
                 }
-                let (bytes, format) = if caps.unorm16 {
-                    (
-                        grid.data.iter().flat_map(|q| q.to_le_bytes()).collect(),
-                        TextureFormat::R16Unorm,
-                    )
-                } else {
-                    let half = |q: &u16| {
-                        half::f16::from_f32(*q as f32 / 65535.0)
-                            .to_bits()
-                            .to_le_bytes()
-                    };
-                    (
-                        grid.data.iter().flat_map(half).collect(),
-                        TextureFormat::R16Float,
-                    )
-                };
-                let volume = images.add(image(grid.size, TextureDimension::D3, bytes, format));
+                // Filled from the grid's texels in the render world (upload_volumes), so the
+                // voxels are never copied whole on the way to the GPU.
+                let mut texture = Image::new_uninit(
+                    extent(grid.size),
+                    TextureDimension::D3,
+                    texture_format(&grid, caps.unorm16),
+                    RenderAssetUsages::RENDER_WORLD,
+                );
+                texture.sampler = ImageSampler::linear();
+                let volume = images.add(texture);
                 let bricks = Arc::new(grid.bricks());
                 (Arc::new(grid), bricks, volume)
             }
@@ -363,6 +461,8 @@ fn drop_textures(
 #[derive(Clone)]
 struct ExtractedVolume {
     volume: AssetId<Image>,
+    /// What the volume texture is filled with.
+    grid: Arc<VolumeGrid>,
     table: AssetId<Image>,
     occupancy: AssetId<Image>,
     gradients: AssetId<Image>,
@@ -389,6 +489,7 @@ fn extract_volumes(
             let grid = &t.grid;
             ExtractedVolume {
                 volume: t.volume.id(),
+                grid: t.grid.clone(),
                 table: t.table.id(),
                 occupancy: t.occupancy.id(),
                 gradients: t.gradients.id(),
@@ -436,6 +537,8 @@ struct RayMarchUniform {
     /// DRR: unused, gamma, attenuation at intensities 0 and 1.
     drr: Vec4,
     brick: Vec3,
+    /// Raw texel to normalised intensity: scale, offset.
+    texel_map: Vec2,
 }
 
 #[derive(Resource, Default)]
@@ -637,6 +740,7 @@ fn prepare_draws(
                     clip_planes: p.clip_planes,
                     drr: Vec4::new(0.0, p.drr.gamma, p.drr.range.x, p.drr.range.y),
                     brick: v.brick,
+                    texel_map: Vec2::from_array(v.grid.texel_map),
                 }),
             ));
         }

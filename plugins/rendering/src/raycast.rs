@@ -196,12 +196,12 @@ impl Classification {
             Mode::Mip => bricks
                 .max
                 .iter()
-                .map(|&hi| hi.saturating_add(OCCUPANCY_MARGIN))
+                .map(|&hi| sixteen_bit_bound(hi, OCCUPANCY_MARGIN as i32))
                 .collect(),
             Mode::MinIp => bricks
                 .min
                 .iter()
-                .map(|&lo| lo.saturating_sub(OCCUPANCY_MARGIN))
+                .map(|&lo| sixteen_bit_bound(lo, -(OCCUPANCY_MARGIN as i32)))
                 .collect(),
             Mode::Average | Mode::Drr => vec![1; bricks.min.len()],
         };
@@ -222,6 +222,12 @@ impl Classification {
         let entry = |i: usize| Vec4::from_array(self.table[i].map(f16::to_f32));
         entry(i0).lerp(entry(i1), f)
     }
+}
+
+/// A normalised intensity in 16-bit steps moved by `margin` steps, as the occupancy texture
+/// holds brick bounds.
+fn sixteen_bit_bound(u: f32, margin: i32) -> u16 {
+    ((u * 65535.0).round() as i32 + margin).clamp(0, 65535) as u16
 }
 
 /// The camera: `world_from_clip` turns pixels into rays, `clip_from_world` hit points into depth.

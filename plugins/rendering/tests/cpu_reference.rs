@@ -7,8 +7,9 @@ use medxr_rendering::raycast::{Fragment, RayCamera};
 use medxr_rendering::transfer::{ControlPoint, TransferFunction};
 use medxr_rendering::{CpuRenderer, Mode, Preset, VolumeGrid, VolumeRendering};
 use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels, lps_to_bevy};
+use std::sync::Arc;
 
-fn volume(size: [usize; 3], value: impl Fn(usize, usize, usize) -> f64) -> Volume {
+fn volume(size: [usize; 3], value: impl Fn(usize, usize, usize) -> f64) -> Arc<Volume> {
     // Centred on the LPS origin, 1 mm voxels.
     let origin = -DVec3::new(
         size[0] as f64 - 1.0,
@@ -24,7 +25,7 @@ fn volume(size: [usize; 3], value: impl Fn(usize, usize, usize) -> f64) -> Volum
             }
         }
     }
-    Volume::new(g, Voxels::I16(v), Rescale::IDENTITY, Modality::Ct, "test").unwrap()
+    Arc::new(Volume::new(g, Voxels::I16(v), Rescale::IDENTITY, Modality::Ct, "test").unwrap())
 }
 
 /// An orthographic anterior view (looking along +P, superior up, patient left on the right) whose
@@ -94,7 +95,7 @@ fn orthographic_anterior_mip_is_the_maximum_along_the_anterior_posterior_axis() 
             noise(i, j, k)
         }
     });
-    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
     let window = (-1000.0, 3000.0);
     let rendering = VolumeRendering::new(Mode::Mip, Preset::CtBone, window);
     // Half-voxel steps from the box face land on every voxel centre when the start is not jittered.
@@ -114,7 +115,7 @@ fn jittered_mip_stays_within_interpolation_of_the_maximum() {
     let vol = volume(size, |i, j, k| {
         100.0 * (i + k) as f64 - 40.0 * (j as f64 - 5.0).powi(2)
     });
-    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
     let window = (-2000.0, 2500.0);
     let rendering = VolumeRendering::new(Mode::Mip, Preset::CtBone, window);
     let image = medxr_rendering::composite_srgb8(
@@ -160,7 +161,7 @@ fn isosurface_of_a_sphere_lies_on_the_sphere() {
         ((radius - (DVec3::new(i as f64, j as f64, k as f64) - centre).length()) * 250.0)
             .clamp(-1000.0, 1000.0)
     });
-    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
     let mut rendering = VolumeRendering::new(Mode::Iso, Preset::CtBone, (-1000.0, 1000.0));
     rendering.iso_hu = 0.0;
     let camera = perspective(Vec3::new(0.02, 0.03, 0.08), 64);
@@ -187,7 +188,7 @@ fn isosurface_of_a_sphere_lies_on_the_sphere() {
 fn opacity_is_corrected_for_the_step_length() {
     let size = [8, 20, 8];
     let vol = volume(size, |_, _, _| 100.0);
-    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
     let mut rendering = VolumeRendering::new(Mode::Dvr, Preset::CtBone, (-1000.0, 1000.0));
     rendering.transfer = TransferFunction {
         points: vec![ControlPoint {
@@ -225,7 +226,7 @@ fn empty_space_skipping_changes_nothing_but_the_work() {
             -1000.0
         }
     });
-    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
     let camera = perspective(Vec3::new(0.04, 0.05, 0.09), 48);
     for mode in [Mode::Dvr, Mode::Iso, Mode::Mip, Mode::MinIp] {
         let rendering = VolumeRendering::new(mode, Preset::CtBone, (-1000.0, 1000.0));
@@ -250,7 +251,7 @@ fn empty_space_skipping_changes_nothing_but_the_work() {
 fn a_crop_box_and_a_clip_plane_cut_the_volume_alike() {
     let size = [16, 12, 10];
     let vol = volume(size, noise);
-    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30);
+    let grid = VolumeGrid::from_volume(&vol, 2048, 1 << 30, true);
     let window = (-1000.0, 1000.0);
     let mut rendering = VolumeRendering::new(Mode::Mip, Preset::CtBone, window);
     // Keep the patient's left half (LPS x >= 0: voxels i >= 8) by a crop box, then by a plane.

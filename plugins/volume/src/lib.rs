@@ -2,6 +2,7 @@
 //! (feature `plugin`) the Bevy adapter.
 
 pub mod coords;
+mod data;
 pub mod dicom;
 pub mod error;
 pub mod geometry;

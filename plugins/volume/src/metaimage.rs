@@ -5,13 +5,15 @@
 //! `ElementSpacing` (else `ElementSize`, else 1 mm) the spacing. `AnatomicalOrientation` is
 //! informative and, as in ITK, not used.
 
+use crate::data::{Compression, Data, inflate_voxels, read_head};
 use crate::error::LoadError;
 use crate::geometry::Geometry;
-use crate::scalar::{ScalarType, decode_exact, payload_bytes, skip_bytes};
+use crate::scalar::{ScalarType, payload_bytes};
 use crate::volume::{Modality, Rescale, Volume};
 use glam::{DMat3, DVec3};
+use std::fs::File;
 use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The header of a MetaImage, keys as written (matched ignoring case).
 struct Header {
@@ -99,17 +101,36 @@ fn scalar_type(name: &str) -> Option<ScalarType> {
     })
 }
 
-/// Read a MetaImage (`.mha` or `.mhd`).
+/// Read a MetaImage (`.mha` or `.mhd`). Raw data are read straight into the voxels.
 pub fn read(path: &Path) -> Result<Volume, LoadError> {
-    let bytes =
-        std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
-    decode(&bytes, path)
+    let cannot_read = |e: std::io::Error| LoadError::new(path, format!("cannot read: {e}"));
+    let mut file = File::open(path).map_err(cannot_read)?;
+    let mut head = read_head(&mut file, MAX_HEADER_BYTES as u64).map_err(cannot_read)?;
+    if head.len() < MAX_HEADER_BYTES {
+        return decode(&head, path);
+    }
+    match Header::parse(&head) {
+        Ok(header) => {
+            let start = header.data_start as u64;
+            decode_parsed(&header, Data::File { file, start }, path)
+        }
+        // Let the whole file say what is wrong.
+        Err(_) => {
+            file.read_to_end(&mut head).map_err(cannot_read)?;
+            decode(&head, path)
+        }
+    }
 }
 
 /// Decode MetaImage `bytes` read from `path` (a data file is looked for beside `path`).
 pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
+    let header = Header::parse(bytes).map_err(|e| LoadError::new(path, e))?;
+    decode_parsed(&header, Data::Memory(&bytes[header.data_start..]), path)
+}
+
+/// The volume of a parsed header whose attached data (if any) are `attached`.
+fn decode_parsed(header: &Header, attached: Data, path: &Path) -> Result<Volume, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let header = Header::parse(bytes).map_err(fail)?;
     if let Some(kind) = header.get(&["ObjectType"])
         && !kind.eq_ignore_ascii_case("Image")
     {
@@ -211,51 +232,50 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
     let file = header
         .get(&["ElementDataFile"])
         .expect("the header ends with it");
-    let detached;
-    let (data_path, raw): (PathBuf, &[u8]) = if file.eq_ignore_ascii_case("LOCAL") {
-        (path.to_path_buf(), &bytes[header.data_start..])
+    let (data_path, data) = if file.eq_ignore_ascii_case("LOCAL") {
+        (path.to_path_buf(), attached)
     } else if file.to_ascii_uppercase().starts_with("LIST") || file.contains('%') {
         return Err(fail(format!(
             "data in several files ({file:?}) is not supported"
         )));
     } else {
         let data_path = path.parent().unwrap_or(Path::new(".")).join(file);
-        // Never read more than the data can need (a name may point at an endless device).
-        let limit = expected
-            .saturating_mul(2)
-            .saturating_add(skip.max(0) as u64 + 1024);
-        let mut data = Vec::new();
-        std::fs::File::open(&data_path)
-            .and_then(|f| f.take(limit).read_to_end(&mut data))
-            .map_err(|e| {
-                LoadError::new(
-                    &data_path,
-                    format!("cannot read the data file named by {}: {e}", path.display()),
-                )
-            })?;
-        detached = data;
-        (data_path, &detached[..])
+        let data = File::open(&data_path).map_err(|e| {
+            LoadError::new(
+                &data_path,
+                format!("cannot read the data file named by {}: {e}", path.display()),
+            )
+        })?;
+        (
+            data_path,
+            Data::File {
+                file: data,
+                start: 0,
+            },
+        )
     };
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
     let count = geometry.voxel_count();
     let voxels = if compressed {
+        // Never read more than the data can need (a name may point at an endless device).
+        let limit = expected
+            .saturating_mul(2)
+            .saturating_add(skip.max(0) as u64 + 1024);
+        let raw = data.into_memory(limit).map_err(data_fail)?;
         // HeaderSize skips bytes before the compressed stream; -1 (the data at the end) cannot
         // be told apart there, so the whole rest is inflated.
-        let stream = if skip == -1 {
-            raw
-        } else {
-            skip_bytes(raw, skip, expected, "HeaderSize").map_err(data_fail)?
+        let stream = match usize::try_from(skip) {
+            Ok(skip) => raw.get(skip..).ok_or_else(|| {
+                data_fail(format!("HeaderSize {skip} is past the end of the data"))
+            })?,
+            Err(_) if skip == -1 => &raw[..],
+            Err(_) => return Err(data_fail(format!("HeaderSize {skip} is negative"))),
         };
-        let mut inflated = Vec::new();
-        flate2::read::ZlibDecoder::new(stream)
-            .take(expected + 1)
-            .read_to_end(&mut inflated)
-            .map_err(|e| data_fail(format!("zlib data is corrupt: {e}")))?;
-        decode_exact(&inflated, scalar, count, expected, big_endian).map_err(data_fail)?
+        inflate_voxels(stream, Compression::Zlib, 0, scalar, count, big_endian)
     } else {
-        let body = skip_bytes(raw, skip, expected, "HeaderSize").map_err(data_fail)?;
-        decode_exact(body, scalar, count, expected, big_endian).map_err(data_fail)?
-    };
+        data.raw_voxels(skip, "HeaderSize", scalar, count, big_endian)
+    }
+    .map_err(data_fail)?;
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -333,6 +353,7 @@ pub fn write(volume: &Volume, path: &Path) -> Result<(), String> {
 mod tests {
     use super::*;
     use crate::volume::Voxels;
+    use std::path::PathBuf;
 
     fn scratch(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("medxr-mha-{}", std::process::id()));

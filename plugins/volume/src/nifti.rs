@@ -2,11 +2,13 @@
 //! geometry chosen from the qform or sform exactly as ITK's NiftiImageIO (SimpleITK) chooses it,
 //! converted from the header's RAS to LPS.
 
+use crate::data::{Compression, Data, inflate_voxels, read_head};
 use crate::error::LoadError;
 use crate::geometry::Geometry;
 use crate::scalar::{ScalarType, payload_bytes};
-use crate::volume::{Modality, Rescale, Volume};
+use crate::volume::{Modality, Rescale, Volume, Voxels};
 use glam::{DMat3, DVec3};
+use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
@@ -362,26 +364,82 @@ fn is_gzip(bytes: &[u8]) -> bool {
     bytes.starts_with(&[0x1f, 0x8b])
 }
 
-/// Read frame `frame` (0-based) of a NIfTI file. Input files are opened read-only.
+/// Read frame `frame` (0-based) of a NIfTI file. Input files are opened read-only; raw data
+/// are read straight into the voxels.
 pub fn read(path: &Path, frame: usize) -> Result<Volume, LoadError> {
-    let file =
-        std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
-    decode(file, path, frame)
+    let cannot_read = |e: std::io::Error| LoadError::new(path, format!("cannot read: {e}"));
+    let mut file = File::open(path).map_err(cannot_read)?;
+    let mut head = read_head(&mut file, 540 + 8).map_err(cannot_read)?;
+    if is_gzip(&head) {
+        file.read_to_end(&mut head).map_err(cannot_read)?;
+        return decode(head, path, frame);
+    }
+    let header = parse_header(&head).map_err(|e| LoadError::new(path, e))?;
+    volume_of(
+        &header,
+        Payload::Plain(Data::File { file, start: 0 }),
+        path,
+        frame,
+    )
 }
 
 /// Decode frame `frame` of NIfTI `file` bytes read from `path` (a `.hdr`'s image file is looked
 /// for beside it).
 pub fn decode(file: Vec<u8>, path: &Path, frame: usize) -> Result<Volume, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let header = if is_gzip(&file) {
-        parse_header(&inflate(&file, 540 + 8).map_err(&fail)?)
+    if is_gzip(&file) {
+        let header = parse_header(&inflate(&file, 540 + 8).map_err(&fail)?).map_err(fail)?;
+        volume_of(&header, Payload::Gzip(&file), path, frame)
     } else {
-        parse_header(&file)
+        let header = parse_header(&file).map_err(fail)?;
+        volume_of(&header, Payload::Plain(Data::Memory(&file)), path, frame)
     }
-    .map_err(&fail)?;
+}
+
+/// A NIfTI file's bytes: gzip streams are inflated, plain data read where they lie.
+enum Payload<'a> {
+    Plain(Data<'a>),
+    Gzip(&'a [u8]),
+}
+
+impl Payload<'_> {
+    /// The `count` voxels at bytes `start..end` of the (inflated) file.
+    fn voxels(
+        self,
+        (start, end): (u64, u64),
+        frame: usize,
+        scalar: ScalarType,
+        count: usize,
+        big_endian: bool,
+    ) -> Result<Voxels, String> {
+        match self {
+            Self::Gzip(stream) => {
+                inflate_voxels(stream, Compression::Gzip, start, scalar, count, big_endian)
+            }
+            Self::Plain(data) => {
+                let available = data.available()?;
+                if available < end {
+                    return Err(format!(
+                        "data is truncated: frame {frame} needs bytes {start}..{end} but the data has {available}"
+                    ));
+                }
+                data.raw_voxels(start as i64, "vox_offset", scalar, count, big_endian)
+            }
+        }
+    }
+}
+
+/// Frame `frame` of the volume `header` describes, the header's own file being `own`.
+fn volume_of(
+    header: &NiftiHeader,
+    own: Payload,
+    path: &Path,
+    frame: usize,
+) -> Result<Volume, LoadError> {
+    let fail = |problem: String| LoadError::new(path, problem);
     let scalar = scalar_type(header.datatype).map_err(fail)?;
-    let geometry = geometry(&header).map_err(fail)?;
-    let frames = frame_count(&header);
+    let geometry = geometry(header).map_err(fail)?;
+    let frames = frame_count(header);
     if frame >= frames {
         return Err(fail(format!(
             "frame {frame} requested but the file has {frames}"
@@ -399,7 +457,7 @@ pub fn decode(file: Vec<u8>, path: &Path, frame: usize) -> Result<Volume, LoadEr
     } else {
         (image_file_of(path), 0)
     };
-    let (start, end) = start
+    let range = start
         .checked_add(frame as u64 * volume_bytes)
         .and_then(|start| Some((start, start.checked_add(volume_bytes)?)))
         .ok_or_else(|| {
@@ -409,36 +467,32 @@ pub fn decode(file: Vec<u8>, path: &Path, frame: usize) -> Result<Volume, LoadEr
             ))
         })?;
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
-    let payload = if header.single_file {
-        if is_gzip(&file) {
-            inflate(&file, end).map_err(data_fail)?
-        } else {
-            file
-        }
+    let (count, big_endian) = (geometry.voxel_count(), header.big_endian);
+    let voxels = if header.single_file {
+        own.voxels(range, frame, scalar, count, big_endian)
     } else {
-        let img = std::fs::read(&data_path).map_err(|e| {
+        let mut image = File::open(&data_path).map_err(|e| {
             data_fail(format!(
                 "cannot read the image file of {}: {e}",
                 path.display()
             ))
         })?;
-        if is_gzip(&img) {
-            inflate(&img, end).map_err(data_fail)?
+        let mut head =
+            read_head(&mut image, 2).map_err(|e| data_fail(format!("cannot read: {e}")))?;
+        if is_gzip(&head) {
+            image
+                .read_to_end(&mut head)
+                .map_err(|e| data_fail(format!("cannot read: {e}")))?;
+            Payload::Gzip(&head).voxels(range, frame, scalar, count, big_endian)
         } else {
-            img
+            Payload::Plain(Data::File {
+                file: image,
+                start: 0,
+            })
+            .voxels(range, frame, scalar, count, big_endian)
         }
-    };
-    if (payload.len() as u64) < end {
-        return Err(data_fail(format!(
-            "data is truncated: frame {frame} needs bytes {start}..{end} but the data has {}",
-            payload.len()
-        )));
     }
-    let voxels = scalar.decode(
-        &payload[start as usize..],
-        geometry.voxel_count(),
-        header.big_endian,
-    );
+    .map_err(data_fail)?;
     // ITK applies scl_slope/scl_inter unless the slope is 0 (unset) or the pair is the identity.
     let rescale = if header.scl_slope != 0.0
         && header.scl_slope.is_finite()

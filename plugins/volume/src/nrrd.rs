@@ -2,13 +2,15 @@
 //! encodings, every scalar type, both endiannesses, and patient geometry read as ITK's
 //! NrrdImageIO reads it (space directions → spacing and direction cosines, RAS/LAS → LPS).
 
+use crate::data::{Compression, Data, inflate_voxels, read_head};
 use crate::error::LoadError;
 use crate::geometry::Geometry;
-use crate::scalar::{ScalarType, decode_exact, payload_bytes, skip_bytes};
+use crate::scalar::{ScalarType, payload_bytes};
 use crate::volume::{Modality, Rescale, Volume, Voxels};
 use glam::{DMat3, DVec3};
+use std::fs::File;
 use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Header fields medxr uses, parsed; unknown fields are kept in `other`.
 #[derive(Clone, Debug, Default)]
@@ -391,6 +393,9 @@ fn geometry(header: &NrrdHeader) -> Result<(Geometry, usize), String> {
 
 /// Split interleaved components (component fastest) into one voxel array each.
 fn split_components(voxels: Voxels, components: usize) -> Vec<Voxels> {
+    if components == 1 {
+        return vec![voxels];
+    }
     macro_rules! split {
         ($($variant:ident),*) => {
             match voxels {
@@ -403,16 +408,21 @@ fn split_components(voxels: Voxels, components: usize) -> Vec<Voxels> {
     split!(U8, I8, U16, I16, U32, I32, F32, F64)
 }
 
-/// Read a NRRD file. Input files are opened read-only.
+/// Headers longer than this are read with the whole file.
+const HEAD_BYTES: u64 = 1 << 16;
+
+/// Read a NRRD file. Input files are opened read-only; raw data are read straight into the
+/// voxels.
 pub fn read(path: &Path) -> Result<Volume, LoadError> {
-    let bytes =
-        std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
-    decode(&bytes, path)
+    single(read_components(path)?, path)
 }
 
 /// Decode NRRD `bytes` read from `path` (a detached data file is looked for beside `path`).
 pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
-    let mut volumes = decode_components(bytes, path)?;
+    single(decode_components(bytes, path)?, path)
+}
+
+fn single(mut volumes: Vec<Volume>, path: &Path) -> Result<Volume, LoadError> {
     if volumes.len() != 1 {
         return Err(LoadError::new(
             path,
@@ -425,56 +435,104 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Volume, LoadError> {
     Ok(volumes.remove(0))
 }
 
+/// [`decode_components`] of the file at `path`, its header read first and its data after.
+fn read_components(path: &Path) -> Result<Vec<Volume>, LoadError> {
+    let cannot_read = |e: std::io::Error| LoadError::new(path, format!("cannot read: {e}"));
+    let mut file = File::open(path).map_err(cannot_read)?;
+    let head = read_head(&mut file, HEAD_BYTES).map_err(cannot_read)?;
+    // The blank line that ends the header.
+    let header_end = (0..head.len()).find(|&i| {
+        head[i] == b'\n' && (head[i + 1..].starts_with(b"\n") || head[i + 1..].starts_with(b"\r\n"))
+    });
+    match header_end {
+        Some(end) if (head.len() as u64) == HEAD_BYTES => {
+            let header_bytes = &head[..(end + 3).min(head.len())];
+            let (header, start) =
+                parse_header(header_bytes).map_err(|e| LoadError::new(path, e))?;
+            let data = Data::File {
+                file,
+                start: start as u64,
+            };
+            decode_parsed(&header, data, path)
+        }
+        // A short file, or a header longer than the head: all of it in memory.
+        _ => {
+            let mut bytes = head;
+            file.read_to_end(&mut bytes).map_err(cannot_read)?;
+            decode_components(&bytes, path)
+        }
+    }
+}
+
 /// Decode a NRRD into one volume per component of its leading non-spatial axis (one volume for a
 /// scalar image).
 pub fn decode_components(bytes: &[u8], path: &Path) -> Result<Vec<Volume>, LoadError> {
+    let (header, data_start) = parse_header(bytes).map_err(|e| LoadError::new(path, e))?;
+    decode_parsed(&header, Data::Memory(&bytes[data_start..]), path)
+}
+
+/// The volumes of a parsed header whose attached data (if any) are `attached`.
+fn decode_parsed(
+    header: &NrrdHeader,
+    attached: Data,
+    path: &Path,
+) -> Result<Vec<Volume>, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let (header, data_start) = parse_header(bytes).map_err(fail)?;
     let scalar = header.scalar.expect("checked by parse_header");
-    let (geometry, components) = geometry(&header).map_err(fail)?;
+    let (geometry, components) = geometry(header).map_err(fail)?;
     let expected = payload_bytes(&header.sizes, scalar).map_err(fail)?;
     let count = geometry.voxel_count() * components;
 
-    let detached;
-    let (data_path, raw): (PathBuf, &[u8]) = match &header.data_file {
-        None => (path.to_path_buf(), &bytes[data_start..]),
+    let (data_path, data) = match &header.data_file {
+        None => (path.to_path_buf(), attached),
         Some(name) if name.starts_with("LIST") || name.contains('%') => {
             return Err(fail(format!("multi-file data ({name:?}) is not supported")));
         }
         Some(name) => {
             let data_path = path.parent().unwrap_or(Path::new(".")).join(name);
-            detached = std::fs::read(&data_path).map_err(|e| {
+            let file = File::open(&data_path).map_err(|e| {
                 LoadError::new(
                     &data_path,
                     format!("cannot read the data file named by {}: {e}", path.display()),
                 )
             })?;
-            (data_path, &detached[..])
+            (data_path, Data::File { file, start: 0 })
         }
     };
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
-    let raw = skip_lines(raw, header.line_skip).map_err(data_fail)?;
+    // Never read more than the data can need (a name may point at an endless device).
+    let limit = expected
+        .saturating_mul(2)
+        .saturating_add(header.byte_skip.max(0) as u64 + (1 << 20));
+    let big_endian = header.big_endian;
 
     let voxels = match header.encoding.as_str() {
+        "raw" if header.line_skip == 0 => data
+            .raw_voxels(header.byte_skip, "byte skip", scalar, count, big_endian)
+            .map_err(data_fail)?,
         "raw" => {
-            let body =
-                skip_bytes(raw, header.byte_skip, expected, "byte skip").map_err(data_fail)?;
-            decode_exact(body, scalar, count, expected, header.big_endian).map_err(data_fail)?
+            let bytes = data.into_memory(limit).map_err(data_fail)?;
+            let body = skip_lines(&bytes, header.line_skip).map_err(data_fail)?;
+            Data::Memory(body)
+                .raw_voxels(header.byte_skip, "byte skip", scalar, count, big_endian)
+                .map_err(data_fail)?
         }
         "gzip" | "gz" => {
-            let mut decoder = flate2::read::MultiGzDecoder::new(raw);
-            let mut body = Vec::new();
-            // Never inflate past what the header declares (plus one byte to notice excess).
-            decoder
-                .by_ref()
-                .take(expected + 1)
-                .read_to_end(&mut body)
-                .map_err(|e| data_fail(format!("gzip data is corrupt: {e}")))?;
-            let body =
-                skip_bytes(&body, header.byte_skip, expected, "byte skip").map_err(data_fail)?;
-            decode_exact(body, scalar, count, expected, header.big_endian).map_err(data_fail)?
+            // Teem allows "byte skip: -1" (data at the end) for raw data only.
+            let lead = u64::try_from(header.byte_skip).map_err(|_| {
+                data_fail(format!(
+                    "byte skip {} is only allowed with raw encoding",
+                    header.byte_skip
+                ))
+            })?;
+            let bytes = data.into_memory(limit).map_err(data_fail)?;
+            let stream = skip_lines(&bytes, header.line_skip).map_err(data_fail)?;
+            inflate_voxels(stream, Compression::Gzip, lead, scalar, count, big_endian)
+                .map_err(data_fail)?
         }
         "ascii" | "text" | "txt" => {
+            let bytes = data.into_memory(limit).map_err(data_fail)?;
+            let raw = skip_lines(&bytes, header.line_skip).map_err(data_fail)?;
             let text =
                 std::str::from_utf8(raw).map_err(|_| data_fail("ascii data is not text".into()))?;
             let values: Vec<f64> = text
@@ -543,6 +601,7 @@ fn skip_lines(raw: &[u8], lines: usize) -> Result<&[u8], String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::PathBuf;
 
     fn write_temp(name: &str, bytes: &[u8]) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("medxr-nrrd-{}", std::process::id()));

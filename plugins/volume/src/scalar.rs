@@ -33,36 +33,55 @@ impl ScalarType {
 
     /// Decode `count` values from the start of `bytes` (which must hold them).
     pub fn decode(self, bytes: &[u8], count: usize, big_endian: bool) -> Voxels {
-        // Reads `$t` values and stores them as variant `$variant` (converting with `as`).
-        macro_rules! read {
-            ($t:ty, $variant:ident) => {{
-                const N: usize = std::mem::size_of::<$t>();
-                Voxels::$variant(
-                    bytes[..count * N]
-                        .chunks_exact(N)
-                        .map(|c| {
-                            let a: [u8; N] = c.try_into().expect("chunk size");
-                            (if big_endian {
-                                <$t>::from_be_bytes(a)
-                            } else {
-                                <$t>::from_le_bytes(a)
-                            }) as _
-                        })
-                        .collect(),
-                )
-            }};
-        }
+        let mut voxels = self.zeroed(count);
+        voxels
+            .as_bytes_mut()
+            .copy_from_slice(&bytes[..count * self.bytes()]);
+        self.to_native(&mut voxels, big_endian);
+        voxels
+    }
+
+    /// `count` zero voxels of the type this scalar is held as (64-bit integers as f64: the same
+    /// size, so the file's bytes fit in place). Zeroed pages are mapped lazily, so filling them
+    /// is the only pass over the memory.
+    pub(crate) fn zeroed(self, count: usize) -> Voxels {
         match self {
-            Self::U8 => Voxels::U8(bytes[..count].to_vec()),
-            Self::I8 => Voxels::I8(bytes[..count].iter().map(|&b| b as i8).collect()),
-            Self::U16 => read!(u16, U16),
-            Self::I16 => read!(i16, I16),
-            Self::U32 => read!(u32, U32),
-            Self::I32 => read!(i32, I32),
-            Self::F32 => read!(f32, F32),
-            Self::F64 => read!(f64, F64),
-            Self::U64 => read!(u64, F64),
-            Self::I64 => read!(i64, F64),
+            Self::U8 => Voxels::U8(vec![0; count]),
+            Self::I8 => Voxels::I8(vec![0; count]),
+            Self::U16 => Voxels::U16(vec![0; count]),
+            Self::I16 => Voxels::I16(vec![0; count]),
+            Self::U32 => Voxels::U32(vec![0; count]),
+            Self::I32 => Voxels::I32(vec![0; count]),
+            Self::F32 => Voxels::F32(vec![0.0; count]),
+            Self::U64 | Self::I64 | Self::F64 => Voxels::F64(vec![0.0; count]),
+        }
+    }
+
+    /// Turn voxels holding the file's bytes as they were into values, in place and in parallel:
+    /// byte order swapped where the file's differs, 64-bit integers converted to f64.
+    pub(crate) fn to_native(self, voxels: &mut Voxels, big_endian: bool) {
+        use rayon::prelude::*;
+        let swap = big_endian != cfg!(target_endian = "big");
+        let order = |bits: u64| if swap { bits.swap_bytes() } else { bits };
+        match (self, voxels) {
+            (Self::U64, Voxels::F64(v)) => v
+                .par_iter_mut()
+                .for_each(|x| *x = order(x.to_bits()) as f64),
+            (Self::I64, Voxels::F64(v)) => v
+                .par_iter_mut()
+                .for_each(|x| *x = order(x.to_bits()) as i64 as f64),
+            _ if !swap => {}
+            (_, Voxels::U8(_) | Voxels::I8(_)) => {}
+            (_, Voxels::U16(v)) => v.par_iter_mut().for_each(|x| *x = x.swap_bytes()),
+            (_, Voxels::I16(v)) => v.par_iter_mut().for_each(|x| *x = x.swap_bytes()),
+            (_, Voxels::U32(v)) => v.par_iter_mut().for_each(|x| *x = x.swap_bytes()),
+            (_, Voxels::I32(v)) => v.par_iter_mut().for_each(|x| *x = x.swap_bytes()),
+            (_, Voxels::F32(v)) => v
+                .par_iter_mut()
+                .for_each(|x| *x = f32::from_bits(x.to_bits().swap_bytes())),
+            (_, Voxels::F64(v)) => v
+                .par_iter_mut()
+                .for_each(|x| *x = f64::from_bits(x.to_bits().swap_bytes())),
         }
     }
 
@@ -99,45 +118,6 @@ pub fn payload_bytes(size: &[usize], scalar: ScalarType) -> Result<u64, String> 
             MAX_VOLUME_BYTES >> 30
         )),
     }
-}
-
-/// Skip `skip` bytes of `raw` as the header's `field` (NRRD's "byte skip", MetaImage's
-/// HeaderSize) says; -1: the data are its last `expected` bytes.
-pub(crate) fn skip_bytes<'a>(
-    raw: &'a [u8],
-    skip: i64,
-    expected: u64,
-    field: &str,
-) -> Result<&'a [u8], String> {
-    if skip == -1 {
-        let start = (raw.len() as u64).checked_sub(expected).ok_or_else(|| {
-            format!(
-                "data has {} bytes, the header declares {expected}",
-                raw.len()
-            )
-        })?;
-        return Ok(&raw[start as usize..]);
-    }
-    let skip = usize::try_from(skip).map_err(|_| format!("{field} {skip} is negative"))?;
-    raw.get(skip..)
-        .ok_or_else(|| format!("{field} {skip} is past the end of the data"))
-}
-
-/// `count` voxels of `scalar` from `body`, refused when it is shorter than the `expected` bytes.
-pub(crate) fn decode_exact(
-    body: &[u8],
-    scalar: ScalarType,
-    count: usize,
-    expected: u64,
-    big_endian: bool,
-) -> Result<Voxels, String> {
-    if (body.len() as u64) < expected {
-        return Err(format!(
-            "data is truncated: {} bytes, the header declares {expected}",
-            body.len()
-        ));
-    }
-    Ok(scalar.decode(body, count, big_endian))
 }
 
 #[cfg(test)]

@@ -63,6 +63,19 @@ impl Voxels {
         }
     }
 
+    /// The voxels' bytes in memory order (native endianness), e.g. for a GPU upload.
+    pub fn as_bytes(&self) -> &[u8] {
+        each_voxel_type!(self, v => bytemuck::cast_slice(v))
+    }
+
+    pub(crate) fn as_bytes_mut(&mut self) -> &mut [u8] {
+        each_voxel_type!(self, v => bytemuck::cast_slice_mut(v))
+    }
+
+    pub(crate) fn truncate(&mut self, len: usize) {
+        each_voxel_type!(self, v => v.truncate(len))
+    }
+
     /// Bytes per voxel.
     pub fn voxel_bytes(&self) -> usize {
         match self {
