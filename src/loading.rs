@@ -21,6 +21,7 @@ pub struct Loading {
     pub error: Option<String>,
     /// The source of the volume on show (a series choice reloads it).
     pub source: Option<SourceArgs>,
+    started: Option<std::time::Instant>,
 }
 
 impl Loading {
@@ -39,6 +40,7 @@ impl Loading {
             .unwrap_or_else(|| "phantom".into());
         self.error = None;
         self.source = Some(source.clone());
+        self.started = Some(std::time::Instant::now());
         self.task = Some(
             AsyncComputeTaskPool::get()
                 .spawn(async move { crate::load_source(&source, Some(progress)) }),
@@ -59,6 +61,15 @@ pub fn finish_loading(mut loading: ResMut<Loading>, mut shown: ResMut<ShownVolum
             for warning in &loaded.warnings {
                 warn!("{warning}");
             }
+            // No file name: it may name the patient. The rendering plugin reports the upload
+            // and the first frame drawn with the volume.
+            let [nx, ny, nz] = loaded.volume.geometry.size;
+            info!(
+                "volume loaded in {:.3} s ({nx}x{ny}x{nz} {}, {:.0} MB)",
+                loading.started.map_or(0.0, |t| t.elapsed().as_secs_f64()),
+                loaded.volume.voxels.type_name(),
+                loaded.volume.voxels.as_bytes().len() as f64 / 1e6
+            );
             shown.0 = Some(Shown::from_loaded(loaded));
         }
         Err(message) => {

@@ -311,6 +311,37 @@ fn every_ray_marching_mode_on_the_gpu_matches_the_cpu_reference() {
     }
 }
 
+/// A CT of issue 21's size (512x512x480 int16, 250 MB): its own voxels are the texture, written
+/// in slabs, and it renders as the CPU reference does.
+#[test]
+fn a_large_ct_renders_as_the_cpu_reference_does() {
+    let volume = Arc::new(phantom::resampled([512, 512, 480]));
+    assert!(matches!(volume.voxels, medxr_volume::Voxels::I16(_)));
+    let options = rendered(
+        Mode::Mip,
+        128,
+        StandardView::Anterior,
+        ProjectionKind::Perspective,
+    );
+    let gpu = render_frame(volume.clone(), &options).expect("gpu render");
+    let cpu = render_frame_cpu(volume, &options).expect("cpu render");
+    let (mean, p99) = difference(&gpu.rgba, &cpu.rgba);
+    println!("512x512x480 MIP: mean difference {mean:.3}/255, 99th percentile {p99}/255");
+    let shown = gpu
+        .rgba
+        .chunks(4)
+        .filter(|p| p[..3] != background()[..3])
+        .count();
+    assert!(
+        shown > 128 * 128 / 10,
+        "only {shown} pixels show the volume"
+    );
+    assert!(
+        mean < 1.0 && p99 < 4,
+        "GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile"
+    );
+}
+
 #[test]
 fn both_eyes_of_a_stereo_pair_ray_march_their_own_view_as_the_cpu_reference_does() {
     // A headset's eyes are 64 mm apart: each eye's camera is a view of its own in one frame.
@@ -463,7 +494,7 @@ fn a_sphere_half_inside_the_volume_occludes_and_is_occluded_by_bone() {
             medxr_slicing::default_window(&volume),
         )
         .unwrap();
-    let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES);
+    let grid = VolumeGrid::from_volume(&volume, 2048, MAX_VOLUME_TEXTURE_BYTES, true);
     let bg = background();
     let cpu = rendering.render_cpu(
         &grid,

@@ -102,6 +102,7 @@ impl Plugin for VolumeRenderingPlugin {
             .insert_resource(caps)
             .insert_resource(RayMarchShader(shader))
             .init_resource::<RayMarchUniforms>()
+            .init_resource::<UploadTimings>()
             .add_systems(RenderStartup, (learn_caps, init_pipeline))
             .add_systems(ExtractSchedule, extract_volumes)
             .add_systems(
@@ -109,6 +110,7 @@ impl Plugin for VolumeRenderingPlugin {
                 (
                     upload_volumes.in_set(RenderSystems::PrepareResources),
                     prepare_draws.in_set(RenderSystems::PrepareBindGroups),
+                    report_first_frames.in_set(RenderSystems::Cleanup),
                 ),
             )
             .add_systems(
@@ -254,6 +256,7 @@ fn upload_volumes(
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
     mut uploaded: Local<bevy::platform::collections::HashSet<AssetId<Image>>>,
+    mut timings: ResMut<UploadTimings>,
 ) {
     let Some(volumes) = volumes else { return };
     uploaded.retain(|id| volumes.0.iter().any(|v| v.volume == *id));
@@ -264,6 +267,7 @@ fn upload_volumes(
         let Some(image) = images.get(v.volume) else {
             continue;
         };
+        let start = std::time::Instant::now();
         upload_grid(
             &device,
             &queue,
@@ -271,7 +275,27 @@ fn upload_volumes(
             image.texture_descriptor.format,
             &v.grid,
         );
+        timings
+            .0
+            .push((start, start.elapsed(), v.grid.texel_bytes().len()));
         uploaded.insert(v.volume);
+    }
+}
+
+/// Volume textures uploaded this frame: when the upload began, how long it took, its bytes.
+#[derive(Resource, Default)]
+struct UploadTimings(Vec<(std::time::Instant, std::time::Duration, usize)>);
+
+/// Once the frame that uploaded a volume has been submitted: the upload's time and the time to
+/// that first frame drawn with it.
+fn report_first_frames(mut timings: ResMut<UploadTimings>) {
+    for (start, upload, bytes) in timings.0.drain(..) {
+        info!(
+            "volume texture uploaded in {:.3} s ({:.0} MB); first frame with it submitted {:.3} s after the upload began",
+            upload.as_secs_f64(),
+            bytes as f64 / 1e6,
+            start.elapsed().as_secs_f64()
+        );
     }
 }
 
