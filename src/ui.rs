@@ -306,10 +306,18 @@ pub fn side_panel(
     let mut edit = ViewEdit::default();
     let brush =
         (tools.brush != BrushTool::Off && editor.active.is_some()).then_some(tools.brush_radius_mm);
+    let row = egui::Id::new(VIEW_ROW);
+    let window_height = root.max_rect().height();
+    reset_row_on_resize(&ctx, row, window_height);
+    let row_range = row_heights(window_height);
     let bottom_height = match &shown.0 {
-        Some(_) if !views.is_empty() => egui::Panel::bottom("medxr-2d-views")
+        // 20 to 60 % of the window whatever the views' shape (the row's content sets its
+        // height, so a whole-body coronal would otherwise push the 3D view out, and a row sized
+        // while the window was still small would stay small).
+        Some(_) if !views.is_empty() => egui::Panel::bottom(VIEW_ROW)
             .resizable(true)
-            .default_size(300.0)
+            .default_size(DEFAULT_ROW_HEIGHT)
+            .size_range(row_range)
             .show(&mut root, |ui| {
                 let probe = |lps: DVec3| {
                     pointer_values(
@@ -454,6 +462,27 @@ fn direction_letter(d: DVec3) -> &'static str {
 /// the other planes as a crosshair. Click moves all planes through the point, the wheel steps the
 /// plane, right drag changes window (horizontal) and level (vertical). With a brush of
 /// `brush` mm radius, left drag paints instead of moving the crosshair.
+const VIEW_ROW: &str = "medxr-2d-views";
+const DEFAULT_ROW_HEIGHT: f32 = 300.0;
+
+/// The heights the row of 2D views may take in a window `height` tall.
+fn row_heights(height: f32) -> std::ops::RangeInclusive<f32> {
+    height * 0.2..=height * 0.6
+}
+
+/// The row of 2D views is as tall as its content, which fills the row's last height: once the
+/// window changes height (its first frames run before it is fitted to the monitor) the row
+/// starts again from its default height, else a row sized in a tiny window would stay tiny.
+fn reset_row_on_resize(ctx: &egui::Context, row: egui::Id, window_height: f32) {
+    let key = row.with("window height");
+    if ctx.data(|d| d.get_temp::<f32>(key)) != Some(window_height) {
+        ctx.data_mut(|d| {
+            d.insert_temp(key, window_height);
+            d.remove::<egui::PanelState>(row);
+        });
+    }
+}
+
 fn slice_views(
     ui: &mut egui::Ui,
     views: &[SliceView2d],
@@ -462,13 +491,18 @@ fn slice_views(
     edit: &mut ViewEdit,
     probe: &dyn Fn(DVec3) -> String,
 ) {
+    // Each view fits its cell, the label above it included; a tall plane (a whole-body coronal)
+    // is narrow, never taller than the row. Measured before the horizontal layout, whose own
+    // height is one line's.
+    let cell = egui::vec2(
+        (ui.available_width() / views.len() as f32 - 8.0).max(16.0),
+        (ui.available_height() - 24.0).max(16.0),
+    );
     ui.horizontal(|ui| {
-        let cell = egui::vec2(
-            ui.available_width() / views.len() as f32 - 8.0,
-            ui.available_height() - 24.0,
-        );
         for view in views {
-            ui.vertical(|ui| {
+            // Each view centred in its own share of the row, as Slicer's panes are.
+            let layout = egui::Layout::top_down(egui::Align::Center);
+            ui.allocate_ui_with_layout(egui::vec2(cell.x, cell.y + 24.0), layout, |ui| {
                 ui.label(format!("{} {:.1} mm", view.title, view.position_mm));
                 let plane = &view.plane;
                 let aspect = (plane.width_mm / plane.height_mm) as f32;
