@@ -296,21 +296,21 @@ impl Volume {
         // One typed pass over the stored values, in parallel; the rescale is linear, so it is
         // applied to the extremes and the mean after (a negative slope swaps the extremes).
         let (lo, hi, sum) = each_voxel_type!(&self.voxels, v => v
-            .par_chunks(1 << 16)
-            .map(|chunk| {
-                let (mut lo, mut hi, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
-                for &x in chunk {
-                    let x = x as f64;
-                    lo = lo.min(x);
-                    hi = hi.max(x);
-                    sum += x;
-                }
-                (lo, hi, sum)
-            })
-            .reduce(
-                || (f64::INFINITY, f64::NEG_INFINITY, 0.0),
-                |a, b| (a.0.min(b.0), a.1.max(b.1), a.2 + b.2),
-            ));
+        .par_chunks(1 << 16)
+        .map(|chunk| {
+            let (mut lo, mut hi, mut sum) = (f64::INFINITY, f64::NEG_INFINITY, 0.0);
+            for &x in chunk {
+                let x = x as f64;
+                lo = lo.min(x);
+                hi = hi.max(x);
+                sum += x;
+            }
+            (lo, hi, sum)
+        })
+        .reduce(
+            || (f64::INFINITY, f64::NEG_INFINITY, 0.0),
+            |a, b| (a.0.min(b.0), a.1.max(b.1), a.2 + b.2),
+        ));
         let (a, b) = (self.rescale.apply(lo), self.rescale.apply(hi));
         ValueStats {
             min: a.min(b),
