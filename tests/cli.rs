@@ -1837,6 +1837,41 @@ fn dvh_and_rt_refuse_a_structure_set_from_another_frame_of_reference() {
 }
 
 #[test]
+fn rt_and_the_viewer_refuse_a_ct_from_another_frame_of_reference() {
+    let (Some(set), Some(catphan)) = (shared_data("rt-breast"), shared_data("dicom-cbct-catphan"))
+    else {
+        return;
+    };
+    let plan = set.join("rtplan.dcm");
+    let expected = format!(
+        "medxr: {}: the CT is in frame of reference 1.2.246.352.63.3.5313384905400435381.16370633616182801067, the plan in 2.16.840.1.113662.2.12.0.3057.1241703565.36: their coordinates do not match (--ignore-frame-of-reference to go on anyway)",
+        catphan.display()
+    );
+    let (plan, catphan) = (plan.to_str().unwrap(), catphan.to_str().unwrap());
+    let rt = medxr(&["rt", "--plan", plan, "--ct", catphan]);
+    assert_eq!(String::from_utf8_lossy(&rt.stderr).trim(), expected);
+    // The viewer says so before it opens a window.
+    let viewer = medxr(&[catphan, "--plan", plan]);
+    assert!(!viewer.status.success());
+    assert!(
+        String::from_utf8_lossy(&viewer.stderr).contains(&expected),
+        "{}",
+        String::from_utf8_lossy(&viewer.stderr)
+    );
+    medxr_ok(&[
+        "rt",
+        "--plan",
+        plan,
+        "--ct",
+        catphan,
+        "--ignore-frame-of-reference",
+    ]);
+    // The plan's own CT slice shares its frame of reference.
+    let own_ct = set.join("ct.0.dcm");
+    medxr_ok(&["rt", "--plan", plan, "--ct", own_ct.to_str().unwrap()]);
+}
+
+#[test]
 fn info_reports_an_rtdose_grid_as_rtdose_in_gy_with_its_summation_type() {
     let Some(dose) = shared_data("rt-breast/rtdose.dcm") else {
         return;

@@ -306,6 +306,18 @@ fn skin_surface(
     ))
 }
 
+/// The FrameOfReferenceUID of the DICOM series `path` holds (`series`, else the largest), read
+/// from the headers alone; `None` for other formats, which carry none.
+pub fn frame_of_reference_of(path: &Path, series: Option<&str>) -> Result<Option<String>, String> {
+    use medxr_volume::{Format, load};
+    if load::detect_format(path).map_err(|e| e.to_string())? != Format::Dicom {
+        return Ok(None);
+    }
+    let all = medxr_volume::dicom::scan(path).map_err(|e| e.to_string())?;
+    let chosen = load::choose_series(&all, series, path).map_err(|e| e.to_string())?;
+    Ok(chosen.frame_of_reference.clone())
+}
+
 pub fn run_rt(args: &RtArgs) -> Result<String, String> {
     let plan = read_plan(&args.plan).map_err(|e| e.to_string())?;
     let beams = planned_beams(&plan, args.control_point)
@@ -328,7 +340,18 @@ pub fn run_rt(args: &RtArgs) -> Result<String, String> {
     }
     let ct = match &args.ct {
         Some(path) => {
-            Some(medxr_volume::open(path, &Default::default()).map_err(|e| e.to_string())?)
+            let loaded =
+                medxr_volume::load(path, &Default::default()).map_err(|e| e.to_string())?;
+            if !args.ignore_frame_of_reference {
+                medxr_volume::rt::check_frame_of_reference(
+                    "CT",
+                    loaded.frame_of_reference.as_deref(),
+                    "plan",
+                    plan.frame_of_reference.as_deref(),
+                )
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            }
+            Some(loaded.volume)
         }
         None => None,
     };

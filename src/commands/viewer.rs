@@ -86,8 +86,16 @@ fn rt_scenes(
         Some(path) => Some((path, super::dvh::open_dose(path)?)),
         None => None,
     };
-    if !cli.ignore_frame_of_reference {
+    if !cli.ignore_frame_of_reference && (plan.is_some() || structures.is_some() || dose.is_some())
+    {
+        let ct_path = cli.source.path.as_ref();
+        let ct_frame = match ct_path {
+            Some(path) => super::rt::frame_of_reference_of(path, cli.source.series.as_deref())?,
+            None => None,
+        };
+        let ct = ct_path.as_ref().map(|p| (p, "CT", ct_frame));
         let frames = [
+            ct,
             structures
                 .as_ref()
                 .map(|(p, s)| (p, "structure set", s.frame_of_reference.clone())),

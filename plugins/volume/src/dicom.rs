@@ -52,6 +52,8 @@ pub struct Series {
     pub slices: Vec<SliceRef>,
     /// Patient identifiers, kept out of every description unless asked for.
     pub patient: PatientIdentity,
+    /// FrameOfReferenceUID: plans, structure sets and doses on this series share it.
+    pub frame_of_reference: Option<String>,
 }
 
 /// How stored pixel values are laid out: BitsAllocated, BitsStored, PixelRepresentation.
@@ -739,6 +741,7 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
             id: text(&obj, tags::PATIENT_ID).unwrap_or_default(),
             birth_date: text(&obj, tags::PATIENT_BIRTH_DATE).unwrap_or_default(),
         },
+        frame_of_reference: text(&obj, tags::FRAME_OF_REFERENCE_UID),
     }))
 }
 

@@ -64,6 +64,8 @@ pub struct Loaded {
     pub chosen_series: Option<String>,
     pub warnings: Vec<String>,
     pub patient: Option<dicom::PatientIdentity>,
+    /// The DICOM series' FrameOfReferenceUID (other formats carry none).
+    pub frame_of_reference: Option<String>,
 }
 
 impl Loaded {
@@ -76,6 +78,7 @@ impl Loaded {
             chosen_series: None,
             warnings: Vec::new(),
             patient: None,
+            frame_of_reference: None,
         }
     }
 }
@@ -153,19 +156,7 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
         Format::MetaImage => crate::metaimage::read(path).map(plain),
         Format::Dicom => {
             let all = dicom::scan(path)?;
-            let chosen = match &options.series {
-                Some(id) => all.iter().find(|s| s.id == *id).ok_or_else(|| {
-                    let ids: Vec<_> = all.iter().map(|s| s.id.as_str()).collect();
-                    LoadError::new(
-                        path,
-                        format!("no series {id:?} here; found {}", ids.join(", ")),
-                    )
-                })?,
-                None => all
-                    .iter()
-                    .max_by_key(|s| s.slices.len())
-                    .expect("scan returns at least one series"),
-            };
+            let chosen = choose_series(&all, options.series.as_deref(), path)?;
             let stacked = dicom::read_series(chosen, options.progress.as_deref())?;
             Ok(Loaded {
                 volume: stacked.volume,
@@ -182,8 +173,30 @@ pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
                 chosen_series: Some(chosen.id.clone()),
                 warnings: stacked.warnings,
                 patient: Some(chosen.patient.clone()),
+                frame_of_reference: chosen.frame_of_reference.clone(),
             })
         }
+    }
+}
+
+/// The series `id` names, or by default the one with the most slices.
+pub fn choose_series<'a>(
+    all: &'a [dicom::Series],
+    id: Option<&str>,
+    path: &Path,
+) -> Result<&'a dicom::Series, LoadError> {
+    match id {
+        Some(id) => all.iter().find(|s| s.id == id).ok_or_else(|| {
+            let ids: Vec<_> = all.iter().map(|s| s.id.as_str()).collect();
+            LoadError::new(
+                path,
+                format!("no series {id:?} here; found {}", ids.join(", ")),
+            )
+        }),
+        None => all
+            .iter()
+            .max_by_key(|s| s.slices.len())
+            .ok_or_else(|| LoadError::new(path, "no DICOM image series here")),
     }
 }
 
