@@ -1872,6 +1872,58 @@ fn rt_and_the_viewer_refuse_a_ct_from_another_frame_of_reference() {
 }
 
 #[test]
+fn drr_blending_an_roi_warns_of_the_contours_it_skips() {
+    let Some(set) = shared_data("rt-breast") else {
+        return;
+    };
+    let dir = scratch_dir("blend-warning");
+    // The first contour (of BODY) marked open: a same-length value, so nothing else moves.
+    let bytes = std::fs::read(set.join("rtss.dcm")).unwrap();
+    let at = bytes
+        .windows(14)
+        .position(|w| w == b"CLOSED_PLANAR ")
+        .unwrap();
+    let mut edited = bytes.clone();
+    edited[at..at + 14].copy_from_slice(b"OPEN_NONPLANAR");
+    let rtss = dir.join("rtss.dcm");
+    std::fs::write(&rtss, edited).unwrap();
+    let out = dir.join("drr.png");
+    let output = medxr(&[
+        "drr",
+        "--gantry",
+        "0",
+        "--couch",
+        "0",
+        "--collimator",
+        "0",
+        "--isocenter",
+        "0,0,0",
+        "--jaws",
+        "-50,50,-50,50",
+        "--position",
+        "HFS",
+        "--pixels",
+        "32x32",
+        "--structures",
+        rtss.to_str().unwrap(),
+        "--blend-roi",
+        "BODY",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "medxr: warning: {}: ROI \"BODY\": contour 1: an open contour (not an outline): skipped",
+            rtss.display()
+        )),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn info_reports_an_rtdose_grid_as_rtdose_in_gy_with_its_summation_type() {
     let Some(dose) = shared_data("rt-breast/rtdose.dcm") else {
         return;

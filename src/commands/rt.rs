@@ -174,12 +174,15 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
     };
     let seconds = start.elapsed().as_secs_f64();
     let mut rgba = grey_rgba(&lengths, args.gamma);
-    if let Some(name) = &args.blend_roi {
-        let path = args
-            .structures
-            .as_deref()
-            .expect("clap requires --structures");
-        blend_roi(&mut rgba, path, name, &frame, &detector, args)?;
+    let structures = match &args.structures {
+        Some(path) => Some((
+            path.as_path(),
+            read_structure_set(path).map_err(|e| e.to_string())?,
+        )),
+        None => None,
+    };
+    if let (Some(name), Some((path, set))) = (&args.blend_roi, &structures) {
+        blend_roi(&mut rgba, path, set, name, &frame, &detector, args)?;
     }
     let size = detector.pixels;
     let at_iso = |p: DVec2| detector.project(&frame, frame.at_isocenter_plane(p));
@@ -192,8 +195,7 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
             }
         }
     }
-    if let Some(path) = &args.structures {
-        let set = read_structure_set(path).map_err(|e| e.to_string())?;
+    if let Some((_, set)) = &structures {
         for roi in &set.rois {
             for contour in &roi.contours {
                 let pts: Vec<_> = contour
@@ -244,17 +246,18 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
 fn blend_roi(
     rgba: &mut [u8],
     structures: &Path,
+    set: &StructureSet,
     name: &str,
     frame: &medxr_radiotherapy::beam::BeamFrame,
     detector: &Detector,
     args: &DrrArgs,
 ) -> Result<(), String> {
-    let set = read_structure_set(structures).map_err(|e| e.to_string())?;
     let roi = set
         .roi(name)
         .map_err(|e| format!("{}: {e}", structures.display()))?;
     let structure =
         PlanarStructure::from_roi(roi).map_err(|e| format!("{}: {e}", structures.display()))?;
+    warn_contour_issues(structures, &structure);
     let mesh = structure.surface(structure.default_pixel_mm());
     let view = medxr_radiotherapy::drr::surface_rendering(frame, detector, &RayMesh::new(&mesh));
     let depths = view.iter().flatten().map(|(t, _)| *t);
