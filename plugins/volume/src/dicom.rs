@@ -45,7 +45,8 @@ pub struct Series {
     pub pixel_spacing: Option<[f64; 2]>,
     /// The element `pixel_spacing` came from, when not PixelSpacing itself.
     pub spacing_fallback: Option<&'static str>,
-    pub slice_thickness: Option<f64>,
+    /// SpacingBetweenSlices: a single slice's third spacing (SliceThickness is not a spacing).
+    pub spacing_between_slices: Option<f64>,
     pub layout: SampleLayout,
     /// PhotometricInterpretation is MONOCHROME1 (low values display white).
     pub monochrome1: bool,
@@ -650,9 +651,10 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
             break;
         }
     }
-    let slice_thickness = functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| {
-        float(o, tags::SLICE_THICKNESS)
-    });
+    let spacing_between_slices =
+        functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| {
+            float(o, tags::SPACING_BETWEEN_SLICES)
+        });
     let instance_number = int(&obj, tags::INSTANCE_NUMBER).unwrap_or(0);
     let transfer_syntax = obj
         .meta()
@@ -732,7 +734,7 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         orientation,
         pixel_spacing,
         spacing_fallback,
-        slice_thickness,
+        spacing_between_slices,
         layout,
         monochrome1: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).as_deref() == Some("MONOCHROME1"),
         slices,
@@ -1474,7 +1476,11 @@ fn stack(
             mean
         }
     } else {
-        series.slice_thickness.filter(|t| *t > 0.0).unwrap_or(1.0)
+        // One slice: SpacingBetweenSlices, else 1 mm, as GDCM (SimpleITK) reads it.
+        series
+            .spacing_between_slices
+            .filter(|t| *t > 0.0)
+            .unwrap_or(1.0)
     };
     let [sx, sy] = series.pixel_spacing.unwrap_or([1.0, 1.0]);
     let output_slices = resample

@@ -354,6 +354,17 @@ fn a_single_image_is_a_one_slice_volume_and_junk_is_refused_by_name() {
 use medxr_volume::shared_data as shared;
 
 #[test]
+fn a_single_slice_is_as_deep_as_its_spacing_between_slices_else_1_mm_as_in_simpleitk() {
+    let Some(dir) = shared("dicom-syntaxes") else {
+        return;
+    };
+    // MR_small has SliceThickness 0.8 and no SpacingBetweenSlices: SimpleITK 2.5 gives 1 mm.
+    let vol = open(&dir.join("MR_small.dcm"), &LoadOptions::default()).unwrap();
+    assert_eq!(vol.geometry.size, [64, 64, 1]);
+    assert_eq!(vol.geometry.spacing, DVec3::new(0.3125, 0.3125, 1.0));
+}
+
+#[test]
 fn every_transfer_syntax_decodes_to_the_uncompressed_pixels() {
     let Some(dir) = shared("dicom-syntaxes") else {
         return;
