@@ -293,22 +293,28 @@ fn every_ray_marching_mode_on_the_gpu_matches_the_cpu_reference() {
         // Both renderers see the volume through the same camera.
         let (g, c) = (gpu.clip_from_world(), cpu.clip_from_world());
         assert!(g.abs_diff_eq(c, 1e-5), "{name}: camera {g} vs {c}");
-        let (mean, p99) = difference(&gpu.rgba, &cpu.rgba);
-        println!("{name}: mean difference {mean:.3}/255, 99th percentile {p99}/255");
-        let shown = gpu
-            .rgba
-            .chunks(4)
-            .filter(|p| p[..3] != background()[..3])
-            .count();
-        assert!(
-            shown > 128 * 128 / 10,
-            "{name}: only {shown} pixels show the volume"
-        );
-        assert!(
-            mean < 1.0 && p99 < 4,
-            "{name}: GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile"
-        );
+        assert_shows_the_volume_as_the_cpu_does(&name, &gpu, &cpu);
     }
+}
+
+/// A 128-pixel GPU frame shows the volume over a tenth of its pixels at least, and differs from
+/// the CPU reference's by under 1/255 on average and 4/255 at the 99th percentile.
+fn assert_shows_the_volume_as_the_cpu_does(name: &str, gpu: &RenderedFrame, cpu: &RenderedFrame) {
+    let (mean, p99) = difference(&gpu.rgba, &cpu.rgba);
+    println!("{name}: mean difference {mean:.3}/255, 99th percentile {p99}/255");
+    let shown = gpu
+        .rgba
+        .chunks(4)
+        .filter(|p| p[..3] != background()[..3])
+        .count();
+    assert!(
+        shown > 128 * 128 / 10,
+        "{name}: only {shown} pixels show the volume"
+    );
+    assert!(
+        mean < 1.0 && p99 < 4,
+        "{name}: GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile"
+    );
 }
 
 /// A CT of issue 21's size (512x512x480 int16, 250 MB): its own voxels are the texture, written
@@ -325,21 +331,7 @@ fn a_large_ct_renders_as_the_cpu_reference_does() {
     );
     let gpu = render_frame(volume.clone(), &options).expect("gpu render");
     let cpu = render_frame_cpu(volume, &options).expect("cpu render");
-    let (mean, p99) = difference(&gpu.rgba, &cpu.rgba);
-    println!("512x512x480 MIP: mean difference {mean:.3}/255, 99th percentile {p99}/255");
-    let shown = gpu
-        .rgba
-        .chunks(4)
-        .filter(|p| p[..3] != background()[..3])
-        .count();
-    assert!(
-        shown > 128 * 128 / 10,
-        "only {shown} pixels show the volume"
-    );
-    assert!(
-        mean < 1.0 && p99 < 4,
-        "GPU differs from the CPU reference by {mean:.3}/255 on average, {p99}/255 at the 99th percentile"
-    );
+    assert_shows_the_volume_as_the_cpu_does("512x512x480 MIP", &gpu, &cpu);
 }
 
 #[test]

@@ -45,7 +45,8 @@ pub struct Series {
     pub pixel_spacing: Option<[f64; 2]>,
     /// The element `pixel_spacing` came from, when not PixelSpacing itself.
     pub spacing_fallback: Option<&'static str>,
-    /// SpacingBetweenSlices: a single slice's third spacing (SliceThickness is not a spacing).
+    pub slice_thickness: Option<f64>,
+    /// SpacingBetweenSlices: a single slice's third spacing, as GDCM takes it.
     pub spacing_between_slices: Option<f64>,
     pub layout: SampleLayout,
     /// PhotometricInterpretation is MONOCHROME1 (low values display white).
@@ -651,6 +652,9 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
             break;
         }
     }
+    let slice_thickness = functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| {
+        float(o, tags::SLICE_THICKNESS)
+    });
     let spacing_between_slices =
         functional(group(0), shared, &obj, tags::PIXEL_MEASURES_SEQUENCE, |o| {
             float(o, tags::SPACING_BETWEEN_SLICES)
@@ -734,6 +738,7 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         orientation,
         pixel_spacing,
         spacing_fallback,
+        slice_thickness,
         spacing_between_slices,
         layout,
         monochrome1: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).as_deref() == Some("MONOCHROME1"),
@@ -1476,11 +1481,15 @@ fn stack(
             mean
         }
     } else {
-        // One slice: SpacingBetweenSlices, else 1 mm, as GDCM (SimpleITK) reads it.
-        series
-            .spacing_between_slices
-            .filter(|t| *t > 0.0)
-            .unwrap_or(1.0)
+        // As GDCM (SimpleITK) reads them: one slice is SpacingBetweenSlices deep, several
+        // without positions (a multi-frame file with no plane positions) SliceThickness apart;
+        // else 1 mm.
+        let given = if slice_count == 1 {
+            series.spacing_between_slices
+        } else {
+            series.slice_thickness
+        };
+        given.filter(|t| *t > 0.0).unwrap_or(1.0)
     };
     let [sx, sy] = series.pixel_spacing.unwrap_or([1.0, 1.0]);
     let output_slices = resample
