@@ -49,8 +49,8 @@ pub struct Series {
     /// SpacingBetweenSlices: a single slice's third spacing, as GDCM takes it.
     pub spacing_between_slices: Option<f64>,
     pub layout: SampleLayout,
-    /// PhotometricInterpretation is MONOCHROME1 (low values display white).
-    pub monochrome1: bool,
+    /// PhotometricInterpretation, e.g. MONOCHROME1 (low values display white) or MONOCHROME2.
+    pub photometric: String,
     pub slices: Vec<SliceRef>,
     /// Patient identifiers, kept out of every description unless asked for.
     pub patient: PatientIdentity,
@@ -741,7 +741,7 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         slice_thickness,
         spacing_between_slices,
         layout,
-        monochrome1: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).as_deref() == Some("MONOCHROME1"),
+        photometric: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default(),
         slices,
         patient: PatientIdentity {
             name: text(&obj, tags::PATIENT_NAME).unwrap_or_default(),
@@ -1343,6 +1343,14 @@ fn stack(
         .map(|s| s.file.clone())
         .unwrap_or_default();
     let fail = |problem: String| LoadError::new(&first_file, problem);
+    // A palette image has one sample per pixel, but it indexes a colour table: read as grey it
+    // would be a silently wrong picture. (Images of several samples are refused as they decode.)
+    if series.photometric == "PALETTE COLOR" {
+        return Err(fail(
+            "PALETTE COLOR: the pixels index a colour palette; only greyscale images form volumes"
+                .into(),
+        ));
+    }
     let (rows, columns) = (series.rows, series.columns);
     let slice_count = series.slices.len();
     let bytes = (rows as u64) * (columns as u64) * (slice_count as u64) * 8;
@@ -1560,6 +1568,6 @@ fn stack(
     };
     let mut volume = Volume::new(geometry, voxels, rescale, modality, description)
         .map_err(|e| fail(e.to_string()))?;
-    volume.inverted_display = series.monochrome1;
+    volume.inverted_display = series.photometric == "MONOCHROME1";
     Ok(Stacked { volume, warnings })
 }

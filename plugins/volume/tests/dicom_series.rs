@@ -354,6 +354,26 @@ fn a_single_image_is_a_one_slice_volume_and_junk_is_refused_by_name() {
 use medxr_volume::shared_data as shared;
 
 #[test]
+fn a_palette_colour_image_is_refused_not_read_as_grey() {
+    let dir = temp_dir("palette");
+    std::fs::create_dir_all(&dir).unwrap();
+    write_single_slice(&dir.join("slice.dcm"));
+    let mut series = medxr_volume::dicom::scan(&dir).unwrap().remove(0);
+    assert!(medxr_volume::dicom::read_series(&series, None).is_ok());
+    // Its one sample per pixel would index a palette.
+    series.photometric = "PALETTE COLOR".into();
+    let e = medxr_volume::dicom::read_series(&series, None)
+        .err()
+        .expect("refused");
+    assert!(
+        e.to_string().ends_with(
+            "PALETTE COLOR: the pixels index a colour palette; only greyscale images form volumes"
+        ),
+        "{e}"
+    );
+}
+
+#[test]
 fn a_single_slice_is_as_deep_as_its_spacing_between_slices_else_1_mm_as_in_simpleitk() {
     let Some(dir) = shared("dicom-syntaxes") else {
         return;
