@@ -458,10 +458,7 @@ fn direction_letter(d: DVec3) -> &'static str {
     }
 }
 
-/// One view per plane, side by side: the resliced image with orientation letters, a scale bar and
-/// the other planes as a crosshair. Click moves all planes through the point, the wheel steps the
-/// plane, right drag changes window (horizontal) and level (vertical). With a brush of
-/// `brush` mm radius, left drag paints instead of moving the crosshair.
+/// The egui id of the row of 2D views, and its height before the user drags it.
 const VIEW_ROW: &str = "medxr-2d-views";
 const DEFAULT_ROW_HEIGHT: f32 = 300.0;
 
@@ -483,6 +480,10 @@ fn reset_row_on_resize(ctx: &egui::Context, row: egui::Id, window_height: f32) {
     }
 }
 
+/// One view per plane, side by side: the resliced image with orientation letters, a scale bar and
+/// the other planes as a crosshair. Click moves all planes through the point, the wheel steps the
+/// plane, right drag changes window (horizontal) and level (vertical). With a brush of
+/// `brush` mm radius, left drag paints instead of moving the crosshair.
 fn slice_views(
     ui: &mut egui::Ui,
     views: &[SliceView2d],
