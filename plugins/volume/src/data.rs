@@ -2,11 +2,13 @@
 //! voxels' memory and no copy of the file's bytes beside them, so loading a volume needs little
 //! more memory than its voxels.
 
+use crate::error::LoadError;
 use crate::scalar::ScalarType;
 use crate::volume::Voxels;
 use std::borrow::Cow;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
 
 /// Where a volume's data are.
 pub(crate) enum Data<'a> {
@@ -24,6 +26,24 @@ const MAX_DEFLATE_RATIO: u64 = 1032;
 /// Raw data are read in pieces of this size, in parallel (the page faults of a fresh buffer
 /// cost as much as the copy out of the page cache).
 const READ_PIECE: usize = 8 << 20;
+
+/// The detached data file `name` a header at `header_path` names (beside it), opened.
+pub(crate) fn data_file_beside(
+    header_path: &Path,
+    name: &str,
+) -> Result<(PathBuf, Data<'static>), LoadError> {
+    let path = header_path.parent().unwrap_or(Path::new(".")).join(name);
+    match File::open(&path) {
+        Ok(file) => Ok((path, Data::File { file, start: 0 })),
+        Err(e) => Err(LoadError::new(
+            &path,
+            format!(
+                "cannot read the data file named by {}: {e}",
+                header_path.display()
+            ),
+        )),
+    }
+}
 
 impl<'a> Data<'a> {
     /// Bytes from the data's start to the end.

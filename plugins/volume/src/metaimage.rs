@@ -5,7 +5,7 @@
 //! `ElementSpacing` (else `ElementSize`, else 1 mm) the spacing. `AnatomicalOrientation` is
 //! informative and, as in ITK, not used.
 
-use crate::data::{Compression, Data, inflate_voxels, read_head};
+use crate::data::{Compression, Data, data_file_beside, inflate_voxels, read_head};
 use crate::error::LoadError;
 use crate::geometry::Geometry;
 use crate::scalar::{ScalarType, payload_bytes};
@@ -239,20 +239,7 @@ fn decode_parsed(header: &Header, attached: Data, path: &Path) -> Result<Volume,
             "data in several files ({file:?}) is not supported"
         )));
     } else {
-        let data_path = path.parent().unwrap_or(Path::new(".")).join(file);
-        let data = File::open(&data_path).map_err(|e| {
-            LoadError::new(
-                &data_path,
-                format!("cannot read the data file named by {}: {e}", path.display()),
-            )
-        })?;
-        (
-            data_path,
-            Data::File {
-                file: data,
-                start: 0,
-            },
-        )
+        data_file_beside(path, file)?
     };
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
     let count = geometry.voxel_count();

@@ -2,7 +2,7 @@
 //! encodings, every scalar type, both endiannesses, and patient geometry read as ITK's
 //! NrrdImageIO reads it (space directions → spacing and direction cosines, RAS/LAS → LPS).
 
-use crate::data::{Compression, Data, inflate_voxels, read_head};
+use crate::data::{Compression, Data, data_file_beside, inflate_voxels, read_head};
 use crate::error::LoadError;
 use crate::geometry::Geometry;
 use crate::scalar::{ScalarType, payload_bytes};
@@ -488,16 +488,7 @@ fn decode_parsed(
         Some(name) if name.starts_with("LIST") || name.contains('%') => {
             return Err(fail(format!("multi-file data ({name:?}) is not supported")));
         }
-        Some(name) => {
-            let data_path = path.parent().unwrap_or(Path::new(".")).join(name);
-            let file = File::open(&data_path).map_err(|e| {
-                LoadError::new(
-                    &data_path,
-                    format!("cannot read the data file named by {}: {e}", path.display()),
-                )
-            })?;
-            (data_path, Data::File { file, start: 0 })
-        }
+        Some(name) => data_file_beside(path, name)?,
     };
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
     // Never read more than the data can need (a name may point at an endless device).
