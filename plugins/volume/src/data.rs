@@ -358,6 +358,34 @@ mod tests {
     }
 
     #[test]
+    fn decodes_both_endiannesses() {
+        let decode = |bytes: &[u8], scalar, count, big_endian| {
+            Data::Memory(bytes)
+                .raw_voxels(0, "byte skip", scalar, count, big_endian)
+                .unwrap()
+        };
+        let bytes = [0x01, 0x02, 0xff, 0xfe];
+        assert_eq!(
+            decode(&bytes, ScalarType::I16, 2, false),
+            Voxels::I16(vec![0x0201, -257])
+        );
+        assert_eq!(
+            decode(&bytes, ScalarType::I16, 2, true),
+            Voxels::I16(vec![0x0102, -2])
+        );
+        assert_eq!(
+            decode(&bytes, ScalarType::U16, 1, true),
+            Voxels::U16(vec![0x0102])
+        );
+        let f = 1.5f32.to_be_bytes();
+        assert_eq!(decode(&f, ScalarType::F32, 1, true), Voxels::F32(vec![1.5]));
+        assert_eq!(
+            decode(&(-7i64).to_le_bytes(), ScalarType::I64, 1, false),
+            Voxels::F64(vec![-7.0])
+        );
+    }
+
+    #[test]
     fn raw_data_are_read_from_a_file_at_their_offset_in_native_order() {
         let path = std::env::temp_dir().join("medxr-data-raw-test.bin");
         let mut bytes = b"header".to_vec();

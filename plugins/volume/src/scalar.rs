@@ -31,16 +31,6 @@ impl ScalarType {
         }
     }
 
-    /// Decode `count` values from the start of `bytes` (which must hold them).
-    pub fn decode(self, bytes: &[u8], count: usize, big_endian: bool) -> Voxels {
-        let mut voxels = self.zeroed(count);
-        voxels
-            .as_bytes_mut()
-            .copy_from_slice(&bytes[..count * self.bytes()]);
-        self.to_native(&mut voxels, big_endian);
-        voxels
-    }
-
     /// `count` zero voxels of the type this scalar is held as (64-bit integers as f64: the same
     /// size, so the file's bytes fit in place). Zeroed pages are mapped lazily, so filling them
     /// is the only pass over the memory.
@@ -123,29 +113,6 @@ pub fn payload_bytes(size: &[usize], scalar: ScalarType) -> Result<u64, String> 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn decodes_both_endiannesses() {
-        let bytes = [0x01, 0x02, 0xff, 0xfe];
-        assert_eq!(
-            ScalarType::I16.decode(&bytes, 2, false),
-            Voxels::I16(vec![0x0201, -257])
-        );
-        assert_eq!(
-            ScalarType::I16.decode(&bytes, 2, true),
-            Voxels::I16(vec![0x0102, -2])
-        );
-        assert_eq!(
-            ScalarType::U16.decode(&bytes, 1, true),
-            Voxels::U16(vec![0x0102])
-        );
-        let f = 1.5f32.to_be_bytes();
-        assert_eq!(ScalarType::F32.decode(&f, 1, true), Voxels::F32(vec![1.5]));
-        assert_eq!(
-            ScalarType::I64.decode(&(-7i64).to_le_bytes(), 1, false),
-            Voxels::F64(vec![-7.0])
-        );
-    }
 
     #[test]
     fn absurd_sizes_are_refused_before_allocation() {
