@@ -1,9 +1,10 @@
 //! Command line: subcommands, flags and their help text.
 
-use crate::camera::{ProjectionKind, StandardView};
 use crate::scene::VolumeStyle;
-use clap::builder::PossibleValuesParser;
+use crate::scene::camera::{ProjectionKind, StandardView};
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand};
+use medxr_mesh::pipelines::Pipeline;
 use medxr_rendering::{GradientOperator, Mode, Preset};
 use std::path::PathBuf;
 
@@ -20,11 +21,11 @@ pub struct Cli {
     pub source: SourceArgs,
 
     /// View to start in.
-    #[arg(long, value_enum, default_value_t = StandardView::Anterior)]
+    #[arg(long, value_parser = one_of(&StandardView::ALL, StandardView::name), default_value = "anterior")]
     pub view: StandardView,
 
     /// Camera projection to start with.
-    #[arg(long, value_enum, default_value_t = ProjectionKind::Perspective)]
+    #[arg(long, value_parser = one_of(&ProjectionKind::ALL, ProjectionKind::name), default_value = "perspective")]
     pub projection: ProjectionKind,
 
     /// A label map (e.g. a Slicer .seg.nrrd) or dose volume to draw over the slices.
@@ -66,8 +67,8 @@ pub struct Cli {
     pub ignore_frame_of_reference: bool,
 
     /// What the overlay holds: labels or dose.
-    #[arg(long, default_value = "labels", value_parser = PossibleValuesParser::new(["labels", "dose"]))]
-    pub overlay_kind: String,
+    #[arg(long, value_enum, default_value_t = OverlayKind::Labels)]
+    pub overlay_kind: OverlayKind,
 }
 
 // Parsed once per run: the size of its largest variant costs nothing worth boxing for.
@@ -162,14 +163,29 @@ pub struct BatchArgs {
 #[derive(clap::Args, Debug)]
 pub struct CohortPipeline {
     /// Pipeline for every label: model1, model2, model3, or mc (marching cubes of the mask).
-    #[arg(long, value_parser = PossibleValuesParser::new(["mc", "model1", "model2", "model3"]))]
-    pub pipeline: String,
+    #[arg(long, value_enum)]
+    pub pipeline: CohortMethod,
+}
+
+/// How a cohort's labels are meshed: marching cubes of the mask, or one of the NIfTI-to-mesh
+/// paper's pipelines.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum CohortMethod {
+    Mc,
+    Model1,
+    Model2,
+    Model3,
 }
 
 impl CohortPipeline {
     /// The pipeline, `None` for plain marching cubes of the mask.
-    pub fn get(&self) -> Option<medxr_mesh::pipelines::Pipeline> {
-        medxr_mesh::pipelines::Pipeline::from_name(&self.pipeline)
+    pub fn get(&self) -> Option<Pipeline> {
+        match self.pipeline {
+            CohortMethod::Mc => None,
+            CohortMethod::Model1 => Some(Pipeline::Model1),
+            CohortMethod::Model2 => Some(Pipeline::Model2),
+            CohortMethod::Model3 => Some(Pipeline::Model3),
+        }
     }
 }
 
@@ -305,8 +321,8 @@ pub struct SegmentArgs {
     pub grow: Option<String>,
 
     /// Neighbours that connect voxels when growing and finding islands: 6 (faces) or 26.
-    #[arg(long, default_value = "6", value_parser = PossibleValuesParser::new(["6", "26"]))]
-    pub connectivity: String,
+    #[arg(long, value_enum, default_value_t = ConnectivityArg::Six)]
+    pub connectivity: ConnectivityArg,
 
     /// Morphological opening with a ball of this radius (mm), first: cuts thin bridges.
     #[arg(long, value_name = "MM")]
@@ -355,29 +371,29 @@ pub struct RenderArgs {
     pub height: u32,
 
     /// Where the viewer stands relative to the patient.
-    #[arg(long, value_enum, default_value_t = StandardView::Anterior)]
+    #[arg(long, value_parser = one_of(&StandardView::ALL, StandardView::name), default_value = "anterior")]
     pub view: StandardView,
 
     /// Camera projection.
-    #[arg(long, value_enum, default_value_t = ProjectionKind::Perspective)]
+    #[arg(long, value_parser = one_of(&ProjectionKind::ALL, ProjectionKind::name), default_value = "perspective")]
     pub projection: ProjectionKind,
 
     /// What to draw: the slice planes, or the volume ray-marched in a mode (direct volume
     /// rendering, maximum/minimum intensity projection, average, isosurface).
-    #[arg(long, default_value = "dvr", value_parser = PossibleValuesParser::new(["slices", "dvr", "mip", "minip", "average", "iso"]))]
-    pub mode: String,
+    #[arg(long, value_enum, default_value_t = RenderMode::Dvr)]
+    pub mode: RenderMode,
 
     /// Transfer function preset for dvr (default: ct-bone for CT, mr-default otherwise).
-    #[arg(long, value_parser = PossibleValuesParser::new(Preset::ALL.map(Preset::name)))]
-    pub preset: Option<String>,
+    #[arg(long, value_parser = one_of(&Preset::ALL, Preset::name))]
+    pub preset: Option<Preset>,
 
     /// Iso value (physical units, HU for CT) of the isosurface mode.
     #[arg(long, default_value_t = 300.0)]
     pub iso: f64,
 
     /// Gradient operator for shading.
-    #[arg(long, default_value = "central", value_parser = PossibleValuesParser::new(GradientOperator::ALL.map(GradientOperator::name)))]
-    pub gradient: String,
+    #[arg(long, default_value = "central", value_parser = one_of(&GradientOperator::ALL, GradientOperator::name))]
+    pub gradient: GradientOperator,
 
     /// Pre-compute gradients into a texture (4 bytes a voxel) instead of computing them per sample.
     #[arg(long)]
@@ -388,8 +404,8 @@ pub struct RenderArgs {
     pub no_shading: bool,
 
     /// Render on the GPU (through Bevy) or with the CPU reference ray marcher.
-    #[arg(long, default_value = "gpu", value_parser = PossibleValuesParser::new(["gpu", "cpu"]))]
-    pub backend: String,
+    #[arg(long, value_enum, default_value_t = Backend::Gpu)]
+    pub backend: Backend,
 
     /// Read the body's outer MM as air (the background grown from the corners and dilated), so
     /// the rendering shows what lies under the skin.
@@ -399,17 +415,13 @@ pub struct RenderArgs {
 
 impl RenderArgs {
     pub fn style(&self) -> VolumeStyle {
-        let mode = Mode::ALL.into_iter().find(|m| m.name() == self.mode);
-        let mut style = match mode {
+        let mut style = match self.mode.rendered() {
             Some(mode) => VolumeStyle::rendered(mode),
             None => VolumeStyle::slices(),
         };
-        style.preset = self.preset.as_deref().and_then(Preset::from_name);
+        style.preset = self.preset;
         style.iso_hu = self.iso;
-        style.gradient = GradientOperator::ALL
-            .into_iter()
-            .find(|g| g.name() == self.gradient)
-            .unwrap_or(GradientOperator::Central);
+        style.gradient = self.gradient;
         style.precomputed_gradients = self.precomputed_gradients;
         style.shading = !self.no_shading;
         style
@@ -434,6 +446,71 @@ pub struct InfoArgs {
     pub probe: Vec<String>,
 }
 
+/// A value parser for one of `all`, by `name`: clap lists the names in the help and refuses
+/// others, and the field holds the value itself.
+fn one_of<T: Copy + Send + Sync + 'static>(
+    all: &'static [T],
+    name: fn(T) -> &'static str,
+) -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(all.iter().map(|&value| name(value))).map(move |text| {
+        let named = all.iter().find(|&&value| name(value) == text);
+        *named.expect("clap accepts only the names it was given")
+    })
+}
+
+/// What `medxr render` draws: the slice planes, or the volume in a ray-marching mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RenderMode {
+    Slices,
+    Dvr,
+    Mip,
+    #[value(name = "minip")]
+    MinIp,
+    Average,
+    Iso,
+}
+
+impl RenderMode {
+    /// The ray-marching mode, `None` for the slice planes.
+    pub fn rendered(self) -> Option<Mode> {
+        match self {
+            Self::Slices => None,
+            Self::Dvr => Some(Mode::Dvr),
+            Self::Mip => Some(Mode::Mip),
+            Self::MinIp => Some(Mode::MinIp),
+            Self::Average => Some(Mode::Average),
+            Self::Iso => Some(Mode::Iso),
+        }
+    }
+}
+
+/// Where a picture is computed: on the GPU through Bevy, or by the CPU reference.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    Gpu,
+    Cpu,
+}
+
+/// What an overlay volume holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum OverlayKind {
+    /// A label map: nearest-neighbour, a colour per label.
+    Labels,
+    /// A dose grid in Gy: trilinear, a colour wash.
+    Dose,
+}
+
+/// Neighbours that connect voxels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ConnectivityArg {
+    /// Faces only.
+    #[value(name = "6")]
+    Six,
+    /// Faces, edges and corners.
+    #[value(name = "26")]
+    TwentySix,
+}
+
 /// Where the volume comes from.
 #[derive(clap::Args, Debug, Clone)]
 pub struct SourceArgs {
@@ -453,6 +530,17 @@ pub struct SourceArgs {
     /// the same field of view, instead of its own 320x256x128: a large CT made on the spot.
     #[arg(long, value_name = "NXxNYxNZ", value_parser = parse_grid, conflicts_with = "path")]
     pub phantom_grid: Option<[usize; 3]>,
+}
+
+impl From<&SourceArgs> for crate::Source {
+    fn from(args: &SourceArgs) -> Self {
+        crate::Source {
+            path: args.path.clone(),
+            frame: args.frame,
+            series: args.series.clone(),
+            phantom_grid: args.phantom_grid,
+        }
+    }
 }
 
 /// `NXxNYxNZ` voxels, 1..=4096 each.
@@ -543,7 +631,7 @@ pub struct BenchRenderArgs {
     pub frames: u32,
 
     /// Where the camera stands.
-    #[arg(long, value_enum, default_value_t = StandardView::Anterior)]
+    #[arg(long, value_parser = one_of(&StandardView::ALL, StandardView::name), default_value = "anterior")]
     pub view: StandardView,
 
     /// Time only what bench/render_vs_vtk.sh compares with VTK: MIP and shaded DVR (central
@@ -626,8 +714,8 @@ pub struct MeshArgs {
     /// Like --labels, each label through one of the NIfTI-to-mesh paper's pipelines: model1
     /// (Gaussian, MC), model2 (B-spline 1.5x, Perona-Malik, multi-scale Gaussian, normalise, MC)
     /// or model3 (B-spline 1.5x, Perona-Malik, MC, bilateral smoothing).
-    #[arg(long, value_parser = PossibleValuesParser::new(["model1", "model2", "model3"]), conflicts_with = "labels")]
-    pub pipeline: Option<String>,
+    #[arg(long, value_parser = one_of(&Pipeline::ALL, Pipeline::name), conflicts_with = "labels")]
+    pub pipeline: Option<Pipeline>,
 
     /// PATH is an RTSTRUCT: the closed surface through this ROI's planar contours (by name or
     /// number), tiled between consecutive contours and capped by constrained Delaunay.
@@ -790,8 +878,8 @@ pub struct SliceArgs {
 
     /// What the overlay holds: labels (nearest-neighbour, a colour per label) or dose (trilinear,
     /// a colour wash from a tenth of its maximum).
-    #[arg(long, default_value = "labels", value_parser = PossibleValuesParser::new(["labels", "dose"]))]
-    pub overlay_kind: String,
+    #[arg(long, value_enum, default_value_t = OverlayKind::Labels)]
+    pub overlay_kind: OverlayKind,
 
     /// Opacity of the overlay colours.
     #[arg(long, default_value_t = 0.5)]
@@ -919,8 +1007,8 @@ pub struct DrrArgs {
     pub siddon: bool,
     /// Where to integrate: the GPU node (`gpu`; needs a Vulkan adapter) or its CPU twin (--siddon
     /// runs on the CPU).
-    #[arg(long, default_value = "cpu", value_parser = PossibleValuesParser::new(["gpu", "cpu"]))]
-    pub backend: String,
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    pub backend: Backend,
     /// Project this RTSTRUCT's contours onto the image, in their colours.
     #[arg(long)]
     pub structures: Option<PathBuf>,

@@ -1,38 +1,45 @@
 //! medxr: the app that assembles the plugins. `main.rs` is the command line on top of this library,
 //! and the integration tests drive the same functions.
 
-pub mod camera;
 pub mod cli;
 pub mod commands;
 pub mod desktop;
-pub mod dose_ui;
-pub mod drr_gpu;
 pub mod gpu;
-pub mod handles;
 pub mod headless;
-pub mod help;
-pub mod lesson;
-pub mod lesson_ui;
-pub mod loading;
-pub mod rt_ui;
 pub mod scene;
-pub mod scene_plugins;
-pub mod segment_ui;
-pub mod tools_ui;
-pub mod ui;
 pub mod windows;
 pub mod xr;
-pub mod xr_panel;
-pub mod xr_session;
 
-use cli::SourceArgs;
 use medxr_volume::load::Progress;
 use medxr_volume::{LoadOptions, Loaded, phantom};
+use std::path::PathBuf;
 use std::sync::Arc;
+
+/// What to open: a scan's path, or the embedded phantom (on its own grid or resampled).
+#[derive(Debug, Clone, Default)]
+pub struct Source {
+    pub path: Option<PathBuf>,
+    /// Frame of a 4D NIfTI (0-based).
+    pub frame: usize,
+    /// The DICOM series to open (default: the one with most slices).
+    pub series: Option<String>,
+    /// Without a path: the phantom's anatomy on a grid of this many voxels.
+    pub phantom_grid: Option<[usize; 3]>,
+}
+
+impl Source {
+    /// A scan's file or folder, its first frame and default series.
+    pub fn path(path: PathBuf) -> Self {
+        Source {
+            path: Some(path),
+            ..Source::default()
+        }
+    }
+}
 
 /// Load what `source` names: the embedded phantom when no path is given. `progress`, when
 /// given, counts the files read.
-pub fn load_source(source: &SourceArgs, progress: Option<Arc<Progress>>) -> Result<Loaded, String> {
+pub fn load_source(source: &Source, progress: Option<Arc<Progress>>) -> Result<Loaded, String> {
     match &source.path {
         None => Ok(Loaded::generated(match source.phantom_grid {
             Some(size) => phantom::resampled(size),
@@ -50,21 +57,21 @@ pub fn load_source(source: &SourceArgs, progress: Option<Arc<Progress>>) -> Resu
 }
 
 /// The volume of `source`, loaded as [`load_source_reporting`] does.
-pub fn load_volume(source: &SourceArgs) -> Result<medxr_volume::Volume, String> {
+pub fn load_volume(source: impl Into<Source>) -> Result<medxr_volume::Volume, String> {
     load_source_reporting(source).map(|loaded| loaded.volume)
 }
 
 /// Load with a progress bar on stderr when it is a terminal, and the load's warnings printed
 /// there.
-pub fn load_source_reporting(source: &SourceArgs) -> Result<Loaded, String> {
-    let loaded = load_with_progress_bar(source)?;
+pub fn load_source_reporting(source: impl Into<Source>) -> Result<Loaded, String> {
+    let loaded = load_with_progress_bar(&source.into())?;
     for warning in &loaded.warnings {
         eprintln!("medxr: warning: {warning}");
     }
     Ok(loaded)
 }
 
-fn load_with_progress_bar(source: &SourceArgs) -> Result<Loaded, String> {
+fn load_with_progress_bar(source: &Source) -> Result<Loaded, String> {
     use std::io::{IsTerminal, Write};
     if !std::io::stderr().is_terminal() || source.path.is_none() {
         return load_source(source, None);

@@ -2,10 +2,10 @@
 //! against the phantom's known anatomy. Needs a Vulkan adapter (lavapipe on CI).
 
 use glam::DVec3;
-use medxr::camera::{ProjectionKind, StandardView};
 use medxr::headless::{RenderOptions, RenderedFrame, render_frame, render_frame_cpu};
 use medxr::scene::BACKGROUND;
 use medxr::scene::VolumeStyle;
+use medxr::scene::camera::{ProjectionKind, StandardView};
 use medxr_radiotherapy::beam::BeamPose;
 use medxr_rendering::plugin::MAX_VOLUME_TEXTURE_BYTES;
 use medxr_rendering::raycast::{RayCamera, pixel_ray};
@@ -729,7 +729,7 @@ fn png_pixels(path: &std::path::Path) -> Vec<u8> {
 fn the_phantom_lesson_plays_headless_one_distinct_image_per_step_and_scores_scripted_answers() {
     let lesson =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/phantom-thorax.toml");
-    let loaded = medxr::lesson::read(&lesson).expect("the sample lesson is valid");
+    let loaded = medxr::scene::lesson::read(&lesson).expect("the sample lesson is valid");
     let steps = loaded.lesson.steps.len();
     let dir = lesson_dir("play");
     let right = dir.join("right.json");
@@ -775,7 +775,7 @@ fn the_phantom_lesson_plays_headless_one_distinct_image_per_step_and_scores_scri
 
 #[test]
 fn an_authored_lesson_saved_and_reloaded_renders_what_the_author_captured() {
-    use medxr::camera::OrbitCamera;
+    use medxr::scene::camera::OrbitCamera;
     use medxr_segmentation::plugin::SegmentEditor;
     use medxr_slicing::plugin::{SliceView, SliceWindow};
     let size = 160;
@@ -841,7 +841,7 @@ fn an_authored_lesson_saved_and_reloaded_renders_what_the_author_captured() {
             }
         }
         let image = renderer.capture(None).unwrap();
-        let mut step = medxr::lesson::capture_step(renderer.world_mut());
+        let mut step = medxr::scene::lesson::capture_step(renderer.world_mut());
         step.narration = format!("state {n}");
         steps.push(step);
         captured.push(image.rgba);
@@ -858,7 +858,7 @@ fn an_authored_lesson_saved_and_reloaded_renders_what_the_author_captured() {
     };
     let path = dir.join("authored.toml");
     std::fs::write(&path, medxr_lessons::to_toml(&lesson)).unwrap();
-    let loaded = medxr::lesson::read(&path).expect("the saved lesson is valid");
+    let loaded = medxr::scene::lesson::read(&path).expect("the saved lesson is valid");
     assert_eq!(loaded.lesson, lesson, "saved and reloaded unchanged");
     medxr::commands::lesson::run_headless(&loaded, &dir.join("played"), None, size).unwrap();
     for (n, expected) in captured.iter().enumerate() {
@@ -882,9 +882,13 @@ fn gpu_and_cpu_drr(
     use medxr_radiotherapy::drr::{Attenuation, Integrator, MuVolume, optical_length};
     let mu = MuVolume::new(ct, &Attenuation::default(), None).unwrap();
     let frame = pose.frame();
-    let mut gpu =
-        medxr::drr_gpu::GpuDrr::new(&mu, detector, medxr_rendering::DrrShading::default(), true)
-            .expect("GPU DRR");
+    let mut gpu = medxr::headless::drr::GpuDrr::new(
+        &mu,
+        detector,
+        medxr_rendering::DrrShading::default(),
+        true,
+    )
+    .expect("GPU DRR");
     gpu.set_beam(&frame, detector);
     let on_gpu = gpu.optical_length().expect("GPU DRR readback");
     let on_cpu = optical_length(&mu, &frame, detector, Integrator::Sampled).unwrap();

@@ -1,13 +1,13 @@
 //! `medxr bench ...`: each benchmark times work in this process and prints `name_unit value`
 //! lines that scripts in `bench/` read. Targets are met here, never in timed tests.
 
-use crate::camera::{ProjectionKind, StandardView};
 use crate::cli::{
     BenchCommand, BenchDrrArgs, BenchLoadArgs, BenchMeshArgs, BenchRenderArgs, BenchStereoArgs,
     ImageSize, SourceArgs,
 };
 use crate::headless::{HeadlessRenderer, RenderOptions};
 use crate::scene::VolumeStyle;
+use crate::scene::camera::{ProjectionKind, StandardView};
 use medxr_mesh::Mesh;
 use medxr_rendering::{GradientOperator, Mode, Preset};
 use medxr_volume::Volume;
@@ -56,7 +56,7 @@ fn load(args: &BenchLoadArgs) -> Result<(), String> {
     let mut voxel_bytes = 0;
     let (median, last) = median_seconds(args.runs, || -> Result<(), String> {
         let start = Instant::now();
-        let loaded = crate::load_source(&args.source, None)?;
+        let loaded = crate::load_source(&(&args.source).into(), None)?;
         let [nx, ny, nz] = loaded.volume.geometry.size;
         voxel_bytes = loaded.volume.voxels.as_bytes().len();
         println!(
@@ -165,7 +165,7 @@ fn drr(args: &BenchDrrArgs, ct: &Volume) -> Result<(), String> {
         println!("drr_{name}_seconds_median {median:.4}");
     }
     if args.gpu {
-        let mut gpu = crate::drr_gpu::GpuDrr::new(
+        let mut gpu = crate::headless::drr::GpuDrr::new(
             &mu,
             &detector,
             medxr_rendering::DrrShading::default(),

@@ -23,13 +23,12 @@ pub fn run(args: ConvertArgs) -> Result<(), String> {
             args.out.display()
         ));
     }
-    let source = crate::cli::SourceArgs {
+    let volume = crate::load_volume(crate::Source {
         path: Some(args.input.clone()),
         frame: args.frame,
         series: args.series.clone(),
         phantom_grid: None,
-    };
-    let volume = crate::load_volume(&source)?;
+    })?;
     if name.ends_with(".nrrd") {
         medxr_volume::write::write_nrrd(&volume, &args.out, true)?;
     } else if name.ends_with(".nii.gz") {

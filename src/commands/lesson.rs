@@ -1,10 +1,10 @@
 //! `medxr lesson check` and `medxr lesson run`: a lesson file validated, or played in the viewer
 //! or headless.
 
-use crate::camera::{ProjectionKind, StandardView};
 use crate::cli::LessonRunArgs;
-use crate::lesson::{LoadedLesson, apply_step, dataset};
-use crate::lesson_ui::LessonSession;
+use crate::desktop::lesson::LessonSession;
+use crate::scene::camera::{ProjectionKind, StandardView};
+use crate::scene::lesson::{LoadedLesson, apply_step, dataset};
 use bevy::prelude::*;
 use glam::DVec3;
 use medxr_lessons::{Player, ScriptedAnswers};
@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 /// `medxr lesson check FILE`: every problem with its line and field, or a one-line summary.
 pub fn check(file: &Path) -> Result<(), String> {
-    let loaded = crate::lesson::read(file).map_err(|problems| problems.join("\nmedxr: "))?;
+    let loaded = crate::scene::lesson::read(file).map_err(|problems| problems.join("\nmedxr: "))?;
     let questions = loaded
         .lesson
         .steps
@@ -31,7 +31,8 @@ pub fn check(file: &Path) -> Result<(), String> {
 
 /// `medxr lesson run FILE`: in the viewer, or headless to one PNG per step.
 pub fn run(args: LessonRunArgs) -> Result<(), String> {
-    let loaded = crate::lesson::read(&args.file).map_err(|problems| problems.join("\nmedxr: "))?;
+    let loaded =
+        crate::scene::lesson::read(&args.file).map_err(|problems| problems.join("\nmedxr: "))?;
     match (&args.screenshots, args.headless) {
         (Some(dir), true) => {
             println!(
@@ -49,17 +50,15 @@ pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
     crate::gpu::probe_adapter()?;
     let (volume, labels) = dataset(&loaded)?;
     let dir = loaded.path.parent().map(PathBuf::from).unwrap_or_default();
-    let source = crate::cli::SourceArgs {
+    let source = crate::Source {
         path: loaded.lesson.dataset.volume_path(&dir),
-        frame: 0,
-        series: None,
-        phantom_grid: None,
+        ..crate::Source::default()
     };
     drop(volume);
     let mut app = crate::desktop::desktop_app(
         source,
-        crate::camera::StandardView::Anterior,
-        crate::camera::ProjectionKind::Perspective,
+        crate::scene::camera::StandardView::Anterior,
+        crate::scene::camera::ProjectionKind::Perspective,
         false,
     );
     let mut editor = SegmentEditor::default();

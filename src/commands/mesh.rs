@@ -48,10 +48,7 @@ fn decimation_target(x: f64, triangles: usize) -> Result<usize, String> {
 pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
     let format = medxr_mesh::export::Format::from_path(&args.out)
         .ok_or_else(|| format!("{}: write .stl, .obj, .ply or .glb", args.out.display()))?;
-    let pipeline = args
-        .pipeline
-        .as_deref()
-        .and_then(medxr_mesh::pipelines::Pipeline::from_name);
+    let pipeline = args.pipeline;
     let per_label = args.labels || pipeline.is_some();
     let one_glb = per_label && format == medxr_mesh::export::Format::Glb;
     if one_glb && args.ras {

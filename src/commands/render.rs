@@ -17,9 +17,9 @@ pub fn run(args: RenderArgs) -> Result<(), String> {
         style: args.style(),
         ..RenderOptions::slices(args.width, args.view, args.projection)
     };
-    let frame = match args.backend.as_str() {
-        "cpu" => crate::headless::render_frame_cpu(volume, &options)?,
-        _ => render_frame(volume, &options)?,
+    let frame = match args.backend {
+        crate::cli::Backend::Cpu => crate::headless::render_frame_cpu(volume, &options)?,
+        crate::cli::Backend::Gpu => render_frame(volume, &options)?,
     };
     frame.write_png(&args.out)?;
     println!(

@@ -150,7 +150,7 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
         mask,
     });
     let frame = beam.pose.frame();
-    let gpu = args.backend == "gpu";
+    let gpu = args.backend == crate::cli::Backend::Gpu;
     if gpu && args.siddon {
         return Err("--siddon runs on the CPU: leave out --backend gpu".into());
     }
@@ -161,7 +161,7 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
             gamma: args.gamma,
             raw: true,
         };
-        let mut renderer = crate::drr_gpu::GpuDrr::new(&mu, &detector, shading, true)?;
+        let mut renderer = crate::headless::drr::GpuDrr::new(&mu, &detector, shading, true)?;
         renderer.set_beam(&frame, &detector);
         renderer.optical_length()?
     } else {

@@ -24,10 +24,9 @@ fn triple(text: &str, what: &str) -> Result<DVec3, String> {
 /// The segment's mask as the flags ask: the region, opened, its largest island, closed, filled.
 fn mask(args: &SegmentArgs, volume: &Volume) -> Result<Vec<bool>, String> {
     let g = &volume.geometry;
-    let connectivity = if args.connectivity == "26" {
-        Connectivity::TwentySix
-    } else {
-        Connectivity::Six
+    let connectivity = match args.connectivity {
+        crate::cli::ConnectivityArg::Six => Connectivity::Six,
+        crate::cli::ConnectivityArg::TwentySix => Connectivity::TwentySix,
     };
     let mut mask = match (&args.threshold, &args.grow) {
         (Some(range), _) if range == "otsu" => {

@@ -97,9 +97,12 @@ fn raw_volume(image: &SliceImage, normal_step: f64) -> Result<Volume, String> {
 
 /// The overlay volume and how to colour it: a segmentation's own segment colours, or a dose
 /// wash up to its maximum.
-pub fn load_overlay(path: &std::path::Path, kind: &str) -> Result<(Volume, OverlayKind), String> {
+pub fn load_overlay(
+    path: &std::path::Path,
+    kind: crate::cli::OverlayKind,
+) -> Result<(Volume, OverlayKind), String> {
     let options = medxr_volume::LoadOptions::default();
-    if kind == "dose" {
+    if kind == crate::cli::OverlayKind::Dose {
         let volume = medxr_volume::open(path, &options).map_err(|e| e.to_string())?;
         let max_gy = volume.stats().max;
         if !(max_gy > 0.0) {
@@ -207,7 +210,7 @@ pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {
                 args.overlay_opacity
             ));
         }
-        let (overlay, kind) = load_overlay(path, &args.overlay_kind)?;
+        let (overlay, kind) = load_overlay(path, args.overlay_kind)?;
         let values = reslice_overlay(&overlay, &kind, &shown);
         blend_overlay(&mut rgba, &values, &kind, args.overlay_opacity);
         if !args.isodose.is_empty() {

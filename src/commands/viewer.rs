@@ -13,12 +13,16 @@ pub fn run(cli: Cli) -> Result<(), String> {
     };
     crate::gpu::probe_adapter()?;
     let overlay = match &cli.overlay {
-        Some(path) => Some(super::slice::load_overlay(path, &cli.overlay_kind)?),
+        Some(path) => Some(super::slice::load_overlay(path, cli.overlay_kind)?),
         None => None,
     };
     let (rt, dose_scene) = rt_scenes(&cli)?;
-    let mut app =
-        crate::desktop::desktop_app(cli.source, cli.view, cli.projection, runtime.is_some());
+    let mut app = crate::desktop::desktop_app(
+        (&cli.source).into(),
+        cli.view,
+        cli.projection,
+        runtime.is_some(),
+    );
     if let Some(path) = &runtime {
         // Without a session bevy_mod_openxr has logged its error and rendered as usual.
         let started = app
@@ -69,7 +73,7 @@ fn rt_scenes(
 ) -> Result<
     (
         Option<medxr_radiotherapy::plugin::RtScene>,
-        Option<crate::dose_ui::DoseScene>,
+        Option<crate::desktop::dose::DoseScene>,
     ),
     String,
 > {
@@ -125,7 +129,7 @@ fn rt_scenes(
     // Given, else the plan's (a plan without one leaves percentages of the maximum).
     let prescription = super::slice::prescription_gy(cli.prescription, None)?
         .or_else(|| plan.as_ref().and_then(|(_, p)| p.prescription_gy));
-    let scene = crate::dose_ui::DoseScene::new(
+    let scene = crate::desktop::dose::DoseScene::new(
         dose.map(|(_, (info, volume))| (volume, info.summation_type)),
         structures.map(|(_, s)| s),
         prescription,

@@ -35,10 +35,6 @@ impl Pipeline {
             Self::Model3 => "model3",
         }
     }
-
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|p| p.name() == name)
-    }
 }
 
 /// Voxels of background kept around the label: room for the widest filter (3 sigma of 3 voxels

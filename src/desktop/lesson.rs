@@ -1,7 +1,7 @@
 //! The lesson window of the viewer: the player (narration, progress, questions, feedback, score,
 //! results) and authoring (add a step from the current view, edit, reorder, delete, save).
 
-use crate::lesson::{apply_step, capture_step};
+use crate::scene::lesson::{apply_step, capture_step};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, egui};
 use glam::DVec3;
@@ -117,7 +117,7 @@ pub fn lesson_window(
     mut session: ResMut<LessonSession>,
     editor: Res<SegmentEditor>,
     cursor: Res<SliceCursor>,
-    annotations: Res<crate::lesson::Annotations>,
+    annotations: Res<crate::scene::lesson::Annotations>,
     cameras: Query<(&Camera, &GlobalTransform)>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?.clone();

@@ -7,10 +7,10 @@
 //! tracking root with the head and hands in it, moves by the inverse instead, which keeps every
 //! plugin drawing at its own LPS-to-world position.
 
-use crate::lesson::Annotations;
+use crate::scene::lesson::Annotations;
+use crate::scene::tools::DesktopTools;
 use crate::scene::{ShownVolume, VolumeStyle};
-use crate::tools_ui::DesktopTools;
-use crate::xr_panel::{PANEL_POINTS, apply, canvas_point, panel_ui};
+use crate::xr::panel::{PANEL_POINTS, apply, canvas_point, panel_ui};
 use bevy::app::PluginGroupBuilder;
 use bevy::camera::RenderTarget;
 use bevy::camera::visibility::RenderLayers;
@@ -111,8 +111,8 @@ impl Plugin for MedxrXrPlugin {
                 place_new_volume,
                 (devices_to_tools, place_room, place_panel, panel_pointer)
                     .chain()
-                    .after(crate::handles::collect_handles)
-                    .before(crate::handles::apply_handles),
+                    .after(crate::scene::handles::collect_handles)
+                    .before(crate::scene::handles::apply_handles),
                 see_through_where_blended,
                 report_frame_time,
             )
@@ -278,7 +278,7 @@ fn devices_to_tools(
     shown: Res<ShownVolume>,
     style: Res<crate::scene::VolumeStyle>,
     mut desk: ResMut<DesktopTools>,
-    mut labels: ResMut<crate::lesson::Annotations>,
+    mut labels: ResMut<crate::scene::lesson::Annotations>,
     mut was_pressed: Local<[bool; 2]>,
 ) {
     let eye_poses: Vec<Pose> = eyes.iter().map(pose_of).collect();
@@ -352,7 +352,7 @@ fn devices_to_tools(
             was_pressed[n] = pressed;
         }
     }
-    crate::tools_ui::record_and_feed(
+    crate::scene::tools::record_and_feed(
         &mut desk,
         &mut labels,
         frame,

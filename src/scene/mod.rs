@@ -1,6 +1,12 @@
 //! The scene every mode shares: the volume entity and a camera framing it.
 
-use crate::camera::{HomeFocus, OrbitCamera, ProjectionKind, StandardView, apply_orbit};
+pub mod camera;
+pub mod handles;
+pub mod lesson;
+pub mod plugins;
+pub mod tools;
+
+use crate::scene::camera::{HomeFocus, OrbitCamera, ProjectionKind, StandardView, apply_orbit};
 use bevy::camera::RenderTarget;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::prelude::*;

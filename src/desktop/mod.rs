@@ -1,11 +1,19 @@
 //! The windowed app: the shared scene plus mouse/keyboard navigation, the egui panel, and volumes
 //! loaded in the background while the app keeps running.
 
-use crate::camera::{ProjectionKind, StandardView, keyboard_views, mouse_orbit};
-use crate::cli::SourceArgs;
+pub mod dose;
+pub mod help;
+pub mod lesson;
+pub mod loading;
+pub mod measure;
+pub mod panel;
+pub mod rt;
+pub mod segment;
+
+use crate::desktop::panel::{FrameTime, measure_frame_time, side_panel};
+use crate::scene::camera::{ProjectionKind, StandardView, keyboard_views, mouse_orbit};
+use crate::scene::plugins::MedxrScenePlugins;
 use crate::scene::{SceneSetup, Shown, ShownVolume, VolumeStyle};
-use crate::scene_plugins::MedxrScenePlugins;
-use crate::ui::{FrameTime, measure_frame_time, side_panel};
 use bevy::prelude::*;
 use bevy::window::{
     Monitor, MonitorSelection, PrimaryMonitor, PrimaryWindow, WindowMode, WindowPosition,
@@ -20,7 +28,7 @@ use medxr_volume::{Loaded, phantom};
 /// The viewer; with `xr` it also starts an OpenXR session (the window is then the spectator's
 /// view, and the app is the plain desktop one where no session can start).
 pub fn desktop_app(
-    source: SourceArgs,
+    source: crate::Source,
     view: StandardView,
     projection: ProjectionKind,
     xr: bool,
@@ -37,8 +45,8 @@ pub fn desktop_app(
         })
         .set(crate::gpu::render_plugin(false));
     if xr {
-        app.add_plugins(crate::xr_session::xr_plugins(plugins))
-            .add_plugins(crate::xr_session::MedxrXrPlugin);
+        app.add_plugins(crate::xr::session::xr_plugins(plugins))
+            .add_plugins(crate::xr::session::MedxrXrPlugin);
     } else {
         app.add_plugins(plugins);
     }
@@ -49,10 +57,10 @@ pub fn desktop_app(
         })
         .add_systems(Startup, spawn_ui_camera)
         .add_systems(Update, (fit_window_to_monitor, toggle_fullscreen))
-        .init_resource::<crate::help::HelpOverlay>()
+        .init_resource::<crate::desktop::help::HelpOverlay>()
         .add_systems(
             Update,
-            crate::help::help_keys.run_if(not(egui_wants_any_keyboard_input)),
+            crate::desktop::help::help_keys.run_if(not(egui_wants_any_keyboard_input)),
         )
         .insert_resource(SceneSetup {
             view,
@@ -62,51 +70,51 @@ pub fn desktop_app(
         .insert_resource(VolumeStyle::rendered(Mode::Dvr))
         .insert_resource(AdaptiveQuality::default())
         .add_plugins(MedxrScenePlugins)
-        .add_plugins(crate::dose_ui::DoseUiPlugin)
-        .init_resource::<crate::segment_ui::SegmentTools>()
-        .init_resource::<crate::tools_ui::DesktopTools>()
-        .init_resource::<crate::handles::GrabHandles>()
+        .add_plugins(crate::desktop::dose::DoseUiPlugin)
+        .init_resource::<crate::desktop::segment::SegmentTools>()
+        .init_resource::<crate::scene::tools::DesktopTools>()
+        .init_resource::<crate::scene::handles::GrabHandles>()
         .init_resource::<FrameTime>()
-        .init_resource::<crate::loading::Loading>()
+        .init_resource::<crate::desktop::loading::Loading>()
         .add_systems(
             Update,
             (
                 measure_frame_time,
-                crate::loading::finish_loading,
-                crate::loading::open_dropped,
+                crate::desktop::loading::finish_loading,
+                crate::desktop::loading::open_dropped,
                 mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
-                crate::segment_ui::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
+                crate::desktop::segment::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
                 (
-                    crate::handles::collect_handles,
+                    crate::scene::handles::collect_handles,
                     (
-                        crate::tools_ui::mouse_as_hand.run_if(
+                        crate::scene::tools::mouse_as_hand.run_if(
                             not(egui_wants_any_pointer_input)
-                                .and_then(not(crate::xr_session::session_running)),
+                                .and_then(not(crate::xr::session::session_running)),
                         ),
-                        crate::tools_ui::replay_tick,
+                        crate::scene::tools::replay_tick,
                     ),
-                    crate::handles::apply_handles,
+                    crate::scene::handles::apply_handles,
                 )
                     .chain(),
-                crate::handles::draw_handles,
-                crate::tools_ui::turntable,
-                crate::tools_ui::draw_measurements,
+                crate::scene::handles::draw_handles,
+                crate::scene::tools::turntable,
+                crate::scene::tools::draw_measurements,
                 keyboard_views.run_if(not(egui_wants_any_keyboard_input)),
             ),
         )
-        .insert_resource(crate::lesson_ui::LessonSession::empty(
+        .insert_resource(crate::desktop::lesson::LessonSession::empty(
             source.path.as_deref(),
         ))
-        .add_systems(Update, crate::lesson_ui::lesson_scene)
+        .add_systems(Update, crate::desktop::lesson::lesson_scene)
         .add_systems(
             EguiPrimaryContextPass,
             (
                 side_panel,
-                crate::lesson_ui::lesson_window,
-                crate::rt_ui::rt_window,
-                crate::dose_ui::dose_window,
-                crate::tools_ui::measure_window,
-                crate::help::help_window,
+                crate::desktop::lesson::lesson_window,
+                crate::desktop::rt::rt_window,
+                crate::desktop::dose::dose_window,
+                crate::desktop::measure::measure_window,
+                crate::desktop::help::help_window,
             ),
         );
     if source.path.is_none() {
@@ -116,7 +124,7 @@ pub fn desktop_app(
         )))));
     } else {
         app.world_mut()
-            .resource_mut::<crate::loading::Loading>()
+            .resource_mut::<crate::desktop::loading::Loading>()
             .start(source);
     }
     app

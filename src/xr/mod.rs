@@ -2,6 +2,9 @@
 //! the OpenXR loader itself does on Linux, so `medxr --xr` can say in one line why it stays on
 //! the desktop (or that the runtime refused the session).
 
+pub mod panel;
+pub mod session;
+
 use std::path::{Path, PathBuf};
 
 /// The name the openxr crate (so bevy_mod_openxr) opens; Debian's libopenxr-dev has it (the

@@ -3,8 +3,8 @@
 //! the active beam's gantry and couch. The tools report grabs of these points; here they become
 //! plane tilts, crop fractions and beam angles.
 
+use crate::scene::tools::DesktopTools;
 use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps, crop_fraction};
-use crate::tools_ui::DesktopTools;
 use bevy::prelude::*;
 use glam::{DQuat, DVec3};
 use medxr_gestures::tools::{Handle, ToolEvent};
@@ -206,8 +206,8 @@ pub fn draw_handles(mut gizmos: Gizmos, handles: Res<GrabHandles>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lesson::Annotations;
     use crate::scene::Shown;
+    use crate::scene::lesson::Annotations;
     use medxr_gestures::input::{Controller, DeviceFrame, HandSource, Placement, Pose};
     use medxr_rendering::Mode;
     use medxr_slicing::Orientation;
@@ -270,7 +270,7 @@ mod tests {
                     left: HandSource::Absent,
                     right: right.clone(),
                 };
-                crate::tools_ui::feed(
+                crate::scene::tools::feed(
                     &mut desk,
                     &mut labels,
                     &[frame],

@@ -15,7 +15,7 @@ impl Plugin for MedxrScenePlugins {
             medxr_rendering::plugin::VolumeRenderingPlugin,
             medxr_mesh::plugin::SurfacePlugin,
             crate::scene::ScenePlugin,
-            crate::lesson::LessonScenePlugin,
+            crate::scene::lesson::LessonScenePlugin,
             medxr_segmentation::plugin::SegmentationPlugin,
             medxr_radiotherapy::plugin::RadiotherapyPlugin,
         ));

@@ -7,7 +7,7 @@ use glam::DVec3;
 use medxr_volume::lps_direction_to_bevy;
 
 /// The six views a radiologist names, by where the viewer stands relative to the patient.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StandardView {
     Anterior,
     Posterior,
@@ -72,10 +72,21 @@ impl StandardView {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ProjectionKind {
     Perspective,
     Ortho,
+}
+
+impl ProjectionKind {
+    pub const ALL: [ProjectionKind; 2] = [Self::Perspective, Self::Ortho];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Perspective => "perspective",
+            Self::Ortho => "ortho",
+        }
+    }
 }
 
 /// Vertical field of view of the perspective camera.

@@ -1,9 +1,11 @@
 //! Rendering through the app's own Bevy render path with no window: to an image target, read back
 //! with a screenshot.
 
-use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
+pub mod drr;
+
+use crate::scene::camera::{OrbitCamera, ProjectionKind, StandardView};
+use crate::scene::plugins::MedxrScenePlugins;
 use crate::scene::{BACKGROUND, SceneSetup, Shown, ShownVolume, VolumeStyle, scene_radius};
-use crate::scene_plugins::MedxrScenePlugins;
 use bevy::app::PluginsState;
 use bevy::camera::RenderTarget;
 use bevy::log::LogPlugin;
@@ -404,7 +406,10 @@ impl HeadlessRenderer {
         if options.frame.is_some() {
             let (centre, radius) = framing(&volume_for_framing, options);
             app.insert_resource(FramedRegion(centre, radius))
-                .add_systems(PostUpdate, frame_region.before(crate::camera::apply_orbit));
+                .add_systems(
+                    PostUpdate,
+                    frame_region.before(crate::scene::camera::apply_orbit),
+                );
         }
         let settled = finish_headless_app(&mut app);
         Ok(Self {

@@ -1,12 +1,12 @@
-//! The gesture tools on the desktop: the mouse is a hand (its ray the pointer, Shift+left click a
-//! select), feeding the same tools an XR controller or a tracked hand does; the Measure window
-//! picks the tool and the iso value picks stop at, lists results, and sets the turntable.
+//! The gesture tools' state in the scene: the mouse is a hand (its ray the pointer, Shift+left
+//! click a select), feeding the same tools an XR controller or a tracked hand does; recording,
+//! replay, the turntable and the measurements drawn in 3D. The desktop's Measure window and the
+//! headset panel edit this state.
 
-use crate::camera::OrbitCamera;
-use crate::lesson::Annotations;
-use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps, crop_fraction};
+use crate::scene::camera::OrbitCamera;
+use crate::scene::lesson::Annotations;
+use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps};
 use bevy::prelude::*;
-use bevy_egui::{EguiContexts, egui};
 use glam::DVec3;
 use medxr_gestures::input::{DeviceFrame, HandSource, Mouse, Placement, Pose, Ray};
 use medxr_gestures::record::{FORMAT, Player, Recording};
@@ -193,73 +193,6 @@ pub(crate) fn record_and_feed(
     feed(desk, labels, &[frame], volume.as_deref(), crop, dt);
 }
 
-/// For a replay's pick or result, a picture of the volume's iso surface at the recording's iso
-/// value from the front, the points picked so far as markers, written to `dir` as
-/// `NNN-kind.png`; None for other events.
-pub fn event_screenshot(
-    volume: &std::sync::Arc<medxr_volume::Volume>,
-    recording: &Recording,
-    dir: &std::path::Path,
-    index: usize,
-    event: &ToolEvent,
-    points: &mut Vec<DVec3>,
-) -> Result<Option<std::path::PathBuf>, String> {
-    let kind = match event {
-        ToolEvent::Picked { lps, .. } => {
-            points.push(*lps);
-            "pick"
-        }
-        ToolEvent::Distance { .. } => "distance",
-        ToolEvent::Angle { .. } => "angle",
-        ToolEvent::Annotated { .. } => "label",
-        _ => return Ok(None),
-    };
-    std::fs::create_dir_all(dir).map_err(|e| {
-        format!(
-            "{}: cannot create the screenshot folder: {e}",
-            dir.display()
-        )
-    })?;
-    let mut style = VolumeStyle::rendered(medxr_rendering::Mode::Iso);
-    style.iso_hu = recording.iso;
-    // Inside the recording's crop box, as its picks were.
-    if let Some([a, b]) = recording.crop {
-        let g = &volume.geometry;
-        let (fa, fb) = (crop_fraction(g, a), crop_fraction(g, b));
-        style.crop = [fa.min(fb), fa.max(fb)];
-    }
-    let options = crate::headless::RenderOptions {
-        style,
-        // Markers 2 mm across: visible, small next to what is measured.
-        spheres: points.iter().map(|p| (*p, 2.0)).collect(),
-        // Close on what was measured: the crop box, or else the points with a margin.
-        frame: Some(screenshot_region(recording, points)),
-        ..crate::headless::RenderOptions::slices(
-            512,
-            crate::camera::StandardView::Anterior,
-            crate::camera::ProjectionKind::Ortho,
-        )
-    };
-    let frame = crate::headless::render_frame(volume.clone(), &options)?;
-    let path = dir.join(format!("{index:03}-{kind}.png"));
-    frame.write_png(&path)?;
-    Ok(Some(path))
-}
-
-/// What a replay's screenshot frames (LPS centre, radius mm): the recording's crop box, else
-/// the points picked with 30 mm around them.
-fn screenshot_region(recording: &Recording, points: &[DVec3]) -> (DVec3, f64) {
-    if let Some([a, b]) = recording.crop {
-        return ((a + b) * 0.5, a.distance(b) * 0.5);
-    }
-    let centre = points.iter().sum::<DVec3>() / points.len().max(1) as f64;
-    let spread = points
-        .iter()
-        .map(|p| p.distance(centre))
-        .fold(0.0, f64::max);
-    (centre, spread + 30.0)
-}
-
 /// The Rendering section's crop box, as an LPS box (low, high corners).
 pub(crate) fn crop_box(volume: &medxr_volume::Volume, style: &VolumeStyle) -> (DVec3, DVec3) {
     let g = &volume.geometry;
@@ -381,69 +314,4 @@ pub fn draw_measurements(mut gizmos: Gizmos, desk: Res<DesktopTools>) {
     for (a, b) in &desk.segments {
         gizmos.line(lps_to_bevy(*a), lps_to_bevy(*b), colour);
     }
-}
-
-pub fn measure_window(
-    mut contexts: EguiContexts,
-    mut desk: ResMut<DesktopTools>,
-    mut annotations: ResMut<Annotations>,
-) {
-    let Ok(ctx) = contexts.ctx_mut() else { return };
-    crate::windows::floating_window(ctx, "Measure", 0)
-        .default_open(false)
-        .show(ctx, |ui| {
-            ui.small("Shift+click in the 3D view picks where the ray first reaches the iso value (inside the crop box)");
-            let mut tool = desk.tools.tool;
-            ui.horizontal(|ui| {
-                ui.selectable_value(&mut tool, Tool::Pick, "point");
-                ui.selectable_value(&mut tool, Tool::Ruler, "ruler");
-                ui.selectable_value(&mut tool, Tool::Angle, "angle");
-                ui.selectable_value(&mut tool, Tool::Annotate, "label");
-                // Teleporting moves the scene: a tool for the headset.
-                if desk.tools.moves_scene {
-                    ui.selectable_value(&mut tool, Tool::Teleport, "teleport");
-                }
-            });
-            if tool != desk.tools.tool {
-                desk.tools.tool = tool;
-                desk.tools.picks.clear();
-            }
-            ui.add(egui::DragValue::new(&mut desk.iso).speed(5.0).prefix("pick at ").suffix(" (HU)"));
-            if desk.tools.tool == Tool::Annotate {
-                ui.horizontal(|ui| {
-                    ui.label("next label");
-                    let mut text = desk.tools.next_label.clone().unwrap_or_default();
-                    if ui.text_edit_singleline(&mut text).on_hover_text("empty: numbered P1, P2, ...").changed() {
-                        desk.tools.next_label = Some(text);
-                    }
-                });
-            }
-            ui.add(egui::Slider::new(&mut desk.turntable, -90.0..=90.0).text("turntable deg/s"));
-            ui.horizontal(|ui| {
-                if desk.recording.is_none() {
-                    if ui.button("Record").on_hover_text("record the mouse as a hand, frame by frame").clicked() {
-                        desk.start_recording();
-                    }
-                } else if ui.button("Stop and save").clicked() {
-                    desk.save_recording();
-                }
-                ui.text_edit_singleline(&mut desk.record_path);
-            });
-            ui.horizontal(|ui| {
-                if ui.button("Replay").clicked() {
-                    let path = std::path::PathBuf::from(&desk.replay_path);
-                    match Recording::read(&path) {
-                        Ok(recording) => desk.pending_replay = Some(recording),
-                        Err(e) => desk.events.push(e),
-                    }
-                }
-                ui.text_edit_singleline(&mut desk.replay_path);
-            });
-            if ui.button("Clear").clicked() {
-                desk.clear(&mut annotations);
-            }
-            for line in desk.events.iter().rev() {
-                ui.monospace(line);
-            }
-        });
 }

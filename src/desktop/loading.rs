@@ -1,7 +1,7 @@
 //! Loading a volume off the main thread for the viewer: progress for the panel, and what was
 //! shown stays on show when a load fails.
 
-use crate::cli::SourceArgs;
+use crate::Source;
 use crate::scene::{Shown, ShownVolume};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
@@ -20,7 +20,7 @@ pub struct Loading {
     /// Why the last load failed; the app keeps showing what it had.
     pub error: Option<String>,
     /// The source of the volume on show (a series choice reloads it).
-    pub source: Option<SourceArgs>,
+    pub source: Option<Source>,
     started: Option<std::time::Instant>,
 }
 
@@ -30,7 +30,7 @@ impl Loading {
     }
 
     /// Start loading `source` in the background.
-    pub fn start(&mut self, source: SourceArgs) {
+    pub fn start(&mut self, source: Source) {
         let progress = Arc::new(Progress::default());
         self.progress = progress.clone();
         self.label = source
@@ -97,12 +97,7 @@ pub fn open_dropped(mut drops: MessageReader<FileDragAndDrop>, mut loading: ResM
         .parent()
         .filter(|parent| dropped.len() > 1 && dropped.iter().all(|p| p.parent() == Some(*parent)));
     let path = folder.unwrap_or(first).to_path_buf();
-    loading.start(SourceArgs {
-        path: Some(path),
-        frame: 0,
-        series: None,
-        phantom_grid: None,
-    });
+    loading.start(Source::path(path));
 }
 
 #[cfg(test)]

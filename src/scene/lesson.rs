@@ -2,8 +2,8 @@
 //! into the scene (and taking the scene's state into a step, for authors), the annotations and
 //! camera transitions, and `medxr lesson run --headless`.
 
-use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
 use crate::scene::VolumeStyle;
+use crate::scene::camera::{OrbitCamera, ProjectionKind, StandardView};
 use bevy::prelude::*;
 use glam::DVec3;
 use medxr_lessons::format::{
@@ -221,7 +221,7 @@ fn move_camera(
 /// Put step `index`'s state into the scene; `animate` eases the camera there.
 pub fn apply_step(world: &mut World, lesson: &Lesson, index: usize, animate: bool) {
     let step = resolved(lesson, index);
-    let centre = world.resource::<crate::camera::HomeFocus>().0;
+    let centre = world.resource::<crate::scene::camera::HomeFocus>().0;
     {
         let mut style = world.resource_mut::<VolumeStyle>();
         let mode = Mode::ALL

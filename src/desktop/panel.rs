@@ -1,9 +1,9 @@
 //! The desktop side panel: what is loaded, the view, the slices, window/level and frame time.
 
-use crate::camera::{OrbitCamera, ProjectionKind, StandardView};
-use crate::loading::Loading;
+use crate::desktop::loading::Loading;
+use crate::desktop::segment::{BrushTool, Dab, SegmentTools, apply_dabs, segment_controls};
+use crate::scene::camera::{OrbitCamera, ProjectionKind, StandardView};
 use crate::scene::{ShownVolume, VolumeStyle};
-use crate::segment_ui::{BrushTool, Dab, SegmentTools, apply_dabs, segment_controls};
 use bevy::camera::Viewport;
 use bevy::prelude::*;
 use bevy::window::PrimaryWindow;
@@ -76,7 +76,7 @@ pub fn side_panel(
     (mut overlay, mut cursor, dose_scene): (
         Option<ResMut<SliceOverlay>>,
         ResMut<SliceCursor>,
-        Option<Res<crate::dose_ui::DoseScene>>,
+        Option<Res<crate::desktop::dose::DoseScene>>,
     ),
     (mut editor, mut tools, mut segment_stats): (
         ResMut<SegmentEditor>,
@@ -153,7 +153,7 @@ pub fn side_panel(
                         }
                     }
                     if let (Some(id), Some(source), false) = (choice, loading.source.clone(), loading.is_running()) {
-                        loading.start(crate::cli::SourceArgs { series: Some(id), ..source });
+                        loading.start(crate::Source { series: Some(id), ..source });
                     }
                 }
                 ui.separator();
@@ -195,7 +195,7 @@ pub fn side_panel(
 
                 ui.separator();
                 egui::CollapsingHeader::new(egui::RichText::new("Segmentation").strong()).default_open(true).show(ui, |ui| {
-                    tools.grow_bounds = crate::segment_ui::crop_bounds(geometry.size, style.crop);
+                    tools.grow_bounds = crate::desktop::segment::crop_bounds(geometry.size, style.crop);
                     segment_controls(ui, &mut editor, &mut tools, volume, cursor.0, &mut segment_stats);
                 });
 
@@ -681,14 +681,14 @@ fn slice_views(
 /// dose, when one is shown.
 fn pointer_values(
     volume: Option<&medxr_volume::Volume>,
-    dose: Option<&crate::dose_ui::DoseScene>,
+    dose: Option<&crate::desktop::dose::DoseScene>,
     lps: DVec3,
 ) -> String {
     let mut text = format!("({:.1}, {:.1}, {:.1}) mm LPS", lps.x, lps.y, lps.z);
     if let Some(v) = volume.and_then(|v| v.sample_lps(lps).map(|x| (x, v.modality.unit()))) {
         text += &format!("  {:.1} {}", v.0, v.1);
     }
-    if let Some(gy) = crate::dose_ui::dose_at(dose, lps) {
+    if let Some(gy) = crate::desktop::dose::dose_at(dose, lps) {
         text += &format!("  dose {gy:.2} Gy");
     }
     text

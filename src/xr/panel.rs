@@ -3,9 +3,9 @@
 //! the left hand and pressed with the other hand's pointer (the tools report where it is on the
 //! panel and whether its select is held; those become egui pointer events).
 
-use crate::lesson::Annotations;
 use crate::scene::VolumeStyle;
-use crate::tools_ui::DesktopTools;
+use crate::scene::lesson::Annotations;
+use crate::scene::tools::DesktopTools;
 use bevy_egui::egui;
 use medxr_gestures::panel::PanelMount;
 use medxr_gestures::tools::Tool;

@@ -1,0 +1,74 @@
+//! The Measure window: picks the tool and the iso value picks stop at, lists results, records
+//! and replays the mouse as a hand, and sets the turntable.
+
+use crate::scene::lesson::Annotations;
+use crate::scene::tools::DesktopTools;
+use bevy::prelude::*;
+use bevy_egui::{EguiContexts, egui};
+use medxr_gestures::record::Recording;
+use medxr_gestures::tools::Tool;
+
+pub fn measure_window(
+    mut contexts: EguiContexts,
+    mut desk: ResMut<DesktopTools>,
+    mut annotations: ResMut<Annotations>,
+) {
+    let Ok(ctx) = contexts.ctx_mut() else { return };
+    crate::windows::floating_window(ctx, "Measure", 0)
+        .default_open(false)
+        .show(ctx, |ui| {
+            ui.small("Shift+click in the 3D view picks where the ray first reaches the iso value (inside the crop box)");
+            let mut tool = desk.tools.tool;
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut tool, Tool::Pick, "point");
+                ui.selectable_value(&mut tool, Tool::Ruler, "ruler");
+                ui.selectable_value(&mut tool, Tool::Angle, "angle");
+                ui.selectable_value(&mut tool, Tool::Annotate, "label");
+                // Teleporting moves the scene: a tool for the headset.
+                if desk.tools.moves_scene {
+                    ui.selectable_value(&mut tool, Tool::Teleport, "teleport");
+                }
+            });
+            if tool != desk.tools.tool {
+                desk.tools.tool = tool;
+                desk.tools.picks.clear();
+            }
+            ui.add(egui::DragValue::new(&mut desk.iso).speed(5.0).prefix("pick at ").suffix(" (HU)"));
+            if desk.tools.tool == Tool::Annotate {
+                ui.horizontal(|ui| {
+                    ui.label("next label");
+                    let mut text = desk.tools.next_label.clone().unwrap_or_default();
+                    if ui.text_edit_singleline(&mut text).on_hover_text("empty: numbered P1, P2, ...").changed() {
+                        desk.tools.next_label = Some(text);
+                    }
+                });
+            }
+            ui.add(egui::Slider::new(&mut desk.turntable, -90.0..=90.0).text("turntable deg/s"));
+            ui.horizontal(|ui| {
+                if desk.recording.is_none() {
+                    if ui.button("Record").on_hover_text("record the mouse as a hand, frame by frame").clicked() {
+                        desk.start_recording();
+                    }
+                } else if ui.button("Stop and save").clicked() {
+                    desk.save_recording();
+                }
+                ui.text_edit_singleline(&mut desk.record_path);
+            });
+            ui.horizontal(|ui| {
+                if ui.button("Replay").clicked() {
+                    let path = std::path::PathBuf::from(&desk.replay_path);
+                    match Recording::read(&path) {
+                        Ok(recording) => desk.pending_replay = Some(recording),
+                        Err(e) => desk.events.push(e),
+                    }
+                }
+                ui.text_edit_singleline(&mut desk.replay_path);
+            });
+            if ui.button("Clear").clicked() {
+                desk.clear(&mut annotations);
+            }
+            for line in desk.events.iter().rev() {
+                ui.monospace(line);
+            }
+        });
+}
