@@ -17,7 +17,7 @@ pub fn run(args: ReplayArgs) -> Result<(), String> {
             false,
         );
         app.world_mut()
-            .resource_mut::<crate::scene::tools::DesktopTools>()
+            .resource_mut::<crate::scene::tools::ToolState>()
             .pending_replay = Some(recording);
         return match app.run() {
             bevy::app::AppExit::Success => Ok(()),

@@ -5,7 +5,7 @@
 
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
-use bevy_egui::{EguiContexts, egui};
+use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 use medxr_mesh::Mesh as SurfaceMesh;
 use medxr_mesh::plugin::{Surface, bevy_mesh};
 use medxr_radiotherapy::body::is_body_outline;
@@ -164,7 +164,8 @@ impl Plugin for DoseUiPlugin {
             )
                 .chain()
                 .run_if(resource_exists::<DoseScene>),
-        );
+        )
+        .add_systems(EguiPrimaryContextPass, dose_window);
     }
 }
 
@@ -425,7 +426,7 @@ pub enum DosePage {
 }
 
 /// The "Dose & structures" window, one page at a time so it fits above the 2D views.
-pub fn dose_window(
+fn dose_window(
     mut contexts: EguiContexts,
     scene: Option<ResMut<DoseScene>>,
     mut page: Local<Option<DosePage>>,

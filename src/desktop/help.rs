@@ -4,7 +4,19 @@
 
 use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
-use bevy_egui::{EguiContexts, egui};
+use bevy_egui::input::egui_wants_any_keyboard_input;
+use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
+
+/// F1/? lists the controls, F12 saves a screenshot, Ctrl+Q quits.
+pub struct HelpPlugin;
+
+impl Plugin for HelpPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<HelpOverlay>()
+            .add_systems(Update, help_keys.run_if(not(egui_wants_any_keyboard_input)))
+            .add_systems(EguiPrimaryContextPass, help_window);
+    }
+}
 
 /// Whether the help overlay is open, and what the last screenshot became.
 #[derive(Resource, Default)]
@@ -48,7 +60,7 @@ pub const CONTROLS: [(&str, &str); 17] = [
 ];
 
 /// F1 or ? toggles the overlay, Esc closes it, F12 saves a screenshot, Ctrl+Q quits.
-pub fn help_keys(
+fn help_keys(
     keys: Res<ButtonInput<KeyCode>>,
     time: Res<Time>,
     mut help: ResMut<HelpOverlay>,
@@ -95,7 +107,7 @@ pub fn screenshot_name(unix_seconds: u64) -> String {
 
 /// The overlay, centred over the window while open, and for three seconds after a screenshot
 /// the name it was saved under.
-pub fn help_window(mut contexts: EguiContexts, mut help: ResMut<HelpOverlay>, time: Res<Time>) {
+fn help_window(mut contexts: EguiContexts, mut help: ResMut<HelpOverlay>, time: Res<Time>) {
     let Ok(ctx) = contexts.ctx_mut() else { return };
     if let Some((name, at)) = &help.last_screenshot
         && time.elapsed_secs_f64() - at < 3.0

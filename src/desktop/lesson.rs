@@ -3,7 +3,7 @@
 
 use crate::scene::lesson::{apply_step, capture_step};
 use bevy::prelude::*;
-use bevy_egui::{EguiContexts, egui};
+use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 use glam::DVec3;
 use medxr_lessons::format::{Dataset, FORMAT};
 use medxr_lessons::{Answer, Lesson, Player, Question};
@@ -65,7 +65,21 @@ impl LessonSession {
 
 /// Put the current step into the scene when it changes (easing the camera), capture the scene
 /// into a new step when the author asks, and move on from timed steps.
-pub fn lesson_scene(world: &mut World) {
+/// The Lesson window (play, author, save) and the scene following the lesson's step; an empty
+/// lesson on `dataset` until one is opened.
+pub struct LessonUiPlugin {
+    pub dataset: Option<PathBuf>,
+}
+
+impl Plugin for LessonUiPlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(LessonSession::empty(self.dataset.as_deref()))
+            .add_systems(Update, lesson_scene)
+            .add_systems(EguiPrimaryContextPass, lesson_window);
+    }
+}
+
+fn lesson_scene(world: &mut World) {
     let Some(mut session) = world.remove_resource::<LessonSession>() else {
         return;
     };
@@ -112,7 +126,7 @@ pub fn lesson_scene(world: &mut World) {
 }
 
 /// The floating lesson window.
-pub fn lesson_window(
+fn lesson_window(
     mut contexts: EguiContexts,
     mut session: ResMut<LessonSession>,
     editor: Res<SegmentEditor>,

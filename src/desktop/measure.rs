@@ -1,16 +1,46 @@
 //! The Measure window: picks the tool and the iso value picks stop at, lists results, records
 //! and replays the mouse as a hand, and sets the turntable.
 
+use crate::scene::handles::{GrabHandles, apply_handles, collect_handles, draw_handles};
 use crate::scene::lesson::Annotations;
-use crate::scene::tools::DesktopTools;
+use crate::scene::tools::{ToolState, draw_measurements, mouse_as_hand, replay_tick, turntable};
 use bevy::prelude::*;
-use bevy_egui::{EguiContexts, egui};
+use bevy_egui::input::egui_wants_any_pointer_input;
+use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 use medxr_gestures::record::Recording;
 use medxr_gestures::tools::Tool;
 
-pub fn measure_window(
+/// The gesture tools on the desktop: the mouse as a hand (while no headset session runs), the
+/// grab handles, replays, the turntable, measurements drawn in 3D and the Measure window.
+pub struct ToolsUiPlugin;
+
+impl Plugin for ToolsUiPlugin {
+    fn build(&self, app: &mut App) {
+        let mouse_is_the_hand =
+            not(egui_wants_any_pointer_input).and_then(not(crate::xr::session::session_running));
+        app.init_resource::<ToolState>()
+            .init_resource::<GrabHandles>()
+            .add_systems(
+                Update,
+                (
+                    (
+                        collect_handles,
+                        (mouse_as_hand.run_if(mouse_is_the_hand), replay_tick),
+                        apply_handles,
+                    )
+                        .chain(),
+                    draw_handles,
+                    turntable,
+                    draw_measurements,
+                ),
+            )
+            .add_systems(EguiPrimaryContextPass, measure_window);
+    }
+}
+
+fn measure_window(
     mut contexts: EguiContexts,
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
     mut annotations: ResMut<Annotations>,
 ) {
     let Ok(ctx) = contexts.ctx_mut() else { return };

@@ -7,20 +7,23 @@ pub mod lesson;
 pub mod loading;
 pub mod measure;
 pub mod panel;
+pub mod rendering;
 pub mod rt;
+pub mod sections;
 pub mod segment;
+pub mod views2d;
 
-use crate::desktop::panel::{FrameTime, measure_frame_time, side_panel};
 use crate::scene::camera::{ProjectionKind, StandardView, keyboard_views, mouse_orbit};
 use crate::scene::plugins::MedxrScenePlugins;
 use crate::scene::{SceneSetup, Shown, ShownVolume, VolumeStyle};
+use bevy::app::PluginGroupBuilder;
 use bevy::prelude::*;
 use bevy::window::{
     Monitor, MonitorSelection, PrimaryMonitor, PrimaryWindow, WindowMode, WindowPosition,
     WindowResolution,
 };
 use bevy_egui::input::{egui_wants_any_keyboard_input, egui_wants_any_pointer_input};
-use bevy_egui::{EguiGlobalSettings, EguiPlugin, EguiPrimaryContextPass, PrimaryEguiContext};
+use bevy_egui::{EguiGlobalSettings, EguiPlugin, PrimaryEguiContext};
 use medxr_rendering::Mode;
 use medxr_rendering::plugin::AdaptiveQuality;
 use medxr_volume::{Loaded, phantom};
@@ -57,11 +60,6 @@ pub fn desktop_app(
         })
         .add_systems(Startup, spawn_ui_camera)
         .add_systems(Update, (fit_window_to_monitor, toggle_fullscreen))
-        .init_resource::<crate::desktop::help::HelpOverlay>()
-        .add_systems(
-            Update,
-            crate::desktop::help::help_keys.run_if(not(egui_wants_any_keyboard_input)),
-        )
         .insert_resource(SceneSetup {
             view,
             projection,
@@ -70,53 +68,19 @@ pub fn desktop_app(
         .insert_resource(VolumeStyle::rendered(Mode::Dvr))
         .insert_resource(AdaptiveQuality::default())
         .add_plugins(MedxrScenePlugins)
-        .add_plugins(crate::desktop::dose::DoseUiPlugin)
-        .init_resource::<crate::desktop::segment::SegmentTools>()
-        .init_resource::<crate::scene::tools::DesktopTools>()
-        .init_resource::<crate::scene::handles::GrabHandles>()
-        .init_resource::<FrameTime>()
-        .init_resource::<crate::desktop::loading::Loading>()
+        .init_resource::<loading::Loading>()
         .add_systems(
             Update,
             (
-                measure_frame_time,
-                crate::desktop::loading::finish_loading,
-                crate::desktop::loading::open_dropped,
+                loading::finish_loading,
+                loading::open_dropped,
                 mouse_orbit.run_if(not(egui_wants_any_pointer_input)),
-                crate::desktop::segment::paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
-                (
-                    crate::scene::handles::collect_handles,
-                    (
-                        crate::scene::tools::mouse_as_hand.run_if(
-                            not(egui_wants_any_pointer_input)
-                                .and_then(not(crate::xr::session::session_running)),
-                        ),
-                        crate::scene::tools::replay_tick,
-                    ),
-                    crate::scene::handles::apply_handles,
-                )
-                    .chain(),
-                crate::scene::handles::draw_handles,
-                crate::scene::tools::turntable,
-                crate::scene::tools::draw_measurements,
                 keyboard_views.run_if(not(egui_wants_any_keyboard_input)),
             ),
         )
-        .insert_resource(crate::desktop::lesson::LessonSession::empty(
-            source.path.as_deref(),
-        ))
-        .add_systems(Update, crate::desktop::lesson::lesson_scene)
-        .add_systems(
-            EguiPrimaryContextPass,
-            (
-                side_panel,
-                crate::desktop::lesson::lesson_window,
-                crate::desktop::rt::rt_window,
-                crate::desktop::dose::dose_window,
-                crate::desktop::measure::measure_window,
-                crate::desktop::help::help_window,
-            ),
-        );
+        .add_plugins(DesktopUiPlugins {
+            dataset: source.path.clone(),
+        });
     if source.path.is_none() {
         // The phantom takes a fraction of a second: show it from the first frame.
         app.insert_resource(ShownVolume(Some(Shown::from_loaded(Loaded::generated(
@@ -124,10 +88,32 @@ pub fn desktop_app(
         )))));
     } else {
         app.world_mut()
-            .resource_mut::<crate::desktop::loading::Loading>()
+            .resource_mut::<loading::Loading>()
             .start(source);
     }
     app
+}
+
+/// The desktop's features, each a plugin that can be left out on its own (the side panel and
+/// the 2D views are the base the others add sections and windows to).
+pub struct DesktopUiPlugins {
+    /// What the lesson being authored is about (the phantom when `None`).
+    pub dataset: Option<std::path::PathBuf>,
+}
+
+impl PluginGroup for DesktopUiPlugins {
+    fn build(self) -> PluginGroupBuilder {
+        PluginGroupBuilder::start::<Self>()
+            .add(panel::PanelPlugin)
+            .add(rendering::RenderingUiPlugin)
+            .add(segment::SegmentationUiPlugin)
+            .add(measure::ToolsUiPlugin)
+            .add(lesson::LessonUiPlugin {
+                dataset: self.dataset,
+            })
+            .add(rt::RadiotherapyUiPlugin)
+            .add(help::HelpPlugin)
+    }
 }
 
 /// The window's first size: 1600x1000, each side at most 90 % of the monitor's (1600x972 on

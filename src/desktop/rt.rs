@@ -3,7 +3,18 @@
 
 use crate::scene::ShownVolume;
 use bevy::prelude::*;
-use bevy_egui::{EguiContexts, egui};
+use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
+
+/// The Radiotherapy window (beam, BEV, SSD, light field) and the Dose & structures window; each
+/// shows once the viewer was given a plan, a dose or a structure set.
+pub struct RadiotherapyUiPlugin;
+
+impl Plugin for RadiotherapyUiPlugin {
+    fn build(&self, app: &mut App) {
+        app.add_plugins(crate::desktop::dose::DoseUiPlugin)
+            .add_systems(EguiPrimaryContextPass, rt_window);
+    }
+}
 use medxr_radiotherapy::plugin::{BEV_PIXELS, RtScene, RtVolume};
 use medxr_radiotherapy::skin::ssd_through;
 use medxr_slicing::plugin::SliceCursor;
@@ -12,7 +23,7 @@ use medxr_slicing::plugin::SliceCursor;
 #[derive(Default)]
 pub struct BevTexture(Option<(egui::TextureHandle, u64)>);
 
-pub fn rt_window(
+fn rt_window(
     mut contexts: EguiContexts,
     mut scene: ResMut<RtScene>,
     mut texture: Local<BevTexture>,

@@ -1,9 +1,12 @@
 //! The Segmentation section of the panel (3D Slicer's Segment Editor, in short): the segment
 //! table, the tools acting on the selected segment, undo/redo, measurements and saving. Brushes
-//! paint in the 2D views (see `ui::slice_views`).
+//! paint in the 2D views (see `views2d::view_row`) and, as a sphere, in the 3D view.
 
+use crate::desktop::sections::{AddPanelSection, place};
+use crate::scene::{ShownVolume, VolumeStyle};
 use bevy::prelude::*;
 use bevy_egui::egui;
+use bevy_egui::input::egui_wants_any_pointer_input;
 use glam::DVec3;
 use medxr_segmentation::grow::{Accept, region_grow};
 use medxr_segmentation::measure::{SegmentStats, segment_stats};
@@ -12,7 +15,42 @@ use medxr_segmentation::{
     Connectivity, EditSummary, IndexBox, Overwrite, brush, components, interpolate, io, morphology,
     threshold,
 };
+use medxr_slicing::plugin::SliceCursor;
 use medxr_volume::Volume;
+
+/// The Segmentation section, its tools' settings and the sphere brush in the 3D view.
+pub struct SegmentationUiPlugin;
+
+impl Plugin for SegmentationUiPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<SegmentTools>()
+            .add_systems(
+                Update,
+                paint_in_3d.run_if(not(egui_wants_any_pointer_input)),
+            )
+            .add_panel_section(place::SEGMENTATION, segmentation_section);
+    }
+}
+
+fn segmentation_section(
+    InMut(ui): InMut<egui::Ui>,
+    shown: Res<ShownVolume>,
+    style: Res<VolumeStyle>,
+    mut editor: ResMut<SegmentEditor>,
+    mut tools: ResMut<SegmentTools>,
+    cursor: Res<SliceCursor>,
+    mut stats: Local<Option<((u64, u8), SegmentStats)>>,
+) {
+    let Some(shown) = &shown.0 else { return };
+    let volume = &shown.volume;
+    ui.separator();
+    egui::CollapsingHeader::new(egui::RichText::new("Segmentation").strong())
+        .default_open(true)
+        .show(ui, |ui| {
+            tools.grow_bounds = crop_bounds(volume.geometry.size, style.crop);
+            segment_controls(ui, &mut editor, &mut tools, volume, cursor.0, &mut stats);
+        });
+}
 
 /// What the brush does in the 2D views.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -235,7 +273,7 @@ pub fn crop_bounds(size: [usize; 3], crop: [DVec3; 2]) -> Option<IndexBox> {
 }
 
 /// The Segmentation section. `cursor` is the crosshair point (the seed for growing).
-pub fn segment_controls(
+fn segment_controls(
     ui: &mut egui::Ui,
     editor: &mut SegmentEditor,
     tools: &mut SegmentTools,

@@ -3,7 +3,7 @@
 //! the active beam's gantry and couch. The tools report grabs of these points; here they become
 //! plane tilts, crop fractions and beam angles.
 
-use crate::scene::tools::DesktopTools;
+use crate::scene::tools::ToolState;
 use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps, crop_fraction};
 use bevy::prelude::*;
 use glam::{DQuat, DVec3};
@@ -48,7 +48,7 @@ pub fn collect_handles(
     slices: Query<(Entity, &SliceView)>,
     rt: Option<Res<RtScene>>,
     mut handles: ResMut<GrabHandles>,
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
 ) {
     let mut list = Vec::new();
     if let Some(shown) = shown.0.as_ref() {
@@ -103,7 +103,7 @@ pub fn apply_handles(
     mut slices: Query<&mut SliceView>,
     mut rt: Option<ResMut<RtScene>>,
     mut handles: ResMut<GrabHandles>,
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
 ) {
     for event in std::mem::take(&mut desk.handle_events) {
         match event {
@@ -227,7 +227,7 @@ mod tests {
                 ..VolumeStyle::rendered(Mode::Dvr)
             })
             .insert_resource(rt)
-            .init_resource::<DesktopTools>()
+            .init_resource::<ToolState>()
             .init_resource::<GrabHandles>()
             .add_systems(Update, (collect_handles, apply_handles).chain());
         let plane = app
@@ -261,7 +261,7 @@ mod tests {
             .0
             .as_ref()
             .map(|s| s.volume.clone());
-        world.resource_scope(|world, mut desk: Mut<DesktopTools>| {
+        world.resource_scope(|world, mut desk: Mut<ToolState>| {
             let mut labels = world.resource_mut::<Annotations>();
             for (n, right) in frames.iter().enumerate() {
                 let frame = DeviceFrame {

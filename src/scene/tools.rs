@@ -17,8 +17,10 @@ use medxr_volume::lps_to_bevy;
 /// Events kept in the window's list.
 const SHOWN_EVENTS: usize = 8;
 
+/// The gesture tools and what the desktop adds around them (recording, replay, the turntable,
+/// the Measure window's event list), shared by the mouse, the controllers and the hands.
 #[derive(Resource)]
-pub struct DesktopTools {
+pub struct ToolState {
     pub tools: Tools,
     /// Volume picks stop at the first sample at or above this value.
     pub iso: f64,
@@ -47,7 +49,7 @@ pub struct DesktopTools {
     pub handle_events: Vec<ToolEvent>,
 }
 
-impl DesktopTools {
+impl ToolState {
     pub fn start_recording(&mut self) {
         self.recording = Some(Vec::new());
         self.recording_from = self.tools.placement;
@@ -96,7 +98,7 @@ impl DesktopTools {
     }
 }
 
-impl Default for DesktopTools {
+impl Default for ToolState {
     fn default() -> Self {
         // The desktop's view does not follow the scene's placement: grabs take handles only,
         // and nothing else moves the scene either.
@@ -133,7 +135,7 @@ pub fn mouse_as_hand(
     cameras: Query<(&Camera, &GlobalTransform), With<OrbitCamera>>,
     shown: Res<ShownVolume>,
     style: Res<VolumeStyle>,
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
     mut labels: ResMut<Annotations>,
 ) {
     let shift = keys.any_pressed([KeyCode::ShiftLeft, KeyCode::ShiftRight]);
@@ -178,7 +180,7 @@ pub fn mouse_as_hand(
 /// A live frame (the mouse's, or the XR devices'): recorded when a recording runs, then through
 /// the tools on the volume on show, inside the Rendering section's crop box.
 pub(crate) fn record_and_feed(
-    desk: &mut DesktopTools,
+    desk: &mut ToolState,
     labels: &mut Annotations,
     frame: DeviceFrame,
     shown: &ShownVolume,
@@ -207,7 +209,7 @@ pub(crate) fn crop_box(volume: &medxr_volume::Volume, style: &VolumeStyle) -> (D
 pub fn replay_tick(
     time: Res<Time>,
     shown: Res<ShownVolume>,
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
     mut labels: ResMut<Annotations>,
 ) {
     // Wait for the volume, so the recording's picks have something to hit.
@@ -241,7 +243,7 @@ pub fn replay_tick(
 /// Device frames through the tools; what they report goes to the window and the 3D view, and
 /// results and labels become 3D annotations (text on a leader line, as lessons show theirs).
 pub(crate) fn feed(
-    desk: &mut DesktopTools,
+    desk: &mut ToolState,
     labels: &mut Annotations,
     frames: &[DeviceFrame],
     volume: Option<&medxr_volume::Volume>,
@@ -296,7 +298,7 @@ pub(crate) fn feed(
 }
 
 /// The turntable turns the view about the vertical at its speed, whatever the frame rate.
-pub fn turntable(time: Res<Time>, desk: Res<DesktopTools>, mut orbits: Query<&mut OrbitCamera>) {
+pub fn turntable(time: Res<Time>, desk: Res<ToolState>, mut orbits: Query<&mut OrbitCamera>) {
     if desk.turntable == 0.0 {
         return;
     }
@@ -306,7 +308,7 @@ pub fn turntable(time: Res<Time>, desk: Res<DesktopTools>, mut orbits: Query<&mu
     }
 }
 
-pub fn draw_measurements(mut gizmos: Gizmos, desk: Res<DesktopTools>) {
+pub fn draw_measurements(mut gizmos: Gizmos, desk: Res<ToolState>) {
     let colour = Color::srgb(0.3, 1.0, 0.4);
     for p in &desk.points {
         gizmos.sphere(Isometry3d::from_translation(lps_to_bevy(*p)), 0.002, colour);

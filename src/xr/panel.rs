@@ -5,7 +5,7 @@
 
 use crate::scene::VolumeStyle;
 use crate::scene::lesson::Annotations;
-use crate::scene::tools::DesktopTools;
+use crate::scene::tools::ToolState;
 use bevy_egui::egui;
 use medxr_gestures::panel::PanelMount;
 use medxr_gestures::tools::Tool;
@@ -89,11 +89,7 @@ pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
 }
 
 /// Draws the panel; the button clicked this frame, if any.
-pub fn panel_ui(
-    ctx: &egui::Context,
-    style: &VolumeStyle,
-    desk: &DesktopTools,
-) -> Option<PanelButton> {
+pub fn panel_ui(ctx: &egui::Context, style: &VolumeStyle, desk: &ToolState) -> Option<PanelButton> {
     let mut clicked = None;
     let mut root = crate::windows::root_ui(ctx, "medxr-headset-panel");
     egui::CentralPanel::default().show(&mut root, |ui| {
@@ -144,7 +140,7 @@ pub fn panel_ui(
 pub fn apply(
     button: PanelButton,
     style: &mut VolumeStyle,
-    desk: &mut DesktopTools,
+    desk: &mut ToolState,
     annotations: &mut Annotations,
     home: medxr_gestures::input::Placement,
 ) {
@@ -209,7 +205,7 @@ mod tests {
         ctx: &egui::Context,
         events: Vec<egui::Event>,
         style: &VolumeStyle,
-        desk: &DesktopTools,
+        desk: &ToolState,
     ) -> Option<PanelButton> {
         let input = egui::RawInput {
             screen_rect: Some(egui::Rect::from_min_size(
@@ -297,7 +293,7 @@ mod tests {
     /// What the panel's buttons act on.
     struct Pressed {
         style: VolumeStyle,
-        desk: DesktopTools,
+        desk: ToolState,
         annotations: Annotations,
     }
 
@@ -305,7 +301,7 @@ mod tests {
         fn new(mode: Mode) -> Self {
             Self {
                 style: VolumeStyle::rendered(mode),
-                desk: DesktopTools::default(),
+                desk: ToolState::default(),
                 annotations: Annotations::default(),
             }
         }

@@ -8,7 +8,7 @@
 //! plugin drawing at its own LPS-to-world position.
 
 use crate::scene::lesson::Annotations;
-use crate::scene::tools::DesktopTools;
+use crate::scene::tools::ToolState;
 use crate::scene::{ShownVolume, VolumeStyle};
 use crate::xr::panel::{PANEL_POINTS, apply, canvas_point, panel_ui};
 use bevy::app::PluginGroupBuilder;
@@ -75,7 +75,9 @@ pub struct MedxrXrPlugin;
 impl Plugin for MedxrXrPlugin {
     fn build(&self, app: &mut App) {
         // Quest-style passthrough (XR_FB_passthrough) under the scene, where the runtime has it.
-        app.add_plugins(OxrFbPassthroughPlugin);
+        app.add_plugins(OxrFbPassthroughPlugin)
+            .init_resource::<ToolState>()
+            .init_resource::<crate::scene::handles::GrabHandles>();
         app.insert_resource(OxrSessionConfig {
             // Passthrough AR where the runtime offers it, else additive (see-through displays),
             // else VR.
@@ -277,7 +279,7 @@ fn devices_to_tools(
     bones: Query<(&HandBone, &Transform, &XrSpaceLocationFlags, Has<LeftHand>)>,
     shown: Res<ShownVolume>,
     style: Res<crate::scene::VolumeStyle>,
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
     mut labels: ResMut<crate::scene::lesson::Annotations>,
     mut was_pressed: Local<[bool; 2]>,
 ) {
@@ -369,7 +371,7 @@ struct XrHome(Placement);
 /// A newly shown volume starts life-size, centred in front of the user.
 fn place_new_volume(
     shown: Res<ShownVolume>,
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
     mut home: ResMut<XrHome>,
 ) {
     if !shown.is_changed() {
@@ -389,13 +391,13 @@ fn place_new_volume(
 
 /// At session start: the tools may move the scene (the headset sees it where the placement
 /// puts it), and the ray marcher keeps to a 90 Hz frame.
-fn start_headset(mut desk: ResMut<DesktopTools>, mut quality: ResMut<AdaptiveQuality>) {
+fn start_headset(mut desk: ResMut<ToolState>, mut quality: ResMut<AdaptiveQuality>) {
     desk.tools.moves_scene = true;
     quality.frame_budget = XR_FRAME_BUDGET_S;
 }
 
 /// Moves the room by the inverse of the tools' placement (see the module comment).
-fn place_room(desk: Res<DesktopTools>, mut root: Query<&mut Transform, With<XrTrackingRoot>>) {
+fn place_room(desk: Res<ToolState>, mut root: Query<&mut Transform, With<XrTrackingRoot>>) {
     let (translation, rotation, scale) = desk.tools.placement.room_in_scene();
     let wanted = Transform {
         translation: translation.as_vec3(),
@@ -448,7 +450,7 @@ fn spawn_panel(
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
     root: Query<Entity, With<XrTrackingRoot>>,
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
 ) {
     let panel = Panel::on_left_hand();
     desk.tools.panel = Some(panel);
@@ -500,7 +502,7 @@ fn spawn_panel(
 fn headset_panel(
     mut context: Single<&mut EguiContext, With<HeadsetPanelContext>>,
     mut style: ResMut<VolumeStyle>,
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
     mut annotations: ResMut<Annotations>,
     home: Res<XrHome>,
 ) {
@@ -510,7 +512,7 @@ fn headset_panel(
 }
 
 fn place_panel(
-    desk: Res<DesktopTools>,
+    desk: Res<ToolState>,
     mut quad: Query<(&mut Transform, &mut Visibility), With<HeadsetPanelQuad>>,
 ) {
     for (mut transform, mut visibility) in &mut quad {
@@ -533,7 +535,7 @@ fn place_panel(
 /// The tools' panel events as egui pointer input: moves, and a press or release when the
 /// select changes.
 fn panel_pointer(
-    mut desk: ResMut<DesktopTools>,
+    mut desk: ResMut<ToolState>,
     context: Query<Entity, With<HeadsetPanelContext>>,
     mut input: MessageWriter<EguiInputEvent>,
     mut held: Local<[bool; 2]>,
