@@ -51,7 +51,7 @@ pub fn load_source(source: &Source, progress: Option<Arc<Progress>>) -> Result<L
                 series: source.series.clone(),
                 progress,
             };
-            medxr_volume::load(path, &options).map_err(|e| e.to_string())
+            medxr_volume::load(path, &options).map_err(String::from)
         }
     }
 }

@@ -14,7 +14,7 @@ const CURVE_STEP_GY: f64 = 0.01;
 /// An RTDOSE file's grid in Gy with what it says of its values; refused when its dose is not
 /// absolute (DoseUnits other than GY) or it is not a dose grid.
 pub fn open_dose(path: &Path) -> Result<(DoseInfo, Volume), String> {
-    let info = read_dose_info(path).map_err(|e| e.to_string())?;
+    let info = read_dose_info(path).map_err(String::from)?;
     if !info.units.eq_ignore_ascii_case("GY") {
         return Err(format!(
             "{}: dose units are {:?}, not GY: absolute dose in Gy is needed",
@@ -22,7 +22,7 @@ pub fn open_dose(path: &Path) -> Result<(DoseInfo, Volume), String> {
             info.units
         ));
     }
-    let dose = medxr_volume::open(path, &Default::default()).map_err(|e| e.to_string())?;
+    let dose = medxr_volume::open(path, &Default::default()).map_err(String::from)?;
     if dose.modality != Modality::Dose {
         return Err(format!("{}: not an RT dose grid", path.display()));
     }
@@ -31,7 +31,7 @@ pub fn open_dose(path: &Path) -> Result<(DoseInfo, Volume), String> {
 
 pub fn run(args: &DvhArgs) -> Result<String, String> {
     let (info, dose) = open_dose(&args.dose)?;
-    let set = read_structure_set(&args.structures).map_err(|e| e.to_string())?;
+    let set = read_structure_set(&args.structures).map_err(String::from)?;
     if !args.ignore_frame_of_reference {
         check_frame_of_reference(
             "structure set",
@@ -51,10 +51,10 @@ pub fn run(args: &DvhArgs) -> Result<String, String> {
     let mut dvhs = Vec::new();
     for roi in rois {
         let result = PlanarStructure::from_roi(roi)
-            .map_err(|e| e.to_string())
+            .map_err(String::from)
             .and_then(|s| {
                 super::rt::warn_contour_issues(&args.structures, &s);
-                Dvh::compute(&s, &dose, args.subdivide).map_err(|e| e.to_string())
+                Dvh::compute(&s, &dose, args.subdivide).map_err(String::from)
             });
         match result {
             Ok(dvh) => {

@@ -232,7 +232,7 @@ fn side(path: &std::path::Path, label: Option<i64>) -> Result<Side, String> {
             .map(Side::Surface)
             .map_err(|e| medxr_volume::error::error_line(&e));
     }
-    let volume = medxr_volume::open(path, &Default::default()).map_err(|e| e.to_string())?;
+    let volume = medxr_volume::open(path, &Default::default()).map_err(String::from)?;
     let value = |n: usize| volume.rescale.apply(volume.voxels.stored(n)).round() as i64;
     let mask: Vec<bool> = (0..volume.voxels.len())
         .map(|n| label.map_or(value(n) != 0, |l| value(n) == l))
@@ -402,7 +402,7 @@ fn batch_case(
     pipeline: Option<medxr_mesh::pipelines::Pipeline>,
     weights: [f64; 2],
 ) -> Result<Vec<String>, String> {
-    let volume = medxr_volume::open(labels_path, &Default::default()).map_err(|e| e.to_string())?;
+    let volume = medxr_volume::open(labels_path, &Default::default()).map_err(String::from)?;
     std::fs::create_dir_all(case_out).map_err(|e| format!("{}: {e}", case_out.display()))?;
     let case = case_out
         .file_name()
@@ -648,7 +648,7 @@ pub fn run_roi(args: &MeshArgs) -> Result<(), String> {
         .as_ref()
         .ok_or("--roi needs the RTSTRUCT file as PATH")?;
     let wanted = args.roi.as_deref().expect("checked by the caller");
-    let set = medxr_volume::rt::read_structure_set(path).map_err(|e| e.to_string())?;
+    let set = medxr_volume::rt::read_structure_set(path).map_err(String::from)?;
     let roi = set
         .roi(wanted)
         .map_err(|e| format!("{}: {e}", path.display()))?;

@@ -20,7 +20,7 @@ use std::path::Path;
 use std::time::Instant;
 
 fn plan_beams(path: &Path, control_point: usize) -> Result<Vec<PlannedBeam>, String> {
-    let plan = read_plan(path).map_err(|e| e.to_string())?;
+    let plan = read_plan(path).map_err(String::from)?;
     planned_beams(&plan, control_point).map_err(|e| format!("{}: {e}", path.display()))
 }
 
@@ -100,7 +100,7 @@ fn hardening_mask(args: &DrrArgs, ct: &Volume) -> Result<Option<Vec<bool>>, Stri
         body::airway_mask(ct, seed, (lo, hi), 2.0)?
     } else {
         let path = Path::new(spec);
-        let labels = medxr_volume::open(path, &Default::default()).map_err(|e| e.to_string())?;
+        let labels = medxr_volume::open(path, &Default::default()).map_err(String::from)?;
         if labels.geometry.size != g.size {
             return Err(format!(
                 "{}: the mask's grid {:?} is not the CT's {:?}",
@@ -177,7 +177,7 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
     let structures = match &args.structures {
         Some(path) => Some((
             path.as_path(),
-            read_structure_set(path).map_err(|e| e.to_string())?,
+            read_structure_set(path).map_err(String::from)?,
         )),
         None => None,
     };
@@ -218,7 +218,7 @@ pub fn run_drr(args: &DrrArgs, ct: &Volume) -> Result<String, String> {
             Modality::Other,
             "DRR optical length sum(mu dx)",
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(String::from)?;
         medxr_volume::write::write_nrrd(&raw, path, false)?;
     }
     let max = lengths.iter().cloned().fold(0.0f32, f32::max);
@@ -313,22 +313,22 @@ fn skin_surface(
 /// from the headers alone; `None` for other formats, which carry none.
 pub fn frame_of_reference_of(path: &Path, series: Option<&str>) -> Result<Option<String>, String> {
     use medxr_volume::{Format, load};
-    if load::detect_format(path).map_err(|e| e.to_string())? != Format::Dicom {
+    if load::detect_format(path).map_err(String::from)? != Format::Dicom {
         return Ok(None);
     }
-    let all = medxr_volume::dicom::scan(path).map_err(|e| e.to_string())?;
-    let chosen = load::choose_series(&all, series, path).map_err(|e| e.to_string())?;
+    let all = medxr_volume::dicom::scan(path).map_err(String::from)?;
+    let chosen = load::choose_series(&all, series, path).map_err(String::from)?;
     Ok(chosen.frame_of_reference.clone())
 }
 
 pub fn run_rt(args: &RtArgs) -> Result<String, String> {
-    let plan = read_plan(&args.plan).map_err(|e| e.to_string())?;
+    let plan = read_plan(&args.plan).map_err(String::from)?;
     let beams = planned_beams(&plan, args.control_point)
         .map_err(|e| format!("{}: {e}", args.plan.display()))?;
     let set = match &args.structures {
         Some(path) => Some((
             path.as_path(),
-            read_structure_set(path).map_err(|e| e.to_string())?,
+            read_structure_set(path).map_err(String::from)?,
         )),
         None => None,
     };
@@ -343,8 +343,7 @@ pub fn run_rt(args: &RtArgs) -> Result<String, String> {
     }
     let ct = match &args.ct {
         Some(path) => {
-            let loaded =
-                medxr_volume::load(path, &Default::default()).map_err(|e| e.to_string())?;
+            let loaded = medxr_volume::load(path, &Default::default()).map_err(String::from)?;
             if !args.ignore_frame_of_reference {
                 medxr_volume::rt::check_frame_of_reference(
                     "CT",

@@ -115,7 +115,7 @@ pub fn run(args: &SegmentArgs, volume: &Volume) -> Result<String, String> {
         return Err("--color: components are in [0, 1]".into());
     }
     let mut map = if out.exists() {
-        read_labels(out, Some(&volume.geometry)).map_err(|e| e.to_string())?
+        read_labels(out, Some(&volume.geometry)).map_err(String::from)?
     } else {
         LabelMap::new(&volume.geometry)
     };

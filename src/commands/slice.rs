@@ -84,7 +84,7 @@ fn raw_volume(image: &SliceImage, normal_step: f64) -> Result<Volume, String> {
         image.pixel_center(0, 0),
         glam::DMat3::from_cols(u, v, u.cross(v)),
     )
-    .map_err(|e| e.to_string())?;
+    .map_err(String::from)?;
     Volume::new(
         geometry,
         Voxels::F32(image.values.clone()),
@@ -92,7 +92,7 @@ fn raw_volume(image: &SliceImage, normal_step: f64) -> Result<Volume, String> {
         Modality::Other,
         "resliced plane",
     )
-    .map_err(|e| e.to_string())
+    .map_err(String::from)
 }
 
 /// The overlay volume and how to colour it: a segmentation's own segment colours, or a dose
@@ -103,7 +103,7 @@ pub fn load_overlay(
 ) -> Result<(Volume, OverlayKind), String> {
     let options = medxr_volume::LoadOptions::default();
     if kind == crate::cli::OverlayKind::Dose {
-        let volume = medxr_volume::open(path, &options).map_err(|e| e.to_string())?;
+        let volume = medxr_volume::open(path, &options).map_err(String::from)?;
         let max_gy = volume.stats().max;
         if !(max_gy > 0.0) {
             return Err(format!(
@@ -118,8 +118,7 @@ pub fn load_overlay(
         .map(|n| n.to_string_lossy().to_lowercase())
         .unwrap_or_default();
     if name.ends_with(".seg.nrrd") {
-        let mut segmentation =
-            medxr_volume::nrrd::read_segmentation(path).map_err(|e| e.to_string())?;
+        let mut segmentation = medxr_volume::nrrd::read_segmentation(path).map_err(String::from)?;
         if segmentation.layers.is_empty() {
             return Err(format!(
                 "{}: the segmentation has no label layer",
@@ -140,7 +139,7 @@ pub fn load_overlay(
             },
         ));
     }
-    let volume = medxr_volume::open(path, &options).map_err(|e| e.to_string())?;
+    let volume = medxr_volume::open(path, &options).map_err(String::from)?;
     Ok((
         volume,
         OverlayKind::Labels {
@@ -163,7 +162,7 @@ pub fn prescription_gy(
         };
     }
     let Some(path) = plan else { return Ok(None) };
-    let plan = medxr_volume::rt::read_plan(path).map_err(|e| e.to_string())?;
+    let plan = medxr_volume::rt::read_plan(path).map_err(String::from)?;
     plan.prescription_gy.map(Some).ok_or_else(|| {
         format!(
             "{}: the plan names no target prescription dose",
@@ -222,7 +221,7 @@ pub fn run(args: &SliceArgs, volume: &Volume) -> Result<String, String> {
                 .isodose
                 .iter()
                 .map(|t| IsodoseLevel::parse(t).and_then(|l| l.gy(prescription)))
-                .collect::<Result<Vec<f64>, String>>()?;
+                .collect::<Result<Vec<f64>, _>>()?;
             isodose::draw_levels(&mut rgba, &values, &kind, &levels);
         }
     } else if !args.isodose.is_empty() {

@@ -79,11 +79,11 @@ fn rt_scenes(
 > {
     use medxr_volume::rt::{check_frame_of_reference, read_plan, read_structure_set};
     let plan = match &cli.plan {
-        Some(path) => Some((path, read_plan(path).map_err(|e| e.to_string())?)),
+        Some(path) => Some((path, read_plan(path).map_err(String::from)?)),
         None => None,
     };
     let structures = match &cli.structures {
-        Some(path) => Some((path, read_structure_set(path).map_err(|e| e.to_string())?)),
+        Some(path) => Some((path, read_structure_set(path).map_err(String::from)?)),
         None => None,
     };
     let dose = match &cli.dose {

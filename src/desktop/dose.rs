@@ -183,7 +183,7 @@ fn start_roi_task(mut scene: ResMut<DoseScene>) {
         set.rois
             .iter()
             .map(|roi| {
-                let structure = PlanarStructure::from_roi(roi).map_err(|e| e.to_string())?;
+                let structure = PlanarStructure::from_roi(roi).map_err(String::from)?;
                 let mut mesh = structure.surface(structure.default_pixel_mm());
                 // Sub-pixel rasters make dense surfaces (a body outline: over 600k triangles);
                 // shown, each is decimated to a headset's budget, keeping its volume.
@@ -191,7 +191,7 @@ fn start_roi_task(mut scene: ResMut<DoseScene>) {
                     mesh = medxr_mesh::decimate::decimate(&mesh, SHOWN_TRIANGLES);
                 }
                 let dvh = match &dose {
-                    Some(d) => Some(Dvh::compute(&structure, d, 1).map_err(|e| e.to_string())?),
+                    Some(d) => Some(Dvh::compute(&structure, d, 1).map_err(String::from)?),
                     None => None,
                 };
                 Ok((structure, mesh, dvh))
@@ -536,7 +536,7 @@ fn dose_controls(ui: &mut egui::Ui, scene: &mut DoseScene) {
                     scene.new_level.clear();
                     scene.level_error.clear();
                 }
-                Err(e) => scene.level_error = e,
+                Err(e) => scene.level_error = String::from(e),
             }
         }
     });

@@ -89,7 +89,7 @@ fn measure_window(
                     let path = std::path::PathBuf::from(&desk.replay_path);
                     match Recording::read(&path) {
                         Ok(recording) => desk.pending_replay = Some(recording),
-                        Err(e) => desk.events.push(e),
+                        Err(e) => desk.events.push(String::from(e)),
                     }
                 }
                 ui.text_edit_singleline(&mut desk.replay_path);

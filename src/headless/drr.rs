@@ -95,7 +95,7 @@ impl GpuDrr {
             Modality::Other,
             "attenuation (1/mm)",
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(String::from)?;
         let handle = app
             .world_mut()
             .resource_mut::<Assets<VolumeAsset>>()

@@ -100,8 +100,7 @@ fn structure_names(lesson: &Lesson, dir: &Path) -> Result<Vec<String>, String> {
             Err(format!("the label map {} does not exist", path.display()))
         }
         Some(path) => {
-            let map =
-                medxr_segmentation::io::read_labels(&path, None).map_err(|e| e.to_string())?;
+            let map = medxr_segmentation::io::read_labels(&path, None).map_err(String::from)?;
             Ok(map.segments().iter().map(|s| s.name.clone()).collect())
         }
     }
@@ -113,12 +112,12 @@ pub fn dataset(loaded: &LoadedLesson) -> Result<(Volume, Option<LabelMap>), Stri
     let dataset = &loaded.lesson.dataset;
     let volume = match dataset.volume_path(dir) {
         None => medxr_volume::phantom::generate(),
-        Some(path) => medxr_volume::open(&path, &Default::default()).map_err(|e| e.to_string())?,
+        Some(path) => medxr_volume::open(&path, &Default::default()).map_err(String::from)?,
     };
     let labels = match dataset.labels_path(dir) {
         Some(path) => Some(
             medxr_segmentation::io::read_labels(&path, Some(&volume.geometry))
-                .map_err(|e| e.to_string())?,
+                .map_err(String::from)?,
         ),
         None if dataset.is_phantom() => Some(medxr_segmentation::phantom::labels()),
         None => None,

@@ -71,7 +71,7 @@ impl ToolState {
         let path = std::path::PathBuf::from(&self.record_path);
         let message = match recording.write(&path) {
             Ok(()) => format!("saved {}", path.display()),
-            Err(e) => e,
+            Err(e) => String::from(e),
         };
         self.events.push(message);
     }

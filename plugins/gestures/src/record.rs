@@ -52,28 +52,59 @@ pub struct Recording {
     pub frames: Vec<DeviceFrame>,
 }
 
+/// A recording that cannot be read or written: the file and what is wrong.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {problem}", path.display())]
+pub struct RecordingError {
+    pub path: std::path::PathBuf,
+    #[source]
+    pub problem: Problem,
+}
+
+impl RecordingError {
+    fn new(path: &Path, problem: Problem) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            problem,
+        }
+    }
+}
+
+/// What is wrong with a recording file.
+#[derive(Debug, thiserror::Error)]
+pub enum Problem {
+    #[error("cannot read")]
+    Read(#[source] std::io::Error),
+    #[error("not a medxr recording")]
+    NotARecording(#[source] serde_json::Error),
+    #[error("recording format {0} is not {FORMAT}")]
+    Format(u32),
+    #[error("frame times go backwards")]
+    TimeGoesBack,
+    #[error("cannot write")]
+    Write(#[source] std::io::Error),
+}
+
+medxr_volume::error_messages!(RecordingError);
+
 impl Recording {
-    pub fn read(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-        let recording: Self = serde_json::from_str(&text)
-            .map_err(|e| format!("{}: not a medxr recording: {e}", path.display()))?;
+    pub fn read(path: &Path) -> Result<Self, RecordingError> {
+        let fail = |problem| RecordingError::new(path, problem);
+        let text = std::fs::read_to_string(path).map_err(|e| fail(Problem::Read(e)))?;
+        let recording: Self =
+            serde_json::from_str(&text).map_err(|e| fail(Problem::NotARecording(e)))?;
         if recording.format != FORMAT {
-            return Err(format!(
-                "{}: recording format {} is not {FORMAT}",
-                path.display(),
-                recording.format
-            ));
+            return Err(fail(Problem::Format(recording.format)));
         }
         if recording.frames.windows(2).any(|w| w[1].time < w[0].time) {
-            return Err(format!("{}: frame times go backwards", path.display()));
+            return Err(fail(Problem::TimeGoesBack));
         }
         Ok(recording)
     }
 
-    pub fn write(&self, path: &Path) -> Result<(), String> {
+    pub fn write(&self, path: &Path) -> Result<(), RecordingError> {
         let text = serde_json::to_string_pretty(self).expect("plain data");
-        std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))
+        std::fs::write(path, text).map_err(|e| RecordingError::new(path, Problem::Write(e)))
     }
 
     /// Every frame through the tools: each event with the time it happened, and the tools after.
@@ -141,10 +172,17 @@ mod tests {
         let mut backwards = recording;
         backwards.frames.swap(0, 1);
         backwards.write(&path).unwrap();
+        let e = Recording::read(&path).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            format!("{}: frame times go backwards", path.display())
+        );
+        let missing = dir.join("missing.json");
+        let e = Recording::read(&missing).unwrap_err();
+        assert!(matches!(e.problem, Problem::Read(_)), "{e:?}");
         assert!(
-            Recording::read(&path)
-                .unwrap_err()
-                .contains("frame times go backwards")
+            String::from(e).starts_with(&format!("{}: cannot read: ", missing.display())),
+            "the cause follows on the line"
         );
         std::fs::remove_dir_all(&dir).unwrap();
     }

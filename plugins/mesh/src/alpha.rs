@@ -3,6 +3,7 @@
 //! counter-clockwise, holes clockwise). For outlining a cloud of points on a slice, such as skin
 //! or organ boundary samples, where a convex hull would bridge concavities.
 
+use crate::delaunay3::TriangulationError;
 use glam::DVec2;
 use spade::{DelaunayTriangulation, Point2, Triangulation};
 use std::collections::HashMap;
@@ -25,9 +26,9 @@ impl AlphaShape {
     }
 }
 
-pub fn alpha_shape(points: &[DVec2], alpha: f64) -> Result<AlphaShape, String> {
+pub fn alpha_shape(points: &[DVec2], alpha: f64) -> Result<AlphaShape, TriangulationError> {
     if !(alpha > 0.0 && alpha.is_finite()) {
-        return Err(format!("alpha must be a positive radius, not {alpha}"));
+        return Err(TriangulationError::Alpha(alpha));
     }
     let mut dt: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
     // spade merges repeated points; map its vertices back to the caller's indices.
@@ -35,7 +36,12 @@ pub fn alpha_shape(points: &[DVec2], alpha: f64) -> Result<AlphaShape, String> {
     for (n, p) in points.iter().enumerate() {
         let handle = dt
             .insert(Point2::new(p.x, p.y))
-            .map_err(|e| format!("point {n} ({}, {}): {e:?}", p.x, p.y))?;
+            .map_err(|e| TriangulationError::Refused {
+                index: n,
+                x: p.x,
+                y: p.y,
+                reason: format!("{e:?}"),
+            })?;
         if handle.index() == index.len() {
             index.push(n);
         }
@@ -110,6 +116,9 @@ mod tests {
         // A large alpha bridges the hole: the convex hull.
         let hull = alpha_shape(&points, 1e6).unwrap();
         assert_eq!(hull.loops.len(), 1);
-        assert!(alpha_shape(&points, 0.0).unwrap_err().contains("positive"));
+        assert_eq!(
+            alpha_shape(&points, 0.0).unwrap_err().to_string(),
+            "alpha must be a positive radius, not 0"
+        );
     }
 }

@@ -7,6 +7,25 @@ use crate::Mesh;
 use glam::{DVec2, DVec3};
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
+/// Contours that do not make a closed surface.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ContourError {
+    #[error("{0} usable contours: a surface needs two or more")]
+    TooFew(usize),
+    #[error("the contours are not in parallel planes")]
+    NotParallel,
+    #[error("two contours lie in the plane at {0:.2} mm: branching structures are not joined yet")]
+    SamePlane(f64),
+    #[error("cannot triangulate a contour: {0}")]
+    Triangulate(String),
+    #[error("a contour touches itself (two points coincide)")]
+    TouchesItself,
+    #[error("a contour crosses itself")]
+    CrossesItself,
+}
+
+medxr_volume::error_messages!(ContourError);
+
 /// Newell's normal of a closed polygon (length twice its area).
 fn newell(points: &[DVec3]) -> DVec3 {
     (0..points.len())
@@ -16,7 +35,7 @@ fn newell(points: &[DVec3]) -> DVec3 {
 
 /// A closed surface through `contours` (each a closed planar polygon in LPS mm, all in parallel
 /// planes, one per plane). Triangles face outwards.
-pub fn surface_from_contours(contours: &[Vec<DVec3>]) -> Result<Mesh, String> {
+pub fn surface_from_contours(contours: &[Vec<DVec3>]) -> Result<Mesh, ContourError> {
     // Drop repeated points (closing point included) and degenerate contours.
     let mut rings: Vec<Vec<DVec3>> = contours
         .iter()
@@ -35,26 +54,20 @@ pub fn surface_from_contours(contours: &[Vec<DVec3>]) -> Result<Mesh, String> {
         .filter(|r| r.len() >= 3)
         .collect();
     if rings.len() < 2 {
-        return Err(format!(
-            "{} usable contours: a surface needs two or more",
-            rings.len()
-        ));
+        return Err(ContourError::TooFew(rings.len()));
     }
     let normal = newell(&rings[0]).normalize();
     for ring in &rings {
         let n = newell(ring).normalize();
         if n.cross(normal).length() > 1e-3 {
-            return Err("the contours are not in parallel planes".into());
+            return Err(ContourError::NotParallel);
         }
     }
     // Sort along the normal; one contour per plane.
     rings.sort_by(|a, b| a[0].dot(normal).total_cmp(&b[0].dot(normal)));
     for pair in rings.windows(2) {
         if (pair[1][0].dot(normal) - pair[0][0].dot(normal)).abs() < 1e-6 {
-            return Err(format!(
-                "two contours lie in the plane at {:.2} mm: branching structures are not joined yet",
-                pair[0][0].dot(normal)
-            ));
+            return Err(ContourError::SamePlane(pair[0][0].dot(normal)));
         }
     }
     // Every ring counter-clockwise seen from along +normal.
@@ -130,7 +143,7 @@ fn cap(
     u: DVec3,
     v: DVec3,
     up: bool,
-) -> Result<(), String> {
+) -> Result<(), ContourError> {
     let flat: Vec<DVec2> = ring
         .iter()
         .map(|p| DVec2::new(p.dot(u), p.dot(v)))
@@ -141,16 +154,16 @@ fn cap(
     for p in &flat {
         handles.push(
             cdt.insert(Point2::new(p.x, p.y))
-                .map_err(|e| format!("cannot triangulate a contour: {e:?}"))?,
+                .map_err(|e| ContourError::Triangulate(format!("{e:?}")))?,
         );
     }
     if handles.iter().enumerate().any(|(k, h)| h.index() != k) {
-        return Err("a contour touches itself (two points coincide)".into());
+        return Err(ContourError::TouchesItself);
     }
     for k in 0..handles.len() {
         let (from, to) = (handles[k], handles[(k + 1) % handles.len()]);
         if !cdt.can_add_constraint(from, to) {
-            return Err("a contour crosses itself".into());
+            return Err(ContourError::CrossesItself);
         }
         cdt.add_constraint(from, to);
     }
@@ -229,11 +242,14 @@ mod tests {
     #[test]
     fn contours_that_cannot_make_a_surface_are_explained() {
         assert_eq!(
-            surface_from_contours(&[circle(0.0, 5.0, 8, 0.0)]).unwrap_err(),
+            surface_from_contours(&[circle(0.0, 5.0, 8, 0.0)])
+                .unwrap_err()
+                .to_string(),
             "1 usable contours: a surface needs two or more"
         );
         let err = surface_from_contours(&[circle(0.0, 5.0, 8, 0.0), circle(0.0, 2.0, 8, 0.0)])
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(
             err.starts_with("two contours lie in the plane at 0.00 mm"),
             "{err}"
@@ -244,7 +260,7 @@ mod tests {
             .collect();
         assert_eq!(
             surface_from_contours(&[circle(0.0, 5.0, 8, 0.0), tilted]).unwrap_err(),
-            "the contours are not in parallel planes"
+            ContourError::NotParallel
         );
     }
 }

@@ -11,6 +11,37 @@ use crate::Mesh;
 use glam::DVec3;
 use robust::{Coord3D, insphere, orient3d};
 
+/// Points that cannot be triangulated as asked, or an alpha that is no radius.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TriangulationError {
+    #[error("{0} points: a tetrahedralisation needs four")]
+    TooFew(usize),
+    #[error(
+        "{0} points: at most {MAX_POINTS} are tetrahedralised (about 6 tetrahedra a point); thin the cloud first"
+    )]
+    TooMany(usize),
+    #[error("point {0} is not finite: {1:?}")]
+    NotFinite(usize, [f64; 3]),
+    #[error("point {0} is outside the triangulation")]
+    Outside(u32),
+    #[error("point {0}: a flat tetrahedron (degenerate input)")]
+    Flat(u32),
+    #[error("point {0}: the cavity's boundary is not closed")]
+    OpenCavity(u32),
+    /// spade refused a point of a plane triangulation.
+    #[error("point {index} ({x}, {y}): {reason}")]
+    Refused {
+        index: usize,
+        x: f64,
+        y: f64,
+        reason: String,
+    },
+    #[error("alpha must be a positive radius, not {0}")]
+    Alpha(f64),
+}
+
+medxr_volume::error_messages!(TriangulationError);
+
 const NONE: u32 = u32::MAX;
 /// The largest cloud taken: its tetrahedra need about 300 bytes a point.
 pub const MAX_POINTS: usize = 10_000_000;
@@ -60,21 +91,15 @@ fn morton(q: [u32; 3]) -> u64 {
 
 impl Delaunay {
     /// The Delaunay tetrahedralisation of `points` (finite, at least four, not all coplanar).
-    pub fn new(points: &[DVec3]) -> Result<Self, String> {
+    pub fn new(points: &[DVec3]) -> Result<Self, TriangulationError> {
         if points.len() < 4 {
-            return Err(format!(
-                "{} points: a tetrahedralisation needs four",
-                points.len()
-            ));
+            return Err(TriangulationError::TooFew(points.len()));
         }
         if points.len() > MAX_POINTS {
-            return Err(format!(
-                "{} points: at most {MAX_POINTS} are tetrahedralised (about 6 tetrahedra a point); thin the cloud first",
-                points.len()
-            ));
+            return Err(TriangulationError::TooMany(points.len()));
         }
         if let Some(n) = points.iter().position(|p| !p.is_finite()) {
-            return Err(format!("point {n} is not finite: {}", points[n]));
+            return Err(TriangulationError::NotFinite(n, points[n].to_array()));
         }
         let (lo, hi) = points.iter().fold((points[0], points[0]), |(lo, hi), p| {
             (lo.min(*p), hi.max(*p))
@@ -173,10 +198,10 @@ impl Delaunay {
         })
     }
 
-    fn insert(&mut self, p: u32, state: &mut Insertion) -> Result<(), String> {
+    fn insert(&mut self, p: u32, state: &mut Insertion) -> Result<(), TriangulationError> {
         let start = self
             .locate(p, state.last)
-            .ok_or_else(|| format!("point {p} is outside the triangulation"))?;
+            .ok_or(TriangulationError::Outside(p))?;
         // The cavity: tets whose circumsphere holds p, connected to the one containing it.
         state.cavity.clear();
         state.stack.clear();
@@ -215,7 +240,7 @@ impl Delaunay {
                     alive: true,
                 };
                 if self.orient(&new.v) <= 0.0 {
-                    return Err(format!("point {p}: a flat tetrahedron (degenerate input)"));
+                    return Err(TriangulationError::Flat(p));
                 }
                 made.push(new);
             }
@@ -269,7 +294,7 @@ impl Delaunay {
             }
         }
         if !state.edges.is_empty() {
-            return Err(format!("point {p}: the cavity's boundary is not closed"));
+            return Err(TriangulationError::OpenCavity(p));
         }
         state.last = *ids.last().expect("a cavity has faces");
         Ok(())
@@ -321,9 +346,9 @@ fn circumradius(a: DVec3, b: DVec3, c: DVec3, d: DVec3) -> f64 {
 /// The alpha shape of a point cloud: the boundary of the union of the Delaunay tetrahedra whose
 /// circumradius is at most `alpha` (mm), as triangles facing out, on the cloud's points
 /// (those on no kept tetrahedron are left out). Closed wherever the kept tetrahedra are.
-pub fn alpha_shape(points: &[DVec3], alpha: f64) -> Result<Mesh, String> {
+pub fn alpha_shape(points: &[DVec3], alpha: f64) -> Result<Mesh, TriangulationError> {
     if !(alpha > 0.0 && alpha.is_finite()) {
-        return Err(format!("alpha must be a positive radius, not {alpha}"));
+        return Err(TriangulationError::Alpha(alpha));
     }
     let dt = Delaunay::new(points)?;
     let tets = dt.tetrahedra();
@@ -468,6 +493,9 @@ mod tests {
             DVec3::Y,
             DVec3::new(f64::NAN, 0.0, 0.0),
         ];
-        assert!(Delaunay::new(&far).err().unwrap().contains("not finite"));
+        assert!(matches!(
+            Delaunay::new(&far).err().unwrap(),
+            TriangulationError::NotFinite(..)
+        ));
     }
 }

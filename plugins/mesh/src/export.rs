@@ -3,6 +3,7 @@
 
 use crate::Mesh;
 use medxr_volume::coords::lps_to_ras_f32;
+use medxr_volume::error::WriteError;
 use std::io::Write;
 use std::path::Path;
 
@@ -27,7 +28,7 @@ impl Format {
 }
 
 /// Write `mesh` to `path` in `format`, in RAS coordinates when `ras` is set.
-pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), String> {
+pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), WriteError> {
     if format == Format::Glb {
         // glTF has its own frame; one part in a bone white.
         let part = crate::gltf::Part {
@@ -61,7 +62,7 @@ pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), 
                 "# medxr isosurface, {} coordinates in mm",
                 if ras { "RAS" } else { "LPS" }
             )
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| WriteError::io(path, e))?;
             for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
                 let (p, n) = (frame(*p), frame(*n));
                 writeln!(
@@ -69,11 +70,12 @@ pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), 
                     "v {} {} {}\nvn {} {} {}",
                     p[0], p[1], p[2], n[0], n[1], n[2]
                 )
-                .map_err(|e| e.to_string())?;
+                .map_err(|e| WriteError::io(path, e))?;
             }
             for t in &mesh.triangles {
                 let [a, b, c] = t.map(|v| v + 1);
-                writeln!(out, "f {a}//{a} {b}//{b} {c}//{c}").map_err(|e| e.to_string())?;
+                writeln!(out, "f {a}//{a} {b}//{b} {c}//{c}")
+                    .map_err(|e| WriteError::io(path, e))?;
             }
         }
         Format::Glb => unreachable!("written above"),
@@ -100,7 +102,7 @@ pub fn write(mesh: &Mesh, path: &Path, format: Format, ras: bool) -> Result<(), 
             }
         }
     }
-    std::fs::write(path, out).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    std::fs::write(path, out).map_err(|e| WriteError::io(path, e))
 }
 
 /// Binary PLY of multi-material surfaces: each face also carries the label behind it
@@ -110,7 +112,7 @@ pub fn write_ply_with_sides(
     sides: &[[i64; 2]],
     path: &Path,
     ras: bool,
-) -> Result<(), String> {
+) -> Result<(), WriteError> {
     let vertices = mesh
         .positions
         .iter()
@@ -130,7 +132,7 @@ pub fn write_ply_with_sides(
             out.extend((*label as i32).to_le_bytes());
         }
     }
-    std::fs::write(path, out).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    std::fs::write(path, out).map_err(|e| WriteError::io(path, e))
 }
 
 /// `count` points spread uniformly over the surface (triangles chosen by area, points uniform in
@@ -177,9 +179,9 @@ pub fn write_point_cloud(
     points: &[([f32; 3], [f32; 3])],
     path: &Path,
     ras: bool,
-) -> Result<(), String> {
+) -> Result<(), WriteError> {
     let out = ply_with_vertices("point cloud", points.iter().copied(), ras, "");
-    std::fs::write(path, out).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    std::fs::write(path, out).map_err(|e| WriteError::io(path, e))
 }
 
 /// A binary PLY's header (vertices with normals, then `faces_header`'s elements) and its

@@ -4,6 +4,7 @@
 
 use crate::Mesh;
 use medxr_volume::coords::lps_to_world_f32 as to_gltf;
+use medxr_volume::error::WriteError;
 use serde_json::json;
 use std::path::Path;
 
@@ -137,8 +138,8 @@ pub fn glb(parts: &[Part]) -> Vec<u8> {
     out
 }
 
-pub fn write_glb(parts: &[Part], path: &Path) -> Result<(), String> {
-    std::fs::write(path, glb(parts)).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+pub fn write_glb(parts: &[Part], path: &Path) -> Result<(), WriteError> {
+    std::fs::write(path, glb(parts)).map_err(|e| WriteError::io(path, e))
 }
 
 #[cfg(test)]

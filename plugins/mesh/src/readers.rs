@@ -30,6 +30,8 @@ pub enum MeshReadError {
     },
 }
 
+medxr_volume::error_messages!(MeshReadError);
+
 /// What is wrong with a mesh file's contents.
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 #[error("{0}")]

@@ -14,16 +14,38 @@ pub enum PatientPosition {
     FeetFirstProne,
 }
 
+/// A beam that cannot be placed as the plan or the command line gives it.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum BeamError {
+    #[error("patient position {0:?} is not supported (HFS, HFP, FFS and FFP are)")]
+    Position(String),
+    #[error(
+        "the MLC has {positions} leaf positions but {boundaries} leaf boundaries (expected one more than the {} pairs)",
+        positions / 2
+    )]
+    Leaves { positions: usize, boundaries: usize },
+    #[error("beam {beam} has {count} control points; there is no control point {index}")]
+    NoControlPoint {
+        beam: i64,
+        count: usize,
+        index: usize,
+    },
+    #[error("beam {beam} gives no isocentre at control point {index}")]
+    NoIsocentre { beam: i64, index: usize },
+    #[error("the plan has no beams")]
+    NoBeams,
+}
+
+medxr_volume::error_messages!(BeamError);
+
 impl PatientPosition {
-    pub fn from_dicom(code: &str) -> Result<Self, String> {
+    pub fn from_dicom(code: &str) -> Result<Self, BeamError> {
         match code.trim() {
             "HFS" => Ok(Self::HeadFirstSupine),
             "HFP" => Ok(Self::HeadFirstProne),
             "FFS" => Ok(Self::FeetFirstSupine),
             "FFP" => Ok(Self::FeetFirstProne),
-            other => Err(format!(
-                "patient position {other:?} is not supported (HFS, HFP, FFS and FFP are)"
-            )),
+            other => Err(BeamError::Position(other.to_string())),
         }
     }
 
@@ -179,7 +201,10 @@ pub struct Aperture {
 const OPEN_FIELD_HALF_MM: f64 = 200.0;
 
 impl Aperture {
-    pub fn from_control_point(cp: &ControlPoint, leaf_boundaries: &[f64]) -> Result<Self, String> {
+    pub fn from_control_point(
+        cp: &ControlPoint,
+        leaf_boundaries: &[f64],
+    ) -> Result<Self, BeamError> {
         let [x1, x2] = cp
             .jaws_x
             .unwrap_or([-OPEN_FIELD_HALF_MM, OPEN_FIELD_HALF_MM]);
@@ -192,12 +217,10 @@ impl Aperture {
         };
         let pairs = leaves.len() / 2;
         if leaves.len() % 2 != 0 || leaf_boundaries.len() != pairs + 1 {
-            return Err(format!(
-                "the MLC has {} leaf positions but {} leaf boundaries (expected one more than the {} pairs)",
-                leaves.len(),
-                leaf_boundaries.len(),
-                pairs
-            ));
+            return Err(BeamError::Leaves {
+                positions: leaves.len(),
+                boundaries: leaf_boundaries.len(),
+            });
         }
         let rects = (0..pairs)
             .filter_map(|n| {
@@ -289,19 +312,18 @@ pub fn beam_at(
     beam: &Beam,
     index: usize,
     patient_position: PatientPosition,
-) -> Result<(BeamPose, Aperture), String> {
-    let cp = beam.control_points.get(index).ok_or_else(|| {
-        format!(
-            "beam {} has {} control points; there is no control point {index}",
-            beam.number,
-            beam.control_points.len()
-        )
-    })?;
-    let isocenter = cp.isocenter.ok_or_else(|| {
-        format!(
-            "beam {} gives no isocentre at control point {index}",
-            beam.number
-        )
+) -> Result<(BeamPose, Aperture), BeamError> {
+    let cp = beam
+        .control_points
+        .get(index)
+        .ok_or(BeamError::NoControlPoint {
+            beam: beam.number,
+            count: beam.control_points.len(),
+            index,
+        })?;
+    let isocenter = cp.isocenter.ok_or(BeamError::NoIsocentre {
+        beam: beam.number,
+        index,
     })?;
     let pose = BeamPose {
         gantry: cp.gantry_angle,
@@ -416,7 +438,8 @@ mod tests {
         assert!((perimeter - (2.0 * 70.0 + 2.0 * 40.0)).abs() < 1e-9);
         let bad = Aperture::from_control_point(&cp, &[0.0, 1.0]).unwrap_err();
         assert!(
-            bad.contains("6 leaf positions but 2 leaf boundaries"),
+            bad.to_string()
+                .contains("6 leaf positions but 2 leaf boundaries"),
             "{bad}"
         );
     }

@@ -7,7 +7,7 @@ use crate::structures::PlanarStructure;
 use glam::DVec3;
 use medxr_mesh::Mesh;
 use medxr_segmentation::components::keep_largest;
-use medxr_segmentation::grow::{Accept, region_grow};
+use medxr_segmentation::grow::{Accept, GrowError, region_grow};
 use medxr_segmentation::morphology::{dilate, erode};
 use medxr_segmentation::{Connectivity, IndexBox};
 use medxr_volume::rt::StructureSet;
@@ -35,9 +35,45 @@ impl Default for BodyOptions {
     }
 }
 
+/// A body that cannot be found or changed as asked.
+#[derive(Debug, thiserror::Error)]
+pub enum BodyError {
+    #[error("no corner of the volume is air (below {0} HU), so the background cannot be grown")]
+    NoAirCorner(f64),
+    #[error("the volume holds no body (every voxel is background air)")]
+    NoBody,
+    #[error("the airway seed ({:.1}, {:.1}, {:.1}) mm is outside the volume", .0[0], .0[1], .0[2])]
+    SeedOutside([f64; 3]),
+    #[error(
+        "the airway seed voxel {seed:?} is {value:.0} HU, outside the airway range {lo}..{hi} HU"
+    )]
+    SeedValue {
+        seed: [usize; 3],
+        value: f64,
+        lo: f64,
+        hi: f64,
+    },
+    #[error("a skin depth of {0} mm is outside 0..100 mm")]
+    SkinDepth(f64),
+    #[error(
+        "the structure set has no body outline ROI (named one of {}); it has: {}",
+        BODY_ROI_NAMES.join(", "),
+        .0.join(", ")
+    )]
+    NoOutline(Vec<String>),
+    #[error(transparent)]
+    Grow(#[from] GrowError),
+    #[error(transparent)]
+    Volume(#[from] medxr_volume::VolumeError),
+    #[error(transparent)]
+    Structure(#[from] crate::structures::StructureError),
+}
+
+medxr_volume::error_messages!(BodyError);
+
 /// The air around the patient: voxels below `skin_hu` 6-connected to any corner of the volume
 /// that is itself air.
-pub fn background(ct: &Volume, skin_hu: f64) -> Result<Vec<bool>, String> {
+pub fn background(ct: &Volume, skin_hu: f64) -> Result<Vec<bool>, BodyError> {
     let [nx, ny, nz] = ct.geometry.size;
     let seeds: Vec<[usize; 3]> = [0, nx - 1]
         .into_iter()
@@ -46,9 +82,7 @@ pub fn background(ct: &Volume, skin_hu: f64) -> Result<Vec<bool>, String> {
         .filter(|&[i, j, k]| ct.value(i, j, k) < skin_hu)
         .collect();
     if seeds.is_empty() {
-        return Err(format!(
-            "no corner of the volume is air (below {skin_hu} HU), so the background cannot be grown"
-        ));
+        return Err(BodyError::NoAirCorner(skin_hu));
     }
     region_grow(
         ct,
@@ -60,11 +94,12 @@ pub fn background(ct: &Volume, skin_hu: f64) -> Result<Vec<bool>, String> {
         Connectivity::Six,
         None,
     )
+    .map_err(BodyError::Grow)
 }
 
 /// The patient's body: everything not background, reduced to its largest connected piece (the
 /// couch and other separate objects drop out). Lungs and airways stay inside.
-pub fn body_mask(ct: &Volume, options: &BodyOptions) -> Result<Vec<bool>, String> {
+pub fn body_mask(ct: &Volume, options: &BodyOptions) -> Result<Vec<bool>, BodyError> {
     let g = &ct.geometry;
     let outside = background(ct, options.skin_hu)?;
     let candidate: Vec<bool> = outside.iter().map(|b| !b).collect();
@@ -85,7 +120,7 @@ pub fn body_mask(ct: &Volume, options: &BodyOptions) -> Result<Vec<bool>, String
     };
     let body = keep_largest(&body, g.size, Connectivity::Six);
     if !body.iter().any(|b| *b) {
-        return Err("the volume holds no body (every voxel is background air)".into());
+        return Err(BodyError::NoBody);
     }
     Ok(body)
 }
@@ -97,19 +132,19 @@ pub fn airway_mask(
     seed_lps: DVec3,
     (lo, hi): (f64, f64),
     dilate_mm: f64,
-) -> Result<Vec<bool>, String> {
+) -> Result<Vec<bool>, BodyError> {
     let g = &ct.geometry;
-    let seed = g.nearest_voxel(seed_lps).ok_or_else(|| {
-        format!(
-            "the airway seed ({:.1}, {:.1}, {:.1}) mm is outside the volume",
-            seed_lps.x, seed_lps.y, seed_lps.z
-        )
-    })?;
+    let seed = g
+        .nearest_voxel(seed_lps)
+        .ok_or(BodyError::SeedOutside(seed_lps.to_array()))?;
     let value = ct.value(seed[0], seed[1], seed[2]);
     if !(lo..=hi).contains(&value) {
-        return Err(format!(
-            "the airway seed voxel {seed:?} is {value:.0} HU, outside the airway range {lo}..{hi} HU"
-        ));
+        return Err(BodyError::SeedValue {
+            seed,
+            value,
+            lo,
+            hi,
+        });
     }
     let grown = region_grow(
         ct,
@@ -178,11 +213,9 @@ pub fn body_surface(ct: &Volume, body: &[bool], skin_hu: f64) -> Mesh {
 /// corners, dilated by `depth_mm`, set to the volume's lowest value. Volume rendering then shows
 /// what lies under the skin (the paper's section 5.5.1, where the dilated background gets zero
 /// opacity).
-pub fn strip_skin(ct: &Volume, depth_mm: f64) -> Result<Volume, String> {
+pub fn strip_skin(ct: &Volume, depth_mm: f64) -> Result<Volume, BodyError> {
     if !(0.0..=100.0).contains(&depth_mm) {
-        return Err(format!(
-            "a skin depth of {depth_mm} mm is outside 0..100 mm"
-        ));
+        return Err(BodyError::SkinDepth(depth_mm));
     }
     let g = &ct.geometry;
     let outside = dilate(&background(ct, SKIN_HU)?, g.size, g.spacing, depth_mm);
@@ -203,8 +236,7 @@ pub fn strip_skin(ct: &Volume, depth_mm: f64) -> Result<Volume, String> {
         Rescale::IDENTITY,
         ct.modality,
         format!("{} without {depth_mm} mm of skin", ct.description),
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     stripped.inverted_display = ct.inverted_display;
     Ok(stripped)
 }
@@ -220,23 +252,13 @@ pub fn is_body_outline(name: &str) -> bool {
 /// The body surface from a structure set's EXTERNAL/BODY ROI (the first whose name matches, ignoring
 /// case): the closed surface around its contour slabs, whatever its contours do (islands, holes,
 /// branches), with the contours that were skipped or repaired.
-pub fn body_from_structures(set: &StructureSet) -> Result<(PlanarStructure, Mesh), String> {
+pub fn body_from_structures(set: &StructureSet) -> Result<(PlanarStructure, Mesh), BodyError> {
     let roi = set
         .rois
         .iter()
         .find(|r| is_body_outline(&r.name))
-        .ok_or_else(|| {
-            format!(
-                "the structure set has no body outline ROI (named one of {}); it has: {}",
-                BODY_ROI_NAMES.join(", "),
-                set.rois
-                    .iter()
-                    .map(|r| r.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
-        })?;
-    let structure = PlanarStructure::from_roi(roi).map_err(|e| e.to_string())?;
+        .ok_or_else(|| BodyError::NoOutline(set.rois.iter().map(|r| r.name.clone()).collect()))?;
+    let structure = PlanarStructure::from_roi(roi)?;
     let mesh = structure.surface(structure.default_pixel_mm());
     Ok((structure, mesh))
 }
@@ -270,7 +292,11 @@ mod tests {
         let airway = airway_mask(&ct, trachea, (-1024.0, -500.0), 0.0).unwrap();
         assert!(airway[g.linear_index(160, 116, 115)]);
         let e = airway_mask(&ct, DVec3::ZERO, (-700.0, -500.0), 0.0).unwrap_err();
-        assert!(e.contains("outside the airway range -700..-500 HU"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("outside the airway range -700..-500 HU"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -289,6 +315,7 @@ mod tests {
         assert!(
             strip_skin(&ct, -1.0)
                 .unwrap_err()
+                .to_string()
                 .contains("outside 0..100 mm")
         );
     }
@@ -348,6 +375,7 @@ mod tests {
         assert!(
             body_from_structures(&none)
                 .unwrap_err()
+                .to_string()
                 .contains("no body outline ROI")
         );
     }

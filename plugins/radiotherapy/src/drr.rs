@@ -87,26 +87,46 @@ pub struct MuVolume {
     occupied: Option<([f64; 3], [f64; 3])>,
 }
 
+/// A DRR that cannot be computed as asked.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum DrrError {
+    #[error("the beam-hardening mask has {mask} voxels but the CT has {ct}")]
+    MaskSize { mask: usize, ct: usize },
+    #[error(
+        "beam hardening needs a weight in [0, 2] and S(E0) in [0, 1], not {weight} and {low_energy_share}"
+    )]
+    Hardening { weight: f64, low_energy_share: f64 },
+    #[error("a DRR of {}x{} pixels is outside 1..8192 per side", .0[0], .0[1])]
+    Pixels([usize; 2]),
+    #[error(
+        "the detector needs a positive SID and size, not SID {sid} and {}x{} mm",
+        size_mm[0],
+        size_mm[1]
+    )]
+    Detector { sid: f64, size_mm: [f64; 2] },
+}
+
+medxr_volume::error_messages!(DrrError);
+
 impl MuVolume {
     pub fn new(
         ct: &Volume,
         attenuation: &Attenuation,
         hardening: Option<&BeamHardening>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, DrrError> {
         let g = &ct.geometry;
         if let Some(h) = hardening {
             if h.mask.len() != g.voxel_count() {
-                return Err(format!(
-                    "the beam-hardening mask has {} voxels but the CT has {}",
-                    h.mask.len(),
-                    g.voxel_count()
-                ));
+                return Err(DrrError::MaskSize {
+                    mask: h.mask.len(),
+                    ct: g.voxel_count(),
+                });
             }
             if !(0.0..=2.0).contains(&h.weight) || !(0.0..=1.0).contains(&h.low_energy_share) {
-                return Err(format!(
-                    "beam hardening needs a weight in [0, 2] and S(E0) in [0, 1], not {} and {}",
-                    h.weight, h.low_energy_share
-                ));
+                return Err(DrrError::Hardening {
+                    weight: h.weight,
+                    low_energy_share: h.low_energy_share,
+                });
             }
         }
         let factor = hardening.map_or(1.0, BeamHardening::factor);
@@ -161,18 +181,16 @@ pub struct Detector {
 }
 
 impl Detector {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), DrrError> {
         let [w, h] = self.pixels;
         if w == 0 || h == 0 || w > 8192 || h > 8192 {
-            return Err(format!(
-                "a DRR of {w}x{h} pixels is outside 1..8192 per side"
-            ));
+            return Err(DrrError::Pixels(self.pixels));
         }
         if !(self.sid > 0.0 && self.size_mm.iter().all(|s| *s > 0.0 && s.is_finite())) {
-            return Err(format!(
-                "the detector needs a positive SID and size, not SID {} and {}x{} mm",
-                self.sid, self.size_mm[0], self.size_mm[1]
-            ));
+            return Err(DrrError::Detector {
+                sid: self.sid,
+                size_mm: self.size_mm,
+            });
         }
         Ok(())
     }
@@ -225,7 +243,7 @@ pub fn optical_length(
     frame: &BeamFrame,
     detector: &Detector,
     integrator: Integrator,
-) -> Result<Vec<f32>, String> {
+) -> Result<Vec<f32>, DrrError> {
     detector.validate()?;
     let g = &mu.geometry;
     let to_index = g.index_to_physical_matrix().inverse();
@@ -902,6 +920,7 @@ mod tests {
             MuVolume::new(&ct, &a, Some(&bad))
                 .err()
                 .unwrap()
+                .to_string()
                 .contains("[0, 2]")
         );
     }
@@ -933,6 +952,7 @@ mod tests {
             }
             .validate()
             .unwrap_err()
+            .to_string()
             .contains("0x3")
         );
     }

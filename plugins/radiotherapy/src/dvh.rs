@@ -38,6 +38,8 @@ pub enum DvhError {
     TooManySamples { roi: String, samples: f64 },
 }
 
+medxr_volume::error_messages!(DvhError);
+
 /// The most samples one DVH may take (a 2 m body in 0.5 mm pixels is under a tenth of this).
 pub const MAX_SAMPLES: f64 = 2e9;
 

@@ -1,6 +1,6 @@
 //! Beams of an RT plan as the simulation uses them: pose, aperture and the plan's own SSD.
 
-use crate::beam::{Aperture, BeamPose, PatientPosition, beam_at};
+use crate::beam::{Aperture, BeamError, BeamPose, PatientPosition, beam_at};
 use medxr_volume::rt::Plan;
 
 #[derive(Clone, Debug, PartialEq)]
@@ -15,13 +15,13 @@ pub struct PlannedBeam {
 
 /// Every beam of `plan` at control point `control_point` (0: the first, where the field is set).
 /// A plan that does not say how the patient lies is taken as head first supine.
-pub fn planned_beams(plan: &Plan, control_point: usize) -> Result<Vec<PlannedBeam>, String> {
+pub fn planned_beams(plan: &Plan, control_point: usize) -> Result<Vec<PlannedBeam>, BeamError> {
     let position = match plan.patient_position.as_deref() {
         Some(code) => PatientPosition::from_dicom(code)?,
         None => PatientPosition::HeadFirstSupine,
     };
     if plan.beams.is_empty() {
-        return Err("the plan has no beams".into());
+        return Err(BeamError::NoBeams);
     }
     plan.beams
         .iter()

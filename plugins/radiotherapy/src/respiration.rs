@@ -8,12 +8,30 @@
 use crate::body::skin_value;
 use glam::DVec3;
 use medxr_mesh::Mesh;
+use medxr_mesh::contours::ContourError;
 use medxr_volume::Volume;
 use rayon::prelude::*;
 
 /// The traced body: `radii[k][a]` is the distance (mm) from the centre axis to the skin in slice
 /// `k` at angle `a * 360 / A` degrees, angles measured in the slice plane from the grid's +i axis
 /// towards +j (for an axial LPS grid: from the patient's left towards posterior).
+/// Body contours that cannot be traced or smoothed as asked.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum RespirationError {
+    #[error("{0} angles: use 8 to 3600")]
+    Angles(usize),
+    #[error("the body mask is empty")]
+    EmptyBody,
+    #[error("slice {0} holds no body; limit the slices to the body's extent")]
+    NoBodyInSlice(usize),
+    #[error("the moving-average kernel must be odd and at least 3, not {0}")]
+    Kernel(usize),
+    #[error("slice range {a}:{b} is outside the {slices} slices (0:{})", slices - 1)]
+    SliceRange { a: usize, b: usize, slices: usize },
+}
+
+medxr_volume::error_messages!(RespirationError);
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct BodyContours {
     /// The centre axis: a point of it (LPS) on slice 0 and the slice normal direction.
@@ -42,7 +60,7 @@ impl BodyContours {
     }
 
     /// The closed surface through every slice's contour.
-    pub fn surface(&self) -> Result<Mesh, String> {
+    pub fn surface(&self) -> Result<Mesh, ContourError> {
         let contours: Vec<Vec<DVec3>> = (0..self.radii.len())
             .map(|k| {
                 (0..self.angles())
@@ -61,10 +79,10 @@ pub fn trace(
     body: &[bool],
     skin_hu: f64,
     angles: usize,
-) -> Result<BodyContours, String> {
+) -> Result<BodyContours, RespirationError> {
     let g = &ct.geometry;
     if !(8..=3600).contains(&angles) {
-        return Err(format!("{angles} angles: use 8 to 3600"));
+        return Err(RespirationError::Angles(angles));
     }
     let [nx, ny, nz] = g.size;
     // The centre axis: the middle of the body's in-plane bounding box, one axis for all slices.
@@ -75,7 +93,7 @@ pub fn trace(
         hi = [hi[0].max(i), hi[1].max(j)];
     }
     if lo[0] == usize::MAX {
-        return Err("the body mask is empty".into());
+        return Err(RespirationError::EmptyBody);
     }
     let centre_index = DVec3::new(
         0.5 * (lo[0] + hi[0]) as f64,
@@ -137,9 +155,7 @@ pub fn trace(
         })
         .collect();
     if let Some(k) = radii.iter().position(|r| r.iter().all(|v| *v == 0.0)) {
-        return Err(format!(
-            "slice {k} holds no body; limit the slices to the body's extent"
-        ));
+        return Err(RespirationError::NoBodyInSlice(k));
     }
     Ok(BodyContours {
         centre,
@@ -227,22 +243,16 @@ fn ramp(x: f64, lo: f64, hi: f64, width: f64) -> f64 {
 pub fn smooth(
     contours: &BodyContours,
     options: &SmoothOptions,
-) -> Result<(BodyContours, SmoothReport), String> {
+) -> Result<(BodyContours, SmoothReport), RespirationError> {
     if options.kernel < 3 || options.kernel.is_multiple_of(2) {
-        return Err(format!(
-            "the moving-average kernel must be odd and at least 3, not {}",
-            options.kernel
-        ));
+        return Err(RespirationError::Kernel(options.kernel));
     }
     let slices = contours.radii.len();
     let angles = contours.angles();
     if let Some((a, b)) = options.slices
         && (a > b || b >= slices)
     {
-        return Err(format!(
-            "slice range {a}:{b} is outside the {slices} slices (0:{})",
-            slices - 1
-        ));
+        return Err(RespirationError::SliceRange { a, b, slices });
     }
     let angle_weight = |a: usize| -> f64 {
         let Some((lo, hi)) = options.angle_range else {
@@ -445,6 +455,10 @@ mod tests {
                 ..SmoothOptions::default()
             },
         );
-        assert!(bad.unwrap_err().contains("outside the 40 slices"));
+        assert!(
+            bad.unwrap_err()
+                .to_string()
+                .contains("outside the 40 slices")
+        );
     }
 }

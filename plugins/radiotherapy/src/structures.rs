@@ -35,6 +35,8 @@ pub enum StructureError {
     },
 }
 
+medxr_volume::error_messages!(StructureError);
+
 /// A contour that was skipped or repaired; the rest of the ROI still works.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ContourIssue {

@@ -4,6 +4,26 @@
 use crate::grid::{Connectivity, IndexBox, for_each_neighbour, ijk};
 use medxr_volume::Volume;
 
+/// Seeds a region cannot grow from.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum GrowError {
+    #[error("region growing needs at least one seed")]
+    NoSeed,
+    #[error("seed voxel {seed:?} is outside the {}x{}x{} grid", size[0], size[1], size[2])]
+    OutsideGrid { seed: [usize; 3], size: [usize; 3] },
+    #[error("seed voxel {0:?} is outside the bounding box")]
+    OutsideBounds([usize; 3]),
+    #[error("seed voxel {seed:?} has value {value} outside the interval [{lo}, {hi}]")]
+    SeedValue {
+        seed: [usize; 3],
+        value: f64,
+        lo: f64,
+        hi: f64,
+    },
+}
+
+medxr_volume::error_messages!(GrowError);
+
 /// Which voxels a region may grow into.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Accept {
@@ -20,22 +40,19 @@ pub fn region_grow(
     accept: Accept,
     connectivity: Connectivity,
     bounds: Option<IndexBox>,
-) -> Result<Vec<bool>, String> {
+) -> Result<Vec<bool>, GrowError> {
     let g = &volume.geometry;
     let size = g.size;
     if seeds.is_empty() {
-        return Err("region growing needs at least one seed".into());
+        return Err(GrowError::NoSeed);
     }
     let value = |[i, j, k]: [usize; 3]| volume.value(i, j, k);
     for &s in seeds {
         if (0..3).any(|a| s[a] >= size[a]) {
-            return Err(format!(
-                "seed voxel {s:?} is outside the {}x{}x{} grid",
-                size[0], size[1], size[2]
-            ));
+            return Err(GrowError::OutsideGrid { seed: s, size });
         }
         if bounds.is_some_and(|b| !b.contains(s)) {
-            return Err(format!("seed voxel {s:?} is outside the bounding box"));
+            return Err(GrowError::OutsideBounds(s));
         }
     }
     let (lo, hi) = match accept {
@@ -46,10 +63,12 @@ pub fn region_grow(
         }
     };
     if let Some(&s) = seeds.iter().find(|&&s| !(lo..=hi).contains(&value(s))) {
-        return Err(format!(
-            "seed voxel {s:?} has value {} outside the interval [{lo}, {hi}]",
-            value(s)
-        ));
+        return Err(GrowError::SeedValue {
+            seed: s,
+            value: value(s),
+            lo,
+            hi,
+        });
     }
     let mut region = vec![false; g.voxel_count()];
     let mut queue: Vec<usize> = Vec::new();
@@ -184,7 +203,7 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(
-            err,
+            err.to_string(),
             "seed voxel [7, 7, 0] has value 0 outside the interval [50, 200]"
         );
         let err = region_grow(
@@ -195,6 +214,9 @@ mod tests {
             None,
         )
         .unwrap_err();
-        assert_eq!(err, "seed voxel [9, 0, 0] is outside the 8x8x4 grid");
+        assert_eq!(
+            err.to_string(),
+            "seed voxel [9, 0, 0] is outside the 8x8x4 grid"
+        );
     }
 }

@@ -8,12 +8,13 @@
 use crate::grid::IndexBox;
 use crate::labelmap::{LABEL_PALETTE, LabelMap, SegmentInfo};
 use glam::DVec3;
+use medxr_volume::error::WriteError;
 use medxr_volume::{Geometry, LoadError, LoadOptions, Volume};
 use std::io::Write;
 use std::path::Path;
 
 /// Write `map` as a Slicer segmentation. The file's geometry is the reference grid's, exactly.
-pub fn write_seg_nrrd(map: &LabelMap, path: &Path) -> Result<(), String> {
+pub fn write_seg_nrrd(map: &LabelMap, path: &Path) -> Result<(), WriteError> {
     let g = &map.geometry;
     let vector = |v: DVec3| format!("({},{},{})", v.x, v.y, v.z);
     let directions: Vec<String> = (0..3)
@@ -53,7 +54,7 @@ pub fn write_seg_nrrd(map: &LabelMap, path: &Path) -> Result<(), String> {
                Segmentation_MasterRepresentation:=Binary labelmap\n\
                Segmentation_ReferenceImageExtentOffset:=0 0 0\n\
                Segmentation_SourceRepresentation:=Binary labelmap\n\n";
-    let fail = |e: std::io::Error| format!("{}: cannot write: {e}", path.display());
+    let fail = |e: std::io::Error| WriteError::io(path, e);
     let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(fail)?);
     out.write_all(header.as_bytes()).map_err(fail)?;
     let mut encoder = flate2::write::GzEncoder::new(out, flate2::Compression::new(6));
@@ -62,7 +63,7 @@ pub fn write_seg_nrrd(map: &LabelMap, path: &Path) -> Result<(), String> {
 }
 
 /// Write the label values as a NIfTI-1 label map (values only: NIfTI has no segment table).
-pub fn write_nifti(map: &LabelMap, path: &Path) -> Result<(), String> {
+pub fn write_nifti(map: &LabelMap, path: &Path) -> Result<(), WriteError> {
     let gzip = path.to_string_lossy().ends_with(".gz");
     medxr_volume::write::write_nifti(&map.to_volume(), path, gzip)
 }
@@ -181,7 +182,7 @@ pub fn read_labels(path: &Path, reference: Option<&Geometry>) -> Result<LabelMap
             labels[at] = value;
         }
     }
-    LabelMap::from_parts(grid, labels, segments).map_err(fail)
+    LabelMap::from_parts(grid, labels, segments).map_err(|e| fail(e.to_string()))
 }
 
 /// Integer voxel offset of `file`'s grid on `reference`'s: the same spacing and axes, origins a

@@ -9,6 +9,23 @@ use std::collections::BTreeMap;
 pub use medxr_slicing::overlay::LABEL_PALETTE;
 
 /// One segment: what the user calls it, how it is drawn and the voxel value that marks it.
+/// A label map that cannot be made as asked.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum LabelMapError {
+    #[error("{labels} label voxels for a grid of {grid}")]
+    VoxelCount { labels: usize, grid: usize },
+    #[error("segment {0:?} has label value 0, which is background")]
+    Background(String),
+    #[error("two segments share label value {0}")]
+    SharedValue(u8),
+    #[error("voxels have label value {0}, which no segment declares")]
+    Undeclared(u8),
+    #[error("all 255 label values are in use")]
+    Full,
+}
+
+medxr_volume::error_messages!(LabelMapError);
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct SegmentInfo {
     /// Stable identifier (Slicer's `SegmentN_ID`), kept through renames.
@@ -100,30 +117,24 @@ impl LabelMap {
         geometry: Geometry,
         labels: Vec<u8>,
         segments: Vec<SegmentInfo>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, LabelMapError> {
         if labels.len() != geometry.voxel_count() {
-            return Err(format!(
-                "{} label voxels for a grid of {}",
-                labels.len(),
-                geometry.voxel_count()
-            ));
+            return Err(LabelMapError::VoxelCount {
+                labels: labels.len(),
+                grid: geometry.voxel_count(),
+            });
         }
         let mut known = [false; 256];
         for s in &segments {
             if s.value == 0 {
-                return Err(format!(
-                    "segment {:?} has label value 0, which is background",
-                    s.name
-                ));
+                return Err(LabelMapError::Background(s.name.clone()));
             }
             if std::mem::replace(&mut known[s.value as usize], true) {
-                return Err(format!("two segments share label value {}", s.value));
+                return Err(LabelMapError::SharedValue(s.value));
             }
         }
         if let Some(&v) = labels.iter().find(|&&v| v != 0 && !known[v as usize]) {
-            return Err(format!(
-                "voxels have label value {v}, which no segment declares"
-            ));
+            return Err(LabelMapError::Undeclared(v));
         }
         Ok(Self {
             geometry,
@@ -152,10 +163,14 @@ impl LabelMap {
 
     /// Add an empty segment with the lowest free value and the next palette colour when `color`
     /// is `None`; an undoable step.
-    pub fn add_segment(&mut self, name: &str, color: Option<[f32; 3]>) -> Result<u8, String> {
+    pub fn add_segment(
+        &mut self,
+        name: &str,
+        color: Option<[f32; 3]>,
+    ) -> Result<u8, LabelMapError> {
         let value = (1..=u8::MAX)
             .find(|v| self.segment(*v).is_none())
-            .ok_or("all 255 label values are in use")?;
+            .ok_or(LabelMapError::Full)?;
         let color = color.unwrap_or(LABEL_PALETTE[(value as usize - 1) % LABEL_PALETTE.len()]);
         let id = (1..)
             .map(|n| format!("Segment_{n}"))
@@ -582,8 +597,11 @@ mod tests {
             value: 1,
         };
         let err = LabelMap::from_parts(g.clone(), vec![1, 2], vec![seg.clone()]).unwrap_err();
-        assert_eq!(err, "voxels have label value 2, which no segment declares");
+        assert_eq!(
+            err.to_string(),
+            "voxels have label value 2, which no segment declares"
+        );
         let err = LabelMap::from_parts(g, vec![1, 1], vec![seg.clone(), seg]).unwrap_err();
-        assert_eq!(err, "two segments share label value 1");
+        assert_eq!(err.to_string(), "two segments share label value 1");
     }
 }

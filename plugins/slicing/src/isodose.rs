@@ -23,7 +23,7 @@ pub enum IsodoseLevel {
 
 impl IsodoseLevel {
     /// "12.5" (Gy) or "95%".
-    pub fn parse(text: &str) -> Result<Self, String> {
+    pub fn parse(text: &str) -> Result<Self, IsodoseError> {
         let t = text.trim();
         let (number, percent) = match t.strip_suffix('%') {
             Some(n) => (n.trim(), true),
@@ -35,23 +35,30 @@ impl IsodoseLevel {
             } else {
                 Self::Gy(v)
             }),
-            _ => Err(format!(
-                "isodose level {text:?} is neither a positive dose in Gy nor a percentage like 95%"
-            )),
+            _ => Err(IsodoseError::NotALevel(text.to_string())),
         }
     }
 
     /// The level in Gy; percentages need the prescription.
-    pub fn gy(self, prescription_gy: Option<f64>) -> Result<f64, String> {
+    pub fn gy(self, prescription_gy: Option<f64>) -> Result<f64, IsodoseError> {
         match (self, prescription_gy) {
             (Self::Gy(g), _) => Ok(g),
             (Self::Percent(p), Some(rx)) => Ok(p / 100.0 * rx),
-            (Self::Percent(p), None) => Err(format!(
-                "isodose level {p}% needs a prescription: give the plan or a prescription dose"
-            )),
+            (Self::Percent(p), None) => Err(IsodoseError::NoPrescription(p)),
         }
     }
 }
+
+/// An isodose level that cannot be used.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum IsodoseError {
+    #[error("isodose level {0:?} is neither a positive dose in Gy nor a percentage like 95%")]
+    NotALevel(String),
+    #[error("isodose level {0}% needs a prescription: give the plan or a prescription dose")]
+    NoPrescription(f64),
+}
+
+medxr_volume::error_messages!(IsodoseError);
 
 /// Levels as planning systems show them by default, in % of the prescription.
 pub const DEFAULT_PERCENTS: [f64; 6] = [30.0, 50.0, 70.0, 90.0, 95.0, 105.0];
@@ -295,11 +302,9 @@ mod tests {
         assert_eq!(IsodoseLevel::parse("12.5"), Ok(IsodoseLevel::Gy(12.5)));
         assert_eq!(IsodoseLevel::parse(" 20 Gy"), Ok(IsodoseLevel::Gy(20.0)));
         assert_eq!(IsodoseLevel::Percent(50.0).gy(Some(14.0)), Ok(7.0));
-        assert!(
-            IsodoseLevel::Percent(50.0)
-                .gy(None)
-                .unwrap_err()
-                .contains("needs a prescription")
+        assert_eq!(
+            IsodoseLevel::Percent(50.0).gy(None),
+            Err(IsodoseError::NoPrescription(50.0))
         );
         assert!(IsodoseLevel::parse("-3").is_err());
         assert!(IsodoseLevel::parse("hot").is_err());

@@ -35,12 +35,13 @@ pub(crate) fn data_file_beside(
     let path = header_path.parent().unwrap_or(Path::new(".")).join(name);
     match File::open(&path) {
         Ok(file) => Ok((path, Data::File { file, start: 0 })),
-        Err(e) => Err(LoadError::new(
+        Err(e) => Err(LoadError::caused(
             &path,
             format!(
-                "cannot read the data file named by {}: {e}",
+                "cannot read the data file named by {}",
                 header_path.display()
             ),
+            e,
         )),
     }
 }

@@ -3,7 +3,7 @@
 //! decoded in parallel in any transfer syntax dicom-rs decodes, and assembled with the geometry
 //! SimpleITK (ITK's ImageSeriesReader over GDCM) reports.
 
-use crate::error::LoadError;
+use crate::error::{LoadError, Problem};
 use crate::geometry::Geometry;
 use crate::scalar::MAX_VOLUME_BYTES;
 use crate::volume::{Modality, Rescale, Volume, Voxels};
@@ -189,7 +189,7 @@ const HEADER_PREFIX: u64 = 16 << 10;
 pub(crate) fn open(
     path: &Path,
     extent: Extent,
-) -> Result<dicom_object::DefaultDicomObject, String> {
+) -> Result<dicom_object::DefaultDicomObject, Problem> {
     use std::io::Read;
     if extent == Extent::Header {
         let mut limit = HEADER_PREFIX;
@@ -197,7 +197,7 @@ pub(crate) fn open(
             let mut prefix = Vec::new();
             std::fs::File::open(path)
                 .and_then(|f| f.take(limit).read_to_end(&mut prefix))
-                .map_err(|e| format!("cannot read: {e}"))?;
+                .map_err(|e| Problem::caused("cannot read", e))?;
             if (prefix.len() as u64) < limit {
                 return parse(&prefix, extent);
             }
@@ -210,7 +210,7 @@ pub(crate) fn open(
             limit *= 4;
         }
     }
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    let bytes = std::fs::read(path).map_err(|e| Problem::caused("cannot read", e))?;
     parse(&bytes, extent)
 }
 
@@ -512,14 +512,17 @@ impl LengthWalker<'_> {
 
 /// Parse a DICOM file from memory: with preamble and "DICM", with "DICM" only, or a bare data set
 /// in implicit or explicit little endian (as many RT exports are stored).
-fn parse(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
+fn parse(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDicomObject, Problem> {
     // Parse only up to the end of the pixel data: junk after it can declare any length.
     let end = declared_lengths_fit(bytes, false)?;
     parse_checked(&bytes[..end], extent)
 }
 
 /// [`parse`] for bytes whose declared lengths were checked.
-fn parse_checked(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDicomObject, String> {
+fn parse_checked(
+    bytes: &[u8],
+    extent: Extent,
+) -> Result<dicom_object::DefaultDicomObject, Problem> {
     let options = || {
         let o = OpenFileOptions::new().read_preamble(ReadPreamble::Never);
         match extent {
@@ -540,12 +543,12 @@ fn parse_checked(bytes: &[u8], extent: Extent) -> Result<dicom_object::DefaultDi
     };
     options()
         .from_reader(body)
-        .map_err(|e| format!("cannot read as DICOM: {}", crate::error::error_line(&e)))
+        .map_err(|e| Problem::caused("cannot read as DICOM", e))
 }
 
 /// A data set with no file meta group: little endian, implicit VR unless the first element
 /// carries an explicit VR.
-fn parse_bare_dataset(bytes: &[u8]) -> Result<dicom_object::DefaultDicomObject, String> {
+fn parse_bare_dataset(bytes: &[u8]) -> Result<dicom_object::DefaultDicomObject, Problem> {
     use dicom_transfer_syntax_registry::entries::{
         EXPLICIT_VR_LITTLE_ENDIAN, IMPLICIT_VR_LITTLE_ENDIAN,
     };
@@ -561,25 +564,17 @@ fn parse_bare_dataset(bytes: &[u8]) -> Result<dicom_object::DefaultDicomObject, 
     } else {
         IMPLICIT_VR_LITTLE_ENDIAN.erased()
     };
-    let dataset = InMemDicomObject::read_dataset_with_ts(bytes, &ts).map_err(|e| {
-        format!(
-            "cannot read the data set (no file meta group): {}",
-            crate::error::error_line(&e)
-        )
-    })?;
+    let cannot_read = "cannot read the data set (no file meta group)";
+    let dataset = InMemDicomObject::read_dataset_with_ts(bytes, &ts)
+        .map_err(|e| Problem::caused(cannot_read, e))?;
     dataset
         .with_meta(dicom_object::meta::FileMetaTableBuilder::new().transfer_syntax(ts.uid()))
-        .map_err(|e| {
-            format!(
-                "cannot read the data set (no file meta group): {}",
-                crate::error::error_line(&e)
-            )
-        })
+        .map_err(|e| Problem::caused(cannot_read, e))
 }
 
 /// The header of one file as a (partial) series of its planes; `None` for non-image objects
 /// (structure sets, plans, DICOMDIRs).
-fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, String> {
+fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Problem> {
     let obj = match memory {
         Some(bytes) => parse(bytes, Extent::Header)?,
         None => open(path, Extent::Header)?,
@@ -593,7 +588,7 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
     };
     let modality = text(&obj, tags::MODALITY).unwrap_or_default();
     if rows <= 0 || columns <= 0 {
-        return Err(format!("image of {rows} rows by {columns} columns"));
+        return Err(format!("image of {rows} rows by {columns} columns").into());
     }
     let frames = int(&obj, tags::NUMBER_OF_FRAMES).unwrap_or(1).max(1);
     let shared = first_item(&obj, tags::SHARED_FUNCTIONAL_GROUPS_SEQUENCE);
@@ -608,7 +603,8 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
         return Err(format!(
             "{} per-frame functional groups for {frames} frames",
             groups.len()
-        ));
+        )
+        .into());
     }
     let group = |f: usize| per_frame.as_ref().map(|g| &g[f]);
     let orientation = functional(
@@ -644,7 +640,7 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
             continue;
         };
         if v.len() != 2 {
-            return Err(format!("{name} has {} values", v.len()));
+            return Err(format!("{name} has {} values", v.len()).into());
         }
         if v.iter().all(|s| s.is_finite() && *s > 0.0) {
             pixel_spacing = Some([v[1], v[0]]);
@@ -669,7 +665,8 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
     if !matches!(bits_allocated, 8 | 16 | 32) {
         return Err(format!(
             "{bits_allocated} bits allocated per pixel is not supported (8, 16 and 32 are)"
-        ));
+        )
+        .into());
     }
     let layout = SampleLayout {
         bits_allocated,
@@ -753,7 +750,7 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Str
 }
 
 /// Files a DICOMDIR references, resolved against its folder.
-fn dicomdir_files(path: &Path) -> Result<Vec<PathBuf>, String> {
+fn dicomdir_files(path: &Path) -> Result<Vec<PathBuf>, Problem> {
     let obj = open(path, Extent::All)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let records = obj
@@ -811,10 +808,10 @@ fn is_dicomdir(path: &Path) -> bool {
 /// Every image series under `path` (a folder, a DICOMDIR or one file), in a stable order.
 /// Files that are not DICOM are skipped inside folders; a single file must be readable.
 pub fn scan(path: &Path) -> Result<Vec<Series>, LoadError> {
-    let fail = |problem: String| LoadError::new(path, problem);
+    let fail = |problem: Problem| LoadError::new(path, problem);
     let files = if path.is_dir() {
         let mut files = Vec::new();
-        walk(path, &mut files).map_err(|e| fail(format!("cannot list the folder: {e}")))?;
+        walk(path, &mut files).map_err(|e| LoadError::caused(path, "cannot list the folder", e))?;
         let dicomdir = files.iter().find(|f| is_dicomdir(f)).cloned();
         match dicomdir.filter(|d| d.parent() == Some(path)) {
             Some(d) => dicomdir_files(&d).map_err(|e| LoadError::new(&d, e))?,
@@ -1130,7 +1127,7 @@ fn decode_file<T: Sample>(
     series: &Series,
     planes: &mut [&mut [T]],
     memory: Option<&[u8]>,
-) -> Result<(), String> {
+) -> Result<(), Problem> {
     let read;
     let bytes = match memory {
         Some(bytes) => bytes,
@@ -1147,11 +1144,11 @@ fn decode_file<T: Sample>(
         if let Some(pixels) =
             trailing_pixel_bytes(bytes, transfer_syntax, frame_bytes * (*frame as usize + 1))
         {
-            return unpack(
+            return Ok(unpack(
                 &pixels[*frame as usize * frame_bytes..],
                 series.layout,
                 planes[0],
-            );
+            )?);
         }
     }
     let obj = parse(bytes, Extent::Pixels)?;
@@ -1177,7 +1174,7 @@ fn decode_file<T: Sample>(
         }
     }
     let pixels = guarded_decode(|| obj.decode_pixel_data(), transfer_syntax)?
-        .map_err(|e| format!("cannot decode pixel data: {}", crate::error::error_line(&e)))?;
+        .map_err(|e| Problem::caused("cannot decode pixel data", e))?;
     if pixels.rows() as usize != series.rows || pixels.columns() as usize != series.columns {
         return Err(format!(
             "image is {}x{} but its series is {}x{}",
@@ -1185,20 +1182,23 @@ fn decode_file<T: Sample>(
             pixels.rows(),
             series.columns,
             series.rows
-        ));
+        )
+        .into());
     }
     if pixels.samples_per_pixel() != 1 {
         return Err(format!(
             "{} samples per pixel: only greyscale images form volumes",
             pixels.samples_per_pixel()
-        ));
+        )
+        .into());
     }
     if pixels.bits_allocated() != series.layout.bits_allocated {
         return Err(format!(
             "{} bits allocated, the header said {}",
             pixels.bits_allocated(),
             series.layout.bits_allocated
-        ));
+        )
+        .into());
     }
     for (&f, out) in frames.iter().zip(planes.iter_mut()) {
         let data = pixels

@@ -91,7 +91,7 @@ pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
     let mut head = [0u8; 132];
     let read = std::fs::File::open(path)
         .and_then(|mut f| f.read(&mut head))
-        .map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
+        .map_err(|e| LoadError::caused(path, "cannot read", e))?;
     let head = &head[..read];
     if head.starts_with(b"NRRD") {
         return Ok(Format::Nrrd);

@@ -6,7 +6,7 @@
 //! informative and, as in ITK, not used.
 
 use crate::data::{Compression, Data, data_file_beside, inflate_voxels, read_head};
-use crate::error::LoadError;
+use crate::error::{LoadError, WriteError};
 use crate::geometry::Geometry;
 use crate::scalar::{ScalarType, payload_bytes};
 use crate::volume::{Modality, Rescale, Volume};
@@ -103,7 +103,7 @@ fn scalar_type(name: &str) -> Option<ScalarType> {
 
 /// Read a MetaImage (`.mha` or `.mhd`). Raw data are read straight into the voxels.
 pub fn read(path: &Path) -> Result<Volume, LoadError> {
-    let cannot_read = |e: std::io::Error| LoadError::new(path, format!("cannot read: {e}"));
+    let cannot_read = |e: std::io::Error| LoadError::caused(path, "cannot read", e);
     let mut file = File::open(path).map_err(cannot_read)?;
     let mut head = read_head(&mut file, MAX_HEADER_BYTES as u64).map_err(cannot_read)?;
     if head.len() < MAX_HEADER_BYTES {
@@ -281,7 +281,7 @@ fn decode_parsed(header: &Header, attached: Data, path: &Path) -> Result<Volume,
 
 /// Write `volume` as a MetaImage: `.mha` with the data after the header, or `.mhd` with a raw
 /// data file of the same stem beside it. Little endian, uncompressed, the physical values.
-pub fn write(volume: &Volume, path: &Path) -> Result<(), String> {
+pub fn write(volume: &Volume, path: &Path) -> Result<(), WriteError> {
     let voxels = crate::write::physical_voxels(volume);
     let element = match voxels {
         crate::volume::Voxels::U8(_) => "MET_UCHAR",
@@ -306,7 +306,7 @@ pub fn write(volume: &Volume, path: &Path) -> Result<(), String> {
     let data_name = if detached {
         let stem = path
             .file_stem()
-            .ok_or_else(|| format!("{}: no file name", path.display()))?;
+            .ok_or_else(|| WriteError::refused(path, "no file name"))?;
         format!("{}.raw", stem.to_string_lossy())
     } else {
         "LOCAL".to_string()
@@ -324,7 +324,7 @@ pub fn write(volume: &Volume, path: &Path) -> Result<(), String> {
         g.size[2],
     );
     let body = crate::write::le_bytes(&voxels);
-    let fail = |p: &Path, e: std::io::Error| format!("{}: cannot write: {e}", p.display());
+    let fail = |p: &Path, e: std::io::Error| WriteError::io(p, e);
     if detached {
         let data_path = path.with_file_name(&data_name);
         std::fs::write(&data_path, &body).map_err(|e| fail(&data_path, e))?;

@@ -70,7 +70,7 @@ impl Reader<'_> {
 }
 
 /// Parse a NIfTI-1 (348-byte) or NIfTI-2 (540-byte) header from the start of `bytes`.
-pub fn parse_header(bytes: &[u8]) -> Result<NiftiHeader, String> {
+pub(crate) fn parse_header(bytes: &[u8]) -> Result<NiftiHeader, String> {
     if bytes.len() < 4 {
         return Err("file is too short for a NIfTI header".into());
     }
@@ -298,7 +298,7 @@ fn sform_and_qform_similar(sform: &Affine, qform: &Affine) -> bool {
 }
 
 /// Patient geometry (LPS) of the first three axes, choosing qform or sform as ITK does.
-pub fn geometry(header: &NiftiHeader) -> Result<Geometry, String> {
+pub(crate) fn geometry(header: &NiftiHeader) -> Result<Geometry, String> {
     let size = [
         header.dim[1] as usize,
         dim_or_one(header, 2),
@@ -367,7 +367,7 @@ fn is_gzip(bytes: &[u8]) -> bool {
 /// Read frame `frame` (0-based) of a NIfTI file. Input files are opened read-only; raw data
 /// are read straight into the voxels.
 pub fn read(path: &Path, frame: usize) -> Result<Volume, LoadError> {
-    let cannot_read = |e: std::io::Error| LoadError::new(path, format!("cannot read: {e}"));
+    let cannot_read = |e: std::io::Error| LoadError::caused(path, "cannot read", e);
     let mut file = File::open(path).map_err(cannot_read)?;
     let mut head = read_head(&mut file, 540 + 8).map_err(cannot_read)?;
     if is_gzip(&head) {
@@ -472,17 +472,13 @@ fn volume_of(
         own.voxels(range, frame, scalar, count, big_endian)
     } else {
         let mut image = File::open(&data_path).map_err(|e| {
-            data_fail(format!(
-                "cannot read the image file of {}: {e}",
-                path.display()
-            ))
+            let problem = format!("cannot read the image file of {}", path.display());
+            LoadError::caused(&data_path, problem, e)
         })?;
-        let mut head =
-            read_head(&mut image, 2).map_err(|e| data_fail(format!("cannot read: {e}")))?;
+        let cannot_read = |e| LoadError::caused(&data_path, "cannot read", e);
+        let mut head = read_head(&mut image, 2).map_err(cannot_read)?;
         if is_gzip(&head) {
-            image
-                .read_to_end(&mut head)
-                .map_err(|e| data_fail(format!("cannot read: {e}")))?;
+            image.read_to_end(&mut head).map_err(cannot_read)?;
             Payload::Gzip(&head).voxels(range, frame, scalar, count, big_endian)
         } else {
             Payload::Plain(Data::File {

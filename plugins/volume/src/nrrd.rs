@@ -103,7 +103,7 @@ fn parse_numbers<T: std::str::FromStr>(field: &str, value: &str) -> Result<Vec<T
 
 /// Parse the header text (magic line included). Returns the header and the byte offset after it
 /// (the start of attached data).
-pub fn parse_header(bytes: &[u8]) -> Result<(NrrdHeader, usize), String> {
+pub(crate) fn parse_header(bytes: &[u8]) -> Result<(NrrdHeader, usize), String> {
     if !bytes.starts_with(b"NRRD000") {
         return Err("not a NRRD file (no NRRD000x magic)".into());
     }
@@ -231,7 +231,7 @@ pub struct Segment {
 }
 
 /// The segments a Slicer segmentation header declares, in order; empty for other NRRDs.
-pub fn segments(header: &NrrdHeader) -> Result<Vec<Segment>, String> {
+pub(crate) fn segments(header: &NrrdHeader) -> Result<Vec<Segment>, String> {
     let value = |n: usize, key: &str| {
         let wanted = format!("Segment{n}_{key}");
         header
@@ -278,8 +278,7 @@ pub struct Segmentation {
 
 /// Read a Slicer `.seg.nrrd`, single- or multi-layer.
 pub fn read_segmentation(path: &Path) -> Result<Segmentation, LoadError> {
-    let bytes =
-        std::fs::read(path).map_err(|e| LoadError::new(path, format!("cannot read: {e}")))?;
+    let bytes = std::fs::read(path).map_err(|e| LoadError::caused(path, "cannot read", e))?;
     let (header, _) = parse_header(&bytes).map_err(|e| LoadError::new(path, e))?;
     let segments = segments(&header).map_err(|e| LoadError::new(path, e))?;
     let layers = decode_components(&bytes, path)?;
@@ -437,7 +436,7 @@ fn single(mut volumes: Vec<Volume>, path: &Path) -> Result<Volume, LoadError> {
 
 /// [`decode_components`] of the file at `path`, its header read first and its data after.
 fn read_components(path: &Path) -> Result<Vec<Volume>, LoadError> {
-    let cannot_read = |e: std::io::Error| LoadError::new(path, format!("cannot read: {e}"));
+    let cannot_read = |e: std::io::Error| LoadError::caused(path, "cannot read", e);
     let mut file = File::open(path).map_err(cannot_read)?;
     let head = read_head(&mut file, HEAD_BYTES).map_err(cannot_read)?;
     // The blank line that ends the header.

@@ -42,19 +42,40 @@ pub struct StructureSet {
 
 impl StructureSet {
     /// The ROI named `wanted` (or numbered, as text); the error lists what the set has.
-    pub fn roi(&self, wanted: &str) -> Result<&Roi, String> {
+    pub fn roi(&self, wanted: &str) -> Result<&Roi, NoSuchRoi> {
         self.rois
             .iter()
             .find(|r| r.name == wanted || r.number.to_string() == wanted)
-            .ok_or_else(|| {
-                let names: Vec<String> = self
+            .ok_or_else(|| NoSuchRoi {
+                wanted: wanted.to_string(),
+                available: self
                     .rois
                     .iter()
                     .map(|r| format!("{} ({})", r.name, r.number))
-                    .collect();
-                format!("no ROI {wanted:?}; it has {}", names.join(", "))
+                    .collect(),
             })
     }
+}
+
+/// A structure set has no ROI of the name or number asked for.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("no ROI {wanted:?}; it has {}", available.join(", "))]
+pub struct NoSuchRoi {
+    pub wanted: String,
+    /// Each ROI as "name (number)".
+    pub available: Vec<String>,
+}
+
+/// Two RT objects (or an object and its image) in different frames of reference.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "the {what} is in frame of reference {uid}, the {against} in {other}: their coordinates do not match (--ignore-frame-of-reference to go on anyway)"
+)]
+pub struct FrameMismatch {
+    pub what: String,
+    pub uid: String,
+    pub against: String,
+    pub other: String,
 }
 
 fn items(obj: &InMemDicomObject, tag: dicom_object::Tag) -> &[InMemDicomObject] {
@@ -80,7 +101,7 @@ const RT_PLAN: &str = "1.2.840.10008.5.1.4.1.1.481.5";
 /// Read an RTSTRUCT file.
 pub fn read_structure_set(path: &Path) -> Result<StructureSet, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let obj = open(path, Extent::All).map_err(fail)?;
+    let obj = open(path, Extent::All).map_err(|e| LoadError::new(path, e))?;
     if sop_class(&obj) != RT_STRUCTURE_SET {
         return Err(fail("not an RT structure set".into()));
     }
@@ -195,7 +216,7 @@ pub struct Plan {
 /// Read an RTPLAN file. Control points carry forward what earlier ones set, as the standard says.
 pub fn read_plan(path: &Path) -> Result<Plan, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let obj = open(path, Extent::All).map_err(fail)?;
+    let obj = open(path, Extent::All).map_err(|e| LoadError::new(path, e))?;
     if sop_class(&obj) != RT_PLAN {
         return Err(fail("not an RT plan".into()));
     }
@@ -308,7 +329,7 @@ const RT_DOSE: &str = "1.2.840.10008.5.1.4.1.1.481.2";
 /// Read an RTDOSE file's units, summation type and frame of reference (not its pixels).
 pub fn read_dose_info(path: &Path) -> Result<DoseInfo, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let obj = open(path, Extent::Header).map_err(fail)?;
+    let obj = open(path, Extent::Header).map_err(|e| LoadError::new(path, e))?;
     if sop_class(&obj) != RT_DOSE {
         return Err(fail("not an RT dose".into()));
     }
@@ -326,11 +347,15 @@ pub fn check_frame_of_reference(
     uid: Option<&str>,
     against: &str,
     other: Option<&str>,
-) -> Result<(), String> {
+) -> Result<(), FrameMismatch> {
     match (uid, other) {
-        (Some(a), Some(b)) if a != b => Err(format!(
-            "the {what} is in frame of reference {a}, the {against} in {b}: their coordinates do not match (--ignore-frame-of-reference to go on anyway)"
-        )),
+        (Some(a), Some(b)) if a != b => Err(FrameMismatch {
+            what: what.to_string(),
+            uid: a.to_string(),
+            against: against.to_string(),
+            other: b.to_string(),
+        }),
         _ => Ok(()),
     }
 }
+crate::error_messages!(NoSuchRoi, FrameMismatch);

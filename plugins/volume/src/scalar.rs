@@ -91,7 +91,7 @@ impl ScalarType {
 }
 
 /// Bytes needed for `count` voxels of `scalar`, or why that is not a real volume.
-pub fn payload_bytes(size: &[usize], scalar: ScalarType) -> Result<u64, String> {
+pub(crate) fn payload_bytes(size: &[usize], scalar: ScalarType) -> Result<u64, String> {
     let count = size
         .iter()
         .try_fold(1u64, |acc, &n| acc.checked_mul(n as u64));

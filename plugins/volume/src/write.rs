@@ -1,6 +1,7 @@
 //! Writing volumes as NRRD (geometry exact to the last bit of every f64) and NIfTI-1 (geometry to
 //! float precision, as the format stores it), so `medxr convert` round-trips.
 
+use crate::error::WriteError;
 use crate::volume::{Rescale, Volume, Voxels};
 use std::io::Write;
 use std::path::Path;
@@ -43,8 +44,8 @@ pub(crate) fn le_bytes(voxels: &Voxels) -> Vec<u8> {
 }
 
 /// Write `plain` as it is, then `body`, gzip-compressed when `gzip`.
-fn write_file(path: &Path, plain: &[u8], body: &[u8], gzip: bool) -> Result<(), String> {
-    let fail = |e: std::io::Error| format!("{}: cannot write: {e}", path.display());
+fn write_file(path: &Path, plain: &[u8], body: &[u8], gzip: bool) -> Result<(), WriteError> {
+    let fail = |e: std::io::Error| WriteError::io(path, e);
     let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(fail)?);
     out.write_all(plain).map_err(fail)?;
     if gzip {
@@ -58,7 +59,7 @@ fn write_file(path: &Path, plain: &[u8], body: &[u8], gzip: bool) -> Result<(), 
 }
 
 /// Write `volume` as an attached-data NRRD in LPS space (gzip-encoded when `gzip`).
-pub fn write_nrrd(volume: &Volume, path: &Path, gzip: bool) -> Result<(), String> {
+pub fn write_nrrd(volume: &Volume, path: &Path, gzip: bool) -> Result<(), WriteError> {
     let voxels = physical_voxels(volume);
     let g = &volume.geometry;
     let nrrd_type = match voxels {
@@ -93,12 +94,12 @@ pub fn write_nrrd(volume: &Volume, path: &Path, gzip: bool) -> Result<(), String
 /// Write `volume` as a single-file NIfTI-1 (`.nii`, or gzip-compressed when `gzip`), RAS in the
 /// header as the format requires, with sform and qform both set (SCANNER_ANAT) and the rescale in
 /// scl_slope/scl_inter.
-pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), String> {
+pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), WriteError> {
     let g = &volume.geometry;
     if g.size.iter().any(|&n| n > i16::MAX as usize) {
-        return Err(format!(
-            "{}: NIfTI-1 holds at most 32767 voxels a side",
-            path.display()
+        return Err(WriteError::refused(
+            path,
+            "NIfTI-1 holds at most 32767 voxels a side",
         ));
     }
     let (datatype, bitpix): (i16, i16) = match volume.voxels {

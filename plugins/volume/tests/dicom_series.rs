@@ -467,12 +467,16 @@ fn every_malformed_file_gives_a_clear_error_naming_it() {
         ("rtplan_truncated.dcm", "the file is truncated or corrupt"),
     ];
     for (name, problem) in expectations {
-        let e = open(&dir.join(name), &LoadOptions::default())
-            .unwrap_err()
-            .to_string();
+        // As the command line prints it: the error and its causes on one line.
+        let e = String::from(open(&dir.join(name), &LoadOptions::default()).unwrap_err());
         assert!(e.contains(name) && e.contains(problem), "{name}: {e}");
         assert_eq!(e.lines().count(), 1, "{e}");
     }
+    // The decoder's own error is kept as the cause, not flattened into the message.
+    let e = open(&dir.join("badVR.dcm"), &LoadOptions::default()).unwrap_err();
+    assert!(e.to_string().ends_with("cannot decode pixel data"), "{e}");
+    let cause = std::error::Error::source(&e).expect("the decoder's error");
+    assert!(cause.to_string().contains("NumberOfFrames"), "{cause}");
 }
 
 #[test]
