@@ -1,6 +1,8 @@
 //! NIfTI-1 and NIfTI-2 (`.nii`, `.nii.gz`, `.hdr`/`.img` pairs), both endiannesses, with patient
 //! geometry chosen from the qform or sform exactly as ITK's NiftiImageIO (SimpleITK) chooses it,
-//! converted from the header's RAS to LPS.
+//! converted from the header's RAS to LPS. NIfTI-1 headers are parsed by the `nifti` crate;
+//! NIfTI-2 headers (which it does not read) and the voxel data (one frame of a 4D file, read
+//! straight into the volume's buffer) are read here.
 
 use crate::data::{Compression, Data, inflate_voxels, read_head};
 use crate::error::LoadError;
@@ -61,9 +63,6 @@ impl Reader<'_> {
     fn i64(&self, at: usize) -> i64 {
         i64::from_le_bytes(self.take(at))
     }
-    fn f32(&self, at: usize) -> f64 {
-        f32::from_le_bytes(self.take(at)) as f64
-    }
     fn f64(&self, at: usize) -> f64 {
         f64::from_le_bytes(self.take(at))
     }
@@ -103,22 +102,7 @@ pub(crate) fn parse_header(bytes: &[u8]) -> Result<NiftiHeader, String> {
                 ));
             }
         };
-        NiftiHeader {
-            version: 1,
-            big_endian,
-            dim: std::array::from_fn(|n| r.i16(40 + 2 * n) as i64),
-            datatype: r.i16(70),
-            pixdim: std::array::from_fn(|n| r.f32(76 + 4 * n)),
-            vox_offset: r.f32(108),
-            scl_slope: r.f32(112),
-            scl_inter: r.f32(116),
-            xyzt_units: bytes[123],
-            qform_code: r.i16(252) as i32,
-            sform_code: r.i16(254) as i32,
-            quatern: std::array::from_fn(|n| r.f32(256 + 4 * n)),
-            srow: std::array::from_fn(|row| std::array::from_fn(|c| r.f32(280 + 16 * row + 4 * c))),
-            single_file,
-        }
+        nifti1_header(&bytes[..348], big_endian, single_file)?
     } else {
         let magic = &bytes[4..8];
         let single_file = match magic {
@@ -159,6 +143,43 @@ pub(crate) fn parse_header(bytes: &[u8]) -> Result<NiftiHeader, String> {
         }
     }
     Ok(header)
+}
+
+/// A NIfTI-1 header's fields through the `nifti` crate's parser. The crate tells the byte order
+/// by dim[0] and this reader by the header size; where they disagree, dim[0] is out of range.
+fn nifti1_header(bytes: &[u8], big_endian: bool, single_file: bool) -> Result<NiftiHeader, String> {
+    let h = nifti::NiftiHeader::from_reader(bytes)
+        .map_err(|e| format!("cannot read the NIfTI-1 header: {e}"))?;
+    if (h.endianness == nifti::Endianness::Big) != big_endian {
+        let dim0 = Reader { bytes, big_endian }.i16(40);
+        return Err(format!("dim[0] is {dim0}, expected 1 to 7"));
+    }
+    let wide = |v: [f32; 4]| v.map(f64::from);
+    Ok(NiftiHeader {
+        version: 1,
+        big_endian,
+        // The crate reads the dims unsigned; they are signed shorts in the format.
+        dim: h.dim.map(|d| d as i16 as i64),
+        datatype: h.datatype,
+        pixdim: h.pixdim.map(f64::from),
+        vox_offset: h.vox_offset.into(),
+        scl_slope: h.scl_slope.into(),
+        scl_inter: h.scl_inter.into(),
+        xyzt_units: h.xyzt_units,
+        qform_code: h.qform_code.into(),
+        sform_code: h.sform_code.into(),
+        quatern: [
+            h.quatern_b,
+            h.quatern_c,
+            h.quatern_d,
+            h.quatern_x,
+            h.quatern_y,
+            h.quatern_z,
+        ]
+        .map(f64::from),
+        srow: [wide(h.srow_x), wide(h.srow_y), wide(h.srow_z)],
+        single_file,
+    })
 }
 
 fn scalar_type(datatype: i16) -> Result<ScalarType, String> {

@@ -153,6 +153,43 @@ fn every_reference_volume_matches_simpleitk() {
     assert!(checked >= 12, "only {checked} reference volumes checked");
 }
 
+/// Every NIfTI file in the shared data is read: those in the reference file above are checked
+/// there, NIfTI-2 below against nibabel, and the one the reference file leaves out against
+/// SimpleITK 2.5.8's geometry recorded here (sum of values as numpy computes it on its array).
+#[test]
+fn every_nifti_file_in_the_shared_data_is_checked() {
+    let Some(shared) = shared_dir() else {
+        return;
+    };
+    let text = std::fs::read_to_string(shared.join("data/expected/simpleitk.json")).unwrap();
+    let reference: serde_json::Map<String, Value> = serde_json::from_str(&text).unwrap();
+    let recorded = ["KmeansTest_T1RawSkullStrip.nii.gz", "example_nifti2.nii.gz"];
+    for entry in std::fs::read_dir(shared.join("data/nifti")).unwrap() {
+        let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+        let key = format!("data/nifti/{name}");
+        assert!(
+            reference.contains_key(&key) || recorded.contains(&name.as_str()),
+            "{name} is in no reference"
+        );
+    }
+    let v = open(
+        &shared.join("data/nifti/KmeansTest_T1RawSkullStrip.nii.gz"),
+        &LoadOptions::default(),
+    )
+    .unwrap();
+    let g = &v.geometry;
+    assert_eq!(g.size, [128, 128, 62]);
+    assert_eq!(g.spacing, DVec3::new(2.0, 2.0, 3.0));
+    assert_eq!(g.origin, DVec3::new(0.0, 254.0, 0.0));
+    assert_eq!(
+        g.direction.to_cols_array(),
+        [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0]
+    );
+    assert_eq!(v.voxels.type_name(), "uint8");
+    let sum: f64 = (0..v.voxels.len()).map(|n| v.voxels.stored(n)).sum();
+    assert_eq!(sum, 754913.0);
+}
+
 /// SimpleITK cannot read NIfTI-2, so this file's reference is nibabel 5.5 (affine flipped to LPS,
 /// values read with `dataobj`), recorded here.
 #[test]
