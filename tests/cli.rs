@@ -609,7 +609,7 @@ fn segment_grows_the_chest_ct_tumour_close_to_its_mask() {
     let truth =
         medxr_segmentation::io::read_labels(&data.join("lung1_label.nrrd"), Some(&ct.geometry))
             .unwrap();
-    let score = medxr_mesh::metrics::dice(&grown.mask(1), &truth.mask(1));
+    let score = medxr_volume::masks::dice(&grown.mask(1), &truth.mask(1));
     println!("Dice {score:.3} against lung1_label.nrrd");
     assert!(score > 0.8, "Dice {score}");
     std::fs::remove_dir_all(&dir).unwrap();

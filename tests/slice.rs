@@ -258,7 +258,7 @@ fn slice_png(args: &[&str], name: &str) -> (u32, u32, Vec<u8>) {
 
 #[test]
 fn a_label_map_overlays_the_phantom_in_its_colour_where_its_labels_are() {
-    use medxr_slicing::overlay::LABEL_PALETTE;
+    use medxr_volume::palette::LABEL_PALETTE;
     use medxr_volume::phantom::{self, Structure};
     // Label 1 marks the tumour on the phantom's own grid.
     let ct = phantom::generate();

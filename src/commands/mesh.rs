@@ -163,7 +163,7 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
             continue;
         }
         if one_glb {
-            let palette = medxr_slicing::overlay::LABEL_PALETTE;
+            let palette = medxr_volume::palette::LABEL_PALETTE;
             let (name, color) = match segments.iter().find(|s| s.value as i64 == label) {
                 Some(s) => (s.name.clone(), s.color),
                 None => (
@@ -299,8 +299,8 @@ pub fn alpha(args: &crate::cli::AlphaArgs) -> Result<String, String> {
 /// Dice and voxel accuracy of two masks on one grid.
 fn overlap(a: &[bool], b: &[bool], size: [usize; 3]) -> (f64, f64) {
     (
-        medxr_mesh::metrics::dice(a, b),
-        medxr_mesh::metrics::voxel_accuracy(a, b, size),
+        medxr_volume::masks::dice(a, b),
+        medxr_volume::masks::voxel_accuracy(a, b, size),
     )
 }
 
@@ -343,7 +343,7 @@ pub fn compare(args: &crate::cli::CompareArgs) -> Result<String, String> {
         (
             d,
             a_vox,
-            medxr_mesh::metrics::combined_accuracy(d, a_vox, weights),
+            medxr_volume::masks::combined_accuracy(d, a_vox, weights),
         )
     });
     let volume_ml = |s: &Side| medxr_mesh::measure::enclosed_volume(&surface(s)).abs() / 1000.0;
@@ -428,9 +428,9 @@ fn batch_case(
             .map(|n| volume.rescale.apply(volume.voxels.stored(n)).round() as i64 == label)
             .collect();
         let back = medxr_mesh::metrics::voxelise(&mesh, &volume.geometry);
-        let dice = medxr_mesh::metrics::dice(&mask, &back);
-        let a_vox = medxr_mesh::metrics::voxel_accuracy(&mask, &back, volume.geometry.size);
-        let a_total = medxr_mesh::metrics::combined_accuracy(dice, a_vox, weights);
+        let dice = medxr_volume::masks::dice(&mask, &back);
+        let a_vox = medxr_volume::masks::voxel_accuracy(&mask, &back, volume.geometry.size);
+        let a_total = medxr_volume::masks::combined_accuracy(dice, a_vox, weights);
         let d = medxr_mesh::metrics::surface_distances(
             &mesh,
             &medxr_mesh::labels::label_surface(&volume, label),

@@ -7,7 +7,6 @@ pub mod contours;
 pub mod decimate;
 pub mod delaunay3;
 pub mod export;
-pub mod filters;
 pub mod gltf;
 pub mod labels;
 pub mod marching_cubes;

@@ -11,11 +11,11 @@
 //! The upsampled grid keeps the patient-space extent, so meshes come out in LPS mm directly
 //! (the paper's "affine back"). Each works on the label's extent plus a margin, not the scan.
 
-use crate::filters::{
-    Field, bspline_upsample, gaussian_voxels, multiscale_gaussian, normalise, perona_malik,
-};
 use crate::{Mesh, isosurface};
 use glam::DVec3;
+use medxr_volume::filters::{
+    Field, bspline_upsample, gaussian_voxels, multiscale_gaussian, normalise, perona_malik,
+};
 use medxr_volume::{Geometry, Volume};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -245,7 +245,8 @@ fn a_sphere_cut_through_its_centre_keeps_the_half_on_the_kept_side() {
 
 #[test]
 fn a_mask_round_trips_through_its_surface_with_dice_above_0_99() {
-    use medxr_mesh::metrics::{dice, voxelise};
+    use medxr_mesh::metrics::voxelise;
+    use medxr_volume::masks::dice;
     // An ellipsoid and a box touching it: one label map, one surface.
     let vol = field([40, 36, 30], DVec3::ZERO, |p| {
         let e = (p - DVec3::new(18.0, 17.0, 14.0)) / DVec3::new(12.0, 9.0, 7.0);

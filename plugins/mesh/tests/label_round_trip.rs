@@ -3,7 +3,8 @@
 
 use medxr_mesh::labels::{label_surface, labels_present, padded_mask};
 use medxr_mesh::measure::topology;
-use medxr_mesh::metrics::{dice, voxelise};
+use medxr_mesh::metrics::voxelise;
+use medxr_volume::masks::dice;
 use medxr_volume::{LoadOptions, open};
 
 /// Dice of each label's mask against its surface voxelised back, with the label's voxel count.

@@ -244,7 +244,7 @@ fn against_mask(mesh: &Mesh, labels: &Volume, label: i64) -> (f64, f64, f64) {
     let voxelised = medxr_mesh::metrics::voxelise(mesh, &labels.geometry);
     let d = surface_distances(mesh, &medxr_mesh::labels::label_surface(labels, label));
     (
-        medxr_mesh::metrics::dice(&mask, &voxelised),
+        medxr_volume::masks::dice(&mask, &voxelised),
         d.hd95,
         d.hausdorff,
     )

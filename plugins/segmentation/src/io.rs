@@ -6,9 +6,10 @@
 //! gzip-encoded, with the `SegmentN_*` keys in Slicer's (alphabetical) order.
 
 use crate::grid::IndexBox;
-use crate::labelmap::{LABEL_PALETTE, LabelMap, SegmentInfo};
+use crate::labelmap::{LabelMap, SegmentInfo};
 use glam::DVec3;
 use medxr_volume::error::WriteError;
+use medxr_volume::palette::LABEL_PALETTE;
 use medxr_volume::{Geometry, LoadError, LoadOptions, Volume};
 use std::io::Write;
 use std::path::Path;

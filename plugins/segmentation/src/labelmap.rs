@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use std::collections::BTreeMap;
 
 /// Colours for new segments, in order (3D Slicer's first label colours).
-pub use medxr_slicing::overlay::LABEL_PALETTE;
+use medxr_volume::palette::LABEL_PALETTE;
 
 /// One segment: what the user calls it, how it is drawn and the voxel value that marks it.
 /// A label map that cannot be made as asked.

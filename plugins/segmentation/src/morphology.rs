@@ -107,7 +107,7 @@ pub fn squared_distance(features: &[bool], size: [usize; 3], spacing: DVec3) -> 
         .map(|&f| if f { 0.0 } else { f64::INFINITY })
         .collect();
     for (axis, s) in spacing.to_array().into_iter().enumerate() {
-        medxr_mesh::filters::along_axis(&mut d, size, axis, &|line| distance_1d(line, s));
+        medxr_volume::filters::along_axis(&mut d, size, axis, &|line| distance_1d(line, s));
     }
     d
 }

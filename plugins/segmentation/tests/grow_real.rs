@@ -2,12 +2,12 @@
 //! real chest CT against its tumour mask (skipped, saying why, when ../shared/data is absent).
 
 use glam::DVec3;
-use medxr_mesh::metrics::dice;
 use medxr_segmentation::grow::{Accept, region_grow};
 use medxr_segmentation::io::read_labels;
 use medxr_segmentation::measure::segment_stats;
 use medxr_segmentation::morphology::{close, fill_holes};
 use medxr_segmentation::{Connectivity, LabelMap, Overwrite};
+use medxr_volume::masks::dice;
 use medxr_volume::phantom::{self, Structure, anatomy};
 use medxr_volume::{LoadOptions, open};
 

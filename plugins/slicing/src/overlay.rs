@@ -3,6 +3,7 @@
 
 use crate::reslice::{SliceImage, reslice};
 use medxr_volume::Volume;
+use medxr_volume::palette::LABEL_PALETTE;
 use rayon::prelude::*;
 
 /// What an overlay volume holds.
@@ -18,18 +19,6 @@ pub enum OverlayKind {
     /// A dose in Gy: a colour wash from 10 % of `max_gy` (blue) to `max_gy` (red).
     Dose { max_gy: f64 },
 }
-
-/// Colours for labels 1, 2, ... when the file names none (3D Slicer's first label colours).
-pub const LABEL_PALETTE: [[f32; 3]; 8] = [
-    [0.50, 0.68, 0.50],
-    [0.95, 0.84, 0.57],
-    [0.69, 0.48, 0.39],
-    [0.44, 0.72, 0.83],
-    [0.85, 0.40, 0.31],
-    [0.87, 0.51, 0.85],
-    [0.56, 0.93, 0.56],
-    [0.35, 0.55, 0.85],
-];
 
 /// Dose below this fraction of the maximum is left uncoloured.
 pub const DOSE_FLOOR: f64 = 0.1;

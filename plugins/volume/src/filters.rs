@@ -2,8 +2,8 @@
 //! Gaussian (sigma in mm or voxels), multi-scale Gaussian, Perona-Malik anisotropic diffusion,
 //! cubic B-spline upsampling, normalisation to [0, 1], and padding.
 
+use crate::{Geometry, Modality, Rescale, Volume, Voxels};
 use glam::DVec3;
-use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
 use rayon::prelude::*;
 
 /// Values on a grid, ready to filter: what a [`Volume`] holds, as `f32` physical values.
