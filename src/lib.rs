@@ -6,6 +6,7 @@ pub mod commands;
 pub mod desktop;
 pub mod gpu;
 pub mod headless;
+pub mod progress;
 pub mod scene;
 pub mod windows;
 pub mod xr;
@@ -72,37 +73,35 @@ pub fn load_source_reporting(source: impl Into<Source>) -> Result<Loaded, String
 }
 
 fn load_with_progress_bar(source: &Source) -> Result<Loaded, String> {
-    use std::io::{IsTerminal, Write};
+    use std::io::IsTerminal;
     if !std::io::stderr().is_terminal() || source.path.is_none() {
         return load_source(source, None);
     }
     let progress = Arc::new(Progress::default());
     let finished = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // The loader counts files; the bar follows the count (a single file shows none).
     let reporter = {
         let (progress, finished) = (progress.clone(), finished.clone());
         std::thread::spawn(move || {
+            let mut bar = None;
             while !finished.load(std::sync::atomic::Ordering::Relaxed) {
                 let (done, total) = progress.get();
                 if total > 1 {
-                    let width = 30;
-                    let filled = done * width / total;
-                    eprint!(
-                        "\rloading [{}{}] {done}/{total} files",
-                        "#".repeat(filled),
-                        " ".repeat(width - filled)
-                    );
-                    let _ = std::io::stderr().flush();
+                    let bar =
+                        bar.get_or_insert_with(|| progress::bar(total as u64, "loading", "files"));
+                    bar.set_length(total as u64);
+                    bar.set_position(done as u64);
                 }
                 std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+            if let Some(bar) = bar {
+                bar.finish_and_clear();
             }
         })
     };
     let result = load_source(source, Some(progress.clone()));
     finished.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = reporter.join();
-    if progress.get().1 > 1 {
-        eprintln!();
-    }
     result
 }
 

@@ -905,9 +905,10 @@ fn compare_answers_malformed_meshes_with_one_error_line() {
 fn batch_meshes_every_case_writes_metrics_and_resumes() {
     let dir = std::env::temp_dir().join(format!("medxr-cli-batch-{}", std::process::id()));
     let (cases, out) = (dir.join("kits"), dir.join("meshes"));
-    // Three cases, each a ball of label 1 (kidney) with a smaller ball of label 2 (tumour).
-    for (n, radius) in [8.0, 10.0, 12.0].into_iter().enumerate() {
-        common::write_ball_case(&cases.join(format!("case_{n:05}")), radius);
+    // Three cases, each a ball of label 1 (kidney) with a smaller ball of label 2 (tumour); a
+    // comma in a case's name is quoted in the CSV.
+    for (name, radius) in [("case_00000", 8.0), ("case_00001", 10.0), ("case_00002,b", 12.0)] {
+        common::write_ball_case(&cases.join(name), radius);
     }
     std::fs::create_dir_all(cases.join("case_00003")).unwrap(); // no label map
     let args = [
@@ -931,13 +932,15 @@ fn batch_meshes_every_case_writes_metrics_and_resumes() {
     );
     assert!(stdout.contains("case_00003: no label map"), "{stdout}");
     let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
-    let rows: Vec<Vec<&str>> = csv
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').collect())
+    let mut table = csv::Reader::from_reader(csv.as_bytes());
+    let header: Vec<String> = table.headers().unwrap().iter().map(String::from).collect();
+    let rows: Vec<Vec<String>> = table
+        .records()
+        .map(|r| r.unwrap().iter().map(String::from).collect())
         .collect();
     assert_eq!(rows.len(), 6, "two labels in each of three cases:\n{csv}");
-    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    assert!(csv.contains("\n\"case_00002,b\",1,"), "quoted:\n{csv}");
+    assert_eq!(rows[4][0], "case_00002,b");
     let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
     for row in &rows {
         let dice: f64 = row[column("dice")].parse().unwrap();

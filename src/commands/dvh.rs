@@ -128,18 +128,23 @@ pub fn run(args: &DvhArgs) -> Result<String, String> {
     if args.csv {
         let max = dvhs.iter().map(Dvh::max).fold(0.0, f64::max);
         let steps = (max / CURVE_STEP_GY).floor() as usize + 2;
-        let mut csv = String::from("dose_gy");
-        for d in &dvhs {
-            csv += &format!(",{}", csv_field(&format!("{} cm3", d.name)));
-        }
+        let mut table = csv::Writer::from_writer(Vec::new());
+        let header = std::iter::once("dose_gy".to_string())
+            .chain(dvhs.iter().map(|d| format!("{} cm3", d.name)));
+        let in_memory = |e: csv::Error| format!("cannot write the CSV: {e}");
+        table.write_record(header).map_err(in_memory)?;
         for s in 0..steps {
             let gy = s as f64 * CURVE_STEP_GY;
-            csv += &format!("\n{gy:.2}");
-            for d in &dvhs {
-                csv += &format!(",{:.4}", d.volume_at_least(gy) / 1000.0);
-            }
+            let volumes = dvhs
+                .iter()
+                .map(|d| format!("{:.4}", d.volume_at_least(gy) / 1000.0));
+            table
+                .write_record(std::iter::once(format!("{gy:.2}")).chain(volumes))
+                .map_err(in_memory)?;
         }
-        return Ok(csv);
+        let bytes = table.into_inner().map_err(|e| e.to_string())?;
+        let text = String::from_utf8(bytes).expect("written from strings");
+        return Ok(text.trim_end().to_string());
     }
     let mut header = format!(
         "{:<18} {:>11} {:>8} {:>8} {:>8}",
@@ -174,13 +179,4 @@ pub fn run(args: &DvhArgs) -> Result<String, String> {
         }
     }
     Ok(out)
-}
-
-/// A CSV field, quoted when it holds a comma or a quote.
-fn csv_field(text: &str) -> String {
-    if text.contains([',', '"']) {
-        format!("\"{}\"", text.replace('"', "\"\""))
-    } else {
-        text.to_string()
-    }
 }

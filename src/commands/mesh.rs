@@ -112,21 +112,24 @@ pub fn run(args: &MeshArgs, volume: &Volume) -> Result<(), String> {
                 .extension()
                 .map(|e| e.to_string_lossy().to_string())
                 .unwrap_or_default();
-            labels
+            let progress = crate::progress::bar(labels.len() as u64, "meshing", "labels");
+            let surfaces = labels
                 .into_iter()
                 .map(|label| {
-                    (
-                        args.out
-                            .with_file_name(format!("{stem}-{label}.{extension}")),
-                        label,
-                        match (pipeline, &nets) {
-                            (Some(p), _) => medxr_mesh::pipelines::reconstruct(volume, label, p),
-                            (None, Some(nets)) => nets.surface_of(label),
-                            (None, None) => medxr_mesh::labels::label_surface(volume, label),
-                        },
-                    )
+                    let mesh = match (pipeline, &nets) {
+                        (Some(p), _) => medxr_mesh::pipelines::reconstruct(volume, label, p),
+                        (None, Some(nets)) => nets.surface_of(label),
+                        (None, None) => medxr_mesh::labels::label_surface(volume, label),
+                    };
+                    progress.inc(1);
+                    let path = args
+                        .out
+                        .with_file_name(format!("{stem}-{label}.{extension}"));
+                    (path, label, mesh)
                 })
-                .collect()
+                .collect();
+            progress.finish_and_clear();
+            surfaces
         }
     };
     for (path, label, mut mesh) in surfaces {
@@ -401,7 +404,7 @@ fn batch_case(
     case_out: &std::path::Path,
     pipeline: Option<medxr_mesh::pipelines::Pipeline>,
     weights: [f64; 2],
-) -> Result<Vec<String>, String> {
+) -> Result<(), String> {
     let volume = medxr_volume::open(labels_path, &Default::default()).map_err(String::from)?;
     std::fs::create_dir_all(case_out).map_err(|e| format!("{}: {e}", case_out.display()))?;
     let case = case_out
@@ -436,25 +439,66 @@ fn batch_case(
             &medxr_mesh::labels::label_surface(&volume, label),
         );
         let voxels = mask.iter().filter(|&&m| m).count();
-        rows.push(format!(
-            "{case},{label},{voxels},{:.4},{:.4},{},{dice:.5},{a_vox:.5},{a_total:.5},{:.4},{:.4},{:.4},{},{seconds:.3}",
-            voxels as f64 * voxel_ml,
-            medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0,
-            mesh.triangles.len(),
-            d.hausdorff,
-            d.hd95,
-            d.mean,
-            medxr_mesh::measure::topology(&mesh).is_closed_manifold(),
-        ));
+        rows.push(vec![
+            case.clone(),
+            label.to_string(),
+            voxels.to_string(),
+            format!("{:.4}", voxels as f64 * voxel_ml),
+            format!(
+                "{:.4}",
+                medxr_mesh::measure::enclosed_volume(&mesh) / 1000.0
+            ),
+            mesh.triangles.len().to_string(),
+            format!("{dice:.5}"),
+            format!("{a_vox:.5}"),
+            format!("{a_total:.5}"),
+            format!("{:.4}", d.hausdorff),
+            format!("{:.4}", d.hd95),
+            format!("{:.4}", d.mean),
+            medxr_mesh::measure::topology(&mesh)
+                .is_closed_manifold()
+                .to_string(),
+            format!("{seconds:.3}"),
+        ]);
     }
     // Written last: a case with this file is done and is skipped when the batch runs again.
-    std::fs::write(case_out.join("metrics.csv"), rows.join("\n") + "\n")
-        .map_err(|e| format!("{}: {e}", case_out.display()))?;
-    Ok(rows)
+    write_rows(&case_out.join("metrics.csv"), None, &rows)
 }
 
-/// The header of the cohort CSV `medxr batch` and `medxr batch-collect` write.
-const BATCH_HEADER: &str = "case,label,voxels,mask_ml,mesh_ml,triangles,dice,a_vox,a_total,hausdorff_mm,hd95_mm,mean_mm,closed,seconds\n";
+/// The columns of the cohort CSV `medxr batch` and `medxr batch-collect` write.
+const BATCH_HEADER: [&str; 14] = [
+    "case",
+    "label",
+    "voxels",
+    "mask_ml",
+    "mesh_ml",
+    "triangles",
+    "dice",
+    "a_vox",
+    "a_total",
+    "hausdorff_mm",
+    "hd95_mm",
+    "mean_mm",
+    "closed",
+    "seconds",
+];
+
+/// `rows` as CSV (quoted where a field needs it), after `header` when given.
+fn write_rows(
+    path: &std::path::Path,
+    header: Option<&[&str]>,
+    rows: &[Vec<String>],
+) -> Result<(), String> {
+    let fail = |e: &dyn std::fmt::Display| format!("{}: cannot write: {e}", path.display());
+    let mut table = csv::Writer::from_path(path).map_err(|e| fail(&e))?;
+    if let Some(header) = header {
+        table.write_record(header).map_err(|e| fail(&e))?;
+    }
+    for row in rows {
+        table.write_record(row).map_err(|e| fail(&e))?;
+    }
+    table.flush().map_err(|e| fail(&e))
+}
 
 /// Why a case folder cannot be meshed, before anything is read.
 const NO_LABEL_MAP: &str = "no label map (segmentation.nii.gz, or one file named *seg* or *label*)";
@@ -468,32 +512,42 @@ fn mesh_case(
     weights: [f64; 2],
 ) -> Result<(), String> {
     let labels = labels.ok_or(NO_LABEL_MAP)?;
-    batch_case(labels, case_out, pipeline, weights).map(|_| ())
+    batch_case(labels, case_out, pipeline, weights)
 }
 
-/// The cohort CSV from each finished case's rows, in case order, and the failures' lines.
+/// Every finished case's rows, in case order, and the failures' lines (a case whose rows cannot
+/// be read is one).
 fn collect_rows(
     out: &std::path::Path,
     cases: &[(String, Result<(), String>)],
-) -> (String, Vec<String>) {
-    let mut csv = String::from(BATCH_HEADER);
+) -> (Vec<Vec<String>>, Vec<String>) {
+    let mut rows = Vec::new();
     let mut failures = Vec::new();
     for (case, result) in cases {
-        match result {
-            Ok(()) => {
-                csv +=
-                    &std::fs::read_to_string(out.join(case).join("metrics.csv")).unwrap_or_default()
-            }
+        let read = result.clone().and_then(|()| {
+            let path = out.join(case).join("metrics.csv");
+            csv::ReaderBuilder::new()
+                .has_headers(false)
+                .from_path(&path)
+                .and_then(|table| {
+                    table
+                        .into_records()
+                        .map(|r| r.map(|r| r.iter().map(String::from).collect::<Vec<_>>()))
+                        .collect::<Result<Vec<_>, _>>()
+                })
+                .map_err(|e| format!("{}: cannot read its rows: {e}", path.display()))
+        });
+        match read {
+            Ok(case_rows) => rows.extend(case_rows),
             Err(e) => failures.push(format!("{case}: {e}")),
         }
     }
-    (csv, failures)
+    (rows, failures)
 }
 
 /// `medxr batch`: cases in parallel, finished ones skipped, one CSV of every case's rows.
 pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
     use rayon::prelude::*;
-    use std::io::IsTerminal;
     let pipeline = args.pipeline.get();
     let weights = args.accuracy.get()?;
     let mut cases: Vec<PathBuf> = std::fs::read_dir(&args.dir)
@@ -505,10 +559,9 @@ pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
     if cases.is_empty() {
         return Err(format!("{}: no case folders", args.dir.display()));
     }
-    let done = std::sync::atomic::AtomicUsize::new(0);
     let skipped = std::sync::atomic::AtomicUsize::new(0);
     let total = cases.len();
-    let progress = std::io::stderr().is_terminal();
+    let progress = crate::progress::bar(total as u64, "meshing", "cases");
     let results: Vec<(String, Result<(), String>)> = cases
         .par_iter()
         .map(|case| {
@@ -524,19 +577,14 @@ pub fn batch(args: &crate::cli::BatchArgs) -> Result<String, String> {
             } else {
                 mesh_case(case_labels(case).as_deref(), &case_out, pipeline, weights)
             };
-            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if progress {
-                eprint!("\rmedxr: {n}/{total} cases");
-            }
+            progress.inc(1);
             (name, result)
         })
         .collect();
-    if progress {
-        eprintln!();
-    }
-    let (csv, failures) = collect_rows(&args.out, &results);
+    progress.finish_and_clear();
+    let (rows, failures) = collect_rows(&args.out, &results);
     let table = args.out.join("metrics.csv");
-    std::fs::write(&table, csv).map_err(|e| format!("{}: cannot write: {e}", table.display()))?;
+    write_rows(&table, Some(&BATCH_HEADER), &rows)?;
     let skipped = skipped.into_inner();
     let mut report = format!(
         "{} cases: {} done now, {skipped} already done, {} failed; wrote {}",
@@ -612,12 +660,12 @@ pub fn batch_collect(args: &crate::cli::BatchCollectArgs) -> Result<String, Stri
             (name, result)
         })
         .collect();
-    let (csv, failures) = collect_rows(&args.out, &cases);
+    let (rows, failures) = collect_rows(&args.out, &cases);
     let table = args
         .table
         .clone()
         .unwrap_or_else(|| args.out.join("metrics.csv"));
-    std::fs::write(&table, csv).map_err(|e| format!("{}: cannot write: {e}", table.display()))?;
+    write_rows(&table, Some(&BATCH_HEADER), &rows)?;
     let failed = args.out.join("failures.txt");
     std::fs::write(
         &failed,
