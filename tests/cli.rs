@@ -907,7 +907,11 @@ fn batch_meshes_every_case_writes_metrics_and_resumes() {
     let (cases, out) = (dir.join("kits"), dir.join("meshes"));
     // Three cases, each a ball of label 1 (kidney) with a smaller ball of label 2 (tumour); a
     // comma in a case's name is quoted in the CSV.
-    for (name, radius) in [("case_00000", 8.0), ("case_00001", 10.0), ("case_00002,b", 12.0)] {
+    for (name, radius) in [
+        ("case_00000", 8.0),
+        ("case_00001", 10.0),
+        ("case_00002,b", 12.0),
+    ] {
         common::write_ball_case(&cases.join(name), radius);
     }
     std::fs::create_dir_all(cases.join("case_00003")).unwrap(); // no label map
