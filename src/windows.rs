@@ -12,7 +12,21 @@ pub fn floating_window(
     slot: u8,
 ) -> egui::Window<'static> {
     let right = ctx.viewport_rect().right() - 10.0;
-    docked(ctx, title, egui::pos2(right, 10.0 + 34.0 * f32::from(slot)))
+    let top = top(ctx) + 10.0;
+    docked(ctx, title, egui::pos2(right, top + 34.0 * f32::from(slot)))
+}
+
+fn top_id() -> egui::Id {
+    egui::Id::new("medxr-windows-top")
+}
+
+/// Floating windows start below `y` (the menu bar's bottom), so they cover none of its menus.
+pub fn set_top(ctx: &egui::Context, y: f32) {
+    ctx.data_mut(|d| d.insert_temp(top_id(), y));
+}
+
+fn top(ctx: &egui::Context) -> f32 {
+    ctx.data(|d| d.get_temp(top_id())).unwrap_or(0.0)
 }
 
 /// Width kept at the window's right edge for the stack of collapsed floating windows, and the
@@ -29,7 +43,7 @@ pub fn column_window(
     column: u8,
 ) -> egui::Window<'static> {
     let right = ctx.viewport_rect().right() - 10.0 - STACK_WIDTH - COLUMN_WIDTH * f32::from(column);
-    docked(ctx, title, egui::pos2(right, 10.0))
+    docked(ctx, title, egui::pos2(right, top(ctx) + 10.0))
 }
 
 /// A window whose top-right corner starts at `corner`, and goes back there whenever the viewport's

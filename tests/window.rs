@@ -89,6 +89,8 @@ fn desktop(width: u32, height: u32, env: &[(&str, &str)]) -> Option<Desktop> {
     viewer
         .env("DISPLAY", &display)
         .env("XDG_RUNTIME_DIR", &runtime)
+        // Settings go to the test's folder, never the user's, and start from the defaults.
+        .env("XDG_CONFIG_HOME", runtime.join("config"))
         .stdout(Stdio::null())
         .stderr(Stdio::null());
     for (key, value) in env {
@@ -218,12 +220,23 @@ fn settled_shot(desktop: &Desktop, name: &str) -> (Shot, PathBuf) {
     (shot, path)
 }
 
-/// The layout checks of a settled window: the panel from the left edge with its first line in
-/// the window, the 3D view filling the rest above the 2D row, the 2D views on screen.
+/// The layout checks of a settled window: the menu bar along the top with its File menu, the
+/// panel from the left edge with its first line in the window, the 3D view filling the rest
+/// above the 2D row, the 2D views on screen.
 fn check_layout(shot: &Shot, path: &Path, scale: usize) {
     let fail = |what: String| -> ! { panic!("{}: {what}", path.display()) };
     let (w, h) = (shot.width, shot.height);
-    let upper = 0..h * 2 / 5;
+    // The menu bar spans the top; the 3D view begins under it at the window's right edge.
+    let top = (0..h / 4)
+        .find(|&y| shot.at(w - 4 * scale, y) == BACKGROUND_3D)
+        .unwrap_or_else(|| fail("no 3D view under the menu bar".into()));
+    if !(14 * scale..=40 * scale).contains(&top) {
+        fail(format!("the menu bar is {top} px tall"));
+    }
+    if !(0..top).any(|y| (0..60 * scale).any(|x| shot.at(x, y).iter().all(|&c| c > 120))) {
+        fail("the menu bar has no File menu at its left".into());
+    }
+    let upper = top..h * 2 / 5;
     if shot.share(0..3, h / 4..h * 3 / 4, PANEL) < 0.9 {
         fail("the side panel's background does not begin at the window's left edge".into());
     }
@@ -235,7 +248,7 @@ fn check_layout(shot: &Shot, path: &Path, scale: usize) {
         fail(format!("the side panel is {panel_right} px wide"));
     }
     let bright = |x: usize, y: usize| shot.at(x, y).iter().all(|&c| c > 120);
-    if !(4 * scale..30 * scale).any(|y| (0..panel_right).any(|x| bright(x, y))) {
+    if !(top + 4 * scale..top + 30 * scale).any(|y| (0..panel_right).any(|x| bright(x, y))) {
         fail("the side panel's first line (its heading) is not inside the window".into());
     }
     // The 2D row starts at the first row right of the panel that is mostly panel-coloured.
@@ -247,7 +260,7 @@ fn check_layout(shot: &Shot, path: &Path, scale: usize) {
     }
     let inset = 4 * scale;
     for (x, y) in [
-        (panel_right + inset, inset),
+        (panel_right + inset, top + inset),
         (panel_right + inset, row_top - inset),
         (w - inset, row_top - inset),
     ] {

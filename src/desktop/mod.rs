@@ -2,6 +2,7 @@
 //! loaded in the background while the app keeps running.
 
 pub mod dose;
+pub mod files;
 pub mod help;
 pub mod lesson;
 pub mod loading;
@@ -11,6 +12,7 @@ pub mod rendering;
 pub mod rt;
 pub mod sections;
 pub mod segment;
+pub mod settings;
 pub mod views2d;
 
 use crate::scene::camera::{ProjectionKind, StandardView, keyboard_views, mouse_orbit};
@@ -105,6 +107,7 @@ impl PluginGroup for DesktopUiPlugins {
     fn build(self) -> PluginGroupBuilder {
         PluginGroupBuilder::start::<Self>()
             .add(panel::PanelPlugin)
+            .add(files::FilesPlugin)
             .add(rendering::RenderingUiPlugin)
             .add(segment::SegmentationUiPlugin)
             .add(measure::ToolsUiPlugin)
@@ -116,12 +119,14 @@ impl PluginGroup for DesktopUiPlugins {
     }
 }
 
-/// The window's first size: 1600x1000, each side at most 90 % of the monitor's (1600x972 on
-/// 1920x1080, 1229x691 on a 1366x768 laptop), centred on it. Waits for the monitor to be known.
+/// The window's first size: where it was left last time (see `settings.rs`), else 1600x1000,
+/// each side at most 90 % of the monitor's (1600x972 on 1920x1080, 1229x691 on a 1366x768
+/// laptop), centred on it. Waits for the monitor to be known.
 fn fit_window_to_monitor(
     mut done: Local<bool>,
     monitors: Query<&Monitor, With<PrimaryMonitor>>,
     mut window: Single<&mut Window, With<PrimaryWindow>>,
+    settings: Option<Res<settings::Settings>>,
 ) {
     if *done {
         return;
@@ -134,6 +139,20 @@ fn fit_window_to_monitor(
         monitor.physical_width as f32,
         monitor.physical_height as f32,
     ) / monitor.scale_factor as f32;
+    // Where the user left it last time, as far as it fits this monitor.
+    let at = monitor.physical_position;
+    let remembered = settings.and_then(|s| {
+        s.window_on(
+            monitor_size.to_array(),
+            [at.x, at.y],
+            monitor.scale_factor as f32,
+        )
+    });
+    if let Some(place) = remembered {
+        window.resolution.set(place.width, place.height);
+        window.position = WindowPosition::At(IVec2::new(place.x, place.y));
+        return;
+    }
     let size = Vec2::new(1600.0, 1000.0).min(monitor_size * 0.9).floor();
     if size != window.size() {
         window.resolution.set(size.x, size.y);

@@ -3,7 +3,7 @@
 //! the row of 2D views at the bottom, and the 3D view's viewport in what they leave.
 
 use crate::desktop::loading::Loading;
-use crate::desktop::sections::{AddPanelSection, PanelSections, SectionSystem, place};
+use crate::desktop::sections::{AddPanelSection, MenuBar, PanelSections, SectionSystem, place};
 use crate::desktop::views2d::{slice_title, view_row};
 use crate::scene::ShownVolume;
 use crate::scene::camera::{OrbitCamera, ProjectionKind, StandardView};
@@ -24,6 +24,7 @@ impl Plugin for PanelPlugin {
         let row = app.world_mut().register_system(view_row);
         app.init_resource::<FrameTime>()
             .init_resource::<PanelSections>()
+            .init_resource::<MenuBar>()
             .insert_resource(ViewRow(row))
             .add_systems(Update, measure_frame_time)
             .add_systems(EguiPrimaryContextPass, lay_out_window)
@@ -54,8 +55,8 @@ fn measure_frame_time(time: Res<Time>, mut frame: ResMut<FrameTime>) {
     };
 }
 
-/// The panel with every section, then the 2D row, then the 3D view in the rest of the window
-/// (so framing centres the volume in what is visible).
+/// The menu bar, the panel with every section, then the 2D row, then the 3D view in the rest of
+/// the window (so framing centres the volume in what is visible).
 fn lay_out_window(world: &mut World) {
     let Ok(mut context) = world
         .query_filtered::<&mut EguiContext, With<PrimaryEguiContext>>()
@@ -65,8 +66,21 @@ fn lay_out_window(world: &mut World) {
     };
     let ctx = context.get_mut().clone();
     let sections: Vec<SectionSystem> = world.resource::<PanelSections>().in_order();
+    let menus: Vec<SectionSystem> = world.resource::<MenuBar>().in_order();
     let row = world.resource::<ViewRow>().0;
     let mut root = crate::windows::root_ui(&ctx, "medxr-root");
+    if !menus.is_empty() {
+        egui::Panel::top("medxr-menu-bar").show(&mut root, |ui| {
+            egui::MenuBar::new().ui(ui, |ui| {
+                for menu in menus {
+                    if let Err(e) = world.run_system_with(menu, ui) {
+                        error!("a menu failed: {e}");
+                    }
+                }
+            });
+        });
+    }
+    crate::windows::set_top(&ctx, root.available_rect_before_wrap().top());
     egui::Panel::left("medxr-panel")
         .resizable(true)
         .default_size(300.0)
@@ -91,10 +105,16 @@ fn lay_out_window(world: &mut World) {
     };
     let scale = window.scale_factor();
     let (width, height) = (window.physical_width(), window.physical_height());
-    let left = ((view.left() * scale) as u32).min(width.saturating_sub(1));
+    let corner = UVec2::new(
+        ((view.left() * scale) as u32).min(width.saturating_sub(1)),
+        ((view.top() * scale) as u32).min(height.saturating_sub(1)),
+    );
     let size = UVec2::new(
-        width.saturating_sub(left).max(1),
-        ((view.bottom() * scale) as u32).clamp(1, height.max(1)),
+        width.saturating_sub(corner.x).max(1),
+        ((view.bottom() * scale) as u32)
+            .min(height)
+            .saturating_sub(corner.y)
+            .max(1),
     );
     let mut cameras = world.query::<(&OrbitCamera, &mut Camera)>();
     for (_, mut camera) in cameras.iter_mut(world) {
@@ -102,9 +122,9 @@ fn lay_out_window(world: &mut World) {
             .viewport
             .as_ref()
             .map(|v| (v.physical_position, v.physical_size));
-        if placed != Some((UVec2::new(left, 0), size)) {
+        if placed != Some((corner, size)) {
             camera.viewport = Some(Viewport {
-                physical_position: UVec2::new(left, 0),
+                physical_position: corner,
                 physical_size: size,
                 ..default()
             });
@@ -118,9 +138,10 @@ fn loaded_section(
     InMut(ui): InMut<egui::Ui>,
     shown: Res<ShownVolume>,
     mut loading: ResMut<Loading>,
+    settings: Option<Res<crate::desktop::settings::Settings>>,
 ) {
     ui.heading("medxr");
-    ui.small("Drop a scan's file or folder on the window to open it. F1 lists the controls; F12 saves a screenshot.");
+    ui.small("File > Open, or drop a scan's file or folder on the window. F1 lists the controls; F12 saves a screenshot.");
     if loading.is_running() {
         let (done, total) = loading.progress.get();
         ui.label(format!("Loading {} …", loading.label));
@@ -143,6 +164,9 @@ fn loaded_section(
     let volume = &shown.volume;
     let geometry = &volume.geometry;
     ui.label(&volume.description);
+    if let (Some(patient), true) = (&shown.patient, settings.is_some_and(|s| s.show_phi)) {
+        ui.label(format!("patient {} ({})", patient.name, patient.id));
+    }
     let [nx, ny, nz] = geometry.size;
     ui.label(format!(
         "{} · {nx} x {ny} x {nz} voxels ({})",

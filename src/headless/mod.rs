@@ -368,6 +368,7 @@ impl HeadlessRenderer {
             series: Vec::new(),
             chosen_series: None,
             warnings: Vec::new(),
+            patient: None,
         })));
         let markers: Vec<_> = options
             .spheres

@@ -45,6 +45,8 @@ pub struct Shown {
     pub series: Vec<SeriesSummary>,
     pub chosen_series: Option<String>,
     pub warnings: Vec<String>,
+    /// Who the scan is of (DICOM only); shown only when the user asks.
+    pub patient: Option<medxr_volume::dicom::PatientIdentity>,
 }
 
 impl Shown {
@@ -55,6 +57,7 @@ impl Shown {
             series: loaded.series,
             chosen_series: loaded.chosen_series,
             warnings: loaded.warnings,
+            patient: loaded.patient,
         }
     }
 }
