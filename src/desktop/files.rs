@@ -3,6 +3,7 @@
 //! folders, and the settings kept between runs (`settings.rs`).
 
 use crate::Source;
+use crate::desktop::browser::DicomBrowser;
 use crate::desktop::loading::Loading;
 use crate::desktop::sections::AddPanelSection;
 use crate::desktop::settings::{Settings, WindowPlace};
@@ -192,6 +193,7 @@ fn open_window(
     mut contexts: EguiContexts,
     mut open: ResMut<OpenWindow>,
     mut loading: ResMut<Loading>,
+    mut browser: ResMut<DicomBrowser>,
 ) {
     if !open.shown {
         return;
@@ -201,6 +203,7 @@ fn open_window(
     let mut go_to = None;
     let mut chosen = None;
     let mut picked = None;
+    let mut browse = None;
     egui::Window::new("Open")
         .open(&mut shown)
         .collapsible(false)
@@ -255,11 +258,20 @@ fn open_window(
                 if ui
                     .button("Open folder")
                     .on_hover_text(
-                        "the folder in the path field: a DICOM series, a DICOMDIR's folder",
+                        "the folder in the path field, as it is (its largest DICOM series)",
                     )
                     .clicked()
                 {
-                    chosen = Some(folder);
+                    chosen = Some(folder.clone());
+                }
+                if ui
+                    .button("DICOM browser")
+                    .on_hover_text(
+                        "the patients, studies and series in the folder in the path field",
+                    )
+                    .clicked()
+                {
+                    browse = Some(folder);
                 }
             });
         });
@@ -271,6 +283,10 @@ fn open_window(
     }
     if let Some(path) = chosen {
         loading.start(Source::path(path));
+        shown = false;
+    }
+    if let Some(folder) = browse {
+        browser.scan(folder);
         shown = false;
     }
     open.shown = shown;

@@ -1,6 +1,7 @@
 //! The windowed app: the shared scene plus mouse/keyboard navigation, the egui panel, and volumes
 //! loaded in the background while the app keeps running.
 
+pub mod browser;
 pub mod dose;
 pub mod files;
 pub mod help;
@@ -108,6 +109,7 @@ impl PluginGroup for DesktopUiPlugins {
         PluginGroupBuilder::start::<Self>()
             .add(panel::PanelPlugin)
             .add(files::FilesPlugin)
+            .add(browser::BrowserPlugin)
             .add(rendering::RenderingUiPlugin)
             .add(segment::SegmentationUiPlugin)
             .add(measure::ToolsUiPlugin)

@@ -56,6 +56,17 @@ pub struct Series {
     pub patient: PatientIdentity,
     /// FrameOfReferenceUID: plans, structure sets and doses on this series share it.
     pub frame_of_reference: Option<String>,
+    pub study: Study,
+    /// SeriesDate, else StudyDate, as DICOM writes it (YYYYMMDD).
+    pub date: String,
+}
+
+/// The study a series belongs to.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Study {
+    /// StudyInstanceUID.
+    pub id: String,
+    pub description: String,
 }
 
 /// How stored pixel values are laid out: BitsAllocated, BitsStored, PixelRepresentation.
@@ -746,6 +757,13 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Pro
             birth_date: text(&obj, tags::PATIENT_BIRTH_DATE).unwrap_or_default(),
         },
         frame_of_reference: text(&obj, tags::FRAME_OF_REFERENCE_UID),
+        study: Study {
+            id: text(&obj, tags::STUDY_INSTANCE_UID).unwrap_or_default(),
+            description: text(&obj, tags::STUDY_DESCRIPTION).unwrap_or_default(),
+        },
+        date: text(&obj, tags::SERIES_DATE)
+            .or_else(|| text(&obj, tags::STUDY_DATE))
+            .unwrap_or_default(),
     }))
 }
 
@@ -1331,12 +1349,22 @@ pub fn read_bytes(bytes: &[u8], name: &Path) -> Result<Stacked, LoadError> {
     stack(&series, None, Some(bytes))
 }
 
-/// Stack `series`, whose planes are read from their files or, with `memory`, all from those bytes.
-fn stack(
-    series: &Series,
-    progress: Option<&crate::load::Progress>,
-    memory: Option<&[u8]>,
-) -> Result<Stacked, LoadError> {
+/// How a series stacks, found from its headers alone: the planes in order, the grid, the
+/// resampling of missing slices, and what is worth a warning.
+struct StackPlan {
+    slices: Vec<SliceRef>,
+    geometry: Geometry,
+    resample: Option<(Vec<f64>, f64, usize)>,
+    warnings: Vec<String>,
+}
+
+/// The grid `series` stacks into and the warnings its load will give, from its headers alone
+/// (no pixel is decoded); the error says why it cannot be stacked. For listing series.
+pub fn stack_geometry(series: &Series) -> Result<(Geometry, Vec<String>), LoadError> {
+    plan(series).map(|p| (p.geometry, p.warnings))
+}
+
+fn plan(series: &Series) -> Result<StackPlan, LoadError> {
     let first_file = series
         .slices
         .first()
@@ -1510,6 +1538,34 @@ fn stack(
         DMat3::from_cols(row_dir, col_dir, normal),
     )
     .map_err(|e| fail(e.to_string()))?;
+    Ok(StackPlan {
+        slices,
+        geometry,
+        resample,
+        warnings,
+    })
+}
+
+/// Stack `series`, whose planes are read from their files or, with `memory`, all from those bytes.
+fn stack(
+    series: &Series,
+    progress: Option<&crate::load::Progress>,
+    memory: Option<&[u8]>,
+) -> Result<Stacked, LoadError> {
+    let StackPlan {
+        slices,
+        geometry,
+        resample,
+        mut warnings,
+    } = plan(series)?;
+    let first_file = series
+        .slices
+        .first()
+        .map(|s| s.file.clone())
+        .unwrap_or_default();
+    let fail = |problem: String| LoadError::new(&first_file, problem);
+    let (rows, columns) = (series.rows, series.columns);
+    let slice_count = series.slices.len();
 
     // One rescale for the volume when the slices agree; physical values otherwise.
     let rescale = slices[0].rescale;
