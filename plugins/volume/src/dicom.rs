@@ -1364,12 +1364,17 @@ pub fn stack_geometry(series: &Series) -> Result<(Geometry, Vec<String>), LoadEr
     plan(series).map(|p| (p.geometry, p.warnings))
 }
 
-fn plan(series: &Series) -> Result<StackPlan, LoadError> {
-    let first_file = series
+/// The file a series' errors name: its first plane's.
+fn first_file(series: &Series) -> PathBuf {
+    series
         .slices
         .first()
         .map(|s| s.file.clone())
-        .unwrap_or_default();
+        .unwrap_or_default()
+}
+
+fn plan(series: &Series) -> Result<StackPlan, LoadError> {
+    let first_file = first_file(series);
     let fail = |problem: String| LoadError::new(&first_file, problem);
     // A palette image has one sample per pixel, but it indexes a colour table: read as grey it
     // would be a silently wrong picture. (Images of several samples are refused as they decode.)
@@ -1558,11 +1563,7 @@ fn stack(
         resample,
         mut warnings,
     } = plan(series)?;
-    let first_file = series
-        .slices
-        .first()
-        .map(|s| s.file.clone())
-        .unwrap_or_default();
+    let first_file = first_file(series);
     let fail = |problem: String| LoadError::new(&first_file, problem);
     let (rows, columns) = (series.rows, series.columns);
     let slice_count = series.slices.len();
