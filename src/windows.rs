@@ -1,6 +1,6 @@
-//! Where the viewer's floating windows start: the collapsed ones stacked at the window's right
-//! edge, the open-by-default ones in columns left of the stack, re-docked when the window's size
-//! changes.
+//! Where the viewer's floating windows start: the collapsed ones stacked at the 3D view's right
+//! edge, the open-by-default ones in columns left of the stack, re-docked when the area they
+//! dock in changes (the window's size, the layout).
 
 use bevy_egui::egui;
 
@@ -11,22 +11,24 @@ pub fn floating_window(
     title: &'static str,
     slot: u8,
 ) -> egui::Window<'static> {
-    let right = ctx.viewport_rect().right() - 10.0;
-    let top = top(ctx) + 10.0;
-    docked(ctx, title, egui::pos2(right, top + 34.0 * f32::from(slot)))
+    let area = area(ctx);
+    let corner = egui::pos2(area.right() - 10.0, area.top() + 10.0);
+    docked(ctx, title, corner + egui::vec2(0.0, 34.0 * f32::from(slot)))
 }
 
-fn top_id() -> egui::Id {
-    egui::Id::new("medxr-windows-top")
+fn area_id() -> egui::Id {
+    egui::Id::new("medxr-windows-area")
 }
 
-/// Floating windows start below `y` (the menu bar's bottom), so they cover none of its menus.
-pub fn set_top(ctx: &egui::Context, y: f32) {
-    ctx.data_mut(|d| d.insert_temp(top_id(), y));
+/// Floating windows dock in `area` (the 3D view's part of the window, under the menu bar and
+/// clear of the 2D views), so they cover neither menus nor images.
+pub fn set_area(ctx: &egui::Context, area: egui::Rect) {
+    ctx.data_mut(|d| d.insert_temp(area_id(), area));
 }
 
-fn top(ctx: &egui::Context) -> f32 {
-    ctx.data(|d| d.get_temp(top_id())).unwrap_or(0.0)
+fn area(ctx: &egui::Context) -> egui::Rect {
+    ctx.data(|d| d.get_temp(area_id()))
+        .unwrap_or_else(|| ctx.viewport_rect())
 }
 
 /// Width kept at the window's right edge for the stack of collapsed floating windows, and the
@@ -42,24 +44,26 @@ pub fn column_window(
     title: &'static str,
     column: u8,
 ) -> egui::Window<'static> {
-    let right = ctx.viewport_rect().right() - 10.0 - STACK_WIDTH - COLUMN_WIDTH * f32::from(column);
-    docked(ctx, title, egui::pos2(right, top(ctx) + 10.0))
+    let area = area(ctx);
+    let right = area.right() - 10.0 - STACK_WIDTH - COLUMN_WIDTH * f32::from(column);
+    docked(ctx, title, egui::pos2(right, area.top() + 10.0))
 }
 
-/// A window whose top-right corner starts at `corner`, and goes back there whenever the viewport's
-/// size changes (the first frames run before the window is fitted to its monitor, and a resized
-/// window should keep its panels at its edge); in between the user may move it.
+/// A window whose top-right corner starts at `corner`, and goes back there whenever the area it
+/// docks in changes (the first frames run before the window is fitted to its monitor, a resized
+/// window should keep its panels at its edge, and a new layout moves the 3D view); in between
+/// the user may move it.
 fn docked(ctx: &egui::Context, title: &'static str, corner: egui::Pos2) -> egui::Window<'static> {
-    let size = ctx.viewport_rect().size();
+    let area = area(ctx);
     let frame = ctx.cumulative_frame_nr();
     let id = egui::Id::new(("medxr-docked", title));
     // Kept for a few frames after the change: egui may lay a frame out more than once.
     let moved = ctx.data_mut(|d| {
         let (last, since) = d
-            .get_temp::<(egui::Vec2, u64)>(id)
-            .unwrap_or((egui::Vec2::ZERO, 0));
-        let since = if last == size { since } else { frame };
-        d.insert_temp(id, (size, since));
+            .get_temp::<(egui::Rect, u64)>(id)
+            .unwrap_or((egui::Rect::NOTHING, 0));
+        let since = if last == area { since } else { frame };
+        d.insert_temp(id, (area, since));
         frame - since < 3
     });
     let window = egui::Window::new(title).pivot(egui::Align2::RIGHT_TOP);

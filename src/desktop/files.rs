@@ -7,6 +7,7 @@ use crate::desktop::browser::DicomBrowser;
 use crate::desktop::loading::Loading;
 use crate::desktop::sections::AddPanelSection;
 use crate::desktop::settings::{Settings, WindowPlace};
+use crate::desktop::views2d::ViewLayout;
 use crate::scene::ShownVolume;
 use bevy::prelude::*;
 use bevy::window::{PrimaryWindow, WindowPosition};
@@ -32,9 +33,16 @@ impl Plugin for FilesPlugin {
         app.insert_resource(settings)
             .insert_resource(file)
             .init_resource::<OpenWindow>()
+            .add_systems(Startup, restore_layout)
             .add_systems(
                 Update,
-                (remember_opened, remember_window, save_settings).chain(),
+                (
+                    remember_opened,
+                    remember_window,
+                    remember_layout,
+                    save_settings,
+                )
+                    .chain(),
             )
             .add_systems(EguiPrimaryContextPass, open_window)
             .add_menu(0, file_menu);
@@ -299,6 +307,19 @@ fn remember_opened(shown: Res<ShownVolume>, loading: Res<Loading>, mut settings:
     }
     if let Some(path) = loading.source.as_ref().and_then(|s| s.path.as_ref()) {
         settings.opened(path);
+    }
+}
+
+fn restore_layout(settings: Res<Settings>, mut layout: ResMut<ViewLayout>) {
+    if let Some(saved) = settings.layout.as_deref().and_then(ViewLayout::from_name) {
+        *layout = saved;
+    }
+}
+
+fn remember_layout(layout: Res<ViewLayout>, mut settings: ResMut<Settings>) {
+    let name = Some(layout.name().to_string());
+    if layout.is_changed() && !layout.is_added() && settings.layout != name {
+        settings.layout = name;
     }
 }
 

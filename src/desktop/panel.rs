@@ -4,7 +4,7 @@
 
 use crate::desktop::loading::Loading;
 use crate::desktop::sections::{AddPanelSection, MenuBar, PanelSections, SectionSystem, place};
-use crate::desktop::views2d::{slice_title, view_row};
+use crate::desktop::views2d::{ViewLayout, slice_title, view_row};
 use crate::scene::ShownVolume;
 use crate::scene::camera::{OrbitCamera, ProjectionKind, StandardView};
 use bevy::camera::Viewport;
@@ -25,6 +25,7 @@ impl Plugin for PanelPlugin {
         app.init_resource::<FrameTime>()
             .init_resource::<PanelSections>()
             .init_resource::<MenuBar>()
+            .init_resource::<ViewLayout>()
             .insert_resource(ViewRow(row))
             .add_systems(Update, measure_frame_time)
             .add_systems(EguiPrimaryContextPass, lay_out_window)
@@ -32,7 +33,8 @@ impl Plugin for PanelPlugin {
             .add_panel_section(place::VIEW, view_section)
             .add_panel_section(place::SLICES, slices_section)
             .add_panel_section(place::WINDOW_LEVEL, window_level_section)
-            .add_panel_section(place::FRAME_TIME, frame_time_section);
+            .add_panel_section(place::FRAME_TIME, frame_time_section)
+            .add_menu(10, view_menu);
     }
 }
 
@@ -80,7 +82,7 @@ fn lay_out_window(world: &mut World) {
             });
         });
     }
-    crate::windows::set_top(&ctx, root.available_rect_before_wrap().top());
+    let below_menu = root.available_rect_before_wrap();
     egui::Panel::left("medxr-panel")
         .resizable(true)
         .default_size(300.0)
@@ -110,14 +112,29 @@ fn lay_out_window(world: &mut World) {
         ((view.top() * scale) as u32).min(height.saturating_sub(1)),
     );
     let size = UVec2::new(
-        width.saturating_sub(corner.x).max(1),
+        ((view.right() * scale) as u32)
+            .min(width)
+            .saturating_sub(corner.x)
+            .max(1),
         ((view.bottom() * scale) as u32)
             .min(height)
             .saturating_sub(corner.y)
             .max(1),
     );
+    // A layout of 2D views alone leaves the 3D view no room: it is not drawn then, and the
+    // floating windows dock over the views instead.
+    let shown_3d = view.width() >= 1.0 && view.height() >= 1.0;
+    let dock = if shown_3d {
+        view
+    } else {
+        egui::Rect::from_min_max(egui::pos2(view.left(), below_menu.top()), below_menu.max)
+    };
+    crate::windows::set_area(&ctx, dock);
     let mut cameras = world.query::<(&OrbitCamera, &mut Camera)>();
     for (_, mut camera) in cameras.iter_mut(world) {
+        if camera.is_active != shown_3d {
+            camera.is_active = shown_3d;
+        }
         let placed = camera
             .viewport
             .as_ref()
@@ -130,6 +147,19 @@ fn lay_out_window(world: &mut World) {
             });
         }
     }
+}
+
+/// The View menu: the layout of the 3D and 2D views.
+fn view_menu(InMut(ui): InMut<egui::Ui>, mut layout: ResMut<ViewLayout>) {
+    ui.menu_button("View", |ui| {
+        ui.label("Layout");
+        for choice in ViewLayout::ALL {
+            if ui.radio(*layout == choice, choice.name()).clicked() {
+                *layout = choice;
+                ui.close();
+            }
+        }
+    });
 }
 
 /// The heading, loading progress or error, what is shown (modality, size, spacing, origin,

@@ -1,5 +1,6 @@
-//! What the viewer remembers between runs: the window's size and place, the last folder a file
-//! was opened from, the recently opened scans and whether patient identifiers are shown. Kept
+//! What the viewer remembers between runs: the window's size and place, the view layout, the
+//! last folder a file was opened from, the recently opened scans and whether patient
+//! identifiers are shown. Kept
 //! as JSON in the platform's configuration folder (`$XDG_CONFIG_HOME/medxr/settings.json` on
 //! Linux); an unreadable file is set aside and the defaults used.
 
@@ -28,6 +29,8 @@ pub struct Settings {
     pub recent: Vec<PathBuf>,
     /// Show the patient's name and ID of what is loaded (off unless the user turns it on).
     pub show_phi: bool,
+    /// The view layout's name, as the View menu lists it.
+    pub layout: Option<String>,
 }
 
 impl Settings {

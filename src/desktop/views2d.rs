@@ -11,11 +11,53 @@ use medxr_segmentation::plugin::SegmentEditor;
 use medxr_slicing::plugin::{SliceCursor, SliceRender, SliceView, SliceWindow, outline_color};
 use medxr_slicing::{Orientation, SlicePlane, WindowLevel, position_range_along, spacing_along};
 
-/// The row at the bottom of `root` (what the side panel left of the window), as tall as the
-/// window allows; its edits move the planes, the crosshair and window/level, and paint.
+/// How the window shares the 3D view and the 2D views, as Slicer's layouts do.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ViewLayout {
+    /// The 3D view over a row of every 2D view.
+    #[default]
+    ThreeDAndRow,
+    ThreeDOnly,
+    /// One 2D view filling the window.
+    OneSlice(Orientation),
+    /// The 3D view and the axial view over the coronal and sagittal views.
+    Grid,
+}
+
+impl ViewLayout {
+    pub const ALL: [ViewLayout; 6] = [
+        Self::ThreeDAndRow,
+        Self::ThreeDOnly,
+        Self::OneSlice(Orientation::Axial),
+        Self::OneSlice(Orientation::Coronal),
+        Self::OneSlice(Orientation::Sagittal),
+        Self::Grid,
+    ];
+
+    /// The name in the View menu and in the settings.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ThreeDAndRow => "3D and three slices",
+            Self::ThreeDOnly => "3D only",
+            Self::OneSlice(Orientation::Axial) => "axial only",
+            Self::OneSlice(Orientation::Coronal) => "coronal only",
+            Self::OneSlice(Orientation::Sagittal) => "sagittal only",
+            Self::Grid => "2x2",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.name() == name)
+    }
+}
+
+/// The 2D views in what the side panel left of `root`, as the layout places them: a row at the
+/// bottom as tall as the window allows, one view over the whole area, or three quarters of a
+/// 2x2 grid. Their edits move the planes, the crosshair and window/level, and paint.
 #[allow(clippy::too_many_arguments)]
 pub fn view_row(
     InMut(root): InMut<egui::Ui>,
+    layout: Res<ViewLayout>,
     mut contexts: EguiContexts,
     shown: Res<ShownVolume>,
     mut window_level: ResMut<SliceWindow>,
@@ -28,6 +70,9 @@ pub fn view_row(
     let Some(volume) = shown.0.as_ref().map(|s| s.volume.clone()) else {
         return;
     };
+    if *layout == ViewLayout::ThreeDOnly {
+        return;
+    }
     // The 2D views show the same textures the 3D slices use.
     let views: Vec<SliceView2d> = slices
         .iter()
@@ -52,20 +97,60 @@ pub fn view_row(
         (tools.brush != BrushTool::Off && editor.active.is_some()).then_some(tools.brush_radius_mm)
     });
     let mut edit = ViewEdit::default();
-    let row = egui::Id::new(VIEW_ROW);
-    let window_height = root.max_rect().height();
-    reset_row_on_resize(root.ctx(), row, window_height);
-    // 20 to 60 % of the window whatever the views' shape (the row's content sets its height, so
-    // a whole-body coronal would otherwise push the 3D view out, and a row sized while the
-    // window was still small would stay small).
-    egui::Panel::bottom(VIEW_ROW)
-        .resizable(true)
-        .default_size(DEFAULT_ROW_HEIGHT)
-        .size_range(row_heights(window_height))
-        .show(root, |ui| {
-            let probe = |lps: DVec3| pointer_values(&volume, dose_scene.as_deref(), lps);
-            slice_views(ui, &views, window_level.0, brush, &mut edit, &probe)
-        });
+    let probe = |lps: DVec3| pointer_values(&volume, dose_scene.as_deref(), lps);
+    let first = |o: Orientation| -> Vec<SliceView2d> {
+        views
+            .iter()
+            .find(|v| v.orientation == o)
+            .cloned()
+            .into_iter()
+            .collect()
+    };
+    let level = window_level.0;
+    match *layout {
+        ViewLayout::ThreeDOnly => {}
+        ViewLayout::ThreeDAndRow => {
+            let row = egui::Id::new(VIEW_ROW);
+            let window_height = root.max_rect().height();
+            reset_row_on_resize(root.ctx(), row, window_height);
+            // 20 to 60 % of the window whatever the views' shape (the row's content sets its
+            // height, so a whole-body coronal would otherwise push the 3D view out, and a row
+            // sized while the window was still small would stay small).
+            egui::Panel::bottom(VIEW_ROW)
+                .resizable(true)
+                .default_size(DEFAULT_ROW_HEIGHT)
+                .size_range(row_heights(window_height))
+                .show(root, |ui| {
+                    slice_views(ui, &views, level, brush, &mut edit, &probe)
+                });
+        }
+        ViewLayout::OneSlice(orientation) => {
+            let area = root.available_rect_before_wrap();
+            egui::Panel::bottom("medxr-one-view")
+                .resizable(false)
+                .exact_size(area.height())
+                .show(root, |ui| {
+                    slice_views(ui, &first(orientation), level, brush, &mut edit, &probe)
+                });
+        }
+        ViewLayout::Grid => {
+            let area = root.available_rect_before_wrap();
+            let lower = [first(Orientation::Coronal), first(Orientation::Sagittal)].concat();
+            egui::Panel::bottom("medxr-grid-lower")
+                .resizable(false)
+                .exact_size(area.height() / 2.0)
+                .show(root, |ui| {
+                    slice_views(ui, &lower, level, brush, &mut edit, &probe)
+                });
+            egui::Panel::right("medxr-grid-upper")
+                .resizable(false)
+                .exact_size(area.width() / 2.0)
+                .show(root, |ui| {
+                    let axial = first(Orientation::Axial);
+                    slice_views(ui, &axial, level, brush, &mut edit, &probe)
+                });
+        }
+    }
     if let Some(w) = edit.window {
         window_level.0 = w;
     }
@@ -115,6 +200,7 @@ pub fn slice_title(view: &SliceView) -> String {
 }
 
 /// What a 2D view needs of its plane.
+#[derive(Clone)]
 struct SliceView2d {
     entity: Entity,
     orientation: Orientation,
@@ -196,6 +282,9 @@ fn slice_views(
     edit: &mut ViewEdit,
     probe: &dyn Fn(DVec3) -> String,
 ) {
+    if views.is_empty() {
+        return;
+    }
     // Each view fits its cell, the label above it included; a tall plane (a whole-body coronal)
     // is narrow, never taller than the row. Measured before the horizontal layout, whose own
     // height is one line's.
