@@ -174,6 +174,35 @@ fn parse_xwd(bytes: &[u8]) -> Option<Shot> {
     Some(Shot { width, height, rgb })
 }
 
+/// The X window id of the viewer's window, once it is shown.
+fn window_id(desktop: &Desktop) -> Option<String> {
+    let search = Command::new("xdotool")
+        .args(["search", "--onlyvisible", "--name", "^medxr$"])
+        .env("DISPLAY", &desktop.display)
+        .output()
+        .ok()?;
+    let id = String::from_utf8_lossy(&search.stdout)
+        .lines()
+        .next()?
+        .to_string();
+    Some(id)
+}
+
+/// `xdotool` with `args` on the desktop (the window id where an argument is "ID").
+fn xdotool(desktop: &Desktop, args: &[&str]) {
+    let id = window_id(desktop).expect("the viewer's window");
+    let args: Vec<&str> = args
+        .iter()
+        .map(|a| if *a == "ID" { id.as_str() } else { a })
+        .collect();
+    let status = Command::new("xdotool")
+        .args(&args)
+        .env("DISPLAY", &desktop.display)
+        .status()
+        .expect("xdotool");
+    assert!(status.success(), "xdotool {args:?} failed");
+}
+
 /// The viewer's window once it has drawn its panel and 3D view and stopped changing size,
 /// saved as `name.png` in the test's folder.
 fn settled_shot(desktop: &Desktop, name: &str) -> (Shot, PathBuf) {
@@ -181,15 +210,7 @@ fn settled_shot(desktop: &Desktop, name: &str) -> (Shot, PathBuf) {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(format!("{name}.png"));
     let capture = || -> Option<Shot> {
-        let search = Command::new("xdotool")
-            .args(["search", "--onlyvisible", "--name", "^medxr$"])
-            .env("DISPLAY", &desktop.display)
-            .output()
-            .ok()?;
-        let id = String::from_utf8_lossy(&search.stdout)
-            .lines()
-            .next()?
-            .to_string();
+        let id = window_id(desktop)?;
         let dump = Command::new("xwd")
             .args(["-silent", "-id", &id])
             .env("DISPLAY", &desktop.display)
@@ -223,7 +244,7 @@ fn settled_shot(desktop: &Desktop, name: &str) -> (Shot, PathBuf) {
 /// The layout checks of a settled window: the menu bar along the top with its File menu, the
 /// panel from the left edge with its first line in the window, the 3D view filling the rest
 /// above the 2D row, the 2D views on screen.
-fn check_layout(shot: &Shot, path: &Path, scale: usize) {
+fn check_layout(shot: &Shot, path: &Path, scale: usize) -> Layout {
     let fail = |what: String| -> ! { panic!("{}: {what}", path.display()) };
     let (w, h) = (shot.width, shot.height);
     // The menu bar spans the top; the 3D view begins under it at the window's right edge.
@@ -290,6 +311,29 @@ fn check_layout(shot: &Shot, path: &Path, scale: usize) {
             fail(format!("2D view {} is not on screen", n + 1));
         }
     }
+    Layout {
+        panel_right,
+        row_top,
+        third,
+    }
+}
+
+/// Where the layout check found the parts of the window.
+struct Layout {
+    panel_right: usize,
+    row_top: usize,
+    /// The width of each 2D view's share of the row.
+    third: usize,
+}
+
+/// How much of a region differs between two shots of one size.
+fn changed(a: &Shot, b: &Shot, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>) -> f64 {
+    let total = xs.len() * ys.len();
+    let differ = ys
+        .flat_map(|y| xs.clone().map(move |x| (x, y)))
+        .filter(|&(x, y)| a.at(x, y) != b.at(x, y))
+        .count();
+    differ as f64 / total.max(1) as f64
 }
 
 fn laid_out_correctly(width: u32, height: u32, env: &[(&str, &str)], scale: usize, name: &str) {
@@ -328,4 +372,70 @@ fn the_viewer_is_laid_out_at_twice_the_scale() {
         2,
         "scale-2-1920x1080",
     );
+}
+
+/// Driven input on the real window: a click in the axial view moves the crosshair (the sagittal
+/// view changes), and F11 goes full screen and back, laid out right each time.
+#[test]
+fn a_click_in_the_axial_view_and_f11_work_in_the_real_window() {
+    let Some(desktop) = desktop(1366, 768, &[]) else {
+        return;
+    };
+    let (before, path) = settled_shot(&desktop, "driven-start");
+    let layout = check_layout(&before, &path, 1);
+    let (w, h) = (before.width, before.height);
+    // Right of the axial image's centre: the sagittal plane moves to the patient's left.
+    let row_middle = (layout.row_top + h) / 2;
+    let axial = layout.panel_right + layout.third / 2;
+    let (x, y) = (axial + layout.third / 8, row_middle);
+    xdotool(
+        &desktop,
+        &[
+            "mousemove",
+            "--window",
+            "ID",
+            &x.to_string(),
+            &y.to_string(),
+        ],
+    );
+    xdotool(&desktop, &["click", "1"]);
+    std::thread::sleep(Duration::from_secs(3));
+    let (after, after_path) = settled_shot(&desktop, "driven-clicked");
+    let sagittal = layout.panel_right + 2 * layout.third..w;
+    let moved = changed(&before, &after, sagittal, layout.row_top..h);
+    if moved < 0.01 {
+        panic!(
+            "{}: a click in the axial view left the sagittal view as it was ({:.4} of it changed)",
+            after_path.display(),
+            moved
+        );
+    }
+    xdotool(&desktop, &["windowactivate", "--sync", "ID"]);
+    xdotool(&desktop, &["key", "--window", "ID", "F11"]);
+    std::thread::sleep(Duration::from_secs(2));
+    let (full, full_path) = settled_shot(&desktop, "driven-full-screen");
+    if (full.width, full.height) != (1366, 768) {
+        panic!(
+            "{}: F11 gave a {}x{} window on the 1366x768 screen",
+            full_path.display(),
+            full.width,
+            full.height
+        );
+    }
+    check_layout(&full, &full_path, 1);
+    xdotool(&desktop, &["key", "--window", "ID", "F11"]);
+    std::thread::sleep(Duration::from_secs(2));
+    let (back, back_path) = settled_shot(&desktop, "driven-windowed");
+    if (back.width, back.height) != (w, h) {
+        panic!(
+            "{}: F11 again gave {}x{}, not the {w}x{h} window it was",
+            back_path.display(),
+            back.width,
+            back.height
+        );
+    }
+    check_layout(&back, &back_path, 1);
+    for p in [path, after_path, full_path, back_path] {
+        std::fs::remove_file(p).unwrap();
+    }
 }
