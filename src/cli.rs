@@ -581,6 +581,18 @@ pub enum BenchCommand {
     /// A DRR on the CPU (a sample per voxel plane, and Siddon) and optionally the GPU at one
     /// geometry, timed in this process (`drr_cpu_seconds_median S`, `drr_siddon_seconds_median S`).
     Drr(BenchDrrArgs),
+    /// What the viewer's DICOM browser does on opening a folder (every header read and grouped,
+    /// each series' stacking checked, its middle image decoded for the thumbnail), timed in
+    /// this process (`browse_seconds_median S series N images I`).
+    Browse(BenchBrowseArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchBrowseArgs {
+    /// A folder of DICOM files (or a DICOMDIR).
+    pub folder: PathBuf,
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
 }
 
 #[derive(clap::Args, Debug)]

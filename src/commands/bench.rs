@@ -45,6 +45,7 @@ pub fn run(command: BenchCommand) -> Result<(), String> {
         BenchCommand::Stereo(args) => stereo(&args),
         BenchCommand::Mesh(args) => mesh(&args, &crate::load_volume(&args.source)?),
         BenchCommand::Drr(args) => drr(&args, &crate::load_volume(&args.source)?),
+        BenchCommand::Browse(args) => browse(&args),
     }
 }
 
@@ -289,5 +290,18 @@ fn stereo(args: &BenchStereoArgs) -> Result<(), String> {
             frame <= FRAME_BUDGET_90HZ_SECONDS
         );
     }
+    Ok(())
+}
+
+/// The DICOM browser's listing of a folder, timed as the viewer runs it.
+fn browse(args: &crate::cli::BenchBrowseArgs) -> Result<(), String> {
+    let (seconds, rows) =
+        median_seconds(args.runs, || crate::desktop::browser::browse(&args.folder));
+    let rows = rows?;
+    let images: usize = rows.iter().map(|r| r.images).sum();
+    println!(
+        "browse_seconds_median {seconds:.4} series {} images {images}",
+        rows.len()
+    );
     Ok(())
 }
