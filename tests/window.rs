@@ -374,16 +374,56 @@ fn the_viewer_is_laid_out_at_twice_the_scale() {
     );
 }
 
-/// Driven input on the real window: a click in the axial view moves the crosshair (the sagittal
-/// view changes), and F11 goes full screen and back, laid out right each time.
+/// egui's fill of a selected button (the rendering mode on show).
+const SELECTED: [u8; 3] = [0, 92, 128];
+
+/// Driven input on the real window: clicking MIP changes the 3D view, a click in the axial view
+/// moves the crosshair (the sagittal view changes), and F11 goes full screen and back, laid out
+/// right each time.
 #[test]
-fn a_click_in_the_axial_view_and_f11_work_in_the_real_window() {
+fn mip_a_click_in_the_axial_view_and_f11_work_in_the_real_window() {
     let Some(desktop) = desktop(1366, 768, &[]) else {
         return;
     };
-    let (before, path) = settled_shot(&desktop, "driven-start");
-    let layout = check_layout(&before, &path, 1);
-    let (w, h) = (before.width, before.height);
+    let (start, path) = settled_shot(&desktop, "driven-start");
+    let layout = check_layout(&start, &path, 1);
+    let (w, h) = (start.width, start.height);
+    // The first selected button down the panel is the rendering mode, dvr; mip is right of it.
+    let (dvr_y, dvr_right) = (0..h)
+        .find_map(|y| {
+            let run: Vec<usize> = (0..layout.panel_right)
+                .filter(|&x| start.at(x, y) == SELECTED)
+                .collect();
+            (run.len() >= 10).then(|| (y, *run.last().expect("a run")))
+        })
+        .unwrap_or_else(|| {
+            panic!(
+                "{}: no selected rendering mode in the panel",
+                path.display()
+            )
+        });
+    let (x, y) = (dvr_right + 20, dvr_y + 6);
+    xdotool(
+        &desktop,
+        &[
+            "mousemove",
+            "--window",
+            "ID",
+            &x.to_string(),
+            &y.to_string(),
+        ],
+    );
+    xdotool(&desktop, &["click", "1"]);
+    std::thread::sleep(Duration::from_secs(3));
+    let (before, mip_path) = settled_shot(&desktop, "driven-mip");
+    let view_3d = layout.panel_right + 8..w - 8;
+    let redrawn = changed(&start, &before, view_3d, 60..layout.row_top - 8);
+    if redrawn < 0.02 {
+        panic!(
+            "{}: clicking mip at ({x}, {y}) left the 3D view as it was ({redrawn:.4} of it changed)",
+            mip_path.display()
+        );
+    }
     // Right of the axial image's centre: the sagittal plane moves to the patient's left.
     let row_middle = (layout.row_top + h) / 2;
     let axial = layout.panel_right + layout.third / 2;
@@ -435,7 +475,7 @@ fn a_click_in_the_axial_view_and_f11_work_in_the_real_window() {
         );
     }
     check_layout(&back, &back_path, 1);
-    for p in [path, after_path, full_path, back_path] {
+    for p in [path, mip_path, after_path, full_path, back_path] {
         std::fs::remove_file(p).unwrap();
     }
 }
