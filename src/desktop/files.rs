@@ -44,6 +44,10 @@ impl Plugin for FilesPlugin {
                 )
                     .chain(),
             )
+            .add_systems(
+                Update,
+                open_on_ctrl_o.run_if(not(bevy_egui::input::egui_wants_any_keyboard_input)),
+            )
             .add_systems(EguiPrimaryContextPass, open_window)
             .add_menu(0, file_menu);
     }
@@ -148,6 +152,17 @@ fn start_folder(settings: &Settings) -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("/"))
 }
 
+/// Ctrl+O shows the Open window, as File > Open… does.
+fn open_on_ctrl_o(
+    keys: Res<ButtonInput<KeyCode>>,
+    settings: Res<Settings>,
+    mut open: ResMut<OpenWindow>,
+) {
+    if crate::scene::camera::ctrl_held(&keys) && keys.just_pressed(KeyCode::KeyO) {
+        open.show_at(start_folder(&settings));
+    }
+}
+
 fn file_menu(
     InMut(ui): InMut<egui::Ui>,
     mut settings: ResMut<Settings>,
@@ -158,7 +173,7 @@ fn file_menu(
     ui.menu_button("File", |ui| {
         if ui
             .button("Open…")
-            .on_hover_text("a file, or a folder of DICOM images")
+            .on_hover_text("a file, or a folder of DICOM images (Ctrl+O)")
             .clicked()
         {
             open.show_at(start_folder(&settings));

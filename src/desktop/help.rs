@@ -27,7 +27,7 @@ pub struct HelpOverlay {
 }
 
 /// Every control of the viewer, as (input, what it does), in the order the overlay lists them.
-pub const CONTROLS: [(&str, &str); 17] = [
+pub const CONTROLS: [(&str, &str); 18] = [
     ("Left drag (3D view)", "rotate about the focus"),
     ("Right or middle drag (3D view)", "pan"),
     ("Wheel (3D view)", "zoom"),
@@ -52,6 +52,7 @@ pub const CONTROLS: [(&str, &str); 17] = [
         "window (horizontally) and level (vertically)",
     ),
     ("Drop a file or folder", "open it"),
+    ("Ctrl+O", "open a scan (File > Open…)"),
     ("F11", "full screen, and back"),
     ("F12", "save a screenshot of the window"),
     ("F1 or ?", "this help"),
@@ -68,7 +69,7 @@ fn help_keys(
     mut exit: MessageWriter<AppExit>,
 ) {
     let shift = keys.any_pressed([KeyCode::ShiftLeft, KeyCode::ShiftRight]);
-    let ctrl = keys.any_pressed([KeyCode::ControlLeft, KeyCode::ControlRight]);
+    let ctrl = crate::scene::camera::ctrl_held(&keys);
     if keys.just_pressed(KeyCode::F1) || (shift && keys.just_pressed(KeyCode::Slash)) {
         help.open = !help.open;
     }

@@ -235,12 +235,23 @@ pub fn mouse_orbit(
     }
 }
 
-/// A/P/L/R/S/I jump to the standard views, F reframes, O switches perspective/orthographic.
+/// Whether Ctrl is down for this frame's keys: held, or pressed or released during the frame (a
+/// quick Ctrl+O can press and release both keys between two frames).
+pub fn ctrl_held(keys: &ButtonInput<KeyCode>) -> bool {
+    let ctrl = [KeyCode::ControlLeft, KeyCode::ControlRight];
+    keys.any_pressed(ctrl) || keys.any_just_pressed(ctrl) || keys.any_just_released(ctrl)
+}
+
+/// A/P/L/R/S/I jump to the standard views, F reframes, O switches perspective/orthographic
+/// (with Ctrl held the letters are the menus' shortcuts, not views).
 pub fn keyboard_views(
     keys: Res<ButtonInput<KeyCode>>,
     mut cameras: Query<&mut OrbitCamera>,
     home: Res<HomeFocus>,
 ) {
+    if ctrl_held(&keys) {
+        return;
+    }
     for mut orbit in &mut cameras {
         for view in StandardView::ALL {
             if keys.just_pressed(view.key()) {
