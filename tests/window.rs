@@ -203,6 +203,14 @@ fn xdotool(desktop: &Desktop, args: &[&str]) {
     assert!(status.success(), "xdotool {args:?} failed");
 }
 
+/// A left click at (`x`, `y`) of the viewer's window, and time for the viewer to redraw.
+fn click_at(desktop: &Desktop, x: usize, y: usize) {
+    let (x, y) = (x.to_string(), y.to_string());
+    xdotool(desktop, &["mousemove", "--window", "ID", &x, &y]);
+    xdotool(desktop, &["click", "1"]);
+    std::thread::sleep(Duration::from_secs(3));
+}
+
 /// The viewer's window once it has drawn its panel and 3D view and stopped changing size,
 /// saved as `name.png` in the test's folder.
 fn settled_shot(desktop: &Desktop, name: &str) -> (Shot, PathBuf) {
@@ -403,18 +411,7 @@ fn mip_a_click_in_the_axial_view_and_f11_work_in_the_real_window() {
             )
         });
     let (x, y) = (dvr_right + 20, dvr_y + 6);
-    xdotool(
-        &desktop,
-        &[
-            "mousemove",
-            "--window",
-            "ID",
-            &x.to_string(),
-            &y.to_string(),
-        ],
-    );
-    xdotool(&desktop, &["click", "1"]);
-    std::thread::sleep(Duration::from_secs(3));
+    click_at(&desktop, x, y);
     let (before, mip_path) = settled_shot(&desktop, "driven-mip");
     let view_3d = layout.panel_right + 8..w - 8;
     let redrawn = changed(&start, &before, view_3d, 60..layout.row_top - 8);
@@ -428,18 +425,7 @@ fn mip_a_click_in_the_axial_view_and_f11_work_in_the_real_window() {
     let row_middle = (layout.row_top + h) / 2;
     let axial = layout.panel_right + layout.third / 2;
     let (x, y) = (axial + layout.third / 8, row_middle);
-    xdotool(
-        &desktop,
-        &[
-            "mousemove",
-            "--window",
-            "ID",
-            &x.to_string(),
-            &y.to_string(),
-        ],
-    );
-    xdotool(&desktop, &["click", "1"]);
-    std::thread::sleep(Duration::from_secs(3));
+    click_at(&desktop, x, y);
     let (after, after_path) = settled_shot(&desktop, "driven-clicked");
     let sagittal = layout.panel_right + 2 * layout.third..w;
     let moved = changed(&before, &after, sagittal, layout.row_top..h);
