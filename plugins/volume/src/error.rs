@@ -37,15 +37,6 @@ impl From<&str> for Problem {
     }
 }
 
-impl std::fmt::Display for Problem {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match &self.cause {
-            Some(cause) => write!(f, "{}", with_causes(&self.text, cause.as_ref())),
-            None => f.write_str(&self.text),
-        }
-    }
-}
-
 /// The one error every loader returns: which file, what is wrong with it, and its cause.
 #[derive(Clone, Debug)]
 pub struct LoadError {
@@ -133,23 +124,14 @@ pub fn error_line(e: &dyn Error) -> String {
     let mut text = e.to_string();
     let mut source = e.source();
     while let Some(s) = source {
-        append_cause(&mut text, &s.to_string());
+        let s_text = s.to_string();
+        if !text.contains(&s_text) {
+            text.push_str(": ");
+            text.push_str(&s_text);
+        }
         source = s.source();
     }
     text
-}
-
-fn with_causes(text: &str, cause: &(dyn Error + 'static)) -> String {
-    let mut text = text.to_string();
-    append_cause(&mut text, &error_line(cause));
-    text
-}
-
-fn append_cause(text: &mut String, cause: &str) {
-    if !text.contains(cause) {
-        text.push_str(": ");
-        text.push_str(cause);
-    }
 }
 
 /// `impl From<E> for String` for each typed error `E`, as [`error_line`] writes it: callers
