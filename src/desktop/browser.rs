@@ -47,18 +47,21 @@ pub struct Row {
 /// headers; the middle image of each series that stacks is decoded for its thumbnail.
 pub fn browse(folder: &Path) -> Result<Vec<Row>, String> {
     let all = medxr_volume::dicom::scan(folder).map_err(String::from)?;
-    let mut rows: Vec<Row> = all.iter().map(row).collect();
-    // Each patient's studies together, patients and studies in the order first met.
-    let first = |key: &dyn Fn(&Row) -> bool| rows.iter().position(key).unwrap_or(0);
-    let order: Vec<(usize, usize)> = rows
+    let rows: Vec<Row> = all.iter().map(row).collect();
+    // Each patient's studies together, patients and studies in the order first met: a row's
+    // key is where its patient, and its patient's study, first appear.
+    let keys: Vec<(usize, usize)> = rows
         .iter()
         .map(|r| {
-            let patient = first(&|o: &Row| o.patient == r.patient);
-            let study = first(&|o: &Row| o.patient == r.patient && o.study == r.study);
-            (patient, study)
+            let first =
+                |same: &dyn Fn(&Row) -> bool| rows.iter().position(same).expect("r is a row");
+            (
+                first(&|o| o.patient == r.patient),
+                first(&|o| o.patient == r.patient && o.study == r.study),
+            )
         })
         .collect();
-    let mut keyed: Vec<((usize, usize), Row)> = order.into_iter().zip(rows.drain(..)).collect();
+    let mut keyed: Vec<((usize, usize), Row)> = keys.into_iter().zip(rows).collect();
     keyed.sort_by_key(|(key, _)| *key);
     Ok(keyed.into_iter().map(|(_, row)| row).collect())
 }
@@ -71,16 +74,13 @@ fn row(series: &Series) -> Row {
             (Ok((g.size, bytes / 1e6)), warnings)
         }
         Err(e) => (
-            Err(medxr_volume::error::error_line(&Problem(e))),
+            Err(medxr_volume::error::error_line(&WithoutPath(e))),
             Vec::new(),
         ),
     };
     // The middle image decoded: where that fails, so would loading the series.
-    let (stacks, thumbnail) = match stacks {
-        Ok(stacks) => match thumbnail(series) {
-            Ok(picture) => (Ok(stacks), Some(picture)),
-            Err(why) => (Err(why), None),
-        },
+    let (stacks, thumbnail) = match stacks.is_ok().then(|| thumbnail(series)).transpose() {
+        Ok(picture) => (stacks, picture),
         Err(why) => (Err(why), None),
     };
     Row {
@@ -106,7 +106,7 @@ fn thumbnail(series: &Series) -> Result<([usize; 2], Vec<u8>), String> {
     let plane = planes.get(planes.len() / 2).ok_or("no images")?;
     middle.slices = vec![plane.clone()];
     let image = medxr_volume::dicom::read_series(&middle, None)
-        .map_err(|e| medxr_volume::error::error_line(&Problem(e)))?
+        .map_err(|e| medxr_volume::error::error_line(&WithoutPath(e)))?
         .volume;
     let [w, h, _] = image.geometry.size;
     let stats = image.stats();
@@ -129,15 +129,15 @@ fn thumbnail(series: &Series) -> Result<([usize; 2], Vec<u8>), String> {
 
 /// A load error's problem and causes, without the file's path (it may name the patient).
 #[derive(Debug)]
-struct Problem(medxr_volume::LoadError);
+struct WithoutPath(medxr_volume::LoadError);
 
-impl std::fmt::Display for Problem {
+impl std::fmt::Display for WithoutPath {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(&self.0.problem)
     }
 }
 
-impl std::error::Error for Problem {
+impl std::error::Error for WithoutPath {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         std::error::Error::source(&self.0)
     }
