@@ -63,7 +63,7 @@ impl SettingsFile {
     }
 }
 
-/// The Open window: the folder shown, what it holds, and whether files or a folder are wanted.
+/// The Open window: the folder shown, the path typed, what the folder holds.
 #[derive(Resource, Default)]
 pub struct OpenWindow {
     pub shown: bool,
@@ -85,16 +85,7 @@ pub struct Entry {
 fn opens(name: &str) -> bool {
     let lower = name.to_lowercase();
     [
-        ".nii",
-        ".nii.gz",
-        ".hdr",
-        ".nrrd",
-        ".nhdr",
-        ".seg.nrrd",
-        ".mha",
-        ".mhd",
-        ".dcm",
-        ".ima",
+        ".nii", ".nii.gz", ".hdr", ".nrrd", ".nhdr", ".mha", ".mhd", ".dcm", ".ima",
     ]
     .iter()
     .any(|e| lower.ends_with(e))
@@ -195,8 +186,16 @@ fn file_menu(
             }
         });
         ui.separator();
-        ui.checkbox(&mut settings.show_phi, "Show patient name and ID")
-            .on_hover_text("kept out of the window, screenshots and file names otherwise");
+        // Through a copy: a checkbox on the resource itself would mark the settings changed (and
+        // rewrite their file) every frame the menu is open.
+        let mut show_phi = settings.show_phi;
+        if ui
+            .checkbox(&mut show_phi, "Show patient name and ID")
+            .on_hover_text("kept out of the window, screenshots and file names otherwise")
+            .changed()
+        {
+            settings.show_phi = show_phi;
+        }
         if ui
             .button("Reset settings")
             .on_hover_text("forget the window's place, the last folder and the recent list")
