@@ -130,8 +130,8 @@ fn lay_out_window(world: &mut World) {
         egui::Rect::from_min_max(egui::pos2(view.left(), below_menu.top()), below_menu.max)
     };
     crate::windows::set_area(&ctx, dock);
-    let mut cameras = world.query::<(&OrbitCamera, &mut Camera)>();
-    for (_, mut camera) in cameras.iter_mut(world) {
+    let mut cameras = world.query_filtered::<&mut Camera, With<OrbitCamera>>();
+    for mut camera in cameras.iter_mut(world) {
         if camera.is_active != shown_3d {
             camera.is_active = shown_3d;
         }
