@@ -10,6 +10,7 @@ import sys
 import tempfile
 
 import numpy as np
+import pydicom
 import SimpleITK as sitk
 
 VOLUME_SUFFIXES = (".dcm", ".dicom", ".ima", ".nii", ".nii.gz", ".hdr", ".nrrd", ".nhdr",
@@ -51,12 +52,26 @@ def geometry(image):
             padded(image.GetOrigin(), 3, 0.0), direction, d)
 
 
+def pydicom_agrees(path, ours):
+    """Whether pydicom (3.x: colour as RGB, no rescale) decodes a DICOM file to medxr's values:
+    the second opinion where SimpleITK's values differ."""
+    if not is_dicom(path):
+        return False
+    try:
+        values = pydicom.dcmread(path).pixel_array
+    except Exception:
+        return False
+    b = sitk.GetArrayFromImage(ours)
+    return values.size == b.size and np.array_equal(values.ravel(), b.ravel())
+
+
 def compare(reference, ours):
     """None when they agree, else what differs."""
     size, spacing, origin, direction, dim = geometry(reference)
     o_size, o_spacing, o_origin, o_direction, _ = geometry(ours)
-    if reference.GetNumberOfComponentsPerPixel() != 1:
-        return "SimpleITK reads %d components per pixel" % reference.GetNumberOfComponentsPerPixel()
+    if reference.GetNumberOfComponentsPerPixel() != ours.GetNumberOfComponentsPerPixel():
+        return "%d components per pixel, SimpleITK %d" % (
+            ours.GetNumberOfComponentsPerPixel(), reference.GetNumberOfComponentsPerPixel())
     if list(size) != list(o_size):
         return "size %s, SimpleITK %s" % (o_size, size)
     # A 2D image's third spacing, origin and direction are medxr's own (SimpleITK has none).
@@ -79,7 +94,7 @@ def compare(reference, ours):
 
 
 def sweep(medxr, name, folder, scratch, problems):
-    counts = dict(files=0, sitk=0, medxr=0, agree=0, refused=0, only_medxr=0)
+    counts = dict(files=0, sitk=0, medxr=0, agree=0, pydicom=0, refused=0, only_medxr=0)
     for path in candidates(folder):
         counts["files"] += 1
         shown = os.path.relpath(path, folder)
@@ -106,9 +121,13 @@ def sweep(medxr, name, folder, scratch, problems):
             counts["refused"] += 1
             problems.append("%s/%s: refused: %s" % (name, shown, medxr_error))
             continue
-        difference = compare(reference, sitk.ReadImage(out))
+        ours = sitk.ReadImage(out)
+        difference = compare(reference, ours)
         if difference is None:
             counts["agree"] += 1
+        elif difference.startswith("values") and pydicom_agrees(path, ours):
+            counts["pydicom"] += 1
+            problems.append("%s/%s: %s; pydicom's values are medxr's" % (name, shown, difference))
         else:
             problems.append("%s/%s: %s" % (name, shown, difference))
     return counts
@@ -122,11 +141,12 @@ def main():
     with tempfile.TemporaryDirectory() as scratch:
         for name, folder in corpora:
             rows.append((name, sweep(medxr, name, folder, scratch, problems)))
-    print("| corpus | files | SimpleITK reads | medxr reads | both, agreeing | SimpleITK reads, medxr refuses | medxr only |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| corpus | files | SimpleITK reads | medxr reads | both, agreeing | values differ, pydicom's are medxr's | SimpleITK reads, medxr refuses | medxr only |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for name, c in rows:
-        print("| %s | %d | %d | %d | %d | %d | %d |" % (
-            name, c["files"], c["sitk"], c["medxr"], c["agree"], c["refused"], c["only_medxr"]))
+        print("| %s | %d | %d | %d | %d | %d | %d | %d |" % (
+            name, c["files"], c["sitk"], c["medxr"], c["agree"], c["pydicom"], c["refused"],
+            c["only_medxr"]))
     print()
     for line in problems:
         print(line)

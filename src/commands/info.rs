@@ -109,6 +109,11 @@ pub fn to_json(loaded: &Loaded, probes: &[[usize; 3]], show_phi: bool) -> Result
         "max": stats.max,
         "mean": stats.mean,
         "probes": probe_values(volume, probes)?,
+        "colour": volume.colour.as_ref().map(|c| json!({
+            "channels": c.channels,
+            "sample_type": c.samples.type_name(),
+            "full_scale": c.full_scale,
+        })),
         "series": loaded.series.iter().map(|s| json!({
             "id": s.id, "description": s.description, "modality": s.modality, "slices": s.slices,
         })).collect::<Vec<_>>(),
@@ -178,6 +183,14 @@ pub fn to_text(loaded: &Loaded, probes: &[[usize; 3]], show_phi: bool) -> Result
         line(format!(
             "{name} axis (LPS) {:+.6}, {:+.6}, {:+.6}",
             c.x, c.y, c.z
+        ));
+    }
+    if let Some(c) = &volume.colour {
+        line(format!(
+            "colour        {} ({} samples, full scale {}); values are the luminance",
+            if c.channels == 4 { "RGBA" } else { "RGB" },
+            c.samples.type_name(),
+            c.full_scale
         ));
     }
     line(format!(

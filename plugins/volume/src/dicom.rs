@@ -3,6 +3,7 @@
 //! decoded in parallel in any transfer syntax dicom-rs decodes, and assembled with the geometry
 //! SimpleITK (ITK's ImageSeriesReader over GDCM) reports.
 
+use crate::colour::Colour;
 use crate::error::{LoadError, Problem};
 use crate::geometry::Geometry;
 use crate::scalar::MAX_VOLUME_BYTES;
@@ -49,9 +50,18 @@ pub struct Series {
     /// SpacingBetweenSlices: a single slice's third spacing, as GDCM takes it.
     pub spacing_between_slices: Option<f64>,
     pub layout: SampleLayout,
+    /// SamplesPerPixel: 1 (greyscale or palette indices) or 3 (colour).
+    pub samples_per_pixel: usize,
+    /// PlanarConfiguration of uncompressed colour data: 0 interleaved, 1 one plane per channel.
+    pub planar_configuration: u16,
+    /// The colour tables of a PALETTE COLOR image.
+    pub palette: Option<std::sync::Arc<Palette>>,
     /// PhotometricInterpretation, e.g. MONOCHROME1 (low values display white) or MONOCHROME2.
     pub photometric: String,
     pub slices: Vec<SliceRef>,
+    /// What a reader should hear about the headers (e.g. functional groups that do not match
+    /// the frames).
+    pub warnings: Vec<String>,
     /// Patient identifiers, kept out of every description unless asked for.
     pub patient: PatientIdentity,
     /// FrameOfReferenceUID: plans, structure sets and doses on this series share it.
@@ -75,6 +85,161 @@ pub struct SampleLayout {
     pub bits_allocated: u16,
     pub bits_stored: u16,
     pub signed: bool,
+}
+
+/// A PALETTE COLOR image's lookup tables (PS3.3 C.7.6.3.1.5): each stored value indexes them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Palette {
+    /// The stored value that maps to the first entry; lower ones take it, higher ones the last.
+    first_mapped: i64,
+    /// Red, green and blue entries.
+    tables: [Vec<u16>; 3],
+    /// Bits per entry: 8 or 16.
+    bits: u16,
+}
+
+impl Palette {
+    /// Red, green, blue of a stored value, in the entries' own range.
+    fn rgb(&self, stored: i64) -> [u16; 3] {
+        std::array::from_fn(|c| {
+            let table = &self.tables[c];
+            let at = (stored - self.first_mapped).clamp(0, table.len() as i64 - 1);
+            table[at as usize]
+        })
+    }
+}
+
+/// The 16-bit words of an OW (or US) element, whatever VR the parser gave it.
+fn words(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<Vec<u16>> {
+    let value = obj.element_opt(tag).ok()??.value().primitive()?;
+    Some(match value {
+        PrimitiveValue::U16(v) => v.to_vec(),
+        PrimitiveValue::I16(v) => v.iter().map(|&w| w as u16).collect(),
+        other => other
+            .to_bytes()
+            .chunks_exact(2)
+            .map(|c| u16::from_le_bytes([c[0], c[1]]))
+            .collect(),
+    })
+}
+
+/// Expand a segmented palette table (PS3.3 C.7.9.2: discrete, linear and indirect segments)
+/// into at most `entries` entries.
+fn expand_segments(data: &[u16], entries: usize) -> Result<Vec<u16>, String> {
+    fn run(
+        data: &[u16],
+        mut at: usize,
+        segments: Option<usize>,
+        out: &mut Vec<u16>,
+        entries: usize,
+        depth: usize,
+    ) -> Result<(), String> {
+        let word = |i: usize| {
+            data.get(i)
+                .copied()
+                .ok_or("a segmented palette table ends inside a segment")
+        };
+        let mut done = 0;
+        while at < data.len() && segments.is_none_or(|n| done < n) && out.len() < entries {
+            let (opcode, length) = (word(at)?, word(at + 1)? as usize);
+            match opcode {
+                0 => {
+                    let values = data
+                        .get(at + 2..at + 2 + length)
+                        .ok_or("a discrete palette segment runs past its table")?;
+                    out.extend_from_slice(values);
+                    at += 2 + length;
+                }
+                1 => {
+                    let start = *out.last().ok_or("a linear palette segment comes first")? as f64;
+                    let end = word(at + 2)? as f64;
+                    out.extend((1..=length).map(|i| {
+                        (start + (end - start) * i as f64 / length as f64).round() as u16
+                    }));
+                    at += 3;
+                }
+                2 if depth == 0 => {
+                    let offset = word(at + 2)? as usize | (word(at + 3)? as usize) << 16;
+                    run(data, offset, Some(length), out, entries, depth + 1)?;
+                    at += 4;
+                }
+                2 => return Err("an indirect palette segment points at another".into()),
+                other => return Err(format!("palette segment type {other} does not exist")),
+            }
+            done += 1;
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    run(data, 0, None, &mut out, entries, 0)?;
+    out.truncate(entries);
+    Ok(out)
+}
+
+/// The palette of a PALETTE COLOR image, from its descriptors and (plain or segmented) tables.
+fn read_palette(obj: &InMemDicomObject) -> Result<Palette, String> {
+    let channels = [
+        (
+            tags::RED_PALETTE_COLOR_LOOKUP_TABLE_DESCRIPTOR,
+            tags::RED_PALETTE_COLOR_LOOKUP_TABLE_DATA,
+            tags::SEGMENTED_RED_PALETTE_COLOR_LOOKUP_TABLE_DATA,
+            "red",
+        ),
+        (
+            tags::GREEN_PALETTE_COLOR_LOOKUP_TABLE_DESCRIPTOR,
+            tags::GREEN_PALETTE_COLOR_LOOKUP_TABLE_DATA,
+            tags::SEGMENTED_GREEN_PALETTE_COLOR_LOOKUP_TABLE_DATA,
+            "green",
+        ),
+        (
+            tags::BLUE_PALETTE_COLOR_LOOKUP_TABLE_DESCRIPTOR,
+            tags::BLUE_PALETTE_COLOR_LOOKUP_TABLE_DATA,
+            tags::SEGMENTED_BLUE_PALETTE_COLOR_LOOKUP_TABLE_DATA,
+            "blue",
+        ),
+    ];
+    let mut first_mapped = 0;
+    let mut bits = 16;
+    let mut tables: [Vec<u16>; 3] = Default::default();
+    for (table, (descriptor, plain, segmented, name)) in tables.iter_mut().zip(channels) {
+        let d = value(obj, descriptor)
+            .and_then(|v| v.to_multi_int::<i64>().ok())
+            .filter(|d| d.len() == 3)
+            .ok_or_else(|| format!("PALETTE COLOR without a {name} table descriptor"))?;
+        // 0 entries means 2^16; the first mapped value is signed for signed pixels.
+        let entries = if d[0] == 0 { 1 << 16 } else { d[0] as usize };
+        (first_mapped, bits) = (d[1], d[2] as u16);
+        if !matches!(bits, 8 | 16) {
+            return Err(format!(
+                "the {name} palette has {bits}-bit entries (8 or 16 exist)"
+            ));
+        }
+        *table = match (words(obj, plain), words(obj, segmented)) {
+            (Some(w), _) if bits == 8 && w.len() * 2 == entries => {
+                // 8-bit entries two to a word.
+                w.iter()
+                    .flat_map(|w| w.to_le_bytes())
+                    .map(u16::from)
+                    .collect()
+            }
+            (Some(w), _) if bits == 8 => w.iter().map(|w| w & 0xff).collect(),
+            (Some(w), _) => w,
+            (None, Some(w)) => expand_segments(&w, entries)?,
+            (None, None) => return Err(format!("PALETTE COLOR without a {name} table")),
+        };
+        if table.len() < entries || table.is_empty() {
+            return Err(format!(
+                "the {name} palette has {} of its {entries} entries",
+                table.len()
+            ));
+        }
+        table.truncate(entries);
+    }
+    Ok(Palette {
+        first_mapped,
+        tables,
+        bits,
+    })
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -608,16 +773,23 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Pro
         .ok()
         .flatten()
         .and_then(|e| e.items());
+    // More groups than frames (some writers keep the groups of frames they dropped) or fewer:
+    // each frame takes its own group where there is one, as SimpleITK reads such files.
+    let mut warnings = Vec::new();
     if let Some(groups) = &per_frame
         && groups.len() != frames as usize
     {
-        return Err(format!(
-            "{} per-frame functional groups for {frames} frames",
-            groups.len()
-        )
-        .into());
+        warnings.push(format!(
+            "{} per-frame functional groups for {frames} frames: {}",
+            groups.len(),
+            if groups.len() > frames as usize {
+                "the first describe the frames"
+            } else {
+                "frames without one take the shared groups"
+            }
+        ));
     }
-    let group = |f: usize| per_frame.as_ref().map(|g| &g[f]);
+    let group = |f: usize| per_frame.as_ref().and_then(|g| g.get(f));
     let orientation = functional(
         group(0),
         shared,
@@ -673,22 +845,40 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Pro
         .trim_end_matches('\0')
         .to_string();
     let bits_allocated = int(&obj, tags::BITS_ALLOCATED).unwrap_or(16) as u16;
-    if !matches!(bits_allocated, 8 | 16 | 32) {
+    if !matches!(bits_allocated, 1 | 8 | 16 | 32) {
         return Err(format!(
-            "{bits_allocated} bits allocated per pixel is not supported (8, 16 and 32 are)"
+            "{bits_allocated} bits allocated per pixel is not supported (1, 8, 16 and 32 are)"
         )
         .into());
     }
+    let samples_per_pixel = int(&obj, tags::SAMPLES_PER_PIXEL).unwrap_or(1);
+    if !matches!(samples_per_pixel, 1 | 3) {
+        return Err(format!(
+            "{samples_per_pixel} samples per pixel (1 for grey, 3 for colour exist)"
+        )
+        .into());
+    }
+    let photometric = text(&obj, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default();
+    let palette = if photometric == "PALETTE COLOR" {
+        Some(std::sync::Arc::new(read_palette(&obj)?))
+    } else {
+        None
+    };
     let layout = SampleLayout {
         bits_allocated,
         bits_stored: (int(&obj, tags::BITS_STORED).unwrap_or(bits_allocated as i64) as u16)
             .clamp(1, bits_allocated),
         signed: int(&obj, tags::PIXEL_REPRESENTATION) == Some(1),
     };
-    let declared = [columns as u64, frames as u64, (bits_allocated / 8) as u64]
-        .iter()
-        .try_fold(rows as u64, |acc, &n| acc.checked_mul(n))
-        .unwrap_or(u64::MAX);
+    let declared = [
+        columns as u64,
+        frames as u64,
+        bits_allocated as u64,
+        stored_samples(samples_per_pixel as usize, &photometric, &transfer_syntax),
+    ]
+    .iter()
+    .try_fold(rows as u64, |acc, &n| acc.checked_mul(n))
+    .map_or(u64::MAX, |bits| bits.div_ceil(8));
     check_declared_size(file_bytes, declared, &transfer_syntax)?;
     // RT dose grids place their frames by offsets along the normal from the first position, and
     // scale stored values to Gy.
@@ -749,8 +939,12 @@ fn file_series(path: &Path, memory: Option<&[u8]>) -> Result<Option<Series>, Pro
         slice_thickness,
         spacing_between_slices,
         layout,
-        photometric: text(&obj, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default(),
+        samples_per_pixel: samples_per_pixel as usize,
+        planar_configuration: int(&obj, tags::PLANAR_CONFIGURATION).unwrap_or(0) as u16,
+        palette,
+        photometric,
         slices,
+        warnings,
         patient: PatientIdentity {
             name: text(&obj, tags::PATIENT_NAME).unwrap_or_default(),
             id: text(&obj, tags::PATIENT_ID).unwrap_or_default(),
@@ -878,6 +1072,7 @@ fn group(parts: Vec<Series>) -> Vec<Series> {
                 && s.rows == part.rows
                 && s.columns == part.columns
                 && s.layout == part.layout
+                && s.samples_per_pixel == part.samples_per_pixel
                 && same_orientation(&s.orientation, &part.orientation)
         }) {
             Some(s) => s.slices.extend(part.slices),
@@ -909,10 +1104,7 @@ fn check_declared_size(
     declared: u64,
     transfer_syntax: &str,
 ) -> Result<(), String> {
-    let native = matches!(
-        transfer_syntax,
-        IMPLICIT_LE | EXPLICIT_LE | "1.2.840.10008.1.2.2"
-    );
+    let native = is_native(transfer_syntax);
     let limit = if native {
         file_bytes
     } else {
@@ -925,6 +1117,24 @@ fn check_declared_size(
         ));
     }
     Ok(())
+}
+
+/// Uncompressed pixel data (the little- and big-endian transfer syntaxes).
+fn is_native(transfer_syntax: &str) -> bool {
+    matches!(
+        transfer_syntax,
+        IMPLICIT_LE | EXPLICIT_LE | "1.2.840.10008.1.2.2"
+    )
+}
+
+/// Samples a pixel keeps in the file: uncompressed YBR_FULL_422 stores two (two neighbours in a
+/// row share one chroma pair), every other layout SamplesPerPixel.
+fn stored_samples(samples: usize, photometric: &str, transfer_syntax: &str) -> u64 {
+    if samples == 3 && photometric == "YBR_FULL_422" && is_native(transfer_syntax) {
+        2
+    } else {
+        samples as u64
+    }
 }
 
 thread_local! {
@@ -949,12 +1159,15 @@ fn guarded_decode<T>(decode: impl FnOnce() -> T, transfer_syntax: &str) -> Resul
 /// A voxel type a DICOM stored value converts to exactly.
 trait Sample: Copy + Default + Send + Sync {
     fn from_stored(v: i64) -> Self;
+    fn stored(self) -> i64;
 }
 
 macro_rules! sample {
     ($($t:ty),*) => {$(impl Sample for $t {
         #[inline]
         fn from_stored(v: i64) -> Self { v as $t }
+        #[inline]
+        fn stored(self) -> i64 { self as i64 }
     })*};
 }
 sample!(u8, i8, u16, i16, u32, i32);
@@ -994,6 +1207,88 @@ fn unpack<T: Sample>(bytes: &[u8], layout: SampleLayout, out: &mut [T]) -> Resul
             .iter_mut()
             .zip(bytes.chunks_exact(4))
             .for_each(|(o, c)| *o = convert(u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as u64)),
+    }
+    Ok(())
+}
+
+/// Frames of 1-bit pixels (binary DICOM Segmentations): bits in order from the least significant,
+/// frames one after another without padding, as 0 and 1.
+fn unpack_bits<T: Sample>(
+    obj: &dicom_object::DefaultDicomObject,
+    frames: &[u32],
+    pixels_in_plane: usize,
+    planes: &mut [&mut [T]],
+) -> Result<(), Problem> {
+    let data = obj
+        .element_opt(tags::PIXEL_DATA)
+        .ok()
+        .flatten()
+        .and_then(|e| e.value().to_bytes().ok())
+        .ok_or("no uncompressed pixel data for 1-bit pixels")?;
+    for (&f, out) in frames.iter().zip(planes.iter_mut()) {
+        let first = f as usize * pixels_in_plane;
+        if (first + pixels_in_plane).div_ceil(8) > data.len() {
+            return Err(
+                format!("frame {f} lies past the {} bytes of pixel data", data.len()).into(),
+            );
+        }
+        for (n, o) in out.iter_mut().enumerate() {
+            let bit = first + n;
+            *o = T::from_stored(((data[bit / 8] >> (bit % 8)) & 1) as i64);
+        }
+    }
+    Ok(())
+}
+
+/// One frame of `series` from its stored bytes into `out` (the frame's samples, interleaved for
+/// colour): uncompressed colour data are made RGB, interleaved, as the decoders of compressed
+/// data already give them (planes interleaved, YCbCr converted, 4:2:2 chroma shared again).
+fn unpack_frame<T: Sample>(
+    data: &[u8],
+    series: &Series,
+    native: bool,
+    out: &mut [T],
+) -> Result<(), String> {
+    if !native || series.samples_per_pixel == 1 {
+        return unpack(data, series.layout, out);
+    }
+    let pixels = out.len() / 3;
+    let ybr = match series.photometric.as_str() {
+        "YBR_FULL_422" => {
+            // Y0 Y1 Cb Cr for each pair of pixels in a row.
+            if !series.columns.is_multiple_of(2) {
+                return Err(format!(
+                    "YBR_FULL_422 needs an even number of columns, not {}",
+                    series.columns
+                ));
+            }
+            let mut pairs = vec![T::default(); pixels * 2];
+            unpack(data, series.layout, &mut pairs)?;
+            for (pair, quad) in out.chunks_exact_mut(6).zip(pairs.chunks_exact(4)) {
+                pair.copy_from_slice(&[quad[0], quad[2], quad[3], quad[1], quad[2], quad[3]]);
+            }
+            true
+        }
+        photometric => {
+            unpack(data, series.layout, out)?;
+            if series.planar_configuration == 1 {
+                let planes = out.to_vec();
+                for (p, rgb) in out.chunks_exact_mut(3).enumerate() {
+                    for (c, sample) in rgb.iter_mut().enumerate() {
+                        *sample = planes[c * pixels + p];
+                    }
+                }
+            }
+            photometric == "YBR_FULL"
+        }
+    };
+    if ybr {
+        let max = ((1u64 << series.layout.bits_stored) - 1) as f64;
+        let mut values: Vec<f64> = out.iter().map(|v| v.stored() as f64).collect();
+        crate::colour::ybr_full_to_rgb(&mut values, max);
+        for (o, v) in out.iter_mut().zip(values) {
+            *o = T::from_stored(v as i64);
+        }
     }
     Ok(())
 }
@@ -1049,22 +1344,24 @@ fn check_rle_headers(obj: &dicom_object::DefaultDicomObject) -> Result<(), Strin
     }
     Ok(())
 }
-/// One RLE Lossless frame of one sample a pixel (PS3.5 Annex G): a segment per byte of the
-/// samples, most significant first, each PackBits-coded; returned as little-endian samples.
-/// The header was checked by [`check_rle_headers`].
+/// One RLE Lossless frame (PS3.5 Annex G): for each sample of a pixel in turn, a segment per byte
+/// of the sample, most significant first, each PackBits-coded; returned as little-endian samples,
+/// a pixel's samples interleaved. The header was checked by [`check_rle_headers`].
 fn decode_rle_frame(
     fragment: &[u8],
     pixels: usize,
     sample_bytes: usize,
+    samples: usize,
 ) -> Result<Vec<u8>, String> {
     let word = |i: usize| rle_header_word(fragment, i) as usize;
     let segments = word(0);
-    if segments != sample_bytes {
+    if segments != sample_bytes * samples {
         return Err(format!(
-            "{segments} segments for samples of {sample_bytes} bytes"
+            "{segments} segments for {samples} samples of {sample_bytes} bytes"
         ));
     }
-    let mut out = vec![0u8; pixels * sample_bytes];
+    let stride = sample_bytes * samples;
+    let mut out = vec![0u8; pixels * stride];
     for segment in 0..segments {
         let (start, end) = (
             word(1 + segment),
@@ -1076,11 +1373,12 @@ fn decode_rle_frame(
         let data = fragment
             .get(start..end)
             .ok_or_else(|| format!("segment {segment} runs outside the frame"))?;
-        let byte = sample_bytes - 1 - segment;
+        let byte =
+            (segment / sample_bytes) * sample_bytes + sample_bytes - 1 - segment % sample_bytes;
         let (mut written, mut at) = (0, 0);
         let mut put = |value: u8, written: &mut usize| {
             if *written < pixels {
-                out[*written * sample_bytes + byte] = value;
+                out[*written * stride + byte] = value;
                 *written += 1;
             }
         };
@@ -1154,22 +1452,48 @@ fn decode_file<T: Sample>(
             &read[..]
         }
     };
-    let plane = series.rows * series.columns;
-    let frame_bytes = plane * series.layout.bits_allocated as usize / 8;
+    let pixels_in_plane = series.rows * series.columns;
+    if series.layout.bits_allocated == 1 {
+        let obj = parse(bytes, Extent::Pixels)?;
+        return unpack_bits(&obj, frames, pixels_in_plane, planes);
+    }
+    let samples = series.samples_per_pixel;
+    let native = is_native(transfer_syntax);
+    let sample_bytes = series.layout.bits_allocated as usize / 8;
+    let frame_bytes = pixels_in_plane
+        * stored_samples(samples, &series.photometric, transfer_syntax) as usize
+        * sample_bytes;
     if let [frame] = frames {
         // The declared length must equal frames 0..=frame exactly, so this only fires when the
         // frame wanted is the file's last (usually its only) one.
         if let Some(pixels) =
             trailing_pixel_bytes(bytes, transfer_syntax, frame_bytes * (*frame as usize + 1))
         {
-            return Ok(unpack(
+            return Ok(unpack_frame(
                 &pixels[*frame as usize * frame_bytes..],
-                series.layout,
+                series,
+                native,
                 planes[0],
             )?);
         }
     }
     let obj = parse(bytes, Extent::Pixels)?;
+    if native && frame_bytes != pixels_in_plane * samples * sample_bytes {
+        // Subsampled chroma, which dicom-rs' frame lengths do not allow for: the element's bytes.
+        let data = obj
+            .element_opt(tags::PIXEL_DATA)
+            .ok()
+            .flatten()
+            .and_then(|e| e.value().to_bytes().ok())
+            .ok_or("no pixel data")?;
+        for (&f, out) in frames.iter().zip(planes.iter_mut()) {
+            let frame = data
+                .get(f as usize * frame_bytes..(f as usize + 1) * frame_bytes)
+                .ok_or_else(|| format!("frame {f} lies past the pixel data"))?;
+            unpack_frame(frame, series, native, out)?;
+        }
+        return Ok(());
+    }
     if transfer_syntax == RLE_LOSSLESS {
         check_rle_headers(&obj)?;
         // dicom-rs decodes 8- and 16-bit RLE; 32-bit (RT dose grids) is decoded here.
@@ -1184,7 +1508,7 @@ fn decode_file<T: Sample>(
                 let fragment = fragments
                     .get(f as usize)
                     .ok_or_else(|| format!("RLE frame {f} is missing"))?;
-                let data = decode_rle_frame(fragment, plane, 4)
+                let data = decode_rle_frame(fragment, pixels_in_plane, 4, samples)
                     .map_err(|e| format!("RLE frame {f}: {e}"))?;
                 unpack(&data, series.layout, out)?;
             }
@@ -1203,9 +1527,9 @@ fn decode_file<T: Sample>(
         )
         .into());
     }
-    if pixels.samples_per_pixel() != 1 {
+    if pixels.samples_per_pixel() as usize != samples {
         return Err(format!(
-            "{} samples per pixel: only greyscale images form volumes",
+            "{} samples per pixel decoded, the header said {samples}",
             pixels.samples_per_pixel()
         )
         .into());
@@ -1222,7 +1546,7 @@ fn decode_file<T: Sample>(
         let data = pixels
             .frame_data(f)
             .map_err(|e| format!("frame {f}: {e}"))?;
-        unpack(data, series.layout, out)?;
+        unpack_frame(data, series, native, out)?;
     }
     Ok(())
 }
@@ -1234,7 +1558,7 @@ fn decode_series<T: Sample>(
     progress: Option<&crate::load::Progress>,
     memory: Option<&[u8]>,
 ) -> Result<Vec<T>, LoadError> {
-    let plane = series.rows * series.columns;
+    let plane = series.rows * series.columns * series.samples_per_pixel;
     let mut out = vec![T::default(); plane * slices.len()];
     // Group the planes by file, so each file is read and decoded once.
     let mut by_file: Vec<(&SliceRef, Vec<(usize, u32)>)> = Vec::new();
@@ -1376,17 +1700,11 @@ fn first_file(series: &Series) -> PathBuf {
 fn plan(series: &Series) -> Result<StackPlan, LoadError> {
     let first_file = first_file(series);
     let fail = |problem: String| LoadError::new(&first_file, problem);
-    // A palette image has one sample per pixel, but it indexes a colour table: read as grey it
-    // would be a silently wrong picture. (Images of several samples are refused as they decode.)
-    if series.photometric == "PALETTE COLOR" {
-        return Err(fail(
-            "PALETTE COLOR: the pixels index a colour palette; only greyscale images form volumes"
-                .into(),
-        ));
-    }
     let (rows, columns) = (series.rows, series.columns);
     let slice_count = series.slices.len();
-    let bytes = (rows as u64) * (columns as u64) * (slice_count as u64) * 8;
+    // Colour keeps its samples and their luminance.
+    let per_voxel = if is_colour(series) { 4 } else { 1 };
+    let bytes = (rows as u64) * (columns as u64) * (slice_count as u64) * 8 * per_voxel;
     if bytes > MAX_VOLUME_BYTES {
         return Err(fail(format!(
             "{columns}x{rows}x{slice_count} voxels exceed the {} GiB limit",
@@ -1406,7 +1724,7 @@ fn plan(series: &Series) -> Result<StackPlan, LoadError> {
         )));
     }
     let (row_dir, col_dir, normal) = (row_dir.normalize(), col_dir.normalize(), normal.normalize());
-    let mut warnings = Vec::new();
+    let mut warnings = series.warnings.clone();
     match (series.pixel_spacing, series.spacing_fallback) {
         (None, _) => warnings.push(
             "no PixelSpacing, ImagerPixelSpacing or NominalScannedPixelSpacing: 1 mm pixels assumed, as SimpleITK does"
@@ -1551,6 +1869,24 @@ fn plan(series: &Series) -> Result<StackPlan, LoadError> {
     })
 }
 
+/// Colour images: three samples a pixel, or palette indices into colour tables.
+fn is_colour(series: &Series) -> bool {
+    series.samples_per_pixel == 3 || series.palette.is_some()
+}
+
+/// The colour of palette indices `voxels`: 8-bit pixels take the entries' high byte and 16-bit
+/// pixels the entries, as GDCM (and so SimpleITK) gives them.
+fn apply_palette(voxels: &Voxels, palette: &Palette) -> Colour {
+    let rgb = (0..voxels.len()).flat_map(|n| palette.rgb(voxels.stored(n) as i64));
+    let (samples, full_scale) = if palette.bits == 8 || voxels.voxel_bytes() == 1 {
+        let shift = if palette.bits == 8 { 0 } else { 8 };
+        (Voxels::U8(rgb.map(|e| (e >> shift) as u8).collect()), 255.0)
+    } else {
+        (Voxels::U16(rgb.collect()), 65535.0)
+    };
+    Colour::new(3, samples, full_scale).expect("three channels")
+}
+
 /// Stack `series`, whose planes are read from their files or, with `memory`, all from those bytes.
 fn stack(
     series: &Series,
@@ -1573,7 +1909,7 @@ fn stack(
     let uniform_rescale = slices.iter().all(|s| s.rescale == rescale);
     let layout = series.layout;
     let voxels = match (layout.bits_allocated, layout.signed) {
-        (8, false) => Voxels::U8(decode_series(series, &slices, progress, memory)?),
+        (1 | 8, false) => Voxels::U8(decode_series(series, &slices, progress, memory)?),
         (8, true) => Voxels::I8(decode_series(series, &slices, progress, memory)?),
         (16, false) => Voxels::U16(decode_series(series, &slices, progress, memory)?),
         (16, true) => Voxels::I16(decode_series(series, &slices, progress, memory)?),
@@ -1581,12 +1917,24 @@ fn stack(
         (_, true) => Voxels::I32(decode_series(series, &slices, progress, memory)?),
     };
     let voxels = match &resample {
-        Some((distances, step, count)) => {
-            resample_stack(&voxels, rows * columns, distances, *step, *count)
-        }
+        Some((distances, step, count)) => resample_stack(
+            &voxels,
+            rows * columns * series.samples_per_pixel,
+            distances,
+            *step,
+            *count,
+        ),
         None => voxels,
     };
-    let voxels = if uniform_rescale {
+    let colour = if let Some(palette) = &series.palette {
+        Some(apply_palette(&voxels, palette))
+    } else if series.samples_per_pixel == 3 {
+        let full_scale = ((1u64 << layout.bits_stored) - 1) as f64;
+        Some(Colour::new(3, voxels.clone(), full_scale).map_err(fail)?)
+    } else {
+        None
+    };
+    let voxels = if uniform_rescale || colour.is_some() {
         voxels
     } else {
         warnings.push(
@@ -1623,8 +1971,13 @@ fn stack(
     } else {
         Rescale::IDENTITY
     };
-    let mut volume = Volume::new(geometry, voxels, rescale, modality, description)
-        .map_err(|e| fail(e.to_string()))?;
+    let mut volume = match colour {
+        Some(colour) => {
+            Volume::from_colour(geometry, colour, modality, format!("{description}, colour"))
+        }
+        None => Volume::new(geometry, voxels, rescale, modality, description),
+    }
+    .map_err(|e| fail(e.to_string()))?;
     volume.inverted_display = series.photometric == "MONOCHROME1";
     Ok(Stacked { volume, warnings })
 }

@@ -1,6 +1,7 @@
 //! Volumes in patient space: the data model every medxr plugin shares, the embedded phantom, and
 //! (feature `plugin`) the Bevy adapter.
 
+pub mod colour;
 pub mod coords;
 mod data;
 pub mod dicom;
@@ -23,6 +24,7 @@ pub mod write;
 #[cfg(feature = "plugin")]
 pub mod plugin;
 
+pub use colour::{Colour, ScalarOf};
 pub use coords::{bevy_to_lps, lps_direction_to_bevy, lps_to_bevy};
 pub use error::LoadError;
 pub use geometry::{Geometry, GeometryError};

@@ -5,6 +5,7 @@
 //! `ElementSpacing` (else `ElementSize`, else 1 mm) the spacing. `AnatomicalOrientation` is
 //! informative and, as in ITK, not used.
 
+use crate::colour::Colour;
 use crate::data::{Compression, Data, data_file_beside, inflate_voxels, read_head};
 use crate::error::{LoadError, WriteError};
 use crate::geometry::Geometry;
@@ -163,9 +164,9 @@ fn decode_parsed(header: &Header, attached: Data, path: &Path) -> Result<Volume,
         .get(&["ElementNumberOfChannels"])
         .map_or(Ok(1), |v| v.parse::<usize>())
         .map_err(|_| fail("ElementNumberOfChannels is not a count".into()))?;
-    if channels != 1 {
+    if !matches!(channels, 1 | 3 | 4) {
         return Err(fail(format!(
-            "{channels} channels per voxel: medxr reads scalar volumes"
+            "{channels} channels per voxel: medxr reads scalar and colour (3 or 4 channel) volumes"
         )));
     }
     let element = header
@@ -222,7 +223,7 @@ fn decode_parsed(header: &Header, attached: Data, path: &Path) -> Result<Volume,
     ];
     let geometry = Geometry::new(grid, pad(&spacing, 1.0), pad(&offset, 0.0), direction)
         .map_err(|e| fail(e.to_string()))?;
-    let expected = payload_bytes(&grid, scalar).map_err(fail)?;
+    let expected = payload_bytes(&[grid[0] * channels, grid[1], grid[2]], scalar).map_err(fail)?;
     let big_endian = header.flag(&["BinaryDataByteOrderMSB", "ElementByteOrderMSB"]);
     let compressed = header.flag(&["CompressedData"]);
     let skip = header
@@ -242,7 +243,7 @@ fn decode_parsed(header: &Header, attached: Data, path: &Path) -> Result<Volume,
         data_file_beside(path, file)?
     };
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
-    let count = geometry.voxel_count();
+    let count = geometry.voxel_count() * channels;
     let voxels = if compressed {
         // Never read more than the data can need (a name may point at an endless device).
         let limit = expected
@@ -269,6 +270,12 @@ fn decode_parsed(header: &Header, attached: Data, path: &Path) -> Result<Volume,
         .unwrap_or_default();
     let [nx, ny, nz] = grid;
     let description = format!("MetaImage, {nx}x{ny}x{nz} {}, {name}", voxels.type_name());
+    if channels > 1 {
+        let full_scale = Colour::natural_full_scale(&voxels);
+        let colour = Colour::new(channels, voxels, full_scale).map_err(fail)?;
+        return Volume::from_colour(geometry, colour, Modality::Other, description + " colour")
+            .map_err(|e| fail(e.to_string()));
+    }
     Volume::new(
         geometry,
         voxels,
@@ -282,7 +289,7 @@ fn decode_parsed(header: &Header, attached: Data, path: &Path) -> Result<Volume,
 /// Write `volume` as a MetaImage: `.mha` with the data after the header, or `.mhd` with a raw
 /// data file of the same stem beside it. Little endian, uncompressed, the physical values.
 pub fn write(volume: &Volume, path: &Path) -> Result<(), WriteError> {
-    let voxels = crate::write::physical_voxels(volume);
+    let (voxels, channels) = crate::write::element_samples(volume);
     let element = match voxels {
         crate::volume::Voxels::U8(_) => "MET_UCHAR",
         crate::volume::Voxels::I8(_) => "MET_CHAR",
@@ -315,7 +322,7 @@ pub fn write(volume: &Volume, path: &Path) -> Result<(), WriteError> {
     let header = format!(
         "ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\n\
          CompressedData = False\nTransformMatrix = {}\nOffset = {}\nCenterOfRotation = 0 0 0\n\
-         ElementSpacing = {}\nDimSize = {} {} {}\nElementType = {element}\nElementDataFile = {data_name}\n",
+         ElementSpacing = {}\nDimSize = {} {} {}\nElementNumberOfChannels = {channels}\nElementType = {element}\nElementDataFile = {data_name}\n",
         list(&g.direction.to_cols_array()),
         list(&g.origin.to_array()),
         list(&g.spacing.to_array()),
@@ -413,8 +420,8 @@ mod tests {
                 "NDims 3 with DimSize of 2 numbers",
             ),
             (
-                b"NDims = 3\nDimSize = 2 2 2\nElementNumberOfChannels = 3\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n",
-                "3 channels per voxel",
+                b"NDims = 3\nDimSize = 2 2 2\nElementNumberOfChannels = 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n",
+                "2 channels per voxel",
             ),
             (
                 b"NDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LIST\n",

@@ -2,6 +2,7 @@
 //! encodings, every scalar type, both endiannesses, and patient geometry read as ITK's
 //! NrrdImageIO reads it (space directions → spacing and direction cosines, RAS/LAS → LPS).
 
+use crate::colour::Colour;
 use crate::data::{Compression, Data, data_file_beside, inflate_voxels, read_head};
 use crate::error::LoadError;
 use crate::geometry::Geometry;
@@ -390,6 +391,29 @@ fn geometry(header: &NrrdHeader) -> Result<(Geometry, usize), String> {
     Ok((geometry, components))
 }
 
+/// A leading axis of 3 or 4 colour or vector components (what Slicer and ITK write for RGB(A)
+/// images); layered segmentations' "list" axes stay layers.
+fn is_colour(header: &NrrdHeader, components: usize) -> bool {
+    let kind = header
+        .kinds
+        .as_ref()
+        .and_then(|k| k.first())
+        .map(|k| k.to_ascii_lowercase());
+    matches!(components, 3 | 4)
+        && matches!(
+            kind.as_deref(),
+            Some(
+                "rgb-color"
+                    | "rgba-color"
+                    | "3-color"
+                    | "4-color"
+                    | "vector"
+                    | "3-vector"
+                    | "4-vector"
+            )
+        )
+}
+
 /// Split interleaved components (component fastest) into one voxel array each.
 fn split_components(voxels: Voxels, components: usize) -> Vec<Voxels> {
     if components == 1 {
@@ -554,6 +578,18 @@ fn decode_parsed(
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let [nx, ny, nz] = geometry.size;
+    if is_colour(header, components) {
+        let full_scale = Colour::natural_full_scale(&voxels);
+        let colour = Colour::new(components, voxels, full_scale).map_err(fail)?;
+        let description = format!(
+            "NRRD, {nx}x{ny}x{nz} {} colour, {name}",
+            colour.samples.type_name()
+        );
+        return Ok(vec![
+            Volume::from_colour(geometry, colour, Modality::Other, description)
+                .map_err(|e| fail(e.to_string()))?,
+        ]);
+    }
     split_components(voxels, components)
         .into_iter()
         .enumerate()

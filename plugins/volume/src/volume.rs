@@ -1,6 +1,7 @@
 //! The one volume type every plugin reads: voxels as the file stores them, patient geometry,
 //! rescale to physical units and a description of the source.
 
+use crate::colour::{Colour, ScalarOf};
 use crate::geometry::Geometry;
 use glam::DVec3;
 
@@ -192,6 +193,9 @@ pub struct Volume {
     /// Display with low values white (DICOM MONOCHROME1, as radiographs are often stored). Values
     /// stay as stored; only the grey scale is flipped.
     pub inverted_display: bool,
+    /// The voxels' own colour, for colour volumes; `voxels` then holds their luminance (or the
+    /// channel [`Volume::set_scalar`] chose).
+    pub colour: Option<Colour>,
 }
 
 impl Volume {
@@ -215,7 +219,41 @@ impl Volume {
             modality,
             description: description.into(),
             inverted_display: false,
+            colour: None,
         })
+    }
+
+    /// A colour volume: `colour`'s samples, its luminance as the scalar voxels.
+    pub fn from_colour(
+        geometry: Geometry,
+        colour: Colour,
+        modality: Modality,
+        description: impl Into<String>,
+    ) -> Result<Self, VolumeError> {
+        let luminance = colour
+            .scalar(ScalarOf::Luminance)
+            .expect("luminance exists for every colour");
+        let mut volume = Self::new(
+            geometry,
+            luminance,
+            Rescale::IDENTITY,
+            modality,
+            description,
+        )?;
+        volume.colour = Some(colour);
+        Ok(volume)
+    }
+
+    /// Make the scalar voxels of a colour volume its luminance or one of its channels (what the
+    /// transfer function's opacity, thresholds and surfaces read); an error for a channel the
+    /// volume lacks or a volume without colour.
+    pub fn set_scalar(&mut self, of: ScalarOf) -> Result<(), String> {
+        let colour = self
+            .colour
+            .as_ref()
+            .ok_or("the volume has no colour channels")?;
+        self.voxels = colour.scalar(of)?;
+        Ok(())
     }
 
     /// 1 where the physical value is at or above `threshold`, 0 elsewhere, in voxel order (one

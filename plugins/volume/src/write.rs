@@ -58,9 +58,19 @@ fn write_file(path: &Path, plain: &[u8], body: &[u8], gzip: bool) -> Result<(), 
     }
 }
 
-/// Write `volume` as an attached-data NRRD in LPS space (gzip-encoded when `gzip`).
+/// What a writer stores for each voxel: the colour samples of a colour volume (and their count a
+/// voxel), else the physical values.
+pub(crate) fn element_samples(volume: &Volume) -> (Voxels, usize) {
+    match &volume.colour {
+        Some(colour) => (colour.samples.clone(), colour.channels),
+        None => (physical_voxels(volume), 1),
+    }
+}
+
+/// Write `volume` as an attached-data NRRD in LPS space (gzip-encoded when `gzip`); a colour
+/// volume's samples lead on an RGB-color (or RGBA-color) axis.
 pub fn write_nrrd(volume: &Volume, path: &Path, gzip: bool) -> Result<(), WriteError> {
-    let voxels = physical_voxels(volume);
+    let (voxels, channels) = element_samples(volume);
     let g = &volume.geometry;
     let nrrd_type = match voxels {
         Voxels::U8(_) => "uint8",
@@ -77,9 +87,14 @@ pub fn write_nrrd(volume: &Volume, path: &Path, gzip: bool) -> Result<(), WriteE
     let directions: Vec<String> = (0..3)
         .map(|a| vector(g.direction.col(a) * g.spacing[a]))
         .collect();
+    let (dimension, sizes, none, kind) = match channels {
+        1 => (3, String::new(), "", ""),
+        3 => (4, "3 ".to_string(), "none ", "RGB-color "),
+        n => (4, format!("{n} "), "none ", "RGBA-color "),
+    };
     let header = format!(
-        "NRRD0004\n# written by medxr\ntype: {nrrd_type}\ndimension: 3\nspace: left-posterior-superior\n\
-         sizes: {} {} {}\nspace directions: {}\nkinds: domain domain domain\nendian: little\n\
+        "NRRD0004\n# written by medxr\ntype: {nrrd_type}\ndimension: {dimension}\nspace: left-posterior-superior\n\
+         sizes: {sizes}{} {} {}\nspace directions: {none}{}\nkinds: {kind}domain domain domain\nendian: little\n\
          encoding: {}\nspace origin: {}\n\n",
         g.size[0],
         g.size[1],
@@ -100,6 +115,12 @@ pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), Write
         return Err(WriteError::refused(
             path,
             "NIfTI-1 holds at most 32767 voxels a side",
+        ));
+    }
+    if volume.colour.is_some() {
+        return Err(WriteError::refused(
+            path,
+            "colour volumes are written as NRRD or MetaImage, not NIfTI",
         ));
     }
     let (datatype, bitpix): (i16, i16) = match volume.voxels {

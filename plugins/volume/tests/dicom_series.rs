@@ -354,26 +354,6 @@ fn a_single_image_is_a_one_slice_volume_and_junk_is_refused_by_name() {
 use medxr_volume::shared_data as shared;
 
 #[test]
-fn a_palette_colour_image_is_refused_not_read_as_grey() {
-    let dir = temp_dir("palette");
-    std::fs::create_dir_all(&dir).unwrap();
-    write_single_slice(&dir.join("slice.dcm"));
-    let mut series = medxr_volume::dicom::scan(&dir).unwrap().remove(0);
-    assert!(medxr_volume::dicom::read_series(&series, None).is_ok());
-    // Its one sample per pixel would index a palette.
-    series.photometric = "PALETTE COLOR".into();
-    let e = medxr_volume::dicom::read_series(&series, None)
-        .err()
-        .expect("refused");
-    assert!(
-        e.to_string().ends_with(
-            "PALETTE COLOR: the pixels index a colour palette; only greyscale images form volumes"
-        ),
-        "{e}"
-    );
-}
-
-#[test]
 fn a_single_slice_is_as_deep_as_its_spacing_between_slices_else_1_mm_as_in_simpleitk() {
     let Some(dir) = shared("dicom-syntaxes") else {
         return;
@@ -414,8 +394,20 @@ fn every_transfer_syntax_decodes_to_the_uncompressed_pixels() {
         let s = v.stats();
         assert!(s.max > s.min, "{name} decoded to a constant image");
     }
-    let e = open(&dir.join("examples_jpeg2k.dcm"), &LoadOptions::default()).unwrap_err();
-    assert!(e.to_string().contains("3 samples per pixel"), "{e}");
+    // A colour JPEG 2000 (YBR_RCT) decodes to the RGB samples SimpleITK 2.5 reads: their sums per
+    // channel over the 640x480 image.
+    let colour = open(&dir.join("examples_jpeg2k.dcm"), &LoadOptions::default()).unwrap();
+    assert_eq!(colour.geometry.size, [640, 480, 1]);
+    let samples = &colour.colour.as_ref().expect("colour").samples;
+    let sums: Vec<f64> = (0..3)
+        .map(|c| {
+            (c..samples.len())
+                .step_by(3)
+                .map(|n| samples.stored(n))
+                .sum()
+        })
+        .collect();
+    assert_eq!(sums, [12402304.0, 10599055.0, 8820377.0]);
 }
 
 #[test]
