@@ -62,6 +62,7 @@ const FLAG_PRECOMPUTED: u32 = 2u;
 const FLAG_SKIP_EMPTY: u32 = 4u;
 const FLAG_JITTER: u32 = 8u;
 const FLAG_DRR_RAW: u32 = 16u;
+const FLAG_COLOUR: u32 = 32u;
 
 const TABLE_SIZE: f32 = 1024.0;
 const ISO_BISECTIONS: u32 = 6u;
@@ -79,6 +80,8 @@ const MIN_DIRECTION: f32 = 1e-12;
 @group(0) @binding(4) var occupancy_texture: texture_3d<u32>;
 @group(0) @binding(5) var gradient_texture: texture_3d<f32>;
 @group(0) @binding(6) var scene_depth: texture_depth_2d;
+// A colour volume's own RGBA (sRGB, decoded by the sampler); 1x1x1 for other volumes.
+@group(0) @binding(7) var colour_texture: texture_3d<f32>;
 
 struct FragmentOutput {
     @location(0) color: vec4<f32>,
@@ -131,6 +134,14 @@ fn intensity(raw: f32) -> f32 {
 
 fn sample_volume(p: vec3<f32>) -> f32 {
     return intensity(textureSampleLevel(volume_texture, linear_sampler, p, 0.0).r);
+}
+
+// The voxels' own colour where the volume has it, else `fallback`.
+fn voxel_colour(p: vec3<f32>, fallback: vec3<f32>) -> vec3<f32> {
+    if (RAY_FLAGS & FLAG_COLOUR) != 0u {
+        return textureSampleLevel(colour_texture, linear_sampler, p, 0.0).rgb;
+    }
+    return fallback;
 }
 
 fn at_offset(p: vec3<f32>, texel: vec3<f32>, a: i32, b: i32, c: i32) -> f32 {
@@ -376,7 +387,7 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
             let entry = textureSampleLevel(table_texture, linear_sampler, vec2(value, 0.5), 0.0);
             if entry.w > 0.0 {
                 let a = 1.0 - pow(1.0 - entry.w, u.opacity_exponent);
-                var c = entry.xyz;
+                var c = voxel_colour(pos, entry.xyz);
                 if (RAY_FLAGS & FLAG_SHADING) != 0u {
                     c = shade(c, pos, -dir);
                 }
@@ -403,7 +414,7 @@ fn fragment(@builtin(position) frag: vec4<f32>) -> FragmentOutput {
                     lo = mid;
                 }
             }
-            var c = u.iso_color;
+            var c = voxel_colour(o + d * hi, u.iso_color);
             if (RAY_FLAGS & FLAG_SHADING) != 0u {
                 c = shade(c, o + d * hi, -dir);
             }

@@ -530,6 +530,35 @@ pub struct SourceArgs {
     /// the same field of view, instead of its own 320x256x128: a large CT made on the spot.
     #[arg(long, value_name = "NXxNYxNZ", value_parser = parse_grid, conflicts_with = "path")]
     pub phantom_grid: Option<[usize; 3]>,
+
+    /// For colour volumes (RGB DICOM, NRRD, MetaImage): what the scalar values that opacity,
+    /// thresholds and surfaces read are taken from.
+    #[arg(long, value_enum, default_value_t = ColourScalar::Luminance)]
+    pub colour_scalar: ColourScalar,
+}
+
+/// What a colour volume's scalar values hold.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ColourScalar {
+    /// BT.601 luma of the red, green and blue channels.
+    Luminance,
+    Red,
+    Green,
+    Blue,
+    Alpha,
+}
+
+impl From<ColourScalar> for medxr_volume::ScalarOf {
+    fn from(c: ColourScalar) -> Self {
+        use medxr_volume::ScalarOf;
+        match c {
+            ColourScalar::Luminance => ScalarOf::Luminance,
+            ColourScalar::Red => ScalarOf::Channel(0),
+            ColourScalar::Green => ScalarOf::Channel(1),
+            ColourScalar::Blue => ScalarOf::Channel(2),
+            ColourScalar::Alpha => ScalarOf::Channel(3),
+        }
+    }
 }
 
 impl From<&SourceArgs> for crate::Source {
@@ -539,6 +568,7 @@ impl From<&SourceArgs> for crate::Source {
             frame: args.frame,
             series: args.series.clone(),
             phantom_grid: args.phantom_grid,
+            scalar: args.colour_scalar.into(),
         }
     }
 }

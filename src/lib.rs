@@ -26,6 +26,8 @@ pub struct Source {
     pub series: Option<String>,
     /// Without a path: the phantom's anatomy on a grid of this many voxels.
     pub phantom_grid: Option<[usize; 3]>,
+    /// For colour volumes: what the scalar values hold (luminance, or one channel).
+    pub scalar: medxr_volume::ScalarOf,
 }
 
 impl Source {
@@ -51,6 +53,7 @@ pub fn load_source(source: &Source, progress: Option<Arc<Progress>>) -> Result<L
                 frame: source.frame,
                 series: source.series.clone(),
                 progress,
+                scalar: source.scalar,
             };
             medxr_volume::load(path, &options).map_err(String::from)
         }

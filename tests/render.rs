@@ -317,6 +317,97 @@ fn assert_shows_the_volume_as_the_cpu_does(name: &str, gpu: &RenderedFrame, cpu:
     );
 }
 
+/// A 40 mm cube of black (transparent) voxels holding three 8-bit RGB boxes of about the same
+/// luminance side by side along patient right-left: red on the right (x < 0), green in the
+/// middle, blue on the left.
+fn colour_boxes() -> Arc<Volume> {
+    use medxr_volume::{Colour, Geometry, Modality, Voxels};
+    let n = 40usize;
+    let geometry = Geometry::axis_aligned([n; 3], DVec3::ONE, DVec3::splat(-19.5)).unwrap();
+    let mut samples = vec![0u8; n * n * n * 3];
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let p = geometry.index_to_lps(DVec3::new(i as f64, j as f64, k as f64));
+                if p.y.abs() > 12.0 || p.z.abs() > 12.0 {
+                    continue;
+                }
+                let rgb = match p.x {
+                    x if (-18.0..=-7.0).contains(&x) => [255, 70, 70],
+                    x if (-5.0..=5.0).contains(&x) => [50, 170, 50],
+                    x if (7.0..=18.0).contains(&x) => [110, 110, 255],
+                    _ => continue,
+                };
+                let at = 3 * geometry.linear_index(i, j, k);
+                samples[at..at + 3].copy_from_slice(&rgb);
+            }
+        }
+    }
+    let colour = Colour::new(3, Voxels::U8(samples), 255.0).unwrap();
+    Arc::new(Volume::from_colour(geometry, colour, Modality::Other, "colour boxes").unwrap())
+}
+
+/// Linear RGB of sRGB bytes over its largest channel.
+fn chromaticity(rgb: &[u8]) -> [f32; 3] {
+    let linear = |v: u8| medxr_rendering::transfer::srgb_to_linear(v as f32 / 255.0);
+    let max = rgb.iter().map(|&v| linear(v)).fold(0.0, f32::max);
+    std::array::from_fn(|c| linear(rgb[c]) / max)
+}
+
+#[test]
+fn a_colour_volume_renders_in_its_own_colours_on_the_gpu_as_on_the_cpu() {
+    let volume = colour_boxes();
+    // Shaded DVR keeps each box's hue; the unshaded isosurface shows the voxels' colour.
+    for (mode, shading) in [(Mode::Dvr, true), (Mode::Iso, false)] {
+        let mut options = rendered(
+            mode,
+            128,
+            StandardView::Anterior,
+            ProjectionKind::Perspective,
+        );
+        options.style.shading = shading;
+        // The boxes' luminance is about 120 of 255: the surface at half of it.
+        options.style.iso_hu = 60.0;
+        let gpu = render_frame(volume.clone(), &options).expect("gpu render");
+        let cpu = render_frame_cpu(volume.clone(), &options).expect("cpu render");
+        let name = format!("colour boxes {}", mode.name());
+        assert_shows_the_volume_as_the_cpu_does(&name, &gpu, &cpu);
+        // The front face of each box, seen from the front (patient right on the image's left).
+        for (x, rgb) in [
+            (-12.5, [255u8, 70, 70]),
+            (0.0, [50, 170, 50]),
+            (12.5, [110, 110, 255]),
+        ] {
+            let lps = DVec3::new(x, -12.0, 0.0);
+            let hue = (0..3).max_by_key(|&c| rgb[c]).unwrap();
+            for frame in [&gpu, &cpu] {
+                let pixel = frame.pixel_at_lps(lps).expect("on the image");
+                let others = (0..3).filter(|&c| c != hue).map(|c| pixel[c]);
+                assert!(
+                    others.clone().all(|o| pixel[hue] >= o.saturating_add(40)),
+                    "{name}: the box of {rgb:?} at {lps} shows {pixel:?}"
+                );
+                if !shading {
+                    // At the surface the colour is blended with the black outside, which scales
+                    // linear RGB: the chromaticity is the voxels' own.
+                    let (seen, own) = (chromaticity(&pixel[..3]), chromaticity(&rgb));
+                    assert!(
+                        (0..3).all(|c| (seen[c] - own[c]).abs() < 0.03),
+                        "{name}: the box of {rgb:?} at {lps} shows {pixel:?} ({seen:?} vs {own:?})"
+                    );
+                }
+            }
+            if x != 0.0 {
+                assert_eq!(
+                    x_of(&gpu, lps) < 64.0,
+                    x < 0.0,
+                    "{name}: patient right is on the image's left"
+                );
+            }
+        }
+    }
+}
+
 /// A CT of issue 21's size (512x512x480 int16, 250 MB): its own voxels are the texture, written
 /// in slabs, and it renders as the CPU reference does.
 #[test]

@@ -27,7 +27,7 @@ pub fn run(args: ConvertArgs) -> Result<(), String> {
         path: Some(args.input.clone()),
         frame: args.frame,
         series: args.series.clone(),
-        phantom_grid: None,
+        ..crate::Source::default()
     })?;
     if name.ends_with(".nrrd") {
         medxr_volume::write::write_nrrd(&volume, &args.out, true)?;

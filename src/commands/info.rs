@@ -113,6 +113,7 @@ pub fn to_json(loaded: &Loaded, probes: &[[usize; 3]], show_phi: bool) -> Result
             "channels": c.channels,
             "sample_type": c.samples.type_name(),
             "full_scale": c.full_scale,
+            "scalar": c.scalar.name(),
         })),
         "series": loaded.series.iter().map(|s| json!({
             "id": s.id, "description": s.description, "modality": s.modality, "slices": s.slices,
@@ -187,10 +188,11 @@ pub fn to_text(loaded: &Loaded, probes: &[[usize; 3]], show_phi: bool) -> Result
     }
     if let Some(c) = &volume.colour {
         line(format!(
-            "colour        {} ({} samples, full scale {}); values are the luminance",
+            "colour        {} ({} samples, full scale {}); values are the {}",
             if c.channels == 4 { "RGBA" } else { "RGB" },
             c.samples.type_name(),
-            c.full_scale
+            c.full_scale,
+            c.scalar.name()
         ));
     }
     line(format!(

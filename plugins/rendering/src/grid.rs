@@ -53,6 +53,8 @@ pub struct VolumeGrid {
     pub spacing: DVec3,
     /// Each grid voxel averages `downsampled`^3 of the volume's.
     pub downsampled: usize,
+    /// The voxels' own colour on this grid (8-bit sRGB RGBA), for colour volumes.
+    pub colour: Option<Arc<Vec<[u8; 4]>>>,
 }
 
 impl VolumeGrid {
@@ -109,6 +111,10 @@ impl VolumeGrid {
                 [1.0, 0.0],
             ),
         };
+        let colour = volume
+            .colour
+            .as_ref()
+            .map(|c| Arc::new(colour_texels(c, g.size, size, factor)));
         let spacing = g.spacing * factor as f64;
         // A grid voxel's centre is the centre of the block it averages.
         let origin = g.origin + g.direction * (g.spacing * ((factor - 1) as f64 * 0.5));
@@ -124,7 +130,19 @@ impl VolumeGrid {
             lps_from_tex,
             spacing,
             downsampled: factor,
+            colour,
         }
+    }
+
+    /// The voxels' own colour at texture coordinates, linear RGB, trilinear as a GPU filters an
+    /// sRGB texture (each texel decoded, then blended); `None` without colour.
+    pub fn sample_colour(&self, p: Vec3) -> Option<Vec3> {
+        let texels = self.colour.as_ref()?;
+        let decode = srgb_decode_table();
+        Some(trilinear(self.size, p, |n| {
+            let [r, g, b, _] = texels[n];
+            Vec3::new(decode[r as usize], decode[g as usize], decode[b as usize])
+        }))
     }
 
     /// The texels' bytes as a texture of the grid's size is filled with them.
@@ -264,6 +282,52 @@ fn quantized(volume: &Volume, size: [usize; 3], factor: usize, lo: f64, hi: f64)
                     plane[i + nx * j] = ((sum / count as f64 - lo) * scale)
                         .round()
                         .clamp(0.0, 65535.0) as u16;
+                }
+            }
+        });
+    data
+}
+
+/// 8-bit sRGB to linear, as a GPU decodes an sRGB texture.
+fn srgb_decode_table() -> &'static [f32; 256] {
+    static TABLE: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| std::array::from_fn(|n| crate::transfer::srgb_to_linear(n as f32 / 255.0)))
+}
+
+/// A colour volume's RGBA8 texels on a grid `factor` times coarser than its `full` one, each
+/// the mean of the block it covers.
+fn colour_texels(
+    colour: &medxr_volume::Colour,
+    full: [usize; 3],
+    size: [usize; 3],
+    factor: usize,
+) -> Vec<[u8; 4]> {
+    if factor == 1 {
+        return colour.rgba8();
+    }
+    let [nx, ny, _] = size;
+    let mut data = vec![[0u8; 4]; size.iter().product()];
+    data.par_chunks_mut(nx * ny)
+        .enumerate()
+        .for_each(|(k, plane)| {
+            for j in 0..ny {
+                for i in 0..nx {
+                    let (mut sum, mut count) = ([0u32; 4], 0u32);
+                    for (a, b, c) in (0..factor).flat_map(|dk| {
+                        (0..factor).flat_map(move |dj| {
+                            (0..factor)
+                                .map(move |di| (i * factor + di, j * factor + dj, k * factor + dk))
+                        })
+                    }) {
+                        if a < full[0] && b < full[1] && c < full[2] {
+                            let texel = colour.rgba8_at(a + full[0] * (b + full[1] * c));
+                            for (s, t) in sum.iter_mut().zip(texel) {
+                                *s += t as u32;
+                            }
+                            count += 1;
+                        }
+                    }
+                    plane[i + nx * j] = sum.map(|s| ((s + count / 2) / count) as u8);
                 }
             }
         });

@@ -56,6 +56,8 @@ pub struct VolumeTextures {
     pub table: Handle<Image>,
     pub occupancy: Handle<Image>,
     pub gradients: Handle<Image>,
+    /// A colour volume's own colour (1x1x1 for other volumes).
+    pub colour: Handle<Image>,
     pub params: RayParams,
     /// The asset and settings these were built from.
     built_from: (AssetId<VolumeAsset>, VolumeRendering),
@@ -370,8 +372,13 @@ fn build_textures(
             continue;
         }
         let fresh = textures.as_ref().is_none_or(|t| t.built_from.0 != key.0);
-        let (grid, bricks, volume) = match (&textures, fresh) {
-            (Some(t), false) => (t.grid.clone(), t.bricks.clone(), t.volume.clone()),
+        let (grid, bricks, volume, colour) = match (&textures, fresh) {
+            (Some(t), false) => (
+                t.grid.clone(),
+                t.bricks.clone(),
+                t.volume.clone(),
+                t.colour.clone(),
+            ),
             _ => {
                 let grid = VolumeGrid::from_volume(
                     &asset.0,
@@ -401,8 +408,18 @@ fn build_textures(
                 );
                 texture.sampler = ImageSampler::linear();
                 let volume = images.add(texture);
+                let (size, texels) = match &grid.colour {
+                    Some(texels) => (grid.size, bytemuck::cast_slice(texels).to_vec()),
+                    None => ([1, 1, 1], vec![255; 4]),
+                };
+                let colour = images.add(image(
+                    size,
+                    TextureDimension::D3,
+                    texels,
+                    TextureFormat::Rgba8UnormSrgb,
+                ));
                 let bricks = Arc::new(grid.bricks());
-                (Arc::new(grid), bricks, volume)
+                (Arc::new(grid), bricks, volume, colour)
             }
         };
         let params = rendering.params(&grid);
@@ -464,6 +481,7 @@ fn build_textures(
             table,
             occupancy,
             gradients,
+            colour,
             params,
             built_from: key,
             gradients_for: wanted,
@@ -490,6 +508,7 @@ struct ExtractedVolume {
     table: AssetId<Image>,
     occupancy: AssetId<Image>,
     gradients: AssetId<Image>,
+    colour: AssetId<Image>,
     params: RayParams,
     world_from_tex: Mat4,
     gradient_to_world: Mat3,
@@ -517,6 +536,7 @@ fn extract_volumes(
                 table: t.table.id(),
                 occupancy: t.occupancy.id(),
                 gradients: t.gradients.id(),
+                colour: t.colour.id(),
                 params: t.params,
                 world_from_tex,
                 gradient_to_world: Mat3::from_mat4(placed) * grid.gradient_to_world(),
@@ -598,6 +618,7 @@ fn init_pipeline(
                 texture_3d(TextureSampleType::Uint),
                 texture_3d(TextureSampleType::Float { filterable: true }),
                 texture_depth_2d(),
+                texture_3d(TextureSampleType::Float { filterable: true }),
             ),
         ),
     );
@@ -687,7 +708,7 @@ impl PipelineKey {
             format,
             mode: p.mode.id(),
             gradient: p.gradient.id(),
-            flags: (p.shading as u32) | (p.precomputed as u32) << 1,
+            flags: (p.shading as u32) | (p.precomputed as u32) << 1 | (p.colour as u32) << 5,
         }
     }
 }
@@ -721,6 +742,7 @@ fn prepare_draws(
                     images.get(v.table)?,
                     images.get(v.occupancy)?,
                     images.get(v.gradients)?,
+                    images.get(v.colour)?,
                 ))
             })
             .collect();
@@ -782,7 +804,7 @@ fn prepare_draws(
                 view_formats: &[],
             },
         );
-        let textures: Vec<_> = ready.iter().map(|r| (r.1, r.2, r.3, r.4)).collect();
+        let textures: Vec<_> = ready.iter().map(|r| (r.1, r.2, r.3, r.4, r.5)).collect();
         per_view.push((entity, view.viewport, textures, offsets, depth_copy));
     }
     uniforms.0.write_buffer(&device, &queue);
@@ -794,22 +816,25 @@ fn prepare_draws(
         let draws = textures
             .into_iter()
             .zip(offsets)
-            .map(|((volume, table, occupancy, gradients), (id, offset))| {
-                let group = device.create_bind_group(
-                    "ray_march_bind_group",
-                    &layout,
-                    &BindGroupEntries::sequential((
-                        binding.clone(),
-                        &volume.texture_view,
-                        &pipeline.sampler,
-                        &table.texture_view,
-                        &occupancy.texture_view,
-                        &gradients.texture_view,
-                        &depth_copy.default_view,
-                    )),
-                );
-                (id, group, offset)
-            })
+            .map(
+                |((volume, table, occupancy, gradients, colour), (id, offset))| {
+                    let group = device.create_bind_group(
+                        "ray_march_bind_group",
+                        &layout,
+                        &BindGroupEntries::sequential((
+                            binding.clone(),
+                            &volume.texture_view,
+                            &pipeline.sampler,
+                            &table.texture_view,
+                            &occupancy.texture_view,
+                            &gradients.texture_view,
+                            &depth_copy.default_view,
+                            &colour.texture_view,
+                        )),
+                    );
+                    (id, group, offset)
+                },
+            )
             .collect();
         commands.entity(entity).insert(RayMarchDraws {
             depth_copy,

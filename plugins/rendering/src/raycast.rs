@@ -93,6 +93,9 @@ pub struct RayParams {
     pub clip_planes: [Vec4; MAX_CLIP_PLANES],
     pub clip_count: u32,
     pub drr: DrrParams,
+    /// Colour DVR and isosurfaces with the voxels' own colour (the grid has it); the transfer
+    /// function then gives the opacity alone.
+    pub colour: bool,
 }
 
 /// What the DRR mode needs: the volume holds attenuation (1/mm, built by the radiotherapy
@@ -155,6 +158,7 @@ impl RayParams {
                 range: Vec2::new(grid.lo as f32, grid.hi as f32),
                 raw: false,
             },
+            colour: grid.colour.is_some(),
         }
     }
 }
@@ -346,6 +350,14 @@ impl<'a> CpuRenderer<'a> {
             .apply(|a, b, c| self.sample(p + Vec3::new(a as f32, b as f32, c as f32) * texel))
     }
 
+    /// The voxels' own colour at `p` when the parameters ask for it.
+    fn voxel_colour(&self, p: Vec3) -> Option<Vec3> {
+        self.params
+            .colour
+            .then(|| self.grid.sample_colour(p))
+            .flatten()
+    }
+
     /// Phong shading with a headlight; unshaded where the gradient vanishes.
     fn shade(&self, color: Vec3, p: Vec3, view: Vec3) -> Vec3 {
         let g = self.gradient(p);
@@ -499,10 +511,11 @@ impl<'a> CpuRenderer<'a> {
                     let entry = self.classification.lookup(u);
                     if entry.w > 0.0 {
                         let a = 1.0 - (1.0 - entry.w).powf(p.opacity_exponent);
+                        let base = self.voxel_colour(pos).unwrap_or(entry.xyz());
                         let c = if p.shading {
-                            self.shade(entry.xyz(), pos, -dir)
+                            self.shade(base, pos, -dir)
                         } else {
-                            entry.xyz()
+                            base
                         };
                         color += (1.0 - alpha) * a * c;
                         alpha += (1.0 - alpha) * a;
@@ -530,10 +543,11 @@ impl<'a> CpuRenderer<'a> {
                                 lo = mid;
                             }
                         }
+                        let base = self.voxel_colour(o + d * hi).unwrap_or(p.iso_color);
                         let c = if p.shading {
-                            self.shade(p.iso_color, o + d * hi, -dir)
+                            self.shade(base, o + d * hi, -dir)
                         } else {
-                            p.iso_color
+                            base
                         };
                         return Some(Fragment {
                             color: c.extend(1.0),

@@ -28,6 +28,7 @@ pub fn reslice_nearest(volume: &Volume, image: &SliceImage) -> SliceImage {
     let g = &volume.geometry;
     let mut out = SliceImage {
         values: vec![f32::NAN; image.width * image.height],
+        colour: None,
         ..image.clone()
     };
     out.values
@@ -151,6 +152,7 @@ mod tests {
         };
         let overlay = SliceImage {
             values: vec![0.0, 1.0, 2.0, f32::NAN],
+            colour: None,
             ..reslice(
                 &labels(),
                 &SlicePlane::standard(&labels().geometry, Orientation::Axial, 0.0),

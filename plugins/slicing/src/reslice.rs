@@ -178,6 +178,10 @@ pub struct SliceImage {
     pub pixel_mm: (f64, f64),
     /// Row-major, top row first.
     pub values: Vec<f32>,
+    /// A colour volume's own colour on the pixels (8-bit RGBA of the samples' full scale, alpha
+    /// 0 outside the volume): for a slab, the mean colour (average) or the colour of the sample
+    /// the projection chose (MIP, MinIP).
+    pub colour: Option<Vec<[u8; 4]>>,
 }
 
 impl SliceImage {
@@ -235,6 +239,7 @@ pub fn reslice_slab(
         height,
         pixel_mm,
         values: vec![f32::NAN; width * height],
+        colour: None,
     };
     // Walk the plane in continuous index space: one matrix product per image, not per sample.
     let g = &volume.geometry;
@@ -248,14 +253,48 @@ pub fn reslice_slab(
         .map(|s| to_index(normal * ((s as f64 - steps as f64 / 2.0) * step)))
         .collect();
     let mut values = std::mem::take(&mut image.values);
+    let coloured = volume.colour.is_some();
+    let mut colour = vec![[0u8; 4]; if coloured { width * height } else { 0 }];
+    let colour_rows: Vec<&mut [[u8; 4]]> = if coloured {
+        colour.chunks_mut(width).collect()
+    } else {
+        (0..height).map(|_| &mut [][..]).collect()
+    };
     // Rows in parallel: a 512x512 plane is a quarter of a million trilinear samples.
     values
         .par_chunks_mut(width)
+        .zip(colour_rows)
         .enumerate()
-        .for_each(|(row, out)| {
+        .for_each(|(row, (out, colour_out))| {
             let row_start = first + dj * row as f64;
             volume.sample_index_run(row_start + offsets[0], di, out);
+            // The slab layer each pixel's colour comes from (all of them for the average).
+            let mut chosen = vec![0usize; if coloured { width } else { 0 }];
+            let colour_row = |chosen: &[usize], colour_out: &mut [[u8; 4]]| {
+                for (n, pixel) in colour_out.iter_mut().enumerate() {
+                    let at = |layer: usize| {
+                        volume.sample_colour_index(row_start + di * n as f64 + offsets[layer])
+                    };
+                    let mean = if steps > 0 && mode == SlabMode::Average {
+                        let inside: Vec<[f32; 4]> = (0..=steps).filter_map(at).collect();
+                        (!inside.is_empty()).then(|| {
+                            std::array::from_fn(|c| {
+                                inside.iter().map(|s| s[c]).sum::<f32>() / inside.len() as f32
+                            })
+                        })
+                    } else {
+                        at(chosen[n])
+                    };
+                    *pixel = mean.map_or([0; 4], |rgba| {
+                        let byte = |v: f32| (v * 255.0).round() as u8;
+                        [byte(rgba[0]), byte(rgba[1]), byte(rgba[2]), 255]
+                    });
+                }
+            };
             if steps == 0 {
+                if coloured {
+                    colour_row(&chosen, colour_out);
+                }
                 return;
             }
             // The slab's further layers a row at a time, combined into the first (NaN: outside).
@@ -264,9 +303,11 @@ pub fn reslice_slab(
                 .iter()
                 .map(|v| if v.is_nan() { (0.0, 0) } else { (*v as f64, 1) })
                 .collect();
-            for offset in &offsets[1..] {
+            for (at, offset) in offsets.iter().enumerate().skip(1) {
                 volume.sample_index_run(row_start + *offset, di, &mut layer);
-                for ((value, sum), sample) in out.iter_mut().zip(&mut sums).zip(&layer) {
+                for (n, ((value, sum), sample)) in
+                    out.iter_mut().zip(&mut sums).zip(&layer).enumerate()
+                {
                     let beats = match mode {
                         SlabMode::Mip => *sample > *value,
                         SlabMode::Minip => *sample < *value,
@@ -274,6 +315,9 @@ pub fn reslice_slab(
                     };
                     if beats || value.is_nan() {
                         *value = *sample;
+                        if coloured && !sample.is_nan() {
+                            chosen[n] = at;
+                        }
                     }
                     if !sample.is_nan() {
                         *sum = (sum.0 + *sample as f64, sum.1 + 1);
@@ -289,8 +333,12 @@ pub fn reslice_slab(
                     };
                 }
             }
+            if coloured {
+                colour_row(&chosen, colour_out);
+            }
         });
     image.values = values;
+    image.colour = coloured.then_some(colour);
     image
 }
 
@@ -373,6 +421,10 @@ pub fn default_window(volume: &Volume) -> WindowLevel {
 /// RGBA8 pixels of a slice under a window: grey, opaque inside the volume and transparent outside;
 /// `inverted` flips the grey scale (MONOCHROME1 images).
 pub fn to_rgba8(image: &SliceImage, window: WindowLevel, inverted: bool) -> Vec<u8> {
+    if let Some(colour) = &image.colour {
+        // A colour image shows its own colours; the window is for grey values.
+        return colour.as_flattened().to_vec();
+    }
     image
         .values
         .iter()
@@ -456,6 +508,38 @@ mod tests {
             "coords",
         )
         .unwrap()
+    }
+
+    /// 2x1x3 colour voxels along the slices: red, green, blue planes, the green one the
+    /// brightest (so a MIP slab picks it).
+    fn colour_planes() -> Volume {
+        let g = Geometry::axis_aligned([2, 1, 3], DVec3::ONE, DVec3::ZERO).unwrap();
+        let samples = [[200u8, 0, 0], [0, 250, 0], [0, 0, 200]]
+            .iter()
+            .flat_map(|rgb| rgb.repeat(2))
+            .collect();
+        let colour = medxr_volume::Colour::new(3, Voxels::U8(samples), 255.0).unwrap();
+        Volume::from_colour(g, colour, Modality::Other, "planes").unwrap()
+    }
+
+    #[test]
+    fn colour_slices_show_the_voxels_colour_and_a_mip_slab_the_chosen_samples() {
+        let vol = colour_planes();
+        let thin = reslice(
+            &vol,
+            &SlicePlane::standard(&vol.geometry, Orientation::Axial, 2.0),
+            (1.0, 1.0),
+        );
+        assert_eq!(thin.colour.as_deref(), Some(&[[0, 0, 200, 255]; 2][..]));
+        assert_eq!(
+            to_rgba8(&thin, default_window(&vol), false),
+            [0, 0, 200, 255].repeat(2)
+        );
+        let plane = SlicePlane::standard(&vol.geometry, Orientation::Axial, 1.0);
+        let mip = reslice_slab(&vol, &plane, (1.0, 1.0), 2.0, SlabMode::Mip);
+        assert_eq!(mip.colour.as_deref(), Some(&[[0, 250, 0, 255]; 2][..]));
+        let mean = reslice_slab(&vol, &plane, (1.0, 1.0), 2.0, SlabMode::Average);
+        assert_eq!(mean.colour.as_deref(), Some(&[[67, 83, 67, 255]; 2][..]));
     }
 
     #[test]

@@ -14,6 +14,8 @@ pub struct Colour {
     /// The sample value shown at full intensity: 255 for 8-bit samples, 2^BitsStored - 1 for
     /// DICOM, the largest sample for floating-point data above 1.
     pub full_scale: f64,
+    /// What the volume's scalar voxels were made from.
+    pub scalar: ScalarOf,
 }
 
 /// What the scalar voxels of a colour volume hold.
@@ -117,6 +119,7 @@ impl Colour {
             channels,
             samples,
             full_scale,
+            scalar: ScalarOf::Luminance,
         })
     }
 

@@ -1,5 +1,6 @@
 //! Opening any supported file or folder: the format is chosen by content first, file name second.
 
+use crate::colour::ScalarOf;
 use crate::dicom;
 use crate::error::LoadError;
 use crate::volume::Volume;
@@ -17,6 +18,9 @@ pub struct LoadOptions {
     pub series: Option<String>,
     /// Counts the files read, for progress bars.
     pub progress: Option<Arc<Progress>>,
+    /// For colour volumes, what the scalar voxels hold (the luminance unless a channel is asked
+    /// for); asking a greyscale volume for a channel is an error.
+    pub scalar: ScalarOf,
 }
 
 /// Files done out of files to read; updated from the loader's threads.
@@ -137,6 +141,17 @@ pub fn detect_format(path: &Path) -> Result<Format, LoadError> {
 
 /// Load one volume from `path`, with the series list and warnings.
 pub fn load(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
+    let mut loaded = load_as_stored(path, options)?;
+    if options.scalar != ScalarOf::Luminance {
+        loaded.volume.set_scalar(options.scalar).map_err(|e| {
+            LoadError::new(path, format!("{} asked for: {e}", options.scalar.name()))
+        })?;
+    }
+    Ok(loaded)
+}
+
+/// [`load`] with the scalar voxels as the file gives them (luminance for colour).
+fn load_as_stored(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadError> {
     let format = detect_format(path)?;
     let plain = |volume| {
         if let Some(p) = &options.progress {

@@ -250,9 +250,10 @@ impl Volume {
     pub fn set_scalar(&mut self, of: ScalarOf) -> Result<(), String> {
         let colour = self
             .colour
-            .as_ref()
+            .as_mut()
             .ok_or("the volume has no colour channels")?;
         self.voxels = colour.scalar(of)?;
+        colour.scalar = of;
         Ok(())
     }
 
@@ -296,6 +297,17 @@ impl Volume {
 
     #[inline(always)]
     fn sample_in<T: Copy + Into<f64>>(&self, voxels: &[T], index: DVec3) -> Option<f64> {
+        let (at, strides, t) = self.cell(index)?;
+        let stored = trilinear(voxels, at, strides, t);
+        // The rescale is linear, so it applies once to the interpolated stored value.
+        Some(self.rescale.apply(stored))
+    }
+
+    /// The interpolation cell of a continuous index: its first corner's linear index, the
+    /// neighbour strides (i, j, k) and the position inside it; `None` outside the box spanned by
+    /// the voxel centres.
+    #[inline(always)]
+    fn cell(&self, index: DVec3) -> Option<(usize, [usize; 3], DVec3)> {
         let max = self.geometry.max_index();
         // Points on the box's faces arrive with rounding error; a millionth of a voxel is inside.
         const EDGE: f64 = 1e-6;
@@ -311,15 +323,32 @@ impl Volume {
         let k0 = (base.z as usize).min(nz.saturating_sub(2));
         let t = index - DVec3::new(i0 as f64, j0 as f64, k0 as f64);
         // Neighbour offsets in the linear layout (0 along an axis of size 1).
-        let (si, sj, sk) = (
+        let strides = [
             (nx > 1) as usize,
             if ny > 1 { nx } else { 0 },
             if nz > 1 { nx * ny } else { 0 },
-        );
-        let at = self.geometry.linear_index(i0, j0, k0);
-        let stored = trilinear(voxels, at, [si, sj, sk], t);
-        // The rescale is linear, so it applies once to the interpolated stored value.
-        Some(self.rescale.apply(stored))
+        ];
+        Some((self.geometry.linear_index(i0, j0, k0), strides, t))
+    }
+
+    /// The colour of a colour volume at a continuous index, trilinear per channel, each in [0, 1]
+    /// of the full scale (alpha 1 for RGB); `None` outside the box or without colour.
+    pub fn sample_colour_index(&self, index: DVec3) -> Option<[f32; 4]> {
+        let colour = self.colour.as_ref()?;
+        let (at, strides, t) = self.cell(index)?;
+        let n = colour.channels;
+        let strides = strides.map(|s| s * n);
+        let channel = |c: usize| -> f32 {
+            let value =
+                each_voxel_type!(&colour.samples, v => trilinear(v, at * n + c, strides, t));
+            (value / colour.full_scale).clamp(0.0, 1.0) as f32
+        };
+        Some([
+            channel(0),
+            channel(1),
+            channel(2),
+            if n == 4 { channel(3) } else { 1.0 },
+        ])
     }
 
     /// Trilinear interpolation of the physical value at an LPS position (mm).
