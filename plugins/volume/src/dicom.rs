@@ -1678,8 +1678,83 @@ pub fn read_bytes(bytes: &[u8], name: &Path) -> Result<Stacked, LoadError> {
 struct StackPlan {
     slices: Vec<SliceRef>,
     geometry: Geometry,
+    /// A gantry-tilted stack's in-plane regularisation, applied before `resample`.
+    tilt: Option<Tilt>,
     resample: Option<(Vec<f64>, f64, usize)>,
     warnings: Vec<String>,
+}
+
+/// How a sheared (gantry-tilted) stack becomes a regular grid: every slice already lies in a
+/// plane of the output grid, only shifted within it, so each is resampled onto a wider plane
+/// at its own in-plane offset (bilinear), as Slicer's acquisition geometry regularisation does.
+struct Tilt {
+    /// Each slice's first pixel in the output plane's voxel units (column, row), in stacking
+    /// order; the output plane's first voxel is (0, 0).
+    offsets: Vec<[f64; 2]>,
+    /// The output plane's columns and rows.
+    size: [usize; 2],
+}
+
+/// Shift each plane of `voxels` (`columns` x `rows` pixels of `channels` samples) onto the wider
+/// output planes of `tilt` by bilinear interpolation; outside a slice the volume's lowest value
+/// (air in CT) fills.
+fn regularise_tilt(
+    voxels: &Voxels,
+    [columns, rows]: [usize; 2],
+    channels: usize,
+    tilt: &Tilt,
+) -> Voxels {
+    let fill = (0..voxels.len())
+        .map(|n| voxels.stored(n))
+        .fold(f64::INFINITY, f64::min);
+    let [nx, ny] = tilt.size;
+    let plane_in = columns * rows * channels;
+    let value = |k: usize, n: usize| -> f64 {
+        let (c, p) = (n % channels, n / channels);
+        let (i, j) = ((p % nx) as f64, (p / nx) as f64);
+        let [oi, oj] = tilt.offsets[k];
+        let (x, y) = (i - oi, j - oj);
+        let inside = |v: f64, count: usize| v >= -1e-6 && v <= (count - 1) as f64 + 1e-6;
+        if !(inside(x, columns) && inside(y, rows)) {
+            return fill;
+        }
+        let (x, y) = (
+            x.clamp(0.0, (columns - 1) as f64),
+            y.clamp(0.0, (rows - 1) as f64),
+        );
+        let (x0, y0) = (
+            (x.floor() as usize).min(columns.saturating_sub(2)),
+            (y.floor() as usize).min(rows.saturating_sub(2)),
+        );
+        let (tx, ty) = (x - x0 as f64, y - y0 as f64);
+        let at = |a: usize, b: usize| {
+            let (a, b) = (a.min(columns - 1), b.min(rows - 1));
+            voxels.stored(k * plane_in + (a + columns * b) * channels + c)
+        };
+        let top = at(x0, y0) + (at(x0 + 1, y0) - at(x0, y0)) * tx;
+        let bottom = at(x0, y0 + 1) + (at(x0 + 1, y0 + 1) - at(x0, y0 + 1)) * tx;
+        top + (bottom - top) * ty
+    };
+    let plane_out = nx * ny * channels;
+    // Every output sample in parallel: a tilted head CT is tens of millions of them.
+    let values = (0..tilt.offsets.len() * plane_out)
+        .into_par_iter()
+        .map(|m| (m / plane_out, m % plane_out));
+    macro_rules! rebuild {
+        ($variant:ident, $t:ty) => {
+            Voxels::$variant(values.map(|(k, n)| value(k, n).round() as $t).collect())
+        };
+    }
+    match voxels {
+        Voxels::U8(_) => rebuild!(U8, u8),
+        Voxels::I8(_) => rebuild!(I8, i8),
+        Voxels::U16(_) => rebuild!(U16, u16),
+        Voxels::I16(_) => rebuild!(I16, i16),
+        Voxels::U32(_) => rebuild!(U32, u32),
+        Voxels::I32(_) => rebuild!(I32, i32),
+        Voxels::F32(_) => Voxels::F32(values.map(|(k, n)| value(k, n) as f32).collect()),
+        Voxels::F64(_) => Voxels::F64(values.map(|(k, n)| value(k, n)).collect()),
+    }
 }
 
 /// The grid `series` stacks into and the warnings its load will give, from its headers alone
@@ -1757,6 +1832,7 @@ fn plan(series: &Series) -> Result<StackPlan, LoadError> {
 
     // Slice spacing from the positions (SliceThickness and SpacingBetweenSlices can lie).
     let mut resample: Option<(Vec<f64>, f64, usize)> = None;
+    let mut tilt: Option<(Tilt, DVec3)> = None;
     let spacing_z = if positioned && slice_count > 1 {
         for pair in slices.windows(2) {
             let d = pair[1].position.expect("positioned") - pair[0].position.expect("positioned");
@@ -1771,23 +1847,45 @@ fn plan(series: &Series) -> Result<StackPlan, LoadError> {
                 )));
             }
         }
-        // A gantry-tilted stack drifts sideways along the stack; refuse once the drift reaches half
-        // a pixel (small per-slice jitter in the positions is tolerated, as SimpleITK does).
+        // A gantry-tilted stack drifts sideways along the stack; from half a pixel of drift on
+        // it is regularised (small per-slice jitter in the positions is tolerated, as SimpleITK
+        // does).
         let along_stack = positions[slice_count - 1] - positions[0];
         let drift = along_stack.cross(normal).length();
         let [sx, sy] = series.pixel_spacing.unwrap_or([1.0, 1.0]);
         if drift > 0.5 * sx.min(sy) {
-            return Err(fail(format!(
-                "slices are sheared (gantry tilt of {:.2} degrees, {drift:.2} mm drift across the stack): \
-                 tilted stacks are not supported",
-                drift.atan2(along_stack.dot(normal)).to_degrees()
-            )));
+            // Each slice's in-plane offset from the first, in pixels along rows and columns.
+            let shifts: Vec<[f64; 2]> = positions
+                .iter()
+                .map(|p| {
+                    let d = *p - positions[0];
+                    [d.dot(row_dir) / sx, d.dot(col_dir) / sy]
+                })
+                .collect();
+            let low = [0, 1].map(|a| shifts.iter().map(|s| s[a]).fold(0.0, f64::min));
+            let high = [0, 1].map(|a| shifts.iter().map(|s| s[a]).fold(0.0, f64::max));
+            let size = [
+                columns + (high[0] - low[0]).ceil() as usize,
+                rows + (high[1] - low[1]).ceil() as usize,
+            ];
+            let offsets = shifts
+                .iter()
+                .map(|s| [s[0] - low[0], s[1] - low[1]])
+                .collect();
+            let degrees = drift.atan2(along_stack.dot(normal)).to_degrees();
+            warnings.push(format!(
+                "gantry tilt of {degrees:.2} degrees ({drift:.2} mm drift across the stack): resampled onto a \
+                 regular {}x{} grid perpendicular to the slices",
+                size[0], size[1]
+            ));
+            let first = positions[0] + row_dir * (low[0] * sx) + col_dir * (low[1] * sy);
+            tilt = Some((Tilt { offsets, size }, first));
         }
         let gaps: Vec<f64> = positions
             .windows(2)
             .map(|p| (p[1] - p[0]).dot(normal))
             .collect();
-        let total = (positions[slice_count - 1] - positions[0]).length();
+        let total = (positions[slice_count - 1] - positions[0]).dot(normal);
         let mean = total / (slice_count - 1) as f64;
         let worst = gaps.iter().map(|g| (g - mean).abs()).fold(0.0, f64::max);
         if worst > 0.1 * mean {
@@ -1854,16 +1952,24 @@ fn plan(series: &Series) -> Result<StackPlan, LoadError> {
     let output_slices = resample
         .as_ref()
         .map_or(slice_count, |(_, _, count)| *count);
+    let (tilt, [nx, ny], origin) = match tilt {
+        Some((tilt, first)) => {
+            let size = tilt.size;
+            (Some(tilt), size, first)
+        }
+        None => (None, [columns, rows], positions[0]),
+    };
     let geometry = Geometry::new(
-        [columns, rows, output_slices],
+        [nx, ny, output_slices],
         DVec3::new(sx, sy, spacing_z),
-        positions[0],
+        origin,
         DMat3::from_cols(row_dir, col_dir, normal),
     )
     .map_err(|e| fail(e.to_string()))?;
     Ok(StackPlan {
         slices,
         geometry,
+        tilt,
         resample,
         warnings,
     })
@@ -1896,6 +2002,7 @@ fn stack(
     let StackPlan {
         slices,
         geometry,
+        tilt,
         resample,
         mut warnings,
     } = plan(series)?;
@@ -1908,7 +2015,7 @@ fn stack(
     let rescale = slices[0].rescale;
     let uniform_rescale = slices.iter().all(|s| s.rescale == rescale);
     let layout = series.layout;
-    let voxels = match (layout.bits_allocated, layout.signed) {
+    let decoded = match (layout.bits_allocated, layout.signed) {
         (1 | 8, false) => Voxels::U8(decode_series(series, &slices, progress, memory)?),
         (8, true) => Voxels::I8(decode_series(series, &slices, progress, memory)?),
         (16, false) => Voxels::U16(decode_series(series, &slices, progress, memory)?),
@@ -1916,36 +2023,36 @@ fn stack(
         (_, false) => Voxels::U32(decode_series(series, &slices, progress, memory)?),
         (_, true) => Voxels::I32(decode_series(series, &slices, progress, memory)?),
     };
-    let voxels = match &resample {
-        Some((distances, step, count)) => resample_stack(
-            &voxels,
-            rows * columns * series.samples_per_pixel,
-            distances,
-            *step,
-            *count,
-        ),
-        None => voxels,
-    };
-    let colour = if let Some(palette) = &series.palette {
-        Some(apply_palette(&voxels, palette))
+    // What interpolates when slices are regularised or filled in: palette indices as their
+    // colours, slices of different rescales as physical values.
+    let (voxels, channels, full_scale) = if let Some(palette) = &series.palette {
+        let colour = apply_palette(&decoded, palette);
+        (colour.samples, 3, Some(colour.full_scale))
     } else if series.samples_per_pixel == 3 {
         let full_scale = ((1u64 << layout.bits_stored) - 1) as f64;
-        Some(Colour::new(3, voxels.clone(), full_scale).map_err(fail)?)
-    } else {
-        None
-    };
-    let voxels = if uniform_rescale || colour.is_some() {
-        voxels
+        (decoded, 3, Some(full_scale))
+    } else if uniform_rescale {
+        (decoded, 1, None)
     } else {
         warnings.push(
             "slices have different rescale slopes/intercepts; values stored as float32".into(),
         );
         let plane = rows * columns;
-        Voxels::F32(
-            (0..voxels.len())
-                .map(|n| slices[n / plane].rescale.apply(voxels.stored(n)) as f32)
-                .collect(),
-        )
+        let physical = (0..decoded.len())
+            .map(|n| slices[n / plane].rescale.apply(decoded.stored(n)) as f32)
+            .collect();
+        (Voxels::F32(physical), 1, None)
+    };
+    let voxels = match &tilt {
+        Some(tilt) => regularise_tilt(&voxels, [columns, rows], channels, tilt),
+        None => voxels,
+    };
+    let [nx, ny, _] = geometry.size;
+    let voxels = match &resample {
+        Some((distances, step, count)) => {
+            resample_stack(&voxels, nx * ny * channels, distances, *step, *count)
+        }
+        None => voxels,
     };
     let modality = match series.modality.as_str() {
         "CT" => Modality::Ct,
@@ -1971,8 +2078,9 @@ fn stack(
     } else {
         Rescale::IDENTITY
     };
-    let mut volume = match colour {
-        Some(colour) => {
+    let mut volume = match full_scale {
+        Some(full_scale) => {
+            let colour = Colour::new(channels, voxels, full_scale).map_err(fail)?;
             Volume::from_colour(geometry, colour, modality, format!("{description}, colour"))
         }
         None => Volume::new(geometry, voxels, rescale, modality, description),

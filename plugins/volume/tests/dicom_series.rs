@@ -279,15 +279,6 @@ fn inconsistent_stacks_are_refused_with_the_reason() {
         e.to_string().contains("a gap of 200.000 mm after slice 0"),
         "{e}"
     );
-    let tilted: Vec<_> = (0..4)
-        .map(|k| DVec3::new(0.0, 0.3 * k as f64, 2.0 * k as f64))
-        .collect();
-    let e = open(&dir_with("tilt", &tilted), &LoadOptions::default()).unwrap_err();
-    assert!(
-        e.to_string()
-            .contains("slices are sheared (gantry tilt of 8.53 degrees"),
-        "{e}"
-    );
     // Jitter well under a pixel is what SimpleITK tolerates: stacked, with a warning.
     let jitter = [z(0.0), z(2.01), z(3.99), z(6.0)];
     let loaded = load(&dir_with("jitter", &jitter), &LoadOptions::default()).unwrap();
@@ -297,6 +288,126 @@ fn inconsistent_stacks_are_refused_with_the_reason() {
         "{:?}",
         loaded.warnings
     );
+}
+
+/// An axial CT plane of `columns` x `rows` 1 mm pixels at `position`, int16 values `pixels`.
+fn write_plane(
+    path: &Path,
+    position: DVec3,
+    (columns, rows): (u16, u16),
+    pixels: Vec<i16>,
+    instance: usize,
+) {
+    let mut obj = InMemDicomObject::new_empty();
+    let mut put = |tag, vr, value: PrimitiveValue| {
+        obj.put(DataElement::new(tag, vr, value));
+    };
+    let text = |v: &str| PrimitiveValue::from(v);
+    put(tags::SOP_CLASS_UID, VR::UI, text(uids::CT_IMAGE_STORAGE));
+    let uid = format!("1.2.826.0.1.3680043.2.1125.66.{instance}");
+    put(tags::SOP_INSTANCE_UID, VR::UI, text(&uid));
+    put(
+        tags::SERIES_INSTANCE_UID,
+        VR::UI,
+        text("1.2.826.0.1.3680043.2.1125.66"),
+    );
+    put(tags::MODALITY, VR::CS, text("CT"));
+    put(tags::INSTANCE_NUMBER, VR::IS, text(&instance.to_string()));
+    put(
+        tags::IMAGE_POSITION_PATIENT,
+        VR::DS,
+        ds(&position.to_array()),
+    );
+    put(tags::IMAGE_ORIENTATION_PATIENT, VR::DS, ds(&AXIAL));
+    put(tags::PIXEL_SPACING, VR::DS, ds(&[1.0, 1.0]));
+    put(tags::ROWS, VR::US, PrimitiveValue::from(rows));
+    put(tags::COLUMNS, VR::US, PrimitiveValue::from(columns));
+    put(tags::SAMPLES_PER_PIXEL, VR::US, PrimitiveValue::from(1u16));
+    put(
+        tags::PHOTOMETRIC_INTERPRETATION,
+        VR::CS,
+        text("MONOCHROME2"),
+    );
+    put(tags::BITS_ALLOCATED, VR::US, PrimitiveValue::from(16u16));
+    put(tags::BITS_STORED, VR::US, PrimitiveValue::from(16u16));
+    put(tags::HIGH_BIT, VR::US, PrimitiveValue::from(15u16));
+    put(
+        tags::PIXEL_REPRESENTATION,
+        VR::US,
+        PrimitiveValue::from(1u16),
+    );
+    let words: Vec<u16> = pixels.iter().map(|&v| v as u16).collect();
+    put(tags::PIXEL_DATA, VR::OW, PrimitiveValue::U16(words.into()));
+    obj.with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN))
+        .unwrap()
+        .write_to_file(path)
+        .unwrap();
+}
+
+#[test]
+fn a_gantry_tilted_stack_is_regularised_onto_the_volume_it_was_sampled_from() {
+    // A known volume, f = 2x + 3y + 5z (LPS mm), sampled by a stack tilted 14 degrees: each
+    // 2 mm slice 0.5 mm further posterior. Linear in every direction, so the bilinear
+    // regularisation gives it back to the stored integers' rounding.
+    let f = |p: DVec3| 2.0 * p.x + 3.0 * p.y + 5.0 * p.z;
+    let (columns, rows, slices) = (20usize, 16usize, 6usize);
+    let dir = temp_dir("tilt");
+    let position = |k: usize| DVec3::new(-10.0, -8.0 + 0.5 * k as f64, 2.0 * k as f64);
+    for k in 0..slices {
+        let pixels = (0..rows * columns)
+            .map(|n| {
+                let p = position(k) + DVec3::new((n % columns) as f64, (n / columns) as f64, 0.0);
+                f(p).round() as i16
+            })
+            .collect();
+        write_plane(
+            &dir.join(format!("{k}.dcm")),
+            position(k),
+            (columns as u16, rows as u16),
+            pixels,
+            k + 1,
+        );
+    }
+    let loaded = load(&dir, &LoadOptions::default()).unwrap();
+    assert!(
+        loaded.warnings.iter().any(|w| w.starts_with(
+            "gantry tilt of 14.04 degrees (2.50 mm drift across the stack): resampled onto a regular 20x19 grid"
+        )),
+        "{:?}",
+        loaded.warnings
+    );
+    let volume = &loaded.volume;
+    let g = &volume.geometry;
+    assert_eq!(g.size, [20, 19, 6]);
+    assert_eq!(g.spacing, DVec3::new(1.0, 1.0, 2.0));
+    assert_eq!(g.origin, position(0));
+    assert_eq!(g.direction, DMat3::IDENTITY);
+    let (mut inside, mut fill) = (0, 0);
+    for k in 0..slices {
+        for j in 0..19 {
+            for i in 0..20 {
+                let p = g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64));
+                let covered = p.y >= position(k).y - 1e-9 && p.y <= position(k).y + 15.0 + 1e-9;
+                let value = volume.value(i, j, k);
+                if covered {
+                    inside += 1;
+                    assert!(
+                        (value - f(p)).abs() <= 1.0,
+                        "({i}, {j}, {k}) at {p}: {value} vs {}",
+                        f(p)
+                    );
+                } else {
+                    fill += 1;
+                    // Outside a slice: the volume's lowest value.
+                    assert_eq!(value, f(position(0)).round(), "({i}, {j}, {k})");
+                }
+            }
+        }
+    }
+    // Whole-millimetre rows of the grid inside each slice: 16 for the even slices, 15 for the
+    // odd ones (shifted half a row).
+    assert_eq!(inside, 20 * (3 * 16 + 3 * 15));
+    assert_eq!(fill, 20 * 19 * 6 - inside);
 }
 
 #[test]
