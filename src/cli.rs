@@ -127,6 +127,40 @@ pub enum Command {
     /// Replay a recorded rehearsal (head, hands or controllers per frame) through the gesture
     /// tools and print each tool event with its result (a pick in LPS mm, a distance...).
     Replay(ReplayArgs),
+    /// Write segments (a Slicer .seg.nrrd or a label map) as a DICOM RT structure set on a CT's
+    /// frame of reference: closed planar contours, one per island and hole in each slice.
+    ExportStructures(ExportStructuresArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ExportStructuresArgs {
+    /// The segments: a .seg.nrrd, or a label map (NRRD, NIfTI, MetaImage).
+    pub segmentation: PathBuf,
+
+    /// The image the contours are drawn on. A DICOM series gives the set its frame of
+    /// reference, study and per-slice image references; other files get new UIDs.
+    #[arg(long)]
+    pub ct: PathBuf,
+
+    /// DICOM series of --ct to use (default: the one with most slices).
+    #[arg(long, value_name = "UID")]
+    pub series: Option<String>,
+
+    /// The structure set to write (.dcm; never one of the inputs).
+    #[arg(long)]
+    pub out: PathBuf,
+
+    /// Segments to write, by name (repeat; default: all).
+    #[arg(long = "segment", value_name = "NAME")]
+    pub segments: Vec<String>,
+
+    /// StructureSetLabel.
+    #[arg(long, default_value = "medxr")]
+    pub label: String,
+
+    /// Copy the CT's patient name, ID and birth date into the set (left empty otherwise).
+    #[arg(long)]
+    pub with_patient_identity: bool,
 }
 
 #[derive(clap::Args, Debug)]

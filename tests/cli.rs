@@ -2055,3 +2055,186 @@ fn slice_draws_isodose_lines_at_percentages_of_the_plans_prescription() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The structure set's ROI `name` rasterised on `geometry` (even-odd, voxel centres), as masks.
+fn roi_mask(rtss: &std::path::Path, name: &str, geometry: &medxr_volume::Geometry) -> Vec<bool> {
+    let set = medxr_volume::rt::read_structure_set(rtss).unwrap();
+    let roi = set.roi(name).unwrap();
+    let planar = medxr_radiotherapy::structures::PlanarStructure::from_roi(roi).unwrap();
+    planar.mask_on(geometry).iter().map(|&v| v != 0).collect()
+}
+
+#[test]
+fn a_structure_set_written_from_the_chest_ct_lung_segment_fills_back_to_it() {
+    let Some(data) = shared_data("ct-chest-nrrd") else {
+        return;
+    };
+    let dir = scratch_dir("rtstruct-chest");
+    let (ct, seg, rtss) = (
+        data.join("lung1_image.nrrd"),
+        dir.join("lung.seg.nrrd"),
+        dir.join("rtss.dcm"),
+    );
+    let _ = std::fs::remove_file(&seg);
+    let (ct_arg, seg_arg, rtss_arg) = (
+        ct.to_str().unwrap(),
+        seg.to_str().unwrap(),
+        rtss.to_str().unwrap(),
+    );
+    medxr_ok(&[
+        "segment",
+        ct_arg,
+        "--threshold=-950:-400",
+        "--open",
+        "1",
+        "--keep-largest",
+        "--name",
+        "lung",
+        "--out",
+        seg_arg,
+    ]);
+    let report = medxr_ok(&[
+        "export-structures",
+        seg_arg,
+        "--ct",
+        ct_arg,
+        "--out",
+        rtss_arg,
+    ]);
+    assert!(report.contains("contours of 1 segments"), "{report}");
+    let volume = medxr_volume::open(&ct, &Default::default()).unwrap();
+    let labels = medxr_segmentation::io::read_labels(&seg, Some(&volume.geometry)).unwrap();
+    let segment = labels.segment_named("lung").unwrap();
+    let mask = labels.mask(segment.value);
+    let set = medxr_volume::rt::read_structure_set(&rtss).unwrap();
+    assert_eq!(set.label, "medxr");
+    assert!(
+        set.frame_of_reference
+            .as_deref()
+            .unwrap()
+            .starts_with("2.25.")
+    );
+    let roi = set.roi("lung").unwrap();
+    assert_eq!(
+        roi.color,
+        segment.color.map(|c| (c * 255.0).round() as u8),
+        "the segment's colour"
+    );
+    // Islands and holes (vessels) are their own contours: many more than the 42 slices.
+    assert!(roi.contours.len() > 100, "{} contours", roi.contours.len());
+    let back = roi_mask(&rtss, "lung", &volume.geometry);
+    let dice = medxr_volume::masks::dice(&mask, &back);
+    println!("lung: {} contours, Dice {dice:.5}", roi.contours.len());
+    assert!(dice >= 0.98, "Dice {dice}");
+}
+
+#[test]
+fn a_structure_set_on_a_dicom_series_takes_its_frame_study_and_images_and_no_identity_unasked() {
+    let Some(catphan) = shared_data("dicom-cbct-catphan") else {
+        return;
+    };
+    let dir = scratch_dir("rtstruct-catphan");
+    let (seg, rtss, named) = (
+        dir.join("phantom.seg.nrrd"),
+        dir.join("rtss.dcm"),
+        dir.join("rtss-identified.dcm"),
+    );
+    let _ = std::fs::remove_file(&seg);
+    let ct = catphan.to_str().unwrap();
+    medxr_ok(&[
+        "segment",
+        ct,
+        "--threshold=-300:3000",
+        "--keep-largest",
+        "--name",
+        "phantom",
+        "--out",
+        seg.to_str().unwrap(),
+    ]);
+    let report = medxr_ok(&[
+        "export-structures",
+        seg.to_str().unwrap(),
+        "--ct",
+        ct,
+        "--out",
+        rtss.to_str().unwrap(),
+    ]);
+    assert!(report.contains("64 images referenced"), "{report}");
+    let series = medxr_volume::dicom::scan(&catphan).unwrap().remove(0);
+    let set = medxr_volume::rt::read_structure_set(&rtss).unwrap();
+    assert_eq!(set.frame_of_reference, series.frame_of_reference);
+    let obj = dicom_object::open_file(&rtss).unwrap();
+    let text = |tag| {
+        obj.element(tag)
+            .unwrap()
+            .to_str()
+            .unwrap()
+            .trim()
+            .to_string()
+    };
+    assert_eq!(
+        text(dicom_dictionary_std::tags::STUDY_INSTANCE_UID),
+        series.study.id
+    );
+    assert_eq!(text(dicom_dictionary_std::tags::PATIENT_NAME), "");
+    // Every contour names the CT image of its slice.
+    let reference = medxr_volume::dicom::image_reference(&series).unwrap();
+    let images: std::collections::HashSet<&str> = reference
+        .slices
+        .iter()
+        .map(|(_, uid)| uid.as_str())
+        .collect();
+    assert_eq!(images.len(), 64);
+    let rois = obj
+        .element(dicom_dictionary_std::tags::ROI_CONTOUR_SEQUENCE)
+        .unwrap()
+        .items()
+        .unwrap();
+    let contours = rois[0]
+        .element(dicom_dictionary_std::tags::CONTOUR_SEQUENCE)
+        .unwrap()
+        .items()
+        .unwrap();
+    for contour in contours {
+        let image = &contour
+            .element(dicom_dictionary_std::tags::CONTOUR_IMAGE_SEQUENCE)
+            .unwrap()
+            .items()
+            .unwrap()[0];
+        let uid = image
+            .element(dicom_dictionary_std::tags::REFERENCED_SOP_INSTANCE_UID)
+            .unwrap()
+            .to_str()
+            .unwrap();
+        assert!(images.contains(uid.trim_end_matches('\0')), "{uid}");
+    }
+    medxr_ok(&[
+        "export-structures",
+        seg.to_str().unwrap(),
+        "--ct",
+        ct,
+        "--out",
+        named.to_str().unwrap(),
+        "--with-patient-identity",
+    ]);
+    let obj = dicom_object::open_file(&named).unwrap();
+    assert_eq!(
+        obj.element(dicom_dictionary_std::tags::PATIENT_NAME)
+            .unwrap()
+            .to_str()
+            .unwrap()
+            .trim(),
+        series.patient.name
+    );
+    let e = stderr_of(&[
+        "export-structures",
+        seg.to_str().unwrap(),
+        "--ct",
+        ct,
+        "--out",
+        rtss.to_str().unwrap(),
+        "--segment",
+        "bone",
+    ]);
+    assert!(e.contains("no segment \"bone\"; it has phantom"), "{e}");
+}

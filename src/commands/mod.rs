@@ -11,6 +11,7 @@ pub mod replay;
 pub mod rt;
 pub mod segment;
 pub mod slice;
+pub mod structures;
 pub mod viewer;
 
 use crate::cli::{Cli, Command, LessonCommand};
@@ -27,6 +28,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Alpha(args)) => mesh::alpha(&args).map(print),
         Some(Command::Compare(args)) => mesh::compare(&args).map(print),
         Some(Command::Replay(args)) => replay::run(args),
+        Some(Command::ExportStructures(args)) => structures::export(&args).map(print),
         Some(Command::Drr(args)) => {
             rt::run_drr(&args, &crate::load_volume(&args.source)?).map(print)
         }

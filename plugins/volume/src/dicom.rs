@@ -1763,6 +1763,45 @@ pub fn stack_geometry(series: &Series) -> Result<(Geometry, Vec<String>), LoadEr
     plan(series).map(|p| (p.geometry, p.warnings))
 }
 
+/// The DICOM identity of the grid `series` stacks into, for objects that reference it (a
+/// structure set): its frame of reference, study and series, and each slice's image when every
+/// slice is one single-frame image (not when slices were filled in, regularised or are frames).
+pub fn image_reference(series: &Series) -> Result<crate::rt_write::ImageReference, LoadError> {
+    let plan = plan(series)?;
+    let one_image_a_slice = plan.resample.is_none()
+        && plan.tilt.is_none()
+        && plan.slices.iter().all(|s| s.frame == 0)
+        && {
+            let mut files: Vec<&Path> = plan.slices.iter().map(|s| s.file.as_path()).collect();
+            files.sort();
+            files.windows(2).all(|w| w[0] != w[1])
+        };
+    let slices = if one_image_a_slice {
+        plan.slices
+            .par_iter()
+            .map(|s| {
+                let obj = open(&s.file, Extent::Header).map_err(|e| LoadError::new(&s.file, e))?;
+                let uid = |tag, name: &str| {
+                    text(&obj, tag).ok_or_else(|| LoadError::new(&s.file, format!("no {name}")))
+                };
+                Ok((
+                    uid(tags::SOP_CLASS_UID, "SOPClassUID")?,
+                    uid(tags::SOP_INSTANCE_UID, "SOPInstanceUID")?,
+                ))
+            })
+            .collect::<Result<_, LoadError>>()?
+    } else {
+        Vec::new()
+    };
+    Ok(crate::rt_write::ImageReference {
+        frame_of_reference: series.frame_of_reference.clone().unwrap_or_default(),
+        study: series.study.id.clone(),
+        series: series.id.split('#').next().unwrap_or_default().to_string(),
+        slices,
+        patient: None,
+    })
+}
+
 /// The file a series' errors name: its first plane's.
 fn first_file(series: &Series) -> PathBuf {
     series

@@ -16,6 +16,7 @@ pub mod nrrd;
 pub mod palette;
 pub mod phantom;
 pub mod rt;
+pub mod rt_write;
 pub mod scalar;
 pub mod shared_data;
 pub mod volume;

@@ -1,0 +1,112 @@
+//! `medxr export-structures`: segments written as a DICOM RT structure set on a CT.
+
+use crate::cli::ExportStructuresArgs;
+use medxr_volume::rt_write::{ImageReference, RoiMask, new_uid, write_structure_set};
+use medxr_volume::{Format, LoadOptions};
+
+pub fn export(args: &ExportStructuresArgs) -> Result<String, String> {
+    let overwrites = |input: &std::path::Path| {
+        args.out.canonicalize().is_ok_and(|out| {
+            input
+                .canonicalize()
+                .is_ok_and(|i| out == i || out.starts_with(&i))
+        })
+    };
+    if overwrites(&args.ct) || overwrites(&args.segmentation) {
+        return Err(format!(
+            "{}: refusing to overwrite an input",
+            args.out.display()
+        ));
+    }
+    let loaded = crate::load_source_reporting(crate::Source {
+        path: Some(args.ct.clone()),
+        series: args.series.clone(),
+        ..crate::Source::default()
+    })?;
+    let ct = &loaded.volume;
+    let mut notes = Vec::new();
+    let mut reference = if loaded.format == Some(Format::Dicom) {
+        let options = LoadOptions {
+            series: args.series.clone(),
+            ..LoadOptions::default()
+        };
+        let all = medxr_volume::dicom::scan(&args.ct).map_err(String::from)?;
+        let series = medxr_volume::load::choose_series(&all, options.series.as_deref(), &args.ct)
+            .map_err(String::from)?;
+        let reference = medxr_volume::dicom::image_reference(series).map_err(String::from)?;
+        if reference.slices.is_empty() {
+            notes.push(
+                "the CT's slices are not one image each (filled in, regularised or frames): contours reference no images"
+                    .to_string(),
+            );
+        }
+        if reference.frame_of_reference.is_empty() {
+            return Err(format!(
+                "{}: the CT has no FrameOfReferenceUID to place contours in",
+                args.ct.display()
+            ));
+        }
+        reference
+    } else {
+        notes.push(format!(
+            "{} is not DICOM: the set gets a new frame of reference and study, and references no images",
+            args.ct.display()
+        ));
+        ImageReference {
+            frame_of_reference: new_uid(),
+            study: new_uid(),
+            series: new_uid(),
+            ..ImageReference::default()
+        }
+    };
+    if args.with_patient_identity {
+        reference.patient = loaded.patient.clone();
+    }
+    let labels = medxr_segmentation::io::read_labels(&args.segmentation, Some(&ct.geometry))
+        .map_err(String::from)?;
+    let chosen: Vec<_> = if args.segments.is_empty() {
+        labels.segments().to_vec()
+    } else {
+        args.segments
+            .iter()
+            .map(|name| {
+                labels.segment_named(name).cloned().ok_or_else(|| {
+                    let names: Vec<&str> =
+                        labels.segments().iter().map(|s| s.name.as_str()).collect();
+                    format!(
+                        "{}: no segment {name:?}; it has {}",
+                        args.segmentation.display(),
+                        names.join(", ")
+                    )
+                })
+            })
+            .collect::<Result<_, _>>()?
+    };
+    if chosen.is_empty() {
+        return Err(format!(
+            "{}: no segments to write",
+            args.segmentation.display()
+        ));
+    }
+    let masks: Vec<Vec<bool>> = chosen.iter().map(|s| labels.mask(s.value)).collect();
+    let rois: Vec<RoiMask> = chosen
+        .iter()
+        .zip(&masks)
+        .map(|(s, mask)| RoiMask {
+            name: &s.name,
+            colour: s.color.map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8),
+            mask,
+        })
+        .collect();
+    let contours = write_structure_set(&args.out, &ct.geometry, &rois, &reference, &args.label)
+        .map_err(|e| medxr_volume::error::error_line(&e))?;
+    let mut report = vec![format!(
+        "wrote {contours} contours of {} segments to {} (frame of reference {}, {} images referenced)",
+        rois.len(),
+        args.out.display(),
+        reference.frame_of_reference,
+        reference.slices.len()
+    )];
+    report.extend(notes.into_iter().map(|n| format!("note: {n}")));
+    Ok(report.join("\n"))
+}
