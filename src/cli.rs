@@ -127,9 +127,19 @@ pub enum Command {
     /// Replay a recorded rehearsal (head, hands or controllers per frame) through the gesture
     /// tools and print each tool event with its result (a pick in LPS mm, a distance...).
     Replay(ReplayArgs),
-    /// Write segments (a Slicer .seg.nrrd or a label map) as a DICOM RT structure set on a CT's
-    /// frame of reference: closed planar contours, one per island and hole in each slice.
+    /// Write segments (a Slicer .seg.nrrd, a label map or a DICOM SEG) as a DICOM RT structure set
+    /// on a CT's frame of reference (closed planar contours, one per island and hole in each
+    /// slice) or as a binary DICOM Segmentation derived from the CT's images.
     ExportStructures(ExportStructuresArgs),
+}
+
+/// The DICOM object segments are written as.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum StructuresFormat {
+    /// RT Structure Set: contours, as planning systems read them.
+    Rtstruct,
+    /// Binary Segmentation (SEG): the voxels, one frame per segment and slice.
+    Seg,
 }
 
 #[derive(clap::Args, Debug)]
@@ -146,9 +156,13 @@ pub struct ExportStructuresArgs {
     #[arg(long, value_name = "UID")]
     pub series: Option<String>,
 
-    /// The structure set to write (.dcm; never one of the inputs).
+    /// The file to write (.dcm; never one of the inputs).
     #[arg(long)]
     pub out: PathBuf,
+
+    /// What to write.
+    #[arg(long = "as", value_enum, default_value_t = StructuresFormat::Rtstruct)]
+    pub format: StructuresFormat,
 
     /// Segments to write, by name (repeat; default: all).
     #[arg(long = "segment", value_name = "NAME")]

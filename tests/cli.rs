@@ -2238,3 +2238,84 @@ fn a_structure_set_on_a_dicom_series_takes_its_frame_study_and_images_and_no_ide
     ]);
     assert!(e.contains("no segment \"bone\"; it has phantom"), "{e}");
 }
+
+#[test]
+fn a_dicom_seg_written_from_segments_on_a_dicom_series_reads_back_with_their_voxels_names_and_colours()
+ {
+    let Some(catphan) = shared_data("dicom-cbct-catphan") else {
+        return;
+    };
+    let dir = scratch_dir("dicom-seg");
+    let (seg, dcm) = (dir.join("two.seg.nrrd"), dir.join("seg.dcm"));
+    let _ = std::fs::remove_file(&seg);
+    let (ct, seg_arg) = (catphan.to_str().unwrap(), seg.to_str().unwrap());
+    for (name, threshold) in [
+        ("phantom", "--threshold=-300:300"),
+        ("dense", "--threshold=300:3000"),
+    ] {
+        medxr_ok(&["segment", ct, threshold, "--name", name, "--out", seg_arg]);
+    }
+    let report = medxr_ok(&[
+        "export-structures",
+        seg_arg,
+        "--ct",
+        ct,
+        "--out",
+        dcm.to_str().unwrap(),
+        "--as",
+        "seg",
+    ]);
+    assert!(report.contains("frames of 2 segments"), "{report}");
+    let volume = medxr_volume::open(&catphan, &Default::default()).unwrap();
+    let written = medxr_segmentation::io::read_labels(&seg, Some(&volume.geometry)).unwrap();
+    // On the CT's grid, and on the grid its own frames span (the whole series here).
+    for reference in [Some(&volume.geometry), None] {
+        let back = medxr_segmentation::io::read_labels(&dcm, reference).unwrap();
+        assert_eq!(back.geometry.size, volume.geometry.size);
+        for (a, b) in written.segments().iter().zip(back.segments()) {
+            assert_eq!(a.name, b.name);
+            assert!(
+                (0..3).all(|c| (a.color[c] - b.color[c]).abs() < 0.01),
+                "{:?} vs {:?}",
+                a.color,
+                b.color
+            );
+            assert_eq!(written.mask(a.value), back.mask(b.value), "{}", a.name);
+        }
+        assert_eq!(back.segments().len(), 2);
+    }
+    let obj = dicom_object::open_file(&dcm).unwrap();
+    let text = |tag| {
+        obj.element(tag)
+            .unwrap()
+            .to_str()
+            .unwrap()
+            .trim()
+            .to_string()
+    };
+    assert_eq!(text(dicom_dictionary_std::tags::MODALITY), "SEG");
+    assert_eq!(
+        Some(text(dicom_dictionary_std::tags::FRAME_OF_REFERENCE_UID)),
+        volume_frame_of_reference(&catphan)
+    );
+    // A SEG derives from DICOM images: an NRRD CT has none to reference.
+    if let Some(chest) = shared_data("ct-chest-nrrd/lung1_image.nrrd") {
+        let e = stderr_of(&[
+            "export-structures",
+            seg_arg,
+            "--ct",
+            chest.to_str().unwrap(),
+            "--out",
+            dir.join("no.dcm").to_str().unwrap(),
+            "--as",
+            "seg",
+        ]);
+        assert!(e.contains("a segmentation derives from its images"), "{e}");
+    }
+}
+
+fn volume_frame_of_reference(dicom: &std::path::Path) -> Option<String> {
+    medxr_volume::load(dicom, &Default::default())
+        .unwrap()
+        .frame_of_reference
+}

@@ -1,6 +1,7 @@
-//! `medxr export-structures`: segments written as a DICOM RT structure set on a CT.
+//! `medxr export-structures`: segments written as a DICOM RT structure set or a DICOM SEG on
+//! a CT.
 
-use crate::cli::ExportStructuresArgs;
+use crate::cli::{ExportStructuresArgs, StructuresFormat};
 use medxr_volume::rt_write::{ImageReference, RoiMask, new_uid, write_structure_set};
 use medxr_volume::{Format, LoadOptions};
 
@@ -24,6 +25,12 @@ pub fn export(args: &ExportStructuresArgs) -> Result<String, String> {
         ..crate::Source::default()
     })?;
     let ct = &loaded.volume;
+    if args.format == StructuresFormat::Seg && loaded.format != Some(Format::Dicom) {
+        return Err(format!(
+            "{}: a segmentation derives from its images, and this CT is not a DICOM series",
+            args.ct.display()
+        ));
+    }
     let mut notes = Vec::new();
     let mut reference = if loaded.format == Some(Format::Dicom) {
         let options = LoadOptions {
@@ -98,10 +105,21 @@ pub fn export(args: &ExportStructuresArgs) -> Result<String, String> {
             mask,
         })
         .collect();
-    let contours = write_structure_set(&args.out, &ct.geometry, &rois, &reference, &args.label)
-        .map_err(|e| medxr_volume::error::error_line(&e))?;
+    let line = |e: medxr_volume::error::WriteError| medxr_volume::error::error_line(&e);
+    let (count, what) = match args.format {
+        StructuresFormat::Rtstruct => (
+            write_structure_set(&args.out, &ct.geometry, &rois, &reference, &args.label)
+                .map_err(line)?,
+            "contours",
+        ),
+        StructuresFormat::Seg => (
+            medxr_volume::dicom_seg::write(&args.out, &ct.geometry, &rois, &reference)
+                .map_err(line)?,
+            "frames",
+        ),
+    };
     let mut report = vec![format!(
-        "wrote {contours} contours of {} segments to {} (frame of reference {}, {} images referenced)",
+        "wrote {count} {what} of {} segments to {} (frame of reference {}, {} images referenced)",
         rois.len(),
         args.out.display(),
         reference.frame_of_reference,

@@ -74,6 +74,9 @@ pub fn write_nifti(map: &LabelMap, path: &Path) -> Result<(), WriteError> {
 /// value present, in Slicer's default colours).
 pub fn read_labels(path: &Path, reference: Option<&Geometry>) -> Result<LabelMap, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
+    if medxr_volume::dicom_seg::is_segmentation(path) {
+        return read_dicom_seg(path, reference);
+    }
     let is_nrrd = std::fs::File::open(path)
         .and_then(|mut f| {
             let mut magic = [0u8; 4];
@@ -182,6 +185,37 @@ pub fn read_labels(path: &Path, reference: Option<&Geometry>) -> Result<LabelMap
             }
             labels[at] = value;
         }
+    }
+    LabelMap::from_parts(grid, labels, segments).map_err(|e| fail(e.to_string()))
+}
+
+/// A DICOM Segmentation object's segments on `reference`'s grid (or the grid its frames span),
+/// each segment's value its SegmentNumber.
+fn read_dicom_seg(path: &Path, reference: Option<&Geometry>) -> Result<LabelMap, LoadError> {
+    let fail = |problem: String| LoadError::new(path, problem);
+    let seg = medxr_volume::dicom_seg::read(path)?;
+    let grid = match reference {
+        Some(grid) => grid.clone(),
+        None => seg.own_grid().map_err(fail)?,
+    };
+    let labels = seg.labels_on(&grid).map_err(fail)?;
+    let mut segments = Vec::new();
+    for description in &seg.segments {
+        let value = u8::try_from(description.number)
+            .ok()
+            .filter(|&v| v > 0)
+            .ok_or_else(|| {
+                fail(format!(
+                    "segment number {} is outside 1-255",
+                    description.number
+                ))
+            })?;
+        segments.push(SegmentInfo {
+            id: format!("Segment_{}", description.number),
+            name: description.label.clone(),
+            color: description.colour,
+            value,
+        });
     }
     LabelMap::from_parts(grid, labels, segments).map_err(|e| fail(e.to_string()))
 }

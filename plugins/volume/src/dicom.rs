@@ -319,12 +319,15 @@ pub(crate) fn int(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<i64>
 }
 
 /// The first item of a sequence.
-fn first_item(obj: &InMemDicomObject, tag: dicom_object::Tag) -> Option<&InMemDicomObject> {
+pub(crate) fn first_item(
+    obj: &InMemDicomObject,
+    tag: dicom_object::Tag,
+) -> Option<&InMemDicomObject> {
     obj.element_opt(tag).ok()??.items()?.first()
 }
 
 /// Look a functional-group attribute up per frame, then in the shared groups, then at the top level.
-fn functional<'a, T>(
+pub(crate) fn functional<'a, T>(
     frame_group: Option<&'a InMemDicomObject>,
     shared: Option<&'a InMemDicomObject>,
     top: &'a InMemDicomObject,

@@ -169,6 +169,13 @@ fn load_as_stored(path: &Path, options: &LoadOptions) -> Result<Loaded, LoadErro
         Format::Nrrd => crate::nrrd::read(path).map(plain),
         Format::Nifti => crate::nifti::read(path, options.frame).map(plain),
         Format::MetaImage => crate::metaimage::read(path).map(plain),
+        Format::Dicom if path.is_file() && crate::dicom_seg::is_segmentation(path) => {
+            let seg = crate::dicom_seg::read(path)?;
+            Ok(Loaded {
+                frame_of_reference: seg.frame_of_reference.clone(),
+                ..plain(seg.to_volume(path)?)
+            })
+        }
         Format::Dicom => {
             let all = dicom::scan(path)?;
             let chosen = choose_series(&all, options.series.as_deref(), path)?;

@@ -78,7 +78,8 @@ pub struct FrameMismatch {
     pub other: String,
 }
 
-fn items(obj: &InMemDicomObject, tag: dicom_object::Tag) -> &[InMemDicomObject] {
+/// The items of a sequence (none when it is absent).
+pub(crate) fn items(obj: &InMemDicomObject, tag: dicom_object::Tag) -> &[InMemDicomObject] {
     obj.element_opt(tag)
         .ok()
         .flatten()

@@ -100,7 +100,7 @@ pub fn mask_boundaries(mask: &[bool], width: usize, height: usize) -> Vec<Vec<[f
                 if corners[n] && !corners[(n + 1) % 4] {
                     let entering = (n + 3) % 4;
                     let mut e = entering;
-                    while !(!corners[e] && corners[(e + 1) % 4]) {
+                    while corners[e] || !corners[(e + 1) % 4] {
                         e = (e + 3) % 4;
                     }
                     next.insert(edges[n], edges[e]);
@@ -371,7 +371,7 @@ pub fn write_structure_set(
 }
 
 /// DICOM DA and TM (UTC) of seconds since the epoch.
-fn date_time(seconds: u64) -> (String, String) {
+pub(crate) fn date_time(seconds: u64) -> (String, String) {
     let days = (seconds / 86_400) as i64;
     let rest = seconds % 86_400;
     // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
