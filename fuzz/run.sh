@@ -41,11 +41,24 @@ for z in (0.0, 3.0):
         out += struct.pack('<3f', x, y, z)
 sys.stdout.buffer.write(out)" >corpus/rt/square
 }
-for target in ${TARGETS:-nrrd nifti dicom_series mesh rt metaimage}; do
+# SEG seeds: the segments of a small CT series written by medxr itself (its debug binary, when built).
+seed_seg() {
+    mkdir -p corpus/dicom_seg
+    local medxr="${CARGO_TARGET_DIR:-../target}/debug/medxr" ct="$data/dicom-small-series/dicomdirtests/98892001/CT5N"
+    [ -x "$medxr" ] && [ -d "$ct" ] || return 0
+    local scratch
+    scratch=$(mktemp -d)
+    "$medxr" segment "$ct" --threshold=-500:100 --name soft --out "$scratch/s.seg.nrrd" >/dev/null
+    "$medxr" segment "$ct" --threshold=-900:-500 --name air --out "$scratch/s.seg.nrrd" >/dev/null
+    "$medxr" export-structures "$scratch/s.seg.nrrd" --ct "$ct" --as seg --out corpus/dicom_seg/seed0 >/dev/null
+    rm -rf "$scratch"
+}
+for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
-        dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/malformed/*.dcm ;;
+        dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/dicom-syntaxes/examples_jpeg2k.dcm "$data"/malformed/*.dcm ;;
+        dicom_seg) seed_seg ;;
         # The format byte first: 0 STL, 1 OBJ, 2 PLY, 3 GLB.
         mesh) seed_meshes ;;
         rt) seed_rt ;;

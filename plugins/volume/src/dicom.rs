@@ -485,7 +485,7 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
     }
     walker
         .walk(pos, body.len(), 0)
-        .map(|end| end.min(body.len()))
+        .map(|(end, _)| end.min(body.len()))
 }
 
 /// Walks DICOM element headers by their lengths, without reading values.
@@ -575,6 +575,36 @@ impl LengthWalker<'_> {
         }
     }
 
+    /// The size of one value of the binary number VR (US, SS, UL, SL, FL, FD, AT) the element
+    /// at `pos` has: its explicit VR, or the dictionary's in an implicit VR data set.
+    fn number_width(&self, pos: usize) -> Option<usize> {
+        use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry, VirtualVr};
+        let tag = dicom_core::Tag(
+            self.u16_at(pos, self.big_endian),
+            self.u16_at(pos + 2, self.big_endian),
+        );
+        if tag.0 == 0xfffe {
+            return None;
+        }
+        let vr = if self.explicit {
+            VR::from_binary([self.bytes[pos + 4], self.bytes[pos + 5]])?
+        } else {
+            match dicom_dictionary_std::StandardDataDictionary
+                .by_tag(tag)?
+                .vr()
+            {
+                VirtualVr::Exact(vr) => vr,
+                _ => return None,
+            }
+        };
+        match vr {
+            VR::US | VR::SS => Some(2),
+            VR::UL | VR::SL | VR::FL | VR::AT => Some(4),
+            VR::FD => Some(8),
+            _ => None,
+        }
+    }
+
     /// Position after the element at `pos`, checking that its length fits before `end` (the end
     /// of the enclosing item or sequence) and walking into sequences and items, whose contents a
     /// parser reads too.
@@ -588,7 +618,20 @@ impl LengthWalker<'_> {
     ) -> Result<usize, String> {
         let start = pos + header;
         if length == u32::MAX {
-            return self.walk(start, end, depth + 1);
+            return self.walk_undefined(start, end, depth + 1);
+        }
+        // dicom-rs reads a binary number's full width whatever the length says, so a US of 3
+        // bytes or a UL of 2 would put it out of step with these lengths: refuse them.
+        if let Some(width) = self.number_width(pos)
+            && length as usize % width != 0
+        {
+            let (g, e) = (
+                self.u16_at(pos, self.big_endian),
+                self.u16_at(pos + 2, self.big_endian),
+            );
+            return Err(format!(
+                "element ({g:04X},{e:04X}) holds {length} bytes of {width}-byte numbers: the file is corrupt"
+            ));
         }
         let remain = end.saturating_sub(start);
         if length as usize > remain {
@@ -651,41 +694,54 @@ impl LengthWalker<'_> {
         Err("file is truncated: the compressed pixel data has no sequence delimiter".into())
     }
 
+    /// Walk a sequence or item of undefined length from `pos`: its delimiter must come before
+    /// `end` when `end` is the end of a defined-length value holding it (a parser reads on past
+    /// that boundary to find the delimiter, and would read what follows as other elements).
+    fn walk_undefined(&self, pos: usize, end: usize, depth: usize) -> Result<usize, String> {
+        match self.walk(pos, end, depth)? {
+            (_, false) if end < self.bytes.len() => Err(
+                "a sequence or item of undefined length is not closed inside the value that holds it: the file is corrupt"
+                    .into(),
+            ),
+            (next, _) => Ok(next),
+        }
+    }
+
     /// Walk elements from `pos` to `end` or to the delimiter closing this level; returns where
-    /// the level ends.
-    fn walk(&self, mut pos: usize, end: usize, depth: usize) -> Result<usize, String> {
+    /// the level ends and whether a delimiter closed it.
+    fn walk(&self, mut pos: usize, end: usize, depth: usize) -> Result<(usize, bool), String> {
         if depth > MAX_NESTING {
-            return Ok(end);
+            return Ok((end, true));
         }
         while pos < end {
             let Some((tag, header, length)) = self.header(pos) else {
-                return Ok(end);
+                return Ok((end, false));
             };
             match tag {
                 // Item and sequence delimiters close the current level.
-                (0xfffe, 0xe00d) | (0xfffe, 0xe0dd) => return Ok(pos + header),
+                (0xfffe, 0xe00d) | (0xfffe, 0xe0dd) => return Ok((pos + header, true)),
                 (0xfffe, 0xe000) if length == u32::MAX => {
-                    pos = self.walk(pos + header, end, depth + 1)?
+                    pos = self.walk_undefined(pos + header, end, depth + 1)?
                 }
-                (0x7fe0, 0x0010) if depth == 0 && self.header_prefix => return Ok(pos),
+                (0x7fe0, 0x0010) if depth == 0 && self.header_prefix => return Ok((pos, false)),
                 // Encapsulated pixel data: fragments are items of raw bytes, not elements.
                 (0x7fe0, 0x0010) if length == u32::MAX => {
                     let next = self.fragments(pos + header, end)?;
                     if depth == 0 {
-                        return Ok(next);
+                        return Ok((next, false));
                     }
                     pos = next;
                 }
                 _ => {
                     let next = self.skip(pos, header, length, end, depth)?;
                     if tag == (0x7fe0, 0x0010) && depth == 0 {
-                        return Ok(next); // what follows the pixel data does not matter
+                        return Ok((next, false)); // what follows the pixel data does not matter
                     }
                     pos = next;
                 }
             }
         }
-        Ok(pos)
+        Ok((pos, false))
     }
 }
 

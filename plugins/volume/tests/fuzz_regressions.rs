@@ -277,3 +277,40 @@ fn assert_refused(file_name: &str, bytes: &[u8], ending: &str) {
     assert!(e.problem.ends_with(ending), "{}", e.problem);
     std::fs::remove_file(&path).unwrap();
 }
+
+#[test]
+fn a_binary_number_shorter_than_its_vr_is_refused_before_the_parser_steps_past_it() {
+    // Found by the dicom_seg target: a segment's (0062,0004) turned from US into UL with its
+    // 2-byte length kept. The parser reads a UL's 4 bytes whatever the length says, so it went
+    // on 2 bytes out of step and reserved 1.8 GB for the "element" it then found.
+    let mut bytes = file_meta("1.2.840.10008.1.2.1");
+    bytes.extend([0x08, 0x00, 0x60, 0x00, b'C', b'S', 2, 0, b'M', b'R']);
+    bytes.extend([0x62, 0x00, 0x04, 0x00, b'U', b'L', 2, 0, 1, 0]);
+    bytes.extend(huge_ob_header(false));
+    bytes.extend([0u8; 64]);
+    assert_refused(
+        "short-ul.dcm",
+        &bytes,
+        "element (0062,0004) holds 2 bytes of 4-byte numbers: the file is corrupt",
+    );
+}
+
+#[test]
+fn an_undefined_length_item_left_open_in_a_defined_length_sequence_is_refused() {
+    // The parser looks for the item's delimiter past the end of the sequence holding it and
+    // reads what follows as the item's elements: the walk cannot follow that, so such a file
+    // (never a valid one) is refused.
+    let mut bytes = file_meta("1.2.840.10008.1.2.1");
+    bytes.extend([0x08, 0x00, 0x60, 0x00, b'C', b'S', 2, 0, b'M', b'R']);
+    // (0008,1115) SQ of 18 bytes: an item of undefined length holding one 2-byte CS, no delimiter.
+    bytes.extend([0x08, 0x00, 0x15, 0x11, b'S', b'Q', 0, 0, 18, 0, 0, 0]);
+    bytes.extend([0xfe, 0xff, 0x00, 0xe0, 0xff, 0xff, 0xff, 0xff]);
+    bytes.extend([0x08, 0x00, 0x60, 0x00, b'C', b'S', 2, 0, b'C', b'T']);
+    bytes.extend(huge_ob_header(false));
+    bytes.extend([0u8; 64]);
+    assert_refused(
+        "open-item.dcm",
+        &bytes,
+        "a sequence or item of undefined length is not closed inside the value that holds it: the file is corrupt",
+    );
+}
