@@ -718,7 +718,13 @@ impl LengthWalker<'_> {
                 return Ok((end, false));
             };
             match tag {
-                // Item and sequence delimiters close the current level.
+                // Item and sequence delimiters close the current level. Their length is 0; the
+                // parser reads any other as a value to come.
+                (0xfffe, 0xe00d) | (0xfffe, 0xe0dd) if length != 0 => {
+                    return Err(format!(
+                        "a delimiter declares {length} bytes (delimiters have none): the file is corrupt"
+                    ));
+                }
                 (0xfffe, 0xe00d) | (0xfffe, 0xe0dd) => return Ok((pos + header, true)),
                 (0xfffe, 0xe000) if length == u32::MAX => {
                     pos = self.walk_undefined(pos + header, end, depth + 1)?

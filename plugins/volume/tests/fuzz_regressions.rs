@@ -314,3 +314,23 @@ fn an_undefined_length_item_left_open_in_a_defined_length_sequence_is_refused() 
         "a sequence or item of undefined length is not closed inside the value that holds it: the file is corrupt",
     );
 }
+
+#[test]
+fn a_delimiter_declaring_a_length_is_refused() {
+    // Found by the dicom_seg target: a sequence delimiter whose length field held 4 GB. The walk
+    // took it as the end of its item; the parser read the length as a value to come and reserved
+    // 4 GB for it.
+    let mut bytes = file_meta("1.2.840.10008.1.2.1");
+    bytes.extend([0x08, 0x00, 0x60, 0x00, b'C', b'S', 2, 0, b'M', b'R']);
+    bytes.extend([
+        0x08, 0x00, 0x15, 0x11, b'S', b'Q', 0, 0, 0xff, 0xff, 0xff, 0xff,
+    ]);
+    bytes.extend([0xfe, 0xff, 0x00, 0xe0, 0xff, 0xff, 0xff, 0xff]);
+    bytes.extend([0xfe, 0xff, 0xdd, 0xe0, 0x00, 0x00, 0x00, 0xfb]);
+    bytes.extend([0u8; 64]);
+    assert_refused(
+        "long-delimiter.dcm",
+        &bytes,
+        "a delimiter declares 4211081216 bytes (delimiters have none): the file is corrupt",
+    );
+}
