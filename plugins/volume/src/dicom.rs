@@ -623,7 +623,7 @@ impl LengthWalker<'_> {
         // dicom-rs reads a binary number's full width whatever the length says, so a US of 3
         // bytes or a UL of 2 would put it out of step with these lengths: refuse them.
         if let Some(width) = self.number_width(pos)
-            && length as usize % width != 0
+            && !(length as usize).is_multiple_of(width)
         {
             let (g, e) = (
                 self.u16_at(pos, self.big_endian),

@@ -4,6 +4,7 @@
 //! NIfTI-2 headers (which it does not read) and the voxel data (one frame of a 4D file, read
 //! straight into the volume's buffer) are read here.
 
+use crate::colour::Colour;
 use crate::data::{Compression, Data, inflate_voxels, read_head};
 use crate::error::LoadError;
 use crate::geometry::Geometry;
@@ -458,7 +459,12 @@ fn volume_of(
     frame: usize,
 ) -> Result<Volume, LoadError> {
     let fail = |problem: String| LoadError::new(path, problem);
-    let scalar = scalar_type(header.datatype).map_err(fail)?;
+    // RGB24 and RGBA32 store each voxel's 8-bit channels one after another.
+    let (scalar, channels) = match header.datatype {
+        128 => (ScalarType::U8, 3),
+        2304 => (ScalarType::U8, 4),
+        datatype => (scalar_type(datatype).map_err(fail)?, 1),
+    };
     let geometry = geometry(header).map_err(fail)?;
     let frames = frame_count(header);
     if frame >= frames {
@@ -466,8 +472,9 @@ fn volume_of(
             "frame {frame} requested but the file has {frames}"
         )));
     }
-    let volume_bytes = payload_bytes(&geometry.size, scalar).map_err(fail)?;
-    payload_bytes(&[geometry.voxel_count(), frames], scalar).map_err(fail)?;
+    let [nx, ny, nz] = geometry.size;
+    let volume_bytes = payload_bytes(&[nx * channels, ny, nz], scalar).map_err(fail)?;
+    payload_bytes(&[geometry.voxel_count() * channels, frames], scalar).map_err(fail)?;
 
     let (data_path, start): (PathBuf, u64) = if header.single_file {
         let offset = header.vox_offset;
@@ -488,7 +495,7 @@ fn volume_of(
             ))
         })?;
     let data_fail = |problem: String| LoadError::new(&data_path, problem);
-    let (count, big_endian) = (geometry.voxel_count(), header.big_endian);
+    let (count, big_endian) = (geometry.voxel_count() * channels, header.big_endian);
     let voxels = if header.single_file {
         own.voxels(range, frame, scalar, count, big_endian)
     } else {
@@ -522,7 +529,6 @@ fn volume_of(
     } else {
         Rescale::IDENTITY
     };
-    let [nx, ny, nz] = geometry.size;
     let description = format!(
         "NIfTI-{}, {nx}x{ny}x{nz} {}{}, {}",
         header.version,
@@ -536,6 +542,11 @@ fn volume_of(
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default()
     );
+    if channels > 1 {
+        let colour = Colour::new(channels, voxels, 255.0).map_err(fail)?;
+        return Volume::from_colour(geometry, colour, Modality::Other, description + " colour")
+            .map_err(|e| fail(e.to_string()));
+    }
     Volume::new(geometry, voxels, rescale, Modality::Other, description)
         .map_err(|e| fail(e.to_string()))
 }

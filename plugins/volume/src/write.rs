@@ -117,21 +117,33 @@ pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), Write
             "NIfTI-1 holds at most 32767 voxels a side",
         ));
     }
-    if volume.colour.is_some() {
-        return Err(WriteError::refused(
-            path,
-            "colour volumes are written as NRRD or MetaImage, not NIfTI",
-        ));
-    }
-    let (datatype, bitpix): (i16, i16) = match volume.voxels {
-        Voxels::U8(_) => (2, 8),
-        Voxels::I8(_) => (256, 8),
-        Voxels::U16(_) => (512, 16),
-        Voxels::I16(_) => (4, 16),
-        Voxels::U32(_) => (768, 32),
-        Voxels::I32(_) => (8, 32),
-        Voxels::F32(_) => (16, 32),
-        Voxels::F64(_) => (64, 64),
+    // NIfTI-1 holds 8-bit colour only (RGB24, RGBA32).
+    let colour = match &volume.colour {
+        Some(c) if matches!(c.samples, Voxels::U8(_)) => Some(c),
+        Some(c) => {
+            return Err(WriteError::refused(
+                path,
+                format!(
+                    "NIfTI holds 8-bit colour only; write {} colour as NRRD or MetaImage",
+                    c.samples.type_name()
+                ),
+            ));
+        }
+        None => None,
+    };
+    let (datatype, bitpix): (i16, i16) = match (colour, &volume.voxels) {
+        (Some(c), _) if c.channels == 3 => (128, 24),
+        (Some(_), _) => (2304, 32),
+        (None, voxels) => match voxels {
+            Voxels::U8(_) => (2, 8),
+            Voxels::I8(_) => (256, 8),
+            Voxels::U16(_) => (512, 16),
+            Voxels::I16(_) => (4, 16),
+            Voxels::U32(_) => (768, 32),
+            Voxels::I32(_) => (8, 32),
+            Voxels::F32(_) => (16, 32),
+            Voxels::F64(_) => (64, 64),
+        },
     };
     let mut h = vec![0u8; 352];
     let mut put = |at: usize, bytes: &[u8]| h[at..at + bytes.len()].copy_from_slice(bytes);
@@ -200,7 +212,7 @@ pub fn write_nifti(volume: &Volume, path: &Path, gzip: bool) -> Result<(), Write
     }
     put(344, b"n+1\0");
     let mut bytes = h;
-    bytes.extend(le_bytes(&volume.voxels));
+    bytes.extend(le_bytes(colour.map_or(&volume.voxels, |c| &c.samples)));
     write_file(path, &[], &bytes, gzip)
 }
 

@@ -1,5 +1,6 @@
 //! Colour volumes through NRRD and MetaImage: written and read back with their samples, channels
-//! and geometry; NRRD colour axes as Slicer and ITK write them; NIfTI refuses colour by name.
+//! and geometry; NRRD colour axes as Slicer and ITK write them; 8-bit colour through NIfTI RGB24
+//! and RGBA32, other colour refused by name.
 
 use glam::{DMat3, DVec3};
 use medxr_volume::write::{write_nifti, write_nrrd};
@@ -83,7 +84,30 @@ fn nrrd_colour_axes_read_as_colour_and_list_axes_stay_layers() {
 }
 
 #[test]
-fn the_scalar_channel_can_be_a_chosen_channel_and_nifti_refuses_colour() {
+fn eight_bit_colour_round_trips_through_nifti_rgb24_and_rgba32() {
+    for channels in [3, 4] {
+        let geometry = Geometry::new(
+            [3, 2, 2],
+            DVec3::new(0.5, 0.75, 2.0),
+            DVec3::new(-10.0, 4.5, 30.25),
+            DMat3::IDENTITY,
+        )
+        .unwrap();
+        let samples: Vec<u8> = (0..12 * channels).map(|n| (n * 7 % 256) as u8).collect();
+        let colour = Colour::new(channels, Voxels::U8(samples), 255.0).unwrap();
+        let volume = Volume::from_colour(geometry, colour, Modality::Other, "rgb").unwrap();
+        let path = scratch(&format!("rgb{channels}.nii.gz"));
+        write_nifti(&volume, &path, true).unwrap();
+        let back = open(&path, &LoadOptions::default()).unwrap();
+        assert_eq!(back.colour, volume.colour, "{channels} channels");
+        assert_eq!(back.voxels, volume.voxels);
+        // NIfTI keeps geometry to float precision.
+        assert!((back.geometry.origin - volume.geometry.origin).length() < 1e-5);
+    }
+}
+
+#[test]
+fn the_scalar_channel_can_be_a_chosen_channel_and_nifti_refuses_16_bit_colour() {
     let mut volume = rgba_volume();
     volume.set_scalar(ScalarOf::Channel(0)).unwrap();
     assert_eq!(volume.voxels.stored(5), 5000.0);
@@ -92,7 +116,7 @@ fn the_scalar_channel_can_be_a_chosen_channel_and_nifti_refuses_colour() {
     let e = write_nifti(&volume, &scratch("rgba.nii"), false).unwrap_err();
     assert!(
         e.to_string()
-            .ends_with("colour volumes are written as NRRD or MetaImage, not NIfTI"),
+            .ends_with("NIfTI holds 8-bit colour only; write uint16 colour as NRRD or MetaImage"),
         "{e}"
     );
 }
