@@ -2,7 +2,8 @@
 //! a CT.
 
 use crate::cli::{ExportStructuresArgs, StructuresFormat};
-use medxr_volume::rt_write::{ImageReference, RoiMask, new_uid, write_structure_set};
+use medxr_volume::dicom_out::{ImageReference, RoiMask, new_uid};
+use medxr_volume::rt_write::write_structure_set;
 use medxr_volume::{Format, LoadOptions};
 
 pub fn export(args: &ExportStructuresArgs) -> Result<String, String> {

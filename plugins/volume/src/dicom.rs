@@ -1831,7 +1831,7 @@ pub fn stack_geometry(series: &Series) -> Result<(Geometry, Vec<String>), LoadEr
 /// The DICOM identity of the grid `series` stacks into, for objects that reference it (a
 /// structure set): its frame of reference, study and series, and each slice's image when every
 /// slice is one single-frame image (not when slices were filled in, regularised or are frames).
-pub fn image_reference(series: &Series) -> Result<crate::rt_write::ImageReference, LoadError> {
+pub fn image_reference(series: &Series) -> Result<crate::dicom_out::ImageReference, LoadError> {
     let plan = plan(series)?;
     let one_image_a_slice = plan.resample.is_none()
         && plan.tilt.is_none()
@@ -1858,7 +1858,7 @@ pub fn image_reference(series: &Series) -> Result<crate::rt_write::ImageReferenc
     } else {
         Vec::new()
     };
-    Ok(crate::rt_write::ImageReference {
+    Ok(crate::dicom_out::ImageReference {
         frame_of_reference: series.frame_of_reference.clone().unwrap_or_default(),
         study: series.study.id.clone(),
         series: series.id.split('#').next().unwrap_or_default().to_string(),

@@ -386,14 +386,12 @@ pub fn srgb_to_cielab(rgb: [f32; 3]) -> [u16; 3] {
 pub fn write(
     path: &Path,
     geometry: &Geometry,
-    rois: &[crate::rt_write::RoiMask],
-    reference: &crate::rt_write::ImageReference,
+    rois: &[crate::dicom_out::RoiMask],
+    reference: &crate::dicom_out::ImageReference,
 ) -> Result<usize, crate::error::WriteError> {
-    use crate::rt_write::new_uid;
-    use dicom_core::value::{DataSetSequence, PrimitiveValue};
+    use crate::dicom_out::{decimals, item, new_uid, now, sequence, text, write_object};
+    use dicom_core::value::PrimitiveValue;
     use dicom_core::{DataElement, VR};
-    use dicom_dictionary_std::uids;
-    type Element = DataElement<InMemDicomObject>;
     let refuse = |problem: String| crate::error::WriteError::refused(path, problem);
     let [nx, ny, nz] = geometry.size;
     if reference.slices.len() != nz {
@@ -410,13 +408,6 @@ pub fn write(
             geometry.voxel_count()
         )));
     }
-    let text = |tag, vr, value: &str| -> Element {
-        DataElement::new(tag, vr, PrimitiveValue::from(value))
-    };
-    let sequence = |tag, items: Vec<InMemDicomObject>| -> Element {
-        DataElement::new(tag, VR::SQ, DataSetSequence::from(items))
-    };
-    let item = |elements: Vec<Element>| InMemDicomObject::from_element_iter(elements);
     let code = |value: &str, scheme: &str, meaning: &str| {
         item(vec![
             text(tags::CODE_VALUE, VR::SH, value),
@@ -424,25 +415,9 @@ pub fn write(
             text(tags::CODE_MEANING, VR::LO, meaning),
         ])
     };
-    let decimal = |v: f64| {
-        let s = format!("{v:.6}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    };
-    let decimals = |values: &[f64]| -> PrimitiveValue {
-        PrimitiveValue::Strs(
-            values
-                .iter()
-                .map(|&v| decimal(v))
-                .collect::<Vec<_>>()
-                .into(),
-        )
-    };
     let instance = new_uid();
     let organisation = new_uid();
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let (date, time) = crate::rt_write::date_time(now);
+    let (date, time) = now();
     let patient = reference.patient.clone().unwrap_or_default();
 
     // Frames: each segment's slices that hold any of it, in segment then slice order.
@@ -514,7 +489,7 @@ pub fn write(
                     vec![item(vec![DataElement::new(
                         tags::IMAGE_POSITION_PATIENT,
                         VR::DS,
-                        decimals(&position.to_array()),
+                        decimals(&position.to_array(), 6),
                     )])],
                 ),
                 sequence(
@@ -667,24 +642,27 @@ pub fn write(
                     vec![item(vec![DataElement::new(
                         tags::IMAGE_ORIENTATION_PATIENT,
                         VR::DS,
-                        decimals(&[
-                            row_dir.x, row_dir.y, row_dir.z, col_dir.x, col_dir.y, col_dir.z,
-                        ]),
+                        decimals(
+                            &[
+                                row_dir.x, row_dir.y, row_dir.z, col_dir.x, col_dir.y, col_dir.z,
+                            ],
+                            6,
+                        ),
                     )])],
                 ),
                 sequence(
                     tags::PIXEL_MEASURES_SEQUENCE,
                     vec![item(vec![
-                        DataElement::new(tags::SLICE_THICKNESS, VR::DS, decimals(&[spacing.z])),
+                        DataElement::new(tags::SLICE_THICKNESS, VR::DS, decimals(&[spacing.z], 6)),
                         DataElement::new(
                             tags::SPACING_BETWEEN_SLICES,
                             VR::DS,
-                            decimals(&[spacing.z]),
+                            decimals(&[spacing.z], 6),
                         ),
                         DataElement::new(
                             tags::PIXEL_SPACING,
                             VR::DS,
-                            decimals(&[spacing.y, spacing.x]),
+                            decimals(&[spacing.y, spacing.x], 6),
                         ),
                     ])],
                 ),
@@ -695,16 +673,7 @@ pub fn write(
     ] {
         obj.put(element);
     }
-    let file = obj
-        .with_meta(
-            dicom_object::meta::FileMetaTableBuilder::new()
-                .transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN)
-                .media_storage_sop_class_uid(SEGMENTATION_STORAGE)
-                .media_storage_sop_instance_uid(&instance),
-        )
-        .map_err(|e| refuse(format!("cannot build the file meta group: {e}")))?;
-    file.write_to_file(path)
-        .map_err(|e| refuse(format!("cannot write: {e}")))?;
+    write_object(obj, path, SEGMENTATION_STORAGE, &instance)?;
     Ok(frames.len())
 }
 

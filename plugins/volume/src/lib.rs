@@ -5,6 +5,7 @@ pub mod colour;
 pub mod coords;
 mod data;
 pub mod dicom;
+pub mod dicom_out;
 pub mod dicom_seg;
 pub mod error;
 pub mod filters;

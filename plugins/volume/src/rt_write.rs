@@ -3,51 +3,18 @@
 //! between voxel centres), so the even-odd rule planning systems fill contours by gives the mask
 //! back at every voxel centre.
 
-use crate::dicom::PatientIdentity;
+use crate::dicom_out::{
+    ImageReference, RoiMask, decimal, item, new_uid, now, sequence, text, write_object,
+};
 use crate::error::WriteError;
 use crate::geometry::Geometry;
-use dicom_core::value::{DataSetSequence, PrimitiveValue};
+use dicom_core::value::PrimitiveValue;
 use dicom_core::{DataElement, VR};
 use dicom_dictionary_std::{tags, uids};
 use dicom_object::InMemDicomObject;
-use dicom_object::meta::FileMetaTableBuilder;
 use glam::DVec3;
 use std::collections::HashMap;
 use std::path::Path;
-
-/// One segment to write: its name, display colour and mask on the structure set's grid.
-pub struct RoiMask<'a> {
-    pub name: &'a str,
-    pub colour: [u8; 3],
-    pub mask: &'a [bool],
-}
-
-/// The image series the contours lie on, as a structure set references it.
-#[derive(Clone, Debug, Default)]
-pub struct ImageReference {
-    /// FrameOfReferenceUID: the contours' coordinates are in this frame.
-    pub frame_of_reference: String,
-    pub study: String,
-    pub series: String,
-    /// (SOPClassUID, SOPInstanceUID) of the image each slice of the grid is, in slice order;
-    /// empty when the grid has no DICOM images (contours then reference none).
-    pub slices: Vec<(String, String)>,
-    /// Copied into the structure set only when given (the user asked for identifiers).
-    pub patient: Option<PatientIdentity>,
-}
-
-/// A DICOM UID no one else makes: "2.25." and 128 random bits (PS3.5 B.2).
-pub fn new_uid() -> String {
-    let mut bytes = [0u8; 16];
-    // The OS's generator; a clock-based fallback keeps UIDs unique where it is unavailable.
-    if getrandom::fill(&mut bytes).is_err() {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos());
-        bytes = (nanos ^ ((std::process::id() as u128) << 96)).to_le_bytes();
-    }
-    format!("2.25.{}", u128::from_le_bytes(bytes))
-}
 
 /// A crossing of the mask's boundary with a cell edge: horizontal edges join (i, j) and (i+1, j),
 /// vertical ones (i, j) and (i, j+1); indices may be -1 (the padding outside the grid).
@@ -166,25 +133,6 @@ pub fn mask_contours(mask: &[bool], geometry: &Geometry) -> Vec<(usize, Vec<Vec<
         .collect()
 }
 
-fn item(elements: Vec<DataElement<InMemDicomObject>>) -> InMemDicomObject {
-    InMemDicomObject::from_element_iter(elements)
-}
-
-fn text(tag: dicom_object::Tag, vr: VR, value: &str) -> DataElement<InMemDicomObject> {
-    DataElement::new(tag, vr, PrimitiveValue::from(value))
-}
-
-fn sequence(tag: dicom_object::Tag, items: Vec<InMemDicomObject>) -> DataElement<InMemDicomObject> {
-    DataElement::new(tag, VR::SQ, DataSetSequence::from(items))
-}
-
-/// A decimal string of at most 16 characters (DS), to 1e-4 mm.
-fn decimal(v: f64) -> String {
-    let s = format!("{v:.4}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s == "-0" { "0".into() } else { s.into() }
-}
-
 /// Write `rois` (masks on `geometry`) as an RT structure set on `reference`'s frame of
 /// reference; returns the number of contours written.
 pub fn write_structure_set(
@@ -214,10 +162,7 @@ pub fn write_structure_set(
         )));
     }
     let instance = new_uid();
-    let now = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let (date, time) = date_time(now);
+    let (date, time) = now();
     let mut obj = InMemDicomObject::new_empty();
     let patient = reference.patient.clone().unwrap_or_default();
     for element in [
@@ -314,7 +259,7 @@ pub fn write_structure_set(
             for points in loops {
                 let data: Vec<String> = points
                     .iter()
-                    .flat_map(|p| [p.x, p.y, p.z].map(decimal))
+                    .flat_map(|p| [p.x, p.y, p.z].map(|v| decimal(v, 4)))
                     .collect();
                 let mut elements = vec![];
                 let images = image_item(k);
@@ -357,37 +302,8 @@ pub fn write_structure_set(
     obj.put(sequence(tags::STRUCTURE_SET_ROI_SEQUENCE, structure_rois));
     obj.put(sequence(tags::ROI_CONTOUR_SEQUENCE, roi_contours));
     obj.put(sequence(tags::RTROI_OBSERVATIONS_SEQUENCE, observations));
-    let file = obj
-        .with_meta(
-            FileMetaTableBuilder::new()
-                .transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN)
-                .media_storage_sop_class_uid(uids::RT_STRUCTURE_SET_STORAGE)
-                .media_storage_sop_instance_uid(&instance),
-        )
-        .map_err(|e| refuse(format!("cannot build the file meta group: {e}")))?;
-    file.write_to_file(path)
-        .map_err(|e| refuse(format!("cannot write: {e}")))?;
+    write_object(obj, path, uids::RT_STRUCTURE_SET_STORAGE, &instance)?;
     Ok(written)
-}
-
-/// DICOM DA and TM (UTC) of seconds since the epoch.
-pub(crate) fn date_time(seconds: u64) -> (String, String) {
-    let days = (seconds / 86_400) as i64;
-    let rest = seconds % 86_400;
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + (month <= 2) as i64;
-    (
-        format!("{year:04}{month:02}{day:02}"),
-        format!("{:02}{:02}{:02}", rest / 3600, rest % 3600 / 60, rest % 60),
-    )
 }
 
 #[cfg(test)]
@@ -443,23 +359,5 @@ mod tests {
         // Straight runs keep only their corners and the diagonal cuts: the ring's outer
         // boundary is a 7x6 block's 8 points.
         assert!(loops.iter().any(|l| l.len() == 8));
-    }
-
-    #[test]
-    fn dates_and_times_are_dicom_text() {
-        assert_eq!(date_time(0), ("19700101".into(), "000000".into()));
-        // 2026-12-18 10:17:59 UTC.
-        assert_eq!(
-            date_time(1_797_589_079),
-            ("20261218".into(), "101759".into())
-        );
-    }
-
-    #[test]
-    fn decimal_strings_fit_ds() {
-        assert_eq!(decimal(-12.5), "-12.5");
-        assert_eq!(decimal(3.0), "3");
-        assert_eq!(decimal(-0.00001), "0");
-        assert!(decimal(-123456.78912).len() <= 16);
     }
 }
