@@ -1698,21 +1698,27 @@ fn resample_stack(
         );
         a + (b - a) * t
     };
-    let values = (0..count).flat_map(|k| (0..plane).map(move |n| (k, n)));
+    rebuilt_like(voxels, count * plane, |m| value_at(m / plane, m % plane))
+}
+
+/// `len` values (`value` of each index, in parallel) in `like`'s voxel type, rounded for
+/// integer types.
+fn rebuilt_like(like: &Voxels, len: usize, value: impl Fn(usize) -> f64 + Send + Sync) -> Voxels {
+    let values = (0..len).into_par_iter();
     macro_rules! rebuild {
         ($variant:ident, $t:ty) => {
-            Voxels::$variant(values.map(|(k, n)| value_at(k, n).round() as $t).collect())
+            Voxels::$variant(values.map(|m| value(m).round() as $t).collect())
         };
     }
-    match voxels {
+    match like {
         Voxels::U8(_) => rebuild!(U8, u8),
         Voxels::I8(_) => rebuild!(I8, i8),
         Voxels::U16(_) => rebuild!(U16, u16),
         Voxels::I16(_) => rebuild!(I16, i16),
         Voxels::U32(_) => rebuild!(U32, u32),
         Voxels::I32(_) => rebuild!(I32, i32),
-        Voxels::F32(_) => Voxels::F32(values.map(|(k, n)| value_at(k, n) as f32).collect()),
-        Voxels::F64(_) => Voxels::F64(values.map(|(k, n)| value_at(k, n)).collect()),
+        Voxels::F32(_) => Voxels::F32(values.map(|m| value(m) as f32).collect()),
+        Voxels::F64(_) => Voxels::F64(values.map(value).collect()),
     }
 }
 
@@ -1802,24 +1808,9 @@ fn regularise_tilt(
     };
     let plane_out = nx * ny * channels;
     // Every output sample in parallel: a tilted head CT is tens of millions of them.
-    let values = (0..tilt.offsets.len() * plane_out)
-        .into_par_iter()
-        .map(|m| (m / plane_out, m % plane_out));
-    macro_rules! rebuild {
-        ($variant:ident, $t:ty) => {
-            Voxels::$variant(values.map(|(k, n)| value(k, n).round() as $t).collect())
-        };
-    }
-    match voxels {
-        Voxels::U8(_) => rebuild!(U8, u8),
-        Voxels::I8(_) => rebuild!(I8, i8),
-        Voxels::U16(_) => rebuild!(U16, u16),
-        Voxels::I16(_) => rebuild!(I16, i16),
-        Voxels::U32(_) => rebuild!(U32, u32),
-        Voxels::I32(_) => rebuild!(I32, i32),
-        Voxels::F32(_) => Voxels::F32(values.map(|(k, n)| value(k, n) as f32).collect()),
-        Voxels::F64(_) => Voxels::F64(values.map(|(k, n)| value(k, n)).collect()),
-    }
+    rebuilt_like(voxels, tilt.offsets.len() * plane_out, |m| {
+        value(m / plane_out, m % plane_out)
+    })
 }
 
 /// The grid `series` stacks into and the warnings its load will give, from its headers alone

@@ -5,7 +5,7 @@ use crate::dicom::PatientIdentity;
 use crate::error::WriteError;
 use dicom_core::value::{DataSetSequence, PrimitiveValue};
 use dicom_core::{DataElement, VR};
-use dicom_dictionary_std::uids;
+use dicom_dictionary_std::{tags, uids};
 use dicom_object::InMemDicomObject;
 use dicom_object::meta::FileMetaTableBuilder;
 use std::path::Path;
@@ -78,31 +78,51 @@ pub(crate) fn decimals(values: &[f64], places: usize) -> PrimitiveValue {
     )
 }
 
-/// Today's DICOM DA and TM (UTC).
-pub(crate) fn now() -> (String, String) {
-    let seconds = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    date_time(seconds)
+/// What an object derived from `reference`'s images (a structure set, a segmentation) takes from
+/// them, in a new series of `modality`: patient (empty unless given), study, frame of reference,
+/// equipment, and its own series and instance numbers and study date and time.
+pub(crate) fn derived_object_elements(
+    reference: &ImageReference,
+    modality: &str,
+    series_number: &str,
+    (date, time): (&str, &str),
+) -> Vec<Element> {
+    let patient = reference.patient.clone().unwrap_or_default();
+    vec![
+        text(tags::PATIENT_NAME, VR::PN, &patient.name),
+        text(tags::PATIENT_ID, VR::LO, &patient.id),
+        text(tags::PATIENT_BIRTH_DATE, VR::DA, &patient.birth_date),
+        text(tags::PATIENT_SEX, VR::CS, ""),
+        text(tags::STUDY_INSTANCE_UID, VR::UI, &reference.study),
+        text(tags::STUDY_DATE, VR::DA, date),
+        text(tags::STUDY_TIME, VR::TM, time),
+        text(tags::STUDY_ID, VR::SH, ""),
+        text(tags::ACCESSION_NUMBER, VR::SH, ""),
+        text(tags::REFERRING_PHYSICIAN_NAME, VR::PN, ""),
+        text(tags::MODALITY, VR::CS, modality),
+        text(tags::SERIES_INSTANCE_UID, VR::UI, &new_uid()),
+        text(tags::SERIES_NUMBER, VR::IS, series_number),
+        text(tags::INSTANCE_NUMBER, VR::IS, "1"),
+        text(tags::MANUFACTURER, VR::LO, "medxr"),
+        text(
+            tags::FRAME_OF_REFERENCE_UID,
+            VR::UI,
+            &reference.frame_of_reference,
+        ),
+        text(tags::POSITION_REFERENCE_INDICATOR, VR::LO, ""),
+    ]
 }
 
-/// DICOM DA and TM (UTC) of seconds since the epoch.
-pub(crate) fn date_time(seconds: u64) -> (String, String) {
-    let days = (seconds / 86_400) as i64;
-    let rest = seconds % 86_400;
-    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + (month <= 2) as i64;
+/// Today's DICOM DA and TM (UTC).
+pub(crate) fn now() -> (String, String) {
+    date_time(chrono::Utc::now())
+}
+
+/// DICOM DA and TM of a time.
+fn date_time(at: chrono::DateTime<chrono::Utc>) -> (String, String) {
     (
-        format!("{year:04}{month:02}{day:02}"),
-        format!("{:02}{:02}{:02}", rest / 3600, rest % 3600 / 60, rest % 60),
+        at.format("%Y%m%d").to_string(),
+        at.format("%H%M%S").to_string(),
     )
 }
 
@@ -131,10 +151,11 @@ mod tests {
 
     #[test]
     fn dates_and_times_are_dicom_text() {
-        assert_eq!(date_time(0), ("19700101".into(), "000000".into()));
+        let at = |seconds| chrono::DateTime::from_timestamp(seconds, 0).unwrap();
+        assert_eq!(date_time(at(0)), ("19700101".into(), "000000".into()));
         // 2026-12-18 10:17:59 UTC.
         assert_eq!(
-            date_time(1_797_589_079),
+            date_time(at(1_797_589_079)),
             ("20261218".into(), "101759".into())
         );
     }

@@ -389,7 +389,9 @@ pub fn write(
     rois: &[crate::dicom_out::RoiMask],
     reference: &crate::dicom_out::ImageReference,
 ) -> Result<usize, crate::error::WriteError> {
-    use crate::dicom_out::{decimals, item, new_uid, now, sequence, text, write_object};
+    use crate::dicom_out::{
+        decimals, derived_object_elements, item, new_uid, now, sequence, text, write_object,
+    };
     use dicom_core::value::PrimitiveValue;
     use dicom_core::{DataElement, VR};
     let refuse = |problem: String| crate::error::WriteError::refused(path, problem);
@@ -418,7 +420,6 @@ pub fn write(
     let instance = new_uid();
     let organisation = new_uid();
     let (date, time) = now();
-    let patient = reference.patient.clone().unwrap_or_default();
 
     // Frames: each segment's slices that hold any of it, in segment then slice order.
     let mut frames: Vec<(usize, usize)> = Vec::new();
@@ -548,16 +549,10 @@ pub fn write(
         text(tags::IMAGE_TYPE, VR::CS, "DERIVED\\PRIMARY"),
         text(tags::SOP_CLASS_UID, VR::UI, SEGMENTATION_STORAGE),
         text(tags::SOP_INSTANCE_UID, VR::UI, &instance),
-        text(tags::STUDY_DATE, VR::DA, &date),
         text(tags::SERIES_DATE, VR::DA, &date),
         text(tags::CONTENT_DATE, VR::DA, &date),
-        text(tags::STUDY_TIME, VR::TM, &time),
         text(tags::SERIES_TIME, VR::TM, &time),
         text(tags::CONTENT_TIME, VR::TM, &time),
-        text(tags::ACCESSION_NUMBER, VR::SH, ""),
-        text(tags::MODALITY, VR::CS, "SEG"),
-        text(tags::MANUFACTURER, VR::LO, "medxr"),
-        text(tags::REFERRING_PHYSICIAN_NAME, VR::PN, ""),
         text(tags::SERIES_DESCRIPTION, VR::LO, "Segmentation"),
         text(tags::MANUFACTURER_MODEL_NAME, VR::LO, "medxr"),
         sequence(
@@ -579,23 +574,8 @@ pub fn write(
                 text(tags::SERIES_INSTANCE_UID, VR::UI, &reference.series),
             ])],
         ),
-        text(tags::PATIENT_NAME, VR::PN, &patient.name),
-        text(tags::PATIENT_ID, VR::LO, &patient.id),
-        text(tags::PATIENT_BIRTH_DATE, VR::DA, &patient.birth_date),
-        text(tags::PATIENT_SEX, VR::CS, ""),
         text(tags::DEVICE_SERIAL_NUMBER, VR::LO, "0"),
         text(tags::SOFTWARE_VERSIONS, VR::LO, env!("CARGO_PKG_VERSION")),
-        text(tags::STUDY_INSTANCE_UID, VR::UI, &reference.study),
-        text(tags::SERIES_INSTANCE_UID, VR::UI, &new_uid()),
-        text(tags::STUDY_ID, VR::SH, ""),
-        text(tags::SERIES_NUMBER, VR::IS, "300"),
-        text(tags::INSTANCE_NUMBER, VR::IS, "1"),
-        text(
-            tags::FRAME_OF_REFERENCE_UID,
-            VR::UI,
-            &reference.frame_of_reference,
-        ),
-        text(tags::POSITION_REFERENCE_INDICATOR, VR::LO, ""),
         sequence(
             tags::DIMENSION_ORGANIZATION_SEQUENCE,
             vec![item(vec![text(
@@ -670,7 +650,14 @@ pub fn write(
         ),
         sequence(tags::PER_FRAME_FUNCTIONAL_GROUPS_SEQUENCE, per_frame),
         DataElement::new(tags::PIXEL_DATA, VR::OB, PrimitiveValue::U8(bits.into())),
-    ] {
+    ]
+    .into_iter()
+    .chain(derived_object_elements(
+        reference,
+        "SEG",
+        "300",
+        (&date, &time),
+    )) {
         obj.put(element);
     }
     write_object(obj, path, SEGMENTATION_STORAGE, &instance)?;

@@ -4,7 +4,8 @@
 //! back at every voxel centre.
 
 use crate::dicom_out::{
-    ImageReference, RoiMask, decimal, item, new_uid, now, sequence, text, write_object,
+    ImageReference, RoiMask, decimal, derived_object_elements, item, new_uid, now, sequence, text,
+    write_object,
 };
 use crate::error::WriteError;
 use crate::geometry::Geometry;
@@ -164,36 +165,21 @@ pub fn write_structure_set(
     let instance = new_uid();
     let (date, time) = now();
     let mut obj = InMemDicomObject::new_empty();
-    let patient = reference.patient.clone().unwrap_or_default();
     for element in [
         text(tags::SOP_CLASS_UID, VR::UI, uids::RT_STRUCTURE_SET_STORAGE),
         text(tags::SOP_INSTANCE_UID, VR::UI, &instance),
-        text(tags::STUDY_DATE, VR::DA, &date),
-        text(tags::STUDY_TIME, VR::TM, &time),
-        text(tags::MODALITY, VR::CS, "RTSTRUCT"),
-        text(tags::MANUFACTURER, VR::LO, "medxr"),
-        text(tags::PATIENT_NAME, VR::PN, &patient.name),
-        text(tags::PATIENT_ID, VR::LO, &patient.id),
-        text(tags::PATIENT_BIRTH_DATE, VR::DA, &patient.birth_date),
-        text(tags::PATIENT_SEX, VR::CS, ""),
-        text(tags::STUDY_INSTANCE_UID, VR::UI, &reference.study),
-        text(tags::SERIES_INSTANCE_UID, VR::UI, &new_uid()),
-        text(tags::STUDY_ID, VR::SH, ""),
-        text(tags::SERIES_NUMBER, VR::IS, "1"),
-        text(tags::INSTANCE_NUMBER, VR::IS, "1"),
-        text(tags::REFERRING_PHYSICIAN_NAME, VR::PN, ""),
-        text(tags::ACCESSION_NUMBER, VR::SH, ""),
         text(tags::OPERATORS_NAME, VR::PN, ""),
-        text(
-            tags::FRAME_OF_REFERENCE_UID,
-            VR::UI,
-            &reference.frame_of_reference,
-        ),
-        text(tags::POSITION_REFERENCE_INDICATOR, VR::LO, ""),
         text(tags::STRUCTURE_SET_LABEL, VR::SH, label),
         text(tags::STRUCTURE_SET_DATE, VR::DA, &date),
         text(tags::STRUCTURE_SET_TIME, VR::TM, &time),
-    ] {
+    ]
+    .into_iter()
+    .chain(derived_object_elements(
+        reference,
+        "RTSTRUCT",
+        "1",
+        (&date, &time),
+    )) {
         obj.put(element);
     }
     let image_item = |k: usize| -> Vec<InMemDicomObject> {
