@@ -30,11 +30,15 @@ fn rendering_section(
     mut style: ResMut<VolumeStyle>,
     textures: Query<&VolumeTextures>,
     mut summary: Local<Option<VolumeSummary>>,
+    mut loading: ResMut<crate::desktop::loading::Loading>,
 ) {
     let Some(shown) = &shown.0 else { return };
     ui.separator();
     ui.strong("Rendering");
     let volume = &shown.volume;
+    if let Some(colour) = &volume.colour {
+        colour_scalar_row(ui, colour, &mut loading);
+    }
     if summary
         .as_ref()
         .is_none_or(|s| !Arc::ptr_eq(&s.volume, volume))
@@ -46,6 +50,34 @@ fn rendering_section(
     rendering_controls(ui, &mut edited, volume, textures.iter().next(), summary);
     if edited != *style {
         *style = edited;
+    }
+}
+
+/// For a colour volume: what its scalar (opacity, thresholds, surfaces) is taken from. A change
+/// reloads the volume with that channel, so every view and tool reads the same values.
+fn colour_scalar_row(
+    ui: &mut egui::Ui,
+    colour: &medxr_volume::Colour,
+    loading: &mut crate::desktop::loading::Loading,
+) {
+    use medxr_volume::ScalarOf;
+    let mut chosen = colour.scalar;
+    ui.horizontal_wrapped(|ui| {
+        ui.label("colour; opacity from")
+            .on_hover_text("The voxels keep their colour; this channel is the value the transfer function, thresholds and surfaces read");
+        let channels = (0..colour.channels).map(ScalarOf::Channel);
+        for of in std::iter::once(ScalarOf::Luminance).chain(channels) {
+            ui.selectable_value(&mut chosen, of, of.name());
+        }
+    });
+    if chosen != colour.scalar
+        && !loading.is_running()
+        && let Some(source) = loading.source.clone()
+    {
+        loading.start(crate::Source {
+            scalar: chosen,
+            ..source
+        });
     }
 }
 
