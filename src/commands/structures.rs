@@ -2,9 +2,9 @@
 //! a CT.
 
 use crate::cli::{ExportStructuresArgs, StructuresFormat};
+use medxr_volume::Format;
 use medxr_volume::dicom_out::{ImageReference, RoiMask, new_uid};
 use medxr_volume::rt_write::write_structure_set;
-use medxr_volume::{Format, LoadOptions};
 
 pub fn export(args: &ExportStructuresArgs) -> Result<String, String> {
     let overwrites = |input: &std::path::Path| {
@@ -20,27 +20,24 @@ pub fn export(args: &ExportStructuresArgs) -> Result<String, String> {
             args.out.display()
         ));
     }
-    let loaded = crate::load_source_reporting(crate::Source {
-        path: Some(args.ct.clone()),
-        series: args.series.clone(),
-        ..crate::Source::default()
-    })?;
-    let ct = &loaded.volume;
-    if args.format == StructuresFormat::Seg && loaded.format != Some(Format::Dicom) {
+    let is_dicom =
+        medxr_volume::load::detect_format(&args.ct).map_err(String::from)? == Format::Dicom;
+    if args.format == StructuresFormat::Seg && !is_dicom {
         return Err(format!(
             "{}: a segmentation derives from its images, and this CT is not a DICOM series",
             args.ct.display()
         ));
     }
     let mut notes = Vec::new();
-    let mut reference = if loaded.format == Some(Format::Dicom) {
-        let options = LoadOptions {
-            series: args.series.clone(),
-            ..LoadOptions::default()
-        };
+    // A DICOM CT is scanned once: its series gives the grid and what the set references.
+    let (ct, patient, mut reference) = if is_dicom {
         let all = medxr_volume::dicom::scan(&args.ct).map_err(String::from)?;
-        let series = medxr_volume::load::choose_series(&all, options.series.as_deref(), &args.ct)
+        let series = medxr_volume::load::choose_series(&all, args.series.as_deref(), &args.ct)
             .map_err(String::from)?;
+        let stacked = medxr_volume::dicom::read_series(series, None).map_err(String::from)?;
+        for warning in &stacked.warnings {
+            eprintln!("medxr: warning: {warning}");
+        }
         let reference = medxr_volume::dicom::image_reference(series).map_err(String::from)?;
         if reference.slices.is_empty() {
             notes.push(
@@ -54,21 +51,26 @@ pub fn export(args: &ExportStructuresArgs) -> Result<String, String> {
                 args.ct.display()
             ));
         }
-        reference
+        (stacked.volume, Some(series.patient.clone()), reference)
     } else {
         notes.push(format!(
             "{} is not DICOM: the set gets a new frame of reference and study, and references no images",
             args.ct.display()
         ));
-        ImageReference {
+        let reference = ImageReference {
             frame_of_reference: new_uid(),
             study: new_uid(),
             series: new_uid(),
             ..ImageReference::default()
-        }
+        };
+        (
+            crate::load_volume(crate::Source::path(args.ct.clone()))?,
+            None,
+            reference,
+        )
     };
     if args.with_patient_identity {
-        reference.patient = loaded.patient.clone();
+        reference.patient = patient;
     }
     let labels = medxr_segmentation::io::read_labels(&args.segmentation, Some(&ct.geometry))
         .map_err(String::from)?;
