@@ -534,7 +534,7 @@ impl LengthWalker<'_> {
         // The file meta group is walked with the walker still explicit little endian; once the
         // data set's encoding is set, group 0002 elements there are read in it, as the parser does.
         let big = self.big_endian;
-        let tag = (self.u16_at(pos, big), self.u16_at(pos + 2, big));
+        let tag = self.tag_at(pos);
         if tag.0 == 0xfffe || !self.explicit {
             return Some((tag, 8, self.u32_at(pos + 4, big)));
         }
@@ -575,17 +575,23 @@ impl LengthWalker<'_> {
         }
     }
 
+    /// The (group, element) of the element at `at`, in the data set's byte order.
+    fn tag_at(&self, at: usize) -> (u16, u16) {
+        (
+            self.u16_at(at, self.big_endian),
+            self.u16_at(at + 2, self.big_endian),
+        )
+    }
+
     /// The size of one value of the binary number VR (US, SS, UL, SL, FL, FD, AT) the element
     /// at `pos` has: its explicit VR, or the dictionary's in an implicit VR data set.
     fn number_width(&self, pos: usize) -> Option<usize> {
         use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry, VirtualVr};
-        let tag = dicom_core::Tag(
-            self.u16_at(pos, self.big_endian),
-            self.u16_at(pos + 2, self.big_endian),
-        );
-        if tag.0 == 0xfffe {
+        let (group, element) = self.tag_at(pos);
+        if group == 0xfffe {
             return None;
         }
+        let tag = dicom_core::Tag(group, element);
         let vr = if self.explicit {
             VR::from_binary([self.bytes[pos + 4], self.bytes[pos + 5]])?
         } else {
@@ -620,25 +626,18 @@ impl LengthWalker<'_> {
         if length == u32::MAX {
             return self.walk_undefined(start, end, depth + 1);
         }
+        let (g, e) = self.tag_at(pos);
         // dicom-rs reads a binary number's full width whatever the length says, so a US of 3
         // bytes or a UL of 2 would put it out of step with these lengths: refuse them.
         if let Some(width) = self.number_width(pos)
             && !(length as usize).is_multiple_of(width)
         {
-            let (g, e) = (
-                self.u16_at(pos, self.big_endian),
-                self.u16_at(pos + 2, self.big_endian),
-            );
             return Err(format!(
                 "element ({g:04X},{e:04X}) holds {length} bytes of {width}-byte numbers: the file is corrupt"
             ));
         }
         let remain = end.saturating_sub(start);
         if length as usize > remain {
-            let (g, e) = (
-                self.u16_at(pos, self.big_endian),
-                self.u16_at(pos + 2, self.big_endian),
-            );
             return Err(format!(
                 "element ({g:04X},{e:04X}) declares {length} bytes but only {remain} remain: the file is truncated or corrupt"
             ));
@@ -647,17 +646,9 @@ impl LengthWalker<'_> {
         // A sequence (explicit SQ, or any value that opens with an item tag, as implicit VR
         // sequences do) and an item are walked inside their own bounds.
         let explicit_sq = self.explicit && header == 12 && &self.bytes[pos + 4..pos + 6] == b"SQ";
-        let item_tag = |at: usize| {
-            at + 4 <= self.bytes.len()
-                && (
-                    self.u16_at(at, self.big_endian),
-                    self.u16_at(at + 2, self.big_endian),
-                ) == (0xfffe, 0xe000)
-        };
-        let is_item = (
-            self.u16_at(pos, self.big_endian),
-            self.u16_at(pos + 2, self.big_endian),
-        ) == (0xfffe, 0xe000);
+        let item_tag =
+            |at: usize| at + 4 <= self.bytes.len() && self.tag_at(at) == (0xfffe, 0xe000);
+        let is_item = (g, e) == (0xfffe, 0xe000);
         if length > 0 && (explicit_sq || is_item || item_tag(start)) && depth < MAX_NESTING {
             // A sequence stored as UN holds implicit VR little endian items (PS3.5 6.2.2), as
             // GDCM writes private and retired sequences.
@@ -1284,25 +1275,36 @@ fn unpack_bits<T: Sample>(
     pixels_in_plane: usize,
     planes: &mut [&mut [T]],
 ) -> Result<(), Problem> {
-    let data = obj
-        .element_opt(tags::PIXEL_DATA)
-        .ok()
-        .flatten()
-        .and_then(|e| e.value().to_bytes().ok())
-        .ok_or("no uncompressed pixel data for 1-bit pixels")?;
+    let data = native_pixel_bytes(obj).ok_or("no uncompressed pixel data for 1-bit pixels")?;
     for (&f, out) in frames.iter().zip(planes.iter_mut()) {
-        let first = f as usize * pixels_in_plane;
-        if (first + pixels_in_plane).div_ceil(8) > data.len() {
-            return Err(
-                format!("frame {f} lies past the {} bytes of pixel data", data.len()).into(),
-            );
-        }
-        for (n, o) in out.iter_mut().enumerate() {
-            let bit = first + n;
-            *o = T::from_stored(((data[bit / 8] >> (bit % 8)) & 1) as i64);
+        let bits = frame_bits(&data, f as usize, pixels_in_plane)
+            .ok_or_else(|| format!("frame {f} lies past the {} bytes of pixel data", data.len()))?;
+        for (o, bit) in out.iter_mut().zip(bits) {
+            *o = T::from_stored(bit as i64);
         }
     }
     Ok(())
+}
+
+/// The bytes of an uncompressed PixelData element (`None` for encapsulated data).
+pub(crate) fn native_pixel_bytes(obj: &InMemDicomObject) -> Option<std::borrow::Cow<'_, [u8]>> {
+    obj.element_opt(tags::PIXEL_DATA)
+        .ok()
+        .flatten()
+        .filter(|e| e.value().primitive().is_some())
+        .and_then(|e| e.value().to_bytes().ok())
+}
+
+/// The pixels of frame `frame` of 1-bit data (`plane` pixels a frame, the least significant bit
+/// first, frames one after another without padding); `None` when the frame lies past `data`.
+pub(crate) fn frame_bits(
+    data: &[u8],
+    frame: usize,
+    plane: usize,
+) -> Option<impl Iterator<Item = bool> + '_> {
+    let first = frame * plane;
+    ((first + plane).div_ceil(8) <= data.len())
+        .then(|| (first..first + plane).map(move |bit| data[bit / 8] >> (bit % 8) & 1 == 1))
 }
 
 /// One frame of `series` from its stored bytes into `out` (the frame's samples, interleaved for
@@ -1545,12 +1547,7 @@ fn decode_file<T: Sample>(
     let obj = parse(bytes, Extent::Pixels)?;
     if native && frame_bytes != pixels_in_plane * samples * sample_bytes {
         // Subsampled chroma, which dicom-rs' frame lengths do not allow for: the element's bytes.
-        let data = obj
-            .element_opt(tags::PIXEL_DATA)
-            .ok()
-            .flatten()
-            .and_then(|e| e.value().to_bytes().ok())
-            .ok_or("no pixel data")?;
+        let data = native_pixel_bytes(&obj).ok_or("no pixel data")?;
         for (&f, out) in frames.iter().zip(planes.iter_mut()) {
             let frame = data
                 .get(f as usize * frame_bytes..(f as usize + 1) * frame_bytes)

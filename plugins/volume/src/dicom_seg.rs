@@ -2,7 +2,10 @@
 //! and type) and frames, each frame a plane of one segment placed by its own position, put on a
 //! grid (the source series', or one the frames span).
 
-use crate::dicom::{Extent, first_item as first, float, floats, functional, int, open, text};
+use crate::dicom::{
+    Extent, first_item as first, float, floats, frame_bits, functional, int, native_pixel_bytes,
+    open, text,
+};
 use crate::error::LoadError;
 use crate::geometry::Geometry;
 use crate::rt::items;
@@ -193,33 +196,18 @@ pub fn read(path: &Path) -> Result<DicomSegmentation, LoadError> {
         })
         .collect::<Result<Vec<_>, _>>()?;
     let bits = int(&obj, tags::BITS_ALLOCATED).unwrap_or(1);
-    let data = obj
-        .element_opt(tags::PIXEL_DATA)
-        .ok()
-        .flatten()
-        .filter(|e| e.value().primitive().is_some())
-        .and_then(|e| e.value().to_bytes().ok())
-        .ok_or_else(|| {
-            fail("no uncompressed pixel data (compressed segmentations are not read)".into())
-        })?;
+    let data = native_pixel_bytes(&obj).ok_or_else(|| {
+        fail("no uncompressed pixel data (compressed segmentations are not read)".into())
+    })?;
     let plane = rows * columns;
     let maximum = int(&obj, tags::MAXIMUM_FRACTIONAL_VALUE)
         .unwrap_or(255)
         .max(1) as f64;
     let planes = (0..count)
         .map(|f| match (bits, fractional) {
-            (1, false) => {
-                let first_bit = f * plane;
-                if (first_bit + plane).div_ceil(8) > data.len() {
-                    return Err(fail(format!("frame {f} lies past the pixel data")));
-                }
-                Ok((0..plane)
-                    .map(|n| {
-                        let bit = first_bit + n;
-                        data[bit / 8] >> (bit % 8) & 1 == 1
-                    })
-                    .collect())
-            }
+            (1, false) => Ok(frame_bits(&data, f, plane)
+                .ok_or_else(|| fail(format!("frame {f} lies past the pixel data")))?
+                .collect()),
             (8, true) => {
                 let bytes = data
                     .get(f * plane..(f + 1) * plane)
