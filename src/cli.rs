@@ -321,7 +321,10 @@ pub struct CompareArgs {
 pub enum LessonCommand {
     /// Validate a lesson: syntax, names, answers, its dataset and structures (each problem with
     /// its line and field).
-    Check { file: PathBuf },
+    Check {
+        /// The lesson file, or the name of a sample lesson (`phantom-thorax`).
+        file: PathBuf,
+    },
     /// Play a lesson in the viewer, or headless: every step to DIR/step-NN.png and, with
     /// scripted answers, the score (and DIR/results.json).
     Run(LessonRunArgs),
@@ -329,6 +332,7 @@ pub enum LessonCommand {
 
 #[derive(clap::Args, Debug)]
 pub struct LessonRunArgs {
+    /// The lesson file, or the name of a sample lesson (`phantom-thorax`).
     pub file: PathBuf,
 
     /// No window: render each step to --screenshots.

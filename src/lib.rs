@@ -3,6 +3,7 @@
 
 pub mod cli;
 pub mod commands;
+pub mod data;
 pub mod desktop;
 pub mod gpu;
 pub mod headless;

@@ -616,6 +616,53 @@ fn segment_grows_the_chest_ct_tumour_close_to_its_mask() {
 }
 
 #[test]
+fn an_installed_binary_finds_the_sample_lessons_in_its_share_folder_by_name() {
+    // The layout the .deb installs: usr/bin/medxr and usr/share/medxr/assets.
+    let root = scratch_dir("installed");
+    let lessons = root.join("usr/share/medxr/assets/lessons");
+    std::fs::create_dir_all(&lessons).unwrap();
+    std::fs::create_dir_all(root.join("usr/bin")).unwrap();
+    let source = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        source.join("assets/lessons/phantom-thorax.toml"),
+        lessons.join("phantom-thorax.toml"),
+    )
+    .unwrap();
+    let binary = root.join("usr/bin/medxr");
+    std::fs::hard_link(env!("CARGO_BIN_EXE_medxr"), &binary)
+        .or_else(|_| std::fs::copy(env!("CARGO_BIN_EXE_medxr"), &binary).map(drop))
+        .unwrap();
+    let elsewhere = root.join("work");
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let run = |lesson: &str| {
+        Command::new(&binary)
+            .args(["lesson", "check", lesson])
+            .current_dir(&elsewhere)
+            .env_remove("MEDXR_DATA_DIR")
+            .output()
+            .unwrap()
+    };
+    let found = run("phantom-thorax");
+    assert!(
+        found.status.success(),
+        "{}",
+        String::from_utf8_lossy(&found.stderr)
+    );
+    let installed = lessons.canonicalize().unwrap().join("phantom-thorax.toml");
+    assert_eq!(
+        String::from_utf8_lossy(&found.stdout),
+        format!("{}: ok, 6 steps, 3 questions\n", installed.display())
+    );
+    let missing = run("no-such-lesson");
+    assert!(!missing.status.success());
+    assert_eq!(
+        String::from_utf8_lossy(&missing.stderr),
+        "medxr: no-such-lesson: no such lesson file, nor a sample lesson of that name (samples: phantom-thorax)\n"
+    );
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
 fn lesson_check_accepts_the_samples_and_reports_broken_lessons_by_line_and_field() {
     let sample =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/phantom-thorax.toml");

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 /// `medxr lesson check FILE`: every problem with its line and field, or a one-line summary.
 pub fn check(file: &Path) -> Result<(), String> {
-    let loaded = crate::scene::lesson::read(file).map_err(|problems| problems.join("\nmedxr: "))?;
+    let loaded = read(file)?;
     let questions = loaded
         .lesson
         .steps
@@ -22,7 +22,7 @@ pub fn check(file: &Path) -> Result<(), String> {
         .count();
     println!(
         "{}: ok, {} steps, {questions} question{}",
-        file.display(),
+        loaded.path.display(),
         loaded.lesson.steps.len(),
         if questions == 1 { "" } else { "s" }
     );
@@ -31,8 +31,7 @@ pub fn check(file: &Path) -> Result<(), String> {
 
 /// `medxr lesson run FILE`: in the viewer, or headless to one PNG per step.
 pub fn run(args: LessonRunArgs) -> Result<(), String> {
-    let loaded =
-        crate::scene::lesson::read(&args.file).map_err(|problems| problems.join("\nmedxr: "))?;
+    let loaded = read(&args.file)?;
     match (&args.screenshots, args.headless) {
         (Some(dir), true) => {
             println!(
@@ -43,6 +42,54 @@ pub fn run(args: LessonRunArgs) -> Result<(), String> {
         }
         _ => run_desktop(loaded),
     }
+}
+
+/// The lesson at `given`, a path or the name of a sample lesson; every problem on a line of its
+/// own.
+fn read(given: &Path) -> Result<LoadedLesson, String> {
+    let file = crate::data::lesson_file(given);
+    if !file.exists() {
+        let samples = crate::data::sample_lessons();
+        return Err(format!(
+            "{}: no such lesson file, nor a sample lesson of that name (samples: {})",
+            given.display(),
+            if samples.is_empty() {
+                "none installed".into()
+            } else {
+                samples.join(", ")
+            }
+        ));
+    }
+    crate::scene::lesson::read(&file).map_err(|problems| problems.join("\nmedxr: "))
+}
+
+/// Where an author's edited copy of `lesson` is saved: beside it, or in the working folder when
+/// the lesson's folder cannot be written (an installed sample).
+fn edited_copy(lesson: &Path) -> PathBuf {
+    let name = format!(
+        "{}-edited.toml",
+        lesson
+            .file_stem()
+            .map_or("lesson".into(), |s| s.to_string_lossy())
+    );
+    let folder = lesson
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if writable(folder) {
+        folder.join(name)
+    } else {
+        PathBuf::from(name)
+    }
+}
+
+fn writable(folder: &Path) -> bool {
+    use std::os::unix::ffi::OsStrExt;
+    let Ok(path) = std::ffi::CString::new(folder.as_os_str().as_bytes()) else {
+        return false;
+    };
+    // SAFETY: access() with a valid C string only reads it.
+    unsafe { libc::access(path.as_ptr(), libc::W_OK) == 0 }
 }
 
 /// Open the viewer on a lesson's dataset and play it.
@@ -65,13 +112,7 @@ pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
     editor.pending_map = labels;
     app.insert_resource(editor);
     // Authors save an edited copy: the lesson read is never written over.
-    let edited = loaded.path.with_file_name(format!(
-        "{}-edited.toml",
-        loaded
-            .path
-            .file_stem()
-            .map_or("lesson".into(), |s| s.to_string_lossy())
-    ));
+    let edited = edited_copy(&loaded.path);
     let mut session = LessonSession::new(loaded.lesson, edited.display().to_string());
     session.read_from = Some(loaded.path.clone());
     app.insert_resource(session);
@@ -161,4 +202,26 @@ pub fn run_headless(
         report.push(format!("score {right}/{questions}"));
     }
     Ok(report.join("\n"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_edited_copy_goes_beside_the_lesson_or_into_the_working_folder() {
+        let here = std::env::temp_dir().join("anatomy.toml");
+        assert_eq!(
+            edited_copy(&here),
+            std::env::temp_dir().join("anatomy-edited.toml")
+        );
+        assert_eq!(
+            edited_copy(Path::new("/no/such/folder/anatomy.toml")),
+            Path::new("anatomy-edited.toml")
+        );
+        assert_eq!(
+            edited_copy(Path::new("anatomy.toml")),
+            Path::new("./anatomy-edited.toml")
+        );
+    }
 }

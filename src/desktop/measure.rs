@@ -18,7 +18,12 @@ impl Plugin for ToolsUiPlugin {
     fn build(&self, app: &mut App) {
         let mouse_is_the_hand =
             not(egui_wants_any_pointer_input).and_then(not(crate::xr::session::session_running));
-        app.init_resource::<ToolState>()
+        // The sample recording to replay is wherever the app's assets are installed.
+        let mut tools = ToolState::default();
+        tools.replay_path = crate::data::asset("recordings/measure-tumour.json")
+            .display()
+            .to_string();
+        app.insert_resource(tools)
             .init_resource::<GrabHandles>()
             .add_systems(
                 Update,
