@@ -1,6 +1,7 @@
 //! `medxr` with no subcommand: the desktop viewer, or a headset through OpenXR with `--xr`.
 
 use crate::cli::Cli;
+use medxr_radiotherapy::structures::SharedStructures;
 use std::sync::Arc;
 
 pub fn run(cli: Cli) -> Result<(), String> {
@@ -115,6 +116,8 @@ fn rt_scenes(
                 .map_err(|e| format!("{}: {e}", path.display()))?;
         }
     }
+    // One shared set, so the skin and the structure display build each surface once.
+    let structures = structures.map(|(path, set)| (path, SharedStructures::new(set)));
     let rt = match &plan {
         Some((path, plan)) => Some(medxr_radiotherapy::plugin::RtScene::new(
             medxr_radiotherapy::plan::planned_beams(plan, 0)

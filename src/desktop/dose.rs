@@ -10,13 +10,12 @@ use medxr_mesh::Mesh as SurfaceMesh;
 use medxr_mesh::plugin::{Surface, bevy_mesh};
 use medxr_radiotherapy::body::is_body_outline;
 use medxr_radiotherapy::dvh::Dvh;
-use medxr_radiotherapy::structures::PlanarStructure;
+use medxr_radiotherapy::structures::{PlanarStructure, SharedStructures};
 use medxr_slicing::isodose::{DEFAULT_PERCENTS, IsodoseLevel, line_color};
 use medxr_slicing::overlay::{DOSE_FLOOR, OverlayKind, overlay_color};
 use medxr_slicing::plugin::SliceOverlay;
 use medxr_volume::Volume;
 use medxr_volume::plugin::PatientVolume;
-use medxr_volume::rt::StructureSet;
 use std::sync::Arc;
 
 /// One ROI as the viewer shows it.
@@ -51,7 +50,7 @@ pub struct DoseScene {
     /// DoseSummationType, for the window's title line.
     pub summation: String,
     pub prescription_gy: Option<f64>,
-    pub structures: Option<Arc<StructureSet>>,
+    pub structures: Option<SharedStructures>,
     pub rois: Vec<RoiEntry>,
     pub levels: Vec<IsodoseEntry>,
     pub wash_opacity: f32,
@@ -64,7 +63,7 @@ pub struct DoseScene {
     started: bool,
 }
 
-type RoiResult = Result<(PlanarStructure, SurfaceMesh, Option<Dvh>), String>;
+type RoiResult = Result<(Arc<PlanarStructure>, SurfaceMesh, Option<Dvh>), String>;
 
 /// The most triangles one ROI's surface is shown with.
 const SHOWN_TRIANGLES: usize = 150_000;
@@ -79,7 +78,7 @@ impl DoseScene {
     /// prescription (or of the maximum when there is none).
     pub fn new(
         dose: Option<(Volume, String)>,
-        structures: Option<StructureSet>,
+        structures: Option<SharedStructures>,
         prescription_gy: Option<f64>,
     ) -> Self {
         let max_gy = dose.as_ref().map_or(0.0, |(d, _)| d.stats().max);
@@ -104,8 +103,10 @@ impl DoseScene {
             .collect();
         let rois = structures
             .as_ref()
-            .map(|set| {
-                set.rois
+            .map(|shared| {
+                shared
+                    .set
+                    .rois
                     .iter()
                     .map(|r| RoiEntry {
                         name: r.name.clone(),
@@ -125,7 +126,7 @@ impl DoseScene {
             max_gy,
             summation,
             prescription_gy,
-            structures: structures.map(Arc::new),
+            structures,
             rois,
             levels,
             wash_opacity: 0.4,
@@ -174,22 +175,22 @@ fn start_roi_task(mut scene: ResMut<DoseScene>) {
         return;
     }
     scene.started = true;
-    let Some(set) = scene.structures.clone() else {
+    let Some(shared) = scene.structures.clone() else {
         return;
     };
     let dose = scene.dose.clone();
-    scene.status = format!("building {} structures…", set.rois.len());
+    scene.status = format!("building {} structures…", shared.set.rois.len());
     scene.task = Some(AsyncComputeTaskPool::get().spawn(async move {
-        set.rois
-            .iter()
-            .map(|roi| {
-                let structure = PlanarStructure::from_roi(roi).map_err(String::from)?;
-                let mut mesh = structure.surface(structure.default_pixel_mm());
+        (0..shared.set.rois.len())
+            .map(|index| {
+                let (structure, full) = shared.roi(index).map_err(String::from)?;
                 // Sub-pixel rasters make dense surfaces (a body outline: over 600k triangles);
                 // shown, each is decimated to a headset's budget, keeping its volume.
-                if mesh.triangles.len() > SHOWN_TRIANGLES {
-                    mesh = medxr_mesh::decimate::decimate(&mesh, SHOWN_TRIANGLES);
-                }
+                let mesh = if full.triangles.len() > SHOWN_TRIANGLES {
+                    medxr_mesh::decimate::decimate(&full, SHOWN_TRIANGLES)
+                } else {
+                    (*full).clone()
+                };
                 let dvh = match &dose {
                     Some(d) => Some(Dvh::compute(&structure, d, 1).map_err(String::from)?),
                     None => None,

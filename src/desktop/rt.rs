@@ -167,8 +167,8 @@ fn rt_window(
                 };
                 response.on_hover_text(text);
             }
-            if let Some(set) = &scene.structures {
-                for roi in &set.rois {
+            if let Some(shared) = &scene.structures {
+                for roi in &shared.set.rois {
                     let colour = egui::Color32::from_rgb(roi.color[0], roi.color[1], roi.color[2]);
                     for contour in &roi.contours {
                         let points: Vec<egui::Pos2> = contour

@@ -253,14 +253,17 @@ pub fn is_body_outline(name: &str) -> bool {
 /// case): the closed surface around its contour slabs, whatever its contours do (islands, holes,
 /// branches), with the contours that were skipped or repaired.
 pub fn body_from_structures(set: &StructureSet) -> Result<(PlanarStructure, Mesh), BodyError> {
-    let roi = set
-        .rois
-        .iter()
-        .find(|r| is_body_outline(&r.name))
-        .ok_or_else(|| BodyError::NoOutline(set.rois.iter().map(|r| r.name.clone()).collect()))?;
-    let structure = PlanarStructure::from_roi(roi)?;
+    let structure = PlanarStructure::from_roi(&set.rois[body_roi(set)?])?;
     let mesh = structure.surface(structure.default_pixel_mm());
     Ok((structure, mesh))
+}
+
+/// Where the body outline (BODY, EXTERNAL, ...) is among the set's ROIs.
+pub fn body_roi(set: &StructureSet) -> Result<usize, BodyError> {
+    set.rois
+        .iter()
+        .position(|r| is_body_outline(&r.name))
+        .ok_or_else(|| BodyError::NoOutline(set.rois.iter().map(|r| r.name.clone()).collect()))
 }
 
 #[cfg(test)]
@@ -368,6 +371,15 @@ mod tests {
         // within a pixel.
         let v = medxr_mesh::measure::enclosed_volume(&mesh);
         assert!((v / (100.0 * 80.0 * 30.0) - 1.0).abs() < 5e-4, "{v}");
+        // Shared, the outline is built once for two askers at the same time: the same surface.
+        let shared = crate::structures::SharedStructures::new(set.clone());
+        let index = body_roi(&shared.set).unwrap();
+        let (first, second) = std::thread::scope(|scope| {
+            let other = scope.spawn(|| shared.roi(index).unwrap());
+            (shared.roi(index).unwrap(), other.join().unwrap())
+        });
+        assert!(std::sync::Arc::ptr_eq(&first.1, &second.1));
+        assert_eq!(first.1.triangles, mesh.triangles);
         let none = StructureSet {
             rois: vec![],
             ..set

@@ -7,11 +7,11 @@ use crate::body::{self, BodyOptions, SKIN_HU};
 use crate::drr::{Attenuation, Detector, Integrator, MuVolume, grey_rgba, optical_length};
 use crate::plan::PlannedBeam;
 use crate::skin::{RayMesh, light_field, ssd};
+use crate::structures::SharedStructures;
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
 use glam::{DVec2, DVec3};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
-use medxr_volume::rt::StructureSet;
 use medxr_volume::{Volume, lps_to_bevy};
 use std::sync::Arc;
 
@@ -31,7 +31,7 @@ pub struct RtScene {
     pub pose: Option<BeamPose>,
     /// A structure set: its body outline is the skin (as planning systems use) and its contours
     /// are projected in the beam's-eye view.
-    pub structures: Option<Arc<StructureSet>>,
+    pub structures: Option<SharedStructures>,
     /// Where the skin comes from, once known.
     pub skin_source: Option<String>,
     pub ssd: Option<f64>,
@@ -56,12 +56,12 @@ pub struct BevImage {
 }
 
 impl RtScene {
-    pub fn new(beams: Vec<PlannedBeam>, structures: Option<StructureSet>) -> Self {
+    pub fn new(beams: Vec<PlannedBeam>, structures: Option<SharedStructures>) -> Self {
         let pose = beams.first().map(|b| b.pose);
         Self {
             beams,
             pose,
-            structures: structures.map(Arc::new),
+            structures,
             status: "finding the skin".into(),
             ..default()
         }
@@ -159,17 +159,18 @@ fn start_volume_task(
     let structures = scene.structures.clone();
     let task = AsyncComputeTaskPool::get().spawn(async move {
         let mu = MuVolume::new(&ct, &Attenuation::default(), None)?;
-        let from_roi = structures
-            .as_deref()
-            .map(body::body_from_structures)
-            .and_then(Result::ok);
+        // The outline's surface is the one the structure display shows (built once for both).
+        let from_roi = structures.as_ref().and_then(|shared| {
+            let index = body::body_roi(&shared.set).ok()?;
+            shared.roi(index).ok()
+        });
         let (source, mesh) = match from_roi {
             Some((body, mesh)) => (format!("ROI {}", body.name), mesh),
             None => {
                 let mask = body::body_mask(&ct, &BodyOptions::default())?;
                 (
                     format!("CT body at {SKIN_HU} HU"),
-                    body::body_surface(&ct, &mask, SKIN_HU),
+                    Arc::new(body::body_surface(&ct, &mask, SKIN_HU)),
                 )
             }
         };

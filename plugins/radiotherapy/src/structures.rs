@@ -12,9 +12,11 @@
 
 use glam::{DMat3, DVec2, DVec3};
 use medxr_mesh::Mesh;
+use medxr_volume::rt::StructureSet;
 use medxr_volume::rt::{ContourKind, Roi};
 use medxr_volume::{Geometry, Modality, Rescale, Volume, Voxels};
 use rayon::prelude::*;
+use std::sync::{Arc, OnceLock};
 
 /// Why an ROI gives no structure at all (per-contour problems are [`ContourIssue`]s instead).
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -588,6 +590,40 @@ impl PlanarStructure {
             }
         });
         mask
+    }
+}
+
+/// One ROI's structure and closed surface, built once and shared.
+pub type BuiltRoi = (Arc<PlanarStructure>, Arc<Mesh>);
+
+/// A structure set whose ROIs are turned into structures and closed surfaces on first use and
+/// kept, so the parts of an app that want the same ROI build it once (the viewer's skin and its
+/// structure display both take the body outline); a caller asking while another builds that ROI
+/// waits for it.
+#[derive(Clone, Debug)]
+pub struct SharedStructures {
+    pub set: Arc<StructureSet>,
+    built: Arc<[OnceLock<Result<BuiltRoi, StructureError>>]>,
+}
+
+impl SharedStructures {
+    pub fn new(set: StructureSet) -> Self {
+        let built = set.rois.iter().map(|_| OnceLock::new()).collect();
+        Self {
+            set: Arc::new(set),
+            built,
+        }
+    }
+
+    /// The structure and surface of the ROI at `index` in the set (panics past the last ROI).
+    pub fn roi(&self, index: usize) -> Result<BuiltRoi, StructureError> {
+        self.built[index]
+            .get_or_init(|| {
+                let structure = PlanarStructure::from_roi(&self.set.rois[index])?;
+                let mesh = structure.surface(structure.default_pixel_mm());
+                Ok((Arc::new(structure), Arc::new(mesh)))
+            })
+            .clone()
     }
 }
 
