@@ -121,6 +121,11 @@ pub enum Command {
     /// Cumulative dose-volume histograms of a structure set's ROIs on an RTDOSE grid, with
     /// volume, min, max, mean, D95, D50, D2 and V(x Gy).
     Dvh(DvhArgs),
+    /// Plan a straight path for a needle, drill or electrode: its length, angles to the patient
+    /// axes and the clearance of its cylinder from every structure of a label map (the phantom's
+    /// own anatomy by default), with the stretches within a margin; optionally as a 3D Slicer
+    /// markups line.
+    PlanPath(PlanPathArgs),
     /// Respiration-artifact smoothing of the body surface: trace, smooth along the slices, report
     /// displacements and volume change, write the surface.
     SmoothBody(SmoothBodyArgs),
@@ -350,6 +355,45 @@ pub struct LessonRunArgs {
     /// Size of the headless images in pixels.
     #[arg(long, default_value_t = 512)]
     pub size: u32,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct PlanPathArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// Where the path enters, X,Y,Z (LPS mm).
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    pub entry: String,
+
+    /// Where the path ends, X,Y,Z (LPS mm).
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    pub target: String,
+
+    /// Diameter of the needle, drill or electrode (mm).
+    #[arg(long, default_value_t = 2.0, value_name = "MM")]
+    pub diameter: f64,
+
+    /// The structures to keep clear of: a label map or Slicer .seg.nrrd on the volume's grid
+    /// (default without PATH: the phantom's own anatomy).
+    #[arg(long, value_name = "LABELS")]
+    pub structures: Option<PathBuf>,
+
+    /// Report where the path comes within this distance of a structure (mm).
+    #[arg(long, default_value_t = 5.0, value_name = "MM")]
+    pub margin: f64,
+
+    /// The path's name (in the report and the markups file).
+    #[arg(long, default_value = "path")]
+    pub name: String,
+
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+
+    /// Also write the path as a 3D Slicer markups line (.mrk.json, LPS).
+    #[arg(long, value_name = "FILE")]
+    pub out_markups: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]

@@ -616,6 +616,58 @@ fn segment_grows_the_chest_ct_tumour_close_to_its_mask() {
 }
 
 #[test]
+fn plan_path_reports_a_biopsy_paths_clearance_from_the_phantoms_ribs_and_writes_a_slicer_line() {
+    let dir = scratch_dir("plan-path");
+    let markups = dir.join("biopsy.mrk.json");
+    let report = medxr_ok(&[
+        "plan-path",
+        "--entry",
+        "-80,-97,40",
+        "--target",
+        "-80,0,40",
+        "--diameter",
+        "2",
+        "--name",
+        "biopsy",
+        "--json",
+        "--out-markups",
+        markups.to_str().unwrap(),
+    ]);
+    let report: serde_json::Value = serde_json::from_str(&report).unwrap();
+    assert_eq!(report["length_mm"], 97.0);
+    assert_eq!(report["angles_deg"]["P"], 0.0);
+    let structure = |name: &str| {
+        report["structures"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["structure"] == name)
+            .unwrap_or_else(|| panic!("no {name} in {report}"))
+            .clone()
+    };
+    // 10 mm above the rib's 5 mm tube where it passes over it, less the needle's 1 mm radius.
+    let rib = structure("rib");
+    let to_rib = rib["distance_mm"].as_f64().unwrap();
+    assert!((to_rib - 4.0).abs() < 0.5, "{rib}");
+    assert!(!rib["within_margin_mm"].as_array().unwrap().is_empty());
+    assert_eq!(structure("tumour")["crosses"], true);
+    let read = medxr_rehearsal::markups::from_markups_json(
+        &std::fs::read_to_string(&markups).unwrap(),
+        0.0,
+    )
+    .unwrap();
+    assert_eq!(read.len(), 1);
+    assert_eq!(read[0].name, "biopsy");
+    assert_eq!(read[0].entry, glam::DVec3::new(-80.0, -97.0, 40.0));
+    assert_eq!(read[0].diameter_mm, 2.0);
+    assert_eq!(
+        stderr_of(&["plan-path", "--entry", "1,2,3", "--target", "1,2,3"]),
+        "medxr: plan-path: the entry and the target are the same point\n"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn an_installed_binary_finds_the_sample_lessons_in_its_share_folder_by_name() {
     // The layout the .deb installs: usr/bin/medxr and usr/share/medxr/assets.
     let root = scratch_dir("installed");

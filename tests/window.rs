@@ -207,6 +207,8 @@ fn xdotool(desktop: &Desktop, args: &[&str]) {
 fn click_at(desktop: &Desktop, x: usize, y: usize) {
     let (x, y) = (x.to_string(), y.to_string());
     xdotool(desktop, &["mousemove", "--window", "ID", &x, &y]);
+    // As a hand does: the pointer rests over the spot for a few frames before the press.
+    std::thread::sleep(Duration::from_millis(700));
     xdotool(desktop, &["click", "1"]);
     std::thread::sleep(Duration::from_secs(3));
 }

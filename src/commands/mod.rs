@@ -6,6 +6,7 @@ pub mod dvh;
 pub mod info;
 pub mod lesson;
 pub mod mesh;
+pub mod plan_path;
 pub mod render;
 pub mod replay;
 pub mod rt;
@@ -34,6 +35,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         }
         Some(Command::Rt(args)) => rt::run_rt(&args).map(print),
         Some(Command::Dvh(args)) => dvh::run(&args).map(print),
+        Some(Command::PlanPath(args)) => plan_path::run(&args).map(print),
         Some(Command::SmoothBody(args)) => {
             rt::run_smooth_body(&args, &crate::load_volume(&args.source)?).map(print)
         }
