@@ -53,7 +53,15 @@ seed_seg() {
     "$medxr" export-structures "$scratch/s.seg.nrrd" --ct "$ct" --as seg --out corpus/dicom_seg/seed0 >/dev/null
     rm -rf "$scratch"
 }
-for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage}; do
+# Markups seeds: a line medxr writes (its debug binary, when built) and a Slicer-style RAS line.
+seed_markups() {
+    mkdir -p corpus/markups
+    local medxr="${CARGO_TARGET_DIR:-../target}/debug/medxr"
+    [ -x "$medxr" ] && "$medxr" plan-path --entry -80,-97,40 --target -80,0,40 \
+        --out-markups corpus/markups/seed0 >/dev/null
+    printf '%s' '{"markups": [{"type": "Line", "coordinateSystem": "RAS", "controlPoints": [{"position": [1, 2, 3]}, {"position": [4, 5, 6]}]}]}' >corpus/markups/seed1
+}
+for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage markups}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
@@ -63,6 +71,7 @@ for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage}; d
         mesh) seed_meshes ;;
         rt) seed_rt ;;
         metaimage) seed metaimage ../plugins/volume/tests/fixtures/metaimage/*.mha ;;
+        markups) seed_markups ;;
     esac
     cargo +nightly fuzz run "$target" "corpus/$target" -- \
         -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1
