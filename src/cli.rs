@@ -126,6 +126,9 @@ pub enum Command {
     /// own anatomy by default), with the stretches within a margin; optionally as a 3D Slicer
     /// markups line.
     PlanPath(PlanPathArgs),
+    /// Rehearse a resection: burr strokes through the volume, the volume they remove in ml per
+    /// structure (protected structures keep their voxels), the removed region as a segment.
+    Resect(ResectArgs),
     /// Respiration-artifact smoothing of the body surface: trace, smooth along the slices, report
     /// displacements and volume change, write the surface.
     SmoothBody(SmoothBodyArgs),
@@ -355,6 +358,43 @@ pub struct LessonRunArgs {
     /// Size of the headless images in pixels.
     #[arg(long, default_value_t = 512)]
     pub size: u32,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ResectArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// The burr's diameter (mm).
+    #[arg(long, value_name = "MM")]
+    pub burr: f64,
+
+    /// One stroke: the burr's centre through X,Y,Z;X,Y,Z;... (LPS mm; one point is a dab).
+    /// Repeat for several strokes, made in order.
+    #[arg(
+        long,
+        value_name = "X,Y,Z[;X,Y,Z...]",
+        allow_hyphen_values = true,
+        required = true
+    )]
+    pub stroke: Vec<String>,
+
+    /// A structure the burr must not remove (by name in --structures); repeatable.
+    #[arg(long, value_name = "NAME")]
+    pub protect: Vec<String>,
+
+    /// The structures the removed volume is reported for, and protected ones taken from: a label
+    /// map or Slicer .seg.nrrd on the volume's grid (default without PATH: the phantom's anatomy).
+    #[arg(long, value_name = "LABELS")]
+    pub structures: Option<PathBuf>,
+
+    /// The removed region, as the segment "removed" of a Slicer segmentation (.seg.nrrd).
+    #[arg(long, value_name = "REMOVED.seg.nrrd")]
+    pub out: PathBuf,
+
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(clap::Args, Debug)]

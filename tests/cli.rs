@@ -668,6 +668,72 @@ fn plan_path_reports_a_biopsy_paths_clearance_from_the_phantoms_ribs_and_writes_
 }
 
 #[test]
+fn resect_reports_the_volume_a_burr_removes_per_structure_and_saves_it_as_a_segment() {
+    let dir = scratch_dir("resect");
+    let out = dir.join("removed.seg.nrrd");
+    // A 10 mm burr 50 mm through the phantom's right lung: the capsule's 4.451 ml, all lung.
+    let report = medxr_ok(&[
+        "resect",
+        "--burr",
+        "10",
+        "--stroke",
+        "-80,-30,0;-80,20,0",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let report: serde_json::Value = serde_json::from_str(&report).unwrap();
+    let removed = report["removed_ml"].as_f64().unwrap();
+    let capsule =
+        (std::f64::consts::PI * 25.0 * 50.0 + 4.0 / 3.0 * std::f64::consts::PI * 125.0) / 1000.0;
+    assert!((removed / capsule - 1.0).abs() < 0.02, "{report}");
+    assert_eq!(
+        report["per_structure_ml"][0]["structure"], "lung",
+        "{report}"
+    );
+    let saved = medxr_segmentation::io::read_labels(&out, None).unwrap();
+    let segment = saved.segment_named("removed").unwrap().value;
+    let voxels = saved.labels().iter().filter(|&&l| l == segment).count();
+    let voxel_ml = 1.25 * 1.25 * 2.5 / 1000.0;
+    // The segment holds whole voxels (those more than half removed): on the phantom's 2.5 mm
+    // slices, across a 10 mm burr, 1272 of them are 12 % more than the swept volume.
+    let saved_ml = voxels as f64 * voxel_ml;
+    assert!(
+        (saved_ml / capsule - 1.0).abs() < 0.15,
+        "{voxels} voxels, {saved_ml} ml"
+    );
+    // Through a rib, protected: it keeps every voxel and the stroke says it touched it.
+    let text = medxr_ok(&[
+        "resect",
+        "--burr",
+        "12",
+        "--stroke",
+        "-80,-92.8,30;-80,-62.8,30",
+        "--protect",
+        "rib",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(text.contains("touched protected structures"), "{text}");
+    assert!(!text.contains("  rib:"), "{text}");
+    assert!(
+        stderr_of(&[
+            "resect",
+            "--burr",
+            "4",
+            "--stroke",
+            "0,0,0",
+            "--protect",
+            "ribs",
+            "--out",
+            out.to_str().unwrap()
+        ])
+        .starts_with("medxr: --protect \"ribs\": no such structure (there are: couch,")
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn an_installed_binary_finds_the_sample_lessons_in_its_share_folder_by_name() {
     // The layout the .deb installs: usr/bin/medxr and usr/share/medxr/assets.
     let root = scratch_dir("installed");

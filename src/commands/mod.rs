@@ -9,6 +9,7 @@ pub mod mesh;
 pub mod plan_path;
 pub mod render;
 pub mod replay;
+pub mod resect;
 pub mod rt;
 pub mod segment;
 pub mod slice;
@@ -36,6 +37,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Rt(args)) => rt::run_rt(&args).map(print),
         Some(Command::Dvh(args)) => dvh::run(&args).map(print),
         Some(Command::PlanPath(args)) => plan_path::run(&args).map(print),
+        Some(Command::Resect(args)) => resect::run(&args).map(print),
         Some(Command::SmoothBody(args)) => {
             rt::run_smooth_body(&args, &crate::load_volume(&args.source)?).map(print)
         }

@@ -75,7 +75,8 @@ pub fn run(args: &PlanPathArgs) -> Result<String, String> {
     })
 }
 
-fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+/// Whether two paths name the same file (compared as given when either does not exist).
+pub fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
     match (a.canonicalize(), b.canonicalize()) {
         (Ok(a), Ok(b)) => a == b,
         _ => a == b,
@@ -85,14 +86,23 @@ fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
 /// The label map the clearances are measured to: `--structures` on the volume's grid, else the
 /// phantom's own anatomy when the phantom is the volume.
 fn structures(args: &PlanPathArgs) -> Result<Option<LabelMap>, String> {
-    match (&args.structures, &args.source.path) {
+    structures_for(&args.source, args.structures.as_deref())
+}
+
+/// `structures` (a label map or segmentation) read on the source's grid, else the phantom's own
+/// anatomy when the source is the phantom on its own grid, else none.
+pub fn structures_for(
+    source: &crate::cli::SourceArgs,
+    structures: Option<&std::path::Path>,
+) -> Result<Option<LabelMap>, String> {
+    match (structures, &source.path) {
         (Some(file), _) => {
-            let volume = crate::load_volume(&args.source)?;
+            let volume = crate::load_volume(source)?;
             read_labels(file, Some(&volume.geometry))
                 .map(Some)
                 .map_err(|e| format!("{}: {e}", file.display()))
         }
-        (None, None) if args.source.phantom_grid.is_none() => {
+        (None, None) if source.phantom_grid.is_none() => {
             Ok(Some(medxr_segmentation::phantom::labels()))
         }
         (None, _) => Ok(None),

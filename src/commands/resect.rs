@@ -1,0 +1,129 @@
+//! `medxr resect`: burr strokes on a volume, the volume they remove in ml per structure, and the
+//! removed region saved as a segment of a Slicer segmentation.
+
+use crate::cli::ResectArgs;
+use glam::DVec3;
+use medxr_rehearsal::resect::Resection;
+use medxr_segmentation::io::write_seg_nrrd;
+use medxr_segmentation::{LabelMap, Overwrite};
+use serde_json::json;
+
+/// A stroke's points: `X,Y,Z;X,Y,Z;...` (LPS mm).
+fn stroke_points(text: &str) -> Result<Vec<DVec3>, String> {
+    text.split(';')
+        .map(|point| crate::cli::numbers::<3>(point.trim(), "--stroke", ',').map(DVec3::from))
+        .collect()
+}
+
+pub fn run(args: &ResectArgs) -> Result<String, String> {
+    let volume = crate::load_volume(&args.source)?;
+    let structures = super::plan_path::structures_for(&args.source, args.structures.as_deref())?;
+    if let Some(map) = &structures
+        && map.geometry.size != volume.geometry.size
+    {
+        return Err("--structures: the label map is not on the volume's grid".into());
+    }
+    let protected = match (&structures, args.protect.is_empty()) {
+        (_, true) => None,
+        (None, false) => return Err("--protect needs structures (--structures LABELS)".into()),
+        (Some(map), false) => {
+            let mut mask = vec![false; map.labels().len()];
+            for name in &args.protect {
+                let value = map
+                    .segment_named(name)
+                    .ok_or_else(|| {
+                        let names: Vec<&str> =
+                            map.segments().iter().map(|s| s.name.as_str()).collect();
+                        format!(
+                            "--protect {name:?}: no such structure (there are: {})",
+                            names.join(", ")
+                        )
+                    })?
+                    .value;
+                for (m, &l) in mask.iter_mut().zip(map.labels()) {
+                    *m |= l == value;
+                }
+            }
+            Some(mask)
+        }
+    };
+    let out = &args.out;
+    let inputs = [args.source.path.as_ref(), args.structures.as_ref()];
+    if inputs
+        .into_iter()
+        .flatten()
+        .any(|input| super::plan_path::same_file(input, out))
+    {
+        return Err(format!(
+            "{}: is an input; the removed region goes to another file",
+            out.display()
+        ));
+    }
+    let mut cut = Resection::new(&volume.geometry);
+    let mut strokes = Vec::new();
+    for (n, text) in args.stroke.iter().enumerate() {
+        let points = stroke_points(text)?;
+        let report = cut
+            .stroke(&points, args.burr / 2.0, protected.as_deref())
+            .map_err(|e| format!("--stroke {}: {e}", n + 1))?;
+        strokes.push(report);
+    }
+    let per_structure: Vec<(String, f64)> = match &structures {
+        Some(map) => cut
+            .removed_per_label(map.labels())
+            .into_iter()
+            .map(|(value, ml)| {
+                let name = map
+                    .segment(value)
+                    .map_or_else(|| "outside every structure".to_string(), |s| s.name.clone());
+                (name, ml)
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let mut removed = LabelMap::new(&volume.geometry);
+    let value = removed
+        .add_segment("removed", Some([0.95, 0.45, 0.1]))
+        .map_err(|e| e.to_string())?;
+    removed.set_mask(value, cut.removed(), Overwrite::Others, "resection");
+    write_seg_nrrd(&removed, out).map_err(|e| format!("{}: {e}", out.display()))?;
+    Ok(if args.json {
+        json!({
+            "burr_mm": args.burr,
+            "strokes": strokes.iter().map(|s| json!({
+                "removed_ml": s.removed_ml,
+                "protected_contact_voxels": s.protected_contact,
+            })).collect::<Vec<_>>(),
+            "removed_ml": cut.removed_ml(),
+            "per_structure_ml": per_structure.iter().map(|(name, ml)| json!({"structure": name, "ml": ml})).collect::<Vec<_>>(),
+            "out": out.display().to_string(),
+        })
+        .to_string()
+    } else {
+        let mut lines: Vec<String> = strokes
+            .iter()
+            .enumerate()
+            .map(|(n, s)| {
+                let contact = if s.protected_contact > 0 {
+                    format!(
+                        "; touched protected structures at {} voxels, which stay",
+                        s.protected_contact
+                    )
+                } else {
+                    String::new()
+                };
+                format!("stroke {}: {:.3} ml removed{contact}", n + 1, s.removed_ml)
+            })
+            .collect();
+        lines.push(format!(
+            "removed {:.3} ml with a {:.1} mm burr",
+            cut.removed_ml(),
+            args.burr
+        ));
+        for (name, ml) in &per_structure {
+            lines.push(format!("  {name}: {ml:.3} ml"));
+        }
+        lines.push(format!("wrote {} (segment \"removed\")", out.display()));
+        lines.join("\n")
+    })
+}
