@@ -84,6 +84,8 @@ fn desktop(width: u32, height: u32, env: &[(&str, &str)]) -> Option<Desktop> {
     );
     std::thread::sleep(Duration::from_millis(500));
     let runtime = std::env::temp_dir().join(format!("medxr-window-xdg-{}", number.trim()));
+    // A display number is used again by later runs: the settings an earlier run saved go.
+    let _ = std::fs::remove_dir_all(runtime.join("config"));
     std::fs::create_dir_all(&runtime).unwrap();
     let mut viewer = Command::new(env!("CARGO_BIN_EXE_medxr"));
     viewer
@@ -282,9 +284,7 @@ fn check_layout(shot: &Shot, path: &Path, scale: usize) -> Layout {
     if !(top + 4 * scale..top + 30 * scale).any(|y| (0..panel_right).any(|x| bright(x, y))) {
         fail("the side panel's first line (its heading) is not inside the window".into());
     }
-    // The 2D row starts at the first row right of the panel that is mostly panel-coloured.
-    let row_top = (40 * scale..h)
-        .find(|&y| shot.share(panel_right + 1..w, y..y + 1, PANEL) > 0.6)
+    let row_top = row_top(shot, panel_right, scale)
         .unwrap_or_else(|| fail("no row of 2D views under the 3D view".into()));
     if row_top < h / 3 || row_top > h * 9 / 10 {
         fail(format!("the 3D view ends at row {row_top} of {h}"));
@@ -326,6 +326,12 @@ fn check_layout(shot: &Shot, path: &Path, scale: usize) -> Layout {
         row_top,
         third,
     }
+}
+
+/// Where the 2D row starts: the first row right of the panel that is mostly panel-coloured.
+fn row_top(shot: &Shot, panel_right: usize, scale: usize) -> Option<usize> {
+    (40 * scale..shot.height)
+        .find(|&y| shot.share(panel_right + 1..shot.width, y..y + 1, PANEL) > 0.6)
 }
 
 /// Where the layout check found the parts of the window.
@@ -423,14 +429,17 @@ fn mip_a_click_in_the_axial_view_and_f11_work_in_the_real_window() {
             mip_path.display()
         );
     }
-    // Right of the axial image's centre: the sagittal plane moves to the patient's left.
-    let row_middle = (layout.row_top + h) / 2;
+    // Right of the axial image's centre: the sagittal plane moves to the patient's left. Aimed
+    // at the 2D row as it is drawn now: switching to MIP lays it out again, lower.
+    let row_top = row_top(&before, layout.panel_right, 1)
+        .unwrap_or_else(|| panic!("{}: no row of 2D views", mip_path.display()));
+    let row_middle = (row_top + h) / 2;
     let axial = layout.panel_right + layout.third / 2;
     let (x, y) = (axial + layout.third / 8, row_middle);
     click_at(&desktop, x, y);
     let (after, after_path) = settled_shot(&desktop, "driven-clicked");
     let sagittal = layout.panel_right + 2 * layout.third..w;
-    let moved = changed(&before, &after, sagittal, layout.row_top..h);
+    let moved = changed(&before, &after, sagittal, row_top..h);
     if moved < 0.01 {
         panic!(
             "{}: a click in the axial view left the sagittal view as it was ({:.4} of it changed)",

@@ -131,7 +131,7 @@ fn slab_entry(origin: DVec3, inv: DVec3, lo: DVec3, hi: DVec3) -> Option<f64> {
 }
 
 /// Möller-Trumbore: the ray parameter of a hit in front of the origin, either side of the triangle.
-fn intersect(origin: DVec3, dir: DVec3, [a, b, c]: &[DVec3; 3]) -> Option<f64> {
+pub fn intersect(origin: DVec3, dir: DVec3, [a, b, c]: &[DVec3; 3]) -> Option<f64> {
     let (e1, e2) = (*b - *a, *c - *a);
     let p = dir.cross(e2);
     let det = e1.dot(p);

@@ -246,26 +246,7 @@ fn segment_triangle(p0: DVec3, p1: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Appro
 
 /// Where along p0→p1 (0..=1) the segment passes through triangle abc, if it does.
 fn segment_crosses_triangle(p0: DVec3, p1: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<f64> {
-    // Möller-Trumbore on the segment.
-    let dir = p1 - p0;
-    let (e1, e2) = (b - a, c - a);
-    let h = dir.cross(e2);
-    let det = e1.dot(h);
-    if det.abs() < 1e-12 {
-        return None;
-    }
-    let s = p0 - a;
-    let u = s.dot(h) / det;
-    if !(0.0..=1.0).contains(&u) {
-        return None;
-    }
-    let q = s.cross(e1);
-    let v = dir.dot(q) / det;
-    if v < 0.0 || u + v > 1.0 {
-        return None;
-    }
-    let t = e2.dot(q) / det;
-    (0.0..=1.0).contains(&t).then_some(t)
+    medxr_mesh::raycast::intersect(p0, p1 - p0, &[a, b, c]).filter(|t| *t <= 1.0)
 }
 
 /// The point of triangle abc closest to p (by the triangle's Voronoi regions).
