@@ -174,7 +174,7 @@ impl Resection {
             let first = (min[axis] - 0.5).ceil().max(0.0) as usize;
             let last = (max[axis] + 0.5).floor().min(g.size[axis] as f64 - 1.0);
             if last < 0.0 {
-                1..0
+                0..0
             } else {
                 first..last as usize + 1
             }
