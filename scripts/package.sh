@@ -41,21 +41,15 @@ cargo about generate --locked --config packaging/about.toml packaging/about.hbs 
 cargo deb --no-build --locked --output "$dist/medxr_${version}-1_amd64.deb"
 deb="$dist/medxr_${version}-1_amd64.deb"
 
-# The AppImage: an AppDir laid out as the .deb installs (so the binary finds its assets the same
-# way), the OpenXR loader under the name the openxr crate opens, and medxr's own runtime in front
-# of the SquashFS image (packaging/appimage-runtime).
+# The AppImage: an AppDir holding what the .deb installs (unpacked from it, so the two layouts
+# are one list, Cargo.toml's, and the binary finds its assets the same way), the entry and icon
+# at its top, the OpenXR loader under the name the openxr crate opens, and medxr's own runtime
+# in front of the SquashFS image (packaging/appimage-runtime).
 app_dir="$work/medxr.AppDir"
-mkdir -p "$app_dir/usr/bin" "$app_dir/usr/lib" "$app_dir/usr/share/doc/medxr" \
-    "$app_dir/usr/share/medxr/assets/lessons" "$app_dir/usr/share/medxr/assets/recordings" \
-    "$app_dir/usr/share/applications" "$app_dir/usr/share/icons/hicolor/scalable/apps"
-strip -o "$app_dir/usr/bin/medxr" "$release/medxr"
-cp assets/lessons/phantom-thorax.toml "$app_dir/usr/share/medxr/assets/lessons/"
-cp assets/recordings/measure-tumour.json "$app_dir/usr/share/medxr/assets/recordings/"
-cp packaging/medxr.desktop "$app_dir/usr/share/applications/"
-cp packaging/medxr.desktop "$app_dir/"
-cp packaging/medxr.svg "$app_dir/usr/share/icons/hicolor/scalable/apps/"
-cp packaging/medxr.svg "$app_dir/"
+dpkg-deb -x "$deb" "$app_dir"
+cp packaging/medxr.desktop packaging/medxr.svg "$app_dir/"
 ln -s medxr.svg "$app_dir/.DirIcon"
+mkdir -p "$app_dir/usr/lib"
 loader=$(dpkg -L libopenxr-loader1 | grep '/libopenxr_loader\.so\.1$' | head -1)
 cp -L "$loader" "$app_dir/usr/lib/libopenxr_loader.so"
 {

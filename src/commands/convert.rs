@@ -10,13 +10,7 @@ pub fn run(args: ConvertArgs) -> Result<(), String> {
         .unwrap_or_default();
     // A .mhd writes its data beside it, under the same stem: that file must not be the input either.
     let data_file = (name.ends_with(".mhd")).then(|| args.out.with_extension("raw"));
-    let overwrites = |target: &std::path::Path| {
-        target.canonicalize().is_ok_and(|out| {
-            args.input
-                .canonicalize()
-                .is_ok_and(|i| out == i || out.starts_with(&i))
-        })
-    };
+    let overwrites = |target: &std::path::Path| super::overwrites(target, &args.input);
     if overwrites(&args.out) || data_file.as_deref().is_some_and(overwrites) {
         return Err(format!(
             "{}: refusing to overwrite the input",

@@ -17,6 +17,17 @@ pub mod structures;
 pub mod viewer;
 
 use crate::cli::{Cli, Command, LessonCommand};
+use std::path::Path;
+
+/// Whether writing `out` would write over `input`, or into it when it is a folder (a DICOM
+/// series): inputs are never written.
+pub fn overwrites(out: &Path, input: &Path) -> bool {
+    out.canonicalize().is_ok_and(|out| {
+        input
+            .canonicalize()
+            .is_ok_and(|i| out == i || out.starts_with(&i))
+    })
+}
 
 pub fn run(cli: Cli) -> Result<(), String> {
     let print = |report: String| println!("{report}");

@@ -33,8 +33,10 @@ pub fn run(args: &PlanPathArgs) -> Result<String, String> {
             args.margin
         ));
     }
-    let structures = structures(args)?;
-    let found: Vec<(Clearance, Vec<TooClose>)> = match &structures {
+    let structures = structures_for(&args.source, args.structures.as_deref(), || {
+        crate::load_volume(&args.source).map(|v| v.geometry)
+    })?;
+    let mut found: Vec<(Clearance, Vec<TooClose>)> = match &structures {
         Some(map) => map
             .segments()
             .par_iter()
@@ -47,7 +49,6 @@ pub fn run(args: &PlanPathArgs) -> Result<String, String> {
             .collect(),
         None => Vec::new(),
     };
-    let mut found = found;
     found.sort_by(|a, b| {
         a.0.distance_mm
             .total_cmp(&b.0.distance_mm)
@@ -58,7 +59,7 @@ pub fn run(args: &PlanPathArgs) -> Result<String, String> {
         if inputs
             .into_iter()
             .flatten()
-            .any(|input| same_file(input, out))
+            .any(|input| super::overwrites(out, input))
         {
             return Err(format!(
                 "{}: is an input; the markups go to another file",
@@ -75,33 +76,18 @@ pub fn run(args: &PlanPathArgs) -> Result<String, String> {
     })
 }
 
-/// Whether two paths name the same file (compared as given when either does not exist).
-pub fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
-    match (a.canonicalize(), b.canonicalize()) {
-        (Ok(a), Ok(b)) => a == b,
-        _ => a == b,
-    }
-}
-
-/// The label map the clearances are measured to: `--structures` on the volume's grid, else the
-/// phantom's own anatomy when the phantom is the volume.
-fn structures(args: &PlanPathArgs) -> Result<Option<LabelMap>, String> {
-    structures_for(&args.source, args.structures.as_deref())
-}
-
-/// `structures` (a label map or segmentation) read on the source's grid, else the phantom's own
-/// anatomy when the source is the phantom on its own grid, else none.
+/// The label map clearances and removed volumes are measured against: `structures` (a label map
+/// or segmentation) read on the grid `grid` gives (the source's, loaded only when needed), else
+/// the phantom's own anatomy when the source is the phantom on its own grid, else none.
 pub fn structures_for(
     source: &crate::cli::SourceArgs,
     structures: Option<&std::path::Path>,
+    grid: impl FnOnce() -> Result<medxr_volume::Geometry, String>,
 ) -> Result<Option<LabelMap>, String> {
     match (structures, &source.path) {
-        (Some(file), _) => {
-            let volume = crate::load_volume(source)?;
-            read_labels(file, Some(&volume.geometry))
-                .map(Some)
-                .map_err(|e| format!("{}: {e}", file.display()))
-        }
+        (Some(file), _) => read_labels(file, Some(&grid()?))
+            .map(Some)
+            .map_err(|e| format!("{}: {e}", file.display())),
         (None, None) if source.phantom_grid.is_none() => {
             Ok(Some(medxr_segmentation::phantom::labels()))
         }

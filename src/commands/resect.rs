@@ -17,12 +17,10 @@ fn stroke_points(text: &str) -> Result<Vec<DVec3>, String> {
 
 pub fn run(args: &ResectArgs) -> Result<String, String> {
     let volume = crate::load_volume(&args.source)?;
-    let structures = super::plan_path::structures_for(&args.source, args.structures.as_deref())?;
-    if let Some(map) = &structures
-        && map.geometry.size != volume.geometry.size
-    {
-        return Err("--structures: the label map is not on the volume's grid".into());
-    }
+    let structures =
+        super::plan_path::structures_for(&args.source, args.structures.as_deref(), || {
+            Ok(volume.geometry.clone())
+        })?;
     let protected = match (&structures, args.protect.is_empty()) {
         (_, true) => None,
         (None, false) => return Err("--protect needs structures (--structures LABELS)".into()),
@@ -52,7 +50,7 @@ pub fn run(args: &ResectArgs) -> Result<String, String> {
     if inputs
         .into_iter()
         .flatten()
-        .any(|input| super::plan_path::same_file(input, out))
+        .any(|input| super::overwrites(out, input))
     {
         return Err(format!(
             "{}: is an input; the removed region goes to another file",

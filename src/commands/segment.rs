@@ -89,10 +89,8 @@ pub fn run(args: &SegmentArgs, volume: &Volume) -> Result<String, String> {
             out.display()
         ));
     }
-    if let (Some(input), Ok(target)) = (&args.source.path, out.canonicalize())
-        && input
-            .canonicalize()
-            .is_ok_and(|i| target == i || target.starts_with(&i))
+    if let Some(input) = &args.source.path
+        && super::overwrites(out, input)
     {
         return Err(format!(
             "{}: refusing to overwrite the input",

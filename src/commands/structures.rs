@@ -7,13 +7,7 @@ use medxr_volume::dicom_out::{ImageReference, RoiMask, new_uid};
 use medxr_volume::rt_write::write_structure_set;
 
 pub fn export(args: &ExportStructuresArgs) -> Result<String, String> {
-    let overwrites = |input: &std::path::Path| {
-        args.out.canonicalize().is_ok_and(|out| {
-            input
-                .canonicalize()
-                .is_ok_and(|i| out == i || out.starts_with(&i))
-        })
-    };
+    let overwrites = |input: &std::path::Path| super::overwrites(&args.out, input);
     if overwrites(&args.ct) || overwrites(&args.segmentation) {
         return Err(format!(
             "{}: refusing to overwrite an input",

@@ -83,7 +83,7 @@ impl Resection {
     }
 
     /// The burr of `radius_mm` moved through `points` (LPS mm; one point is a single dab),
-    /// removing every voxel whose centre lies within `radius_mm` of the path, except those
+    /// removing every voxel sample within `radius_mm` of the path, except in the voxels
     /// `protected` marks. A new stroke clears what was undone.
     pub fn stroke(
         &mut self,
@@ -152,34 +152,11 @@ impl Resection {
     /// The voxels (linear indices) with samples within `radius` of the segment a-b, and which.
     fn samples_near(&self, a: DVec3, b: DVec3, radius: f64) -> Vec<(usize, u64)> {
         let g = &self.geometry;
-        // The segment's box grown by the radius, as an index box over its eight corners, grown
-        // by half a voxel for the samples off the centres.
-        let (lo, hi) = (
-            a.min(b) - DVec3::splat(radius),
-            a.max(b) + DVec3::splat(radius),
-        );
-        let mut min = DVec3::splat(f64::INFINITY);
-        let mut max = DVec3::splat(f64::NEG_INFINITY);
-        for corner in 0..8 {
-            let p = DVec3::new(
-                if corner & 1 == 0 { lo.x } else { hi.x },
-                if corner & 2 == 0 { lo.y } else { hi.y },
-                if corner & 4 == 0 { lo.z } else { hi.z },
-            );
-            let index = g.lps_to_index(p);
-            min = min.min(index);
-            max = max.max(index);
-        }
-        let range = |axis: usize| {
-            let first = (min[axis] - 0.5).ceil().max(0.0) as usize;
-            let last = (max[axis] + 0.5).floor().min(g.size[axis] as f64 - 1.0);
-            if last < 0.0 {
-                0..0
-            } else {
-                first..last as usize + 1
-            }
+        // The segment's box grown by the radius: every sample inside lies in a voxel it reaches.
+        let reach = DVec3::splat(radius);
+        let Some([ri, rj, rk]) = g.index_ranges_of_box(a.min(b) - reach, a.max(b) + reach) else {
+            return Vec::new();
         };
-        let (ri, rj, rk) = (range(0), range(1), range(2));
         let offset = |s: usize| (s as f64 + 0.5) / SAMPLES as f64 - 0.5;
         let ab = b - a;
         let length2 = ab.length_squared();

@@ -123,8 +123,8 @@ pub fn clearance(
     let closest = surface
         .triangles
         .par_iter()
-        .map(|t| {
-            let [a, b, c] = t.map(|i| DVec3::from(surface.positions[i as usize].map(f64::from)));
+        .map(|&t| {
+            let [a, b, c] = corners(surface, t);
             segment_triangle(p0, p1, a, b, c)
         })
         .min_by(|x, y| x.distance.total_cmp(&y.distance))?;
@@ -151,19 +151,30 @@ pub fn too_close(
     let length = path.length_mm();
     let samples = (length / step_mm).ceil().max(1.0) as usize;
     let radius = path.diameter_mm / 2.0;
+    // Only triangles whose box comes within reach of the path's box can be within the margin:
+    // the rest of a large surface (skin, fat) is never walked.
+    let reach = DVec3::splat(margin_mm + radius);
+    let (lo, hi) = (
+        path.entry.min(path.target) - reach,
+        path.entry.max(path.target) + reach,
+    );
+    let nearby: Vec<[DVec3; 3]> = surface
+        .triangles
+        .iter()
+        .map(|&t| corners(surface, t))
+        .filter(|[a, b, c]| a.min(*b).min(*c).cmple(hi).all() && a.max(*b).max(*c).cmpge(lo).all())
+        .collect();
+    if nearby.is_empty() {
+        return Vec::new();
+    }
     let near: Vec<(f64, bool)> = (0..=samples)
         .into_par_iter()
         .map(|s| {
             let depth = length * s as f64 / samples as f64;
             let p = path.point_at(depth);
-            let d = surface
-                .triangles
+            let d = nearby
                 .iter()
-                .map(|t| {
-                    let [a, b, c] =
-                        t.map(|i| DVec3::from(surface.positions[i as usize].map(f64::from)));
-                    p.distance(closest_on_triangle(p, a, b, c))
-                })
+                .map(|&[a, b, c]| p.distance(closest_on_triangle(p, a, b, c)))
                 .fold(f64::INFINITY, f64::min);
             (depth, d - radius < margin_mm)
         })
@@ -192,6 +203,11 @@ pub fn too_close(
         });
     }
     stretches
+}
+
+/// A triangle's corners in LPS mm.
+fn corners(surface: &Mesh, triangle: [u32; 3]) -> [DVec3; 3] {
+    triangle.map(|i| DVec3::from(surface.positions[i as usize].map(f64::from)))
 }
 
 /// The closest approach between a segment and a triangle.

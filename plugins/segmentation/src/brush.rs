@@ -85,25 +85,12 @@ fn covered(
     reach: f64,
     inside: impl Fn(DVec3) -> bool,
 ) -> Vec<usize> {
-    let max_index = geometry.max_index();
-    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-    for corner in 0..8 {
-        let sign = DVec3::new(
-            [-1.0, 1.0][corner & 1],
-            [-1.0, 1.0][(corner >> 1) & 1],
-            [-1.0, 1.0][corner >> 2],
-        );
-        let index = geometry.lps_to_index(center + sign * reach);
-        lo = lo.min(index);
-        hi = hi.max(index);
-    }
-    let lo = lo.floor().max(DVec3::ZERO);
-    let hi = hi.ceil().min(max_index);
     let mut out = Vec::new();
-    if lo.cmple(hi).all() {
-        for k in lo.z as usize..=hi.z as usize {
-            for j in lo.y as usize..=hi.y as usize {
-                for i in lo.x as usize..=hi.x as usize {
+    let reach = DVec3::splat(reach);
+    if let Some([ri, rj, rk]) = geometry.index_ranges_of_box(center - reach, center + reach) {
+        for k in rk {
+            for j in rj.clone() {
+                for i in ri.clone() {
                     let p = geometry.index_to_lps(DVec3::new(i as f64, j as f64, k as f64));
                     if inside(p - center) {
                         out.push(geometry.linear_index(i, j, k));

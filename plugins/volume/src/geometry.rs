@@ -148,6 +148,32 @@ impl Geometry {
             .then(|| index.to_array().map(|v| v as usize))
     }
 
+    /// The index ranges (i, j, k) of the voxels whose centres may lie in the LPS axis box
+    /// `lo..=hi`, rounded outward and kept to the grid; `None` when the box misses the grid.
+    pub fn index_ranges_of_box(
+        &self,
+        lo: DVec3,
+        hi: DVec3,
+    ) -> Option<[std::ops::RangeInclusive<usize>; 3]> {
+        let (mut first, mut last) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for corner in 0..8 {
+            let pick = |bit: usize, a: f64, b: f64| if corner >> bit & 1 == 1 { b } else { a };
+            let index = self.lps_to_index(DVec3::new(
+                pick(0, lo.x, hi.x),
+                pick(1, lo.y, hi.y),
+                pick(2, lo.z, hi.z),
+            ));
+            first = first.min(index);
+            last = last.max(index);
+        }
+        let first = first.floor().max(DVec3::ZERO);
+        let last = last.ceil().min(self.max_index());
+        first
+            .cmple(last)
+            .all()
+            .then(|| std::array::from_fn(|a| first[a] as usize..=last[a] as usize))
+    }
+
     /// The eight corners of the box spanned by the voxel centres, in LPS mm; corner `n` takes
     /// index bit 0 of `n` for i, bit 1 for j and bit 2 for k.
     pub fn corners_lps(&self) -> [DVec3; 8] {
