@@ -206,20 +206,20 @@ pub fn too_close(
 }
 
 /// A triangle's corners in LPS mm.
-fn corners(surface: &Mesh, triangle: [u32; 3]) -> [DVec3; 3] {
+pub(crate) fn corners(surface: &Mesh, triangle: [u32; 3]) -> [DVec3; 3] {
     triangle.map(|i| DVec3::from(surface.positions[i as usize].map(f64::from)))
 }
 
 /// The closest approach between a segment and a triangle.
 #[derive(Clone, Copy, Debug)]
-struct Approach {
-    distance: f64,
+pub(crate) struct Approach {
+    pub distance: f64,
     /// The fraction along the segment (0 at its start).
-    along: f64,
-    on_triangle: DVec3,
+    pub along: f64,
+    pub on_triangle: DVec3,
 }
 
-fn segment_triangle(p0: DVec3, p1: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Approach {
+pub(crate) fn segment_triangle(p0: DVec3, p1: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Approach {
     if let Some(t) = segment_crosses_triangle(p0, p1, a, b, c) {
         let at = p0 + (p1 - p0) * t;
         return Approach {
