@@ -61,7 +61,27 @@ seed_markups() {
         --out-markups corpus/markups/seed0 >/dev/null
     printf '%s' '{"markups": [{"type": "Line", "coordinateSystem": "RAS", "controlPoints": [{"position": [1, 2, 3]}, {"position": [4, 5, 6]}]}]}' >corpus/markups/seed1
 }
-for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage markups}; do
+# Pose seeds: an ITK transform and a pose JSON medxr writes (its debug binary, when built).
+seed_implant_pose() {
+    mkdir -p corpus/implant_pose
+    local medxr="${CARGO_TARGET_DIR:-../target}/debug/medxr"
+    [ -x "$medxr" ] && "$medxr" implant place --model ../assets/models/screw-4.5x40.stl \
+        --tip 0,51,17.5 --toward 10,100,20 \
+        --out-tfm corpus/implant_pose/seed0.tfm --out-pose corpus/implant_pose/seed1 >/dev/null 2>&1
+    true
+}
+# Recording seeds: the first frames of a shipped rehearsal (whole ones exceed -max_len).
+seed_recording() {
+    mkdir -p corpus/recording
+    python3 - <<'PY'
+import json
+for n, name in enumerate(["measure-tumour", "screw-vertebra"]):
+    r = json.load(open(f"../assets/recordings/{name}.json"))
+    r["frames"] = r["frames"][:12]
+    open(f"corpus/recording/seed{n}", "w").write(json.dumps(r))
+PY
+}
+for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage markups implant_pose recording}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
@@ -72,6 +92,8 @@ for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage mar
         rt) seed_rt ;;
         metaimage) seed metaimage ../plugins/volume/tests/fixtures/metaimage/*.mha ;;
         markups) seed_markups ;;
+        implant_pose) seed_implant_pose ;;
+        recording) seed_recording ;;
     esac
     cargo +nightly fuzz run "$target" "corpus/$target" -- \
         -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1

@@ -129,6 +129,11 @@ pub enum Command {
     /// Rehearse a resection: burr strokes through the volume, the volume they remove in ml per
     /// structure (protected structures keep their voxels), the removed region as a segment.
     Resect(ResectArgs),
+    /// Place an implant or instrument (an STL, OBJ, PLY or GLB model) by its tip and axis or a
+    /// saved pose: its pose in LPS mm, its distance to every structure and the volume of each
+    /// it occupies; the pose as JSON and as an ITK .tfm. Or generate a bone screw model.
+    #[command(subcommand)]
+    Implant(ImplantCommand),
     /// Respiration-artifact smoothing of the body surface: trace, smooth along the slices, report
     /// displacements and volume change, write the surface.
     SmoothBody(SmoothBodyArgs),
@@ -199,6 +204,11 @@ pub struct ReplayArgs {
     /// picks stop at, the points picked so far as green markers) in this folder.
     #[arg(long, requires = "headless")]
     pub screenshots: Option<PathBuf>,
+    /// With --headless: the structures a rehearsal's paths, burr and implant are measured
+    /// against, a label map or Slicer .seg.nrrd on the volume's grid (default without PATH:
+    /// the phantom's own anatomy).
+    #[arg(long, requires = "headless", value_name = "LABELS")]
+    pub structures: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -395,6 +405,83 @@ pub struct ResectArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum ImplantCommand {
+    /// Place a model and report its pose and contacts.
+    Place(ImplantPlaceArgs),
+    /// Write a bone screw (cortical thread, conical tip, round head; tip at the origin, axis
+    /// along +z) as .stl, .obj, .ply or .glb.
+    Screw(ScrewArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ScrewArgs {
+    /// Thread diameter (mm).
+    #[arg(long, default_value_t = 4.5, value_name = "MM")]
+    pub diameter: f64,
+
+    /// Length from the tip to under the head (mm).
+    #[arg(long, default_value_t = 40.0, value_name = "MM")]
+    pub length: f64,
+
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct ImplantPlaceArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+
+    /// The model (.stl, .obj, .ply or .glb; in mm, the frame it is placed from).
+    #[arg(long, value_name = "FILE")]
+    pub model: PathBuf,
+
+    /// Where the model's origin goes, X,Y,Z (LPS mm); with --toward.
+    #[arg(
+        long,
+        value_name = "X,Y,Z",
+        allow_hyphen_values = true,
+        requires = "toward",
+        conflicts_with = "pose"
+    )]
+    pub tip: Option<String>,
+
+    /// A point the model's +z axis points at, X,Y,Z (LPS mm).
+    #[arg(
+        long,
+        value_name = "X,Y,Z",
+        allow_hyphen_values = true,
+        requires = "tip"
+    )]
+    pub toward: Option<String>,
+
+    /// A saved pose: JSON as --out-pose writes it, or an ITK transform (.tfm).
+    #[arg(long, value_name = "FILE", required_unless_present = "tip")]
+    pub pose: Option<PathBuf>,
+
+    /// The structures: a label map or Slicer .seg.nrrd on the volume's grid (default without
+    /// PATH: the phantom's own anatomy).
+    #[arg(long, value_name = "LABELS")]
+    pub structures: Option<PathBuf>,
+
+    /// The implant's name (in the report and the pose file).
+    #[arg(long, default_value = "implant")]
+    pub name: String,
+
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+
+    /// Write the pose as JSON (a 4x4 matrix, LPS mm).
+    #[arg(long, value_name = "FILE")]
+    pub out_pose: Option<PathBuf>,
+
+    /// Write the pose as an ITK text transform (.tfm, as Slicer and SimpleITK read it).
+    #[arg(long, value_name = "FILE")]
+    pub out_tfm: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]

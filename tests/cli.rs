@@ -2484,3 +2484,240 @@ fn volume_frame_of_reference(dicom: &std::path::Path) -> Option<String> {
         .unwrap()
         .frame_of_reference
 }
+
+/// A shipped rehearsal recording replayed headless: its printed lines.
+fn replay_rehearsal(name: &str) -> String {
+    let recording = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/recordings")
+        .join(name);
+    medxr_ok(&["replay", recording.to_str().unwrap(), "--headless"])
+}
+
+/// The first number after `after` in `line`.
+fn number_after(line: &str, after: &str) -> f64 {
+    let rest = line
+        .split(after)
+        .nth(1)
+        .unwrap_or_else(|| panic!("{after:?} in {line:?}"));
+    rest.trim_start()
+        .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-'))
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap_or_else(|_| panic!("a number after {after:?} in {line:?}"))
+}
+
+#[test]
+fn the_shipped_biopsy_path_reaches_the_tumour_and_keeps_its_analytic_distance_from_the_ribs() {
+    use medxr_volume::phantom::anatomy::{RIB_LEVELS, RIB_PATH_SEMI_AXES, RIB_RADIUS};
+    let out = replay_rehearsal("biopsy-path.json");
+    let line = |what: &str| {
+        out.lines()
+            .find(|l| l.trim_start_matches(['*', ' ']).starts_with(what))
+            .unwrap_or_else(|| panic!("{what} in {out}"))
+    };
+    // The tip picks the entry on the skin and the tumour's centre.
+    let planned = out.lines().find(|l| l.contains("  path from")).unwrap();
+    assert!(
+        planned.contains("from (-80.0, -97.0, 45.0) to (-80.0, 0.0, 40.0)"),
+        "{planned}"
+    );
+    let (entry, target) = (
+        glam::DVec3::new(-80.0, -97.0, 45.0),
+        glam::DVec3::new(-80.0, 0.0, 40.0),
+    );
+    // The rib as the phantom defines it (5 mm tubes along an ellipse of 150 x 92 mm, the
+    // in-plane distance along the ray from the axis), from the needle's 0.6 mm radius, walked
+    // along the path in 0.05 mm steps.
+    let (a, b) = RIB_PATH_SEMI_AXES;
+    let analytic = (0..=2000)
+        .map(|s| {
+            let p = entry + (target - entry) * (s as f64 / 2000.0);
+            let theta = (p.y / b).atan2(p.x / a);
+            let in_plane = (p.x - a * theta.cos()).hypot(p.y - b * theta.sin());
+            RIB_LEVELS
+                .iter()
+                .map(|level| in_plane.hypot(p.z - level) - RIB_RADIUS - 0.6)
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(f64::INFINITY, f64::min);
+    let rib = line("rib ");
+    let measured = number_after(rib, "rib");
+    println!("rib clearance {measured:.2} mm, analytic {analytic:.2} mm");
+    assert!(
+        (measured - analytic).abs() < 0.5,
+        "{rib}: analytic {analytic}"
+    );
+    // Kept 5 mm from the ribs (no stretch within the margin), into the tumour.
+    assert!(
+        measured >= 5.0 && !rib.contains("within the margin"),
+        "{rib}"
+    );
+    let tumour = line("tumour");
+    assert!(tumour.contains("crosses it"), "{tumour}");
+    // The tumour's surface is its 10 mm radius short of the target.
+    let depth = number_after(tumour, "crosses it at");
+    assert!(
+        (depth - (entry.distance(target) - 10.0)).abs() < 0.7,
+        "{tumour}"
+    );
+}
+
+#[test]
+fn the_shipped_burr_resection_removes_each_passes_capsule_from_the_tumour_alone() {
+    let out = replay_rehearsal("burr-tumour.json");
+    let strokes: Vec<&str> = out.lines().filter(|l| l.contains("stroke of")).collect();
+    assert_eq!(strokes.len(), 3, "{out}");
+    // A 5 mm burr swept along 12, 8 and 8 mm: capsules that only touch, inside the tumour.
+    let capsule = |length: f64| {
+        let r: f64 = 2.5;
+        (std::f64::consts::PI * r * r * length + 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
+            / 1000.0
+    };
+    let mut total = 0.0;
+    for (line, length) in strokes.iter().zip([12.0, 8.0, 8.0]) {
+        let ml = number_after(line, "burr:");
+        total += capsule(length);
+        assert!(
+            (ml - capsule(length)).abs() < 0.02 * capsule(length),
+            "{line}: analytic {:.4} ml",
+            capsule(length)
+        );
+        assert!(
+            !line.contains("protected"),
+            "the lung is never reached: {line}"
+        );
+    }
+    // Every removed voxel was the tumour's.
+    let removed: Vec<&str> = out
+        .lines()
+        .filter(|l| l.trim_start().starts_with(|c: char| c.is_alphabetic()) && l.contains(" ml ("))
+        .collect();
+    assert!(
+        removed
+            .iter()
+            .all(|l| l.trim_start().starts_with("tumour:")),
+        "{removed:?}"
+    );
+    let all = number_after(strokes[2], "removed,");
+    assert!(
+        (all - total).abs() < 0.02 * total,
+        "{}: analytic {total:.4}",
+        strokes[2]
+    );
+}
+
+#[test]
+fn the_shipped_screw_ends_at_the_recorded_pose_in_the_vertebral_body() {
+    let out = replay_rehearsal("screw-vertebra.json");
+    let at = out.find("placed: pose").expect("the screw is let go");
+    let rows: Vec<[f64; 4]> = out[at..]
+        .lines()
+        .skip(1)
+        .take(4)
+        .map(|l| {
+            let numbers: Vec<f64> = l
+                .trim()
+                .trim_matches(['[', ']'])
+                .split_whitespace()
+                .map(|n| n.parse().unwrap())
+                .collect();
+            numbers.try_into().unwrap()
+        })
+        .collect();
+    let pose =
+        medxr_rehearsal::implant::Pose::from_rows(rows.try_into().unwrap()).expect("a rigid pose");
+    // Tip 1 mm behind the vertebral body's anterior surface, axis straight back (+y).
+    let recorded = medxr_rehearsal::implant::Pose::aligned(
+        glam::DVec3::new(0.0, 51.0, 17.5),
+        glam::DVec3::new(0.0, 100.0, 17.5),
+    )
+    .unwrap();
+    let (mm, degrees) = pose.difference(&recorded);
+    println!("the screw ends {mm:.3} mm and {degrees:.3} deg from the recorded pose");
+    assert!(mm < 0.5 && degrees < 0.5, "{mm} mm, {degrees} deg");
+    let contact = |what: &str| {
+        out[at..]
+            .lines()
+            .find(|l| l.trim_start_matches(['!', ' ']).starts_with(what))
+            .unwrap_or_else(|| panic!("{what} in {out}"))
+    };
+    // In the marrow through the posterior cortex; clear of the discs by more than the 12 mm
+    // half-height of the body less the screw's head (4 mm radius): the end plates hold.
+    assert!(contact("vertebral marrow").contains("intersects"));
+    assert!(contact("vertebral cortex").contains("intersects"));
+    let disc = contact("intervertebral disc");
+    assert!(
+        !disc.contains("intersects") && number_after(disc, "disc") > 7.0,
+        "{disc}"
+    );
+}
+
+#[test]
+fn implant_place_writes_a_pose_that_reads_back_as_json_and_as_an_itk_transform() {
+    let dir = scratch_dir("implant");
+    let model = dir.join("screw.stl");
+    let made = medxr_ok(&["implant", "screw", "--out", model.to_str().unwrap()]);
+    assert!(made.contains("a 4.5 x 40 mm screw"), "{made}");
+    // The shipped model is this generated one, byte for byte.
+    let shipped =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/screw-4.5x40.stl");
+    assert!(std::fs::read(&model).unwrap() == std::fs::read(&shipped).unwrap());
+    let (tfm, json) = (dir.join("pose.tfm"), dir.join("pose.json"));
+    let placed = medxr_ok(&[
+        "implant",
+        "place",
+        "--model",
+        model.to_str().unwrap(),
+        "--tip",
+        "0,51,17.5",
+        "--toward",
+        "0,100,17.5",
+        "--out-tfm",
+        tfm.to_str().unwrap(),
+        "--out-pose",
+        json.to_str().unwrap(),
+    ]);
+    assert!(placed.contains("! vertebral marrow"), "{placed}");
+    // ITK's fixed-to-moving transform, the pose's inverse: LPS y goes to model z less 51 mm.
+    let text = std::fs::read_to_string(&tfm).unwrap();
+    assert!(text.starts_with(
+        "#Insight Transform File V1.0\n#Transform 0\nTransform: AffineTransform_double_3_3\n"
+    ));
+    for pose in [&tfm, &json] {
+        let again = medxr_ok(&[
+            "implant",
+            "place",
+            "--model",
+            model.to_str().unwrap(),
+            "--pose",
+            pose.to_str().unwrap(),
+        ]);
+        assert_eq!(again, placed, "{}", pose.display());
+    }
+    std::fs::write(dir.join("bad.tfm"), text.replace("Affine", "BSpline")).unwrap();
+    let bad = stderr_of(&[
+        "implant",
+        "place",
+        "--model",
+        model.to_str().unwrap(),
+        "--pose",
+        dir.join("bad.tfm").to_str().unwrap(),
+    ]);
+    assert!(
+        bad.contains("bad.tfm: transform type \"BSplineTransform_double_3_3\""),
+        "{bad}"
+    );
+    let wrote_over = stderr_of(&[
+        "implant",
+        "place",
+        "--model",
+        model.to_str().unwrap(),
+        "--pose",
+        tfm.to_str().unwrap(),
+        "--out-tfm",
+        tfm.to_str().unwrap(),
+    ]);
+    assert!(wrote_over.contains("pose.tfm: is an input"), "{wrote_over}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

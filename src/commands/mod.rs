@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod convert;
 pub mod dvh;
+pub mod implant;
 pub mod info;
 pub mod lesson;
 pub mod mesh;
@@ -16,7 +17,7 @@ pub mod slice;
 pub mod structures;
 pub mod viewer;
 
-use crate::cli::{Cli, Command, LessonCommand};
+use crate::cli::{Cli, Command, ImplantCommand, LessonCommand};
 use std::path::Path;
 
 /// Whether writing `out` would write over `input`, or into it when it is a folder (a DICOM
@@ -49,6 +50,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Dvh(args)) => dvh::run(&args).map(print),
         Some(Command::PlanPath(args)) => plan_path::run(&args).map(print),
         Some(Command::Resect(args)) => resect::run(&args).map(print),
+        Some(Command::Implant(ImplantCommand::Place(args))) => implant::place(&args).map(print),
+        Some(Command::Implant(ImplantCommand::Screw(args))) => implant::screw(&args).map(print),
         Some(Command::SmoothBody(args)) => {
             rt::run_smooth_body(&args, &crate::load_volume(&args.source)?).map(print)
         }

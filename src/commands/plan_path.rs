@@ -36,24 +36,9 @@ pub fn run(args: &PlanPathArgs) -> Result<String, String> {
     let structures = structures_for(&args.source, args.structures.as_deref(), || {
         crate::load_volume(&args.source).map(|v| v.geometry)
     })?;
-    let mut found: Vec<(Clearance, Vec<TooClose>)> = match &structures {
-        Some(map) => map
-            .segments()
-            .par_iter()
-            .filter_map(|segment| {
-                let surface = segment_surface(map, segment.value);
-                let closest = clearance(&path, &segment.name, segment.value, &surface)?;
-                let near = too_close(&path, &segment.name, &surface, args.margin, MARGIN_STEP_MM);
-                Some((closest, near))
-            })
-            .collect(),
-        None => Vec::new(),
-    };
-    found.sort_by(|a, b| {
-        a.0.distance_mm
-            .total_cmp(&b.0.distance_mm)
-            .then(a.0.depth_mm.total_cmp(&b.0.depth_mm))
-    });
+    let found = structures
+        .as_ref()
+        .map_or_else(Vec::new, |map| clearances(&path, map, args.margin));
     if let Some(out) = &args.out_markups {
         let inputs = [args.source.path.as_ref(), args.structures.as_ref()];
         if inputs
@@ -76,6 +61,31 @@ pub fn run(args: &PlanPathArgs) -> Result<String, String> {
     })
 }
 
+/// The clearance of `path` from every structure of `map`, nearest first, each with the
+/// stretches within `margin` mm of it.
+pub fn clearances(
+    path: &Trajectory,
+    map: &LabelMap,
+    margin: f64,
+) -> Vec<(Clearance, Vec<TooClose>)> {
+    let mut found: Vec<(Clearance, Vec<TooClose>)> = map
+        .segments()
+        .par_iter()
+        .filter_map(|segment| {
+            let surface = segment_surface(map, segment.value);
+            let closest = clearance(path, &segment.name, segment.value, &surface)?;
+            let near = too_close(path, &segment.name, &surface, margin, MARGIN_STEP_MM);
+            Some((closest, near))
+        })
+        .collect();
+    found.sort_by(|a, b| {
+        a.0.distance_mm
+            .total_cmp(&b.0.distance_mm)
+            .then(a.0.depth_mm.total_cmp(&b.0.depth_mm))
+    });
+    found
+}
+
 /// The label map clearances and removed volumes are measured against: `structures` (a label map
 /// or segmentation) read on the grid `grid` gives (the source's, loaded only when needed), else
 /// the phantom's own anatomy when the source is the phantom on its own grid, else none.
@@ -95,7 +105,7 @@ pub fn structures_for(
     }
 }
 
-fn text_report(
+pub fn text_report(
     path: &Trajectory,
     found: &[(Clearance, Vec<TooClose>)],
     margin: f64,

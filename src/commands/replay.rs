@@ -4,7 +4,9 @@
 use crate::cli::ReplayArgs;
 use glam::DVec3;
 use medxr_gestures::record::Recording;
-use medxr_gestures::tools::ToolEvent;
+use medxr_gestures::tools::{Handle, ToolEvent};
+use medxr_rehearsal::implant::{Pose, contacts, model_centre, placed};
+use medxr_rehearsal::trajectory::Trajectory;
 
 pub fn run(args: ReplayArgs) -> Result<(), String> {
     let recording = medxr_gestures::record::Recording::read(&args.recording)?;
@@ -34,11 +36,35 @@ pub fn run(args: ReplayArgs) -> Result<(), String> {
         recording.frames.last().map_or(0.0, |f| f.time),
         recording.description
     );
-    let (events, _) = recording.replay(Some(&volume));
+    let structures =
+        super::plan_path::structures_for(&args.source, args.structures.as_deref(), || {
+            Ok(volume.geometry.clone())
+        })?;
+    let folder = args.recording.parent().unwrap_or(std::path::Path::new("."));
+    let mut rehearsing = Rehearsing::new(&recording, &volume.geometry, structures, folder)?;
+    let handles = rehearsing.handles();
+    let mut events = Vec::new();
+    let mut failed = None;
+    recording.replay_with(Some(&volume), handles, |time, frame_events| {
+        for event in frame_events {
+            let results = rehearsing.on_event(event).unwrap_or_else(|e| {
+                failed.get_or_insert(e);
+                Vec::new()
+            });
+            events.push((time, event.clone(), results));
+        }
+        rehearsing.moved_handles()
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
     let volume = std::sync::Arc::new(volume);
     let mut points = Vec::new();
-    for (n, (time, event)) in events.iter().enumerate() {
+    for (n, (time, event, results)) in events.iter().enumerate() {
         println!("{time:7.3} s  {event}");
+        for line in results {
+            println!("           {line}");
+        }
         if let Some(dir) = &args.screenshots
             && let Some(path) = event_screenshot(&volume, &recording, dir, n, event, &mut points)?
         {
@@ -46,6 +72,236 @@ pub fn run(args: ReplayArgs) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// The id of a rehearsal's implant among the replay's handles.
+const IMPLANT_HANDLE: usize = 0;
+
+/// What a rehearsal recording does as it replays: the paths planned, the burr's strokes and the
+/// implant moved, each measured against the structures when there are some.
+struct Rehearsing {
+    structures: Option<medxr_segmentation::LabelMap>,
+    surfaces: std::sync::OnceLock<Vec<(String, u8, medxr_mesh::Mesh)>>,
+    path_diameter_mm: f64,
+    margin_mm: f64,
+    burr_diameter_mm: f64,
+    protected: Option<Vec<bool>>,
+    cut: medxr_rehearsal::resect::Resection,
+    stroke: Vec<DVec3>,
+    paths: usize,
+    implant: Option<Implant>,
+}
+
+/// A rehearsal's implant: its model, its pose, and while a hand holds it, its pose and the
+/// hand's point when the hand took hold.
+struct Implant {
+    name: String,
+    model: medxr_mesh::Mesh,
+    pose: Pose,
+    held: Option<(Pose, DVec3)>,
+}
+
+/// A path's diameter and margin, and a burr's diameter, where a recording gives none (mm): an
+/// 18 G biopsy needle, the planning margin the issue names, a 5 mm burr.
+const DEFAULT_PATH_DIAMETER_MM: f64 = 1.2;
+const DEFAULT_MARGIN_MM: f64 = 5.0;
+const DEFAULT_BURR_DIAMETER_MM: f64 = 5.0;
+
+impl Rehearsing {
+    fn new(
+        recording: &Recording,
+        geometry: &medxr_volume::Geometry,
+        structures: Option<medxr_segmentation::LabelMap>,
+        folder: &std::path::Path,
+    ) -> Result<Self, String> {
+        let setup = recording.rehearsal.clone().unwrap_or_default();
+        let protected = match (&structures, setup.protect.is_empty()) {
+            (_, true) => None,
+            (None, false) => {
+                return Err("the recording protects structures: give --structures LABELS".into());
+            }
+            (Some(map), false) => Some(super::resect::protected_mask(map, &setup.protect)?),
+        };
+        let implant = match &setup.implant {
+            Some(recorded) => {
+                let file = folder.join(&recorded.model);
+                let model = medxr_mesh::readers::read(&file)?;
+                Some(Implant {
+                    name: file
+                        .file_name()
+                        .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+                    model,
+                    pose: Pose {
+                        rotation: recorded.rotation.normalize(),
+                        translation: recorded.translation,
+                    },
+                    held: None,
+                })
+            }
+            None => None,
+        };
+        let positive = |value: Option<f64>, default: f64, what: &str| match value {
+            None => Ok(default),
+            Some(v) if v.is_finite() && v > 0.0 => Ok(v),
+            Some(v) => Err(format!("the recording's {what} {v} mm must be positive")),
+        };
+        Ok(Self {
+            structures,
+            surfaces: std::sync::OnceLock::new(),
+            path_diameter_mm: positive(
+                setup.path_diameter_mm,
+                DEFAULT_PATH_DIAMETER_MM,
+                "path diameter",
+            )?,
+            margin_mm: positive(setup.margin_mm, DEFAULT_MARGIN_MM, "margin")?,
+            burr_diameter_mm: positive(
+                setup.burr_diameter_mm,
+                DEFAULT_BURR_DIAMETER_MM,
+                "burr diameter",
+            )?,
+            protected,
+            cut: medxr_rehearsal::resect::Resection::new(geometry),
+            stroke: Vec::new(),
+            paths: 0,
+            implant,
+        })
+    }
+
+    /// Where a hand can take hold of the implant: the centre of its model's box, placed.
+    fn handles(&self) -> Vec<Handle> {
+        self.implant
+            .iter()
+            .map(|i| Handle {
+                id: IMPLANT_HANDLE,
+                lps: i.pose.apply(model_centre(&i.model)),
+            })
+            .collect()
+    }
+
+    /// The handles again once the implant has been let go somewhere new.
+    fn moved_handles(&self) -> Option<Vec<Handle>> {
+        self.implant
+            .as_ref()
+            .is_some_and(|i| i.held.is_none())
+            .then(|| self.handles())
+    }
+
+    fn surfaces(&self, map: &medxr_segmentation::LabelMap) -> &[(String, u8, medxr_mesh::Mesh)] {
+        self.surfaces
+            .get_or_init(|| super::implant::structure_surfaces(map))
+    }
+
+    /// The results of one tool event, as lines.
+    fn on_event(&mut self, event: &ToolEvent) -> Result<Vec<String>, String> {
+        Ok(match event {
+            ToolEvent::PathPlanned { entry, target } => {
+                self.paths += 1;
+                let path = Trajectory::new(
+                    format!("path {}", self.paths),
+                    *entry,
+                    *target,
+                    self.path_diameter_mm,
+                )
+                .map_err(|e| format!("path {}: {e}", self.paths))?;
+                let found = self.structures.as_ref().map_or_else(Vec::new, |map| {
+                    super::plan_path::clearances(&path, map, self.margin_mm)
+                });
+                super::plan_path::text_report(
+                    &path,
+                    &found,
+                    self.margin_mm,
+                    self.structures.is_some(),
+                )
+                .lines()
+                .map(str::to_string)
+                .collect()
+            }
+            ToolEvent::Burred { lps, .. } => {
+                self.stroke.push(*lps);
+                Vec::new()
+            }
+            ToolEvent::BurrLifted { .. } if !self.stroke.is_empty() => {
+                let points = std::mem::take(&mut self.stroke);
+                let before = self
+                    .structures
+                    .as_ref()
+                    .map(|map| super::resect::removed_per_structure(&self.cut, map));
+                let report = self
+                    .cut
+                    .stroke(
+                        &points,
+                        self.burr_diameter_mm / 2.0,
+                        self.protected.as_deref(),
+                    )
+                    .map_err(|e| format!("burr stroke: {e}"))?;
+                let mut lines = vec![format!(
+                    "stroke of {} dabs with a {:.1} mm burr: {:.3} ml removed, {:.3} ml in all{}",
+                    points.len(),
+                    self.burr_diameter_mm,
+                    report.removed_ml,
+                    self.cut.removed_ml(),
+                    if report.protected_contact > 0 {
+                        format!(
+                            "; touched protected structures at {} voxels, which stay",
+                            report.protected_contact
+                        )
+                    } else {
+                        String::new()
+                    }
+                )];
+                if let (Some(map), Some(before)) = (&self.structures, before) {
+                    for (name, ml) in super::resect::removed_per_structure(&self.cut, map) {
+                        let was = before
+                            .iter()
+                            .find(|(n, _)| *n == name)
+                            .map_or(0.0, |(_, ml)| *ml);
+                        if ml > was {
+                            lines.push(format!("  {name}: {:.3} ml ({ml:.3} ml in all)", ml - was));
+                        }
+                    }
+                }
+                lines
+            }
+            ToolEvent::HandleGrabbed { id: IMPLANT_HANDLE } => {
+                if let Some(implant) = &mut self.implant {
+                    let at = implant.pose.apply(model_centre(&implant.model));
+                    implant.held = Some((implant.pose, at));
+                }
+                Vec::new()
+            }
+            ToolEvent::HandleMoved {
+                id: IMPLANT_HANDLE,
+                lps,
+                turn,
+            } => {
+                if let Some(implant) = &mut self.implant
+                    && let Some((start, held_at)) = implant.held
+                {
+                    implant.pose = start.carried(held_at, *lps, *turn);
+                }
+                Vec::new()
+            }
+            ToolEvent::HandleReleased { id: IMPLANT_HANDLE } => {
+                let Some(implant) = &mut self.implant else {
+                    return Ok(Vec::new());
+                };
+                implant.held = None;
+                let mut lines = vec![format!(
+                    "implant {:?} placed: pose (model mm to LPS mm)",
+                    implant.name
+                )];
+                lines.extend(super::implant::matrix_lines(&implant.pose));
+                if let Some(map) = &self.structures {
+                    let placed = placed(&implant.model, &implant.pose);
+                    let found = contacts(&placed, self.surfaces(map), map.labels(), &map.geometry);
+                    lines.push("distance to each structure (! intersects):".into());
+                    lines.extend(super::implant::contact_lines(&found));
+                }
+                lines
+            }
+            _ => Vec::new(),
+        })
+    }
 }
 
 /// For a replay's pick or result, a picture of the volume's iso surface at the recording's iso

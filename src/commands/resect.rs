@@ -15,6 +15,40 @@ fn stroke_points(text: &str) -> Result<Vec<DVec3>, String> {
         .collect()
 }
 
+/// The voxels of the structures named in `names` (each a segment of `map`).
+pub fn protected_mask(map: &LabelMap, names: &[String]) -> Result<Vec<bool>, String> {
+    let mut mask = vec![false; map.labels().len()];
+    for name in names {
+        let value = map
+            .segment_named(name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = map.segments().iter().map(|s| s.name.as_str()).collect();
+                format!(
+                    "--protect {name:?}: no such structure (there are: {})",
+                    names.join(", ")
+                )
+            })?
+            .value;
+        for (m, &l) in mask.iter_mut().zip(map.labels()) {
+            *m |= l == value;
+        }
+    }
+    Ok(mask)
+}
+
+/// What `cut` removed from each structure of `map` (ml), by name.
+pub fn removed_per_structure(cut: &Resection, map: &LabelMap) -> Vec<(String, f64)> {
+    cut.removed_per_label(map.labels())
+        .into_iter()
+        .map(|(value, ml)| {
+            let name = map
+                .segment(value)
+                .map_or_else(|| "outside every structure".to_string(), |s| s.name.clone());
+            (name, ml)
+        })
+        .collect()
+}
+
 pub fn run(args: &ResectArgs) -> Result<String, String> {
     let volume = crate::load_volume(&args.source)?;
     let structures =
@@ -24,26 +58,7 @@ pub fn run(args: &ResectArgs) -> Result<String, String> {
     let protected = match (&structures, args.protect.is_empty()) {
         (_, true) => None,
         (None, false) => return Err("--protect needs structures (--structures LABELS)".into()),
-        (Some(map), false) => {
-            let mut mask = vec![false; map.labels().len()];
-            for name in &args.protect {
-                let value = map
-                    .segment_named(name)
-                    .ok_or_else(|| {
-                        let names: Vec<&str> =
-                            map.segments().iter().map(|s| s.name.as_str()).collect();
-                        format!(
-                            "--protect {name:?}: no such structure (there are: {})",
-                            names.join(", ")
-                        )
-                    })?
-                    .value;
-                for (m, &l) in mask.iter_mut().zip(map.labels()) {
-                    *m |= l == value;
-                }
-            }
-            Some(mask)
-        }
+        (Some(map), false) => Some(protected_mask(map, &args.protect)?),
     };
     let out = &args.out;
     let inputs = [args.source.path.as_ref(), args.structures.as_ref()];
@@ -66,19 +81,9 @@ pub fn run(args: &ResectArgs) -> Result<String, String> {
             .map_err(|e| format!("--stroke {}: {e}", n + 1))?;
         strokes.push(report);
     }
-    let per_structure: Vec<(String, f64)> = match &structures {
-        Some(map) => cut
-            .removed_per_label(map.labels())
-            .into_iter()
-            .map(|(value, ml)| {
-                let name = map
-                    .segment(value)
-                    .map_or_else(|| "outside every structure".to_string(), |s| s.name.clone());
-                (name, ml)
-            })
-            .collect(),
-        None => Vec::new(),
-    };
+    let per_structure = structures
+        .as_ref()
+        .map_or_else(Vec::new, |map| removed_per_structure(&cut, map));
     let mut removed = LabelMap::new(&volume.geometry);
     let value = removed
         .add_segment("removed", Some([0.95, 0.45, 0.1]))

@@ -66,6 +66,7 @@ impl ToolState {
             crop: None,
             // Replays start where the recording did.
             placement: self.recording_from,
+            rehearsal: None,
             frames,
         };
         let path = std::path::PathBuf::from(&self.record_path);

@@ -59,7 +59,10 @@ impl PanelButton {
 pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
     let rows: [Vec<PanelButton>; 4] = [
         Mode::ALL.iter().map(|&m| PanelButton::Mode(m)).collect(),
-        Tool::ALL.iter().map(|&t| PanelButton::Tool(t)).collect(),
+        Tool::MEASURING
+            .iter()
+            .map(|&t| PanelButton::Tool(t))
+            .collect(),
         vec![
             PanelButton::IsoDown,
             PanelButton::IsoUp,

@@ -2,7 +2,7 @@
 //! settings, as JSON, replayed through the same gestures and tools as live input.
 
 use crate::input::{DeviceFrame, Placement};
-use crate::tools::{Targets, Tool, ToolEvent, Tools};
+use crate::tools::{Handle, Targets, Tool, ToolEvent, Tools};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -49,7 +49,37 @@ pub struct Recording {
     pub crop: Option<[DVec3; 2]>,
     /// The scene object's placement when the recording starts.
     pub placement: Placement,
+    /// The procedure rehearsed, for the path, burr and implant tools.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rehearsal: Option<Rehearsal>,
     pub frames: Vec<DeviceFrame>,
+}
+
+/// What a rehearsal recording's tools work with: the path's diameter and margin, the burr's
+/// diameter and the structures it must not remove, an implant and where it starts.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rehearsal {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path_diameter_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margin_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub burr_diameter_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub protect: Vec<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub implant: Option<RecordedImplant>,
+}
+
+/// An implant a hand moves: its model file (relative to the recording's folder) and its pose
+/// when the recording starts, model mm to LPS mm (`rotation * p + translation`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordedImplant {
+    pub model: String,
+    pub rotation: glam::DQuat,
+    pub translation: DVec3,
 }
 
 /// A recording that cannot be read or written: the file and what is wrong.
@@ -91,13 +121,17 @@ impl Recording {
     pub fn read(path: &Path) -> Result<Self, RecordingError> {
         let fail = |problem| RecordingError::new(path, problem);
         let text = std::fs::read_to_string(path).map_err(|e| fail(Problem::Read(e)))?;
-        let recording: Self =
-            serde_json::from_str(&text).map_err(|e| fail(Problem::NotARecording(e)))?;
+        Self::from_json(&text).map_err(fail)
+    }
+
+    /// A recording from its JSON text, checked as [`Recording::read`] checks a file.
+    pub fn from_json(text: &str) -> Result<Self, Problem> {
+        let recording: Self = serde_json::from_str(text).map_err(Problem::NotARecording)?;
         if recording.format != FORMAT {
-            return Err(fail(Problem::Format(recording.format)));
+            return Err(Problem::Format(recording.format));
         }
         if recording.frames.windows(2).any(|w| w[1].time < w[0].time) {
-            return Err(fail(Problem::TimeGoesBack));
+            return Err(Problem::TimeGoesBack);
         }
         Ok(recording)
     }
@@ -109,27 +143,41 @@ impl Recording {
 
     /// Every frame through the tools: each event with the time it happened, and the tools after.
     pub fn replay(&self, volume: Option<&medxr_volume::Volume>) -> (Vec<(f64, ToolEvent)>, Tools) {
+        let mut events = Vec::new();
+        let tools = self.replay_with(volume, Vec::new(), |time, frame_events| {
+            events.extend(frame_events.iter().map(|e| (time, e.clone())));
+            None
+        });
+        (events, tools)
+    }
+
+    /// Every frame through the tools with `handles` to grab (an implant's, say): after each
+    /// frame `after_frame` gets its time and events and may move the handles (a grabbed implant
+    /// is where the hand left it). The tools after the last frame.
+    pub fn replay_with(
+        &self,
+        volume: Option<&medxr_volume::Volume>,
+        handles: Vec<Handle>,
+        mut after_frame: impl FnMut(f64, &[ToolEvent]) -> Option<Vec<Handle>>,
+    ) -> Tools {
         let mut tools = Tools::new(self.tool, self.placement);
-        let targets = Targets {
+        let mut targets = Targets {
             volume,
             iso: self.iso,
             crop: self.crop.map(|[a, b]| (a, b)),
             meshes: Vec::new(),
-            handles: Vec::new(),
+            handles,
         };
-        let mut events = Vec::new();
         let mut last = self.frames.first().map_or(0.0, |f| f.time);
         for frame in &self.frames {
             let dt = frame.time - last;
             last = frame.time;
-            events.extend(
-                tools
-                    .step(frame, dt, &targets)
-                    .into_iter()
-                    .map(|e| (frame.time, e)),
-            );
+            let events = tools.step(frame, dt, &targets);
+            if let Some(moved) = after_frame(frame.time, &events) {
+                targets.handles = moved;
+            }
         }
-        (events, tools)
+        tools
     }
 }
 
@@ -155,6 +203,7 @@ mod tests {
             iso: 300.0,
             crop: None,
             placement: Placement::default(),
+            rehearsal: None,
             frames,
         };
         let dir = std::env::temp_dir().join(format!("medxr-recording-{}", std::process::id()));

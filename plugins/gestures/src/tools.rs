@@ -27,10 +27,17 @@ pub enum Tool {
     Annotate,
     /// Bring the picked point to just in front of the head.
     Teleport,
+    /// A planned path: an entry and then a target.
+    Path,
+    /// Remove tissue where the burr goes while select is held.
+    Burr,
 }
 
 impl Tool {
-    pub const ALL: [Tool; 5] = [
+    /// The tools the headset's panel offers and a controller button steps through. The
+    /// rehearsal tools (path, burr) act through recordings and their replay; the viewer does
+    /// not apply what they do yet.
+    pub const MEASURING: [Tool; 5] = [
         Tool::Pick,
         Tool::Ruler,
         Tool::Angle,
@@ -38,10 +45,10 @@ impl Tool {
         Tool::Teleport,
     ];
 
-    /// The one after this, round the list (a controller button steps through them).
+    /// The one after this, round the measuring tools (a controller button steps through them).
     pub fn next(self) -> Tool {
-        let n = Self::ALL.iter().position(|&t| t == self).unwrap_or(0);
-        Self::ALL[(n + 1) % Self::ALL.len()]
+        let n = Self::MEASURING.iter().position(|&t| t == self).unwrap_or(0);
+        Self::MEASURING[(n + 1) % Self::MEASURING.len()]
     }
 }
 
@@ -106,6 +113,20 @@ pub enum ToolEvent {
     Teleported {
         lps: DVec3,
     },
+    /// The path tool's two points.
+    PathPlanned {
+        entry: DVec3,
+        target: DVec3,
+    },
+    /// The burr's centre this frame, select held (LPS mm).
+    Burred {
+        hand: Hand,
+        lps: DVec3,
+    },
+    /// Select let go: the burr's stroke ends.
+    BurrLifted {
+        hand: Hand,
+    },
     HandleGrabbed {
         id: usize,
     },
@@ -155,6 +176,15 @@ impl std::fmt::Display for ToolEvent {
                 placement.position.x, placement.position.y, placement.position.z, placement.scale
             ),
             Self::Teleported { lps } => write!(f, "teleport to {} mm LPS", p(lps)),
+            Self::PathPlanned { entry, target } => write!(
+                f,
+                "path from {} to {} mm LPS, {:.2} mm long",
+                p(entry),
+                p(target),
+                entry.distance(*target)
+            ),
+            Self::Burred { hand, lps } => write!(f, "burr at {} mm LPS ({hand:?} hand)", p(lps)),
+            Self::BurrLifted { hand } => write!(f, "burr lifted ({hand:?} hand)"),
             Self::HandleGrabbed { id } => write!(f, "grab handle {id}"),
             Self::HandleMoved { id, lps, turn } => write!(
                 f,
@@ -287,8 +317,11 @@ impl Tools {
             if input.select && !self.previous[n].select {
                 events.push(ToolEvent::Selected { hand });
                 if let Some(ray) = input.pointer {
-                    events.extend(self.select(hand, &ray, &frame.head, targets));
+                    events.extend(self.select(hand, input, &ray, &frame.head, targets));
                 }
+            }
+            if self.tool == Tool::Burr {
+                events.extend(self.burr(hand, input, &self.previous[n], targets));
             }
         }
         self.update_handle(&inputs, targets, &mut events);
@@ -342,8 +375,49 @@ impl Tools {
         hit.is_some()
     }
 
-    fn select(&mut self, hand: Hand, ray: &Ray, head: &Pose, targets: &Targets) -> Vec<ToolEvent> {
-        let Some(lps) = pick(&self.placement.ray_in_lps(ray), targets) else {
+    /// Where a tool that works inside the volume acts: a tracked hand's or controller's
+    /// pointer tip, or for the mouse the first hit under it.
+    fn tip(&self, input: &ToolInput, ray: &Ray, targets: &Targets) -> Option<DVec3> {
+        if input.grip.is_some() {
+            Some(self.placement.lps_of(ray.origin))
+        } else {
+            pick(&self.placement.ray_in_lps(ray), targets)
+        }
+    }
+
+    fn burr(
+        &self,
+        hand: Hand,
+        input: &ToolInput,
+        previous: &ToolInput,
+        targets: &Targets,
+    ) -> Option<ToolEvent> {
+        match (input.select, previous.select) {
+            (true, _) => {
+                let lps = self.tip(input, &input.pointer?, targets)?;
+                Some(ToolEvent::Burred { hand, lps })
+            }
+            (false, true) => Some(ToolEvent::BurrLifted { hand }),
+            (false, false) => None,
+        }
+    }
+
+    fn select(
+        &mut self,
+        hand: Hand,
+        input: &ToolInput,
+        ray: &Ray,
+        head: &Pose,
+        targets: &Targets,
+    ) -> Vec<ToolEvent> {
+        let hit = match self.tool {
+            // The burr reports its centre every frame it is held, not once.
+            Tool::Burr => return Vec::new(),
+            // Path points go where the tip is: a target inside the volume.
+            Tool::Path => self.tip(input, ray, targets),
+            _ => pick(&self.placement.ray_in_lps(ray), targets),
+        };
+        let Some(lps) = hit else {
             return vec![ToolEvent::Missed { hand }];
         };
         let mut events = vec![ToolEvent::Picked { hand, lps }];
@@ -360,6 +434,13 @@ impl Tools {
             (Tool::Angle, [a, b, c]) => {
                 let degrees = (*a - *b).angle_between(*c - *b).to_degrees();
                 events.push(ToolEvent::Angle { degrees, at: *b });
+                self.picks.clear();
+            }
+            (Tool::Path, [entry, target]) => {
+                events.push(ToolEvent::PathPlanned {
+                    entry: *entry,
+                    target: *target,
+                });
                 self.picks.clear();
             }
             (Tool::Pick, _) => self.picks.clear(),
@@ -798,6 +879,109 @@ mod tests {
             "cube",
         )
         .unwrap()
+    }
+
+    #[test]
+    fn a_path_takes_a_controllers_tip_inside_the_volume_and_the_mouses_first_hit() {
+        let v = cube();
+        let targets = on_volume(&v);
+        let placement = Placement::default();
+        let mut tools = Tools::new(Tool::Path, placement);
+        // The controller's tip at two points inside the cube (its ray would hit the surface).
+        let (entry, target) = (DVec3::new(5.0, -10.0, 0.0), DVec3::new(-3.0, 4.0, 2.0));
+        let aim = |p: DVec3| placement.world_of(p + DVec3::new(0.0, 100.0, 0.0));
+        let mut events = click(
+            &mut tools,
+            0.0,
+            placement.world_of(entry),
+            aim(entry),
+            &targets,
+        );
+        events.extend(click(
+            &mut tools,
+            0.1,
+            placement.world_of(target),
+            aim(target),
+            &targets,
+        ));
+        let planned: Vec<_> = events
+            .iter()
+            .filter_map(|e| match e {
+                ToolEvent::PathPlanned { entry, target } => Some((*entry, *target)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(planned.len(), 1, "{events:?}");
+        assert!((planned[0].0 - entry).length() < 1e-9 && (planned[0].1 - target).length() < 1e-9);
+        // The mouse picks where its ray first reaches the iso value: the cube's faces.
+        let mut tools = Tools::new(Tool::Path, placement);
+        let eye = placement.world_of(DVec3::new(-100.0, 0.0, 0.0));
+        let mouse = |toward: DVec3, left: bool| {
+            HandSource::Mouse(Mouse {
+                ray: Ray::new(eye, placement.world_of(toward) - eye),
+                left,
+                right: false,
+            })
+        };
+        let mut events = Vec::new();
+        for (n, (toward, left)) in [
+            (DVec3::ZERO, true),
+            (DVec3::ZERO, false),
+            (DVec3::new(0.0, 5.0, 5.0), true),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let f = frame(n as f64 * 0.02, HandSource::Absent, mouse(toward, left));
+            events.extend(tools.step(&f, 0.02, &targets));
+        }
+        let Some(ToolEvent::PathPlanned { entry, target }) = events.last() else {
+            panic!("{events:?}");
+        };
+        assert!(
+            (entry.x + 20.0).abs() < 0.6 && entry.y.abs() < 1e-6,
+            "{entry}"
+        );
+        assert!((target.x + 20.0).abs() < 0.6 && target.y > 0.0, "{target}");
+    }
+
+    #[test]
+    fn the_burr_reports_its_tip_every_frame_it_is_held_and_when_it_is_lifted() {
+        let v = cube();
+        let targets = on_volume(&v);
+        let placement = Placement::default();
+        let mut tools = Tools::new(Tool::Burr, placement);
+        let mut events = Vec::new();
+        for (n, (x, trigger)) in [(0.0, 0.0), (0.0, 1.0), (4.0, 1.0), (8.0, 1.0), (8.0, 0.0)]
+            .into_iter()
+            .enumerate()
+        {
+            let tip = placement.world_of(DVec3::new(x, 0.0, 0.0));
+            let right = controller(tip, tip - DVec3::Z, trigger, 0.0);
+            events.extend(tools.step(
+                &frame(n as f64 * 0.011, HandSource::Absent, right),
+                0.011,
+                &targets,
+            ));
+        }
+        let dabs: Vec<f64> = events
+            .iter()
+            .filter_map(|e| match e {
+                ToolEvent::Burred { lps, .. } => Some(lps.x),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(dabs.len(), 3, "{events:?}");
+        assert!(
+            dabs.iter()
+                .zip([0.0, 4.0, 8.0])
+                .all(|(d, x)| (d - x).abs() < 1e-9)
+        );
+        assert!(matches!(
+            events.last(),
+            Some(ToolEvent::BurrLifted { hand: Hand::Right })
+        ));
+        assert!(!events.iter().any(|e| matches!(e, ToolEvent::Picked { .. })));
     }
 
     #[test]

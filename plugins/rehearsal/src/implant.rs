@@ -285,34 +285,107 @@ pub struct Approach {
 
 /// The exact closest approach of surfaces `a` and `b`: for triangles apart, the closest pair
 /// of points has one on an edge of one of them, so every edge of each is met with every
-/// triangle of the other. Only `b`'s triangles within reach of `a`'s box are walked, the reach
-/// doubled until one is found.
+/// triangle of the other. `b`'s triangles are taken nearest `a`'s box first, each against a
+/// box tree of `a`'s, until the next one's box is farther than the closest approach so far.
 pub fn surface_approach(a: &Mesh, b: &Mesh) -> Option<Approach> {
-    let a_triangles: Vec<[DVec3; 3]> = a.triangles.iter().map(|&t| corners(a, t)).collect();
-    let b_triangles: Vec<[DVec3; 3]> = b.triangles.iter().map(|&t| corners(b, t)).collect();
-    let (lo, hi) = bounds(a_triangles.iter().flatten())?;
-    bounds(b_triangles.iter().flatten())?;
-    let mut reach = 2.0;
-    loop {
-        let near: Vec<&[DVec3; 3]> = b_triangles
-            .iter()
-            .filter(|t| box_distance(bounds(t.iter()).expect("three corners"), (lo, hi)) <= reach)
-            .collect();
-        let best = a_triangles
-            .par_iter()
-            .filter_map(|ta| {
-                near.iter()
-                    .map(|tb| triangle_approach(ta, tb))
-                    .min_by(|x, y| x.distance_mm.total_cmp(&y.distance_mm))
-            })
-            .min_by(|x, y| x.distance_mm.total_cmp(&y.distance_mm));
-        match best {
-            // Every triangle left out is farther than `reach` from all of `a`.
-            Some(best) if best.distance_mm <= reach => return Some(best),
-            _ if near.len() == b_triangles.len() => return best,
-            _ => reach *= 2.0,
+    let tree = BoxTree::new(a.triangles.iter().map(|&t| corners(a, t)).collect())?;
+    let root = tree.nodes[0].bounds;
+    let mut order: Vec<(f64, [DVec3; 3])> = b
+        .triangles
+        .par_iter()
+        .map(|&t| {
+            let tb = corners(b, t);
+            (box_distance(triangle_box(&tb), root), tb)
+        })
+        .collect();
+    order.par_sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+    let mut best: Option<Approach> = None;
+    for (lower, tb) in &order {
+        if best.is_some_and(|b| *lower >= b.distance_mm) {
+            break;
+        }
+        tree.closest(tb, &mut best);
+        if best.is_some_and(|b| b.distance_mm == 0.0) {
+            break;
         }
     }
+    best
+}
+
+/// A bounding-box tree over a surface's triangles: nodes split at the median along their
+/// longest side, leaves of a few triangles.
+struct BoxTree {
+    triangles: Vec<[DVec3; 3]>,
+    nodes: Vec<Node>,
+}
+
+struct Node {
+    bounds: (DVec3, DVec3),
+    /// Children (a leaf: none) or the leaf's triangles as a range.
+    children: Option<[usize; 2]>,
+    range: std::ops::Range<usize>,
+}
+
+const LEAF_TRIANGLES: usize = 8;
+
+impl BoxTree {
+    fn new(mut triangles: Vec<[DVec3; 3]>) -> Option<Self> {
+        if triangles.is_empty() {
+            return None;
+        }
+        let mut nodes = Vec::new();
+        Self::build(&mut triangles, 0, &mut nodes);
+        Some(Self { triangles, nodes })
+    }
+
+    fn build(triangles: &mut [[DVec3; 3]], offset: usize, nodes: &mut Vec<Node>) -> usize {
+        let bounds = bounds(triangles.iter().flatten()).expect("a node has triangles");
+        let at = nodes.len();
+        nodes.push(Node {
+            bounds,
+            children: None,
+            range: offset..offset + triangles.len(),
+        });
+        if triangles.len() > LEAF_TRIANGLES {
+            let axis = (bounds.1 - bounds.0).max_position();
+            let centre = |t: &[DVec3; 3]| (t[0][axis] + t[1][axis] + t[2][axis]) / 3.0;
+            let half = triangles.len() / 2;
+            triangles.select_nth_unstable_by(half, |x, y| centre(x).total_cmp(&centre(y)));
+            let (low, high) = triangles.split_at_mut(half);
+            let first = Self::build(low, offset, nodes);
+            let second = Self::build(high, offset + half, nodes);
+            nodes[at].children = Some([first, second]);
+        }
+        at
+    }
+
+    /// Lowers `best` (`on_a` on this tree's surface) to the closest approach of `other`, where
+    /// closer than it.
+    fn closest(&self, other: &[DVec3; 3], best: &mut Option<Approach>) {
+        let other_box = triangle_box(other);
+        let mut stack = vec![0];
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n];
+            if best.is_some_and(|b| box_distance(node.bounds, other_box) >= b.distance_mm) {
+                continue;
+            }
+            match node.children {
+                Some(children) => stack.extend(children),
+                None => {
+                    for t in &self.triangles[node.range.clone()] {
+                        let found = triangle_approach(t, other);
+                        if best.is_none_or(|b| found.distance_mm < b.distance_mm) {
+                            *best = Some(found);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn triangle_box(t: &[DVec3; 3]) -> (DVec3, DVec3) {
+    (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]))
 }
 
 fn triangle_approach(a: &[DVec3; 3], b: &[DVec3; 3]) -> Approach {
@@ -478,26 +551,26 @@ fn surface_of_rings(rings: &[Vec<DVec3>]) -> Mesh {
 }
 
 /// What a placed implant touches: per structure, the distance from the implant's surface to the
-/// structure's (0 where they cross or one holds the other) and the volume of the structure
-/// inside the implant.
+/// structure's (0 where the implant holds some of the structure's voxels), the closest points
+/// when apart, and the volume of the structure inside the implant.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Contact {
     pub structure: String,
     pub value: u8,
     pub distance_mm: f64,
+    pub closest: Option<Approach>,
     pub inside_ml: f64,
-    pub on_implant: DVec3,
-    pub on_structure: DVec3,
 }
 
 impl Contact {
     pub fn intersects(&self) -> bool {
-        self.inside_ml > 0.0 || self.distance_mm == 0.0
+        self.distance_mm == 0.0
     }
 }
 
 /// The contacts of the placed implant `placed` with each structure (name, label value, closed
-/// surface) of the label map `labels` on `geometry`, nearest first.
+/// surface) of the label map `labels` on `geometry`, nearest first. The surfaces of structures
+/// the implant holds voxels of are not searched: they touch.
 pub fn contacts(
     placed: &Mesh,
     structures: &[(String, u8, Mesh)],
@@ -510,19 +583,18 @@ pub fn contacts(
     let mut found: Vec<Contact> = structures
         .par_iter()
         .filter_map(|(name, value, surface)| {
-            let approach = surface_approach(placed, surface)?;
             let inside = occupied.get(value).copied().unwrap_or(0);
+            let closest = if inside > 0 {
+                None
+            } else {
+                Some(surface_approach(placed, surface)?)
+            };
             Some(Contact {
                 structure: name.clone(),
                 value: *value,
-                distance_mm: if inside > 0 {
-                    0.0
-                } else {
-                    approach.distance_mm
-                },
+                distance_mm: closest.map_or(0.0, |c| c.distance_mm),
+                closest,
                 inside_ml: inside as f64 * voxel_ml,
-                on_implant: approach.on_a,
-                on_structure: approach.on_b,
             })
         })
         .collect();
