@@ -824,11 +824,16 @@ fn the_phantom_lesson_plays_headless_one_distinct_image_per_step_and_scores_scri
     let steps = loaded.lesson.steps.len();
     let dir = lesson_dir("play");
     let right = dir.join("right.json");
-    std::fs::write(&right, r#"{"who": "A", "answers": [{"step": 1, "choice": 1}, {"step": 4, "point": [-80, 0, 40]}, {"step": 5, "measure": 21.0}]}"#).unwrap();
+    std::fs::write(&right, r#"{"who": "A", "answers": [{"step": 1, "choice": 1}, {"step": 4, "point": [-80, 0, 40]}, {"step": 5, "measure": 21.0}, {"step": 6, "path": {"entry": [-80, -97, 45], "target": [-80, 0, 40]}}]}"#).unwrap();
     let report =
         medxr::commands::lesson::run_headless(&loaded, &dir.join("right"), Some(&right), 192)
             .unwrap();
-    assert!(report.ends_with("score 3/3"), "{report}");
+    assert!(report.ends_with("score 4/4"), "{report}");
+    // The path between the ribs: its clearance from the rib surface, as plan-path measures it.
+    assert!(
+        report.contains("step 7 answer: right Right: the path ends 0.0 mm from the target, 8."),
+        "{report}"
+    );
     let mut previous: Option<Vec<u8>> = None;
     for n in 1..=steps {
         let image = png_pixels(&dir.join(format!("right/step-{n:02}.png")));
@@ -847,12 +852,13 @@ fn the_phantom_lesson_plays_headless_one_distinct_image_per_step_and_scores_scri
             results["score"].as_u64(),
             results["questions"].as_u64()
         ),
-        (Some("A"), Some(3), Some(3))
+        (Some("A"), Some(4), Some(4))
     );
 
-    // Wrong answers: the right lung, a point in the heart, 30 mm.
+    // Wrong answers: the right lung, a point in the heart, 30 mm, a path grazing the rib at
+    // z = 30 mm (its top 5 mm above the path's start, 4.4 mm from the needle's surface).
     let wrong = dir.join("wrong.json");
-    std::fs::write(&wrong, r#"{"who": "B", "answers": [{"step": 1, "choice": 0}, {"step": 4, "point": [25, -35, -15]}, {"step": 5, "measure": 30.0}]}"#).unwrap();
+    std::fs::write(&wrong, r#"{"who": "B", "answers": [{"step": 1, "choice": 0}, {"step": 4, "point": [25, -35, -15]}, {"step": 5, "measure": 30.0}, {"step": 6, "path": {"entry": [-80, -97, 40], "target": [-80, 0, 40]}}]}"#).unwrap();
     let report =
         medxr::commands::lesson::run_headless(&loaded, &dir.join("wrong"), Some(&wrong), 192)
             .unwrap();
@@ -860,7 +866,13 @@ fn the_phantom_lesson_plays_headless_one_distinct_image_per_step_and_scores_scri
         report.contains("step 5 answer: wrong That is the blood pool (contrast), not the tumour."),
         "{report}"
     );
-    assert!(report.ends_with("score 0/3"), "{report}");
+    assert!(
+        report.contains(
+            "step 7 answer: wrong Not yet: it comes 4.4 mm from the rib (5.0 mm is needed)."
+        ),
+        "{report}"
+    );
+    assert!(report.ends_with("score 0/4"), "{report}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -6,7 +6,6 @@ use crate::desktop::lesson::LessonSession;
 use crate::scene::camera::{ProjectionKind, StandardView};
 use crate::scene::lesson::{LoadedLesson, apply_step, dataset};
 use bevy::prelude::*;
-use glam::DVec3;
 use medxr_lessons::{Player, ScriptedAnswers};
 use medxr_segmentation::plugin::SegmentEditor;
 use std::path::{Path, PathBuf};
@@ -163,11 +162,7 @@ pub fn run_headless(
         let scripted: ScriptedAnswers =
             serde_json::from_str(&text).map_err(|e| format!("{}: {e}", answers_path.display()))?;
         let mut player = Player::new(lesson.clone());
-        let structure_at = |p: DVec3| {
-            labels
-                .as_ref()
-                .and_then(|m| m.segment_at(p).map(|s| s.name.clone()))
-        };
+        let anatomy = crate::scene::lesson::LabelAnatomy(labels.as_ref());
         for a in &scripted.answers {
             if a.step >= lesson.steps.len() {
                 return Err(format!(
@@ -178,7 +173,7 @@ pub fn run_headless(
                 ));
             }
             player.current = a.step;
-            match player.answer(a.answer.clone(), &structure_at) {
+            match player.answer(a.answer.clone(), &anatomy) {
                 Some(g) => report.push(format!(
                     "step {} answer: {} {}",
                     a.step + 1,

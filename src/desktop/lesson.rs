@@ -26,6 +26,8 @@ pub struct LessonSession {
     capture: bool,
     choice: usize,
     measure_mm: f64,
+    /// A path question's entry and target, set from the crosshair.
+    path: [Option<DVec3>; 2],
     who: String,
     status: String,
 }
@@ -41,6 +43,7 @@ impl LessonSession {
             capture: false,
             choice: 0,
             measure_mm: 0.0,
+            path: [None; 2],
             who: "student".into(),
             status: String::new(),
         }
@@ -198,11 +201,30 @@ fn lesson_window(
                             }
                         });
                     }
+                    Question::Path { .. } => {
+                        ui.small("put the crosshair on each point (click a 2D view) and set it");
+                        for (n, what) in ["entry", "target"].into_iter().enumerate() {
+                            ui.horizontal(|ui| {
+                                if ui.add_enabled(cursor.0.is_some(), egui::Button::new(format!("set {what}"))).clicked() {
+                                    session.path[n] = cursor.0;
+                                }
+                                match session.path[n] {
+                                    Some(p) => ui.label(format!("({:.0}, {:.0}, {:.0}) mm", p.x, p.y, p.z)),
+                                    None => ui.weak("not set"),
+                                };
+                            });
+                        }
+                        if let [Some(entry), Some(target)] = session.path {
+                            ui.label(format!("{:.1} mm long", entry.distance(target)));
+                            if ui.button("answer").clicked() {
+                                answer = Some(Answer::Path { entry: entry.to_array(), target: target.to_array() });
+                            }
+                        }
+                    }
                 }
                 if let Some(answer) = answer {
-                    let map = editor.map.as_ref();
-                    let structure_at = |p: DVec3| map.and_then(|m| m.segment_at(p).map(|s| s.name.clone()));
-                    session.player.answer(answer, &structure_at);
+                    let anatomy = crate::scene::lesson::LabelAnatomy(editor.map.as_ref());
+                    session.player.answer(answer, &anatomy);
                 }
                 if let Some(graded) = &session.player.answers[current] {
                     let color = if graded.correct { egui::Color32::from_rgb(120, 210, 120) } else { egui::Color32::from_rgb(240, 130, 110) };
@@ -294,7 +316,8 @@ fn lesson_window(
 }
 
 /// Set the current step's question: none, a choice (options one per line, the right one
-/// picked), a structure to point at, or a length to measure.
+/// picked), a structure to point at, a length to measure, or a path to plan (its target, the
+/// tolerance, the needle and the structures to keep clear of).
 fn question_editor(
     ui: &mut egui::Ui,
     question: &mut Option<Question>,
@@ -306,11 +329,12 @@ fn question_editor(
         Some(Question::Choice { .. }) => "choice",
         Some(Question::Point { .. }) => "point",
         Some(Question::Measure { .. }) => "measure",
+        Some(Question::Path { .. }) => "path",
     };
     let mut chosen = kind;
     ui.horizontal(|ui| {
         ui.label("question");
-        for k in ["none", "choice", "point", "measure"] {
+        for k in ["none", "choice", "point", "measure", "path"] {
             ui.selectable_value(&mut chosen, k, k);
         }
     });
@@ -332,6 +356,14 @@ fn question_editor(
                 prompt,
                 value_mm: 10.0,
                 tolerance_mm: 1.0,
+            }),
+            "path" => Some(Question::Path {
+                prompt,
+                target: cursor.unwrap_or(DVec3::ZERO).to_array(),
+                tolerance_mm: 3.0,
+                keep_clear: Vec::new(),
+                margin_mm: 5.0,
+                diameter_mm: 1.2,
             }),
             _ => None,
         };
@@ -398,6 +430,66 @@ fn question_editor(
                         .speed(0.05)
                         .suffix(" mm"),
                 );
+            });
+        }
+        Question::Path {
+            prompt,
+            target,
+            tolerance_mm,
+            keep_clear,
+            margin_mm,
+            diameter_mm,
+        } => {
+            ui.text_edit_singleline(prompt);
+            ui.horizontal(|ui| {
+                ui.label(format!(
+                    "target ({:.0}, {:.0}, {:.0}) mm",
+                    target[0], target[1], target[2]
+                ));
+                if ui
+                    .add_enabled(cursor.is_some(), egui::Button::new("at the crosshair"))
+                    .clicked()
+                    && let Some(p) = cursor
+                {
+                    *target = p.to_array();
+                }
+            });
+            ui.horizontal(|ui| {
+                ui.label("within");
+                ui.add(
+                    egui::DragValue::new(tolerance_mm)
+                        .range(0.1..=100.0)
+                        .speed(0.1)
+                        .suffix(" mm"),
+                );
+                ui.label("needle");
+                ui.add(
+                    egui::DragValue::new(diameter_mm)
+                        .range(0.0..=20.0)
+                        .speed(0.05)
+                        .suffix(" mm"),
+                );
+            });
+            ui.horizontal(|ui| {
+                ui.label("keep");
+                ui.add(
+                    egui::DragValue::new(margin_mm)
+                        .range(0.0..=100.0)
+                        .speed(0.1)
+                        .suffix(" mm"),
+                );
+                ui.label("from:");
+            });
+            ui.horizontal_wrapped(|ui| {
+                for s in structures {
+                    let mut kept = keep_clear.contains(s);
+                    if ui.checkbox(&mut kept, s).changed() {
+                        keep_clear.retain(|k| k != s);
+                        if kept {
+                            keep_clear.push(s.clone());
+                        }
+                    }
+                }
             });
         }
     }

@@ -413,3 +413,28 @@ pub fn capture_step(world: &mut World) -> Step {
     }
     step
 }
+
+/// A lesson's anatomy for grading: its label map's structures at points, and a path's
+/// clearance from a structure's surface (the 0.5 isosurface of its voxels).
+pub struct LabelAnatomy<'a>(pub Option<&'a LabelMap>);
+
+impl medxr_lessons::Anatomy for LabelAnatomy<'_> {
+    fn structure_at(&self, lps: DVec3) -> Option<String> {
+        self.0?.segment_at(lps).map(|s| s.name.clone())
+    }
+
+    fn clearance_mm(
+        &self,
+        entry: DVec3,
+        target: DVec3,
+        diameter_mm: f64,
+        structure: &str,
+    ) -> Option<f64> {
+        let map = self.0?;
+        let value = map.segment_named(structure)?.value;
+        let path = medxr_rehearsal::Trajectory::new(structure, entry, target, diameter_mm).ok()?;
+        let surface = medxr_segmentation::surface::segment_surface(map, value);
+        medxr_rehearsal::trajectory::clearance(&path, structure, value, &surface)
+            .map(|c| c.distance_mm)
+    }
+}

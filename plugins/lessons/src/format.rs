@@ -171,6 +171,20 @@ pub enum Question {
         value_mm: f64,
         tolerance_mm: f64,
     },
+    /// Plan a straight path (a needle, a drill): right when it ends within `tolerance_mm` of
+    /// `target` (LPS mm) and its cylinder of `diameter_mm` keeps `margin_mm` from each of the
+    /// `keep_clear` structures.
+    Path {
+        prompt: String,
+        target: [f64; 3],
+        tolerance_mm: f64,
+        #[serde(default)]
+        keep_clear: Vec<String>,
+        #[serde(default)]
+        margin_mm: f64,
+        #[serde(default = "Question::default_path_diameter")]
+        diameter_mm: f64,
+    },
 }
 
 impl Question {
@@ -178,8 +192,14 @@ impl Question {
         match self {
             Self::Choice { prompt, .. }
             | Self::Point { prompt, .. }
-            | Self::Measure { prompt, .. } => prompt,
+            | Self::Measure { prompt, .. }
+            | Self::Path { prompt, .. } => prompt,
         }
+    }
+
+    /// An 18 G biopsy needle.
+    fn default_path_diameter() -> f64 {
+        1.2
     }
 }
 
@@ -432,6 +452,13 @@ pub fn validate(
         if let Some(Question::Point { structure, .. }) = &step.question {
             named.push(("question.structure", structure.as_str()));
         }
+        if let Some(Question::Path { keep_clear, .. }) = &step.question {
+            named.extend(
+                keep_clear
+                    .iter()
+                    .map(|s| ("question.keep_clear", s.as_str())),
+            );
+        }
         for (field, name) in named {
             if !structures.iter().any(|s| s == name) {
                 let known = if structures.is_empty() {
@@ -465,6 +492,41 @@ pub fn validate(
                     "question.options",
                     "a choice needs at least two options".into(),
                 );
+            }
+            Some(Question::Path {
+                target,
+                tolerance_mm,
+                margin_mm,
+                diameter_mm,
+                ..
+            }) => {
+                let checks = [
+                    (
+                        target.iter().all(|v| v.is_finite()),
+                        "question.target",
+                        "the target must be three finite numbers (LPS mm)",
+                    ),
+                    (
+                        *tolerance_mm > 0.0,
+                        "question.tolerance_mm",
+                        "the tolerance must be positive",
+                    ),
+                    (
+                        *margin_mm >= 0.0,
+                        "question.margin_mm",
+                        "the margin must not be negative",
+                    ),
+                    (
+                        *diameter_mm >= 0.0,
+                        "question.diameter_mm",
+                        "the diameter must not be negative",
+                    ),
+                ];
+                for (ok, field, problem) in checks {
+                    if !ok {
+                        fail(field, field, problem.into());
+                    }
+                }
             }
             Some(Question::Measure { tolerance_mm, .. }) if !(*tolerance_mm > 0.0) => {
                 fail(

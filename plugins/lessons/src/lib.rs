@@ -6,4 +6,4 @@ pub mod format;
 pub mod player;
 
 pub use format::{Lesson, LessonError, Question, Step, parse, to_toml, validate};
-pub use player::{Answer, Player, Results, ScriptedAnswers, grade};
+pub use player::{Anatomy, Answer, Player, Results, ScriptedAnswers, grade};

@@ -15,6 +15,24 @@ pub enum Answer {
     Point([f64; 3]),
     /// The length measured (mm).
     Measure(f64),
+    /// A planned path's entry and target (LPS mm).
+    Path { entry: [f64; 3], target: [f64; 3] },
+}
+
+/// What grading needs of the lesson's anatomy (its label map, which this crate does not read).
+pub trait Anatomy {
+    /// The structure at an LPS point (mm), if any.
+    fn structure_at(&self, lps: DVec3) -> Option<String>;
+    /// The smallest distance (mm) from the cylinder of `diameter_mm` around the segment
+    /// `entry`-`target` to the named structure's surface (0 where it enters it); None when the
+    /// dataset has no such structure.
+    fn clearance_mm(
+        &self,
+        entry: DVec3,
+        target: DVec3,
+        diameter_mm: f64,
+        structure: &str,
+    ) -> Option<f64>;
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -25,12 +43,8 @@ pub struct Graded {
     pub feedback: String,
 }
 
-/// Grade `answer` to `question`. `structure_at` names the structure at an LPS point.
-pub fn grade(
-    question: &Question,
-    answer: &Answer,
-    structure_at: &dyn Fn(DVec3) -> Option<String>,
-) -> (bool, String) {
+/// Grade `answer` to `question` against the lesson's `anatomy`.
+pub fn grade(question: &Question, answer: &Answer, anatomy: &dyn Anatomy) -> (bool, String) {
     match (question, answer) {
         (
             Question::Choice {
@@ -51,7 +65,7 @@ pub fn grade(
             }
         }
         (Question::Point { structure, .. }, Answer::Point(p)) => {
-            match structure_at(DVec3::from_array(*p)) {
+            match anatomy.structure_at(DVec3::from_array(*p)) {
                 Some(found) if &found == structure => {
                     (true, format!("Right: that is the {structure}."))
                 }
@@ -80,6 +94,53 @@ pub fn grade(
                     false,
                     format!("{mm:.1} mm is off: expected {value_mm:.1} ± {tolerance_mm:.1} mm."),
                 )
+            }
+        }
+        (
+            Question::Path {
+                target: aim,
+                tolerance_mm,
+                keep_clear,
+                margin_mm,
+                diameter_mm,
+                ..
+            },
+            Answer::Path { entry, target },
+        ) => {
+            let (entry, target, aim) = (
+                DVec3::from_array(*entry),
+                DVec3::from_array(*target),
+                DVec3::from_array(*aim),
+            );
+            let off = target.distance(aim);
+            let mut problems = Vec::new();
+            if off > *tolerance_mm {
+                problems.push(format!(
+                    "it ends {off:.1} mm from the target (within {tolerance_mm:.1} mm is needed)"
+                ));
+            }
+            let mut kept = Vec::new();
+            for name in keep_clear {
+                match anatomy.clearance_mm(entry, target, *diameter_mm, name) {
+                    Some(d) if d < *margin_mm => problems.push(format!(
+                        "it comes {d:.1} mm from the {name} ({margin_mm:.1} mm is needed)"
+                    )),
+                    Some(d) => kept.push(format!("{d:.1} mm from the {name}")),
+                    None => problems.push(format!("the dataset has no {name} to keep clear of")),
+                }
+            }
+            if problems.is_empty() {
+                let clear = if kept.is_empty() {
+                    String::new()
+                } else {
+                    format!(", {}", kept.join(", "))
+                };
+                (
+                    true,
+                    format!("Right: the path ends {off:.1} mm from the target{clear}."),
+                )
+            } else {
+                (false, format!("Not yet: {}.", problems.join("; ")))
             }
         }
         _ => (
@@ -122,14 +183,10 @@ impl Player {
 
     /// Grade an answer to the current step's question and keep it (a new answer replaces the
     /// old). `None` when the step asks nothing.
-    pub fn answer(
-        &mut self,
-        answer: Answer,
-        structure_at: &dyn Fn(DVec3) -> Option<String>,
-    ) -> Option<&Graded> {
+    pub fn answer(&mut self, answer: Answer, anatomy: &dyn Anatomy) -> Option<&Graded> {
         let step = self.current;
         let question = self.lesson.steps[step].question.as_ref()?;
-        let (correct, feedback) = grade(question, &answer, structure_at);
+        let (correct, feedback) = grade(question, &answer, anatomy);
         self.answers[step] = Some(Graded {
             step,
             answer,

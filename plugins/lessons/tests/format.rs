@@ -131,12 +131,68 @@ fn names_answers_and_structures_are_checked_with_their_lines() {
     assert_eq!((e.line, e.field.as_deref()), (Some(1), Some("format")));
 }
 
+/// A 10 mm tumour at (-80, 0, 40) and a "rib" filling z <= 30 mm.
+struct TumourOverRib;
+
+impl medxr_lessons::Anatomy for TumourOverRib {
+    fn structure_at(&self, p: glam::DVec3) -> Option<String> {
+        (p.distance(glam::DVec3::new(-80.0, 0.0, 40.0)) <= 10.0).then(|| "tumour".to_string())
+    }
+
+    fn clearance_mm(
+        &self,
+        entry: glam::DVec3,
+        target: glam::DVec3,
+        diameter_mm: f64,
+        structure: &str,
+    ) -> Option<f64> {
+        (structure == "rib").then(|| (entry.z.min(target.z) - 30.0 - diameter_mm / 2.0).max(0.0))
+    }
+}
+
+#[test]
+fn a_path_is_right_when_it_reaches_the_target_and_keeps_the_margin() {
+    let question = Question::Path {
+        prompt: "Plan a biopsy of the tumour".into(),
+        target: [-80.0, 0.0, 40.0],
+        tolerance_mm: 3.0,
+        keep_clear: vec!["rib".into()],
+        margin_mm: 5.0,
+        diameter_mm: 2.0,
+    };
+    let path = |entry_z: f64, target: [f64; 3]| Answer::Path {
+        entry: [-80.0, -97.0, entry_z],
+        target,
+    };
+    let (right, feedback) =
+        medxr_lessons::grade(&question, &path(45.0, [-80.0, 1.0, 41.0]), &TumourOverRib);
+    assert!(right, "{feedback}");
+    assert_eq!(
+        feedback,
+        "Right: the path ends 1.4 mm from the target, 10.0 mm from the rib."
+    );
+    // 4 mm above the rib with a 2 mm needle: 3 mm, inside the margin.
+    let (right, feedback) =
+        medxr_lessons::grade(&question, &path(34.0, [-80.0, 0.0, 40.0]), &TumourOverRib);
+    assert!(!right);
+    assert_eq!(
+        feedback,
+        "Not yet: it comes 3.0 mm from the rib (5.0 mm is needed)."
+    );
+    let (right, feedback) =
+        medxr_lessons::grade(&question, &path(45.0, [-80.0, 0.0, 50.0]), &TumourOverRib);
+    assert!(!right);
+    assert!(
+        feedback.contains("ends 10.0 mm from the target"),
+        "{feedback}"
+    );
+    assert!(!medxr_lessons::grade(&question, &Answer::Measure(1.0), &TumourOverRib).0);
+}
+
 #[test]
 fn the_player_grades_right_and_wrong_answers_and_keeps_the_score() {
     let mut player = Player::new(parse(GOOD).unwrap());
-    let at = |p: glam::DVec3| {
-        (p.distance(glam::DVec3::new(-80.0, 0.0, 40.0)) <= 10.0).then(|| "tumour".to_string())
-    };
+    let at = TumourOverRib;
     assert!(
         player.answer(Answer::Choice(0), &at).is_none(),
         "step 0 asks nothing"
