@@ -838,6 +838,26 @@ pub enum BenchCommand {
     /// each series' stacking checked, its middle image decoded for the thumbnail), timed in
     /// this process (`browse_seconds_median S series N images I`).
     Browse(BenchBrowseArgs),
+    /// One burr dab after another on a 512x512x300 CT of the phantom's anatomy, each 1 mm on
+    /// from the last through the chest wall: the CPU work (the removed samples, the changed
+    /// box's texels with the removed voxels empty) and its upload into a 3D texture of the
+    /// volume's size on the present adapter, medians against a 90 Hz frame
+    /// (`resect_cpu_seconds_median`, `resect_upload_seconds_median`,
+    /// `resect_dab_seconds_median`).
+    Resect(BenchResectArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchResectArgs {
+    /// Burr diameter (mm).
+    #[arg(long, default_value_t = 5.0, value_name = "MM")]
+    pub burr: f64,
+    /// Timed dabs.
+    #[arg(long, default_value_t = 60)]
+    pub dabs: usize,
+    /// Time the CPU work only (no adapter needed).
+    #[arg(long)]
+    pub cpu_only: bool,
 }
 
 #[derive(clap::Args, Debug)]

@@ -1218,3 +1218,60 @@ fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_t
         scene.ssd
     );
 }
+
+/// The phantom with what a resection removed set to air, as the viewer shows it.
+fn resected(cut: &medxr_rehearsal::resect::Resection) -> Arc<Volume> {
+    let volume = phantom_volume();
+    let medxr_volume::Voxels::I16(stored) = &volume.voxels else {
+        panic!("the phantom is 16-bit");
+    };
+    let whole = volume.geometry.size.map(|n| 0..=n - 1);
+    let air = *stored.iter().min().unwrap();
+    Arc::new(
+        Volume::new(
+            volume.geometry.clone(),
+            medxr_volume::Voxels::I16(cut.masked(stored, &whole, air)),
+            volume.rescale,
+            volume.modality,
+            "phantom after a resection",
+        )
+        .unwrap(),
+    )
+}
+
+#[test]
+fn after_a_resection_the_ray_marcher_shows_what_lies_behind_the_cut_as_the_cpu_reference_does() {
+    // A 24 mm burr through the anterior chest wall over the heart, from outside the skin (at
+    // y = -110 mm here) to 10 mm short of the heart's front (y = -85 mm).
+    let mut cut = medxr_rehearsal::resect::Resection::new(&phantom_volume().geometry);
+    let (outside, inside) = (
+        DVec3::new(25.0, -125.0, -15.0),
+        DVec3::new(25.0, -95.0, -15.0),
+    );
+    cut.stroke(&[outside, inside], 12.0, None).unwrap();
+    let after = resected(&cut);
+    // Soft tissue composited front to back, framed on the cut.
+    let options = RenderOptions {
+        style: VolumeStyle {
+            preset: Some(Preset::CtSoftTissue),
+            ..VolumeStyle::rendered(Mode::Dvr)
+        },
+        frame: Some((inside, 40.0)),
+        ..RenderOptions::slices(128, StandardView::Anterior, ProjectionKind::Ortho)
+    };
+    let before = render_frame(phantom_volume(), &options).expect("gpu render");
+    let gpu = render_frame(after.clone(), &options).expect("gpu render");
+    let cpu = render_frame_cpu(after, &options).expect("cpu render");
+    assert_shows_the_volume_as_the_cpu_does("iso after a resection", &gpu, &cpu);
+    // In the hole the rays pass the removed skin, fat and muscle and reach the heart.
+    let hole = gpu.pixel_at_lps(inside).unwrap();
+    let skin = before.pixel_at_lps(inside).unwrap();
+    let apart = (0..3)
+        .map(|c| hole[c].abs_diff(skin[c]) as u32)
+        .sum::<u32>();
+    println!("pixel over the cut: {skin:?} before, {hole:?} after");
+    assert!(apart > 30, "{skin:?} before, {hole:?} after");
+    // Away from the cut the surface is untouched.
+    let away = DVec3::new(25.0 - 30.0, -100.0, -15.0 - 30.0);
+    assert_eq!(gpu.pixel_at_lps(away), before.pixel_at_lps(away));
+}

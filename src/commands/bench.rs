@@ -46,6 +46,161 @@ pub fn run(command: BenchCommand) -> Result<(), String> {
         BenchCommand::Mesh(args) => mesh(&args, &crate::load_volume(&args.source)?),
         BenchCommand::Drr(args) => drr(&args, &crate::load_volume(&args.source)?),
         BenchCommand::Browse(args) => browse(&args),
+        BenchCommand::Resect(args) => resect(&args),
+    }
+}
+
+/// Median of `seconds` (not empty).
+fn median(mut seconds: Vec<f64>) -> f64 {
+    seconds.sort_by(f64::total_cmp);
+    seconds[seconds.len() / 2]
+}
+
+fn resect(args: &crate::cli::BenchResectArgs) -> Result<(), String> {
+    use glam::DVec3;
+    use medxr_rehearsal::resect::Resection;
+    if !(args.burr.is_finite() && args.burr > 0.0) || args.dabs == 0 {
+        return Err("--burr must be a positive size in mm and --dabs at least 1".into());
+    }
+    let size = [512, 512, 300];
+    let ct = medxr_volume::phantom::sampled(size, DVec3::new(0.7, 0.7, 1.0));
+    let medxr_volume::Voxels::I16(stored) = &ct.voxels else {
+        return Err("the phantom is stored as 16-bit integers".into());
+    };
+    let empty = stored.iter().copied().min().unwrap_or(i16::MIN);
+    println!(
+        "volume {}x{}x{} ({})",
+        size[0], size[1], size[2], ct.description
+    );
+    let upload = if args.cpu_only {
+        None
+    } else {
+        Some(TextureUpload::new(size)?)
+    };
+    if let Some(u) = &upload {
+        println!("adapter {}", u.adapter);
+    }
+    let mut cut = Resection::new(&ct.geometry);
+    let radius = args.burr / 2.0;
+    // From the anterior skin over the right lung back through the chest wall and the lung to
+    // the tumour: fat, muscle, rib, lung and tumour, new tissue at every dab.
+    let start = DVec3::new(-80.0, -100.0, 30.0);
+    let (mut cpu, mut gpu, mut voxels) = (Vec::new(), Vec::new(), Vec::new());
+    for n in 0..args.dabs {
+        let at = start + DVec3::Y * n as f64;
+        let began = Instant::now();
+        let report = cut
+            .stroke(&[at], radius, None)
+            .map_err(|e| format!("dab {n}: {e}"))?;
+        let texels = report
+            .changed
+            .as_ref()
+            .map(|within| (within.clone(), cut.masked(stored, within, empty)));
+        cpu.push(began.elapsed().as_secs_f64());
+        voxels.push(report.removed_voxels as f64);
+        if let (Some(u), Some((within, texels))) = (&upload, &texels) {
+            let began = Instant::now();
+            u.write(within, texels);
+            gpu.push(began.elapsed().as_secs_f64());
+        } else if upload.is_some() {
+            gpu.push(0.0);
+        }
+    }
+    let cpu_median = median(cpu.clone());
+    println!("resect_cpu_seconds_median {cpu_median:.6}");
+    println!("removed_voxels_per_dab_median {:.0}", median(voxels));
+    let dab = if upload.is_some() {
+        let upload_median = median(gpu.clone());
+        println!("resect_upload_seconds_median {upload_median:.6}");
+        median(cpu.iter().zip(&gpu).map(|(c, g)| c + g).collect())
+    } else {
+        cpu_median
+    };
+    println!(
+        "resect_dab_seconds_median {dab:.6} fits_90hz {}",
+        dab < FRAME_BUDGET_90HZ_SECONDS
+    );
+    Ok(())
+}
+
+/// A 16-bit 3D texture of a volume's size on the present adapter, written a box at a time as
+/// the viewer's volume texture is after an edit.
+struct TextureUpload {
+    adapter: String,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    texture: wgpu::Texture,
+}
+
+impl TextureUpload {
+    fn new([nx, ny, nz]: [usize; 3]) -> Result<Self, String> {
+        let adapter_name = crate::gpu::probe_adapter()?;
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+            backends: crate::gpu::backends(),
+            ..wgpu::InstanceDescriptor::new_without_display_handle_from_env()
+        });
+        let adapter = bevy::tasks::block_on(
+            instance.request_adapter(&wgpu::RequestAdapterOptions::default()),
+        )
+        .map_err(|e| format!("no adapter: {e}"))?;
+        let (device, queue) =
+            bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+                required_limits: adapter.limits(),
+                ..Default::default()
+            }))
+            .map_err(|e| format!("no device on {adapter_name}: {e}"))?;
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("bench resect volume"),
+            size: wgpu::Extent3d {
+                width: nx as u32,
+                height: ny as u32,
+                depth_or_array_layers: nz as u32,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D3,
+            // The viewer's format for 16-bit CT where normalised textures are missing: same bytes.
+            format: wgpu::TextureFormat::R16Sint,
+            usage: wgpu::TextureUsages::COPY_DST | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        Ok(Self {
+            adapter: adapter_name,
+            device,
+            queue,
+            texture,
+        })
+    }
+
+    /// Write `texels` (i fastest) into the box `within` and wait until the GPU has them.
+    fn write(&self, within: &medxr_rehearsal::resect::IndexBox, texels: &[i16]) {
+        let count = |a: usize| within[a].clone().count() as u32;
+        let bytes: Vec<u8> = texels.iter().flat_map(|v| v.to_le_bytes()).collect();
+        self.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d {
+                    x: *within[0].start() as u32,
+                    y: *within[1].start() as u32,
+                    z: *within[2].start() as u32,
+                },
+                aspect: wgpu::TextureAspect::All,
+            },
+            &bytes,
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(count(0) * 2),
+                rows_per_image: Some(count(1)),
+            },
+            wgpu::Extent3d {
+                width: count(0),
+                height: count(1),
+                depth_or_array_layers: count(2),
+            },
+        );
+        self.queue.submit([]);
+        let _ = self.device.poll(wgpu::PollType::wait_indefinitely());
     }
 }
 

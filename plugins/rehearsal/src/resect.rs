@@ -22,7 +22,13 @@ pub struct StrokeReport {
     pub removed_ml: f64,
     /// Protected voxels the burr reached and left in place.
     pub protected_contact: usize,
+    /// The index box (i, j, k) of the voxels the stroke took past half removed: what a renderer
+    /// of the volume uploads again. None when no voxel changed.
+    pub changed: Option<IndexBox>,
 }
+
+/// Inclusive index ranges along i, j and k.
+pub type IndexBox = [std::ops::RangeInclusive<usize>; 3];
 
 /// Why a stroke cannot be made as given.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -123,6 +129,8 @@ impl Resection {
         let mut contact = 0;
         let mut new_samples = 0u32;
         let mut newly_removed = 0;
+        let [nx, ny, _] = self.geometry.size;
+        let mut changed: Option<([usize; 3], [usize; 3])> = None;
         for (n, bits) in swept {
             if protected.is_some_and(|mask| mask[n]) {
                 contact += 1;
@@ -136,13 +144,22 @@ impl Resection {
             new_samples += (after & !before).count_ones();
             let was_removed = self.removed[n];
             self.set_samples(n, after);
-            newly_removed += (self.removed[n] && !was_removed) as usize;
+            if self.removed[n] && !was_removed {
+                newly_removed += 1;
+                let at = [n % nx, (n / nx) % ny, n / (nx * ny)];
+                let (lo, hi) = changed.get_or_insert((at, at));
+                for a in 0..3 {
+                    lo[a] = lo[a].min(at[a]);
+                    hi[a] = hi[a].max(at[a]);
+                }
+            }
             changes.push((n, before, after));
         }
         let report = StrokeReport {
             removed_voxels: newly_removed,
             removed_ml: new_samples as f64 / ALL_SAMPLES as f64 * self.voxel_ml(),
             protected_contact: contact,
+            changed: changed.map(|(lo, hi)| std::array::from_fn(|a| lo[a]..=hi[a])),
         };
         self.done.push(changes);
         self.undone.clear();
@@ -214,6 +231,26 @@ impl Resection {
         }
         self.done.push(stroke);
         true
+    }
+
+    /// The voxels of `within` (i fastest, then j, then k) taken from `values` (the grid's, in its
+    /// linear order), the removed ones replaced by `empty`: what a renderer shows of the box.
+    pub fn masked<T: Copy>(&self, values: &[T], within: &IndexBox, empty: T) -> Vec<T> {
+        let g = &self.geometry;
+        let mut out = Vec::with_capacity(within.iter().map(|r| r.clone().count()).product());
+        for k in within[2].clone() {
+            for j in within[1].clone() {
+                let row = g.linear_index(*within[0].start(), j, k);
+                let count = within[0].clone().count();
+                out.extend(
+                    values[row..row + count]
+                        .iter()
+                        .zip(&self.removed[row..row + count])
+                        .map(|(&v, &gone)| if gone { empty } else { v }),
+                );
+            }
+        }
+        out
     }
 
     /// The removed volume in ml under each label value of `labels` (on the same grid), for the
@@ -316,6 +353,28 @@ mod tests {
                 expected: g.voxel_count()
             })
         );
+    }
+
+    #[test]
+    fn a_stroke_reports_the_box_it_changed_and_the_masked_box_shows_it_empty() {
+        // A 1 mm grid from -30 mm: a 3 mm dab at the origin, voxel (30, 30, 30), takes the
+        // voxels more than half inside it, those 2 mm or less along an axis: 28..=32.
+        let g = grid(1.0);
+        let mut cut = Resection::new(&g);
+        let report = cut.stroke(&[DVec3::ZERO], 3.0, None).unwrap();
+        let changed = report.changed.clone().expect("voxels removed");
+        assert_eq!(changed, [28..=32, 28..=32, 28..=32], "{report:?}");
+        let values: Vec<i16> = (0..g.voxel_count()).map(|n| n as i16).collect();
+        let masked = cut.masked(&values, &changed, -1000);
+        assert_eq!(masked.len(), 5 * 5 * 5);
+        // The centre voxel is gone; the box's corner, 3.5 mm out, is kept.
+        let at = |i: usize, j: usize, k: usize| masked[(i - 28) + 5 * ((j - 28) + 5 * (k - 28))];
+        assert_eq!(at(30, 30, 30), -1000);
+        assert_eq!(at(28, 28, 28), values[g.linear_index(28, 28, 28)]);
+        let gone = masked.iter().filter(|&&v| v == -1000).count();
+        assert_eq!(gone, report.removed_voxels);
+        // Nothing more to take: no box.
+        assert_eq!(cut.stroke(&[DVec3::ZERO], 3.0, None).unwrap().changed, None);
     }
 
     #[test]
