@@ -410,7 +410,7 @@ pub struct ResectArgs {
 #[derive(Subcommand, Debug)]
 pub enum ImplantCommand {
     /// Place a model and report its pose and contacts.
-    Place(ImplantPlaceArgs),
+    Place(Box<ImplantPlaceArgs>),
     /// Write a bone screw (cortical thread, conical tip, round head; tip at the origin, axis
     /// along +z) as .stl, .obj, .ply or .glb.
     Screw(ScrewArgs),

@@ -15,11 +15,11 @@ pub fn data_dir() -> Option<PathBuf> {
         .ok()
         .and_then(|e| e.canonicalize().ok());
     let named = std::env::var_os(DATA_DIR_VARIABLE).map(PathBuf::from);
-    data_dir_among(&candidates(
-        named,
-        exe.as_deref(),
-        Path::new(env!("CARGO_MANIFEST_DIR")),
-    ))
+    // Under cargo the source tree is the one cargo runs from: a build directory shared by two
+    // checkouts may hold this crate compiled in the other.
+    let source = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from);
+    data_dir_among(&candidates(named, exe.as_deref(), &source))
 }
 
 /// The places looked in, in order: the folder named by the environment, the installed share

@@ -769,7 +769,7 @@ fn an_installed_binary_finds_the_sample_lessons_in_its_share_folder_by_name() {
     let installed = lessons.canonicalize().unwrap().join("phantom-thorax.toml");
     assert_eq!(
         String::from_utf8_lossy(&found.stdout),
-        format!("{}: ok, 6 steps, 3 questions\n", installed.display())
+        format!("{}: ok, 7 steps, 4 questions\n", installed.display())
     );
     let missing = run("no-such-lesson");
     assert!(!missing.status.success());
@@ -793,7 +793,7 @@ fn lesson_check_accepts_the_samples_and_reports_broken_lessons_by_line_and_field
     assert!(
         String::from_utf8(output.stdout)
             .unwrap()
-            .ends_with("ok, 6 steps, 3 questions\n")
+            .ends_with("ok, 7 steps, 4 questions\n")
     );
 
     let dir = scratch_dir("lesson");
