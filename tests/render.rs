@@ -1275,3 +1275,60 @@ fn after_a_resection_the_ray_marcher_shows_what_lies_behind_the_cut_as_the_cpu_r
     let away = DVec3::new(25.0 - 30.0, -100.0, -15.0 - 30.0);
     assert_eq!(gpu.pixel_at_lps(away), before.pixel_at_lps(away));
 }
+
+#[test]
+fn the_viewers_burr_writes_only_the_changed_box_into_the_volume_texture_and_shows_the_cut() {
+    use medxr::scene::rehearsal::Rehearsal;
+    use medxr::scene::tools::ToolState;
+    use medxr_gestures::tools::{Hand, ToolEvent};
+    let options = RenderOptions {
+        style: VolumeStyle {
+            preset: Some(Preset::CtSoftTissue),
+            ..VolumeStyle::rendered(Mode::Dvr)
+        },
+        frame: Some((DVec3::new(25.0, -95.0, -15.0), 40.0)),
+        ..RenderOptions::slices(128, StandardView::Anterior, ProjectionKind::Ortho)
+    };
+    let mut renderer =
+        medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
+    let before = renderer.capture(None).unwrap();
+    // The burr held down while it moves from outside the skin into the chest wall, frame by
+    // frame, as the tools report it.
+    renderer.world_mut().insert_resource(ToolState::default());
+    let dabs: Vec<DVec3> = (0..=30)
+        .map(|n| DVec3::new(25.0, -125.0 + n as f64, -15.0))
+        .collect();
+    {
+        let world = renderer.world_mut();
+        world.resource_mut::<Rehearsal>().burr_diameter_mm = 24.0;
+        let mut desk = world.resource_mut::<ToolState>();
+        desk.rehearsal_events
+            .extend(dabs.iter().map(|&lps| ToolEvent::Burred {
+                hand: Hand::Right,
+                lps,
+            }));
+        desk.rehearsal_events
+            .push(ToolEvent::BurrLifted { hand: Hand::Right });
+    }
+    let after = renderer.capture(None).unwrap();
+    // The same cut made whole, its volume uploaded whole.
+    let mut cut = medxr_rehearsal::resect::Resection::new(&phantom_volume().geometry);
+    cut.stroke(&dabs, 12.0, None).unwrap();
+    let whole = render_frame(resected(&cut), &options).expect("gpu render");
+    let removed = renderer
+        .world_mut()
+        .resource::<Rehearsal>()
+        .cut
+        .as_ref()
+        .map(|c| c.removed_ml())
+        .unwrap();
+    assert!((removed - cut.removed_ml()).abs() < 1e-9, "{removed} ml");
+    let (mean, p99) = difference(&after.rgba, &whole.rgba);
+    println!("in place vs whole upload: mean {mean:.3}/255, 99th percentile {p99}/255");
+    assert!(
+        mean < 0.05 && p99 <= 1,
+        "mean {mean}, 99th percentile {p99}"
+    );
+    let inside = DVec3::new(25.0, -95.0, -15.0);
+    assert_ne!(after.pixel_at_lps(inside), before.pixel_at_lps(inside));
+}

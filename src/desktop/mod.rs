@@ -9,6 +9,7 @@ pub mod lesson;
 pub mod loading;
 pub mod measure;
 pub mod panel;
+pub mod rehearse;
 pub mod rendering;
 pub mod rt;
 pub mod sections;
@@ -113,6 +114,7 @@ impl PluginGroup for DesktopUiPlugins {
             .add(rendering::RenderingUiPlugin)
             .add(segment::SegmentationUiPlugin)
             .add(measure::ToolsUiPlugin)
+            .add(rehearse::RehearseUiPlugin)
             .add(lesson::LessonUiPlugin {
                 dataset: self.dataset,
             })

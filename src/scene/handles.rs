@@ -3,6 +3,7 @@
 //! the active beam's gantry and couch. The tools report grabs of these points; here they become
 //! plane tilts, crop fractions and beam angles.
 
+use crate::scene::rehearsal::Rehearsal;
 use crate::scene::tools::ToolState;
 use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps, crop_fraction};
 use bevy::prelude::*;
@@ -24,6 +25,8 @@ pub enum HandleTarget {
     CropCorner(usize),
     Gantry,
     Couch,
+    /// The rehearsal's implant, at its model's centre.
+    Implant,
 }
 
 /// What a held handle's target was when the hand took hold.
@@ -32,6 +35,7 @@ enum Start {
     Slice { normal: DVec3 },
     Crop,
     Beam(BeamPose),
+    Implant,
 }
 
 /// This frame's handles (their index is the id the tools report) and the one held.
@@ -47,10 +51,14 @@ pub fn collect_handles(
     style: Res<VolumeStyle>,
     slices: Query<(Entity, &SliceView)>,
     rt: Option<Res<RtScene>>,
+    rehearsal: Res<Rehearsal>,
     mut handles: ResMut<GrabHandles>,
     mut desk: ResMut<ToolState>,
 ) {
     let mut list = Vec::new();
+    if let Some(implant) = &rehearsal.implant {
+        list.push((HandleTarget::Implant, implant.handle_lps()));
+    }
     if let Some(shown) = shown.0.as_ref() {
         let g = &shown.volume.geometry;
         let centre = g.center_lps();
@@ -102,6 +110,8 @@ pub fn apply_handles(
     mut style: ResMut<VolumeStyle>,
     mut slices: Query<&mut SliceView>,
     mut rt: Option<ResMut<RtScene>>,
+    mut rehearsal: ResMut<Rehearsal>,
+    editor: Res<medxr_segmentation::plugin::SegmentEditor>,
     mut handles: ResMut<GrabHandles>,
     mut desk: ResMut<ToolState>,
 ) {
@@ -120,6 +130,10 @@ pub fn apply_handles(
                     HandleTarget::Gantry | HandleTarget::Couch => {
                         rt.as_ref().and_then(|rt| rt.pose).map(Start::Beam)
                     }
+                    HandleTarget::Implant => rehearsal.implant.as_mut().map(|implant| {
+                        implant.held = Some((implant.pose, implant.handle_lps()));
+                        Start::Implant
+                    }),
                 };
                 handles.held = start.map(|s| (target, s));
             }
@@ -127,6 +141,12 @@ pub fn apply_handles(
                 let Some((target, start)) = handles.held else {
                     continue;
                 };
+                if let (HandleTarget::Implant, Some(implant)) = (target, rehearsal.implant.as_mut())
+                    && let Some((pose, held_at)) = implant.held
+                {
+                    implant.pose = pose.carried(held_at, lps, turn);
+                    continue;
+                }
                 move_target(
                     target,
                     start,
@@ -138,7 +158,15 @@ pub fn apply_handles(
                     &mut rt,
                 );
             }
-            ToolEvent::HandleReleased { .. } => handles.held = None,
+            ToolEvent::HandleReleased { .. } => {
+                if let Some((HandleTarget::Implant, _)) = handles.held
+                    && let Some(implant) = rehearsal.implant.as_mut()
+                {
+                    implant.held = None;
+                    crate::scene::rehearsal::start_contacts(implant, editor.map.as_ref());
+                }
+                handles.held = None;
+            }
             _ => {}
         }
     }
@@ -228,6 +256,8 @@ mod tests {
             })
             .insert_resource(rt)
             .init_resource::<ToolState>()
+            .init_resource::<Rehearsal>()
+            .init_resource::<medxr_segmentation::plugin::SegmentEditor>()
             .init_resource::<GrabHandles>()
             .add_systems(Update, (collect_handles, apply_handles).chain());
         let plane = app
@@ -276,6 +306,7 @@ mod tests {
                     &[frame],
                     volume.as_deref(),
                     None,
+                    None,
                     0.011,
                 );
             }
@@ -286,6 +317,50 @@ mod tests {
     fn handle_of(app: &App, target: HandleTarget) -> DVec3 {
         let handles = app.world().resource::<GrabHandles>();
         handles.list.iter().find(|(t, _)| *t == target).unwrap().1
+    }
+
+    #[test]
+    fn a_hand_carries_and_turns_the_implant_held_at_its_centre() {
+        let (mut app, _) = app();
+        app.init_resource::<Annotations>();
+        let screw =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/screw-4.5x40.stl");
+        app.world_mut()
+            .resource_mut::<Rehearsal>()
+            .load_implant(&screw, DVec3::ZERO)
+            .unwrap();
+        app.update();
+        let placement = Placement::default();
+        let held = handle_of(&app, HandleTarget::Implant);
+        let at = placement.world_of(held);
+        // Carried 30 mm to the patient's left (room +X) turning 90 degrees about the room's
+        // vertical: the screw's axis, along the patient's left, turns to point anteriorly.
+        let turn = DQuat::from_rotation_y(90f64.to_radians());
+        feed(
+            &mut app,
+            &[
+                hand(at, DQuat::IDENTITY, 1.0),
+                hand(at + DVec3::X * 0.03, turn, 1.0),
+                hand(at + DVec3::X * 0.03, turn, 0.0),
+            ],
+        );
+        let rehearsal = app.world().resource::<Rehearsal>();
+        let implant = rehearsal.implant.as_ref().unwrap();
+        assert!(implant.held.is_none(), "let go");
+        let moved = implant.handle_lps();
+        assert!(
+            (moved - (held + DVec3::new(30.0, 0.0, 0.0))).length() < 1e-6,
+            "{moved}"
+        );
+        let axis = implant.pose.rotation * DVec3::Z;
+        assert!(
+            (axis - placement.turn_in_lps(turn) * DVec3::X).length() < 1e-9,
+            "{axis}"
+        );
+        assert!(
+            axis.y.abs() > 0.999,
+            "points along anterior-posterior: {axis}"
+        );
     }
 
     #[test]

@@ -4,6 +4,7 @@ pub mod camera;
 pub mod handles;
 pub mod lesson;
 pub mod plugins;
+pub mod rehearsal;
 pub mod tools;
 
 use crate::scene::camera::{HomeFocus, OrbitCamera, ProjectionKind, StandardView, apply_orbit};

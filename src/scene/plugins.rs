@@ -18,6 +18,7 @@ impl Plugin for MedxrScenePlugins {
             crate::scene::lesson::LessonScenePlugin,
             medxr_segmentation::plugin::SegmentationPlugin,
             medxr_radiotherapy::plugin::RadiotherapyPlugin,
+            crate::scene::rehearsal::RehearsalPlugin,
         ));
     }
 }

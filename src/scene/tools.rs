@@ -5,6 +5,7 @@
 
 use crate::scene::camera::OrbitCamera;
 use crate::scene::lesson::Annotations;
+use crate::scene::rehearsal::Rehearsal;
 use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps};
 use bevy::prelude::*;
 use glam::DVec3;
@@ -47,6 +48,8 @@ pub struct ToolState {
     /// What a grab can take hold of this frame, and what the tools did with it.
     pub handles: Vec<Handle>,
     pub handle_events: Vec<ToolEvent>,
+    /// The path and burr tools' events, for the rehearsal.
+    pub rehearsal_events: Vec<ToolEvent>,
 }
 
 impl ToolState {
@@ -122,6 +125,7 @@ impl Default for ToolState {
             panel_events: Vec::new(),
             handles: Vec::new(),
             handle_events: Vec::new(),
+            rehearsal_events: Vec::new(),
         }
     }
 }
@@ -136,6 +140,7 @@ pub fn mouse_as_hand(
     cameras: Query<(&Camera, &GlobalTransform), With<OrbitCamera>>,
     shown: Res<ShownVolume>,
     style: Res<VolumeStyle>,
+    rehearsal: Res<Rehearsal>,
     mut desk: ResMut<ToolState>,
     mut labels: ResMut<Annotations>,
 ) {
@@ -174,18 +179,21 @@ pub fn mouse_as_hand(
         frame,
         &shown,
         &style,
+        &rehearsal,
         time.delta_secs_f64(),
     );
 }
 
 /// A live frame (the mouse's, or the XR devices'): recorded when a recording runs, then through
-/// the tools on the volume on show, inside the Rendering section's crop box.
+/// the tools on the volume on show, inside the Rendering section's crop box and outside what
+/// the burr cut away.
 pub(crate) fn record_and_feed(
     desk: &mut ToolState,
     labels: &mut Annotations,
     frame: DeviceFrame,
     shown: &ShownVolume,
     style: &VolumeStyle,
+    rehearsal: &Rehearsal,
     dt: f64,
 ) {
     if let Some(recorded) = &mut desk.recording {
@@ -193,7 +201,8 @@ pub(crate) fn record_and_feed(
     }
     let volume = shown.0.as_ref().map(|s| s.volume.clone());
     let crop = volume.as_deref().map(|v| crop_box(v, style));
-    feed(desk, labels, &[frame], volume.as_deref(), crop, dt);
+    let removed = volume.as_ref().and_then(|v| rehearsal.removed_from(v));
+    feed(desk, labels, &[frame], volume.as_deref(), crop, removed, dt);
 }
 
 /// The Rendering section's crop box, as an LPS box (low, high corners).
@@ -210,6 +219,7 @@ pub(crate) fn crop_box(volume: &medxr_volume::Volume, style: &VolumeStyle) -> (D
 pub fn replay_tick(
     time: Res<Time>,
     shown: Res<ShownVolume>,
+    rehearsal: Res<Rehearsal>,
     mut desk: ResMut<ToolState>,
     mut labels: ResMut<Annotations>,
 ) {
@@ -227,12 +237,14 @@ pub fn replay_tick(
     let crop = player.recording.crop.map(|[a, b]| (a, b));
     let finished = player.finished();
     let volume = shown.0.as_ref().map(|s| s.volume.clone());
+    let removed = volume.as_ref().and_then(|v| rehearsal.removed_from(v));
     feed(
         &mut desk,
         &mut labels,
         &frames,
         volume.as_deref(),
         crop,
+        removed,
         time.delta_secs_f64(),
     );
     if finished {
@@ -249,12 +261,14 @@ pub(crate) fn feed(
     frames: &[DeviceFrame],
     volume: Option<&medxr_volume::Volume>,
     crop: Option<(DVec3, DVec3)>,
+    removed: Option<&[bool]>,
     dt: f64,
 ) {
     let targets = Targets {
         volume,
         iso: desk.iso,
         crop,
+        removed,
         meshes: Vec::new(),
         handles: desk.handles.clone(),
     };
@@ -288,6 +302,13 @@ pub(crate) fn feed(
                 }
                 ToolEvent::HandleGrabbed { .. } | ToolEvent::HandleReleased { .. } => {
                     desk.handle_events.push(event.clone());
+                }
+                ToolEvent::Burred { .. } => {
+                    desk.rehearsal_events.push(event);
+                    continue;
+                }
+                ToolEvent::PathPlanned { .. } | ToolEvent::BurrLifted { .. } => {
+                    desk.rehearsal_events.push(event.clone());
                 }
                 _ => {}
             }

@@ -165,6 +165,7 @@ impl Recording {
             volume,
             iso: self.iso,
             crop: self.crop.map(|[a, b]| (a, b)),
+            removed: None,
             meshes: Vec::new(),
             handles,
         };

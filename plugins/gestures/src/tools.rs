@@ -59,6 +59,8 @@ pub struct Targets<'a> {
     pub iso: f64,
     /// Volume picks only inside this LPS box (low, high corners).
     pub crop: Option<(DVec3, DVec3)>,
+    /// Voxels cut away (the volume's linear order): volume picks pass through them.
+    pub removed: Option<&'a [bool]>,
     pub meshes: Vec<&'a RayMesh>,
     /// Things a grab takes hold of instead of the scene when the hand is at one.
     pub handles: Vec<Handle>,
@@ -637,9 +639,7 @@ pub fn pick(ray: &Ray, targets: &Targets) -> Option<DVec3> {
         .fold(None, |best: Option<f64>, t| {
             Some(best.map_or(t, |b| b.min(t)))
         });
-    let volume = targets
-        .volume
-        .and_then(|v| volume_hit(v, ray, targets.iso, targets.crop));
+    let volume = targets.volume.and_then(|v| volume_hit(v, ray, targets));
     match (mesh, volume) {
         (Some(m), Some(v)) => Some(ray.at(m.min(v))),
         (Some(t), None) | (None, Some(t)) => Some(ray.at(t)),
@@ -647,17 +647,29 @@ pub fn pick(ray: &Ray, targets: &Targets) -> Option<DVec3> {
     }
 }
 
-/// Where the ray first reaches `iso` inside the volume (and the crop box), refined by bisection.
-fn volume_hit(volume: &Volume, ray: &Ray, iso: f64, crop: Option<(DVec3, DVec3)>) -> Option<f64> {
-    let (mut lo, mut hi) = volume.geometry.bounds_lps();
-    if let Some((a, b)) = crop {
+/// Where the ray first reaches the iso value inside the volume (and the crop box, outside what
+/// was cut away), refined by bisection.
+fn volume_hit(volume: &Volume, ray: &Ray, targets: &Targets) -> Option<f64> {
+    let iso = targets.iso;
+    let g = &volume.geometry;
+    let (mut lo, mut hi) = g.bounds_lps();
+    if let Some((a, b)) = targets.crop {
         lo = lo.max(a.min(b));
         hi = hi.min(a.max(b));
     }
     let (t0, t1) =
         medxr_volume::geometry::ray_box(ray.origin, ray.direction, lo, hi, f64::INFINITY)?;
     let step = 0.25 * volume.geometry.spacing.min_element();
-    let value = |t: f64| volume.sample_lps(ray.at(t));
+    let cut = |p: DVec3| {
+        targets.removed.is_some_and(|removed| {
+            g.nearest_voxel(p)
+                .is_some_and(|[i, j, k]| removed[g.linear_index(i, j, k)])
+        })
+    };
+    let value = |t: f64| {
+        let p = ray.at(t);
+        if cut(p) { None } else { volume.sample_lps(p) }
+    };
     let mut previous = t0;
     let mut t = t0;
     while t <= t1 {
@@ -714,6 +726,7 @@ mod tests {
             volume: Some(v),
             iso: 0.0,
             crop: None,
+            removed: None,
             meshes: Vec::new(),
             handles: Vec::new(),
         }
@@ -747,6 +760,7 @@ mod tests {
             volume: None,
             iso: 0.0,
             crop: None,
+            removed: None,
             meshes: Vec::new(),
             handles: Vec::new(),
         }
@@ -1265,6 +1279,7 @@ mod tests {
             volume: None,
             iso: 0.0,
             crop: None,
+            removed: None,
             meshes: Vec::new(),
             handles: vec![
                 Handle {
@@ -1342,6 +1357,7 @@ mod tests {
             volume: None,
             iso: 0.0,
             crop: None,
+            removed: None,
             meshes: Vec::new(),
             handles: vec![Handle { id: 1, lps: corner }],
         };
@@ -1406,6 +1422,7 @@ mod tests {
             volume: Some(&phantom),
             iso: -370.0,
             crop: Some((c - DVec3::splat(15.0), c + DVec3::splat(15.0))),
+            removed: None,
             meshes: Vec::new(),
             handles: Vec::new(),
         };

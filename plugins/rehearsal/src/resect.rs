@@ -97,6 +97,28 @@ impl Resection {
         radius_mm: f64,
         protected: Option<&[bool]>,
     ) -> Result<StrokeReport, ResectError> {
+        self.sweep(points, radius_mm, protected, false)
+    }
+
+    /// As [`Resection::stroke`], but part of the last stroke (undone and redone with it): a
+    /// burr held down while it moves, frame by frame.
+    pub fn extend(
+        &mut self,
+        points: &[DVec3],
+        radius_mm: f64,
+        protected: Option<&[bool]>,
+    ) -> Result<StrokeReport, ResectError> {
+        let merge = !self.done.is_empty();
+        self.sweep(points, radius_mm, protected, merge)
+    }
+
+    fn sweep(
+        &mut self,
+        points: &[DVec3],
+        radius_mm: f64,
+        protected: Option<&[bool]>,
+        merge: bool,
+    ) -> Result<StrokeReport, ResectError> {
         if !(radius_mm.is_finite() && radius_mm > 0.0) {
             return Err(ResectError::Radius(radius_mm));
         }
@@ -129,8 +151,7 @@ impl Resection {
         let mut contact = 0;
         let mut new_samples = 0u32;
         let mut newly_removed = 0;
-        let [nx, ny, _] = self.geometry.size;
-        let mut changed: Option<([usize; 3], [usize; 3])> = None;
+        let mut flipped = Vec::new();
         for (n, bits) in swept {
             if protected.is_some_and(|mask| mask[n]) {
                 contact += 1;
@@ -146,12 +167,7 @@ impl Resection {
             self.set_samples(n, after);
             if self.removed[n] && !was_removed {
                 newly_removed += 1;
-                let at = [n % nx, (n / nx) % ny, n / (nx * ny)];
-                let (lo, hi) = changed.get_or_insert((at, at));
-                for a in 0..3 {
-                    lo[a] = lo[a].min(at[a]);
-                    hi[a] = hi[a].max(at[a]);
-                }
+                flipped.push(n);
             }
             changes.push((n, before, after));
         }
@@ -159,11 +175,51 @@ impl Resection {
             removed_voxels: newly_removed,
             removed_ml: new_samples as f64 / ALL_SAMPLES as f64 * self.voxel_ml(),
             protected_contact: contact,
-            changed: changed.map(|(lo, hi)| std::array::from_fn(|a| lo[a]..=hi[a])),
+            changed: self.box_of(flipped),
         };
-        self.done.push(changes);
+        match self.done.last_mut() {
+            Some(last) if merge => last.extend(changes),
+            _ => self.done.push(changes),
+        }
         self.undone.clear();
         Ok(report)
+    }
+
+    /// The index box of the voxels `voxels` (linear indices); None for none.
+    fn box_of(&self, voxels: impl IntoIterator<Item = usize>) -> Option<IndexBox> {
+        let [nx, ny, _] = self.geometry.size;
+        let mut bounds: Option<([usize; 3], [usize; 3])> = None;
+        for n in voxels {
+            let at = [n % nx, (n / nx) % ny, n / (nx * ny)];
+            let (lo, hi) = bounds.get_or_insert((at, at));
+            for a in 0..3 {
+                lo[a] = lo[a].min(at[a]);
+                hi[a] = hi[a].max(at[a]);
+            }
+        }
+        bounds.map(|(lo, hi)| std::array::from_fn(|a| lo[a]..=hi[a]))
+    }
+
+    /// Sets each voxel's samples to `before` (undo) or `after` (redo) of `stroke`: the box of
+    /// the voxels whose removal changed.
+    fn revert(&mut self, stroke: &[(usize, u64, u64)], undo: bool) -> Option<IndexBox> {
+        let was: Vec<bool> = stroke.iter().map(|&(n, ..)| self.removed[n]).collect();
+        if undo {
+            for &(n, before, _) in stroke.iter().rev() {
+                self.set_samples(n, before);
+            }
+        } else {
+            for &(n, _, after) in stroke {
+                self.set_samples(n, after);
+            }
+        }
+        let flipped: Vec<usize> = stroke
+            .iter()
+            .zip(was)
+            .filter(|((n, ..), was)| self.removed[*n] != *was)
+            .map(|((n, ..), _)| *n)
+            .collect();
+        self.box_of(flipped)
     }
 
     /// The voxels (linear indices) with samples within `radius` of the segment a-b, and which.
@@ -209,28 +265,21 @@ impl Resection {
         found
     }
 
-    /// Puts back what the last stroke removed; false when there is nothing to undo.
-    pub fn undo(&mut self) -> bool {
-        let Some(stroke) = self.done.pop() else {
-            return false;
-        };
-        for &(n, before, _) in stroke.iter().rev() {
-            self.set_samples(n, before);
-        }
+    /// Puts back what the last stroke removed: None when there is nothing to undo, else the box
+    /// of the voxels that came back (None inside when none did).
+    pub fn undo(&mut self) -> Option<Option<IndexBox>> {
+        let stroke = self.done.pop()?;
+        let changed = self.revert(&stroke, true);
         self.undone.push(stroke);
-        true
+        Some(changed)
     }
 
-    /// Removes again what the last undo put back; false when there is nothing to redo.
-    pub fn redo(&mut self) -> bool {
-        let Some(stroke) = self.undone.pop() else {
-            return false;
-        };
-        for &(n, _, after) in &stroke {
-            self.set_samples(n, after);
-        }
+    /// Removes again what the last undo put back, as [`Resection::undo`] reports.
+    pub fn redo(&mut self) -> Option<Option<IndexBox>> {
+        let stroke = self.undone.pop()?;
+        let changed = self.revert(&stroke, false);
         self.done.push(stroke);
-        true
+        Some(changed)
     }
 
     /// The voxels of `within` (i fastest, then j, then k) taken from `values` (the grid's, in its
@@ -314,11 +363,32 @@ mod tests {
             (0, 0.0),
             "inside what the first stroke removed"
         );
-        assert!(cut.undo() && cut.undo());
+        // The dab changed no voxel; undoing the stroke brings back the box it took.
+        assert_eq!(cut.undo(), Some(None));
+        assert_eq!(cut.undo(), Some(report.changed.clone()));
         assert_eq!(cut.removed_ml(), 0.0);
-        assert!(cut.redo());
+        assert_eq!(cut.redo(), Some(report.changed.clone()));
         assert!((cut.removed_ml() - report.removed_ml).abs() < 1e-12);
-        assert!(cut.redo() && !cut.redo());
+        assert!(cut.redo().is_some() && cut.redo().is_none());
+    }
+
+    #[test]
+    fn a_stroke_extended_frame_by_frame_is_undone_whole() {
+        let mut cut = Resection::new(&grid(1.0));
+        let at = |x: f64| DVec3::new(x, 0.13, 0.21);
+        let whole = cut
+            .stroke(&[at(-6.0), at(6.0)], 2.0, None)
+            .unwrap()
+            .removed_ml;
+        cut.undo();
+        cut.stroke(&[at(-6.0)], 2.0, None).unwrap();
+        for x in [-4.0, -2.0, 0.0, 2.0, 4.0, 6.0] {
+            cut.extend(&[at(x - 2.0), at(x)], 2.0, None).unwrap();
+        }
+        assert!((cut.removed_ml() - whole).abs() < 1e-12);
+        assert!(cut.undo().is_some());
+        assert_eq!(cut.removed_ml(), 0.0);
+        assert!(cut.undo().is_none());
     }
 
     #[test]

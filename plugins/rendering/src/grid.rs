@@ -153,6 +153,52 @@ impl VolumeGrid {
         }
     }
 
+    /// The texels of the box at grid index `origin` of `size` (i fastest) as the texture holds
+    /// them, those of the voxels `emptied` names (by linear index) set to the grid's lowest
+    /// value: what a cut writes into the texture in place. None on a downsampled grid, whose
+    /// texels each average several voxels, or for a box off the grid.
+    pub fn texels_of_box(
+        &self,
+        origin: [usize; 3],
+        size: [usize; 3],
+        emptied: impl Fn(usize) -> bool,
+    ) -> Option<Vec<u8>> {
+        if self.downsampled != 1 || (0..3).any(|a| origin[a] + size[a] > self.size[a]) {
+            return None;
+        }
+        let bytes = self.texel_bytes();
+        let width = bytes.len() / self.texel_count();
+        let lowest: Vec<u8> = match &self.texels {
+            Texels::Quantized(_) => vec![0; width],
+            Texels::Stored(volume) => {
+                let r = volume.rescale;
+                let raw = ((self.lo - r.intercept) / r.slope).round();
+                match &volume.voxels {
+                    Voxels::U8(_) => vec![raw as u8],
+                    Voxels::I8(_) => vec![raw as i8 as u8],
+                    Voxels::U16(_) => (raw as u16).to_le_bytes().to_vec(),
+                    Voxels::I16(_) => (raw as i16).to_le_bytes().to_vec(),
+                    _ => unreachable!("only 8- and 16-bit voxels are used as they are"),
+                }
+            }
+        };
+        let [nx, ny, _] = self.size;
+        let mut out = Vec::with_capacity(size.iter().product::<usize>() * width);
+        for k in origin[2]..origin[2] + size[2] {
+            for j in origin[1]..origin[1] + size[1] {
+                for i in origin[0]..origin[0] + size[0] {
+                    let n = i + nx * (j + ny * k);
+                    if emptied(n) {
+                        out.extend_from_slice(&lowest);
+                    } else {
+                        out.extend_from_slice(&bytes[n * width..(n + 1) * width]);
+                    }
+                }
+            }
+        }
+        Some(out)
+    }
+
     /// Texels on the grid.
     pub fn texel_count(&self) -> usize {
         self.size.iter().product()

@@ -76,12 +76,36 @@ impl VolumeTextures {
     }
 }
 
+/// A box of texels (as [`VolumeGrid::texels_of_box`] gives them) to write into a volume's
+/// texture in place: a cut shown without uploading the volume again.
+pub struct TexelBox {
+    pub origin: [usize; 3],
+    pub size: [usize; 3],
+    pub bytes: Vec<u8>,
+}
+
+/// Texel boxes waiting for the render world, by the volume texture they go to (a
+/// [`VolumeTextures::volume`]). Both worlds hold the same queue.
+#[derive(Resource, Clone, Default)]
+pub struct TexelEdits(pub Arc<std::sync::Mutex<Vec<(AssetId<Image>, TexelBox)>>>);
+
+impl TexelEdits {
+    pub fn push(&self, texture: AssetId<Image>, edit: TexelBox) {
+        self.0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .push((texture, edit));
+    }
+}
+
 pub struct VolumeRenderingPlugin;
 
 impl Plugin for VolumeRenderingPlugin {
     fn build(&self, app: &mut App) {
         let caps = DeviceCaps::default();
+        let edits = TexelEdits::default();
         app.insert_resource(caps.clone())
+            .insert_resource(edits.clone())
             .add_systems(
                 Update,
                 adapt_quality.run_if(resource_exists::<AdaptiveQuality>),
@@ -102,6 +126,7 @@ impl Plugin for VolumeRenderingPlugin {
         };
         render_app
             .insert_resource(caps)
+            .insert_resource(edits)
             .insert_resource(RayMarchShader(shader))
             .init_resource::<RayMarchUniforms>()
             .init_resource::<UploadTimings>()
@@ -110,7 +135,9 @@ impl Plugin for VolumeRenderingPlugin {
             .add_systems(
                 Render,
                 (
-                    upload_volumes.in_set(RenderSystems::PrepareResources),
+                    (upload_volumes, upload_edits)
+                        .chain()
+                        .in_set(RenderSystems::PrepareResources),
                     prepare_draws.in_set(RenderSystems::PrepareBindGroups),
                     report_first_frames.in_set(RenderSystems::Cleanup),
                 ),
@@ -282,6 +309,58 @@ fn upload_volumes(
             .push((start, start.elapsed(), v.grid.texel_bytes().len()));
         uploaded.insert(v.volume);
     }
+}
+
+/// Write the waiting texel boxes into their volume textures (those not on the GPU yet wait).
+fn upload_edits(
+    edits: Res<TexelEdits>,
+    images: Res<RenderAssets<GpuImage>>,
+    queue: Res<RenderQueue>,
+) {
+    let mut waiting = edits
+        .0
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    waiting.retain(|(texture, edit)| {
+        let Some(image) = images.get(*texture) else {
+            return true;
+        };
+        let format = image.texture_descriptor.format;
+        let [nx, ny, nz] = edit.size;
+        let half: Vec<u8>;
+        let data = if format == TextureFormat::R16Float {
+            // Quantised 16-bit steps as half floats of the same normalised value.
+            half = bytemuck::cast_slice::<u8, u16>(&edit.bytes)
+                .iter()
+                .flat_map(|&q| {
+                    half::f16::from_f32(q as f32 / 65535.0)
+                        .to_bits()
+                        .to_le_bytes()
+                })
+                .collect();
+            &half
+        } else {
+            &edit.bytes
+        };
+        let texel = data.len() / (nx * ny * nz).max(1);
+        let mut target = image.texture.as_image_copy();
+        target.origin = Origin3d {
+            x: edit.origin[0] as u32,
+            y: edit.origin[1] as u32,
+            z: edit.origin[2] as u32,
+        };
+        queue.write_texture(
+            target,
+            data,
+            TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some((nx * texel) as u32),
+                rows_per_image: Some(ny as u32),
+            },
+            extent(edit.size),
+        );
+        false
+    });
 }
 
 /// Volume textures uploaded this frame: when the upload began, how long it took, its bytes.

@@ -1,0 +1,383 @@
+//! Procedure rehearsal in the viewer, for the mouse, the controllers and the hands alike: paths
+//! planned with the path tool (their clearance from the segmentation's structures worked out in
+//! the background), the burr cutting the shown volume (the box it changed written into the
+//! volume texture in place, picks passing through the cut, undone stroke by stroke), and an
+//! implant that a grab carries and turns, its contacts worked out when it is let go.
+
+use crate::scene::ShownVolume;
+use bevy::prelude::*;
+use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
+use glam::DVec3;
+use medxr_gestures::tools::ToolEvent;
+use medxr_rehearsal::implant::{Contact, Pose, contacts, model_centre, placed};
+use medxr_rehearsal::resect::{IndexBox, Resection};
+use medxr_rehearsal::trajectory::{Clearance, TooClose, Trajectory};
+use medxr_rendering::plugin::{TexelBox, TexelEdits, VolumeTextures};
+use medxr_segmentation::LabelMap;
+use medxr_segmentation::plugin::SegmentEditor;
+use medxr_volume::Volume;
+use medxr_volume::plugin::PatientVolume;
+use std::sync::Arc;
+
+/// A planned path and, once worked out, its clearance from each structure.
+pub struct PlannedPath {
+    pub path: Trajectory,
+    pub clearances: Option<Vec<(Clearance, Vec<TooClose>)>>,
+    task: Option<Task<Vec<(Clearance, Vec<TooClose>)>>>,
+}
+
+/// The implant in the scene: its model (mm), its pose, the entity showing it, and while a hand
+/// holds it, its pose and the hand's point when the hand took hold.
+pub struct PlacedImplant {
+    pub name: String,
+    pub model: Arc<medxr_mesh::Mesh>,
+    pub pose: Pose,
+    pub held: Option<(Pose, DVec3)>,
+    pub contacts: Option<Vec<Contact>>,
+    entity: Option<Entity>,
+    task: Option<Task<Vec<Contact>>>,
+}
+
+impl PlacedImplant {
+    /// Where a hand takes hold of it: its model's box centre, placed.
+    pub fn handle_lps(&self) -> DVec3 {
+        self.pose.apply(model_centre(&self.model))
+    }
+}
+
+#[derive(Resource)]
+pub struct Rehearsal {
+    pub path_diameter_mm: f64,
+    pub margin_mm: f64,
+    pub burr_diameter_mm: f64,
+    /// Structures of the segmentation the burr must not remove.
+    pub protect: Vec<String>,
+    pub paths: Vec<PlannedPath>,
+    /// What the burr removed from the shown volume, and that volume.
+    pub cut: Option<Resection>,
+    cut_of: Option<Arc<Volume>>,
+    /// The burr's last centre while select is held.
+    pub burr_at: Option<DVec3>,
+    protected: Option<Vec<bool>>,
+    pub implant: Option<PlacedImplant>,
+    /// The model the Load button places.
+    pub model_path: String,
+    /// What happened last (a stroke's removed volume, a file written, an error).
+    pub status: Vec<String>,
+}
+
+impl Default for Rehearsal {
+    fn default() -> Self {
+        Self {
+            path_diameter_mm: 1.2,
+            margin_mm: 5.0,
+            burr_diameter_mm: 5.0,
+            protect: Vec::new(),
+            paths: Vec::new(),
+            cut: None,
+            cut_of: None,
+            burr_at: None,
+            protected: None,
+            implant: None,
+            model_path: crate::data::asset("models/screw-4.5x40.stl")
+                .display()
+                .to_string(),
+            status: Vec::new(),
+        }
+    }
+}
+
+impl Rehearsal {
+    /// The voxels cut away from `volume`, when the cut is of it.
+    pub fn removed_from(&self, volume: &Arc<Volume>) -> Option<&[bool]> {
+        let same = self.cut_of.as_ref().is_some_and(|v| Arc::ptr_eq(v, volume));
+        self.cut.as_ref().filter(|_| same).map(Resection::removed)
+    }
+
+    pub fn say(&mut self, line: String) {
+        self.status.push(line);
+        let excess = self.status.len().saturating_sub(6);
+        self.status.drain(..excess);
+    }
+
+    /// Place the model at `path` at the volume's centre, its axis along the patient's left.
+    pub fn load_implant(&mut self, path: &std::path::Path, centre: DVec3) -> Result<(), String> {
+        let model = medxr_mesh::readers::read(path)?;
+        if model.triangles.is_empty() {
+            return Err(format!("{}: the model has no triangles", path.display()));
+        }
+        let pose = Pose::aligned(centre, centre + DVec3::X).expect("two distinct points");
+        let name = path
+            .file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+        let entity = self.implant.take().and_then(|old| old.entity);
+        self.implant = Some(PlacedImplant {
+            name,
+            model: Arc::new(model),
+            pose,
+            held: None,
+            contacts: None,
+            entity,
+            task: None,
+        });
+        Ok(())
+    }
+}
+
+/// The box of `cut` as texels of `textures`' grid with the removed voxels empty, queued for the
+/// volume texture.
+fn upload_box(cut: &Resection, within: &IndexBox, textures: &VolumeTextures, edits: &TexelEdits) {
+    let origin = [0, 1, 2].map(|a| *within[a].start());
+    let size = [0, 1, 2].map(|a| within[a].clone().count());
+    let removed = cut.removed();
+    if let Some(bytes) = textures.grid.texels_of_box(origin, size, |n| removed[n]) {
+        edits.push(
+            textures.volume.id(),
+            TexelBox {
+                origin,
+                size,
+                bytes,
+            },
+        );
+    }
+}
+
+/// The voxels of the named structures of `map`.
+fn protected_voxels(map: &LabelMap, names: &[String]) -> Vec<bool> {
+    let values: Vec<u8> = names
+        .iter()
+        .filter_map(|n| map.segment_named(n).map(|s| s.value))
+        .collect();
+    map.labels().iter().map(|l| values.contains(l)).collect()
+}
+
+/// The rehearsal in every medxr app: its state, the tools' events applied, background results
+/// taken in, the implant shown.
+pub struct RehearsalPlugin;
+
+impl Plugin for RehearsalPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<Rehearsal>().add_systems(
+            Update,
+            (apply_rehearsal_events, poll_rehearsal_tasks, show_implant).chain(),
+        );
+    }
+}
+
+/// The tools' path and burr events applied to the rehearsal.
+pub fn apply_rehearsal_events(
+    shown: Res<ShownVolume>,
+    editor: Res<SegmentEditor>,
+    textures: Query<&VolumeTextures, With<PatientVolume>>,
+    edits: Res<TexelEdits>,
+    desk: Option<ResMut<crate::scene::tools::ToolState>>,
+    mut rehearsal: ResMut<Rehearsal>,
+) {
+    let events = desk.map_or_else(Vec::new, |mut d| std::mem::take(&mut d.rehearsal_events));
+    let Some(volume) = shown.0.as_ref().map(|s| s.volume.clone()) else {
+        return;
+    };
+    if !rehearsal
+        .cut_of
+        .as_ref()
+        .is_some_and(|v| Arc::ptr_eq(v, &volume))
+    {
+        // A new volume: its own cut, its own paths.
+        rehearsal.cut = None;
+        rehearsal.cut_of = Some(volume.clone());
+        rehearsal.paths.clear();
+        rehearsal.burr_at = None;
+    }
+    let map = editor
+        .map
+        .as_ref()
+        .filter(|m| m.geometry == volume.geometry);
+    for event in events {
+        match event {
+            ToolEvent::PathPlanned { entry, target } => {
+                let name = format!("path {}", rehearsal.paths.len() + 1);
+                match Trajectory::new(name, entry, target, rehearsal.path_diameter_mm) {
+                    Ok(path) => {
+                        let task = map.cloned().map(|map| {
+                            let (path, margin) = (path.clone(), rehearsal.margin_mm);
+                            AsyncComputeTaskPool::get().spawn(async move {
+                                crate::commands::plan_path::clearances(&path, &map, margin)
+                            })
+                        });
+                        rehearsal.paths.push(PlannedPath {
+                            path,
+                            clearances: None,
+                            task,
+                        });
+                    }
+                    Err(e) => rehearsal.say(format!("no path: {e}")),
+                }
+            }
+            ToolEvent::Burred { lps, .. } => {
+                let radius = rehearsal.burr_diameter_mm / 2.0;
+                let starting = rehearsal.burr_at.is_none();
+                if starting {
+                    rehearsal.protected = map
+                        .filter(|_| !rehearsal.protect.is_empty())
+                        .map(|m| protected_voxels(m, &rehearsal.protect));
+                }
+                let from = rehearsal.burr_at.unwrap_or(lps);
+                let Rehearsal { cut, protected, .. } = &mut *rehearsal;
+                let cut = cut.get_or_insert_with(|| Resection::new(&volume.geometry));
+                let report = if starting {
+                    cut.stroke(&[lps], radius, protected.as_deref())
+                } else {
+                    cut.extend(&[from, lps], radius, protected.as_deref())
+                };
+                rehearsal.burr_at = Some(lps);
+                match report {
+                    Ok(report) => {
+                        if let (Some(within), Ok(t)) = (&report.changed, textures.single())
+                            && let Some(cut) = &rehearsal.cut
+                        {
+                            upload_box(cut, within, t, &edits);
+                        }
+                    }
+                    Err(e) => rehearsal.say(format!("burr: {e}")),
+                }
+            }
+            ToolEvent::BurrLifted { .. } => {
+                rehearsal.burr_at = None;
+                if let Some(ml) = rehearsal.cut.as_ref().map(Resection::removed_ml) {
+                    rehearsal.say(format!("removed {ml:.3} ml in all"));
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Undo (or redo) the last burr stroke, the texture updated where it changed.
+pub fn undo_stroke(
+    rehearsal: &mut Rehearsal,
+    redo: bool,
+    textures: Option<&VolumeTextures>,
+    edits: &TexelEdits,
+) {
+    let Some(cut) = rehearsal.cut.as_mut() else {
+        return;
+    };
+    let changed = if redo { cut.redo() } else { cut.undo() };
+    match (changed, textures) {
+        (Some(Some(within)), Some(t)) => upload_box(cut, &within, t, edits),
+        (None, _) => rehearsal.say(format!("nothing to {}", if redo { "redo" } else { "undo" })),
+        _ => {}
+    }
+}
+
+/// Background results in: paths' clearances, the implant's contacts.
+pub fn poll_rehearsal_tasks(mut rehearsal: ResMut<Rehearsal>) {
+    for planned in &mut rehearsal.paths {
+        if let Some(task) = &mut planned.task
+            && let Some(found) = check_ready(task)
+        {
+            planned.clearances = Some(found);
+            planned.task = None;
+        }
+    }
+    if let Some(implant) = &mut rehearsal.implant
+        && let Some(task) = &mut implant.task
+        && let Some(found) = check_ready(task)
+    {
+        implant.contacts = Some(found);
+        implant.task = None;
+    }
+}
+
+/// Work out the implant's contacts with the segmentation's structures in the background.
+pub fn start_contacts(implant: &mut PlacedImplant, map: Option<&LabelMap>) {
+    implant.contacts = None;
+    let Some(map) = map.cloned() else {
+        implant.task = None;
+        return;
+    };
+    let (model, pose) = (implant.model.clone(), implant.pose);
+    implant.task = Some(AsyncComputeTaskPool::get().spawn(async move {
+        let surfaces = crate::commands::implant::structure_surfaces(&map);
+        contacts(
+            &placed(&model, &pose),
+            &surfaces,
+            map.labels(),
+            &map.geometry,
+        )
+    }));
+}
+
+/// The implant's entity: spawned with its mesh when placed, moved with its pose.
+pub fn show_implant(
+    mut commands: Commands,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut materials: ResMut<Assets<StandardMaterial>>,
+    mut rehearsal: ResMut<Rehearsal>,
+    mut transforms: Query<&mut Transform>,
+) {
+    let Some(implant) = rehearsal.implant.as_mut() else {
+        return;
+    };
+    let axes = medxr_volume::coords::lps_axes_in_world();
+    let rotation = (axes * implant.pose.rotation * axes.inverse()).as_quat();
+    let transform = Transform {
+        translation: medxr_volume::lps_to_bevy(implant.pose.translation),
+        rotation,
+        ..default()
+    };
+    match implant.entity.and_then(|e| transforms.get_mut(e).ok()) {
+        Some(mut shown) => {
+            if *shown != transform {
+                *shown = transform;
+            }
+        }
+        None => {
+            let mesh = meshes.add(medxr_mesh::plugin::bevy_mesh(&implant.model));
+            let material = materials.add(StandardMaterial {
+                base_color: Color::srgb(0.75, 0.78, 0.82),
+                metallic: 0.6,
+                perceptual_roughness: 0.35,
+                ..default()
+            });
+            implant.entity = Some(
+                commands
+                    .spawn((
+                        Mesh3d(mesh),
+                        MeshMaterial3d(material),
+                        transform,
+                        Name::new("implant"),
+                    ))
+                    .id(),
+            );
+        }
+    }
+}
+
+/// Paths as lines (red where within the margin of a structure), their ends as dots, and the
+/// burr's sphere while it cuts.
+pub fn draw_rehearsal(mut gizmos: Gizmos, rehearsal: Res<Rehearsal>) {
+    let bevy = medxr_volume::lps_to_bevy;
+    let (clear, near) = (Color::srgb(0.3, 0.9, 0.4), Color::srgb(1.0, 0.25, 0.2));
+    for planned in &rehearsal.paths {
+        let p = &planned.path;
+        gizmos.line(bevy(p.entry), bevy(p.target), clear);
+        for stretch in planned.clearances.iter().flatten().flat_map(|(_, s)| s) {
+            gizmos.line(
+                bevy(p.point_at(stretch.from_mm)),
+                bevy(p.point_at(stretch.to_mm)),
+                near,
+            );
+        }
+        for end in [p.entry, p.target] {
+            gizmos.sphere(Isometry3d::from_translation(bevy(end)), 0.002, clear);
+        }
+    }
+    if let Some(at) = rehearsal.burr_at {
+        gizmos.sphere(
+            Isometry3d::from_translation(bevy(at)),
+            (rehearsal.burr_diameter_mm / 2000.0) as f32,
+            Color::srgb(1.0, 0.6, 0.1),
+        );
+    }
+}
