@@ -76,8 +76,13 @@ fn rehearse_window(
     crate::windows::floating_window(ctx, "Rehearse", 2)
         .default_open(false)
         .default_width(330.0)
+        // Fitted to what it shows each frame (up to the scroll area's height), not to the
+        // first frame it was opened on.
+        .resizable(false)
         .show(ctx, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| {
+            // Taller than the view leaves: scrolled, never cut off.
+            let room = ui.ctx().content_rect().height() - 140.0;
+            egui::ScrollArea::vertical().max_height(room.max(200.0)).show(ui, |ui| {
             let mut tool = desk.tools.tool;
             ui.horizontal(|ui| {
                 ui.selectable_value(&mut tool, Tool::Path, "path");

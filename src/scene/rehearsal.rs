@@ -224,10 +224,18 @@ pub fn apply_rehearsal_events(
                 let from = rehearsal.burr_at.unwrap_or(lps);
                 let Rehearsal { cut, protected, .. } = &mut *rehearsal;
                 let cut = cut.get_or_insert_with(|| Resection::new(&volume.geometry));
-                let report = if starting {
-                    cut.stroke(&[lps], radius, protected.as_deref())
+                // A burr sweeps from its last place to this one; one that jumps (the mouse's
+                // first hit moving onto a deeper surface) is set down there instead, rather
+                // than tunnelling through what lies between.
+                let points = if from.distance(lps) <= 2.0 * radius {
+                    vec![from, lps]
                 } else {
-                    cut.extend(&[from, lps], radius, protected.as_deref())
+                    vec![lps]
+                };
+                let report = if starting {
+                    cut.stroke(&points, radius, protected.as_deref())
+                } else {
+                    cut.extend(&points, radius, protected.as_deref())
                 };
                 rehearsal.burr_at = Some(lps);
                 match report {

@@ -395,6 +395,9 @@ impl Tools {
         targets: &Targets,
     ) -> Option<ToolEvent> {
         match (input.select, previous.select) {
+            // The mouse's burr stays where it is while the mouse does: each frame's first hit
+            // would otherwise drill on through what the last frame cut.
+            (true, true) if input.grip.is_none() && input.pointer == previous.pointer => None,
             (true, _) => {
                 let lps = self.tip(input, &input.pointer?, targets)?;
                 Some(ToolEvent::Burred { hand, lps })
