@@ -131,14 +131,17 @@ pub fn place(args: &ImplantPlaceArgs) -> Result<String, String> {
     })
 }
 
+/// `v` rounded to `decimals`, and 0 rather than -0 when it rounds to nothing: two poses that
+/// print alike are alike.
+pub fn tidy(v: f64, decimals: i32) -> f64 {
+    let scale = 10f64.powi(decimals);
+    let r = (v * scale).round() / scale;
+    if r == 0.0 { 0.0 } else { r }
+}
+
 /// The pose's matrix, one row a line, as the report and the replay print it (rotations to
-/// 4 decimals, translations to 3, no `-0`: two poses that print alike are alike).
+/// 4 decimals, translations to 3).
 pub fn matrix_lines(pose: &Pose) -> Vec<String> {
-    let tidy = |v: f64, decimals: i32| {
-        let scale = 10f64.powi(decimals);
-        let r = (v * scale).round() / scale;
-        if r == 0.0 { 0.0 } else { r }
-    };
     pose.rows()
         .iter()
         .map(|r| {

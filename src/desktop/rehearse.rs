@@ -222,8 +222,16 @@ fn rehearse_window(
             if let Some(implant) = &rehearsal.implant {
                 ui.small("Shift+right-drag its orange handle to move and turn it");
                 ui.label(format!("{}: pose (model mm to LPS mm)", implant.name));
-                for row in crate::commands::implant::matrix_lines(&implant.pose) {
-                    ui.monospace(row);
+                // Rotation to 3 decimals and translation to 0.1 mm fit the window's width.
+                let tidy = crate::commands::implant::tidy;
+                for r in implant.pose.rows().iter().take(3) {
+                    ui.monospace(format!(
+                        "{:6.3} {:6.3} {:6.3} {:7.1}",
+                        tidy(r[0], 3),
+                        tidy(r[1], 3),
+                        tidy(r[2], 3),
+                        tidy(r[3], 1)
+                    ));
                 }
                 match &implant.contacts {
                     Some(found) => {
