@@ -325,42 +325,61 @@ fn upload_edits(
         let Some(image) = images.get(*texture) else {
             return true;
         };
-        let format = image.texture_descriptor.format;
-        let [nx, ny, nz] = edit.size;
-        let half: Vec<u8>;
-        let data = if format == TextureFormat::R16Float {
-            // Quantised 16-bit steps as half floats of the same normalised value.
-            half = bytemuck::cast_slice::<u8, u16>(&edit.bytes)
-                .iter()
-                .flat_map(|&q| {
-                    half::f16::from_f32(q as f32 / 65535.0)
-                        .to_bits()
-                        .to_le_bytes()
-                })
-                .collect();
-            &half
-        } else {
-            &edit.bytes
-        };
-        let texel = data.len() / (nx * ny * nz).max(1);
-        let mut target = image.texture.as_image_copy();
-        target.origin = Origin3d {
-            x: edit.origin[0] as u32,
-            y: edit.origin[1] as u32,
-            z: edit.origin[2] as u32,
-        };
-        queue.write_texture(
-            target,
-            data,
-            TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some((nx * texel) as u32),
-                rows_per_image: Some(ny as u32),
-            },
-            extent(edit.size),
+        write_box(
+            &queue,
+            &image.texture,
+            image.texture_descriptor.format,
+            edit.origin,
+            edit.size,
+            &edit.bytes,
         );
         false
     });
+}
+
+/// Write `bytes` (the grid's texels, i fastest) into the box of `texture` at `origin` of
+/// `size`; quantised 16-bit steps go in as half floats of the same normalised value where the
+/// texture is `R16Float`.
+fn write_box(
+    queue: &RenderQueue,
+    texture: &Texture,
+    format: TextureFormat,
+    origin: [usize; 3],
+    size: [usize; 3],
+    bytes: &[u8],
+) {
+    let half: Vec<u8>;
+    let data = if format == TextureFormat::R16Float {
+        half = bytemuck::cast_slice::<u8, u16>(bytes)
+            .iter()
+            .flat_map(|&q| {
+                half::f16::from_f32(q as f32 / 65535.0)
+                    .to_bits()
+                    .to_le_bytes()
+            })
+            .collect();
+        &half
+    } else {
+        bytes
+    };
+    let [nx, ny, nz] = size;
+    let texel = data.len() / (nx * ny * nz).max(1);
+    let mut target = texture.as_image_copy();
+    target.origin = Origin3d {
+        x: origin[0] as u32,
+        y: origin[1] as u32,
+        z: origin[2] as u32,
+    };
+    queue.write_texture(
+        target,
+        data,
+        TexelCopyBufferLayout {
+            offset: 0,
+            bytes_per_row: Some((nx * texel) as u32),
+            rows_per_image: Some(ny as u32),
+        },
+        extent(size),
+    );
 }
 
 /// Volume textures uploaded this frame: when the upload began, how long it took, its bytes.
@@ -392,31 +411,15 @@ fn upload_grid(
     let texel = bytes.len() / grid.texel_count();
     let plane = nx * ny * texel;
     let planes_per_slab = (UPLOAD_SLAB_BYTES / plane).max(1);
-    let mut half = Vec::new();
     for first in (0..nz).step_by(planes_per_slab) {
         let last = (first + planes_per_slab).min(nz);
-        let mut data = &bytes[first * plane..last * plane];
-        if format == TextureFormat::R16Float {
-            // Quantised 16-bit steps as half floats of the same normalised value.
-            half.clear();
-            half.extend(bytemuck::cast_slice::<u8, u16>(data).iter().flat_map(|&q| {
-                half::f16::from_f32(q as f32 / 65535.0)
-                    .to_bits()
-                    .to_le_bytes()
-            }));
-            data = &half;
-        }
-        let mut target = texture.as_image_copy();
-        target.origin.z = first as u32;
-        queue.write_texture(
-            target,
-            data,
-            TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some((nx * texel) as u32),
-                rows_per_image: Some(ny as u32),
-            },
-            extent([nx, ny, last - first]),
+        write_box(
+            queue,
+            texture,
+            format,
+            [0, 0, first],
+            [nx, ny, last - first],
+            &bytes[first * plane..last * plane],
         );
         // Each write is staged in memory until a submission has run: submit and wait, so
         // one slab's staging is alive at a time instead of a copy of the whole volume.
