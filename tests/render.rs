@@ -1317,10 +1317,10 @@ fn the_viewers_burr_writes_only_the_changed_box_into_the_volume_texture_and_show
     let whole = render_frame(resected(&cut), &options).expect("gpu render");
     let removed = renderer
         .world_mut()
-        .resource::<Rehearsal>()
+        .resource::<ToolState>()
         .cut
         .as_ref()
-        .map(|c| c.removed_ml())
+        .map(|c| c.resection.removed_ml())
         .unwrap();
     assert!((removed - cut.removed_ml()).abs() < 1e-9, "{removed} ml");
     let (mean, p99) = difference(&after.rgba, &whole.rgba);

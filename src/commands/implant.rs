@@ -4,14 +4,10 @@
 
 use crate::cli::{ImplantPlaceArgs, ScrewArgs};
 use glam::DVec3;
-use medxr_mesh::Mesh;
 use medxr_rehearsal::implant::{
     Contact, Pose, contacts, from_itk_tfm, from_pose_json, placed, screw as screw_model,
     to_itk_tfm, to_pose_json,
 };
-use medxr_segmentation::LabelMap;
-use medxr_segmentation::surface::segment_surface;
-use rayon::prelude::*;
 use serde_json::json;
 use std::path::Path;
 
@@ -52,14 +48,6 @@ pub fn read_pose(path: &Path) -> Result<Pose, String> {
         from_pose_json(&text)
     };
     pose.map_err(|e| format!("{}: {e}", path.display()))
-}
-
-/// The surface of every structure of `map` (name, value, surface), as the contacts need them.
-pub fn structure_surfaces(map: &LabelMap) -> Vec<(String, u8, Mesh)> {
-    map.segments()
-        .par_iter()
-        .map(|s| (s.name.clone(), s.value, segment_surface(map, s.value)))
-        .collect()
 }
 
 pub fn place(args: &ImplantPlaceArgs) -> Result<String, String> {
@@ -106,7 +94,7 @@ pub fn place(args: &ImplantPlaceArgs) -> Result<String, String> {
     let found = match &structures {
         Some(map) => contacts(
             &implant,
-            &structure_surfaces(map),
+            &medxr_rehearsal::structures::surfaces(map),
             map.labels(),
             &map.geometry,
         ),
@@ -131,28 +119,12 @@ pub fn place(args: &ImplantPlaceArgs) -> Result<String, String> {
     })
 }
 
-/// `v` rounded to `decimals`, and 0 rather than -0 when it rounds to nothing: two poses that
-/// print alike are alike.
-pub fn tidy(v: f64, decimals: i32) -> f64 {
-    let scale = 10f64.powi(decimals);
-    let r = (v * scale).round() / scale;
-    if r == 0.0 { 0.0 } else { r }
-}
-
 /// The pose's matrix, one row a line, as the report and the replay print it (rotations to
 /// 4 decimals, translations to 3).
 pub fn matrix_lines(pose: &Pose) -> Vec<String> {
-    pose.rows()
+    pose.rows_rounded(4, 3)
         .iter()
-        .map(|r| {
-            format!(
-                "  [{:9.4} {:9.4} {:9.4} {:9.3}]",
-                tidy(r[0], 4),
-                tidy(r[1], 4),
-                tidy(r[2], 4),
-                tidy(r[3], 3)
-            )
-        })
+        .map(|r| format!("  [{:9.4} {:9.4} {:9.4} {:9.3}]", r[0], r[1], r[2], r[3]))
         .collect()
 }
 

@@ -4,15 +4,11 @@
 use crate::cli::PlanPathArgs;
 use glam::DVec3;
 use medxr_rehearsal::markups::to_markups_json;
-use medxr_rehearsal::trajectory::{Clearance, TooClose, Trajectory, clearance, too_close};
+use medxr_rehearsal::structures::clearances;
+use medxr_rehearsal::trajectory::{Clearance, TooClose, Trajectory};
 use medxr_segmentation::LabelMap;
 use medxr_segmentation::io::read_labels;
-use medxr_segmentation::surface::segment_surface;
-use rayon::prelude::*;
 use serde_json::json;
-
-/// How finely the path is walked for the stretches within the margin (mm).
-const MARGIN_STEP_MM: f64 = 0.5;
 
 fn point(text: &str, what: &str) -> Result<DVec3, String> {
     crate::cli::numbers::<3>(text, what, ',').map(DVec3::from)
@@ -59,31 +55,6 @@ pub fn run(args: &PlanPathArgs) -> Result<String, String> {
     } else {
         text_report(&path, &found, args.margin, structures.is_some())
     })
-}
-
-/// The clearance of `path` from every structure of `map`, nearest first, each with the
-/// stretches within `margin` mm of it.
-pub fn clearances(
-    path: &Trajectory,
-    map: &LabelMap,
-    margin: f64,
-) -> Vec<(Clearance, Vec<TooClose>)> {
-    let mut found: Vec<(Clearance, Vec<TooClose>)> = map
-        .segments()
-        .par_iter()
-        .filter_map(|segment| {
-            let surface = segment_surface(map, segment.value);
-            let closest = clearance(path, &segment.name, segment.value, &surface)?;
-            let near = too_close(path, &segment.name, &surface, margin, MARGIN_STEP_MM);
-            Some((closest, near))
-        })
-        .collect();
-    found.sort_by(|a, b| {
-        a.0.distance_mm
-            .total_cmp(&b.0.distance_mm)
-            .then(a.0.depth_mm.total_cmp(&b.0.depth_mm))
-    });
-    found
 }
 
 /// The label map clearances and removed volumes are measured against: `structures` (a label map

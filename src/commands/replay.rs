@@ -188,7 +188,7 @@ impl Rehearsing {
 
     fn surfaces(&self, map: &medxr_segmentation::LabelMap) -> &[(String, u8, medxr_mesh::Mesh)] {
         self.surfaces
-            .get_or_init(|| super::implant::structure_surfaces(map))
+            .get_or_init(|| medxr_rehearsal::structures::surfaces(map))
     }
 
     /// The results of one tool event, as lines.
@@ -204,7 +204,7 @@ impl Rehearsing {
                 )
                 .map_err(|e| format!("path {}: {e}", self.paths))?;
                 let found = self.structures.as_ref().map_or_else(Vec::new, |map| {
-                    super::plan_path::clearances(&path, map, self.margin_mm)
+                    medxr_rehearsal::structures::clearances(&path, map, self.margin_mm)
                 });
                 super::plan_path::text_report(
                     &path,

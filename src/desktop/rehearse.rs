@@ -16,6 +16,11 @@ pub struct RehearseUiPlugin;
 
 impl Plugin for RehearseUiPlugin {
     fn build(&self, app: &mut App) {
+        // The model the Load button offers is wherever the app's assets are installed.
+        app.world_mut().resource_mut::<Rehearsal>().model_path =
+            crate::data::asset("models/screw-4.5x40.stl")
+                .display()
+                .to_string();
         app.init_resource::<Files>()
             .add_systems(Update, crate::scene::rehearsal::draw_rehearsal)
             .add_systems(EguiPrimaryContextPass, rehearse_window);
@@ -175,9 +180,10 @@ fn rehearse_window(
                     }
                 });
             }
-            let removed = rehearsal.cut.as_ref().map_or(0.0, |c| c.removed_ml());
+            let cut = desk.cut.as_ref().filter(|c| std::sync::Arc::ptr_eq(&c.of, &volume));
+            let removed = cut.map_or(0.0, |c| c.resection.removed_ml());
             ui.label(format!("removed {removed:.3} ml"));
-            if let (Some(cut), Some(map)) = (rehearsal.cut.as_ref(), map) {
+            if let (Some(cut), Some(map)) = (cut.map(|c| &c.resection), map) {
                 for (value, ml) in cut.removed_per_label(map.labels()) {
                     let name = map.segment(value).map_or("outside every structure", |s| s.name.as_str());
                     ui.small(format!("  {name}: {ml:.3} ml"));
@@ -185,11 +191,12 @@ fn rehearse_window(
             }
             ui.horizontal(|ui| {
                 let texture = textures.single().ok();
-                if ui.button("Undo stroke").clicked() {
-                    undo_stroke(&mut rehearsal, false, texture, &edits);
-                }
-                if ui.button("Redo").clicked() {
-                    undo_stroke(&mut rehearsal, true, texture, &edits);
+                for (label, redo) in [("Undo stroke", false), ("Redo", true)] {
+                    if ui.button(label).clicked()
+                        && let Some(line) = undo_stroke(desk.cut.as_mut(), redo, texture, &edits)
+                    {
+                        rehearsal.say(line);
+                    }
                 }
             });
             ui.horizontal(|ui| {
@@ -197,9 +204,9 @@ fn rehearse_window(
                     .add_enabled(removed > 0.0, egui::Button::new("Save removed"))
                     .on_hover_text("the removed region as the segment \"removed\" of a Slicer .seg.nrrd")
                     .clicked()
-                    && let Some(cut) = &rehearsal.cut
+                    && let Some(cut) = &desk.cut
                 {
-                    let line = save_removed(cut, &files.removed);
+                    let line = save_removed(&cut.resection, &files.removed);
                     rehearsal.say(line);
                 }
                 ui.text_edit_singleline(&mut files.removed);
@@ -223,14 +230,10 @@ fn rehearse_window(
                 ui.small("Shift+right-drag its orange handle to move and turn it");
                 ui.label(format!("{}: pose (model mm to LPS mm)", implant.name));
                 // Rotation to 3 decimals and translation to 0.1 mm fit the window's width.
-                let tidy = crate::commands::implant::tidy;
-                for r in implant.pose.rows().iter().take(3) {
+                for r in implant.pose.rows_rounded(3, 1).iter().take(3) {
                     ui.monospace(format!(
                         "{:6.3} {:6.3} {:6.3} {:7.1}",
-                        tidy(r[0], 3),
-                        tidy(r[1], 3),
-                        tidy(r[2], 3),
-                        tidy(r[3], 1)
+                        r[0], r[1], r[2], r[3]
                     ));
                 }
                 match &implant.contacts {

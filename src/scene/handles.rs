@@ -306,7 +306,6 @@ mod tests {
                     &[frame],
                     volume.as_deref(),
                     None,
-                    None,
                     0.011,
                 );
             }

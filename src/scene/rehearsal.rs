@@ -1,10 +1,12 @@
 //! Procedure rehearsal in the viewer, for the mouse, the controllers and the hands alike: paths
 //! planned with the path tool (their clearance from the segmentation's structures worked out in
 //! the background), the burr cutting the shown volume (the box it changed written into the
-//! volume texture in place, picks passing through the cut, undone stroke by stroke), and an
+//! volume texture in place, picks passing through the cut (the tools' [`Cut`]), undone stroke
+//! by stroke), and an
 //! implant that a grab carries and turns, its contacts worked out when it is let go.
 
 use crate::scene::ShownVolume;
+use crate::scene::tools::{Cut, ToolState};
 use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use glam::DVec3;
@@ -53,14 +55,13 @@ pub struct Rehearsal {
     /// Structures of the segmentation the burr must not remove.
     pub protect: Vec<String>,
     pub paths: Vec<PlannedPath>,
-    /// What the burr removed from the shown volume, and that volume.
-    pub cut: Option<Resection>,
-    cut_of: Option<Arc<Volume>>,
+    /// The volume the paths were planned on.
+    planned_on: Option<Arc<Volume>>,
     /// The burr's last centre while select is held.
     pub burr_at: Option<DVec3>,
     protected: Option<Vec<bool>>,
     pub implant: Option<PlacedImplant>,
-    /// The model the Load button places.
+    /// The model the Load button places (the desktop puts the shipped screw here).
     pub model_path: String,
     /// What happened last (a stroke's removed volume, a file written, an error).
     pub status: Vec<String>,
@@ -74,26 +75,17 @@ impl Default for Rehearsal {
             burr_diameter_mm: 5.0,
             protect: Vec::new(),
             paths: Vec::new(),
-            cut: None,
-            cut_of: None,
+            planned_on: None,
             burr_at: None,
             protected: None,
             implant: None,
-            model_path: crate::data::asset("models/screw-4.5x40.stl")
-                .display()
-                .to_string(),
+            model_path: String::new(),
             status: Vec::new(),
         }
     }
 }
 
 impl Rehearsal {
-    /// The voxels cut away from `volume`, when the cut is of it.
-    pub fn removed_from(&self, volume: &Arc<Volume>) -> Option<&[bool]> {
-        let same = self.cut_of.as_ref().is_some_and(|v| Arc::ptr_eq(v, volume));
-        self.cut.as_ref().filter(|_| same).map(Resection::removed)
-    }
-
     pub fn say(&mut self, line: String) {
         self.status.push(line);
         let excess = self.status.len().saturating_sub(6);
@@ -164,27 +156,28 @@ impl Plugin for RehearsalPlugin {
     }
 }
 
-/// The tools' path and burr events applied to the rehearsal.
+/// The tools' path and burr events applied to the rehearsal; the burr cuts the tools' [`Cut`].
 pub fn apply_rehearsal_events(
     shown: Res<ShownVolume>,
     editor: Res<SegmentEditor>,
     textures: Query<&VolumeTextures, With<PatientVolume>>,
     edits: Res<TexelEdits>,
-    desk: Option<ResMut<crate::scene::tools::ToolState>>,
+    desk: Option<ResMut<ToolState>>,
     mut rehearsal: ResMut<Rehearsal>,
 ) {
-    let events = desk.map_or_else(Vec::new, |mut d| std::mem::take(&mut d.rehearsal_events));
+    let Some(mut desk) = desk else { return };
+    let events = std::mem::take(&mut desk.rehearsal_events);
     let Some(volume) = shown.0.as_ref().map(|s| s.volume.clone()) else {
         return;
     };
     if !rehearsal
-        .cut_of
+        .planned_on
         .as_ref()
         .is_some_and(|v| Arc::ptr_eq(v, &volume))
     {
         // A new volume: its own cut, its own paths.
-        rehearsal.cut = None;
-        rehearsal.cut_of = Some(volume.clone());
+        desk.cut = None;
+        rehearsal.planned_on = Some(volume.clone());
         rehearsal.paths.clear();
         rehearsal.burr_at = None;
     }
@@ -201,7 +194,7 @@ pub fn apply_rehearsal_events(
                         let task = map.cloned().map(|map| {
                             let (path, margin) = (path.clone(), rehearsal.margin_mm);
                             AsyncComputeTaskPool::get().spawn(async move {
-                                crate::commands::plan_path::clearances(&path, &map, margin)
+                                medxr_rehearsal::structures::clearances(&path, &map, margin)
                             })
                         });
                         rehearsal.paths.push(PlannedPath {
@@ -222,8 +215,6 @@ pub fn apply_rehearsal_events(
                         .map(|m| protected_voxels(m, &rehearsal.protect));
                 }
                 let from = rehearsal.burr_at.unwrap_or(lps);
-                let Rehearsal { cut, protected, .. } = &mut *rehearsal;
-                let cut = cut.get_or_insert_with(|| Resection::new(&volume.geometry));
                 // A burr sweeps from its last place to this one; one that jumps (the mouse's
                 // first hit moving onto a deeper surface) is set down there instead, rather
                 // than tunnelling through what lies between.
@@ -232,17 +223,23 @@ pub fn apply_rehearsal_events(
                 } else {
                     vec![lps]
                 };
+                let cut = &mut desk
+                    .cut
+                    .get_or_insert_with(|| Cut {
+                        resection: Resection::new(&volume.geometry),
+                        of: volume.clone(),
+                    })
+                    .resection;
+                let protected = rehearsal.protected.as_deref();
                 let report = if starting {
-                    cut.stroke(&points, radius, protected.as_deref())
+                    cut.stroke(&points, radius, protected)
                 } else {
-                    cut.extend(&points, radius, protected.as_deref())
+                    cut.extend(&points, radius, protected)
                 };
                 rehearsal.burr_at = Some(lps);
                 match report {
                     Ok(report) => {
-                        if let (Some(within), Ok(t)) = (&report.changed, textures.single())
-                            && let Some(cut) = &rehearsal.cut
-                        {
+                        if let (Some(within), Ok(t)) = (&report.changed, textures.single()) {
                             upload_box(cut, within, t, &edits);
                         }
                     }
@@ -251,8 +248,11 @@ pub fn apply_rehearsal_events(
             }
             ToolEvent::BurrLifted { .. } => {
                 rehearsal.burr_at = None;
-                if let Some(ml) = rehearsal.cut.as_ref().map(Resection::removed_ml) {
-                    rehearsal.say(format!("removed {ml:.3} ml in all"));
+                if let Some(cut) = &desk.cut {
+                    rehearsal.say(format!(
+                        "removed {:.3} ml in all",
+                        cut.resection.removed_ml()
+                    ));
                 }
             }
             _ => {}
@@ -260,22 +260,26 @@ pub fn apply_rehearsal_events(
     }
 }
 
-/// Undo (or redo) the last burr stroke, the texture updated where it changed.
+/// Undo (or redo) the last burr stroke, the texture updated where it changed; what happened
+/// when there was nothing to do.
 pub fn undo_stroke(
-    rehearsal: &mut Rehearsal,
+    cut: Option<&mut Cut>,
     redo: bool,
     textures: Option<&VolumeTextures>,
     edits: &TexelEdits,
-) {
-    let Some(cut) = rehearsal.cut.as_mut() else {
-        return;
+) -> Option<String> {
+    let nothing = format!("nothing to {}", if redo { "redo" } else { "undo" });
+    let Some(cut) = cut else {
+        return Some(nothing);
     };
+    let cut = &mut cut.resection;
     let changed = if redo { cut.redo() } else { cut.undo() };
     match (changed, textures) {
         (Some(Some(within)), Some(t)) => upload_box(cut, &within, t, edits),
-        (None, _) => rehearsal.say(format!("nothing to {}", if redo { "redo" } else { "undo" })),
+        (None, _) => return Some(nothing),
         _ => {}
     }
+    None
 }
 
 /// Background results in: paths' clearances, the implant's contacts.
@@ -306,7 +310,7 @@ pub fn start_contacts(implant: &mut PlacedImplant, map: Option<&LabelMap>) {
     };
     let (model, pose) = (implant.model.clone(), implant.pose);
     implant.task = Some(AsyncComputeTaskPool::get().spawn(async move {
-        let surfaces = crate::commands::implant::structure_surfaces(&map);
+        let surfaces = medxr_rehearsal::structures::surfaces(&map);
         contacts(
             &placed(&model, &pose),
             &surfaces,

@@ -5,7 +5,6 @@
 
 use crate::scene::camera::OrbitCamera;
 use crate::scene::lesson::Annotations;
-use crate::scene::rehearsal::Rehearsal;
 use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps};
 use bevy::prelude::*;
 use glam::DVec3;
@@ -17,6 +16,13 @@ use medxr_volume::lps_to_bevy;
 
 /// Events kept in the window's list.
 const SHOWN_EVENTS: usize = 8;
+
+/// What the burr has cut from a volume: the rehearsal's, kept with the tools because picks pass
+/// through it.
+pub struct Cut {
+    pub resection: medxr_rehearsal::resect::Resection,
+    pub of: std::sync::Arc<medxr_volume::Volume>,
+}
 
 /// The gesture tools and what the desktop adds around them (recording, replay, the turntable,
 /// the Measure window's event list), shared by the mouse, the controllers and the hands.
@@ -50,6 +56,7 @@ pub struct ToolState {
     pub handle_events: Vec<ToolEvent>,
     /// The path and burr tools' events, for the rehearsal.
     pub rehearsal_events: Vec<ToolEvent>,
+    pub cut: Option<Cut>,
 }
 
 impl ToolState {
@@ -126,6 +133,7 @@ impl Default for ToolState {
             handles: Vec::new(),
             handle_events: Vec::new(),
             rehearsal_events: Vec::new(),
+            cut: None,
         }
     }
 }
@@ -140,7 +148,6 @@ pub fn mouse_as_hand(
     cameras: Query<(&Camera, &GlobalTransform), With<OrbitCamera>>,
     shown: Res<ShownVolume>,
     style: Res<VolumeStyle>,
-    rehearsal: Res<Rehearsal>,
     mut desk: ResMut<ToolState>,
     mut labels: ResMut<Annotations>,
 ) {
@@ -179,7 +186,6 @@ pub fn mouse_as_hand(
         frame,
         &shown,
         &style,
-        &rehearsal,
         time.delta_secs_f64(),
     );
 }
@@ -193,7 +199,6 @@ pub(crate) fn record_and_feed(
     frame: DeviceFrame,
     shown: &ShownVolume,
     style: &VolumeStyle,
-    rehearsal: &Rehearsal,
     dt: f64,
 ) {
     if let Some(recorded) = &mut desk.recording {
@@ -201,8 +206,7 @@ pub(crate) fn record_and_feed(
     }
     let volume = shown.0.as_ref().map(|s| s.volume.clone());
     let crop = volume.as_deref().map(|v| crop_box(v, style));
-    let removed = volume.as_ref().and_then(|v| rehearsal.removed_from(v));
-    feed(desk, labels, &[frame], volume.as_deref(), crop, removed, dt);
+    feed(desk, labels, &[frame], volume.as_deref(), crop, dt);
 }
 
 /// The Rendering section's crop box, as an LPS box (low, high corners).
@@ -219,7 +223,6 @@ pub(crate) fn crop_box(volume: &medxr_volume::Volume, style: &VolumeStyle) -> (D
 pub fn replay_tick(
     time: Res<Time>,
     shown: Res<ShownVolume>,
-    rehearsal: Res<Rehearsal>,
     mut desk: ResMut<ToolState>,
     mut labels: ResMut<Annotations>,
 ) {
@@ -237,14 +240,12 @@ pub fn replay_tick(
     let crop = player.recording.crop.map(|[a, b]| (a, b));
     let finished = player.finished();
     let volume = shown.0.as_ref().map(|s| s.volume.clone());
-    let removed = volume.as_ref().and_then(|v| rehearsal.removed_from(v));
     feed(
         &mut desk,
         &mut labels,
         &frames,
         volume.as_deref(),
         crop,
-        removed,
         time.delta_secs_f64(),
     );
     if finished {
@@ -253,17 +254,22 @@ pub fn replay_tick(
     }
 }
 
-/// Device frames through the tools; what they report goes to the window and the 3D view, and
-/// results and labels become 3D annotations (text on a leader line, as lessons show theirs).
+/// Device frames through the tools (volume picks passing through what the burr cut from it);
+/// what they report goes to the window and the 3D view, and results and labels become 3D
+/// annotations (text on a leader line, as lessons show theirs).
 pub(crate) fn feed(
     desk: &mut ToolState,
     labels: &mut Annotations,
     frames: &[DeviceFrame],
     volume: Option<&medxr_volume::Volume>,
     crop: Option<(DVec3, DVec3)>,
-    removed: Option<&[bool]>,
     dt: f64,
 ) {
+    let removed = desk
+        .cut
+        .as_ref()
+        .filter(|cut| volume.is_some_and(|v| std::ptr::eq(&*cut.of, v)))
+        .map(|cut| cut.resection.removed());
     let targets = Targets {
         volume,
         iso: desk.iso,

@@ -59,7 +59,7 @@ impl PanelButton {
 pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
     let rows: [Vec<PanelButton>; 4] = [
         Mode::ALL.iter().map(|&m| PanelButton::Mode(m)).collect(),
-        Tool::MEASURING
+        Tool::ALL[..5]
             .iter()
             .map(|&t| PanelButton::Tool(t))
             .collect(),
@@ -70,7 +70,12 @@ pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
             PanelButton::Reset,
             PanelButton::Clear,
         ],
-        vec![PanelButton::Pin, PanelButton::Record],
+        vec![
+            PanelButton::Tool(Tool::Path),
+            PanelButton::Tool(Tool::Burr),
+            PanelButton::Pin,
+            PanelButton::Record,
+        ],
     ];
     let (margin, gap, height) = (10.0, 8.0, 56.0);
     let columns = 5.0;
@@ -290,7 +295,7 @@ mod tests {
                 assert!(!ra.intersects(*rb), "{a:?} overlaps {b:?}");
             }
         }
-        assert_eq!(layout.len(), 17);
+        assert_eq!(layout.len(), 19);
     }
 
     /// What the panel's buttons act on.

@@ -279,7 +279,6 @@ fn devices_to_tools(
     bones: Query<(&HandBone, &Transform, &XrSpaceLocationFlags, Has<LeftHand>)>,
     shown: Res<ShownVolume>,
     style: Res<crate::scene::VolumeStyle>,
-    rehearsal: Res<crate::scene::rehearsal::Rehearsal>,
     mut desk: ResMut<ToolState>,
     mut labels: ResMut<crate::scene::lesson::Annotations>,
     mut was_pressed: Local<[bool; 2]>,
@@ -361,7 +360,6 @@ fn devices_to_tools(
         frame,
         &shown,
         &style,
-        &rehearsal,
         time.delta_secs_f64(),
     );
 }

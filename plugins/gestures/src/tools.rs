@@ -34,21 +34,21 @@ pub enum Tool {
 }
 
 impl Tool {
-    /// The tools the headset's panel offers and a controller button steps through. The
-    /// rehearsal tools (path, burr) act through recordings and their replay; the viewer does
-    /// not apply what they do yet.
-    pub const MEASURING: [Tool; 5] = [
+    /// Every tool: the measuring ones, then the rehearsal's.
+    pub const ALL: [Tool; 7] = [
         Tool::Pick,
         Tool::Ruler,
         Tool::Angle,
         Tool::Annotate,
         Tool::Teleport,
+        Tool::Path,
+        Tool::Burr,
     ];
 
-    /// The one after this, round the measuring tools (a controller button steps through them).
+    /// The one after this, round the list (a controller button steps through them).
     pub fn next(self) -> Tool {
-        let n = Self::MEASURING.iter().position(|&t| t == self).unwrap_or(0);
-        Self::MEASURING[(n + 1) % Self::MEASURING.len()]
+        let n = Self::ALL.iter().position(|&t| t == self).unwrap_or(0);
+        Self::ALL[(n + 1) % Self::ALL.len()]
     }
 }
 

@@ -107,6 +107,29 @@ impl Pose {
         self.matrix().transpose().to_cols_array_2d()
     }
 
+    /// The rows rounded for print: the rotation to `rotation_decimals`, the translation to
+    /// `translation_decimals`, and 0 rather than -0 where a value rounds to nothing (two poses
+    /// that print alike are alike).
+    pub fn rows_rounded(&self, rotation_decimals: i32, translation_decimals: i32) -> [[f64; 4]; 4] {
+        let round = |v: f64, decimals: i32| {
+            let scale = 10f64.powi(decimals);
+            let r = (v * scale).round() / scale;
+            if r == 0.0 { 0.0 } else { r }
+        };
+        self.rows().map(|row| {
+            std::array::from_fn(|c| {
+                round(
+                    row[c],
+                    if c == 3 {
+                        translation_decimals
+                    } else {
+                        rotation_decimals
+                    },
+                )
+            })
+        })
+    }
+
     /// A pose from 4 rows of 4 numbers, which must be rigid.
     pub fn from_rows(rows: [[f64; 4]; 4]) -> Result<Self, PoseError> {
         if rows.iter().flatten().any(|v| !v.is_finite()) {
