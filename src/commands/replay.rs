@@ -9,7 +9,9 @@ use medxr_rehearsal::implant::{Pose, contacts, model_centre, placed};
 use medxr_rehearsal::trajectory::Trajectory;
 
 pub fn run(args: ReplayArgs) -> Result<(), String> {
-    let recording = medxr_gestures::record::Recording::read(&args.recording)?;
+    let folder = args.recording.parent().unwrap_or(std::path::Path::new("."));
+    let recording =
+        medxr_gestures::record::Recording::read(&args.recording)?.with_files_from(folder);
     if !args.headless {
         crate::gpu::probe_adapter()?;
         let mut app = crate::desktop::desktop_app(
@@ -40,8 +42,7 @@ pub fn run(args: ReplayArgs) -> Result<(), String> {
         super::plan_path::structures_for(&args.source, args.structures.as_deref(), || {
             Ok(volume.geometry.clone())
         })?;
-    let folder = args.recording.parent().unwrap_or(std::path::Path::new("."));
-    let mut rehearsing = Rehearsing::new(&recording, &volume.geometry, structures, folder)?;
+    let mut rehearsing = Rehearsing::new(&recording, &volume.geometry, structures)?;
     let handles = rehearsing.handles();
     let mut events = Vec::new();
     let mut failed = None;
@@ -112,7 +113,6 @@ impl Rehearsing {
         recording: &Recording,
         geometry: &medxr_volume::Geometry,
         structures: Option<medxr_segmentation::LabelMap>,
-        folder: &std::path::Path,
     ) -> Result<Self, String> {
         let setup = recording.rehearsal.clone().unwrap_or_default();
         let protected = match (&structures, setup.protect.is_empty()) {
@@ -124,7 +124,7 @@ impl Rehearsing {
         };
         let implant = match &setup.implant {
             Some(recorded) => {
-                let file = folder.join(&recorded.model);
+                let file = std::path::PathBuf::from(&recorded.model);
                 let model = medxr_mesh::readers::read(&file)?;
                 Some(Implant {
                     name: file

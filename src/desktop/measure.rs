@@ -93,7 +93,10 @@ fn measure_window(
                 if ui.button("Replay").clicked() {
                     let path = std::path::PathBuf::from(&desk.replay_path);
                     match Recording::read(&path) {
-                        Ok(recording) => desk.pending_replay = Some(recording),
+                        Ok(recording) => {
+                            let folder = path.parent().unwrap_or(std::path::Path::new("."));
+                            desk.pending_replay = Some(recording.with_files_from(folder));
+                        }
                         Err(e) => desk.events.push(String::from(e)),
                     }
                 }

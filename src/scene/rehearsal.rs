@@ -92,6 +92,36 @@ impl Rehearsal {
         self.status.drain(..excess);
     }
 
+    /// A replay's set-up: its path, burr and protected structures, and its implant where the
+    /// recording starts it.
+    pub fn set_up(&mut self, setup: medxr_gestures::record::Rehearsal, map: Option<&LabelMap>) {
+        if let Some(d) = setup.path_diameter_mm {
+            self.path_diameter_mm = d;
+        }
+        if let Some(m) = setup.margin_mm {
+            self.margin_mm = m;
+        }
+        if let Some(d) = setup.burr_diameter_mm {
+            self.burr_diameter_mm = d;
+        }
+        self.protect = setup.protect;
+        if let Some(recorded) = setup.implant {
+            let path = std::path::PathBuf::from(&recorded.model);
+            match self.load_implant(&path, recorded.translation) {
+                Ok(()) => {
+                    if let Some(implant) = self.implant.as_mut() {
+                        implant.pose = Pose {
+                            rotation: recorded.rotation.normalize(),
+                            translation: recorded.translation,
+                        };
+                        start_contacts(implant, map);
+                    }
+                }
+                Err(e) => self.say(e),
+            }
+        }
+    }
+
     /// Place the model at `path` at the volume's centre, its axis along the patient's left.
     pub fn load_implant(&mut self, path: &std::path::Path, centre: DVec3) -> Result<(), String> {
         let model = medxr_mesh::readers::read(path)?;
@@ -170,6 +200,9 @@ pub fn apply_rehearsal_events(
     let Some(volume) = shown.0.as_ref().map(|s| s.volume.clone()) else {
         return;
     };
+    if let Some(setup) = desk.replayed_rehearsal.take() {
+        rehearsal.set_up(setup, editor.map.as_ref());
+    }
     if !rehearsal
         .planned_on
         .as_ref()

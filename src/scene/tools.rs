@@ -57,6 +57,8 @@ pub struct ToolState {
     /// The path and burr tools' events, for the rehearsal.
     pub rehearsal_events: Vec<ToolEvent>,
     pub cut: Option<Cut>,
+    /// A replay's rehearsal set-up (path, burr and implant), for the rehearsal to take.
+    pub replayed_rehearsal: Option<medxr_gestures::record::Rehearsal>,
 }
 
 impl ToolState {
@@ -105,6 +107,7 @@ impl ToolState {
         self.iso = recording.iso;
         self.events
             .push(format!("replaying: {}", recording.description));
+        self.replayed_rehearsal = recording.rehearsal.clone();
         self.player = Some((Player::new(recording), now));
     }
 }
@@ -134,6 +137,7 @@ impl Default for ToolState {
             handle_events: Vec::new(),
             rehearsal_events: Vec::new(),
             cut: None,
+            replayed_rehearsal: None,
         }
     }
 }

@@ -141,6 +141,15 @@ impl Recording {
         std::fs::write(path, text).map_err(|e| RecordingError::new(path, Problem::Write(e)))
     }
 
+    /// The recording with its implant's model file (relative to the recording's folder)
+    /// resolved against `folder`, the folder it was read from.
+    pub fn with_files_from(mut self, folder: &Path) -> Self {
+        if let Some(implant) = self.rehearsal.as_mut().and_then(|r| r.implant.as_mut()) {
+            implant.model = folder.join(&implant.model).display().to_string();
+        }
+        self
+    }
+
     /// Every frame through the tools: each event with the time it happened, and the tools after.
     pub fn replay(&self, volume: Option<&medxr_volume::Volume>) -> (Vec<(f64, ToolEvent)>, Tools) {
         let mut events = Vec::new();
