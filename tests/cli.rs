@@ -740,7 +740,8 @@ fn an_installed_binary_finds_the_sample_lessons_in_its_share_folder_by_name() {
     let lessons = root.join("usr/share/medxr/assets/lessons");
     std::fs::create_dir_all(&lessons).unwrap();
     std::fs::create_dir_all(root.join("usr/bin")).unwrap();
-    let source = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let source =
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"));
     std::fs::copy(
         source.join("assets/lessons/phantom-thorax.toml"),
         lessons.join("phantom-thorax.toml"),
@@ -783,7 +784,8 @@ fn an_installed_binary_finds_the_sample_lessons_in_its_share_folder_by_name() {
 #[test]
 fn lesson_check_accepts_the_samples_and_reports_broken_lessons_by_line_and_field() {
     let sample =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/phantom-thorax.toml");
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("assets/lessons/phantom-thorax.toml");
     let output = medxr(&["lesson", "check", sample.to_str().unwrap()]);
     assert!(
         output.status.success(),
@@ -1393,8 +1395,9 @@ fn drr_blends_a_structure_surface_in_its_colour() {
 
 #[test]
 fn replaying_the_shipped_recording_measures_the_phantoms_tumour_diameter() {
-    let recording = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets/recordings/measure-tumour.json");
+    let recording =
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("assets/recordings/measure-tumour.json");
     let output = medxr(&["replay", recording.to_str().unwrap(), "--headless"]);
     assert!(
         output.status.success(),
@@ -1422,8 +1425,9 @@ fn replaying_the_shipped_recording_measures_the_phantoms_tumour_diameter() {
 
 #[test]
 fn replay_screenshots_show_the_picked_points_on_the_surface_they_measured() {
-    let recording = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets/recordings/measure-tumour.json");
+    let recording =
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("assets/recordings/measure-tumour.json");
     let dir = std::env::temp_dir().join(format!("medxr-shots-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let stdout = medxr_ok(&[
@@ -2487,9 +2491,10 @@ fn volume_frame_of_reference(dicom: &std::path::Path) -> Option<String> {
 
 /// A shipped rehearsal recording replayed headless: its printed lines.
 fn replay_rehearsal(name: &str) -> String {
-    let recording = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets/recordings")
-        .join(name);
+    let recording =
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("assets/recordings")
+            .join(name);
     medxr_ok(&["replay", recording.to_str().unwrap(), "--headless"])
 }
 
@@ -2661,7 +2666,8 @@ fn implant_place_writes_a_pose_that_reads_back_as_json_and_as_an_itk_transform()
     assert!(made.contains("a 4.5 x 40 mm screw"), "{made}");
     // The shipped model is this generated one, byte for byte.
     let shipped =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/screw-4.5x40.stl");
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("assets/models/screw-4.5x40.stl");
     assert!(std::fs::read(&model).unwrap() == std::fs::read(&shipped).unwrap());
     let (tfm, json) = (dir.join("pose.tfm"), dir.join("pose.json"));
     let placed = medxr_ok(&[

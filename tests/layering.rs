@@ -140,7 +140,10 @@ fn find_cycle(graph: &Graph) -> Option<Vec<String>> {
 }
 
 fn app_graph() -> Graph {
-    file_graph(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"))
+    file_graph(
+        &std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("src"),
+    )
 }
 
 #[test]

@@ -819,7 +819,8 @@ fn png_pixels(path: &std::path::Path) -> Vec<u8> {
 #[test]
 fn the_phantom_lesson_plays_headless_one_distinct_image_per_step_and_scores_scripted_answers() {
     let lesson =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/lessons/phantom-thorax.toml");
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("assets/lessons/phantom-thorax.toml");
     let loaded = medxr::scene::lesson::read(&lesson).expect("the sample lesson is valid");
     let steps = loaded.lesson.steps.len();
     let dir = lesson_dir("play");

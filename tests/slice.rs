@@ -4,7 +4,7 @@
 use glam::DVec3;
 use medxr_volume::phantom::anatomy::TUMOUR_CENTER;
 use medxr_volume::{LoadOptions, Volume, open};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 mod common;
@@ -184,10 +184,8 @@ fn oblique_slice_of_an_oblique_mr_matches_simpleitk() {
     };
     // tests/fixtures/make_oblique_reference.py: SimpleITK's linear ResampleImageFilter on this plane.
     let reference = open(
-        Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/fixtures/mr_brain_oblique_simpleitk.nrrd"
-        )),
+        &std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("tests/fixtures/mr_brain_oblique_simpleitk.nrrd"),
         &LoadOptions::default(),
     )
     .unwrap();

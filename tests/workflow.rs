@@ -65,7 +65,8 @@ fn batch_csv(cohort: &Path, out: &Path) -> String {
 }
 
 fn workflow_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("workflows/cohort")
+    std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+        .join("workflows/cohort")
 }
 
 /// Snakemake on the cohort workflow with a profile and `--config` entries (the medxr built for

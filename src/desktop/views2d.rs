@@ -162,7 +162,10 @@ pub fn view_row(
     for (entity, mut slice, _) in &mut slices {
         if let Some(point) = edit.crosshair {
             cursor.0 = Some(point);
-            let position = point.dot(slice.normal());
+            // Kept to the voxel centres, as the slider and the wheel keep it: a click on an
+            // image's edge lies up to half a voxel beyond them, where a plane shows nothing.
+            let (lo, hi) = position_range_along(&volume.geometry, slice.normal());
+            let position = point.dot(slice.normal()).clamp(lo, hi);
             if (position - slice.position_mm).abs() > 1e-9 {
                 slice.position_mm = position;
             }

@@ -323,7 +323,8 @@ mod tests {
         let (mut app, _) = app();
         app.init_resource::<Annotations>();
         let screw =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/screw-4.5x40.stl");
+            std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+                .join("assets/models/screw-4.5x40.stl");
         app.world_mut()
             .resource_mut::<Rehearsal>()
             .load_implant(&screw, DVec3::ZERO)

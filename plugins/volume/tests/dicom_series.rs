@@ -888,7 +888,9 @@ fn spacing_falls_back_to_imager_then_scanned_pixel_spacing_then_1_mm_as_simpleit
 /// as the standard says), pixels as 32-bit RLE. The same grid as the uncompressed file.
 #[test]
 fn a_32_bit_rle_dose_with_un_elements_reads_as_its_uncompressed_twin() {
-    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let fixtures =
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("tests/fixtures");
     let plain = open(&fixtures.join("rtdose.dcm"), &LoadOptions::default()).unwrap();
     let rle = open(&fixtures.join("rtdose_rle.dcm"), &LoadOptions::default()).unwrap();
     assert_eq!(plain.geometry.size, [10, 10, 15]);

@@ -2,10 +2,9 @@
 //! (fixtures/metaimage/README.md), and medxr's own MetaImage read back by the same reader.
 
 use glam::{DMat3, DVec3};
-use std::path::Path;
 
 fn fixture(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+    std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
         .join("tests/fixtures/metaimage")
         .join(name)
 }
