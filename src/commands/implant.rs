@@ -75,16 +75,7 @@ pub fn place(args: &ImplantPlaceArgs) -> Result<String, String> {
         args.pose.as_ref(),
     ];
     for out in outputs.into_iter().flatten() {
-        if inputs
-            .into_iter()
-            .flatten()
-            .any(|input| super::overwrites(out, input))
-        {
-            return Err(format!(
-                "{}: is an input; the pose goes to another file",
-                out.display()
-            ));
-        }
+        super::refuse_overwrite(out, &inputs, "the pose")?;
     }
     let structures =
         super::plan_path::structures_for(&args.source, args.structures.as_deref(), || {

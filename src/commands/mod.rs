@@ -30,6 +30,22 @@ pub fn overwrites(out: &Path, input: &Path) -> bool {
     })
 }
 
+/// An error naming `out` when it would write over, or into, any of `inputs` (those given):
+/// `what` is to be written elsewhere.
+pub fn refuse_overwrite(
+    out: &Path,
+    inputs: &[Option<&std::path::PathBuf>],
+    what: &str,
+) -> Result<(), String> {
+    if inputs.iter().flatten().any(|input| overwrites(out, input)) {
+        return Err(format!(
+            "{}: is an input; write {what} to another file",
+            out.display()
+        ));
+    }
+    Ok(())
+}
+
 pub fn run(cli: Cli) -> Result<(), String> {
     let print = |report: String| println!("{report}");
     match cli.command {

@@ -37,16 +37,7 @@ pub fn run(args: &PlanPathArgs) -> Result<String, String> {
         .map_or_else(Vec::new, |map| clearances(&path, map, args.margin));
     if let Some(out) = &args.out_markups {
         let inputs = [args.source.path.as_ref(), args.structures.as_ref()];
-        if inputs
-            .into_iter()
-            .flatten()
-            .any(|input| super::overwrites(out, input))
-        {
-            return Err(format!(
-                "{}: is an input; the markups go to another file",
-                out.display()
-            ));
-        }
+        super::refuse_overwrite(out, &inputs, "the markups")?;
         std::fs::write(out, to_markups_json(std::slice::from_ref(&path)))
             .map_err(|e| format!("{}: cannot write: {e}", out.display()))?;
     }

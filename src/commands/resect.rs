@@ -62,16 +62,7 @@ pub fn run(args: &ResectArgs) -> Result<String, String> {
     };
     let out = &args.out;
     let inputs = [args.source.path.as_ref(), args.structures.as_ref()];
-    if inputs
-        .into_iter()
-        .flatten()
-        .any(|input| super::overwrites(out, input))
-    {
-        return Err(format!(
-            "{}: is an input; the removed region goes to another file",
-            out.display()
-        ));
-    }
+    super::refuse_overwrite(out, &inputs, "the removed region")?;
     let mut cut = Resection::new(&volume.geometry);
     let mut strokes = Vec::new();
     for (n, text) in args.stroke.iter().enumerate() {
