@@ -98,6 +98,8 @@ struct Rehearsing {
 struct Implant {
     name: String,
     model: medxr_mesh::Mesh,
+    /// The model's box centre (model mm), where a hand takes hold of it.
+    centre: DVec3,
     pose: Pose,
     held: Option<(Pose, DVec3)>,
 }
@@ -120,13 +122,17 @@ impl Rehearsing {
             (None, false) => {
                 return Err("the recording protects structures: give --structures LABELS".into());
             }
-            (Some(map), false) => Some(super::resect::protected_mask(map, &setup.protect)?),
+            (Some(map), false) => Some(
+                medxr_rehearsal::structures::protected_mask(map, &setup.protect)
+                    .map_err(|e| format!("the recording protects {e}"))?,
+            ),
         };
         let implant = match &setup.implant {
             Some(recorded) => {
                 let file = std::path::PathBuf::from(&recorded.model);
                 let model = medxr_mesh::readers::read(&file)?;
                 Some(Implant {
+                    centre: model_centre(&model),
                     name: file
                         .file_name()
                         .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
@@ -173,7 +179,7 @@ impl Rehearsing {
             .iter()
             .map(|i| Handle {
                 id: IMPLANT_HANDLE,
-                lps: i.pose.apply(model_centre(&i.model)),
+                lps: i.pose.apply(i.centre),
             })
             .collect()
     }
@@ -225,7 +231,7 @@ impl Rehearsing {
                 let before = self
                     .structures
                     .as_ref()
-                    .map(|map| super::resect::removed_per_structure(&self.cut, map));
+                    .map(|map| medxr_rehearsal::structures::removed_per_structure(&self.cut, map));
                 let report = self
                     .cut
                     .stroke(
@@ -250,7 +256,9 @@ impl Rehearsing {
                     }
                 )];
                 if let (Some(map), Some(before)) = (&self.structures, before) {
-                    for (name, ml) in super::resect::removed_per_structure(&self.cut, map) {
+                    for (name, ml) in
+                        medxr_rehearsal::structures::removed_per_structure(&self.cut, map)
+                    {
                         let was = before
                             .iter()
                             .find(|(n, _)| *n == name)
@@ -264,7 +272,7 @@ impl Rehearsing {
             }
             ToolEvent::HandleGrabbed { id: IMPLANT_HANDLE } => {
                 if let Some(implant) = &mut self.implant {
-                    let at = implant.pose.apply(model_centre(&implant.model));
+                    let at = implant.pose.apply(implant.centre);
                     implant.held = Some((implant.pose, at));
                 }
                 Vec::new()

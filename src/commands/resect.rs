@@ -4,48 +4,14 @@
 use crate::cli::ResectArgs;
 use glam::DVec3;
 use medxr_rehearsal::resect::Resection;
+use medxr_rehearsal::structures::{protected_mask, removed_per_structure, removed_segmentation};
 use medxr_segmentation::io::write_seg_nrrd;
-use medxr_segmentation::{LabelMap, Overwrite};
 use serde_json::json;
 
 /// A stroke's points: `X,Y,Z;X,Y,Z;...` (LPS mm).
 fn stroke_points(text: &str) -> Result<Vec<DVec3>, String> {
     text.split(';')
         .map(|point| crate::cli::numbers::<3>(point.trim(), "--stroke", ',').map(DVec3::from))
-        .collect()
-}
-
-/// The voxels of the structures named in `names` (each a segment of `map`).
-pub fn protected_mask(map: &LabelMap, names: &[String]) -> Result<Vec<bool>, String> {
-    let mut mask = vec![false; map.labels().len()];
-    for name in names {
-        let value = map
-            .segment_named(name)
-            .ok_or_else(|| {
-                let names: Vec<&str> = map.segments().iter().map(|s| s.name.as_str()).collect();
-                format!(
-                    "--protect {name:?}: no such structure (there are: {})",
-                    names.join(", ")
-                )
-            })?
-            .value;
-        for (m, &l) in mask.iter_mut().zip(map.labels()) {
-            *m |= l == value;
-        }
-    }
-    Ok(mask)
-}
-
-/// What `cut` removed from each structure of `map` (ml), by name.
-pub fn removed_per_structure(cut: &Resection, map: &LabelMap) -> Vec<(String, f64)> {
-    cut.removed_per_label(map.labels())
-        .into_iter()
-        .map(|(value, ml)| {
-            let name = map
-                .segment(value)
-                .map_or_else(|| "outside every structure".to_string(), |s| s.name.clone());
-            (name, ml)
-        })
         .collect()
 }
 
@@ -58,7 +24,9 @@ pub fn run(args: &ResectArgs) -> Result<String, String> {
     let protected = match (&structures, args.protect.is_empty()) {
         (_, true) => None,
         (None, false) => return Err("--protect needs structures (--structures LABELS)".into()),
-        (Some(map), false) => Some(protected_mask(map, &args.protect)?),
+        (Some(map), false) => {
+            Some(protected_mask(map, &args.protect).map_err(|e| format!("--protect {e}"))?)
+        }
     };
     let out = &args.out;
     let inputs = [args.source.path.as_ref(), args.structures.as_ref()];
@@ -75,11 +43,7 @@ pub fn run(args: &ResectArgs) -> Result<String, String> {
     let per_structure = structures
         .as_ref()
         .map_or_else(Vec::new, |map| removed_per_structure(&cut, map));
-    let mut removed = LabelMap::new(&volume.geometry);
-    let value = removed
-        .add_segment("removed", Some([0.95, 0.45, 0.1]))
-        .map_err(|e| e.to_string())?;
-    removed.set_mask(value, cut.removed(), Overwrite::Others, "resection");
+    let removed = removed_segmentation(&cut).map_err(|e| e.to_string())?;
     write_seg_nrrd(&removed, out).map_err(|e| format!("{}: {e}", out.display()))?;
     Ok(if args.json {
         json!({

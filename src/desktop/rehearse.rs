@@ -184,8 +184,7 @@ fn rehearse_window(
             let removed = cut.map_or(0.0, |c| c.resection.removed_ml());
             ui.label(format!("removed {removed:.3} ml"));
             if let (Some(cut), Some(map)) = (cut.map(|c| &c.resection), map) {
-                for (value, ml) in cut.removed_per_label(map.labels()) {
-                    let name = map.segment(value).map_or("outside every structure", |s| s.name.as_str());
+                for (name, ml) in medxr_rehearsal::structures::removed_per_structure(cut, map) {
                     ui.small(format!("  {name}: {ml:.3} ml"));
                 }
             }
@@ -293,17 +292,10 @@ fn rehearse_window(
 
 /// The removed region as the segment "removed" of a Slicer segmentation; what happened.
 fn save_removed(cut: &medxr_rehearsal::resect::Resection, path: &str) -> String {
-    let mut map = medxr_segmentation::LabelMap::new(&cut.geometry);
-    let value = match map.add_segment("removed", Some([0.95, 0.45, 0.1])) {
-        Ok(value) => value,
+    let map = match medxr_rehearsal::structures::removed_segmentation(cut) {
+        Ok(map) => map,
         Err(e) => return e.to_string(),
     };
-    map.set_mask(
-        value,
-        cut.removed(),
-        medxr_segmentation::Overwrite::Others,
-        "resection",
-    );
     match medxr_segmentation::io::write_seg_nrrd(&map, std::path::Path::new(path)) {
         Ok(()) => format!("wrote {path}"),
         Err(e) => format!("{path}: {e}"),

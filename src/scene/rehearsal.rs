@@ -33,6 +33,8 @@ pub struct PlannedPath {
 pub struct PlacedImplant {
     pub name: String,
     pub model: Arc<medxr_mesh::Mesh>,
+    /// The model's box centre (model mm), where a hand takes hold of it.
+    centre: DVec3,
     pub pose: Pose,
     pub held: Option<(Pose, DVec3)>,
     pub contacts: Option<Vec<Contact>>,
@@ -43,7 +45,7 @@ pub struct PlacedImplant {
 impl PlacedImplant {
     /// Where a hand takes hold of it: its model's box centre, placed.
     pub fn handle_lps(&self) -> DVec3 {
-        self.pose.apply(model_centre(&self.model))
+        self.pose.apply(self.centre)
     }
 }
 
@@ -135,6 +137,7 @@ impl Rehearsal {
         let entity = self.implant.take().and_then(|old| old.entity);
         self.implant = Some(PlacedImplant {
             name,
+            centre: model_centre(&model),
             model: Arc::new(model),
             pose,
             held: None,
@@ -162,15 +165,6 @@ fn upload_box(cut: &Resection, within: &IndexBox, textures: &VolumeTextures, edi
             },
         );
     }
-}
-
-/// The voxels of the named structures of `map`.
-fn protected_voxels(map: &LabelMap, names: &[String]) -> Vec<bool> {
-    let values: Vec<u8> = names
-        .iter()
-        .filter_map(|n| map.segment_named(n).map(|s| s.value))
-        .collect();
-    map.labels().iter().map(|l| values.contains(l)).collect()
 }
 
 /// The rehearsal in every medxr app: its state, the tools' events applied, background results
@@ -243,9 +237,14 @@ pub fn apply_rehearsal_events(
                 let radius = rehearsal.burr_diameter_mm / 2.0;
                 let starting = rehearsal.burr_at.is_none();
                 if starting {
-                    rehearsal.protected = map
+                    let mask = map
                         .filter(|_| !rehearsal.protect.is_empty())
-                        .map(|m| protected_voxels(m, &rehearsal.protect));
+                        .map(|m| medxr_rehearsal::structures::protected_mask(m, &rehearsal.protect))
+                        .transpose();
+                    rehearsal.protected = mask.unwrap_or_else(|e| {
+                        rehearsal.say(format!("protect {e}"));
+                        None
+                    });
                 }
                 let from = rehearsal.burr_at.unwrap_or(lps);
                 // A burr sweeps from its last place to this one; one that jumps (the mouse's

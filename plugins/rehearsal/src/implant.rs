@@ -362,7 +362,7 @@ impl BoxTree {
     }
 
     fn build(triangles: &mut [[DVec3; 3]], offset: usize, nodes: &mut Vec<Node>) -> usize {
-        let bounds = bounds(triangles.iter().flatten()).expect("a node has triangles");
+        let bounds = bounds(triangles.iter().flatten().copied()).expect("a node has triangles");
         let at = nodes.len();
         nodes.push(Node {
             bounds,
@@ -445,11 +445,16 @@ fn triangle_approach(a: &[DVec3; 3], b: &[DVec3; 3]) -> Approach {
     best
 }
 
-fn bounds<'a>(points: impl Iterator<Item = &'a DVec3>) -> Option<(DVec3, DVec3)> {
-    points.fold(None, |b, &p| match b {
+fn bounds(points: impl Iterator<Item = DVec3>) -> Option<(DVec3, DVec3)> {
+    points.fold(None, |b, p| match b {
         None => Some((p, p)),
         Some((lo, hi)) => Some((lo.min(p), hi.max(p))),
     })
+}
+
+/// The box of a mesh's vertices.
+fn vertex_bounds(mesh: &Mesh) -> Option<(DVec3, DVec3)> {
+    bounds(mesh.positions.iter().map(|p| DVec3::from(p.map(f64::from))))
 }
 
 fn box_distance((alo, ahi): (DVec3, DVec3), (blo, bhi): (DVec3, DVec3)) -> f64 {
@@ -460,14 +465,7 @@ fn box_distance((alo, ahi): (DVec3, DVec3), (blo, bhi): (DVec3, DVec3)) -> f64 {
 /// surface `placed`, counted per label value (0, the background, included).
 pub fn occupied_voxels(placed: &Mesh, labels: &[u8], geometry: &Geometry) -> BTreeMap<u8, usize> {
     let mut counts = BTreeMap::new();
-    let Some((lo, hi)) = bounds(
-        placed
-            .positions
-            .iter()
-            .map(|p| DVec3::from(p.map(f64::from)))
-            .collect::<Vec<_>>()
-            .iter(),
-    ) else {
+    let Some((lo, hi)) = vertex_bounds(placed) else {
         return counts;
     };
     let Some([ri, rj, rk]) = geometry.index_ranges_of_box(lo, hi) else {
@@ -631,12 +629,7 @@ pub fn contacts(
 
 /// A model's axis-aligned box centre (model mm): where a hand takes hold of it.
 pub fn model_centre(model: &Mesh) -> DVec3 {
-    let points: Vec<DVec3> = model
-        .positions
-        .iter()
-        .map(|p| DVec3::from(p.map(f64::from)))
-        .collect();
-    bounds(points.iter()).map_or(DVec3::ZERO, |(lo, hi)| (lo + hi) * 0.5)
+    vertex_bounds(model).map_or(DVec3::ZERO, |(lo, hi)| (lo + hi) * 0.5)
 }
 
 #[cfg(test)]
@@ -821,7 +814,7 @@ mod tests {
             .iter()
             .map(|p| DVec3::from(p.map(f64::from)))
             .collect();
-        let (lo, hi) = bounds(points.iter()).unwrap();
+        let (lo, hi) = bounds(points.iter().copied()).unwrap();
         // 40 mm to under the head, a head of 0.78 x 4.5 = 3.51 mm, 1.78 x 4.5 = 8.01 mm across.
         assert!(
             lo.z.abs() < 1e-6 && (hi.z - 43.51).abs() < 1e-4,
