@@ -346,6 +346,65 @@ pub enum LessonCommand {
     /// Play a lesson in the viewer, or headless: every step to DIR/step-NN.png and, with
     /// scripted answers, the score (and DIR/results.json).
     Run(LessonRunArgs),
+    /// Host a classroom session: students join with the address and the session code shown,
+    /// follow your steps and answer; their graded answers are tabled. Headless, the teacher's
+    /// console reads commands on standard input (`next`, `back`, `step N`, `highlight NAME,...`,
+    /// `point X,Y,Z DX,DY,DZ`, `table`, `save FILE`, `end [MESSAGE]`).
+    Host(LessonHostArgs),
+    /// Join a classroom session and follow the teacher.
+    Join(LessonJoinArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct LessonHostArgs {
+    /// The lesson file, or the name of a sample lesson (`phantom-thorax`).
+    pub file: PathBuf,
+
+    /// The address and UDP port to listen on.
+    #[arg(long, default_value = "0.0.0.0:47470", value_name = "ADDR:PORT")]
+    pub bind: std::net::SocketAddr,
+
+    /// No window: the teacher's console on standard input and output.
+    #[arg(long)]
+    pub headless: bool,
+
+    /// Where the class's results go when the session ends (`.json` or `.csv`).
+    #[arg(long, value_name = "FILE")]
+    pub results: Option<PathBuf>,
+
+    /// The most students let in at once.
+    #[arg(long, default_value_t = 200)]
+    pub max_students: usize,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct LessonJoinArgs {
+    /// The teacher's address, `HOST:PORT`.
+    pub address: String,
+
+    /// The session code the teacher shows.
+    #[arg(long)]
+    pub code: String,
+
+    /// Your name as the teacher's table shows it.
+    #[arg(long)]
+    pub name: String,
+
+    /// The host certificate's SHA-256 the teacher shows, to pin it.
+    #[arg(long, value_name = "SHA256")]
+    pub pin: Option<String>,
+
+    /// No window: print each step and grade; with --answers, answer by script.
+    #[arg(long)]
+    pub headless: bool,
+
+    /// Scripted answers, as `lesson run --answers` takes them (the `who` field is not used).
+    #[arg(long, value_name = "FILE", requires = "headless")]
+    pub answers: Option<PathBuf>,
+
+    /// Where the lesson's data files are kept (default: medxr's cache folder).
+    #[arg(long, value_name = "DIR")]
+    pub data: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -845,6 +904,24 @@ pub enum BenchCommand {
     /// (`resect_cpu_seconds_median`, `resect_upload_seconds_median`,
     /// `resect_dab_seconds_median`).
     Resect(BenchResectArgs),
+    /// A classroom session on the loopback address: a host process (`lesson host --headless`)
+    /// and students in this process; the teacher steps through the lesson and each step's time
+    /// to reach every student is measured, with the host's CPU and memory
+    /// (`classroom_latency_ms_median`, `classroom_latency_ms_p99`, `host_cpu_percent`,
+    /// `host_peak_rss_mb`).
+    Classroom(BenchClassroomArgs),
+}
+
+#[derive(clap::Args, Debug)]
+pub struct BenchClassroomArgs {
+    #[arg(long, default_value_t = 50)]
+    pub students: usize,
+    /// Step changes sent (the lesson's steps, round and round).
+    #[arg(long, default_value_t = 100)]
+    pub changes: usize,
+    /// Seconds between step changes.
+    #[arg(long, default_value_t = 0.05)]
+    pub interval: f64,
 }
 
 #[derive(clap::Args, Debug)]

@@ -47,6 +47,7 @@ pub fn run(command: BenchCommand) -> Result<(), String> {
         BenchCommand::Drr(args) => drr(&args, &crate::load_volume(&args.source)?),
         BenchCommand::Browse(args) => browse(&args),
         BenchCommand::Resect(args) => resect(&args),
+        BenchCommand::Classroom(args) => super::classroom::bench(&args),
     }
 }
 

@@ -45,7 +45,7 @@ pub fn run(args: LessonRunArgs) -> Result<(), String> {
 
 /// The lesson at `given`, a path or the name of a sample lesson; every problem on a line of its
 /// own.
-fn read(given: &Path) -> Result<LoadedLesson, String> {
+pub fn read(given: &Path) -> Result<LoadedLesson, String> {
     let file = crate::data::lesson_file(given);
     if !file.exists() {
         let samples = crate::data::sample_lessons();

@@ -1,6 +1,7 @@
 //! One module per subcommand; [`run`] dispatches the parsed command line to it.
 
 pub mod bench;
+pub mod classroom;
 pub mod convert;
 pub mod dvh;
 pub mod implant;
@@ -52,6 +53,8 @@ pub fn run(cli: Cli) -> Result<(), String> {
         Some(Command::Info(args)) => info::run(args),
         Some(Command::Lesson(LessonCommand::Check { file })) => lesson::check(&file),
         Some(Command::Lesson(LessonCommand::Run(args))) => lesson::run(args),
+        Some(Command::Lesson(LessonCommand::Host(args))) => classroom::host(args),
+        Some(Command::Lesson(LessonCommand::Join(args))) => classroom::join(args),
         Some(Command::Batch(args)) => mesh::batch(&args).map(print),
         Some(Command::BatchCase(args)) => mesh::batch_case_command(&args).map(print),
         Some(Command::BatchCollect(args)) => mesh::batch_collect(&args).map(print),

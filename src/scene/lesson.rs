@@ -432,9 +432,68 @@ impl medxr_lessons::Anatomy for LabelAnatomy<'_> {
     ) -> Option<f64> {
         let map = self.0?;
         let value = map.segment_named(structure)?.value;
-        let path = medxr_rehearsal::Trajectory::new(structure, entry, target, diameter_mm).ok()?;
-        let surface = medxr_segmentation::surface::segment_surface(map, value);
-        medxr_rehearsal::trajectory::clearance(&path, structure, value, &surface)
-            .map(|c| c.distance_mm)
+        clearance_from(
+            &medxr_segmentation::surface::segment_surface(map, value),
+            entry,
+            target,
+            diameter_mm,
+            structure,
+            value,
+        )
+    }
+}
+
+fn clearance_from(
+    surface: &medxr_mesh::Mesh,
+    entry: DVec3,
+    target: DVec3,
+    diameter_mm: f64,
+    structure: &str,
+    value: u8,
+) -> Option<f64> {
+    let path = medxr_rehearsal::Trajectory::new(structure, entry, target, diameter_mm).ok()?;
+    medxr_rehearsal::trajectory::clearance(&path, structure, value, surface).map(|c| c.distance_mm)
+}
+
+/// A lesson's label map shared by the threads that grade a class's answers; each structure's
+/// surface is built once, for the first path question that asks about it.
+pub struct SharedAnatomy {
+    map: Option<std::sync::Arc<LabelMap>>,
+    surfaces: std::sync::Mutex<std::collections::HashMap<u8, std::sync::Arc<medxr_mesh::Mesh>>>,
+}
+
+impl SharedAnatomy {
+    pub fn new(map: Option<LabelMap>) -> Self {
+        Self {
+            map: map.map(std::sync::Arc::new),
+            surfaces: Default::default(),
+        }
+    }
+}
+
+impl medxr_lessons::Anatomy for SharedAnatomy {
+    fn structure_at(&self, lps: DVec3) -> Option<String> {
+        LabelAnatomy(self.map.as_deref()).structure_at(lps)
+    }
+
+    fn clearance_mm(
+        &self,
+        entry: DVec3,
+        target: DVec3,
+        diameter_mm: f64,
+        structure: &str,
+    ) -> Option<f64> {
+        let map = self.map.as_deref()?;
+        let value = map.segment_named(structure)?.value;
+        let surface = {
+            let mut surfaces = self.surfaces.lock().expect("surfaces lock");
+            surfaces
+                .entry(value)
+                .or_insert_with(|| {
+                    std::sync::Arc::new(medxr_segmentation::surface::segment_surface(map, value))
+                })
+                .clone()
+        };
+        clearance_from(&surface, entry, target, diameter_mm, structure, value)
     }
 }
