@@ -46,19 +46,24 @@ pub fn start_host(
     Host::start(options, source, Arc::new(SharedAnatomy::new(labels))).map_err(|e| error_line(&e))
 }
 
-/// `medxr lesson host --headless`: the teacher's console.
+/// `medxr lesson host`: the viewer with the Class window, or headless the teacher's console.
 pub fn host(args: LessonHostArgs) -> Result<(), String> {
-    if !args.headless {
-        return Err(
-            "lesson host: the viewer as the teacher's window is not built yet; run with --headless for the teacher's console".into(),
-        );
-    }
     if let Some(results) = &args.results {
         results_format(results)?;
         crate::commands::refuse_overwrite(results, &[Some(&args.file)], "the results")?;
     }
     let loaded = super::lesson::read(&args.file)?;
     let host = start_host(&loaded, args.bind, args.max_students)?;
+    if !args.headless {
+        println!("address: {}", host.address());
+        println!("session code: {}", host.code());
+        println!("certificate sha256: {}", host.fingerprint());
+        let results = args.results.clone();
+        let teacher = crate::desktop::classroom::TeacherSession::new(host, results);
+        return super::lesson::run_desktop_with(loaded, |app, _| {
+            app.insert_resource(teacher);
+        });
+    }
     let mut out = std::io::stdout().lock();
     let steps = host.lesson().steps.len();
     let _ = writeln!(out, "lesson: {} ({steps} steps)", host.lesson().title);
@@ -213,28 +218,12 @@ fn console(host: &Host, line: &str) -> Result<Option<String>, String> {
     Ok(None)
 }
 
-enum ResultsFormat {
-    Json,
-    Csv,
-}
-
-fn results_format(path: &Path) -> Result<ResultsFormat, String> {
-    match path.extension().and_then(|e| e.to_str()) {
-        Some("json") => Ok(ResultsFormat::Json),
-        Some("csv") => Ok(ResultsFormat::Csv),
-        _ => Err(format!(
-            "{}: the class's results are written as .json or .csv",
-            path.display()
-        )),
-    }
+fn results_format(path: &Path) -> Result<(), String> {
+    ClassResults::check_format(path).map_err(|e| error_line(&e))
 }
 
 fn save(results: &ClassResults, path: &Path) -> Result<(), String> {
-    let text = match results_format(path)? {
-        ResultsFormat::Json => serde_json::to_string_pretty(results).expect("results serialise"),
-        ResultsFormat::Csv => results.to_csv(),
-    };
-    std::fs::write(path, text).map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    results.save(path).map_err(|e| error_line(&e))
 }
 
 /// Where a student keeps lessons' data files unless told.
@@ -244,13 +233,8 @@ fn default_data_folder() -> PathBuf {
         .unwrap_or_else(|| std::env::temp_dir().join("medxr-classroom"))
 }
 
-/// `medxr lesson join`.
+/// `medxr lesson join`: the viewer following the teacher, or headless printing each step.
 pub fn join(args: LessonJoinArgs) -> Result<(), String> {
-    if !args.headless {
-        return Err(
-            "lesson join: following in the viewer is not built yet; run with --headless".into(),
-        );
-    }
     let scripted = match &args.answers {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -273,6 +257,16 @@ pub fn join(args: LessonJoinArgs) -> Result<(), String> {
         .map_err(|e| format!("{}: the host's lesson: {e}", args.address))?;
     let folder = args.data.clone().unwrap_or_else(default_data_folder);
     let files = student.dataset_in(&folder).map_err(|e| error_line(&e))?;
+    if !args.headless {
+        let path = local_lesson(&student, lesson, &files, &folder)?;
+        let loaded = crate::scene::lesson::read(&path).map_err(|p| p.join("\nmedxr: "))?;
+        let class =
+            crate::desktop::classroom::StudentSession::new(student, args.address, args.name);
+        return super::lesson::run_desktop_with(loaded, |app, session| {
+            session.led = true;
+            app.insert_resource(class);
+        });
+    }
     println!(
         "joined \"{}\" at {} as {}{}",
         lesson.title,
@@ -340,6 +334,49 @@ pub fn join(args: LessonJoinArgs) -> Result<(), String> {
             }
         }
     }
+}
+
+/// The host's lesson as a file of this machine: its dataset pointing at the files fetched (by
+/// their hashes) into `folder`, the rest as the teacher wrote it.
+fn local_lesson(
+    student: &Student,
+    mut lesson: medxr_lessons::Lesson,
+    files: &[PathBuf],
+    folder: &Path,
+) -> Result<PathBuf, String> {
+    let local = |name: &str| {
+        student
+            .welcome
+            .dataset
+            .iter()
+            .zip(files)
+            .find(|(f, _)| f.name == name)
+            .map(|(_, p)| p.display().to_string())
+    };
+    let data = &mut lesson.dataset;
+    if !data.is_phantom() {
+        data.volume = local(&data.volume).ok_or_else(|| {
+            format!(
+                "the host's lesson names {} but did not offer it",
+                data.volume
+            )
+        })?;
+    }
+    if let Some(labels) = &data.labels {
+        data.labels = Some(
+            local(labels)
+                .ok_or_else(|| format!("the host's lesson names {labels} but did not offer it"))?,
+        );
+    }
+    let text = medxr_lessons::to_toml(&lesson);
+    let path = folder.join("lessons").join(format!(
+        "{}.toml",
+        &medxr_classroom::code::sha256_hex(text.as_bytes())[..16]
+    ));
+    std::fs::create_dir_all(path.parent().expect("inside lessons"))
+        .and_then(|()| std::fs::write(&path, text))
+        .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+    Ok(path)
 }
 
 /// `medxr bench classroom`: the host in its own process, so its CPU and memory are its own.
@@ -476,16 +513,10 @@ mod tests {
 
     #[test]
     fn results_are_json_or_csv() {
-        assert!(matches!(
-            results_format(Path::new("class.json")),
-            Ok(ResultsFormat::Json)
-        ));
-        assert!(matches!(
-            results_format(Path::new("class.csv")),
-            Ok(ResultsFormat::Csv)
-        ));
+        assert!(results_format(Path::new("class.json")).is_ok());
+        assert!(results_format(Path::new("class.csv")).is_ok());
         assert_eq!(
-            results_format(Path::new("class.txt")).err().unwrap(),
+            results_format(Path::new("class.txt")).unwrap_err(),
             "class.txt: the class's results are written as .json or .csv"
         );
     }

@@ -93,6 +93,14 @@ fn writable(folder: &Path) -> bool {
 
 /// Open the viewer on a lesson's dataset and play it.
 pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
+    run_desktop_with(loaded, |_, _| {})
+}
+
+/// [`run_desktop`], with `setup` adding to the app and the lesson's session (a classroom's).
+pub fn run_desktop_with(
+    loaded: LoadedLesson,
+    setup: impl FnOnce(&mut App, &mut LessonSession),
+) -> Result<(), String> {
     crate::gpu::probe_adapter()?;
     let (volume, labels) = dataset(&loaded)?;
     let dir = loaded.path.parent().map(PathBuf::from).unwrap_or_default();
@@ -114,6 +122,7 @@ pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
     let edited = edited_copy(&loaded.path);
     let mut session = LessonSession::new(loaded.lesson, edited.display().to_string());
     session.read_from = Some(loaded.path.clone());
+    setup(&mut app, &mut session);
     app.insert_resource(session);
     match app.run() {
         AppExit::Success => Ok(()),

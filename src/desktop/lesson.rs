@@ -30,6 +30,11 @@ pub struct LessonSession {
     path: [Option<DVec3>; 2],
     who: String,
     status: String,
+    /// A teacher leads (a classroom session): the steps follow the teacher, answers are graded
+    /// by the teacher's medxr.
+    pub led: bool,
+    /// Answers to send to the teacher (step, answer), when led.
+    pub outbox: Vec<(usize, Answer)>,
 }
 
 impl LessonSession {
@@ -46,7 +51,14 @@ impl LessonSession {
             path: [None; 2],
             who: "student".into(),
             status: String::new(),
+            led: false,
+            outbox: Vec::new(),
         }
+    }
+
+    /// `step` is in the scene (put there by a classroom session, which also moves it on).
+    pub fn mark_shown(&mut self, step: usize) {
+        self.shown = Some(step);
     }
 
     /// An empty lesson on `volume` (a path, or the phantom) for an author to fill.
@@ -109,6 +121,7 @@ fn lesson_scene(world: &mut World) {
             .shown
             .and_then(|s| session.player.lesson.steps.get(s))
             .and_then(|s| s.advance_after_s)
+            && !session.led
             && now - session.shown_since >= after as f32
             && session.player.current + 1 < steps
         {
@@ -222,7 +235,10 @@ fn lesson_window(
                         }
                     }
                 }
-                if let Some(answer) = answer {
+                if let (Some(answer), true) = (answer.clone(), session.led) {
+                    session.outbox.push((current, answer));
+                    session.status = "answer sent to the teacher".into();
+                } else if let Some(answer) = answer {
                     let anatomy = crate::scene::lesson::LabelAnatomy(editor.map.as_ref());
                     session.player.answer(answer, &anatomy);
                 }
@@ -232,10 +248,12 @@ fn lesson_window(
                 }
             }
             ui.horizontal(|ui| {
-                if ui.add_enabled(current > 0, egui::Button::new("back")).clicked() {
+                let free = !session.led;
+                let led = "the teacher leads the steps";
+                if ui.add_enabled(free && current > 0, egui::Button::new("back")).on_disabled_hover_text(led).clicked() {
                     session.player.back();
                 }
-                if ui.add_enabled(current + 1 < steps, egui::Button::new("next")).clicked() {
+                if ui.add_enabled(free && current + 1 < steps, egui::Button::new("next")).on_disabled_hover_text(led).clicked() {
                     session.player.next_step();
                 }
                 let (right, questions) = session.player.score();

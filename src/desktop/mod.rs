@@ -2,6 +2,7 @@
 //! loaded in the background while the app keeps running.
 
 pub mod browser;
+pub mod classroom;
 pub mod dose;
 pub mod files;
 pub mod help;
@@ -120,6 +121,7 @@ impl PluginGroup for DesktopUiPlugins {
             })
             .add(rt::RadiotherapyUiPlugin)
             .add(help::HelpPlugin)
+            .add(classroom::ClassroomUiPlugin)
     }
 }
 

@@ -51,6 +51,8 @@ pub enum ClassroomError {
     HostNotProven { address: String },
     #[error("{address}: no answer within {seconds} s")]
     Timeout { address: String, seconds: u64 },
+    #[error("{}: the class's results are written as .json or .csv", .0.display())]
+    ResultsFormat(PathBuf),
     #[error("{file}: {reason}")]
     Data { file: String, reason: String },
     #[error("{}: {what}", path.display())]

@@ -118,6 +118,28 @@ pub struct ClassResults {
 }
 
 impl ClassResults {
+    /// Write the results as `.json` (each student's results) or `.csv` (a row per answer).
+    pub fn save(&self, path: &std::path::Path) -> Result<(), ClassroomError> {
+        let text = match path.extension().and_then(|e| e.to_str()) {
+            Some("json") => serde_json::to_string_pretty(self).expect("results serialise"),
+            Some("csv") => self.to_csv(),
+            _ => return Err(ClassroomError::ResultsFormat(path.to_path_buf())),
+        };
+        std::fs::write(path, text).map_err(|source| ClassroomError::Io {
+            path: path.to_path_buf(),
+            what: "cannot write",
+            source,
+        })
+    }
+
+    /// Whether [`save`](Self::save) writes `path`'s format.
+    pub fn check_format(path: &std::path::Path) -> Result<(), ClassroomError> {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("json" | "csv") => Ok(()),
+            _ => Err(ClassroomError::ResultsFormat(path.to_path_buf())),
+        }
+    }
+
     /// One row per answer: who, step (from 1), the answer as JSON, right or wrong, feedback.
     pub fn to_csv(&self) -> String {
         let mut out = csv::Writer::from_writer(Vec::new());
@@ -174,7 +196,8 @@ pub struct Host {
     shared: Arc<Shared>,
     endpoint: quinn::Endpoint,
     address: SocketAddr,
-    events: mpsc::Receiver<HostEvent>,
+    // Behind a lock so a Host can be shared (the viewer keeps it as a resource).
+    events: Mutex<mpsc::Receiver<HostEvent>>,
     ended: bool,
 }
 
@@ -242,7 +265,7 @@ impl Host {
             shared,
             endpoint,
             address,
-            events,
+            events: Mutex::new(events),
             ended: false,
         })
     }
@@ -329,12 +352,20 @@ impl Host {
 
     /// What happened since the last call, for the teacher's log.
     pub fn events(&self) -> Vec<HostEvent> {
-        self.events.try_iter().collect()
+        self.events
+            .lock()
+            .expect("events lock")
+            .try_iter()
+            .collect()
     }
 
     /// Wait up to `timeout` for the next event.
     pub fn next_event(&self, timeout: Duration) -> Option<HostEvent> {
-        self.events.recv_timeout(timeout).ok()
+        self.events
+            .lock()
+            .expect("events lock")
+            .recv_timeout(timeout)
+            .ok()
     }
 
     /// The live table, by name.

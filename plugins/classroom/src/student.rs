@@ -59,7 +59,8 @@ pub struct Student {
     connection: quinn::Connection,
     endpoint: quinn::Endpoint,
     outgoing: channel::Sender<ToHost>,
-    events: mpsc::Receiver<StudentEvent>,
+    // Behind a lock so a Student can be shared (the viewer keeps it as a resource).
+    events: std::sync::Mutex<mpsc::Receiver<StudentEvent>>,
     /// The lesson's text, its data files and the state and answers at joining.
     pub welcome: Welcome,
     pub fingerprint: String,
@@ -103,12 +104,20 @@ impl Student {
     }
 
     pub fn events(&self) -> Vec<StudentEvent> {
-        self.events.try_iter().collect()
+        self.events
+            .lock()
+            .expect("events lock")
+            .try_iter()
+            .collect()
     }
 
     /// Wait up to `timeout` for the next event.
     pub fn next_event(&self, timeout: Duration) -> Option<StudentEvent> {
-        self.events.recv_timeout(timeout).ok()
+        self.events
+            .lock()
+            .expect("events lock")
+            .recv_timeout(timeout)
+            .ok()
     }
 
     /// The lesson's data files in `folder`: those already there with the right hash are kept,
@@ -411,7 +420,7 @@ async fn join(options: &JoinOptions) -> Result<Student, ClassroomError> {
         connection,
         endpoint,
         outgoing,
-        events,
+        events: std::sync::Mutex::new(events),
         welcome,
         fingerprint,
     })
