@@ -81,7 +81,23 @@ for n, name in enumerate(["measure-tumour", "screw-vertebra"]):
     open(f"corpus/recording/seed{n}", "w").write(json.dumps(r))
 PY
 }
-for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage markups implant_pose recording}; do
+# Classroom seeds: a welcome with the phantom lesson and a data file, a hello, an answer.
+seed_classroom() {
+    mkdir -p corpus/classroom
+    python3 - <<'PY'
+import json
+lesson = open("../assets/lessons/phantom-thorax.toml").read()
+state = {"revision": 3, "step": 1, "highlight": ["lung"], "changed_unix_ns": 1}
+welcome = {"type": "welcome", "proof": "00" * 32, "lesson": lesson, "state": state, "answers": [],
+           "dataset": [{"name": "../data/ct.nrrd", "bytes": 10, "sha256": "ab" * 32}]}
+seeds = [welcome, {"type": "hello", "protocol": 1, "name": "Ada", "proof": "00" * 32},
+         {"type": "answer", "step": 1, "answer": {"path": {"entry": [0, 0, 0], "target": [1, 2, 3]}}},
+         {"type": "state", **state}]
+for n, seed in enumerate(seeds):
+    open(f"corpus/classroom/seed{n}", "w").write(json.dumps(seed))
+PY
+}
+for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage markups implant_pose recording classroom}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
@@ -94,6 +110,7 @@ for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage mar
         markups) seed_markups ;;
         implant_pose) seed_implant_pose ;;
         recording) seed_recording ;;
+        classroom) seed_classroom ;;
     esac
     cargo +nightly fuzz run "$target" "corpus/$target" -- \
         -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1

@@ -412,8 +412,8 @@ pub struct LessonRunArgs {
     /// The lesson file, or the name of a sample lesson (`phantom-thorax`).
     pub file: PathBuf,
 
-    /// No window: render each step to --screenshots.
-    #[arg(long, requires = "screenshots")]
+    /// No window: render each step to --screenshots, or replay a headset --recording.
+    #[arg(long)]
     pub headless: bool,
 
     /// Folder for step-NN.png (and results.json).
@@ -427,6 +427,11 @@ pub struct LessonRunArgs {
     /// Size of the headless images in pixels.
     #[arg(long, default_value_t = 512)]
     pub size: u32,
+
+    /// A headset recording of the lesson (`assets/recordings/headset-lesson.json`): replayed
+    /// through the tools and the headset's lesson page, each step and grade printed.
+    #[arg(long, value_name = "FILE", requires = "headless", conflicts_with_all = ["screenshots", "answers"])]
+    pub recording: Option<PathBuf>,
 }
 
 #[derive(clap::Args, Debug)]

@@ -2727,3 +2727,71 @@ fn implant_place_writes_a_pose_that_reads_back_as_json_and_as_an_itk_transform()
     assert!(wrote_over.contains("pose.tfm: is an input"), "{wrote_over}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_headset_lesson_recording_replays_with_its_grades() {
+    let recording =
+        std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+            .join("assets/recordings/headset-lesson.json");
+    let out = medxr_ok(&[
+        "lesson",
+        "run",
+        "phantom-thorax",
+        "--headless",
+        "--recording",
+        recording.to_str().unwrap(),
+    ]);
+    let lines: Vec<&str> = out
+        .lines()
+        .map(|l| l.split_once(" s  ").map_or(l, |(_, r)| r))
+        .collect();
+    // Next pressed on the panel four times, then each question answered as recorded.
+    for step in 2..=7 {
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.starts_with(&format!("step {step}/7"))),
+            "{out}"
+        );
+    }
+    assert!(
+        lines.contains(&"step 2 answer: right Right: the left lung."),
+        "{out}"
+    );
+    assert!(
+        lines.contains(&"step 5 answer: right Right: that is the tumour."),
+        "{out}"
+    );
+    let measured = lines
+        .iter()
+        .find(|l| l.starts_with("step 6 answer: right"))
+        .expect(&out);
+    // The ruler across the 20 mm tumour, from its surface at 0 HU on either side.
+    assert!(
+        (number_after(measured, "Right:") - 19.0).abs() <= 0.5,
+        "{measured}"
+    );
+    assert!(
+        lines.iter().any(|l| l.starts_with("step 7 answer: right")),
+        "{out}"
+    );
+    assert_eq!(lines.last(), Some(&"score 4/4"));
+
+    // A recording made without the headset's panel is refused by name.
+    let desktop = recording.with_file_name("measure-tumour.json");
+    let output = medxr(&[
+        "lesson",
+        "run",
+        "phantom-thorax",
+        "--headless",
+        "--recording",
+        desktop.to_str().unwrap(),
+    ]);
+    assert!(!output.status.success());
+    assert!(
+        String::from_utf8_lossy(&output.stderr)
+            .contains("measure-tumour.json: not recorded in a headset"),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}

@@ -31,13 +31,20 @@ pub fn check(file: &Path) -> Result<(), String> {
 /// `medxr lesson run FILE`: in the viewer, or headless to one PNG per step.
 pub fn run(args: LessonRunArgs) -> Result<(), String> {
     let loaded = read(&args.file)?;
-    match (&args.screenshots, args.headless) {
-        (Some(dir), true) => {
+    match (&args.screenshots, &args.recording, args.headless) {
+        (Some(dir), _, true) => {
             println!(
                 "{}",
                 run_headless(&loaded, dir, args.answers.as_deref(), args.size)?
             );
             Ok(())
+        }
+        (None, Some(recording), true) => {
+            println!("{}", replay_headset(&loaded, recording)?);
+            Ok(())
+        }
+        (None, None, true) => {
+            Err("lesson run --headless: give --screenshots DIR or a headset --recording".into())
         }
         _ => run_desktop(loaded),
     }
@@ -128,6 +135,29 @@ pub fn run_desktop_with(
         AppExit::Success => Ok(()),
         AppExit::Error(code) => Err(format!("the viewer stopped with error code {code}")),
     }
+}
+
+/// `medxr lesson run --headless --recording`: a headset recording of the lesson replayed.
+fn replay_headset(loaded: &LoadedLesson, path: &Path) -> Result<String, String> {
+    let recording = medxr_gestures::record::Recording::read(path)?;
+    if !recording.panel {
+        return Err(format!(
+            "{}: not recorded in a headset (the panel's presses are not in it)",
+            path.display()
+        ));
+    }
+    let (volume, labels) = dataset(loaded)?;
+    let mut player = Player::new(loaded.lesson.clone());
+    let anatomy = crate::scene::lesson::LabelAnatomy(labels.as_ref());
+    let lines = crate::scene::headset_lesson::replay(&mut player, &recording, &volume, &anatomy);
+    Ok(format!(
+        "{}: {} frames, {:.2} s: {}\n{}",
+        path.display(),
+        recording.frames.len(),
+        recording.frames.last().map_or(0.0, |f| f.time),
+        recording.description,
+        lines.join("\n")
+    ))
 }
 
 /// `medxr lesson run --headless`: every step rendered to `DIR/step-NN.png`; with scripted

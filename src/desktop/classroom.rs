@@ -20,6 +20,8 @@ const POINTER_EVERY: Duration = Duration::from_millis(33);
 const LOG_LINES: usize = 200;
 /// How far the teacher's pointer ray is drawn (mm).
 const POINTER_MM: f64 = 600.0;
+/// Magenta: apart from the crosshair's yellow and the structures' colours.
+const POINTER_COLOUR: Color = Color::srgb(1.0, 0.3, 0.9);
 
 #[derive(Resource)]
 pub struct TeacherSession {
@@ -391,11 +393,11 @@ fn draw_pointer(
     let origin = glam::DVec3::from_array(p.origin);
     let end = origin + glam::DVec3::from_array(p.direction) * POINTER_MM;
     let place = |lps| volume.transform_point(medxr_volume::lps_to_bevy(lps));
-    gizmos.line(place(origin), place(end), Color::srgb(1.0, 0.85, 0.2));
+    gizmos.line(place(origin), place(end), POINTER_COLOUR);
     gizmos.sphere(
         place(origin + glam::DVec3::from_array(p.direction) * 20.0),
         0.004,
-        Color::srgb(1.0, 0.85, 0.2),
+        POINTER_COLOUR,
     );
 }
 

@@ -2,6 +2,7 @@
 
 pub mod camera;
 pub mod handles;
+pub mod headset_lesson;
 pub mod lesson;
 pub mod plugins;
 pub mod rehearsal;

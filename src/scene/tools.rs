@@ -79,6 +79,7 @@ impl ToolState {
             // Replays start where the recording did.
             placement: self.recording_from,
             rehearsal: None,
+            panel: self.tools.panel.is_some(),
             frames,
         };
         let path = std::path::PathBuf::from(&self.record_path);

@@ -148,10 +148,7 @@ pub async fn read_frame_bytes<R: AsyncRead + Unpin>(
         Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Err(FrameError::Ended),
         Err(e) => return Err(FrameError::Read(e)),
     }
-    let bytes = u32::from_be_bytes(length) as usize;
-    if bytes > limit {
-        return Err(FrameError::TooLong { bytes, limit });
-    }
+    let bytes = frame_length(length, limit)?;
     let mut body = vec![0u8; bytes];
     stream
         .read_exact(&mut body)
@@ -164,8 +161,38 @@ pub async fn read_frame<R: AsyncRead + Unpin, M: for<'de> Deserialize<'de>>(
     stream: &mut R,
     limit: usize,
 ) -> Result<M, FrameError> {
-    let body = read_frame_bytes(stream, limit).await?;
-    serde_json::from_slice(&body).map_err(FrameError::Malformed)
+    decode(&read_frame_bytes(stream, limit).await?)
+}
+
+/// The body's length from a frame's 4-byte header, refused when longer than `limit`.
+pub fn frame_length(header: [u8; 4], limit: usize) -> Result<usize, FrameError> {
+    let bytes = u32::from_be_bytes(header) as usize;
+    if bytes > limit {
+        return Err(FrameError::TooLong { bytes, limit });
+    }
+    Ok(bytes)
+}
+
+/// A frame's body as a message.
+pub fn decode<M: for<'de> Deserialize<'de>>(body: &[u8]) -> Result<M, FrameError> {
+    serde_json::from_slice(body).map_err(FrameError::Malformed)
+}
+
+/// Where a student keeps a data file the host offers: `folder/SHA256/NAME`, so two lessons'
+/// files of one name never meet. Only the name's last part is used (a host cannot write
+/// outside `folder`), and the hash must be one.
+pub fn data_file_path(
+    folder: &std::path::Path,
+    file: &DataFile,
+) -> Result<std::path::PathBuf, String> {
+    let base = std::path::Path::new(&file.name)
+        .file_name()
+        .filter(|n| *n != "." && *n != "..")
+        .ok_or("not a file name")?;
+    if file.sha256.len() != 64 || !file.sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err("the host gave no SHA-256 for it".into());
+    }
+    Ok(folder.join(file.sha256.to_ascii_lowercase()).join(base))
 }
 
 /// A student's name as the host keeps it: trimmed, 1 to 64 characters, no control characters.
@@ -227,6 +254,25 @@ mod tests {
             err.to_string()
                 .starts_with("not a message of this protocol")
         );
+    }
+
+    #[test]
+    fn data_files_stay_in_their_folder() {
+        let file = |name: &str| DataFile {
+            name: name.into(),
+            bytes: 1,
+            sha256: "ab".repeat(32),
+        };
+        let folder = std::path::Path::new("/cache");
+        assert_eq!(
+            data_file_path(folder, &file("../../etc/ct.nrrd")).unwrap(),
+            folder.join("ab".repeat(32)).join("ct.nrrd")
+        );
+        assert!(data_file_path(folder, &file("..")).is_err());
+        assert!(data_file_path(folder, &file("/")).is_err());
+        let mut no_hash = file("ct.nrrd");
+        no_hash.sha256 = "../x".into();
+        assert!(data_file_path(folder, &no_hash).is_err());
     }
 
     #[test]

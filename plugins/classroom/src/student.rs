@@ -145,25 +145,11 @@ impl Student {
     }
 }
 
-/// Where a data file is kept: `folder/SHA256/NAME`, so two lessons' files of one name never meet.
 fn local_path(folder: &Path, file: &DataFile) -> Result<PathBuf, ClassroomError> {
-    let base = Path::new(&file.name)
-        .file_name()
-        .filter(|n| {
-            let n = n.to_string_lossy();
-            n != "." && n != ".."
-        })
-        .ok_or_else(|| ClassroomError::Data {
-            file: file.name.clone(),
-            reason: "not a file name".into(),
-        })?;
-    if file.sha256.len() != 64 || !file.sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return Err(ClassroomError::Data {
-            file: file.name.clone(),
-            reason: "the host gave no SHA-256 for it".into(),
-        });
-    }
-    Ok(folder.join(&file.sha256).join(base))
+    protocol::data_file_path(folder, file).map_err(|reason| ClassroomError::Data {
+        file: file.name.clone(),
+        reason,
+    })
 }
 
 fn has(path: &Path, file: &DataFile) -> bool {

@@ -52,6 +52,9 @@ pub struct Recording {
     /// The procedure rehearsed, for the path, burr and implant tools.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rehearsal: Option<Rehearsal>,
+    /// Recorded in a headset: the panel was on the left hand (its presses replay too).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub panel: bool,
     pub frames: Vec<DeviceFrame>,
 }
 
@@ -160,6 +163,16 @@ impl Recording {
         (events, tools)
     }
 
+    /// The tools as the recording began: its tool, the scene's placement, the panel when it was
+    /// recorded in a headset.
+    pub fn tools(&self) -> Tools {
+        let mut tools = Tools::new(self.tool, self.placement);
+        if self.panel {
+            tools.panel = Some(crate::panel::Panel::on_left_hand());
+        }
+        tools
+    }
+
     /// Every frame through the tools with `handles` to grab (an implant's, say): after each
     /// frame `after_frame` gets its time and events and may move the handles (a grabbed implant
     /// is where the hand left it). The tools after the last frame.
@@ -169,7 +182,7 @@ impl Recording {
         handles: Vec<Handle>,
         mut after_frame: impl FnMut(f64, &[ToolEvent]) -> Option<Vec<Handle>>,
     ) -> Tools {
-        let mut tools = Tools::new(self.tool, self.placement);
+        let mut tools = self.tools();
         let mut targets = Targets {
             volume,
             iso: self.iso,
@@ -214,6 +227,7 @@ mod tests {
             crop: None,
             placement: Placement::default(),
             rehearsal: None,
+            panel: false,
             frames,
         };
         let dir = std::env::temp_dir().join(format!("medxr-recording-{}", std::process::id()));

@@ -3,6 +3,7 @@
 //! step's settings to the scene and captures the scene into steps (authoring).
 
 pub mod format;
+pub mod headset;
 pub mod player;
 
 pub use format::{Lesson, LessonError, Question, Step, parse, to_toml, validate};
