@@ -405,6 +405,10 @@ pub struct LessonJoinArgs {
     /// Where the lesson's data files are kept (default: medxr's cache folder).
     #[arg(long, value_name = "DIR")]
     pub data: Option<PathBuf>,
+
+    /// Follow in a headset through OpenXR (the desktop where no session starts).
+    #[arg(long, conflicts_with = "headless")]
+    pub xr: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -432,6 +436,11 @@ pub struct LessonRunArgs {
     /// through the tools and the headset's lesson page, each step and grade printed.
     #[arg(long, value_name = "FILE", requires = "headless", conflicts_with_all = ["screenshots", "answers"])]
     pub recording: Option<PathBuf>,
+
+    /// In a headset through OpenXR: the lesson on the panel, answered by pointing (the desktop
+    /// where no session starts).
+    #[arg(long, conflicts_with = "headless")]
+    pub xr: bool,
 }
 
 #[derive(clap::Args, Debug)]

@@ -60,7 +60,7 @@ pub fn host(args: LessonHostArgs) -> Result<(), String> {
         println!("certificate sha256: {}", host.fingerprint());
         let results = args.results.clone();
         let teacher = crate::desktop::classroom::TeacherSession::new(host, results);
-        return super::lesson::run_desktop_with(loaded, |app, _| {
+        return super::lesson::run_desktop_with(loaded, false, |app, _| {
             app.insert_resource(teacher);
         });
     }
@@ -262,7 +262,7 @@ pub fn join(args: LessonJoinArgs) -> Result<(), String> {
         let loaded = crate::scene::lesson::read(&path).map_err(|p| p.join("\nmedxr: "))?;
         let class =
             crate::desktop::classroom::StudentSession::new(student, args.address, args.name);
-        return super::lesson::run_desktop_with(loaded, |app, session| {
+        return super::lesson::run_desktop_with(loaded, args.xr, |app, session| {
             session.led = true;
             app.insert_resource(class);
         });

@@ -2,8 +2,8 @@
 //! or headless.
 
 use crate::cli::LessonRunArgs;
-use crate::desktop::lesson::LessonSession;
 use crate::scene::camera::{ProjectionKind, StandardView};
+use crate::scene::lesson::LessonSession;
 use crate::scene::lesson::{LoadedLesson, apply_step, dataset};
 use bevy::prelude::*;
 use medxr_lessons::{Player, ScriptedAnswers};
@@ -46,7 +46,7 @@ pub fn run(args: LessonRunArgs) -> Result<(), String> {
         (None, None, true) => {
             Err("lesson run --headless: give --screenshots DIR or a headset --recording".into())
         }
-        _ => run_desktop(loaded),
+        _ => run_desktop(loaded, args.xr),
     }
 }
 
@@ -99,15 +99,19 @@ fn writable(folder: &Path) -> bool {
 }
 
 /// Open the viewer on a lesson's dataset and play it.
-pub fn run_desktop(loaded: LoadedLesson) -> Result<(), String> {
-    run_desktop_with(loaded, |_, _| {})
+/// With `xr`, in a headset (the lesson on the panel), else or where no session starts on the
+/// desktop.
+pub fn run_desktop(loaded: LoadedLesson, xr: bool) -> Result<(), String> {
+    run_desktop_with(loaded, xr, |_, _| {})
 }
 
 /// [`run_desktop`], with `setup` adding to the app and the lesson's session (a classroom's).
 pub fn run_desktop_with(
     loaded: LoadedLesson,
+    xr: bool,
     setup: impl FnOnce(&mut App, &mut LessonSession),
 ) -> Result<(), String> {
+    let runtime = super::viewer::xr_runtime(xr);
     crate::gpu::probe_adapter()?;
     let (volume, labels) = dataset(&loaded)?;
     let dir = loaded.path.parent().map(PathBuf::from).unwrap_or_default();
@@ -120,8 +124,11 @@ pub fn run_desktop_with(
         source,
         crate::scene::camera::StandardView::Anterior,
         crate::scene::camera::ProjectionKind::Perspective,
-        false,
+        runtime.is_some(),
     );
+    if let Some(path) = &runtime {
+        super::viewer::report_xr_start(&app, path);
+    }
     let mut editor = SegmentEditor::default();
     editor.pending_map = labels;
     app.insert_resource(editor);

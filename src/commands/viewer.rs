@@ -4,14 +4,37 @@ use crate::cli::Cli;
 use medxr_radiotherapy::structures::SharedStructures;
 use std::sync::Arc;
 
+/// The OpenXR runtime to start a session on, when `--xr` asks for one (else the desktop, with a
+/// line saying why).
+pub fn xr_runtime(wanted: bool) -> Option<std::path::PathBuf> {
+    wanted
+        .then(|| {
+            crate::xr::probe()
+                .inspect_err(|message| eprintln!("medxr: {message}"))
+                .ok()
+        })
+        .flatten()
+}
+
+/// Say whether the session on `runtime` started (without one bevy_mod_openxr has logged its
+/// error and the app renders on the desktop).
+pub fn report_xr_start(app: &bevy::app::App, runtime: &std::path::Path) {
+    let started = app
+        .world()
+        .get_resource::<bevy_mod_xr::session::XrState>()
+        .is_some_and(|s| *s != bevy_mod_xr::session::XrState::Unavailable);
+    eprintln!(
+        "medxr: {}",
+        if started {
+            crate::xr::starting_message(runtime)
+        } else {
+            crate::xr::failed_runtime_message(runtime)
+        }
+    );
+}
+
 pub fn run(cli: Cli) -> Result<(), String> {
-    let runtime = if cli.xr {
-        crate::xr::probe()
-            .inspect_err(|message| eprintln!("medxr: {message}"))
-            .ok()
-    } else {
-        None
-    };
+    let runtime = xr_runtime(cli.xr);
     crate::gpu::probe_adapter()?;
     let overlay = match &cli.overlay {
         Some(path) => Some(super::slice::load_overlay(path, cli.overlay_kind)?),
@@ -25,19 +48,7 @@ pub fn run(cli: Cli) -> Result<(), String> {
         runtime.is_some(),
     );
     if let Some(path) = &runtime {
-        // Without a session bevy_mod_openxr has logged its error and rendered as usual.
-        let started = app
-            .world()
-            .get_resource::<bevy_mod_xr::session::XrState>()
-            .is_some_and(|s| *s != bevy_mod_xr::session::XrState::Unavailable);
-        eprintln!(
-            "medxr: {}",
-            if started {
-                crate::xr::starting_message(path)
-            } else {
-                crate::xr::failed_runtime_message(path)
-            }
-        );
+        report_xr_start(&app, path);
     }
     if let Some(rt) = rt {
         app.insert_resource(rt);

@@ -4,7 +4,7 @@
 //! every student. A student's viewer follows: each step as the teacher shows it, the teacher's
 //! pointer as a ray, and answers sent to the teacher to be graded.
 
-use crate::desktop::lesson::LessonSession;
+use crate::scene::lesson::LessonSession;
 use crate::scene::lesson::{CameraGoal, apply_step, capture_step};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};

@@ -1,82 +1,14 @@
 //! The lesson window of the viewer: the player (narration, progress, questions, feedback, score,
 //! results) and authoring (add a step from the current view, edit, reorder, delete, save).
 
-use crate::scene::lesson::{apply_step, capture_step};
+use crate::scene::lesson::{LessonSession, apply_step, capture_step};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 use glam::DVec3;
-use medxr_lessons::format::{Dataset, FORMAT};
-use medxr_lessons::{Answer, Lesson, Player, Question};
+use medxr_lessons::{Answer, Question};
 use medxr_segmentation::plugin::SegmentEditor;
 use medxr_slicing::plugin::{SliceCursor, SliceView};
 use std::path::PathBuf;
-
-/// The lesson being played or written.
-#[derive(Resource)]
-pub struct LessonSession {
-    pub player: Player,
-    /// Where the lesson is saved.
-    pub save_path: String,
-    /// The file the lesson was read from: never written over.
-    pub read_from: Option<PathBuf>,
-    /// The step whose state is in the scene.
-    shown: Option<usize>,
-    /// Seconds (of `Time`) when the shown step came up, for steps that move on by themselves.
-    shown_since: f32,
-    capture: bool,
-    choice: usize,
-    measure_mm: f64,
-    /// A path question's entry and target, set from the crosshair.
-    path: [Option<DVec3>; 2],
-    who: String,
-    status: String,
-    /// A teacher leads (a classroom session): the steps follow the teacher, answers are graded
-    /// by the teacher's medxr.
-    pub led: bool,
-    /// Answers to send to the teacher (step, answer), when led.
-    pub outbox: Vec<(usize, Answer)>,
-}
-
-impl LessonSession {
-    pub fn new(lesson: Lesson, save_path: String) -> Self {
-        Self {
-            player: Player::new(lesson),
-            save_path,
-            read_from: None,
-            shown: None,
-            shown_since: 0.0,
-            capture: false,
-            choice: 0,
-            measure_mm: 0.0,
-            path: [None; 2],
-            who: "student".into(),
-            status: String::new(),
-            led: false,
-            outbox: Vec::new(),
-        }
-    }
-
-    /// `step` is in the scene (put there by a classroom session, which also moves it on).
-    pub fn mark_shown(&mut self, step: usize) {
-        self.shown = Some(step);
-    }
-
-    /// An empty lesson on `volume` (a path, or the phantom) for an author to fill.
-    pub fn empty(volume: Option<&std::path::Path>) -> Self {
-        let dataset = Dataset {
-            volume: volume.map_or("phantom".into(), |p| p.display().to_string()),
-            labels: None,
-        };
-        let lesson = Lesson {
-            format: FORMAT,
-            title: "New lesson".into(),
-            author: String::new(),
-            dataset,
-            steps: Vec::new(),
-        };
-        Self::new(lesson, "lesson.toml".into())
-    }
-}
 
 /// Put the current step into the scene when it changes (easing the camera), capture the scene
 /// into a new step when the author asks, and move on from timed steps.

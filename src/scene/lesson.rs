@@ -9,7 +9,8 @@ use glam::DVec3;
 use medxr_lessons::format::{
     Annotation, Camera as StepCamera, Crop, Slices, StructureStyle, Vocabulary,
 };
-use medxr_lessons::{Lesson, Step};
+use medxr_lessons::format::{Dataset, FORMAT};
+use medxr_lessons::{Answer, Lesson, Player, Step};
 use medxr_rendering::{Mode, Preset};
 use medxr_segmentation::LabelMap;
 use medxr_segmentation::plugin::SegmentEditor;
@@ -412,6 +413,73 @@ pub fn capture_step(world: &mut World) -> Step {
             .collect();
     }
     step
+}
+
+/// The lesson being played or written.
+#[derive(Resource)]
+pub struct LessonSession {
+    pub player: Player,
+    /// Where the lesson is saved.
+    pub save_path: String,
+    /// The file the lesson was read from: never written over.
+    pub read_from: Option<PathBuf>,
+    /// The step whose state is in the scene.
+    pub(crate) shown: Option<usize>,
+    /// Seconds (of `Time`) when the shown step came up, for steps that move on by themselves.
+    pub(crate) shown_since: f32,
+    pub(crate) capture: bool,
+    pub(crate) choice: usize,
+    pub(crate) measure_mm: f64,
+    /// A path question's entry and target, set from the crosshair.
+    pub(crate) path: [Option<DVec3>; 2],
+    pub(crate) who: String,
+    pub(crate) status: String,
+    /// A teacher leads (a classroom session): the steps follow the teacher, answers are graded
+    /// by the teacher's medxr.
+    pub led: bool,
+    /// Answers to send to the teacher (step, answer), when led.
+    pub outbox: Vec<(usize, Answer)>,
+}
+
+impl LessonSession {
+    pub fn new(lesson: Lesson, save_path: String) -> Self {
+        Self {
+            player: Player::new(lesson),
+            save_path,
+            read_from: None,
+            shown: None,
+            shown_since: 0.0,
+            capture: false,
+            choice: 0,
+            measure_mm: 0.0,
+            path: [None; 2],
+            who: "student".into(),
+            status: String::new(),
+            led: false,
+            outbox: Vec::new(),
+        }
+    }
+
+    /// `step` is in the scene (put there by a classroom session, which also moves it on).
+    pub fn mark_shown(&mut self, step: usize) {
+        self.shown = Some(step);
+    }
+
+    /// An empty lesson on `volume` (a path, or the phantom) for an author to fill.
+    pub fn empty(volume: Option<&std::path::Path>) -> Self {
+        let dataset = Dataset {
+            volume: volume.map_or("phantom".into(), |p| p.display().to_string()),
+            labels: None,
+        };
+        let lesson = Lesson {
+            format: FORMAT,
+            title: "New lesson".into(),
+            author: String::new(),
+            dataset,
+            steps: Vec::new(),
+        };
+        Self::new(lesson, "lesson.toml".into())
+    }
 }
 
 /// A lesson's anatomy for grading: its label map's structures at points, and a path's

@@ -51,6 +51,10 @@ pub struct ToolState {
     pub labels: Vec<Annotation>,
     /// Pointer events on the headset panel, for it to take as egui input.
     pub panel_events: Vec<ToolEvent>,
+    /// The headset panel shows the lesson page (not the tools'), and the events it takes: the
+    /// panel's, picks, distances and paths.
+    pub lesson_page: bool,
+    pub lesson_events: Vec<ToolEvent>,
     /// What a grab can take hold of this frame, and what the tools did with it.
     pub handles: Vec<Handle>,
     pub handle_events: Vec<ToolEvent>,
@@ -134,6 +138,8 @@ impl Default for ToolState {
             pending_replay: None,
             labels: Vec::new(),
             panel_events: Vec::new(),
+            lesson_page: false,
+            lesson_events: Vec::new(),
             handles: Vec::new(),
             handle_events: Vec::new(),
             rehearsal_events: Vec::new(),
@@ -285,6 +291,18 @@ pub(crate) fn feed(
     };
     for frame in frames {
         for event in desk.tools.step(frame, dt, &targets) {
+            if desk.lesson_page
+                && matches!(
+                    event,
+                    ToolEvent::Panel { .. }
+                        | ToolEvent::PanelLeft { .. }
+                        | ToolEvent::Picked { .. }
+                        | ToolEvent::Distance { .. }
+                        | ToolEvent::PathPlanned { .. }
+                )
+            {
+                desk.lesson_events.push(event.clone());
+            }
             let mut label = |text: String, at: DVec3| {
                 let annotation = Annotation {
                     text,

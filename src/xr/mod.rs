@@ -2,6 +2,7 @@
 //! the OpenXR loader itself does on Linux, so `medxr --xr` can say in one line why it stays on
 //! the desktop (or that the runtime refused the session).
 
+pub mod lesson;
 pub mod panel;
 pub mod session;
 

@@ -4,7 +4,7 @@
 //! panel and whether its select is held; those become egui pointer events).
 
 use crate::scene::VolumeStyle;
-use crate::scene::lesson::Annotations;
+use crate::scene::lesson::{Annotations, LessonSession};
 use crate::scene::tools::ToolState;
 use bevy_egui::egui;
 use medxr_gestures::panel::PanelMount;
@@ -35,6 +35,8 @@ pub enum PanelButton {
     Pin,
     /// Start recording the rehearsal, or stop and save it.
     Record,
+    /// The lesson's page (when a lesson is played).
+    Lesson,
 }
 
 impl PanelButton {
@@ -51,6 +53,7 @@ impl PanelButton {
             PanelButton::Clear => "clear".into(),
             PanelButton::Pin => "pin panel".into(),
             PanelButton::Record => "record".into(),
+            PanelButton::Lesson => "lesson".into(),
         }
     }
 }
@@ -75,6 +78,7 @@ pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
             PanelButton::Tool(Tool::Burr),
             PanelButton::Pin,
             PanelButton::Record,
+            PanelButton::Lesson,
         ],
     ];
     let (margin, gap, height) = (10.0, 8.0, 56.0);
@@ -96,11 +100,21 @@ pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
     layout
 }
 
-/// Draws the panel; the button clicked this frame, if any.
-pub fn panel_ui(ctx: &egui::Context, style: &VolumeStyle, desk: &ToolState) -> Option<PanelButton> {
+/// Draws the panel, the tools' page or the lesson's (`lesson`: the lesson played and what its
+/// page last said); the tools' button clicked this frame, if any.
+pub fn panel_ui(
+    ctx: &egui::Context,
+    style: &VolumeStyle,
+    desk: &ToolState,
+    lesson: Option<(&LessonSession, &str)>,
+) -> Option<PanelButton> {
     let mut clicked = None;
     let mut root = crate::windows::root_ui(ctx, "medxr-headset-panel");
     egui::CentralPanel::default().show(&mut root, |ui| {
+        if let (true, Some((session, feedback))) = (desk.lesson_page, lesson) {
+            crate::xr::lesson::page_ui(ui, session, feedback, PANEL_POINTS);
+            return;
+        }
         ui.style_mut()
             .text_styles
             .insert(egui::TextStyle::Button, egui::FontId::proportional(22.0));
@@ -115,6 +129,7 @@ pub fn panel_ui(ctx: &egui::Context, style: &VolumeStyle, desk: &ToolState) -> O
                     .panel
                     .is_some_and(|p| matches!(p.mount, PanelMount::Floating(_))),
                 PanelButton::Record => desk.recording.is_some(),
+                PanelButton::Lesson => desk.lesson_page,
                 _ => false,
             };
             let widget = egui::Button::new(button.label()).selected(on);
@@ -193,6 +208,7 @@ pub fn apply(
                 desk.start_recording();
             }
         }
+        PanelButton::Lesson => desk.lesson_page = true,
     }
 }
 
@@ -225,7 +241,7 @@ mod tests {
         };
         // As bevy_egui runs a context: a pass around the UI code.
         ctx.begin_pass(input);
-        let clicked = panel_ui(ctx, style, desk);
+        let clicked = panel_ui(ctx, style, desk, None);
         // No painter here: the font atlas it would upload is dropped on purpose.
         ctx.end_pass().textures_delta.clear();
         clicked
@@ -295,7 +311,7 @@ mod tests {
                 assert!(!ra.intersects(*rb), "{a:?} overlaps {b:?}");
             }
         }
-        assert_eq!(layout.len(), 19);
+        assert_eq!(layout.len(), 20);
     }
 
     /// What the panel's buttons act on.

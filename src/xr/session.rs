@@ -91,6 +91,7 @@ impl Plugin for MedxrXrPlugin {
         .add_systems(Startup, create_actions.run_if(session_available))
         .add_systems(OxrSendActionBindings, suggest_bindings)
         .init_resource::<XrHome>()
+        .init_resource::<crate::xr::lesson::HeadsetLesson>()
         .add_systems(
             XrSessionCreated,
             (
@@ -111,7 +112,14 @@ impl Plugin for MedxrXrPlugin {
             Update,
             (
                 place_new_volume,
-                (devices_to_tools, place_room, place_panel, panel_pointer)
+                (
+                    devices_to_tools,
+                    crate::xr::lesson::headset_lesson_input,
+                    scene_follows_the_step,
+                    place_room,
+                    place_panel,
+                    panel_pointer,
+                )
                     .chain()
                     .after(crate::scene::handles::collect_handles)
                     .before(crate::scene::handles::apply_handles),
@@ -368,6 +376,23 @@ fn devices_to_tools(
 #[derive(Resource, Default)]
 struct XrHome(Placement);
 
+/// While a lesson step's camera move runs, the scene follows it around the user (never the
+/// user's head): see `lesson::scene_for_step`.
+fn scene_follows_the_step(
+    goal: Option<Res<crate::scene::lesson::CameraGoal>>,
+    orbits: Query<&crate::scene::camera::OrbitCamera>,
+    mut desk: ResMut<ToolState>,
+    home: Res<XrHome>,
+    shown: Res<ShownVolume>,
+) {
+    let (Some(_), Ok(orbit), Some(shown)) = (goal, orbits.single(), shown.0.as_ref()) else {
+        return;
+    };
+    let anchor = home.0.world_of(shown.volume.geometry.center_lps());
+    let scale = desk.tools.placement.scale;
+    desk.tools.placement = crate::xr::lesson::scene_for_step(orbit, scale, anchor);
+}
+
 /// A newly shown volume starts life-size, centred in front of the user.
 fn place_new_volume(
     shown: Res<ShownVolume>,
@@ -391,8 +416,14 @@ fn place_new_volume(
 
 /// At session start: the tools may move the scene (the headset sees it where the placement
 /// puts it), and the ray marcher keeps to a 90 Hz frame.
-fn start_headset(mut desk: ResMut<ToolState>, mut quality: ResMut<AdaptiveQuality>) {
+fn start_headset(
+    mut desk: ResMut<ToolState>,
+    mut quality: ResMut<AdaptiveQuality>,
+    lesson: Option<Res<crate::scene::lesson::LessonSession>>,
+) {
     desk.tools.moves_scene = true;
+    // A lesson starts on its page.
+    desk.lesson_page = lesson.is_some_and(|s| !s.player.lesson.steps.is_empty());
     quality.frame_budget = XR_FRAME_BUDGET_S;
 }
 
@@ -505,8 +536,14 @@ fn headset_panel(
     mut desk: ResMut<ToolState>,
     mut annotations: ResMut<Annotations>,
     home: Res<XrHome>,
+    lesson: Option<Res<crate::scene::lesson::LessonSession>>,
+    headset: Res<crate::xr::lesson::HeadsetLesson>,
 ) {
-    if let Some(button) = panel_ui(context.get_mut(), &style, &desk) {
+    let lesson = lesson
+        .as_deref()
+        .filter(|s| !s.player.lesson.steps.is_empty())
+        .map(|s| (s, headset.feedback.as_str()));
+    if let Some(button) = panel_ui(context.get_mut(), &style, &desk, lesson) {
         apply(button, &mut style, &mut desk, &mut annotations, home.0);
     }
 }

@@ -159,6 +159,19 @@ impl Placement {
         (-(rotation * self.position) * scale, rotation, scale)
     }
 
+    /// The scene placed so that a viewer at the room's orientation sees it as a camera turned by
+    /// `camera_rotation` (in the scene's world frame) sees it: the scene turned the other way,
+    /// `focus` (LPS) at `anchor` in the room, at `scale`. A lesson step's camera becomes a move
+    /// of the scene around the user, never of the user's head.
+    pub fn viewed_as(camera_rotation: DQuat, focus: DVec3, scale: f64, anchor: DVec3) -> Self {
+        let rotation = camera_rotation.inverse().normalize();
+        Self {
+            position: anchor - rotation * (lps_to_world(focus) * scale),
+            rotation,
+            scale,
+        }
+    }
+
     /// This placement moved rigidly with a hand going from `from` to `to`.
     pub fn carried(&self, from: &Pose, to: &Pose) -> Self {
         let turn = to.rotation * from.rotation.inverse();
@@ -173,6 +186,27 @@ impl Placement {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_view_becomes_the_scene_turned_the_other_way_with_its_focus_in_front() {
+        let anchor = DVec3::new(0.0, 1.1, -0.6);
+        let focus = DVec3::new(-80.0, 0.0, 40.0);
+        // A camera on the patient's left, looking along LPS -x (world -X): turned +90 degrees
+        // about the vertical from looking along world -Z.
+        let camera = DQuat::from_rotation_y(std::f64::consts::FRAC_PI_2);
+        let placed = Placement::viewed_as(camera, focus, 1.0, anchor);
+        assert!((placed.world_of(focus) - anchor).length() < 1e-12);
+        // What the camera looked along now runs from the user straight ahead (-Z).
+        let along = placed.world_of(focus + DVec3::new(-10.0, 0.0, 0.0)) - placed.world_of(focus);
+        assert!(
+            (along.normalize() - DVec3::NEG_Z).length() < 1e-12,
+            "{along}"
+        );
+        // Looking along -Z already (an anterior view): no turn.
+        let front = Placement::viewed_as(DQuat::IDENTITY, focus, 2.0, anchor);
+        assert!(front.rotation.angle_between(DQuat::IDENTITY) < 1e-12);
+        assert!((front.world_of(focus) - anchor).length() < 1e-12);
+    }
 
     #[test]
     fn placements_round_trip_lps_and_carry_objects_rigidly() {
