@@ -159,7 +159,7 @@ impl Pupil {
 
 /// Student `n`'s answers to the phantom lesson: some right, some wrong, a path by the first few.
 fn scripted(n: usize) -> serde_json::Value {
-    let point = if n % 3 == 0 {
+    let point = if n.is_multiple_of(3) {
         [0.0, 60.0, 0.0]
     } else {
         [-80.0, 0.0, 40.0]
@@ -328,7 +328,7 @@ fn a_class_of_thirty_follows_the_teacher_answers_and_a_dropped_student_rejoins()
         );
         assert_eq!(
             graded[1]["correct"],
-            n % 3 != 0,
+            !n.is_multiple_of(3),
             "the point of {}",
             names[n]
         );

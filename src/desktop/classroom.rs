@@ -159,20 +159,13 @@ fn teacher_pointer(
     let (Ok((camera, transform)), Ok(volume)) = (cameras.single(), volumes.single()) else {
         return;
     };
-    if !camera
-        .logical_viewport_rect()
-        .is_some_and(|r| r.contains(pointer))
-    {
-        return;
-    }
-    let Ok(ray) = camera.viewport_to_world(transform, pointer) else {
+    // In the volume's LPS: students place it on their own scene.
+    let Some((origin, direction)) =
+        crate::scene::camera::pointer_ray_lps(camera, transform, volume, pointer)
+    else {
         return;
     };
-    // Into the volume's frame, then to LPS millimetres: students place it on their own scene.
-    let to_local = volume.affine().inverse();
-    let origin = medxr_volume::bevy_to_lps(to_local.transform_point3(ray.origin));
-    let direction =
-        medxr_volume::bevy_to_lps(to_local.transform_vector3(*ray.direction)).normalize();
+    let direction = direction.normalize();
     host.point(origin.to_array(), direction.to_array());
     *last = now;
 }

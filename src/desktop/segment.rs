@@ -218,19 +218,11 @@ pub fn paint_in_3d(
     };
     let Ok(volume) = volumes.single() else { return };
     for (camera, camera_transform) in &cameras {
-        if !camera
-            .logical_viewport_rect()
-            .is_some_and(|r| r.contains(pointer))
-        {
-            continue;
-        }
-        let Ok(ray) = camera.viewport_to_world(camera_transform, pointer) else {
+        let Some((origin, direction)) =
+            crate::scene::camera::pointer_ray_lps(camera, camera_transform, volume, pointer)
+        else {
             continue;
         };
-        // Into the volume's frame, then from Bevy metres to LPS millimetres.
-        let to_local = volume.affine().inverse();
-        let origin = medxr_volume::bevy_to_lps(to_local.transform_point3(ray.origin));
-        let direction = medxr_volume::bevy_to_lps(to_local.transform_vector3(*ray.direction));
         let (lo, hi) = tools.threshold;
         let Some(hit) =
             medxr_segmentation::brush::pick_in_range(&reference, origin, direction, lo, hi)

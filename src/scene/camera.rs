@@ -274,3 +274,26 @@ pub fn keyboard_views(
 /// Where F brings the camera focus back to: the centre of the volume.
 #[derive(Resource, Clone, Copy, Debug)]
 pub struct HomeFocus(pub Vec3);
+
+/// The ray under `pointer` (a window point) through `camera`'s viewport in the volume's frame,
+/// LPS mm (origin, direction, the direction not normalised); None outside the viewport.
+pub fn pointer_ray_lps(
+    camera: &Camera,
+    camera_transform: &GlobalTransform,
+    volume: &GlobalTransform,
+    pointer: Vec2,
+) -> Option<(glam::DVec3, glam::DVec3)> {
+    if !camera
+        .logical_viewport_rect()
+        .is_some_and(|r| r.contains(pointer))
+    {
+        return None;
+    }
+    let ray = camera.viewport_to_world(camera_transform, pointer).ok()?;
+    // Into the volume's frame, then from Bevy metres to LPS millimetres.
+    let to_local = volume.affine().inverse();
+    Some((
+        medxr_volume::bevy_to_lps(to_local.transform_point3(ray.origin)),
+        medxr_volume::bevy_to_lps(to_local.transform_vector3(*ray.direction)),
+    ))
+}

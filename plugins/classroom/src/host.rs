@@ -614,7 +614,7 @@ fn welcome_step(welcome: &ToStudent) -> usize {
 }
 
 /// An error and its causes on one line, as the teacher's log shows them.
-pub(crate) fn error_line(e: &dyn std::error::Error) -> String {
+pub fn error_line(e: &dyn std::error::Error) -> String {
     let mut text = e.to_string();
     let mut source = e.source();
     while let Some(s) = source {

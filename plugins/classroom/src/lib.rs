@@ -12,7 +12,7 @@ pub mod student;
 pub mod tls;
 
 pub use error::ClassroomError;
-pub use host::{ClassResults, Host, HostEvent, HostOptions, LessonSource, Seat};
+pub use host::{ClassResults, Host, HostEvent, HostOptions, LessonSource, Seat, error_line};
 pub use student::{JoinOptions, Student, StudentEvent};
 
 /// The runtime every session of this process runs on (two threads: sessions wait on the network).

@@ -231,26 +231,15 @@ fn a_wrong_code_an_old_code_and_a_wrong_pin_are_refused_and_the_session_goes_on(
     pinned.pinned = Some("00".repeat(32));
     let err = Student::join(&pinned).unwrap_err();
     assert!(
-        error_chain(&err).contains("is not the one pinned"),
+        medxr_classroom::error_line(&err).contains("is not the one pinned"),
         "{}",
-        error_chain(&err)
+        medxr_classroom::error_line(&err)
     );
     pinned.pinned = Some(host.fingerprint().into());
     Student::join(&pinned).unwrap();
 
     host.go_to(1);
     wait_for_step(&ada, 1);
-}
-
-fn error_chain(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        text.push_str(": ");
-        text.push_str(&s.to_string());
-        source = s.source();
-    }
-    text
 }
 
 /// A raw connection that has said hello with the right code: the streams, to misbehave on.
