@@ -349,7 +349,7 @@ pub enum LessonCommand {
     /// Host a classroom session: students join with the address and the session code shown,
     /// follow your steps and answer; their graded answers are tabled. Headless, the teacher's
     /// console reads commands on standard input (`next`, `back`, `step N`, `highlight NAME,...`,
-    /// `point X,Y,Z DX,DY,DZ`, `table`, `save FILE`, `end [MESSAGE]`).
+    /// `label X,Y,Z TEXT`, `point X,Y,Z DX,DY,DZ`, `table`, `save FILE`, `end [MESSAGE]`).
     Host(LessonHostArgs),
     /// Join a classroom session and follow the teacher.
     Join(LessonJoinArgs),

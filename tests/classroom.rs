@@ -288,6 +288,13 @@ fn a_class_of_thirty_follows_the_teacher_answers_and_a_dropped_student_rejoins()
     for pupil in &pupils {
         pupil.wait_for_line("step 7/7: A biopsy path");
     }
+    // The teacher's highlight and label reach everyone.
+    teacher.say("highlight tumour");
+    teacher.say("label -80,0,40 the tumour");
+    for pupil in &pupils {
+        pupil.wait_for_line("the teacher highlights: tumour");
+        pupil.wait_for_line("the teacher's label: the tumour at (-80.0, 0.0, 40.0) mm");
+    }
     teacher.say("end Thank you, that is all.");
     teacher.wait_for("the end", |l| l == "session ended: Thank you, that is all.");
     assert!(teacher.child.wait().unwrap().success());

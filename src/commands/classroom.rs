@@ -162,7 +162,20 @@ fn console(host: &Host, line: &str) -> Result<Option<String>, String> {
                 .filter(|n| !n.is_empty())
                 .map(String::from)
                 .collect();
-            host.show(None, names, Vec::new());
+            let state = host.state();
+            host.show(state.camera, names, state.annotations);
+        }
+        "label" => {
+            let (at, text) = rest.split_once(' ').ok_or("label X,Y,Z TEXT")?;
+            let at = crate::cli::numbers::<3>(at, "label", ',')?;
+            let state = host.state();
+            let mut labels = state.annotations;
+            labels.push(medxr_lessons::format::Annotation {
+                text: text.trim().to_string(),
+                at_mm: at,
+                offset_mm: [0.0, 0.0, 40.0],
+            });
+            host.show(state.camera, state.highlight, labels);
         }
         "point" => {
             let numbers: Vec<[f64; 3]> = rest
@@ -211,7 +224,7 @@ fn console(host: &Host, line: &str) -> Result<Option<String>, String> {
         }
         other => {
             return Err(format!(
-                "{other}: not a command (next, back, step N, highlight NAME,..., point X,Y,Z DX,DY,DZ, table, save FILE, end [MESSAGE])"
+                "{other}: not a command (next, back, step N, highlight NAME,..., label X,Y,Z TEXT, point X,Y,Z DX,DY,DZ, table, save FILE, end [MESSAGE])"
             ));
         }
     }
@@ -308,13 +321,31 @@ pub fn join(args: LessonJoinArgs) -> Result<(), String> {
         }
     };
     follow(student.welcome.state.step, &mut answered);
+    let mut shown = (Vec::new(), Vec::new());
+    let mut teachers_view = |state: &medxr_classroom::protocol::ClassState| {
+        if shown.0 != state.highlight && !state.highlight.is_empty() {
+            println!("the teacher highlights: {}", state.highlight.join(", "));
+        }
+        for label in state.annotations.iter().filter(|a| !shown.1.contains(*a)) {
+            let [x, y, z] = label.at_mm;
+            println!(
+                "the teacher's label: {} at ({x:.1}, {y:.1}, {z:.1}) mm",
+                label.text
+            );
+        }
+        shown = (state.highlight.clone(), state.annotations.clone());
+    };
+    teachers_view(&student.welcome.state);
     loop {
         let _ = std::io::stdout().flush();
         let Some(event) = student.next_event(Duration::from_millis(200)) else {
             continue;
         };
         match event {
-            StudentEvent::State { state, .. } => follow(state.step, &mut answered),
+            StudentEvent::State { state, .. } => {
+                follow(state.step, &mut answered);
+                teachers_view(&state);
+            }
             StudentEvent::Graded(g) => println!(
                 "step {} answer: {} {}",
                 g.step + 1,

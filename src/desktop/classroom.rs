@@ -1,7 +1,7 @@
 //! Classroom sessions in the viewer. The teacher's Class window shows the session code, the live
 //! table of students and the log, saves the results and ends the session; the lesson window's
-//! steps, the teacher's camera and highlights (and the mouse as a pointer, when shared) go to
-//! every student. A student's viewer follows: each step as the teacher shows it, the teacher's
+//! steps, the teacher's camera, highlights and labels (the tools' 3D labels and measurements),
+//! and the mouse as a pointer when shared, go to every student. A student's viewer follows: each step as the teacher shows it, the teacher's
 //! pointer as a ray, and answers sent to the teacher to be graded.
 
 use crate::scene::lesson::LessonSession;
@@ -31,6 +31,8 @@ pub struct TeacherSession {
     sent_step: Option<usize>,
     /// The view last sent (or seen right after a step's camera move, which students make too).
     sent_view: Option<(Option<StepCamera>, Vec<String>)>,
+    /// The teacher's own labels (the Annotate and measuring tools') last sent.
+    sent_labels: Vec<medxr_lessons::format::Annotation>,
     share_pointer: bool,
     results_path: String,
     farewell: String,
@@ -45,6 +47,7 @@ impl TeacherSession {
             log: Vec::new(),
             sent_step: None,
             sent_view: None,
+            sent_labels: Vec::new(),
             share_pointer: false,
             results_path: results.map_or("class-results.csv".into(), |p| p.display().to_string()),
             farewell: "The lesson is over. Thank you.".into(),
@@ -116,6 +119,7 @@ fn teacher_sync(world: &mut World, mut last_view: Local<Option<f32>>) {
             host.go_to(current);
             teacher.sent_step = Some(current);
             teacher.sent_view = None;
+            teacher.sent_labels.clear();
         }
         let now = world.resource::<Time>().elapsed_secs();
         let due = last_view.is_none_or(|t| now - t >= VIEW_EVERY.as_secs_f32());
@@ -123,14 +127,16 @@ fn teacher_sync(world: &mut World, mut last_view: Local<Option<f32>>) {
             *last_view = Some(now);
             let step = capture_step(world);
             let view = (step.camera, step.highlight);
-            match &teacher.sent_view {
-                // The view right after the step's own: the students have it already.
-                None => teacher.sent_view = Some(view),
-                Some(sent) if *sent != view => {
-                    host.show(view.0.clone(), view.1.clone(), Vec::new());
-                    teacher.sent_view = Some(view);
-                }
-                Some(_) => {}
+            let labels = world
+                .resource::<crate::scene::tools::ToolState>()
+                .labels
+                .clone();
+            // The view right after the step's own: the students have it already.
+            let sent = teacher.sent_view.get_or_insert_with(|| view.clone());
+            if *sent != view || teacher.sent_labels != labels {
+                host.show(view.0.clone(), view.1.clone(), labels.clone());
+                teacher.sent_view = Some(view);
+                teacher.sent_labels = labels;
             }
         }
     }
