@@ -90,7 +90,7 @@ lesson = open("../assets/lessons/phantom-thorax.toml").read()
 state = {"revision": 3, "step": 1, "highlight": ["lung"], "changed_unix_ns": 1}
 welcome = {"type": "welcome", "proof": "00" * 32, "lesson": lesson, "state": state, "answers": [],
            "dataset": [{"name": "../data/ct.nrrd", "bytes": 10, "sha256": "ab" * 32}]}
-seeds = [welcome, {"type": "hello", "protocol": 1, "name": "Ada", "proof": "00" * 32},
+seeds = [welcome, {"type": "hello", "protocol": 1, "name": "Ada", "proof": "00" * 32, "seat": "ab" * 16},
          {"type": "answer", "step": 1, "answer": {"path": {"entry": [0, 0, 0], "target": [1, 2, 3]}}},
          {"type": "state", **state}]
 for n, seed in enumerate(seeds):

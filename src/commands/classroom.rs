@@ -246,6 +246,31 @@ fn default_data_folder() -> PathBuf {
         .unwrap_or_else(|| std::env::temp_dir().join("medxr-classroom"))
 }
 
+/// This student's seat secret for this session (address, code and name), kept in `folder` so a
+/// student whose medxr stopped takes the seat back on joining again; made on the first join.
+fn seat_secret(folder: &Path, args: &LessonJoinArgs) -> Result<String, String> {
+    use medxr_classroom::code;
+    let key = format!(
+        "{}\n{}\n{}",
+        args.address,
+        code::canonical(&args.code),
+        args.name
+    );
+    let path = folder
+        .join("seats")
+        .join(&code::sha256_hex(key.as_bytes())[..32]);
+    if let Ok(kept) = std::fs::read_to_string(&path)
+        && !kept.trim().is_empty()
+    {
+        return Ok(kept.trim().to_string());
+    }
+    let secret = code::new_seat_secret();
+    std::fs::create_dir_all(path.parent().expect("inside seats"))
+        .and_then(|()| std::fs::write(&path, &secret))
+        .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+    Ok(secret)
+}
+
 /// `medxr lesson join`: the viewer following the teacher, or headless printing each step.
 pub fn join(args: LessonJoinArgs) -> Result<(), String> {
     let scripted = match &args.answers {
@@ -259,16 +284,17 @@ pub fn join(args: LessonJoinArgs) -> Result<(), String> {
         }
         None => None,
     };
+    let folder = args.data.clone().unwrap_or_else(default_data_folder);
     let options = JoinOptions {
         address: args.address.clone(),
         code: args.code.clone(),
         name: args.name.clone(),
         pinned: args.pin.as_ref().map(|p| p.to_ascii_lowercase()),
+        seat: seat_secret(&folder, &args)?,
     };
     let student = Student::join(&options).map_err(|e| error_line(&e))?;
     let lesson = medxr_lessons::parse(&student.welcome.lesson)
         .map_err(|e| format!("{}: the host's lesson: {e}", args.address))?;
-    let folder = args.data.clone().unwrap_or_else(default_data_folder);
     let files = student.dataset_in(&folder).map_err(|e| error_line(&e))?;
     if !args.headless {
         let path = local_lesson(&student, lesson, &files, &folder)?;
@@ -452,6 +478,7 @@ pub fn bench(args: &BenchClassroomArgs) -> Result<(), String> {
                 code: code.clone(),
                 name: format!("student {:03}", n + 1),
                 pinned: None,
+                seat: medxr_classroom::code::new_seat_secret(),
             })
             .map_err(|e| error_line(&e))
         })

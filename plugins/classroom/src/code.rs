@@ -28,6 +28,15 @@ pub fn new_code() -> String {
         .join("-")
 }
 
+/// A new random seat secret (128 bits, hex) for a student to keep while the session lasts.
+pub fn new_seat_secret() -> String {
+    let mut bytes = [0u8; 16];
+    ring::rand::SystemRandom::new()
+        .fill(&mut bytes)
+        .expect("the system's random source works");
+    hex(&bytes)
+}
+
 /// The code as both ends key their proofs: upper case, separators dropped, and the letters
 /// Crockford reads as digits (O as 0, I and L as 1) mapped.
 pub fn canonical(code: &str) -> String {

@@ -167,6 +167,8 @@ struct SeatState {
     connection_id: u64,
     connection: Option<quinn::Connection>,
     personal: Option<channel::Sender<ToStudent>>,
+    /// The seat secret of the student who holds it.
+    secret: String,
 }
 
 struct Shared {
@@ -492,12 +494,12 @@ async fn serve(incoming: quinn::Incoming, shared: Arc<Shared>) {
             return refuse(&shared, &connection, None, peer, reason).await;
         }
     };
-    let name = match admit(&shared, &hello) {
-        Ok(name) => name,
+    let (name, secret) = match admit(&shared, &hello) {
+        Ok(admitted) => admitted,
         Err(reason) => return refuse(&shared, &connection, Some(&mut send), peer, reason).await,
     };
     let (personal_tx, personal_rx) = channel::channel(16);
-    let seated = seat(&shared, &name, &connection, personal_tx);
+    let seated = seat(&shared, &name, &secret, &connection, personal_tx);
     let (connection_id, rejoined, answers) = match seated {
         Ok(seated) => seated,
         Err(reason) => return refuse(&shared, &connection, Some(&mut send), peer, reason).await,
@@ -567,11 +569,14 @@ async fn serve(incoming: quinn::Incoming, shared: Arc<Shared>) {
     }
 }
 
-/// Give `name` its seat on this connection (a rejoin takes it over from the old connection):
-/// the connection's id, whether it is a rejoin, and the answers given so far.
+/// Give `name` its seat on this connection: a rejoin with the seat's secret takes it over from
+/// the old connection, a gone student's seat is anyone's who gives the name (a new machine), but
+/// a seat held now is refused to another secret. The connection's id, whether it is a rejoin,
+/// and the answers given so far.
 fn seat(
     shared: &Shared,
     name: &str,
+    secret: &str,
     connection: &quinn::Connection,
     personal: channel::Sender<ToStudent>,
 ) -> Result<(u64, bool, Vec<Graded>), String> {
@@ -594,12 +599,19 @@ fn seat(
         connection_id: 0,
         connection: None,
         personal: None,
+        secret: secret.to_string(),
     });
+    if seat.seat.connected && seat.secret != secret {
+        return Err(format!(
+            "{name} is in the class already: join under another name"
+        ));
+    }
     let rejoined = seat.connection_id != 0;
     if let Some(old) = seat.connection.take() {
         old.close(2u32.into(), b"rejoined from another connection");
     }
     seat.connection_id = *id;
+    seat.secret = secret.to_string();
     seat.connection = Some(connection.clone());
     seat.personal = Some(personal);
     seat.seat.connected = true;
@@ -626,11 +638,12 @@ pub fn error_line(e: &dyn std::error::Error) -> String {
 }
 
 /// The name a hello is let in under, or why not.
-fn admit(shared: &Shared, hello: &ToHost) -> Result<String, String> {
+fn admit(shared: &Shared, hello: &ToHost) -> Result<(String, String), String> {
     let ToHost::Hello {
         protocol,
         name,
         proof,
+        seat,
     } = hello
     else {
         return Err("the first message was not a hello".into());
@@ -643,7 +656,13 @@ fn admit(shared: &Shared, hello: &ToHost) -> Result<String, String> {
     if !code::verify(&shared.code, Role::Student, &shared.fingerprint, proof) {
         return Err("wrong session code".into());
     }
-    protocol::valid_name(name)
+    if seat.is_empty()
+        || seat.len() > protocol::MAX_SEAT_CHARS
+        || !seat.bytes().all(|b| b.is_ascii_graphic())
+    {
+        return Err("no seat secret".into());
+    }
+    Ok((protocol::valid_name(name)?, seat.clone()))
 }
 
 async fn refuse(

@@ -28,6 +28,9 @@ pub enum ToHost {
         protocol: u32,
         name: String,
         proof: String,
+        /// The student's secret for their seat: a rejoin with it takes the seat back while the
+        /// old connection still looks alive; another with the same name is refused then.
+        seat: String,
     },
     /// An answer to the current step's question.
     Answer { step: usize, answer: Answer },
@@ -194,6 +197,9 @@ pub fn data_file_path(
     }
     Ok(folder.join(file.sha256.to_ascii_lowercase()).join(base))
 }
+
+/// The longest seat secret a student may give.
+pub const MAX_SEAT_CHARS: usize = 128;
 
 /// A student's name as the host keeps it: trimmed, 1 to 64 characters, no control characters.
 pub fn valid_name(name: &str) -> Result<String, String> {

@@ -30,6 +30,8 @@ pub struct JoinOptions {
     pub name: String,
     /// The certificate fingerprint the teacher shows, when the student was given it.
     pub pinned: Option<String>,
+    /// This student's seat secret ([`code::new_seat_secret`]), kept to rejoin after a crash.
+    pub seat: String,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -296,6 +298,7 @@ async fn join(options: &JoinOptions) -> Result<Student, ClassroomError> {
         protocol: PROTOCOL,
         name: options.name.clone(),
         proof: code::proof(&options.code, Role::Student, &fingerprint),
+        seat: options.seat.clone(),
     };
     protocol::write_frame(&mut send, &hello)
         .await

@@ -67,6 +67,7 @@ fn options(host: &Host, name: &str) -> JoinOptions {
         code: host.code().into(),
         name: name.into(),
         pinned: None,
+        seat: code::sha256_hex(name.as_bytes()),
     }
 }
 
@@ -268,8 +269,9 @@ fn raw_joined(
         let (mut send, mut recv) = connection.open_bi().await.unwrap();
         let hello = ToHost::Hello {
             protocol: PROTOCOL,
-            name,
             proof: code::proof(&code, Role::Student, &fingerprint),
+            seat: code::sha256_hex(name.as_bytes()),
+            name,
         };
         protocol::write_frame(&mut send, &hello).await.unwrap();
         let welcome: ToStudent = protocol::read_frame(&mut recv, MAX_HOST_FRAME)
@@ -363,6 +365,16 @@ fn a_student_who_drops_out_rejoins_at_the_current_step_with_their_answers() {
     drop(ada);
     host.go_to(2);
 
+    // Another student giving Ada's name while her seat looks held is refused.
+    let mut impostor = options(&host, "Ada");
+    impostor.seat = "another-secret".into();
+    assert_eq!(
+        Student::join(&impostor).unwrap_err().to_string(),
+        format!(
+            "{}: refused: Ada is in the class already: join under another name",
+            host.address()
+        )
+    );
     let again = Student::join(&options(&host, "Ada")).unwrap();
     assert_eq!(again.welcome.state.step, 2);
     assert_eq!(again.welcome.answers.len(), 1);
