@@ -375,6 +375,11 @@ pub struct LessonHostArgs {
     /// The most students let in at once.
     #[arg(long, default_value_t = 200)]
     pub max_students: usize,
+
+    /// Teach from a headset through OpenXR: the lesson page on the panel leads the class (the
+    /// window keeps the Class window; the desktop where no session starts).
+    #[arg(long, conflicts_with = "headless")]
+    pub xr: bool,
 }
 
 #[derive(clap::Args, Debug)]

@@ -60,7 +60,7 @@ pub fn host(args: LessonHostArgs) -> Result<(), String> {
         println!("certificate sha256: {}", host.fingerprint());
         let results = args.results.clone();
         let teacher = crate::desktop::classroom::TeacherSession::new(host, results);
-        return super::lesson::run_desktop_with(loaded, false, |app, _| {
+        return super::lesson::run_desktop_with(loaded, args.xr, |app, _| {
             app.insert_resource(teacher);
         });
     }

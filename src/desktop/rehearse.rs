@@ -111,14 +111,14 @@ fn rehearse_window(
             mm(ui, &mut rehearsal.path_diameter_mm, 0.0..=20.0, "needle");
             mm(ui, &mut rehearsal.margin_mm, 0.0..=50.0, "margin");
             let margin = rehearsal.margin_mm;
-            for planned in &rehearsal.paths {
-                let p = &planned.path;
+            for planned in &mut rehearsal.paths {
+                let p = &mut planned.path;
                 let [l, pa, s] = p.angles_to_axes_deg();
-                ui.label(format!(
-                    "{}: {:.1} mm, L {l:.0} P {pa:.0} S {s:.0} deg",
-                    p.name,
-                    p.length_mm()
-                ));
+                ui.horizontal(|ui| {
+                    ui.add(egui::TextEdit::singleline(&mut p.name).desired_width(90.0))
+                        .on_hover_text("the path's name, as the markups file keeps it");
+                    ui.label(format!("{:.1} mm, L {l:.0} P {pa:.0} S {s:.0} deg", p.length_mm()));
+                });
                 match &planned.clearances {
                     Some(found) => {
                         for (c, near) in found.iter().take(4) {
@@ -156,6 +156,32 @@ fn rehearse_window(
                         Err(e) => format!("{}: cannot write: {e}", files.markups),
                     };
                     rehearsal.say(line);
+                }
+                if ui
+                    .button("Load")
+                    .on_hover_text("add the lines of a markups file (Slicer's, LPS or RAS) as paths")
+                    .clicked()
+                {
+                    let read = std::fs::read_to_string(&files.markups)
+                        .map_err(|e| format!("cannot read: {e}"))
+                        .and_then(|text| {
+                            medxr_rehearsal::markups::from_markups_json(&text, rehearsal.path_diameter_mm)
+                                .map_err(|e| e.to_string())
+                        });
+                    match read {
+                        Ok(lines) => {
+                            let n = lines.len();
+                            for path in lines {
+                                rehearsal.add_path(path, map);
+                            }
+                            rehearsal.say(format!(
+                                "read {n} path{} from {}",
+                                if n == 1 { "" } else { "s" },
+                                files.markups
+                            ));
+                        }
+                        Err(e) => rehearsal.say(format!("{}: {e}", files.markups)),
+                    }
                 }
                 ui.text_edit_singleline(&mut files.markups);
             });

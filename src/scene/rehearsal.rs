@@ -69,6 +69,22 @@ pub struct Rehearsal {
     pub status: Vec<String>,
 }
 
+impl Rehearsal {
+    /// A planned path, its clearance from each structure of `map` measured in the background.
+    pub fn add_path(&mut self, path: Trajectory, map: Option<&medxr_segmentation::LabelMap>) {
+        let task = map.cloned().map(|map| {
+            let (path, margin) = (path.clone(), self.margin_mm);
+            AsyncComputeTaskPool::get()
+                .spawn(async move { medxr_rehearsal::structures::clearances(&path, &map, margin) })
+        });
+        self.paths.push(PlannedPath {
+            path,
+            clearances: None,
+            task,
+        });
+    }
+}
+
 impl Default for Rehearsal {
     fn default() -> Self {
         Self {
@@ -217,19 +233,7 @@ pub fn apply_rehearsal_events(
             ToolEvent::PathPlanned { entry, target } => {
                 let name = format!("path {}", rehearsal.paths.len() + 1);
                 match Trajectory::new(name, entry, target, rehearsal.path_diameter_mm) {
-                    Ok(path) => {
-                        let task = map.cloned().map(|map| {
-                            let (path, margin) = (path.clone(), rehearsal.margin_mm);
-                            AsyncComputeTaskPool::get().spawn(async move {
-                                medxr_rehearsal::structures::clearances(&path, &map, margin)
-                            })
-                        });
-                        rehearsal.paths.push(PlannedPath {
-                            path,
-                            clearances: None,
-                            task,
-                        });
-                    }
+                    Ok(path) => rehearsal.add_path(path, map),
                     Err(e) => rehearsal.say(format!("no path: {e}")),
                 }
             }
