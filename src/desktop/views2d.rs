@@ -66,6 +66,7 @@ pub fn view_row(
     editor: Option<ResMut<SegmentEditor>>,
     tools: Option<ResMut<SegmentTools>>,
     dose_scene: Option<Res<DoseScene>>,
+    rehearsal: Option<Res<crate::scene::rehearsal::Rehearsal>>,
 ) {
     let Some(volume) = shown.0.as_ref().map(|s| s.volume.clone()) else {
         return;
@@ -78,14 +79,28 @@ pub fn view_row(
         .iter()
         .filter_map(|(entity, view, render)| {
             let render = render?;
+            let plane = render.image.plane.clone();
+            let implant = rehearsal
+                .as_ref()
+                .and_then(|r| r.implant.as_ref())
+                .map(|i| {
+                    medxr_rehearsal::implant::section(
+                        &i.model,
+                        &i.pose,
+                        plane.corners()[0],
+                        view.normal(),
+                    )
+                })
+                .unwrap_or_default();
             Some(SliceView2d {
                 entity,
                 orientation: view.orientation,
                 normal: view.normal(),
                 title: slice_title(view),
                 position_mm: view.position_mm,
-                plane: render.image.plane.clone(),
+                plane,
                 texture: contexts.add_image(EguiTextureHandle::Weak(render.texture().id())),
+                implant,
             })
         })
         .collect();
@@ -212,6 +227,8 @@ struct SliceView2d {
     position_mm: f64,
     plane: SlicePlane,
     texture: egui::TextureId,
+    /// Where the rehearsal's implant crosses the plane (LPS segments), for its outline.
+    implant: Vec<[DVec3; 2]>,
 }
 
 /// Edits the 2D views ask for this frame.
@@ -345,6 +362,11 @@ fn slice_views(
                             stroke,
                         );
                     }
+                }
+                // The implant's outline, in the orange of its handle.
+                let implant_stroke = egui::Stroke::new(1.5, egui::Color32::from_rgb(255, 140, 30));
+                for [p, q] in &view.implant {
+                    painter.line_segment([to_screen(*p), to_screen(*q)], implant_stroke);
                 }
                 let letter_color = egui::Color32::from_rgb(230, 200, 80);
                 let font = egui::FontId::proportional(13.0);

@@ -297,6 +297,37 @@ pub fn placed(model: &Mesh, pose: &Pose) -> Mesh {
     }
 }
 
+/// Where the placed model crosses the plane through `point` with `normal` (LPS mm): one segment
+/// per triangle it cuts, for the implant's outline on a slice.
+pub fn section(model: &Mesh, pose: &Pose, point: DVec3, normal: DVec3) -> Vec<[DVec3; 2]> {
+    let placed: Vec<DVec3> = model
+        .positions
+        .iter()
+        .map(|&p| pose.apply(DVec3::from(p.map(f64::from))))
+        .collect();
+    let side: Vec<f64> = placed.iter().map(|&p| (p - point).dot(normal)).collect();
+    model
+        .triangles
+        .iter()
+        .filter_map(|t| {
+            let [a, b, c] = t.map(|i| i as usize);
+            // A vertex on the plane counts as in front, so a crossing is found once.
+            let crossings: Vec<DVec3> = [(a, b), (b, c), (c, a)]
+                .into_iter()
+                .filter(|&(i, j)| (side[i] >= 0.0) != (side[j] >= 0.0))
+                .map(|(i, j)| {
+                    let t = side[i] / (side[i] - side[j]);
+                    placed[i] + (placed[j] - placed[i]) * t
+                })
+                .collect();
+            match crossings[..] {
+                [p, q] => Some([p, q]),
+                _ => None,
+            }
+        })
+        .collect()
+}
+
 /// The closest approach of two surfaces: the distance (0 where they cross) and a closest point
 /// on each. `None` when either has no triangles.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -635,6 +666,56 @@ pub fn model_centre(model: &Mesh) -> DVec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_placed_cubes_section_is_its_square_on_the_plane() {
+        // A 10 mm cube (12 triangles), turned 90 degrees about z and moved.
+        let positions: Vec<[f32; 3]> = (0..8)
+            .map(|k| {
+                [
+                    (k & 1) as f32 * 10.0,
+                    ((k >> 1) & 1) as f32 * 10.0,
+                    ((k >> 2) & 1) as f32 * 10.0,
+                ]
+            })
+            .collect();
+        let triangles = vec![
+            [0, 1, 3],
+            [0, 3, 2],
+            [4, 6, 7],
+            [4, 7, 5],
+            [0, 4, 5],
+            [0, 5, 1],
+            [2, 3, 7],
+            [2, 7, 6],
+            [0, 2, 6],
+            [0, 6, 4],
+            [1, 5, 7],
+            [1, 7, 3],
+        ];
+        let cube = Mesh {
+            normals: vec![[0.0, 0.0, 1.0]; 8],
+            positions,
+            triangles,
+        };
+        let pose = Pose {
+            rotation: DQuat::from_rotation_z(std::f64::consts::FRAC_PI_2),
+            translation: DVec3::new(100.0, 0.0, -20.0),
+        };
+        // z = -15 in LPS is the model's z = 5: the square's perimeter, 40 mm.
+        let cut = section(&cube, &pose, DVec3::new(0.0, 0.0, -15.0), DVec3::Z);
+        let perimeter: f64 = cut.iter().map(|[p, q]| p.distance(*q)).sum();
+        assert!((perimeter - 40.0).abs() < 1e-9, "{perimeter}");
+        for p in cut.iter().flatten() {
+            assert!((p.z + 15.0).abs() < 1e-9);
+            assert!(
+                (90.0 - 1e-9..=100.0 + 1e-9).contains(&p.x)
+                    && (0.0 - 1e-9..=10.0 + 1e-9).contains(&p.y),
+                "{p}"
+            );
+        }
+        assert!(section(&cube, &pose, DVec3::new(0.0, 0.0, 5.0), DVec3::Z).is_empty());
+    }
     use glam::DVec4;
 
     /// The rows applied to a point as a 4-vector, as a reader of the file would.
