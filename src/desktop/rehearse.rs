@@ -251,6 +251,25 @@ fn rehearse_window(
                 ui.text_edit_singleline(&mut rehearsal.model_path);
             });
             let mut line = None;
+            let iso = desk.iso;
+            if let Some(implant) = rehearsal.implant.as_mut()
+                && ui
+                    .button("Snap tip to surface")
+                    .on_hover_text(format!(
+                        "along its axis to the first surface at {iso:.0} (the Measure window's pick level) ahead of its tip, or back to where it came in"
+                    ))
+                    .clicked()
+            {
+                line = Some(match medxr_rehearsal::implant::snap_tip(&implant.pose, &volume, iso) {
+                    Some(pose) => {
+                        let moved = pose.translation.distance(implant.pose.translation);
+                        implant.pose = pose;
+                        start_contacts(implant, map);
+                        format!("tip moved {moved:.1} mm onto the surface at {iso:.0}")
+                    }
+                    None => format!("no surface at {iso:.0} within 200 mm along the axis"),
+                });
+            }
             if let Some(implant) = &rehearsal.implant {
                 ui.small("Shift+right-drag its orange handle to move and turn it");
                 ui.label(format!("{}: pose (model mm to LPS mm)", implant.name));

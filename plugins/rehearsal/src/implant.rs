@@ -297,6 +297,46 @@ pub fn placed(model: &Mesh, pose: &Pose) -> Mesh {
     }
 }
 
+/// The pose moved along the model's axis so that its tip (the model's origin) lies on the first
+/// surface at `iso` ahead of it (driven along model -z, as a screw from its head to its tip), or,
+/// when the tip is inside already, where it came in; None when no surface lies within 200 mm.
+pub fn snap_tip(pose: &Pose, volume: &medxr_volume::Volume, iso: f64) -> Option<Pose> {
+    const REACH_MM: f64 = 200.0;
+    let tip = pose.translation;
+    let drive = pose.rotation * DVec3::NEG_Z;
+    let above = |p: DVec3| volume.sample_lps(p).is_some_and(|v| v >= iso);
+    // Inside: back along the axis to where it came in. Outside: on to the surface.
+    let (direction, inside) = if above(tip) {
+        (-drive, true)
+    } else {
+        (drive, false)
+    };
+    let step = 0.25 * volume.geometry.spacing.min_element();
+    let mut last = 0.0;
+    let mut t = step;
+    while t <= REACH_MM {
+        if above(tip + direction * t) != inside {
+            // Bisection between the last sample on this side and the first beyond.
+            let (mut a, mut b) = (last, t);
+            for _ in 0..30 {
+                let m = 0.5 * (a + b);
+                if above(tip + direction * m) != inside {
+                    b = m;
+                } else {
+                    a = m;
+                }
+            }
+            return Some(Pose {
+                rotation: pose.rotation,
+                translation: tip + direction * b,
+            });
+        }
+        last = t;
+        t += step;
+    }
+    None
+}
+
 /// Where the placed model crosses the plane through `point` with `normal` (LPS mm): one segment
 /// per triangle it cuts, for the implant's outline on a slice.
 pub fn section(model: &Mesh, pose: &Pose, point: DVec3, normal: DVec3) -> Vec<[DVec3; 2]> {
@@ -666,6 +706,33 @@ pub fn model_centre(model: &Mesh) -> DVec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_tip_snaps_onto_the_phantoms_tumour_from_outside_and_from_inside() {
+        let volume = medxr_volume::phantom::generate();
+        // Driven along +y (model -z): the model's +z turned onto LPS -y.
+        let rotation = DQuat::from_rotation_x(std::f64::consts::FRAC_PI_2);
+        assert!((rotation * DVec3::NEG_Z - DVec3::Y).length() < 1e-12);
+        // The tumour: centre (-80, 0, 40), radius 10 mm, in the lung; its surface at y = -10 on
+        // this axis, half-way through the lung-tumour voxel step at -500 HU (within a voxel).
+        for start in [-40.0, -5.0] {
+            let pose = Pose {
+                rotation,
+                translation: DVec3::new(-80.0, start, 40.0),
+            };
+            let snapped = snap_tip(&pose, &volume, -500.0).expect("the tumour is ahead");
+            assert_eq!(snapped.rotation, rotation);
+            let at = snapped.translation;
+            assert!((at.y + 10.0).abs() <= 1.25, "from {start}: {at}");
+            assert!((at.x + 80.0).abs() < 1e-9 && (at.z - 40.0).abs() < 1e-9);
+        }
+        // Pointing out of the body into the air: nothing to snap to.
+        let outward = Pose {
+            rotation: DQuat::from_rotation_x(-std::f64::consts::FRAC_PI_2),
+            translation: DVec3::new(-80.0, -300.0, 40.0),
+        };
+        assert!(snap_tip(&outward, &volume, -500.0).is_none());
+    }
 
     #[test]
     fn a_placed_cubes_section_is_its_square_on_the_plane() {
