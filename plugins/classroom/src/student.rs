@@ -244,6 +244,21 @@ async fn fetch(
         .map_err(io("cannot write"))
 }
 
+/// Why the connection closed, in words: the host's own reason, or what became of the link (a host
+/// whose machine or medxr stopped is silent until the idle timeout).
+fn closed_because(connection: &quinn::Connection) -> Option<String> {
+    Some(match connection.close_reason()? {
+        quinn::ConnectionError::ApplicationClosed(close) => {
+            String::from_utf8_lossy(&close.reason).into_owned()
+        }
+        quinn::ConnectionError::TimedOut => format!(
+            "the teacher's medxr stopped answering ({} s without a word)",
+            crate::tls::IDLE_TIMEOUT.as_secs()
+        ),
+        other => other.to_string(),
+    })
+}
+
 async fn join(options: &JoinOptions) -> Result<Student, ClassroomError> {
     let address = options.address.clone();
     let remote: SocketAddr = tokio::net::lookup_host(&address)
@@ -319,13 +334,8 @@ async fn join(options: &JoinOptions) -> Result<Student, ClassroomError> {
         // A host that closes without a word refused us before the stream (a wrong code is
         // answered in words; this is a crashed or foreign host).
         Err(FrameError::Ended | FrameError::Read(_)) => {
-            let reason = match connection.close_reason() {
-                Some(quinn::ConnectionError::ApplicationClosed(close)) => {
-                    String::from_utf8_lossy(&close.reason).into_owned()
-                }
-                Some(other) => other.to_string(),
-                None => "the host closed the session".into(),
-            };
+            let reason =
+                closed_because(&connection).unwrap_or_else(|| "the host closed the session".into());
             return Err(ClassroomError::Refused { address, reason });
         }
         Err(e) => return Err(frame_error(e)),
@@ -352,14 +362,13 @@ async fn join(options: &JoinOptions) -> Result<Student, ClassroomError> {
                 match protocol::read_frame::<_, ToStudent>(&mut recv, MAX_HOST_FRAME).await {
                     Ok(m) => m,
                     Err(e) => {
-                        let reason = match reader_connection.close_reason() {
-                            Some(quinn::ConnectionError::ApplicationClosed(close)) => {
-                                String::from_utf8_lossy(&close.reason).into_owned()
-                            }
-                            Some(quinn::ConnectionError::LocallyClosed) => break,
-                            Some(other) => other.to_string(),
-                            None => error_line(&e),
-                        };
+                        if let Some(quinn::ConnectionError::LocallyClosed) =
+                            reader_connection.close_reason()
+                        {
+                            break;
+                        }
+                        let reason =
+                            closed_because(&reader_connection).unwrap_or_else(|| error_line(&e));
                         let _ = reader_events.send(StudentEvent::Lost { reason });
                         break;
                     }
