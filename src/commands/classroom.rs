@@ -70,7 +70,7 @@ pub fn host(args: LessonHostArgs) -> Result<(), String> {
     let _ = writeln!(out, "address: {}", host.address());
     let _ = writeln!(out, "session code: {}", host.code());
     let _ = writeln!(out, "certificate sha256: {}", host.fingerprint());
-    let _ = writeln!(out, "{}", step_line(&host, 0));
+    let _ = writeln!(out, "{}", host.lesson().step_heading(0));
     let _ = out.flush();
     drop(out);
 
@@ -122,17 +122,6 @@ fn unix_seconds() -> u64 {
         .map_or(0, |d| d.as_secs())
 }
 
-fn step_line(host: &Host, step: usize) -> String {
-    let lesson = host.lesson();
-    let title = &lesson.steps[step].title;
-    format!(
-        "step {}/{}{}{title}",
-        step + 1,
-        lesson.steps.len(),
-        if title.is_empty() { "" } else { ": " }
-    )
-}
-
 /// One console command; `Some(message)` ends the session with it.
 fn console(host: &Host, line: &str) -> Result<Option<String>, String> {
     let (word, rest) = line.split_once(' ').unwrap_or((line, ""));
@@ -153,7 +142,7 @@ fn console(host: &Host, line: &str) -> Result<Option<String>, String> {
                 }
             };
             let step = host.go_to(to);
-            println!("{}", step_line(host, step));
+            println!("{}", host.lesson().step_heading(step));
         }
         "highlight" => {
             let names = rest
@@ -328,16 +317,10 @@ pub fn join(args: LessonJoinArgs) -> Result<(), String> {
             return;
         }
         step = state_step;
-        let Some(s) = lesson.steps.get(step) else {
+        if step >= lesson.steps.len() {
             return;
-        };
-        println!(
-            "step {}/{}{}{}",
-            step + 1,
-            lesson.steps.len(),
-            if s.title.is_empty() { "" } else { ": " },
-            s.title
-        );
+        }
+        println!("{}", lesson.step_heading(step));
         let scripted_answer = scripted
             .as_ref()
             .and_then(|a| a.answers.iter().find(|a| a.step == step));

@@ -3,7 +3,7 @@
 //! each step's question picks the tool that answers it.
 
 use medxr_gestures::record::Recording;
-use medxr_gestures::tools::{Targets, Tool, ToolEvent};
+use medxr_gestures::tools::{Tool, ToolEvent, Tools};
 use medxr_lessons::headset::{HeadsetInput, LessonPage, PageAction};
 use medxr_lessons::{Anatomy, Player, Question};
 
@@ -33,12 +33,22 @@ pub fn headset_input(event: &ToolEvent) -> Option<HeadsetInput> {
 }
 
 /// The tool a step's question is answered with (none: the tool stays as the user left it).
-pub fn tool_for(question: Option<&Question>) -> Option<Tool> {
+fn tool_for(question: Option<&Question>) -> Option<Tool> {
     match question? {
         Question::Point { .. } => Some(Tool::Pick),
         Question::Measure { .. } => Some(Tool::Ruler),
         Question::Path { .. } => Some(Tool::Path),
         Question::Choice { .. } => None,
+    }
+}
+
+/// Take up the tool `question` is answered with (the picks of another tool are dropped).
+pub fn take_up_tool(tools: &mut Tools, question: Option<&Question>) {
+    if let Some(tool) = tool_for(question)
+        && tools.tool != tool
+    {
+        tools.tool = tool;
+        tools.picks.clear();
     }
 }
 
@@ -65,14 +75,7 @@ pub fn apply_locally(
 }
 
 pub fn step_line(player: &Player) -> String {
-    let step = &player.lesson.steps[player.current];
-    format!(
-        "step {}/{}{}{}",
-        player.current + 1,
-        player.lesson.steps.len(),
-        if step.title.is_empty() { "" } else { ": " },
-        step.title
-    )
+    player.lesson.step_heading(player.current)
 }
 
 /// A headset recording of a lesson replayed through the tools on `volume`, the lesson page
@@ -83,37 +86,22 @@ pub fn replay(
     volume: &medxr_volume::Volume,
     anatomy: &dyn Anatomy,
 ) -> Vec<String> {
+    let question = |player: &Player| player.lesson.steps[player.current].question.clone();
     let mut tools = recording.tools();
-    let targets = Targets {
-        volume: Some(volume),
-        iso: recording.iso,
-        crop: recording.crop.map(|[a, b]| (a, b)),
-        removed: None,
-        meshes: Vec::new(),
-        handles: Vec::new(),
-    };
+    take_up_tool(&mut tools, question(player).as_ref());
     let mut page = LessonPage::default();
     let mut lines = vec![format!("{:7.2} s  {}", 0.0, step_line(player))];
-    let mut last = recording.frames.first().map_or(0.0, |f| f.time);
-    for frame in &recording.frames {
-        let question = player.lesson.steps[player.current].question.clone();
-        if let Some(tool) = tool_for(question.as_ref())
-            && tools.tool != tool
-        {
-            tools.tool = tool;
-            tools.picks.clear();
-        }
-        let dt = frame.time - last;
-        last = frame.time;
-        for event in tools.step(frame, dt, &targets) {
-            let question = player.lesson.steps[player.current].question.clone();
-            let action =
-                headset_input(&event).and_then(|input| page.input(&input, question.as_ref()));
+    recording.replay_from(tools, Some(volume), Vec::new(), |time, events, tools| {
+        for event in events {
+            let action = headset_input(event)
+                .and_then(|input| page.input(&input, question(player).as_ref()));
             if let Some(line) = action.and_then(|a| apply_locally(player, a, anatomy)) {
-                lines.push(format!("{:7.2} s  {line}", frame.time));
+                lines.push(format!("{time:7.2} s  {line}"));
             }
         }
-    }
+        take_up_tool(tools, question(player).as_ref());
+        None
+    });
     let (right, questions) = player.score();
     lines.push(format!("score {right}/{questions}"));
     lines

@@ -4,7 +4,7 @@
 //! Each step's camera moves the scene around the user as the desktop camera eases to it. In a
 //! classroom session the teacher leads the steps and grades the answers.
 
-use crate::scene::headset_lesson::{apply_locally, headset_input, tool_for};
+use crate::scene::headset_lesson::{apply_locally, headset_input, take_up_tool};
 use crate::scene::lesson::{LabelAnatomy, LessonSession};
 use crate::scene::tools::ToolState;
 use bevy::prelude::*;
@@ -57,12 +57,8 @@ pub(crate) fn headset_lesson_input(
             }
         };
     }
-    if desk.lesson_page
-        && let Some(tool) = tool_for(current_question(&session).as_ref())
-        && desk.tools.tool != tool
-    {
-        desk.tools.tool = tool;
-        desk.tools.picks.clear();
+    if desk.lesson_page {
+        take_up_tool(&mut desk.tools, current_question(&session).as_ref());
     }
 }
 

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc as channel, watch};
@@ -182,14 +183,14 @@ struct Shared {
     max_students: usize,
     state: watch::Sender<ClassState>,
     seats: Mutex<BTreeMap<String, SeatState>>,
-    next_connection: Mutex<u64>,
-    pointer_sequence: Mutex<u64>,
-    events: Mutex<mpsc::Sender<HostEvent>>,
+    next_connection: AtomicU64,
+    pointer_sequence: AtomicU64,
+    events: mpsc::Sender<HostEvent>,
 }
 
 impl Shared {
     fn log(&self, event: HostEvent) {
-        let _ = self.events.lock().expect("events lock").send(event);
+        let _ = self.events.send(event);
     }
 }
 
@@ -258,9 +259,9 @@ impl Host {
                 ..ClassState::default()
             }),
             seats: Mutex::new(BTreeMap::new()),
-            next_connection: Mutex::new(0),
-            pointer_sequence: Mutex::new(0),
-            events: Mutex::new(events_tx),
+            next_connection: AtomicU64::new(0),
+            pointer_sequence: AtomicU64::new(0),
+            events: events_tx,
         });
         runtime.spawn(accept(endpoint.clone(), shared.clone()));
         Ok(Self {
@@ -333,11 +334,7 @@ impl Host {
 
     /// The teacher's pointer ray, to every connected student (as a datagram: the newest wins).
     pub fn point(&self, origin: [f64; 3], direction: [f64; 3]) {
-        let sequence = {
-            let mut s = self.shared.pointer_sequence.lock().expect("pointer lock");
-            *s += 1;
-            *s
-        };
+        let sequence = self.shared.pointer_sequence.fetch_add(1, Ordering::Relaxed) + 1;
         let bytes = serde_json::to_vec(&Pointer {
             sequence,
             origin,
@@ -505,16 +502,18 @@ async fn serve(incoming: quinn::Incoming, shared: Arc<Shared>) {
         Err(reason) => return refuse(&shared, &connection, Some(&mut send), peer, reason).await,
     };
     let mut state = shared.state.subscribe();
+    let now = state.borrow_and_update().clone();
+    let step = now.step;
     let welcome = ToStudent::Welcome(Box::new(Welcome {
         proof: code::proof(&shared.code, Role::Host, &shared.fingerprint),
         lesson: shared.lesson_text.clone(),
         dataset: shared.dataset.clone(),
-        state: state.borrow_and_update().clone(),
+        state: now,
         answers,
     }));
     let ending = match protocol::write_frame(&mut send, &welcome).await {
         Ok(()) => {
-            set_step(&shared, &name, connection_id, welcome_step(&welcome));
+            set_step(&shared, &name, connection_id, step);
             shared.log(HostEvent::Joined {
                 name: name.clone(),
                 rejoined,
@@ -580,7 +579,6 @@ fn seat(
     connection: &quinn::Connection,
     personal: channel::Sender<ToStudent>,
 ) -> Result<(u64, bool, Vec<Graded>), String> {
-    let mut id = shared.next_connection.lock().expect("connection lock");
     let mut seats = shared.seats.lock().expect("seats lock");
     if seats.len() >= shared.max_students && !seats.contains_key(name) {
         return Err(format!(
@@ -588,7 +586,7 @@ fn seat(
             shared.max_students
         ));
     }
-    *id += 1;
+    let id = shared.next_connection.fetch_add(1, Ordering::Relaxed) + 1;
     let seat = seats.entry(name.to_string()).or_insert_with(|| SeatState {
         seat: Seat {
             name: name.to_string(),
@@ -610,19 +608,12 @@ fn seat(
     if let Some(old) = seat.connection.take() {
         old.close(2u32.into(), b"rejoined from another connection");
     }
-    seat.connection_id = *id;
+    seat.connection_id = id;
     seat.secret = secret.to_string();
     seat.connection = Some(connection.clone());
     seat.personal = Some(personal);
     seat.seat.connected = true;
-    Ok((*id, rejoined, seat.seat.answers.values().cloned().collect()))
-}
-
-fn welcome_step(welcome: &ToStudent) -> usize {
-    match welcome {
-        ToStudent::Welcome(w) => w.state.step,
-        _ => 0,
-    }
+    Ok((id, rejoined, seat.seat.answers.values().cloned().collect()))
 }
 
 /// An error and its causes on one line, as the teacher's log shows them.

@@ -182,7 +182,20 @@ impl Recording {
         handles: Vec<Handle>,
         mut after_frame: impl FnMut(f64, &[ToolEvent]) -> Option<Vec<Handle>>,
     ) -> Tools {
-        let mut tools = self.tools();
+        self.replay_from(self.tools(), volume, handles, |time, events, _| {
+            after_frame(time, events)
+        })
+    }
+
+    /// [`replay_with`](Self::replay_with) from `tools` as given, `after_frame` also changing
+    /// them for the frames to come (a lesson takes up the tool each step's question needs).
+    pub fn replay_from(
+        &self,
+        mut tools: Tools,
+        volume: Option<&medxr_volume::Volume>,
+        handles: Vec<Handle>,
+        mut after_frame: impl FnMut(f64, &[ToolEvent], &mut Tools) -> Option<Vec<Handle>>,
+    ) -> Tools {
         let mut targets = Targets {
             volume,
             iso: self.iso,
@@ -196,7 +209,7 @@ impl Recording {
             let dt = frame.time - last;
             last = frame.time;
             let events = tools.step(frame, dt, &targets);
-            if let Some(moved) = after_frame(frame.time, &events) {
+            if let Some(moved) = after_frame(frame.time, &events, &mut tools) {
                 targets.handles = moved;
             }
         }

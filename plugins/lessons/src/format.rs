@@ -19,6 +19,19 @@ pub struct Lesson {
     pub steps: Vec<Step>,
 }
 
+impl Lesson {
+    /// `step N/M: TITLE` for step `index` (from 0), as players and the classroom print it.
+    pub fn step_heading(&self, index: usize) -> String {
+        let title = self.steps.get(index).map_or("", |s| s.title.as_str());
+        format!(
+            "step {}/{}{}{title}",
+            index + 1,
+            self.steps.len(),
+            if title.is_empty() { "" } else { ": " }
+        )
+    }
+}
+
 /// What the lesson is about: a volume and the label map naming its structures.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
