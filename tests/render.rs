@@ -1113,17 +1113,46 @@ fn the_gpu_drr_matches_its_cpu_twin_on_the_phantom_and_the_chest_ct() {
     assert_drrs_agree(&gpu, &cpu, "chest CT, anterior beam");
 }
 
-/// The CPU twin's BEV image of the phantom at `pose`, as the viewer shows it.
-fn bev_drr(
-    pose: &medxr_radiotherapy::beam::BeamPose,
-    detector: &medxr_radiotherapy::drr::Detector,
+/// The beam's-eye view as the viewer draws it (the GPU node's DRR mode, seen by the BEV camera),
+/// read back and held against the CPU twin at `pose`: every pixel grey, opaque, and within the
+/// grey levels that optical lengths 1 % (and 1e-4) either side of the CPU's map to, plus one for
+/// the sRGB round trip. Returns the image.
+fn bev_matching_the_cpu_twin(
+    renderer: &mut medxr::headless::HeadlessRenderer,
+    pose: &BeamPose,
 ) -> Vec<u8> {
-    use medxr_radiotherapy::drr::{Attenuation, Integrator, MuVolume, grey_rgba, optical_length};
+    use medxr_radiotherapy::drr::{Attenuation, Integrator, MuVolume, intensity, optical_length};
+    let bev = renderer
+        .world_mut()
+        .resource::<medxr_radiotherapy::plugin::BevView>()
+        .clone();
+    let image = renderer.capture_image(&bev.image).unwrap();
+    assert_eq!(
+        [image.width() as usize, image.height() as usize],
+        bev.detector.pixels
+    );
+    let rgba = image.data.unwrap();
     let mu = MuVolume::new(&phantom_volume(), &Attenuation::default(), None).unwrap();
-    grey_rgba(
-        &optical_length(&mu, &pose.frame(), detector, Integrator::Sampled).unwrap(),
-        1.0,
-    )
+    let lengths = optical_length(&mu, &pose.frame(), &bev.detector, Integrator::Sampled).unwrap();
+    let level = |l: f32| (intensity(l, 1.0) * 255.0).round() as i32;
+    let mut through_the_body = 0;
+    for (n, (pixel, &l)) in rgba.chunks_exact(4).zip(&lengths).enumerate() {
+        let grey = pixel[0] as i32;
+        assert!(
+            pixel[1] == pixel[0] && pixel[2] == pixel[0] && pixel[3] == 255,
+            "pixel {n}: {pixel:?} is not opaque grey"
+        );
+        let (lo, hi) = (level(l * 0.99 - 1e-4) - 1, level(l * 1.01 + 1e-4) + 1);
+        assert!(
+            (lo..=hi).contains(&grey),
+            "pixel {n}: GPU grey {grey}, CPU twin {} (optical length {l})",
+            level(l)
+        );
+        through_the_body += usize::from(l > 1.0);
+    }
+    // The torso fills much of the 400 mm detector.
+    assert!(through_the_body > rgba.len() / 4 / 4, "{through_the_body}");
+    rgba
 }
 
 #[test]
@@ -1169,18 +1198,17 @@ fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_t
         let f = (p.x / a).powi(2) + (p.y / b).powi(2) - 1.0;
         f.abs() / (2.0 * p.x / (a * a)).hypot(2.0 * p.y / (b * b)) < 0.7
     };
-    let (front_field, front_drr) = {
+    let front_field = {
         let scene = renderer.world_mut().resource::<RtScene>();
         // Anterior beam, isocentre 200 mm in front of the phantom's centre: the source is 1200 mm
         // in front, the skin 110 mm.
         assert!((scene.ssd.unwrap() - 1090.0).abs() < 0.5, "{:?}", scene.ssd);
         assert_eq!(scene.light_field.len(), 1);
         assert!(scene.light_field[0].iter().all(on_skin));
-        let drr = scene.drr.as_ref().unwrap();
-        // The view is the CPU twin's DRR at the beam's pose, on the BEV detector.
-        assert_eq!(drr.rgba, bev_drr(&drr.pose, &drr.detector));
-        (scene.light_field[0].clone(), drr.rgba.clone())
+        scene.light_field[0].clone()
     };
+    let pose = renderer.world_mut().resource::<RtScene>().pose.unwrap();
+    let front_drr = bev_matching_the_cpu_twin(&mut renderer, &pose);
     // Drag the gantry to 30 degrees: the source swings to the patient's left and, the isocentre
     // being 90 mm in front of the skin, the field on the skin swings to the right.
     let mut turned = renderer.world_mut().resource::<RtScene>().pose.unwrap();
@@ -1190,6 +1218,8 @@ fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_t
         .resource_mut::<RtScene>()
         .set_pose(turned);
     settle(&mut renderer);
+    let turned_drr = bev_matching_the_cpu_twin(&mut renderer, &turned);
+    assert_ne!(turned_drr, front_drr);
     let scene = renderer.world_mut().resource::<RtScene>();
     let field = &scene.light_field[0];
     assert!(field.iter().all(on_skin));
@@ -1200,9 +1230,6 @@ fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_t
         mean_x(field),
         mean_x(&front_field)
     );
-    let drr = scene.drr.as_ref().unwrap();
-    assert_eq!(drr.pose.gantry, 30.0);
-    assert_ne!(drr.rgba, front_drr);
     // The tilted axis meets the torso's ellipse where the quadratic says.
     let f = turned.frame();
     let (o, d) = (f.source, -f.towards_source);

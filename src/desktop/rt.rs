@@ -15,23 +15,25 @@ impl Plugin for RadiotherapyUiPlugin {
             .add_systems(EguiPrimaryContextPass, rt_window);
     }
 }
-use medxr_radiotherapy::plugin::{BEV_PIXELS, RtScene, RtVolume};
+use bevy_egui::EguiTextureHandle;
+use medxr_radiotherapy::plugin::{BevView, RtScene, RtVolume};
 use medxr_radiotherapy::skin::ssd_through;
 use medxr_slicing::plugin::SliceCursor;
-
-/// The BEV texture egui draws, and the revision of the DRR it shows.
-#[derive(Default)]
-pub struct BevTexture(Option<(egui::TextureHandle, u64)>);
 
 fn rt_window(
     mut contexts: EguiContexts,
     mut scene: ResMut<RtScene>,
-    mut texture: Local<BevTexture>,
     cursor: Res<SliceCursor>,
     shown: Res<ShownVolume>,
     volume: Option<Res<RtVolume>>,
+    bev: Option<Res<BevView>>,
+    mut cameras: Query<&mut Camera>,
 ) {
+    let bev_texture = bev
+        .as_ref()
+        .map(|bev| contexts.add_image(EguiTextureHandle::Weak(bev.image.id())));
     let Ok(ctx) = contexts.ctx_mut() else { return };
+    let mut bev_shown = false;
     let skin = volume.as_ref().and_then(|v| v.skin.clone());
     crate::windows::column_window(ctx, "Radiotherapy", 0)
         .default_open(!scene.beams.is_empty())
@@ -108,37 +110,26 @@ fn rt_window(
                 (None, _) => "SSD: finding the skin...".to_string(),
             });
             ui.small(&scene.status);
-            let Some(drr) = &scene.drr else {
-                ui.label("beam's-eye view: rendering...");
-                return;
-            };
-            let key = drr.revision;
-            if texture.0.as_ref().is_none_or(|(_, k)| *k != key) {
-                let image =
-                    egui::ColorImage::from_rgba_unmultiplied([BEV_PIXELS, BEV_PIXELS], &drr.rgba);
-                texture.0 = Some((
-                    ui.ctx()
-                        .load_texture("beam's-eye view", image, egui::TextureOptions::LINEAR),
-                    key,
-                ));
-            }
-            let Some((handle, _)) = &texture.0 else {
+            let (Some(bev), Some(texture)) = (&bev, bev_texture) else {
+                ui.label("beam's-eye view: preparing the attenuation volume...");
                 return;
             };
             ui.label("beam's-eye view (DRR; field in yellow, structures in their colours)");
             // Small enough on a laptop that the window ends above the 2D views.
             let side = (ui.ctx().viewport_rect().height() - 540.0).clamp(140.0, 320.0);
             let response = ui.add(
-                egui::Image::new((handle.id(), egui::vec2(side, side))).sense(egui::Sense::hover()),
+                egui::Image::new((texture, egui::vec2(side, side))).sense(egui::Sense::hover()),
             );
+            bev_shown = true;
             let rect = response.rect;
             let painter = ui.painter_at(rect);
-            let frame = drr.pose.frame();
+            let frame = pose.frame();
+            let detector = &bev.detector;
             let to_screen = |p: [f64; 2]| {
                 rect.min
                     + egui::vec2(
-                        (p[0] / BEV_PIXELS as f64) as f32 * rect.width(),
-                        (p[1] / BEV_PIXELS as f64) as f32 * rect.height(),
+                        (p[0] / detector.pixels[0] as f64) as f32 * rect.width(),
+                        (p[1] / detector.pixels[1] as f64) as f32 * rect.height(),
                     )
             };
             if let Some(beam) = scene.active_beam() {
@@ -146,7 +137,7 @@ fn rt_window(
                     let points: Vec<egui::Pos2> = outline
                         .iter()
                         .chain(outline.first())
-                        .filter_map(|p| drr.detector.project(&frame, frame.at_isocenter_plane(*p)))
+                        .filter_map(|p| detector.project(&frame, frame.at_isocenter_plane(*p)))
                         .map(to_screen)
                         .collect();
                     painter.add(egui::Shape::line(
@@ -158,9 +149,9 @@ fn rt_window(
             // The SSD along the ray under the pointer.
             if let (Some(pointer), Some(skin)) = (response.hover_pos(), skin.as_deref()) {
                 let pixel = (pointer - rect.min) / rect.size();
-                let u = (pixel.x as f64 - 0.5) * drr.detector.size_mm[0];
-                let v = (0.5 - pixel.y as f64) * drr.detector.size_mm[1];
-                let on_iso_plane = glam::DVec2::new(u, v) * (frame.sad / drr.detector.sid);
+                let u = (pixel.x as f64 - 0.5) * detector.size_mm[0];
+                let v = (0.5 - pixel.y as f64) * detector.size_mm[1];
+                let on_iso_plane = glam::DVec2::new(u, v) * (frame.sad / detector.sid);
                 let text = match ssd_through(&frame, skin, on_iso_plane) {
                     Some((d, _)) => format!("SSD here {d:.1} mm"),
                     None => "this ray misses the skin".into(),
@@ -175,7 +166,7 @@ fn rt_window(
                             .points
                             .iter()
                             .chain(contour.points.first())
-                            .filter_map(|p| drr.detector.project(&frame, *p))
+                            .filter_map(|p| detector.project(&frame, *p))
                             .map(to_screen)
                             .collect();
                         painter.add(egui::Shape::line(points, egui::Stroke::new(1.0, colour)));
@@ -183,4 +174,10 @@ fn rt_window(
                 }
             }
         });
+    if let Some(bev) = &bev
+        && let Ok(mut camera) = cameras.get_mut(bev.camera)
+        && camera.is_active != bev_shown
+    {
+        camera.is_active = bev_shown;
+    }
 }

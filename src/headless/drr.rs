@@ -6,49 +6,24 @@ use crate::headless::{
     MAX_FRAMES, SettledFrames, capture_when_ready, finish_headless_app, headless_plugins,
     image_target,
 };
-use bevy::camera::{CameraProjection, RenderTarget};
+use bevy::camera::RenderTarget;
 use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::log::LogPlugin;
 use bevy::prelude::*;
 use bevy::render::render_resource::TextureFormat;
 use medxr_radiotherapy::beam::BeamFrame;
 use medxr_radiotherapy::drr::{Detector, MuVolume};
+use medxr_radiotherapy::plugin::{attenuation_volume, drr_rendering, source_camera};
+use medxr_rendering::DrrShading;
+use medxr_rendering::VolumeRendering;
 use medxr_rendering::plugin::VolumeTextures;
-use medxr_rendering::{DrrShading, Mode, Preset, VolumeRendering};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
-use medxr_volume::{Modality, Rescale, Volume, Voxels, lps_direction_to_bevy, lps_to_bevy};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 /// Marks the camera standing at the beam's source.
 #[derive(Component)]
 struct SourceCamera;
-
-/// The source camera's perspective through the detector's edges. Bevy gives a perspective
-/// projection its target's aspect (pixels); a detector's pixels need not be square, so its
-/// frustum keeps the detector's own aspect (millimetres) whatever the target's size.
-#[derive(Clone, Debug)]
-struct DetectorProjection(PerspectiveProjection);
-
-impl CameraProjection for DetectorProjection {
-    fn get_clip_from_view(&self) -> Mat4 {
-        self.0.get_clip_from_view()
-    }
-
-    fn get_clip_from_view_for_sub(&self, sub_view: &bevy::camera::SubCameraView) -> Mat4 {
-        self.0.get_clip_from_view_for_sub(sub_view)
-    }
-
-    fn update(&mut self, _width: f32, _height: f32) {}
-
-    fn far(&self) -> f32 {
-        self.0.far
-    }
-
-    fn get_frustum_corners(&self, z_near: f32, z_far: f32) -> [bevy::math::Vec3A; 8] {
-        self.0.get_frustum_corners(z_near, z_far)
-    }
-}
 
 /// A headless app that renders DRRs of one CT on the GPU.
 pub struct GpuDrr {
@@ -86,16 +61,8 @@ impl GpuDrr {
         let [w, h] = detector.pixels;
         let target = image_target(&mut app, w as u32, h as u32, format);
         shading.raw = raw;
-        let mut rendering = VolumeRendering::new(Mode::Drr, Preset::CtBone, (-1000.0, 1000.0));
-        rendering.drr = shading;
-        let attenuation = Volume::new(
-            mu.geometry.clone(),
-            Voxels::F32(mu.mu.clone()),
-            Rescale::IDENTITY,
-            Modality::Other,
-            "attenuation (1/mm)",
-        )
-        .map_err(String::from)?;
+        let rendering = drr_rendering(shading);
+        let attenuation = attenuation_volume(mu.geometry.clone(), mu.mu.clone())?;
         let handle = app
             .world_mut()
             .resource_mut::<Assets<VolumeAsset>>()
@@ -133,18 +100,7 @@ impl GpuDrr {
         let mut cameras =
             world.query_filtered::<(&mut Transform, &mut Projection), With<SourceCamera>>();
         let (mut transform, mut projection) = cameras.single_mut(world).expect("one camera");
-        let eye = lps_to_bevy(frame.source);
-        *transform = Transform::from_translation(eye).looking_to(
-            lps_direction_to_bevy(-frame.towards_source),
-            lps_direction_to_bevy(frame.y),
-        );
-        *projection = Projection::custom(DetectorProjection(PerspectiveProjection {
-            fov: 2.0 * ((0.5 * detector.size_mm[1]) / detector.sid).atan() as f32,
-            aspect_ratio: (detector.size_mm[0] / detector.size_mm[1]) as f32,
-            near: 0.01,
-            far: 10.0,
-            ..default()
-        }));
+        (*transform, *projection) = source_camera(frame, detector);
         self.settled.count.store(0, Ordering::Relaxed);
     }
 

@@ -21,7 +21,7 @@ use bevy::winit::WinitPlugin;
 use glam::DVec3;
 use medxr_rendering::VolumeGrid;
 use medxr_rendering::VolumeRendering;
-use medxr_rendering::plugin::{MAX_VOLUME_TEXTURE_BYTES, VolumeTextures};
+use medxr_rendering::plugin::{MAX_VOLUME_TEXTURE_BYTES, OffscreenVolume, VolumeTextures};
 use medxr_rendering::raycast::RayCamera;
 use medxr_slicing::plugin::{SliceRender, SliceWindow};
 use medxr_slicing::{WindowLevel, default_window};
@@ -481,7 +481,10 @@ impl HeadlessRenderer {
     fn scene_ready(world: &mut World) -> bool {
         let wants_volume = world.resource::<VolumeStyle>().mode.is_some();
         let slices = world.query::<&SliceRender>().iter(world).count() > 0;
-        let mut volumes = world.query::<(Option<&VolumeRendering>, Option<&VolumeTextures>)>();
+        let mut volumes = world.query_filtered::<
+            (Option<&VolumeRendering>, Option<&VolumeTextures>),
+            Without<OffscreenVolume>,
+        >();
         let volume = volumes
             .iter(world)
             .any(|(r, t)| matches!((r, t), (Some(r), Some(t)) if t.built_for() == r));
@@ -522,6 +525,19 @@ impl HeadlessRenderer {
             )?;
         self.capture_frames = frames;
         finish(&mut self.app, image)
+    }
+
+    /// Run frames until everything is drawn, then read back `target`: the image another camera
+    /// of the app draws into (the beam's-eye view's, say).
+    pub fn capture_image(&mut self, target: &Handle<Image>) -> Result<Image, String> {
+        let (image, frames) = capture_when_ready(&mut self.app, target, &self.settled, |app| {
+            Self::scene_ready(app.world_mut())
+        })?
+        .ok_or(format!(
+            "the renderer produced no image within {MAX_FRAMES} frames"
+        ))?;
+        self.capture_frames = frames;
+        Ok(image)
     }
 
     /// Seconds per frame over `frames` frames of the current (settled) scene, ending with a

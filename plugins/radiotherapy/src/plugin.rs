@@ -2,21 +2,28 @@
 //! isocentre, the light field on the skin), the source-to-skin distance and the beam's-eye DRR,
 //! all following the active beam's pose as the user turns the gantry, collimator or couch.
 
-use crate::beam::BeamPose;
+use crate::beam::{BeamFrame, BeamPose};
 use crate::body::{self, BodyOptions, SKIN_HU};
-use crate::drr::{Attenuation, Detector, Integrator, MuVolume, grey_rgba, optical_length};
+use crate::drr::{Attenuation, Detector, MuVolume};
 use crate::plan::PlannedBeam;
 use crate::skin::{RayMesh, light_field, ssd};
 use crate::structures::SharedStructures;
+use bevy::camera::visibility::RenderLayers;
+use bevy::camera::{CameraProjection, RenderTarget};
+use bevy::core_pipeline::tonemapping::{DebandDither, Tonemapping};
 use bevy::prelude::*;
+use bevy::render::render_resource::{TextureFormat, TextureUsages};
 use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
 use glam::{DVec2, DVec3};
+use medxr_rendering::plugin::{OffscreenVolume, VolumeTextures};
+use medxr_rendering::{DrrShading, Mode as RayMode, Preset, VolumeRendering};
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
-use medxr_volume::{Volume, lps_to_bevy};
+use medxr_volume::{
+    Geometry, Modality, Rescale, Volume, Voxels, lps_direction_to_bevy, lps_to_bevy,
+};
 use std::sync::Arc;
 
-/// Pixels a side of the beam's-eye DRR shown in the app (the CPU twin renders it in a fraction
-/// of a second, so it can follow the gantry).
+/// Pixels a side of the beam's-eye DRR shown in the app.
 pub const BEV_PIXELS: usize = 256;
 /// Spacing (mm at the isocentre plane) of the rays tracing the light field's outline.
 const LIGHT_FIELD_STEP_MM: f64 = 2.0;
@@ -37,22 +44,12 @@ pub struct RtScene {
     pub ssd: Option<f64>,
     /// The light field on the skin, LPS polylines.
     pub light_field: Vec<Vec<DVec3>>,
-    pub drr: Option<BevImage>,
     pub status: String,
     /// Bumped whenever the pose changes, so derived state refreshes once.
     revision: u64,
     derived_for: Option<u64>,
+    /// The revision the beam's-eye camera stands at, its volume ready to draw.
     drr_for: Option<u64>,
-}
-
-/// The beam's-eye DRR: sRGB grey RGBA8, top row first, on `detector`, for `pose`.
-#[derive(Clone)]
-pub struct BevImage {
-    pub rgba: Vec<u8>,
-    pub detector: Detector,
-    pub pose: BeamPose,
-    /// The scene revision it was rendered for (tells one image from the next).
-    pub revision: u64,
 }
 
 impl RtScene {
@@ -109,18 +106,104 @@ impl RtScene {
     }
 }
 
-/// The skin as a ray-cast surface, and the attenuation volume of the DRR.
+/// The skin as a ray-cast surface.
 #[derive(Resource)]
 pub struct RtVolume {
     pub skin: Option<Arc<RayMesh>>,
-    pub mu: Arc<MuVolume>,
 }
 
+/// The skin's source and surface, and the DRR's attenuation volume.
 #[derive(Resource)]
-struct RtVolumeTask(Task<Result<(String, Option<RayMesh>, MuVolume), String>>);
+struct RtVolumeTask(Task<Result<(String, Option<RayMesh>, Volume), String>>);
 
-#[derive(Resource)]
-struct DrrTask(Task<Result<BevImage, String>>, u64);
+/// The beam's-eye view, drawn on the GPU by the ray-march node's DRR mode: a camera at the active
+/// beam's source sees the attenuation volume, and only it, on [`BEV_LAYER`].
+#[derive(Resource, Clone)]
+pub struct BevView {
+    /// sRGB grey, [`BEV_PIXELS`] a side, drawn every frame the camera is active.
+    pub image: Handle<Image>,
+    pub detector: Detector,
+    /// The camera: a window that hides the view turns it off, so it costs nothing unseen.
+    pub camera: Entity,
+}
+
+/// The render layer the beam's-eye camera and its attenuation volume share, apart from the scene.
+pub const BEV_LAYER: usize = 7;
+
+/// Marks the beam's-eye camera.
+#[derive(Component)]
+struct BevCamera;
+
+/// The detector of the beam's-eye view: 400 mm square at 1500 mm from the source.
+pub fn bev_detector() -> Detector {
+    Detector {
+        sid: 1500.0,
+        size_mm: [400.0, 400.0],
+        pixels: [BEV_PIXELS, BEV_PIXELS],
+    }
+}
+
+/// Attenuation (1/mm) on `geometry` as a volume the ray marcher draws.
+pub fn attenuation_volume(geometry: Geometry, mu: Vec<f32>) -> Result<Volume, String> {
+    Volume::new(
+        geometry,
+        Voxels::F32(mu),
+        Rescale::IDENTITY,
+        Modality::Other,
+        "attenuation (1/mm)",
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// The ray marcher's DRR mode for an attenuation volume, with `shading`.
+pub fn drr_rendering(shading: DrrShading) -> VolumeRendering {
+    let mut rendering = VolumeRendering::new(RayMode::Drr, Preset::CtBone, (-1000.0, 1000.0));
+    rendering.drr = shading;
+    rendering
+}
+
+/// A camera's perspective through a detector's edges. Bevy gives a perspective projection its
+/// target's aspect (pixels); a detector's pixels need not be square, so this frustum keeps the
+/// detector's own aspect (millimetres) whatever the target's size.
+#[derive(Clone, Debug)]
+pub struct DetectorProjection(PerspectiveProjection);
+
+impl CameraProjection for DetectorProjection {
+    fn get_clip_from_view(&self) -> Mat4 {
+        self.0.get_clip_from_view()
+    }
+
+    fn get_clip_from_view_for_sub(&self, sub_view: &bevy::camera::SubCameraView) -> Mat4 {
+        self.0.get_clip_from_view_for_sub(sub_view)
+    }
+
+    fn update(&mut self, _width: f32, _height: f32) {}
+
+    fn far(&self) -> f32 {
+        self.0.far
+    }
+
+    fn get_frustum_corners(&self, z_near: f32, z_far: f32) -> [bevy::math::Vec3A; 8] {
+        self.0.get_frustum_corners(z_near, z_far)
+    }
+}
+
+/// Where a camera stands to see what `detector` sees from the beam's source: looking along the
+/// central axis, image right = the beam's X, up = its Y, its frustum through the detector's edges.
+pub fn source_camera(frame: &BeamFrame, detector: &Detector) -> (Transform, Projection) {
+    let transform = Transform::from_translation(lps_to_bevy(frame.source)).looking_to(
+        lps_direction_to_bevy(-frame.towards_source),
+        lps_direction_to_bevy(frame.y),
+    );
+    let projection = Projection::custom(DetectorProjection(PerspectiveProjection {
+        fov: 2.0 * ((0.5 * detector.size_mm[1]) / detector.sid).atan() as f32,
+        aspect_ratio: (detector.size_mm[0] / detector.size_mm[1]) as f32,
+        near: 0.01,
+        far: 10.0,
+        ..default()
+    }));
+    (transform, projection)
+}
 
 pub struct RadiotherapyPlugin;
 
@@ -133,8 +216,7 @@ impl Plugin for RadiotherapyPlugin {
                     start_volume_task,
                     finish_volume_task,
                     derive_beam_state,
-                    start_drr,
-                    finish_drr,
+                    aim_bev,
                 )
                     .chain(),
             )
@@ -159,6 +241,7 @@ fn start_volume_task(
     let structures = scene.structures.clone();
     let task = AsyncComputeTaskPool::get().spawn(async move {
         let mu = MuVolume::new(&ct, &Attenuation::default(), None)?;
+        let mu = attenuation_volume(mu.geometry, mu.mu)?;
         // The outline's surface is the one the structure display shows (built once for both).
         let from_roi = structures.as_ref().and_then(|shared| {
             let index = body::body_roi(&shared.set).ok()?;
@@ -184,6 +267,8 @@ fn finish_volume_task(
     mut commands: Commands,
     task: Option<ResMut<RtVolumeTask>>,
     mut scene: ResMut<RtScene>,
+    mut volumes: ResMut<Assets<VolumeAsset>>,
+    mut images: ResMut<Assets<Image>>,
 ) {
     let Some(mut task) = task else { return };
     let Some(result) = block_on(poll_once(&mut task.0)) else {
@@ -201,8 +286,13 @@ fn finish_volume_task(
             scene.drr_for = None;
             commands.insert_resource(RtVolume {
                 skin: skin.map(Arc::new),
-                mu: Arc::new(mu),
             });
+            let bev = spawn_bev(
+                &mut commands,
+                &mut images,
+                volumes.add(VolumeAsset(Arc::new(mu))),
+            );
+            commands.insert_resource(bev);
         }
         Err(message) => {
             error!("radiotherapy: {message}");
@@ -232,51 +322,74 @@ fn derive_beam_state(mut scene: ResMut<RtScene>, volume: Option<Res<RtVolume>>) 
     scene.derived_for = Some(scene.revision);
 }
 
-fn start_drr(
-    mut commands: Commands,
-    scene: Res<RtScene>,
-    volume: Option<Res<RtVolume>>,
-    running: Option<Res<DrrTask>>,
-) {
-    let (Some(volume), Some(pose)) = (volume, scene.pose) else {
-        return;
-    };
-    if running.is_some() || scene.drr_for == Some(scene.revision) {
-        return;
+/// The attenuation volume on the beam's-eye layer and the camera that sees it, drawing into an
+/// image egui shows (and a screenshot can read back). Misses stay black, as the CPU twin's.
+fn spawn_bev(
+    commands: &mut Commands,
+    images: &mut Assets<Image>,
+    attenuation: Handle<VolumeAsset>,
+) -> BevView {
+    let detector = bev_detector();
+    let [w, h] = detector.pixels;
+    let mut target =
+        Image::new_target_texture(w as u32, h as u32, TextureFormat::Rgba8UnormSrgb, None);
+    target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
+    let image = images.add(target);
+    let layer = RenderLayers::layer(BEV_LAYER);
+    commands.spawn((
+        OffscreenVolume(attenuation),
+        drr_rendering(DrrShading::default()),
+        layer.clone(),
+    ));
+    let camera = commands
+        .spawn((
+            Camera3d::default(),
+            Camera {
+                // Before the scene's cameras, which show the image.
+                order: -1,
+                clear_color: ClearColorConfig::Custom(Color::BLACK),
+                ..default()
+            },
+            RenderTarget::Image(image.clone().into()),
+            Msaa::Off,
+            Tonemapping::None,
+            DebandDither::Disabled,
+            layer,
+            BevCamera,
+        ))
+        .id();
+    BevView {
+        image,
+        detector,
+        camera,
     }
-    let mu = volume.mu.clone();
-    let detector = Detector {
-        sid: 1500.0,
-        size_mm: [400.0, 400.0],
-        pixels: [BEV_PIXELS, BEV_PIXELS],
-    };
-    let revision = scene.revision;
-    let task = AsyncComputeTaskPool::get().spawn(async move {
-        let lengths = optical_length(&mu, &pose.frame(), &detector, Integrator::Sampled)?;
-        let rgba = grey_rgba(&lengths, 1.0);
-        Ok(BevImage {
-            rgba,
-            detector,
-            pose,
-            revision,
-        })
-    });
-    commands.insert_resource(DrrTask(task, revision));
 }
 
-fn finish_drr(mut commands: Commands, task: Option<ResMut<DrrTask>>, mut scene: ResMut<RtScene>) {
-    let Some(mut task) = task else { return };
-    let Some(result) = block_on(poll_once(&mut task.0)) else {
+/// Keep the beam's-eye camera at the active beam's source; the view is current once the camera
+/// stands at this pose with its volume's textures built.
+fn aim_bev(
+    mut scene: ResMut<RtScene>,
+    bev: Option<Res<BevView>>,
+    mut cameras: Query<(&mut Transform, &mut Projection), With<BevCamera>>,
+    volumes: Query<(&VolumeRendering, Option<&VolumeTextures>), With<OffscreenVolume>>,
+) {
+    let (Some(bev), Some(pose)) = (bev, scene.pose) else {
         return;
     };
-    let revision = task.1;
-    commands.remove_resource::<DrrTask>();
-    match result {
-        Ok(image) => {
-            scene.drr = Some(image);
-            scene.drr_for = Some(revision);
-        }
-        Err(message) => scene.status = format!("DRR: {message}"),
+    let Ok((mut transform, mut projection)) = cameras.single_mut() else {
+        return;
+    };
+    let (aimed, frustum) = source_camera(&pose.frame(), &bev.detector);
+    if *transform != aimed {
+        *transform = aimed;
+        *projection = frustum;
+    }
+    let ready = volumes
+        .iter()
+        .any(|(r, t)| t.is_some_and(|t| t.built_for() == r));
+    let revision = scene.revision;
+    if ready && scene.drr_for != Some(revision) {
+        scene.drr_for = Some(revision);
     }
 }
 

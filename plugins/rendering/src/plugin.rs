@@ -8,6 +8,7 @@ use crate::raycast::{Mode, RayParams};
 use crate::settings::VolumeRendering;
 use crate::transfer::TABLE_SIZE;
 use bevy::asset::RenderAssetUsages;
+use bevy::camera::visibility::RenderLayers;
 use bevy::core_pipeline::core_3d::{main_opaque_pass_3d, main_transparent_pass_3d};
 use bevy::core_pipeline::{Core3dSystems, FullscreenShader, schedule::Core3d};
 use bevy::image::ImageSampler;
@@ -97,6 +98,12 @@ impl TexelEdits {
             .push((texture, edit));
     }
 }
+
+/// A volume ray-marched only for the cameras that share its render layers, and not a patient
+/// volume the app's tools act on (the attenuation volume of a beam's-eye DRR, say).
+#[derive(Component, Clone, Debug)]
+#[require(Transform, RenderLayers)]
+pub struct OffscreenVolume(pub Handle<VolumeAsset>);
 
 pub struct VolumeRenderingPlugin;
 
@@ -189,6 +196,10 @@ fn adapt_quality(
         0.0
     };
     for mut rendering in &mut volumes {
+        // A DRR samples every voxel plane it crosses whatever the step.
+        if rendering.mode == Mode::Drr {
+            continue;
+        }
         let scale = if quality.still_for >= quality.settle {
             1.0
         } else {
@@ -439,17 +450,20 @@ fn build_textures(
     mut images: ResMut<Assets<Image>>,
     mut query: Query<(
         Entity,
-        &PatientVolume,
+        AnyOf<(&PatientVolume, &OffscreenVolume)>,
         &VolumeRendering,
         Option<&mut VolumeTextures>,
     )>,
 ) {
     let Some(caps) = caps.get() else { return };
-    for (entity, patient, rendering, textures) in &mut query {
-        let Some(asset) = volumes.get(&patient.0) else {
+    for (entity, (patient, offscreen), rendering, textures) in &mut query {
+        let Some(handle) = patient.map(|p| &p.0).or(offscreen.map(|o| &o.0)) else {
             continue;
         };
-        let key = (patient.0.id(), rendering.clone());
+        let Some(asset) = volumes.get(handle) else {
+            continue;
+        };
+        let key = (handle.id(), rendering.clone());
         if textures.as_ref().is_some_and(|t| t.built_from == key) {
             continue;
         }
@@ -597,6 +611,8 @@ struct ExtractedVolume {
     size: Vec3,
     bricks: Vec3,
     brick: Vec3,
+    /// Drawn only by views sharing one of these.
+    layers: RenderLayers,
 }
 
 #[derive(Resource, Default)]
@@ -604,11 +620,17 @@ struct ExtractedVolumes(Vec<ExtractedVolume>);
 
 fn extract_volumes(
     mut commands: Commands,
-    query: Extract<Query<(&VolumeTextures, Option<&GlobalTransform>)>>,
+    query: Extract<
+        Query<(
+            &VolumeTextures,
+            Option<&GlobalTransform>,
+            Option<&RenderLayers>,
+        )>,
+    >,
 ) {
     let volumes = query
         .iter()
-        .map(|(t, transform)| {
+        .map(|(t, transform, layers)| {
             let placed = transform.map_or(Mat4::IDENTITY, GlobalTransform::to_matrix);
             let world_from_tex = placed * t.grid.world_from_tex;
             let grid = &t.grid;
@@ -629,6 +651,7 @@ fn extract_volumes(
                 ),
                 bricks: Vec3::from_array(t.bricks.size.map(|n| n as f32)),
                 brick: Vec3::from_array(t.bricks.voxels.map(|n| n as f32)),
+                layers: layers.cloned().unwrap_or_default(),
             }
         })
         .collect();
@@ -799,7 +822,13 @@ impl PipelineKey {
 fn prepare_draws(
     mut commands: Commands,
     volumes: Option<Res<ExtractedVolumes>>,
-    views: Query<(Entity, &ExtractedView, &ViewTarget, &ViewDepthTexture)>,
+    views: Query<(
+        Entity,
+        &ExtractedView,
+        &ViewTarget,
+        &ViewDepthTexture,
+        Option<&RenderLayers>,
+    )>,
     images: Res<RenderAssets<GpuImage>>,
     pipeline: Option<ResMut<RayMarchPipeline>>,
     cache: Res<PipelineCache>,
@@ -813,10 +842,12 @@ fn prepare_draws(
     };
     uniforms.0.clear();
     let mut per_view = Vec::new();
-    for (entity, view, target, depth) in &views {
+    for (entity, view, target, depth, view_layers) in &views {
+        let view_layers = view_layers.cloned().unwrap_or_default();
         let ready: Vec<_> = volumes
             .0
             .iter()
+            .filter(|v| v.layers.intersects(&view_layers))
             .filter_map(|v| {
                 Some((
                     v,
