@@ -3,7 +3,7 @@
 //! each measures, undo and redo of burr strokes, and the files Slicer reads.
 
 use crate::scene::ShownVolume;
-use crate::scene::rehearsal::{Rehearsal, start_contacts, undo_stroke};
+use crate::scene::rehearsal::{FollowPath, Rehearsal, start_contacts, undo_stroke};
 use crate::scene::tools::ToolState;
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
@@ -111,14 +111,35 @@ fn rehearse_window(
             mm(ui, &mut rehearsal.path_diameter_mm, 0.0..=20.0, "needle");
             mm(ui, &mut rehearsal.margin_mm, 0.0..=50.0, "margin");
             let margin = rehearsal.margin_mm;
-            for planned in &mut rehearsal.paths {
+            let mut follow = rehearsal.follow;
+            for (index, planned) in rehearsal.paths.iter_mut().enumerate() {
                 let p = &mut planned.path;
                 let [l, pa, s] = p.angles_to_axes_deg();
                 ui.horizontal(|ui| {
                     ui.add(egui::TextEdit::singleline(&mut p.name).desired_width(90.0))
                         .on_hover_text("the path's name, as the markups file keeps it");
                     ui.label(format!("{:.1} mm, L {l:.0} P {pa:.0} S {s:.0} deg", p.length_mm()));
+                    let following = follow.is_some_and(|f| f.path == index);
+                    if ui
+                        .selectable_label(following, "follow")
+                        .on_hover_text("turn the slice views to this path: one across it at a depth (the probe's eye), two along it")
+                        .clicked()
+                    {
+                        follow = (!following).then_some(FollowPath {
+                            path: index,
+                            depth_mm: p.length_mm(),
+                        });
+                    }
                 });
+                if let Some(f) = follow.as_mut().filter(|f| f.path == index) {
+                    ui.add(
+                        egui::Slider::new(&mut f.depth_mm, 0.0..=p.length_mm())
+                            .fixed_decimals(1)
+                            .suffix(" mm")
+                            .text("depth across"),
+                    )
+                    .on_hover_text("where along the path, from the entry, the view across it lies");
+                }
                 match &planned.clearances {
                     Some(found) => {
                         for (c, near) in found.iter().take(4) {
@@ -185,8 +206,12 @@ fn rehearse_window(
                 }
                 ui.text_edit_singleline(&mut files.markups);
             });
+            if rehearsal.follow != follow {
+                rehearsal.follow = follow;
+            }
             if ui.button("Clear paths").clicked() {
                 rehearsal.paths.clear();
+                rehearsal.follow = None;
             }
             ui.separator();
             ui.strong("Burr");

@@ -7,6 +7,7 @@ use crate::scene::ShownVolume;
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiTextureHandle, egui};
 use glam::DVec3;
+use medxr_rehearsal::trajectory::PathOnPlane;
 use medxr_segmentation::plugin::SegmentEditor;
 use medxr_slicing::plugin::{SliceCursor, SliceRender, SliceView, SliceWindow, outline_color};
 use medxr_slicing::{Orientation, SlicePlane, WindowLevel, position_range_along, spacing_along};
@@ -92,15 +93,26 @@ pub fn view_row(
                     )
                 })
                 .unwrap_or_default();
+            let paths = rehearsal
+                .iter()
+                .flat_map(|r| &r.paths)
+                .map(|planned| {
+                    let path = &planned.path;
+                    let seen = path.on_plane(plane.corners()[0], view.normal(), PATH_BAND_MM);
+                    (seen, path.diameter_mm / 2.0)
+                })
+                .collect();
             Some(SliceView2d {
                 entity,
                 orientation: view.orientation,
                 normal: view.normal(),
-                title: slice_title(view),
+                title: followed_title(rehearsal.as_deref(), view.normal())
+                    .unwrap_or_else(|| format!("{} {:.1} mm", slice_title(view), view.position_mm)),
                 position_mm: view.position_mm,
                 plane,
                 texture: contexts.add_image(EguiTextureHandle::Weak(render.texture().id())),
                 implant,
+                paths,
             })
         })
         .collect();
@@ -217,19 +229,45 @@ pub fn slice_title(view: &SliceView) -> String {
     }
 }
 
+/// A view following a path says so: across it at its depth, or along it (instead of its
+/// orientation and position).
+fn followed_title(
+    rehearsal: Option<&crate::scene::rehearsal::Rehearsal>,
+    normal: DVec3,
+) -> Option<String> {
+    let rehearsal = rehearsal?;
+    let follow = rehearsal.follow?;
+    let path = &rehearsal.paths.get(follow.path)?.path;
+    let cos = normal.dot(path.direction()).abs();
+    if cos > 0.999 {
+        let depth = follow.depth_mm.clamp(0.0, path.length_mm());
+        Some(format!("across {}, {depth:.1} mm deep", path.name))
+    } else if cos < 0.001 {
+        Some(format!("along {}", path.name))
+    } else {
+        None
+    }
+}
+
 /// What a 2D view needs of its plane.
 #[derive(Clone)]
 struct SliceView2d {
     entity: Entity,
     orientation: Orientation,
     normal: DVec3,
+    /// What the label above the view says.
     title: String,
     position_mm: f64,
     plane: SlicePlane,
     texture: egui::TextureId,
     /// Where the rehearsal's implant crosses the plane (LPS segments), for its outline.
     implant: Vec<[DVec3; 2]>,
+    /// Each planned path as the plane shows it, with its radius (mm).
+    paths: Vec<(PathOnPlane, f64)>,
 }
+
+/// A path shows in a 2D view where it runs within this distance of the plane.
+const PATH_BAND_MM: f64 = 5.0;
 
 /// Edits the 2D views ask for this frame.
 #[derive(Default)]
@@ -317,7 +355,7 @@ fn slice_views(
             // Each view centred in its own share of the row, as Slicer's panes are.
             let layout = egui::Layout::top_down(egui::Align::Center);
             ui.allocate_ui_with_layout(egui::vec2(cell.x, cell.y + 24.0), layout, |ui| {
-                ui.label(format!("{} {:.1} mm", view.title, view.position_mm));
+                ui.label(&view.title);
                 let plane = &view.plane;
                 let aspect = (plane.width_mm / plane.height_mm) as f32;
                 let size = if cell.x / cell.y > aspect {
@@ -338,35 +376,45 @@ fn slice_views(
                         rect.top() + (d.dot(plane.v) / plane.height_mm) as f32 * rect.height(),
                     )
                 };
-                // The other planes cross this one along a row or a column.
+                // The other planes cross this one along a line (a row or a column unless one
+                // of them is oblique); the painter clips it to the image.
+                let (m, own) = (view.normal, view.normal.dot(top_left));
                 for other in views.iter().filter(|o| o.entity != view.entity) {
-                    let n = other.normal;
-                    let on_plane = top_left + n * (other.position_mm - top_left.dot(n));
-                    let stroke =
-                        egui::Stroke::new(1.0, egui_color(outline_color(other.orientation)));
-                    let at = to_screen(on_plane);
-                    if plane.u.dot(n).abs() > 0.99 {
-                        painter.line_segment(
-                            [
-                                egui::pos2(at.x, rect.top()),
-                                egui::pos2(at.x, rect.bottom()),
-                            ],
-                            stroke,
-                        );
-                    } else if plane.v.dot(n).abs() > 0.99 {
-                        painter.line_segment(
-                            [
-                                egui::pos2(rect.left(), at.y),
-                                egui::pos2(rect.right(), at.y),
-                            ],
-                            stroke,
-                        );
+                    let (n, theirs) = (other.normal, other.position_mm);
+                    let d = m.cross(n);
+                    if d.length_squared() < 1e-6 {
+                        continue;
                     }
+                    let through = (own * n.cross(d) + theirs * d.cross(m)) / d.length_squared();
+                    let reach = d.normalize() * (plane.width_mm + plane.height_mm);
+                    painter.line_segment(
+                        [to_screen(through - reach), to_screen(through + reach)],
+                        egui::Stroke::new(1.0, egui_color(outline_color(other.orientation))),
+                    );
                 }
                 // The implant's outline, in the orange of its handle.
                 let implant_stroke = egui::Stroke::new(1.5, egui::Color32::from_rgb(255, 140, 30));
                 for [p, q] in &view.implant {
                     painter.line_segment([to_screen(*p), to_screen(*q)], implant_stroke);
+                }
+                // Planned paths in the green of their 3D lines: the stretch near the plane, and
+                // where one crosses it a circle of its diameter (at least a few pixels).
+                let path_colour = egui::Color32::from_rgb(77, 230, 102);
+                for (seen, radius) in &view.paths {
+                    if let Some([p, q]) = seen.near {
+                        painter.line_segment(
+                            [to_screen(p), to_screen(q)],
+                            egui::Stroke::new(1.5, path_colour),
+                        );
+                    }
+                    if let Some(at) = seen.crossing {
+                        let pixels = (radius / plane.width_mm) as f32 * rect.width();
+                        painter.circle_stroke(
+                            to_screen(at),
+                            pixels.max(4.0),
+                            egui::Stroke::new(1.5, path_colour),
+                        );
+                    }
                 }
                 let letter_color = egui::Color32::from_rgb(230, 200, 80);
                 let font = egui::FontId::proportional(13.0);

@@ -17,6 +17,7 @@ use medxr_rehearsal::trajectory::{Clearance, TooClose, Trajectory};
 use medxr_rendering::plugin::{TexelBox, TexelEdits, VolumeTextures};
 use medxr_segmentation::LabelMap;
 use medxr_segmentation::plugin::SegmentEditor;
+use medxr_slicing::plugin::SliceView;
 use medxr_volume::Volume;
 use medxr_volume::plugin::PatientVolume;
 use std::sync::Arc;
@@ -67,6 +68,16 @@ pub struct Rehearsal {
     pub model_path: String,
     /// What happened last (a stroke's removed volume, a file written, an error).
     pub status: Vec<String>,
+    /// The path the slice views follow, and the depth of the plane across it.
+    pub follow: Option<FollowPath>,
+}
+
+/// The slice views turned to follow a path: one across it at `depth_mm` from the entry (the
+/// probe's-eye view), the other two along it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FollowPath {
+    pub path: usize,
+    pub depth_mm: f64,
 }
 
 impl Rehearsal {
@@ -99,6 +110,7 @@ impl Default for Rehearsal {
             implant: None,
             model_path: String::new(),
             status: Vec::new(),
+            follow: None,
         }
     }
 }
@@ -191,7 +203,13 @@ impl Plugin for RehearsalPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<Rehearsal>().add_systems(
             Update,
-            (apply_rehearsal_events, poll_rehearsal_tasks, show_implant).chain(),
+            (
+                apply_rehearsal_events,
+                poll_rehearsal_tasks,
+                show_implant,
+                follow_path,
+            )
+                .chain(),
         );
     }
 }
@@ -398,6 +416,43 @@ pub fn show_implant(
                     ))
                     .id(),
             );
+        }
+    }
+}
+
+/// The slice views follow the chosen path: each takes the plane (across the path at the depth,
+/// or along it) whose normal lies closest to its own, so none turns further than it must. When
+/// following stops, the views go back to their standard planes through the last depth's point.
+fn follow_path(
+    rehearsal: Res<Rehearsal>,
+    mut views: Query<&mut SliceView>,
+    mut last_point: Local<Option<DVec3>>,
+) {
+    let followed = rehearsal
+        .follow
+        .and_then(|f| Some((rehearsal.paths.get(f.path)?, f.depth_mm)));
+    let Some((planned, depth_mm)) = followed else {
+        if let Some(point) = last_point.take() {
+            for mut view in &mut views {
+                view.tilt_deg = [0.0; 2];
+                view.position_mm = view.normal().dot(point);
+            }
+        }
+        return;
+    };
+    let planes = planned.path.probe_planes(depth_mm);
+    *last_point = Some(planes.across.1);
+    let mut views: Vec<_> = views.iter_mut().collect();
+    views.sort_by_key(|v| v.orientation as usize);
+    let Ok(three) = <&mut [Mut<SliceView>; 3]>::try_from(views.as_mut_slice()) else {
+        return;
+    };
+    let standard = three.each_ref().map(|v| v.orientation.normal());
+    for (view, (normal, point)) in three.iter_mut().zip(planes.for_views(standard)) {
+        let mut turned = view.clone();
+        turned.orient_through(normal, point);
+        if **view != turned {
+            **view = turned;
         }
     }
 }

@@ -87,6 +87,87 @@ impl Trajectory {
     }
 }
 
+/// The three planes that follow a path at a depth, each as a unit normal and a point (LPS): the
+/// plane across the path through the point at that depth (the probe's-eye view) and the two
+/// planes along the path, each holding it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ProbePlanes {
+    pub across: (DVec3, DVec3),
+    pub along: [(DVec3, DVec3); 2],
+}
+
+impl ProbePlanes {
+    /// The planes as `(normal, point)`, each given to the view whose own normal in
+    /// `view_normals` it lies closest to (the permutation with the largest summed |cos|), so no
+    /// view turns further than it must. Index `n` of the result is for `view_normals[n]`.
+    pub fn for_views(&self, view_normals: [DVec3; 3]) -> [(DVec3, DVec3); 3] {
+        let planes = [self.across, self.along[0], self.along[1]];
+        const ORDERS: [[usize; 3]; 6] = [
+            [0, 1, 2],
+            [0, 2, 1],
+            [1, 0, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [2, 1, 0],
+        ];
+        let fit = |order: &[usize; 3]| -> f64 {
+            (0..3)
+                .map(|n| planes[order[n]].0.dot(view_normals[n]).abs())
+                .sum()
+        };
+        let best = ORDERS
+            .iter()
+            .max_by(|a, b| fit(a).total_cmp(&fit(b)))
+            .expect("six orders");
+        // Each normal keeps the side its view looks from.
+        std::array::from_fn(|n| {
+            let (normal, point) = planes[best[n]];
+            (normal * normal.dot(view_normals[n]).signum(), point)
+        })
+    }
+}
+
+/// What of a path a slice plane shows: the stretch within `band_mm` of the plane, projected onto
+/// it, and where the path crosses the plane, if it does between entry and target.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathOnPlane {
+    pub near: Option<[DVec3; 2]>,
+    pub crossing: Option<DVec3>,
+}
+
+impl Trajectory {
+    /// The planes following the path at `depth_mm` from the entry (clamped to the path).
+    pub fn probe_planes(&self, depth_mm: f64) -> ProbePlanes {
+        let (u, v) = self.across();
+        ProbePlanes {
+            across: (self.direction(), self.point_at(depth_mm)),
+            along: [(u, self.entry), (v, self.entry)],
+        }
+    }
+
+    /// The path as the plane through `point` with unit `normal` shows it.
+    pub fn on_plane(&self, point: DVec3, normal: DVec3, band_mm: f64) -> PathOnPlane {
+        let height = |p: DVec3| (p - point).dot(normal);
+        let (a, b) = (height(self.entry), height(self.target));
+        let project = |p: DVec3| p - normal * height(p);
+        let at = |t: f64| self.entry + (self.target - self.entry) * t;
+        // The parameter range of the path where |height| <= band: the path's height is linear.
+        let (lo, hi) = if (b - a).abs() < 1e-12 {
+            if a.abs() <= band_mm {
+                (0.0, 1.0)
+            } else {
+                (1.0, 0.0)
+            }
+        } else {
+            let (t1, t2) = ((-band_mm - a) / (b - a), (band_mm - a) / (b - a));
+            (t1.min(t2).max(0.0), t1.max(t2).min(1.0))
+        };
+        let near = (lo <= hi).then(|| [project(at(lo)), project(at(hi))]);
+        let crossing = (a * b <= 0.0 && (b - a).abs() > 1e-12).then(|| at(a / (a - b)));
+        PathOnPlane { near, crossing }
+    }
+}
+
 /// The clearance of a path's cylinder from one structure.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Clearance {
@@ -422,5 +503,66 @@ mod tests {
         assert_eq!(close.len(), 1, "{close:?}");
         assert!((close[0].from_mm - 16.5).abs() < 0.51, "{close:?}");
         assert!((close[0].to_mm - 43.5).abs() < 0.51, "{close:?}");
+    }
+
+    #[test]
+    fn the_planes_that_follow_a_path_go_to_the_views_they_lie_closest_to() {
+        // A needle from the front, tipped 20 degrees towards the head.
+        let (t, c) = (20f64.to_radians().sin(), 20f64.to_radians().cos());
+        let entry = DVec3::new(10.0, -100.0, 5.0);
+        let path = Trajectory::new("p", entry, entry + DVec3::new(0.0, c, t) * 80.0, 2.0).unwrap();
+        let planes = path.probe_planes(30.0);
+        let (normal, point) = planes.across;
+        assert!((normal - path.direction()).length() < 1e-12);
+        assert!((point - (entry + path.direction() * 30.0)).length() < 1e-9);
+        for (normal, point) in planes.along {
+            // Each along-plane holds the whole path.
+            assert!(normal.dot(path.direction()).abs() < 1e-12);
+            assert!((path.target - point).dot(normal).abs() < 1e-9);
+        }
+        // Views: axial (+z), coronal (+y), sagittal (+x). The path runs mostly along y, so the
+        // plane across it goes to the coronal view and the along-planes to the other two.
+        let views = [DVec3::Z, DVec3::Y, DVec3::X];
+        let assigned = planes.for_views(views);
+        assert!((assigned[1].0 - path.direction()).length() < 1e-12);
+        assert!(assigned[0].0.z > 0.9 && assigned[2].0.x.abs() > 0.99);
+        for (n, (normal, _)) in assigned.iter().enumerate() {
+            assert!(normal.dot(views[n]) > 0.0, "view {n} keeps its side");
+        }
+        // A path taken the other way round gives the coronal view a normal on the view's side.
+        let back = Trajectory::new("b", path.target, path.entry, 2.0).unwrap();
+        assert!(back.probe_planes(0.0).for_views(views)[1].0.y > 0.9);
+    }
+
+    #[test]
+    fn a_slice_plane_shows_the_stretch_of_a_path_near_it_and_where_it_crosses() {
+        let path = Trajectory::new(
+            "p",
+            DVec3::new(0.0, 0.0, -20.0),
+            DVec3::new(40.0, 0.0, 20.0),
+            2.0,
+        )
+        .unwrap();
+        // The axial plane z = 10: crossed at x = 30; within 5 mm of it from z = 5 to z = 15.
+        let seen = path.on_plane(DVec3::new(7.0, 3.0, 10.0), DVec3::Z, 5.0);
+        assert!((seen.crossing.unwrap() - DVec3::new(30.0, 0.0, 10.0)).length() < 1e-9);
+        let [a, b] = seen.near.unwrap();
+        assert!((a - DVec3::new(25.0, 0.0, 10.0)).length() < 1e-9, "{a}");
+        assert!((b - DVec3::new(35.0, 0.0, 10.0)).length() < 1e-9, "{b}");
+        // Near the target's end the stretch stops at the target; beyond it there is no crossing.
+        let end = path.on_plane(DVec3::new(0.0, 0.0, 22.0), DVec3::Z, 5.0);
+        assert_eq!(end.crossing, None);
+        let [a, b] = end.near.unwrap();
+        assert!((a - DVec3::new(37.0, 0.0, 22.0)).length() < 1e-9, "{a}");
+        assert!((b - DVec3::new(40.0, 0.0, 22.0)).length() < 1e-9, "{b}");
+        assert_eq!(
+            path.on_plane(DVec3::new(0.0, 0.0, 30.0), DVec3::Z, 5.0)
+                .near,
+            None
+        );
+        // A plane holding the path shows all of it, crossing nowhere in particular.
+        let along = path.on_plane(DVec3::ZERO, DVec3::Y, 1.0);
+        assert_eq!(along.near, Some([path.entry, path.target]));
+        assert_eq!(along.crossing, None);
     }
 }
