@@ -107,7 +107,7 @@ fn rehearse_window(
             }
             ui.separator();
             ui.strong("Planned paths");
-            ui.small("path tool: Shift+click the entry, then the target (the first hit at the Measure window's iso value)");
+            ui.small("path tool: Shift+click the entry, then the target (the first hit at the Measure window's iso value); Shift+right-drag an end's orange handle to move it");
             mm(ui, &mut rehearsal.path_diameter_mm, 0.0..=20.0, "needle");
             mm(ui, &mut rehearsal.margin_mm, 0.0..=50.0, "margin");
             let margin = rehearsal.margin_mm;

@@ -1,7 +1,8 @@
 //! What a hand (or Shift+right-drag on the desktop) can grab besides the scene: each slicing
-//! plane at its centre (carried along and turned with the hand), the crop box's two corners, and
-//! the active beam's gantry and couch. The tools report grabs of these points; here they become
-//! plane tilts, crop fractions and beam angles.
+//! plane at its centre (carried along and turned with the hand), the crop box's two corners, the
+//! active beam's gantry and couch, the implant and both ends of every planned path. The tools
+//! report grabs of these points; here they become plane tilts, crop fractions, beam angles, the
+//! implant's pose and the paths' ends.
 
 use crate::scene::rehearsal::Rehearsal;
 use crate::scene::tools::ToolState;
@@ -27,6 +28,11 @@ pub enum HandleTarget {
     Couch,
     /// The rehearsal's implant, at its model's centre.
     Implant,
+    /// A planned path's entry (`end` 0) or target (1).
+    PathEnd {
+        path: usize,
+        end: usize,
+    },
 }
 
 /// What a held handle's target was when the hand took hold.
@@ -36,6 +42,7 @@ enum Start {
     Crop,
     Beam(BeamPose),
     Implant,
+    PathEnd,
 }
 
 /// This frame's handles (their index is the id the tools report) and the one held.
@@ -58,6 +65,14 @@ pub fn collect_handles(
     let mut list = Vec::new();
     if let Some(implant) = &rehearsal.implant {
         list.push((HandleTarget::Implant, implant.handle_lps()));
+    }
+    for (path, planned) in rehearsal.paths.iter().enumerate() {
+        for (end, lps) in [planned.path.entry, planned.path.target]
+            .into_iter()
+            .enumerate()
+        {
+            list.push((HandleTarget::PathEnd { path, end }, lps));
+        }
     }
     if let Some(shown) = shown.0.as_ref() {
         let g = &shown.volume.geometry;
@@ -134,6 +149,7 @@ pub fn apply_handles(
                         implant.held = Some((implant.pose, implant.handle_lps()));
                         Start::Implant
                     }),
+                    HandleTarget::PathEnd { .. } => Some(Start::PathEnd),
                 };
                 handles.held = start.map(|s| (target, s));
             }
@@ -145,6 +161,10 @@ pub fn apply_handles(
                     && let Some((pose, held_at)) = implant.held
                 {
                     implant.pose = pose.carried(held_at, lps, turn);
+                    continue;
+                }
+                if let HandleTarget::PathEnd { path, end } = target {
+                    rehearsal.move_path_end(path, end, lps);
                     continue;
                 }
                 move_target(
@@ -159,11 +179,17 @@ pub fn apply_handles(
                 );
             }
             ToolEvent::HandleReleased { .. } => {
-                if let Some((HandleTarget::Implant, _)) = handles.held
-                    && let Some(implant) = rehearsal.implant.as_mut()
-                {
-                    implant.held = None;
-                    crate::scene::rehearsal::start_contacts(implant, editor.map.as_ref());
+                match handles.held {
+                    Some((HandleTarget::Implant, _)) => {
+                        if let Some(implant) = rehearsal.implant.as_mut() {
+                            implant.held = None;
+                            crate::scene::rehearsal::start_contacts(implant, editor.map.as_ref());
+                        }
+                    }
+                    Some((HandleTarget::PathEnd { path, .. }, _)) => {
+                        rehearsal.measure_path(path, editor.map.as_ref());
+                    }
+                    _ => {}
                 }
                 handles.held = None;
             }
@@ -316,6 +342,47 @@ mod tests {
     fn handle_of(app: &App, target: HandleTarget) -> DVec3 {
         let handles = app.world().resource::<GrabHandles>();
         handles.list.iter().find(|(t, _)| *t == target).unwrap().1
+    }
+
+    #[test]
+    fn a_hand_drags_a_paths_target_and_leaves_its_entry() {
+        let (mut app, _) = app();
+        app.init_resource::<Annotations>();
+        let (entry, target) = (
+            DVec3::new(-100.0, -150.0, 40.0),
+            DVec3::new(-80.0, -50.0, 40.0),
+        );
+        let path = medxr_rehearsal::trajectory::Trajectory::new("p", entry, target, 2.0).unwrap();
+        app.world_mut()
+            .resource_mut::<Rehearsal>()
+            .add_path(path, None);
+        app.update();
+        let placement = Placement::default();
+        let held = handle_of(&app, HandleTarget::PathEnd { path: 0, end: 1 });
+        assert_eq!(held, target);
+        let at = placement.world_of(held);
+        feed(
+            &mut app,
+            &[
+                hand(at, DQuat::IDENTITY, 1.0),
+                hand(at + DVec3::X * 0.02, DQuat::IDENTITY, 1.0),
+                hand(at + DVec3::X * 0.02, DQuat::IDENTITY, 0.0),
+            ],
+        );
+        let path = &app.world().resource::<Rehearsal>().paths[0].path;
+        assert_eq!(path.entry, entry);
+        assert!(
+            (path.target - (target + DVec3::new(20.0, 0.0, 0.0))).length() < 1e-6,
+            "{}",
+            path.target
+        );
+        let moved = path.target;
+        // The next frame's handle stands where the target went.
+        app.update();
+        assert_eq!(
+            handle_of(&app, HandleTarget::PathEnd { path: 0, end: 1 }),
+            moved
+        );
     }
 
     #[test]

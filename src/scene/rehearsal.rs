@@ -83,16 +83,46 @@ pub struct FollowPath {
 impl Rehearsal {
     /// A planned path, its clearance from each structure of `map` measured in the background.
     pub fn add_path(&mut self, path: Trajectory, map: Option<&medxr_segmentation::LabelMap>) {
-        let task = map.cloned().map(|map| {
-            let (path, margin) = (path.clone(), self.margin_mm);
-            AsyncComputeTaskPool::get()
-                .spawn(async move { medxr_rehearsal::structures::clearances(&path, &map, margin) })
-        });
         self.paths.push(PlannedPath {
             path,
             clearances: None,
-            task,
+            task: None,
         });
+        self.measure_path(self.paths.len() - 1, map);
+    }
+
+    /// Measure path `index`'s clearance from each structure of `map` again, in the background
+    /// (after its ends moved); what it had measured is dropped at once.
+    pub fn measure_path(&mut self, index: usize, map: Option<&medxr_segmentation::LabelMap>) {
+        let margin = self.margin_mm;
+        let Some(planned) = self.paths.get_mut(index) else {
+            return;
+        };
+        planned.clearances = None;
+        planned.task = map.cloned().map(|map| {
+            let path = planned.path.clone();
+            AsyncComputeTaskPool::get()
+                .spawn(async move { medxr_rehearsal::structures::clearances(&path, &map, margin) })
+        });
+    }
+
+    /// Move path `index`'s entry (`end` 0) or target (1) to `lps`, unless that leaves no path;
+    /// its clearances wait for [`Self::measure_path`].
+    pub fn move_path_end(&mut self, index: usize, end: usize, lps: DVec3) {
+        let Some(planned) = self.paths.get_mut(index) else {
+            return;
+        };
+        let p = &planned.path;
+        let (entry, target) = if end == 0 {
+            (lps, p.target)
+        } else {
+            (p.entry, lps)
+        };
+        if let Ok(moved) = Trajectory::new(p.name.clone(), entry, target, p.diameter_mm) {
+            planned.path = moved;
+            planned.clearances = None;
+            planned.task = None;
+        }
     }
 }
 
@@ -482,5 +512,74 @@ pub fn draw_rehearsal(mut gizmos: Gizmos, rehearsal: Res<Rehearsal>) {
             (rehearsal.burr_diameter_mm / 2000.0) as f32,
             Color::srgb(1.0, 0.6, 0.1),
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use medxr_slicing::Orientation;
+
+    #[test]
+    fn following_a_path_turns_one_view_across_it_at_the_depth_and_two_along_it() {
+        let mut app = App::new();
+        app.init_resource::<Rehearsal>()
+            .add_systems(Update, follow_path);
+        for orientation in Orientation::ALL {
+            app.world_mut().spawn(SliceView::new(orientation, 0.0));
+        }
+        // A needle from the front and the right towards the tumour, as a biopsy goes.
+        let path = Trajectory::new(
+            "biopsy",
+            DVec3::new(-110.0, -150.0, 70.0),
+            DVec3::new(-80.0, 0.0, 40.0),
+            2.0,
+        )
+        .unwrap();
+        {
+            let mut rehearsal = app.world_mut().resource_mut::<Rehearsal>();
+            rehearsal.add_path(path.clone(), None);
+            rehearsal.follow = Some(FollowPath {
+                path: 0,
+                depth_mm: 60.0,
+            });
+        }
+        app.update();
+        let views: Vec<SliceView> = app
+            .world_mut()
+            .query::<&SliceView>()
+            .iter(app.world())
+            .cloned()
+            .collect();
+        let at_depth = path.point_at(60.0);
+        let across: Vec<_> = views
+            .iter()
+            .filter(|v| v.normal().dot(path.direction()).abs() > 1.0 - 1e-9)
+            .collect();
+        assert_eq!(across.len(), 1, "one view across the path");
+        // The path runs mostly from front to back: the coronal view turns across it.
+        assert_eq!(across[0].orientation, Orientation::Coronal);
+        assert!((across[0].normal().dot(at_depth) - across[0].position_mm).abs() < 1e-9);
+        for view in views
+            .iter()
+            .filter(|v| v.orientation != Orientation::Coronal)
+        {
+            for end in [path.entry, path.target] {
+                let off = view.normal().dot(end) - view.position_mm;
+                assert!(
+                    off.abs() < 1e-9,
+                    "{:?} is {off} mm off the path",
+                    view.orientation
+                );
+            }
+        }
+        // Stopping turns the views back to their standard planes through the last depth.
+        app.world_mut().resource_mut::<Rehearsal>().follow = None;
+        app.update();
+        for view in app.world_mut().query::<&SliceView>().iter(app.world()) {
+            assert_eq!(view.tilt_deg, [0.0; 2]);
+            let expected = view.orientation.normal().dot(at_depth);
+            assert!((view.position_mm - expected).abs() < 1e-9);
+        }
     }
 }
