@@ -1360,3 +1360,143 @@ fn the_viewers_burr_writes_only_the_changed_box_into_the_volume_texture_and_show
     let inside = DVec3::new(25.0, -95.0, -15.0);
     assert_ne!(after.pixel_at_lps(inside), before.pixel_at_lps(inside));
 }
+
+#[test]
+fn a_burr_stroke_opens_the_slices_the_isosurface_and_the_segment_surfaces_where_it_cut() {
+    use bevy::prelude::{ChildOf, Color, Entity, With};
+    use medxr::scene::tools::ToolState;
+    use medxr_gestures::tools::{Hand, ToolEvent};
+    use medxr_mesh::plugin::{Surface, SurfaceRequest};
+    use medxr_segmentation::plugin::{SegmentEditor, SegmentSurface};
+    use medxr_segmentation::{Overwrite, brush};
+    use medxr_slicing::Orientation;
+    use medxr_slicing::plugin::{SliceRender, SliceView};
+    use medxr_volume::plugin::PatientVolume;
+    let options = RenderOptions::slices(64, StandardView::Anterior, ProjectionKind::Ortho);
+    let mut renderer =
+        medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
+    renderer.capture(None).expect("first frame");
+    // The skin's surface, and a 15 mm ball segment in the chest wall in front of the heart.
+    let ball = DVec3::new(25.0, -100.0, -15.0);
+    let world = renderer.world_mut();
+    let volume = world
+        .query_filtered::<Entity, With<PatientVolume>>()
+        .single(world)
+        .unwrap();
+    world.spawn((
+        SurfaceRequest {
+            iso: -500.0,
+            taubin: 0,
+            color: Color::WHITE,
+        },
+        ChildOf(volume),
+    ));
+    let mut editor = world.resource_mut::<SegmentEditor>();
+    let map = editor
+        .map
+        .as_mut()
+        .expect("the shown volume has a label map");
+    let value = map.add_segment("wall", Some([1.0, 0.0, 0.0])).unwrap();
+    let cells = brush::sphere(&map.geometry, ball, 15.0);
+    map.paint(value, &cells, Overwrite::Others, "paint");
+    editor.surfaces = true;
+    editor.changed_all();
+    // The axial plane through the burr's axis.
+    let world = renderer.world_mut();
+    for mut view in world.query::<&mut SliceView>().iter_mut(world) {
+        if view.orientation == Orientation::Axial {
+            view.position_mm = ball.z;
+        }
+    }
+    renderer.capture(None).expect("surfaces frame");
+    // The axial slice's value at an LPS point on it.
+    let axial_at = |renderer: &mut medxr::headless::HeadlessRenderer, lps: DVec3| {
+        let world = renderer.world_mut();
+        let mut views = world.query::<(&SliceView, &SliceRender)>();
+        let (_, render) = views
+            .iter(world)
+            .find(|(v, _)| v.orientation == Orientation::Axial)
+            .unwrap();
+        let image = &render.image;
+        let d = lps - image.plane.corners()[0];
+        let column = (d.dot(image.plane.u) / image.pixel_mm.0) as usize;
+        let row = (d.dot(image.plane.v) / image.pixel_mm.1) as usize;
+        image.values[row * image.width + column]
+    };
+    let in_the_wall = DVec3::new(25.0, -105.0, ball.z);
+    assert!(
+        axial_at(&mut renderer, in_the_wall) > -200.0,
+        "tissue before the cut"
+    );
+    // A 24 mm burr from outside the skin (y = -110 mm) into the ball, as the tools report it.
+    let (from, to, radius) = (DVec3::new(25.0, -125.0, -15.0), ball, 12.0);
+    let inside_the_cut = |surface: &medxr_mesh::Mesh| {
+        surface
+            .positions
+            .iter()
+            .filter(|p| {
+                let p = DVec3::from_array(p.map(f64::from));
+                let t = ((p - from).dot(to - from) / (to - from).length_squared()).clamp(0.0, 1.0);
+                // A voxel (up to 2.5 mm here) inside the burr's capsule.
+                p.distance(from + (to - from) * t) < radius - 2.5
+            })
+            .count()
+    };
+    let surfaces = |renderer: &mut medxr::headless::HeadlessRenderer| {
+        let world = renderer.world_mut();
+        let mut query =
+            world.query::<(&Surface, Option<&SurfaceRequest>, Option<&SegmentSurface>)>();
+        let skin = query
+            .iter(world)
+            .find(|(_, r, _)| r.is_some())
+            .unwrap()
+            .0
+            .0
+            .clone();
+        let wall = query
+            .iter(world)
+            .find(|(_, _, s)| s.is_some())
+            .unwrap()
+            .0
+            .0
+            .clone();
+        (skin, wall)
+    };
+    let (skin, wall) = surfaces(&mut renderer);
+    assert!(inside_the_cut(&skin) > 50 && inside_the_cut(&wall) > 50);
+    renderer.world_mut().insert_resource(ToolState::default());
+    {
+        let mut desk = renderer.world_mut().resource_mut::<ToolState>();
+        desk.rehearsal_events
+            .extend((0..=25).map(|n| ToolEvent::Burred {
+                hand: Hand::Right,
+                lps: from + (to - from) * (n as f64 / 25.0),
+            }));
+        desk.rehearsal_events
+            .push(ToolEvent::BurrLifted { hand: Hand::Right });
+    }
+    renderer
+        .world_mut()
+        .resource_mut::<medxr::scene::rehearsal::Rehearsal>()
+        .burr_diameter_mm = 2.0 * radius;
+    renderer.capture(None).expect("cut frame");
+    let (cut_skin, cut_wall) = surfaces(&mut renderer);
+    // The slice shows the cut as empty; beside it the tissue stays.
+    assert!(axial_at(&mut renderer, in_the_wall).is_nan());
+    assert!(axial_at(&mut renderer, in_the_wall + DVec3::X * 20.0) > -200.0);
+    assert_eq!(inside_the_cut(&cut_skin), 0);
+    assert_eq!(inside_the_cut(&cut_wall), 0);
+    // The hole's wall: the cut ball's surface now reaches into the capsule's rim, and it encloses
+    // less than the whole ball.
+    let enclosed = |m: &medxr_mesh::Mesh| medxr_mesh::measure::enclosed_volume(m);
+    assert!(enclosed(&cut_wall) < enclosed(&wall) - 1000.0);
+    // Undone, the surfaces are whole again.
+    let mut desk = renderer.world_mut().resource_mut::<ToolState>();
+    let cut = desk.cut.as_mut().unwrap();
+    cut.resection.undo().unwrap();
+    renderer.capture(None).expect("undone frame");
+    let (skin_again, wall_again) = surfaces(&mut renderer);
+    assert!(axial_at(&mut renderer, in_the_wall) > -200.0);
+    assert_eq!(skin_again.positions, skin.positions);
+    assert_eq!(wall_again.positions, wall.positions);
+}

@@ -450,7 +450,9 @@ fn surface_controls(
         }
     });
     for (entity, request, surface, task, mut visibility, material) in surfaces.iter_mut() {
-        ui.horizontal(|ui| {
+        // Wrapped, so a long row (a progress bar while it is extracted again) never widens the
+        // panel and moves the 3D view.
+        ui.horizontal_wrapped(|ui| {
             let mut shown = *visibility != Visibility::Hidden;
             let label = match surface {
                 Some(s) => format!(

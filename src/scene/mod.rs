@@ -214,7 +214,7 @@ fn setup_camera(mut commands: Commands, setup: Res<SceneSetup>) {
     }
     // A headlight for the surfaces (the volume shades itself, the slices are unlit).
     camera.with_child(DirectionalLight {
-        illuminance: 8_000.0,
+        illuminance: 2_500.0,
         ..default()
     });
 }

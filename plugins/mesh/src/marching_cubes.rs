@@ -338,6 +338,51 @@ pub fn capped_isosurface(volume: &Volume, iso: f64) -> Mesh {
     mesh
 }
 
+/// [`isosurface`] with the voxels `removed` marks (the grid's linear order) taken out: they read
+/// as the volume's physically lowest value (air in a CT), so a cut opens the surface as it opens
+/// the volume. A mask of another size, or one removing nothing, leaves the surface whole.
+pub fn isosurface_without(volume: &Volume, iso: f64, removed: &[bool]) -> Mesh {
+    if removed.len() != volume.geometry.voxel_count() || !removed.contains(&true) {
+        return isosurface(volume, iso);
+    }
+    // The stored value that maps lowest, whichever way the rescale slope runs.
+    let ascending = volume.rescale.apply(0.0) <= volume.rescale.apply(1.0);
+    fn without<T: Copy + PartialOrd + Send + Sync>(
+        v: &[T],
+        removed: &[bool],
+        ascending: bool,
+    ) -> Vec<T> {
+        let lowest = v
+            .par_iter()
+            .copied()
+            .reduce_with(|a, b| if (b < a) == ascending { b } else { a })
+            .expect("a grid has voxels");
+        v.par_iter()
+            .zip(removed)
+            .map(|(&x, &gone)| if gone { lowest } else { x })
+            .collect()
+    }
+    let voxels = match &volume.voxels {
+        Voxels::U8(v) => Voxels::U8(without(v, removed, ascending)),
+        Voxels::I8(v) => Voxels::I8(without(v, removed, ascending)),
+        Voxels::U16(v) => Voxels::U16(without(v, removed, ascending)),
+        Voxels::I16(v) => Voxels::I16(without(v, removed, ascending)),
+        Voxels::U32(v) => Voxels::U32(without(v, removed, ascending)),
+        Voxels::I32(v) => Voxels::I32(without(v, removed, ascending)),
+        Voxels::F32(v) => Voxels::F32(without(v, removed, ascending)),
+        Voxels::F64(v) => Voxels::F64(without(v, removed, ascending)),
+    };
+    let cut = Volume::new(
+        volume.geometry.clone(),
+        voxels,
+        volume.rescale,
+        volume.modality,
+        volume.description.clone(),
+    )
+    .expect("sizes match");
+    isosurface(&cut, iso)
+}
+
 /// The surface where `volume` crosses `iso` (physical units). Flying-edges style: one pass counts
 /// each grid row's crossed edges, so every vertex gets its number from its row's offset and its
 /// rank along the row (no sorting or hashing to weld); then rows compute their vertices and
@@ -529,5 +574,49 @@ mod tests {
         }
         assert!(case_table()[0].is_empty() && case_table()[255].is_empty());
         assert_eq!(case_table()[1].len(), 1);
+    }
+
+    #[test]
+    fn removed_voxels_open_the_surface_as_air() {
+        use medxr_volume::{Geometry, Modality, Rescale};
+        // A 12 mm cube of 1000 in -1000 (the air) on a 1 mm grid.
+        let g = Geometry::axis_aligned([20, 20, 20], glam::DVec3::ONE, glam::DVec3::ZERO).unwrap();
+        let block = |from_x: usize| {
+            let inside = move |n: usize| {
+                let [i, j, k] = [n % 20, (n / 20) % 20, n / 400];
+                (from_x..16).contains(&i) && (4..16).contains(&j) && (4..16).contains(&k)
+            };
+            let values = (0..8000)
+                .map(|n| if inside(n) { 1000i16 } else { -1000 })
+                .collect();
+            Volume::new(
+                g.clone(),
+                Voxels::I16(values),
+                Rescale::IDENTITY,
+                Modality::Ct,
+                "block",
+            )
+            .unwrap()
+        };
+        let cube = block(4);
+        let whole = isosurface(&cube, 0.0);
+        // Its first four layers along x cut away: the surface of the block that never had them.
+        let removed: Vec<bool> = (0..8000).map(|n| (4..8).contains(&(n % 20))).collect();
+        let cut = isosurface_without(&cube, 0.0, &removed);
+        assert!(crate::measure::topology(&cut).is_closed_manifold());
+        assert_eq!(cut.positions, isosurface(&block(8), 0.0).positions);
+        let (left, all) = (
+            crate::measure::enclosed_volume(&cut),
+            crate::measure::enclosed_volume(&whole),
+        );
+        // 8 of the 12 mm left, less marching cubes' chamfered edges.
+        assert!((left / all - 8.0 / 12.0).abs() < 0.01, "{left} of {all}");
+        // A mask removing nothing, or of another grid, leaves the surface whole.
+        for mask in [vec![false; 8000], vec![true; 10]] {
+            assert_eq!(
+                isosurface_without(&cube, 0.0, &mask).positions,
+                whole.positions
+            );
+        }
     }
 }

@@ -32,6 +32,11 @@ pub struct Surface(pub Arc<SurfaceMesh>);
 #[derive(Resource, Clone, Debug, Default, PartialEq)]
 pub struct SurfaceClip(pub Vec<HalfSpace>);
 
+/// Voxels cut away from the volume (its grid's linear order; a resection): every isosurface is
+/// extracted again without them whenever this changes.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct SurfaceCut(pub Option<Arc<[bool]>>);
+
 /// A surface still being extracted, and how far it has got: steps done of 1 (marching cubes)
 /// plus one per smoothing iteration.
 #[derive(Component)]
@@ -44,20 +49,27 @@ pub struct SurfacePlugin;
 
 impl Plugin for SurfacePlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<SurfaceClip>().add_systems(
-            Update,
-            (start_surfaces, finish_surfaces, apply_clip).chain(),
-        );
+        app.init_resource::<SurfaceClip>()
+            .init_resource::<SurfaceCut>()
+            .add_systems(
+                Update,
+                (start_surfaces, finish_surfaces, apply_clip).chain(),
+            );
     }
 }
 
 fn start_surfaces(
     mut commands: Commands,
-    requests: Query<(Entity, &SurfaceRequest, &ChildOf), Changed<SurfaceRequest>>,
+    requests: Query<(Entity, Ref<SurfaceRequest>, &ChildOf)>,
     volumes: Query<&PatientVolume>,
     assets: Res<Assets<VolumeAsset>>,
+    cut: Res<SurfaceCut>,
 ) {
+    let recut = cut.is_changed() && !cut.is_added();
     for (entity, request, parent) in &requests {
+        if !(request.is_changed() || recut) {
+            continue;
+        }
         let Ok(handle) = volumes.get(parent.parent()) else {
             continue;
         };
@@ -65,11 +77,15 @@ fn start_surfaces(
             continue;
         };
         let (volume, iso, taubin) = (volume.clone(), request.iso, request.taubin);
+        let removed = cut.0.clone();
         let progress = Arc::new(Progress::default());
         progress.total.store(1 + taubin, Ordering::Relaxed);
         let report = progress.clone();
         let task = AsyncComputeTaskPool::get().spawn(async move {
-            let mut mesh = crate::isosurface(&volume, iso);
+            let mut mesh = match &removed {
+                Some(removed) => crate::marching_cubes::isosurface_without(&volume, iso, removed),
+                None => crate::isosurface(&volume, iso),
+            };
             report.done.store(1, Ordering::Relaxed);
             if taubin > 0 {
                 crate::smooth::taubin_reporting(&mut mesh, taubin, |k| {

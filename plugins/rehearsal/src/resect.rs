@@ -55,6 +55,8 @@ pub struct Resection {
     /// holds undone strokes.
     done: Vec<Vec<(usize, u64, u64)>>,
     undone: Vec<Vec<(usize, u64, u64)>>,
+    /// Counts the changes to what is removed.
+    revision: u64,
 }
 
 impl Resection {
@@ -65,7 +67,14 @@ impl Resection {
             samples: HashMap::new(),
             done: Vec::new(),
             undone: Vec::new(),
+            revision: 0,
         }
+    }
+
+    /// Changes with every stroke, extension, undo and redo, so what follows the removal (a
+    /// surface rebuilt without it) knows when to follow again.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
     /// Whether each voxel (in the grid's linear order) has been removed.
@@ -84,6 +93,7 @@ impl Resection {
     }
 
     fn set_samples(&mut self, voxel: usize, bits: u64) {
+        self.revision += 1;
         self.samples.insert(voxel, bits);
         self.removed[voxel] = bits.count_ones() > ALL_SAMPLES / 2;
     }
@@ -386,9 +396,16 @@ mod tests {
             cut.extend(&[at(x - 2.0), at(x)], 2.0, None).unwrap();
         }
         assert!((cut.removed_ml() - whole).abs() < 1e-12);
+        // Each change shows in the revision, and only a change does.
+        let extended = cut.revision();
         assert!(cut.undo().is_some());
+        let undone = cut.revision();
+        assert!(undone > extended);
         assert_eq!(cut.removed_ml(), 0.0);
         assert!(cut.undo().is_none());
+        assert_eq!(cut.revision(), undone);
+        assert!(cut.redo().is_some());
+        assert!(cut.revision() > undone);
     }
 
     #[test]

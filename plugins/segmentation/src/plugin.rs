@@ -48,6 +48,8 @@ pub struct SegmentEditor {
     owns_overlay: bool,
     /// Segments whose surfaces are out of date.
     dirty: Vec<u8>,
+    /// Voxels cut away (a resection, the map's linear order): surfaces leave them out.
+    cut_away: Option<Arc<[bool]>>,
 }
 
 impl SegmentEditor {
@@ -64,6 +66,17 @@ impl SegmentEditor {
     /// Counts changes; equal revisions mean equal labels and segments.
     pub fn revision(&self) -> u64 {
         self.revision
+    }
+
+    /// Leave the voxels `removed` marks out of every segment's surface (a resection; `None` puts
+    /// everything back); the surfaces are extracted again.
+    pub fn set_cut_away(&mut self, removed: Option<Arc<[bool]>>) {
+        self.cut_away = removed;
+        self.dirty = self
+            .map
+            .iter()
+            .flat_map(|m| m.segments().iter().map(|s| s.value))
+            .collect();
     }
 
     /// Every segment's surface and the overlay are out of date (a new map, a style change).
@@ -233,8 +246,16 @@ fn start_surfaces(
     }
     let dirty = std::mem::take(&mut editor.dirty);
     let map = editor.map.as_ref().expect("checked above");
-    // One copy of the labels shared by this frame's tasks.
-    let labels: Arc<[u8]> = map.labels().into();
+    // One copy of the labels shared by this frame's tasks, without what was cut away.
+    let labels: Arc<[u8]> = match editor.cut_away.as_deref() {
+        Some(removed) if removed.len() == map.labels().len() => map
+            .labels()
+            .iter()
+            .zip(removed)
+            .map(|(&label, &gone)| if gone { 0 } else { label })
+            .collect(),
+        _ => map.labels().into(),
+    };
     for value in dirty {
         if map.segment(value).is_none()
             || !(editor.highlighted.is_empty() || editor.highlighted.contains(&value))

@@ -9,7 +9,7 @@ pub mod reslice;
 pub mod plugin;
 
 pub use reslice::{
-    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, default_window, index_position,
-    native_pixel_size, position_range, position_range_along, reslice, reslice_slab, spacing_along,
-    to_rgba8,
+    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, cut_away, default_window,
+    index_position, native_pixel_size, position_range, position_range_along, reslice, reslice_slab,
+    spacing_along, to_rgba8,
 };

@@ -4,8 +4,8 @@
 use crate::isodose;
 use crate::overlay::{OverlayKind, blend_overlay, reslice_overlay};
 use crate::reslice::{
-    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, native_pixel_size, position_range,
-    reslice_slab, to_rgba8,
+    Orientation, SlabMode, SliceImage, SlicePlane, WindowLevel, cut_away, native_pixel_size,
+    position_range, reslice_slab, to_rgba8,
 };
 use bevy::asset::RenderAssetUsages;
 use bevy::mesh::{Indices, PrimitiveTopology};
@@ -14,6 +14,7 @@ use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use glam::{DMat3, DQuat, DVec3};
 use medxr_volume::lps_to_bevy;
 use medxr_volume::plugin::{PatientVolume, VolumeAsset};
+use std::sync::Arc;
 
 /// A standard slicing plane of its parent volume, at `position_mm` along the plane normal (LPS).
 #[derive(Component, Clone, Debug, PartialEq)]
@@ -161,6 +162,7 @@ impl Plugin for SlicingPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<SliceWindow>()
             .init_resource::<SliceCursor>()
+            .init_resource::<SliceCut>()
             .add_systems(
                 Update,
                 (
@@ -245,11 +247,17 @@ fn slice_mesh(plane: &SlicePlane) -> Mesh {
     .with_inserted_indices(Indices::U32(vec![0, 1, 2, 0, 2, 3]))
 }
 
-/// Reslice planes that are new or have moved.
+/// Voxels cut away from the volume (a resection, its grid's linear order): the slices show them
+/// as empty, resliced whenever this changes.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct SliceCut(pub Option<Arc<[bool]>>);
+
+/// Reslice planes that are new or have moved, and all of them when the cut changes.
 #[allow(clippy::too_many_arguments)]
 fn update_slices(
     mut commands: Commands,
-    changed: Query<(Entity, &SliceView, &ChildOf, Option<&SliceRender>), Changed<SliceView>>,
+    views: Query<(Entity, Ref<SliceView>, &ChildOf, Option<&SliceRender>)>,
+    cut: Res<SliceCut>,
     volumes: Query<&PatientVolume>,
     assets: Res<Assets<VolumeAsset>>,
     window: Res<SliceWindow>,
@@ -258,7 +266,11 @@ fn update_slices(
     mut materials: ResMut<Assets<StandardMaterial>>,
     mut meshes: ResMut<Assets<Mesh>>,
 ) {
-    for (entity, view, parent, render) in &changed {
+    let recut = cut.is_changed() && !cut.is_added();
+    for (entity, view, parent, render) in &views {
+        if !(view.is_changed() || recut) {
+            continue;
+        }
         let Ok(handle) = volumes.get(parent.parent()) else {
             continue;
         };
@@ -267,7 +279,10 @@ fn update_slices(
         };
         let plane = view.plane(&volume.geometry);
         let pixel = native_pixel_size(&volume.geometry, plane.u, plane.v);
-        let image = reslice_slab(volume, &plane, pixel, view.slab_mm, view.slab_mode);
+        let mut image = reslice_slab(volume, &plane, pixel, view.slab_mm, view.slab_mode);
+        if let Some(removed) = cut.0.as_deref() {
+            cut_away(&mut image, &volume.geometry, removed);
+        }
         let mesh = meshes.add(slice_mesh(&image.plane));
         // A new texture each time: a material only picks up a texture it has not seen prepared.
         let overlay_values = overlay

@@ -194,6 +194,34 @@ impl SliceImage {
     }
 }
 
+/// The pixels whose nearest voxel `removed` marks (a resection, the grid's linear order) become
+/// empty, as outside the volume: the slice shows the cut as a hole. A mask of another grid's
+/// size changes nothing.
+pub fn cut_away(image: &mut SliceImage, geometry: &Geometry, removed: &[bool]) {
+    if removed.len() != geometry.voxel_count() {
+        return;
+    }
+    let size = geometry.size.map(|n| n as f64);
+    for row in 0..image.height {
+        for column in 0..image.width {
+            let index = geometry
+                .lps_to_index(image.pixel_center(column, row))
+                .round();
+            if (0..3).any(|a| index[a] < 0.0 || index[a] >= size[a]) {
+                continue;
+            }
+            let [i, j, k] = index.to_array().map(|c| c as usize);
+            if removed[geometry.linear_index(i, j, k)] {
+                let n = row * image.width + column;
+                image.values[n] = f32::NAN;
+                if let Some(colour) = image.colour.as_mut() {
+                    colour[n] = [0; 4];
+                }
+            }
+        }
+    }
+}
+
 /// How a slab's samples along the normal combine into one pixel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SlabMode {
@@ -733,5 +761,49 @@ mod tests {
             grey_at(DVec3::new(-tumour.x, tumour.y, tumour.z)),
             (w.grey(-800.0) * 255.0).round() as u8
         );
+    }
+
+    #[test]
+    fn a_cut_shows_as_empty_pixels_where_its_voxels_are() {
+        let g = Geometry::axis_aligned([10, 10, 10], DVec3::ONE, DVec3::ZERO).unwrap();
+        let volume = Volume::new(
+            g.clone(),
+            medxr_volume::Voxels::I16(vec![100; 1000]),
+            medxr_volume::Rescale::IDENTITY,
+            medxr_volume::Modality::Ct,
+            "block",
+        )
+        .unwrap();
+        // Voxels x 2..=4 of plane z = 5 cut away (and z = 6, which this plane does not show).
+        let removed: Vec<bool> = (0..1000)
+            .map(|n| (2..=4).contains(&(n % 10)) && (5..=6).contains(&(n / 100)))
+            .collect();
+        let plane = SlicePlane::standard(&g, Orientation::Axial, 5.0);
+        let mut image = reslice(&volume, &plane, (1.0, 1.0));
+        let whole = image.clone();
+        cut_away(&mut image, &g, &removed);
+        for row in 0..image.height {
+            for column in 0..image.width {
+                let x = image.pixel_center(column, row).x;
+                let n = row * image.width + column;
+                if (1.5..4.5).contains(&x) {
+                    assert!(image.values[n].is_nan(), "x = {x} is cut away");
+                } else {
+                    assert_eq!(image.values[n], whole.values[n], "x = {x} stays");
+                }
+            }
+        }
+        // Another plane through uncut voxels, and a mask of another size, change nothing.
+        let mut below = reslice(
+            &volume,
+            &SlicePlane::standard(&g, Orientation::Axial, 3.0),
+            (1.0, 1.0),
+        );
+        let kept = below.clone();
+        cut_away(&mut below, &g, &removed);
+        assert_eq!(below, kept);
+        let mut other = whole.clone();
+        cut_away(&mut other, &g, &[true; 3]);
+        assert_eq!(other, whole);
     }
 }
