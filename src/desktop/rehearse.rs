@@ -295,6 +295,12 @@ fn rehearse_window(
                     None => format!("no surface at {iso:.0} within 200 mm along the axis"),
                 });
             }
+            if rehearsal.implant.is_some() {
+                ui.checkbox(&mut rehearsal.snap_while_carried, "snap while carried")
+                    .on_hover_text(format!(
+                        "while it is dragged, its tip stays on the first surface at {iso:.0} along its axis"
+                    ));
+            }
             if let Some(implant) = &rehearsal.implant {
                 ui.small("Shift+right-drag its orange handle to move and turn it");
                 ui.label(format!("{}: pose (model mm to LPS mm)", implant.name));

@@ -12,6 +12,7 @@ use glam::{DQuat, DVec3};
 use medxr_gestures::tools::{Handle, ToolEvent};
 use medxr_radiotherapy::beam::BeamPose;
 use medxr_radiotherapy::plugin::RtScene;
+use medxr_rehearsal::implant::snap_tip;
 use medxr_slicing::plugin::SliceView;
 use medxr_volume::lps_to_bevy;
 
@@ -130,6 +131,13 @@ pub fn apply_handles(
     mut handles: ResMut<GrabHandles>,
     mut desk: ResMut<ToolState>,
 ) {
+    // An implant carried with snapping on keeps its tip on the first surface at the pick level
+    // along its axis.
+    let snap_to = shown
+        .0
+        .as_ref()
+        .filter(|_| rehearsal.snap_while_carried)
+        .map(|s| (s.volume.clone(), desk.iso));
     for event in std::mem::take(&mut desk.handle_events) {
         match event {
             ToolEvent::HandleGrabbed { id } => {
@@ -160,7 +168,11 @@ pub fn apply_handles(
                 if let (HandleTarget::Implant, Some(implant)) = (target, rehearsal.implant.as_mut())
                     && let Some((pose, held_at)) = implant.held
                 {
-                    implant.pose = pose.carried(held_at, lps, turn);
+                    let carried = pose.carried(held_at, lps, turn);
+                    implant.pose = snap_to
+                        .as_ref()
+                        .and_then(|(volume, iso)| snap_tip(&carried, volume, *iso))
+                        .unwrap_or(carried);
                     continue;
                 }
                 if let HandleTarget::PathEnd { path, end } = target {
@@ -382,6 +394,60 @@ mod tests {
         assert_eq!(
             handle_of(&app, HandleTarget::PathEnd { path: 0, end: 1 }),
             moved
+        );
+    }
+
+    #[test]
+    fn an_implant_carried_with_snapping_keeps_its_tip_on_the_surface() {
+        let (mut app, _) = app();
+        app.init_resource::<Annotations>();
+        let screw =
+            std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+                .join("assets/models/screw-4.5x40.stl");
+        // In the right lung, 30 mm in front of the tumour (centre (-80, 0, 40), radius 10 mm),
+        // driven posteriorly (model -z to +y) at it.
+        {
+            let mut rehearsal = app.world_mut().resource_mut::<Rehearsal>();
+            rehearsal.load_implant(&screw, DVec3::ZERO).unwrap();
+            let implant = rehearsal.implant.as_mut().unwrap();
+            implant.pose = medxr_rehearsal::implant::Pose {
+                rotation: DQuat::from_rotation_x(90f64.to_radians()),
+                translation: DVec3::new(-80.0, -40.0, 40.0),
+            };
+            rehearsal.snap_while_carried = true;
+        }
+        app.world_mut().resource_mut::<ToolState>().iso = -300.0;
+        app.update();
+        let at = Placement::default().world_of(handle_of(&app, HandleTarget::Implant));
+        // Carried 5 mm to the patient's left: the tip slides onto the tumour's surface there.
+        feed(
+            &mut app,
+            &[
+                hand(at, DQuat::IDENTITY, 1.0),
+                hand(at + DVec3::X * 0.005, DQuat::IDENTITY, 1.0),
+                hand(at + DVec3::X * 0.005, DQuat::IDENTITY, 0.0),
+            ],
+        );
+        let implant = app
+            .world()
+            .resource::<Rehearsal>()
+            .implant
+            .as_ref()
+            .unwrap();
+        let tip = implant.pose.translation;
+        let surface_y = -(10f64.powi(2) - 5f64.powi(2)).sqrt();
+        assert!(
+            (tip.x + 75.0).abs() < 1e-6 && (tip.z - 40.0).abs() < 1e-6,
+            "{tip}"
+        );
+        // Within a voxel (1.25 mm) of the sphere the voxels approximate.
+        assert!(
+            (tip.y - surface_y).abs() < 1.25,
+            "{tip} vs y = {surface_y:.2}"
+        );
+        assert_eq!(
+            implant.pose.rotation,
+            DQuat::from_rotation_x(90f64.to_radians())
         );
     }
 

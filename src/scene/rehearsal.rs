@@ -71,6 +71,9 @@ pub struct Rehearsal {
     pub status: Vec<String>,
     /// The path the slice views follow, and the depth of the plane across it.
     pub follow: Option<FollowPath>,
+    /// While a hand or the mouse carries the implant, keep its tip on the first surface at the
+    /// pick level along its axis.
+    pub snap_while_carried: bool,
 }
 
 /// The slice views turned to follow a path: one across it at `depth_mm` from the entry (the
@@ -142,6 +145,7 @@ impl Default for Rehearsal {
             model_path: String::new(),
             status: Vec::new(),
             follow: None,
+            snap_while_carried: false,
         }
     }
 }
