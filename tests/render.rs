@@ -1119,6 +1119,7 @@ fn the_gpu_drr_matches_its_cpu_twin_on_the_phantom_and_the_chest_ct() {
 /// the sRGB round trip. Returns the image.
 fn bev_matching_the_cpu_twin(
     renderer: &mut medxr::headless::HeadlessRenderer,
+    ct: &Volume,
     pose: &BeamPose,
 ) -> Vec<u8> {
     use medxr_radiotherapy::drr::{Attenuation, Integrator, MuVolume, intensity, optical_length};
@@ -1132,7 +1133,7 @@ fn bev_matching_the_cpu_twin(
         bev.detector.pixels
     );
     let rgba = image.data.unwrap();
-    let mu = MuVolume::new(&phantom_volume(), &Attenuation::default(), None).unwrap();
+    let mu = MuVolume::new(ct, &Attenuation::default(), None).unwrap();
     let lengths = optical_length(&mu, &pose.frame(), &bev.detector, Integrator::Sampled).unwrap();
     let level = |l: f32| (intensity(l, 1.0) * 255.0).round() as i32;
     let mut through_the_body = 0;
@@ -1208,7 +1209,7 @@ fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_t
         scene.light_field[0].clone()
     };
     let pose = renderer.world_mut().resource::<RtScene>().pose.unwrap();
-    let front_drr = bev_matching_the_cpu_twin(&mut renderer, &pose);
+    let front_drr = bev_matching_the_cpu_twin(&mut renderer, &phantom_volume(), &pose);
     // Drag the gantry to 30 degrees: the source swings to the patient's left and, the isocentre
     // being 90 mm in front of the skin, the field on the skin swings to the right.
     let mut turned = renderer.world_mut().resource::<RtScene>().pose.unwrap();
@@ -1218,7 +1219,7 @@ fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_t
         .resource_mut::<RtScene>()
         .set_pose(turned);
     settle(&mut renderer);
-    let turned_drr = bev_matching_the_cpu_twin(&mut renderer, &turned);
+    let turned_drr = bev_matching_the_cpu_twin(&mut renderer, &phantom_volume(), &turned);
     assert_ne!(turned_drr, front_drr);
     let scene = renderer.world_mut().resource::<RtScene>();
     let field = &scene.light_field[0];
@@ -1245,6 +1246,37 @@ fn a_plan_beam_on_the_phantom_shows_its_ssd_drr_and_a_light_field_that_follows_t
         "{:?} vs {expected}",
         scene.ssd
     );
+    // Another scan shown (here the phantom 50 mm to the patient's left): the skin, the SSD and the
+    // beam's-eye view are made again for it, and the first one's view is gone.
+    let mut moved = (*phantom_volume()).clone();
+    moved.geometry.origin.x += 50.0;
+    let moved = Arc::new(moved);
+    renderer
+        .world_mut()
+        .insert_resource(medxr::scene::ShownVolume(Some(
+            medxr::scene::Shown::from_loaded(medxr_volume::Loaded::generated((*moved).clone())),
+        )));
+    renderer
+        .world_mut()
+        .resource_mut::<RtScene>()
+        .set_pose(pose);
+    settle(&mut renderer);
+    // Anterior, isocentre 200 mm in front of the old centre: the torso's front 50 mm off its own
+    // centre lies at y = -b sqrt(1 - (50 / a)^2).
+    let skin_y = -b * (1.0 - (50.0 / a) * (50.0f64 / a)).sqrt();
+    let ssd = renderer.world_mut().resource::<RtScene>().ssd.unwrap();
+    assert!(
+        (ssd - (1200.0 + skin_y)).abs() < 0.7,
+        "{ssd} vs {}",
+        1200.0 + skin_y
+    );
+    let world = renderer.world_mut();
+    let views = world
+        .query::<&medxr_rendering::plugin::OffscreenVolume>()
+        .iter(world)
+        .count();
+    assert_eq!(views, 1, "one beam's-eye view");
+    bev_matching_the_cpu_twin(&mut renderer, &moved, &pose);
 }
 
 /// The phantom with what a resection removed set to air, as the viewer shows it.

@@ -106,15 +106,20 @@ impl RtScene {
     }
 }
 
-/// The skin as a ray-cast surface.
+/// The skin as a ray-cast surface, and the patient volume it was made from (another one shown
+/// makes it again).
 #[derive(Resource)]
 pub struct RtVolume {
     pub skin: Option<Arc<RayMesh>>,
+    of: AssetId<VolumeAsset>,
 }
 
-/// The skin's source and surface, and the DRR's attenuation volume.
+/// The skin's source and surface, and the DRR's attenuation volume, for a patient volume.
 #[derive(Resource)]
-struct RtVolumeTask(Task<Result<(String, Option<RayMesh>, Volume), String>>);
+struct RtVolumeTask(
+    Task<Result<(String, Option<RayMesh>, Volume), String>>,
+    AssetId<VolumeAsset>,
+);
 
 /// The beam's-eye view, drawn on the GPU by the ray-march node's DRR mode: a camera at the active
 /// beam's source sees the attenuation volume, and only it, on [`BEV_LAYER`].
@@ -125,6 +130,8 @@ pub struct BevView {
     pub detector: Detector,
     /// The camera: a window that hides the view turns it off, so it costs nothing unseen.
     pub camera: Entity,
+    /// The attenuation volume it sees.
+    volume: Entity,
 }
 
 /// The render layer the beam's-eye camera and its attenuation volume share, apart from the scene.
@@ -213,6 +220,7 @@ impl Plugin for RadiotherapyPlugin {
             .add_systems(
                 Update,
                 (
+                    forget_replaced_volume,
                     start_volume_task,
                     finish_volume_task,
                     derive_beam_state,
@@ -222,6 +230,36 @@ impl Plugin for RadiotherapyPlugin {
             )
             .add_systems(Update, draw_beams);
     }
+}
+
+/// Another volume on show (a scan opened from the File menu) or none: the skin, SSD, light field
+/// and beam's-eye view made for the last one go, to be made again for this one.
+fn forget_replaced_volume(
+    mut commands: Commands,
+    mut scene: ResMut<RtScene>,
+    volumes: Query<&PatientVolume>,
+    made: (Option<Res<RtVolume>>, Option<Res<RtVolumeTask>>),
+    bev: Option<Res<BevView>>,
+) {
+    let Some(made_for) = made.0.map(|v| v.of).or(made.1.map(|t| t.1)) else {
+        return;
+    };
+    if volumes.iter().next().map(|v| v.0.id()) == Some(made_for) {
+        return;
+    }
+    commands.remove_resource::<RtVolume>();
+    commands.remove_resource::<RtVolumeTask>();
+    if let Some(bev) = bev {
+        commands.entity(bev.camera).despawn();
+        commands.entity(bev.volume).despawn();
+        commands.remove_resource::<BevView>();
+    }
+    scene.ssd = None;
+    scene.light_field.clear();
+    scene.skin_source = None;
+    scene.status = "finding the skin".into();
+    scene.derived_for = None;
+    scene.drr_for = None;
 }
 
 fn start_volume_task(
@@ -234,7 +272,11 @@ fn start_volume_task(
     if scene.beams.is_empty() || existing.0.is_some() || existing.1.is_some() {
         return;
     }
-    let Some(asset) = volumes.iter().next().and_then(|v| assets.get(&v.0)) else {
+    let Some((of, asset)) = volumes
+        .iter()
+        .next()
+        .and_then(|v| Some((v.0.id(), assets.get(&v.0)?)))
+    else {
         return;
     };
     let ct: Arc<Volume> = asset.0.clone();
@@ -260,7 +302,7 @@ fn start_volume_task(
         let skin = (!mesh.triangles.is_empty()).then(|| RayMesh::new(&mesh));
         Ok((source, skin, mu))
     });
-    commands.insert_resource(RtVolumeTask(task));
+    commands.insert_resource(RtVolumeTask(task, of));
 }
 
 fn finish_volume_task(
@@ -274,6 +316,7 @@ fn finish_volume_task(
     let Some(result) = block_on(poll_once(&mut task.0)) else {
         return;
     };
+    let of = task.1;
     commands.remove_resource::<RtVolumeTask>();
     match result {
         Ok((source, skin, mu)) => {
@@ -286,6 +329,7 @@ fn finish_volume_task(
             scene.drr_for = None;
             commands.insert_resource(RtVolume {
                 skin: skin.map(Arc::new),
+                of,
             });
             let bev = spawn_bev(
                 &mut commands,
@@ -336,11 +380,13 @@ fn spawn_bev(
     target.texture_descriptor.usage |= TextureUsages::COPY_SRC;
     let image = images.add(target);
     let layer = RenderLayers::layer(BEV_LAYER);
-    commands.spawn((
-        OffscreenVolume(attenuation),
-        drr_rendering(DrrShading::default()),
-        layer.clone(),
-    ));
+    let volume = commands
+        .spawn((
+            OffscreenVolume(attenuation),
+            drr_rendering(DrrShading::default()),
+            layer.clone(),
+        ))
+        .id();
     let camera = commands
         .spawn((
             Camera3d::default(),
@@ -362,6 +408,7 @@ fn spawn_bev(
         image,
         detector,
         camera,
+        volume,
     }
 }
 
