@@ -11,16 +11,15 @@ use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use glam::DVec3;
 use medxr_gestures::tools::ToolEvent;
-use medxr_mesh::plugin::SurfaceCut;
 use medxr_rehearsal::implant::{Contact, Pose, contacts, model_centre, placed};
 use medxr_rehearsal::resect::{IndexBox, Resection};
 use medxr_rehearsal::trajectory::{Clearance, TooClose, Trajectory};
 use medxr_rendering::plugin::{TexelBox, TexelEdits, VolumeTextures};
 use medxr_segmentation::LabelMap;
 use medxr_segmentation::plugin::SegmentEditor;
-use medxr_slicing::plugin::{SliceCut, SliceView};
+use medxr_slicing::plugin::SliceView;
 use medxr_volume::Volume;
-use medxr_volume::plugin::PatientVolume;
+use medxr_volume::plugin::{CutAway, PatientVolume};
 use std::sync::Arc;
 
 /// A planned path and, once worked out, its clearance from each structure.
@@ -350,25 +349,16 @@ pub fn apply_rehearsal_events(
     }
 }
 
-/// What the surfaces were last told of the cut: the resection's revision, and whether a mask
-/// went out.
-#[derive(Default)]
-struct SharedCut {
-    revision: Option<u64>,
-    masked: bool,
-}
-
-/// Once a burr stroke is done, undone or redone, the slices are resliced and the isosurfaces and
-/// the segments' surfaces extracted again without what it removed (once per stroke, not per frame of it); with no cut
-/// (a new volume) they are whole again.
+/// Once a burr stroke is done, undone or redone, the slices, the isosurfaces and the segments'
+/// surfaces are made again without what it removed (once per stroke, not per frame of it);
+/// with no cut (a new volume) they are whole again.
 fn share_cut(
     desk: Option<Res<ToolState>>,
     rehearsal: Res<Rehearsal>,
-    surfaces: Option<ResMut<SurfaceCut>>,
-    slices: Option<ResMut<SliceCut>>,
-    editor: Option<ResMut<SegmentEditor>>,
-    mut shared: Local<SharedCut>,
+    cut_away: Option<ResMut<CutAway>>,
+    mut shared_revision: Local<Option<u64>>,
 ) {
+    let Some(mut cut_away) = cut_away else { return };
     if rehearsal.burr_at.is_some() {
         return;
     }
@@ -377,25 +367,16 @@ fn share_cut(
         .and_then(|d| d.cut.as_ref())
         .map(|c| &c.resection);
     let revision = cut.map(|c| c.revision());
-    if shared.revision == revision {
+    if *shared_revision == revision {
         return;
     }
-    shared.revision = revision;
+    *shared_revision = revision;
     let removed: Option<Arc<[bool]>> = cut
         .filter(|c| c.removed().contains(&true))
         .map(|c| c.removed().into());
-    if removed.is_none() && !shared.masked {
-        return;
-    }
-    shared.masked = removed.is_some();
-    if let Some(mut surfaces) = surfaces {
-        surfaces.0 = removed.clone();
-    }
-    if let Some(mut slices) = slices {
-        slices.0 = removed.clone();
-    }
-    if let Some(mut editor) = editor {
-        editor.set_cut_away(removed);
+    // Nothing removed before or now: the surfaces need not be made again.
+    if removed.is_some() || cut_away.0.is_some() {
+        cut_away.0 = removed;
     }
 }
 

@@ -10,7 +10,7 @@ use bevy::prelude::*;
 use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
 use medxr_volume::load::Progress;
 use medxr_volume::lps_to_bevy;
-use medxr_volume::plugin::{PatientVolume, VolumeAsset};
+use medxr_volume::plugin::{CutAway, PatientVolume, VolumeAsset};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
@@ -32,11 +32,6 @@ pub struct Surface(pub Arc<SurfaceMesh>);
 #[derive(Resource, Clone, Debug, Default, PartialEq)]
 pub struct SurfaceClip(pub Vec<HalfSpace>);
 
-/// Voxels cut away from the volume (its grid's linear order; a resection): every isosurface is
-/// extracted again without them whenever this changes.
-#[derive(Resource, Clone, Debug, Default)]
-pub struct SurfaceCut(pub Option<Arc<[bool]>>);
-
 /// A surface still being extracted, and how far it has got: steps done of 1 (marching cubes)
 /// plus one per smoothing iteration.
 #[derive(Component)]
@@ -50,7 +45,7 @@ pub struct SurfacePlugin;
 impl Plugin for SurfacePlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<SurfaceClip>()
-            .init_resource::<SurfaceCut>()
+            .init_resource::<CutAway>()
             .add_systems(
                 Update,
                 (start_surfaces, finish_surfaces, apply_clip).chain(),
@@ -63,7 +58,7 @@ fn start_surfaces(
     requests: Query<(Entity, Ref<SurfaceRequest>, &ChildOf)>,
     volumes: Query<&PatientVolume>,
     assets: Res<Assets<VolumeAsset>>,
-    cut: Res<SurfaceCut>,
+    cut: Res<CutAway>,
 ) {
     let recut = cut.is_changed() && !cut.is_added();
     for (entity, request, parent) in &requests {

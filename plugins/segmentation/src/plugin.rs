@@ -10,7 +10,7 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, block_on, poll_once};
 use medxr_mesh::plugin::Surface;
 use medxr_slicing::overlay::OverlayKind;
 use medxr_slicing::plugin::SliceOverlay;
-use medxr_volume::plugin::{PatientVolume, VolumeAsset};
+use medxr_volume::plugin::{CutAway, PatientVolume, VolumeAsset};
 use medxr_volume::{Volume, Voxels};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -48,8 +48,6 @@ pub struct SegmentEditor {
     owns_overlay: bool,
     /// Segments whose surfaces are out of date.
     dirty: Vec<u8>,
-    /// Voxels cut away (a resection, the map's linear order): surfaces leave them out.
-    cut_away: Option<Arc<[bool]>>,
 }
 
 impl SegmentEditor {
@@ -68,20 +66,13 @@ impl SegmentEditor {
         self.revision
     }
 
-    /// Leave the voxels `removed` marks out of every segment's surface (a resection; `None` puts
-    /// everything back); the surfaces are extracted again.
-    pub fn set_cut_away(&mut self, removed: Option<Arc<[bool]>>) {
-        self.cut_away = removed;
-        self.dirty = self
-            .map
-            .iter()
-            .flat_map(|m| m.segments().iter().map(|s| s.value))
-            .collect();
-    }
-
     /// Every segment's surface and the overlay are out of date (a new map, a style change).
     pub fn changed_all(&mut self) {
         self.revision += 1;
+        self.surfaces_out_of_date();
+    }
+
+    fn surfaces_out_of_date(&mut self) {
         self.dirty = self
             .map
             .iter()
@@ -103,16 +94,18 @@ pub struct SegmentationPlugin;
 
 impl Plugin for SegmentationPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<SegmentEditor>().add_systems(
-            Update,
-            (
-                attach_to_volume,
-                show_on_slices,
-                start_surfaces,
-                finish_surfaces,
-            )
-                .chain(),
-        );
+        app.init_resource::<SegmentEditor>()
+            .init_resource::<CutAway>()
+            .add_systems(
+                Update,
+                (
+                    attach_to_volume,
+                    show_on_slices,
+                    start_surfaces,
+                    finish_surfaces,
+                )
+                    .chain(),
+            );
     }
 }
 
@@ -210,17 +203,22 @@ fn show_on_slices(
     editor.owns_overlay = true;
 }
 
-/// Re-extract the surfaces of the segments an edit touched, each on its own task; a newer task
-/// replaces (and so cancels) an older one of the same segment.
+/// Re-extract the surfaces of the segments an edit touched (all of them when the cut changes,
+/// leaving what it removed out), each on its own task; a newer task replaces (and so cancels)
+/// an older one of the same segment.
 fn start_surfaces(
     mut commands: Commands,
     mut editor: ResMut<SegmentEditor>,
     volumes: Query<Entity, With<PatientVolume>>,
     mut surfaces: Query<(Entity, &SegmentSurface, &mut Visibility)>,
+    cut: Res<CutAway>,
 ) {
     let Some(volume) = volumes.iter().next() else {
         return;
     };
+    if cut.is_changed() && !cut.is_added() {
+        editor.surfaces_out_of_date();
+    }
     let Some(map) = editor.map.as_ref() else {
         return;
     };
@@ -247,7 +245,7 @@ fn start_surfaces(
     let dirty = std::mem::take(&mut editor.dirty);
     let map = editor.map.as_ref().expect("checked above");
     // One copy of the labels shared by this frame's tasks, without what was cut away.
-    let labels: Arc<[u8]> = match editor.cut_away.as_deref() {
+    let labels: Arc<[u8]> = match cut.0.as_deref() {
         Some(removed) if removed.len() == map.labels().len() => map
             .labels()
             .iter()

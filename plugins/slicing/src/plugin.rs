@@ -13,8 +13,7 @@ use bevy::prelude::*;
 use bevy::render::render_resource::{Extent3d, TextureDimension, TextureFormat};
 use glam::{DMat3, DQuat, DVec3};
 use medxr_volume::lps_to_bevy;
-use medxr_volume::plugin::{PatientVolume, VolumeAsset};
-use std::sync::Arc;
+use medxr_volume::plugin::{CutAway, PatientVolume, VolumeAsset};
 
 /// A standard slicing plane of its parent volume, at `position_mm` along the plane normal (LPS).
 #[derive(Component, Clone, Debug, PartialEq)]
@@ -162,7 +161,7 @@ impl Plugin for SlicingPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<SliceWindow>()
             .init_resource::<SliceCursor>()
-            .init_resource::<SliceCut>()
+            .init_resource::<CutAway>()
             .add_systems(
                 Update,
                 (
@@ -247,17 +246,13 @@ fn slice_mesh(plane: &SlicePlane) -> Mesh {
     .with_inserted_indices(Indices::U32(vec![0, 1, 2, 0, 2, 3]))
 }
 
-/// Voxels cut away from the volume (a resection, its grid's linear order): the slices show them
-/// as empty, resliced whenever this changes.
-#[derive(Resource, Clone, Debug, Default)]
-pub struct SliceCut(pub Option<Arc<[bool]>>);
-
-/// Reslice planes that are new or have moved, and all of them when the cut changes.
+/// Reslice planes that are new or have moved, and all of them when the cut changes (shown
+/// empty).
 #[allow(clippy::too_many_arguments)]
 fn update_slices(
     mut commands: Commands,
     views: Query<(Entity, Ref<SliceView>, &ChildOf, Option<&SliceRender>)>,
-    cut: Res<SliceCut>,
+    cut: Res<CutAway>,
     volumes: Query<&PatientVolume>,
     assets: Res<Assets<VolumeAsset>>,
     window: Res<SliceWindow>,

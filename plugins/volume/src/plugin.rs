@@ -73,9 +73,15 @@ impl AssetLoader for VolumeLoader {
 
 pub struct VolumePlugin;
 
+/// Voxels cut away from the shown volume (a resection, its grid's linear order): the slices, the
+/// isosurfaces and the segments' surfaces leave them out, made again whenever this changes.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct CutAway(pub Option<Arc<[bool]>>);
+
 impl Plugin for VolumePlugin {
     fn build(&self, app: &mut App) {
         app.init_asset::<VolumeAsset>()
+            .init_resource::<CutAway>()
             .init_asset_loader::<VolumeLoader>();
     }
 }
