@@ -25,6 +25,8 @@ use std::sync::Arc;
 
 /// Pixels a side of the beam's-eye DRR shown in the app.
 pub const BEV_PIXELS: usize = 256;
+/// The status until the skin of the volume on show is found.
+const FINDING_SKIN: &str = "finding the skin";
 /// Spacing (mm at the isocentre plane) of the rays tracing the light field's outline.
 const LIGHT_FIELD_STEP_MM: f64 = 2.0;
 
@@ -59,7 +61,7 @@ impl RtScene {
             beams,
             pose,
             structures,
-            status: "finding the skin".into(),
+            status: FINDING_SKIN.into(),
             ..default()
         }
     }
@@ -257,7 +259,7 @@ fn forget_replaced_volume(
     scene.ssd = None;
     scene.light_field.clear();
     scene.skin_source = None;
-    scene.status = "finding the skin".into();
+    scene.status = FINDING_SKIN.into();
     scene.derived_for = None;
     scene.drr_for = None;
 }
