@@ -97,11 +97,22 @@ for n, seed in enumerate(seeds):
     open(f"corpus/classroom/seed{n}", "w").write(json.dumps(seed))
 PY
 }
-for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage markups implant_pose recording classroom}; do
+# 12-bit JPEG seeds: the fixtures' streams, their width and height less one in front.
+seed_jpeg12() {
+    mkdir -p corpus/jpeg12
+    python3 - <<'PY'
+import pathlib
+for n, (name, w, h) in enumerate([("ct-restarts", 131, 97), ("ct-coarse", 72, 64)]):
+    data = pathlib.Path(f"../plugins/volume/tests/fixtures/jpeg12/{name}.dcm").read_bytes()
+    stream = data[data.index(b"\xff\xd8\xff") : data.rindex(b"\xff\xd9") + 2]
+    open(f"corpus/jpeg12/seed{n}", "wb").write(bytes([w - 1, h - 1]) + stream)
+PY
+}
+for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage markups implant_pose recording classroom jpeg12}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
-        dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/dicom-syntaxes/examples_jpeg2k.dcm "$data"/malformed/*.dcm ;;
+        dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/dicom-syntaxes/examples_jpeg2k.dcm "$data"/malformed/*.dcm ../plugins/volume/tests/fixtures/jpeg12/*.dcm ;;
         dicom_seg) seed_seg ;;
         # The format byte first: 0 STL, 1 OBJ, 2 PLY, 3 GLB.
         mesh) seed_meshes ;;
@@ -111,6 +122,7 @@ for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage mar
         implant_pose) seed_implant_pose ;;
         recording) seed_recording ;;
         classroom) seed_classroom ;;
+        jpeg12) seed_jpeg12 ;;
     esac
     cargo +nightly fuzz run "$target" "corpus/$target" -- \
         -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1

@@ -1556,6 +1556,9 @@ fn decode_file<T: Sample>(
         }
         return Ok(());
     }
+    if is_jpeg(transfer_syntax) && samples == 1 && decode_jpeg12(&obj, frames, series, planes)? {
+        return Ok(());
+    }
     if transfer_syntax == RLE_LOSSLESS {
         check_rle_headers(&obj)?;
         // dicom-rs decodes 8- and 16-bit RLE; 32-bit (RT dose grids) is decoded here.
@@ -1611,6 +1614,103 @@ fn decode_file<T: Sample>(
         unpack_frame(data, series, native, out)?;
     }
     Ok(())
+}
+
+/// JPEG's transfer syntaxes (baseline, extended, lossless): 1.2.840.10008.1.2.4.50 to .70.
+fn is_jpeg(transfer_syntax: &str) -> bool {
+    transfer_syntax
+        .strip_prefix("1.2.840.10008.1.2.4.")
+        .and_then(|process| process.parse::<u32>().ok())
+        .is_some_and(|process| (50..=70).contains(&process))
+}
+
+/// Decode the frames wanted through [`crate::jpeg12`] when the first is a 12-bit DCT JPEG, which
+/// dicom-rs' JPEG decoder refuses; false (and nothing done) when it is not one.
+fn decode_jpeg12<T: Sample>(
+    obj: &dicom_object::DefaultDicomObject,
+    frames: &[u32],
+    series: &Series,
+    planes: &mut [&mut [T]],
+) -> Result<bool, Problem> {
+    let in_file = int(obj, tags::NUMBER_OF_FRAMES).unwrap_or(1).max(1) as u32;
+    let Some(&first) = frames.first() else {
+        return Ok(false);
+    };
+    if crate::jpeg12::sequential_precision(&encapsulated_frame(obj, first, in_file)?) != Some(12) {
+        return Ok(false);
+    }
+    if series.layout.bits_allocated != 16 {
+        return Err(format!(
+            "12-bit JPEG frames in {} bits allocated",
+            series.layout.bits_allocated
+        )
+        .into());
+    }
+    for (&f, out) in frames.iter().zip(planes.iter_mut()) {
+        let decoded = crate::jpeg12::decode(
+            &encapsulated_frame(obj, f, in_file)?,
+            series.columns,
+            series.rows,
+        )
+        .map_err(|e| Problem::caused(format!("frame {f}"), e))?;
+        let bytes: Vec<u8> = decoded
+            .samples
+            .iter()
+            .flat_map(|s| s.to_le_bytes())
+            .collect();
+        unpack(&bytes, series.layout, out)?;
+    }
+    Ok(true)
+}
+
+/// The compressed bytes of `frame` in an encapsulated pixel data element: its fragment where each
+/// frame has one, else the fragments from its basic offset table entry to the next (all of them
+/// for a single frame).
+fn encapsulated_frame(
+    obj: &dicom_object::DefaultDicomObject,
+    frame: u32,
+    in_file: u32,
+) -> Result<Vec<u8>, String> {
+    let value = obj
+        .element_opt(tags::PIXEL_DATA)
+        .ok()
+        .flatten()
+        .map(|e| e.value())
+        .ok_or("no pixel data")?;
+    let fragments = value
+        .fragments()
+        .ok_or("pixel data that is not encapsulated")?;
+    if fragments.len() == in_file as usize {
+        return fragments
+            .get(frame as usize)
+            .map(|f| f.to_vec())
+            .ok_or_else(|| format!("frame {frame} lies past the pixel data"));
+    }
+    let table = value.offset_table().unwrap_or(&[]);
+    let (start, end) = if in_file == 1 {
+        (0, u64::MAX)
+    } else {
+        let start = *table.get(frame as usize).ok_or_else(|| {
+            format!("frame {frame} has no basic offset table entry, and frames share fragments")
+        })? as u64;
+        let end = table
+            .get(frame as usize + 1)
+            .map_or(u64::MAX, |&e| e as u64);
+        (start, end)
+    };
+    // Offsets count from the first fragment's item header; each item has 8 bytes of header.
+    let mut offset = 0u64;
+    let mut data = Vec::new();
+    for fragment in fragments {
+        if offset >= end {
+            break;
+        }
+        if offset >= start {
+            data.extend_from_slice(fragment);
+        }
+        offset += fragment.len() as u64 + 8;
+    }
+    Ok(data)
 }
 
 /// Decode every plane of `slices` (in stacking order) into one buffer, files in parallel.
