@@ -97,22 +97,24 @@ for n, seed in enumerate(seeds):
     open(f"corpus/classroom/seed{n}", "w").write(json.dumps(seed))
 PY
 }
-# 12-bit JPEG seeds: the fixtures' streams, their width and height less one in front.
-seed_jpeg12() {
-    mkdir -p corpus/jpeg12
+# JPEG seeds: the fixtures' streams, their width and height less one and a colour byte in front.
+seed_jpeg_dct() {
+    mkdir -p corpus/jpeg_dct
     python3 - <<'PY'
 import pathlib
-for n, (name, w, h) in enumerate([("ct-restarts", 131, 97), ("ct-coarse", 72, 64)]):
-    data = pathlib.Path(f"../plugins/volume/tests/fixtures/jpeg12/{name}.dcm").read_bytes()
+fixtures = [("ct-restarts", 131, 97, 0), ("ct-coarse", 72, 64, 0),
+            ("pydicom-SC_jpeg_no_color_transform", 256, 256, 1), ("pydicom-SC_rgb_dcmtk_+eb+cy+np", 100, 100, 0)]
+for n, (name, w, h, colour) in enumerate(fixtures):
+    data = pathlib.Path(f"../plugins/volume/tests/fixtures/jpeg/{name}.dcm").read_bytes()
     stream = data[data.index(b"\xff\xd8\xff") : data.rindex(b"\xff\xd9") + 2]
-    open(f"corpus/jpeg12/seed{n}", "wb").write(bytes([w - 1, h - 1]) + stream)
+    open(f"corpus/jpeg_dct/seed{n}", "wb").write(bytes([(w - 1) % 256, h - 1, colour]) + stream)
 PY
 }
-for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage markups implant_pose recording classroom jpeg12}; do
+for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage markups implant_pose recording classroom jpeg_dct}; do
     case $target in
         nrrd) seed nrrd "$data"/nrrd-detached/*.nhdr "$data"/ct-chest-nrrd/lung1_label.nrrd ;;
         nifti) seed nifti "$data"/nifti/standard.nii.gz "$data"/nifti/anatomical.nii ;;
-        dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/dicom-syntaxes/examples_jpeg2k.dcm "$data"/malformed/*.dcm ../plugins/volume/tests/fixtures/jpeg12/*.dcm ;;
+        dicom_series) seed dicom_series "$data"/dicom-syntaxes/MR_small*.dcm "$data"/dicom-syntaxes/examples_jpeg2k.dcm "$data"/malformed/*.dcm ../plugins/volume/tests/fixtures/jpeg/*.dcm ;;
         dicom_seg) seed_seg ;;
         # The format byte first: 0 STL, 1 OBJ, 2 PLY, 3 GLB.
         mesh) seed_meshes ;;
@@ -122,7 +124,7 @@ for target in ${TARGETS:-nrrd nifti dicom_series dicom_seg mesh rt metaimage mar
         implant_pose) seed_implant_pose ;;
         recording) seed_recording ;;
         classroom) seed_classroom ;;
-        jpeg12) seed_jpeg12 ;;
+        jpeg_dct) seed_jpeg_dct ;;
     esac
     cargo +nightly fuzz run "$target" "corpus/$target" -- \
         -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1

@@ -1350,14 +1350,18 @@ fn unpack_frame<T: Sample>(
         }
     };
     if ybr {
-        let max = ((1u64 << series.layout.bits_stored) - 1) as f64;
-        let mut values: Vec<f64> = out.iter().map(|v| v.stored() as f64).collect();
-        crate::colour::ybr_full_to_rgb(&mut values, max);
-        for (o, v) in out.iter_mut().zip(values) {
-            *o = T::from_stored(v as i64);
-        }
+        ybr_full_to_rgb(out, ((1u64 << series.layout.bits_stored) - 1) as f64);
     }
     Ok(())
+}
+
+/// YBR_FULL samples to RGB in place (PS3.3's matrix, as GDCM and pydicom convert).
+fn ybr_full_to_rgb<T: Sample>(samples: &mut [T], max: f64) {
+    let mut values: Vec<f64> = samples.iter().map(|v| v.stored() as f64).collect();
+    crate::colour::ybr_full_to_rgb(&mut values, max);
+    for (o, v) in samples.iter_mut().zip(values) {
+        *o = T::from_stored(v as i64);
+    }
 }
 
 const IMPLICIT_LE: &str = "1.2.840.10008.1.2";
@@ -1556,7 +1560,7 @@ fn decode_file<T: Sample>(
         }
         return Ok(());
     }
-    if is_jpeg(transfer_syntax) && samples == 1 && decode_jpeg12(&obj, frames, series, planes)? {
+    if is_jpeg(transfer_syntax) && decode_jpeg_dct(&obj, frames, series, planes)? {
         return Ok(());
     }
     if transfer_syntax == RLE_LOSSLESS {
@@ -1624,41 +1628,73 @@ fn is_jpeg(transfer_syntax: &str) -> bool {
         .is_some_and(|process| (50..=70).contains(&process))
 }
 
-/// Decode the frames wanted through [`crate::jpeg12`] when the first is a 12-bit DCT JPEG, which
-/// dicom-rs' JPEG decoder refuses; false (and nothing done) when it is not one.
-fn decode_jpeg12<T: Sample>(
+/// Decode the frames wanted through [`crate::jpeg_dct`] when the first is a sequential DCT JPEG
+/// (8 or 12-bit), so lossy JPEG gives GDCM's samples exactly and 12-bit frames, which dicom-rs'
+/// decoder refuses, are read at all. False (and nothing done) for other JPEG frames, and for
+/// 8-bit ones that decoder does not take (dicom-rs decodes those).
+fn decode_jpeg_dct<T: Sample>(
     obj: &dicom_object::DefaultDicomObject,
     frames: &[u32],
     series: &Series,
     planes: &mut [&mut [T]],
 ) -> Result<bool, Problem> {
+    use crate::jpeg_dct::{JpegError, Unmarked, decode, sequential_precision};
     let in_file = int(obj, tags::NUMBER_OF_FRAMES).unwrap_or(1).max(1) as u32;
     let Some(&first) = frames.first() else {
         return Ok(false);
     };
-    if crate::jpeg12::sequential_precision(&encapsulated_frame(obj, first, in_file)?) != Some(12) {
-        return Ok(false);
-    }
-    if series.layout.bits_allocated != 16 {
-        return Err(format!(
-            "12-bit JPEG frames in {} bits allocated",
-            series.layout.bits_allocated
-        )
-        .into());
-    }
-    for (&f, out) in frames.iter().zip(planes.iter_mut()) {
-        let decoded = crate::jpeg12::decode(
+    let precision = sequential_precision(&encapsulated_frame(obj, first, in_file)?);
+    let width = match (precision, series.layout.bits_allocated) {
+        (Some(8), 8) => 1,
+        (Some(12), 16) => 2,
+        (Some(p), allocated) => {
+            return Err(format!("{p}-bit JPEG frames in {allocated} bits allocated").into());
+        }
+        (None, _) => return Ok(false),
+    };
+    // Without a JFIF or Adobe marker, three components are what the header says they are.
+    let unmarked = if series.photometric == "RGB" {
+        Unmarked::Rgb
+    } else {
+        Unmarked::YCbCr
+    };
+    for (n, (&f, out)) in frames.iter().zip(planes.iter_mut()).enumerate() {
+        let mut decoded = match decode(
             &encapsulated_frame(obj, f, in_file)?,
             series.columns,
             series.rows,
-        )
-        .map_err(|e| Problem::caused(format!("frame {f}"), e))?;
-        let bytes: Vec<u8> = decoded
-            .samples
-            .iter()
-            .flat_map(|s| s.to_le_bytes())
-            .collect();
+            unmarked,
+        ) {
+            Ok(decoded) => decoded,
+            Err(JpegError::Unsupported(_)) if n == 0 && width == 1 => return Ok(false),
+            Err(e) => return Err(Problem::caused(format!("frame {f}"), e)),
+        };
+        if decoded.components != series.samples_per_pixel {
+            return Err(format!(
+                "frame {f} has {} components, the header says {} samples per pixel",
+                decoded.components, series.samples_per_pixel
+            )
+            .into());
+        }
+        // GDCM converts YBR_FULL(_422) with PS3.3's matrix, as medxr does uncompressed YBR; a
+        // header that says RGB over YCbCr data gets libjpeg's conversion.
+        let ybr = decoded.ycbcr && series.photometric.starts_with("YBR");
+        if !ybr {
+            decoded.ycbcr_to_rgb();
+        }
+        let bytes: Vec<u8> = if width == 1 {
+            decoded.samples.iter().map(|&s| s as u8).collect()
+        } else {
+            decoded
+                .samples
+                .iter()
+                .flat_map(|s| s.to_le_bytes())
+                .collect()
+        };
         unpack(&bytes, series.layout, out)?;
+        if ybr {
+            ybr_full_to_rgb(out, decoded.max as f64);
+        }
     }
     Ok(true)
 }

@@ -10,7 +10,7 @@ pub mod dicom_seg;
 pub mod error;
 pub mod filters;
 pub mod geometry;
-pub mod jpeg12;
+pub mod jpeg_dct;
 pub mod load;
 pub mod masks;
 pub mod metaimage;

@@ -1,6 +1,7 @@
-//! 12-bit JPEG Extended DICOM images (`fixtures/jpeg12`, written by its `make.py`) load with the
-//! values SimpleITK reads from them (GDCM's 12-bit libjpeg; libjpeg-turbo 3's djpeg agrees) and
-//! SimpleITK's geometry.
+//! Lossy JPEG DICOM images (`fixtures/jpeg`, written by its `make.py`) load with the values
+//! SimpleITK reads from them (GDCM's libjpeg; libjpeg-turbo 3's djpeg agrees on the 12-bit crops,
+//! pydicom on the 8-bit colour files) and SimpleITK's geometry: 12-bit JPEG Extended, and 8-bit
+//! colour with and without chroma subsampling and colour transform.
 
 use flate2::read::GzDecoder;
 use medxr_volume::{LoadOptions, load};
@@ -9,25 +10,35 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/jpeg12")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/jpeg")
 }
 
-fn reference_values(name: &str) -> Vec<u16> {
+/// SimpleITK's samples: `NAME.u16` (16-bit, little-endian) or `NAME.u2.gz` / `NAME.u1.gz`.
+fn reference_values(name: &str) -> Vec<f64> {
     let raw = fixtures().join(format!("{name}.u16"));
-    let bytes = if raw.exists() {
-        std::fs::read(raw).expect("reference")
+    let (bytes, width) = if raw.exists() {
+        (std::fs::read(raw).expect("reference"), 2)
     } else {
+        let (path, width) = [("u2", 2), ("u1", 1)]
+            .into_iter()
+            .map(|(suffix, width)| (fixtures().join(format!("{name}.{suffix}.gz")), width))
+            .find(|(path, _)| path.exists())
+            .expect("a reference");
         let mut bytes = Vec::new();
-        GzDecoder::new(
-            std::fs::File::open(fixtures().join(format!("{name}.u16.gz"))).expect("reference"),
-        )
-        .read_to_end(&mut bytes)
-        .expect("gzip");
-        bytes
+        GzDecoder::new(std::fs::File::open(path).expect("reference"))
+            .read_to_end(&mut bytes)
+            .expect("gzip");
+        (bytes, width)
     };
     bytes
-        .chunks_exact(2)
-        .map(|c| u16::from_le_bytes([c[0], c[1]]))
+        .chunks_exact(width)
+        .map(|c| {
+            if width == 2 {
+                u16::from_le_bytes([c[0], c[1]]) as f64
+            } else {
+                c[0] as f64
+            }
+        })
         .collect()
 }
 
@@ -60,9 +71,19 @@ fn check(name: &str, intercept: f64) {
         );
     }
     let values = reference_values(name);
-    assert_eq!(volume.voxels.len(), values.len());
+    let samples = match &volume.colour {
+        Some(colour) => {
+            assert_eq!(
+                Some(colour.channels as u64),
+                expected["components"].as_u64()
+            );
+            &colour.samples
+        }
+        None => &volume.voxels,
+    };
+    assert_eq!(samples.len(), values.len());
     let differing: Vec<usize> = (0..values.len())
-        .filter(|&i| volume.voxels.stored(i) != values[i] as f64)
+        .filter(|&i| samples.stored(i) != values[i])
         .collect();
     assert!(
         differing.is_empty(),
@@ -70,13 +91,10 @@ fn check(name: &str, intercept: f64) {
         differing.len(),
         values.len(),
         differing[0],
-        volume.voxels.stored(differing[0]),
+        samples.stored(differing[0]),
         values[differing[0]]
     );
-    assert_eq!(
-        volume.rescale.apply(values[0] as f64),
-        values[0] as f64 + intercept
-    );
+    assert_eq!(volume.rescale.apply(values[0]), values[0] + intercept);
 }
 
 #[test]
@@ -92,6 +110,33 @@ fn a_coarsely_quantised_ct_with_16_bit_tables_reads_as_simpleitk_reads_it() {
 #[test]
 fn pydicoms_jpeg_lossy_file_reads_as_simpleitk_reads_it() {
     check("pydicom-JPEG-lossy", 0.0);
+}
+
+#[test]
+fn rgb_compressed_without_a_colour_transform_or_a_marker_reads_as_rgb() {
+    // Its components are numbered 0, 1, 2 with no JFIF or Adobe marker: libjpeg would take them
+    // for YCbCr (137 levels off); the header's RGB decides, as GDCM lets it.
+    check("pydicom-SC_jpeg_no_color_transform", 0.0);
+}
+
+#[test]
+fn ycbcr_with_4_2_0_chroma_reads_as_simpleitk_reads_it() {
+    check("pydicom-SC_rgb_dcmtk_+eb+cy+np", 0.0);
+}
+
+#[test]
+fn ycbcr_with_4_2_2_chroma_reads_as_simpleitk_reads_it() {
+    check("pydicom-SC_rgb_dcmtk_+eb+cy+s2", 0.0);
+}
+
+#[test]
+fn a_ct_in_colour_with_4_2_2_chroma_and_partial_blocks_reads_as_simpleitk_reads_it() {
+    check("ct-colour-422", 0.0);
+}
+
+#[test]
+fn a_ct_in_colour_with_4_2_0_chroma_and_partial_blocks_reads_as_simpleitk_reads_it() {
+    check("ct-colour-420", 0.0);
 }
 
 #[test]

@@ -1,37 +1,76 @@
-//! Greyscale sequential-DCT JPEG of 12-bit precision (DICOM's "JPEG Extended", processes 2 and 4),
-//! which the pure-Rust JPEG decoders dicom-rs can use do not read (they stop at 8-bit samples for
-//! DCT images).
-//!
-//! Decoded as IJG's libjpeg does when built for 12-bit samples, which is what GDCM (so SimpleITK)
-//! and libjpeg-turbo's 12-bit API run: Huffman decoding into 16-bit coefficients, the accurate
-//! integer inverse DCT ("islow": the Loeffler-Ligtenberg-Moschytz factorisation with 13-bit
-//! constants and one extra bit of precision between the passes) and libjpeg's range limiting of the
-//! result. Any other arithmetic rounds differently by a level here and there, so it is followed
-//! exactly: the samples equal SimpleITK's.
+//! Sequential-DCT JPEG (baseline and extended: DICOM's processes 1, 2 and 4), 8 or 12-bit, one
+//! to three components, decoded as IJG's libjpeg 6b does, which is what GDCM (so SimpleITK) runs:
+//! Huffman decoding into 16-bit coefficients, the accurate integer inverse DCT ("islow": the
+//! Loeffler-Ligtenberg-Moschytz factorisation with 13-bit constants and extra precision between
+//! the passes), libjpeg's range limiting and its "fancy" (triangular) chroma upsampling; YCbCr is
+//! left to the caller (GDCM converts DICOM's YBR_FULL with PS3.3's matrix itself), or converted
+//! with libjpeg's integer tables. Other decoders round differently by a level here and there
+//! (jpeg-decoder, for one), and the pure-Rust ones do not decode 12-bit DCT frames at all; this
+//! one gives GDCM's samples exactly.
 
 use thiserror::Error;
 
-/// Why a 12-bit JPEG stream was not decoded.
+/// Why a JPEG stream was not decoded.
 #[derive(Debug, Error, PartialEq, Eq)]
 pub enum JpegError {
     #[error("the JPEG stream ends early: {0}")]
     Truncated(String),
     #[error("the JPEG stream is malformed: {0}")]
     Malformed(String),
-    #[error("{0} is not read (medxr decodes greyscale sequential 12-bit JPEG)")]
+    #[error("{0} is not read (medxr decodes sequential DCT JPEG of 1 or 3 components)")]
     Unsupported(String),
 }
 
-/// One decoded greyscale image, row by row.
+/// One decoded image: `components` samples a pixel, pixels row by row, each component at full
+/// resolution.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Decoded {
     pub width: usize,
     pub height: usize,
+    pub components: usize,
+    /// Three components that hold YCbCr (full range, centred at half the maximum), not RGB.
+    pub ycbcr: bool,
+    /// The largest sample value: 255 or 4095.
+    pub max: u16,
     pub samples: Vec<u16>,
 }
 
+impl Decoded {
+    /// YCbCr to RGB in place with libjpeg's integer tables (jdcolor.c), as a libjpeg asked for
+    /// RGB output gives it.
+    pub fn ycbcr_to_rgb(&mut self) {
+        if !self.ycbcr {
+            return;
+        }
+        const SCALE: u32 = 16;
+        const HALF: i64 = 1 << (SCALE - 1);
+        let (max, centre) = (self.max as i64, (self.max as i64 + 1) / 2);
+        for pixel in self.samples.chunks_exact_mut(3) {
+            let y = pixel[0] as i64;
+            let (cb, cr) = (pixel[1] as i64 - centre, pixel[2] as i64 - centre);
+            // FIX(x) of jdcolor.c: x in 16-bit fixed point, rounded.
+            let r = y + ((91881 * cr + HALF) >> SCALE);
+            let g = y + ((-22554 * cb + HALF - 46802 * cr) >> SCALE);
+            let b = y + ((116130 * cb + HALF) >> SCALE);
+            for (out, v) in pixel.iter_mut().zip([r, g, b]) {
+                *out = v.clamp(0, max) as u16;
+            }
+        }
+        self.ycbcr = false;
+    }
+}
+
+/// What three components hold when the stream's markers do not say: DICOM's Photometric
+/// Interpretation answers for the file (an RGB image compressed without a colour transform says
+/// RGB), as GDCM lets it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unmarked {
+    Rgb,
+    YCbCr,
+}
+
 /// The sample precision in a JPEG stream's first frame header, when it is a sequential DCT one
-/// (baseline or extended, Huffman coded): the frames [`decode`] is for when it says 12.
+/// (baseline or extended, Huffman coded): the frames [`decode`] is for.
 pub fn sequential_precision(data: &[u8]) -> Option<u8> {
     let mut markers = Markers::new(data).ok()?;
     while let Some((marker, body)) = markers.next_segment().ok()? {
@@ -54,6 +93,8 @@ const SOS: u8 = 0xDA;
 const DQT: u8 = 0xDB;
 const DNL: u8 = 0xDC;
 const DRI: u8 = 0xDD;
+const APP0: u8 = 0xE0;
+const APP14: u8 = 0xEE;
 
 fn is_other_frame(marker: u8) -> bool {
     matches!(marker, 0xC2 | 0xC3 | 0xC5..=0xC7 | 0xC9..=0xCB | 0xCD..=0xCF)
@@ -68,16 +109,26 @@ fn frame_kind(marker: u8) -> &'static str {
     }
 }
 
-/// Decode a greyscale 12-bit sequential JPEG whose frame must be `width` x `height` (checked
-/// before anything is allocated, so a stream cannot ask for more memory than its caller expects).
-pub fn decode(data: &[u8], width: usize, height: usize) -> Result<Decoded, JpegError> {
+fn undefined(what: &str, id: usize) -> JpegError {
+    JpegError::Malformed(format!("{what} {id} is not defined"))
+}
+
+/// Decode a sequential JPEG whose frame must be `width` x `height` (checked before anything is
+/// allocated, so a stream cannot ask for more memory than its caller expects).
+pub fn decode(
+    data: &[u8],
+    width: usize,
+    height: usize,
+    unmarked: Unmarked,
+) -> Result<Decoded, JpegError> {
     let mut markers = Markers::new(data)?;
     let mut quant: [Option<[i64; 64]>; 4] = [None; 4];
     let mut dc: [Option<Huffman>; 4] = [None, None, None, None];
     let mut ac: [Option<Huffman>; 4] = [None, None, None, None];
     let mut restart_interval = 0usize;
     let mut frame: Option<Frame> = None;
-    let mut image: Option<Vec<u16>> = None;
+    let mut planes: Vec<Plane> = Vec::new();
+    let (mut jfif, mut adobe_transform) = (false, None);
     loop {
         let Some((marker, body)) = markers.next_segment()? else {
             return Err(JpegError::Truncated("no end-of-image marker".into()));
@@ -94,6 +145,15 @@ pub fn decode(data: &[u8], width: usize, height: usize) -> Result<Decoded, JpegE
                         f.width, f.height
                     )));
                 }
+                if data.len() < f.blocks() / 4 {
+                    // Each block takes two bits at least (a DC and an end-of-block code).
+                    return Err(JpegError::Truncated(format!(
+                        "{} bytes for {} blocks",
+                        data.len(),
+                        f.blocks()
+                    )));
+                }
+                planes = f.components.iter().map(|c| Plane::new(&f, c)).collect();
                 frame = Some(f);
             }
             m if is_other_frame(m) => return Err(JpegError::Unsupported(frame_kind(m).into())),
@@ -107,38 +167,58 @@ pub fn decode(data: &[u8], width: usize, height: usize) -> Result<Decoded, JpegE
                 };
                 restart_interval = u16::from_be_bytes([*hi, *lo]) as usize;
             }
+            APP0 => jfif |= body.starts_with(b"JFIF\0"),
+            APP14 => {
+                if let [
+                    b'A',
+                    b'd',
+                    b'o',
+                    b'b',
+                    b'e',
+                    _,
+                    _,
+                    _,
+                    _,
+                    _,
+                    _,
+                    transform,
+                    ..,
+                ] = body
+                {
+                    adobe_transform = Some(*transform);
+                }
+            }
             SOS => {
                 let f = frame
                     .as_ref()
                     .ok_or_else(|| JpegError::Malformed("a scan before the frame header".into()))?;
-                if image.is_some() {
-                    return Err(JpegError::Malformed(
-                        "a second scan of the one component".into(),
+                let scan = Scan::read(body, f)?;
+                let mut tables = Vec::new();
+                for &(c, dc_table, ac_table) in &scan.components {
+                    let plane = &mut planes[c];
+                    if plane.decoded {
+                        return Err(JpegError::Malformed(format!(
+                            "component {} in a second scan",
+                            f.components[c].id
+                        )));
+                    }
+                    plane.decoded = true;
+                    // libjpeg takes a component's table when its first scan begins.
+                    let q = f.components[c].quant_table;
+                    plane.quant = quant[q].ok_or_else(|| undefined("quantisation table", q))?;
+                    tables.push((
+                        c,
+                        dc[dc_table]
+                            .as_ref()
+                            .ok_or_else(|| undefined("DC Huffman table", dc_table))?,
+                        ac[ac_table]
+                            .as_ref()
+                            .ok_or_else(|| undefined("AC Huffman table", ac_table))?,
                     ));
                 }
-                let scan = Scan::read(body)?;
-                let q = quant[f.quant_table].ok_or_else(|| {
-                    JpegError::Malformed(format!(
-                        "quantisation table {} is not defined",
-                        f.quant_table
-                    ))
-                })?;
-                let dc = dc[scan.dc_table].as_ref().ok_or_else(|| {
-                    JpegError::Malformed(format!(
-                        "DC Huffman table {} is not defined",
-                        scan.dc_table
-                    ))
-                })?;
-                let ac = ac[scan.ac_table].as_ref().ok_or_else(|| {
-                    JpegError::Malformed(format!(
-                        "AC Huffman table {} is not defined",
-                        scan.ac_table
-                    ))
-                })?;
-                let end = markers.position();
-                let (pixels, next) = decode_scan(&data[end..], f, &q, dc, ac, restart_interval)?;
-                markers.skip_to(end + next);
-                image = Some(pixels);
+                let start = markers.position();
+                let end = decode_scan(&data[start..], f, &mut planes, &tables, restart_interval)?;
+                markers.skip_to(start + end);
             }
             DNL => {
                 return Err(JpegError::Unsupported(
@@ -147,46 +227,94 @@ pub fn decode(data: &[u8], width: usize, height: usize) -> Result<Decoded, JpegE
             }
             EOI => {
                 let f = frame.ok_or_else(|| JpegError::Malformed("no frame header".into()))?;
-                let pixels = image.ok_or_else(|| JpegError::Malformed("no scan".into()))?;
-                return Ok(Decoded {
-                    width: f.width,
-                    height: f.height,
-                    samples: crop(&pixels, &f),
-                });
+                if let Some(missing) = planes.iter().position(|p| !p.decoded) {
+                    return Err(JpegError::Truncated(format!(
+                        "no scan of component {}",
+                        f.components[missing].id
+                    )));
+                }
+                let ycbcr =
+                    f.components.len() == 3 && colour_is_ycbcr(&f, jfif, adobe_transform, unmarked);
+                return Ok(assemble(&f, &planes, ycbcr));
             }
             _ => {}
         }
     }
 }
 
-/// The one component's frame: its size and quantisation table.
+/// libjpeg's reading of what three components hold: a JFIF marker means YCbCr, an Adobe marker
+/// says by its transform flag (0 none, 1 YCbCr); without either, component ids 1, 2, 3 mean
+/// YCbCr and 'R', 'G', 'B' mean RGB, and other ids are the caller's `unmarked`.
+fn colour_is_ycbcr(frame: &Frame, jfif: bool, adobe: Option<u8>, unmarked: Unmarked) -> bool {
+    if jfif {
+        return true;
+    }
+    if let Some(transform) = adobe {
+        return transform != 0;
+    }
+    match frame.components.iter().map(|c| c.id).collect::<Vec<_>>()[..] {
+        [1, 2, 3] => true,
+        [b'R', b'G', b'B'] => false,
+        _ => unmarked == Unmarked::YCbCr,
+    }
+}
+
+/// One component of the frame.
 #[derive(Debug, Clone, Copy)]
+struct Component {
+    id: u8,
+    /// Horizontal and vertical sampling factors.
+    h: usize,
+    v: usize,
+    quant_table: usize,
+}
+
+/// The frame header: size, precision and components.
+#[derive(Debug, Clone)]
 struct Frame {
+    precision: Precision,
     width: usize,
     height: usize,
-    quant_table: usize,
+    components: Vec<Component>,
+    h_max: usize,
+    v_max: usize,
 }
 
 impl Frame {
     fn read(body: &[u8]) -> Result<Self, JpegError> {
-        let [precision, y0, y1, x0, x1, components, rest @ ..] = body else {
+        let [precision, y0, y1, x0, x1, count, rest @ ..] = body else {
             return Err(JpegError::Truncated("frame header".into()));
         };
-        if *precision != 12 {
-            return Err(JpegError::Unsupported(format!("{precision}-bit JPEG")));
-        }
-        if *components != 1 {
+        let precision = match precision {
+            8 => Precision::EIGHT,
+            12 => Precision::TWELVE,
+            p => return Err(JpegError::Unsupported(format!("{p}-bit DCT JPEG"))),
+        };
+        if !matches!(count, 1 | 3) {
             return Err(JpegError::Unsupported(format!(
-                "12-bit JPEG of {components} components"
+                "JPEG of {count} components"
             )));
         }
-        let [_id, _sampling, table] = rest else {
+        if rest.len() != 3 * *count as usize {
             return Err(JpegError::Malformed(
                 "a frame header of the wrong length".into(),
             ));
-        };
-        if *table > 3 {
-            return Err(JpegError::Malformed(format!("quantisation table {table}")));
+        }
+        let mut components = Vec::new();
+        for c in rest.chunks_exact(3) {
+            let (h, v) = ((c[1] >> 4) as usize, (c[1] & 15) as usize);
+            if !(1..=4).contains(&h) || !(1..=4).contains(&v) || c[2] > 3 {
+                return Err(JpegError::Malformed(format!(
+                    "component {}: sampling {h}x{v}, quantisation table {}",
+                    c[0], c[2]
+                )));
+            }
+            components.push(Component {
+                id: c[0],
+                h,
+                v,
+                quant_table: c[2] as usize,
+            });
         }
         let height = u16::from_be_bytes([*y0, *y1]) as usize;
         let width = u16::from_be_bytes([*x0, *x1]) as usize;
@@ -198,44 +326,112 @@ impl Frame {
         if width == 0 {
             return Err(JpegError::Malformed("a frame 0 samples wide".into()));
         }
+        let h_max = components.iter().map(|c| c.h).max().unwrap_or(1);
+        let v_max = components.iter().map(|c| c.v).max().unwrap_or(1);
+        if components
+            .iter()
+            .any(|c| h_max % c.h != 0 || v_max % c.v != 0)
+        {
+            return Err(JpegError::Unsupported("fractional chroma sampling".into()));
+        }
         Ok(Self {
+            precision,
             width,
             height,
-            quant_table: *table as usize,
+            components,
+            h_max,
+            v_max,
         })
     }
 
-    fn blocks_across(&self) -> usize {
-        self.width.div_ceil(8)
+    fn mcus_across(&self) -> usize {
+        self.width.div_ceil(8 * self.h_max)
     }
 
-    fn blocks_down(&self) -> usize {
-        self.height.div_ceil(8)
+    fn mcus_down(&self) -> usize {
+        self.height.div_ceil(8 * self.v_max)
+    }
+
+    fn blocks(&self) -> usize {
+        let per_mcu: usize = self.components.iter().map(|c| c.h * c.v).sum();
+        self.mcus_across() * self.mcus_down() * per_mcu
+    }
+
+    /// A component's samples across and down before upsampling (libjpeg's downsampled size).
+    fn sampled_size(&self, c: &Component) -> (usize, usize) {
+        (
+            (self.width * c.h).div_ceil(self.h_max),
+            (self.height * c.v).div_ceil(self.v_max),
+        )
     }
 }
 
+/// A component's decoded samples: whole blocks (every MCU's), rows `stride` apart.
+struct Plane {
+    stride: usize,
+    samples: Vec<u16>,
+    quant: [i64; 64],
+    decoded: bool,
+}
+
+impl Plane {
+    fn new(frame: &Frame, c: &Component) -> Self {
+        let stride = frame.mcus_across() * c.h * 8;
+        let rows = frame.mcus_down() * c.v * 8;
+        Self {
+            stride,
+            samples: vec![0; stride * rows],
+            quant: [0; 64],
+            decoded: false,
+        }
+    }
+}
+
+/// A scan header: which components, with which Huffman tables.
 struct Scan {
-    dc_table: usize,
-    ac_table: usize,
+    /// (index in the frame's components, DC table, AC table)
+    components: Vec<(usize, usize, usize)>,
 }
 
 impl Scan {
-    /// The scan's tables. Its spectral selection and successive approximation fields are not
-    /// looked at: libjpeg decodes a sequential scan whatever they say (with a warning), and some
-    /// encoders wrote 0..0 there (pydicom's `JPEG-lossy.dcm` does).
-    fn read(body: &[u8]) -> Result<Self, JpegError> {
-        let [1, _component, tables, _ss, _se, _approximation] = body else {
-            return Err(JpegError::Malformed(
-                "a scan header that is not one component's".into(),
-            ));
+    /// The scan's components and tables. Its spectral selection and successive approximation
+    /// fields are not looked at: libjpeg decodes a sequential scan whatever they say (with a
+    /// warning), and some encoders wrote 0..0 there (pydicom's `JPEG-lossy.dcm` does).
+    fn read(body: &[u8], frame: &Frame) -> Result<Self, JpegError> {
+        let [count, rest @ ..] = body else {
+            return Err(JpegError::Truncated("scan header".into()));
         };
-        let (dc_table, ac_table) = ((tables >> 4) as usize, (tables & 15) as usize);
-        if dc_table > 3 || ac_table > 3 {
-            return Err(JpegError::Malformed(format!(
-                "Huffman tables {dc_table}/{ac_table}"
-            )));
+        let count = *count as usize;
+        if count == 0 || count > frame.components.len() || rest.len() != 2 * count + 3 {
+            return Err(JpegError::Malformed(
+                "a scan header of the wrong length".into(),
+            ));
         }
-        Ok(Self { dc_table, ac_table })
+        let mut components = Vec::new();
+        for pair in rest[..2 * count].chunks_exact(2) {
+            let c = frame
+                .components
+                .iter()
+                .position(|c| c.id == pair[0])
+                .ok_or_else(|| {
+                    JpegError::Malformed(format!(
+                        "a scan of component {}, not in the frame",
+                        pair[0]
+                    ))
+                })?;
+            let (dc, ac) = ((pair[1] >> 4) as usize, (pair[1] & 15) as usize);
+            if dc > 3 || ac > 3 {
+                return Err(JpegError::Malformed(format!("Huffman tables {dc}/{ac}")));
+            }
+            if components.iter().any(|&(other, _, _)| other == c) {
+                return Err(JpegError::Malformed(format!(
+                    "component {} twice in a scan",
+                    pair[0]
+                )));
+            }
+            components.push((c, dc, ac));
+        }
+        Ok(Self { components })
     }
 }
 
@@ -584,76 +780,126 @@ impl<'a> Bits<'a> {
     }
 }
 
-/// Decode one scan of the one component into its blocks' samples (whole blocks, so rows of
-/// `blocks_across * 8`); returns them and where the scan's data ends in `data`.
+/// Decode one scan into its components' planes; returns where the scan's data ends in `data`.
+/// A scan of one component is that component's blocks in raster order (as many as cover its
+/// samples); a scan of several is MCUs, each holding every component's h x v blocks.
 fn decode_scan(
     data: &[u8],
     frame: &Frame,
-    quant: &[i64; 64],
-    dc: &Huffman,
-    ac: &Huffman,
+    planes: &mut [Plane],
+    tables: &[(usize, &Huffman, &Huffman)],
     restart_interval: usize,
-) -> Result<(Vec<u16>, usize), JpegError> {
-    let (across, down) = (frame.blocks_across(), frame.blocks_down());
-    let blocks = across * down;
-    // Each block takes two bits at least (a DC and an end-of-block code): refuse a frame the data
-    // cannot fill before allocating its samples.
-    if blocks / 4 > data.len() + 1 {
-        return Err(JpegError::Truncated(format!(
-            "{} bytes of data for {blocks} blocks",
-            data.len()
-        )));
-    }
-    let stride = across * 8;
-    let mut samples = vec![0u16; blocks * 64];
-    let mut bits = Bits::new(data);
-    let mut predictor = 0i32;
-    for mcu in 0..blocks {
-        if restart_interval > 0 && mcu > 0 && mcu % restart_interval == 0 {
-            bits.restart(mcu / restart_interval - 1, mcu)?;
-            predictor = 0;
-        }
-        let mut coefficients = [0i16; 64];
-        let category = bits.decode(dc)? as u32;
-        predictor = predictor.wrapping_add(bits.signed(category));
-        // libjpeg keeps coefficients in 16 bits.
-        coefficients[0] = predictor as i16;
-        let mut k = 1;
-        while k < 64 {
-            let symbol = bits.decode(ac)?;
-            let (run, size) = ((symbol >> 4) as usize, (symbol & 15) as u32);
-            if size > 0 {
-                k += run;
-                coefficients[ZIGZAG[k]] = bits.signed(size) as i16;
-            } else if run != 15 {
-                break;
-            } else {
-                k += 15;
+) -> Result<usize, JpegError> {
+    // Blocks of each MCU: (table index, block column, block row) within the MCU's blocks.
+    let (units_across, units_down, layout): (usize, usize, Vec<(usize, usize, usize)>) =
+        if let [(c, _, _)] = tables {
+            let (w, h) = frame.sampled_size(&frame.components[*c]);
+            (w.div_ceil(8), h.div_ceil(8), vec![(0, 0, 0)])
+        } else {
+            let mut layout = Vec::new();
+            for (t, (c, _, _)) in tables.iter().enumerate() {
+                let comp = frame.components[*c];
+                for y in 0..comp.v {
+                    for x in 0..comp.h {
+                        layout.push((t, x, y));
+                    }
+                }
             }
-            k += 1;
+            (frame.mcus_across(), frame.mcus_down(), layout)
+        };
+    let units = units_across * units_down;
+    let mut bits = Bits::new(data);
+    let mut predictors = vec![0i32; tables.len()];
+    for unit in 0..units {
+        if restart_interval > 0 && unit > 0 && unit % restart_interval == 0 {
+            bits.restart(unit / restart_interval - 1, unit)?;
+            predictors.fill(0);
         }
-        if bits.past_end > 0 {
-            return Err(JpegError::Truncated(format!(
-                "the data stops in block {mcu} of {blocks}"
-            )));
+        let (ux, uy) = (unit % units_across, unit / units_across);
+        for &(t, x, y) in &layout {
+            let (c, dc, ac) = tables[t];
+            let mut coefficients = [0i16; 64];
+            let category = bits.decode(dc)? as u32;
+            predictors[t] = predictors[t].wrapping_add(bits.signed(category));
+            // libjpeg keeps coefficients in 16 bits.
+            coefficients[0] = predictors[t] as i16;
+            let mut k = 1;
+            while k < 64 {
+                let symbol = bits.decode(ac)?;
+                let (run, size) = ((symbol >> 4) as usize, (symbol & 15) as u32);
+                if size > 0 {
+                    k += run;
+                    coefficients[ZIGZAG[k]] = bits.signed(size) as i16;
+                } else if run != 15 {
+                    break;
+                } else {
+                    k += 15;
+                }
+                k += 1;
+            }
+            if bits.past_end > 0 {
+                return Err(JpegError::Truncated(format!(
+                    "the data stops in block {unit} of {units}"
+                )));
+            }
+            let comp = frame.components[c];
+            let (bx, by) = if layout.len() == 1 {
+                (ux, uy)
+            } else {
+                (ux * comp.h + x, uy * comp.v + y)
+            };
+            let plane = &mut planes[c];
+            let at = by * 8 * plane.stride + bx * 8;
+            let stride = plane.stride;
+            inverse_dct(
+                &coefficients,
+                &plane.quant,
+                frame.precision,
+                &mut plane.samples[at..],
+                stride,
+            );
         }
-        let (bx, by) = (mcu % across, mcu / across);
-        let at = by * 8 * stride + bx * 8;
-        inverse_dct(&coefficients, quant, &mut samples[at..], stride);
     }
-    let end = bits.next_marker(bits.at.min(data.len()));
-    Ok((samples, end))
+    Ok(bits.next_marker(bits.at.min(data.len())))
 }
 
-/// The frame's samples out of the whole blocks decoded.
-fn crop(blocks: &[u16], frame: &Frame) -> Vec<u16> {
-    let stride = frame.blocks_across() * 8;
-    blocks
-        .chunks_exact(stride)
-        .take(frame.height)
-        .flat_map(|row| &row[..frame.width])
-        .copied()
-        .collect()
+/// libjpeg's constants for a sample precision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Precision {
+    /// Extra bits kept between the IDCT's passes.
+    pass1_bits: u32,
+    centre: i64,
+    max: i64,
+}
+
+impl Precision {
+    const EIGHT: Self = Self {
+        pass1_bits: 2,
+        centre: 128,
+        max: 255,
+    };
+    const TWELVE: Self = Self {
+        pass1_bits: 1,
+        centre: 2048,
+        max: 4095,
+    };
+
+    /// libjpeg's post-IDCT range limit: the result is taken modulo 4 x (max + 1) and mapped
+    /// through its table (centred, clamped to 0..max over the range real data gives, wrapping
+    /// beyond as the table does).
+    fn limit(self, x: i64) -> u16 {
+        let n = self.max + 1;
+        let i = (x as i32 & (4 * n - 1) as i32) as i64;
+        (if i < self.centre {
+            self.centre + i
+        } else if i < 2 * n {
+            self.max
+        } else if i < 4 * n - self.centre {
+            0
+        } else {
+            i - (4 * n - self.centre)
+        }) as u16
+    }
 }
 
 /// Natural (row-major) index of each zigzag position, with 16 more entries of 63 so that a
@@ -666,8 +912,6 @@ const ZIGZAG: [usize; 80] = [
 ];
 
 const CONST_BITS: u32 = 13;
-/// libjpeg's extra precision between the passes for 12-bit samples (2 for 8-bit).
-const PASS1_BITS: u32 = 1;
 const FIX_0_298631336: i64 = 2446;
 const FIX_0_390180644: i64 = 3196;
 const FIX_0_541196100: i64 = 4433;
@@ -726,26 +970,21 @@ fn idct_1d(v: [i64; 8]) -> [i64; 8] {
     ]
 }
 
-/// libjpeg's post-IDCT range limit for 12-bit samples: the result is taken modulo 4 x 4096 and
-/// mapped through its table (centred at 2048, clamped to 0..4095 over the range real data gives).
-fn range_limit(x: i64) -> u16 {
-    let i = (x as i32 & 16383) as u16;
-    match i {
-        0..2048 => 2048 + i,
-        2048..8192 => 4095,
-        8192..14336 => 0,
-        _ => i - 14336,
-    }
-}
-
 /// Dequantise and inverse-transform one block into `out` (rows `stride` apart), as libjpeg's
-/// `jpeg_idct_islow` does for 12-bit samples, column pass first.
-fn inverse_dct(coefficients: &[i16; 64], quant: &[i64; 64], out: &mut [u16], stride: usize) {
+/// `jpeg_idct_islow` does, column pass first.
+fn inverse_dct(
+    coefficients: &[i16; 64],
+    quant: &[i64; 64],
+    precision: Precision,
+    out: &mut [u16],
+    stride: usize,
+) {
+    let pass1 = precision.pass1_bits;
     let mut workspace = [0i64; 64];
     for column in 0..8 {
         let c = |row: usize| coefficients[row * 8 + column] as i64 * quant[row * 8 + column];
         if (1..8).all(|row| coefficients[row * 8 + column] == 0) {
-            let dc = c(0) << PASS1_BITS;
+            let dc = c(0) << pass1;
             for row in 0..8 {
                 workspace[row * 8 + column] = dc as i32 as i64;
             }
@@ -754,19 +993,92 @@ fn inverse_dct(coefficients: &[i16; 64], quant: &[i64; 64], out: &mut [u16], str
         let result = idct_1d(std::array::from_fn(c));
         for (row, value) in result.into_iter().enumerate() {
             // The workspace is an int array in libjpeg.
-            workspace[row * 8 + column] = descale(value, CONST_BITS - PASS1_BITS) as i32 as i64;
+            workspace[row * 8 + column] = descale(value, CONST_BITS - pass1) as i32 as i64;
         }
     }
     for row in 0..8 {
         let w: [i64; 8] = std::array::from_fn(|k| workspace[row * 8 + k]);
         let line = &mut out[row * stride..row * stride + 8];
         if w[1..].iter().all(|&v| v == 0) {
-            line.fill(range_limit(descale(w[0], PASS1_BITS + 3)));
+            line.fill(precision.limit(descale(w[0], pass1 + 3)));
             continue;
         }
         for (o, value) in line.iter_mut().zip(idct_1d(w)) {
-            *o = range_limit(descale(value, CONST_BITS + PASS1_BITS + 3));
+            *o = precision.limit(descale(value, CONST_BITS + pass1 + 3));
         }
+    }
+}
+
+/// A component brought to the frame's full sampling, `frame.width` x `frame.height`, as
+/// libjpeg 6b's upsampler does: "fancy" (triangular) for 2x1 and 2x2 when the component is more
+/// than two samples wide, replication for other integral ratios.
+fn upsample(frame: &Frame, c: &Component, plane: &Plane) -> Vec<u16> {
+    let (h_expand, v_expand) = (frame.h_max / c.h, frame.v_max / c.v);
+    let (w, h) = frame.sampled_size(c);
+    let (out_w, out_h) = (frame.width, frame.height);
+    let row = |r: usize| &plane.samples[r * plane.stride..(r + 1) * plane.stride];
+    let mut out = vec![0u16; out_w * out_h];
+    let fancy = w > 2 && h_expand == 2 && v_expand <= 2;
+    for (y, line) in out.chunks_exact_mut(out_w).enumerate() {
+        let r = y / v_expand;
+        if !fancy {
+            let input = row(r);
+            for (x, o) in line.iter_mut().enumerate() {
+                *o = input[x / h_expand];
+            }
+            continue;
+        }
+        // Column sums: the row for 2x1; for 2x2, 3 x the nearer row + the farther (libjpeg
+        // repeats the first and last rows beyond the edges).
+        let input = row(r);
+        let sums: Vec<i64> = if v_expand == 1 {
+            input[..w].iter().map(|&v| v as i64).collect()
+        } else {
+            let other = row(if y % 2 == 0 {
+                r.saturating_sub(1)
+            } else {
+                (r + 1).min(h - 1)
+            });
+            (0..w)
+                .map(|x| input[x] as i64 * 3 + other[x] as i64)
+                .collect()
+        };
+        // 3/4 of the nearer column and 1/4 of the farther (the edge column is its own farther),
+        // rounded as libjpeg rounds: alternately up and down.
+        let (shift, left_bias, right_bias) = if v_expand == 1 { (2, 1, 2) } else { (4, 8, 7) };
+        for (x, pair) in line.chunks_mut(2).enumerate() {
+            let this = sums[x] * 3;
+            pair[0] = ((this + sums[x.saturating_sub(1)] + left_bias) >> shift) as u16;
+            if let Some(right) = pair.get_mut(1) {
+                *right = ((this + sums[(x + 1).min(w - 1)] + right_bias) >> shift) as u16;
+            }
+        }
+    }
+    out
+}
+
+/// The frame's pixels: its components upsampled to full resolution, interleaved.
+fn assemble(frame: &Frame, planes: &[Plane], ycbcr: bool) -> Decoded {
+    let channels: Vec<Vec<u16>> = frame
+        .components
+        .iter()
+        .zip(planes)
+        .map(|(c, p)| upsample(frame, c, p))
+        .collect();
+    let components = channels.len();
+    let mut samples = vec![0u16; frame.width * frame.height * components];
+    for (i, pixel) in samples.chunks_exact_mut(components).enumerate() {
+        for (sample, channel) in pixel.iter_mut().zip(&channels) {
+            *sample = channel[i];
+        }
+    }
+    Decoded {
+        width: frame.width,
+        height: frame.height,
+        components,
+        ycbcr,
+        max: frame.precision.max as u16,
+        samples,
     }
 }
 
@@ -776,7 +1088,7 @@ mod tests {
 
     /// The JPEG stream of a fixture: 131x97, a restart marker every three blocks.
     fn restarts_stream() -> Vec<u8> {
-        let file = include_bytes!("../tests/fixtures/jpeg12/ct-restarts.dcm");
+        let file = include_bytes!("../tests/fixtures/jpeg/ct-restarts.dcm");
         let start = file
             .windows(3)
             .position(|w| w == [0xFF, 0xD8, 0xFF])
@@ -789,7 +1101,7 @@ mod tests {
     fn the_fixture_decodes_and_says_it_is_12_bit() {
         let stream = restarts_stream();
         assert_eq!(sequential_precision(&stream), Some(12));
-        let image = decode(&stream, 131, 97).unwrap();
+        let image = decode(&stream, 131, 97, Unmarked::YCbCr).unwrap();
         assert_eq!(
             (image.width, image.height, image.samples.len()),
             (131, 97, 131 * 97)
@@ -799,7 +1111,7 @@ mod tests {
     #[test]
     fn a_stream_cut_short_is_refused_in_the_block_where_it_stops() {
         let stream = restarts_stream();
-        let error = decode(&stream[..stream.len() / 2], 131, 97).unwrap_err();
+        let error = decode(&stream[..stream.len() / 2], 131, 97, Unmarked::YCbCr).unwrap_err();
         assert!(
             matches!(&error, JpegError::Truncated(text) | JpegError::Malformed(text) if text.contains("block")),
             "{error}"
@@ -808,7 +1120,7 @@ mod tests {
 
     #[test]
     fn a_frame_of_another_size_than_the_images_is_refused_before_decoding() {
-        let error = decode(&restarts_stream(), 130, 97).unwrap_err();
+        let error = decode(&restarts_stream(), 130, 97, Unmarked::YCbCr).unwrap_err();
         assert_eq!(
             error.to_string(),
             "the JPEG stream is malformed: the frame is 131x97, the image 130x97"
@@ -816,20 +1128,24 @@ mod tests {
     }
 
     #[test]
-    fn progressive_and_colour_frames_are_refused_by_name() {
+    fn progressive_and_four_component_frames_are_refused_by_name() {
         let mut stream = restarts_stream();
         let sof = stream.windows(2).position(|w| w == [0xFF, SOF1]).unwrap();
         stream[sof + 1] = 0xC2;
         assert_eq!(sequential_precision(&stream), None);
         assert_eq!(
-            decode(&stream, 131, 97).unwrap_err().to_string(),
-            "progressive JPEG is not read (medxr decodes greyscale sequential 12-bit JPEG)"
+            decode(&stream, 131, 97, Unmarked::YCbCr)
+                .unwrap_err()
+                .to_string(),
+            "progressive JPEG is not read (medxr decodes sequential DCT JPEG of 1 or 3 components)"
         );
         let mut stream = restarts_stream();
-        stream[sof + 9] = 3;
+        stream[sof + 9] = 4;
         assert_eq!(
-            decode(&stream, 131, 97).unwrap_err().to_string(),
-            "12-bit JPEG of 3 components is not read (medxr decodes greyscale sequential 12-bit JPEG)"
+            decode(&stream, 131, 97, Unmarked::YCbCr)
+                .unwrap_err()
+                .to_string(),
+            "JPEG of 4 components is not read (medxr decodes sequential DCT JPEG of 1 or 3 components)"
         );
     }
 
@@ -840,20 +1156,28 @@ mod tests {
         // Overwrite the marker with a stuffed 0xFF and a zero byte: data, no marker.
         stream[rst + 1] = 0x00;
         assert_eq!(
-            decode(&stream, 131, 97).unwrap_err().to_string(),
+            decode(&stream, 131, 97, Unmarked::YCbCr)
+                .unwrap_err()
+                .to_string(),
             "the JPEG stream is malformed: no restart marker 0 before block 3"
         );
     }
 
     #[test]
     fn the_range_limit_is_libjpegs_table() {
-        assert_eq!(range_limit(0), 2048);
-        assert_eq!(range_limit(2047), 4095);
-        assert_eq!(range_limit(2048), 4095);
-        assert_eq!(range_limit(-1), 2047);
-        assert_eq!(range_limit(-2048), 0);
-        assert_eq!(range_limit(-2049), 0);
+        let limit = |x| Precision::TWELVE.limit(x);
+        assert_eq!(limit(0), 2048);
+        assert_eq!(limit(2047), 4095);
+        assert_eq!(limit(2048), 4095);
+        assert_eq!(limit(-1), 2047);
+        assert_eq!(limit(-2048), 0);
+        assert_eq!(limit(-2049), 0);
         // Far out of range it wraps as libjpeg's table does.
-        assert_eq!(range_limit(16384), 2048);
+        assert_eq!(limit(16384), 2048);
+        let limit = |x| Precision::EIGHT.limit(x);
+        assert_eq!(
+            (limit(-129), limit(-128), limit(0), limit(127), limit(128)),
+            (0, 0, 128, 255, 255)
+        );
     }
 }
