@@ -1,11 +1,12 @@
-//! Virtual resection and drilling: a burr (a sphere of a chosen radius) moved along a stroke removes
-//! what it sweeps from the volume's grid. Each voxel is sampled at 4 x 4 x 4 points, so the
+//! Virtual resection and drilling: a burr (a sphere of a chosen radius) moved along a stroke, or a
+//! blade (a thin rectangle reaching into the tissue from its tip) swept by the hand, removes what
+//! it sweeps from the volume's grid. Each voxel is sampled at 4 x 4 x 4 points, so the
 //! removed volume is measured to a fraction of a voxel (what a coarse CT's whole voxels would
 //! miss by 10 % for a 5 mm burr), and a voxel counts as removed for display once more than half
 //! of it is. Voxels of a protected structure stay and are reported as contact. Each stroke is
 //! undone and redone whole, and the removed volume is reported in ml per structure.
 
-use glam::DVec3;
+use glam::{DMat3, DQuat, DVec3};
 use medxr_volume::Geometry;
 use std::collections::HashMap;
 
@@ -41,6 +42,86 @@ pub enum ResectError {
     NotFinite(usize),
     #[error("the protected mask has {got} voxels; the grid has {expected}")]
     ProtectedSize { got: usize, expected: usize },
+    #[error("the blade's depth, width and thickness ({0:?} mm) must be finite and positive")]
+    BladeSize([f64; 3]),
+    #[error("the blade's pose is not finite, or its directions are not perpendicular unit vectors")]
+    BladePose,
+}
+
+/// Where a blade is, in LPS mm: its tip, the direction it reaches into the tissue from there
+/// (`along`) and the direction its edge runs (`across`); both unit vectors, perpendicular.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BladePose {
+    pub tip: DVec3,
+    pub along: DVec3,
+    pub across: DVec3,
+}
+
+impl BladePose {
+    fn is_valid(&self) -> bool {
+        let unit = |v: DVec3| (v.length() - 1.0).abs() < 1e-6;
+        self.tip.is_finite()
+            && unit(self.along)
+            && unit(self.across)
+            && self.along.dot(self.across).abs() < 1e-6
+    }
+
+    /// The pose's frame: along, across and their normal as the columns of a rotation.
+    fn rotation(&self) -> DQuat {
+        DQuat::from_mat3(&DMat3::from_cols(
+            self.along,
+            self.across,
+            self.along.cross(self.across),
+        ))
+    }
+
+    /// The pose a fraction `t` of the way from `self` to `to` (tip straight, turn shortest).
+    fn towards(&self, to: &Self, t: f64) -> Self {
+        let turn = self.rotation().slerp(to.rotation(), t);
+        Self {
+            tip: self.tip.lerp(to.tip, t),
+            along: turn * DVec3::X,
+            across: turn * DVec3::Y,
+        }
+    }
+}
+
+/// A blade's size in mm: how far it reaches from the tip, how wide its edge is, and how thick it
+/// is (the width of the cut it leaves).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Blade {
+    pub depth_mm: f64,
+    pub width_mm: f64,
+    pub thickness_mm: f64,
+}
+
+impl Blade {
+    /// The signed distance (mm, negative inside) from `p` to the blade at `pose`: a box from the
+    /// tip to `depth_mm` along, `width_mm` across, centred on the tip across and through.
+    fn distance(&self, pose: &BladePose, p: DVec3) -> f64 {
+        let d = p - pose.tip;
+        let normal = pose.along.cross(pose.across);
+        let half = DVec3::new(self.depth_mm, self.width_mm, self.thickness_mm) / 2.0;
+        let local = DVec3::new(
+            d.dot(pose.along) - half.x,
+            d.dot(pose.across),
+            d.dot(normal),
+        );
+        let q = local.abs() - half;
+        q.max(DVec3::ZERO).length() + q.max_element().min(0.0)
+    }
+
+    /// The corners of the blade at `pose`, for its bounding box.
+    fn corners(&self, pose: &BladePose) -> [DVec3; 8] {
+        let normal = pose.along.cross(pose.across);
+        std::array::from_fn(|n| {
+            let sign = |bit: usize| if n >> bit & 1 == 1 { 0.5 } else { -0.5 };
+            pose.tip
+                + pose.along * self.depth_mm * (sign(0) + 0.5)
+                + pose.across * self.width_mm * sign(1)
+                + normal * self.thickness_mm * sign(2)
+        })
+    }
 }
 
 /// What has been removed from a volume, stroke by stroke.
@@ -138,14 +219,7 @@ impl Resection {
         if let Some(n) = points.iter().position(|p| !p.is_finite()) {
             return Err(ResectError::NotFinite(n));
         }
-        if let Some(mask) = protected
-            && mask.len() != self.removed.len()
-        {
-            return Err(ResectError::ProtectedSize {
-                got: mask.len(),
-                expected: self.removed.len(),
-            });
-        }
+        self.check_protected(protected)?;
         let segments: Vec<(DVec3, DVec3)> = if points.len() == 1 {
             vec![(points[0], points[0])]
         } else {
@@ -153,10 +227,88 @@ impl Resection {
         };
         let mut swept: HashMap<usize, u64> = HashMap::new();
         for (a, b) in segments {
-            for (n, bits) in self.samples_near(a, b, radius_mm) {
+            let reach = DVec3::splat(radius_mm);
+            let ab = b - a;
+            let length2 = ab.length_squared();
+            let distance = |p: DVec3| {
+                let t = if length2 > 0.0 {
+                    ((p - a).dot(ab) / length2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                p.distance(a + ab * t) - radius_mm
+            };
+            for (n, bits) in self.samples_within(a.min(b) - reach, a.max(b) + reach, distance) {
                 *swept.entry(n).or_default() |= bits;
             }
         }
+        Ok(self.remove(swept, protected, merge))
+    }
+
+    /// The blade moved from `from` to `to` (one frame of a cut; `from == to` for where it starts),
+    /// removing what it passes through, except in the voxels `protected` marks. With `extend`
+    /// the cut is part of the last stroke (undone and redone with it), as a blade held down while
+    /// it moves is; else it starts a stroke and clears what was undone.
+    pub fn cut(
+        &mut self,
+        from: &BladePose,
+        to: &BladePose,
+        blade: &Blade,
+        protected: Option<&[bool]>,
+        extend: bool,
+    ) -> Result<StrokeReport, ResectError> {
+        let size = [blade.depth_mm, blade.width_mm, blade.thickness_mm];
+        if !size.iter().all(|v| v.is_finite() && *v > 0.0) {
+            return Err(ResectError::BladeSize(size));
+        }
+        if !(from.is_valid() && to.is_valid()) {
+            return Err(ResectError::BladePose);
+        }
+        self.check_protected(protected)?;
+        // Poses close enough that each one's blade overlaps the last's: no corner moves more
+        // than half the thickness from one to the next.
+        let (a, b) = (blade.corners(from), blade.corners(to));
+        let travel = a
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| p.distance(*q))
+            .fold(0.0, f64::max);
+        let steps = ((travel / (blade.thickness_mm / 2.0)).ceil() as usize).clamp(1, 10_000);
+        let mut swept: HashMap<usize, u64> = HashMap::new();
+        for step in 0..=steps {
+            let pose = from.towards(to, step as f64 / steps as f64);
+            let corners = blade.corners(&pose);
+            let lo = corners.iter().copied().fold(DVec3::INFINITY, DVec3::min);
+            let hi = corners
+                .iter()
+                .copied()
+                .fold(DVec3::NEG_INFINITY, DVec3::max);
+            for (n, bits) in self.samples_within(lo, hi, |p| blade.distance(&pose, p)) {
+                *swept.entry(n).or_default() |= bits;
+            }
+        }
+        let merge = extend && !self.done.is_empty();
+        Ok(self.remove(swept, protected, merge))
+    }
+
+    fn check_protected(&self, protected: Option<&[bool]>) -> Result<(), ResectError> {
+        match protected {
+            Some(mask) if mask.len() != self.removed.len() => Err(ResectError::ProtectedSize {
+                got: mask.len(),
+                expected: self.removed.len(),
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// Removes the `swept` samples (by voxel), except in protected voxels, as one stroke or as
+    /// part of the last (`merge`).
+    fn remove(
+        &mut self,
+        swept: HashMap<usize, u64>,
+        protected: Option<&[bool]>,
+        merge: bool,
+    ) -> StrokeReport {
         let mut changes = Vec::new();
         let mut contact = 0;
         let mut new_samples = 0u32;
@@ -192,7 +344,7 @@ impl Resection {
             _ => self.done.push(changes),
         }
         self.undone.clear();
-        Ok(report)
+        report
     }
 
     /// The index box of the voxels `voxels` (linear indices); None for none.
@@ -232,40 +384,45 @@ impl Resection {
         self.box_of(flipped)
     }
 
-    /// The voxels (linear indices) with samples within `radius` of the segment a-b, and which.
-    fn samples_near(&self, a: DVec3, b: DVec3, radius: f64) -> Vec<(usize, u64)> {
+    /// The voxels (linear indices) reaching into the box `lo`..`hi` with samples where
+    /// `distance` (a signed distance in mm, negative inside a shape within the box) is not
+    /// positive, and which samples. A voxel whose centre is farther from the surface than its
+    /// half diagonal is wholly in or out, without sampling.
+    fn samples_within(
+        &self,
+        lo: DVec3,
+        hi: DVec3,
+        distance: impl Fn(DVec3) -> f64,
+    ) -> Vec<(usize, u64)> {
         let g = &self.geometry;
-        // The segment's box grown by the radius: every sample inside lies in a voxel it reaches.
-        let reach = DVec3::splat(radius);
-        let Some([ri, rj, rk]) = g.index_ranges_of_box(a.min(b) - reach, a.max(b) + reach) else {
+        let Some([ri, rj, rk]) = g.index_ranges_of_box(lo, hi) else {
             return Vec::new();
         };
+        let half_diagonal = g.spacing.length() / 2.0;
         let offset = |s: usize| (s as f64 + 0.5) / SAMPLES as f64 - 0.5;
-        let ab = b - a;
-        let length2 = ab.length_squared();
-        let inside = |p: DVec3| {
-            let t = if length2 > 0.0 {
-                ((p - a).dot(ab) / length2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            p.distance_squared(a + ab * t) <= radius * radius
-        };
         let mut found = Vec::new();
         for k in rk {
             for j in rj.clone() {
                 for i in ri.clone() {
-                    let mut bits = 0u64;
-                    for s in 0..SAMPLES * SAMPLES * SAMPLES {
-                        let index = DVec3::new(
-                            i as f64 + offset(s % SAMPLES),
-                            j as f64 + offset(s / SAMPLES % SAMPLES),
-                            k as f64 + offset(s / (SAMPLES * SAMPLES)),
-                        );
-                        if inside(g.index_to_lps(index)) {
-                            bits |= 1 << s;
+                    let centre = distance(g.index_to_lps(DVec3::new(i as f64, j as f64, k as f64)));
+                    let bits = if centre > half_diagonal {
+                        0
+                    } else if centre < -half_diagonal {
+                        u64::MAX >> (64 - ALL_SAMPLES)
+                    } else {
+                        let mut bits = 0u64;
+                        for s in 0..SAMPLES * SAMPLES * SAMPLES {
+                            let index = DVec3::new(
+                                i as f64 + offset(s % SAMPLES),
+                                j as f64 + offset(s / SAMPLES % SAMPLES),
+                                k as f64 + offset(s / (SAMPLES * SAMPLES)),
+                            );
+                            if distance(g.index_to_lps(index)) <= 0.0 {
+                                bits |= 1 << s;
+                            }
                         }
-                    }
+                        bits
+                    };
                     if bits != 0 {
                         found.push((g.linear_index(i, j, k), bits));
                     }
@@ -462,6 +619,117 @@ mod tests {
         assert_eq!(gone, report.removed_voxels);
         // Nothing more to take: no box.
         assert_eq!(cut.stroke(&[DVec3::ZERO], 3.0, None).unwrap().changed, None);
+    }
+
+    fn blade() -> Blade {
+        Blade {
+            depth_mm: 10.0,
+            width_mm: 20.0,
+            thickness_mm: 1.0,
+        }
+    }
+
+    #[test]
+    fn a_blade_swept_through_its_normal_removes_the_slab_it_passes_and_undo_takes_it_back() {
+        // A 10 x 20 mm blade reaching down -z from z = 5, its edge along y, moved 12 mm along x
+        // in three frames of one stroke: a 10 x 20 x (12 + 1) mm slab.
+        let mut cut = Resection::new(&grid(0.5));
+        let at = |x: f64| BladePose {
+            tip: DVec3::new(x, 0.13, 5.0),
+            along: -DVec3::Z,
+            across: DVec3::Y,
+        };
+        let mut removed = 0.0;
+        for (n, x) in [-6.0, -2.0, 2.0, 6.0].windows(2).enumerate() {
+            removed += cut
+                .cut(&at(x[0]), &at(x[1]), &blade(), None, n > 0)
+                .unwrap()
+                .removed_ml;
+        }
+        let analytic = 10.0 * 20.0 * 13.0 / 1000.0;
+        assert!(
+            (removed / analytic - 1.0).abs() < 0.01,
+            "{removed} vs {analytic}"
+        );
+        assert!((cut.removed_ml() - removed).abs() < 1e-12);
+        // Nothing above the tip, below its reach, or past its edge.
+        let g = cut.geometry.clone();
+        let gone = |p: DVec3| {
+            let i = g.lps_to_index(p).round();
+            cut.removed()[g.linear_index(i.x as usize, i.y as usize, i.z as usize)]
+        };
+        assert!(gone(DVec3::new(0.0, 0.0, 0.0)) && gone(DVec3::new(6.0, 9.5, -4.5)));
+        assert!(!gone(DVec3::new(0.0, 0.0, 6.0)) && !gone(DVec3::new(0.0, 0.0, -6.0)));
+        assert!(!gone(DVec3::new(0.0, 11.0, 0.0)) && !gone(DVec3::new(7.5, 0.0, 0.0)));
+        // One stroke: undone whole.
+        assert!(cut.undo().is_some());
+        assert_eq!(cut.removed_ml(), 0.0);
+        assert!(cut.undo().is_none());
+    }
+
+    #[test]
+    fn a_blade_drawn_along_its_edge_leaves_a_kerf_and_a_turning_blade_sweeps_a_fan() {
+        let mut cut = Resection::new(&grid(0.5));
+        let pose = |x: f64| BladePose {
+            tip: DVec3::new(x, 0.13, 5.0),
+            along: -DVec3::Z,
+            across: DVec3::X,
+        };
+        let kerf = cut
+            .cut(&pose(-10.0), &pose(10.0), &blade(), None, false)
+            .unwrap();
+        // 10 deep, 20 + 20 long, 1 thick.
+        let analytic = 10.0 * 40.0 * 1.0 / 1000.0;
+        assert!(
+            (kerf.removed_ml / analytic - 1.0).abs() < 0.02,
+            "{} vs {analytic}",
+            kerf.removed_ml
+        );
+        // Turned a quarter about its own reach (z) with the tip still: the two quarter discs its
+        // edge sweeps, and the outer halves of its thickness where it starts and ends, all
+        // `depth` deep: (pi 10^2 / 2 + 4 x 10 x 0.5) x 10 mm^3.
+        let mut turn = Resection::new(&grid(0.5));
+        let start = BladePose {
+            tip: DVec3::new(0.1, 0.13, 5.0),
+            along: -DVec3::Z,
+            across: DVec3::X,
+        };
+        let end = BladePose {
+            across: DVec3::Y,
+            ..start
+        };
+        let fan = turn
+            .cut(&start, &end, &blade(), None, false)
+            .unwrap()
+            .removed_ml;
+        let analytic = (std::f64::consts::PI * 100.0 / 2.0 + 20.0) * 10.0 / 1000.0;
+        assert!((fan / analytic - 1.0).abs() < 0.01, "{fan} vs {analytic}");
+    }
+
+    #[test]
+    fn a_blade_of_no_size_or_a_skewed_pose_is_refused() {
+        let mut cut = Resection::new(&grid(1.0));
+        let pose = BladePose {
+            tip: DVec3::ZERO,
+            along: DVec3::Z,
+            across: DVec3::X,
+        };
+        let thin = Blade {
+            thickness_mm: 0.0,
+            ..blade()
+        };
+        assert_eq!(
+            cut.cut(&pose, &pose, &thin, None, false),
+            Err(ResectError::BladeSize([10.0, 20.0, 0.0]))
+        );
+        let skewed = BladePose {
+            across: DVec3::new(1.0, 0.0, 1.0).normalize(),
+            ..pose
+        };
+        assert_eq!(
+            cut.cut(&pose, &skewed, &blade(), None, false),
+            Err(ResectError::BladePose)
+        );
     }
 
     #[test]
