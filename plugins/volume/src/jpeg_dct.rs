@@ -597,6 +597,11 @@ impl Huffman {
             if count > 0 {
                 offset[length as usize] = k as i32 - code as i32;
                 for _ in 0..count {
+                    if code >= 1 << length {
+                        return Err(JpegError::Malformed(
+                            "a Huffman table with too many codes".into(),
+                        ));
+                    }
                     if length <= LOOKUP_BITS {
                         let shift = LOOKUP_BITS - length;
                         for fill in 0..1u32 << shift {
@@ -1095,6 +1100,22 @@ mod tests {
             .unwrap();
         let end = file.windows(2).rposition(|w| w == [0xFF, 0xD9]).unwrap() + 2;
         file[start..end].to_vec()
+    }
+
+    #[test]
+    fn a_huffman_table_with_more_codes_than_its_lengths_allow_is_refused() {
+        // Found by the jpeg_dct target: three 1-bit codes filled past the look-up table.
+        let mut counts = [0u8; 16];
+        counts[0] = 3;
+        assert!(matches!(
+            Huffman::new(&counts, &[0, 1, 2]),
+            Err(JpegError::Malformed(_))
+        ));
+        // Two 1-bit codes leave no room for longer ones, and the all-ones code is reserved.
+        counts[0] = 2;
+        assert!(Huffman::new(&counts, &[0, 1]).is_err());
+        counts[0] = 1;
+        assert!(Huffman::new(&counts, &[0]).is_ok());
     }
 
     #[test]
