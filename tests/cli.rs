@@ -2569,6 +2569,30 @@ fn the_shipped_biopsy_path_reaches_the_tumour_and_keeps_its_analytic_distance_fr
 }
 
 #[test]
+fn the_shipped_blade_cut_removes_its_slab_from_the_tumour_alone() {
+    let out = replay_rehearsal("blade-tumour.json");
+    let cuts: Vec<&str> = out.lines().filter(|l| l.contains("cut of")).collect();
+    assert_eq!(cuts.len(), 1, "{out}");
+    // 12.5 x 7.5 x 6.25 mm, its faces between the phantom's voxel samples: the slab exactly.
+    let ml = number_after(cuts[0], "blade:");
+    assert!((ml - 0.5859).abs() < 0.0006, "{}", cuts[0]);
+    assert!(
+        !cuts[0].contains("protected"),
+        "the lung is never reached: {}",
+        cuts[0]
+    );
+    let structures: Vec<&str> = out
+        .lines()
+        .filter(|l| l.trim_start().starts_with(|c: char| c.is_alphabetic()) && l.contains(" ml ("))
+        .collect();
+    assert_eq!(structures.len(), 1, "{out}");
+    assert!(
+        structures[0].trim_start().starts_with("tumour: 0.586 ml"),
+        "{out}"
+    );
+}
+
+#[test]
 fn the_shipped_burr_resection_removes_each_passes_capsule_from_the_tumour_alone() {
     let out = replay_rehearsal("burr-tumour.json");
     let strokes: Vec<&str> = out.lines().filter(|l| l.contains("stroke of")).collect();

@@ -1394,6 +1394,82 @@ fn the_viewers_burr_writes_only_the_changed_box_into_the_volume_texture_and_show
 }
 
 #[test]
+fn the_viewers_blade_cuts_a_slab_through_the_chest_wall_as_the_resection_alone_does() {
+    use medxr::scene::rehearsal::Rehearsal;
+    use medxr::scene::tools::ToolState;
+    use medxr_gestures::tools::{Hand, ToolEvent};
+    use medxr_rehearsal::resect::{Blade, BladePose, Resection};
+    let options = RenderOptions {
+        style: VolumeStyle {
+            preset: Some(Preset::CtSoftTissue),
+            ..VolumeStyle::rendered(Mode::Dvr)
+        },
+        frame: Some((DVec3::new(25.0, -95.0, -15.0), 40.0)),
+        ..RenderOptions::slices(128, StandardView::Anterior, ProjectionKind::Ortho)
+    };
+    let mut renderer =
+        medxr::headless::HeadlessRenderer::new(phantom_volume(), &options).expect("renderer");
+    let before = renderer.capture(None).unwrap();
+    // A blade held upright from in front of the skin, reaching 40 mm back into the chest, swept
+    // 30 mm to the patient's left frame by frame, as the tools report it.
+    renderer.world_mut().insert_resource(ToolState::default());
+    let blade = Blade {
+        depth_mm: 40.0,
+        width_mm: 24.0,
+        thickness_mm: 2.0,
+    };
+    let poses: Vec<BladePose> = (0..=15)
+        .map(|n| BladePose {
+            tip: DVec3::new(10.0 + 2.0 * n as f64, -135.0, -15.0),
+            along: DVec3::Y,
+            across: DVec3::Z,
+        })
+        .collect();
+    {
+        let world = renderer.world_mut();
+        world.resource_mut::<Rehearsal>().blade = blade;
+        let mut desk = world.resource_mut::<ToolState>();
+        desk.rehearsal_events
+            .extend(poses.iter().map(|p| ToolEvent::Bladed {
+                hand: Hand::Right,
+                tip: p.tip,
+                along: p.along,
+                across: p.across,
+            }));
+        desk.rehearsal_events
+            .push(ToolEvent::BladeLifted { hand: Hand::Right });
+    }
+    let after = renderer.capture(None).unwrap();
+    // The same cut made by the resection alone, its volume uploaded whole.
+    let mut cut = Resection::new(&phantom_volume().geometry);
+    cut.cut(&poses[0], &poses[0], &blade, None, false).unwrap();
+    for pair in poses.windows(2) {
+        cut.cut(&pair[0], &pair[1], &blade, None, true).unwrap();
+    }
+    let desk = renderer.world_mut().resource::<ToolState>();
+    let viewer_cut = &desk.cut.as_ref().unwrap().resection;
+    assert!((viewer_cut.removed_ml() - cut.removed_ml()).abs() < 1e-9);
+    // The slab, all inside the phantom's grid: 40 mm deep, 24 wide, 30 + 2 mm along x.
+    assert!(
+        (cut.removed_ml() - 40.0 * 24.0 * 32.0 / 1000.0).abs() < 0.05 * 30.72,
+        "{} ml",
+        cut.removed_ml()
+    );
+    let whole = render_frame(resected(&cut), &options).expect("gpu render");
+    let (mean, p99) = difference(&after.rgba, &whole.rgba);
+    println!("blade, in place vs whole upload: mean {mean:.3}/255, 99th percentile {p99}/255");
+    assert!(
+        mean < 0.05 && p99 <= 1,
+        "mean {mean}, 99th percentile {p99}"
+    );
+    let inside = DVec3::new(25.0, -110.0, -15.0);
+    assert_ne!(after.pixel_at_lps(inside), before.pixel_at_lps(inside));
+    // The frames of one held blade are one stroke: one undo takes it all back.
+    let mut undone = cut.clone();
+    assert!(undone.undo().is_some() && undone.removed_ml() == 0.0);
+}
+
+#[test]
 fn a_burr_stroke_opens_the_slices_the_isosurface_and_the_segment_surfaces_where_it_cut() {
     use bevy::prelude::{ChildOf, Color, Entity, With};
     use medxr::scene::tools::ToolState;

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Write the three rehearsal recordings of the embedded phantom: a biopsy path, a burr resection
-of the tumour and a screw placed in a vertebra. Each is a right controller moving at 90 Hz, as a
+"""Write the four rehearsal recordings of the embedded phantom: a biopsy path, a burr resection
+of the tumour, a blade's cut through it and a screw placed in a vertebra. Each is a right controller moving at 90 Hz, as a
 headset samples it, with the scene at its default placement (LPS mm to world metres:
 x, z, -y over 1000). Run from this folder; the recordings are deterministic."""
 
@@ -121,6 +121,23 @@ def resection():
         "burr", {"burr_diameter_mm": 5.0, "protect": ["lung"]}, f)
 
 
+def blade():
+    # A 7.5 mm deep, 6.25 mm wide, 1 mm thick blade held level (it reaches along the
+    # controller's aim, +y posterior; its edge runs along the controller's up, +z), drawn
+    # 11.5 mm along x through the tumour: a 12.5 x 7.5 x 6.25 mm slab (0.586 ml), every corner
+    # within the tumour. Its faces lie midway between the phantom's voxel samples (4 a voxel
+    # edge), so that the sampled volume is the slab's own.
+    a, b = [-86.6875, -4.0625, 40.0], [-75.1875, -4.0625, 40.0]
+    f = Frames()
+    f.hold(0.1, at_lps=a)
+    f.move(a, b, 0.5, trigger=1.0)
+    f.hold(0.1, at_lps=b)
+    return recording(
+        "A cut through the phantom's tumour with a 7.5 x 6.25 x 1 mm blade reaching posterior, "
+        "drawn 11.5 mm along x, the lung protected.",
+        "blade", {"blade_mm": [7.5, 6.25, 1.0], "protect": ["lung"]}, f)
+
+
 def screw():
     # The 4.5 x 40 mm screw, lying beside the patient's left flank, grabbed at its centre and
     # carried to a vertebral body at z = 17.5 mm (mid-way between its end plates): tip 1 mm
@@ -152,7 +169,8 @@ def screw():
                              "translation": start_tip}}, f)
 
 
-for name, make in (("biopsy-path", biopsy), ("burr-tumour", resection), ("screw-vertebra", screw)):
+for name, make in (("biopsy-path", biopsy), ("burr-tumour", resection), ("blade-tumour", blade),
+                   ("screw-vertebra", screw)):
     with open(f"{name}.json", "w") as out:
         json.dump(make(), out, indent=1)
         out.write("\n")

@@ -6,6 +6,7 @@ use glam::DVec3;
 use medxr_gestures::record::Recording;
 use medxr_gestures::tools::{Handle, ToolEvent};
 use medxr_rehearsal::implant::{Pose, contacts, model_centre, placed};
+use medxr_rehearsal::resect::{Blade, BladePose, StrokeReport};
 use medxr_rehearsal::trajectory::Trajectory;
 
 pub fn run(args: ReplayArgs) -> Result<(), String> {
@@ -89,6 +90,8 @@ struct Rehearsing {
     protected: Option<Vec<bool>>,
     cut: medxr_rehearsal::resect::Resection,
     stroke: Vec<DVec3>,
+    blade: Blade,
+    blade_poses: Vec<BladePose>,
     paths: usize,
     implant: Option<Implant>,
 }
@@ -168,9 +171,59 @@ impl Rehearsing {
             protected,
             cut: medxr_rehearsal::resect::Resection::new(geometry),
             stroke: Vec::new(),
+            blade: match setup.blade_mm {
+                None => Blade::DEFAULT,
+                Some([depth_mm, width_mm, thickness_mm]) => Blade {
+                    depth_mm: positive(Some(depth_mm), 0.0, "blade depth")?,
+                    width_mm: positive(Some(width_mm), 0.0, "blade width")?,
+                    thickness_mm: positive(Some(thickness_mm), 0.0, "blade thickness")?,
+                },
+            },
+            blade_poses: Vec::new(),
             paths: 0,
             implant,
         })
+    }
+
+    fn removed_per_structure(&self) -> Option<Vec<(String, f64)>> {
+        self.structures
+            .as_ref()
+            .map(|map| medxr_rehearsal::structures::removed_per_structure(&self.cut, map))
+    }
+
+    /// A stroke's lines: what removed it, the volume removed, contact with protected
+    /// structures, and what each structure lost since `before`.
+    fn stroke_lines(
+        &self,
+        what: String,
+        report: &StrokeReport,
+        before: Option<Vec<(String, f64)>>,
+    ) -> Vec<String> {
+        let mut lines = vec![format!(
+            "{what}: {:.3} ml removed, {:.3} ml in all{}",
+            report.removed_ml,
+            self.cut.removed_ml(),
+            if report.protected_contact > 0 {
+                format!(
+                    "; touched protected structures at {} voxels, which stay",
+                    report.protected_contact
+                )
+            } else {
+                String::new()
+            }
+        )];
+        if let (Some(after), Some(before)) = (self.removed_per_structure(), before) {
+            for (name, ml) in after {
+                let was = before
+                    .iter()
+                    .find(|(n, _)| *n == name)
+                    .map_or(0.0, |(_, ml)| *ml);
+                if ml > was {
+                    lines.push(format!("  {name}: {:.3} ml ({ml:.3} ml in all)", ml - was));
+                }
+            }
+        }
+        lines
     }
 
     /// Where a hand can take hold of the implant: the centre of its model's box, placed.
@@ -228,10 +281,7 @@ impl Rehearsing {
             }
             ToolEvent::BurrLifted { .. } if !self.stroke.is_empty() => {
                 let points = std::mem::take(&mut self.stroke);
-                let before = self
-                    .structures
-                    .as_ref()
-                    .map(|map| medxr_rehearsal::structures::removed_per_structure(&self.cut, map));
+                let before = self.removed_per_structure();
                 let report = self
                     .cut
                     .stroke(
@@ -240,35 +290,57 @@ impl Rehearsing {
                         self.protected.as_deref(),
                     )
                     .map_err(|e| format!("burr stroke: {e}"))?;
-                let mut lines = vec![format!(
-                    "stroke of {} dabs with a {:.1} mm burr: {:.3} ml removed, {:.3} ml in all{}",
-                    points.len(),
-                    self.burr_diameter_mm,
-                    report.removed_ml,
-                    self.cut.removed_ml(),
-                    if report.protected_contact > 0 {
-                        format!(
-                            "; touched protected structures at {} voxels, which stay",
-                            report.protected_contact
-                        )
-                    } else {
-                        String::new()
-                    }
-                )];
-                if let (Some(map), Some(before)) = (&self.structures, before) {
-                    for (name, ml) in
-                        medxr_rehearsal::structures::removed_per_structure(&self.cut, map)
-                    {
-                        let was = before
-                            .iter()
-                            .find(|(n, _)| *n == name)
-                            .map_or(0.0, |(_, ml)| *ml);
-                        if ml > was {
-                            lines.push(format!("  {name}: {:.3} ml ({ml:.3} ml in all)", ml - was));
-                        }
-                    }
+                self.stroke_lines(
+                    format!(
+                        "stroke of {} dabs with a {:.1} mm burr",
+                        points.len(),
+                        self.burr_diameter_mm
+                    ),
+                    &report,
+                    before,
+                )
+            }
+            ToolEvent::Bladed {
+                tip, along, across, ..
+            } => {
+                self.blade_poses.push(BladePose {
+                    tip: *tip,
+                    along: *along,
+                    across: *across,
+                });
+                Vec::new()
+            }
+            ToolEvent::BladeLifted { .. } if !self.blade_poses.is_empty() => {
+                let poses = std::mem::take(&mut self.blade_poses);
+                let before = self.removed_per_structure();
+                let mut removed = StrokeReport {
+                    removed_voxels: 0,
+                    removed_ml: 0.0,
+                    protected_contact: 0,
+                    changed: None,
+                };
+                let steps = std::iter::once((poses[0], poses[0]))
+                    .chain(poses.windows(2).map(|w| (w[0], w[1])));
+                for (n, (from, to)) in steps.enumerate() {
+                    let report = self
+                        .cut
+                        .cut(&from, &to, &self.blade, self.protected.as_deref(), n > 0)
+                        .map_err(|e| format!("blade cut: {e}"))?;
+                    removed.removed_ml += report.removed_ml;
+                    removed.protected_contact += report.protected_contact;
                 }
-                lines
+                let b = &self.blade;
+                self.stroke_lines(
+                    format!(
+                        "cut of {} blade poses with a {:.2} x {:.2} x {:.2} mm blade",
+                        poses.len(),
+                        b.depth_mm,
+                        b.width_mm,
+                        b.thickness_mm
+                    ),
+                    &removed,
+                    before,
+                )
             }
             ToolEvent::HandleGrabbed { id: IMPLANT_HANDLE } => {
                 if let Some(implant) = &mut self.implant {

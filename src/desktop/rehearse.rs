@@ -92,6 +92,7 @@ fn rehearse_window(
             ui.horizontal(|ui| {
                 ui.selectable_value(&mut tool, Tool::Path, "path");
                 ui.selectable_value(&mut tool, Tool::Burr, "burr");
+                ui.selectable_value(&mut tool, Tool::Blade, "blade");
             });
             if tool != desk.tools.tool {
                 desk.tools.tool = tool;
@@ -214,9 +215,15 @@ fn rehearse_window(
                 rehearsal.follow = None;
             }
             ui.separator();
-            ui.strong("Burr");
-            ui.small("burr tool: Shift+drag over the volume; each drag is one stroke");
-            mm(ui, &mut rehearsal.burr_diameter_mm, 0.5..=50.0, "diameter");
+            ui.strong("Burr and blade");
+            ui.small("burr tool: Shift+drag over the volume; blade tool: Shift+drag cuts a slit along the drag, into the volume along the view; each drag is one stroke");
+            mm(ui, &mut rehearsal.burr_diameter_mm, 0.5..=50.0, "burr diameter");
+            ui.horizontal_wrapped(|ui| {
+                let blade = &mut rehearsal.blade;
+                mm(ui, &mut blade.depth_mm, 1.0..=100.0, "blade depth");
+                mm(ui, &mut blade.width_mm, 0.5..=100.0, "width");
+                mm(ui, &mut blade.thickness_mm, 0.2..=10.0, "thickness");
+            });
             if let Some(map) = map {
                 ui.horizontal_wrapped(|ui| {
                     ui.label("protect:");

@@ -12,7 +12,7 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use glam::DVec3;
 use medxr_gestures::tools::ToolEvent;
 use medxr_rehearsal::implant::{Contact, Pose, contacts, model_centre, placed};
-use medxr_rehearsal::resect::{IndexBox, Resection};
+use medxr_rehearsal::resect::{Blade, BladePose, IndexBox, Resection};
 use medxr_rehearsal::trajectory::{Clearance, TooClose, Trajectory};
 use medxr_rendering::plugin::{TexelBox, TexelEdits, VolumeTextures};
 use medxr_segmentation::LabelMap;
@@ -62,6 +62,9 @@ pub struct Rehearsal {
     planned_on: Option<Arc<Volume>>,
     /// The burr's last centre while select is held.
     pub burr_at: Option<DVec3>,
+    /// The blade's size, and where it was last while select is held.
+    pub blade: Blade,
+    pub blade_at: Option<BladePose>,
     protected: Option<Vec<bool>>,
     pub implant: Option<PlacedImplant>,
     /// The model the Load button places (the desktop puts the shipped screw here).
@@ -139,6 +142,8 @@ impl Default for Rehearsal {
             paths: Vec::new(),
             planned_on: None,
             burr_at: None,
+            blade: Blade::DEFAULT,
+            blade_at: None,
             protected: None,
             implant: None,
             model_path: String::new(),
@@ -150,6 +155,23 @@ impl Default for Rehearsal {
 }
 
 impl Rehearsal {
+    /// Whether a burr or blade stroke is under way (select held).
+    pub fn cutting(&self) -> bool {
+        self.burr_at.is_some() || self.blade_at.is_some()
+    }
+
+    /// The protected structures' mask for a stroke that starts now.
+    fn protect_for_stroke(&mut self, map: Option<&medxr_segmentation::LabelMap>) {
+        let mask = map
+            .filter(|_| !self.protect.is_empty())
+            .map(|m| medxr_rehearsal::structures::protected_mask(m, &self.protect))
+            .transpose();
+        self.protected = mask.unwrap_or_else(|e| {
+            self.say(format!("protect {e}"));
+            None
+        });
+    }
+
     pub fn say(&mut self, line: String) {
         self.status.push(line);
         let excess = self.status.len().saturating_sub(6);
@@ -167,6 +189,13 @@ impl Rehearsal {
         }
         if let Some(d) = setup.burr_diameter_mm {
             self.burr_diameter_mm = d;
+        }
+        if let Some([depth_mm, width_mm, thickness_mm]) = setup.blade_mm {
+            self.blade = Blade {
+                depth_mm,
+                width_mm,
+                thickness_mm,
+            };
         }
         self.protect = setup.protect;
         if let Some(recorded) = setup.implant {
@@ -276,6 +305,7 @@ pub fn apply_rehearsal_events(
         rehearsal.planned_on = Some(volume.clone());
         rehearsal.paths.clear();
         rehearsal.burr_at = None;
+        rehearsal.blade_at = None;
     }
     let map = editor
         .map
@@ -294,14 +324,7 @@ pub fn apply_rehearsal_events(
                 let radius = rehearsal.burr_diameter_mm / 2.0;
                 let starting = rehearsal.burr_at.is_none();
                 if starting {
-                    let mask = map
-                        .filter(|_| !rehearsal.protect.is_empty())
-                        .map(|m| medxr_rehearsal::structures::protected_mask(m, &rehearsal.protect))
-                        .transpose();
-                    rehearsal.protected = mask.unwrap_or_else(|e| {
-                        rehearsal.say(format!("protect {e}"));
-                        None
-                    });
+                    rehearsal.protect_for_stroke(map);
                 }
                 let from = rehearsal.burr_at.unwrap_or(lps);
                 // A burr sweeps from its last place to this one; one that jumps (the mouse's
@@ -335,8 +358,48 @@ pub fn apply_rehearsal_events(
                     Err(e) => rehearsal.say(format!("burr: {e}")),
                 }
             }
-            ToolEvent::BurrLifted { .. } => {
+            ToolEvent::Bladed {
+                tip, along, across, ..
+            } => {
+                let pose = BladePose { tip, along, across };
+                let starting = rehearsal.blade_at.is_none();
+                if starting {
+                    rehearsal.protect_for_stroke(map);
+                }
+                // As the burr: a blade that jumps (the mouse's hit moving onto a deeper surface)
+                // is set down there rather than dragged through what lies between.
+                let from = rehearsal
+                    .blade_at
+                    .filter(|last| last.tip.distance(tip) <= rehearsal.blade.depth_mm)
+                    .unwrap_or(pose);
+                let cut = &mut desk
+                    .cut
+                    .get_or_insert_with(|| Cut {
+                        resection: Resection::new(&volume.geometry),
+                        of: volume.clone(),
+                    })
+                    .resection;
+                let blade = rehearsal.blade;
+                let report = cut.cut(
+                    &from,
+                    &pose,
+                    &blade,
+                    rehearsal.protected.as_deref(),
+                    !starting,
+                );
+                rehearsal.blade_at = Some(pose);
+                match report {
+                    Ok(report) => {
+                        if let (Some(within), Ok(t)) = (&report.changed, textures.single()) {
+                            upload_box(cut, within, t, &edits);
+                        }
+                    }
+                    Err(e) => rehearsal.say(format!("blade: {e}")),
+                }
+            }
+            ToolEvent::BurrLifted { .. } | ToolEvent::BladeLifted { .. } => {
                 rehearsal.burr_at = None;
+                rehearsal.blade_at = None;
                 if let Some(cut) = &desk.cut {
                     rehearsal.say(format!(
                         "removed {:.3} ml in all",
@@ -359,7 +422,7 @@ fn share_cut(
     mut shared_revision: Local<Option<u64>>,
 ) {
     let Some(mut cut_away) = cut_away else { return };
-    if rehearsal.burr_at.is_some() {
+    if rehearsal.cutting() {
         return;
     }
     let cut = desk
@@ -524,7 +587,7 @@ fn follow_path(
 }
 
 /// Paths as lines (red where within the margin of a structure), their ends as dots, and the
-/// burr's sphere while it cuts.
+/// burr's sphere or the blade's outline while it cuts.
 pub fn draw_rehearsal(mut gizmos: Gizmos, rehearsal: Res<Rehearsal>) {
     let bevy = medxr_volume::lps_to_bevy;
     let (clear, near) = (Color::srgb(0.3, 0.9, 0.4), Color::srgb(1.0, 0.25, 0.2));
@@ -542,12 +605,26 @@ pub fn draw_rehearsal(mut gizmos: Gizmos, rehearsal: Res<Rehearsal>) {
             gizmos.sphere(Isometry3d::from_translation(bevy(end)), 0.002, clear);
         }
     }
+    let tool = Color::srgb(1.0, 0.6, 0.1);
     if let Some(at) = rehearsal.burr_at {
         gizmos.sphere(
             Isometry3d::from_translation(bevy(at)),
             (rehearsal.burr_diameter_mm / 2000.0) as f32,
-            Color::srgb(1.0, 0.6, 0.1),
+            tool,
         );
+    }
+    if let Some(pose) = rehearsal.blade_at {
+        let half_edge = pose.across * rehearsal.blade.width_mm / 2.0;
+        let reach = pose.along * rehearsal.blade.depth_mm;
+        let corners = [
+            pose.tip - half_edge,
+            pose.tip + half_edge,
+            pose.tip + half_edge + reach,
+            pose.tip - half_edge + reach,
+        ];
+        for (a, b) in corners.iter().zip(corners.iter().cycle().skip(1)) {
+            gizmos.line(bevy(*a), bevy(*b), tool);
+        }
     }
 }
 

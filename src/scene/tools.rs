@@ -332,11 +332,13 @@ pub(crate) fn feed(
                 ToolEvent::HandleGrabbed { .. } | ToolEvent::HandleReleased { .. } => {
                     desk.handle_events.push(event.clone());
                 }
-                ToolEvent::Burred { .. } => {
+                ToolEvent::Burred { .. } | ToolEvent::Bladed { .. } => {
                     desk.rehearsal_events.push(event);
                     continue;
                 }
-                ToolEvent::PathPlanned { .. } | ToolEvent::BurrLifted { .. } => {
+                ToolEvent::PathPlanned { .. }
+                | ToolEvent::BurrLifted { .. }
+                | ToolEvent::BladeLifted { .. } => {
                     desk.rehearsal_events.push(event.clone());
                 }
                 _ => {}

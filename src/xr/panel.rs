@@ -60,7 +60,7 @@ impl PanelButton {
 
 /// Every button and its rectangle on the canvas: rows of up to five, the results below.
 pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
-    let rows: [Vec<PanelButton>; 4] = [
+    let rows: [Vec<PanelButton>; 5] = [
         Mode::ALL.iter().map(|&m| PanelButton::Mode(m)).collect(),
         Tool::ALL[..5]
             .iter()
@@ -80,6 +80,7 @@ pub fn panel_layout() -> Vec<(PanelButton, egui::Rect)> {
             PanelButton::Record,
             PanelButton::Lesson,
         ],
+        vec![PanelButton::Tool(Tool::Blade)],
     ];
     let (margin, gap, height) = (10.0, 8.0, 56.0);
     let columns = 5.0;

@@ -59,7 +59,8 @@ pub struct Recording {
 }
 
 /// What a rehearsal recording's tools work with: the path's diameter and margin, the burr's
-/// diameter and the structures it must not remove, an implant and where it starts.
+/// diameter, the blade's size and the structures they must not remove, an implant and where it
+/// starts.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Rehearsal {
@@ -69,6 +70,9 @@ pub struct Rehearsal {
     pub margin_mm: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub burr_diameter_mm: Option<f64>,
+    /// The blade's depth, width and thickness.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blade_mm: Option<[f64; 3]>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub protect: Vec<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]

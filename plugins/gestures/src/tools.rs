@@ -31,11 +31,13 @@ pub enum Tool {
     Path,
     /// Remove tissue where the burr goes while select is held.
     Burr,
+    /// Cut where the blade passes while select is held.
+    Blade,
 }
 
 impl Tool {
     /// Every tool: the measuring ones, then the rehearsal's.
-    pub const ALL: [Tool; 7] = [
+    pub const ALL: [Tool; 8] = [
         Tool::Pick,
         Tool::Ruler,
         Tool::Angle,
@@ -43,6 +45,7 @@ impl Tool {
         Tool::Teleport,
         Tool::Path,
         Tool::Burr,
+        Tool::Blade,
     ];
 
     /// The one after this, round the list (a controller button steps through them).
@@ -129,6 +132,18 @@ pub enum ToolEvent {
     BurrLifted {
         hand: Hand,
     },
+    /// The blade this frame, select held, in LPS: its tip, the direction it reaches in from
+    /// there and the direction its edge runs (unit vectors, perpendicular).
+    Bladed {
+        hand: Hand,
+        tip: DVec3,
+        along: DVec3,
+        across: DVec3,
+    },
+    /// Select let go: the blade's cut ends.
+    BladeLifted {
+        hand: Hand,
+    },
     HandleGrabbed {
         id: usize,
     },
@@ -187,6 +202,19 @@ impl std::fmt::Display for ToolEvent {
             ),
             Self::Burred { hand, lps } => write!(f, "burr at {} mm LPS ({hand:?} hand)", p(lps)),
             Self::BurrLifted { hand } => write!(f, "burr lifted ({hand:?} hand)"),
+            Self::Bladed {
+                hand,
+                tip,
+                along,
+                across,
+            } => write!(
+                f,
+                "blade at {} mm LPS reaching {}, edge along {} ({hand:?} hand)",
+                p(tip),
+                p(along),
+                p(across)
+            ),
+            Self::BladeLifted { hand } => write!(f, "blade lifted ({hand:?} hand)"),
             Self::HandleGrabbed { id } => write!(f, "grab handle {id}"),
             Self::HandleMoved { id, lps, turn } => write!(
                 f,
@@ -274,6 +302,9 @@ pub struct Tools {
     on_panel: [bool; 2],
     gestures: [HandGestures; 2],
     previous: [ToolInput; 2],
+    /// Each hand's last blade tip while select is held: the mouse's blade edge runs the way it
+    /// moves.
+    blade_tips: [Option<DVec3>; 2],
     grab: Grab,
     handle: Option<HandleGrab>,
     snap: [Hysteresis; 2],
@@ -295,6 +326,7 @@ impl Tools {
             on_panel: [false; 2],
             gestures: Default::default(),
             previous: [ToolInput::NONE; 2],
+            blade_tips: [None; 2],
             grab: Grab::None,
             handle: None,
             snap: [Hysteresis::new(0.7, 0.3); 2],
@@ -324,6 +356,9 @@ impl Tools {
             }
             if self.tool == Tool::Burr {
                 events.extend(self.burr(hand, input, &self.previous[n], targets));
+            }
+            if self.tool == Tool::Blade {
+                events.extend(self.blade(n, input, targets));
             }
         }
         self.update_handle(&inputs, targets, &mut events);
@@ -407,6 +442,45 @@ impl Tools {
         }
     }
 
+    /// The blade held by a tracked hand or controller: its tip at the pointer's tip, reaching
+    /// along the pointer, its edge along the hand's up. The mouse's: its tip at the first hit
+    /// under the pointer, reaching in along the view ray, its edge along the way the pointer
+    /// moves (so a drag cuts a slit along its path), and still while the mouse is.
+    fn blade(&mut self, n: usize, input: &ToolInput, targets: &Targets) -> Option<ToolEvent> {
+        let hand = if n == 0 { Hand::Left } else { Hand::Right };
+        let previous = self.previous[n];
+        if !input.select {
+            let was_cutting = self.blade_tips[n].take().is_some();
+            return (previous.select && was_cutting).then_some(ToolEvent::BladeLifted { hand });
+        }
+        if previous.select && input.grip.is_none() && input.pointer == previous.pointer {
+            return None;
+        }
+        let ray = input.pointer?;
+        let tip = self.tip(input, &ray, targets)?;
+        let along = self.placement.ray_in_lps(&ray).direction.normalize();
+        let edge = match input.grip {
+            Some(grip) => {
+                let up = grip.position + grip.rotation * DVec3::Y;
+                self.placement.lps_of(up) - self.placement.lps_of(grip.position)
+            }
+            None => self.blade_tips[n].map_or(DVec3::ZERO, |last| tip - last),
+        };
+        let across = edge - along * edge.dot(along);
+        let across = if across.length() > 1e-6 {
+            across.normalize()
+        } else {
+            along.any_orthonormal_vector()
+        };
+        self.blade_tips[n] = Some(tip);
+        Some(ToolEvent::Bladed {
+            hand,
+            tip,
+            along,
+            across,
+        })
+    }
+
     fn select(
         &mut self,
         hand: Hand,
@@ -416,8 +490,8 @@ impl Tools {
         targets: &Targets,
     ) -> Vec<ToolEvent> {
         let hit = match self.tool {
-            // The burr reports its centre every frame it is held, not once.
-            Tool::Burr => return Vec::new(),
+            // The burr and the blade report where they are every frame they are held, not once.
+            Tool::Burr | Tool::Blade => return Vec::new(),
             // Path points go where the tip is: a target inside the volume.
             Tool::Path => self.tip(input, ray, targets),
             _ => pick(&self.placement.ray_in_lps(ray), targets),
@@ -999,6 +1073,84 @@ mod tests {
             Some(ToolEvent::BurrLifted { hand: Hand::Right })
         ));
         assert!(!events.iter().any(|e| matches!(e, ToolEvent::Picked { .. })));
+    }
+
+    #[test]
+    fn the_blade_follows_the_controller_and_the_mouse_drags_its_edge_along_its_path() {
+        let v = cube();
+        let targets = on_volume(&v);
+        let placement = Placement::default();
+        let mut tools = Tools::new(Tool::Blade, placement);
+        let mut events = Vec::new();
+        for (n, (x, trigger)) in [(0.0, 1.0), (4.0, 1.0), (4.0, 0.0)].into_iter().enumerate() {
+            let tip = placement.world_of(DVec3::new(x, 0.0, 0.0));
+            let right = controller(tip, tip - DVec3::Z, trigger, 0.0);
+            events.extend(tools.step(
+                &frame(n as f64 * 0.011, HandSource::Absent, right),
+                0.011,
+                &targets,
+            ));
+        }
+        let blades: Vec<(DVec3, DVec3, DVec3)> = events
+            .iter()
+            .filter_map(|e| match e {
+                ToolEvent::Bladed {
+                    tip, along, across, ..
+                } => Some((*tip, *along, *across)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(blades.len(), 2, "{events:?}");
+        let world_to_lps =
+            |d: DVec3| (placement.lps_of(d) - placement.lps_of(DVec3::ZERO)).normalize();
+        for ((tip, along, across), x) in blades.iter().zip([0.0, 4.0]) {
+            assert!(tip.distance(DVec3::new(x, 0.0, 0.0)) < 1e-9, "{tip}");
+            assert!(along.distance(world_to_lps(-DVec3::Z)) < 1e-9, "{along}");
+            assert!(across.distance(world_to_lps(DVec3::Y)) < 1e-9, "{across}");
+        }
+        assert!(matches!(
+            events.last(),
+            Some(ToolEvent::BladeLifted { hand: Hand::Right })
+        ));
+        assert!(!events.iter().any(|e| matches!(e, ToolEvent::Picked { .. })));
+
+        // The mouse: pressed at the cube's face, dragged along it; the edge runs the way it went.
+        let mut tools = Tools::new(Tool::Blade, placement);
+        let mouse = |toward: DVec3, left: bool| {
+            HandSource::Mouse(Mouse {
+                ray: Ray::new(
+                    DVec3::new(0.0, 0.0, 1.0),
+                    toward - DVec3::new(0.0, 0.0, 1.0),
+                ),
+                left,
+                right: false,
+            })
+        };
+        let mut events = Vec::new();
+        for (n, (toward, left)) in [
+            (DVec3::ZERO, true),
+            (DVec3::ZERO, true),
+            (DVec3::new(0.005, 0.0, 0.0), true),
+            (DVec3::new(0.005, 0.0, 0.0), false),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let f = frame(n as f64 * 0.02, HandSource::Absent, mouse(toward, left));
+            events.extend(tools.step(&f, 0.02, &targets));
+        }
+        let blades: Vec<(DVec3, DVec3)> = events
+            .iter()
+            .filter_map(|e| match e {
+                ToolEvent::Bladed { tip, across, .. } => Some((*tip, *across)),
+                _ => None,
+            })
+            .collect();
+        // Still for a frame: one event for the first two; then the drag.
+        assert_eq!(blades.len(), 2, "{events:?}");
+        let moved = (blades[1].0 - blades[0].0).normalize();
+        assert!(blades[1].1.dot(moved).abs() > 0.99, "{blades:?}");
+        assert!(matches!(events.last(), Some(ToolEvent::BladeLifted { .. })));
     }
 
     #[test]

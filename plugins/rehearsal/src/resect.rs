@@ -96,6 +96,13 @@ pub struct Blade {
 }
 
 impl Blade {
+    /// A scalpel-like blade: 15 mm deep, a 10 mm edge, 1 mm thick.
+    pub const DEFAULT: Self = Self {
+        depth_mm: 15.0,
+        width_mm: 10.0,
+        thickness_mm: 1.0,
+    };
+
     /// The signed distance (mm, negative inside) from `p` to the blade at `pose`: a box from the
     /// tip to `depth_mm` along, `width_mm` across, centred on the tip across and through.
     fn distance(&self, pose: &BladePose, p: DVec3) -> f64 {
