@@ -366,11 +366,12 @@ pub fn apply_rehearsal_events(
                 if starting {
                     rehearsal.protect_for_stroke(map);
                 }
-                // As the burr: a blade that jumps (the mouse's hit moving onto a deeper surface)
-                // is set down there rather than dragged through what lies between.
+                // A blade whose tip jumps deeper or back by more than its reach (the mouse's hit
+                // moving onto a surface behind) is set down there rather than dragged through
+                // what lies between; moved across, however far in a frame, it cuts all the way.
                 let from = rehearsal
                     .blade_at
-                    .filter(|last| last.tip.distance(tip) <= rehearsal.blade.depth_mm)
+                    .filter(|last| (tip - last.tip).dot(along).abs() <= rehearsal.blade.depth_mm)
                     .unwrap_or(pose);
                 let cut = &mut desk
                     .cut

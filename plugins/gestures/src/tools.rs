@@ -457,7 +457,15 @@ impl Tools {
             return None;
         }
         let ray = input.pointer?;
-        let tip = self.tip(input, &ray, targets)?;
+        // The mouse's blade rides on the surface as it was: through the slit it has just cut,
+        // the first hit would fall to whatever lies behind, and the blade with it.
+        let uncut = Targets {
+            removed: None,
+            meshes: targets.meshes.clone(),
+            handles: Vec::new(),
+            ..*targets
+        };
+        let tip = self.tip(input, &ray, &uncut)?;
         let along = self.placement.ray_in_lps(&ray).direction.normalize();
         let edge = match input.grip {
             Some(grip) => {
@@ -1115,6 +1123,12 @@ mod tests {
         assert!(!events.iter().any(|e| matches!(e, ToolEvent::Picked { .. })));
 
         // The mouse: pressed at the cube's face, dragged along it; the edge runs the way it went.
+        // The blade rides on the face as it was, though the cube is cut away wherever it looks.
+        let everything_cut = vec![true; v.geometry.voxel_count()];
+        let targets = Targets {
+            removed: Some(&everything_cut),
+            ..on_volume(&v)
+        };
         let mut tools = Tools::new(Tool::Blade, placement);
         let mouse = |toward: DVec3, left: bool| {
             HandSource::Mouse(Mouse {
