@@ -353,6 +353,7 @@ impl Rehearsing {
                 id: IMPLANT_HANDLE,
                 lps,
                 turn,
+                ..
             } => {
                 if let Some(implant) = &mut self.implant
                     && let Some((start, held_at)) = implant.held

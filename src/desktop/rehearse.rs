@@ -3,7 +3,7 @@
 //! each measures, undo and redo of burr strokes, and the files Slicer reads.
 
 use crate::scene::ShownVolume;
-use crate::scene::rehearsal::{FollowPath, Rehearsal, start_contacts, undo_stroke};
+use crate::scene::rehearsal::{CarriedSnap, FollowPath, Rehearsal, start_contacts, undo_stroke};
 use crate::scene::tools::ToolState;
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
@@ -303,10 +303,15 @@ fn rehearse_window(
                 });
             }
             if rehearsal.implant.is_some() {
-                ui.checkbox(&mut rehearsal.snap_while_carried, "snap while carried")
-                    .on_hover_text(format!(
-                        "while it is dragged, its tip stays on the first surface at {iso:.0} along its axis"
-                    ));
+                ui.horizontal_wrapped(|ui| {
+                    ui.label("while carried, its tip:");
+                    let snap = &mut rehearsal.snap_while_carried;
+                    ui.selectable_value(snap, CarriedSnap::Off, "free");
+                    ui.selectable_value(snap, CarriedSnap::AlongAxis, "on the surface along its axis")
+                        .on_hover_text(format!("the first surface at {iso:.0} ahead of its tip along its axis"));
+                    ui.selectable_value(snap, CarriedSnap::UnderPointer, "on the surface under the pointer")
+                        .on_hover_text(format!("the first surface at {iso:.0} under the pointer; its turn kept"));
+                });
             }
             if let Some(implant) = &rehearsal.implant {
                 ui.small("Shift+right-drag its orange handle to move and turn it");

@@ -4,12 +4,12 @@
 //! report grabs of these points; here they become plane tilts, crop fractions, beam angles, the
 //! implant's pose and the paths' ends.
 
-use crate::scene::rehearsal::Rehearsal;
+use crate::scene::rehearsal::{CarriedSnap, Rehearsal};
 use crate::scene::tools::ToolState;
 use crate::scene::{ShownVolume, VolumeStyle, crop_corner_lps, crop_fraction};
 use bevy::prelude::*;
 use glam::{DQuat, DVec3};
-use medxr_gestures::tools::{Handle, ToolEvent};
+use medxr_gestures::tools::{Handle, Targets, ToolEvent, pick};
 use medxr_radiotherapy::beam::BeamPose;
 use medxr_radiotherapy::plugin::RtScene;
 use medxr_rehearsal::implant::snap_tip;
@@ -131,12 +131,13 @@ pub fn apply_handles(
     mut handles: ResMut<GrabHandles>,
     mut desk: ResMut<ToolState>,
 ) {
-    // An implant carried with snapping on keeps its tip on the first surface at the pick level
-    // along its axis.
+    // An implant carried with snapping on keeps its tip on the first surface at the pick level,
+    // along its axis or under the pointer.
+    let snap = rehearsal.snap_while_carried;
     let snap_to = shown
         .0
         .as_ref()
-        .filter(|_| rehearsal.snap_while_carried)
+        .filter(|_| snap != CarriedSnap::Off)
         .map(|s| (s.volume.clone(), desk.iso));
     for event in std::mem::take(&mut desk.handle_events) {
         match event {
@@ -161,7 +162,9 @@ pub fn apply_handles(
                 };
                 handles.held = start.map(|s| (target, s));
             }
-            ToolEvent::HandleMoved { lps, turn, .. } => {
+            ToolEvent::HandleMoved {
+                lps, turn, pointer, ..
+            } => {
                 let Some((target, start)) = handles.held else {
                     continue;
                 };
@@ -171,7 +174,24 @@ pub fn apply_handles(
                     let carried = pose.carried(held_at, lps, turn);
                     implant.pose = snap_to
                         .as_ref()
-                        .and_then(|(volume, iso)| snap_tip(&carried, volume, *iso))
+                        .and_then(|(volume, iso)| match snap {
+                            CarriedSnap::UnderPointer => {
+                                let targets = Targets {
+                                    volume: Some(volume),
+                                    iso: *iso,
+                                    crop: None,
+                                    removed: desk.cut.as_ref().map(|c| c.resection.removed()),
+                                    meshes: Vec::new(),
+                                    handles: Vec::new(),
+                                };
+                                let hit = pick(&pointer?, &targets)?;
+                                Some(medxr_rehearsal::implant::Pose {
+                                    translation: hit,
+                                    ..carried
+                                })
+                            }
+                            _ => snap_tip(&carried, volume, *iso),
+                        })
                         .unwrap_or(carried);
                     continue;
                 }
@@ -414,7 +434,7 @@ mod tests {
                 rotation: DQuat::from_rotation_x(90f64.to_radians()),
                 translation: DVec3::new(-80.0, -40.0, 40.0),
             };
-            rehearsal.snap_while_carried = true;
+            rehearsal.snap_while_carried = CarriedSnap::AlongAxis;
         }
         app.world_mut().resource_mut::<ToolState>().iso = -300.0;
         app.update();
@@ -449,6 +469,58 @@ mod tests {
             implant.pose.rotation,
             DQuat::from_rotation_x(90f64.to_radians())
         );
+    }
+
+    #[test]
+    fn an_implant_carried_with_snapping_under_the_pointer_puts_its_tip_where_the_pointer_hits() {
+        let (mut app, _) = app();
+        app.init_resource::<Annotations>();
+        let screw =
+            std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
+                .join("assets/models/screw-4.5x40.stl");
+        // Held 50 mm in front of the chest at x = -80 mm, its axis (model -z) along the
+        // patient's left, where no surface lies ahead of it; the controller points posteriorly.
+        let rotation = DQuat::from_rotation_y(-90f64.to_radians());
+        {
+            let mut rehearsal = app.world_mut().resource_mut::<Rehearsal>();
+            rehearsal.load_implant(&screw, DVec3::ZERO).unwrap();
+            let implant = rehearsal.implant.as_mut().unwrap();
+            implant.pose = medxr_rehearsal::implant::Pose {
+                rotation,
+                translation: DVec3::ZERO,
+            };
+            let centre = implant.handle_lps();
+            implant.pose.translation = DVec3::new(-80.0, -150.0, 40.0) - centre;
+            rehearsal.snap_while_carried = CarriedSnap::UnderPointer;
+        }
+        app.world_mut().resource_mut::<ToolState>().iso = -300.0;
+        app.update();
+        let at = Placement::default().world_of(handle_of(&app, HandleTarget::Implant));
+        // Carried 5 mm to the patient's left: the tip lands on the skin the pointer meets there,
+        // the torso's 170 x 110 mm ellipse at x = -75 mm.
+        feed(
+            &mut app,
+            &[
+                hand(at, DQuat::IDENTITY, 1.0),
+                hand(at + DVec3::X * 0.005, DQuat::IDENTITY, 1.0),
+                hand(at + DVec3::X * 0.005, DQuat::IDENTITY, 0.0),
+            ],
+        );
+        let implant = app
+            .world()
+            .resource::<Rehearsal>()
+            .implant
+            .as_ref()
+            .unwrap();
+        let tip = implant.pose.translation;
+        let skin_y = -110.0 * (1.0 - (75.0f64 / 170.0).powi(2)).sqrt();
+        assert!(
+            (tip.x + 75.0).abs() < 1e-6 && (tip.z - 40.0).abs() < 1e-6,
+            "{tip}"
+        );
+        // Within a voxel (1.25 mm) of the ellipse the voxels approximate.
+        assert!((tip.y - skin_y).abs() < 1.25, "{tip} vs y = {skin_y:.2}");
+        assert!(implant.pose.rotation.angle_between(rotation) < 1e-9);
     }
 
     #[test]

@@ -73,9 +73,19 @@ pub struct Rehearsal {
     pub status: Vec<String>,
     /// The path the slice views follow, and the depth of the plane across it.
     pub follow: Option<FollowPath>,
-    /// While a hand or the mouse carries the implant, keep its tip on the first surface at the
-    /// pick level along its axis.
-    pub snap_while_carried: bool,
+    /// Where the implant's tip goes while a hand or the mouse carries it.
+    pub snap_while_carried: CarriedSnap,
+}
+
+/// How a carried implant follows the anatomy: not at all, its tip kept on the first surface at
+/// the pick level along its own axis, or its tip on the first surface under the carrying
+/// pointer (its turn kept).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CarriedSnap {
+    #[default]
+    Off,
+    AlongAxis,
+    UnderPointer,
 }
 
 /// The slice views turned to follow a path: one across it at `depth_mm` from the entry (the
@@ -149,7 +159,7 @@ impl Default for Rehearsal {
             model_path: String::new(),
             status: Vec::new(),
             follow: None,
-            snap_while_carried: false,
+            snap_while_carried: CarriedSnap::Off,
         }
     }
 }

@@ -312,7 +312,7 @@ mod tests {
                 assert!(!ra.intersects(*rb), "{a:?} overlaps {b:?}");
             }
         }
-        assert_eq!(layout.len(), 20);
+        assert_eq!(layout.len(), 21);
     }
 
     /// What the panel's buttons act on.

@@ -147,11 +147,13 @@ pub enum ToolEvent {
     HandleGrabbed {
         id: usize,
     },
-    /// A grabbed handle's point now (LPS), and the hand's turn since it took hold, seen in LPS.
+    /// A grabbed handle's point now (LPS), the hand's turn since it took hold, seen in LPS,
+    /// and the carrying hand's (or the mouse's) pointer ray in LPS, when it has one.
     HandleMoved {
         id: usize,
         lps: DVec3,
         turn: DQuat,
+        pointer: Option<Ray>,
     },
     HandleReleased {
         id: usize,
@@ -216,7 +218,7 @@ impl std::fmt::Display for ToolEvent {
             ),
             Self::BladeLifted { hand } => write!(f, "blade lifted ({hand:?} hand)"),
             Self::HandleGrabbed { id } => write!(f, "grab handle {id}"),
-            Self::HandleMoved { id, lps, turn } => write!(
+            Self::HandleMoved { id, lps, turn, .. } => write!(
                 f,
                 "handle {id} at {} mm LPS, turned {:.1} deg",
                 p(lps),
@@ -597,6 +599,7 @@ impl Tools {
                         turn: self
                             .placement
                             .turn_in_lps(pose.rotation * held.from.rotation.inverse()),
+                        pointer: input.pointer.map(|ray| self.placement.ray_in_lps(&ray)),
                     });
                 }
                 None => {
@@ -1478,7 +1481,12 @@ mod tests {
             0.011,
             &targets,
         );
-        let [ToolEvent::HandleMoved { id: 7, lps, turn }] = events[..] else {
+        let [
+            ToolEvent::HandleMoved {
+                id: 7, lps, turn, ..
+            },
+        ] = events[..]
+        else {
             panic!("{events:?}");
         };
         assert!(
