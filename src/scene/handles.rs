@@ -417,29 +417,26 @@ mod tests {
         );
     }
 
-    #[test]
-    fn an_implant_carried_with_snapping_keeps_its_tip_on_the_surface() {
+    /// The shipped screw at `pose`, carried by a controller pointing posteriorly 5 mm to the
+    /// patient's left with `snap`, picks at -300 HU: its pose after.
+    fn carried_screw(
+        pose: medxr_rehearsal::implant::Pose,
+        snap: CarriedSnap,
+    ) -> medxr_rehearsal::implant::Pose {
         let (mut app, _) = app();
         app.init_resource::<Annotations>();
         let screw =
             std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
                 .join("assets/models/screw-4.5x40.stl");
-        // In the right lung, 30 mm in front of the tumour (centre (-80, 0, 40), radius 10 mm),
-        // driven posteriorly (model -z to +y) at it.
         {
             let mut rehearsal = app.world_mut().resource_mut::<Rehearsal>();
             rehearsal.load_implant(&screw, DVec3::ZERO).unwrap();
-            let implant = rehearsal.implant.as_mut().unwrap();
-            implant.pose = medxr_rehearsal::implant::Pose {
-                rotation: DQuat::from_rotation_x(90f64.to_radians()),
-                translation: DVec3::new(-80.0, -40.0, 40.0),
-            };
-            rehearsal.snap_while_carried = CarriedSnap::AlongAxis;
+            rehearsal.implant.as_mut().unwrap().pose = pose;
+            rehearsal.snap_while_carried = snap;
         }
         app.world_mut().resource_mut::<ToolState>().iso = -300.0;
         app.update();
         let at = Placement::default().world_of(handle_of(&app, HandleTarget::Implant));
-        // Carried 5 mm to the patient's left: the tip slides onto the tumour's surface there.
         feed(
             &mut app,
             &[
@@ -448,13 +445,26 @@ mod tests {
                 hand(at + DVec3::X * 0.005, DQuat::IDENTITY, 0.0),
             ],
         );
-        let implant = app
-            .world()
+        app.world()
             .resource::<Rehearsal>()
             .implant
             .as_ref()
-            .unwrap();
-        let tip = implant.pose.translation;
+            .unwrap()
+            .pose
+    }
+
+    #[test]
+    fn an_implant_carried_with_snapping_keeps_its_tip_on_the_surface() {
+        // In the right lung, 30 mm in front of the tumour (centre (-80, 0, 40), radius 10 mm),
+        // driven posteriorly (model -z to +y) at it; carried 5 mm to the patient's left, the
+        // tip slides onto the tumour's surface there.
+        let rotation = DQuat::from_rotation_x(90f64.to_radians());
+        let pose = medxr_rehearsal::implant::Pose {
+            rotation,
+            translation: DVec3::new(-80.0, -40.0, 40.0),
+        };
+        let carried = carried_screw(pose, CarriedSnap::AlongAxis);
+        let tip = carried.translation;
         let surface_y = -(10f64.powi(2) - 5f64.powi(2)).sqrt();
         assert!(
             (tip.x + 75.0).abs() < 1e-6 && (tip.z - 40.0).abs() < 1e-6,
@@ -465,54 +475,29 @@ mod tests {
             (tip.y - surface_y).abs() < 1.25,
             "{tip} vs y = {surface_y:.2}"
         );
-        assert_eq!(
-            implant.pose.rotation,
-            DQuat::from_rotation_x(90f64.to_radians())
-        );
+        assert_eq!(carried.rotation, rotation);
     }
 
     #[test]
     fn an_implant_carried_with_snapping_under_the_pointer_puts_its_tip_where_the_pointer_hits() {
-        let (mut app, _) = app();
-        app.init_resource::<Annotations>();
-        let screw =
-            std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("run by cargo"))
-                .join("assets/models/screw-4.5x40.stl");
         // Held 50 mm in front of the chest at x = -80 mm, its axis (model -z) along the
-        // patient's left, where no surface lies ahead of it; the controller points posteriorly.
+        // patient's left, where no surface lies ahead of it; carried 5 mm to the patient's left,
+        // the tip lands on the skin the controller's posterior ray meets there, the torso's
+        // 170 x 110 mm ellipse at x = -75 mm.
         let rotation = DQuat::from_rotation_y(-90f64.to_radians());
-        {
-            let mut rehearsal = app.world_mut().resource_mut::<Rehearsal>();
-            rehearsal.load_implant(&screw, DVec3::ZERO).unwrap();
-            let implant = rehearsal.implant.as_mut().unwrap();
-            implant.pose = medxr_rehearsal::implant::Pose {
-                rotation,
-                translation: DVec3::ZERO,
-            };
-            let centre = implant.handle_lps();
-            implant.pose.translation = DVec3::new(-80.0, -150.0, 40.0) - centre;
-            rehearsal.snap_while_carried = CarriedSnap::UnderPointer;
-        }
-        app.world_mut().resource_mut::<ToolState>().iso = -300.0;
-        app.update();
-        let at = Placement::default().world_of(handle_of(&app, HandleTarget::Implant));
-        // Carried 5 mm to the patient's left: the tip lands on the skin the pointer meets there,
-        // the torso's 170 x 110 mm ellipse at x = -75 mm.
-        feed(
-            &mut app,
-            &[
-                hand(at, DQuat::IDENTITY, 1.0),
-                hand(at + DVec3::X * 0.005, DQuat::IDENTITY, 1.0),
-                hand(at + DVec3::X * 0.005, DQuat::IDENTITY, 0.0),
-            ],
+        let centre = medxr_rehearsal::implant::model_centre(
+            &medxr_mesh::readers::read(
+                &std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                    .join("assets/models/screw-4.5x40.stl"),
+            )
+            .unwrap(),
         );
-        let implant = app
-            .world()
-            .resource::<Rehearsal>()
-            .implant
-            .as_ref()
-            .unwrap();
-        let tip = implant.pose.translation;
+        let pose = medxr_rehearsal::implant::Pose {
+            rotation,
+            translation: DVec3::new(-80.0, -150.0, 40.0) - rotation * centre,
+        };
+        let carried = carried_screw(pose, CarriedSnap::UnderPointer);
+        let tip = carried.translation;
         let skin_y = -110.0 * (1.0 - (75.0f64 / 170.0).powi(2)).sqrt();
         assert!(
             (tip.x + 75.0).abs() < 1e-6 && (tip.z - 40.0).abs() < 1e-6,
@@ -520,7 +505,7 @@ mod tests {
         );
         // Within a voxel (1.25 mm) of the ellipse the voxels approximate.
         assert!((tip.y - skin_y).abs() < 1.25, "{tip} vs y = {skin_y:.2}");
-        assert!(implant.pose.rotation.angle_between(rotation) < 1e-9);
+        assert!(carried.rotation.angle_between(rotation) < 1e-9);
     }
 
     #[test]

@@ -12,7 +12,7 @@ use bevy::tasks::{AsyncComputeTaskPool, Task, futures::check_ready};
 use glam::DVec3;
 use medxr_gestures::tools::ToolEvent;
 use medxr_rehearsal::implant::{Contact, Pose, contacts, model_centre, placed};
-use medxr_rehearsal::resect::{Blade, BladePose, IndexBox, Resection};
+use medxr_rehearsal::resect::{Blade, BladePose, IndexBox, ResectError, Resection, StrokeReport};
 use medxr_rehearsal::trajectory::{Clearance, TooClose, Trajectory};
 use medxr_rendering::plugin::{TexelBox, TexelEdits, VolumeTextures};
 use medxr_segmentation::LabelMap;
@@ -345,27 +345,17 @@ pub fn apply_rehearsal_events(
                 } else {
                     vec![lps]
                 };
-                let cut = &mut desk
-                    .cut
-                    .get_or_insert_with(|| Cut {
-                        resection: Resection::new(&volume.geometry),
-                        of: volume.clone(),
-                    })
-                    .resection;
                 let protected = rehearsal.protected.as_deref();
-                let report = if starting {
-                    cut.stroke(&points, radius, protected)
-                } else {
-                    cut.extend(&points, radius, protected)
-                };
-                rehearsal.burr_at = Some(lps);
-                match report {
-                    Ok(report) => {
-                        if let (Some(within), Ok(t)) = (&report.changed, textures.single()) {
-                            upload_box(cut, within, t, &edits);
-                        }
+                let report = cut_and_show(&mut desk, &volume, &textures, &edits, |cut| {
+                    if starting {
+                        cut.stroke(&points, radius, protected)
+                    } else {
+                        cut.extend(&points, radius, protected)
                     }
-                    Err(e) => rehearsal.say(format!("burr: {e}")),
+                });
+                rehearsal.burr_at = Some(lps);
+                if let Err(e) = report {
+                    rehearsal.say(format!("burr: {e}"));
                 }
             }
             ToolEvent::Bladed {
@@ -383,29 +373,13 @@ pub fn apply_rehearsal_events(
                     .blade_at
                     .filter(|last| (tip - last.tip).dot(along).abs() <= rehearsal.blade.depth_mm)
                     .unwrap_or(pose);
-                let cut = &mut desk
-                    .cut
-                    .get_or_insert_with(|| Cut {
-                        resection: Resection::new(&volume.geometry),
-                        of: volume.clone(),
-                    })
-                    .resection;
-                let blade = rehearsal.blade;
-                let report = cut.cut(
-                    &from,
-                    &pose,
-                    &blade,
-                    rehearsal.protected.as_deref(),
-                    !starting,
-                );
+                let (blade, protected) = (rehearsal.blade, rehearsal.protected.as_deref());
+                let report = cut_and_show(&mut desk, &volume, &textures, &edits, |cut| {
+                    cut.cut(&from, &pose, &blade, protected, !starting)
+                });
                 rehearsal.blade_at = Some(pose);
-                match report {
-                    Ok(report) => {
-                        if let (Some(within), Ok(t)) = (&report.changed, textures.single()) {
-                            upload_box(cut, within, t, &edits);
-                        }
-                    }
-                    Err(e) => rehearsal.say(format!("blade: {e}")),
+                if let Err(e) = report {
+                    rehearsal.say(format!("blade: {e}"));
                 }
             }
             ToolEvent::BurrLifted { .. } | ToolEvent::BladeLifted { .. } => {
@@ -421,6 +395,29 @@ pub fn apply_rehearsal_events(
             _ => {}
         }
     }
+}
+
+/// One frame of a burr's or a blade's stroke made in the tools' cut of `volume` (begun on the
+/// first stroke), and the box it changed written into the volume texture.
+fn cut_and_show(
+    desk: &mut ToolState,
+    volume: &Arc<Volume>,
+    textures: &Query<&VolumeTextures, With<PatientVolume>>,
+    edits: &TexelEdits,
+    stroke: impl FnOnce(&mut Resection) -> Result<StrokeReport, ResectError>,
+) -> Result<(), ResectError> {
+    let cut = &mut desk
+        .cut
+        .get_or_insert_with(|| Cut {
+            resection: Resection::new(&volume.geometry),
+            of: volume.clone(),
+        })
+        .resection;
+    let report = stroke(cut)?;
+    if let (Some(within), Ok(t)) = (&report.changed, textures.single()) {
+        upload_box(cut, within, t, edits);
+    }
+    Ok(())
 }
 
 /// Once a burr stroke is done, undone or redone, the slices, the isosurfaces and the segments'
