@@ -475,13 +475,9 @@ fn declared_lengths_fit(bytes: &[u8], header_prefix: bool) -> Result<usize, Stri
         }
         Some(IMPLICIT_LE) => walker.explicit = false,
         Some("1.2.840.10008.1.2.2") => walker.big_endian = true,
-        Some(_) => {}
-        // A bare data set: implicit unless the first element carries a VR.
-        None => {
-            walker.explicit = body
-                .get(pos + 4..pos + 6)
-                .is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase))
-        }
+        // An explicit syntax over a data set written implicit (the parser reads it so too), or
+        // a bare data set: implicit unless the first element carries a VR.
+        Some(_) | None => walker.explicit = carries_vr(body, pos),
     }
     walker
         .walk(pos, body.len(), 0)
@@ -773,9 +769,52 @@ fn parse_checked(
     let Some(body) = with_magic else {
         return parse_bare_dataset(bytes);
     };
+    if let Some(dataset) = implicit_under_explicit(body) {
+        return dataset;
+    }
     options()
         .from_reader(body)
         .map_err(|e| Problem::caused("cannot read as DICOM", e))
+}
+
+/// Whether the element header at `pos` carries an explicit VR (two capital letters).
+fn carries_vr(bytes: &[u8], pos: usize) -> bool {
+    bytes
+        .get(pos + 4..pos + 6)
+        .is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase))
+}
+
+/// A file whose meta group names an explicit little-endian syntax over a data set written with
+/// implicit VRs (pydicom's `SC_rgb_jpeg.dcm`; pydicom and GDCM read it so, with a warning): the
+/// data set parsed implicit, the meta group kept (its syntax still says how the pixels are
+/// compressed). None for every other file.
+fn implicit_under_explicit(
+    body: &[u8],
+) -> Option<Result<dicom_object::DefaultDicomObject, Problem>> {
+    use dicom_transfer_syntax_registry::entries::IMPLICIT_VR_LITTLE_ENDIAN;
+    // "DICM", then (0002,0000) UL of 4 bytes: the group's length, where the data set begins.
+    let group_length = body
+        .get(12..16)
+        .filter(|_| body.get(4..10) == Some(&[2, 0, 0, 0, b'U', b'L']))
+        .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)?;
+    if carries_vr(body, 16 + group_length) {
+        return None;
+    }
+    let mut rest = body;
+    let meta = dicom_object::meta::FileMetaTable::from_reader(&mut rest).ok()?;
+    let syntax = meta.transfer_syntax();
+    if matches!(
+        syntax,
+        IMPLICIT_LE | "1.2.840.10008.1.2.2" | DEFLATED_EXPLICIT_LE
+    ) || carries_vr(rest, 0)
+    {
+        return None;
+    }
+    Some(
+        InMemDicomObject::read_dataset_with_ts(rest, &IMPLICIT_VR_LITTLE_ENDIAN.erased())
+            .map(|dataset| dataset.with_exact_meta(meta))
+            .map_err(|e| Problem::caused("cannot read the implicit VR data set", e)),
+    )
 }
 
 /// A data set with no file meta group: little endian, implicit VR unless the first element
@@ -788,10 +827,7 @@ fn parse_bare_dataset(bytes: &[u8]) -> Result<dicom_object::DefaultDicomObject, 
     if !matches!(group, Some(0x0008)) {
         return Err("not a DICOM file: no \"DICM\" magic and no data set at its start".into());
     }
-    let explicit = bytes
-        .get(4..6)
-        .is_some_and(|vr| vr.iter().all(u8::is_ascii_uppercase));
-    let ts = if explicit {
+    let ts = if carries_vr(bytes, 0) {
         EXPLICIT_VR_LITTLE_ENDIAN.erased()
     } else {
         IMPLICIT_VR_LITTLE_ENDIAN.erased()

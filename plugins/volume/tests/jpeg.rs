@@ -140,6 +140,12 @@ fn a_ct_in_colour_with_4_2_0_chroma_and_partial_blocks_reads_as_simpleitk_reads_
 }
 
 #[test]
+fn an_implicit_vr_data_set_under_a_meta_group_that_says_explicit_reads_as_simpleitk_reads_it() {
+    // pydicom's SC_rgb_jpeg.dcm: read explicit, its first element would declare 1.2 GB.
+    check("pydicom-SC_rgb_jpeg", 0.0);
+}
+
+#[test]
 fn a_12_bit_jpeg_cut_short_is_refused_in_one_line_naming_the_file() {
     use dicom_core::value::{PixelFragmentSequence, Value};
     use dicom_core::{DataElement, VR};
