@@ -769,8 +769,11 @@ fn parse_checked(
     let Some(body) = with_magic else {
         return parse_bare_dataset(bytes);
     };
-    if let Some(dataset) = implicit_under_explicit(body) {
-        return dataset;
+    if let Some((patched, meta)) = implicit_under_explicit(body) {
+        return options()
+            .from_reader(&patched[..])
+            .map(|obj| obj.into_inner().with_exact_meta(meta))
+            .map_err(|e| Problem::caused("cannot read the implicit VR data set", e));
     }
     options()
         .from_reader(body)
@@ -785,12 +788,10 @@ fn carries_vr(bytes: &[u8], pos: usize) -> bool {
 }
 
 /// A file whose meta group names an explicit little-endian syntax over a data set written with
-/// implicit VRs (pydicom's `SC_rgb_jpeg.dcm`; pydicom and GDCM read it so, with a warning): the
-/// data set parsed implicit, the meta group kept (its syntax still says how the pixels are
-/// compressed). None for every other file.
-fn implicit_under_explicit(
-    body: &[u8],
-) -> Option<Result<dicom_object::DefaultDicomObject, Problem>> {
+/// implicit VRs (pydicom's `SC_rgb_jpeg.dcm`; pydicom and GDCM read it so): its bytes with a meta
+/// group that says implicit, for the parser, and its own meta group, to put back (its syntax still
+/// says how the pixels are compressed). None for every other file.
+fn implicit_under_explicit(body: &[u8]) -> Option<(Vec<u8>, dicom_object::meta::FileMetaTable)> {
     use dicom_transfer_syntax_registry::entries::IMPLICIT_VR_LITTLE_ENDIAN;
     // "DICM", then (0002,0000) UL of 4 bytes: the group's length, where the data set begins.
     let group_length = body
@@ -802,19 +803,18 @@ fn implicit_under_explicit(
     }
     let mut rest = body;
     let meta = dicom_object::meta::FileMetaTable::from_reader(&mut rest).ok()?;
-    let syntax = meta.transfer_syntax();
     if matches!(
-        syntax,
+        meta.transfer_syntax(),
         IMPLICIT_LE | "1.2.840.10008.1.2.2" | DEFLATED_EXPLICIT_LE
-    ) || carries_vr(rest, 0)
-    {
+    ) {
         return None;
     }
-    Some(
-        InMemDicomObject::read_dataset_with_ts(rest, &IMPLICIT_VR_LITTLE_ENDIAN.erased())
-            .map(|dataset| dataset.with_exact_meta(meta))
-            .map_err(|e| Problem::caused("cannot read the implicit VR data set", e)),
-    )
+    let mut implicit = meta.clone();
+    implicit.set_transfer_syntax(&IMPLICIT_VR_LITTLE_ENDIAN);
+    let mut patched = b"DICM".to_vec();
+    implicit.write(&mut patched).ok()?;
+    patched.extend_from_slice(rest);
+    Some((patched, meta))
 }
 
 /// A data set with no file meta group: little endian, implicit VR unless the first element

@@ -334,3 +334,35 @@ fn a_delimiter_declaring_a_length_is_refused() {
         "a delimiter declares 4211081216 bytes (delimiters have none): the file is corrupt",
     );
 }
+
+#[test]
+fn an_implicit_data_set_under_an_explicit_meta_with_a_huge_pixel_length_is_refused_unread() {
+    // Found by the dicom_series target: the header scan of such a file parsed its whole data set,
+    // pixel data and all, and reserved the 3.7 GB its pixel data declared. Rebuilt from pydicom's
+    // SC_rgb_jpeg.dcm (implicit VRs under explicit VR JPEG baseline) cut at its pixel data.
+    let fixture = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/jpeg/pydicom-SC_rgb_jpeg.dcm");
+    let bytes = std::fs::read(fixture).unwrap();
+    let pixel_data = bytes
+        .windows(4)
+        .rposition(|w| w == [0xE0, 0x7F, 0x10, 0x00])
+        .expect("pixel data");
+    let mut file = bytes[..pixel_data + 4].to_vec();
+    file.extend(0xE000_0000u32.to_le_bytes());
+    file.extend(vec![0u8; 20_000]);
+    let path = std::env::temp_dir().join(format!("medxr-fuzz-huge-{}.dcm", std::process::id()));
+    std::fs::write(&path, &file).unwrap();
+    // The header scan reads up to the pixel data, as for every other file: the series is listed.
+    let series = medxr_volume::dicom::scan(&path).expect("the header scan");
+    assert_eq!(
+        (series.len(), series[0].rows, series[0].columns),
+        (1, 256, 256)
+    );
+    let e = open(&path, &LoadOptions::default()).expect_err("must not load");
+    std::fs::remove_file(&path).unwrap();
+    assert!(
+        e.problem.contains("(7FE0,0010) declares 3758096384 bytes"),
+        "{}",
+        e.problem
+    );
+}
