@@ -180,7 +180,7 @@ pub fn apply_handles(
                                     volume: Some(volume),
                                     iso: *iso,
                                     crop: None,
-                                    removed: desk.cut.as_ref().map(|c| c.resection.removed()),
+                                    removed: desk.cut.as_ref().and_then(|c| c.removed_from(volume)),
                                     meshes: Vec::new(),
                                     handles: Vec::new(),
                                 };

@@ -24,6 +24,14 @@ pub struct Cut {
     pub of: std::sync::Arc<medxr_volume::Volume>,
 }
 
+impl Cut {
+    /// What was removed, when the cut is of `volume` (a mask of another grid would index out of
+    /// it): what volume picks pass through.
+    pub fn removed_from(&self, volume: &medxr_volume::Volume) -> Option<&[bool]> {
+        std::ptr::eq(&*self.of, volume).then(|| self.resection.removed())
+    }
+}
+
 /// The gesture tools and what the desktop adds around them (recording, replay, the turntable,
 /// the Measure window's event list), shared by the mouse, the controllers and the hands.
 #[derive(Resource)]
@@ -279,8 +287,8 @@ pub(crate) fn feed(
     let removed = desk
         .cut
         .as_ref()
-        .filter(|cut| volume.is_some_and(|v| std::ptr::eq(&*cut.of, v)))
-        .map(|cut| cut.resection.removed());
+        .zip(volume)
+        .and_then(|(cut, v)| cut.removed_from(v));
     let targets = Targets {
         volume,
         iso: desk.iso,
