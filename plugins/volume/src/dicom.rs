@@ -1679,7 +1679,8 @@ fn decode_jpeg_dct<T: Sample>(
     let Some(&first) = frames.first() else {
         return Ok(false);
     };
-    let precision = sequential_precision(&encapsulated_frame(obj, first, in_file)?);
+    let mut first_frame = Some(encapsulated_frame(obj, first, in_file)?);
+    let precision = first_frame.as_deref().and_then(sequential_precision);
     let width = match (precision, series.layout.bits_allocated) {
         (Some(8), 8) => 1,
         (Some(12), 16) => 2,
@@ -1695,12 +1696,11 @@ fn decode_jpeg_dct<T: Sample>(
         Unmarked::YCbCr
     };
     for (n, (&f, out)) in frames.iter().zip(planes.iter_mut()).enumerate() {
-        let mut decoded = match decode(
-            &encapsulated_frame(obj, f, in_file)?,
-            series.columns,
-            series.rows,
-            unmarked,
-        ) {
+        let data = match first_frame.take() {
+            Some(data) => data,
+            None => encapsulated_frame(obj, f, in_file)?,
+        };
+        let mut decoded = match decode(&data, series.columns, series.rows, unmarked) {
             Ok(decoded) => decoded,
             Err(JpegError::Unsupported(_)) if n == 0 && width == 1 => return Ok(false),
             Err(e) => return Err(Problem::caused(format!("frame {f}"), e)),

@@ -168,25 +168,9 @@ pub fn decode(
                 restart_interval = u16::from_be_bytes([*hi, *lo]) as usize;
             }
             APP0 => jfif |= body.starts_with(b"JFIF\0"),
-            APP14 => {
-                if let [
-                    b'A',
-                    b'd',
-                    b'o',
-                    b'b',
-                    b'e',
-                    _,
-                    _,
-                    _,
-                    _,
-                    _,
-                    _,
-                    transform,
-                    ..,
-                ] = body
-                {
-                    adobe_transform = Some(*transform);
-                }
+            // "Adobe", version, two flags, then the transform: 0 none, 1 YCbCr.
+            APP14 if body.starts_with(b"Adobe") && body.len() > 11 => {
+                adobe_transform = Some(body[11]);
             }
             SOS => {
                 let f = frame
